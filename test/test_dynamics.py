@@ -82,3 +82,28 @@ def test_faults_are_reported():
     x[0, 3] = np.nan
     with pytest.raises(NumericalFault, match="non-finite state of agent 1 at step 3"):
         check_state(x, step=3, t=0.03)
+
+
+def test_attitude_law_uses_the_exact_inverse_and_transpose_of_g():
+    """The attitude controller applies g(x5)^-1 and g(x5)^T (eqs. 45, 49) in closed form;
+    they must equal a linear solve with, and the transpose of, euler_rate_matrix."""
+    from blf_core.dynamics import euler_rate_matrix
+    from blf_core.laws import AttitudeController
+    rng = np.random.default_rng(3)
+    n = 7
+    pa = ParamArrays([QuadParams()] * n)
+    ctl = AttitudeController(pa, np.full(n, 1.5), np.full(n, 2.0), np.full(n, 3.0), 0.01)
+    x5 = rng.uniform(-0.6, 0.6, (n, 3))
+    x6 = rng.normal(size=(n, 3))
+    x5d = x5 + rng.uniform(-0.3, 0.3, (n, 3))
+    om = rng.normal(size=n)
+    tau, d = ctl(x5, x6, x5d, om, 0, 0.0)
+    g = euler_rate_matrix(x5[:, 0], x5[:, 1])
+    e5, ab5 = x5 - x5d, 1.5 ** 2 - np.sum((x5 - x5d) ** 2, axis=1)
+    A6 = np.linalg.solve(g, (0.0 - 2.0 * ab5[:, None] * e5)[..., None])[..., 0]   # xdot_5d = 0 at step 0
+    np.testing.assert_allclose(d["A6"], A6, rtol=1e-12, atol=1e-14)
+    p, q, r = x6.T
+    f = np.stack([pa.a1 * q * r - pa.a2 * om * q, pa.a3 * p * r + pa.a4 * om * p, pa.a5 * p * q], axis=1)
+    gte5 = np.einsum("nji,nj->ni", g, e5)
+    expected = (-f + 0.0 - gte5 / ab5[:, None] - 3.0 * (x6 - A6)) / pa.b
+    np.testing.assert_allclose(tau, expected, rtol=1e-12, atol=1e-12)

@@ -113,6 +113,23 @@ def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
     assert np.array_equal(np.isnan(a), np.isnan(b))
 
 
+@pytest.mark.timeout(180)
+def test_rclpy_executor_gives_the_same_record_as_the_lean_one(short_run, tmp_path):
+    """The default LeanExecutor is a speed-up only: rclpy's SingleThreadedExecutor
+    (BLF_EXECUTOR=single) produces the same run record."""
+    out, rc, _, _ = short_run
+    assert rc == 0
+    env = dict(os.environ, BLF_EXECUTOR="single")
+    cmd = [sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), "--set", "horizon=1",
+           "--out", str(tmp_path / "single"), "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2",
+           "--step-timeout", "5", "--no-mcap", "--no-report"]
+    rc2, stdout, stderr = communicate(spawn(cmd, cwd=ROOT, env=env), 120)
+    assert rc2 == 0, stdout + stderr
+    a, b = read_csv(out / "timeseries.csv"), read_csv(tmp_path / "single" / "timeseries.csv")
+    assert a.shape == b.shape and np.array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
+
+
 @pytest.mark.timeout(240)
 def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours(tmp_path):
     import rclpy

@@ -183,4 +183,4 @@ def _agent_id_hint(argv):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(rc.profiled(main, "agent"))

@@ -17,13 +17,17 @@ def node_rate(w, q_i, q_j, r_i, r_j):
 
     Parameters
     ----------
-    w : ndarray (deg,)
+    w : sequence (deg,)
         Weights a_ij of the neighbours.
     q_i, r_i : float or ndarray (m,)
         Own state and input.
-    q_j, r_j : ndarray (deg,) or (deg, m)
+    q_j, r_j : sequence (deg,) or ndarray (deg, m)
         Neighbours' states and inputs, rows in the order of *w*.
     """
+    if np.ndim(q_i) == 0 and np.ndim(r_i) == 0:     # scalar filters: plain floats, no arrays
+        return (sum(a * (q - q_i) for a, q in zip(w, q_j))
+                + sum(a * (r - r_i) for a, r in zip(w, r_j)))
+    w = np.asarray(w)
     return w @ (np.asarray(q_j) - q_i) + w @ (np.asarray(r_j) - r_i)
 
 

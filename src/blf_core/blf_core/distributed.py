@@ -86,8 +86,12 @@ class Agent:
         self.nbr_idx = graph.neighbours(self.i)
         self.nbr_ids = [graph.agent_ids[j] for j in self.nbr_idx]
         self.w = graph.adjacency[self.i, self.nbr_idx]
+        self.wl = self.w.tolist()
         self.wsum = float(self.w.sum())
         self.cols = np.concatenate([[self.i], self.nbr_idx])  # columns of M this agent needs
+        self.V = graph.eigvecs                                # L = V diag(lambda) V^T
+        self.Vc = np.ascontiguousarray(self.V[self.cols].T)   # (N, 1 + deg)
+        self.vi2 = self.V[self.i] ** 2
         n = self.n
         # consensus filter states (eq. 1), q(0) = 0
         self.q_ab1 = 0.0
@@ -149,69 +153,77 @@ class Agent:
         who = self.who()
         x, i = self.x, self.i
         e1, e3, e1d, e3d = self.e1, self.e3, self.e1d, self.e3d
-        e1j = np.array([m.e1 for m in nb])
+        wl = self.wl
+        e1j = [m.e1 for m in nb]
         e3j = np.array([m.e3 for m in nb]).reshape(-1, 2)
-        e1dj = np.array([m.e1_dot for m in nb])
+        e1dj = [m.e1_dot for m in nb]
         e3dj = np.array([m.e3_dot for m in nb]).reshape(-1, 2)
+        e3sq = float(e3[0] * e3[0] + e3[1] * e3[1])
+        d3 = e3 - e3j                                           # (deg, 2): e3i - e3j
+        d3sq = (d3 * d3).sum(axis=1).tolist()
 
         # ---- Table 1 step 1: a_b1
         l_ab1 = self.q_ab1 + e1 * e1
         ab1 = g.kb1 ** 2 - n * l_ab1
-        dq_ab1 = node_rate(w, self.q_ab1, [m.q_ab1 for m in nb], e1 * e1, e1j ** 2)
+        dq_ab1 = node_rate(wl, self.q_ab1, [m.q_ab1 for m in nb], e1 * e1, [v * v for v in e1j])
         # ---- step 2: a_e1 (r exchanged one step late, see module docstring)
-        r_ae1 = float(w @ (e1 - e1j) ** 2)
+        r_ae1 = sum(a * (e1 - v) ** 2 for a, v in zip(wl, e1j))
         l_ae1 = self.q_ae1 + r_ae1
         ae1 = g.ke1 ** 2 - 0.5 * n * l_ae1
-        dq_ae1 = node_rate(w, self.q_ae1, [m.q_ae1 for m in nb], self.r_ae1_prev, [m.r_ae1 for m in nb])
+        dq_ae1 = node_rate(wl, self.q_ae1, [m.q_ae1 for m in nb], self.r_ae1_prev, [m.r_ae1 for m in nb])
         # same for the translational part (Section IV-B.1)
-        l_ab3 = self.q_ab3 + float(e3 @ e3)
+        l_ab3 = self.q_ab3 + e3sq
         ab3 = g.kb3 ** 2 - n * l_ab3
-        dq_ab3 = node_rate(w, self.q_ab3, [m.q_ab3 for m in nb], e3 @ e3, np.sum(e3j ** 2, axis=1))
-        r_ae3 = float(w @ np.sum((e3 - e3j) ** 2, axis=1))
+        dq_ab3 = node_rate(wl, self.q_ab3, [m.q_ab3 for m in nb], e3sq, (e3j * e3j).sum(axis=1).tolist())
+        r_ae3 = sum(a * v for a, v in zip(wl, d3sq))
         l_ae3 = self.q_ae3 + r_ae3
         ae3 = g.ke3 ** 2 - 0.5 * n * l_ae3
-        dq_ae3 = node_rate(w, self.q_ae3, [m.q_ae3 for m in nb], self.r_ae3_prev, [m.r_ae3 for m in nb])
+        dq_ae3 = node_rate(wl, self.q_ae3, [m.q_ae3 for m in nb], self.r_ae3_prev, [m.r_ae3 for m in nb])
         for name, v in (("a_b1", ab1), ("a_e1", ae1), ("a_b3", ab3), ("a_e3", ae3)):
             require_positive(name + " (distributed estimate)", v, k, t, who)
 
-        # ---- step 3/5: per-row alpha filters, with this agent's own M_i = (a_e I + a_b L)^-1
-        V = self.graph.eigvecs
+        # ---- step 3/5: per-row alpha filters, with this agent's own M_i = (a_e I + a_b L)^-1:
+        # columns [i, nbrs] of M_i = V diag(1 / (a_e + a_b lambda)) V[cols]^T, O(N (1 + deg))
         lam = self.graph.eigvals
-        M1 = (V / (ae1 + ab1 * lam)) @ V[self.cols].T          # columns [i, nbrs] of M_i, (N, 1 + deg)
-        M3 = (V / (ae3 + ab3 * lam)) @ V[self.cols].T
-        Q2j = np.array([m.q_alpha2 for m in nb])                # (deg, N)
-        Q4j = np.array([np.reshape(m.q_alpha4, (n, 2)) for m in nb])  # (deg, N, 2)
-        dq_alpha2 = w @ Q2j - W * self.q_alpha2 + M1[:, 1:] @ (w * e1j) - W * M1[:, 0] * e1
-        dq_alpha4 = (np.tensordot(w, Q4j, axes=1) - W * self.q_alpha4
-                     + M3[:, 1:] @ (w[:, None] * e3j) - W * M3[:, 0:1] * e3[None, :])
-        l_alpha2 = self.q_alpha2[i] + M1[i, 0] * e1
-        l_alpha4 = self.q_alpha4[i] + M3[i, 0] * e3
+        d1, d3m = ae1 + ab1 * lam, ae3 + ab3 * lam
+        M1 = (self.V / d1) @ self.Vc                            # (N, 1 + deg)
+        M3 = (self.V / d3m) @ self.Vc
+        we1j = w * e1j
+        we3j = w[:, None] * e3j
+        Q2 = -W * self.q_alpha2
+        Q4 = -W * self.q_alpha4
+        for a, m in zip(wl, nb):
+            Q2 += a * m.q_alpha2
+            Q4 += a * m.q_alpha4.reshape(n, 2)
+        dq_alpha2 = Q2 + M1[:, 1:] @ we1j - (W * e1) * M1[:, 0]
+        dq_alpha4 = Q4 + M3[:, 1:] @ we3j - W * M3[:, 0:1] * e3[None, :]
+        M1ii, M3ii = float(M1[i, 0]), float(M3[i, 0])
+        l_alpha2 = self.q_alpha2[i] + M1ii * e1
+        l_alpha4 = self.q_alpha4[i] + M3ii * e3
 
         # ---- exact time derivatives of the estimates (docs/DERIVATIONS.md, "Time derivatives"):
         # l = q + r with q_dot from the filter equation and r_dot from the errors' rates
         ab1d = -n * (dq_ab1 + 2.0 * e1 * e1d)
-        ae1d = -0.5 * n * (dq_ae1 + 2.0 * float(w @ ((e1 - e1j) * (e1d - e1dj))))
-        ab3d = -n * (dq_ab3 + 2.0 * float(e3 @ e3d))
-        ae3d = -0.5 * n * (dq_ae3 + 2.0 * float(w @ np.sum((e3 - e3j) * (e3d - e3dj), axis=1)))
-        vi2 = V[i] ** 2
-        d1, d3 = ae1 + ab1 * lam, ae3 + ab3 * lam
-        M1ii_dot = -float(vi2 @ ((ae1d + ab1d * lam) / d1 ** 2))    # [M (aed I + abd L) M]_ii
-        M3ii_dot = -float(vi2 @ ((ae3d + ab3d * lam) / d3 ** 2))
-        l_alpha2_dot = dq_alpha2[i] + M1ii_dot * e1 + M1[i, 0] * e1d
-        l_alpha4_dot = dq_alpha4[i] + M3ii_dot * e3 + M3[i, 0] * e3d
+        ae1d = -0.5 * n * (dq_ae1 + 2.0 * sum(a * (e1 - v) * (e1d - vd) for a, v, vd in zip(wl, e1j, e1dj)))
+        ab3d = -n * (dq_ab3 + 2.0 * float(e3[0] * e3d[0] + e3[1] * e3d[1]))
+        ae3d = -0.5 * n * (dq_ae3 + 2.0 * float(w @ (d3 * (e3d - e3dj)).sum(axis=1)))
+        M1ii_dot = -float(self.vi2 @ ((ae1d + ab1d * lam) / (d1 * d1)))    # [M (aed I + abd L) M]_ii
+        M3ii_dot = -float(self.vi2 @ ((ae3d + ab3d * lam) / (d3m * d3m)))
+        l_alpha2_dot = dq_alpha2[i] + M1ii_dot * e1 + M1ii * e1d
+        l_alpha4_dot = dq_alpha4[i] + M3ii_dot * e3 + M3ii * e3d
 
         # ---- eqs. (37), (35): altitude
         alpha2 = self.vd[2] - n * g.k1 * ab1 * ae1 * l_alpha2          # (37)
         alpha2_dot = self.ad[2] - n * g.k1 * ((ab1d * ae1 + ab1 * ae1d) * l_alpha2 + ab1 * ae1 * l_alpha2_dot)
         e2 = x[5] - alpha2
         u1 = thrust(np.array([alpha2_dot]), np.array([e1]), np.array([e2]), ab1, ae1,
-                    np.array([W * e1 - w @ e1j]), g.k2, self.pa.m, x[6:7], x[7:8], k, t, who)
+                    np.array([W * e1 - float(we1j.sum())]), g.k2, self.pa.m, x[6:7], x[7:8], k, t, who)
         # ---- eqs. (40), (38): translational
         alpha4 = self.vd[0:2] - n * g.k3 * ab3 * ae3 * l_alpha4        # (40)
         alpha4_dot = self.ad[0:2] - n * g.k3 * ((ab3d * ae3 + ab3 * ae3d) * l_alpha4 + ab3 * ae3 * l_alpha4_dot)
         e4 = x[3:5] - alpha4
         uv = virtual_input(alpha4_dot[None, :], e3[None, :], e4[None, :], ab3, ae3,
-                           (W * e3 - w @ e3j)[None, :], g.k4, self.pa.m, u1, k, t, who)
+                           (W * e3 - we3j.sum(axis=0))[None, :], g.k4, self.pa.m, u1, k, t, who)
         # ---- Section V: attitude
         phi_d, theta_d, sat = desired_angles(uv, x[8:9], g.max_tilt)
         x5d = np.array([[phi_d[0], theta_d[0], self.traj.yaw[i]]])

@@ -14,9 +14,9 @@ controller and every engine:
   (:class:`BackwardDifference`), 0 at the first step. Their closed forms would need
   the third derivative of the position errors.
 """
-import numpy as np
+import math
 
-from .dynamics import euler_rate_matrix
+import numpy as np
 from .errors import BarrierViolation, NumericalFault
 from .params import G
 
@@ -86,13 +86,19 @@ def stabilizer(graph, kb, ke, k, E, Edot, vd, ad):
 
 def require_positive(name, value, step, t, who=""):
     """Raise :class:`BarrierViolation` unless every entry of *value* is finite and > 0."""
-    v = np.atleast_1d(value)
+    if np.ndim(value) == 0:
+        if 0.0 < value < math.inf:          # False for NaN as well
+            return
+        v = np.atleast_1d(float(value))
+    else:
+        v = np.asarray(value)
+        if v.min() > 0 and v.max() < math.inf:
+            return
     bad = ~(np.isfinite(v) & (v > 0))
-    if np.any(bad):
-        k = int(np.flatnonzero(bad)[0])
-        where = f"{who}: " if who else ""
-        raise BarrierViolation(f"{where}barrier margin {name} = {v[k]:.6g} <= 0 at step {step} (t = {t:.6g} s)",
-                               step, t)
+    k = int(np.flatnonzero(bad)[0])
+    where = f"{who}: " if who else ""
+    raise BarrierViolation(f"{where}barrier margin {name} = {v[k]:.6g} <= 0 at step {step} (t = {t:.6g} s)",
+                           step, t)
 
 
 def thrust(alpha2_dot, e1, e2, ab1, ae1, lap_e1, k2, mass, phi, theta, step, t, who=""):
@@ -181,15 +187,28 @@ class AttitudeController:
             w = ab5                      # BLF: k5 a_b5 e5 in (45), g^T e5 / a_b5 in (49)
         else:
             w = np.ones_like(ab5)        # plain backstepping: k5 e5, g^T e5 (ab5 only recorded)
-        g = euler_rate_matrix(x5[:, 0], x5[:, 1])
+        # g(x5) of eq. (42) and its inverse in closed form (dynamics.euler_rate_matrix;
+        # g^-1 = [[1, 0, -s_th], [0, c_phi, s_phi c_th], [0, -s_phi, c_phi c_th]])
+        sp, cp = np.sin(x5[:, 0]), np.cos(x5[:, 0])
+        st, ct = np.sin(x5[:, 1]), np.cos(x5[:, 1])
         x5d_dot = self.dx5d(x5d)
-        A6 = np.linalg.solve(g, (x5d_dot - (self.k5 * w)[:, None] * e5)[..., None])[..., 0]
+        b = x5d_dot - (self.k5 * w)[:, None] * e5          # g A6 = xdot_5d - k5 a_b5 e5, eq. (45)
+        A6 = np.empty_like(b)
+        A6[:, 0] = b[:, 0] - st * b[:, 2]
+        A6[:, 1] = cp * b[:, 1] + sp * ct * b[:, 2]
+        A6[:, 2] = -sp * b[:, 1] + cp * ct * b[:, 2]
         e6 = x6 - A6
         A6_dot = self.dA6(A6)
         p, q, r = x6[:, 0], x6[:, 1], x6[:, 2]
-        f = np.stack([pa.a1 * q * r - pa.a2 * omega_r * q,
-                      pa.a3 * p * r + pa.a4 * omega_r * p,
-                      pa.a5 * p * q], axis=1)
-        gte5 = np.einsum("nji,nj->ni", g, e5)
+        om = omega_r
+        f = np.empty_like(x6)
+        f[:, 0] = pa.a1 * q * r - pa.a2 * om * q
+        f[:, 1] = pa.a3 * p * r + pa.a4 * om * p
+        f[:, 2] = pa.a5 * p * q
+        gte5 = np.empty_like(e5)                            # g(x5)^T e5, eq. (49)
+        tt = st / ct
+        gte5[:, 0] = e5[:, 0]
+        gte5[:, 1] = sp * tt * e5[:, 0] + cp * e5[:, 1] + sp / ct * e5[:, 2]
+        gte5[:, 2] = cp * tt * e5[:, 0] - sp * e5[:, 1] + cp / ct * e5[:, 2]
         tau = (-f + A6_dot - gte5 / w[:, None] - self.k6[:, None] * e6) / pa.b
         return tau, {"e5": e5, "ab5": ab5, "A6": A6, "e6": e6}

@@ -252,4 +252,4 @@ def main(args=None):
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(rc.profiled(main, "sim"))
