@@ -3,7 +3,7 @@
 processes, with the QoS and message types of the lockstep (AgentState out,
 AgentControl back). The middleware floor for blf-bench.
 
-    python scripts/bench_pingpong.py [--count 2000] [--executor single|events] [--qos lockstep|volatile]
+    python scripts/bench_pingpong.py [--count 2000] (BLF_EXECUTOR=lean|single selects the executor) [--qos lockstep|volatile]
 """
 import argparse
 import os
@@ -85,7 +85,7 @@ def run_ping(args):
     except SystemExit:
         pass
     dt = time.perf_counter() - t0
-    print(f"round trips/s: {args.count / dt:.0f} ({args.count} in {dt:.2f} s, executor {os.environ.get('BLF_EXECUTOR', 'single')}, qos {args.qos})")
+    print(f"round trips/s: {args.count / dt:.0f} ({args.count} in {dt:.2f} s, executor {os.environ.get('BLF_EXECUTOR', 'lean')}, qos {args.qos})")
     rclpy.try_shutdown()
     return 0
 

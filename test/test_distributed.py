@@ -109,3 +109,29 @@ def test_offline_distributed_run_is_deterministic(tmp_path):
     b = run(scenario(sets=["horizon=2"]), tmp_path / "b", progress=False)
     assert a["completed"] and b["completed"]
     assert (tmp_path / "a/timeseries.csv").read_text() == (tmp_path / "b/timeseries.csv").read_text()
+
+
+@pytest.mark.parametrize("n", [3, 7, 20])
+def test_agent_resolvent_columns_equal_the_printed_inverse(n):
+    """Each agent's O(N^2) columns of M = (a_e I + a_b L)^-1 (eqs. 37, 40) equal the
+    printed form's O(N^3) inverse; the 2N x 2N matrix of the translational part is
+    M kron I2, so its columns are the same numbers."""
+    from blf_core.config import Scenario
+    from blf_sim.bench import helix_line
+    rng = np.random.default_rng(n)
+    raw = helix_line(n, 0.01, 10)
+    if n > 3:                                             # a ring plus a chord: uneven degrees
+        a = int(rng.integers(1, n // 2))
+        raw["topology"]["edges"] += [1, n, a, a + n // 2]
+    scn = Scenario(raw, mode="distributed")
+    g = scn.graph
+    for i in (0, n // 2, n - 1):
+        ag = Agent(i + 1, g, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+        cols = np.concatenate([[i], g.neighbours(i)])
+        for ae, ab in ((0.5, 2.0), (3.0, 0.01)):
+            direct = np.linalg.inv(ae * np.eye(n) + ab * g.laplacian)
+            ours = ag.resolvent_columns(ae + ab * g.eigvals)
+            np.testing.assert_allclose(ours, direct[:, cols], rtol=1e-10, atol=1e-13)
+            big = np.linalg.inv(ae * np.eye(2 * n) + ab * np.kron(g.laplacian, np.eye(2)))
+            np.testing.assert_allclose(np.kron(ours, np.eye(2)), big[:, np.ravel([[2 * c, 2 * c + 1] for c in cols])],
+                                       rtol=1e-10, atol=1e-13)

@@ -99,11 +99,13 @@ BAD_LAUNCH = [
     (["config/s1_distributed.yaml", "config/missing_topology.yaml"], "topology file not found"),
     (["config/s1_distributed.yaml", "--set", "gains.kb_1=2"], "unknown key(s) ['kb_1']"),
     (["config/s1_printed_distributed.yaml"], "refusing to run"),
+    (["config/s1_distributed.yaml", "--agents-per-process", "0"], "--agents-per-process: must be >= 1, got 0"),
 ]
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize("args,expect", BAD_LAUNCH, ids=["no_scenario", "no_topology", "typo", "infeasible"])
+@pytest.mark.parametrize("args,expect", BAD_LAUNCH, ids=["no_scenario", "no_topology", "typo", "infeasible",
+                                                         "no_agents_per_process"])
 def test_launcher_rejects_bad_input_before_starting_anything(tmp_path, args, expect):
     out = tmp_path / "run"
     p = spawn([sys.executable, "-m", "blf_sim.launch", *args, "--out", str(out)], cwd=ROOT)

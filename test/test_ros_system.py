@@ -130,6 +130,27 @@ def test_rclpy_executor_gives_the_same_record_as_the_lean_one(short_run, tmp_pat
     np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
 
 
+@pytest.mark.timeout(180)
+def test_agents_hosted_in_one_process_give_the_same_record(short_run, tmp_path):
+    """--agents-per-process 2: three agent nodes in two processes (one node per agent,
+    same topics), and the same run record as one process per agent."""
+    out, rc, _, _ = short_run
+    assert rc == 0
+    run = tmp_path / "grouped"
+    rc2, stdout, stderr = communicate(launch(run, "s1_distributed.yaml", "--set", "horizon=1", "--no-mcap",
+                                             "--no-report", "--agents-per-process", "2"), 120)
+    assert rc2 == 0, stdout + stderr
+    assert "3 agent nodes in 2 process(es)" in stdout
+    logs = sorted(p.name for p in (run / "logs").iterdir())
+    assert logs == ["blf_agents_1-2.log", "blf_agents_3-3.log", "blf_sim.log"]
+    text = (run / "logs" / "blf_agents_1-2.log").read_text()
+    assert "[blf_agent_1]: agent 1: completed 100 steps" in text and "[blf_agent_2]: agent 2: completed" in text
+    a, b = read_csv(out / "timeseries.csv"), read_csv(run / "timeseries.csv")
+    assert a.shape == b.shape and np.array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
+    assert swarm_processes(run) == []
+
+
 @pytest.mark.timeout(240)
 def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours(tmp_path):
     import rclpy

@@ -8,9 +8,15 @@ only moves messages in and out of it (lockstep protocol: docs/ARCHITECTURE.md).
     ros2 run blf_agent agent --ros-args -p agent_id:=2 -p scenario_file:=config/s1_distributed.yaml \\
         --params-file config/topology_path3.yaml
 
-Exit codes: 0 after the control of the last step, 1 on a fault of the run
-(barrier, numerical, timeout, simulator stopped), 2 on bad parameters.
+With ``--agents 1,2,3`` (before ``--ros-args``) one process hosts several agent
+nodes, still one node per agent with the same topics and results, spun by one
+executor (blf-launch ``--agents-per-process``; for large N on few cores).
+
+Exit codes: 0 after the control of the last step (of every hosted agent), 1 on a
+fault of the run (barrier, numerical, timeout, simulator stopped), 2 on bad
+parameters.
 """
+import argparse
 import sys
 import time
 
@@ -19,6 +25,7 @@ from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
 from blf_core.distributed import Agent
@@ -32,8 +39,10 @@ from .ros_common import Finished
 class AgentNode(Node):
     """Thin glue around one :class:`Agent`."""
 
-    def __init__(self, agent_id=None):
-        super().__init__(f"blf_agent_{agent_id}" if agent_id is not None else "blf_agent", start_parameter_services=rc.param_services())
+    def __init__(self, agent_id=None, parameter_overrides=None):
+        super().__init__(f"blf_agent_{agent_id}" if agent_id is not None else "blf_agent",
+                         start_parameter_services=rc.param_services(), parameter_overrides=parameter_overrides)
+        self.result = None            # (exit code, message) once this agent finished
         self.declare_parameter("agent_id", 0, rc._desc("id of this quadcopter in the topology", imin=0,
                                                        imax=2 ** 31 - 1))
         self.declare_parameter("consensus_prefix", rc.NS, rc._desc(
@@ -57,7 +66,7 @@ class AgentNode(Node):
         self.pub_consensus = self.create_publisher(ConsensusState, rc.consensus_topic(self.aid), cqos)
         self.pub_control = self.create_publisher(AgentControl, rc.control_topic(self.aid), qos)
         self.pub_fault = self.create_publisher(String, rc.fault_topic(self.aid), rc.STATUS_QOS)
-        self.create_subscription(AgentState, rc.state_topic(self.aid), self.on_state, qos)
+        self.create_subscription(AgentState, rc.state_topic(self.aid), self.on_state, qos, raw=True)
         for j in self.agent.nbr_ids:
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
@@ -67,20 +76,25 @@ class AgentNode(Node):
                     f"agent {self.aid}: QoS liveliness lost: neighbour {j}'s consensus publisher is gone "
                     f"(step {self.step})"))
             self.create_subscription(ConsensusState, rc.consensus_topic(j, prefix), self.on_consensus, cqos,
-                                     event_callbacks=events)
+                                     event_callbacks=events, raw=True)
         self.create_subscription(String, rc.STATUS_TOPIC, self.on_status, rc.STATUS_QOS)
         self.step = 0                 # the step whose state we wait for / whose control we owe
         self.published = False        # consensus of self.step published
         self.states = {}              # step -> AgentState (own)
         self.inbox = {}               # step -> {neighbour id: ConsensusMsg}
-        self.cmsg, self.umsg = ConsensusState(), AgentControl()
         self.last_progress = time.monotonic()
         self.create_timer(min(0.5, self.timeout / 4), self.on_watchdog)
         self.get_logger().info(f"agent {self.aid}: neighbours {self.agent.nbr_ids}, {self.K} steps of "
                                f"{self.dt} s, step timeout {self.timeout} s")
 
+    def finish(self, code, message):
+        """End this agent: remember why and leave the executor's spin."""
+        self.result = (code, message)
+        raise Finished(code, message)
+
     # -------------------------------------------------------------- callbacks
-    def on_state(self, m):
+    def on_state(self, data):
+        m = rc.STATE.decode(data)
         k = int(m.step)
         if m.agent_id != self.aid:
             self.get_logger().warning(f"ignoring state for agent {m.agent_id} on my topic")
@@ -93,11 +107,12 @@ class AgentNode(Node):
             msg = (f"agent {self.aid}: joined a running swarm at step {k} (expected step 0): restarting an agent "
                    "mid-run is not supported; restart the whole run")
             self.pub_fault.publish(String(data=msg))
-            raise Finished(1, msg)
+            self.finish(1, msg)
         self.states[k] = m
         self.advance()
 
-    def on_consensus(self, m):
+    def on_consensus(self, data):
+        m = rc.CONSENSUS.decode(data)
         k = int(m.step)
         if k < self.step or m.agent_id not in self.agent.nbr_ids:
             return                    # late, duplicate, or not a neighbour
@@ -106,7 +121,7 @@ class AgentNode(Node):
 
     def on_status(self, m):
         if m.data.startswith("stopped"):
-            raise Finished(1, f"agent {self.aid}: simulator {m.data}")
+            self.finish(1, f"agent {self.aid}: simulator {m.data}")
 
     def on_watchdog(self):
         if time.monotonic() - self.last_progress <= self.timeout:
@@ -117,7 +132,7 @@ class AgentNode(Node):
             have = self.inbox.get(self.step, {})
             missing = [j for j in self.agent.nbr_ids if j not in have]
             what = f"consensus of step {self.step} from neighbour(s) {missing}"
-        raise Finished(1, f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
+        self.finish(1, f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
 
     # -------------------------------------------------------------- lockstep
     def advance(self):
@@ -128,7 +143,7 @@ class AgentNode(Node):
                 if st is None:
                     return
                 c = self.agent.publish(k, rc.msg_to_state(st))
-                self.pub_consensus.publish(rc.consensus_to_msg(c, self.cmsg, k * self.dt))
+                self.pub_consensus.publish(rc.consensus_to_cdr(c, k * self.dt))
                 self.published = True
             have = self.inbox.get(k, {})
             if any(j not in have for j in self.agent.nbr_ids):
@@ -137,27 +152,50 @@ class AgentNode(Node):
                 u = self.agent.control(have)
             except RunStopped as exc:
                 self.pub_fault.publish(String(data=str(exc)))
-                raise Finished(1, str(exc)) from None
-            self.pub_control.publish(rc.control_to_msg(u, self.agent.last, self.umsg, k, self.aid, k * self.dt))
+                self.finish(1, str(exc))
+            self.pub_control.publish(rc.control_to_cdr(u, self.agent.last, k, self.aid, k * self.dt))
             self.inbox.pop(k, None)
             self.last_progress = time.monotonic()
             self.step, self.published = k + 1, False
             if k == self.K:
-                raise Finished(0, f"agent {self.aid}: completed {self.K} steps")
+                self.finish(0, f"agent {self.aid}: completed {self.K} steps")
 
 
 def main(args=None):
-    rclpy.init(args=args)
-    node = None
+    argv = sys.argv if args is None else args
+    rclpy.init(args=argv)
+    ap = argparse.ArgumentParser(prog="blf_agent", description="distributed BLF agent node(s)")
+    ap.add_argument("--agents", help="comma-separated agent ids to host in this process, one node each "
+                                     "(default: the agent_id parameter)")
+    opts = ap.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    nodes = []
     code = 0
     ex = rc.make_executor()
     try:
-        node = AgentNode(_agent_id_hint(sys.argv if args is None else args))
-        ex.add_node(node)
-        ex.spin()
-    except Finished as f:
-        code = f.code
-        (node.get_logger().info if code == 0 else node.get_logger().error)(str(f))
+        if opts.agents:
+            try:
+                ids = [int(v) for v in opts.agents.split(",")]
+            except ValueError:
+                raise ConfigError(f"--agents: expected comma-separated integer ids, got {opts.agents!r}") from None
+            for a in ids:
+                nodes.append(AgentNode(a, [Parameter("agent_id", value=a)]))
+        else:
+            nodes.append(AgentNode(_agent_id_hint(argv)))
+        for n in nodes:
+            ex.add_node(n)
+        live = list(nodes)
+        while live:
+            try:
+                ex.spin()
+            except Finished as f:
+                for n in [n for n in live if n.result is not None]:
+                    c, msg = n.result
+                    (n.get_logger().info if c == 0 else n.get_logger().error)(msg)
+                    live.remove(n)
+                    ex.remove_node(n)
+                if f.code != 0:
+                    code = f.code
+                    break
         rc.linger(ex)
     except (BlfError, ParameterException) as exc:
         print(f"blf_agent: error: {exc}", file=sys.stderr)
@@ -165,8 +203,8 @@ def main(args=None):
     except (KeyboardInterrupt, ExternalShutdownException):
         code = 130
     finally:
-        if node is not None:
-            node.destroy_node()
+        for n in nodes:
+            n.destroy_node()
         rclpy.try_shutdown()
     return code
 

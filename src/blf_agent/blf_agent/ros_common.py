@@ -26,6 +26,9 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 from blf_core import config as cfg
 from blf_core.distributed import ConsensusMsg
 from blf_core.errors import ConfigError
+from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
+
+from .cdr import Codec
 
 NS = "/blf"
 
@@ -49,6 +52,9 @@ def fault_topic(a):
 def pose_topic(a):
     return f"{NS}/agent_{a}/pose"
 
+
+# the lockstep messages travel serialized: nodes subscribe with raw=True and publish bytes (cdr.py)
+STATE, CONSENSUS, CONTROL = Codec(AgentState), Codec(ConsensusState), Codec(AgentControl)
 
 MARKERS_TOPIC = f"{NS}/markers"
 STATUS_TOPIC = f"{NS}/sim/status"
@@ -165,6 +171,11 @@ class LeanExecutor:
         self._nodes.append(node)
         self._ws = None
         return True
+
+    def remove_node(self, node):
+        if node in self._nodes:
+            self._nodes.remove(node)
+            self._ws = None
 
     def get_nodes(self):
         return list(self._nodes)
@@ -384,30 +395,23 @@ def stamp_of(node_clock_msg, t):
     return node_clock_msg
 
 
-# ------------------------------------------------------------------ conversions
-def consensus_to_msg(c, msg, t):
-    """Fill a blf_swarm_msgs/ConsensusState from a blf_core ConsensusMsg."""
-    stamp_of(msg.header.stamp, t)
-    msg.header.frame_id = "world"
-    msg.step = c.step
-    msg.agent_id = c.agent_id
-    msg.e1 = c.e1
-    msg.e3 = c.e3
-    msg.e1_dot = c.e1_dot
-    msg.e3_dot = c.e3_dot
-    msg.q_ab1 = c.q_ab1
-    msg.q_ae1 = c.q_ae1
-    msg.r_ae1 = c.r_ae1
-    msg.q_alpha2 = c.q_alpha2
-    msg.q_ab3 = c.q_ab3
-    msg.q_ae3 = c.q_ae3
-    msg.r_ae3 = c.r_ae3
-    msg.q_alpha4 = c.q_alpha4
-    return msg
+
+def _header(t):
+    sec = int(math.floor(t))
+    return {"stamp": {"sec": sec, "nanosec": int(round((t - sec) * 1e9)) % 1_000_000_000}, "frame_id": "world"}
+
+
+def consensus_to_cdr(c, t):
+    """The serialized blf_swarm_msgs/ConsensusState of a blf_core ConsensusMsg (stamp t, s)."""
+    return CONSENSUS.encode({
+        "header": _header(t), "step": c.step, "agent_id": c.agent_id, "e1": c.e1, "e3": c.e3,
+        "e1_dot": c.e1_dot, "e3_dot": c.e3_dot, "q_ab1": c.q_ab1, "q_ae1": c.q_ae1, "r_ae1": c.r_ae1,
+        "q_alpha2": c.q_alpha2, "q_ab3": c.q_ab3, "q_ae3": c.q_ae3, "r_ae3": c.r_ae3, "q_alpha4": c.q_alpha4})
 
 
 def msg_to_consensus(m):
-    """The blf_core ConsensusMsg carried by a blf_swarm_msgs/ConsensusState (bit-exact)."""
+    """The blf_core ConsensusMsg carried by a blf_swarm_msgs/ConsensusState or its
+    :meth:`Codec.decode` form (bit-exact)."""
     return ConsensusMsg(step=int(m.step), agent_id=int(m.agent_id), e1=m.e1, e3=np.array(m.e3),
                         e1_dot=m.e1_dot, e3_dot=np.array(m.e3_dot), q_ab1=m.q_ab1, q_ae1=m.q_ae1,
                         r_ae1=m.r_ae1, q_alpha2=np.frombuffer(m.q_alpha2, dtype=float).copy(),
@@ -415,38 +419,23 @@ def msg_to_consensus(m):
                         q_alpha4=np.frombuffer(m.q_alpha4, dtype=float).copy())
 
 
-def state_to_msg(x, msg, step, agent_id, t):
-    """Fill a blf_swarm_msgs/AgentState from a (12,) state row."""
-    stamp_of(msg.header.stamp, t)
-    msg.header.frame_id = "world"
-    msg.step = step
-    msg.agent_id = agent_id
-    msg.position = x[0:3]
-    msg.velocity = x[3:6]
-    msg.euler = x[6:9]
-    msg.body_rates = x[9:12]
-    return msg
+def state_to_cdr(x, step, agent_id, t):
+    """The serialized blf_swarm_msgs/AgentState of a (12,) state row."""
+    return STATE.encode({"header": _header(t), "step": step, "agent_id": agent_id, "position": x[0:3],
+                         "velocity": x[3:6], "euler": x[6:9], "body_rates": x[9:12]})
 
 
 def msg_to_state(m):
     return np.concatenate([m.position, m.velocity, m.euler, m.body_rates])
 
 
-def control_to_msg(u, last, msg, step, agent_id, t):
-    """Fill a blf_swarm_msgs/AgentControl from the control (4,) and the Agent's diagnostics."""
-    stamp_of(msg.header.stamp, t)
-    msg.header.frame_id = "world"
-    msg.step = step
-    msg.agent_id = agent_id
-    msg.thrust = float(u[0])
-    msg.torque = u[1:4]
-    msg.desired_euler = last["x5d"]
-    msg.saturated = bool(last["saturated"])
-    msg.ab5 = float(last["ab5"])
-    msg.ab1, msg.ae1, msg.ab3, msg.ae3 = (float(last[k]) for k in ("ab1", "ae1", "ab3", "ae3"))
-    msg.alpha2 = float(last["alpha2"])
-    msg.alpha4 = np.asarray(last["alpha4"], dtype=float)
-    return msg
+def control_to_cdr(u, last, step, agent_id, t):
+    """The serialized blf_swarm_msgs/AgentControl of the control (4,) and the Agent's diagnostics."""
+    return CONTROL.encode({
+        "header": _header(t), "step": step, "agent_id": agent_id, "thrust": float(u[0]), "torque": u[1:4],
+        "desired_euler": last["x5d"], "saturated": bool(last["saturated"]), "ab5": float(last["ab5"]),
+        "ab1": float(last["ab1"]), "ae1": float(last["ae1"]), "ab3": float(last["ab3"]), "ae3": float(last["ae3"]),
+        "alpha2": float(last["alpha2"]), "alpha4": last["alpha4"]})
 
 
 def msg_to_control(m):

@@ -108,6 +108,17 @@ class Agent:
         self.x = None
         self.last = {}
 
+    def resolvent_columns(self, d):
+        """Columns [i, neighbours] of M = (a_e I + a_b L)^-1, given d = a_e + a_b lambda.
+
+        The printed form inverts the N x N matrix (and its 2N x 2N twin, which is
+        M kron I2, so the same columns serve both) at every step: O(N^3) per agent.
+        With L = V diag(lambda) V^T (once, at start-up), M = V diag(1/d) V^T and its
+        1 + deg columns cost O(N^2 (1 + deg)) -- O(N^2) for bounded degree, exact up
+        to rounding (test_distributed.py checks it against np.linalg.inv).
+        """
+        return (self.V / d) @ self.Vc
+
     def who(self):
         return f"agent {self.id}"
 
@@ -186,8 +197,8 @@ class Agent:
         # columns [i, nbrs] of M_i = V diag(1 / (a_e + a_b lambda)) V[cols]^T, O(N (1 + deg))
         lam = self.graph.eigvals
         d1, d3m = ae1 + ab1 * lam, ae3 + ab3 * lam
-        M1 = (self.V / d1) @ self.Vc                            # (N, 1 + deg)
-        M3 = (self.V / d3m) @ self.Vc
+        M1 = self.resolvent_columns(d1)                         # (N, 1 + deg)
+        M3 = self.resolvent_columns(d3m)
         we1j = w * e1j
         we3j = w[:, None] * e3j
         Q2 = -W * self.q_alpha2

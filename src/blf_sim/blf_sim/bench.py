@@ -2,11 +2,17 @@
 the offline engine. Prints a table and writes JSON (``--json``).
 
 - floor: rclpy ping-pong round trips per second between two processes, with the
-  lockstep's QoS, executor and message types (AgentState out, AgentControl back);
+  lockstep's QoS, executor and message types (AgentState out, AgentControl back),
+  for the nodes' LeanExecutor and for rclpy's SingleThreadedExecutor;
 - ROS lockstep steps per second for N agents (one process per agent, no MCAP,
-  no report) and the peak resident memory of each agent process;
+  no report) and the peak resident memory of each agent process; for N >= 6 also
+  with the agents spread over as many processes as there are CPUs
+  (``--agents-per-process``); N = 3 also with SingleThreadedExecutor;
 - offline engine steps per second and real-time factor, both modes;
-- the fitted exponent b of cost per step ~ N^b for both engines.
+- the per-agent cost of the matrix M = (a_e I + a_b L)^-1 in the printed form
+  (inverting the N x N matrix and its 2N x 2N twin) and in ours (1 + deg columns
+  from the eigendecomposition);
+- the fitted exponent b of cost ~ N^b for all of these.
 
     blf-bench [--ros-n 3 6 10] [--offline-n 3 10 30 100] [--json bench.json]
 """
@@ -39,10 +45,10 @@ def helix_line(n, dt, steps):
     }
 
 
-def floor(count, env):
+def floor(count, env, executor="lean"):
     script = pathlib.Path(os.environ.get("BLF_SWARM_ROOT", ".")) / "scripts" / "bench_pingpong.py"
     r = subprocess.run([sys.executable, str(script), "--count", str(count)], capture_output=True, text=True,
-                       env=env, timeout=180)
+                       env=dict(env, BLF_EXECUTOR=executor), timeout=180)
     for line in r.stdout.splitlines():
         if line.startswith("round trips/s:"):
             return float(line.split(":")[1].split()[0])
@@ -64,14 +70,15 @@ def _rss_peak(needle, peak):
             continue
 
 
-def ros_lockstep(n, steps, env, tmp):
+def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
     cfg = tmp / f"bench_n{n}.yaml"
     cfg.write_text(yaml.safe_dump(helix_line(n, 0.01, steps)))
-    out = tmp / f"ros_n{n}"
+    out = tmp / f"ros_n{n}_k{per_process}_{executor}"
     cmd = [sys.executable, "-m", "blf_sim.launch", str(cfg), "--out", str(out), "--no-mcap", "--no-report", "--quiet",
-           "--domain-id", env["ROS_DOMAIN_ID"], "--step-timeout", "30", "--startup-timeout", "120"]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True,
-                         start_new_session=True)
+           "--domain-id", env["ROS_DOMAIN_ID"], "--step-timeout", "30", "--startup-timeout", "120",
+           "--agents-per-process", str(per_process)]
+    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=dict(env, BLF_EXECUTOR=executor),
+                         text=True, start_new_session=True)
     peak = {}
     needle = str(out / "params.yaml").encode()
     deadline = time.monotonic() + 900
@@ -84,8 +91,37 @@ def ros_lockstep(n, steps, env, tmp):
     m = json.loads((out / "metrics.json").read_text())
     if not m.get("completed"):
         raise RuntimeError(f"N = {n}: run did not complete: {m.get('stop_reason')} {text[-300:]}")
-    return {"n": n, "steps": m["steps"], "steps_per_s": m["steps_per_s"], "wall_s": m["wall_time_s"],
-            "peak_rss_mb_per_agent": (max(peak.values()) / 1024.0) if peak else None}
+    return {"n": n, "agents_per_process": per_process, "executor": executor, "steps": m["steps"],
+            "steps_per_s": m["steps_per_s"], "wall_s": m["wall_time_s"],
+            "peak_rss_mb_per_agent": (max(peak.values()) / 1024.0 / per_process) if peak else None}
+
+
+def resolvent_cost(n, repeat=200):
+    """Seconds per agent-step for M's columns: printed form (inv of N x N and 2N x 2N) vs ours."""
+    import numpy as np
+    from blf_core.graph import path
+    g = path(n)
+    i = n // 2
+    cols = np.concatenate([[i], g.neighbours(i)])
+    V, lam, L = g.eigvecs, g.eigvals, g.laplacian
+    Vc = np.ascontiguousarray(V[cols].T)
+    I1, I2, L2 = np.eye(n), np.eye(2 * n), np.kron(L, np.eye(2))
+
+    def printed():
+        return np.linalg.inv(0.7 * I1 + 1.3 * L)[:, cols], np.linalg.inv(0.7 * I2 + 1.3 * L2)
+
+    def ours():
+        return (V / (0.7 + 1.3 * lam)) @ Vc
+
+    out = {}
+    for name, fn in (("printed", printed), ("ours", ours)):
+        fn()
+        reps = max(3, repeat // max(1, n // 10))
+        t0 = time.perf_counter()
+        for _ in range(reps):
+            fn()
+        out[name] = (time.perf_counter() - t0) / reps
+    return out
 
 
 def offline(n, steps, mode):
@@ -108,6 +144,10 @@ def exponent(ns, per_step_cost):
     return float(b)
 
 
+def _fmt(b):
+    return "n/a" if b is None else f"{b:.2f}"
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="blf-bench", description=__doc__.splitlines()[0])
     ap.add_argument("--ros-n", type=int, nargs="*", default=[3, 6, 10])
@@ -120,20 +160,31 @@ def main(argv=None):
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import domain_coordinator
-    res = {"machine": {"cpus": os.cpu_count()}}
+    cpus = os.cpu_count() or 1
+    res = {"machine": {"cpus": cpus}}
     with domain_coordinator.domain_id() as dom, tempfile.TemporaryDirectory() as tmp:
         env["ROS_DOMAIN_ID"] = str(dom)
         tmp = pathlib.Path(tmp)
         fl = floor(args.pings, env)
         res["floor_round_trips_per_s"] = fl
-        print(f"floor: {fl:.0f} rclpy round trips/s (target for N = 3: 0.5 x floor / 1.5 = {fl / 3:.0f} steps/s)",
-              flush=True)
+        res["floor_round_trips_per_s_single"] = floor(args.pings, env, "single")
+        print(f"floor: {fl:.0f} rclpy round trips/s with LeanExecutor, "
+              f"{res['floor_round_trips_per_s_single']:.0f} with SingleThreadedExecutor "
+              f"(target for N = 3: 0.5 x floor / 1.5 = {fl / 3:.0f} steps/s)", flush=True)
         res["ros"] = []
         for n in args.ros_n:
-            r = ros_lockstep(n, args.ros_steps, env, tmp)
-            res["ros"].append(r)
-            print(f"ROS lockstep N = {n:>3}: {r['steps_per_s']:7.1f} steps/s, peak RSS per agent "
-                  f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB", flush=True)
+            runs = [(1, "lean")]
+            if n == 3:
+                runs.append((1, "single"))
+            if n >= 6 and cpus > 1:
+                runs.append((math.ceil(n / cpus), "lean"))
+            for k, ex in runs:
+                r = ros_lockstep(n, args.ros_steps, env, tmp, k, ex)
+                res["ros"].append(r)
+                procs = math.ceil(n / k)
+                print(f"ROS lockstep N = {n:>3}: {r['steps_per_s']:7.1f} steps/s ({procs} agent process(es), "
+                      f"{'LeanExecutor' if ex == 'lean' else 'SingleThreadedExecutor'}), peak RSS per agent "
+                      f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB", flush=True)
     res["offline"] = []
     for mode in ("centralized", "distributed"):
         for n in args.offline_n:
@@ -141,23 +192,39 @@ def main(argv=None):
             res["offline"].append(r)
             print(f"offline {mode:<11} N = {n:>3}: {r['steps_per_s']:8.0f} steps/s, "
                   f"{r['real_time_factor']:7.2f} x real time (dt = 0.01 s)", flush=True)
-    ros_ns = [r["n"] for r in res["ros"]]
-    res["exponent_ros"] = exponent(ros_ns, [1.0 / r["steps_per_s"] for r in res["ros"]])
+    res["resolvent"] = []
+    for n in sorted(set(args.offline_n) | {300}):
+        c = resolvent_cost(n)
+        res["resolvent"].append({"n": n, "printed_s": c["printed"], "ours_s": c["ours"]})
+        print(f"M = (a_e I + a_b L)^-1 per agent-step, N = {n:>3}: printed form (2 inversions) "
+              f"{c['printed'] * 1e6:9.1f} us, ours (1 + deg columns) {c['ours'] * 1e6:7.1f} us", flush=True)
+    single = [r for r in res["ros"] if r["agents_per_process"] == 1 and r["executor"] == "lean"]
+    res["exponent_ros"] = exponent([r["n"] for r in single], [1.0 / r["steps_per_s"] for r in single])
     for mode in ("centralized", "distributed"):
         rows = [r for r in res["offline"] if r["mode"] == mode]
         res[f"exponent_offline_{mode}"] = exponent([r["n"] for r in rows], [1.0 / r["steps_per_s"] for r in rows])
-    print("cost per step ~ N^b: ROS b = " + (f"{res['exponent_ros']:.2f}" if res["exponent_ros"] else "n/a")
-          + f", offline centralized b = {res['exponent_offline_centralized']:.2f}, offline distributed b = "
-          f"{res['exponent_offline_distributed']:.2f}")
-    n3 = next((r for r in res["ros"] if r["n"] == 3), None)
-    n10 = next((r for r in res["ros"] if r["n"] == 10), None)
+    ns = [r["n"] for r in res["resolvent"]]
+    res["exponent_resolvent_printed"] = exponent(ns, [r["printed_s"] for r in res["resolvent"]])
+    res["exponent_resolvent_ours"] = exponent(ns, [r["ours_s"] for r in res["resolvent"]])
+    top = res["resolvent"][-2:]             # the two largest N: the asymptotic slope
+    res["slope_resolvent_printed_top"] = exponent([r["n"] for r in top], [r["printed_s"] for r in top])
+    res["slope_resolvent_ours_top"] = exponent([r["n"] for r in top], [r["ours_s"] for r in top])
+    print(f"cost ~ N^b: ROS step b = {_fmt(res['exponent_ros'])}, offline step centralized b = "
+          f"{_fmt(res['exponent_offline_centralized'])}, distributed b = {_fmt(res['exponent_offline_distributed'])}; "
+          f"per-agent M: printed b = {_fmt(res['exponent_resolvent_printed'])} (before), "
+          f"ours b = {_fmt(res['exponent_resolvent_ours'])} (after); between the two largest N: printed "
+          f"{_fmt(res['slope_resolvent_printed_top'])}, ours {_fmt(res['slope_resolvent_ours_top'])}")
+    n3 = next((r for r in single if r["n"] == 3), None)
+    n10 = [r for r in res["ros"] if r["n"] == 10 and r["executor"] == "lean"]
     off3 = next((r for r in res["offline"] if r["n"] == 3 and r["mode"] == "distributed"), None)
     print("targets:")
     if n3:
         print(f"  ROS N = 3 >= {fl / 3:.0f} steps/s: {n3['steps_per_s']:.0f} -> "
               f"{'met' if n3['steps_per_s'] >= fl / 3 else 'NOT met'}")
     if n10:
-        print(f"  ROS N = 10 >= 200 steps/s: {n10['steps_per_s']:.0f} -> {'met' if n10['steps_per_s'] >= 200 else 'NOT met'}")
+        best = max(n10, key=lambda r: r["steps_per_s"])
+        print(f"  ROS N = 10 >= 200 steps/s: {best['steps_per_s']:.0f} ({math.ceil(10 / best['agents_per_process'])} "
+              f"agent processes) -> {'met' if best['steps_per_s'] >= 200 else 'NOT met'}")
     if off3:
         print(f"  offline N = 3 >= 100 x real time: {off3['real_time_factor']:.1f} -> "
               f"{'met' if off3['real_time_factor'] >= 100 else 'NOT met'}")

@@ -127,6 +127,8 @@ def parse_args(argv):
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md at the end")
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
+    ap.add_argument("--agents-per-process", type=int, default=1, metavar="K",
+                    help="host K agent nodes per process (still one node per agent; default 1)")
     return ap.parse_args(argv)
 
 
@@ -148,6 +150,9 @@ def load(args):
 
 def main(argv=None):
     args = parse_args(argv)
+    if args.agents_per_process < 1:
+        print(f"blf-launch: error: --agents-per-process: must be >= 1, got {args.agents_per_process}", file=sys.stderr)
+        return EXIT_USAGE
     say = (lambda s: None) if args.quiet else (lambda s: print(f"[blf-launch] {s}", flush=True))
     try:
         scn, topo = load(args)
@@ -208,10 +213,16 @@ def main(argv=None):
                     run_dir / "logs" / "blf_sim.log", env)
         children.append(sim)
         agents = []
-        for a in scn.graph.agent_ids:
-            c = Child(f"blf_agent_{a}", [py, "-m", "blf_agent.agent_node", "--ros-args", "--params-file",
-                                         str(pfile), "-p", f"agent_id:={a}"],
-                      run_dir / "logs" / f"blf_agent_{a}.log", env)
+        ids = list(scn.graph.agent_ids)
+        k = args.agents_per_process
+        for group in (ids[s:s + k] for s in range(0, len(ids), k)):
+            if k == 1:
+                a = group[0]
+                name, cmd = f"blf_agent_{a}", ["--ros-args", "--params-file", str(pfile), "-p", f"agent_id:={a}"]
+            else:
+                name = f"blf_agents_{group[0]}-{group[-1]}"
+                cmd = ["--agents", ",".join(str(a) for a in group), "--ros-args", "--params-file", str(pfile)]
+            c = Child(name, [py, "-m", "blf_agent.agent_node", *cmd], run_dir / "logs" / f"{name}.log", env)
             children.append(c)
             agents.append(c)
         last_print, last_line = 0.0, ""
@@ -276,7 +287,7 @@ def main(argv=None):
         print(f"  mcap: {run_dir / 'run.mcap'} (every topic; Foxglove, PlotJuggler, ros2 bag)")
     if m.get("steps_per_s"):
         print(f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
-              f"({scn.n} agent processes + simulator)")
+              f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)")
     ok = m.get("completed") and sim.proc.returncode == 0 and not failed and not left
     return EXIT_OK if ok else EXIT_FAILED
 

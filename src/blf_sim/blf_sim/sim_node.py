@@ -63,9 +63,8 @@ class SimNode(Node):
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_status = self.create_publisher(String, rc.STATUS_TOPIC, rc.STATUS_QOS)
         for a in self.ids:
-            self.create_subscription(AgentControl, rc.control_topic(a), self.on_control, qos)
+            self.create_subscription(AgentControl, rc.control_topic(a), self.on_control, qos, raw=True)
             self.create_subscription(String, rc.fault_topic(a), self.on_fault, rc.STATUS_QOS)
-        self.smsg = AgentState()
         self.truth = None             # true margins of the current step (computed once per step)
         self.step = None              # None until every agent is connected
         self.controls = {}
@@ -117,7 +116,7 @@ class SimNode(Node):
     def publish_states(self):
         k, x, t = self.step, self.plant.x, self.step * self.dt
         for i, a in enumerate(self.ids):
-            self.pub_state[a].publish(rc.state_to_msg(x[i], self.smsg, k, a, t))
+            self.pub_state[a].publish(rc.state_to_cdr(x[i], k, a, t))
         clk = Clock()
         rc.stamp_of(clk.clock, t)
         self.pub_clock.publish(clk)
@@ -128,9 +127,10 @@ class SimNode(Node):
             print(f"progress: step {k}/{self.K} t = {t:.2f} s ({rate:.0f} steps/s)", flush=True)
             self.next_report = k + max(1, self.K // 50)
 
-    def on_control(self, m):
+    def on_control(self, data):
         if self.step is None or self.done:
             return
+        m = rc.CONTROL.decode(data)
         k = int(m.step)
         if k != self.step:
             return                              # late or duplicate (the lockstep never runs ahead)

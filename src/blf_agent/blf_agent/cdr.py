@@ -1,0 +1,145 @@
+"""Serialized (CDR) form of the lockstep messages, without rclpy message objects.
+
+Creating a generated Python message object and converting it to and from C costs
+more than a lockstep message's whole trip through DDS (profile:
+docs/ARCHITECTURE.md, "Performance"). The nodes therefore subscribe with
+``raw=True`` and publish ``bytes``; :class:`Codec` reads and writes the wire
+format directly. The bytes are exactly what rclpy's ``serialize_message`` makes
+(``test/test_cdr.py`` checks both directions on random messages), so recorders,
+``ros2 topic echo`` and every other subscriber see ordinary messages.
+
+Wire format: the RTPS encapsulation header ``00 01 00 00`` (CDR, little endian),
+then the fields in declaration order, each primitive aligned to its size (at most
+8) counted from the end of that header; a string is a uint32 length including the
+terminating NUL, the bytes and the NUL; an unbounded sequence a uint32 count and
+the elements (aligned to their size even when there are none, as Fast CDR
+does); a fixed array just the elements. Nested messages (std_msgs/Header,
+builtin_interfaces/Time) are laid out inline.
+
+Supported field types: the numeric primitives, boolean, string, fixed arrays and
+unbounded sequences of numeric primitives, and nested messages of these.
+"""
+import importlib
+import re
+import struct
+from types import SimpleNamespace
+
+import numpy as np
+
+ENCAPSULATION = b"\x00\x01\x00\x00"
+_PRIM = {"boolean": "?", "octet": "B", "char": "B", "uint8": "B", "int8": "b", "uint16": "H", "int16": "h",
+         "uint32": "I", "int32": "i", "uint64": "Q", "int64": "q", "float": "f", "double": "d"}
+_ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
+_SEQ = re.compile(r"^sequence<(\w+)>$")
+
+
+def _type_of(name):
+    pkg, typ = name.split("/")
+    return getattr(importlib.import_module(f"{pkg}.msg"), typ)
+
+
+def _plan(msg_type):
+    """[(name, kind, arg)] with kind prim / array / seq / string / nested."""
+    out = []
+    for name, t in msg_type.get_fields_and_field_types().items():
+        if t in _PRIM:
+            out.append((name, "prim", struct.Struct("<" + _PRIM[t])))
+        elif t == "string":
+            out.append((name, "string", None))
+        elif (m := _ARRAY.match(t)) and m.group(1) in _PRIM:
+            out.append((name, "array", (np.dtype("<" + _PRIM[m.group(1)]), int(m.group(2)))))
+        elif (m := _SEQ.match(t)) and m.group(1) in _PRIM:
+            out.append((name, "seq", np.dtype("<" + _PRIM[m.group(1)])))
+        elif "/" in t and "<" not in t and "[" not in t:
+            out.append((name, "nested", _plan(_type_of(t))))
+        else:
+            raise TypeError(f"cdr: field {name} of {msg_type.__name__}: type {t} is not supported")
+    return out
+
+
+_U32 = struct.Struct("<I")
+
+
+def _pad(n, align):
+    return (-n) % align
+
+
+def _encode(plan, values, buf):
+    for name, kind, arg in plan:
+        v = values[name]
+        if kind == "prim":
+            buf += b"\x00" * _pad(len(buf) - 4, arg.size)
+            buf += arg.pack(v)
+        elif kind == "array":
+            dt, n = arg
+            a = np.asarray(v, dtype=dt)
+            if a.shape != (n,):
+                raise ValueError(f"cdr: field {name}: expected {n} values, got shape {a.shape}")
+            buf += b"\x00" * _pad(len(buf) - 4, dt.itemsize)
+            buf += a.tobytes()
+        elif kind == "seq":
+            a = np.asarray(v, dtype=arg).reshape(-1)
+            buf += b"\x00" * _pad(len(buf) - 4, 4)
+            buf += _U32.pack(a.size)
+            buf += b"\x00" * _pad(len(buf) - 4, arg.itemsize)   # Fast CDR aligns even an empty one
+            buf += a.tobytes()
+        elif kind == "string":
+            s = v.encode()
+            buf += b"\x00" * _pad(len(buf) - 4, 4)
+            buf += _U32.pack(len(s) + 1) + s + b"\x00"
+        else:
+            _encode(arg, v, buf)
+
+
+def _decode(plan, data, off):
+    out = SimpleNamespace()
+    for name, kind, arg in plan:
+        if kind == "prim":
+            off += _pad(off - 4, arg.size)
+            setattr(out, name, arg.unpack_from(data, off)[0])
+            off += arg.size
+        elif kind == "array":
+            dt, n = arg
+            off += _pad(off - 4, dt.itemsize)
+            setattr(out, name, np.frombuffer(data, dt, n, off))
+            off += n * dt.itemsize
+        elif kind == "seq":
+            off += _pad(off - 4, 4)
+            n = _U32.unpack_from(data, off)[0]
+            off += 4
+            off += _pad(off - 4, arg.itemsize)
+            setattr(out, name, np.frombuffer(data, arg, n, off) if n else np.empty(0, arg))
+            off += n * arg.itemsize
+        elif kind == "string":
+            off += _pad(off - 4, 4)
+            n = _U32.unpack_from(data, off)[0]
+            setattr(out, name, bytes(data[off + 4:off + 3 + n]).decode())
+            off += 4 + n
+        else:
+            sub, off = _decode(arg, data, off)
+            setattr(out, name, sub)
+    return out, off
+
+
+class Codec:
+    """Encoder and decoder of one message type's CDR bytes.
+
+    ``encode(values)`` takes a mapping field -> value (nested messages as mappings;
+    arrays as sequences or numpy arrays) and returns the bytes to publish;
+    ``decode(data)`` returns a namespace with the same attribute names as the message
+    (arrays and sequences as read-only float64/int numpy arrays over *data*).
+    """
+
+    def __init__(self, msg_type):
+        self.msg_type = msg_type
+        self.plan = _plan(msg_type)
+
+    def encode(self, values):
+        buf = bytearray(ENCAPSULATION)
+        _encode(self.plan, values, buf)
+        return bytes(buf)
+
+    def decode(self, data):
+        if data[:2] != ENCAPSULATION[:2]:
+            raise ValueError(f"cdr: {self.msg_type.__name__}: not little-endian CDR (header {bytes(data[:4])!r})")
+        return _decode(self.plan, data, 4)[0]
