@@ -45,6 +45,8 @@ class ParamArrays:
         self.a4 = self.Ir / self.Iyy
         self.a5 = (self.Ixx - self.Iyy) / self.Izz
         self.b = np.stack([1.0 / self.Ixx, 1.0 / self.Iyy, 1.0 / self.Izz], axis=1)  # (N, 3)
+        self.mixer = (self.kf > 0) & (self.kd > 0)     # agents whose Omega_r comes from the mixer
+        self.mixer_all = bool(self.mixer.all())
 
     def __len__(self):
         return len(self.params)
@@ -65,12 +67,21 @@ def relative_rotor_speed(u, pa):
     Agents with kf = 0 or kd = 0 get Omega_r = 0.
     """
     u = np.asarray(u, dtype=float)
+    if pa.mixer_all:                # every agent has a mixer: no masks (the common case)
+        kf, kd, l = pa.kf, pa.kd, pa.arm
+        u1, tp, tt, ty = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
+        return _omega_r(u1, tp, tt, ty, kf, kd, l)
     out = np.zeros(u.shape[0])
-    ok = (pa.kf > 0) & (pa.kd > 0)
+    ok = pa.mixer
     if not np.any(ok):
         return out
     kf, kd, l = pa.kf[ok], pa.kd[ok], pa.arm[ok]
-    u1, tp, tt, ty = u[ok, 0], u[ok, 1], u[ok, 2], u[ok, 3]
+    out[ok] = _omega_r(u[ok, 0], u[ok, 1], u[ok, 2], u[ok, 3], kf, kd, l)
+    return out
+
+
+def _omega_r(u1, tp, tt, ty, kf, kd, l):
+    """Omega_r from thrust u1, torques (tp, tt, ty) and mixer constants (arrays of one shape)."""
     s = u1 / kf                     # sum of w^2
     d13 = ty / kd                   # (w1^2 + w3^2) - (w2^2 + w4^2)
     w13 = 0.5 * (s + d13)           # w1^2 + w3^2
@@ -80,8 +91,7 @@ def relative_rotor_speed(u, pa):
     w1s, w3s = 0.5 * (w13 - d31), 0.5 * (w13 + d31)
     w2s, w4s = 0.5 * (w24 - d42), 0.5 * (w24 + d42)
     sq = lambda x: np.sqrt(np.maximum(x, 0.0))  # noqa: E731
-    out[ok] = sq(w1s) - sq(w2s) + sq(w3s) - sq(w4s)
-    return out
+    return sq(w1s) - sq(w2s) + sq(w3s) - sq(w4s)
 
 
 def euler_rate_matrix(phi, theta):

@@ -14,7 +14,7 @@ the offline engine. Prints a table and writes JSON (``--json``).
   from the eigendecomposition);
 - the fitted exponent b of cost ~ N^b for all of these.
 
-    blf-bench [--ros-n 3 6 10] [--offline-n 3 10 30 100] [--json bench.json]
+    blf-bench [--ros-n 3 6 10 16] [--offline-n 3 10 30 100] [--json bench.json]
 """
 import argparse
 import json
@@ -150,7 +150,7 @@ def _fmt(b):
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="blf-bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--ros-n", type=int, nargs="*", default=[3, 6, 10])
+    ap.add_argument("--ros-n", type=int, nargs="*", default=[3, 6, 10, 16])
     ap.add_argument("--ros-steps", type=int, default=1500)
     ap.add_argument("--offline-n", type=int, nargs="*", default=[3, 10, 30, 100])
     ap.add_argument("--offline-steps", type=int, default=300)

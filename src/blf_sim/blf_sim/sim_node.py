@@ -148,14 +148,16 @@ class SimNode(Node):
                 self.finish()
             self.plant.step(u, self.dt)
             check_state(self.plant.x, k + 1, (k + 1) * self.dt, self.ids)
-            self.truth = truth_terms(self.scn, k + 1, self.plant.x)     # recorded with step k + 1
+            self.controls = {}
+            self.step = k + 1
+            self.last_progress = time.monotonic()
+            # the agents start on step k + 1 while the true margins of k + 1 (recorded with
+            # that step; off the critical path of the lockstep) are computed here
+            self.publish_states()
+            self.truth = truth_terms(self.scn, k + 1, self.plant.x)
             check_truth(self.truth, k + 1, (k + 1) * self.dt)
         except RunStopped as exc:
             self.stop(str(exc))
-        self.controls = {}
-        self.step = k + 1
-        self.last_progress = time.monotonic()
-        self.publish_states()
 
     def on_fault(self, m):
         if not self.done:
