@@ -24,7 +24,7 @@ def node_rate(w, q_i, q_j, r_i, r_j):
     q_j, r_j : sequence (deg,) or ndarray (deg, m)
         Neighbours' states and inputs, rows in the order of *w*.
     """
-    if np.ndim(q_i) == 0 and np.ndim(r_i) == 0:     # scalar filters: plain floats, no arrays
+    if isinstance(q_i, float) and isinstance(r_i, float):   # scalar filters (np.float64 too): no arrays
         return (sum(a * (q - q_i) for a, q in zip(w, q_j))
                 + sum(a * (r - r_i) for a, r in zip(w, r_j)))
     w = np.asarray(w)

@@ -86,7 +86,7 @@ def stabilizer(graph, kb, ke, k, E, Edot, vd, ad):
 
 def require_positive(name, value, step, t, who=""):
     """Raise :class:`BarrierViolation` unless every entry of *value* is finite and > 0."""
-    if np.ndim(value) == 0:
+    if isinstance(value, float) or np.ndim(value) == 0:
         if 0.0 < value < math.inf:          # False for NaN as well
             return
         v = np.atleast_1d(float(value))
