@@ -19,6 +19,7 @@ import time
 import numpy as np
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.exceptions import ParameterUninitializedException
+from rclpy.executors import ExternalShutdownException
 from rclpy.parameter import Parameter
 from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
@@ -213,7 +214,6 @@ class LeanExecutor:
 
     def spin_once(self, timeout_sec=None):
         """Wait up to *timeout_sec* (None: forever) for work and do all of it."""
-        from rclpy.executors import ExternalShutdownException
         if self._ws is None:
             self._build()
         if not self._context.ok():
@@ -388,17 +388,21 @@ def declare_run_parameters(node):
     return scn, timeout, depth
 
 
-def stamp_of(node_clock_msg, t):
+def _stamp(t):
+    """(sec, nanosec) of a builtin_interfaces/Time for t seconds."""
     sec = int(math.floor(t))
-    node_clock_msg.sec = sec
-    node_clock_msg.nanosec = int(round((t - sec) * 1e9)) % 1_000_000_000
+    return sec, int(round((t - sec) * 1e9)) % 1_000_000_000
+
+
+def stamp_of(node_clock_msg, t):
+    node_clock_msg.sec, node_clock_msg.nanosec = _stamp(t)
     return node_clock_msg
 
 
 
 def _header(t):
-    sec = int(math.floor(t))
-    return {"stamp": {"sec": sec, "nanosec": int(round((t - sec) * 1e9)) % 1_000_000_000}, "frame_id": "world"}
+    sec, nanosec = _stamp(t)
+    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": "world"}
 
 
 def consensus_to_cdr(c, t):

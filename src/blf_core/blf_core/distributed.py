@@ -194,7 +194,7 @@ class Agent:
             require_positive(name + " (distributed estimate)", v, k, t, who)
 
         # ---- step 3/5: per-row alpha filters, with this agent's own M_i = (a_e I + a_b L)^-1:
-        # columns [i, nbrs] of M_i = V diag(1 / (a_e + a_b lambda)) V[cols]^T, O(N (1 + deg))
+        # columns [i, nbrs] of M_i = V diag(1 / (a_e + a_b lambda)) V[cols]^T, O(N^2 (1 + deg))
         lam = self.graph.eigvals
         d1, d3m = ae1 + ab1 * lam, ae3 + ab3 * lam
         M1 = self.resolvent_columns(d1)                         # (N, 1 + deg)

@@ -112,6 +112,20 @@ def euler_rate_matrix(phi, theta):
     return g
 
 
+def rate_drift(x6, omega_r, pa):
+    """f(x6) of eq. (6): the body-rate accelerations without input, shape (N, 3), rad/s^2.
+
+    ``[a1 q r - a2 Omega_r q,  a3 p r + a4 Omega_r p,  a5 p q]`` for x6 = [p, q, r];
+    the dynamics adds B6 u, the attitude law (49) cancels it.
+    """
+    p, q, r = x6[:, 0], x6[:, 1], x6[:, 2]
+    f = np.empty_like(x6)
+    f[:, 0] = pa.a1 * q * r - pa.a2 * omega_r * q
+    f[:, 1] = pa.a3 * p * r + pa.a4 * omega_r * p
+    f[:, 2] = pa.a5 * p * q
+    return f
+
+
 def derivative(x, u, omega_r, pa):
     """Time derivative of the (N, 12) state under (N, 4) inputs, eqs. (6)-(8)."""
     vel = x[:, 3:6]
@@ -131,9 +145,7 @@ def derivative(x, u, omega_r, pa):
     dx[:, 6] = p + sphi * tth * q + cphi * tth * r              # eq. (7)
     dx[:, 7] = cphi * q - sphi * r
     dx[:, 8] = (sphi * q + cphi * r) / cth
-    dx[:, 9] = pa.a1 * q * r - pa.a2 * omega_r * q + pa.b[:, 0] * u[:, 1]   # eq. (6)
-    dx[:, 10] = pa.a3 * p * r + pa.a4 * omega_r * p + pa.b[:, 1] * u[:, 2]
-    dx[:, 11] = pa.a5 * p * q + pa.b[:, 2] * u[:, 3]
+    dx[:, 9:12] = rate_drift(x[:, 9:12], omega_r, pa) + pa.b * u[:, 1:4]   # eq. (6): f(x6) + B6 u
     return dx
 
 

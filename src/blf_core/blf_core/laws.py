@@ -17,6 +17,8 @@ controller and every engine:
 import math
 
 import numpy as np
+
+from .dynamics import rate_drift
 from .errors import BarrierViolation, NumericalFault
 from .params import G
 
@@ -199,12 +201,7 @@ class AttitudeController:
         A6[:, 2] = -sp * b[:, 1] + cp * ct * b[:, 2]
         e6 = x6 - A6
         A6_dot = self.dA6(A6)
-        p, q, r = x6[:, 0], x6[:, 1], x6[:, 2]
-        om = omega_r
-        f = np.empty_like(x6)
-        f[:, 0] = pa.a1 * q * r - pa.a2 * om * q
-        f[:, 1] = pa.a3 * p * r + pa.a4 * om * p
-        f[:, 2] = pa.a5 * p * q
+        f = rate_drift(x6, omega_r, pa)
         gte5 = np.empty_like(e5)                            # g(x5)^T e5, eq. (49)
         tt = st / ct
         gte5[:, 0] = e5[:, 0]

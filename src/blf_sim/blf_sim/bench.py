@@ -97,21 +97,22 @@ def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
 
 
 def resolvent_cost(n, repeat=200):
-    """Seconds per agent-step for M's columns: printed form (inv of N x N and 2N x 2N) vs ours."""
+    """Seconds per agent-step for M's columns: printed form (inv of N x N and 2N x 2N) vs
+    :meth:`blf_core.distributed.Agent.resolvent_columns` (the middle agent of a path)."""
     import numpy as np
-    from blf_core.graph import path
-    g = path(n)
-    i = n // 2
-    cols = np.concatenate([[i], g.neighbours(i)])
-    V, lam, L = g.eigvecs, g.eigvals, g.laplacian
-    Vc = np.ascontiguousarray(V[cols].T)
+    from blf_core.config import Scenario
+    from blf_core.distributed import Agent
+    scn = Scenario(helix_line(n, 0.01, 10), mode="distributed")
+    g, i = scn.graph, n // 2
+    agent = Agent(g.agent_ids[i], g, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+    cols, lam, L = agent.cols, g.eigvals, g.laplacian
     I1, I2, L2 = np.eye(n), np.eye(2 * n), np.kron(L, np.eye(2))
 
     def printed():
         return np.linalg.inv(0.7 * I1 + 1.3 * L)[:, cols], np.linalg.inv(0.7 * I2 + 1.3 * L2)
 
     def ours():
-        return (V / (0.7 + 1.3 * lam)) @ Vc
+        return agent.resolvent_columns(0.7 + 1.3 * lam)
 
     out = {}
     for name, fn in (("printed", printed), ("ours", ours)):
