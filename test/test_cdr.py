@@ -78,20 +78,55 @@ def test_codec_agrees_with_rclpy_both_ways(msg_type):
         assert_same(codec.decode(theirs), values)                     # we read rclpy's bytes
 
 
-def test_consensus_round_trip_is_bit_exact():
-    rng = np.random.default_rng(5)
+def _fields_of(wire, m):
+    return np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in wire.floats])
+
+
+@pytest.mark.parametrize("which", ["state", "control", "consensus"])
+def test_fixed_layout_wire_agrees_with_rclpy_both_ways(which):
+    """The nodes' fast path (ros_common.Wire over cdr.Layout): our bytes read by rclpy and
+    rclpy's bytes read by us, every float bit for bit, for our layout and for foreign ones."""
+    rng = np.random.default_rng(7)
     n = 6
-    c = ConsensusMsg(step=41, agent_id=3, e1=rng.normal(), e3=rng.normal(size=2), e1_dot=rng.normal(),
-                     e3_dot=rng.normal(size=2), q_ab1=rng.normal(), q_ae1=rng.normal(), r_ae1=rng.normal(),
-                     q_alpha2=rng.normal(size=n), q_ab3=rng.normal(), q_ae3=rng.normal(), r_ae3=rng.normal(),
-                     q_alpha4=rng.normal(size=2 * n))
-    data = rc.consensus_to_cdr(c, 0.41)
-    for m in (rc.CONSENSUS.decode(data), deserialize_message(data, ConsensusState)):
-        back = rc.msg_to_consensus(m)
-        for f in ConsensusMsg.__dataclass_fields__:
-            np.testing.assert_array_equal(getattr(back, f), getattr(c, f), err_msg=f)
-    m = deserialize_message(data, ConsensusState)
-    assert (m.header.stamp.sec, m.header.stamp.nanosec, m.header.frame_id) == (0, 410_000_000, "world")
+    wire, msg_type = {"state": (rc.STATE_WIRE, AgentState), "control": (rc.CONTROL_WIRE, AgentControl),
+                      "consensus": (rc.consensus_wire(n), ConsensusState)}[which]
+    for trial in range(100):
+        values = rng.normal(size=wire.size) * 10.0 ** rng.integers(-300, 300, size=wire.size)
+        step, aid, t, flag = int(rng.integers(0, 2 ** 62)), int(rng.integers(0, 2 ** 32)), trial * 0.01, bool(trial % 2)
+        data = wire.encode(t, step, aid, values, flag)
+        m = deserialize_message(data, msg_type)
+        np.testing.assert_array_equal(_fields_of(wire, m), values)
+        assert (m.step, m.agent_id, m.header.frame_id) == (step, aid, "world")
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) == rc._stamp(t)
+        if wire.flag:
+            assert getattr(m, wire.flag) == flag
+        assert wire.layout.matches(serialize_message(m))                # rclpy's bytes have our layout
+        k, a, back, f = wire.decode(serialize_message(m))
+        assert (k, a, f) == (step, aid, flag if wire.flag else False)
+        np.testing.assert_array_equal(back, values)
+        m.header.frame_id = "map"                                        # a foreign publisher: generic path
+        if which == "consensus":
+            m.q_alpha2 = rng.normal(size=n + 1)
+        assert not wire.layout.matches(serialize_message(m))
+        k, a, back, _ = wire.decode(serialize_message(m))
+        np.testing.assert_array_equal(back, _fields_of(wire, m))
+
+
+def test_consensus_wire_carries_the_kernel_message_row():
+    """ConsensusState's floats in CONSENSUS_FLOATS order are a kernel message row from M_E1 on."""
+    from blf_core import kernels as kn
+    from blf_core.distributed import message_from_row, message_row
+    rng = np.random.default_rng(5)
+    n = 4
+    row = rng.normal(size=kn.msg_len(n))
+    row[kn.M_STEP], row[kn.M_ID] = 41, 3
+    c = message_from_row(row)
+    m = deserialize_message(rc.consensus_wire(n).encode(0.41, 41, 3, row[kn.M_E1:]), ConsensusState)
+    for f in ConsensusMsg.__dataclass_fields__:
+        np.testing.assert_array_equal(np.asarray(getattr(m, f)), getattr(c, f), err_msg=f)
+    back = np.zeros_like(row)
+    message_row(c, back)
+    np.testing.assert_array_equal(back, row)
 
 
 def test_codec_rejects_what_it_cannot_encode():

@@ -7,7 +7,7 @@ import pytest
 
 from blf_core.centralized import CentralizedController
 from blf_core.config import load_scenario
-from blf_core.distributed import Agent, ConsensusMsg
+from blf_core.distributed import Agent, ConsensusMsg, diag_dict
 from blf_core.dynamics import Plant
 from blf_core.engine import Controllers, truth_terms
 from blf_core.errors import RunStopped
@@ -55,9 +55,10 @@ def run_distributed(scn, steps):
     for k in range(steps):
         x = plant.x
         truth = truth_terms(scn, k, x)
-        u, diags = ctrl(k, x)
+        u, D = ctrl(k, x)
+        diags = [diag_dict(d) for d in D]
         uc, _ = shadow(k, x)          # what the centralized law would command in the same state
-        rows.append((truth, diags, u, uc))
+        rows.append((truth, diags, u.copy(), uc))
         plant.step(u, scn.dt)
     return rows, ctrl.agents
 

@@ -87,6 +87,8 @@ def test_ros_run_is_recorded_as_mcap_with_every_topic(short_run):
             for kind in ("state", "consensus", "control"):
                 assert counts[f"/blf/agent_{a}/{kind}"] == 101, (a, kind, counts)
         assert counts["/clock"] == 101 and counts["/blf/sim/status"] >= 2
+        # RViz topics every viz_every = 10 steps (published because the recorder subscribes)
+        assert all(counts[f"/blf/agent_{a}/pose"] == 11 for a in (1, 2, 3)) and counts["/blf/markers"] == 11, counts
         schemas = {s.name: s for s in summary.schemas.values()}
         assert schemas["blf_swarm_msgs/msg/ConsensusState"].encoding == "ros2msg"
         assert b"MSG: std_msgs/Header" in schemas["blf_swarm_msgs/msg/ConsensusState"].data
@@ -107,10 +109,10 @@ def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
     run(load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"]), tmp_path / "offline", progress=False)
     a, b = read_csv(out / "timeseries.csv"), read_csv(tmp_path / "offline" / "timeseries.csv")
     assert a.shape == b.shape == (101, a.shape[1])
-    scale = np.maximum(np.abs(b), 1e-300)
-    rel = np.abs(a - b) / scale
-    assert np.nanmax(rel) <= 1e-9, np.nanmax(rel)
+    # bit for bit: the agent nodes and the offline engine run the same compiled kernels
+    # (blf_core.kernels) and the messages carry float64 exactly
     assert np.array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
 
 
 @pytest.mark.timeout(180)

@@ -20,6 +20,7 @@ import argparse
 import sys
 import time
 
+import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -28,6 +29,7 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 from std_msgs.msg import String
 
+from blf_core import kernels as kn
 from blf_core.distributed import Agent
 from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
@@ -57,6 +59,7 @@ class AgentNode(Node):
         self.scn = scn
         i = scn.graph.index(self.aid)
         self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+        self.wire = rc.consensus_wire(self.agent.n)
         self.K = scn.steps
         self.dt = scn.dt
         qos = rc.lockstep_qos(depth)
@@ -80,8 +83,8 @@ class AgentNode(Node):
         self.create_subscription(String, rc.STATUS_TOPIC, self.on_status, rc.STATUS_QOS)
         self.step = 0                 # the step whose state we wait for / whose control we owe
         self.published = False        # consensus of self.step published
-        self.states = {}              # step -> AgentState (own)
-        self.inbox = {}               # step -> {neighbour id: ConsensusMsg}
+        self.states = {}              # step -> own state (12,)
+        self.inbox = {}               # step -> {neighbour id: its message row from kernels.M_E1 on}
         self.last_progress = time.monotonic()
         self.create_timer(min(0.5, self.timeout / 4), self.on_watchdog)
         self.get_logger().info(f"agent {self.aid}: neighbours {self.agent.nbr_ids}, {self.K} steps of "
@@ -94,10 +97,9 @@ class AgentNode(Node):
 
     # -------------------------------------------------------------- callbacks
     def on_state(self, data):
-        m = rc.STATE.decode(data)
-        k = int(m.step)
-        if m.agent_id != self.aid:
-            self.get_logger().warning(f"ignoring state for agent {m.agent_id} on my topic")
+        k, aid, x, _ = rc.STATE_WIRE.decode(data)
+        if aid != self.aid:
+            self.get_logger().warning(f"ignoring state for agent {aid} on my topic")
             return
         if k < self.step or (k == self.step and self.published):
             return                    # late or duplicate
@@ -108,15 +110,18 @@ class AgentNode(Node):
                    "mid-run is not supported; restart the whole run")
             self.pub_fault.publish(String(data=msg))
             self.finish(1, msg)
-        self.states[k] = m
+        self.states[k] = x
         self.advance()
 
     def on_consensus(self, data):
-        m = rc.CONSENSUS.decode(data)
-        k = int(m.step)
-        if k < self.step or m.agent_id not in self.agent.nbr_ids:
+        k, j, row, _ = self.wire.decode(data)
+        if k < self.step or j not in self.agent.nbr_ids:
             return                    # late, duplicate, or not a neighbour
-        self.inbox.setdefault(k, {})[int(m.agent_id)] = rc.msg_to_consensus(m)
+        if len(row) != self.wire.size:
+            self.get_logger().warning(f"agent {self.aid}: ignoring a consensus message of agent {j} with "
+                                      f"{len(row)} values (expected {self.wire.size}: N = {self.agent.n})")
+            return
+        self.inbox.setdefault(k, {})[j] = row
         self.advance()
 
     def on_status(self, m):
@@ -142,18 +147,20 @@ class AgentNode(Node):
                 st = self.states.pop(k, None)
                 if st is None:
                     return
-                c = self.agent.publish(k, rc.msg_to_state(st))
-                self.pub_consensus.publish(rc.consensus_to_cdr(c, k * self.dt))
+                row = self.agent.publish_row(k, st)
+                self.pub_consensus.publish(self.wire.encode(k * self.dt, k, self.aid, row[kn.M_E1:]))
                 self.published = True
             have = self.inbox.get(k, {})
             if any(j not in have for j in self.agent.nbr_ids):
                 return
             try:
-                u = self.agent.control(have)
+                u = self.agent.control_rows([have[j] for j in self.agent.nbr_ids])
             except RunStopped as exc:
                 self.pub_fault.publish(String(data=str(exc)))
                 self.finish(1, str(exc))
-            self.pub_control.publish(rc.control_to_cdr(u, self.agent.last, k, self.aid, k * self.dt))
+            D = self.agent.D
+            self.pub_control.publish(rc.CONTROL_WIRE.encode(k * self.dt, k, self.aid,
+                                                            np.concatenate([u, D[rc.CONTROL_D]]), D[kn.D_SAT] != 0))
             self.inbox.pop(k, None)
             self.last_progress = time.monotonic()
             self.step, self.published = k + 1, False

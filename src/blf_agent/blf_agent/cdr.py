@@ -143,3 +143,72 @@ class Codec:
         if data[:2] != ENCAPSULATION[:2]:
             raise ValueError(f"cdr: {self.msg_type.__name__}: not little-endian CDR (header {bytes(data[:4])!r})")
         return _decode(self.plan, data, 4)[0]
+
+
+def _walk(plan, values, off, prefix, slots, checks):
+    """Offsets of every field of *values* laid out from byte *off* (as _encode lays them out)."""
+    for name, kind, arg in plan:
+        v, key = values[name], prefix + name
+        if kind == "prim":
+            off += _pad(off - 4, arg.size)
+            slots[key] = (off, arg.size, 1)
+            off += arg.size
+        elif kind == "array":
+            dt, n = arg
+            off += _pad(off - 4, dt.itemsize)
+            slots[key] = (off, dt.itemsize, n)
+            off += n * dt.itemsize
+        elif kind == "seq":
+            n = np.asarray(v).size
+            off += _pad(off - 4, 4)
+            checks.append((off, _U32.pack(n)))
+            off += 4 + _pad(off + 4 - 4, arg.itemsize)
+            slots[key] = (off, arg.itemsize, n)
+            off += n * arg.itemsize
+        elif kind == "string":
+            s = v.encode()
+            off += _pad(off - 4, 4)
+            checks.append((off, _U32.pack(len(s) + 1) + s + b"\x00"))
+            off += 4 + len(s) + 1
+        else:
+            off = _walk(arg, v, off, key + ".", slots, checks)
+    return off
+
+
+class Layout:
+    """The fixed byte layout of one message type for given string contents and sequence
+    lengths (those of *sample*): every field at a known offset, so that the float64
+    fields can be read and written as one numpy view instead of field by field.
+
+    A CDR double sits at an offset that is a multiple of 8 counted from the end of the
+    4-byte encapsulation header, so all of them are elements of one float64 view of
+    the bytes from offset 4; :meth:`doubles` gives their indices in that view.
+    """
+
+    def __init__(self, msg_type, sample):
+        self.codec = Codec(msg_type)
+        self.template = self.codec.encode(sample)
+        self.slots, self.checks = {}, []
+        end = _walk(self.codec.plan, sample, 4, "", self.slots, self.checks)
+        assert end == len(self.template), (end, len(self.template))
+        self.n_doubles = (len(self.template) - 4) // 8
+
+    def offset(self, name):
+        """Byte offset of a primitive field (dotted name for nested ones, e.g. 'header.stamp.sec')."""
+        return self.slots[name][0]
+
+    def doubles(self, names):
+        """Indices in the float64 view of the float64 fields *names*, arrays expanded, in order."""
+        out = []
+        for name in names:
+            off, size, n = self.slots[name]
+            if size != 8 or (off - 4) % 8:
+                raise TypeError(f"cdr: field {name} is not a float64 field of {self.codec.msg_type.__name__}")
+            out.extend(range((off - 4) // 8, (off - 4) // 8 + n))
+        return np.array(out, dtype=np.intp)
+
+    def matches(self, data):
+        """True if *data* has this layout (same length, string and sequence lengths)."""
+        if len(data) != len(self.template) or data[:2] != ENCAPSULATION[:2]:
+            return False
+        return all(data[o:o + len(b)] == b for o, b in self.checks)

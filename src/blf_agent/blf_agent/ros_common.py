@@ -12,8 +12,10 @@ Topics (``<a>`` is the agent id)::
     /blf/sim/status           std_msgs/String                simulator: "running", "completed", "stopped: ..."
     /clock                    rosgraph_msgs/Clock            simulator (simulated time)
 """
+import functools
 import math
 import pathlib
+import struct
 import time
 
 import numpy as np
@@ -25,11 +27,11 @@ from rclpy.duration import Duration
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
 from blf_core import config as cfg
-from blf_core.distributed import ConsensusMsg
+from blf_core import kernels as kn
 from blf_core.errors import ConfigError
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
-from .cdr import Codec
+from .cdr import Codec, Layout
 
 NS = "/blf"
 
@@ -402,49 +404,80 @@ def stamp_of(node_clock_msg, t):
 
 def _header(t):
     sec, nanosec = _stamp(t)
-    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": "world"}
+    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": FRAME_ID}
 
 
-def consensus_to_cdr(c, t):
-    """The serialized blf_swarm_msgs/ConsensusState of a blf_core ConsensusMsg (stamp t, s)."""
-    return CONSENSUS.encode({
-        "header": _header(t), "step": c.step, "agent_id": c.agent_id, "e1": c.e1, "e3": c.e3,
-        "e1_dot": c.e1_dot, "e3_dot": c.e3_dot, "q_ab1": c.q_ab1, "q_ae1": c.q_ae1, "r_ae1": c.r_ae1,
-        "q_alpha2": c.q_alpha2, "q_ab3": c.q_ab3, "q_ae3": c.q_ae3, "r_ae3": c.r_ae3, "q_alpha4": c.q_alpha4})
+FRAME_ID = "world"
+_STAMP, _U64, _U32 = struct.Struct("<iI"), struct.Struct("<Q"), struct.Struct("<I")
 
 
-def msg_to_consensus(m):
-    """The blf_core ConsensusMsg carried by a blf_swarm_msgs/ConsensusState or its
-    :meth:`Codec.decode` form (bit-exact)."""
-    return ConsensusMsg(step=int(m.step), agent_id=int(m.agent_id), e1=m.e1, e3=np.array(m.e3),
-                        e1_dot=m.e1_dot, e3_dot=np.array(m.e3_dot), q_ab1=m.q_ab1, q_ae1=m.q_ae1,
-                        r_ae1=m.r_ae1, q_alpha2=np.frombuffer(m.q_alpha2, dtype=float).copy(),
-                        q_ab3=m.q_ab3, q_ae3=m.q_ae3, r_ae3=m.r_ae3,
-                        q_alpha4=np.frombuffer(m.q_alpha4, dtype=float).copy())
+class Wire:
+    """One lockstep message type as (step, agent_id, float64 values, flag) <-> CDR bytes.
+
+    *floats* are the message's float64 fields (arrays expanded) in the order of the
+    values; *flag* an optional boolean field. Bytes with the layout of our own
+    publishers (frame_id "world", the run's sequence lengths) are read and written
+    through one float64 view (cdr.Layout); any other layout, e.g. a message typed
+    by hand with ``ros2 topic pub``, goes through the generic :class:`Codec`. Both
+    give the values bit for bit (test_cdr.py).
+    """
+
+    def __init__(self, msg_type, floats, flag=None, **sequences):
+        sample = {"header": _header(0.0)}
+        for name, t in msg_type.get_fields_and_field_types().items():
+            if name != "header":
+                if t.startswith("sequence"):
+                    sample[name] = np.zeros(sequences[name])
+                elif t.endswith("]"):
+                    sample[name] = np.zeros(int(t[t.index("[") + 1:-1]))
+                else:
+                    sample[name] = 0
+        self.layout = Layout(msg_type, sample)
+        self.codec = self.layout.codec
+        self.floats, self.flag = list(floats), flag
+        self.idx = self.layout.doubles(self.floats)
+        self.size = len(self.idx)
+        self.o_stamp = self.layout.offset("header.stamp.sec")       # nanosec follows it
+        self.o_step, self.o_id = self.layout.offset("step"), self.layout.offset("agent_id")
+        self.o_flag = self.layout.offset(flag) if flag else None
+
+    def encode(self, t, step, agent_id, values, flag=False):
+        """CDR bytes of a message stamped t (s) for *step* from *agent_id* with *values* (size,)."""
+        buf = bytearray(self.layout.template)
+        _STAMP.pack_into(buf, self.o_stamp, *_stamp(t))
+        _U64.pack_into(buf, self.o_step, step)
+        _U32.pack_into(buf, self.o_id, agent_id)
+        if self.o_flag is not None:
+            buf[self.o_flag] = 1 if flag else 0
+        np.frombuffer(buf, "<f8", self.layout.n_doubles, 4)[self.idx] = values
+        return bytes(buf)
+
+    def decode(self, data):
+        """(step, agent_id, values (a float64 copy), flag) of CDR bytes."""
+        if self.layout.matches(data):
+            v = np.frombuffer(data, "<f8", self.layout.n_doubles, 4)[self.idx]
+            return (_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0], v,
+                    bool(data[self.o_flag]) if self.o_flag is not None else False)
+        m = self.codec.decode(data)
+        v = np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in self.floats])
+        return int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False
 
 
-def state_to_cdr(x, step, agent_id, t):
-    """The serialized blf_swarm_msgs/AgentState of a (12,) state row."""
-    return STATE.encode({"header": _header(t), "step": step, "agent_id": agent_id, "position": x[0:3],
-                         "velocity": x[3:6], "euler": x[6:9], "body_rates": x[9:12]})
+STATE_WIRE = Wire(AgentState, ["position", "velocity", "euler", "body_rates"])
+"""AgentState: values = the (12,) state row (blf_core.dynamics layout)."""
+
+CONTROL_WIRE = Wire(AgentControl, ["thrust", "torque", "desired_euler", "ab5", "ab1", "ae1", "ab3", "ae3",
+                                   "alpha2", "alpha4"], flag="saturated")
+"""AgentControl: values = [u (4), then the diagnostics CONTROL_D of a kernels.D_* row], flag = saturated."""
+CONTROL_D = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_AB1, kn.D_AE1, kn.D_AB3, kn.D_AE3,
+                      kn.D_ALPHA2, kn.D_ALPHA4, kn.D_ALPHA4 + 1])
+
+CONSENSUS_FLOATS = ["e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "q_ab3", "q_ae3", "r_ae3",
+                    "q_alpha2", "q_alpha4"]
+"""ConsensusState's float64 fields in the order of a kernel message row from kernels.M_E1 on."""
 
 
-def msg_to_state(m):
-    return np.concatenate([m.position, m.velocity, m.euler, m.body_rates])
-
-
-def control_to_cdr(u, last, step, agent_id, t):
-    """The serialized blf_swarm_msgs/AgentControl of the control (4,) and the Agent's diagnostics."""
-    return CONTROL.encode({
-        "header": _header(t), "step": step, "agent_id": agent_id, "thrust": float(u[0]), "torque": u[1:4],
-        "desired_euler": last["x5d"], "saturated": bool(last["saturated"]), "ab5": float(last["ab5"]),
-        "ab1": float(last["ab1"]), "ae1": float(last["ae1"]), "ab3": float(last["ab3"]), "ae3": float(last["ae3"]),
-        "alpha2": float(last["alpha2"]), "alpha4": last["alpha4"]})
-
-
-def msg_to_control(m):
-    """(control (4,), diagnostics dict as Agent.last) from a blf_swarm_msgs/AgentControl."""
-    u = np.array([m.thrust, *m.torque])
-    d = {"x5d": np.array(m.desired_euler), "saturated": bool(m.saturated), "ab5": m.ab5, "ab1": m.ab1,
-         "ae1": m.ae1, "ab3": m.ab3, "ae3": m.ae3, "alpha2": m.alpha2, "alpha4": np.array(m.alpha4)}
-    return u, d
+@functools.lru_cache(maxsize=None)
+def consensus_wire(n):
+    """ConsensusState of an N-agent run: values = message row[M_E1:] (kernels.msg_len(N) - 2)."""
+    return Wire(ConsensusState, CONSENSUS_FLOATS, q_alpha2=n, q_alpha4=2 * n)

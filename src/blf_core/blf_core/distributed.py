@@ -29,10 +29,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from . import kernels as kn
 from .consensus import node_rate
 from .dynamics import ParamArrays, relative_rotor_speed
 from .errors import RunStopped
-from .laws import AttitudeController, desired_angles, require_positive, thrust, virtual_input
+from .laws import (AttitudeController, b2_singular, desired_angles, require_positive, thrust, thrust_not_positive,
+                   virtual_input)
 
 
 @dataclass
@@ -56,8 +58,8 @@ class ConsensusMsg:
     q_alpha4: np.ndarray = field(default=None)  # (2N,) flattened rows [x, y]
 
 
-class Agent:
-    """Distributed controller of one quadcopter.
+class _AgentBase:
+    """What every form of the distributed agent knows: its place in the graph.
 
     Parameters
     ----------
@@ -86,10 +88,41 @@ class Agent:
         self.nbr_idx = graph.neighbours(self.i)
         self.nbr_ids = [graph.agent_ids[j] for j in self.nbr_idx]
         self.w = graph.adjacency[self.i, self.nbr_idx]
+        self.cols = np.concatenate([[self.i], self.nbr_idx]).astype(np.int64)  # columns of M this agent needs
+        self.V = graph.eigvecs                                # L = V diag(lambda) V^T
+        self.step = None
+        self.x = None
+        self.last = {}
+
+    def who(self):
+        return f"agent {self.id}"
+
+    def _gather(self, msgs):
+        if self.step is None:
+            raise RuntimeError(f"{self.who()}: control() before publish()")
+        got = []
+        for j in self.nbr_ids:
+            m = msgs.get(j)
+            if m is None:
+                raise RunStopped(f"{self.who()}: missing consensus message of neighbour {j} for step {self.step}",
+                                 self.step)
+            if m.step != self.step or m.agent_id != j:
+                raise RunStopped(f"{self.who()}: message from agent {m.agent_id} for step {m.step} "
+                                 f"where neighbour {j}'s step {self.step} was expected", self.step)
+            got.append(m)
+        return got
+
+
+class ReferenceAgent(_AgentBase):
+    """The distributed controller of one quadcopter in numpy, written as the paper prints
+    it (equation numbers below): the readable reference :class:`Agent` is tested against
+    (test_kernels.py). Same interface as :class:`Agent`; slower (~60 numpy calls a step).
+    """
+
+    def __init__(self, agent_id, graph, gains, params, trajectory, dt):
+        super().__init__(agent_id, graph, gains, params, trajectory, dt)
         self.wl = self.w.tolist()
         self.wsum = float(self.w.sum())
-        self.cols = np.concatenate([[self.i], self.nbr_idx])  # columns of M this agent needs
-        self.V = graph.eigvecs                                # L = V diag(lambda) V^T
         self.Vc = np.ascontiguousarray(self.V[self.cols].T)   # (N, 1 + deg)
         self.vi2 = self.V[self.i] ** 2
         n = self.n
@@ -104,9 +137,6 @@ class Agent:
         self.r_ae3_prev = 0.0
         self.att = AttitudeController(self.pa, [gains.kb5], [gains.k5], [gains.k6], dt)
         self.prev_u = np.zeros((1, 4))
-        self.step = None
-        self.x = None
-        self.last = {}
 
     def resolvent_columns(self, d):
         """Columns [i, neighbours] of M = (a_e I + a_b L)^-1, given d = a_e + a_b lambda.
@@ -118,9 +148,6 @@ class Agent:
         to rounding (test_distributed.py checks it against np.linalg.inv).
         """
         return (self.V / d) @ self.Vc
-
-    def who(self):
-        return f"agent {self.id}"
 
     # -------------------------------------------------------------- publish
     def publish(self, step, x):
@@ -140,21 +167,6 @@ class Agent:
                             r_ae3=self.r_ae3_prev, q_alpha4=self.q_alpha4.reshape(-1).copy())
 
     # -------------------------------------------------------------- control
-    def _gather(self, msgs):
-        if self.step is None:
-            raise RuntimeError(f"{self.who()}: control() before publish()")
-        got = []
-        for j in self.nbr_ids:
-            m = msgs.get(j)
-            if m is None:
-                raise RunStopped(f"{self.who()}: missing consensus message of neighbour {j} for step {self.step}",
-                                 self.step)
-            if m.step != self.step or m.agent_id != j:
-                raise RunStopped(f"{self.who()}: message from agent {m.agent_id} for step {m.step} "
-                                 f"where neighbour {j}'s step {self.step} was expected", self.step)
-            got.append(m)
-        return got
-
     def control(self, msgs):
         """Control [u1, tau_phi, tau_theta, tau_psi] of step k from the neighbours'
         messages of step k (mapping id -> ConsensusMsg); advances the filters to k+1."""
@@ -254,3 +266,175 @@ class Agent:
         self.last = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3, "alpha2": alpha2, "alpha4": alpha4,
                      "x5d": x5d[0], "ab5": float(att["ab5"][0]), "saturated": bool(sat[0])}
         return u
+
+
+_MARGIN_NAMES = {kn.BAD_AB1: "a_b1", kn.BAD_AE1: "a_e1", kn.BAD_AB3: "a_b3", kn.BAD_AE3: "a_e3"}
+
+
+def raise_fault(code, value, step, t, who):
+    """Raise the exception of a kernel status *code* (kernels.agent_control) with its value."""
+    if code in _MARGIN_NAMES:
+        require_positive(_MARGIN_NAMES[code] + " (distributed estimate)", value, step, t, who)
+    elif code == kn.BAD_AB5:
+        require_positive("a_b5", value, step, t, who)
+    elif code == kn.B2_SINGULAR:
+        raise b2_singular(value, step, t, who)
+    elif code == kn.THRUST_NOT_POSITIVE:
+        raise thrust_not_positive(value, step, t, who)
+    raise RuntimeError(f"{who}: control kernel returned status {code} (value {value!r}) at step {step}")
+
+
+def diag_dict(D):
+    """Agent.last of a diagnostics row D (kernels.D_LEN,)."""
+    return {"ab1": float(D[kn.D_AB1]), "ae1": float(D[kn.D_AE1]), "ab3": float(D[kn.D_AB3]),
+            "ae3": float(D[kn.D_AE3]), "alpha2": float(D[kn.D_ALPHA2]),
+            "alpha4": D[kn.D_ALPHA4:kn.D_ALPHA4 + 2].copy(), "x5d": D[kn.D_X5D:kn.D_X5D + 3].copy(),
+            "ab5": float(D[kn.D_AB5]), "saturated": bool(D[kn.D_SAT])}
+
+
+def message_from_row(row):
+    """The ConsensusMsg of a message row (kernels.msg_len(N),)."""
+    n = (len(row) - 14) // 3
+    q = kn.M_QA2
+    return ConsensusMsg(step=int(row[kn.M_STEP]), agent_id=int(row[kn.M_ID]), e1=float(row[kn.M_E1]),
+                        e3=row[kn.M_E3:kn.M_E3 + 2].copy(), e1_dot=float(row[kn.M_E1D]),
+                        e3_dot=row[kn.M_E3D:kn.M_E3D + 2].copy(), q_ab1=float(row[kn.M_QAB1]),
+                        q_ae1=float(row[kn.M_QAE1]), r_ae1=float(row[kn.M_RAE1]), q_alpha2=row[q:q + n].copy(),
+                        q_ab3=float(row[kn.M_QAB3]), q_ae3=float(row[kn.M_QAE3]), r_ae3=float(row[kn.M_RAE3]),
+                        q_alpha4=row[q + n:q + 3 * n].copy())
+
+
+def message_row(m, out):
+    """Write ConsensusMsg *m* into the message row *out* (kernels.msg_len(N),)."""
+    n = len(m.q_alpha2)
+    out[kn.M_STEP], out[kn.M_ID], out[kn.M_E1] = m.step, m.agent_id, m.e1
+    out[kn.M_E3:kn.M_E3 + 2] = m.e3
+    out[kn.M_E1D] = m.e1_dot
+    out[kn.M_E3D:kn.M_E3D + 2] = m.e3_dot
+    out[kn.M_QAB1], out[kn.M_QAE1], out[kn.M_RAE1] = m.q_ab1, m.q_ae1, m.r_ae1
+    out[kn.M_QAB3], out[kn.M_QAE3], out[kn.M_RAE3] = m.q_ab3, m.q_ae3, m.r_ae3
+    out[kn.M_QA2:kn.M_QA2 + n] = m.q_alpha2
+    out[kn.M_QA2 + n:kn.M_QA2 + 3 * n] = m.q_alpha4
+
+
+class Agent(_AgentBase):
+    """Distributed controller of one quadcopter: the ROS agent node's and the offline
+    engine's. The arithmetic is :class:`ReferenceAgent`'s (numbered equations there),
+    run by the compiled kernels of :mod:`blf_core.kernels` on a flat state vector.
+
+    Parameters as :class:`ReferenceAgent`; *state*, if given, is the (kernels.state_len(N),)
+    array to keep the state in (a row of :class:`Swarm`'s matrix).
+    """
+
+    def __init__(self, agent_id, graph, gains, params, trajectory, dt, state=None):
+        super().__init__(agent_id, graph, gains, params, trajectory, dt)
+        n = self.n
+        self.P = kn.agent_params(n, self.dt, gains, float(trajectory.yaw[self.i]), self.pa, 0)
+        self.S = np.zeros(kn.state_len(n)) if state is None else state
+        self.me = np.zeros(kn.msg_len(n))
+        self.nb = np.zeros((len(self.nbr_idx), kn.msg_len(n)))
+        self.lam = np.ascontiguousarray(graph.eigvals, dtype=float)
+        self.V = np.ascontiguousarray(self.V, dtype=float)
+        self.wv = np.ascontiguousarray(self.w, dtype=float)
+        self.u = np.zeros(4)
+        self.D = np.zeros(kn.D_LEN)
+
+    @property
+    def q_alpha2(self):
+        """Per-row alpha_2 filter states (N,) (Table 1 step 3), a view of the state."""
+        return self.S[kn.S_QA2:kn.S_QA2 + self.n]
+
+    @property
+    def q_alpha4(self):
+        """Per-row alpha_4 filter states (N, 2), a view of the state."""
+        return self.S[kn.S_QA2 + self.n:kn.S_QA2 + 3 * self.n].reshape(self.n, 2)
+
+    def resolvent_columns(self, d):
+        """Columns [i, neighbours] of M = (a_e I + a_b L)^-1 given d = a_e + a_b lambda, as the
+        control kernel computes them (kernels.resolvent_columns; see ReferenceAgent's)."""
+        out = np.empty((self.n, len(self.cols)))
+        kn.resolvent_columns(self.V, np.ascontiguousarray(d, dtype=float), self.cols, out)
+        return out
+
+    def publish_row(self, step, x):
+        """:meth:`publish` as the message row (kernels.msg_len(N),), reused at the next call."""
+        self.step = int(step)
+        self.x = np.array(x, dtype=float)
+        pd, self.vd, self.ad = self.traj.agent(self.i, self.step * self.dt)
+        kn.agent_publish(self.step, self.id, self.x, pd, self.vd, self.S, self.me)
+        return self.me
+
+    def publish(self, step, x):
+        """Take the own state x (12,) of step k and return the consensus message of step k."""
+        return message_from_row(self.publish_row(step, x))
+
+    def control(self, msgs):
+        """Control [u1, tau_phi, tau_theta, tau_psi] of step k from the neighbours'
+        messages of step k (mapping id -> ConsensusMsg); advances the filters to k+1."""
+        for j, m in enumerate(self._gather(msgs)):
+            message_row(m, self.nb[j])
+        return self._control()
+
+    def control_rows(self, rows):
+        """:meth:`control` from the neighbours' message rows of step k from kernels.M_E1 on
+        (what ConsensusState carries besides step and id), in the order of ``nbr_ids``;
+        the caller has checked that they are the neighbours' messages of this step."""
+        if self.step is None:
+            raise RuntimeError(f"{self.who()}: control() before publish()")
+        for j, (a, r) in enumerate(zip(self.nbr_ids, rows)):
+            self.nb[j, kn.M_STEP], self.nb[j, kn.M_ID] = self.step, a
+            self.nb[j, kn.M_E1:] = r
+        return self._control()
+
+    def _control(self):
+        code, value = kn.agent_control(self.i, self.x, self.vd, self.ad, self.me, self.nb, self.wv, self.lam,
+                                       self.V, self.cols, self.P, self.S, self.u, self.D)
+        if code != kn.OK:
+            raise_fault(code, value, self.step, self.step * self.dt, self.who())
+        self.last = diag_dict(self.D)
+        return self.u.copy()
+
+
+class Swarm:
+    """The N :class:`Agent` s of the offline engine, stepped by one kernel call
+    (kernels.swarm_control): each agent still reads only its neighbours' message rows,
+    and the per-agent arithmetic is the one the ROS agent nodes run.
+
+    ``agents[i]`` are ordinary Agents whose states are the rows of ``S``.
+    """
+
+    def __init__(self, graph, gains, params, trajectory, dt):
+        n = graph.n
+        self.S = np.zeros((n, kn.state_len(n)))
+        self.agents = [Agent(a, graph, gains, params[i], trajectory, dt, state=self.S[i])
+                       for i, a in enumerate(graph.agent_ids)]
+        self.dt = float(dt)
+        self.ids = np.array(graph.agent_ids, dtype=np.int64)
+        self.ptr = np.cumsum([0] + [len(a.nbr_idx) for a in self.agents]).astype(np.int64)
+        self.nbr = np.concatenate([a.nbr_idx for a in self.agents]).astype(np.int64)
+        self.W = np.concatenate([a.wv for a in self.agents])
+        self.lam, self.V = self.agents[0].lam, self.agents[0].V
+        self.P = np.stack([a.P for a in self.agents])
+        self.MSG = np.zeros((n, kn.msg_len(n)))
+        self.U = np.zeros((n, 4))
+        self.D = np.zeros((n, kn.D_LEN))
+
+    def __call__(self, step, x, pd, vd, ad):
+        """Controls U (N, 4) and diagnostics D (N, D_LEN) of step k from the states x (N, 12) and
+        the desired pd, vd, ad (N, 3); the arrays are reused at the next call."""
+        code, i, value = kn.swarm_control(step, self.ids, x, pd, vd, ad, self.MSG, self.S, self.ptr, self.nbr,
+                                          self.W, self.lam, self.V, self.P, self.U, self.D)
+        if code != kn.OK:
+            raise_fault(code, value, step, step * self.dt, self.agents[i].who())
+        return self.U, self.D
+
+
+def diag_row(d, out):
+    """Write an Agent.last-style dict *d* into the diagnostics row *out* (the inverse of diag_dict)."""
+    out[kn.D_AB1], out[kn.D_AE1], out[kn.D_AB3], out[kn.D_AE3] = d["ab1"], d["ae1"], d["ab3"], d["ae3"]
+    out[kn.D_ALPHA2] = d["alpha2"]
+    out[kn.D_ALPHA4:kn.D_ALPHA4 + 2] = d["alpha4"]
+    out[kn.D_X5D:kn.D_X5D + 3] = d["x5d"]
+    out[kn.D_AB5] = d["ab5"]
+    out[kn.D_SAT] = float(d["saturated"])
+    return out

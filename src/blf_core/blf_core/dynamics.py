@@ -22,6 +22,7 @@ Departures from the printed equations (docs/DERIVATIONS.md):
 """
 import numpy as np
 
+from . import kernels
 from .errors import NumericalFault
 from .params import G
 
@@ -167,6 +168,10 @@ def check_state(x, step=None, t=None, agent_ids=None):
 class Plant:
     """N quadcopters integrated with fixed-step RK4 and zero-order-hold inputs.
 
+    The step runs in the compiled kernel :func:`blf_core.kernels.rk4_step` (the same
+    arithmetic as :func:`derivative` below, which is the readable reference;
+    test_kernels.py compares the two; :meth:`step_reference` is the numpy form).
+
     Parameters
     ----------
     x0 : array_like, shape (N, 12)
@@ -180,9 +185,18 @@ class Plant:
         self.pa = ParamArrays(params)
         if self.x.shape != (len(self.pa), 12):
             raise ValueError(f"x0 must have shape ({len(self.pa)}, 12), got {self.x.shape}")
+        self.pp = np.stack([kernels.plant_params(self.pa, i) for i in range(len(self.pa))])
 
     def step(self, u, dt):
         """Advance by dt seconds with inputs u (N, 4) held constant; returns the new state."""
+        u = np.ascontiguousarray(u, dtype=float)
+        out = np.empty_like(self.x)
+        kernels.rk4_step(self.x, u, self.pp, float(dt), out)
+        self.x = out
+        return out
+
+    def step_reference(self, u, dt):
+        """:meth:`step` in numpy with :func:`derivative` (the reference the kernel is tested against)."""
         u = np.asarray(u, dtype=float)
         om = relative_rotor_speed(u, self.pa)
         x, pa = self.x, self.pa

@@ -24,10 +24,11 @@ import numpy as np
 import yaml
 
 from . import checker
+from . import kernels as kn
 from .centralized import CentralizedController, position_terms
 from .baselines import BASELINES
-from .distributed import Agent
-from .dynamics import Plant, check_state
+from .distributed import Swarm, diag_row
+from .dynamics import COS_THETA_MIN, Plant, check_state
 from .errors import BarrierViolation, BlfError, RunStopped
 from .laws import require_positive
 from .metrics import _clean, summarize_table
@@ -61,6 +62,13 @@ DESCRIPTIONS = {
 }
 
 
+DIAG_COLS = ["phid", "thetad", "psid", "ab5", "saturated", "ab1_est", "ae1_est", "ab3_est", "ae3_est",
+             "alpha2", "alpha4x", "alpha4y"]
+DIAG_SRC = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_SAT, kn.D_AB1, kn.D_AE1, kn.D_AB3,
+                     kn.D_AE3, kn.D_ALPHA2, kn.D_ALPHA4, kn.D_ALPHA4 + 1])
+"""Where each of DIAG_COLS comes from in a diagnostics row (kernels.D_*)."""
+
+
 def _atomic_write(path, text):
     tmp = path.with_name(f".{path.name}.tmp")
     tmp.write_text(text)
@@ -80,29 +88,25 @@ class Recorder:
         self.buf = np.full((scn.steps + 1, len(self.cols)), np.nan)
         self.rows = 0
         self.col = {c: k for k, c in enumerate([c for c, _ in AGENT_COLS])}
+        self.diag_cols = np.array([self.col[c] for c in DIAG_COLS])
 
-    def add(self, step, x, u, diags, truth):
-        """Record step k: state x (N, 12), control u (N, 4), per-agent diags, truth dict."""
+    def add(self, step, x, u, D, truth, pd=None, vd=None):
+        """Record step k: state x (N, 12), control u (N, 4), diagnostics D (N, kernels.D_LEN),
+        truth dict (truth_terms), and the desired pd, vd (N, 3) if known (else evaluated)."""
         scn = self.scn
         t = step * scn.dt
         row = self.buf[self.rows]
         row[0:6] = [t, step, truth["ab1"], truth["ae1"], truth["ab3"], truth["ae3"]]
-        pd, vd, _ = scn.trajectory(t)
+        if pd is None:
+            pd, vd, _ = scn.trajectory(t)
         blk = row[6:].reshape(self.n, self.na)
         blk[:, 0:12] = x
         blk[:, 12:15] = pd
         blk[:, 15:18] = vd
         blk[:, 21:25] = u
-        c = self.col
-        for i, d in enumerate(diags):
-            blk[i, 18:21] = d["x5d"]
-            blk[i, c["ab5"]] = d["ab5"]
-            blk[i, c["saturated"]] = float(d["saturated"])
-            for name in ("ab1", "ae1", "ab3", "ae3"):
-                blk[i, c[name + "_est"]] = d[name]
-            blk[i, c["alpha2"]] = d["alpha2"]
-            blk[i, c["alpha4x"]], blk[i, c["alpha4y"]] = d["alpha4"]
+        blk[:, self.diag_cols] = D[:, DIAG_SRC]
         if "alpha2" in truth:
+            c = self.col
             blk[:, c["alpha2_true"]] = truth["alpha2"]
             blk[:, c["alpha4x_true"]] = truth["alpha4"][:, 0]
             blk[:, c["alpha4y_true"]] = truth["alpha4"][:, 1]
@@ -144,17 +148,22 @@ class Recorder:
         return m
 
 
-def truth_terms(scn, step, x):
-    """True (centralized) margins and alpha values from the full state (an observer, not a controller)."""
-    g, t = scn.gains, step * scn.dt
-    pd, vd, _ = scn.trajectory(t)
-    e1 = x[:, 2] - pd[:, 2]
-    e3 = x[:, 0:2] - pd[:, 0:2]
-    pt = position_terms(scn.graph, g, e1, e3)
-    out = {k: pt[k] for k in ("ab1", "ae1", "ab3", "ae3")}
-    if "ME1" in pt and "ME3" in pt:
-        out["alpha2"] = vd[:, 2] - g.k1 * pt["ab1"] * pt["ae1"] * pt["ME1"]
-        out["alpha4"] = vd[:, 0:2] - g.k3 * pt["ab3"] * pt["ae3"] * pt["ME3"]
+def truth_terms(scn, step, x, pd=None, vd=None):
+    """True (centralized) margins and alpha values from the full state (an observer, not a controller).
+
+    The margins of eqs. (23)/(34) and, where they are all positive, alpha_2 (19) and alpha_4 (31)
+    with the true margins (kernels.truth; centralized.position_terms is the numpy form).
+    pd, vd (N, 3): the desired positions and velocities of the step, evaluated if not given.
+    """
+    g, G = scn.gains, scn.graph
+    if pd is None:
+        pd, vd, _ = scn.trajectory(step * scn.dt)
+    a2, a4 = np.empty(G.n), np.empty((G.n, 2))
+    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, g.kb1, g.ke1, g.k1, g.kb3,
+                                      g.ke3, g.k3, a2, a4)
+    out = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3}
+    if ok:
+        out["alpha2"], out["alpha4"] = a2, a4
     return out
 
 
@@ -164,32 +173,36 @@ def check_truth(truth, step, t):
 
 
 class Controllers:
-    """Step-k control of the whole swarm in *mode*: the centralized controller, or
-    N distributed Agents exchanging ConsensusMsg objects exactly as the ROS nodes do."""
+    """Step-k control of the whole swarm in *mode*: the centralized controller (or a
+    baseline), or the N distributed agents of a :class:`distributed.Swarm`, which exchange
+    message rows exactly as the ROS nodes exchange ConsensusState messages."""
 
     def __init__(self, scn):
         self.scn = scn
+        self.D = np.zeros((scn.n, kn.D_LEN))
+        self.swarm = self.central = None
         if scn.mode in BASELINES:
             self.central = BASELINES[scn.mode](scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
-            self.agents = None
         elif scn.mode == "centralized":
             self.central = CentralizedController(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
-            self.agents = None
         else:
-            self.central = None
-            self.agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
-                           for i, a in enumerate(scn.graph.agent_ids)]
+            self.swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
+        self.agents = self.swarm.agents if self.swarm is not None else None
 
-    def __call__(self, step, x):
+    def __call__(self, step, x, pd=None, vd=None, ad=None):
+        """Controls (N, 4) and diagnostics (N, kernels.D_LEN) of step k; pd, vd, ad (N, 3) are the
+        desired values of the step (evaluated if not given)."""
         if self.central is not None:
             u, d = self.central(step, x)
-            diags = [{"x5d": d["x5d"][i], "ab5": d["ab5"][i], "saturated": d["saturated"][i],
-                      "ab1": d["ab1"], "ae1": d["ae1"], "ab3": d["ab3"], "ae3": d["ae3"],
-                      "alpha2": d["alpha2"][i], "alpha4": d["alpha4"][i]} for i in range(self.scn.n)]
-            return u, diags
-        msgs = {ag.id: ag.publish(step, x[ag.i]) for ag in self.agents}
-        u = np.array([ag.control({j: msgs[j] for j in ag.nbr_ids}) for ag in self.agents])
-        return u, [ag.last for ag in self.agents]
+            D = self.D
+            for i in range(self.scn.n):
+                diag_row({"x5d": d["x5d"][i], "ab5": d["ab5"][i], "saturated": d["saturated"][i],
+                          "ab1": d["ab1"], "ae1": d["ae1"], "ab3": d["ab3"], "ae3": d["ae3"],
+                          "alpha2": d["alpha2"][i], "alpha4": d["alpha4"][i]}, D[i])
+            return u, D
+        if pd is None:
+            pd, vd, ad = self.scn.trajectory(step * self.scn.dt)
+        return self.swarm(step, x, pd, vd, ad)
 
 
 class InfeasibleStart(BlfError):
@@ -229,14 +242,21 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                    dynamic_ncols=True)
     completed, reason, t0 = False, None, time.perf_counter()
     try:
+        traj = scn.trajectory
+        vd, ad = np.empty((scn.n, 3)), np.empty((scn.n, 3))
         for k in range(K + 1):
             x = plant.x
-            check_state(x, k, k * dt, rec.ids)
-            truth = truth_terms(scn, k, x)
+            if kn.state_fault(x, COS_THETA_MIN)[0]:
+                check_state(x, k, k * dt, rec.ids)           # raises, with the message
+            pos, vel, acc = traj.shared(k * dt)
+            pd = pos + traj.offsets
+            vd[:] = vel
+            ad[:] = acc
+            truth = truth_terms(scn, k, x, pd, vd)
             if blf:
                 check_truth(truth, k, k * dt)
-            u, diags = ctrl(k, x)
-            rec.add(k, x, u, diags, truth)
+            u, D = ctrl(k, x, pd, vd, ad)
+            rec.add(k, x, u, D, truth, pd, vd)
             if k < K:
                 plant.step(u, dt)
                 if bar is not None:

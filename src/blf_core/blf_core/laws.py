@@ -20,6 +20,7 @@ import numpy as np
 
 from .dynamics import rate_drift
 from .errors import BarrierViolation, NumericalFault
+from .kernels import B2_MIN
 from .params import G
 
 
@@ -103,6 +104,18 @@ def require_positive(name, value, step, t, who=""):
                            step, t)
 
 
+def b2_singular(cc, step, t, who=""):
+    """The NumericalFault of a singular B2 (|cos(phi) cos(theta)| = cc < B2_MIN)."""
+    return NumericalFault(f"{who + ': ' if who else ''}B2 singular: cos(phi) cos(theta) = "
+                          f"{abs(cc):.3g} at step {step} (t = {t:.6g} s)", step, t)
+
+
+def thrust_not_positive(u1, step, t, who=""):
+    """The NumericalFault of a thrust u1 <= 0 (B4 of eq. (30) singular)."""
+    return NumericalFault(f"{who + ': ' if who else ''}thrust u1 = {u1:.6g} N <= 0 at step {step} "
+                          f"(t = {t:.6g} s): B4 is singular", step, t)
+
+
 def thrust(alpha2_dot, e1, e2, ab1, ae1, lap_e1, k2, mass, phi, theta, step, t, who=""):
     """u1, eq. (18) row-wise = eq. (35), N.
 
@@ -110,9 +123,8 @@ def thrust(alpha2_dot, e1, e2, ab1, ae1, lap_e1, k2, mass, phi, theta, step, t, 
     (the (a_e1 I + a_b1 L) E1 / (a_e1 a_b1) term of (18) split into its two parts).
     """
     cc = np.cos(phi) * np.cos(theta)
-    if np.any(np.abs(cc) < 1e-6):
-        raise NumericalFault(f"{who + ': ' if who else ''}B2 singular: cos(phi) cos(theta) = "
-                             f"{np.min(np.abs(cc)):.3g} at step {step} (t = {t:.6g} s)", step, t)
+    if np.any(np.abs(cc) < B2_MIN):
+        raise b2_singular(np.min(np.abs(cc)), step, t, who)
     return mass / cc * (alpha2_dot - e1 / ab1 - lap_e1 / ae1 - k2 * e2 + G)
 
 
@@ -122,9 +134,7 @@ def virtual_input(alpha4_dot, e3, e4, ab3, ae3, lap_e3, k4, mass, u1, step, t, w
     ``u_v = m / u1 (alpha4_dot - e3/a_b3 - ((L kron I2) E3)_i / a_e3 - k4 e4)``.
     """
     if np.any(~(u1 > 0)):
-        k = int(np.flatnonzero(~(u1 > 0))[0])
-        raise NumericalFault(f"{who + ': ' if who else ''}thrust u1 = {u1[k]:.6g} N <= 0 at step {step} "
-                             f"(t = {t:.6g} s): B4 is singular", step, t)
+        raise thrust_not_positive(u1[int(np.flatnonzero(~(u1 > 0))[0])], step, t, who)
     return (mass / u1)[:, None] * (alpha4_dot - e3 / ab3 - lap_e3 / ae3 - k4 * e4)
 
 

@@ -28,7 +28,8 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from blf_agent import ros_common as rc
 from blf_agent.ros_common import Finished
-from blf_core.dynamics import Plant, check_state
+from blf_core.dynamics import COS_THETA_MIN, Plant, check_state
+from blf_core import kernels
 from blf_core.engine import Recorder, check_truth, truth_terms
 from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_swarm_msgs.msg import AgentControl, AgentState
@@ -55,6 +56,10 @@ class SimNode(Node):
         self.ids = list(scn.graph.agent_ids)
         self.K, self.dt = scn.steps, scn.dt
         self.plant = Plant(scn.x0, scn.params)
+        self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
+        self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
+        self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
+        self._desired = (None, None, None)
         self.rec = Recorder(scn)
         qos = rc.lockstep_qos(depth)
         self.pub_state = {a: self.create_publisher(AgentState, rc.state_topic(a), qos) for a in self.ids}
@@ -113,10 +118,19 @@ class SimNode(Node):
                       f"of agent(s) {missing}")
 
     # -------------------------------------------------------------- lockstep
+    def desired(self, k):
+        """(pd, vd) (N, 3) of step k, evaluated once per step (truth and record share them)."""
+        if self._desired[0] != k:
+            pos, vel, _ = self.scn.trajectory.shared(k * self.dt)
+            vd = np.empty((len(self.ids), 3))
+            vd[:] = vel
+            self._desired = (k, pos + self.scn.trajectory.offsets, vd)
+        return self._desired[1:]
+
     def publish_states(self):
         k, x, t = self.step, self.plant.x, self.step * self.dt
         for i, a in enumerate(self.ids):
-            self.pub_state[a].publish(rc.state_to_cdr(x[i], k, a, t))
+            self.pub_state[a].publish(rc.STATE_WIRE.encode(t, k, a, x[i]))
         clk = Clock()
         rc.stamp_of(clk.clock, t)
         self.pub_clock.publish(clk)
@@ -130,31 +144,32 @@ class SimNode(Node):
     def on_control(self, data):
         if self.step is None or self.done:
             return
-        m = rc.CONTROL.decode(data)
-        k = int(m.step)
-        if k != self.step:
-            return                              # late or duplicate (the lockstep never runs ahead)
-        self.controls[int(m.agent_id)] = m
+        k, a, v, sat = rc.CONTROL_WIRE.decode(data)
+        if k != self.step or a not in self.index:
+            return                              # late or duplicate (the lockstep never runs ahead), or unknown
+        i = self.index[a]
+        self.U[i] = v[0:4]
+        self.D[i, rc.CONTROL_D] = v[4:]
+        self.D[i, kernels.D_SAT] = 1.0 if sat else 0.0
+        self.controls[a] = True
         if len(self.controls) < len(self.ids):
             return
-        ctl = [rc.msg_to_control(self.controls[a]) for a in self.ids]
-        u = np.array([c[0] for c in ctl])
-        diags = [c[1] for c in ctl]
-        x = self.plant.x
+        u, x = self.U.copy(), self.plant.x
         try:
-            truth = self.truth if self.truth is not None else truth_terms(self.scn, k, x)
-            self.rec.add(k, x, u, diags, truth)
+            truth = self.truth if self.truth is not None else truth_terms(self.scn, k, x, *self.desired(k))
+            self.rec.add(k, x, u, self.D, truth, *self.desired(k))
             if k == self.K:
                 self.finish()
             self.plant.step(u, self.dt)
-            check_state(self.plant.x, k + 1, (k + 1) * self.dt, self.ids)
+            if kernels.state_fault(self.plant.x, COS_THETA_MIN)[0]:
+                check_state(self.plant.x, k + 1, (k + 1) * self.dt, self.ids)     # raises, with the message
             self.controls = {}
             self.step = k + 1
             self.last_progress = time.monotonic()
             # the agents start on step k + 1 while the true margins of k + 1 (recorded with
             # that step; off the critical path of the lockstep) are computed here
             self.publish_states()
-            self.truth = truth_terms(self.scn, k + 1, self.plant.x)
+            self.truth = truth_terms(self.scn, k + 1, self.plant.x, *self.desired(k + 1))
             check_truth(self.truth, k + 1, (k + 1) * self.dt)
         except RunStopped as exc:
             self.stop(str(exc))
@@ -184,11 +199,17 @@ class SimNode(Node):
 
     # -------------------------------------------------------------- RViz
     def publish_viz(self, t):
+        """Poses and markers for RViz, built only for topics somebody subscribes to."""
+        poses = [a for a in self.ids if self.pub_pose[a].get_subscription_count()]
+        markers = self.pub_markers.get_subscription_count() > 0
+        if not poses and not markers:
+            return
         x = self.plant.x
         pd, _, _ = self.scn.trajectory(t)
         stamp = Time()
         rc.stamp_of(stamp, t)
-        for i, a in enumerate(self.ids):
+        for a in poses:
+            i = self.index[a]
             ps = PoseStamped()
             ps.header.stamp, ps.header.frame_id = stamp, "world"
             ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in x[i, 0:3])
@@ -196,6 +217,8 @@ class SimNode(Node):
             ps.pose.orientation.x, ps.pose.orientation.y = qx, qy
             ps.pose.orientation.z, ps.pose.orientation.w = qz, qw
             self.pub_pose[a].publish(ps)
+        if not markers:
+            return
         arr = MarkerArray()
         desired = Marker(ns="desired", id=0, type=Marker.SPHERE_LIST, action=Marker.ADD)
         desired.header.stamp, desired.header.frame_id = stamp, "world"
