@@ -6,7 +6,8 @@
 #      use that ROS and add only requirements/tools.txt;
 #   3. repair the wheels' exported CMake files that name a non-existent
 #      /opt/python/cp311-cp311 include tree (only files inside .venv are touched);
-#   4. colcon build the packages under src/ whose sources changed since the last build.
+#   4. colcon build the packages under src/ whose sources changed since the last build
+#      (and, when blf_core was rebuilt, compile its numba kernels into their cache).
 # A second run with nothing changed installs and builds nothing.
 #
 # Usage: scripts/bootstrap.sh [--quiet]
@@ -118,6 +119,15 @@ if [[ ${#CHANGED[@]} -gt 0 ]]; then
   for pkg in "${CHANGED[@]}"; do
     pkg_hash "src/$pkg" >"install/.blf-hash-$pkg"
   done
+  if [[ " ${CHANGED[*]} " == *" blf_core "* ]]; then
+    # compile the numba kernels once now (cached beside the installed module), not in
+    # the first run's node processes all at once
+    say "compiling the kernels (blf_core/kernels.py, numba cache)"
+    # shellcheck disable=SC1091
+    set +u; source "$ROOT/install/setup.bash"; set -u
+    python -c 'from blf_core.kernels import warm_up; warm_up()' >>"$LOG" 2>&1 \
+      || die "compiling the kernels failed (full log: $LOG)"
+  fi
 else
   say "workspace up to date"
 fi

@@ -552,3 +552,29 @@ def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, lam, V, P, U, D
         if code != OK:
             return code, i, value
     return OK, -1, 0.0
+
+
+def warm_up():
+    """Compile (or load from the cache) every kernel with the argument types the engine and the
+    nodes use: a 10-step offline distributed and centralized run and one Agent step."""
+    import tempfile
+    from .config import Scenario
+    from .distributed import Agent
+    from .engine import run
+    raw = {"name": "warm_up", "dt": 0.01, "horizon": 0.1,
+           "topology": {"agent_ids": [1, 2, 3], "edges": [1, 2, 2, 3]},
+           "trajectory": {"path": {"x": {"sines": [[4.0, 0.5, 0.0]]}}, "offsets": [[0, 0, 0.5 * i] for i in range(3)]},
+           "initial": {"X1": [0.02, 0.5, 1.0], "X2": [0.0] * 3, "X3": [0.0, 0.0] * 3, "X4": [2.0, 0.0] * 3,
+                       "x5": [0.0, 0.0, 0.0]},
+           "gains": {"kb1": 10.0, "ke1": 1.0, "kb3": 12.0, "ke3": 1.0, "kb5": 0.4, "k1": 1e-5, "k2": 10.0,
+                     "k3": 2.2e-5, "k4": 1.0, "k5": 10.0, "k6": 10.0}}
+    with tempfile.TemporaryDirectory() as d:
+        for mode in ("distributed", "centralized"):
+            run(Scenario(raw, mode=mode), d, progress=False)
+    scn = Scenario(raw, mode="distributed")
+    agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+              for i, a in enumerate(scn.graph.agent_ids)]
+    rows = {a.id: a.publish_row(0, scn.x0[a.i]).copy() for a in agents}
+    for a in agents:
+        a.control_rows([rows[j][M_E1:] for j in a.nbr_ids])
+    return JIT

@@ -5,10 +5,11 @@ the offline engine. Prints a table and writes JSON (``--json``).
   lockstep's QoS, executor and message types (AgentState out, AgentControl back),
   for the nodes' LeanExecutor and for rclpy's SingleThreadedExecutor;
 - ROS lockstep steps per second for N agents (one process per agent, no MCAP,
-  no report) and the peak resident memory of each agent process; for N >= 6 also
+  no report) and the peak resident and private memory of each agent process; for N >= 6 also
   with the agents spread over as many processes as there are CPUs
   (``--agents-per-process``); N = 3 also with SingleThreadedExecutor;
-- offline engine steps per second and real-time factor, both modes;
+- offline engine steps per second and real-time factor, both modes, for the paper's
+  60 s horizon (whole run with its record, and the stepping loop alone);
 - the per-agent cost of the matrix M = (a_e I + a_b L)^-1 in the printed form
   (inverting the N x N matrix and its 2N x 2N twin) and in ours (1 + deg columns
   from the eigendecomposition);
@@ -55,7 +56,15 @@ def floor(count, env, executor="lean"):
     raise RuntimeError(f"ping-pong failed: {r.stdout[-300:]} {r.stderr[-300:]}")
 
 
-def _rss_peak(needle, peak):
+def _kb(text, key):
+    for line in text.splitlines():
+        if line.startswith(key):
+            return int(line.split()[1])
+    return 0
+
+
+def _rss_peak(needle, peak, private):
+    """Peak resident (VmHWM) and private (USS: not shared with other processes) kB of the agent processes."""
     for d in os.listdir("/proc"):
         if not d.isdigit():
             continue
@@ -63,9 +72,9 @@ def _rss_peak(needle, peak):
             cmd = pathlib.Path(f"/proc/{d}/cmdline").read_bytes()
             if needle not in cmd or b"blf_agent.agent_node" not in cmd:
                 continue
-            for line in pathlib.Path(f"/proc/{d}/status").read_text().splitlines():
-                if line.startswith("VmHWM:"):
-                    peak[d] = max(peak.get(d, 0), int(line.split()[1]))
+            peak[d] = max(peak.get(d, 0), _kb(pathlib.Path(f"/proc/{d}/status").read_text(), "VmHWM:"))
+            roll = pathlib.Path(f"/proc/{d}/smaps_rollup").read_text()
+            private[d] = max(private.get(d, 0), _kb(roll, "Private_Clean:") + _kb(roll, "Private_Dirty:"))
         except OSError:
             continue
 
@@ -79,11 +88,11 @@ def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
            "--agents-per-process", str(per_process)]
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=dict(env, BLF_EXECUTOR=executor),
                          text=True, start_new_session=True)
-    peak = {}
+    peak, private = {}, {}
     needle = str(out / "params.yaml").encode()
     deadline = time.monotonic() + 900
     while p.poll() is None and time.monotonic() < deadline:
-        _rss_peak(needle, peak)
+        _rss_peak(needle, peak, private)
         time.sleep(0.5)
     if p.poll() is None:
         os.killpg(p.pid, 9)
@@ -93,7 +102,8 @@ def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
         raise RuntimeError(f"N = {n}: run did not complete: {m.get('stop_reason')} {text[-300:]}")
     return {"n": n, "agents_per_process": per_process, "executor": executor, "steps": m["steps"],
             "steps_per_s": m["steps_per_s"], "wall_s": m["wall_time_s"],
-            "peak_rss_mb_per_agent": (max(peak.values()) / 1024.0 / per_process) if peak else None}
+            "peak_rss_mb_per_agent": (max(peak.values()) / 1024.0 / per_process) if peak else None,
+            "peak_private_mb_per_agent": (max(private.values()) / 1024.0 / per_process) if private else None}
 
 
 def resolvent_cost(n, repeat=200):
@@ -126,15 +136,23 @@ def resolvent_cost(n, repeat=200):
 
 
 def offline(n, steps, mode):
+    """One offline run of *steps* (default 6000: the paper's 60 s at dt = 0.01 s), after a
+    10-step warm-up run that loads the compiled kernels (timed separately, ``load_s``).
+    ``steps_per_s`` / ``real_time_factor``: the whole ``run()`` call, barrier check and
+    record writing included; ``loop_*``: the stepping loop alone (metrics wall_time_s)."""
     from blf_core.config import Scenario
     from blf_core.engine import run
-    scn = Scenario(helix_line(n, 0.01, steps), mode=mode)
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
-        m = run(scn, d, progress=False)
+        run(Scenario(helix_line(n, 0.01, 10), mode=mode), pathlib.Path(d) / "warm", progress=False)
+        load = time.perf_counter() - t0
+        scn = Scenario(helix_line(n, 0.01, steps), mode=mode)
+        t0 = time.perf_counter()
+        m = run(scn, pathlib.Path(d) / "run", progress=False)
         wall = time.perf_counter() - t0
     return {"n": n, "mode": mode, "steps": m["steps"], "steps_per_s": m["steps"] / wall,
-            "real_time_factor": m["steps"] * scn.dt / wall}
+            "real_time_factor": m["steps"] * scn.dt / wall, "loop_steps_per_s": m["steps"] / m["wall_time_s"],
+            "loop_real_time_factor": m["real_time_factor"], "load_s": load}
 
 
 def exponent(ns, per_step_cost):
@@ -154,7 +172,7 @@ def main(argv=None):
     ap.add_argument("--ros-n", type=int, nargs="*", default=[3, 6, 10, 16])
     ap.add_argument("--ros-steps", type=int, default=1500)
     ap.add_argument("--offline-n", type=int, nargs="*", default=[3, 10, 30, 100])
-    ap.add_argument("--offline-steps", type=int, default=300)
+    ap.add_argument("--offline-steps", type=int, default=6000)
     ap.add_argument("--pings", type=int, default=2000)
     ap.add_argument("--json")
     args = ap.parse_args(argv)
@@ -162,7 +180,9 @@ def main(argv=None):
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import domain_coordinator
     cpus = os.cpu_count() or 1
-    res = {"machine": {"cpus": cpus}}
+    from blf_core import kernels
+    res = {"machine": {"cpus": cpus}, "compiled_kernels": kernels.JIT}
+    print(f"kernels: {'compiled (numba)' if kernels.JIT else 'interpreted (BLF_JIT=0 or no numba)'}", flush=True)
     with domain_coordinator.domain_id() as dom, tempfile.TemporaryDirectory() as tmp:
         env["ROS_DOMAIN_ID"] = str(dom)
         tmp = pathlib.Path(tmp)
@@ -184,15 +204,18 @@ def main(argv=None):
                 res["ros"].append(r)
                 procs = math.ceil(n / k)
                 print(f"ROS lockstep N = {n:>3}: {r['steps_per_s']:7.1f} steps/s ({procs} agent process(es), "
-                      f"{'LeanExecutor' if ex == 'lean' else 'SingleThreadedExecutor'}), peak RSS per agent "
-                      f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB", flush=True)
+                      f"{'LeanExecutor' if ex == 'lean' else 'SingleThreadedExecutor'}), per agent: peak RSS "
+                      f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB, private "
+                      f"{r['peak_private_mb_per_agent'] or float('nan'):.0f} MB", flush=True)
     res["offline"] = []
     for mode in ("centralized", "distributed"):
         for n in args.offline_n:
             r = offline(n, args.offline_steps, mode)
             res["offline"].append(r)
             print(f"offline {mode:<11} N = {n:>3}: {r['steps_per_s']:8.0f} steps/s, "
-                  f"{r['real_time_factor']:7.2f} x real time (dt = 0.01 s)", flush=True)
+                  f"{r['real_time_factor']:7.2f} x real time (dt = 0.01 s, {r['steps']} steps, record written); "
+                  f"loop alone {r['loop_steps_per_s']:8.0f} steps/s; kernels loaded in {r['load_s']:.2f} s",
+                  flush=True)
     res["resolvent"] = []
     for n in sorted(set(args.offline_n) | {300}):
         c = resolvent_cost(n)
