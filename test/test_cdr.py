@@ -1,7 +1,8 @@
 """The lockstep's own CDR codec (blf_agent.cdr) against rclpy's serializer.
 
-The nodes publish bytes made by Codec.encode and read bytes with Codec.decode;
-every other subscriber (recorder, ros2 topic echo) uses rclpy's typesupport.
+The nodes publish and read bytes through ros_common.Wire (cdr.Layout for their own
+layout, Codec for any other); every other subscriber (recorder, ros2 topic echo)
+uses rclpy's typesupport.
 Both directions must agree on every field, for random contents and lengths.
 """
 import numpy as np

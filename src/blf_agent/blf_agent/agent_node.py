@@ -59,6 +59,7 @@ class AgentNode(Node):
         self.scn = scn
         i = scn.graph.index(self.aid)
         self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+        kn.warm_up()                  # load the compiled kernels before connecting (not in step 0)
         self.wire = rc.consensus_wire(self.agent.n)
         self.K = scn.steps
         self.dt = scn.dt

@@ -4,7 +4,9 @@ Creating a generated Python message object and converting it to and from C costs
 more than a lockstep message's whole trip through DDS (profile:
 docs/ARCHITECTURE.md, "Performance"). The nodes therefore subscribe with
 ``raw=True`` and publish ``bytes``; :class:`Codec` reads and writes the wire
-format directly. The bytes are exactly what rclpy's ``serialize_message`` makes
+format directly, field by field, and :class:`Layout` gives the fixed offsets of
+one layout (one frame_id, one set of sequence lengths) so that the nodes'
+``ros_common.Wire`` moves all float64 fields with one numpy view. The bytes are exactly what rclpy's ``serialize_message`` makes
 (``test/test_cdr.py`` checks both directions on random messages), so recorders,
 ``ros2 topic echo`` and every other subscriber see ordinary messages.
 

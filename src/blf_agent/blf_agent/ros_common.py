@@ -31,7 +31,7 @@ from blf_core import kernels as kn
 from blf_core.errors import ConfigError
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
-from .cdr import Codec, Layout
+from .cdr import Layout
 
 NS = "/blf"
 
@@ -56,8 +56,8 @@ def pose_topic(a):
     return f"{NS}/agent_{a}/pose"
 
 
-# the lockstep messages travel serialized: nodes subscribe with raw=True and publish bytes (cdr.py)
-STATE, CONSENSUS, CONTROL = Codec(AgentState), Codec(ConsensusState), Codec(AgentControl)
+# the lockstep messages travel serialized: nodes subscribe with raw=True and publish bytes
+# (STATE_WIRE, CONTROL_WIRE, consensus_wire below; cdr.py)
 
 MARKERS_TOPIC = f"{NS}/markers"
 STATUS_TOPIC = f"{NS}/sim/status"
@@ -418,7 +418,7 @@ class Wire:
     values; *flag* an optional boolean field. Bytes with the layout of our own
     publishers (frame_id "world", the run's sequence lengths) are read and written
     through one float64 view (cdr.Layout); any other layout, e.g. a message typed
-    by hand with ``ros2 topic pub``, goes through the generic :class:`Codec`. Both
+    by hand with ``ros2 topic pub``, goes through the generic :class:`cdr.Codec`. Both
     give the values bit for bit (test_cdr.py).
     """
 

@@ -24,6 +24,12 @@ themselves, so a one-round lockstep can only exchange them one step late: the
 difference term of those two filters uses r(k-1) (0 at k = 0), the output l_i(k)
 uses the agent's own r_i(k). The sum of q stays 0, so l still converges to the
 average (docs/DERIVATIONS.md, "Discrete consensus filters").
+
+Three classes carry this: :class:`ReferenceAgent` is the numpy form, written as
+the paper prints it; :class:`Agent` runs the same arithmetic in the compiled
+kernels of :mod:`blf_core.kernels` (what the ROS agent node and the offline
+engine use); :class:`Swarm` steps N Agents in one kernel call for the offline
+engine. test_kernels.py holds them to each other.
 """
 from dataclasses import dataclass, field
 

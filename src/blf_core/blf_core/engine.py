@@ -25,7 +25,7 @@ import yaml
 
 from . import checker
 from . import kernels as kn
-from .centralized import CentralizedController, position_terms
+from .centralized import CentralizedController
 from .baselines import BASELINES
 from .distributed import Swarm, diag_row
 from .dynamics import COS_THETA_MIN, Plant, check_state

@@ -555,26 +555,23 @@ def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, lam, V, P, U, D
 
 
 def warm_up():
-    """Compile (or load from the cache) every kernel with the argument types the engine and the
-    nodes use: a 10-step offline distributed and centralized run and one Agent step."""
-    import tempfile
-    from .config import Scenario
-    from .distributed import Agent
-    from .engine import run
-    raw = {"name": "warm_up", "dt": 0.01, "horizon": 0.1,
-           "topology": {"agent_ids": [1, 2, 3], "edges": [1, 2, 2, 3]},
-           "trajectory": {"path": {"x": {"sines": [[4.0, 0.5, 0.0]]}}, "offsets": [[0, 0, 0.5 * i] for i in range(3)]},
-           "initial": {"X1": [0.02, 0.5, 1.0], "X2": [0.0] * 3, "X3": [0.0, 0.0] * 3, "X4": [2.0, 0.0] * 3,
-                       "x5": [0.0, 0.0, 0.0]},
-           "gains": {"kb1": 10.0, "ke1": 1.0, "kb3": 12.0, "ke3": 1.0, "kb5": 0.4, "k1": 1e-5, "k2": 10.0,
-                     "k3": 2.2e-5, "k4": 1.0, "k5": 10.0, "k6": 10.0}}
-    with tempfile.TemporaryDirectory() as d:
-        for mode in ("distributed", "centralized"):
-            run(Scenario(raw, mode=mode), d, progress=False)
-    scn = Scenario(raw, mode="distributed")
-    agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
-              for i, a in enumerate(scn.graph.agent_ids)]
-    rows = {a.id: a.publish_row(0, scn.x0[a.i]).copy() for a in agents}
-    for a in agents:
-        a.control_rows([rows[j][M_E1:] for j in a.nbr_ids])
+    """Compile, or load from the cache, every kernel for the argument types the engine and the
+    nodes pass (C-contiguous float64 arrays, int64 indices), on dummy data. The nodes call it
+    before they connect, so that loading (~0.7 s) is not inside the first lockstep step."""
+    n = 3
+    z = np.zeros
+    lam, V = z(n), np.eye(n)
+    P = np.ones(P_LEN)
+    P[P_N] = n
+    ml, sl = msg_len(n), state_len(n)
+    agent_publish(0, 1, z(12), z(3), z(3), z(sl), z(ml))
+    agent_control(0, z(12), z(3), z(3), z(ml), z((1, ml)), np.ones(1), lam, V, np.array([0, 1], dtype=np.int64),
+                  P, z(sl), z(4), z(D_LEN))
+    swarm_control(0, np.arange(1, n + 1, dtype=np.int64), z((n, 12)), z((n, 3)), z((n, 3)), z((n, 3)), z((n, ml)),
+                  z((n, sl)), np.array([0, 1, 3, 4], dtype=np.int64), np.array([1, 0, 2, 1], dtype=np.int64),
+                  np.ones(4), lam, V, np.tile(P, (n, 1)), z((n, 4)), z((n, D_LEN)))
+    rk4_step(z((n, 12)), z((n, 4)), np.ones((n, PLANT_LEN)), 0.01, z((n, 12)))
+    truth(z((n, 12)), z((n, 3)), z((n, 3)), z((n, n)), lam, V, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0, z(n), z((n, 2)))
+    state_fault(z((n, 12)), 1e-3)
+    resolvent_columns(V, np.ones(n), np.array([0, 1], dtype=np.int64), z((n, 2)))
     return JIT

@@ -7,7 +7,8 @@ the offline engine. Prints a table and writes JSON (``--json``).
 - ROS lockstep steps per second for N agents (one process per agent, no MCAP,
   no report) and the peak resident and private memory of each agent process; for N >= 6 also
   with the agents spread over as many processes as there are CPUs
-  (``--agents-per-process``); N = 3 also with SingleThreadedExecutor;
+  (``--agents-per-process``); N = 3 also with SingleThreadedExecutor and with the
+  three agents in one process;
 - offline engine steps per second and real-time factor, both modes, for the paper's
   60 s horizon (whole run with its record, and the stepping loop alone);
 - the per-agent cost of the matrix M = (a_e I + a_b L)^-1 in the printed form
@@ -196,7 +197,7 @@ def main(argv=None):
         for n in args.ros_n:
             runs = [(1, "lean")]
             if n == 3:
-                runs.append((1, "single"))
+                runs += [(1, "single"), (3, "lean")]      # rclpy's executor; all three agents in one process
             if n >= 6 and cpus > 1:
                 runs.append((math.ceil(n / cpus), "lean"))
             for k, ex in runs:
@@ -242,9 +243,11 @@ def main(argv=None):
     n10 = [r for r in res["ros"] if r["n"] == 10 and r["executor"] == "lean"]
     off3 = next((r for r in res["offline"] if r["n"] == 3 and r["mode"] == "distributed"), None)
     print("targets:")
+    n3g = next((r for r in res["ros"] if r["n"] == 3 and r["agents_per_process"] == 3), None)
     if n3:
-        print(f"  ROS N = 3 >= {fl / 3:.0f} steps/s: {n3['steps_per_s']:.0f} -> "
-              f"{'met' if n3['steps_per_s'] >= fl / 3 else 'NOT met'}")
+        print(f"  ROS N = 3 >= {fl / 3:.0f} steps/s: {n3['steps_per_s']:.0f} (one process per agent) -> "
+              f"{'met' if n3['steps_per_s'] >= fl / 3 else 'NOT met'}"
+              + (f"; {n3g['steps_per_s']:.0f} with the three agents in one process" if n3g else ""))
     if n10:
         best = max(n10, key=lambda r: r["steps_per_s"])
         print(f"  ROS N = 10 >= 200 steps/s: {best['steps_per_s']:.0f} ({math.ceil(10 / best['agents_per_process'])} "

@@ -56,6 +56,7 @@ class SimNode(Node):
         self.ids = list(scn.graph.agent_ids)
         self.K, self.dt = scn.steps, scn.dt
         self.plant = Plant(scn.x0, scn.params)
+        kernels.warm_up()             # load the compiled kernels before the agents connect (not in step 0)
         self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
         self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
         self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
