@@ -5,15 +5,18 @@ Why: at N = 3 a step of the numpy form is ~60 small numpy calls per agent (1-3 u
 of call overhead each, ~0.2 ms per agent-step); the same arithmetic as compiled
 loops costs a few microseconds. The numpy forms stay the readable reference
 (:class:`blf_core.distributed.ReferenceAgent`, :func:`blf_core.dynamics.derivative`,
-:func:`blf_core.centralized.position_terms`); test_kernels.py checks every kernel
-against them over whole runs.
+:func:`blf_core.centralized.position_terms`); test_kernels.py checks the agent
+kernels against ReferenceAgent along whole runs and the plant and truth kernels
+against the numpy forms on random states.
 
 One source, two ways to run it: with numba installed (and ``BLF_JIT`` not ``0``)
 every function here is ``numba.njit(cache=True)``-compiled; otherwise the very
 same functions run as plain Python (slow, but the same numbers). The kernels use
 only + - * /, comparisons and ``math`` functions on float64 scalars, in a fixed
 order, with no reductions handed to BLAS and no fast-math, so the compiled and the
-interpreted run give bit-identical results (test_kernels.py checks that too), and the ROS
+interpreted run give bit-identical results (test_kernels.py checks that too; with
+error_model="numpy" a division by zero would give inf/nan compiled but raise
+interpreted: every divisor is checked non-zero first), and the ROS
 agent nodes, which call the same compiled kernel through :class:`Agent`, give the
 offline engine's numbers bit for bit.
 
