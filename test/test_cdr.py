@@ -135,3 +135,10 @@ def test_codec_rejects_what_it_cannot_encode():
         Codec(AgentControl).encode({**random_values(AgentControl, np.random.default_rng(1)), "torque": [1.0, 2.0]})
     with pytest.raises(ValueError, match="not little-endian CDR"):
         Codec(AgentState).decode(b"\x00\x00\x00\x00" + bytes(128))
+
+
+def test_clock_bytes_are_an_ordinary_clock_message():
+    for t in (0.0, 1.25, 59.99, 12345.678):
+        m = deserialize_message(rc.clock_cdr(t), Clock)
+        assert (m.clock.sec, m.clock.nanosec) == rc._stamp(t)
+        assert rc.clock_cdr(t) == serialize_message(m)

@@ -30,6 +30,7 @@ from blf_core import config as cfg
 from blf_core import kernels as kn
 from blf_core.errors import ConfigError
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
+from rosgraph_msgs.msg import Clock
 
 from .cdr import Layout
 
@@ -461,6 +462,16 @@ class Wire:
         m = self.codec.decode(data)
         v = np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in self.floats])
         return int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False
+
+
+_CLOCK = Layout(Clock, {"clock": {"sec": 0, "nanosec": 0}})
+
+
+def clock_cdr(t):
+    """The serialized rosgraph_msgs/Clock of simulated time t (s)."""
+    buf = bytearray(_CLOCK.template)
+    _STAMP.pack_into(buf, _CLOCK.offset("clock.sec"), *_stamp(t))
+    return bytes(buf)
 
 
 STATE_WIRE = Wire(AgentState, ["position", "velocity", "euler", "body_rates"])

@@ -132,9 +132,7 @@ class SimNode(Node):
         k, x, t = self.step, self.plant.x, self.step * self.dt
         for i, a in enumerate(self.ids):
             self.pub_state[a].publish(rc.STATE_WIRE.encode(t, k, a, x[i]))
-        clk = Clock()
-        rc.stamp_of(clk.clock, t)
-        self.pub_clock.publish(clk)
+        self.pub_clock.publish(rc.clock_cdr(t))
         if k % self.viz_every == 0:
             self.publish_viz(t)
         if k >= self.next_report:
