@@ -147,3 +147,48 @@ def test_kernel_faults_raise_the_named_exceptions():
     pd, vd, ad = scn.trajectory(0.0)
     with pytest.raises(BarrierViolation, match=r"agent \d: barrier margin a_b1"):
         swarm(0, x, pd, vd, ad)
+
+
+WARM_CHECK = """
+import sys, pathlib, tempfile
+import numpy as np
+sys.path.insert(0, sys.argv[1])
+from test_kernels import ROOT, uneven
+from blf_agent import ros_common as rc
+from blf_core import kernels as kn
+from blf_core.config import load_scenario
+from blf_core.distributed import Agent
+from blf_core.engine import run
+names = ["agent_publish", "agent_control", "swarm_control", "rk4_step", "truth", "state_fault", "resolvent_columns"]
+kn.warm_up()
+before = {n: list(getattr(kn, n).signatures) for n in names}
+with tempfile.TemporaryDirectory() as d:
+    for mode in ("distributed", "centralized"):
+        run(load_scenario(ROOT / "config/s1_distributed.yaml", ["horizon=0.05"], mode), pathlib.Path(d) / mode,
+            progress=False)
+scn = uneven(5)
+agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+          for i, a in enumerate(scn.graph.agent_ids)]
+wire = rc.consensus_wire(scn.n)
+sent = {}
+for a in agents:                               # the agent node's path: Wire bytes in and out
+    x = rc.STATE_WIRE.decode(rc.STATE_WIRE.encode(0.0, 0, a.id, scn.x0[a.i]))[2]
+    sent[a.id] = wire.encode(0.0, 0, a.id, a.publish_row(0, x)[kn.M_E1:])
+for a in agents:
+    a.control_rows([wire.decode(sent[j])[2] for j in a.nbr_ids])
+    a.resolvent_columns(np.ones(scn.n))
+after = {n: list(getattr(kn, n).signatures) for n in names}
+new = {n: [s for s in after[n] if s not in before[n]] for n in names}
+print({n: [str(s) for s in v] for n, v in new.items() if v} or "OK")
+"""
+
+
+@pytest.mark.skipif(not kn.JIT, reason="numba is not installed: nothing is compiled")
+def test_warm_up_compiles_every_signature_the_engine_and_the_nodes_use():
+    """The nodes call kernels.warm_up before they connect; if a run then passed other array
+    types (layout, read-only, dtype), numba would compile inside the lockstep's first step.
+    In a fresh process, so that no earlier test has compiled anything."""
+    r = subprocess.run([sys.executable, "-c", WARM_CHECK, str(pathlib.Path(__file__).parent)], capture_output=True,
+                       text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert r.stdout.strip() == "OK", r.stdout

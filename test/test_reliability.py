@@ -155,7 +155,10 @@ def started(sim_log):
 
 @pytest.mark.timeout(180)
 def test_restarted_agent_fails_the_run_clearly(tmp_path):
-    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 5.0)
+    # premise: the restarted agent is up before the simulator's step timeout ends the run for
+    # another reason; a new agent process takes 2-4 s here (Python, rclpy, numba and loading the
+    # compiled kernels ~0.8 s, discovery), more on a loaded machine: 15 s leaves room for that
+    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 15.0)
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
     new = None
     try:
