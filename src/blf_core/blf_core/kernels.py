@@ -261,17 +261,24 @@ def truth(X, PD, VD, L, lam, V, kb1, ke1, k1, kb3, ke3, k3, alpha2, alpha4):
 def resolvent_columns(V, d, cols, out):
     """Columns *cols* of M = (a_e I + a_b L)^-1 = V diag(1/d) V^T into out (N, len(cols)),
     d = a_e + a_b lambda: O(N^2 len(cols)) instead of the printed O(N^3) inversion (eqs. 37, 40)."""
-    n = V.shape[0]
-    inv = np.empty(n)
-    for k in range(n):
-        inv[k] = 1.0 / d[k]
-    for c in range(cols.shape[0]):
-        cc = cols[c]
-        for r in range(n):
-            s = 0.0
-            for k in range(n):
-                s += V[r, k] * inv[k] * V[cc, k]
-            out[r, c] = s
+    n, m = V.shape[0], cols.shape[0]
+    Wc = np.empty((m, n))                   # Wc[c, k] = V[cols[c], k] / d[k]
+    for c in range(m):
+        for k in range(n):
+            Wc[c, k] = V[cols[c], k] / d[k]
+    n4 = n - n % 4
+    for r in range(n):                      # out[r, c] = sum_k V[r, k] Wc[c, k], rows read in order
+        for c in range(m):
+            # four partial sums: independent additions, not one chain of N dependent ones
+            s0 = s1 = s2 = s3 = 0.0
+            for k in range(0, n4, 4):
+                s0 += V[r, k] * Wc[c, k]
+                s1 += V[r, k + 1] * Wc[c, k + 1]
+                s2 += V[r, k + 2] * Wc[c, k + 2]
+                s3 += V[r, k + 3] * Wc[c, k + 3]
+            for k in range(n4, n):
+                s0 += V[r, k] * Wc[c, k]
+            out[r, c] = (s0 + s1) + (s2 + s3)
 
 
 @kernel
