@@ -58,11 +58,6 @@ def kernel(fn):
     return fn
 
 
-def py_func(fn):
-    """The plain-Python form of a kernel (for the compiled-equals-interpreted test)."""
-    return getattr(fn, "py_func", fn)
-
-
 # ---------------------------------------------------------------- layouts
 M_STEP, M_ID, M_E1, M_E3, M_E1D, M_E3D = 0, 1, 2, 3, 5, 6
 M_QAB1, M_QAE1, M_RAE1, M_QAB3, M_QAE3, M_RAE3, M_QA2 = 8, 9, 10, 11, 12, 13, 14
@@ -152,6 +147,14 @@ def derivative(x, u, om, pp, out):
 
 
 @kernel
+def _stage(x, h, k_prev, u, om, pp, y, k_out):
+    """One RK4 stage: k_out = xdot at y = x + h k_prev (y is scratch space)."""
+    for c in range(12):
+        y[c] = x[c] + h * k_prev[c]
+    derivative(y, u, om, pp, k_out)
+
+
+@kernel
 def rk4_step(X, U, PP, dt, out):
     """One RK4 step of N agents: X (N, 12), U (N, 4) held, PP (N, PLANT_LEN) -> out (N, 12)."""
     n = X.shape[0]
@@ -165,15 +168,9 @@ def rk4_step(X, U, PP, dt, out):
         x, u, pp = X[i], U[i], PP[i]
         om = omega_r(u, pp)
         derivative(x, u, om, pp, k1)
-        for c in range(12):
-            y[c] = x[c] + h * k1[c]
-        derivative(y, u, om, pp, k2)
-        for c in range(12):
-            y[c] = x[c] + h * k2[c]
-        derivative(y, u, om, pp, k3)
-        for c in range(12):
-            y[c] = x[c] + dt * k3[c]
-        derivative(y, u, om, pp, k4)
+        _stage(x, h, k1, u, om, pp, y, k2)
+        _stage(x, h, k2, u, om, pp, y, k3)
+        _stage(x, dt, k3, u, om, pp, y, k4)
         s = dt / 6.0
         for c in range(12):
             out[i, c] = x[c] + s * (k1[c] + 2.0 * k2[c] + 2.0 * k3[c] + k4[c])
@@ -200,60 +197,54 @@ def truth(X, PD, VD, L, lam, V, kb1, ke1, k1, kb3, ke3, k3, alpha2, alpha4):
     are positive also alpha2 (N,) and alpha4 (N, 2) of eqs. (19)/(31) (filled in place)
     and True as the fifth value (engine.truth_terms)."""
     n = X.shape[0]
-    e1 = np.empty(n)
-    e3 = np.empty((n, 2))
+    E = np.empty((n, 3))                    # columns: E1 (altitude), E3 (x, y)
     for i in range(n):
-        e1[i] = X[i, 2] - PD[i, 2]
-        e3[i, 0] = X[i, 0] - PD[i, 0]
-        e3[i, 1] = X[i, 1] - PD[i, 1]
+        E[i, 0] = X[i, 2] - PD[i, 2]
+        E[i, 1] = X[i, 0] - PD[i, 0]
+        E[i, 2] = X[i, 1] - PD[i, 1]
+    LE = np.empty((n, 3))
+    _product(L, E, False, LE)
     s1 = 0.0
     s3 = 0.0
     l1 = 0.0
     l3 = 0.0
     for i in range(n):
-        s1 += e1[i] * e1[i]
-        s3 += e3[i, 0] * e3[i, 0] + e3[i, 1] * e3[i, 1]
-        a = 0.0
-        bx = 0.0
-        by = 0.0
-        for j in range(n):
-            a += L[i, j] * e1[j]
-            bx += L[i, j] * e3[j, 0]
-            by += L[i, j] * e3[j, 1]
-        l1 += e1[i] * a
-        l3 += e3[i, 0] * bx + e3[i, 1] * by
+        s1 += E[i, 0] * E[i, 0]
+        s3 += E[i, 1] * E[i, 1] + E[i, 2] * E[i, 2]
+        l1 += E[i, 0] * LE[i, 0]
+        l3 += E[i, 1] * LE[i, 1] + E[i, 2] * LE[i, 2]
     ab1, ae1 = kb1 * kb1 - s1, ke1 * ke1 - l1
     ab3, ae3 = kb3 * kb3 - s3, ke3 * ke3 - l3
     if not (ab1 > 0.0 and ae1 > 0.0 and ab3 > 0.0 and ae3 > 0.0):
         return ab1, ae1, ab3, ae3, False
     # M E = V ((V^T E) / (a_e + a_b lambda)), the resolvent applied without forming it
-    y1 = np.empty(n)
-    y3 = np.empty((n, 2))
+    Y = np.empty((n, 3))
+    _product(V, E, True, Y)
     for k in range(n):
-        a = 0.0
-        bx = 0.0
-        by = 0.0
-        for j in range(n):
-            a += V[j, k] * e1[j]
-            bx += V[j, k] * e3[j, 0]
-            by += V[j, k] * e3[j, 1]
         d1 = ae1 + ab1 * lam[k]
         d3 = ae3 + ab3 * lam[k]
-        y1[k] = a / d1
-        y3[k, 0] = bx / d3
-        y3[k, 1] = by / d3
+        Y[k, 0] = Y[k, 0] / d1
+        Y[k, 1] = Y[k, 1] / d3
+        Y[k, 2] = Y[k, 2] / d3
+    ME = np.empty((n, 3))
+    _product(V, Y, False, ME)
     for i in range(n):
-        a = 0.0
-        bx = 0.0
-        by = 0.0
-        for k in range(n):
-            a += V[i, k] * y1[k]
-            bx += V[i, k] * y3[k, 0]
-            by += V[i, k] * y3[k, 1]
-        alpha2[i] = VD[i, 2] - k1 * ab1 * ae1 * a
-        alpha4[i, 0] = VD[i, 0] - k3 * ab3 * ae3 * bx
-        alpha4[i, 1] = VD[i, 1] - k3 * ab3 * ae3 * by
+        alpha2[i] = VD[i, 2] - k1 * ab1 * ae1 * ME[i, 0]
+        alpha4[i, 0] = VD[i, 0] - k3 * ab3 * ae3 * ME[i, 1]
+        alpha4[i, 1] = VD[i, 1] - k3 * ab3 * ae3 * ME[i, 2]
     return ab1, ae1, ab3, ae3, True
+
+
+@kernel
+def _product(A, B, transpose, out):
+    """out = A B (A^T B if *transpose*) for square A (N, N) and B (N, m), each sum in index order."""
+    n, m = B.shape
+    for i in range(n):
+        for c in range(m):
+            s = 0.0
+            for j in range(n):
+                s += (A[j, i] if transpose else A[i, j]) * B[j, c]
+            out[i, c] = s
 
 
 # ---------------------------------------------------------------- distributed agent (Table 1, Sections IV-V)
@@ -304,6 +295,19 @@ def agent_publish(step, agent_id, x, pd, vd, S, out):
 
 
 @kernel
+def _backward_difference(v, prev, prev2, count, dt, out):
+    """d/dt of a 3-vector v from its *count* previous samples prev, prev2 (laws.BackwardDifference:
+    second order once two exist, first order with one, 0 at the first sample)."""
+    for c in range(3):
+        if count >= 2.0:
+            out[c] = (3.0 * v[c] - 4.0 * prev[c] + prev2[c]) / (2.0 * dt)
+        elif count == 1.0:
+            out[c] = (v[c] - prev[c]) / dt
+        else:
+            out[c] = 0.0
+
+
+@kernel
 def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
     """Control of agent index i at step k; advances its state S to k + 1.
 
@@ -336,21 +340,31 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
     e1, e3x, e3y = me[M_E1], me[M_E3], me[M_E3 + 1]
     e1d, e3dx, e3dy = me[M_E1D], me[M_E3D], me[M_E3D + 1]
     q_ab1, q_ae1, q_ab3, q_ae3 = S[S_QAB1], S[S_QAE1], S[S_QAB3], S[S_QAE3]
-    W = 0.0
-    for j in range(deg):
-        W += w[j]
     e3sq = e3x * e3x + e3y * e3y
-    # ---- Table 1 steps 1-2 and the same for the translational part (Section IV-B.1)
+    # ---- one pass over the neighbours: Table 1 steps 1-2 and the same for the translational
+    # part (Section IV-B.1), the sums of the estimates' derivatives and of (L E)_i
+    W = 0.0                     # sum_j a_ij
     dq_ab1 = 0.0
     dq_ae1 = 0.0
     dq_ab3 = 0.0
     dq_ae3 = 0.0
     r_ae1 = 0.0
     r_ae3 = 0.0
+    s1 = 0.0                    # sum_j a_ij (e1 - e1j)(e1d - e1dj)
+    s3 = 0.0
+    se1 = 0.0                   # sum_j a_ij e1j
+    se3x = 0.0
+    se3y = 0.0
     for j in range(deg):
         a = w[j]
         m = nb[j]
         e1j, e3jx, e3jy = m[M_E1], m[M_E3], m[M_E3 + 1]
+        W += a
+        s1 += a * ((e1 - e1j) * (e1d - m[M_E1D]))
+        s3 += a * ((e3x - e3jx) * (e3dx - m[M_E3D]) + (e3y - e3jy) * (e3dy - m[M_E3D + 1]))
+        se1 += a * e1j
+        se3x += a * e3jx
+        se3y += a * e3jy
         dq_ab1 += a * (m[M_QAB1] - q_ab1) + a * (e1j * e1j - e1 * e1)
         dq_ae1 += a * (m[M_QAE1] - q_ae1) + a * (m[M_RAE1] - S[S_RAE1])
         dq_ab3 += a * (m[M_QAB3] - q_ab3) + a * ((e3jx * e3jx + e3jy * e3jy) - e3sq)
@@ -372,12 +386,6 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
         return BAD_AE3, ae3
 
     # ---- exact time derivatives of the estimates (docs/DERIVATIONS.md, "Time derivatives")
-    s1 = 0.0
-    s3 = 0.0
-    for j in range(deg):
-        m = nb[j]
-        s1 += w[j] * ((e1 - m[M_E1]) * (e1d - m[M_E1D]))
-        s3 += w[j] * ((e3x - m[M_E3]) * (e3dx - m[M_E3D]) + (e3y - m[M_E3 + 1]) * (e3dy - m[M_E3D + 1]))
     ab1d = -nf * (dq_ab1 + 2.0 * e1 * e1d)
     ae1d = -0.5 * nf * (dq_ae1 + 2.0 * s1)
     ab3d = -nf * (dq_ab3 + 2.0 * (e3x * e3dx + e3y * e3dy))
@@ -436,13 +444,6 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
     cc = math.cos(phi) * math.cos(theta)
     if abs(cc) < B2_MIN:
         return B2_SINGULAR, cc
-    se1 = 0.0
-    se3x = 0.0
-    se3y = 0.0
-    for j in range(deg):
-        se1 += w[j] * nb[j, M_E1]
-        se3x += w[j] * nb[j, M_E3]
-        se3y += w[j] * nb[j, M_E3 + 1]
     mass = P[PLANT_P + PP_MASS]
     u1 = mass / cc * (alpha2_dot - e1 / ab1 - (W * e1 - se1) / ae1 - P[P_K2] * e2 + G)
     # ---- eqs. (40), (38): translational
@@ -479,24 +480,16 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
     sp, cp = math.sin(phi), math.cos(phi)
     st, ct = math.sin(theta), math.cos(theta)
     cnt = S[S_COUNT]
-    x5d = (phi_d, theta_d, psi_d)
-    xd_dot = np.zeros(3)
-    for c in range(3):
-        if cnt >= 2.0:
-            xd_dot[c] = (3.0 * x5d[c] - 4.0 * S[S_X5D1 + c] + S[S_X5D2 + c]) / (2.0 * dt)
-        elif cnt == 1.0:
-            xd_dot[c] = (x5d[c] - S[S_X5D1 + c]) / dt
+    x5d = np.array([phi_d, theta_d, psi_d])
+    xd_dot = np.empty(3)
+    _backward_difference(x5d, S[S_X5D1:S_X5D1 + 3], S[S_X5D2:S_X5D2 + 3], cnt, dt, xd_dot)
     k5w = P[P_K5] * ab5
     b0 = xd_dot[0] - k5w * e50                          # g A6 = xdot_5d - k5 a_b5 e5, eq. (45)
     b1 = xd_dot[1] - k5w * e51
     b2 = xd_dot[2] - k5w * e52
-    A6 = (b0 - st * b2, cp * b1 + sp * ct * b2, -sp * b1 + cp * ct * b2)
-    A6_dot = np.zeros(3)
-    for c in range(3):
-        if cnt >= 2.0:
-            A6_dot[c] = (3.0 * A6[c] - 4.0 * S[S_A61 + c] + S[S_A62 + c]) / (2.0 * dt)
-        elif cnt == 1.0:
-            A6_dot[c] = (A6[c] - S[S_A61 + c]) / dt
+    A6 = np.array([b0 - st * b2, cp * b1 + sp * ct * b2, -sp * b1 + cp * ct * b2])
+    A6_dot = np.empty(3)
+    _backward_difference(A6, S[S_A61:S_A61 + 3], S[S_A62:S_A62 + 3], cnt, dt, A6_dot)
     p, q, r = x[9], x[10], x[11]
     a1, a2, a3, a4, a5 = pp[PP_A1], pp[PP_A1 + 1], pp[PP_A1 + 2], pp[PP_A1 + 3], pp[PP_A1 + 4]
     f0 = a1 * q * r - a2 * om * q                    # f(x6) of eq. (6) (dynamics.rate_drift)
