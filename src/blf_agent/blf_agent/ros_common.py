@@ -434,7 +434,6 @@ class Wire:
                 else:
                     sample[name] = 0
         self.layout = Layout(msg_type, sample)
-        self.codec = self.layout.codec
         self.floats, self.flag = list(floats), flag
         self.idx = self.layout.doubles(self.floats)
         self.size = len(self.idx)
@@ -459,7 +458,7 @@ class Wire:
             v = np.frombuffer(data, "<f8", self.layout.n_doubles, 4)[self.idx]
             return (_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0], v,
                     bool(data[self.o_flag]) if self.o_flag is not None else False)
-        m = self.codec.decode(data)
+        m = self.layout.codec.decode(data)
         v = np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in self.floats])
         return int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False
 

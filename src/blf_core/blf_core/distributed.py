@@ -436,11 +436,14 @@ class Swarm:
 
 
 def diag_row(d, out):
-    """Write an Agent.last-style dict *d* into the diagnostics row *out* (the inverse of diag_dict)."""
-    out[kn.D_AB1], out[kn.D_AE1], out[kn.D_AB3], out[kn.D_AE3] = d["ab1"], d["ae1"], d["ab3"], d["ae3"]
-    out[kn.D_ALPHA2] = d["alpha2"]
-    out[kn.D_ALPHA4:kn.D_ALPHA4 + 2] = d["alpha4"]
-    out[kn.D_X5D:kn.D_X5D + 3] = d["x5d"]
-    out[kn.D_AB5] = d["ab5"]
-    out[kn.D_SAT] = float(d["saturated"])
+    """Write an Agent.last-style dict *d* into diagnostics *out* (the inverse of diag_dict): one
+    row (kernels.D_LEN,), or a block (N, D_LEN) when the entries of *d* are per-agent arrays
+    (scalars are broadcast to every row)."""
+    out[..., kn.D_AB1], out[..., kn.D_AE1], out[..., kn.D_AB3], out[..., kn.D_AE3] = (
+        d["ab1"], d["ae1"], d["ab3"], d["ae3"])
+    out[..., kn.D_ALPHA2] = d["alpha2"]
+    out[..., kn.D_ALPHA4:kn.D_ALPHA4 + 2] = d["alpha4"]
+    out[..., kn.D_X5D:kn.D_X5D + 3] = d["x5d"]
+    out[..., kn.D_AB5] = d["ab5"]
+    out[..., kn.D_SAT] = np.asarray(d["saturated"], dtype=float)
     return out

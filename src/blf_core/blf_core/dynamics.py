@@ -151,18 +151,23 @@ def derivative(x, u, omega_r, pa):
 
 
 def check_state(x, step=None, t=None, agent_ids=None):
-    """Raise :class:`NumericalFault` on a non-finite state or a singular attitude."""
+    """Raise :class:`NumericalFault` on a non-finite state or a singular attitude.
+
+    The test itself is the compiled :func:`kernels.state_fault` (a few us per step); the
+    message is built only when it fails.
+    """
+    x = np.ascontiguousarray(x, dtype=float)
+    code, i = kernels.state_fault(x, COS_THETA_MIN)
+    if code == 0:
+        return
     ids = agent_ids or list(range(1, x.shape[0] + 1))
-    bad = ~np.all(np.isfinite(x), axis=1)
-    if np.any(bad):
-        i = int(np.flatnonzero(bad)[0])
+    if code == 1:
         raise NumericalFault(f"non-finite state of agent {ids[i]} at step {step} (t = {t}): {x[i].tolist()}",
                              step, t)
     ct = np.abs(np.cos(x[:, 7]))
-    if np.any(ct < COS_THETA_MIN):
-        i = int(np.argmin(ct))
-        raise NumericalFault(f"singular attitude of agent {ids[i]} at step {step} (t = {t}): "
-                             f"theta = {x[i, 7]:.6g} rad, |cos(theta)| = {ct[i]:.3g} < {COS_THETA_MIN}", step, t)
+    i = int(np.argmin(ct))                  # the most singular agent
+    raise NumericalFault(f"singular attitude of agent {ids[i]} at step {step} (t = {t}): "
+                         f"theta = {x[i, 7]:.6g} rad, |cos(theta)| = {ct[i]:.3g} < {COS_THETA_MIN}", step, t)
 
 
 class Plant:

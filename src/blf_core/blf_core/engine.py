@@ -28,7 +28,7 @@ from . import kernels as kn
 from .centralized import CentralizedController
 from .baselines import BASELINES
 from .distributed import Swarm, diag_row
-from .dynamics import COS_THETA_MIN, Plant, check_state
+from .dynamics import Plant, check_state
 from .errors import BarrierViolation, BlfError, RunStopped
 from .laws import require_positive
 from .metrics import _clean, summarize_table
@@ -194,12 +194,7 @@ class Controllers:
         desired values of the step (evaluated if not given)."""
         if self.central is not None:
             u, d = self.central(step, x)
-            D = self.D
-            for i in range(self.scn.n):
-                diag_row({"x5d": d["x5d"][i], "ab5": d["ab5"][i], "saturated": d["saturated"][i],
-                          "ab1": d["ab1"], "ae1": d["ae1"], "ab3": d["ab3"], "ae3": d["ae3"],
-                          "alpha2": d["alpha2"][i], "alpha4": d["alpha4"][i]}, D[i])
-            return u, D
+            return u, diag_row(d, self.D)
         if pd is None:
             pd, vd, ad = self.scn.trajectory(step * self.scn.dt)
         return self.swarm(step, x, pd, vd, ad)
@@ -243,15 +238,10 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     completed, reason, t0 = False, None, time.perf_counter()
     try:
         traj = scn.trajectory
-        vd, ad = np.empty((scn.n, 3)), np.empty((scn.n, 3))
         for k in range(K + 1):
             x = plant.x
-            if kn.state_fault(x, COS_THETA_MIN)[0]:
-                check_state(x, k, k * dt, rec.ids)           # raises, with the message
-            pos, vel, acc = traj.shared(k * dt)
-            pd = pos + traj.offsets
-            vd[:] = vel
-            ad[:] = acc
+            check_state(x, k, k * dt, rec.ids)
+            pd, vd, ad = traj(k * dt)
             truth = truth_terms(scn, k, x, pd, vd)
             if blf:
                 check_truth(truth, k, k * dt)

@@ -129,7 +129,10 @@ class Trajectory:
     def __call__(self, t):
         """Desired (pos, vel, acc) of all agents at t, each shape (N, 3)."""
         pos, vel, acc = self.shared(t)
-        return pos + self.offsets, np.broadcast_to(vel, (self.n, 3)).copy(), np.broadcast_to(acc, (self.n, 3)).copy()
+        vd, ad = np.empty((self.n, 3)), np.empty((self.n, 3))
+        vd[:] = vel
+        ad[:] = acc
+        return pos + self.offsets, vd, ad
 
     def agent(self, i, t):
         """Desired (pos, vel, acc) of agent index i at t, each shape (3,)."""

@@ -28,7 +28,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 
 from blf_agent import ros_common as rc
 from blf_agent.ros_common import Finished
-from blf_core.dynamics import COS_THETA_MIN, Plant, check_state
+from blf_core.dynamics import Plant, check_state
 from blf_core import kernels
 from blf_core.engine import Recorder, check_truth, truth_terms
 from blf_core.errors import BlfError, ConfigError, RunStopped
@@ -122,10 +122,7 @@ class SimNode(Node):
     def desired(self, k):
         """(pd, vd) (N, 3) of step k, evaluated once per step (truth and record share them)."""
         if self._desired[0] != k:
-            pos, vel, _ = self.scn.trajectory.shared(k * self.dt)
-            vd = np.empty((len(self.ids), 3))
-            vd[:] = vel
-            self._desired = (k, pos + self.scn.trajectory.offsets, vd)
+            self._desired = (k, *self.scn.trajectory(k * self.dt)[:2])
         return self._desired[1:]
 
     def publish_states(self):
@@ -160,8 +157,7 @@ class SimNode(Node):
             if k == self.K:
                 self.finish()
             self.plant.step(u, self.dt)
-            if kernels.state_fault(self.plant.x, COS_THETA_MIN)[0]:
-                check_state(self.plant.x, k + 1, (k + 1) * self.dt, self.ids)     # raises, with the message
+            check_state(self.plant.x, k + 1, (k + 1) * self.dt, self.ids)
             self.controls = {}
             self.step = k + 1
             self.last_progress = time.monotonic()
