@@ -1,0 +1,231 @@
+"""The step protocol: which message a node may use, and when a step may advance.
+
+A swarm run is a conversation between one plant side (the simulator node, or the
+offline engine's plant) and N agents. The protocol objects here decide, from the
+messages offered to them, what a node does next; they know nothing of ROS, of
+the control law or of the wire encoding, so the agent node, the simulator node
+and the offline engine drive the same objects and are unit-tested without rclpy
+(test/test_protocol.py).
+
+Lockstep of step k (the default timing; a run is deterministic and equals the
+offline run bit for bit):
+
+1. the plant side publishes every agent's state k;
+2. agent a, holding its state k, publishes its consensus message k;
+3. agent a, holding the consensus messages k of all its graph neighbours,
+   computes its control k (advancing its filters) and publishes it;
+4. the plant side, holding every agent's control k, records step k and
+   integrates to k + 1.
+
+Every message carries its step. Offers are classified (:class:`Offer`): a
+message of an earlier step, or a second message for a step and sender already
+held, is dropped; a message of a later step is buffered until its step comes; a
+message from a sender that is not expected (not a neighbour, not an agent of
+the run) is dropped. An agent that receives a state of step k > 0 before any
+state 0 was restarted into a running swarm: :class:`JoinedRunningSwarm`.
+``missing()`` names exactly what the current step still waits for, and
+``overdue(timeout)`` returns that text once nothing has advanced for *timeout*
+seconds of the protocol's clock.
+
+Interface for other timings: a protocol object has ``offer_*`` methods that
+classify and hold messages, ``next_work()`` (agent side: ``Work`` items for the
+node to carry out, in order) or ``complete()`` / ``take()`` (plant side),
+``missing()``, ``overdue()`` and ``finished``. An asynchronous protocol keeps the
+same methods, holding the latest message per sender instead of one per step and
+producing work on its own clock.
+"""
+import enum
+import time
+from collections import namedtuple
+
+from .errors import RunStopped
+
+
+class Offer(enum.Enum):
+    """What a protocol did with an offered message."""
+
+    ACCEPTED = "accepted"        # held (for the current or a later step)
+    LATE = "late"                # its step is already past
+    DUPLICATE = "duplicate"      # a message of that step and sender is already held or used
+    FOREIGN = "foreign"          # not from a sender this node listens to
+    NOT_STARTED = "not started"  # the plant side has not started the run yet
+
+
+class JoinedRunningSwarm(RunStopped):
+    """An agent saw a state of step k > 0 before step 0: it was (re)started into a running swarm."""
+
+
+Work = namedtuple("Work", "kind step payload")
+"""One thing an agent node must do now: ``kind`` is ``"publish"`` (payload: its own
+state of ``step``; publish the consensus message of that step) or ``"control"``
+(payload: the neighbours' messages of ``step`` in the order of ``neighbour_ids``;
+compute and publish the control of that step)."""
+
+
+class _Clocked:
+    """Progress bookkeeping shared by both sides: the time of the last advance."""
+
+    def __init__(self, clock):
+        self.clock = clock or time.monotonic
+        self.last_progress = self.clock()
+
+    def progressed(self):
+        self.last_progress = self.clock()
+
+    def overdue(self, timeout):
+        """``missing()`` once nothing advanced for more than *timeout* s, else None."""
+        if self.clock() - self.last_progress <= timeout:
+            return None
+        return self.missing()
+
+
+class AgentLockstep(_Clocked):
+    """The agent side of the lockstep for agent *agent_id* with graph neighbours
+    *neighbour_ids*, over steps 0..*last_step*.
+
+    Drive it with ``offer_state`` / ``offer_neighbour`` as messages arrive, then
+    carry out every ``next_work()`` item until it returns None.
+    """
+
+    def __init__(self, agent_id, neighbour_ids, last_step, clock=None):
+        super().__init__(clock)
+        self.agent_id = agent_id
+        self.neighbour_ids = list(neighbour_ids)
+        self._nbrs = frozenset(self.neighbour_ids)
+        self.last_step = int(last_step)
+        self.step = 0                 # the step whose state we wait for / whose control we owe
+        self.published = False        # the consensus message of self.step is out
+        self.states = {}              # step -> own state
+        self.inbox = {}               # step -> {neighbour id: message}
+        self.started = False          # a state of step 0 was seen
+
+    @property
+    def finished(self):
+        """The control of the last step is done."""
+        return self.step > self.last_step
+
+    def offer_state(self, step, state):
+        """Offer the agent's own state of *step*; raises :class:`JoinedRunningSwarm`."""
+        if step < self.step or (step == self.step and self.published):
+            return Offer.LATE if step < self.step else Offer.DUPLICATE
+        if step in self.states:
+            return Offer.DUPLICATE
+        if not self.started:
+            if step > 0:
+                raise JoinedRunningSwarm(
+                    f"agent {self.agent_id}: joined a running swarm at step {step} (expected step 0): restarting an "
+                    "agent mid-run is not supported; restart the whole run")
+            self.started = True
+        self.states[step] = state
+        return Offer.ACCEPTED
+
+    def offer_neighbour(self, step, sender, message):
+        """Offer neighbour *sender*'s consensus message of *step*."""
+        if sender not in self._nbrs:
+            return Offer.FOREIGN
+        if step < self.step:
+            return Offer.LATE
+        held = self.inbox.setdefault(step, {})
+        if sender in held:
+            return Offer.DUPLICATE
+        held[sender] = message
+        return Offer.ACCEPTED
+
+    def next_work(self):
+        """The next :data:`Work` item the node must carry out now, or None (wait)."""
+        if self.finished:
+            return None
+        k = self.step
+        if not self.published:
+            state = self.states.pop(k, None)
+            if state is None:
+                return None
+            self.published = True
+            return Work("publish", k, state)
+        have = self.inbox.get(k, {})
+        if len(have) < len(self.neighbour_ids):
+            return None
+        self.inbox.pop(k, None)
+        self.step, self.published = k + 1, False
+        self.progressed()
+        return Work("control", k, [have[j] for j in self.neighbour_ids])
+
+    def missing(self):
+        """What the current step waits for, as words."""
+        if self.finished:
+            return "nothing (finished)"
+        if not self.published:
+            return f"state of step {self.step} from the simulator"
+        have = self.inbox.get(self.step, {})
+        return f"consensus of step {self.step} from neighbour(s) {[j for j in self.neighbour_ids if j not in have]}"
+
+
+class PlantLockstep(_Clocked):
+    """The plant side of the lockstep (simulator node, offline engine) for the
+    agents *agent_ids* over steps 0..*last_step*.
+
+    ``start()`` once every agent is there (state 0 is then published), then
+    ``offer_control`` for every control that arrives; when ``complete()``,
+    ``take()`` returns the step's controls in the order of *agent_ids* and moves
+    on to the next step.
+    """
+
+    def __init__(self, agent_ids, last_step, clock=None):
+        super().__init__(clock)
+        self.agent_ids = list(agent_ids)
+        self._ids = frozenset(self.agent_ids)
+        self.last_step = int(last_step)
+        self.step = None              # None until start()
+        self.inbox = {}               # step -> {agent id: control}
+
+    @property
+    def started(self):
+        return self.step is not None
+
+    @property
+    def finished(self):
+        """Every step up to the last one was taken."""
+        return self.step is not None and self.step > self.last_step
+
+    def start(self):
+        self.step = 0
+        self.progressed()
+
+    def offer_control(self, step, agent_id, control):
+        """Offer agent *agent_id*'s control of *step*."""
+        if self.step is None:
+            return Offer.NOT_STARTED
+        if agent_id not in self._ids:
+            return Offer.FOREIGN
+        if step < self.step:
+            return Offer.LATE
+        held = self.inbox.setdefault(step, {})
+        if agent_id in held:
+            return Offer.DUPLICATE
+        held[agent_id] = control
+        return Offer.ACCEPTED
+
+    def complete(self):
+        """Every agent's control of the current step is held."""
+        if self.step is None or self.finished:
+            return False
+        return len(self.inbox.get(self.step, ())) == len(self.agent_ids)
+
+    def take(self):
+        """(step, [control of each agent in agent_ids order]); the step then advances."""
+        if not self.complete():
+            raise RuntimeError(f"PlantLockstep.take: step {self.step} is not complete ({self.missing()})")
+        k = self.step
+        have = self.inbox.pop(k)
+        self.step = k + 1
+        self.progressed()
+        return k, [have[a] for a in self.agent_ids]
+
+    def missing(self):
+        """What the current step (``self.step``) waits for, as words."""
+        if self.step is None:
+            return "the start of the run"
+        if self.finished:
+            return "nothing (finished)"
+        have = self.inbox.get(self.step, {})
+        return f"the control of agent(s) {[a for a in self.agent_ids if a not in have]}"
