@@ -16,7 +16,7 @@ import time
 
 def scenario_dict(n, dt, steps):
     """The N-agent helix of blf-bench (one definition for both benchmarks)."""
-    from blf_sim.bench import helix_line
+    from blf_core.scenarios import helix_line
     return helix_line(n, dt, steps)
 
 

@@ -14,7 +14,7 @@ import time
 
 def run_pong(args):
     import rclpy
-    from blf_agent import ros_common as rc
+    from blf_ros.executor import make_executor
     from blf_swarm_msgs.msg import AgentControl, AgentState
     rclpy.init()
     node = rclpy.create_node("blf_pong")
@@ -28,7 +28,7 @@ def run_pong(args):
         if m.step == args.count - 1:
             raise SystemExit(0)
     node.create_subscription(AgentState, "/blf_bench/ping", on_ping, qos)
-    ex = rc.make_executor()
+    ex = make_executor()
     ex.add_node(node)
     try:
         ex.spin()
@@ -41,16 +41,16 @@ def run_pong(args):
 
 
 def qos_of(kind):
-    from blf_agent import ros_common as rc
+    from blf_ros import interface as ri
     from rclpy.qos import QoSProfile, ReliabilityPolicy
     if kind == "lockstep":
-        return rc.lockstep_qos(50)
+        return ri.lockstep_qos(50)
     return QoSProfile(depth=50, reliability=ReliabilityPolicy.RELIABLE)
 
 
 def run_ping(args):
     import rclpy
-    from blf_agent import ros_common as rc
+    from blf_ros.executor import make_executor
     from blf_swarm_msgs.msg import AgentControl, AgentState
     rclpy.init()
     node = rclpy.create_node("blf_ping")
@@ -68,7 +68,7 @@ def run_ping(args):
         msg.step = state["k"]
         pub.publish(msg)
     node.create_subscription(AgentControl, "/blf_bench/pong", on_pong, qos)
-    ex = rc.make_executor()
+    ex = make_executor()
     ex.add_node(node)
     deadline = time.monotonic() + 30
     while (pub.get_subscription_count() == 0 or node.count_publishers("/blf_bench/pong") == 0):

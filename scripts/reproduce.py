@@ -53,7 +53,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--md", default=str(ROOT / "REPRODUCTION.md"))
     args = ap.parse_args(argv)
-    from blf_core.report import Record
+    from blf_core.record import Record
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     long_h = 200.0 if args.quick else 1000.0

@@ -1,6 +1,6 @@
-"""The lockstep's own CDR codec (blf_agent.cdr) against rclpy's serializer.
+"""The lockstep's own CDR codec (blf_ros.cdr) against rclpy's serializer.
 
-The nodes publish and read bytes through ros_common.Wire (cdr.Layout for their own
+The nodes publish and read bytes through blf_ros.wire.Wire (cdr.Layout for their own
 layout, Codec for any other); every other subscriber (recorder, ros2 topic echo)
 uses rclpy's typesupport.
 Both directions must agree on every field, for random contents and lengths.
@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from blf_agent import ros_common as rc
-from blf_agent.cdr import Codec
+from blf_ros import wire as bw
+from blf_ros.cdr import Codec
 from blf_core.distributed import ConsensusMsg
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 from rosgraph_msgs.msg import Clock
@@ -85,12 +85,12 @@ def _fields_of(wire, m):
 
 @pytest.mark.parametrize("which", ["state", "control", "consensus"])
 def test_fixed_layout_wire_agrees_with_rclpy_both_ways(which):
-    """The nodes' fast path (ros_common.Wire over cdr.Layout): our bytes read by rclpy and
+    """The nodes' fast path (blf_ros.wire.Wire over cdr.Layout): our bytes read by rclpy and
     rclpy's bytes read by us, every float bit for bit, for our layout and for foreign ones."""
     rng = np.random.default_rng(7)
     n = 6
-    wire, msg_type = {"state": (rc.STATE_WIRE, AgentState), "control": (rc.CONTROL_WIRE, AgentControl),
-                      "consensus": (rc.consensus_wire(n), ConsensusState)}[which]
+    wire, msg_type = {"state": (bw.STATE_WIRE, AgentState), "control": (bw.CONTROL_WIRE, AgentControl),
+                      "consensus": (bw.consensus_wire(n), ConsensusState)}[which]
     for trial in range(100):
         values = rng.normal(size=wire.size) * 10.0 ** rng.integers(-300, 300, size=wire.size)
         step, aid, t, flag = int(rng.integers(0, 2 ** 62)), int(rng.integers(0, 2 ** 32)), trial * 0.01, bool(trial % 2)
@@ -98,7 +98,7 @@ def test_fixed_layout_wire_agrees_with_rclpy_both_ways(which):
         m = deserialize_message(data, msg_type)
         np.testing.assert_array_equal(_fields_of(wire, m), values)
         assert (m.step, m.agent_id, m.header.frame_id) == (step, aid, "world")
-        assert (m.header.stamp.sec, m.header.stamp.nanosec) == rc._stamp(t)
+        assert (m.header.stamp.sec, m.header.stamp.nanosec) == bw.stamp_parts(t)
         if wire.flag:
             assert getattr(m, wire.flag) == flag
         assert wire.layout.matches(serialize_message(m))                # rclpy's bytes have our layout
@@ -122,7 +122,7 @@ def test_consensus_wire_carries_the_kernel_message_row():
     row = rng.normal(size=kn.msg_len(n))
     row[kn.M_STEP], row[kn.M_ID] = 41, 3
     c = message_from_row(row)
-    m = deserialize_message(rc.consensus_wire(n).encode(0.41, 41, 3, row[kn.M_E1:]), ConsensusState)
+    m = deserialize_message(bw.consensus_wire(n).encode(0.41, 41, 3, row[kn.M_E1:]), ConsensusState)
     for f in ConsensusMsg.__dataclass_fields__:
         np.testing.assert_array_equal(np.asarray(getattr(m, f)), getattr(c, f), err_msg=f)
     back = np.zeros_like(row)
@@ -139,6 +139,6 @@ def test_codec_rejects_what_it_cannot_encode():
 
 def test_clock_bytes_are_an_ordinary_clock_message():
     for t in (0.0, 1.25, 59.99, 12345.678):
-        m = deserialize_message(rc.clock_cdr(t), Clock)
-        assert (m.clock.sec, m.clock.nanosec) == rc._stamp(t)
-        assert rc.clock_cdr(t) == serialize_message(m)
+        m = deserialize_message(bw.clock_cdr(t), Clock)
+        assert (m.clock.sec, m.clock.nanosec) == bw.stamp_parts(t)
+        assert bw.clock_cdr(t) == serialize_message(m)

@@ -118,7 +118,7 @@ def test_agent_resolvent_columns_equal_the_printed_inverse(n):
     printed form's O(N^3) inverse; the 2N x 2N matrix of the translational part is
     M kron I2, so its columns are the same numbers."""
     from blf_core.config import Scenario
-    from blf_sim.bench import helix_line
+    from blf_core.scenarios import helix_line
     rng = np.random.default_rng(n)
     raw = helix_line(n, 0.01, 10)
     if n > 3:                                             # a ring plus a chord: uneven degrees

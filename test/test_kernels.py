@@ -27,7 +27,7 @@ def scenario(name, sets=()):
 
 def uneven(n):
     """An N-agent helix on a path plus two chords, with uneven weights and parameters."""
-    from blf_sim.bench import helix_line
+    from blf_core.scenarios import helix_line
     raw = helix_line(n, 0.01, 300)
     raw["topology"]["edges"] += [1, n, 2, n - 1]
     raw["topology"]["weights"] = [1.0 + 0.1 * k for k in range(len(raw["topology"]["edges"]) // 2)]
@@ -154,7 +154,7 @@ import sys, pathlib, tempfile
 import numpy as np
 sys.path.insert(0, sys.argv[1])
 from test_kernels import ROOT, uneven
-from blf_agent import ros_common as rc
+from blf_ros import wire as bw
 from blf_core import kernels as kn
 from blf_core.config import load_scenario
 from blf_core.distributed import Agent
@@ -169,10 +169,10 @@ with tempfile.TemporaryDirectory() as d:
 scn = uneven(5)
 agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
           for i, a in enumerate(scn.graph.agent_ids)]
-wire = rc.consensus_wire(scn.n)
+wire = bw.consensus_wire(scn.n)
 sent = {}
 for a in agents:                               # the agent node's path: Wire bytes in and out
-    x = rc.STATE_WIRE.decode(rc.STATE_WIRE.encode(0.0, 0, a.id, scn.x0[a.i]))[2]
+    x = bw.STATE_WIRE.decode(bw.STATE_WIRE.encode(0.0, 0, a.id, scn.x0[a.i]))[2]
     sent[a.id] = wire.encode(0.0, 0, a.id, a.publish_row(0, x)[kn.M_E1:])
 for a in agents:
     a.control_rows([wire.decode(sent[j])[2] for j in a.nbr_ids])

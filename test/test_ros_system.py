@@ -157,7 +157,7 @@ def test_agents_hosted_in_one_process_give_the_same_record(short_run, tmp_path):
 def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours(tmp_path):
     import rclpy
     from blf_swarm_msgs.msg import ConsensusState
-    from blf_agent import ros_common as rc
+    from blf_ros import interface as ri
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     rclpy.init()
@@ -173,17 +173,17 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
                 subs = {t for t, _ in node.get_subscriber_names_and_types_by_node(f"blf_agent_{a}", "/")}
                 pubs = {t for t, _ in node.get_publisher_names_and_types_by_node(f"blf_agent_{a}", "/")}
                 return subs, pubs
-            expect_subs = {rc.state_topic(a), rc.STATUS_TOPIC} | {rc.consensus_topic(j) for j in nb}
-            expect_pubs = {rc.consensus_topic(a), rc.control_topic(a), rc.fault_topic(a), "/rosout",
+            expect_subs = {ri.state_topic(a), ri.STATUS_TOPIC} | {ri.consensus_topic(j) for j in nb}
+            expect_pubs = {ri.consensus_topic(a), ri.control_topic(a), ri.fault_topic(a), "/rosout",
                            "/parameter_events"}
             assert wait_until(lambda: graph() == (expect_subs, expect_pubs), 20), (a, graph())
         sim_subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("blf_sim", "/")}
-        assert {rc.control_topic(a) for a in (1, 2, 3)} <= sim_subs
+        assert {ri.control_topic(a) for a in (1, 2, 3)} <= sim_subs
         assert not any("consensus" in t for t in sim_subs)
         got = {1: [], 2: [], 3: []}
         for a in got:
-            node.create_subscription(ConsensusState, rc.consensus_topic(a),
-                                     lambda m, a=a: got[a].append((m.agent_id, m.step)), rc.lockstep_qos(10))
+            node.create_subscription(ConsensusState, ri.consensus_topic(a),
+                                     lambda m, a=a: got[a].append((m.agent_id, m.step)), ri.lockstep_qos(10))
         assert wait_until(lambda: (rclpy.spin_once(node, timeout_sec=0.05),
                                    all(len(v) >= 20 for v in got.values()))[1], 60), {a: len(v) for a, v in got.items()}
         for a, msgs in got.items():
@@ -191,7 +191,7 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
             steps = [k for _, k in msgs]
             assert steps == sorted(steps)
         # the ros2cli stand-in sees the same
-        echo = spawn([sys.executable, "-m", "blf_agent.topic_tool", "echo", rc.consensus_topic(3), "--count", "1",
+        echo = spawn([sys.executable, "-m", "blf_agent.topic_tool", "echo", ri.consensus_topic(3), "--count", "1",
                       "--timeout", "20"])
         code, text, err = communicate(echo, 40)
         assert code == 0 and "agent_id: 3" in text and "q_alpha2: [" in text, err

@@ -14,6 +14,7 @@
   <exec_depend>visualization_msgs</exec_depend>
   <exec_depend>blf_swarm_msgs</exec_depend>
   <exec_depend>blf_core</exec_depend>
+  <exec_depend>blf_ros</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

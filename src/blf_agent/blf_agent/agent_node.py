@@ -3,7 +3,8 @@
 It subscribes to its own state (``/blf/agent_<a>/state``) and to its graph
 neighbours' consensus topics only; it publishes its own consensus state and its
 own control. The mathematics is :class:`blf_core.distributed.Agent`; this node
-only moves messages in and out of it (lockstep protocol: docs/ARCHITECTURE.md).
+only moves messages in and out of it; when a step may advance is decided by
+:class:`blf_core.protocol.AgentLockstep`.
 
     ros2 run blf_agent agent --ros-args -p agent_id:=2 -p scenario_file:=config/s1_distributed.yaml \\
         --params-file config/topology_path3.yaml
@@ -18,7 +19,6 @@ parameters.
 """
 import argparse
 import sys
-import time
 
 import numpy as np
 import rclpy
@@ -32,10 +32,13 @@ from std_msgs.msg import String
 from blf_core import kernels as kn
 from blf_core.distributed import Agent
 from blf_core.errors import BlfError, ConfigError, RunStopped
+from blf_core.protocol import AgentLockstep, JoinedRunningSwarm, Offer
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
-from . import ros_common as rc
-from .ros_common import Finished
+from blf_ros import interface as ri
+from blf_ros import wire as bw
+from blf_ros.executor import make_executor
+from blf_ros.runtime import Finished, linger, profiled
 
 
 class AgentNode(Node):
@@ -43,16 +46,16 @@ class AgentNode(Node):
 
     def __init__(self, agent_id=None, parameter_overrides=None):
         super().__init__(f"blf_agent_{agent_id}" if agent_id is not None else "blf_agent",
-                         start_parameter_services=rc.param_services(), parameter_overrides=parameter_overrides)
+                         start_parameter_services=ri.param_services(), parameter_overrides=parameter_overrides)
         self.result = None            # (exit code, message) once this agent finished
-        self.declare_parameter("agent_id", 0, rc._desc("id of this quadcopter in the topology", imin=0,
-                                                       imax=2 ** 31 - 1))
-        self.declare_parameter("consensus_prefix", rc.NS, rc._desc(
+        self.declare_parameter("agent_id", 0, ri.describe("id of this quadcopter in the topology", imin=0,
+                                                          imax=2 ** 31 - 1))
+        self.declare_parameter("consensus_prefix", ri.NS, ri.describe(
             "namespace of the neighbours' consensus topics (<prefix>/agent_<j>/consensus); another value "
             "routes them through a relay, e.g. the fault-injecting blf_sim.relay_node"))
         self.aid = int(self.get_parameter("agent_id").value)
         prefix = self.get_parameter("consensus_prefix").value
-        scn, self.timeout, depth = rc.declare_run_parameters(self)
+        scn, self.timeout, depth = ri.declare_run_parameters(self)
         if self.aid not in scn.graph.agent_ids:
             raise ConfigError(f"parameter agent_id: {self.aid} is not in topology.agent_ids "
                               f"{list(scn.graph.agent_ids)}")
@@ -60,17 +63,17 @@ class AgentNode(Node):
         i = scn.graph.index(self.aid)
         self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
         kn.warm_up()                  # load the compiled kernels before connecting (not in step 0)
-        self.wire = rc.consensus_wire(self.agent.n)
+        self.wire = bw.consensus_wire(self.agent.n)
         self.K = scn.steps
         self.dt = scn.dt
-        qos = rc.lockstep_qos(depth)
+        qos = ri.lockstep_qos(depth)
         # deadline + liveliness on neighbour links, at half the step timeout so that DDS reports
         # a silent or vanished neighbour before the watchdog ends the run
-        cqos = rc.lockstep_qos(depth, watchdog=self.timeout / 2)
-        self.pub_consensus = self.create_publisher(ConsensusState, rc.consensus_topic(self.aid), cqos)
-        self.pub_control = self.create_publisher(AgentControl, rc.control_topic(self.aid), qos)
-        self.pub_fault = self.create_publisher(String, rc.fault_topic(self.aid), rc.STATUS_QOS)
-        self.create_subscription(AgentState, rc.state_topic(self.aid), self.on_state, qos, raw=True)
+        cqos = ri.lockstep_qos(depth, watchdog=self.timeout / 2)
+        self.pub_consensus = self.create_publisher(ConsensusState, ri.consensus_topic(self.aid), cqos)
+        self.pub_control = self.create_publisher(AgentControl, ri.control_topic(self.aid), qos)
+        self.pub_fault = self.create_publisher(String, ri.fault_topic(self.aid), ri.STATUS_QOS)
+        self.create_subscription(AgentState, ri.state_topic(self.aid), self.on_state, qos, raw=True)
         for j in self.agent.nbr_ids:
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
@@ -79,93 +82,76 @@ class AgentNode(Node):
                 liveliness=lambda info, j=j: info.not_alive_count_change > 0 and self.get_logger().warning(
                     f"agent {self.aid}: QoS liveliness lost: neighbour {j}'s consensus publisher is gone "
                     f"(step {self.step})"))
-            self.create_subscription(ConsensusState, rc.consensus_topic(j, prefix), self.on_consensus, cqos,
+            self.create_subscription(ConsensusState, ri.consensus_topic(j, prefix), self.on_consensus, cqos,
                                      event_callbacks=events, raw=True)
-        self.create_subscription(String, rc.STATUS_TOPIC, self.on_status, rc.STATUS_QOS)
-        self.step = 0                 # the step whose state we wait for / whose control we owe
-        self.published = False        # consensus of self.step published
-        self.states = {}              # step -> own state (12,)
-        self.inbox = {}               # step -> {neighbour id: its message row from kernels.M_E1 on}
-        self.last_progress = time.monotonic()
+        self.create_subscription(String, ri.STATUS_TOPIC, self.on_status, ri.STATUS_QOS)
+        self.lockstep = AgentLockstep(self.aid, self.agent.nbr_ids, self.K)
         self.create_timer(min(0.5, self.timeout / 4), self.on_watchdog)
         self.get_logger().info(f"agent {self.aid}: neighbours {self.agent.nbr_ids}, {self.K} steps of "
                                f"{self.dt} s, step timeout {self.timeout} s")
+
+    @property
+    def step(self):
+        return self.lockstep.step
 
     def finish(self, code, message):
         """End this agent: remember why and leave the executor's spin."""
         self.result = (code, message)
         raise Finished(code, message)
 
+    def fail(self, message):
+        """End this agent on a fault of the run, telling the simulator why first."""
+        self.pub_fault.publish(String(data=message))
+        self.finish(1, message)
+
     # -------------------------------------------------------------- callbacks
     def on_state(self, data):
-        k, aid, x, _ = rc.STATE_WIRE.decode(data)
+        k, aid, x, _ = bw.STATE_WIRE.decode(data)
         if aid != self.aid:
             self.get_logger().warning(f"ignoring state for agent {aid} on my topic")
             return
-        if k < self.step or (k == self.step and self.published):
-            return                    # late or duplicate
-        if self.step == 0 and not self.published and k > 0:
-            # a fresh agent that sees a running swarm (it was restarted): its filters and
-            # derivative memories are gone, so rejoining would break the lockstep's results
-            msg = (f"agent {self.aid}: joined a running swarm at step {k} (expected step 0): restarting an agent "
-                   "mid-run is not supported; restart the whole run")
-            self.pub_fault.publish(String(data=msg))
-            self.finish(1, msg)
-        self.states[k] = x
-        self.advance()
+        try:
+            accepted = self.lockstep.offer_state(k, x) is Offer.ACCEPTED
+        except JoinedRunningSwarm as exc:
+            self.fail(str(exc))
+        if accepted:
+            self.advance()
 
     def on_consensus(self, data):
         k, j, row, _ = self.wire.decode(data)
-        if k < self.step or j not in self.agent.nbr_ids:
-            return                    # late, duplicate, or not a neighbour
         if len(row) != self.wire.size:
             self.get_logger().warning(f"agent {self.aid}: ignoring a consensus message of agent {j} with "
                                       f"{len(row)} values (expected {self.wire.size}: N = {self.agent.n})")
             return
-        self.inbox.setdefault(k, {})[j] = row
-        self.advance()
+        if self.lockstep.offer_neighbour(k, j, row) is Offer.ACCEPTED:
+            self.advance()
 
     def on_status(self, m):
         if m.data.startswith("stopped"):
             self.finish(1, f"agent {self.aid}: simulator {m.data}")
 
     def on_watchdog(self):
-        if time.monotonic() - self.last_progress <= self.timeout:
-            return
-        if not self.published:
-            what = f"state of step {self.step} from the simulator"
-        else:
-            have = self.inbox.get(self.step, {})
-            missing = [j for j in self.agent.nbr_ids if j not in have]
-            what = f"consensus of step {self.step} from neighbour(s) {missing}"
-        self.finish(1, f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
+        what = self.lockstep.overdue(self.timeout)
+        if what is not None:
+            self.finish(1, f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
 
     # -------------------------------------------------------------- lockstep
     def advance(self):
-        while True:
-            k = self.step
-            if not self.published:
-                st = self.states.pop(k, None)
-                if st is None:
-                    return
-                row = self.agent.publish_row(k, st)
+        """Carry out what the lockstep allows now: publish consensus k, then control k."""
+        while (work := self.lockstep.next_work()) is not None:
+            k = work.step
+            if work.kind == "publish":
+                row = self.agent.publish_row(k, work.payload)
                 self.pub_consensus.publish(self.wire.encode(k * self.dt, k, self.aid, row[kn.M_E1:]))
-                self.published = True
-            have = self.inbox.get(k, {})
-            if any(j not in have for j in self.agent.nbr_ids):
-                return
+                continue
             try:
-                u = self.agent.control_rows([have[j] for j in self.agent.nbr_ids])
+                u = self.agent.control_rows(work.payload)
             except RunStopped as exc:
-                self.pub_fault.publish(String(data=str(exc)))
-                self.finish(1, str(exc))
+                self.fail(str(exc))
             D = self.agent.D
-            self.pub_control.publish(rc.CONTROL_WIRE.encode(k * self.dt, k, self.aid,
-                                                            np.concatenate([u, D[rc.CONTROL_D]]), D[kn.D_SAT] != 0))
-            self.inbox.pop(k, None)
-            self.last_progress = time.monotonic()
-            self.step, self.published = k + 1, False
-            if k == self.K:
+            self.pub_control.publish(bw.CONTROL_WIRE.encode(k * self.dt, k, self.aid,
+                                                            np.concatenate([u, D[bw.CONTROL_D]]), D[kn.D_SAT] != 0))
+            if self.lockstep.finished:
                 self.finish(0, f"agent {self.aid}: completed {self.K} steps")
 
 
@@ -178,7 +164,7 @@ def main(args=None):
     opts = ap.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
     nodes = []
     code = 0
-    ex = rc.make_executor()
+    ex = make_executor()
     try:
         if opts.agents:
             try:
@@ -204,7 +190,7 @@ def main(args=None):
                 if f.code != 0:
                     code = f.code
                     break
-        rc.linger(ex)
+        linger(ex)
     except (BlfError, ParameterException) as exc:
         print(f"blf_agent: error: {exc}", file=sys.stderr)
         code = 2
@@ -229,4 +215,4 @@ def _agent_id_hint(argv):
 
 
 if __name__ == "__main__":
-    sys.exit(rc.profiled(main, "agent"))
+    sys.exit(profiled(main, "agent"))

@@ -66,7 +66,8 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from .config import load_scenario
     from .engine import run
-    from .report import Record, make_report
+    from .record import Record
+    from .report import make_report
     if args.config_dir:
         cdir = pathlib.Path(args.config_dir)
     else:   # the repository's config/ (scripts/env.sh sets BLF_SWARM_ROOT), else ./config

@@ -186,11 +186,7 @@ class Scenario:
     """A validated scenario: every field the engines need, with defaults filled in."""
 
     def __init__(self, raw, base_dir=".", source=None, mode=None):
-        if not isinstance(raw, dict):
-            raise ConfigError(f"scenario: expected a mapping, got {type(raw).__name__}")
-        unknown = set(raw) - TOP_KEYS
-        if unknown:
-            raise ConfigError(f"scenario: unknown key(s) {sorted(unknown)}; allowed: {sorted(TOP_KEYS)}")
+        check_mapping(raw, "scenario", sorted(TOP_KEYS))
         for key in ("dt", "horizon", "topology", "trajectory", "initial", "gains"):
             if key not in raw:
                 raise ConfigError(f"scenario: missing key '{key}'")
@@ -317,9 +313,32 @@ class Scenario:
         }
 
 
-def load_scenario(path, sets=None, mode=None):
-    """Read, override (``--set``) and validate a scenario file."""
+def load_scenario(path, sets=None, mode=None, topology=None):
+    """Read, override and validate a scenario file: the one loader of blf-run, blf-check,
+    blf-launch and the nodes.
+
+    Parameters
+    ----------
+    path : str or path
+        Scenario YAML.
+    sets : list of str, optional
+        ``KEY=VALUE`` overrides (``--set``; value parsed as YAML), applied in order.
+    mode : str, optional
+        Overrides the scenario's ``mode``.
+    topology : str, path or mapping, optional
+        Replaces the scenario's topology: a ROS 2 parameter file (or a YAML with a
+        top-level ``topology`` mapping), or the topology mapping itself
+        (``agent_ids``, ``edges``/``adjacency``, ``weights``).
+
+    Raises
+    ------
+    ConfigError
+        Naming the file, key and value at fault.
+    """
     p = pathlib.Path(path)
-    raw = read_yaml(p, "scenario file")
-    raw = apply_overrides(raw, sets)
+    raw = apply_overrides(read_yaml(p, "scenario file"), sets)
+    if isinstance(topology, (str, pathlib.Path)):
+        raw["topology"] = topology_from_params_yaml(read_yaml(topology, "topology file"), str(topology))
+    elif topology is not None:
+        raw["topology"] = topology
     return Scenario(raw, base_dir=p.resolve().parent, source=str(p), mode=mode)

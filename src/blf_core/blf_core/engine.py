@@ -1,27 +1,14 @@
-"""Offline engine: the lockstep loop in one process, and the run record.
+"""Offline engine: the lockstep loop of a whole swarm in one process (``blf-run``).
 
-The run record (a directory; docs/RUN_RECORD.md) is written by this engine and
-by the ROS simulator node alike:
-
-- ``config.yaml``      the resolved scenario (every default filled in)
-- ``timeseries.csv``   one row per step k = 0..K (t = k dt): states, desired values,
-                       controls, barrier margins, distributed estimates next to their
-                       true centralized values; ``columns.json`` gives units and meaning
-- ``metrics.json``     ``completed``, ``steps``, ``stop_reason``, RMSE, steady-state
-                       error, settling time, minimum barrier margins, ...
-
-Files are written under temporary names and renamed, so a directory never holds
-a half-written file. A run stopped early (barrier, numerical fault, Ctrl-C)
-still writes the rows recorded so far, with ``completed: false``.
+The plant side runs :class:`StepSequence` (the same per-step sequence as the
+simulator node) and :class:`blf_core.protocol.PlantLockstep`; the controls come
+from the centralized controller, a baseline, or the N distributed agents of a
+:class:`distributed.Swarm`. The record it writes is :mod:`blf_core.record`'s.
 """
-import json
-import os
-import pathlib
 import sys
 import time
 
 import numpy as np
-import yaml
 
 from . import checker
 from . import kernels as kn
@@ -31,121 +18,9 @@ from .distributed import Swarm, diag_row
 from .dynamics import Plant, check_state
 from .errors import BarrierViolation, BlfError, RunStopped
 from .laws import require_positive
-from .metrics import _clean, summarize_table
-
-STATE_COLS = [("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
-              ("phi", "rad"), ("theta", "rad"), ("psi", "rad"), ("p", "rad/s"), ("q", "rad/s"), ("r", "rad/s")]
-AGENT_COLS = STATE_COLS + [
-    ("xd", "m"), ("yd", "m"), ("zd", "m"), ("vxd", "m/s"), ("vyd", "m/s"), ("vzd", "m/s"),
-    ("phid", "rad"), ("thetad", "rad"), ("psid", "rad"),
-    ("u1", "N"), ("tau_phi", "N m"), ("tau_theta", "N m"), ("tau_psi", "N m"),
-    ("ab5", "rad^2"), ("saturated", "0/1"),
-    ("ab1_est", "m^2"), ("ae1_est", "m^2"), ("ab3_est", "m^2"), ("ae3_est", "m^2"),
-    ("alpha2", "m/s"), ("alpha2_true", "m/s"),
-    ("alpha4x", "m/s"), ("alpha4x_true", "m/s"), ("alpha4y", "m/s"), ("alpha4y_true", "m/s"),
-]
-GLOBAL_COLS = [("t", "s"), ("step", "-"), ("ab1", "m^2"), ("ae1", "m^2"), ("ab3", "m^2"), ("ae3", "m^2")]
-DESCRIPTIONS = {
-    "t": "simulated time t = step * dt", "step": "lockstep index k",
-    "ab1": "true a_b1 = kb1^2 - E1^T E1 (23)", "ae1": "true a_e1 = ke1^2 - E1^T L E1 (23)",
-    "ab3": "true a_b3 = kb3^2 - E3^T E3 (34)", "ae3": "true a_e3 = ke3^2 - E3^T (L x I2) E3 (34)",
-    "xd": "desired position", "vxd": "desired velocity", "phid": "desired roll from (41)",
-    "thetad": "desired pitch from (41)", "psid": "desired yaw", "u1": "thrust",
-    "tau_phi": "body torque (paper u2)", "tau_theta": "body torque (paper u3)", "tau_psi": "body torque (paper u4)",
-    "ab5": "attitude margin kb5^2 - |e5|^2 (43)", "saturated": "1 where (41) was clipped to max_tilt",
-    "ab1_est": "agent's estimate kb1^2 - N l_ab1 (distributed mode; the true value in centralized mode)",
-    "ae1_est": "agent's estimate ke1^2 - (N/2) l_ae1", "ab3_est": "agent's estimate of a_b3",
-    "ae3_est": "agent's estimate of a_e3", "alpha2": "alpha_2i used by the controller (19)/(37)",
-    "alpha2_true": "alpha_2i of the centralized formula (19) with the true margins",
-    "alpha4x": "alpha_4i x component used by the controller (31)/(40)", "alpha4x_true": "centralized alpha_4i x",
-    "alpha4y": "alpha_4i y component used by the controller", "alpha4y_true": "centralized alpha_4i y",
-}
-
-
-DIAG_COLS = ["phid", "thetad", "psid", "ab5", "saturated", "ab1_est", "ae1_est", "ab3_est", "ae3_est",
-             "alpha2", "alpha4x", "alpha4y"]
-DIAG_SRC = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_SAT, kn.D_AB1, kn.D_AE1, kn.D_AB3,
-                     kn.D_AE3, kn.D_ALPHA2, kn.D_ALPHA4, kn.D_ALPHA4 + 1])
-"""Where each of DIAG_COLS comes from in a diagnostics row (kernels.D_*)."""
-
-
-def _atomic_write(path, text):
-    tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
-
-
-class Recorder:
-    """Row buffer of a run, one row per step; knows how to write the record."""
-
-    def __init__(self, scn):
-        self.scn = scn
-        self.ids = list(scn.graph.agent_ids)
-        self.n = len(self.ids)
-        self.cols = [c for c, _ in GLOBAL_COLS] + [f"{c}_{a}" for a in self.ids for c, _ in AGENT_COLS]
-        self.units = dict(GLOBAL_COLS) | {f"{c}_{a}": u for a in self.ids for c, u in AGENT_COLS}
-        self.na = len(AGENT_COLS)
-        self.buf = np.full((scn.steps + 1, len(self.cols)), np.nan)
-        self.rows = 0
-        self.col = {c: k for k, c in enumerate([c for c, _ in AGENT_COLS])}
-        self.diag_cols = np.array([self.col[c] for c in DIAG_COLS])
-
-    def add(self, step, x, u, D, truth, pd=None, vd=None):
-        """Record step k: state x (N, 12), control u (N, 4), diagnostics D (N, kernels.D_LEN),
-        truth dict (truth_terms), and the desired pd, vd (N, 3) if known (else evaluated)."""
-        scn = self.scn
-        t = step * scn.dt
-        row = self.buf[self.rows]
-        row[0:6] = [t, step, truth["ab1"], truth["ae1"], truth["ab3"], truth["ae3"]]
-        if pd is None:
-            pd, vd, _ = scn.trajectory(t)
-        blk = row[6:].reshape(self.n, self.na)
-        blk[:, 0:12] = x
-        blk[:, 12:15] = pd
-        blk[:, 15:18] = vd
-        blk[:, 21:25] = u
-        blk[:, self.diag_cols] = D[:, DIAG_SRC]
-        if "alpha2" in truth:
-            c = self.col
-            blk[:, c["alpha2_true"]] = truth["alpha2"]
-            blk[:, c["alpha4x_true"]] = truth["alpha4"][:, 0]
-            blk[:, c["alpha4y_true"]] = truth["alpha4"][:, 1]
-        self.rows += 1
-
-    def data(self):
-        return self.buf[: self.rows]
-
-    def column(self, name):
-        return self.data()[:, self.cols.index(name)]
-
-    def metrics(self):
-        scn = self.scn
-        return summarize_table(self.cols, self.data(), self.ids, scn.mode, scn.metrics["settling_tolerance"],
-                               scn.metrics["steady_window"])
-
-    def write(self, out_dir, completed, stop_reason=None, extra=None):
-        """Write config.yaml, timeseries.csv, columns.json and metrics.json into out_dir."""
-        out = pathlib.Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
-        scn = self.scn
-        _atomic_write(out / "config.yaml", yaml.safe_dump(scn.resolved(), sort_keys=False))
-        header = ",".join(self.cols)
-        tmp = out / ".timeseries.csv.tmp"
-        with open(tmp, "w") as f:
-            f.write(header + "\n")
-            np.savetxt(f, self.data(), delimiter=",", fmt="%.17g")
-        os.replace(tmp, out / "timeseries.csv")
-        cols = {c: {"unit": self.units[c], "description": DESCRIPTIONS.get(c.rsplit("_", 1)[0] if c not in
-                                                                            DESCRIPTIONS else c, "")}
-                for c in self.cols}
-        _atomic_write(out / "columns.json", json.dumps(cols, indent=1))
-        m = {"completed": bool(completed), "stop_reason": stop_reason, "mode": scn.mode, "scenario": scn.name,
-             "agents": self.n, "dt": scn.dt, "steps": max(self.rows - 1, 0), "rows": self.rows,
-             "t_final": float(self.column("t")[-1]) if self.rows else 0.0, "horizon": scn.horizon}
-        m.update(self.metrics())
-        m.update(extra or {})
-        _atomic_write(out / "metrics.json", json.dumps(m, indent=2))
-        return m
+from .metrics import _clean
+from .protocol import PlantLockstep
+from .record import Recorder
 
 
 def truth_terms(scn, step, x, pd=None, vd=None):
@@ -204,6 +79,53 @@ class InfeasibleStart(BlfError):
     """The scenario starts outside a barrier (checker verdict) and was not forced."""
 
 
+class StepSequence:
+    """The plant side's per-step sequence, shared by the offline engine and the simulator node.
+
+    For step k of a run:
+
+    1. ``begin(k)``: the state x_k must be finite and non-singular (``check_state``);
+       the desired values of t = k dt are evaluated once;
+    2. ``observe(k)``: the true (centralized) margins and alphas of x_k
+       (``truth_terms``); for the BLF modes every true margin must be positive;
+    3. the controls of step k are computed (agents or controller);
+    4. ``record(k, u, D)``: row k of the run record;
+    5. ``advance(u)``: one RK4 step of the plant to x_{k+1}.
+
+    A check that fails raises :class:`RunStopped` before row k is recorded, so a
+    run stopped at step k keeps rows 0..k-1 wherever it runs. The simulator node
+    publishes the states of k + 1 between ``begin`` and ``observe`` (off the
+    critical path of the lockstep); the checks and the record are the same.
+    """
+
+    def __init__(self, scn, plant, recorder, check_barriers=True):
+        self.scn, self.plant, self.rec = scn, plant, recorder
+        self.check_barriers = check_barriers
+        self.step = None
+        self.desired = self.truth = None
+
+    def begin(self, k):
+        x = self.plant.x
+        check_state(x, k, k * self.scn.dt, self.rec.ids)
+        self.step, self.truth = k, None
+        self.desired = self.scn.trajectory(k * self.scn.dt)
+        return x
+
+    def observe(self, k):
+        pd, vd, _ = self.desired
+        self.truth = truth_terms(self.scn, k, self.plant.x, pd, vd)
+        if self.check_barriers:
+            check_truth(self.truth, k, k * self.scn.dt)
+        return self.truth
+
+    def record(self, k, u, D):
+        pd, vd, _ = self.desired
+        self.rec.add(k, self.plant.x, u, D, self.truth, pd, vd)
+
+    def advance(self, u):
+        self.plant.step(u, self.scn.dt)
+
+
 def run(scn, out_dir, progress=None, force=False, log=None):
     """Run a scenario offline and write its record into *out_dir*; returns metrics.
 
@@ -225,10 +147,11 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         raise InfeasibleStart(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
     if fail:
         log(f"warning: {fail}; running anyway (--force)")
-    plant = Plant(scn.x0, scn.params)
     ctrl = Controllers(scn)
     rec = Recorder(scn)
-    K, dt = scn.steps, scn.dt
+    seq = StepSequence(scn, Plant(scn.x0, scn.params), rec, check_barriers=blf)
+    lockstep = PlantLockstep(rec.ids, scn.steps)
+    K = scn.steps
     show = progress if progress is not None else K >= 5000
     bar = None
     if show:
@@ -237,18 +160,18 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                    dynamic_ncols=True)
     completed, reason, t0 = False, None, time.perf_counter()
     try:
-        traj = scn.trajectory
-        for k in range(K + 1):
-            x = plant.x
-            check_state(x, k, k * dt, rec.ids)
-            pd, vd, ad = traj(k * dt)
-            truth = truth_terms(scn, k, x, pd, vd)
-            if blf:
-                check_truth(truth, k, k * dt)
-            u, D = ctrl(k, x, pd, vd, ad)
-            rec.add(k, x, u, D, truth, pd, vd)
+        lockstep.start()
+        while not lockstep.finished:
+            k = lockstep.step
+            x = seq.begin(k)
+            seq.observe(k)
+            u, D = ctrl(k, x, *seq.desired)
+            for i, a in enumerate(rec.ids):      # every agent's control of step k is in: the step may end
+                lockstep.offer_control(k, a, u[i])
+            lockstep.take()
+            seq.record(k, u, D)
             if k < K:
-                plant.step(u, dt)
+                seq.advance(u)
                 if bar is not None:
                     bar.update(1)
         completed = True
@@ -262,10 +185,10 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         if bar is not None:
             bar.close()
     wall = time.perf_counter() - t0
-    extra = {"wall_time_s": wall, "real_time_factor": (max(rec.rows - 1, 0) * dt) / wall if wall > 0 else None,
+    extra = {"wall_time_s": wall, "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None,
              "engine": "offline", "barrier_check_t0": [c.__dict__ | {"ok": c.ok, "margin": c.margin}
                                                        for c in conds]}
     return rec.write(out_dir, completed, reason, _clean(extra))
 
 
-__all__ = ["run", "Recorder", "Controllers", "truth_terms", "InfeasibleStart", "BarrierViolation"]
+__all__ = ["run", "Recorder", "Controllers", "StepSequence", "truth_terms", "InfeasibleStart", "BarrierViolation"]

@@ -14,44 +14,16 @@ barrier_margins.png         every barrier margin as a fraction of its bound
 consensus_estimates.png     each distributed estimate against its true centralized value
 ==========================  ===========================================================
 """
-import json
 import pathlib
 import sys
 
 import numpy as np
-import yaml
 
 from .errors import BlfError
+from .record import Record
 
 FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "distances",
            "barrier_margins", "consensus_estimates"]
-
-
-class Record:
-    """A run record read back from its directory."""
-
-    def __init__(self, run_dir):
-        d = pathlib.Path(run_dir)
-        for f in ("config.yaml", "timeseries.csv", "metrics.json"):
-            if not (d / f).is_file():
-                raise BlfError(f"{d}: not a run record (missing {f})")
-        self.dir = d
-        self.config = yaml.safe_load((d / "config.yaml").read_text())
-        self.metrics = json.loads((d / "metrics.json").read_text())
-        with open(d / "timeseries.csv") as f:
-            self.cols = f.readline().strip().split(",")
-        data = np.loadtxt(d / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
-        self.data = data.reshape(-1, len(self.cols))
-        self.idx = {c: k for k, c in enumerate(self.cols)}
-        self.ids = self.config["topology"]["agent_ids"]
-        self.t = self.col("t")
-
-    def col(self, name):
-        return self.data[:, self.idx[name]]
-
-    def agent(self, name):
-        """(T, N) of a per-agent column."""
-        return np.stack([self.col(f"{name}_{a}") for a in self.ids], axis=1)
 
 
 def _plt():

@@ -19,7 +19,8 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
 
-from blf_agent import ros_common as rc
+from blf_ros import interface as ri
+from blf_ros.executor import make_executor
 from blf_core.errors import BlfError, ConfigError
 
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
@@ -79,22 +80,22 @@ def topics_of(ids):
     """(topic, type, lockstep?) of a run with agents *ids*."""
     out = []
     for a in ids:
-        out += [(rc.state_topic(a), "blf_swarm_msgs/msg/AgentState", True),
-                (rc.consensus_topic(a), "blf_swarm_msgs/msg/ConsensusState", True),
-                (rc.control_topic(a), "blf_swarm_msgs/msg/AgentControl", True),
-                (rc.fault_topic(a), "std_msgs/msg/String", "status"),
-                (rc.pose_topic(a), "geometry_msgs/msg/PoseStamped", False)]
-    out += [(rc.MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray", False),
-            (rc.STATUS_TOPIC, "std_msgs/msg/String", "status"),
+        out += [(ri.state_topic(a), "blf_swarm_msgs/msg/AgentState", True),
+                (ri.consensus_topic(a), "blf_swarm_msgs/msg/ConsensusState", True),
+                (ri.control_topic(a), "blf_swarm_msgs/msg/AgentControl", True),
+                (ri.fault_topic(a), "std_msgs/msg/String", "status"),
+                (ri.pose_topic(a), "geometry_msgs/msg/PoseStamped", False)]
+    out += [(ri.MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray", False),
+            (ri.STATUS_TOPIC, "std_msgs/msg/String", "status"),
             ("/clock", "rosgraph_msgs/msg/Clock", False)]
     return out
 
 
 class BagNode(Node):
     def __init__(self):
-        super().__init__("blf_bag", start_parameter_services=rc.param_services())
-        scn, self.timeout, depth = rc.declare_run_parameters(self)
-        self.declare_parameter("mcap_file", "", rc._desc("output .mcap file"))
+        super().__init__("blf_bag", start_parameter_services=ri.param_services())
+        scn, self.timeout, depth = ri.declare_run_parameters(self)
+        self.declare_parameter("mcap_file", "", ri.describe("output .mcap file"))
         path = self.get_parameter("mcap_file").value
         if not path:
             raise ConfigError("parameter mcap_file: not set (-p mcap_file:=runs/NAME/run.mcap)")
@@ -115,7 +116,7 @@ class BagNode(Node):
             ch = self.w.register_channel(topic=topic, message_encoding="cdr", schema_id=schemas[tname])
             pkg, sub, name = tname.split("/")
             cls = getattr(importlib.import_module(f"{pkg}.{sub}"), name)
-            qos = rc.lockstep_qos(depth) if kind is True else (rc.STATUS_QOS if kind == "status"
+            qos = ri.lockstep_qos(depth) if kind is True else (ri.STATUS_QOS if kind == "status"
                                                                 else QoSProfile(depth=50))
             self.create_subscription(cls, topic, lambda data, ch=ch, topic=topic: self.on_msg(ch, topic, data), qos,
                                      raw=True)
@@ -126,7 +127,7 @@ class BagNode(Node):
         now = time.time_ns()
         self.w.add_message(channel_id=ch, log_time=now, publish_time=now, data=data, sequence=self.count)
         self.count += 1
-        if topic == rc.STATUS_TOPIC and (b"completed" in data or b"stopped" in data) and self.end_at is None:
+        if topic == ri.STATUS_TOPIC and (b"completed" in data or b"stopped" in data) and self.end_at is None:
             self.end_at = time.monotonic() + 1.0          # drain what is still in flight
 
     def on_timer(self):
@@ -146,7 +147,7 @@ def main(args=None):
     code = 0
     try:
         node = BagNode()
-        ex = rc.make_executor()
+        ex = make_executor()
         ex.add_node(node)
         ex.spin()
     except SystemExit:

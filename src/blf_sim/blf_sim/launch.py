@@ -134,13 +134,7 @@ def parse_args(argv):
 
 def load(args):
     """Validate everything before anything starts; returns (scenario, topology params dict or None)."""
-    raw = cfg.read_yaml(args.scenario, "scenario file")
-    raw = cfg.apply_overrides(raw, args.set)
-    if args.topology:
-        data = cfg.read_yaml(args.topology, "topology file")
-        raw["topology"] = cfg.topology_from_params_yaml(data, args.topology)
-    scn = cfg.Scenario(raw, base_dir=pathlib.Path(args.scenario).resolve().parent, source=args.scenario,
-                       mode="distributed")
+    scn = cfg.load_scenario(args.scenario, args.set, mode="distributed", topology=args.topology)
     topo_params = scn.graph.to_dict()     # validated, weights as floats (ROS double arrays)
     fail = checker.first_failure(checker.check(scn))
     if fail and not args.force:

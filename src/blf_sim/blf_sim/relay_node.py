@@ -19,33 +19,33 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 
-from blf_agent import ros_common as rc
+from blf_ros import interface as ri
 from blf_swarm_msgs.msg import ConsensusState
 
 
 class RelayNode(Node):
     def __init__(self):
-        super().__init__("blf_relay", start_parameter_services=rc.param_services())
-        self.declare_parameter("agents", [1], rc._desc("agent ids whose consensus topics are relayed"))
-        self.declare_parameter("prefix", "/blf_relay", rc._desc("namespace of the relayed topics"))
-        self.declare_parameter("delay_s", 0.0, rc._desc("delay of every message, s", 0.0, 60.0))
-        self.declare_parameter("drop_every", 0, rc._desc("drop every n-th message (0: none)", imin=0,
+        super().__init__("blf_relay", start_parameter_services=ri.param_services())
+        self.declare_parameter("agents", [1], ri.describe("agent ids whose consensus topics are relayed"))
+        self.declare_parameter("prefix", "/blf_relay", ri.describe("namespace of the relayed topics"))
+        self.declare_parameter("delay_s", 0.0, ri.describe("delay of every message, s", 0.0, 60.0))
+        self.declare_parameter("drop_every", 0, ri.describe("drop every n-th message (0: none)", imin=0,
                                                          imax=10 ** 9))
-        self.declare_parameter("qos_depth", 50, rc._desc("history depth", imin=1, imax=10000))
-        self.declare_parameter("watchdog", 10.0, rc._desc("deadline / liveliness lease offered, s", 0.01, 3600.0))
+        self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
+        self.declare_parameter("watchdog", 10.0, ri.describe("deadline / liveliness lease offered, s", 0.01, 3600.0))
         ids = list(self.get_parameter("agents").value)
         prefix = self.get_parameter("prefix").value
         self.delay = float(self.get_parameter("delay_s").value)
         self.drop_every = int(self.get_parameter("drop_every").value)
         depth = int(self.get_parameter("qos_depth").value)
-        qos_in = rc.lockstep_qos(depth)
-        qos_out = rc.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))
+        qos_in = ri.lockstep_qos(depth)
+        qos_out = ri.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))
         self.queue = deque()
         self.count = {}
         self.dropped = []
         for a in ids:
-            pub = self.create_publisher(ConsensusState, rc.consensus_topic(a, prefix), qos_out)
-            self.create_subscription(ConsensusState, rc.consensus_topic(a), lambda m, pub=pub: self.on_msg(pub, m),
+            pub = self.create_publisher(ConsensusState, ri.consensus_topic(a, prefix), qos_out)
+            self.create_subscription(ConsensusState, ri.consensus_topic(a), lambda m, pub=pub: self.on_msg(pub, m),
                                      qos_in)
         self.create_timer(0.001, self.flush)
         self.get_logger().info(f"relaying consensus of agents {ids} to {prefix} with delay {self.delay} s, "

@@ -26,25 +26,29 @@ from rosgraph_msgs.msg import Clock
 from std_msgs.msg import ColorRGBA, String
 from visualization_msgs.msg import Marker, MarkerArray
 
-from blf_agent import ros_common as rc
-from blf_agent.ros_common import Finished
-from blf_core.dynamics import Plant, check_state
+from blf_ros import interface as ri
+from blf_ros import wire as bw
+from blf_ros.executor import make_executor
+from blf_ros.runtime import Finished, linger, profiled
+from blf_core.dynamics import Plant
 from blf_core import kernels
-from blf_core.engine import Recorder, check_truth, truth_terms
+from blf_core.engine import StepSequence
+from blf_core.protocol import Offer, PlantLockstep
+from blf_core.record import Recorder
 from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_swarm_msgs.msg import AgentControl, AgentState
 
 
 class SimNode(Node):
     def __init__(self):
-        super().__init__("blf_sim", start_parameter_services=rc.param_services())
-        scn, self.timeout, depth = rc.declare_run_parameters(self)
-        self.declare_parameter("out_dir", "", rc._desc("directory of the run record"))
-        self.declare_parameter("startup_timeout", 60.0, rc._desc("s to wait for every agent to connect",
+        super().__init__("blf_sim", start_parameter_services=ri.param_services())
+        scn, self.timeout, depth = ri.declare_run_parameters(self)
+        self.declare_parameter("out_dir", "", ri.describe("directory of the run record"))
+        self.declare_parameter("startup_timeout", 60.0, ri.describe("s to wait for every agent to connect",
                                                                  0.1, 3600.0))
-        self.declare_parameter("wait_for_recorder", False, rc._desc("start only once the MCAP recorder "
+        self.declare_parameter("wait_for_recorder", False, ri.describe("start only once the MCAP recorder "
                                                                     "(blf_bag) is subscribed too"))
-        self.declare_parameter("viz_every", 10, rc._desc("publish poses and markers every this many steps",
+        self.declare_parameter("viz_every", 10, ri.describe("publish poses and markers every this many steps",
                                                          imin=1, imax=10 ** 9))
         self.out_dir = self.get_parameter("out_dir").value
         if not self.out_dir:
@@ -60,22 +64,19 @@ class SimNode(Node):
         self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
         self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
         self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
-        self._desired = (None, None, None)
         self.rec = Recorder(scn)
-        qos = rc.lockstep_qos(depth)
-        self.pub_state = {a: self.create_publisher(AgentState, rc.state_topic(a), qos) for a in self.ids}
-        self.pub_pose = {a: self.create_publisher(PoseStamped, rc.pose_topic(a), 10) for a in self.ids}
-        self.pub_markers = self.create_publisher(MarkerArray, rc.MARKERS_TOPIC, 10)
+        self.seq = StepSequence(scn, self.plant, self.rec)
+        self.lockstep = PlantLockstep(self.ids, self.K)
+        qos = ri.lockstep_qos(depth)
+        self.pub_state = {a: self.create_publisher(AgentState, ri.state_topic(a), qos) for a in self.ids}
+        self.pub_pose = {a: self.create_publisher(PoseStamped, ri.pose_topic(a), 10) for a in self.ids}
+        self.pub_markers = self.create_publisher(MarkerArray, ri.MARKERS_TOPIC, 10)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self.pub_status = self.create_publisher(String, rc.STATUS_TOPIC, rc.STATUS_QOS)
+        self.pub_status = self.create_publisher(String, ri.STATUS_TOPIC, ri.STATUS_QOS)
         for a in self.ids:
-            self.create_subscription(AgentControl, rc.control_topic(a), self.on_control, qos, raw=True)
-            self.create_subscription(String, rc.fault_topic(a), self.on_fault, rc.STATUS_QOS)
-        self.truth = None             # true margins of the current step (computed once per step)
-        self.step = None              # None until every agent is connected
-        self.controls = {}
+            self.create_subscription(AgentControl, ri.control_topic(a), self.on_control, qos, raw=True)
+            self.create_subscription(String, ri.fault_topic(a), self.on_fault, ri.STATUS_QOS)
         self.t_start = time.monotonic()
-        self.last_progress = time.monotonic()
         self.wall0 = None
         self.next_report = 0
         self.done = False
@@ -87,7 +88,7 @@ class SimNode(Node):
     def _missing_agents(self):
         missing = []
         for a in self.ids:
-            if self.pub_state[a].get_subscription_count() < 1 or self.count_publishers(rc.control_topic(a)) < 1:
+            if self.pub_state[a].get_subscription_count() < 1 or self.count_publishers(ri.control_topic(a)) < 1:
                 missing.append(a)
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
@@ -101,35 +102,37 @@ class SimNode(Node):
         if self.done:
             return
         now = time.monotonic()
-        if self.step is None:
+        if not self.lockstep.started:
             missing = self._missing_agents()
             if not missing:
                 self.get_logger().info("simulator: every agent connected; starting")
                 self.pub_status.publish(String(data="running"))
-                self.step, self.wall0 = 0, now
-                self.last_progress = now
-                self.publish_states()
+                self.wall0 = now
+                self.lockstep.start()
+                try:
+                    self.seq.begin(0)
+                    self.publish_states()
+                    self.seq.observe(0)
+                except RunStopped as exc:
+                    self.stop(str(exc))
             elif now - self.t_start > self.startup_timeout:
                 self.stop(f"simulator: timed out after {self.startup_timeout} s at start-up waiting for agent(s) "
                           f"{missing} to connect")
             return
-        if now - self.last_progress > self.timeout:
-            missing = [a for a in self.ids if a not in self.controls]
-            self.stop(f"simulator: timed out after {self.timeout} s at step {self.step} waiting for the control "
-                      f"of agent(s) {missing}")
+        what = self.lockstep.overdue(self.timeout)
+        if what is not None:
+            self.stop(f"simulator: timed out after {self.timeout} s at step {self.step} waiting for {what}")
 
     # -------------------------------------------------------------- lockstep
-    def desired(self, k):
-        """(pd, vd) (N, 3) of step k, evaluated once per step (truth and record share them)."""
-        if self._desired[0] != k:
-            self._desired = (k, *self.scn.trajectory(k * self.dt)[:2])
-        return self._desired[1:]
+    @property
+    def step(self):
+        return self.lockstep.step
 
     def publish_states(self):
         k, x, t = self.step, self.plant.x, self.step * self.dt
         for i, a in enumerate(self.ids):
-            self.pub_state[a].publish(rc.STATE_WIRE.encode(t, k, a, x[i]))
-        self.pub_clock.publish(rc.clock_cdr(t))
+            self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i]))
+        self.pub_clock.publish(bw.clock_cdr(t))
         if k % self.viz_every == 0:
             self.publish_viz(t)
         if k >= self.next_report:
@@ -138,34 +141,26 @@ class SimNode(Node):
             self.next_report = k + max(1, self.K // 50)
 
     def on_control(self, data):
-        if self.step is None or self.done:
+        if self.done:
             return
-        k, a, v, sat = rc.CONTROL_WIRE.decode(data)
-        if k != self.step or a not in self.index:
-            return                              # late or duplicate (the lockstep never runs ahead), or unknown
-        i = self.index[a]
-        self.U[i] = v[0:4]
-        self.D[i, rc.CONTROL_D] = v[4:]
-        self.D[i, kernels.D_SAT] = 1.0 if sat else 0.0
-        self.controls[a] = True
-        if len(self.controls) < len(self.ids):
+        k, a, v, sat = bw.CONTROL_WIRE.decode(data)
+        if self.lockstep.offer_control(k, a, (v, sat)) is not Offer.ACCEPTED or not self.lockstep.complete():
             return
-        u, x = self.U.copy(), self.plant.x
+        k, controls = self.lockstep.take()
+        for i, (v, sat) in enumerate(controls):
+            self.U[i] = v[0:4]
+            self.D[i, bw.CONTROL_D] = v[4:]
+            self.D[i, kernels.D_SAT] = 1.0 if sat else 0.0
         try:
-            truth = self.truth if self.truth is not None else truth_terms(self.scn, k, x, *self.desired(k))
-            self.rec.add(k, x, u, self.D, truth, *self.desired(k))
+            self.seq.record(k, self.U, self.D)
             if k == self.K:
                 self.finish()
-            self.plant.step(u, self.dt)
-            check_state(self.plant.x, k + 1, (k + 1) * self.dt, self.ids)
-            self.controls = {}
-            self.step = k + 1
-            self.last_progress = time.monotonic()
+            self.seq.advance(self.U)
+            self.seq.begin(k + 1)
             # the agents start on step k + 1 while the true margins of k + 1 (recorded with
             # that step; off the critical path of the lockstep) are computed here
             self.publish_states()
-            self.truth = truth_terms(self.scn, k + 1, self.plant.x, *self.desired(k + 1))
-            check_truth(self.truth, k + 1, (k + 1) * self.dt)
+            self.seq.observe(k + 1)
         except RunStopped as exc:
             self.stop(str(exc))
 
@@ -200,9 +195,9 @@ class SimNode(Node):
         if not poses and not markers:
             return
         x = self.plant.x
-        pd, _, _ = self.scn.trajectory(t)
+        pd = self.seq.desired[0]
         stamp = Time()
-        rc.stamp_of(stamp, t)
+        bw.stamp_of(stamp, t)
         for a in poses:
             i = self.index[a]
             ps = PoseStamped()
@@ -246,7 +241,7 @@ def main(args=None):
     rclpy.init(args=args)
     node = None
     code = 0
-    ex = rc.make_executor()
+    ex = make_executor()
     try:
         node = SimNode()
         ex.add_node(node)
@@ -255,7 +250,7 @@ def main(args=None):
         code = f.code
         (node.get_logger().info if code == 0 else node.get_logger().error)(str(f))
         print(str(f), flush=True)
-        rc.linger(ex)
+        linger(ex)
     except (BlfError, ParameterException) as exc:
         print(f"blf_sim: error: {exc}", file=sys.stderr)
         code = 2
@@ -272,4 +267,4 @@ def main(args=None):
 
 
 if __name__ == "__main__":
-    sys.exit(rc.profiled(main, "sim"))
+    sys.exit(profiled(main, "sim"))

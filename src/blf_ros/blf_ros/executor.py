@@ -1,0 +1,190 @@
+"""Executors of the blf nodes: :class:`LeanExecutor` (the default) and the choice by ``BLF_EXECUTOR``."""
+import inspect
+import os
+import time
+
+from rclpy.executors import ExternalShutdownException
+
+from blf_core.errors import ConfigError
+
+
+def make_executor():
+    """The executor of a blf node, chosen by ``BLF_EXECUTOR``:
+
+    - ``lean`` (default): :class:`LeanExecutor`, one reused wait set, no tasks;
+    - ``single``: rclpy's SingleThreadedExecutor;
+    - ``events``: rclpy.experimental.EventsExecutor (stalled at 100 % CPU in the
+      simulator here and ignored SIGTERM: not recommended).
+    """
+    kind = os.environ.get("BLF_EXECUTOR", "lean")
+    if kind == "lean":
+        return LeanExecutor()
+    if kind == "events":
+        from rclpy.experimental import EventsExecutor
+        return EventsExecutor()
+    if kind != "single":
+        raise ConfigError(f"BLF_EXECUTOR: must be 'lean', 'single' or 'events', got {kind!r}")
+    from rclpy.executors import SingleThreadedExecutor
+    return SingleThreadedExecutor()
+
+
+class LeanExecutor:
+    """A single-threaded executor for nodes whose entities are fixed after construction.
+
+    rclpy's SingleThreadedExecutor rebuilds its wait set in Python on every
+    ``spin_once`` and wraps each callback in a Task; in the lockstep that was about
+    half of every node's CPU time (profile: docs/ARCHITECTURE.md, Performance). This
+    one builds the entity lists once (at the first spin after ``add_node``), re-adds
+    the same handles to one ``rcl`` wait set per wait, and, for each ready
+    subscription, takes *every* queued message and calls the callback directly.
+    Callbacks run in the order: timers, subscriptions, services, QoS events,
+    guard conditions; an exception raised by a callback leaves ``spin_once``, as
+    with rclpy's executors.
+
+    Waitables (rclpy's QoS event handlers: two or three per publisher and
+    subscription, 32 in the simulator) cost about 3 us each to add to a wait set in
+    Python, more than a lockstep message; they are added only to one wait every
+    *event_period* seconds (0.1 s). QoS events are level-triggered (the status stays
+    set until taken), so none is lost; a deadline-missed or liveliness report comes
+    at most *event_period* later.
+
+    Supported: subscriptions (plain callbacks), timers, services, guard conditions
+    and waitables that follow rclpy's protocol (QoS event handlers). Clients and
+    coroutine callbacks are not (use ``BLF_EXECUTOR=single``). Entities created
+    after the first spin are not seen.
+    """
+
+    def __init__(self, context=None, event_period=0.1):
+        from rclpy.signals import SignalHandlerGuardCondition
+        from rclpy.utilities import get_default_context
+        self._context = context or get_default_context()
+        self._sigint_gc = SignalHandlerGuardCondition(self._context)
+        self._nodes = []
+        self._ws = None
+        self._event_period = float(event_period)
+        self._next_events = 0.0
+
+    def add_node(self, node):
+        if node in self._nodes:
+            return False
+        self._nodes.append(node)
+        self._ws = None
+        return True
+
+    def remove_node(self, node):
+        if node in self._nodes:
+            self._nodes.remove(node)
+            self._ws = None
+
+    def get_nodes(self):
+        return list(self._nodes)
+
+    def _build(self):
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+        from rclpy.subscription import Subscription
+        subs, timers, srvs, guards, waitables = [], [], [], [], []
+        for n in self._nodes:
+            if list(n.clients):
+                raise ConfigError(f"LeanExecutor: node {n.get_name()} has service clients; use BLF_EXECUTOR=single")
+            subs += list(n.subscriptions)
+            timers += list(n.timers)
+            srvs += list(n.services)
+            guards += list(n.guards)
+            waitables += list(n.waitables)
+        for e in subs + timers + srvs:
+            if inspect.iscoroutinefunction(e.callback):
+                raise ConfigError(f"LeanExecutor: coroutine callback {e.callback!r}; use BLF_EXECUTOR=single")
+        counts = [w.get_num_entities() for w in waitables]
+        self._ws = _rclpy.WaitSet(len(subs) + sum(c.num_subscriptions for c in counts),
+                                  len(guards) + 1 + sum(c.num_guard_conditions for c in counts),
+                                  len(timers) + sum(c.num_timers for c in counts),
+                                  sum(c.num_clients for c in counts),
+                                  len(srvs) + sum(c.num_services for c in counts),
+                                  sum(c.num_events for c in counts), self._context.handle)
+        with_info = Subscription.CallbackType.WithMessageInfo
+        self._subs = [(s.handle, s.handle.pointer, s.msg_type, s.raw, s.callback,
+                       s._callback_type is with_info) for s in subs]
+        self._timers = [(t.handle, t.handle.pointer, t.callback) for t in timers]
+        self._srvs = [(s, s.handle.pointer) for s in srvs]
+        self._guards = [(g, g.handle.pointer) for g in guards]
+        self._waitables = waitables
+
+    def spin_once(self, timeout_sec=None):
+        """Wait up to *timeout_sec* (None: forever) for work and do all of it."""
+        if self._ws is None:
+            self._build()
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        ws = self._ws
+        ws.clear_entities()
+        for h, *_ in self._subs:
+            ws.add_subscription(h)
+        for h, _, _ in self._timers:
+            ws.add_timer(h)
+        for s, _ in self._srvs:
+            ws.add_service(s.handle)
+        for g, _ in self._guards:
+            ws.add_guard_condition(g.handle)
+        ws.add_guard_condition(self._sigint_gc.handle)
+        now = time.monotonic()
+        events = bool(self._waitables) and now >= self._next_events
+        if events:
+            self._next_events = now + self._event_period
+            for w in self._waitables:
+                w.add_to_wait_set(ws)
+        elif self._waitables:
+            left = self._next_events - now
+            timeout_sec = left if timeout_sec is None else min(timeout_sec, left)
+        ws.wait(-1 if timeout_sec is None else int(timeout_sec * 1e9))
+        if not self._context.ok():
+            raise ExternalShutdownException()
+        if self._timers:
+            ready = ws.get_ready_entities("timer")
+            for h, ptr, cb in self._timers:
+                if ptr in ready and h.is_timer_ready():
+                    h.call_timer()
+                    cb()
+        ready = ws.get_ready_entities("subscription")
+        for h, ptr, mtype, raw, cb, info in self._subs:
+            if ptr in ready:
+                while True:
+                    taken = h.take_message(mtype, raw)
+                    if taken is None:
+                        break
+                    cb(*taken) if info else cb(taken[0])
+        if self._srvs:
+            ready = ws.get_ready_entities("service")
+            for s, ptr in self._srvs:
+                if ptr in ready:
+                    request, header = s.handle.service_take_request(s.srv_type.Request)
+                    if header is not None:
+                        s.send_response(s.callback(request, s.srv_type.Response()), header)
+        for w in (self._waitables if events else ()):
+            if w.is_ready(ws):
+                _run_coroutine(w.execute(w.take_data()))
+        if self._guards:
+            ready = ws.get_ready_entities("guard_condition")
+            for g, ptr in self._guards:
+                if ptr in ready and g.callback is not None:
+                    g.callback()
+
+    def spin(self):
+        while self._context.ok():
+            self.spin_once()
+
+    def shutdown(self, timeout_sec=None):
+        if self._sigint_gc is not None:
+            self._sigint_gc.destroy()
+            self._sigint_gc = None
+        self._nodes, self._ws = [], None
+        return True
+
+
+def _run_coroutine(coro):
+    """Run a coroutine that never awaits a pending future (rclpy's waitable execute())."""
+    try:
+        coro.send(None)
+    except StopIteration:
+        return
+    coro.close()
+    raise ConfigError("LeanExecutor: a waitable's execute() awaited a future; use BLF_EXECUTOR=single")

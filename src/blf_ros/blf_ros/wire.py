@@ -1,0 +1,120 @@
+"""The lockstep messages on the wire: (step, agent id, float64 values, flag) <-> CDR bytes.
+
+The nodes publish and read their lockstep messages as CDR bytes (no generated
+message objects on the hot path); the bytes are ordinary ``blf_swarm_msgs``
+messages for every other reader (``ros2 topic echo``, the recorder, the relay).
+``cdr.py`` holds the general codec and the fixed-offset layouts this builds on.
+"""
+import functools
+import math
+import struct
+
+import numpy as np
+from rosgraph_msgs.msg import Clock
+
+from blf_core import kernels as kn
+from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
+
+from .cdr import Layout
+
+
+def stamp_parts(t):
+    """(sec, nanosec) of a builtin_interfaces/Time for t seconds."""
+    sec = int(math.floor(t))
+    return sec, int(round((t - sec) * 1e9)) % 1_000_000_000
+
+
+def stamp_of(node_clock_msg, t):
+    node_clock_msg.sec, node_clock_msg.nanosec = stamp_parts(t)
+    return node_clock_msg
+
+
+
+def _header(t):
+    sec, nanosec = stamp_parts(t)
+    return {"stamp": {"sec": sec, "nanosec": nanosec}, "frame_id": FRAME_ID}
+
+
+FRAME_ID = "world"
+_STAMP, _U64, _U32 = struct.Struct("<iI"), struct.Struct("<Q"), struct.Struct("<I")
+
+
+class Wire:
+    """One lockstep message type as (step, agent_id, float64 values, flag) <-> CDR bytes.
+
+    *floats* are the message's float64 fields (arrays expanded) in the order of the
+    values; *flag* an optional boolean field. Bytes with the layout of our own
+    publishers (frame_id "world", the run's sequence lengths) are read and written
+    through one float64 view (cdr.Layout); any other layout, e.g. a message typed
+    by hand with ``ros2 topic pub``, goes through the generic :class:`cdr.Codec`. Both
+    give the values bit for bit (test_cdr.py).
+    """
+
+    def __init__(self, msg_type, floats, flag=None, **sequences):
+        sample = {"header": _header(0.0)}
+        for name, t in msg_type.get_fields_and_field_types().items():
+            if name != "header":
+                if t.startswith("sequence"):
+                    sample[name] = np.zeros(sequences[name])
+                elif t.endswith("]"):
+                    sample[name] = np.zeros(int(t[t.index("[") + 1:-1]))
+                else:
+                    sample[name] = 0
+        self.layout = Layout(msg_type, sample)
+        self.floats, self.flag = list(floats), flag
+        self.idx = self.layout.doubles(self.floats)
+        self.size = len(self.idx)
+        self.o_stamp = self.layout.offset("header.stamp.sec")       # nanosec follows it
+        self.o_step, self.o_id = self.layout.offset("step"), self.layout.offset("agent_id")
+        self.o_flag = self.layout.offset(flag) if flag else None
+
+    def encode(self, t, step, agent_id, values, flag=False):
+        """CDR bytes of a message stamped t (s) for *step* from *agent_id* with *values* (size,)."""
+        buf = bytearray(self.layout.template)
+        _STAMP.pack_into(buf, self.o_stamp, *stamp_parts(t))
+        _U64.pack_into(buf, self.o_step, step)
+        _U32.pack_into(buf, self.o_id, agent_id)
+        if self.o_flag is not None:
+            buf[self.o_flag] = 1 if flag else 0
+        np.frombuffer(buf, "<f8", self.layout.n_doubles, 4)[self.idx] = values
+        return bytes(buf)
+
+    def decode(self, data):
+        """(step, agent_id, values (a float64 copy), flag) of CDR bytes."""
+        if self.layout.matches(data):
+            v = np.frombuffer(data, "<f8", self.layout.n_doubles, 4)[self.idx]
+            return (_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0], v,
+                    bool(data[self.o_flag]) if self.o_flag is not None else False)
+        m = self.layout.codec.decode(data)
+        v = np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in self.floats])
+        return int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False
+
+
+_CLOCK = Layout(Clock, {"clock": {"sec": 0, "nanosec": 0}})
+
+
+def clock_cdr(t):
+    """The serialized rosgraph_msgs/Clock of simulated time t (s)."""
+    buf = bytearray(_CLOCK.template)
+    _STAMP.pack_into(buf, _CLOCK.offset("clock.sec"), *stamp_parts(t))
+    return bytes(buf)
+
+
+STATE_WIRE = Wire(AgentState, ["position", "velocity", "euler", "body_rates"])
+"""AgentState: values = the (12,) state row (blf_core.dynamics layout)."""
+
+CONTROL_WIRE = Wire(AgentControl, ["thrust", "torque", "desired_euler", "ab5", "ab1", "ae1", "ab3", "ae3",
+                                   "alpha2", "alpha4"], flag="saturated")
+"""AgentControl: values = [u (4), then the diagnostics CONTROL_D of a kernels.D_* row], flag = saturated."""
+CONTROL_D = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_AB1, kn.D_AE1, kn.D_AB3, kn.D_AE3,
+                      kn.D_ALPHA2, kn.D_ALPHA4, kn.D_ALPHA4 + 1])
+
+CONSENSUS_FLOATS = ["e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "q_ab3", "q_ae3", "r_ae3",
+                    "q_alpha2", "q_alpha4"]
+"""ConsensusState's float64 fields in the order of a kernel message row from kernels.M_E1 on."""
+
+
+@functools.lru_cache(maxsize=None)
+def consensus_wire(n):
+    """ConsensusState of an N-agent run: values = message row[M_E1:] (kernels.msg_len(N) - 2)."""
+    return Wire(ConsensusState, CONSENSUS_FLOATS, q_alpha2=n, q_alpha4=2 * n)
