@@ -5,7 +5,7 @@
 # passes every barrier (0.65 still violates the attitude barrier of agent 3).
 name: s1_centralized
 mode: centralized
-dt: 0.005            # s (not printed; at 0.01 s a small limit cycle remains: |tau| 0.14 N m, |e| 5 mm)
+dt: 0.005            # s (not printed; at 0.01 s a small limit cycle remains: |tau| 0.14 N m, |e| 6 mm)
 horizon: 30.0        # s (Figs. 5-9 show 0-30 s)
 topology: topology_path3.yaml
 trajectory: helix    # eq. (50)

@@ -32,9 +32,8 @@ class LeanExecutor:
     """A single-threaded executor for nodes whose entities are fixed after construction.
 
     rclpy's SingleThreadedExecutor rebuilds its wait set in Python on every
-    ``spin_once`` and wraps each callback in a Task; in the lockstep that was about
-    half of every node's CPU time (profile: docs/ARCHITECTURE.md, Performance). This
-    one builds the entity lists once (at the first spin after ``add_node``), re-adds
+    ``spin_once`` and wraps each callback in a Task (docs/PERFORMANCE.md has what
+    that cost in the lockstep). This one builds the entity lists once (at the first spin after ``add_node``), re-adds
     the same handles to one ``rcl`` wait set per wait, and, for each ready
     subscription, takes *every* queued message and calls the callback directly.
     Callbacks run in the order: timers, subscriptions, services, QoS events,
@@ -42,8 +41,8 @@ class LeanExecutor:
     with rclpy's executors.
 
     Waitables (rclpy's QoS event handlers: two or three per publisher and
-    subscription, 32 in the simulator) cost about 3 us each to add to a wait set in
-    Python, more than a lockstep message; they are added only to one wait every
+    subscription) are costly to add to a wait set from Python, so they are added
+    only to one wait every
     *event_period* seconds (0.1 s). QoS events are level-triggered (the status stays
     set until taken), so none is lost; a deadline-missed or liveliness report comes
     at most *event_period* later.

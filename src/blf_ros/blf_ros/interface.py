@@ -57,8 +57,8 @@ def param_services():
     """Whether nodes offer the ROS parameter services (``ros2 param``): ``BLF_PARAM_SERVICES=1``.
 
     Off by default: the six services per node enlarge every wait set the executor
-    builds, and halved the lockstep rate (92 vs 180 steps/s for N = 3 here). The
-    parameters are read-only and written to the run directory's params.yaml anyway.
+    builds and slow the lockstep (docs/PERFORMANCE.md). The parameters are
+    read-only and written to the run directory's params.yaml anyway.
     """
     return os.environ.get("BLF_PARAM_SERVICES", "0") == "1"
 
