@@ -27,12 +27,13 @@ state 0 was restarted into a running swarm: :class:`JoinedRunningSwarm`.
 ``overdue(timeout)`` returns that text once nothing has advanced for *timeout*
 seconds of the protocol's clock.
 
-Interface for other timings: a protocol object has ``offer_*`` methods that
-classify and hold messages, ``next_work()`` (agent side: ``Work`` items for the
-node to carry out, in order) or ``complete()`` / ``take()`` (plant side),
-``missing()``, ``overdue()`` and ``finished``. An asynchronous protocol keeps the
-same methods, holding the latest message per sender instead of one per step and
-producing work on its own clock.
+Interface for other timings: :class:`AgentProtocol` and :class:`PlantProtocol`
+are what the nodes and the engine call: ``offer_*`` methods that classify and
+hold messages, ``next_work()`` (agent side: :data:`Work` items to carry out, in
+order) or ``complete()`` / ``take()`` (plant side), ``missing()``, ``overdue()``
+and ``finished``. The lockstep classes implement them; an asynchronous protocol
+implements the same methods, holding the latest message per sender instead of
+one per step and producing work on its own clock.
 """
 import enum
 import time
@@ -79,7 +80,54 @@ class _Clocked:
         return self.missing()
 
 
-class AgentLockstep(_Clocked):
+class AgentProtocol(_Clocked):
+    """What an agent node asks of a timing protocol (the lockstep here; an
+    asynchronous one holds the latest message per sender instead)."""
+
+    finished = False
+
+    def offer_state(self, step, state):
+        """Offer the agent's own state stamped *step*; returns an :class:`Offer`."""
+        raise NotImplementedError
+
+    def offer_neighbour(self, step, sender, message):
+        """Offer neighbour *sender*'s consensus message stamped *step*; returns an :class:`Offer`."""
+        raise NotImplementedError
+
+    def next_work(self):
+        """The next :data:`Work` item to carry out now, or None."""
+        raise NotImplementedError
+
+    def missing(self):
+        """What the node waits for, as words (for timeouts and logs)."""
+        raise NotImplementedError
+
+
+class PlantProtocol(_Clocked):
+    """What the plant side (simulator node, offline engine) asks of a timing protocol."""
+
+    started = finished = False
+
+    def start(self):
+        raise NotImplementedError
+
+    def offer_control(self, step, agent_id, control):
+        """Offer agent *agent_id*'s control stamped *step*; returns an :class:`Offer`."""
+        raise NotImplementedError
+
+    def complete(self):
+        """Whether the plant may take controls and integrate now."""
+        raise NotImplementedError
+
+    def take(self):
+        """(step, [control of each agent]) to integrate with."""
+        raise NotImplementedError
+
+    def missing(self):
+        raise NotImplementedError
+
+
+class AgentLockstep(AgentProtocol):
     """The agent side of the lockstep for agent *agent_id* with graph neighbours
     *neighbour_ids*, over steps 0..*last_step*.
 
@@ -160,7 +208,7 @@ class AgentLockstep(_Clocked):
         return f"consensus of step {self.step} from neighbour(s) {[j for j in self.neighbour_ids if j not in have]}"
 
 
-class PlantLockstep(_Clocked):
+class PlantLockstep(PlantProtocol):
     """The plant side of the lockstep (simulator node, offline engine) for the
     agents *agent_ids* over steps 0..*last_step*.
 
