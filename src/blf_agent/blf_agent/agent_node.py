@@ -13,9 +13,9 @@ With ``--agents 1,2,3`` (before ``--ros-args``) one process hosts several agent
 nodes, still one node per agent with the same topics and results, spun by one
 executor (blf-launch ``--agents-per-process``; for large N on few cores).
 
-Exit codes: 0 after the control of the last step (of every hosted agent), 1 on a
-fault of the run (barrier, numerical, timeout, simulator stopped), 2 on bad
-parameters.
+Exit codes (as every blf command and node): 0 after the control of the last step
+(of every hosted agent), 1 when the run stopped (barrier, numerical fault,
+timeout, simulator stopped, SIGINT/SIGTERM), 2 on bad parameters.
 """
 import argparse
 import sys
@@ -195,7 +195,7 @@ def main(args=None):
         print(f"blf_agent: error: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
-        code = 130
+        code = 1
     finally:
         for n in nodes:
             n.destroy_node()
