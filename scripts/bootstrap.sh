@@ -122,7 +122,7 @@ if [[ ${#CHANGED[@]} -gt 0 ]]; then
   if [[ " ${CHANGED[*]} " == *" blf_core "* ]]; then
     # compile the numba kernels once now (cached beside the installed module), not in
     # the first run's node processes all at once
-    say "compiling the kernels (blf_core/kernels.py, numba cache)"
+    say "compiling the kernels (blf_core/kernels/, numba cache)"
     # shellcheck disable=SC1091
     set +u; source "$ROOT/install/setup.bash"; set -u
     python -c 'from blf_core.kernels import warm_up; warm_up()' >>"$LOG" 2>&1 \

@@ -31,37 +31,15 @@ kernels of :mod:`blf_core.kernels` (what the ROS agent node and the offline
 engine use); :class:`Swarm` steps N Agents in one kernel call for the offline
 engine. test_kernels.py holds them to each other.
 """
-from dataclasses import dataclass, field
-
 import numpy as np
 
 from . import kernels as kn
 from .consensus import node_rate
 from .dynamics import ParamArrays, relative_rotor_speed
 from .errors import RunStopped
+from .kernels.layout import ConsensusMsg, diag_dict, diag_row, message_from_row, message_row  # noqa: F401 (re-exported)
 from .laws import (AttitudeController, b2_singular, desired_angles, require_positive, thrust, thrust_not_positive,
                    virtual_input)
-
-
-@dataclass
-class ConsensusMsg:
-    """What agent ``agent_id`` publishes at step ``step``: exactly the fields of
-    ``blf_swarm_msgs/ConsensusState`` (units there)."""
-
-    step: int
-    agent_id: int
-    e1: float
-    e3: np.ndarray                      # (2,)
-    e1_dot: float                       # d/dt e1 = zdot - zdot_d
-    e3_dot: np.ndarray                  # (2,) d/dt e3
-    q_ab1: float
-    q_ae1: float
-    r_ae1: float                        # input of the a_e1 filter at step - 1
-    q_alpha2: np.ndarray                # (N,)
-    q_ab3: float
-    q_ae3: float
-    r_ae3: float                        # input of the a_e3 filter at step - 1
-    q_alpha4: np.ndarray = field(default=None)  # (2N,) flattened rows [x, y]
 
 
 class _AgentBase:
@@ -290,39 +268,6 @@ def raise_fault(code, value, step, t, who):
     raise RuntimeError(f"{who}: control kernel returned status {code} (value {value!r}) at step {step}")
 
 
-def diag_dict(D):
-    """Agent.last of a diagnostics row D (kernels.D_LEN,)."""
-    return {"ab1": float(D[kn.D_AB1]), "ae1": float(D[kn.D_AE1]), "ab3": float(D[kn.D_AB3]),
-            "ae3": float(D[kn.D_AE3]), "alpha2": float(D[kn.D_ALPHA2]),
-            "alpha4": D[kn.D_ALPHA4:kn.D_ALPHA4 + 2].copy(), "x5d": D[kn.D_X5D:kn.D_X5D + 3].copy(),
-            "ab5": float(D[kn.D_AB5]), "saturated": bool(D[kn.D_SAT])}
-
-
-def message_from_row(row):
-    """The ConsensusMsg of a message row (kernels.msg_len(N),)."""
-    n = (len(row) - 14) // 3
-    q = kn.M_QA2
-    return ConsensusMsg(step=int(row[kn.M_STEP]), agent_id=int(row[kn.M_ID]), e1=float(row[kn.M_E1]),
-                        e3=row[kn.M_E3:kn.M_E3 + 2].copy(), e1_dot=float(row[kn.M_E1D]),
-                        e3_dot=row[kn.M_E3D:kn.M_E3D + 2].copy(), q_ab1=float(row[kn.M_QAB1]),
-                        q_ae1=float(row[kn.M_QAE1]), r_ae1=float(row[kn.M_RAE1]), q_alpha2=row[q:q + n].copy(),
-                        q_ab3=float(row[kn.M_QAB3]), q_ae3=float(row[kn.M_QAE3]), r_ae3=float(row[kn.M_RAE3]),
-                        q_alpha4=row[q + n:q + 3 * n].copy())
-
-
-def message_row(m, out):
-    """Write ConsensusMsg *m* into the message row *out* (kernels.msg_len(N),)."""
-    n = len(m.q_alpha2)
-    out[kn.M_STEP], out[kn.M_ID], out[kn.M_E1] = m.step, m.agent_id, m.e1
-    out[kn.M_E3:kn.M_E3 + 2] = m.e3
-    out[kn.M_E1D] = m.e1_dot
-    out[kn.M_E3D:kn.M_E3D + 2] = m.e3_dot
-    out[kn.M_QAB1], out[kn.M_QAE1], out[kn.M_RAE1] = m.q_ab1, m.q_ae1, m.r_ae1
-    out[kn.M_QAB3], out[kn.M_QAE3], out[kn.M_RAE3] = m.q_ab3, m.q_ae3, m.r_ae3
-    out[kn.M_QA2:kn.M_QA2 + n] = m.q_alpha2
-    out[kn.M_QA2 + n:kn.M_QA2 + 3 * n] = m.q_alpha4
-
-
 class Agent(_AgentBase):
     """Distributed controller of one quadcopter: the ROS agent node's and the offline
     engine's. The arithmetic is :class:`ReferenceAgent`'s (numbered equations there),
@@ -433,17 +378,3 @@ class Swarm:
         if code != kn.OK:
             raise_fault(code, value, step, step * self.dt, self.agents[i].who())
         return self.U, self.D
-
-
-def diag_row(d, out):
-    """Write an Agent.last-style dict *d* into diagnostics *out* (the inverse of diag_dict): one
-    row (kernels.D_LEN,), or a block (N, D_LEN) when the entries of *d* are per-agent arrays
-    (scalars are broadcast to every row)."""
-    out[..., kn.D_AB1], out[..., kn.D_AE1], out[..., kn.D_AB3], out[..., kn.D_AE3] = (
-        d["ab1"], d["ae1"], d["ab3"], d["ae3"])
-    out[..., kn.D_ALPHA2] = d["alpha2"]
-    out[..., kn.D_ALPHA4:kn.D_ALPHA4 + 2] = d["alpha4"]
-    out[..., kn.D_X5D:kn.D_X5D + 3] = d["x5d"]
-    out[..., kn.D_AB5] = d["ab5"]
-    out[..., kn.D_SAT] = np.asarray(d["saturated"], dtype=float)
-    return out

@@ -159,8 +159,7 @@ def truth_terms(scn, step, x, pd=None, vd=None):
     if pd is None:
         pd, vd, _ = scn.trajectory(step * scn.dt)
     a2, a4 = np.empty(G.n), np.empty((G.n, 2))
-    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, g.kb1, g.ke1, g.k1, g.kb3,
-                                      g.ke3, g.k3, a2, a4)
+    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, kn.pack_gains(g), a2, a4)
     out = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3}
     if ok:
         out["alpha2"], out["alpha4"] = a2, a4

@@ -1,0 +1,172 @@
+"""The distributed agent's step (Table 1 and Sections IV-V) as a composition of the named
+kernels of :mod:`.consensus_filters`, :mod:`.altitude`, :mod:`.translation` and
+:mod:`.attitude`; and the offline engine's one-call step of N agents.
+Readable twin: :class:`blf_core.reference.ReferenceAgent`, step for step.
+"""
+import math
+
+import numpy as np
+
+from .altitude import stabilizing_function, thrust
+from .attitude import advance_attitude, attitude_control, attitude_margin
+from .consensus_filters import (advance_filters, alpha2_filter_rates, alpha4_filter_rates, filter_output,
+                                formation_margin, laplacian_row, neighbour_weight, own_resolvent, tracking_margin)
+from .jit import kernel
+from .layout import (BAD_AB1, BAD_AB3, BAD_AB5, BAD_AE1, BAD_AE3, D_AB1, D_AB3, D_AB5, D_AE1, D_AE3, D_ALPHA2,
+                     D_ALPHA4, D_SAT, D_X5D, GAIN_K1, GAIN_K2, GAIN_K3, GAIN_K4, GAIN_K5, GAIN_K6, GAIN_KB1,
+                     GAIN_KB3, GAIN_KB5, GAIN_KE1, GAIN_KE3, GAIN_TILT, GAINS_LEN, M_E1, M_E1D, M_E3, M_E3D, M_ID,
+                     M_QA2, M_QAB1, M_QAB3, M_QAE1, M_QAE3, M_RAE1, M_RAE3, M_STEP, OK, P_DT, P_GAINS, P_N, P_YAW,
+                     PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3, S_RAE1, S_RAE3, THRUST_NOT_POSITIVE)
+from .translation import desired_angles, virtual_input_axis
+
+
+@kernel
+def agent_publish(step, agent_id, x, pd, vd, S, out):
+    """Message row of step k into *out* (msg_len,) from the own state x (12,), the desired
+    pd (m), vd (m/s) (3,) and the agent state S: errors, their rates, the filter states."""
+    n = (S.shape[0] - 23) // 3
+    out[M_STEP] = step
+    out[M_ID] = agent_id
+    out[M_E1] = x[2] - pd[2]
+    out[M_E3] = x[0] - pd[0]
+    out[M_E3 + 1] = x[1] - pd[1]
+    out[M_E1D] = x[5] - vd[2]
+    out[M_E3D] = x[3] - vd[0]
+    out[M_E3D + 1] = x[4] - vd[1]
+    out[M_QAB1] = S[S_QAB1]
+    out[M_QAE1] = S[S_QAE1]
+    out[M_RAE1] = S[S_RAE1]
+    out[M_QAB3] = S[S_QAB3]
+    out[M_QAE3] = S[S_QAE3]
+    out[M_RAE3] = S[S_RAE3]
+    for r in range(3 * n):
+        out[M_QA2 + r] = S[S_QA2 + r]
+
+
+@kernel
+def estimates_fault(ab1, ae1, ab3, ae3):
+    """(OK, 0.0), or the status of the first estimate that is not finite and positive, with its value."""
+    if not (0.0 < ab1 < math.inf):
+        return BAD_AB1, ab1
+    if not (0.0 < ae1 < math.inf):
+        return BAD_AE1, ae1
+    if not (0.0 < ab3 < math.inf):
+        return BAD_AB3, ab3
+    if not (0.0 < ae3 < math.inf):
+        return BAD_AE3, ae3
+    return OK, 0.0
+
+
+@kernel
+def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
+    """Control of agent index i at step k; advances its state S to k + 1.
+
+    Parameters
+    ----------
+    i : int
+        The agent's index in the graph.
+    x : (12,)          own state of step k
+    vd, ad : (3,)      own desired velocity (m/s) and acceleration (m/s^2) of step k
+    me : (msg_len,)    own message row of step k (agent_publish)
+    nb : (deg, msg_len) the neighbours' message rows of step k, in the order of *w*
+    w : (deg,)         weights a_ij
+    lam, V : (N,), (N, N)  eigen-decomposition L = V diag(lam) V^T
+    cols : (1 + deg,)  [i, neighbour indices]: the columns of M this agent needs
+    P : (P_LEN,)       parameters (layout.agent_params);  S : (state_len,) state, updated on success
+    u_out : (4,)       [u1, tau_phi, tau_theta, tau_psi], N and N m
+    D : (D_LEN,)       diagnostics
+
+    Returns
+    -------
+    (code, value): OK and 0.0, or the failed check and the offending value (S, u_out, D untouched).
+    """
+    n, nf, dt = int(P[P_N]), P[P_N], P[P_DT]
+    K = P[P_GAINS:P_GAINS + GAINS_LEN]
+    pp = P[PLANT_P:]
+    e1, e1d, e3x, e3y = me[M_E1], me[M_E1D], me[M_E3], me[M_E3 + 1]
+    R = np.empty(S.shape[0])                # qdot of the filter states, in S's layout
+    # ---- Table 1 steps 1-2 (a_b1, a_e1) and Section IV-B.1 (a_b3, a_e3)
+    ab1, ab1d, dq_ab1 = tracking_margin(w, me, nb, M_E1, M_E1D, 1, M_QAB1, S[S_QAB1], K[GAIN_KB1], nf)
+    ae1, ae1d, dq_ae1, r_ae1 = formation_margin(w, me, nb, M_E1, M_E1D, 1, M_QAE1, M_RAE1, S[S_QAE1],
+                                                 S[S_RAE1], K[GAIN_KE1], nf)
+    ab3, ab3d, dq_ab3 = tracking_margin(w, me, nb, M_E3, M_E3D, 2, M_QAB3, S[S_QAB3], K[GAIN_KB3], nf)
+    ae3, ae3d, dq_ae3, r_ae3 = formation_margin(w, me, nb, M_E3, M_E3D, 2, M_QAE3, M_RAE3, S[S_QAE3],
+                                                 S[S_RAE3], K[GAIN_KE3], nf)
+    code, value = estimates_fault(ab1, ae1, ab3, ae3)
+    if code != OK:
+        return code, value
+    R[S_QAB1], R[S_QAE1], R[S_QAB3], R[S_QAE3] = dq_ab1, dq_ae1, dq_ab3, dq_ae3
+    # ---- Table 1 steps 3, 5: per-row alpha filters with the agent's own M_i (kron I2 for alpha_4)
+    wsum = neighbour_weight(w)
+    q2, dq2 = S[S_QA2:S_QA2 + n], R[S_QA2:S_QA2 + n]
+    q4, dq4 = S[S_QA2 + n:S_QA2 + 3 * n], R[S_QA2 + n:S_QA2 + 3 * n]
+    M1 = np.empty((n, cols.shape[0]))
+    M1ii_dot = own_resolvent(i, V, lam, cols, ae1, ab1, ae1d, ab1d, M1)
+    alpha2_filter_rates(w, nb, wsum, M1, e1, q2, dq2)
+    l2, l2_dot = filter_output(q2[i], dq2[i], M1[i, 0], M1ii_dot, e1, e1d)
+    M3 = np.empty((n, cols.shape[0]))
+    M3ii_dot = own_resolvent(i, V, lam, cols, ae3, ab3, ae3d, ab3d, M3)
+    alpha4_filter_rates(w, nb, wsum, M3, e3x, e3y, q4, dq4)
+    l4x, l4x_dot = filter_output(q4[2 * i], dq4[2 * i], M3[i, 0], M3ii_dot, e3x, me[M_E3D])
+    l4y, l4y_dot = filter_output(q4[2 * i + 1], dq4[2 * i + 1], M3[i, 0], M3ii_dot, e3y, me[M_E3D + 1])
+    # ---- Table 1 step 4: eqs. (37), (35), altitude
+    alpha2, alpha2_dot = stabilizing_function(vd[2], ad[2], nf, K[GAIN_K1], ab1, ae1, ab1d, ae1d, l2, l2_dot)
+    code, u1 = thrust(alpha2_dot, e1, x[5] - alpha2, ab1, ae1, laplacian_row(w, nb, M_E1, e1, wsum), K[GAIN_K2],
+                      pp[PP_MASS], x[6], x[7])
+    if code != OK:
+        return code, u1
+    if not (u1 > 0.0):
+        return THRUST_NOT_POSITIVE, u1
+    # ---- eqs. (40), (38), (41): translational, then the desired attitude
+    alpha4x, alpha4x_dot = stabilizing_function(vd[0], ad[0], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4x, l4x_dot)
+    alpha4y, alpha4y_dot = stabilizing_function(vd[1], ad[1], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4y, l4y_dot)
+    mu = pp[PP_MASS] / u1
+    ux = virtual_input_axis(mu, alpha4x_dot, e3x, x[3] - alpha4x, ab3, ae3, laplacian_row(w, nb, M_E3, e3x, wsum),
+                            K[GAIN_K4])
+    uy = virtual_input_axis(mu, alpha4y_dot, e3y, x[4] - alpha4y, ab3, ae3,
+                            laplacian_row(w, nb, M_E3 + 1, e3y, wsum), K[GAIN_K4])
+    phi_d, theta_d, sat = desired_angles(ux, uy, x[8], K[GAIN_TILT])
+    # ---- Section V, eqs. (42)-(49): attitude
+    x5d = np.array([phi_d, theta_d, P[P_YAW]])
+    e5 = np.empty(3)
+    ab5 = attitude_margin(x, x5d, K[GAIN_KB5], e5)
+    if not (0.0 < ab5 < math.inf):
+        return BAD_AB5, ab5
+    A6 = np.empty(3)
+    u_out[0] = u1
+    attitude_control(x, x5d, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, dt, S, A6, u_out[1:])
+    # ---- diagnostics, then advance the state to k + 1
+    D[D_AB1], D[D_AE1], D[D_AB3], D[D_AE3] = ab1, ae1, ab3, ae3
+    D[D_ALPHA2], D[D_ALPHA4], D[D_ALPHA4 + 1] = alpha2, alpha4x, alpha4y
+    D[D_X5D], D[D_X5D + 1], D[D_X5D + 2] = phi_d, theta_d, P[P_YAW]
+    D[D_AB5] = ab5
+    D[D_SAT] = 1.0 if sat else 0.0
+    advance_filters(S, R, dt, r_ae1, r_ae3)
+    advance_attitude(S, x5d, A6, u_out)
+    return OK, 0.0
+
+
+@kernel
+def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, lam, V, P, U, D):
+    """Step k of N distributed agents in one call (the offline engine): each agent publishes
+    its message row into MSG[i], then each computes its control from its neighbours' rows only.
+
+    ptr, nbr, W: neighbours of agent i are nbr[ptr[i]:ptr[i + 1]] with weights W[ptr[i]:ptr[i + 1]].
+    The per-agent arithmetic is agent_publish / agent_control, the functions the ROS agent node
+    calls. Returns (code, agent index, value): OK, -1, 0.0 or the first agent's failed check.
+    """
+    n = X.shape[0]
+    for i in range(n):
+        agent_publish(step, ids[i], X[i], PD[i], VD[i], S[i], MSG[i])
+    for i in range(n):
+        a, b = ptr[i], ptr[i + 1]
+        nb = np.empty((b - a, MSG.shape[1]))
+        cols = np.empty(b - a + 1, dtype=np.int64)
+        cols[0] = i
+        for j in range(b - a):
+            nb[j] = MSG[nbr[a + j]]
+            cols[j + 1] = nbr[a + j]
+        code, value = agent_control(i, X[i], VD[i], AD[i], MSG[i], nb, W[a:b], lam, V, cols, P[i], S[i], U[i], D[i])
+        if code != OK:
+            return code, i, value
+    return OK, -1, 0.0

@@ -1,0 +1,94 @@
+"""Attitude control of agent i, Section V, eqs. (42)-(49) corrected (eq. 45 with xdot_5d,
+eq. 49 with g(x5)^T; docs/DERIVATIONS.md). Readable twin: :class:`blf_core.laws.AttitudeController`.
+
+x5 = [phi, theta, psi] (rad) and x6 = [p, q, r] (rad/s) are x[6:9] and x[9:12] of the
+state row; xdot_5d and Adot_6 are backward differences over dt from the samples kept in
+the agent state (S_X5D1, S_X5D2, S_A61, S_A62, S_COUNT).
+"""
+import math
+
+import numpy as np
+
+from .jit import kernel
+from .layout import PP_B, S_A61, S_A62, S_COUNT, S_PREV_U, S_X5D1, S_X5D2
+from .plant import omega_r, rate_drift
+
+
+@kernel
+def backward_difference(v, prev, prev2, count, dt, out):
+    """d/dt of a 3-vector v from its *count* previous samples prev, prev2 (laws.BackwardDifference:
+    second order once two exist, first order with one, 0 at the first sample)."""
+    for c in range(3):
+        if count >= 2.0:
+            out[c] = (3.0 * v[c] - 4.0 * prev[c] + prev2[c]) / (2.0 * dt)
+        elif count == 1.0:
+            out[c] = (v[c] - prev[c]) / dt
+        else:
+            out[c] = 0.0
+
+
+@kernel
+def attitude_margin(x, x5d, kb5, e5):
+    """e5 = x5 - x5d into e5 (3,) and a_b5 = kb5^2 - |e5|^2 (eq. 43), rad^2."""
+    for c in range(3):
+        e5[c] = x[6 + c] - x5d[c]
+    return kb5 * kb5 - (e5[0] * e5[0] + e5[1] * e5[1] + e5[2] * e5[2])
+
+
+@kernel
+def virtual_rates(x, x5d_dot, e5, k5w, out):
+    """A6 = g(x5)^-1 (xdot_5d - k5 a_b5 e5) of eq. (45) into out (3,), rad/s; k5w = k5 a_b5.
+    g^-1 = [[1, 0, -sin th], [0, cos phi, sin phi cos th], [0, -sin phi, cos phi cos th]]."""
+    sp, cp = math.sin(x[6]), math.cos(x[6])
+    st, ct = math.sin(x[7]), math.cos(x[7])
+    b0 = x5d_dot[0] - k5w * e5[0]
+    b1 = x5d_dot[1] - k5w * e5[1]
+    b2 = x5d_dot[2] - k5w * e5[2]
+    out[0] = b0 - st * b2
+    out[1] = cp * b1 + sp * ct * b2
+    out[2] = -sp * b1 + cp * ct * b2
+
+
+@kernel
+def torques(x, e5, ab5, A6, A6_dot, om, k6, pp, out):
+    """[tau_phi, tau_theta, tau_psi] of eq. (49) into out (3,), N m:
+    ``B6^-1 (-f(x6) + Adot6 - g(x5)^T e5 / a_b5 - k6 (x6 - A6))``."""
+    sp, cp = math.sin(x[6]), math.cos(x[6])
+    st, ct = math.sin(x[7]), math.cos(x[7])
+    p, q, r = x[9], x[10], x[11]
+    f0, f1, f2 = rate_drift(x, om, pp)
+    tt = st / ct
+    g0 = e5[0]                                        # g(x5)^T e5
+    g1 = sp * tt * e5[0] + cp * e5[1] + sp / ct * e5[2]
+    g2 = cp * tt * e5[0] - sp * e5[1] + cp / ct * e5[2]
+    out[0] = (-f0 + A6_dot[0] - g0 / ab5 - k6 * (p - A6[0])) / pp[PP_B]
+    out[1] = (-f1 + A6_dot[1] - g1 / ab5 - k6 * (q - A6[1])) / pp[PP_B + 1]
+    out[2] = (-f2 + A6_dot[2] - g2 / ab5 - k6 * (r - A6[2])) / pp[PP_B + 2]
+
+
+@kernel
+def attitude_control(x, x5d, e5, ab5, k5, k6, pp, dt, S, A6, out):
+    """Torques (3,) of eqs. (45)-(49) into *out* for the desired attitude x5d (3,), given
+    e5 and a_b5 > 0 (attitude_margin); A6 (3,) receives eq. (45)'s value. Omega_r comes
+    from the previous input in S, the backward differences from S's samples (S is only read)."""
+    x5d_dot = np.empty(3)
+    cnt = S[S_COUNT]
+    backward_difference(x5d, S[S_X5D1:S_X5D1 + 3], S[S_X5D2:S_X5D2 + 3], cnt, dt, x5d_dot)
+    virtual_rates(x, x5d_dot, e5, k5 * ab5, A6)
+    A6_dot = np.empty(3)
+    backward_difference(A6, S[S_A61:S_A61 + 3], S[S_A62:S_A62 + 3], cnt, dt, A6_dot)
+    om = omega_r(S[S_PREV_U:S_PREV_U + 4], pp)
+    torques(x, e5, ab5, A6, A6_dot, om, k6, pp, out)
+
+
+@kernel
+def advance_attitude(S, x5d, A6, u):
+    """Shift the backward-difference samples of x5d and A6 and store the input u (4,) of step k."""
+    for c in range(3):
+        S[S_X5D2 + c] = S[S_X5D1 + c]
+        S[S_X5D1 + c] = x5d[c]
+        S[S_A62 + c] = S[S_A61 + c]
+        S[S_A61 + c] = A6[c]
+    for c in range(4):
+        S[S_PREV_U + c] = u[c]
+    S[S_COUNT] = S[S_COUNT] + 1.0
