@@ -87,7 +87,7 @@ def test_faults_are_reported():
 def test_attitude_law_uses_the_exact_inverse_and_transpose_of_g():
     """The attitude controller applies g(x5)^-1 and g(x5)^T (eqs. 45, 49) in closed form;
     they must equal a linear solve with, and the transpose of, euler_rate_matrix."""
-    from blf_core.dynamics import euler_rate_matrix
+    from blf_core.reference import euler_rate_matrix
     from blf_core.laws import AttitudeController
     rng = np.random.default_rng(3)
     n = 7

@@ -4,6 +4,7 @@ import pytest
 
 from blf_core import graph as G
 from blf_core.errors import GraphError
+from blf_core.reference import resolvent
 
 
 def ring(n):
@@ -39,10 +40,10 @@ def test_path3_is_the_papers_fig4():
 def test_resolvent_equals_inverse(ae, ab):
     for g in (G.path(3), ring(6)):
         direct = np.linalg.inv(ae * np.eye(g.n) + ab * g.laplacian)
-        np.testing.assert_allclose(g.resolvent(ae, ab), direct, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(resolvent(g, ae, ab), direct, rtol=1e-10, atol=1e-12)
         # the 2N x 2N matrix of eq. (31) is the N x N one kron I2
         big = np.linalg.inv(ae * np.eye(2 * g.n) + ab * np.kron(g.laplacian, np.eye(2)))
-        np.testing.assert_allclose(np.kron(g.resolvent(ae, ab), np.eye(2)), big, rtol=1e-10, atol=1e-12)
+        np.testing.assert_allclose(np.kron(resolvent(g, ae, ab), np.eye(2)), big, rtol=1e-10, atol=1e-12)
 
 
 @pytest.mark.parametrize("topo,match", [

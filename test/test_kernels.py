@@ -12,11 +12,12 @@ import pytest
 from blf_core import kernels as kn
 from blf_core.centralized import position_terms
 from blf_core.config import Scenario, load_scenario
-from blf_core.distributed import Agent, ReferenceAgent, Swarm
+from blf_core.distributed import Agent, Swarm
 from blf_core.dynamics import Plant
 from blf_core.engine import truth_terms
 from blf_core.errors import BarrierViolation
 from blf_core.params import QuadParams
+from blf_core.reference import ReferenceAgent, plant_step
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -72,7 +73,7 @@ def test_plant_kernel_equals_the_numpy_rk4():
     for _ in range(50):
         u = np.column_stack([rng.uniform(10, 20, 5), rng.normal(size=(5, 3)) * 0.05])
         a.step(u, 0.01)
-        b.step_reference(u, 0.01)
+        b.x = plant_step(b.x, u, 0.01, b.pa)
         np.testing.assert_allclose(a.x, b.x, rtol=1e-12, atol=1e-12)
 
 
@@ -192,3 +193,15 @@ def test_warm_up_compiles_every_signature_the_engine_and_the_nodes_use():
                        text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "OK", r.stdout
+
+
+def test_packed_gains_follow_config_gains():
+    """One gains layout for the agent kernels and truth: the fields of config.Gains, in order."""
+    from blf_core.config import GAIN_NAMES
+    scn = scenario("s1_distributed")
+    K = kn.pack_gains(scn.gains)
+    assert kn.GAIN_FIELDS == tuple(GAIN_NAMES) and K.shape == (kn.GAINS_LEN,)
+    for k, name in enumerate(kn.GAIN_FIELDS):
+        assert K[k] == getattr(scn.gains, name)
+    P = Agent(1, scn.graph, scn.gains, scn.params[0], scn.trajectory, scn.dt).P
+    assert np.array_equal(P[kn.P_GAINS:kn.P_GAINS + kn.GAINS_LEN], K)

@@ -17,6 +17,7 @@ config      scenario loading, defaults, strict validation, --set overrides
 laws        the BLF control laws shared by both controllers (Theorems 1-2, Section V)
 centralized the centralized controller (Theorems 1-2 + attitude)
 distributed the per-agent distributed controller (Section IV, Table 1)
+reference   the paper's equations in numpy, the readable twin of kernels (tests only)
 kernels     the compiled per-step kernels, one module per concern (package docstring)
 checker     barrier feasibility at t = 0
 engine      offline engine: lockstep loop, recorder, run record

@@ -1,4 +1,5 @@
-"""Quadcopter dynamics, paper eqs. (6)-(8), for N agents; fixed-step RK4.
+"""Quadcopter dynamics, paper eqs. (6)-(8), for N agents; fixed-step RK4 (the compiled
+:mod:`blf_core.kernels.plant`; the numpy form of eqs. (6)-(8) is in :mod:`blf_core.reference`).
 
 State of agent i (one row of an (N, 12) array)::
 
@@ -24,7 +25,6 @@ import numpy as np
 
 from . import kernels
 from .errors import NumericalFault
-from .params import G
 
 COS_THETA_MIN = 1e-3
 """|cos(theta)| below this is treated as the singular attitude theta = +-pi/2 (eq. 7)."""
@@ -95,24 +95,6 @@ def _omega_r(u1, tp, tt, ty, kf, kd, l):
     return sq(w1s) - sq(w2s) + sq(w3s) - sq(w4s)
 
 
-def euler_rate_matrix(phi, theta):
-    """g(x5) of eq. (42): [phi, theta, psi]_dot = g [p, q, r]; shape (..., 3, 3).
-
-    Row 2 is ``[0, cos(phi), -sin(phi)]`` (the paper prints cos(theta): a typo).
-    """
-    sp, cp = np.sin(phi), np.cos(phi)
-    ct, tt = np.cos(theta), np.tan(theta)
-    g = np.zeros(np.shape(phi) + (3, 3))
-    g[..., 0, 0] = 1.0
-    g[..., 0, 1] = sp * tt
-    g[..., 0, 2] = cp * tt
-    g[..., 1, 1] = cp
-    g[..., 1, 2] = -sp
-    g[..., 2, 1] = sp / ct
-    g[..., 2, 2] = cp / ct
-    return g
-
-
 def rate_drift(x6, omega_r, pa):
     """f(x6) of eq. (6): the body-rate accelerations without input, shape (N, 3), rad/s^2.
 
@@ -125,29 +107,6 @@ def rate_drift(x6, omega_r, pa):
     f[:, 1] = pa.a3 * p * r + pa.a4 * omega_r * p
     f[:, 2] = pa.a5 * p * q
     return f
-
-
-def derivative(x, u, omega_r, pa):
-    """Time derivative of the (N, 12) state under (N, 4) inputs, eqs. (6)-(8)."""
-    vel = x[:, 3:6]
-    phi, theta, psi = x[:, 6], x[:, 7], x[:, 8]
-    p, q, r = x[:, 9], x[:, 10], x[:, 11]
-    u1 = u[:, 0]
-    sphi, cphi = np.sin(phi), np.cos(phi)
-    sth, cth = np.sin(theta), np.cos(theta)
-    spsi, cpsi = np.sin(psi), np.cos(psi)
-    dx = np.empty_like(x)
-    dx[:, 0:3] = vel
-    f = u1 / pa.m
-    dx[:, 3] = f * (cpsi * sth * cphi + spsi * sphi)            # eq. (8)
-    dx[:, 4] = f * (spsi * sth * cphi - cpsi * sphi)
-    dx[:, 5] = -G + f * cphi * cth
-    tth = sth / cth
-    dx[:, 6] = p + sphi * tth * q + cphi * tth * r              # eq. (7)
-    dx[:, 7] = cphi * q - sphi * r
-    dx[:, 8] = (sphi * q + cphi * r) / cth
-    dx[:, 9:12] = rate_drift(x[:, 9:12], omega_r, pa) + pa.b * u[:, 1:4]   # eq. (6): f(x6) + B6 u
-    return dx
 
 
 def check_state(x, step=None, t=None, agent_ids=None):
@@ -173,9 +132,9 @@ def check_state(x, step=None, t=None, agent_ids=None):
 class Plant:
     """N quadcopters integrated with fixed-step RK4 and zero-order-hold inputs.
 
-    The step runs in the compiled kernel :func:`blf_core.kernels.rk4_step` (the same
-    arithmetic as :func:`derivative` below, which is the readable reference;
-    test_kernels.py compares the two; :meth:`step_reference` is the numpy form).
+    The step runs in the compiled kernel :func:`blf_core.kernels.rk4_step`; its numpy
+    form is :func:`blf_core.reference.plant_step` with :func:`blf_core.reference.derivative`
+    (test_kernels.py compares the two).
 
     Parameters
     ----------
@@ -199,15 +158,3 @@ class Plant:
         kernels.rk4_step(self.x, u, self.pp, float(dt), out)
         self.x = out
         return out
-
-    def step_reference(self, u, dt):
-        """:meth:`step` in numpy with :func:`derivative` (the reference the kernel is tested against)."""
-        u = np.asarray(u, dtype=float)
-        om = relative_rotor_speed(u, self.pa)
-        x, pa = self.x, self.pa
-        k1 = derivative(x, u, om, pa)
-        k2 = derivative(x + 0.5 * dt * k1, u, om, pa)
-        k3 = derivative(x + 0.5 * dt * k2, u, om, pa)
-        k4 = derivative(x + dt * k3, u, om, pa)
-        self.x = x + (dt / 6.0) * (k1 + 2.0 * k2 + 2.0 * k3 + k4)
-        return self.x

@@ -95,23 +95,6 @@ class Graph:
         iu, ju = np.nonzero(np.triu(self.adjacency, 1))
         return [(int(i), int(j), float(self.adjacency[i, j])) for i, j in zip(iu, ju)]
 
-    def resolvent(self, a_e, a_b):
-        """(a_e I + a_b L)^-1, shape (N, N), by the eigen-decomposition of L.
-
-        Parameters
-        ----------
-        a_e, a_b : float
-            Barrier margins (must make a_e + a_b lambda > 0 for every eigenvalue).
-
-        Notes
-        -----
-        With L = V diag(lambda) V^T, (a_e I + a_b L)^-1 = V diag(1 / (a_e + a_b lambda)) V^T:
-        O(N^2) once V is known, instead of an O(N^3) inversion (eqs. 19, 31, Table 1 step 3).
-        The translational 2N x 2N matrix of eq. (31) is this matrix kron I_2.
-        """
-        d = a_e + a_b * self.eigvals
-        return (self.eigvecs / d) @ self.eigvecs.T
-
     def apply_resolvent(self, a_e, a_b, X):
         """(a_e I + a_b L)^-1 X without forming the matrix: V ((V^T X) / (a_e + a_b lambda)).
 

@@ -199,7 +199,7 @@ class AttitudeController:
             w = ab5                      # BLF: k5 a_b5 e5 in (45), g^T e5 / a_b5 in (49)
         else:
             w = np.ones_like(ab5)        # plain backstepping: k5 e5, g^T e5 (ab5 only recorded)
-        # g(x5) of eq. (42) and its inverse in closed form (dynamics.euler_rate_matrix;
+        # g(x5) of eq. (42) and its inverse in closed form (reference.euler_rate_matrix;
         # g^-1 = [[1, 0, -s_th], [0, c_phi, s_phi c_th], [0, -s_phi, c_phi c_th]])
         sp, cp = np.sin(x5[:, 0]), np.cos(x5[:, 0])
         st, ct = np.sin(x5[:, 1]), np.cos(x5[:, 1])
