@@ -42,7 +42,6 @@ import numpy as np
 
 from .dynamics import ParamArrays, relative_rotor_speed
 from .laws import AttitudeController, desired_angles, thrust, virtual_input
-from .params import G
 
 
 def sig(x, a):

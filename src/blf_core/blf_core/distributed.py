@@ -69,7 +69,7 @@ class _AgentBase:
         self.dt = float(dt)
         self.pa = ParamArrays([params])
         self.nbr_idx = graph.neighbours(self.i)
-        self.nbr_ids = [graph.agent_ids[j] for j in self.nbr_idx]
+        self.nbr_ids = graph.neighbour_ids(agent_id)
         self.w = graph.adjacency[self.i, self.nbr_idx]
         self.cols = np.concatenate([[self.i], self.nbr_idx]).astype(np.int64)  # columns of M this agent needs
         self.V = graph.eigvecs                                # L = V diag(lambda) V^T

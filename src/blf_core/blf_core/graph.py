@@ -70,6 +70,7 @@ class Graph:
     @property
     def algebraic_connectivity(self):
         """lambda_2(L): > 0 iff the graph is connected."""
+        # kept although only the tests read it: the consensus filters' convergence rate (reference.py)
         return float(self.eigvals[1]) if self.n > 1 else 0.0
 
     @property
@@ -87,6 +88,7 @@ class Graph:
         return np.flatnonzero(self.adjacency[i] > 0)
 
     def neighbour_ids(self, agent_id):
+        """Ids of the neighbours of *agent_id*, ascending by index (whose messages it reads)."""
         i = self.index(agent_id)
         return [self.agent_ids[j] for j in self.neighbours(i)]
 
