@@ -36,17 +36,8 @@ def laplacian_row(w, nb, col, e_i, wsum):
 
 
 @kernel
-def squared_norm(row, col, dim):
-    """|e|^2 of the error block row[col:col + dim]."""
-    s = row[col] * row[col]
-    for c in range(1, dim):
-        s += row[col + c] * row[col + c]
-    return s
-
-
-@kernel
 def block_dot(row, col, col2, dim):
-    """e . edot of the blocks row[col:col + dim] and row[col2:col2 + dim]."""
+    """u . v of the blocks row[col:col + dim] and row[col2:col2 + dim] (|e|^2 with col2 = col)."""
     s = row[col] * row[col2]
     for c in range(1, dim):
         s += row[col + c] * row[col2 + c]
@@ -54,27 +45,15 @@ def block_dot(row, col, col2, dim):
 
 
 @kernel
-def edge_input(w, me, nb, e_col, dim):
-    """r_ae_i = sum_j a_ij |e_i - e_j|^2 (Table 1 step 2; eq. 36, eq. 39 with dim = 2)."""
+def edge_sum(w, me, nb, col, col2, dim):
+    """sum_j a_ij (u_i - u_j) . (v_i - v_j) of the blocks u at *col* and v at *col2* of the rows:
+    with col2 = col the input r_ae_i = sum_j a_ij |e_i - e_j|^2 of Table 1 step 2 (eq. 36;
+    eq. 39 with dim = 2), with v = edot half its time derivative."""
     s = 0.0
     for j in range(nb.shape[0]):
-        d = me[e_col] - nb[j, e_col]
-        t = d * d
+        t = (me[col] - nb[j, col]) * (me[col2] - nb[j, col2])
         for c in range(1, dim):
-            d = me[e_col + c] - nb[j, e_col + c]
-            t += d * d
-        s += w[j] * t
-    return s
-
-
-@kernel
-def edge_input_rate(w, me, nb, e_col, ed_col, dim):
-    """(1/2) d/dt r_ae_i = sum_j a_ij (e_i - e_j) . (edot_i - edot_j)."""
-    s = 0.0
-    for j in range(nb.shape[0]):
-        t = (me[e_col] - nb[j, e_col]) * (me[ed_col] - nb[j, ed_col])
-        for c in range(1, dim):
-            t += (me[e_col + c] - nb[j, e_col + c]) * (me[ed_col + c] - nb[j, ed_col + c])
+            t += (me[col + c] - nb[j, col + c]) * (me[col2 + c] - nb[j, col2 + c])
         s += w[j] * t
     return s
 
@@ -96,7 +75,7 @@ def node_rate_of_squares(w, nb, q_col, q_i, e_col, dim, r_i):
     s = 0.0
     for j in range(nb.shape[0]):
         a = w[j]
-        s += a * (nb[j, q_col] - q_i) + a * (squared_norm(nb[j], e_col, dim) - r_i)
+        s += a * (nb[j, q_col] - q_i) + a * (block_dot(nb[j], e_col, e_col, dim) - r_i)
     return s
 
 
@@ -108,7 +87,7 @@ def tracking_margin(w, me, nb, e_col, ed_col, dim, q_col, q_i, kb, nf):
     Returns (a_b, d/dt a_b, qdot_i); d/dt a_b = -N (qdot_i + 2 e_i . edot_i), exact
     (docs/DERIVATIONS.md, "Time derivatives").
     """
-    r_i = squared_norm(me, e_col, dim)
+    r_i = block_dot(me, e_col, e_col, dim)
     dq = node_rate_of_squares(w, nb, q_col, q_i, e_col, dim, r_i)
     ab = kb * kb - nf * (q_i + r_i)
     abd = -nf * (dq + 2.0 * block_dot(me, e_col, ed_col, dim))
@@ -123,10 +102,10 @@ def formation_margin(w, me, nb, e_col, ed_col, dim, q_col, r_col, q_i, r_prev, k
     difference term of eq. (1) uses the own r_prev = r_i(k-1) as well (blf_core.distributed).
     Returns (a_e, d/dt a_e, qdot_i, r_i(k)).
     """
-    r_i = edge_input(w, me, nb, e_col, dim)
+    r_i = edge_sum(w, me, nb, e_col, e_col, dim)
     dq = node_rate(w, nb, q_col, q_i, r_col, r_prev)
     ae = ke * ke - 0.5 * nf * (q_i + r_i)
-    aed = -0.5 * nf * (dq + 2.0 * edge_input_rate(w, me, nb, e_col, ed_col, dim))
+    aed = -0.5 * nf * (dq + 2.0 * edge_sum(w, me, nb, e_col, ed_col, dim))
     return ae, aed, dq, r_i
 
 
