@@ -18,9 +18,9 @@ compiled mirror of a readable numpy form (:mod:`blf_core.reference` unless named
                      swarm_control (N agents in one call)
 ==================== =============================================================
 
-Why compiled: at N = 3 a step of the numpy form is ~60 small numpy calls per agent (1-3 us
-of call overhead each); the same arithmetic as compiled loops costs a few microseconds.
-test_kernels.py checks the agent kernels against ReferenceAgent along whole runs and the
+Why compiled: a step of the numpy form is some 60 small numpy calls per agent, each paying
+numpy's call overhead on arrays of a few elements; as compiled scalar loops the same
+arithmetic pays none. test_kernels.py checks the agent kernels against ReferenceAgent along whole runs and the
 plant and truth kernels against the numpy forms on random states.
 
 One source, two ways to run it (:mod:`.jit`): compiled with numba, or the very same
@@ -49,8 +49,8 @@ from .translation import desired_angles, virtual_input_axis
 def warm_up():
     """Compile, or load from the cache, every kernel for the argument types the engine and the
     nodes pass (C-contiguous float64 arrays, int64 indices), on dummy data. The nodes call it
-    before they connect, so that loading (~0.7 s) is not inside the first lockstep step.
-    Returns JIT."""
+    before they connect, so that loading the compiled code is not inside the first lockstep
+    step. Returns JIT."""
     n = 3
     z = np.zeros
     lam, V = z(n), np.eye(n)

@@ -155,3 +155,6 @@ def diag_row(d, out):
     out[..., D_AB5] = d["ab5"]
     out[..., D_SAT] = np.asarray(d["saturated"], dtype=float)
     return out
+
+
+__all__ = [name for name in list(globals()) if not name.startswith("_") and name not in ("dataclass", "field", "np")]
