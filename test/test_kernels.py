@@ -205,3 +205,34 @@ def test_packed_gains_follow_config_gains():
         assert K[k] == getattr(scn.gains, name)
     P = Agent(1, scn.graph, scn.gains, scn.params[0], scn.trajectory, scn.dt).P
     assert np.array_equal(P[kn.P_GAINS:kn.P_GAINS + kn.GAINS_LEN], K)
+
+
+CACHE_CHECK = """
+import numpy as np
+from blf_core.kernels import PLANT_LEN, attitude
+out = np.empty(3)
+attitude.torques(np.full(12, 0.1), np.full(3, 0.01), 0.02, np.zeros(3), np.zeros(3), 0.0, 1.0, np.ones(PLANT_LEN), out)
+print(repr(float(out[2])))
+"""
+
+
+@pytest.mark.skipif(not kn.JIT, reason="numba is not installed: nothing is cached")
+def test_editing_one_kernel_module_recompiles_its_callers(tmp_path):
+    """attitude.torques calls plant.rate_drift: after an edit of plant.py a fresh process must
+    not load torques' old cached code (numba alone stamps a cache entry with its own file)."""
+    import shutil
+    shutil.copytree(ROOT / "src/blf_core/blf_core", tmp_path / "blf_core", ignore=shutil.ignore_patterns("__pycache__"))
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+
+    def torque():
+        r = subprocess.run([sys.executable, "-c", CACHE_CHECK], env=env, capture_output=True, text=True, timeout=300)
+        assert r.returncode == 0, r.stderr
+        return float(r.stdout)
+
+    before = torque()
+    assert torque() == before                           # from the cache
+    src = tmp_path / "blf_core/kernels/plant.py"
+    text = src.read_text()
+    assert "a5 * p * q" in text
+    src.write_text(text.replace("a5 * p * q", "2.0 * a5 * p * q"))
+    assert torque() != before
