@@ -29,8 +29,9 @@ order |rdot| / lambda_2(L). The Euler step is stable for dt lambda_max(L) < 2.
 """
 import numpy as np
 
-from .distributed import ConsensusMsg, _AgentBase
+from .distributed import _AgentBase
 from .dynamics import rate_drift, relative_rotor_speed
+from .kernels.layout import ConsensusMsg
 from .laws import AttitudeController, desired_angles, require_positive, thrust, virtual_input
 from .params import G
 
