@@ -1,9 +1,10 @@
 """Process helpers for tests: every child is started in its own process group
 and stopped with SIGINT, then SIGTERM, then SIGKILL, each after a grace period."""
-import os
-import signal
 import subprocess
+import threading
 import time
+
+from blf_sim.processes import stop_groups
 
 
 def spawn(cmd, **kw):
@@ -14,24 +15,34 @@ def spawn(cmd, **kw):
 
 
 def stop(proc, grace=3.0):
-    """Stop *proc*'s whole process group: SIGINT, SIGTERM, SIGKILL; return its exit code."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        if proc.poll() is not None:
-            break
-        try:
-            os.killpg(proc.pid, sig)
-        except ProcessLookupError:
-            break
-        try:
-            proc.wait(timeout=grace)
-        except subprocess.TimeoutExpired:
-            continue
-    # also reap anything left in the group (grandchildren)
-    try:
-        os.killpg(proc.pid, signal.SIGKILL)
-    except ProcessLookupError:
-        pass
+    """Stop *proc*'s whole process group with the launcher's escalation (SIGINT, SIGTERM,
+    SIGKILL, blf_sim.processes.stop_groups); return its exit code."""
+    stop_groups([proc], grace)
     return proc.wait(timeout=grace)
+
+
+def wait_for_line(proc, text, timeout, stream="stderr"):
+    """Wait at most *timeout* s for a line containing *text* on *proc*'s *stream* (a pipe).
+
+    The stream is read by a daemon thread that keeps draining it afterwards (so the
+    child never blocks on a full pipe); returns the lines read so far (a list that
+    keeps growing). Raises AssertionError with them on time-out or if the stream ends first.
+    """
+    lines, seen = [], threading.Event()
+
+    def read():
+        for ln in getattr(proc, stream):
+            lines.append(ln)
+            if text in ln:
+                seen.set()
+        seen.set()
+
+    threading.Thread(target=read, daemon=True).start()
+    seen.wait(timeout)
+    if not any(text in ln for ln in lines):
+        raise AssertionError(f"{proc.args}: no line containing {text!r} on {stream} within {timeout} s; "
+                             f"got: {''.join(lines)!r}")
+    return lines
 
 
 def communicate(proc, timeout):

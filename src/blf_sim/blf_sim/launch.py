@@ -29,6 +29,8 @@ from blf_core import checker
 from blf_core import config as cfg
 from blf_core.errors import BlfError, ConfigError
 
+from .processes import group_alive, stop_groups
+
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
@@ -69,36 +71,11 @@ class Child:
         return lines[-n:]
 
 
-def group_alive(pgid):
-    """True if a live (non-zombie) process of process group *pgid* exists."""
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            with open(f"/proc/{d}/stat") as f:
-                fields = f.read().rsplit(")", 1)[1].split()
-        except OSError:
-            continue
-        if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
-            return True
-    return False
-
-
 def stop_all(children, grace, say):
-    """SIGINT, then SIGTERM, then SIGKILL to every child's process group, each after *grace* s."""
-    for sig in (signal.SIGINT, signal.SIGTERM, signal.SIGKILL):
-        live = [c for c in children if c.alive() or group_alive(c.pid)]
-        if not live:
-            break
-        if sig != signal.SIGINT:
-            say(f"{', '.join(c.name for c in live)} still running after {grace} s: {sig.name}")
-        for c in live:
-            c.signal(sig)
-        end = time.monotonic() + grace
-        while time.monotonic() < end and any(c.alive() or group_alive(c.pid) for c in live):
-            for c in live:
-                c.poll()
-            time.sleep(0.05)
+    """SIGINT, then SIGTERM, then SIGKILL to every child's process group, each after *grace* s
+    (blf_sim.processes.stop_groups); returns the names of children left running."""
+    names = {c.proc: c.name for c in children}
+    stop_groups([c.proc for c in children], grace, say, name=names.get)
     for c in children:
         try:
             c.proc.wait(timeout=grace)

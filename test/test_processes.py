@@ -1,0 +1,71 @@
+"""The stop escalation (blf_sim.processes): SIGINT, SIGTERM, then SIGKILL to a process group.
+
+Children that ignore SIGINT and SIGTERM (as an rclpy process stuck in its executor
+can) must still be stopped, by SIGKILL, together with their own children; the
+launcher says what it escalated. No ROS needed.
+"""
+import signal
+import subprocess
+import sys
+
+import pytest
+
+from blf_sim.launch import Child, stop_all
+from blf_sim.processes import group_alive
+from proc import spawn, stop, wait_for_line, wait_until
+
+# a parent and a grandchild in one group, both ignoring SIGINT and SIGTERM
+STUBBORN = r"""
+import signal, subprocess, sys, time
+for s in (signal.SIGINT, signal.SIGTERM):
+    signal.signal(s, signal.SIG_IGN)
+kid = subprocess.Popen([sys.executable, "-c",
+    "import signal, time\nfor s in (signal.SIGINT, signal.SIGTERM): signal.signal(s, signal.SIG_IGN)\n"
+    "print('kid ready', flush=True)\ntime.sleep(600)"], stdout=sys.stdout)
+time.sleep(0.5)
+print("ready", flush=True)
+time.sleep(600)
+"""
+POLITE = "import time\nprint('ready', flush=True)\ntime.sleep(600)"
+
+
+@pytest.mark.timeout(60)
+def test_launcher_escalates_to_sigkill_for_a_child_that_ignores_sigint_and_sigterm(tmp_path):
+    said = []
+    stubborn = Child("stubborn", [sys.executable, "-c", STUBBORN], tmp_path / "stubborn.log", None)
+    polite = Child("polite", [sys.executable, "-c", POLITE], tmp_path / "polite.log", None)
+    try:
+        assert wait_until(lambda: "kid ready" in (tmp_path / "stubborn.log").read_text()
+                          and "ready" in (tmp_path / "stubborn.log").read_text().replace("kid ready", ""), 20)
+        assert wait_until(lambda: "ready" in (tmp_path / "polite.log").read_text(), 20)
+        left = stop_all([stubborn, polite], 0.5, said.append)
+    finally:
+        for c in (stubborn, polite):
+            c.signal(signal.SIGKILL)
+    assert left == []
+    assert polite.proc.returncode == -signal.SIGINT          # the first step was enough for it
+    assert stubborn.proc.returncode == -signal.SIGKILL
+    assert not group_alive(stubborn.pid)                     # the grandchild went with it
+    assert said == ["stubborn still running after 0.5 s: SIGTERM", "stubborn still running after 0.5 s: SIGKILL"]
+    assert stubborn.log.closed and polite.log.closed
+
+
+@pytest.mark.timeout(60)
+def test_test_helper_escalates_to_sigkill_too():
+    p = spawn([sys.executable, "-c", STUBBORN])
+    try:
+        wait_for_line(p, "ready", 20, stream="stdout")
+        assert wait_until(lambda: group_alive(p.pid), 5)
+        code = stop(p, grace=0.5)
+    finally:
+        if p.poll() is None:
+            p.kill()
+    assert code == -signal.SIGKILL
+    assert not group_alive(p.pid)
+
+
+@pytest.mark.timeout(60)
+def test_a_child_that_exits_on_sigint_is_not_escalated():
+    p = spawn([sys.executable, "-c", POLITE])
+    wait_for_line(p, "ready", 20, stream="stdout")
+    assert stop(p, grace=5.0) == -signal.SIGINT
