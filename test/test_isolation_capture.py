@@ -14,7 +14,7 @@ import time
 
 import pytest
 
-from proc import spawn, communicate, stop
+from proc import communicate, spawn, stop, wait_for_line
 
 RTPS_FILTER = "udp and portrange 7400-32767"
 
@@ -39,7 +39,8 @@ def test_no_dds_traffic_leaves_loopback(tmp_path):
     for dev in devs:
         pcap = tmp_path / f"{dev}.pcap"
         caps[dev] = (pcap, spawn(["tcpdump", "-i", dev, "-n", "-U", "-w", str(pcap), RTPS_FILTER]))
-    time.sleep(1.0)  # let tcpdump attach
+    for dev, (_, cap) in caps.items():     # attached: a late start would capture nothing and pass
+        wait_for_line(cap, f"listening on {dev}", 30)
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")  # no shared memory: UDP must be visible
     smoke = [sys.executable, "-m", "blf_agent.smoke"]
     sub = spawn(smoke + ["sub", "--count", "10", "--timeout", "30"], env=env)

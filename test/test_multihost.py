@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 import yaml
 
-from proc import communicate, spawn, stop
+from proc import communicate, spawn, stop, wait_for_line
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CFG = ROOT / "config"
@@ -90,7 +90,7 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
         pcap = tmp_path / "bridge.pcap"
         cap = spawn(["ip", "netns", "exec", net.switch, "tcpdump", "-i", "br0", "-n", "-U", "-w", str(pcap),
                      "udp and portrange 7400-32767"])
-        time.sleep(1.0)
+        wait_for_line(cap, "listening on br0", 30)     # attached before any traffic starts
         try:
             sim = net.run("sim", [sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
                                   "-p", f"out_dir:={tmp_path / 'run'}", "-p", "startup_timeout:=90.0"], env,
