@@ -73,6 +73,10 @@ def test_short_run_produces_every_figure_and_a_report(short_records, name, count
     for key in ("controls", "torque_norm_N_m", "min_inter_agent_distance_m", "barrier_violations"):
         assert key in m
     assert set(m["controls"]) == {"u1", "tau_phi", "tau_theta", "tau_psi"}
+    expect_keys = {"ab1", "ae1", "ab3", "ae3", "ab5"}
+    if name.endswith("distributed"):
+        expect_keys |= {"ab1_est", "ae1_est", "ab3_est", "ae3_est"}
+    assert set(m["barrier_violations"]) == expect_keys, m["barrier_violations"]     # not vacuous
     assert all(v == 0 for v in m["barrier_violations"].values())
 
 

@@ -161,4 +161,6 @@ def test_full_model_never_crosses_a_barrier(tmp_path):
         scn = load_scenario(ROOT / f"config/{name}.yaml", ["horizon=10"])
         m = run(scn, tmp_path / name, progress=False)
         assert m["completed"], m["stop_reason"]
-        assert all(v > 0 for v in m["min_barrier_margin"].values()), m["min_barrier_margin"]
+        margins = m["min_barrier_margin"]
+        assert set(margins) == {"ab1", "ae1", "ab3", "ae3", "ab5"}, margins     # not vacuous
+        assert all(v is not None and v > 0 for v in margins.values()), margins
