@@ -10,6 +10,8 @@ terms are all right.
 """
 import pathlib
 import numpy as np
+import pytest
+import yaml
 from scipy.integrate import solve_ivp
 
 from blf_core import graph as Gm
@@ -130,7 +132,9 @@ def test_theorem2_lyapunov_decreases_and_barriers_hold():
 def test_attitude_lyapunov_decreases_and_barrier_holds():
     """Section V alone: set-point x5d, the discrete controller (ZOH, dt = 1 ms, numerical Adot6)
     on the full rotational dynamics (6)-(7). V6 = V5 + |e6|^2 / 2 decreases step by step
-    until it reaches the level set by the O(dt^2) derivative error."""
+    until it reaches the level set by the O(dt^2) derivative error. This drives laws.AttitudeController,
+    the centralized controller's path; the distributed agent's kernel is held to (49) by
+    test_attitude_lyapunov_identity_in_the_distributed_agent."""
     dt = 1e-3
     kb5, k5, k6 = 0.17, 1.0, 1.0
     pa = ParamArrays([P])
@@ -164,3 +168,90 @@ def test_full_model_never_crosses_a_barrier(tmp_path):
         margins = m["min_barrier_margin"]
         assert set(margins) == {"ab1", "ae1", "ab3", "ae3", "ab5"}, margins     # not vacuous
         assert all(v is not None and v > 0 for v in margins.values()), margins
+
+
+def test_attitude_lyapunov_identity_in_the_distributed_agent():
+    """The guard of (49)'s g^T on the code that runs: the distributed Agent (the compiled kernel the
+    ROS agent node and the offline engine use) in closed loop with the plant, large tilts (where g
+    and g^T differ). At every step, with e5 = x5 - x5d, A6 = g(x5)^-1 (xdot_5d - k5 a_b5 e5),
+    e6 = x6 - A6 formed here from the agent's own x5d samples (the same backward differences),
+    and the true rates eta_dot = g(x5) x6, x6_dot = I^-1 (-x6 x (I x6) - x6 x [0, 0, Ir Omega_r] + tau)
+    of the applied torque, the Lyapunov derivative of (46)-(48),
+
+        V6dot = e5 . (eta_dot - xdot_5d) / a_b5 + e6 . (x6_dot - Adot6),
+
+    equals -k5 |e5|^2 - k6 |e6|^2 exactly, plus the one known mismatch: the controller cancels
+    f(x6) with Omega_r of its previous command, the plant runs with the current one. With g in
+    place of g^T in (49) the residual e5^T (g - g^T) e6 / a_b5 remains. V6 also decreases."""
+    from dataclasses import replace
+    from blf_core.config import Scenario
+    from blf_core.distributed import Agent
+    from blf_core.dynamics import euler_rate_matrix
+    # hover at fixed points, wide position barriers (the tilt throws the agents sideways), an
+    # attitude barrier wide enough for large tilts, k5 = k6 = 1
+    raw = yaml.safe_load((ROOT / "config/s1_distributed.yaml").read_text())
+    raw.update(dt=0.002, horizon=3.0, trajectory={"path": {"x": {"offset": 0.0}}, "yaw": 0.1,
+                                                   "offsets": [[0, 0, 1.0], [2.0, 0, 1.5], [4.0, 0, 1.0]]})
+    raw["initial"] = {"X1": [1.0, 1.5, 1.0], "X3": [0, 0, 2.0, 0, 4.0, 0], "x5": [0, 0, 0.1]}
+    raw["gains"].update(kb1=10.0, ke1=5.0, kb3=30.0, ke3=20.0, kb5=0.7, k5=1.0, k6=1.0)
+    scn = Scenario(raw, base_dir=ROOT / "config", source="hover", mode="distributed")
+    g, dt = scn.gains, scn.dt
+    # x5d(0) of the unchanged start (barrier lifted only to read it), then the attitude moved off it
+    free = [Agent(a, scn.graph, replace(g, kb5=1e6), scn.params[i], scn.trajectory, dt)
+            for i, a in enumerate(scn.graph.agent_ids)]
+    msgs = {ag.id: ag.publish(0, scn.x0[ag.i]) for ag in free}
+    for ag in free:
+        ag.control({j: msgs[j] for j in ag.nbr_ids})
+    x0 = scn.x0.copy()
+    x0[:, 6:9] = np.array([ag.last["x5d"] for ag in free]) + [[0.35, -0.3, 0.2], [-0.3, 0.4, 0.25],
+                                                               [0.4, 0.35, -0.2]]   # |e5| ~ 0.5 < kb5 = 0.7
+    agents = [Agent(a, scn.graph, g, scn.params[i], scn.trajectory, dt) for i, a in enumerate(scn.graph.agent_ids)]
+    plant = Plant(x0, scn.params)
+    pa = ParamArrays(scn.params)
+    from blf_core.dynamics import relative_rotor_speed
+
+    def backward(h):
+        return (np.zeros(3) if len(h) == 1 else (h[-1] - h[-2]) / dt if len(h) == 2
+                else (3 * h[-1] - 4 * h[-2] + h[-3]) / (2 * dt))
+
+    def drift(i, w, om):                        # I^-1 (-w x (I w) - w x [0, 0, Ir om]), Euler's equations
+        p = scn.params[i]
+        inertia = np.diag([p.Ixx, p.Iyy, p.Izz])
+        return np.linalg.solve(inertia, -np.cross(w, inertia @ w) - np.cross(w, [0.0, 0.0, p.Ir * om]))
+
+    V, x5d_hist, A6_hist = [], [[] for _ in agents], [[] for _ in agents]
+    u_prev = np.zeros((3, 4))
+    worst = 0.0
+    for k in range(int(round(3.0 / dt))):
+        x = plant.x.copy()
+        msgs = {ag.id: ag.publish(k, x[ag.i]) for ag in agents}
+        u = np.array([ag.control({j: msgs[j] for j in ag.nbr_ids}) for ag in agents])
+        om_now, om_prev = relative_rotor_speed(u, pa), relative_rotor_speed(u_prev, pa)
+        v = []
+        for ag in agents:
+            i = ag.i
+            x5d_hist[i].append(np.asarray(ag.last["x5d"], dtype=float).copy())
+            x5, w = x[i, 6:9], x[i, 9:12]
+            e5 = x5 - x5d_hist[i][-1]
+            ab5 = g.kb5 ** 2 - e5 @ e5
+            assert ab5 > 0 and ag.last["ab5"] == pytest.approx(ab5, rel=1e-12)
+            gm = euler_rate_matrix(x5[0], x5[1])
+            xd_dot = backward(x5d_hist[i])
+            A6_hist[i].append(np.linalg.solve(gm, xd_dot - g.k5 * ab5 * e5))
+            e6 = w - A6_hist[i][-1]
+            A6_dot = backward(A6_hist[i])
+            p = scn.params[i]
+            w_dot = drift(i, w, om_now[i]) + u[i, 1:4] / [p.Ixx, p.Iyy, p.Izz]
+            terms = [e5 @ (gm @ w) / ab5, -e5 @ xd_dot / ab5, e6 @ w_dot, -e6 @ A6_dot]
+            vdot = sum(terms)
+            expect = -g.k5 * e5 @ e5 - g.k6 * e6 @ e6 + e6 @ (drift(i, w, om_now[i]) - drift(i, w, om_prev[i]))
+            scale = sum(abs(t) for t in terms) + g.k5 * e5 @ e5 + g.k6 * e6 @ e6
+            worst = max(worst, abs(vdot - expect) / scale)
+            v.append(0.5 * np.log(g.kb5 ** 2 / ab5) + 0.5 * e6 @ e6)
+        V.append(v)
+        u_prev = u
+        plant.step(u, dt)
+    assert worst < 1e-9, worst
+    V = np.array(V)
+    assert np.all(np.diff(V[6:], axis=0) <= 0)        # once the derivative memories hold true samples
+    assert np.all(V[-1] < 0.05 * V[0]), (V[0], V[-1])
