@@ -101,6 +101,51 @@ def test_ros_run_is_recorded_as_mcap_with_every_topic(short_run):
 
 
 @pytest.mark.timeout(180)
+def test_recorded_messages_equal_the_run_record(short_run):
+    """What a recorder sees on the wire (run.mcap, read with rclpy's typesupport) is what the
+    run record says: every agent's state, control and consensus errors at every step, field by
+    field against the timeseries.csv columns of docs/RUN_RECORD.md."""
+    from mcap.reader import make_reader
+    from rclpy.serialization import deserialize_message
+    from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
+    out, rc_, _, _ = short_run
+    assert rc_ == 0
+    data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    types = {"state": AgentState, "control": AgentControl, "consensus": ConsensusState}
+    seen = {}
+    with open(out / "run.mcap", "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages():
+            parts = channel.topic.split("/")            # /blf/agent_<a>/<kind>
+            if len(parts) != 4 or parts[3] not in types:
+                continue
+            a, kind = int(parts[2].split("_")[1]), parts[3]
+            m = deserialize_message(message.data, types[kind])
+            assert m.agent_id == a
+            row = data[int(m.step)]
+            assert row["step"] == m.step
+            col = lambda name: row[f"{name}_{a}"]  # noqa: E731
+            if kind == "state":
+                assert list(m.position) == [col("x"), col("y"), col("z")]
+                assert list(m.velocity) == [col("vx"), col("vy"), col("vz")]
+                assert list(m.euler) == [col("phi"), col("theta"), col("psi")]
+                assert list(m.body_rates) == [col("p"), col("q"), col("r")]
+            elif kind == "control":
+                assert [m.thrust, *m.torque] == [col("u1"), col("tau_phi"), col("tau_theta"), col("tau_psi")]
+                assert list(m.desired_euler) == [col("phid"), col("thetad"), col("psid")]
+                assert [m.ab5, m.ab1, m.ae1, m.ab3, m.ae3] == [col("ab5"), col("ab1_est"), col("ae1_est"),
+                                                              col("ab3_est"), col("ae3_est")]
+                assert [m.alpha2, *m.alpha4] == [col("alpha2"), col("alpha4x"), col("alpha4y")]
+                assert m.saturated == bool(col("saturated"))
+            else:
+                assert m.e1 == col("z") - col("zd")
+                assert list(m.e3) == [col("x") - col("xd"), col("y") - col("yd")]
+                assert m.e1_dot == col("vz") - col("vzd")
+                assert list(m.e3_dot) == [col("vx") - col("vxd"), col("vy") - col("vyd")]
+            seen[a, kind] = seen.get((a, kind), 0) + 1
+    assert seen == {(a, k): 101 for a in (1, 2, 3) for k in types}, seen
+
+
+@pytest.mark.timeout(180)
 def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
     from blf_core.config import load_scenario
     from blf_core.engine import run
