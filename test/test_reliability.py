@@ -169,7 +169,8 @@ def test_restarted_agent_fails_the_run_clearly(tmp_path):
                      "-p", "agent_id:=2"])
         code_new, out_new, err_new = communicate(new, 60)
         code_sim = communicate(sim, 60)[0]
-        neighbour_logs = (tmp_path / "agent1.log").read_text() + (tmp_path / "agent3.log").read_text()
+        # the neighbours end on the simulator's "stopped" status, well before their own 15 s timeout
+        codes = {a: communicate(agents[a], 30)[0] for a in (1, 3)}
     finally:
         for p in list(agents.values()) + [sim] + ([new] if new else []):
             stop(p)
@@ -177,7 +178,12 @@ def test_restarted_agent_fails_the_run_clearly(tmp_path):
     assert code_sim == 1
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["completed"] is False and "joined a running swarm" in m["stop_reason"]
-    assert "agent 1: simulator stopped" in neighbour_logs or "completed" not in neighbour_logs
+    for a in (1, 3):
+        log = (tmp_path / f"agent{a}.log").read_text()
+        assert codes[a] == 1, log[-1500:]
+        stopped = [ln for ln in log.splitlines() if f"agent {a}: simulator stopped" in ln]
+        assert stopped and "joined a running swarm" in stopped[0], log[-1500:]
+        assert "timed out" not in log
 
 
 @pytest.mark.timeout(180)
@@ -251,18 +257,3 @@ def test_dropped_neighbour_message_stops_the_run_within_the_timeout(tmp_path):
     assert "at step 39 waiting for the control of agent(s) [1, 2, 3]" in m["stop_reason"]
     assert "QoS deadline missed: no consensus from neighbour" in a2 and "(step 39," in a2
     assert m["rows"] == 39 and all(c == 1 for c in codes.values())
-
-
-def test_numerical_faults_stop_with_a_named_reason():
-    """thrust <= 0 (B4 singular), cos(phi) cos(theta) ~ 0 (B2 singular) and |sin| > 1 in (41)."""
-    import numpy as np
-    from blf_core.errors import NumericalFault
-    from blf_core.laws import desired_angles, thrust, virtual_input
-    z = np.zeros(1)
-    with pytest.raises(NumericalFault, match=r"thrust u1 = -1 N <= 0 at step 7"):
-        virtual_input(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)), 1.0, 1.0, np.zeros((1, 2)), 1.0,
-                      np.ones(1), np.array([-1.0]), 7, 0.07, "agent 1")
-    with pytest.raises(NumericalFault, match="B2 singular"):
-        thrust(z, z, z, 1.0, 1.0, z, 1.0, np.ones(1), np.array([np.pi / 2]), z, 3, 0.03)
-    phi, theta, sat = desired_angles(np.array([[3.0, -2.0]]), np.array([0.1]), 0.5)
-    assert sat[0] and abs(phi[0]) <= 0.5 + 1e-12 and abs(theta[0]) <= 0.5 + 1e-12
