@@ -62,7 +62,9 @@ def test_blf_check_reports_and_exit_codes():
     r = cli("check_main", str(CFG / "s1_centralized.yaml"))
     assert r.returncode == 0 and "feasible" in r.stdout
     r = cli("check_main", str(CFG / "s1_centralized.yaml"), "--json")
-    assert r.returncode == 0 and all(c["ok"] for c in json.loads(r.stdout))
+    conds = json.loads(r.stdout)
+    assert len(conds) == 4 + 3            # Theorems 1-2 (4) and the attitude barrier of 3 agents
+    assert r.returncode == 0 and all(c["ok"] for c in conds)
 
 
 def test_blf_run_writes_a_complete_record(tmp_path):

@@ -113,6 +113,7 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
         seen = {h: sum(1 for ln in r.stdout.splitlines() if f" {ip}." in ln.split(">")[0]) for h, ip in net.addr.items()}
     print("RTPS packets per host on the bridge:", seen)
     # every host sent RTPS traffic over the links (not shared memory)
+    assert set(seen) == set(hosts), seen
     assert all(n > 50 for n in seen.values()), seen
     run(scn, tmp_path / "offline", progress=False)
     a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
