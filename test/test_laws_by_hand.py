@@ -339,3 +339,45 @@ def test_centralized_controller_equals_the_hand_model(name):
         np.testing.assert_allclose(d["alpha4"], d_hand["alpha4"], **RT)
         np.testing.assert_allclose(d["x5d"], d_hand["x5d"], **RT)
         np.testing.assert_array_equal(d["saturated"], d_hand["saturated"])
+
+
+@pytest.mark.parametrize("name", ["path3", "weighted4"])
+def test_recorded_true_margins_and_alphas_equal_the_hand_model(name):
+    """engine.truth_terms (the record's ab1..ae3 and alpha*_true columns) against (23), (34),
+    (19), (31) with the true margins and np.linalg.inv."""
+    from blf_core.engine import truth_terms
+
+    class Scn:                                    # what truth_terms reads of a scenario
+        pass
+
+    graph = cases()[name]
+    traj, params = setup(graph)
+    scn = Scn()
+    scn.gains, scn.graph, scn.trajectory, scn.dt = GAINS, graph, traj, DT
+    L = np.diag(graph.adjacency.sum(1)) - graph.adjacency
+    for k, X in enumerate(states(traj, graph.n, 3, seed=30 + graph.n)):
+        pd, vd, ad = traj(k * DT)
+        got = truth_terms(scn, k, np.ascontiguousarray(X))
+        ab1, ae1, _, A2, _ = HandCentral.stabilizing(L, GAINS.kb1, GAINS.ke1, GAINS.k1, X[:, 2:3] - pd[:, 2:3],
+                                                     X[:, 5:6] - vd[:, 2:3], vd[:, 2:3], ad[:, 2:3])
+        ab3, ae3, _, A4, _ = HandCentral.stabilizing(L, GAINS.kb3, GAINS.ke3, GAINS.k3, X[:, 0:2] - pd[:, 0:2],
+                                                     X[:, 3:5] - vd[:, 0:2], vd[:, 0:2], ad[:, 0:2])
+        for f, v in (("ab1", ab1), ("ae1", ae1), ("ab3", ab3), ("ae3", ae3)):
+            assert got[f] == pytest.approx(v, rel=1e-12), f
+        np.testing.assert_allclose(got["alpha2"], A2[:, 0], **RT)
+        np.testing.assert_allclose(got["alpha4"], A4, **RT)
+
+
+def test_trajectory_derivatives_are_the_derivatives():
+    """The desired velocity and acceleration are d/dt of the desired position (central differences)."""
+    traj, _ = setup(weighted4())
+    h = 1e-5
+    for t in (0.0, 0.37, 2.9, 11.2):
+        p_m, v_m, _ = traj(t - h)
+        p_p, v_p, _ = traj(t + h)
+        p, v, a = traj(t)
+        np.testing.assert_allclose(v, (p_p - p_m) / (2 * h), rtol=1e-7, atol=1e-8)
+        np.testing.assert_allclose(a, (v_p - v_m) / (2 * h), rtol=1e-7, atol=1e-8)
+        for i in range(4):
+            np.testing.assert_array_equal(np.concatenate(traj.agent(i, t)), np.concatenate([p[i], v[i], a[i]]))
+    np.testing.assert_allclose(traj(0.0)[0][3] - traj(0.0)[0][0], [0.3, -0.6, 1.2], atol=1e-15)   # offsets

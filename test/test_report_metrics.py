@@ -40,6 +40,31 @@ def test_control_statistics_effort_and_distance_by_hand():
     assert d == pytest.approx(1.0) and pair == (0, 2)
 
 
+def test_settling_and_violation_counts_at_their_thresholds():
+    """docs/RUN_RECORD.md: settling = the error stays *below* the tolerance (a sample equal to it
+    is not settled); barrier_violations counts samples where a margin is <= 0 (0 counts)."""
+    t = np.arange(0.0, 5.0, 1.0)
+    e = np.array([[0.5], [0.05], [0.01], [0.05], [0.0]])        # equals the tolerance at t = 1 and 3
+    assert M.settling_time(t, e, 0.05)[0] == 4.0
+    assert M.settling_time(t, e, np.nextafter(0.05, 1.0))[0] == 1.0
+    cols = ["t", "ab1", "ae1", "ab3", "ae3"] + [f"{c}_7" for c in ("x", "y", "z", "xd", "yd", "zd", "ab5", "u1",
+                                                                  "tau_phi", "tau_theta", "tau_psi", "saturated")]
+    rows = np.zeros((5, len(cols)))
+    rows[:, 0] = t
+    rows[:, 1:5] = 1.0
+    rows[:, cols.index("ab5_7")] = 1.0
+    rows[2, cols.index("ae1")] = 0.0                           # exactly on the barrier: a violation
+    rows[[1, 3], cols.index("ab3")] = [-1e-300, 0.0]
+    rows[:, cols.index("x_7")] = e[:, 0]                       # position error = e
+    rows[4, cols.index("saturated_7")] = 1.0
+    m = M.summarize_table(cols, rows, [7], "centralized", 0.05, 2.0)
+    assert m["barrier_violations"] == {"ab1": 0, "ae1": 1, "ab3": 2, "ae3": 0, "ab5": 0}
+    assert m["min_barrier_margin"]["ae1"] == 0.0 and m["min_barrier_margin"]["ab3"] == -1e-300
+    assert m["settling_time_s"] == {"max": 4.0, "per_agent": {"7": 4.0}, "tolerance_m": 0.05}
+    assert m["steady_state_error_m"]["per_agent"]["7"] == pytest.approx(np.mean([0.05, 0.0, 0.01]))   # t >= 2
+    assert m["saturated_steps"] == 1
+
+
 @pytest.fixture(scope="module")
 def short_records(tmp_path_factory):
     from blf_core.config import load_scenario
