@@ -4,6 +4,7 @@ Children that ignore SIGINT and SIGTERM (as an rclpy process stuck in its execut
 can) must still be stopped, by SIGKILL, together with their own children; the
 launcher says what it escalated. No ROS needed.
 """
+import os
 import signal
 import subprocess
 import sys
@@ -69,3 +70,53 @@ def test_a_child_that_exits_on_sigint_is_not_escalated():
     p = spawn([sys.executable, "-c", POLITE])
     wait_for_line(p, "ready", 20, stream="stdout")
     assert stop(p, grace=5.0) == -signal.SIGINT
+
+
+# a leader that exits on SIGINT, leaving a child in its group that ignores SIGINT and SIGTERM
+ORPHANING = r"""
+import signal, subprocess, sys, time
+kid = subprocess.Popen([sys.executable, "-c",
+    "import signal, time\nfor s in (signal.SIGINT, signal.SIGTERM): signal.signal(s, signal.SIG_IGN)\n"
+    "print('kid ready', flush=True)\ntime.sleep(600)"], stdout=sys.stdout)
+time.sleep(0.5)
+print("ready", flush=True)
+time.sleep(600)
+"""
+
+
+def group_gone(pgid):
+    """No process (zombie or not) left in group *pgid*: the kernel's own answer."""
+    try:
+        os.killpg(pgid, 0)
+    except ProcessLookupError:
+        return True
+    return False
+
+
+@pytest.mark.timeout(60)
+def test_a_group_member_that_outlives_its_leader_is_still_stopped(tmp_path):
+    said = []
+    c = Child("leader", [sys.executable, "-c", ORPHANING], tmp_path / "leader.log", None)
+    try:
+        assert wait_until(lambda: "kid ready" in (tmp_path / "leader.log").read_text(), 20)
+        left = stop_all([c], 0.5, said.append)
+        assert left == []
+        assert c.proc.returncode == -signal.SIGINT                 # the leader went at the first step
+        assert wait_until(lambda: group_gone(c.pid), 5)            # and its orphan by SIGKILL
+        assert said == ["leader still running after 0.5 s: SIGTERM", "leader still running after 0.5 s: SIGKILL"]
+    finally:
+        c.signal(signal.SIGKILL)
+
+
+@pytest.mark.timeout(60)
+def test_test_helper_stops_an_orphaned_group_member_too():
+    p = spawn([sys.executable, "-c", ORPHANING])
+    try:
+        wait_for_line(p, "ready", 20, stream="stdout")
+        assert stop(p, grace=0.5) == -signal.SIGINT
+        assert wait_until(lambda: group_gone(p.pid), 5)
+    finally:
+        try:
+            os.killpg(p.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            pass
