@@ -186,7 +186,6 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
     from dataclasses import replace
     from blf_core.config import Scenario
     from blf_core.distributed import Agent
-    from blf_core.dynamics import euler_rate_matrix
     # hover at fixed points, wide position barriers (the tilt throws the agents sideways), an
     # attitude barrier wide enough for large tilts, k5 = k6 = 1
     raw = yaml.safe_load((ROOT / "config/s1_distributed.yaml").read_text())
@@ -235,7 +234,8 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
             e5 = x5 - x5d_hist[i][-1]
             ab5 = g.kb5 ** 2 - e5 @ e5
             assert ab5 > 0 and ag.last["ab5"] == pytest.approx(ab5, rel=1e-12)
-            gm = euler_rate_matrix(x5[0], x5[1])
+            sp, cp, st, ct = np.sin(x5[0]), np.cos(x5[0]), np.sin(x5[1]), np.cos(x5[1])
+            gm = np.linalg.inv([[1.0, 0.0, -st], [0.0, cp, sp * ct], [0.0, -sp, cp * ct]])   # g = W^-1, Z-Y-X
             xd_dot = backward(x5d_hist[i])
             A6_hist[i].append(np.linalg.solve(gm, xd_dot - g.k5 * ab5 * e5))
             e6 = w - A6_hist[i][-1]
