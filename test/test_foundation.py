@@ -1,4 +1,4 @@
-"""[1/6] Foundation: messages, cross-process rclpy, bootstrap idempotency."""
+"""Foundation: messages, cross-process rclpy, bootstrap idempotency."""
 import os
 import pathlib
 import shutil

@@ -1,4 +1,4 @@
-"""[6/6] Multi-host: the simulator and each agent on their own host (a network namespace).
+"""Multi-host: the simulator and each agent on their own host (a network namespace).
 
 The test builds its own network: a "switch" namespace holding a bridge, one
 namespace per node joined to it by a veth pair, addresses that exist only inside

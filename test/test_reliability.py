@@ -1,4 +1,4 @@
-"""[6/6] (part) Reliability: the simulator killed, two swarms side by side, bad launcher input."""
+"""Reliability: the simulator killed, two swarms side by side, bad launcher input."""
 import json
 import os
 import pathlib

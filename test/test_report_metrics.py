@@ -1,4 +1,4 @@
-"""[4/6] Metrics against hand-computed series; figures and report of a short run; comparison methods."""
+"""Metrics against hand-computed series; figures and report of a short run; comparison methods."""
 import json
 import pathlib
 

@@ -1,4 +1,4 @@
-"""[3/6] The distributed ROS 2 system: launcher, separate nodes, lockstep, topologies, faults.
+"""The distributed ROS 2 system: launcher, separate nodes, lockstep, topologies, faults.
 
 Every test starts real processes (the launcher, one simulator node, one agent
 node per quadcopter) under the session's reserved ROS_DOMAIN_ID and LOCALHOST
