@@ -1,7 +1,6 @@
 """The documented defaults, pinned: each expected value below is the one the docs state
 (docs/RUN_RECORD.md, docs/DERIVATIONS.md, README), written out here, not read from the code.
 A default that drifts from its documentation fails here."""
-import json
 import pathlib
 
 import numpy as np

@@ -6,7 +6,6 @@ launcher says what it escalated. No ROS needed.
 """
 import os
 import signal
-import subprocess
 import sys
 
 import pytest

@@ -1,6 +1,6 @@
-"""Which value lands in which message field: the nodes' Wire (ros_common, cdr) against rclpy.
+"""Which value lands in which message field: the nodes' Wire (blf_ros.wire, blf_ros.cdr) against rclpy.
 
-The nodes publish and read the lockstep messages as raw CDR through ros_common.Wire;
+The nodes publish and read the lockstep messages as raw CDR through blf_ros.wire.Wire;
 recorders and ``ros2 topic echo`` read them with rclpy's typesupport. Here the expected
 field of every value is written out by hand (never taken from the Wire's own field
 list), with a distinct value in every slot, in both directions:
@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
 
-from blf_agent import ros_common as rc
+from blf_ros import wire as bw
 from blf_core import kernels as kn
 from blf_core import graph as Gm
 from blf_core.config import Gains
@@ -33,7 +33,7 @@ def distinct(k, start=1.0):
 
 def test_state_fields_from_the_simulators_state_row():
     x = distinct(12)      # [x y z vx vy vz phi theta psi p q r] (dynamics module layout)
-    m = deserialize_message(rc.STATE_WIRE.encode(2.5, 250, 3, x), AgentState)
+    m = deserialize_message(bw.STATE_WIRE.encode(2.5, 250, 3, x), AgentState)
     assert (m.step, m.agent_id, m.header.stamp.sec, m.header.stamp.nanosec) == (250, 3, 2, 500000000)
     assert list(m.position) == [x[0], x[1], x[2]]
     assert list(m.velocity) == [x[3], x[4], x[5]]
@@ -46,7 +46,7 @@ def test_state_fields_to_the_agents_state_row():
                    euler=[0.1, 0.2, 0.3], body_rates=[0.4, 0.5, 0.6])
     m.header.frame_id = "world"
     for data in (serialize_message(m), serialize_message(_foreign(m))):
-        k, a, x, _ = rc.STATE_WIRE.decode(data)
+        k, a, x, _ = bw.STATE_WIRE.decode(data)
         assert (k, a) == (7, 2)
         np.testing.assert_array_equal(x, [1, 2, 3, 4, 5, 6, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
 
@@ -74,7 +74,7 @@ def test_control_fields_from_the_agents_control_and_diagnostics():
     u = np.array([14.7, 0.01, -0.02, 0.03])          # u1, tau_phi, tau_theta, tau_psi
     D, v = _diagnostics()
     # what agent_node publishes: [u, D[CONTROL_D]], saturated flag from D_SAT
-    data = rc.CONTROL_WIRE.encode(0.3, 30, 2, np.concatenate([u, D[rc.CONTROL_D]]), D[kn.D_SAT] != 0)
+    data = bw.CONTROL_WIRE.encode(0.3, 30, 2, np.concatenate([u, D[bw.CONTROL_D]]), D[kn.D_SAT] != 0)
     m = deserialize_message(data, AgentControl)
     assert (m.step, m.agent_id) == (30, 2)
     assert m.thrust == 14.7 and list(m.torque) == [0.01, -0.02, 0.03]
@@ -82,7 +82,7 @@ def test_control_fields_from_the_agents_control_and_diagnostics():
     assert (m.ab5, m.ab1, m.ae1, m.ab3, m.ae3) == (v["ab5"], v["ab1"], v["ae1"], v["ab3"], v["ae3"])
     assert m.alpha2 == v["alpha2"] and list(m.alpha4) == [v["alpha4x"], v["alpha4y"]]
     assert m.saturated is True
-    m = deserialize_message(rc.CONTROL_WIRE.encode(0.3, 30, 2, np.concatenate([u, D[rc.CONTROL_D]]), False),
+    m = deserialize_message(bw.CONTROL_WIRE.encode(0.3, 30, 2, np.concatenate([u, D[bw.CONTROL_D]]), False),
                             AgentControl)
     assert m.saturated is False
 
@@ -92,10 +92,10 @@ def test_control_fields_to_the_simulators_record():
                      saturated=True, ab5=0.004, ab1=1.5, ae1=2.5, ab3=3.5, ae3=4.5, alpha2=-0.5, alpha4=[0.6, -0.7])
     m.header.frame_id = "world"
     for data in (serialize_message(m), serialize_message(_foreign(m))):
-        k, a, v, sat = rc.CONTROL_WIRE.decode(data)
+        k, a, v, sat = bw.CONTROL_WIRE.decode(data)
         # what sim_node does with them: U = v[0:4], D[CONTROL_D] = v[4:], D_SAT = sat
         D = np.full(kn.D_LEN, np.nan)
-        D[rc.CONTROL_D] = v[4:]
+        D[bw.CONTROL_D] = v[4:]
         assert (k, a, sat) == (5, 3, True)
         np.testing.assert_array_equal(v[0:4], [15.0, 0.1, 0.2, 0.3])
         assert list(D[kn.D_X5D:kn.D_X5D + 3]) == [0.01, 0.02, 0.03]
@@ -125,7 +125,7 @@ def test_consensus_fields_from_the_agents_message_row():
     row = ag.publish_row(12, x)
     pd, vd, _ = traj.agent(ag.i, 0.12)
     # what agent_node publishes: the row from M_E1 on
-    m = deserialize_message(rc.consensus_wire(N).encode(0.12, 12, 2, row[kn.M_E1:]), ConsensusState)
+    m = deserialize_message(bw.consensus_wire(N).encode(0.12, 12, 2, row[kn.M_E1:]), ConsensusState)
     assert (m.step, m.agent_id) == (12, 2)
     assert m.e1 == pytest.approx(x[2] - pd[2], abs=1e-15)                      # z error
     np.testing.assert_allclose(m.e3, [x[0] - pd[0], x[1] - pd[1]], atol=1e-15)  # x, y errors
@@ -142,7 +142,7 @@ def test_consensus_fields_to_the_agents_neighbour_row():
                        q_alpha4=distinct(2 * N, 7.0).tolist())
     m.header.frame_id = "world"
     for data in (serialize_message(m), serialize_message(_foreign(m))):
-        k, j, vals, _ = rc.consensus_wire(N).decode(data)
+        k, j, vals, _ = bw.consensus_wire(N).decode(data)
         assert (k, j) == (4, 3)
         # what Agent.control_rows does with them: row[M_E1:] = values
         row = np.full(kn.msg_len(N), np.nan)
