@@ -5,8 +5,10 @@ print one line ``blf-run: error: ...`` and exit with status 2; a run that
 stops early exits 1 (its record is written); a completed run exits 0.
 """
 import argparse
+import contextlib
 import json
 import pathlib
+import signal
 import sys
 
 from .errors import BlfError
@@ -44,6 +46,18 @@ def _summary(m, out):
     return "\n".join(lines)
 
 
+@contextlib.contextmanager
+def _sigterm_as_interrupt():
+    """SIGTERM stops a run as Ctrl-C does: the record so far is written, exit 1."""
+    def on_term(_sig, _frame):
+        raise KeyboardInterrupt
+    old = signal.signal(signal.SIGTERM, on_term)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
 def run_main(argv=None):
     ap = argparse.ArgumentParser(prog="blf-run", description="Run a scenario offline (one process) and write "
                                  "its run record (config.yaml, timeseries.csv, metrics.json).")
@@ -61,7 +75,8 @@ def run_main(argv=None):
         out = pathlib.Path(args.out)
         if out.exists() and not out.is_dir():
             raise BlfError(f"--out {out}: exists and is not a directory")
-        m = run(scn, out, progress=args.progress, force=args.force)
+        with _sigterm_as_interrupt():
+            m = run(scn, out, progress=args.progress, force=args.force)
     except BlfError as exc:
         print(f"blf-run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE

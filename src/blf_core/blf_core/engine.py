@@ -178,7 +178,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         reason = str(exc)
         log(f"run stopped: {reason}")
     except KeyboardInterrupt:
-        reason = f"interrupted by the user at step {rec.rows}"
+        reason = f"interrupted (Ctrl-C or SIGTERM) at step {rec.rows}"
         log(reason)
     finally:
         if bar is not None:
