@@ -217,12 +217,18 @@ print(repr(float(out[2])))
 
 
 @pytest.mark.skipif(not kn.JIT, reason="numba is not installed: nothing is cached")
-def test_editing_one_kernel_module_recompiles_its_callers(tmp_path):
+@pytest.mark.parametrize("where", ["beside the source", "NUMBA_CACHE_DIR"])
+def test_editing_one_kernel_module_recompiles_its_callers(tmp_path, where):
     """attitude.torques calls plant.rate_drift: after an edit of plant.py a fresh process must
-    not load torques' old cached code (numba alone stamps a cache entry with its own file)."""
+    not load torques' old cached code (numba alone stamps a cache entry with its own file),
+    wherever the cache lies."""
     import shutil
     shutil.copytree(ROOT / "src/blf_core/blf_core", tmp_path / "blf_core", ignore=shutil.ignore_patterns("__pycache__"))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
+    env.pop("NUMBA_CACHE_DIR", None)
+    cache = tmp_path / "blf_core/kernels/__pycache__"
+    if where == "NUMBA_CACHE_DIR":
+        cache = env["NUMBA_CACHE_DIR"] = str(tmp_path / "numba-cache")
 
     def torque():
         r = subprocess.run([sys.executable, "-c", CACHE_CHECK], env=env, capture_output=True, text=True, timeout=300)
@@ -230,6 +236,7 @@ def test_editing_one_kernel_module_recompiles_its_callers(tmp_path):
         return float(r.stdout)
 
     before = torque()
+    assert any(p.name.startswith("attitude.torques") for p in pathlib.Path(cache).rglob("*.nbi"))
     assert torque() == before                           # from the cache
     src = tmp_path / "blf_core/kernels/plant.py"
     text = src.read_text()

@@ -26,6 +26,8 @@ time.sleep(0.5)
 print("ready", flush=True)
 time.sleep(600)
 """
+# long enough for a polite child to exit on SIGINT on a loaded 2-core machine
+GRACE = 2.0
 POLITE = "import time\nprint('ready', flush=True)\ntime.sleep(600)"
 
 
@@ -38,7 +40,7 @@ def test_launcher_escalates_to_sigkill_for_a_child_that_ignores_sigint_and_sigte
         assert wait_until(lambda: "kid ready" in (tmp_path / "stubborn.log").read_text()
                           and "ready" in (tmp_path / "stubborn.log").read_text().replace("kid ready", ""), 20)
         assert wait_until(lambda: "ready" in (tmp_path / "polite.log").read_text(), 20)
-        left = stop_all([stubborn, polite], 0.5, said.append)
+        left = stop_all([stubborn, polite], GRACE, said.append)
     finally:
         for c in (stubborn, polite):
             c.signal(signal.SIGKILL)
@@ -46,7 +48,7 @@ def test_launcher_escalates_to_sigkill_for_a_child_that_ignores_sigint_and_sigte
     assert polite.proc.returncode == -signal.SIGINT          # the first step was enough for it
     assert stubborn.proc.returncode == -signal.SIGKILL
     assert not group_alive(stubborn.pid)                     # the grandchild went with it
-    assert said == ["stubborn still running after 0.5 s: SIGTERM", "stubborn still running after 0.5 s: SIGKILL"]
+    assert said == [f"stubborn still running after {GRACE} s: SIGTERM", f"stubborn still running after {GRACE} s: SIGKILL"]
     assert stubborn.log.closed and polite.log.closed
 
 
@@ -56,7 +58,7 @@ def test_test_helper_escalates_to_sigkill_too():
     try:
         wait_for_line(p, "ready", 20, stream="stdout")
         assert wait_until(lambda: group_alive(p.pid), 5)
-        code = stop(p, grace=0.5)
+        code = stop(p, grace=GRACE)
     finally:
         if p.poll() is None:
             p.kill()
@@ -98,11 +100,11 @@ def test_a_group_member_that_outlives_its_leader_is_still_stopped(tmp_path):
     c = Child("leader", [sys.executable, "-c", ORPHANING], tmp_path / "leader.log", None)
     try:
         assert wait_until(lambda: "kid ready" in (tmp_path / "leader.log").read_text(), 20)
-        left = stop_all([c], 0.5, said.append)
+        left = stop_all([c], GRACE, said.append)
         assert left == []
         assert c.proc.returncode == -signal.SIGINT                 # the leader went at the first step
         assert wait_until(lambda: group_gone(c.pid), 5)            # and its orphan by SIGKILL
-        assert said == ["leader still running after 0.5 s: SIGTERM", "leader still running after 0.5 s: SIGKILL"]
+        assert said == [f"leader still running after {GRACE} s: SIGTERM", f"leader still running after {GRACE} s: SIGKILL"]
     finally:
         c.signal(signal.SIGKILL)
 
@@ -112,7 +114,7 @@ def test_test_helper_stops_an_orphaned_group_member_too():
     p = spawn([sys.executable, "-c", ORPHANING])
     try:
         wait_for_line(p, "ready", 20, stream="stdout")
-        assert stop(p, grace=0.5) == -signal.SIGINT
+        assert stop(p, grace=GRACE) == -signal.SIGINT
         assert wait_until(lambda: group_gone(p.pid), 5)
     finally:
         try:

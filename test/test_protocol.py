@@ -117,6 +117,24 @@ def test_plant_side_takes_a_step_only_when_every_control_is_in():
     assert p.take() == (1, ["u1 next", "u2 next", "u3 next"]) and p.finished and not p.complete()
 
 
+def test_plant_side_takes_a_whole_step_offered_at_once():
+    p = PlantLockstep([4, 7], last_step=2)
+    assert p.offer_all(0, ["u4", "u7"]) is Offer.NOT_STARTED
+    p.start()
+    with pytest.raises(ValueError, match="1 controls for 2 agents"):
+        p.offer_all(0, ["u4"])
+    assert p.offer_all(0, ["u4", "u7"]) is Offer.ACCEPTED
+    assert p.offer_all(0, ["again", "again"]) is Offer.DUPLICATE
+    assert p.offer_control(0, 7, "again") is Offer.DUPLICATE
+    assert p.complete() and p.missing() == "nothing (every control is in)"
+    assert p.take() == (0, ["u4", "u7"])
+    assert p.offer_all(0, ["late", "late"]) is Offer.LATE
+    p.offer_control(1, 4, "u4/1")
+    assert p.offer_all(1, ["x", "y"]) is Offer.DUPLICATE          # a step partly held is refused whole
+    p.offer_control(1, 7, "u7/1")
+    assert p.take() == (1, ["u4/1", "u7/1"])
+
+
 def _lockstep_trace(nbrs, steps, rng):
     """Run a whole swarm through the protocol objects alone, delivering every message
     in a random order with random duplicates; returns the controls each agent computed."""

@@ -23,6 +23,14 @@ from .protocol import PlantLockstep
 from .record import Recorder
 
 
+def _packed_gains(scn):
+    """kernels.pack_gains of the scenario's gains, packed once per scenario, not once per step."""
+    K = scn.__dict__.get("_packed_gains")
+    if K is None:
+        K = scn.__dict__["_packed_gains"] = kn.pack_gains(scn.gains)
+    return K
+
+
 def truth_terms(scn, step, x, pd=None, vd=None):
     """True (centralized) margins and alpha values from the full state (an observer, not a controller).
 
@@ -30,11 +38,11 @@ def truth_terms(scn, step, x, pd=None, vd=None):
     with the true margins (kernels.truth; centralized.position_terms is the numpy form).
     pd, vd (N, 3): the desired positions and velocities of the step, evaluated if not given.
     """
-    g, G = scn.gains, scn.graph
+    G = scn.graph
     if pd is None:
         pd, vd, _ = scn.trajectory(step * scn.dt)
     a2, a4 = np.empty(G.n), np.empty((G.n, 2))
-    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, kn.pack_gains(g), a2, a4)
+    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, _packed_gains(scn), a2, a4)
     out = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3}
     if ok:
         out["alpha2"], out["alpha4"] = a2, a4
@@ -165,8 +173,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
             x = seq.begin(k)
             seq.observe(k)
             u, D = ctrl(k, x, *seq.desired)
-            for i, a in enumerate(rec.ids):      # every agent's control of step k is in: the step may end
-                lockstep.offer_control(k, a, u[i])
+            lockstep.offer_all(k, u)             # every agent's control of step k is in: the step ends
             lockstep.take()
             seq.record(k, u, D)
             if k < K:

@@ -248,9 +248,24 @@ class PlantLockstep(PlantProtocol):
         if step < self.step:
             return Offer.LATE
         held = self.inbox.setdefault(step, {})
-        if agent_id in held:
+        if not isinstance(held, dict) or agent_id in held:
             return Offer.DUPLICATE
         held[agent_id] = control
+        return Offer.ACCEPTED
+
+    def offer_all(self, step, controls):
+        """Offer every agent's control of *step* at once, in the order of *agent_ids*: the
+        offline engine, whose agents all answer in one call. Late or already (partly)
+        held steps are refused whole."""
+        if self.step is None:
+            return Offer.NOT_STARTED
+        if step < self.step:
+            return Offer.LATE
+        if step in self.inbox:
+            return Offer.DUPLICATE
+        if len(controls) != len(self.agent_ids):
+            raise ValueError(f"PlantLockstep.offer_all: {len(controls)} controls for {len(self.agent_ids)} agents")
+        self.inbox[step] = controls          # a whole step, already in agent_ids order
         return Offer.ACCEPTED
 
     def complete(self):
@@ -261,13 +276,14 @@ class PlantLockstep(PlantProtocol):
 
     def take(self):
         """(step, [control of each agent in agent_ids order]); the step then advances."""
-        if not self.complete():
-            raise RuntimeError(f"PlantLockstep.take: step {self.step} is not complete ({self.missing()})")
         k = self.step
-        have = self.inbox.pop(k)
+        have = self.inbox.get(k) if k is not None and k <= self.last_step else None
+        if have is None or len(have) < len(self.agent_ids):
+            raise RuntimeError(f"PlantLockstep.take: step {self.step} is not complete ({self.missing()})")
+        del self.inbox[k]
         self.step = k + 1
         self.progressed()
-        return k, [have[a] for a in self.agent_ids]
+        return k, [have[a] for a in self.agent_ids] if isinstance(have, dict) else have
 
     def missing(self):
         """What the current step (``self.step``) waits for, as words."""
@@ -276,4 +292,6 @@ class PlantLockstep(PlantProtocol):
         if self.finished:
             return "nothing (finished)"
         have = self.inbox.get(self.step, {})
+        if not isinstance(have, dict):
+            return "nothing (every control is in)"
         return f"the control of agent(s) {[a for a in self.agent_ids if a not in have]}"

@@ -9,8 +9,10 @@ Cache freshness: a kernel's cached machine code contains the kernels it calls, w
 live in the package's other modules, while numba stamps each cache entry with the
 contents of the one file that defines the function. Edit ``altitude.py`` and
 ``agent_control`` (in ``agent.py``) would load its old code. The kernels are therefore
-cached through :class:`PackageCacheLocator`, whose stamp is :func:`source_stamp`, a hash
-over every module of this package: any edit recompiles them all.
+cached through locators whose stamp is :func:`source_stamp`, a hash over every module
+of this package: any edit recompiles them all. The locators keep numba's order
+(``NUMBA_CACHE_DIR`` if set, beside the source if writable, else the user-wide cache),
+so a read-only install caches in the user's cache directory with the same stamp.
 """
 import hashlib
 import os
@@ -37,19 +39,23 @@ def source_stamp(directory=HERE):
     return h.digest()
 
 
-if JIT:
-    from numba.core import caching
+_STAMP = []
 
-    class PackageCacheLocator(caching.InTreeCacheLocator):
-        """numba's in-tree cache locator for the functions of this package, stamped with
-        :func:`source_stamp` instead of the defining file's hash (module docstring)."""
 
-        stamp = None
+def package_stamp():
+    """:func:`source_stamp` of this package, computed once per process."""
+    if not _STAMP:
+        _STAMP.append(source_stamp())
+    return _STAMP[0]
 
+
+def _package_locator(base):
+    """A numba cache locator like *base* for the functions of this package only, stamped
+    with :func:`package_stamp` instead of the defining file's hash (module docstring)."""
+
+    class Locator(base):
         def get_source_stamp(self):
-            if PackageCacheLocator.stamp is None:
-                PackageCacheLocator.stamp = source_stamp()
-            return PackageCacheLocator.stamp
+            return package_stamp()
 
         @classmethod
         def from_function(cls, py_func, py_file):
@@ -57,8 +63,19 @@ if JIT:
                 return None
             return super().from_function(py_func, py_file)
 
-    if PackageCacheLocator not in caching.CacheImpl._locator_classes:
-        caching.CacheImpl._locator_classes.insert(0, PackageCacheLocator)
+    Locator.__name__ = Locator.__qualname__ = f"Package{base.__name__}"
+    return Locator
+
+
+if JIT:
+    from numba.core import caching
+
+    # numba's own order: NUMBA_CACHE_DIR if set, beside the source if writable, else the
+    # user-wide cache directory; each of them stamped over the whole package
+    PACKAGE_LOCATORS = [_package_locator(c) for c in (caching.UserProvidedCacheLocator,
+                                                       caching.InTreeCacheLocator, caching.UserWideCacheLocator)]
+    if not any(c.__name__ == PACKAGE_LOCATORS[0].__name__ for c in caching.CacheImpl._locator_classes):
+        caching.CacheImpl._locator_classes[0:0] = PACKAGE_LOCATORS
 
 
 def kernel(fn):
