@@ -14,11 +14,9 @@ from blf_sim.launch import Child, stop_all
 from blf_sim.processes import group_alive
 from proc import spawn, stop, wait_for_line, wait_until
 
-# a parent and a grandchild in one group, both ignoring SIGINT and SIGTERM
-STUBBORN = r"""
+# a child of the group's leader that ignores SIGINT and SIGTERM
+WITH_KID = r"""
 import signal, subprocess, sys, time
-for s in (signal.SIGINT, signal.SIGTERM):
-    signal.signal(s, signal.SIG_IGN)
 kid = subprocess.Popen([sys.executable, "-c",
     "import signal, time\nfor s in (signal.SIGINT, signal.SIGTERM): signal.signal(s, signal.SIG_IGN)\n"
     "print('kid ready', flush=True)\ntime.sleep(600)"], stdout=sys.stdout)
@@ -26,6 +24,8 @@ time.sleep(0.5)
 print("ready", flush=True)
 time.sleep(600)
 """
+# a parent and a grandchild in one group, both ignoring SIGINT and SIGTERM
+STUBBORN = "import signal\nfor s in (signal.SIGINT, signal.SIGTERM):\n    signal.signal(s, signal.SIG_IGN)\n" + WITH_KID
 # long enough for a polite child to exit on SIGINT on a loaded 2-core machine
 GRACE = 2.0
 POLITE = "import time\nprint('ready', flush=True)\ntime.sleep(600)"
@@ -74,15 +74,7 @@ def test_a_child_that_exits_on_sigint_is_not_escalated():
 
 
 # a leader that exits on SIGINT, leaving a child in its group that ignores SIGINT and SIGTERM
-ORPHANING = r"""
-import signal, subprocess, sys, time
-kid = subprocess.Popen([sys.executable, "-c",
-    "import signal, time\nfor s in (signal.SIGINT, signal.SIGTERM): signal.signal(s, signal.SIG_IGN)\n"
-    "print('kid ready', flush=True)\ntime.sleep(600)"], stdout=sys.stdout)
-time.sleep(0.5)
-print("ready", flush=True)
-time.sleep(600)
-"""
+ORPHANING = WITH_KID
 
 
 def group_gone(pgid):
