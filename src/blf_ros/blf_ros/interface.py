@@ -51,6 +51,9 @@ def pose_topic(a):
 
 MARKERS_TOPIC = f"{NS}/markers"
 STATUS_TOPIC = f"{NS}/sim/status"
+RECORDER_TOPIC = f"{NS}/bag/status"
+"""std_msgs/String, STATUS_QOS: the MCAP recorder says "ready" once every lockstep topic's
+publisher is matched to it (the simulator waits for that with wait_for_recorder)."""
 
 
 def param_services():

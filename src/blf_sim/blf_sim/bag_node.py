@@ -18,6 +18,7 @@ import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
+from std_msgs.msg import String
 
 from blf_ros import interface as ri
 from blf_ros.executor import make_executor
@@ -108,6 +109,7 @@ class BagNode(Node):
         self.count = 0
         self.end_at = None
         schemas = {}
+        self.lockstep_subs = []       # subscriptions whose publishers must be matched before the run
         import importlib
         for topic, tname, kind in topics_of(scn.graph.agent_ids):
             if tname not in schemas:
@@ -118,9 +120,13 @@ class BagNode(Node):
             cls = getattr(importlib.import_module(f"{pkg}.{sub}"), name)
             qos = ri.lockstep_qos(depth) if kind is True else (ri.STATUS_QOS if kind == "status"
                                                                 else QoSProfile(depth=50))
-            self.create_subscription(cls, topic, lambda data, ch=ch, topic=topic: self.on_msg(ch, topic, data), qos,
-                                     raw=True)
-        self.create_timer(0.2, self.on_timer)
+            sub = self.create_subscription(cls, topic, lambda data, ch=ch, topic=topic: self.on_msg(ch, topic, data),
+                                           qos, raw=True)
+            if kind is True:
+                self.lockstep_subs.append(sub)
+        self.pub_ready = self.create_publisher(String, ri.RECORDER_TOPIC, ri.STATUS_QOS)
+        self.ready = False
+        self.create_timer(0.05, self.on_timer)
         self.get_logger().info(f"recording {len(topics_of(scn.graph.agent_ids))} topics to {self.path}")
 
     def on_msg(self, ch, topic, data):
@@ -131,6 +137,11 @@ class BagNode(Node):
             self.end_at = time.monotonic() + 1.0          # drain what is still in flight
 
     def on_timer(self):
+        if not self.ready and all(s.get_publisher_count() >= 1 for s in self.lockstep_subs):
+            # every state, consensus and control publisher is matched to this recorder: from now on
+            # nothing of the lockstep can be published before the recorder hears it
+            self.ready = True
+            self.pub_ready.publish(String(data="ready"))
         if self.end_at is not None and time.monotonic() > self.end_at:
             raise SystemExit(0)
 

@@ -73,6 +73,9 @@ class SimNode(Node):
         self.pub_markers = self.create_publisher(MarkerArray, ri.MARKERS_TOPIC, 10)
         self.pub_clock = self.create_publisher(Clock, "/clock", 10)
         self.pub_status = self.create_publisher(String, ri.STATUS_TOPIC, ri.STATUS_QOS)
+        self.recorder_ready = False
+        if self.wait_for_recorder:
+            self.create_subscription(String, ri.RECORDER_TOPIC, self.on_recorder, ri.STATUS_QOS)
         for a in self.ids:
             self.create_subscription(AgentControl, ri.control_topic(a), self.on_control, qos, raw=True)
             self.create_subscription(String, ri.fault_topic(a), self.on_fault, ri.STATUS_QOS)
@@ -93,7 +96,8 @@ class SimNode(Node):
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
             volatile = [self.pub_clock, self.pub_markers, *self.pub_pose.values()]
-            if (self.pub_status.get_subscription_count() < len(self.ids) + 1
+            # and it must have matched every agent's lockstep publishers (it says so itself)
+            if (not self.recorder_ready or self.pub_status.get_subscription_count() < len(self.ids) + 1
                     or any(p.get_subscription_count() < 1 for p in volatile)):
                 missing.append("recorder")
         return missing
@@ -163,6 +167,9 @@ class SimNode(Node):
             self.seq.observe(k + 1)
         except RunStopped as exc:
             self.stop(str(exc))
+
+    def on_recorder(self, m):
+        self.recorder_ready = self.recorder_ready or m.data == "ready"
 
     def on_fault(self, m):
         if not self.done:
