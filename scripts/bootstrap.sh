@@ -107,6 +107,11 @@ if [[ ${#CHANGED[@]} -gt 0 ]]; then
   fi
   LOG="$ROOT/log/bootstrap-build.log"
   mkdir -p "$ROOT/log"
+  # a changed package is built afresh: colcon's install step never removes a module that
+  # was deleted or moved in src/, and a stale one would still import here (not on a clean clone)
+  for pkg in "${CHANGED[@]}"; do
+    rm -rf "build/$pkg" "install/$pkg"
+  done
   # colcon through the venv's python, so that console scripts get the venv's interpreter
   # in their shebang also where colcon itself comes from /opt/ros (apt)
   if ! python -c 'import sys; from colcon_core.command import main; sys.argv[0] = "colcon"; sys.exit(main())' \

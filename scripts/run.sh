@@ -3,8 +3,8 @@
 # distributed controller, as separate ROS 2 processes (one simulator node, one
 # agent node per quadcopter), with the shipped feasible values
 # (config/s1_distributed.yaml), over t = 0..60 s so that the run, its MCAP
-# recording and its figures take about a minute and a half here (--set horizon=100 for
-# the span of the paper's Fig. 11). Sets everything up first.
+# recording and its figures take under a minute on a 2-core machine (--set
+# horizon=100 for the span of the paper's Fig. 11). Sets everything up first.
 #   scripts/run.sh                      # default scenario
 #   scripts/run.sh --set horizon=20     # extra blf-launch options
 # The run record goes to runs/<scenario>-<time>/ (printed at the end).

@@ -181,7 +181,7 @@ def test_any_delivery_order_gives_the_lockstep_sequence(seed):
 def test_offline_engine_stops_where_its_checks_say_and_keeps_the_rows_before(tmp_path):
     """The engine's per-step sequence: a state fault of step k keeps rows 0..k-1."""
     from blf_core.config import load_scenario
-    from blf_core.engine import StepSequence
+    from blf_core.stepping import StepSequence
     from blf_core.record import Recorder
     from blf_core.dynamics import Plant
     from blf_core.errors import NumericalFault

@@ -62,3 +62,13 @@ def test_record_columns_replayed(tmp_path, name):
             assert [c("alpha2_true"), c("alpha4x_true"), c("alpha4y_true")] == \
                 [tr["alpha2"][i], tr["alpha4"][i, 0], tr["alpha4"][i, 1]]
         plant.step(U, scn.dt)
+
+
+def test_every_column_has_a_unit_and_a_description(tmp_path):
+    import json
+    run(load_scenario(ROOT / "config/s1_distributed.yaml", ["horizon=0.02"]), tmp_path, progress=False)
+    cols = json.loads((tmp_path / "columns.json").read_text())
+    header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
+    assert list(cols) == header and len(header) == 6 + 3 * 37
+    missing = [c for c, v in cols.items() if not v["unit"] or not v["description"]]
+    assert missing == []

@@ -1,5 +1,5 @@
 """The simulator node and the offline engine run one per-step sequence
-(blf_core.engine.StepSequence): under --force a run that starts outside a barrier
+(blf_core.stepping.StepSequence): under --force a run that starts outside a barrier
 stops at the same step, with the same reason and the same rows, in both."""
 import json
 import os

@@ -15,6 +15,14 @@
   <exec_depend>blf_swarm_msgs</exec_depend>
   <exec_depend>blf_core</exec_depend>
   <exec_depend>blf_ros</exec_depend>
+  <!-- started as processes by blf-launch and blf-bench, not imported -->
+  <exec_depend>blf_agent</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
+  <exec_depend>domain_coordinator</exec_depend>
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
+  <!-- the mcap Python library (PyPI "mcap") has no rosdep key: requirements/tools.txt installs it -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -63,7 +63,7 @@ def main(argv=None):
         print(f"smoke {args.role}: error: {exc}", file=sys.stderr)
         return 1
     except (KeyboardInterrupt, ExternalShutdownException):
-        return 130
+        return 1
     finally:
         node.destroy_node()
         rclpy.try_shutdown()

@@ -133,6 +133,12 @@ def format_table(conds):
     return "\n".join(lines)
 
 
+def as_records(conds):
+    """The conditions as plain data (metrics.json ``barrier_check_t0``): every field plus
+    ``ok`` and ``margin``."""
+    return [c.__dict__ | {"ok": c.ok, "margin": c.margin} for c in conds]
+
+
 def first_failure(conds):
     """A one-line description of the first failed condition, or None."""
     for c in conds:

@@ -337,8 +337,13 @@ def load_scenario(path, sets=None, mode=None, topology=None):
     """
     p = pathlib.Path(path)
     raw = apply_overrides(read_yaml(p, "scenario file"), sets)
+    topology_file = None
     if isinstance(topology, (str, pathlib.Path)):
         raw["topology"] = topology_from_params_yaml(read_yaml(topology, "topology file"), str(topology))
+        topology_file = str(topology)
     elif topology is not None:
         raw["topology"] = topology
-    return Scenario(raw, base_dir=p.resolve().parent, source=str(p), mode=mode)
+    scn = Scenario(raw, base_dir=p.resolve().parent, source=str(p), mode=mode)
+    if topology_file is not None:
+        scn.topology_file = topology_file
+    return scn

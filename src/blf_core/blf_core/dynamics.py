@@ -112,8 +112,8 @@ def rate_drift(x6, omega_r, pa):
 def check_state(x, step=None, t=None, agent_ids=None):
     """Raise :class:`NumericalFault` on a non-finite state or a singular attitude.
 
-    The test itself is the compiled :func:`kernels.state_fault` (a few us per step); the
-    message is built only when it fails.
+    The test itself is the compiled :func:`kernels.state_fault`; the message is built
+    only when it fails.
     """
     x = np.ascontiguousarray(x, dtype=float)
     code, i = kernels.state_fault(x, COS_THETA_MIN)

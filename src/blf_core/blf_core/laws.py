@@ -1,8 +1,9 @@
-"""BLF control laws shared by the centralized and the distributed controller.
+"""BLF control laws in numpy: what the centralized controller runs, and the numpy
+distributed agent of :mod:`blf_core.reference` (the distributed runs use the
+compiled :mod:`blf_core.kernels`, the same arithmetic; test_kernels.py).
 
 Everything here works on arrays over the agents a controller is responsible
-for (all N for the centralized controller, one for a distributed agent), so the
-two controllers run the same arithmetic.
+for (all N for the centralized controller, one for a distributed agent).
 
 Time derivatives (docs/DERIVATIONS.md, "Time derivatives"), the same in every
 controller and every engine:

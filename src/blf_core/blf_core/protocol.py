@@ -3,8 +3,10 @@
 A swarm run is a conversation between one plant side (the simulator node, or the
 offline engine's plant) and N agents. The protocol objects here decide, from the
 messages offered to them, what a node does next; they know nothing of ROS, of
-the control law or of the wire encoding, so the agent node, the simulator node
-and the offline engine drive the same objects and are unit-tested without rclpy
+the control law or of the wire encoding. Every agent node drives an
+:class:`AgentLockstep`; the simulator node and the offline engine drive a
+:class:`PlantLockstep` (the engine's agents answer all at once, in one kernel
+call, so it offers whole steps). They are unit-tested without rclpy
 (test/test_protocol.py).
 
 Lockstep of step k (the default timing; a run is deterministic and equals the
@@ -113,6 +115,11 @@ class PlantProtocol(_Clocked):
 
     def offer_control(self, step, agent_id, control):
         """Offer agent *agent_id*'s control stamped *step*; returns an :class:`Offer`."""
+        raise NotImplementedError
+
+    def offer_all(self, step, controls):
+        """Offer every agent's control stamped *step* at once (the offline engine's agents
+        all answer in one call), in agent order; returns an :class:`Offer`."""
         raise NotImplementedError
 
     def complete(self):

@@ -23,7 +23,7 @@ import yaml
 
 from . import kernels as kn
 from .errors import BlfError
-from .metrics import summarize_table
+from .metrics import _clean, summarize_table
 
 STATE_COLS = [("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
               ("phi", "rad"), ("theta", "rad"), ("psi", "rad"), ("p", "rad/s"), ("q", "rad/s"), ("r", "rad/s")]
@@ -39,9 +39,15 @@ AGENT_COLS = STATE_COLS + [
 GLOBAL_COLS = [("t", "s"), ("step", "-"), ("ab1", "m^2"), ("ae1", "m^2"), ("ab3", "m^2"), ("ae3", "m^2")]
 DESCRIPTIONS = {
     "t": "simulated time t = step * dt", "step": "lockstep index k",
+    "x": "position x (world frame)", "y": "position y (world frame)", "z": "altitude z (world frame, up)",
+    "vx": "velocity x (world frame)", "vy": "velocity y (world frame)", "vz": "velocity z (world frame)",
+    "phi": "roll (Z-Y-X Euler)", "theta": "pitch (Z-Y-X Euler)", "psi": "yaw (Z-Y-X Euler)",
+    "p": "body rate about the body x axis", "q": "body rate about the body y axis",
+    "r": "body rate about the body z axis",
+    "yd": "desired position y", "zd": "desired altitude z", "vyd": "desired velocity y", "vzd": "desired velocity z",
     "ab1": "true a_b1 = kb1^2 - E1^T E1 (23)", "ae1": "true a_e1 = ke1^2 - E1^T L E1 (23)",
     "ab3": "true a_b3 = kb3^2 - E3^T E3 (34)", "ae3": "true a_e3 = ke3^2 - E3^T (L x I2) E3 (34)",
-    "xd": "desired position", "vxd": "desired velocity", "phid": "desired roll from (41)",
+    "xd": "desired position x", "vxd": "desired velocity x", "phid": "desired roll from (41)",
     "thetad": "desired pitch from (41)", "psid": "desired yaw", "u1": "thrust",
     "tau_phi": "body torque (paper u2)", "tau_theta": "body torque (paper u3)", "tau_psi": "body torque (paper u4)",
     "ab5": "attitude margin kb5^2 - |e5|^2 (43)", "saturated": "1 where (41) was clipped to max_tilt",
@@ -135,7 +141,7 @@ class Recorder:
              "agents": self.n, "dt": scn.dt, "steps": max(self.rows - 1, 0), "rows": self.rows,
              "t_final": float(self.column("t")[-1]) if self.rows else 0.0, "horizon": scn.horizon}
         m.update(self.metrics())
-        m.update(extra or {})
+        m.update(_clean(extra or {}))            # plain JSON: no numpy scalars, NaN or inf
         _atomic_write(out / "metrics.json", json.dumps(m, indent=2))
         return m
 

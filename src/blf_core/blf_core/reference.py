@@ -153,7 +153,7 @@ class ReferenceAgent(_AgentBase):
     """The distributed controller of one quadcopter in numpy, written as the paper prints
     it (equation numbers below): the readable reference :class:`blf_core.distributed.Agent`
     and the kernels of :mod:`blf_core.kernels.agent` are tested against (test_kernels.py).
-    Same interface as Agent; slower (~60 numpy calls a step).
+    Same interface as Agent; slower (many small numpy calls a step).
     """
 
     def __init__(self, agent_id, graph, gains, params, trajectory, dt):
@@ -182,7 +182,8 @@ class ReferenceAgent(_AgentBase):
         M kron I2, so the same columns serve both) at every step: O(N^3) per agent.
         With L = V diag(lambda) V^T (once, at start-up), M = V diag(1/d) V^T and its
         1 + deg columns cost O(N^2 (1 + deg)) -- O(N^2) for bounded degree, exact up
-        to rounding (test_distributed.py checks it against np.linalg.inv).
+        to rounding (test_kernels.py runs it against the kernel Agent, whose columns
+        test_distributed.py checks against np.linalg.inv).
         """
         return (self.V / d) @ self.Vc
 

@@ -1,8 +1,7 @@
 """Serialized (CDR) form of the lockstep messages, without rclpy message objects.
 
 Creating a generated Python message object and converting it to and from C costs
-more than a lockstep message's whole trip through DDS (profile:
-docs/ARCHITECTURE.md, "Performance"). The nodes therefore subscribe with
+more than a lockstep message's whole trip through DDS (docs/PERFORMANCE.md). The nodes therefore subscribe with
 ``raw=True`` and publish ``bytes``; :class:`Codec` reads and writes the wire
 format directly, field by field, and :class:`Layout` gives the fixed offsets of
 one layout (one frame_id, one set of sequence lengths) so that the nodes'

@@ -13,8 +13,8 @@ def make_executor():
 
     - ``lean`` (default): :class:`LeanExecutor`, one reused wait set, no tasks;
     - ``single``: rclpy's SingleThreadedExecutor;
-    - ``events``: rclpy.experimental.EventsExecutor (stalled at 100 % CPU in the
-      simulator here and ignored SIGTERM: not recommended).
+    - ``events``: rclpy.experimental.EventsExecutor (not recommended: it stalled the
+      simulator and ignored SIGTERM with the Jazzy wheels).
     """
     kind = os.environ.get("BLF_EXECUTOR", "lean")
     if kind == "lean":

@@ -10,6 +10,7 @@ Topics (``<a>`` is the agent id)::
     /blf/markers              visualization_msgs/MarkerArray simulator (desired positions, formation edges)
     /blf/sim/status           std_msgs/String                simulator: "running", "completed", "stopped: ..."
     /clock                    rosgraph_msgs/Clock            simulator (simulated time)
+    /blf/bag/status           std_msgs/String                MCAP recorder: "ready" (every lockstep publisher matched)
 
 The lockstep messages travel serialized (``wire.py``): nodes subscribe with
 ``raw=True`` and publish bytes.

@@ -32,7 +32,9 @@ class RelayNode(Node):
         self.declare_parameter("drop_every", 0, ri.describe("drop every n-th message (0: none)", imin=0,
                                                          imax=10 ** 9))
         self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
-        self.declare_parameter("watchdog", 10.0, ri.describe("deadline / liveliness lease offered, s", 0.01, 3600.0))
+        self.declare_parameter("watchdog", 5.0, ri.describe(
+            "deadline / liveliness lease offered, s: at most what the agents request (step_timeout / 2, "
+            "5 s by default), or DDS does not match them", 0.01, 3600.0))
         ids = list(self.get_parameter("agents").value)
         prefix = self.get_parameter("prefix").value
         self.delay = float(self.get_parameter("delay_s").value)

@@ -31,8 +31,8 @@ from blf_ros import wire as bw
 from blf_ros.executor import make_executor
 from blf_ros.runtime import Finished, linger, profiled
 from blf_core.dynamics import Plant
-from blf_core import kernels
-from blf_core.engine import StepSequence
+from blf_core import checker, kernels
+from blf_core.stepping import StepSequence
 from blf_core.protocol import Offer, PlantLockstep
 from blf_core.record import Recorder
 from blf_core.errors import BlfError, ConfigError, RunStopped
@@ -181,7 +181,8 @@ class SimNode(Node):
         wall = time.monotonic() - self.wall0 if self.wall0 else 0.0
         steps = max(self.rec.rows - 1, 0)
         extra = {"engine": "ros", "wall_time_s": wall, "real_time_factor": steps * self.dt / wall if wall else None,
-                 "steps_per_s": steps / wall if wall else None}
+                 "steps_per_s": steps / wall if wall else None,
+                 "barrier_check_t0": checker.as_records(checker.check(self.scn))}
         return self.rec.write(self.out_dir, completed, reason, extra)
 
     def finish(self):

@@ -1,0 +1,92 @@
+"""The plant side's per-step sequence, shared by the offline engine and the simulator node.
+
+:class:`StepSequence` is what happens to the plant at every step k, wherever the
+swarm runs: check x_k, evaluate the desired values, compute the true (centralized)
+margins and alphas and require them positive, record row k, integrate to x_{k+1}.
+``blf-run`` (:func:`blf_core.engine.run`) and the simulator node
+(``blf_sim.sim_node``) both drive it, so a run stops at the same step for the same
+reason in both.
+"""
+import numpy as np
+
+from . import kernels as kn
+from .dynamics import check_state
+from .laws import require_positive
+
+
+def _packed_gains(scn):
+    """kernels.pack_gains of the scenario's gains, packed once per scenario, not once per step."""
+    K = scn.__dict__.get("_packed_gains")
+    if K is None:
+        K = scn.__dict__["_packed_gains"] = kn.pack_gains(scn.gains)
+    return K
+
+
+def truth_terms(scn, step, x, pd=None, vd=None):
+    """True (centralized) margins and alpha values from the full state (an observer, not a controller).
+
+    The margins of eqs. (23)/(34) and, where they are all positive, alpha_2 (19) and alpha_4 (31)
+    with the true margins (kernels.truth; centralized.position_terms is the numpy form).
+    pd, vd (N, 3): the desired positions and velocities of the step, evaluated if not given.
+    """
+    G = scn.graph
+    if pd is None:
+        pd, vd, _ = scn.trajectory(step * scn.dt)
+    a2, a4 = np.empty(G.n), np.empty((G.n, 2))
+    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, _packed_gains(scn), a2, a4)
+    out = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3}
+    if ok:
+        out["alpha2"], out["alpha4"] = a2, a4
+    return out
+
+
+def check_truth(truth, step, t):
+    for name in ("ab1", "ae1", "ab3", "ae3"):
+        require_positive(name.replace("a", "a_", 1) + " (true)", truth[name], step, t, "swarm")
+
+
+class StepSequence:
+    """The plant side's per-step sequence, shared by the offline engine and the simulator node.
+
+    For step k of a run:
+
+    1. ``begin(k)``: the state x_k must be finite and non-singular (``check_state``);
+       the desired values of t = k dt are evaluated once;
+    2. ``observe(k)``: the true (centralized) margins and alphas of x_k
+       (``truth_terms``); for the BLF modes every true margin must be positive;
+    3. the controls of step k are computed (agents or controller);
+    4. ``record(k, u, D)``: row k of the run record;
+    5. ``advance(u)``: one RK4 step of the plant to x_{k+1}.
+
+    A check that fails raises :class:`RunStopped` before row k is recorded, so a
+    run stopped at step k keeps rows 0..k-1 wherever it runs. The simulator node
+    publishes the states of k + 1 between ``begin`` and ``observe`` (off the
+    critical path of the lockstep); the checks and the record are the same.
+    """
+
+    def __init__(self, scn, plant, recorder, check_barriers=True):
+        self.scn, self.plant, self.rec = scn, plant, recorder
+        self.check_barriers = check_barriers
+        self.step = None
+        self.desired = self.truth = None
+
+    def begin(self, k):
+        x = self.plant.x
+        check_state(x, k, k * self.scn.dt, self.rec.ids)
+        self.step, self.truth = k, None
+        self.desired = self.scn.trajectory(k * self.scn.dt)
+        return x
+
+    def observe(self, k):
+        pd, vd, _ = self.desired
+        self.truth = truth_terms(self.scn, k, self.plant.x, pd, vd)
+        if self.check_barriers:
+            check_truth(self.truth, k, k * self.scn.dt)
+        return self.truth
+
+    def record(self, k, u, D):
+        pd, vd, _ = self.desired
+        self.rec.add(k, self.plant.x, u, D, self.truth, pd, vd)
+
+    def advance(self, u):
+        self.plant.step(u, self.scn.dt)
