@@ -59,35 +59,38 @@ def subprocess_stdout():
 
 
 @pytest.mark.timeout(300)
-def test_two_swarms_on_different_domains_do_not_interfere(tmp_path):
-    """Two swarms with the same topic names (agents 1-3) at once, each on its own domain;
-    each record must equal its offline run bit for bit (cross-talk would change them)."""
+@pytest.mark.parametrize("how", ["explicit", "default"])
+def test_two_swarms_on_different_domains_do_not_interfere(tmp_path, how):
+    """Two swarms with the same topic names (agents 1-3) at once, each on its own domain:
+    given explicitly, or (default) both started from shells with the same ROS_DOMAIN_ID and
+    no --domain-id, when each launcher reserves a free domain of its own. Each record must
+    equal its offline run bit for bit (cross-talk would change them)."""
+    import contextlib
+    import re
     import domain_coordinator
     from blf_core.config import load_scenario
     from blf_core.engine import run
     runs = [("s1_distributed.yaml", None, ["horizon=1"]),
             ("s1_distributed.yaml", "topology_complete3.yaml", ["horizon=1", "gains.k2=5.0"])]
-    with domain_coordinator.domain_id() as d1, domain_coordinator.domain_id() as d2:
-        assert d1 != d2
+    with contextlib.ExitStack() as held:
+        doms = [held.enter_context(domain_coordinator.domain_id()) for _ in runs] if how == "explicit" else [None] * 2
         procs = []
-        for (scenario, topo, sets), dom in zip(runs, (d1, d2)):
+        for k, ((scenario, topo, sets), dom) in enumerate(zip(runs, doms)):
             cmd = [sys.executable, "-m", "blf_sim.launch", str(CFG / scenario)] + ([str(CFG / topo)] if topo else [])
             for s in sets:
                 cmd += ["--set", s]
-            out = tmp_path / f"dom{dom}"
-            cmd += ["--out", str(out), "--domain-id", str(dom), "--no-report", "--no-mcap"]
+            out = tmp_path / f"run{k}"
+            cmd += ["--out", str(out), "--no-report", "--no-mcap"] + (["--domain-id", str(dom)] if dom else [])
             procs.append((spawn(cmd, cwd=ROOT), out))
         results = [communicate(p, 240) for p, _ in procs]
     for (code, o, e) in results:
         assert code == 0, o + e
+    used = [re.search(r"ROS_DOMAIN_ID=(\d+)", o).group(1) for _, o, _ in results]
+    assert used[0] != used[1], used
+    if how == "explicit":
+        assert used == [str(d) for d in doms]
     for (scenario, topo, sets), (_, out) in zip(runs, procs):
-        raw_sets = list(sets)
-        scn = load_scenario(CFG / scenario, raw_sets)
-        if topo:
-            from blf_core import config as cfg
-            raw = cfg.apply_overrides(cfg.read_yaml(CFG / scenario), raw_sets)
-            raw["topology"] = cfg.topology_from_params_yaml(cfg.read_yaml(CFG / topo), topo)
-            scn = cfg.Scenario(raw, base_dir=CFG, source=str(CFG / scenario), mode="distributed")
+        scn = load_scenario(CFG / scenario, sets, mode="distributed", topology=CFG / topo if topo else None)
         run(scn, tmp_path / (out.name + "_offline"), progress=False)
         a = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1)
         b = np.loadtxt(tmp_path / (out.name + "_offline") / "timeseries.csv", delimiter=",", skiprows=1)
@@ -100,12 +103,17 @@ BAD_LAUNCH = [
     (["config/s1_distributed.yaml", "--set", "gains.kb_1=2"], "unknown key(s) ['kb_1']"),
     (["config/s1_printed_distributed.yaml"], "refusing to run"),
     (["config/s1_distributed.yaml", "--agents-per-process", "0"], "--agents-per-process: must be >= 1, got 0"),
+    (["config/s1_distributed.yaml", "--domain-id", "abc"], "--domain-id: expected a number 0..232 or 'auto', got 'abc'"),
+    (["config/s1_distributed.yaml", "--domain-id", "300"], "--domain-id: must be in 0..232, got 300"),
+    (["config/s1_distributed.yaml", "--step-timeout", "-1"], "--step-timeout: must be a positive number of seconds"),
+    (["config/s1_distributed.yaml", "--grace", "nan"], "--grace: must be a positive number of seconds, got nan"),
 ]
 
 
 @pytest.mark.timeout(120)
 @pytest.mark.parametrize("args,expect", BAD_LAUNCH, ids=["no_scenario", "no_topology", "typo", "infeasible",
-                                                         "no_agents_per_process"])
+                                                         "no_agents_per_process", "domain_not_a_number",
+                                                         "domain_out_of_range", "negative_timeout", "nan_grace"])
 def test_launcher_rejects_bad_input_before_starting_anything(tmp_path, args, expect):
     out = tmp_path / "run"
     p = spawn([sys.executable, "-m", "blf_sim.launch", *args, "--out", str(out)], cwd=ROOT)

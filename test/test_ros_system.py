@@ -299,3 +299,30 @@ def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path
     assert "blf_agent_2" in m["launcher"]["stop_reason"]
     assert swarm_processes(out) == []
     assert elapsed < 30
+
+
+@pytest.mark.timeout(240)
+def test_nodes_end_when_the_launcher_is_killed(tmp_path):
+    """SIGKILL of the launcher itself: every node sees it is gone (it is re-parented) and
+    ends; the simulator writes its partial record naming why."""
+    out = tmp_path / "run"
+    p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
+    try:
+        log = out / "logs" / "blf_sim.log"
+        assert wait_until(lambda: log.exists() and "progress: step" in log.read_text()
+                          and "step 0/" not in log.read_text().splitlines()[-1], 90), "the run never started"
+        assert len(swarm_processes(out)) == 5           # simulator, three agents, recorder
+        os.kill(p.pid, signal.SIGKILL)                  # the launcher alone, not its children's groups
+        p.wait(timeout=10)
+        t_kill = time.monotonic()
+        gone = wait_until(lambda: swarm_processes(out) == [], 30)
+        elapsed = time.monotonic() - t_kill
+    finally:
+        for pid in swarm_processes(out):
+            os.kill(pid, signal.SIGKILL)
+        stop(p)
+    print(f"launcher SIGKILL -> every node gone after {elapsed:.2f} s")
+    assert gone, "nodes ran on after their launcher was killed"
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and 0 < m["rows"] < 6001
+    assert f"the launcher (pid {p.pid}) is gone" in m["stop_reason"]

@@ -38,7 +38,7 @@ from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, linger, profiled
+from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, profiled
 
 
 class AgentNode(Node):
@@ -131,6 +131,9 @@ class AgentNode(Node):
             self.finish(1, f"agent {self.aid}: simulator {m.data}")
 
     def on_watchdog(self):
+        gone = launcher_gone()
+        if gone:
+            self.finish(1, f"agent {self.aid}: stopping at step {self.step}: {gone}")
         what = self.lockstep.overdue(self.timeout)
         if what is not None:
             self.finish(1, f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
@@ -194,7 +197,9 @@ def main(args=None):
     except (BlfError, ParameterException) as exc:
         print(f"blf_agent: error: {exc}", file=sys.stderr)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError) as exc:
+        if isinstance(exc, RCLError) and rclpy.ok():
+            raise                                  # a real rcl failure, not a shutdown by a signal
         code = 1
     finally:
         for n in nodes:

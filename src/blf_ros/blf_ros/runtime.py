@@ -3,6 +3,24 @@ import os
 import pathlib
 import time
 
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+RCLError = _rclpy.RCLError
+"""rclpy's error of a failed rcl call (e.g. publishing on a context a signal shut down)."""
+
+LAUNCHER_PID = "BLF_LAUNCHER_PID"
+"""Environment variable blf-launch sets for its children: its own pid."""
+
+
+def launcher_gone():
+    """The reason to end, if this node was started by blf-launch and the launcher has died
+    (even by SIGKILL: the node is then re-parented), else None. Nodes check it on a timer,
+    so none runs on unsupervised."""
+    pid = os.environ.get(LAUNCHER_PID)
+    if not pid or not pid.isdigit() or os.getppid() == int(pid):
+        return None
+    return f"the launcher (pid {pid}) is gone"
+
 
 class Finished(Exception):
     """A node's normal or faulty end: *code* is the process exit code, the message says why."""

@@ -22,6 +22,7 @@ from std_msgs.msg import String
 
 from blf_ros import interface as ri
 from blf_ros.executor import make_executor
+from blf_ros.runtime import launcher_gone
 from blf_core.errors import BlfError, ConfigError
 
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
@@ -137,6 +138,8 @@ class BagNode(Node):
             self.end_at = time.monotonic() + 1.0          # drain what is still in flight
 
     def on_timer(self):
+        if launcher_gone():
+            raise SystemExit(0)                             # close the file: what is recorded is kept
         if not self.ready and all(s.get_publisher_count() >= 1 for s in self.lockstep_subs):
             # every state, consensus and control publisher is matched to this recorder: from now on
             # nothing of the lockstep can be published before the recorder hears it

@@ -28,6 +28,7 @@ import yaml
 from blf_core import checker
 from blf_core import config as cfg
 from blf_core.errors import BlfError, ConfigError
+from blf_ros.runtime import LAUNCHER_PID
 
 from .processes import group_alive, stop_groups
 
@@ -98,8 +99,8 @@ def parse_args(argv):
     ap.add_argument("--step-timeout", type=float, default=10.0, help="s a node waits for a message (default 10)")
     ap.add_argument("--startup-timeout", type=float, default=60.0, help="s to wait for every node to connect")
     ap.add_argument("--grace", type=float, default=3.0, help="s between SIGINT, SIGTERM and SIGKILL (default 3)")
-    ap.add_argument("--domain-id", default=None, help="ROS_DOMAIN_ID for the swarm: a number, or 'auto' to "
-                    "reserve a free one (default: $ROS_DOMAIN_ID, else auto)")
+    ap.add_argument("--domain-id", default=None, help="ROS_DOMAIN_ID for the swarm: a number 0..232, or 'auto' "
+                    "(the default) to reserve a free one, so that two runs never share a domain by accident")
     ap.add_argument("--force", action="store_true", help="start even if a barrier is violated at t = 0")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md at the end")
@@ -107,6 +108,28 @@ def parse_args(argv):
     ap.add_argument("--agents-per-process", type=int, default=1, metavar="K",
                     help="host K agent nodes per process (still one node per agent; default 1)")
     return ap.parse_args(argv)
+
+
+MAX_DOMAIN_ID = 232        # the largest ROS_DOMAIN_ID rmw accepts
+
+
+def check_options(args):
+    """Validate the launcher's own options before anything is loaded or started; returns
+    the requested ROS_DOMAIN_ID, or None for a free one (``auto``, the default)."""
+    for name in ("step_timeout", "startup_timeout", "grace"):
+        v = getattr(args, name)
+        if not (v > 0 and v < float("inf")):
+            raise ConfigError(f"--{name.replace('_', '-')}: must be a positive number of seconds, got {v}")
+    if args.domain_id in (None, "auto"):
+        return None
+    try:
+        d = int(args.domain_id)
+    except ValueError:
+        raise ConfigError(f"--domain-id: expected a number 0..{MAX_DOMAIN_ID} or 'auto', "
+                          f"got {args.domain_id[:40]!r}") from None
+    if not 0 <= d <= MAX_DOMAIN_ID:
+        raise ConfigError(f"--domain-id: must be in 0..{MAX_DOMAIN_ID}, got {d}")
+    return d
 
 
 def load(args):
@@ -126,6 +149,7 @@ def main(argv=None):
         return EXIT_USAGE
     say = (lambda s: None) if args.quiet else (lambda s: print(f"[blf-launch] {s}", flush=True))
     try:
+        domain = check_options(args)
         scn, topo = load(args)
     except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)
@@ -140,14 +164,16 @@ def main(argv=None):
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
+    env[LAUNCHER_PID] = str(os.getpid())     # every node ends itself if this process dies
     domain_ctx = None
-    want = args.domain_id or (env.get("ROS_DOMAIN_ID") or "auto")
-    if want == "auto":
+    if domain is None:
+        # a free domain of this machine, held for the run (another launcher, or a test
+        # session, reserving through domain_coordinator gets a different one)
         import domain_coordinator
         domain_ctx = domain_coordinator.domain_id()
         env["ROS_DOMAIN_ID"] = str(domain_ctx.__enter__())
     else:
-        env["ROS_DOMAIN_ID"] = str(int(want))
+        env["ROS_DOMAIN_ID"] = str(domain)
 
     params = {"/**": {"ros__parameters": {
         "scenario_file": str(pathlib.Path(args.scenario).resolve()),

@@ -29,7 +29,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, linger, profiled
+from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, profiled
 from blf_core.dynamics import Plant
 from blf_core import checker, kernels
 from blf_core.stepping import StepSequence
@@ -105,6 +105,9 @@ class SimNode(Node):
     def on_timer(self):
         if self.done:
             return
+        gone = launcher_gone()
+        if gone:
+            self.stop(f"simulator: stopped at step {self.step}: {gone}")
         now = time.monotonic()
         if not self.lockstep.started:
             missing = self._missing_agents()
@@ -262,7 +265,11 @@ def main(args=None):
     except (BlfError, ParameterException) as exc:
         print(f"blf_sim: error: {exc}", file=sys.stderr)
         code = 2
-    except (KeyboardInterrupt, ExternalShutdownException):
+    except (KeyboardInterrupt, ExternalShutdownException, RCLError) as exc:
+        if isinstance(exc, RCLError) and rclpy.ok():
+            raise                                  # a real rcl failure, not a shutdown by a signal
+        # (a SIGINT/SIGTERM that shuts the context down while a callback publishes surfaces
+        # as RCLError "context is invalid" instead of ExternalShutdownException)
         code = 1
         if node is not None and not node.done:
             node.write(False, f"interrupted by a signal at step {node.step}")
