@@ -26,6 +26,7 @@ and out-of-range values raise :class:`ConfigError` naming the key and the value.
 import copy
 import math
 import pathlib
+import re
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -97,17 +98,91 @@ def _vec(v, key, length):
 def check_mapping(d, where, allowed):
     """Raise ConfigError unless *d* is a mapping whose keys are all in *allowed* (typos are errors)."""
     if not isinstance(d, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {d!r}")
+        raise ConfigError(f"{where}: expected a mapping, got {_short(d)}")
+    bad = [k for k in d if not isinstance(k, str)]
+    if bad:
+        raise ConfigError(f"{where}: keys must be names, got {_short(bad[0])}")
     unknown = set(d) - set(allowed)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {list(allowed)}")
 
 
+MAX_YAML_BYTES = 1 << 20
+"""Largest scenario or topology file read (bytes); a larger one is refused unread."""
+MAX_YAML_DEPTH = 32
+"""Deepest nesting of mappings and lists accepted in a YAML file."""
+
+# YAML 1.1 (PyYAML) reads 1e-5 and 1e3 as strings: a float needs a dot there. Users write them
+# as numbers, so the loader also resolves them as floats.
+_FLOAT = re.compile(r"^[-+]?(?:[0-9][0-9_]*)?(?:\.[0-9_]*)?[eE][-+]?[0-9]+$")
+
+
+class _Loader(yaml.SafeLoader):
+    """yaml.SafeLoader that refuses aliases (no "billion laughs"), nesting deeper than
+    MAX_YAML_DEPTH and duplicate keys, and reads 1e-5 as a number."""
+
+    def compose_node(self, parent, index):
+        if self.check_event(yaml.AliasEvent):
+            mark = self.peek_event().start_mark
+            raise yaml.constructor.ConstructorError(None, None, "YAML aliases (*name) are not accepted", mark)
+        self._depth = getattr(self, "_depth", 0) + 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise yaml.constructor.ConstructorError(None, None, f"nesting deeper than {MAX_YAML_DEPTH} levels",
+                                                        self.peek_event().start_mark)
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
+
+    def construct_mapping(self, node, deep=False):
+        seen = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            try:
+                dup = key in seen
+                seen.add(key)
+            except TypeError:
+                raise yaml.constructor.ConstructorError(None, None, "a mapping key that is itself a mapping or list",
+                                                        key_node.start_mark) from None
+            if dup:
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {_short(key)}",
+                                                        key_node.start_mark)
+        return super().construct_mapping(node, deep)
+
+
+_Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456789."))
+
+
+def parse_yaml(text):
+    """Parse YAML text with the project's safe loader (raises yaml.YAMLError)."""
+    return yaml.load(text, Loader=_Loader)
+
+
+def _short(v, limit=80):
+    """repr of *v*, cut to *limit* characters for an error line."""
+    r = repr(v)
+    return r if len(r) <= limit else r[:limit - 15] + f"... ({len(r)} chars)"
+
+
 def read_yaml(path, what="file"):
-    """Read a YAML mapping; errors name the file and the line."""
+    """Read a YAML mapping; errors name the file and the line.
+
+    Only a regular file of at most MAX_YAML_BYTES is read (a FIFO or a device would
+    hang or never end); aliases, deep nesting and duplicate keys are refused.
+    """
     p = pathlib.Path(path)
     try:
-        text = p.read_text()
+        if p.exists() and not p.is_dir() and not p.is_file():
+            raise ConfigError(f"{what} {p} is not a regular file")
+        size = p.stat().st_size if p.is_file() else 0
+        if size > MAX_YAML_BYTES:
+            raise ConfigError(f"{what} {p} has {size} bytes: more than the {MAX_YAML_BYTES} a scenario or topology "
+                              "file may have")
+        with open(p, "rb") as f:
+            raw = f.read(MAX_YAML_BYTES + 1)
+        if len(raw) > MAX_YAML_BYTES:
+            raise ConfigError(f"{what} {p}: more than {MAX_YAML_BYTES} bytes")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{what} not found: {p}") from None
     except IsADirectoryError:
@@ -117,12 +192,15 @@ def read_yaml(path, what="file"):
     except UnicodeDecodeError:
         raise ConfigError(f"{what} {p} is not UTF-8 text") from None
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
+    except RecursionError:
+        raise ConfigError(f"YAML in {p} is nested too deeply") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         where = f" line {mark.line + 1}, column {mark.column + 1}" if mark else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"YAML syntax error in {p}{where}: {problem}") from None
+        kind = "refused" if isinstance(exc, yaml.constructor.ConstructorError) else "syntax error"
+        raise ConfigError(f"YAML {kind} in {p}{where}: {problem}") from None
     if not isinstance(data, dict):
         raise ConfigError(f"{what} {p}: expected a YAML mapping at the top level, got {type(data).__name__}")
     return data
@@ -167,7 +245,7 @@ def apply_overrides(raw, sets):
         if not all(parts):
             raise ConfigError(f"--set {item!r}: empty key component")
         try:
-            value = yaml.safe_load(text)
+            value = parse_yaml(text)
         except yaml.YAMLError:
             raise ConfigError(f"--set {key}: cannot parse value {text!r} as YAML") from None
         node = raw

@@ -1,0 +1,71 @@
+"""Input files that would take the machine instead of giving an error: special files,
+oversized files, alias bombs, deep nesting, duplicate and non-name keys; and numbers
+written as users write them (1e-5). Each is one error line, exit 2, nothing written."""
+import os
+import subprocess
+import sys
+
+import pytest
+
+from blf_core.config import MAX_YAML_BYTES, apply_overrides, read_yaml
+from blf_core.errors import ConfigError
+
+BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
+    f"{c}: &{c} [{', '.join(['*' + p] * 9)}]\n" for p, c in zip("abcdefgh", "bcdefghi"))
+
+
+def blf_run(root, scenario, out, *extra, timeout=60):
+    return subprocess.run([sys.executable, "-c", "import sys; from blf_core.cli import run_main; "
+                           "sys.argv[0] = 'blf-run'; sys.exit(run_main())", str(scenario), "--out", str(out), *extra],
+                          cwd=root, capture_output=True, text=True, timeout=timeout)
+
+
+@pytest.mark.timeout(60)
+@pytest.mark.parametrize("kind, text, expect", [
+    ("alias_bomb", BOMB, "YAML aliases (*name) are not accepted"),
+    ("deep", "a: " + "[" * 200 + "]" * 200 + "\n", "nesting deeper than 32 levels"),
+    ("duplicate", "dt: 0.01\nhorizon: 1.0\ndt: 0.02\n", "duplicate key 'dt'"),
+    ("list_key", "? [1, 2]\n: 3\n", "a mapping key that is itself a mapping or list"),
+    ("number_key", "1: 2\ndt: 0.01\n", "keys must be names, got 1"),
+])
+def test_hostile_yaml_is_one_error_line(tmp_path, root, kind, text, expect):
+    f = tmp_path / "bad.yaml"
+    f.write_text(text)
+    r = blf_run(root, f, tmp_path / "out")
+    assert r.returncode == 2, r.stderr
+    assert r.stderr.count("\n") == 1 and expect in r.stderr and "Traceback" not in r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+@pytest.mark.timeout(60)
+def test_special_and_oversized_files_are_refused_unread(tmp_path, root):
+    fifo = tmp_path / "fifo.yaml"
+    os.mkfifo(fifo)                                   # reading it would block forever
+    big = tmp_path / "big.yaml"
+    big.write_text("# " + "x" * MAX_YAML_BYTES + "\ndt: 0.01\n")
+    for path, expect in ((fifo, "is not a regular file"), ("/dev/zero", "is not a regular file"),
+                         (big, f"more than the {MAX_YAML_BYTES}")):
+        r = blf_run(root, path, tmp_path / "out", timeout=30)
+        assert r.returncode == 2 and expect in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert not (tmp_path / "out").exists()
+
+
+def test_exponent_numbers_are_numbers(tmp_path):
+    raw = apply_overrides({"gains": {}}, ["gains.k1=1e-5", "horizon=1e3", "gains.k3=2.2E-5", "name=1e"])
+    assert raw["gains"]["k1"] == 1e-5 and isinstance(raw["gains"]["k1"], float)
+    assert raw["horizon"] == 1000.0 and raw["gains"]["k3"] == 2.2e-5
+    assert raw["name"] == "1e"                         # not a number: stays text
+    f = tmp_path / "s.yaml"
+    f.write_text("k1: 1e-5\nk2: -3E+2\nplain: 10\nversion: 1.2.3\n")
+    d = read_yaml(f)
+    assert d == {"k1": 1e-5, "k2": -300.0, "plain": 10, "version": "1.2.3"}
+    assert isinstance(d["plain"], int)
+
+
+def test_error_lines_do_not_echo_a_huge_value(tmp_path):
+    f = tmp_path / "s.yaml"
+    f.write_text("initial: [" + ", ".join(["1"] * 20000) + "]\n")
+    with pytest.raises(ConfigError) as e:
+        from blf_core.config import check_mapping
+        check_mapping(read_yaml(f)["initial"], "initial", ["X1"])
+    assert len(str(e.value)) < 200
