@@ -69,3 +69,59 @@ def test_error_lines_do_not_echo_a_huge_value(tmp_path):
         from blf_core.config import check_mapping
         check_mapping(read_yaml(f)["initial"], "initial", ["X1"])
     assert len(str(e.value)) < 200
+
+
+@pytest.mark.parametrize("sets, expect", [
+    (["topology={agent_ids: [1, 5000000000], edges: [1, 5000000000]}"], "agent id 5000000000 outside"),
+    (["horizon=1.0e+9"], "GiB allowed: shorten the horizon or raise dt"),
+    (["name=" + "n" * 4000], "name: must be 1..100 characters"),
+])
+def test_sizes_are_refused_before_anything_is_allocated(tmp_path, root, sets, expect):
+    r = blf_run(root, root / "config/s1_distributed.yaml", tmp_path / "out", *[a for s in sets for a in ("--set", s)])
+    assert r.returncode == 2 and expect in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert len(r.stderr) < 400 and not (tmp_path / "out").exists()
+
+
+@pytest.mark.timeout(60)
+def test_a_huge_topology_is_refused_before_its_matrices_exist(tmp_path, root):
+    from blf_core.graph import MAX_AGENTS
+    n = 10 ** 6
+    topo = tmp_path / "topo.yaml"
+    topo.write_text("topology:\n  agent_ids: [" + ", ".join(map(str, range(1, n + 1))) + "]\n  edges: [1, 2]\n")
+    if topo.stat().st_size > MAX_YAML_BYTES:                  # refused even earlier, by its size
+        expect = "bytes"
+    else:
+        expect = f"more than the {MAX_AGENTS} supported"
+    from blf_core.config import load_scenario
+    with pytest.raises(ConfigError, match=expect):
+        load_scenario(root / "config/s1_distributed.yaml", topology=topo)
+    small = tmp_path / "topo2.yaml"
+    small.write_text("topology:\n  agent_ids: [" + ", ".join(map(str, range(1, 10 ** 4 + 1))) + "]\n  edges: [1, 2]\n")
+    with pytest.raises(ConfigError, match=f"10000 agents, more than the {MAX_AGENTS} supported"):
+        load_scenario(root / "config/s1_distributed.yaml", topology=small)
+
+
+def test_record_size_bound_counts_the_record_columns():
+    from blf_core.config import RECORD_AGENT_COLS, RECORD_GLOBAL_COLS
+    from blf_core.record import AGENT_COLS, GLOBAL_COLS
+    assert (RECORD_GLOBAL_COLS, RECORD_AGENT_COLS) == (len(GLOBAL_COLS), len(AGENT_COLS))
+
+
+def test_an_output_path_that_cannot_be_written_is_refused_before_the_run(tmp_path, root):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for out, expect in (("/proc/blf-x", "cannot write the run record there"),
+                        (str(afile), "exists and is not a directory"),
+                        (str(afile / "sub"), "cannot write the run record there")):
+        r = blf_run(root, root / "config/s1_distributed.yaml", out, "--set", "horizon=1000")
+        assert r.returncode == 2 and expect in r.stderr and r.stderr.count("\n") == 1, (out, r.stderr)
+    assert afile.read_text() == "x"
+
+
+def test_launcher_refuses_an_output_path_that_is_a_file(tmp_path, root):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    r = subprocess.run([sys.executable, "-m", "blf_sim.launch", str(root / "config/s1_distributed.yaml"),
+                        "--out", str(afile)], cwd=root, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and "exists and is not a directory" in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr and afile.read_text() == "x"

@@ -73,8 +73,6 @@ def run_main(argv=None):
     try:
         scn = load_scenario(args.scenario, args.set, args.mode)
         out = pathlib.Path(args.out)
-        if out.exists() and not out.is_dir():
-            raise BlfError(f"--out {out}: exists and is not a directory")
         with _sigterm_as_interrupt():
             m = run(scn, out, progress=args.progress, force=args.force)
     except BlfError as exc:

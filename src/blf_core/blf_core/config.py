@@ -107,6 +107,12 @@ def check_mapping(d, where, allowed):
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {list(allowed)}")
 
 
+MAX_RECORD_BYTES = 2 << 30
+"""Largest run record (its time series is allocated in memory for the whole horizon)."""
+RECORD_GLOBAL_COLS, RECORD_AGENT_COLS = 6, 37
+"""Columns of the run record: global, and per agent (record.GLOBAL_COLS, record.AGENT_COLS)."""
+MAX_NAME = 100
+"""Longest scenario name (it names the run directory)."""
 MAX_YAML_BYTES = 1 << 20
 """Largest scenario or topology file read (bytes); a larger one is refused unread."""
 MAX_YAML_DEPTH = 32
@@ -270,6 +276,9 @@ class Scenario:
                 raise ConfigError(f"scenario: missing key '{key}'")
         self.source = source
         self.name = str(raw.get("name", pathlib.Path(source).stem if source else "scenario"))
+        if len(self.name) > MAX_NAME or not self.name.strip():
+            raise ConfigError(f"name: must be 1..{MAX_NAME} characters (it names the run directory), "
+                              f"got {len(self.name)}: {_short(self.name)}")
         self.description = str(raw.get("description", ""))
         self.mode = mode or raw.get("mode", "distributed")
         if self.mode not in MODES:
@@ -282,6 +291,11 @@ class Scenario:
         self.steps = int(round(steps))
         self.graph, self.topology_file = load_topology(raw["topology"], base_dir)
         n = self.n = self.graph.n
+        cells = (self.steps + 1) * (RECORD_GLOBAL_COLS + RECORD_AGENT_COLS * n)
+        if cells * 8 > MAX_RECORD_BYTES:
+            raise ConfigError(f"horizon: {self.horizon} s at dt = {self.dt} s is {self.steps} steps; their record "
+                              f"for {n} agents would need {cells * 8 / 2 ** 30:.3g} GiB, more than the "
+                              f"{MAX_RECORD_BYTES / 2 ** 30:.3g} GiB allowed: shorten the horizon or raise dt")
 
         tr = raw["trajectory"]
         if isinstance(tr, str):

@@ -18,7 +18,7 @@ from .distributed import Swarm, diag_row
 from .dynamics import Plant
 from .errors import BlfError, RunStopped
 from .protocol import PlantLockstep
-from .record import Recorder
+from .record import Recorder, prepare_dir
 from .stepping import StepSequence, truth_terms
 
 
@@ -77,6 +77,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         raise InfeasibleStart(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
     if fail:
         log(f"warning: {fail}; running anyway (--force)")
+    prepare_dir(out_dir)
     ctrl = Controllers(scn)
     rec = Recorder(scn)
     seq = StepSequence(scn, Plant(scn.x0, scn.params), rec, check_barriers=blf)

@@ -32,13 +32,26 @@ def _as_float_list(value, key):
     return out
 
 
+MAX_AGENTS = 1000
+"""Most agents a topology may have (the N x N matrices are allocated after this check)."""
+MAX_AGENT_ID = 2 ** 31 - 1
+"""Largest agent id (the messages' agent_id field and the nodes' agent_id parameter)."""
+
+
 def _as_id_list(value, key):
     if not isinstance(value, (list, tuple)):
-        raise GraphError(f"topology.{key}: expected a list of agent ids, got {value!r}")
+        raise GraphError(f"topology.{key}: expected a list of agent ids, got {_short(value)}")
     for k, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, int):
-            raise GraphError(f"topology.{key}[{k}]: expected an integer agent id, got {v!r}")
+            raise GraphError(f"topology.{key}[{k}]: expected an integer agent id, got {_short(v)}")
+        if not 0 <= v <= MAX_AGENT_ID:
+            raise GraphError(f"topology.{key}[{k}]: agent id {v} outside 0..{MAX_AGENT_ID}")
     return list(value)
+
+
+def _short(v, limit=80):
+    r = repr(v)
+    return r if len(r) <= limit else r[:limit - 15] + f"... ({len(r)} chars)"
 
 
 @dataclass(frozen=True)
@@ -198,6 +211,8 @@ def from_dict(d):
         raise GraphError("topology: missing key 'agent_ids'")
     ids = _as_id_list(d["agent_ids"], "agent_ids")
     n = len(ids)
+    if n > MAX_AGENTS:
+        raise GraphError(f"topology.agent_ids: {n} agents, more than the {MAX_AGENTS} supported")
     if ("edges" in d) == ("adjacency" in d):
         raise GraphError("topology: give exactly one of 'edges' or 'adjacency'")
     if "adjacency" in d:

@@ -73,6 +73,27 @@ def _atomic_write(path, text):
     os.replace(tmp, path)
 
 
+def prepare_dir(out_dir, what="--out"):
+    """Create the run directory and prove it writable, before a run is computed.
+
+    Raises
+    ------
+    BlfError
+        Naming the path and the system's reason (not a directory, read-only, no space, ...).
+    """
+    out = pathlib.Path(out_dir)
+    try:
+        if out.exists() and not out.is_dir():
+            raise BlfError(f"{what} {out}: exists and is not a directory")
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".blf-write-probe"
+        probe.write_bytes(b"0" * 4096)
+        probe.unlink()
+    except OSError as exc:
+        raise BlfError(f"{what} {out}: cannot write the run record there: {exc.strerror or exc}") from None
+    return out
+
+
 class Recorder:
     """Row buffer of a run, one row per step; knows how to write the record."""
 

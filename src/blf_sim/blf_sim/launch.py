@@ -28,6 +28,7 @@ import yaml
 from blf_core import checker
 from blf_core import config as cfg
 from blf_core.errors import BlfError, ConfigError
+from blf_core.record import prepare_dir
 from blf_ros.runtime import LAUNCHER_PID
 
 from .processes import group_alive, stop_groups
@@ -156,10 +157,14 @@ def main(argv=None):
         return EXIT_USAGE
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = pathlib.Path(args.out or f"runs/{scn.name}-{stamp}").resolve()
-    if run_dir.exists() and any(run_dir.iterdir()):
-        print(f"blf-launch: error: --out {run_dir} exists and is not empty", file=sys.stderr)
+    try:
+        if run_dir.is_dir() and any(run_dir.iterdir()):
+            raise ConfigError(f"--out {run_dir} exists and is not empty")
+        prepare_dir(run_dir)
+        (run_dir / "logs").mkdir(exist_ok=True)
+    except (BlfError, OSError) as exc:
+        print(f"blf-launch: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    (run_dir / "logs").mkdir(parents=True, exist_ok=True)
 
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
