@@ -47,6 +47,13 @@ def swarm_processes(run_dir):
     return pids
 
 
+def wait_for_steps(out, timeout=90):
+    """Wait until the simulator of the run in *out* reports progress past step 0."""
+    log = out / "logs" / "blf_sim.log"
+    assert wait_until(lambda: log.exists() and "progress: step" in log.read_text()
+                      and "step 0/" not in log.read_text().splitlines()[-1], timeout), "the run never started"
+
+
 def read_csv(path):
     return np.genfromtxt(path, delimiter=",", skip_header=1)
 
@@ -279,9 +286,7 @@ def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     try:
-        log = out / "logs" / "blf_sim.log"
-        assert wait_until(lambda: log.exists() and "progress: step" in log.read_text()
-                          and "step 0/" not in log.read_text().splitlines()[-1], 90), "the run never started"
+        wait_for_steps(out)
         victims = [pid for pid in swarm_processes(out)
                    if b"agent_id:=2" in pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()]
         assert len(victims) == 1
@@ -308,9 +313,7 @@ def test_nodes_end_when_the_launcher_is_killed(tmp_path):
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     try:
-        log = out / "logs" / "blf_sim.log"
-        assert wait_until(lambda: log.exists() and "progress: step" in log.read_text()
-                          and "step 0/" not in log.read_text().splitlines()[-1], 90), "the run never started"
+        wait_for_steps(out)
         assert len(swarm_processes(out)) == 5           # simulator, three agents, recorder
         os.kill(p.pid, signal.SIGKILL)                  # the launcher alone, not its children's groups
         p.wait(timeout=10)
