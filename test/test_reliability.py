@@ -2,6 +2,7 @@
 import json
 import os
 import pathlib
+import re
 import signal
 import sys
 import time
@@ -244,6 +245,26 @@ def test_delayed_neighbour_messages_slow_the_run_but_not_its_result(tmp_path):
 
 
 @pytest.mark.timeout(180)
+def test_a_frozen_agent_is_named_with_the_step_it_stopped_at(tmp_path):
+    """kill -STOP of agent 1: its neighbour's timeout names it; the simulator's is longer."""
+    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0)
+    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, (), ["-p", "startup_timeout:=60.0"])
+    try:
+        assert wait_until(lambda: started(sim_log), 60), sim_log.read_text()
+        os.kill(agents[1].pid, signal.SIGSTOP)
+        code = communicate(sim, 60)[0]
+        os.kill(agents[1].pid, signal.SIGCONT)
+    finally:
+        for p in list(agents.values()) + [sim]:
+            stop(p)
+    assert code == 1
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    k = m["rows"]                                   # the step the swarm could not complete
+    assert m["stop_reason"] == (f"agent 2: timed out after 3.0 s waiting for consensus of step {k} "
+                                f"from neighbour(s) [1]"), m["stop_reason"]
+
+
+@pytest.mark.timeout(180)
 def test_dropped_neighbour_message_stops_the_run_within_the_timeout(tmp_path):
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0)
     r = relay(pfile, [1, 2, 3], 0.0, 40)          # every agent's step-39 message is lost
@@ -258,10 +279,10 @@ def test_dropped_neighbour_message_stops_the_run_within_the_timeout(tmp_path):
     assert code == 1
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["completed"] is False
-    # the simulator names the step and the missing controls (its timeout and the agents' are equal:
-    # whichever fires first ends the run); DDS's deadline event (at half the timeout) names the
-    # silent neighbour at that step in the agent's log
+    # an agent's timeout (shorter than the simulator's) names the step and the silent neighbours;
+    # DDS's deadline event (at half the timeout) names them in the agent's log before that
     a2 = (tmp_path / "agent2.log").read_text()
-    assert "at step 39 waiting for the control of agent(s) [1, 2, 3]" in m["stop_reason"]
+    assert re.fullmatch(r"agent \d: timed out after 3.0 s waiting for consensus of step 39 from neighbour\(s\) "
+                        r"\[[\d, ]+\]", m["stop_reason"]), m["stop_reason"]
     assert "QoS deadline missed: no consensus from neighbour" in a2 and "(step 39," in a2
     assert m["rows"] == 39 and all(c == 1 for c in codes.values())

@@ -302,6 +302,7 @@ def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] is False and 0 < m["rows"] < 6001
     assert "blf_agent_2" in m["launcher"]["stop_reason"]
+    assert m["stop_reason"].startswith("blf_agent_2 (pid ") and "killed by SIGKILL; simulator: " in m["stop_reason"]
     assert swarm_processes(out) == []
     assert elapsed < 30
 

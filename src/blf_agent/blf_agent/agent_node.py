@@ -136,7 +136,9 @@ class AgentNode(Node):
             self.finish(1, f"agent {self.aid}: stopping at step {self.step}: {gone}")
         what = self.lockstep.overdue(self.timeout)
         if what is not None:
-            self.finish(1, f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
+            # told to the simulator, whose own timeout is longer: this message names the silent
+            # neighbour and the step, the simulator's could only list the agents it misses
+            self.fail(f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
 
     # -------------------------------------------------------------- lockstep
     def advance(self):

@@ -39,6 +39,11 @@ from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_swarm_msgs.msg import AgentControl, AgentState
 
 
+SIM_TIMEOUT_FACTOR = 1.5
+"""The simulator waits this many step timeouts: an agent that waits for a silent neighbour
+times out first and names it (on its fault topic), which the simulator cannot."""
+
+
 class SimNode(Node):
     def __init__(self):
         super().__init__("blf_sim", start_parameter_services=ri.param_services())
@@ -126,9 +131,10 @@ class SimNode(Node):
                 self.stop(f"simulator: timed out after {self.startup_timeout} s at start-up waiting for agent(s) "
                           f"{missing} to connect")
             return
-        what = self.lockstep.overdue(self.timeout)
+        what = self.lockstep.overdue(self.timeout * SIM_TIMEOUT_FACTOR)
         if what is not None:
-            self.stop(f"simulator: timed out after {self.timeout} s at step {self.step} waiting for {what}")
+            self.stop(f"simulator: timed out after {self.timeout * SIM_TIMEOUT_FACTOR:g} s at step {self.step} "
+                      f"waiting for {what}")
 
     # -------------------------------------------------------------- lockstep
     @property
