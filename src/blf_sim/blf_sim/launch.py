@@ -278,8 +278,9 @@ def main(argv=None):
     m = json.loads(mfile.read_text())
     if reason:
         m["launcher"] = {"stop_reason": reason}
-        # the simulator only saw a signal: the node that failed is the launcher's finding
-        m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m.get('stop_reason')}"
+        if str(m.get("stop_reason")).startswith("interrupted"):
+            # the simulator only saw the launcher's signal: what failed is the launcher's finding
+            m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m['stop_reason']}"
         tmp = mfile.with_name(".metrics.json.tmp")
         tmp.write_text(json.dumps(m, indent=2))
         os.replace(tmp, mfile)
