@@ -246,7 +246,8 @@ def test_delayed_neighbour_messages_slow_the_run_but_not_its_result(tmp_path):
 
 @pytest.mark.timeout(180)
 def test_a_frozen_agent_is_named_with_the_step_it_stopped_at(tmp_path):
-    """kill -STOP of agent 1: its neighbour's timeout names it; the simulator's is longer."""
+    """kill -STOP of agent 1: the run's stop reason names agent 1 and the step, never the
+    agents that only waited for it."""
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0)
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, (), ["-p", "startup_timeout:=60.0"])
     try:
@@ -260,8 +261,12 @@ def test_a_frozen_agent_is_named_with_the_step_it_stopped_at(tmp_path):
     assert code == 1
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     k = m["rows"]                                   # the step the swarm could not complete
-    assert m["stop_reason"] == (f"agent 2: timed out after 3.0 s waiting for consensus of step {k} "
-                                f"from neighbour(s) [1]"), m["stop_reason"]
+    # agent 1 froze before its consensus message of step k (its neighbour names it), or after
+    # it and before its control (then only the simulator misses something: agent 1's control)
+    assert m["stop_reason"] in (f"agent 2: timed out after 3.0 s waiting for consensus of step {k} "
+                                f"from neighbour(s) [1]",
+                                f"simulator: timed out after 4.5 s at step {k} waiting for the control of "
+                                f"agent(s) [1]"), m["stop_reason"]
 
 
 @pytest.mark.timeout(180)

@@ -135,10 +135,17 @@ class AgentNode(Node):
         if gone:
             self.finish(1, f"agent {self.aid}: stopping at step {self.step}: {gone}")
         what = self.lockstep.overdue(self.timeout)
-        if what is not None:
-            # told to the simulator, whose own timeout is longer: this message names the silent
-            # neighbour and the step, the simulator's could only list the agents it misses
-            self.fail(f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}")
+        if what is None:
+            return
+        msg = f"agent {self.aid}: timed out after {self.timeout} s waiting for {what}"
+        if self.lockstep.published:
+            # waiting for a neighbour: told to the simulator, whose own timeout is longer, since
+            # this names the silent neighbour and the step (the simulator could only list the
+            # agents whose controls it misses)
+            self.fail(msg)
+        # waiting for the simulator's state: an effect, not the cause (the simulator is gone,
+        # or waits for another agent, whose neighbours report it), so not sent as the run's fault
+        self.finish(1, msg)
 
     # -------------------------------------------------------------- lockstep
     def advance(self):
