@@ -34,7 +34,7 @@ import yaml
 
 from . import graph as graph_mod
 from . import trajectory as traj_mod
-from .errors import ConfigError
+from .errors import ConfigError, short_repr
 from .params import QuadParams
 
 TOP_KEYS = {"name", "description", "mode", "dt", "horizon", "topology", "trajectory", "initial",
@@ -98,10 +98,10 @@ def _vec(v, key, length):
 def check_mapping(d, where, allowed):
     """Raise ConfigError unless *d* is a mapping whose keys are all in *allowed* (typos are errors)."""
     if not isinstance(d, dict):
-        raise ConfigError(f"{where}: expected a mapping, got {_short(d)}")
+        raise ConfigError(f"{where}: expected a mapping, got {short_repr(d)}")
     bad = [k for k in d if not isinstance(k, str)]
     if bad:
-        raise ConfigError(f"{where}: keys must be names, got {_short(bad[0])}")
+        raise ConfigError(f"{where}: keys must be names, got {short_repr(bad[0])}")
     unknown = set(d) - set(allowed)
     if unknown:
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {list(allowed)}")
@@ -151,7 +151,7 @@ class _Loader(yaml.SafeLoader):
                 raise yaml.constructor.ConstructorError(None, None, "a mapping key that is itself a mapping or list",
                                                         key_node.start_mark) from None
             if dup:
-                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {_short(key)}",
+                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {short_repr(key)}",
                                                         key_node.start_mark)
         return super().construct_mapping(node, deep)
 
@@ -162,12 +162,6 @@ _Loader.add_implicit_resolver("tag:yaml.org,2002:float", _FLOAT, list("-+0123456
 def parse_yaml(text):
     """Parse YAML text with the project's safe loader (raises yaml.YAMLError)."""
     return yaml.load(text, Loader=_Loader)
-
-
-def _short(v, limit=80):
-    """repr of *v*, cut to *limit* characters for an error line."""
-    r = repr(v)
-    return r if len(r) <= limit else r[:limit - 15] + f"... ({len(r)} chars)"
 
 
 def read_yaml(path, what="file"):
@@ -278,7 +272,7 @@ class Scenario:
         self.name = str(raw.get("name", pathlib.Path(source).stem if source else "scenario"))
         if len(self.name) > MAX_NAME or not self.name.strip():
             raise ConfigError(f"name: must be 1..{MAX_NAME} characters (it names the run directory), "
-                              f"got {len(self.name)}: {_short(self.name)}")
+                              f"got {len(self.name)}: {short_repr(self.name)}")
         self.description = str(raw.get("description", ""))
         self.mode = mode or raw.get("mode", "distributed")
         if self.mode not in MODES:

@@ -1,6 +1,12 @@
 """Typed exceptions of blf_core. Every message names the quantity and its value."""
 
 
+def short_repr(v, limit=80):
+    """repr of *v* for an error line, cut to *limit* characters (a bad value can be huge)."""
+    r = repr(v)
+    return r if len(r) <= limit else r[:limit - 15] + f"... ({len(r)} chars)"
+
+
 class BlfError(Exception):
     """Base class: an error a user can act on (printed as one line, no traceback)."""
 

@@ -16,7 +16,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import GraphError
+from .errors import GraphError, short_repr
 
 CONNECTIVITY_TOL = 1e-9
 
@@ -40,18 +40,13 @@ MAX_AGENT_ID = 2 ** 31 - 1
 
 def _as_id_list(value, key):
     if not isinstance(value, (list, tuple)):
-        raise GraphError(f"topology.{key}: expected a list of agent ids, got {_short(value)}")
+        raise GraphError(f"topology.{key}: expected a list of agent ids, got {short_repr(value)}")
     for k, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, int):
-            raise GraphError(f"topology.{key}[{k}]: expected an integer agent id, got {_short(v)}")
+            raise GraphError(f"topology.{key}[{k}]: expected an integer agent id, got {short_repr(v)}")
         if not 0 <= v <= MAX_AGENT_ID:
             raise GraphError(f"topology.{key}[{k}]: agent id {v} outside 0..{MAX_AGENT_ID}")
     return list(value)
-
-
-def _short(v, limit=80):
-    r = repr(v)
-    return r if len(r) <= limit else r[:limit - 15] + f"... ({len(r)} chars)"
 
 
 @dataclass(frozen=True)
