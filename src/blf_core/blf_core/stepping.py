@@ -14,26 +14,19 @@ from .dynamics import check_state
 from .laws import require_positive
 
 
-def _packed_gains(scn):
-    """kernels.pack_gains of the scenario's gains, packed once per scenario, not once per step."""
-    K = scn.__dict__.get("_packed_gains")
-    if K is None:
-        K = scn.__dict__["_packed_gains"] = kn.pack_gains(scn.gains)
-    return K
-
-
-def truth_terms(scn, step, x, pd=None, vd=None):
+def truth_terms(scn, step, x, pd=None, vd=None, gains=None):
     """True (centralized) margins and alpha values from the full state (an observer, not a controller).
 
     The margins of eqs. (23)/(34) and, where they are all positive, alpha_2 (19) and alpha_4 (31)
     with the true margins (kernels.truth; centralized.position_terms is the numpy form).
-    pd, vd (N, 3): the desired positions and velocities of the step, evaluated if not given.
+    pd, vd (N, 3): the desired positions and velocities of the step, evaluated if not given;
+    gains: ``kernels.pack_gains(scn.gains)``, packed here if not given (StepSequence packs once).
     """
     G = scn.graph
     if pd is None:
         pd, vd, _ = scn.trajectory(step * scn.dt)
     a2, a4 = np.empty(G.n), np.empty((G.n, 2))
-    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, _packed_gains(scn), a2, a4)
+    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, kn.pack_gains(scn.gains) if gains is None else gains, a2, a4)
     out = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3}
     if ok:
         out["alpha2"], out["alpha4"] = a2, a4
@@ -67,19 +60,19 @@ class StepSequence:
     def __init__(self, scn, plant, recorder, check_barriers=True):
         self.scn, self.plant, self.rec = scn, plant, recorder
         self.check_barriers = check_barriers
-        self.step = None
+        self.gains = kn.pack_gains(scn.gains)
         self.desired = self.truth = None
 
     def begin(self, k):
         x = self.plant.x
         check_state(x, k, k * self.scn.dt, self.rec.ids)
-        self.step, self.truth = k, None
+        self.truth = None
         self.desired = self.scn.trajectory(k * self.scn.dt)
         return x
 
     def observe(self, k):
         pd, vd, _ = self.desired
-        self.truth = truth_terms(self.scn, k, self.plant.x, pd, vd)
+        self.truth = truth_terms(self.scn, k, self.plant.x, pd, vd, self.gains)
         if self.check_barriers:
             check_truth(self.truth, k, k * self.scn.dt)
         return self.truth
