@@ -78,7 +78,7 @@ def run_main(argv=None):
     except BlfError as exc:
         print(f"blf-run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    if not args.no_report:
+    if not args.no_report and not m.get("record_error"):     # a full disk takes no figures either
         report_or_warn(out)
     print(_summary(m, out))
     return EXIT_OK if m["completed"] else EXIT_STOPPED

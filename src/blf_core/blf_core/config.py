@@ -433,3 +433,19 @@ def load_scenario(path, sets=None, mode=None, topology=None):
     if topology_file is not None:
         scn.topology_file = topology_file
     return scn
+
+
+DERIVED_KEYS = ("steps", "source", "topology_file", "agents")
+"""Keys of Scenario.resolved() that are derived from the others (not scenario keys)."""
+
+
+def scenario_of_record(run_dir):
+    """The Scenario a run record was made with, from its config.yaml (Scenario.resolved())."""
+    d = pathlib.Path(run_dir)
+    raw = read_yaml(d / "config.yaml", "run record config")
+    if not isinstance(raw, dict):
+        raise ConfigError(f"{d / 'config.yaml'}: not a resolved scenario")
+    source = raw.get("source")
+    for key in DERIVED_KEYS:
+        raw.pop(key, None)
+    return Scenario(raw, base_dir=d, source=source)

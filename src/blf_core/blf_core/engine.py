@@ -79,7 +79,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         log(f"warning: {fail}; running anyway (--force)")
     prepare_dir(out_dir)
     ctrl = Controllers(scn)
-    rec = Recorder(scn)
+    rec = Recorder(scn, out_dir)             # written as the run goes (crash-consistent)
     seq = StepSequence(scn, Plant(scn.x0, scn.params), rec, check_barriers=blf)
     lockstep = PlantLockstep(rec.ids, scn.steps)
     K = scn.steps
@@ -117,7 +117,10 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     wall = time.perf_counter() - t0
     extra = {"wall_time_s": wall, "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None,
              "engine": "offline", "barrier_check_t0": checker.as_records(conds)}
-    return rec.write(out_dir, completed, reason, extra)
+    m = rec.write(out_dir, completed, reason, extra)
+    if m.get("record_error") and m["record_error"] != reason:
+        log(f"run stopped: {m['record_error']}")        # the last rows did not fit
+    return m
 
 
 __all__ = ["run", "Controllers", "StepSequence", "truth_terms", "InfeasibleStart"]

@@ -10,20 +10,50 @@ and by the ROS simulator node alike:
 - ``metrics.json``     ``completed``, ``steps``, ``stop_reason``, RMSE, steady-state
                        error, settling time, minimum barrier margins, ...
 
-Files are written under temporary names and renamed, so a directory never holds
-a half-written file. A run stopped early (barrier, numerical fault, Ctrl-C)
-still writes the rows recorded so far, with ``completed: false``.
+The record is written as the run goes, crash-consistent:
+
+- at the start, ``config.yaml`` and ``columns.json`` (renamed into place whole),
+  the CSV header, and a ``metrics.json`` that says ``completed: false``,
+  ``in_progress: true`` and the writer's pid (what a reader finds if the writer
+  is killed);
+- rows are appended to ``timeseries.csv`` and flushed to the operating system at
+  least every :data:`FLUSH_INTERVAL` s of wall time, whole lines in one write: a
+  killed writer leaves every row up to its last flush (and at most one partial
+  last line, which :class:`Record` ignores);
+- at the end, the last rows and the final ``metrics.json`` (renamed into place).
+  A run stopped early (barrier, numerical fault, Ctrl-C) ends the same way with
+  ``completed: false`` and its reason.
+
+``rebuild_metrics`` completes the metrics of a record whose writer was killed
+(the launcher does so, and ``blf-report``). A full disk ends the run with
+:class:`RecordWriteError` naming the path: the rows written so far stay (the CSV
+is cut back to its last whole row) and the final metrics go into the space the
+first ``metrics.json`` reserved.
 """
+import io
 import json
 import os
 import pathlib
+import time
 
 import numpy as np
 import yaml
 
 from . import kernels as kn
-from .errors import BlfError
+from .errors import BlfError, RunStopped
 from .metrics import _clean, summarize_table
+
+FLUSH_INTERVAL = 1.0
+"""s of wall time between two flushes of the recorded rows to disk (at most)."""
+METRICS_RESERVE = 16384
+"""Bytes the first metrics.json occupies (padded with spaces), so that the final metrics
+can still be written in place when the disk is full."""
+IN_PROGRESS = ("the run is in progress, or its writer (pid {pid}) stopped before the run ended (killed, or the "
+               "machine went down); rows up to its last flush are kept: blf-report DIR completes these metrics")
+
+
+class RecordWriteError(RunStopped):
+    """The run record cannot be written (disk full, I/O error): the run stops, the rows so far are kept."""
 
 STATE_COLS = [("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
               ("phi", "rad"), ("theta", "rad"), ("psi", "rad"), ("p", "rad/s"), ("q", "rad/s"), ("r", "rad/s")]
@@ -69,8 +99,16 @@ DIAG_SRC = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_SAT, k
 
 def _atomic_write(path, text):
     tmp = path.with_name(f".{path.name}.tmp")
-    tmp.write_text(text)
-    os.replace(tmp, path)
+    try:
+        tmp.write_text(text)
+        os.replace(tmp, path)
+    except OSError:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _why(exc):
+    return exc.strerror or str(exc)
 
 
 def prepare_dir(out_dir, what="--out"):
@@ -95,9 +133,20 @@ def prepare_dir(out_dir, what="--out"):
 
 
 class Recorder:
-    """Row buffer of a run, one row per step; knows how to write the record."""
+    """The rows of a run, one per step, in memory and (once :meth:`open`) on disk as the run goes.
 
-    def __init__(self, scn):
+    Parameters
+    ----------
+    scn : config.Scenario
+    out_dir : path, optional
+        Open the record there at once (else at :meth:`write`).
+    flush_interval : float
+        s of wall time between flushes of the rows to disk (:data:`FLUSH_INTERVAL`).
+    clock : callable
+        Wall clock in s (``time.monotonic``).
+    """
+
+    def __init__(self, scn, out_dir=None, flush_interval=FLUSH_INTERVAL, clock=time.monotonic):
         self.scn = scn
         self.ids = list(scn.graph.agent_ids)
         self.n = len(self.ids)
@@ -108,10 +157,94 @@ class Recorder:
         self.rows = 0
         self.col = {c: k for k, c in enumerate([c for c, _ in AGENT_COLS])}
         self.diag_cols = np.array([self.col[c] for c in DIAG_COLS])
+        self.flush_interval, self.clock = float(flush_interval), clock
+        self.out = self.csv = self.error = None
+        self.flushed = 0              # rows on disk
+        self.last_flush = clock()
+        if out_dir is not None:
+            self.open(out_dir)
 
+    # ------------------------------------------------------------------ writing as the run goes
+    def open(self, out_dir):
+        """Start the record in *out_dir*: config.yaml, columns.json, a metrics.json saying the run
+        is in progress, the CSV header. Raises RecordWriteError naming the path."""
+        out = pathlib.Path(out_dir)
+        scn = self.scn
+        path = out
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+            path = out / "config.yaml"
+            _atomic_write(path, yaml.safe_dump(scn.resolved(), sort_keys=False))
+            cols = {c: {"unit": self.units[c], "description": DESCRIPTIONS.get(c.rsplit("_", 1)[0] if c not in
+                                                                                DESCRIPTIONS else c, "")}
+                    for c in self.cols}
+            path = out / "columns.json"
+            _atomic_write(path, json.dumps(cols, indent=1))
+            path = out / "metrics.json"
+            first = json.dumps(self._head(False, IN_PROGRESS.format(pid=os.getpid())) |
+                               {"in_progress": True, "writer_pid": os.getpid()}, indent=2)
+            _atomic_write(path, first + " " * max(METRICS_RESERVE - len(first) - 1, 0) + "\n")
+            path = out / "timeseries.csv"
+            self.csv = open(path, "wb", buffering=0)
+            self._write_all((",".join(self.cols) + "\n").encode())
+        except OSError as exc:
+            raise RecordWriteError(f"cannot write the run record: {path}: {_why(exc)}") from None
+        self.out = out
+        self.last_flush = self.clock()
+
+    def _write_all(self, data):
+        view = memoryview(data)
+        while view:
+            view = view[self.csv.write(view):]
+
+    def flush(self):
+        """Append the rows not yet on disk to timeseries.csv, in one write of whole lines.
+
+        Raises RecordWriteError naming the file (disk full, I/O error); the file is then cut
+        back to its last whole row, and nothing more is written to it.
+        """
+        self.last_flush = self.clock()
+        if self.csv is None or self.error is not None or self.flushed == self.rows:
+            return
+        text = io.StringIO()
+        np.savetxt(text, self.buf[self.flushed:self.rows], delimiter=",", fmt="%.17g")
+        pos = self.csv.tell()
+        try:
+            self._write_all(text.getvalue().encode())
+        except OSError as exc:
+            # keep as many whole rows as still fit, one by one, and not a byte of a partial one
+            lines = text.getvalue().splitlines(keepends=True)
+            try:
+                self.csv.truncate(pos)
+                self.csv.seek(pos)
+                for line in lines:
+                    self._write_all(line.encode())
+                    pos = self.csv.tell()
+                    self.flushed += 1
+            except OSError:
+                pass
+            try:
+                self.csv.truncate(pos)
+            except OSError:
+                pass
+            self.error = (f"cannot write the run record: {self.out / 'timeseries.csv'}: {_why(exc)} "
+                          f"(the rows of steps 0..{self.flushed - 1} are kept)")
+            raise RecordWriteError(self.error) from None
+        self.flushed = self.rows
+
+    def close(self):
+        if self.csv is not None:
+            try:
+                self.csv.close()
+            except OSError:
+                pass
+            self.csv = None
+
+    # ------------------------------------------------------------------ rows
     def add(self, step, x, u, D, truth, pd=None, vd=None):
         """Record step k: state x (N, 12), control u (N, 4), diagnostics D (N, kernels.D_LEN),
-        truth dict (truth_terms), and the desired pd, vd (N, 3) if known (else evaluated)."""
+        truth dict (truth_terms), and the desired pd, vd (N, 3) if known (else evaluated).
+        Flushes to disk when FLUSH_INTERVAL has passed (RecordWriteError on a write failure)."""
         scn = self.scn
         t = step * scn.dt
         row = self.buf[self.rows]
@@ -130,6 +263,8 @@ class Recorder:
             blk[:, c["alpha4x_true"]] = truth["alpha4"][:, 0]
             blk[:, c["alpha4y_true"]] = truth["alpha4"][:, 1]
         self.rows += 1
+        if self.csv is not None and self.clock() - self.last_flush >= self.flush_interval:
+            self.flush()
 
     def data(self):
         return self.buf[: self.rows]
@@ -142,33 +277,97 @@ class Recorder:
         return summarize_table(self.cols, self.data(), self.ids, scn.mode, scn.metrics["settling_tolerance"],
                                scn.metrics["steady_window"])
 
-    def write(self, out_dir, completed, stop_reason=None, extra=None):
-        """Write config.yaml, timeseries.csv, columns.json and metrics.json into out_dir."""
-        out = pathlib.Path(out_dir)
-        out.mkdir(parents=True, exist_ok=True)
+    def _head(self, completed, stop_reason):
         scn = self.scn
-        _atomic_write(out / "config.yaml", yaml.safe_dump(scn.resolved(), sort_keys=False))
-        header = ",".join(self.cols)
-        tmp = out / ".timeseries.csv.tmp"
-        with open(tmp, "w") as f:
-            f.write(header + "\n")
-            np.savetxt(f, self.data(), delimiter=",", fmt="%.17g")
-        os.replace(tmp, out / "timeseries.csv")
-        cols = {c: {"unit": self.units[c], "description": DESCRIPTIONS.get(c.rsplit("_", 1)[0] if c not in
-                                                                            DESCRIPTIONS else c, "")}
-                for c in self.cols}
-        _atomic_write(out / "columns.json", json.dumps(cols, indent=1))
-        m = {"completed": bool(completed), "stop_reason": stop_reason, "mode": scn.mode, "scenario": scn.name,
-             "agents": self.n, "dt": scn.dt, "steps": max(self.rows - 1, 0), "rows": self.rows,
-             "t_final": float(self.column("t")[-1]) if self.rows else 0.0, "horizon": scn.horizon}
+        return {"completed": bool(completed), "stop_reason": stop_reason, "mode": scn.mode, "scenario": scn.name,
+                "agents": self.n, "dt": scn.dt, "steps": max(self.rows - 1, 0), "rows": self.rows,
+                "t_final": float(self.column("t")[-1]) if self.rows else 0.0, "horizon": scn.horizon}
+
+    def write(self, out_dir, completed, stop_reason=None, extra=None):
+        """End the record in *out_dir*: the last rows, then the final metrics.json; returns the metrics.
+
+        Only the rows on disk count: if they cannot all be written, the run is recorded as
+        not completed, with the write error as its stop reason (``record_error``).
+        """
+        if self.out is None:
+            self.open(out_dir)
+        try:
+            self.flush()
+        except RecordWriteError:
+            pass
+        self.close()
+        if self.error is not None:
+            self.rows = self.flushed                  # what a reader of the record gets
+            completed = False
+            stop_reason = self.error if stop_reason is None or self.error in stop_reason else \
+                f"{stop_reason}; {self.error}"
+        m = self._head(completed, stop_reason)
         m.update(self.metrics())
         m.update(_clean(extra or {}))            # plain JSON: no numpy scalars, NaN or inf
-        _atomic_write(out / "metrics.json", json.dumps(m, indent=2))
+        if self.error is not None:
+            m["record_error"] = self.error
+        write_metrics(self.out, m)
         return m
+def write_metrics(out_dir, m):
+    """Write metrics.json (renamed into place); on a full disk, in place over the space the
+    first metrics.json reserved (METRICS_RESERVE), cut to the essentials if it does not fit."""
+    path = pathlib.Path(out_dir) / "metrics.json"
+    text = json.dumps(m, indent=2)
+    try:
+        _atomic_write(path, text)
+        return
+    except OSError as exc:
+        first_error = exc
+    keep = ("completed", "stop_reason", "record_error", "mode", "scenario", "agents", "dt", "steps", "rows",
+            "t_final", "horizon", "engine", "run_id")
+    try:
+        size = path.stat().st_size
+        if len(text) + 1 > size:
+            text = json.dumps({k: m[k] for k in keep if k in m} | {"metrics_cut": "the disk was full: "
+                              "blf-report DIR rebuilds the rest"}, indent=2)
+        with open(path, "r+b") as f:
+            data = text.encode()
+            f.write(data + b" " * max(size - len(data) - 1, 0) + b"\n")
+    except OSError:
+        raise RecordWriteError(f"cannot write the run record: {path}: {_why(first_error)}") from None
+
+
+def _read_rows(path, ncols):
+    """The whole rows of a timeseries.csv (a partial last line, from a killed writer, is left out)."""
+    raw = pathlib.Path(path).read_bytes()
+    body = raw[raw.index(b"\n") + 1:] if b"\n" in raw else b""
+    body = body[:body.rfind(b"\n") + 1]
+    if not body:
+        return np.zeros((0, ncols))
+    data = np.loadtxt(io.StringIO(body.decode()), delimiter=",", ndmin=2)
+    return data.reshape(-1, ncols)
+
+
+def writer_alive(m):
+    """Whether the process that writes an in-progress record still runs (this machine)."""
+    pid = m.get("writer_pid")
+    if not isinstance(pid, int) or pid <= 0:
+        return False
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    try:                              # a killed writer not yet reaped by its parent is a zombie
+        return pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except (OSError, IndexError):
+        return True
 
 
 class Record:
-    """A run record read back from its directory."""
+    """A run record read back from its directory.
+
+    A record whose writer stopped before the run ended reads as what it holds:
+    every whole row, with the in-progress metrics.json (``in_progress: true``);
+    :func:`rebuild_metrics` recomputes and writes its metrics (``blf-report`` and
+    the launcher call it).
+    """
 
     def __init__(self, run_dir):
         d = pathlib.Path(run_dir)
@@ -180,8 +379,7 @@ class Record:
         self.metrics = json.loads((d / "metrics.json").read_text())
         with open(d / "timeseries.csv") as f:
             self.cols = f.readline().strip().split(",")
-        data = np.loadtxt(d / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
-        self.data = data.reshape(-1, len(self.cols))
+        self.data = _read_rows(d / "timeseries.csv", len(self.cols))
         self.idx = {c: k for k, c in enumerate(self.cols)}
         self.ids = self.config["topology"]["agent_ids"]
         self.t = self.col("t")
@@ -192,3 +390,31 @@ class Record:
     def agent(self, name):
         """(T, N) of a per-agent column."""
         return np.stack([self.col(f"{name}_{a}") for a in self.ids], axis=1)
+
+
+def rebuild_metrics(run_dir, reason=None):
+    """Complete the metrics.json of a record whose writer stopped before the run ended.
+
+    Recomputes every metric from the whole rows on disk, ``completed: false``, the stop
+    reason *reason* (default: that the writer stopped), and the t = 0 barrier check;
+    writes metrics.json. Returns (metrics, rebuilt now?): a record that is finished, or
+    whose writer still runs, is left as it is.
+    """
+    from . import checker
+    from .config import scenario_of_record
+    r = Record(run_dir)
+    m = r.metrics
+    if not m.get("in_progress") or writer_alive(m):
+        return m, False
+    scn = scenario_of_record(r.dir)
+    rec = Recorder(scn)
+    rec.rows = len(r.data)
+    rec.buf[:rec.rows] = r.data
+    rebuilt = rec._head(False, reason or f"the writer of this record (pid {m.get('writer_pid')}) stopped at "
+                        f"step {max(rec.rows - 1, 0)} before the run ended (killed, or the machine went down)")
+    rebuilt.update(rec.metrics())
+    rebuilt["barrier_check_t0"] = _clean(checker.as_records(checker.check(scn)))
+    rebuilt["rebuilt"] = "metrics recomputed from the whole rows on disk after the writer stopped"
+    rebuilt.update({k: v for k, v in m.items() if k not in rebuilt and k not in ("in_progress", "writer_pid")})
+    write_metrics(r.dir, rebuilt)
+    return rebuilt, True

@@ -20,7 +20,7 @@ import sys
 import numpy as np
 
 from .errors import BlfError
-from .record import Record
+from .record import Record, rebuild_metrics
 
 FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "distances",
            "barrier_margins", "consensus_estimates"]
@@ -299,9 +299,23 @@ def main(argv=None):
     args = ap.parse_args(argv)
     try:
         for d in args.run_dir:
+            m, rebuilt = rebuild_metrics(d)  # a record whose writer was killed: its metrics, from its rows
+            if rebuilt:
+                print(f"{d}: the writer of this record stopped at step {m['steps']} before the run ended: "
+                      "metrics.json rebuilt from its rows (completed: false)")
+            elif m.get("in_progress"):
+                print(f"{d}: the run is still in progress (writer pid {m.get('writer_pid')}): reporting the rows "
+                      "so far")
             figs = make_report(d)
             print(f"{d}: report.md and {len(figs)} figures in {pathlib.Path(d) / 'figures'}")
+    except OSError as exc:
+        print(f"blf-report: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        return 1
     except BlfError as exc:
         print(f"blf-report: error: {exc}", file=sys.stderr)
         return 2
     return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

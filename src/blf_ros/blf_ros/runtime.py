@@ -1,6 +1,7 @@
 """Life of a blf node process: its normal or faulty end, the last messages in flight, profiling."""
 import os
 import pathlib
+import sys
 import time
 
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
@@ -41,11 +42,41 @@ def linger(ex, seconds=0.5):
             pass
 
 
+class _Unfailing:
+    """A text stream whose writes never raise: a node's log on a full disk loses lines,
+    the node goes on (and its run record says what happened)."""
+
+    def __init__(self, stream):
+        self._stream = stream
+
+    def write(self, text):
+        try:
+            return self._stream.write(text)
+        except (OSError, ValueError):
+            return len(text)
+
+    def flush(self):
+        try:
+            self._stream.flush()
+        except (OSError, ValueError):
+            pass
+
+    def __getattr__(self, name):
+        return getattr(self._stream, name)
+
+
+def unfailing_output():
+    """Make this process's stdout and stderr writes never raise (every node calls it)."""
+    if not isinstance(sys.stdout, _Unfailing):
+        sys.stdout, sys.stderr = _Unfailing(sys.stdout), _Unfailing(sys.stderr)
+
+
 def profiled(main, name):
     """Run ``main()``; with ``BLF_PROFILE_DIR`` set, under cProfile, the statistics
     written to ``$BLF_PROFILE_DIR/<name>-<pid>.prof`` (read them with ``python -m pstats``).
     ``BLF_PROFILE_CLOCK=cpu`` profiles process CPU time instead of wall time (with more
     processes than cores, wall time also counts the time a process was preempted)."""
+    unfailing_output()
     d = os.environ.get("BLF_PROFILE_DIR")
     if not d:
         return main()
