@@ -94,23 +94,27 @@ def test_fixed_layout_wire_agrees_with_rclpy_both_ways(which):
     for trial in range(100):
         values = rng.normal(size=wire.size) * 10.0 ** rng.integers(-300, 300, size=wire.size)
         step, aid, t, flag = int(rng.integers(0, 2 ** 62)), int(rng.integers(0, 2 ** 32)), trial * 0.01, bool(trial % 2)
-        data = wire.encode(t, step, aid, values, flag)
+        run = int(rng.integers(0, 2 ** 32))
+        data = wire.encode(t, step, aid, values, flag, run_id=run)
         m = deserialize_message(data, msg_type)
         np.testing.assert_array_equal(_fields_of(wire, m), values)
-        assert (m.step, m.agent_id, m.header.frame_id) == (step, aid, "world")
+        assert (m.step, m.agent_id, m.run_id, m.header.frame_id) == (step, aid, run, "world")
+        assert wire.run_of(data) == run
         assert (m.header.stamp.sec, m.header.stamp.nanosec) == bw.stamp_parts(t)
         if wire.flag:
             assert getattr(m, wire.flag) == flag
         assert wire.layout.matches(serialize_message(m))                # rclpy's bytes have our layout
-        k, a, back, f = wire.decode(serialize_message(m))
-        assert (k, a, f) == (step, aid, flag if wire.flag else False)
+        k, a, back, f, r = wire.decode(serialize_message(m))
+        assert (k, a, f, r) == (step, aid, flag if wire.flag else False, run)
         np.testing.assert_array_equal(back, values)
         m.header.frame_id = "map"                                        # a foreign publisher: generic path
         if which == "consensus":
             m.q_alpha2 = rng.normal(size=n + 1)
         assert not wire.layout.matches(serialize_message(m))
-        k, a, back, _ = wire.decode(serialize_message(m))
+        k, a, back, _, r = wire.decode(serialize_message(m))
         np.testing.assert_array_equal(back, _fields_of(wire, m))
+        assert r == run and wire.run_of(serialize_message(m)) == run
+    assert wire.run_of(b"\x00\x01\x00\x00" + bytes(6)) is None                  # truncated: not a run's
 
 
 def test_consensus_wire_carries_the_kernel_message_row():

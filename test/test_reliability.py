@@ -18,13 +18,15 @@ CFG = ROOT / "config"
 pytestmark = [pytest.mark.ros]
 
 
-def params_file(tmp, scenario, timeout, sets=()):
+def params_file(tmp, scenario, timeout, sets=(), run_id=None):
     from blf_core.config import load_scenario
     scn = load_scenario(CFG / scenario, list(sets))
     p = tmp / "params.yaml"
     params = {"scenario_file": str(CFG / scenario), "step_timeout": float(timeout), "topology": scn.graph.to_dict()}
     if sets:
         params["overrides"] = list(sets)
+    if run_id is not None:
+        params["run_id"] = int(run_id)            # as blf-launch writes it
     p.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
     return p, scn
 
@@ -163,11 +165,66 @@ def started(sim_log):
 
 
 @pytest.mark.timeout(180)
+def test_an_agent_without_run_id_does_not_join_a_running_swarm(tmp_path):
+    """Started by hand without a run id into a running swarm (its own, restarted, or another
+    one): it refuses at once, names the run it found, and tells no simulator anything."""
+    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 15.0)
+    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
+    new = None
+    try:
+        assert wait_until(lambda: started(sim_log), 60), sim_log.read_text()
+        run_id = re.search(r"simulator: run id (\d+)", sim_log.read_text()).group(1)
+        new = spawn([sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile),
+                     "-p", "agent_id:=2"])
+        code_new, out_new, err_new = communicate(new, 60)
+        assert code_new == 1, out_new + err_new
+        assert f"agent 2: found a running swarm (run id {run_id}, step " in out_new + err_new
+        assert "an agent does not join a running swarm" in out_new + err_new
+        assert sim.poll() is None and "stopped" not in sim_log.read_text()     # the running swarm goes on
+    finally:
+        for p in list(agents.values()) + [sim] + ([new] if new else []):
+            stop(p)
+
+
+@pytest.mark.timeout(180)
+def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
+    """SIGKILL of the simulator: timeseries.csv holds every row up to its last flush (at most
+    record.FLUSH_INTERVAL of wall time before the kill), metrics.json says it did not
+    complete, and blf-report completes the metrics from the rows."""
+    from blf_core.record import FLUSH_INTERVAL, Record
+    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0, ["horizon=300"])
+    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
+    try:
+        assert wait_until(lambda: "progress: step" in sim_log.read_text() and
+                          int(re.findall(r"progress: step (\d+)/", sim_log.read_text())[-1]) >= 1500, 120), \
+            sim_log.read_text()[-2000:]
+        last = re.findall(r"progress: step (\d+)/\d+ t = \S+ s \((\d+) steps/s\)", sim_log.read_text())[-1]
+        os.killpg(sim.pid, signal.SIGKILL)
+        sim.wait(timeout=10)
+    finally:
+        for p in list(agents.values()) + [sim]:
+            stop(p)
+    done, rate = int(last[0]), int(last[1])       # steps done at least (a progress line is printed after them)
+    run = tmp_path / "run"
+    r = Record(run)
+    assert r.metrics["completed"] is False and r.metrics["in_progress"] is True
+    assert len(r.data) >= done - rate * FLUSH_INTERVAL, (len(r.data), done, rate)
+    np.testing.assert_array_equal(r.col("step"), np.arange(len(r.data)))           # whole rows, in order
+    code, out, err = communicate(spawn([sys.executable, "-m", "blf_core.report", str(run)]), 120)
+    assert code == 0, out + err
+    assert "metrics.json rebuilt from its rows (completed: false)" in out
+    m = json.loads((run / "metrics.json").read_text())
+    assert m["completed"] is False and m["rows"] == len(r.data) and "in_progress" not in m
+    assert f"pid {sim.pid}) stopped at step {len(r.data) - 1} before the run ended" in m["stop_reason"]
+    assert m["rmse_position_m"]["mean"] > 0 and (run / "report.md").exists()
+
+
+@pytest.mark.timeout(180)
 def test_restarted_agent_fails_the_run_clearly(tmp_path):
     # premise: the restarted agent is up before the simulator's step timeout ends the run for
     # another reason; a new agent process takes 2-4 s here (Python, rclpy, numba and loading the
     # compiled kernels ~0.8 s, discovery), more on a loaded machine: 15 s leaves room for that
-    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 15.0)
+    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 15.0, run_id=12345)
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
     new = None
     try:

@@ -308,6 +308,40 @@ def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path
 
 
 @pytest.mark.timeout(240)
+def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path):
+    """SIGKILL of the simulator: the rows it recorded are on disk (flushed at least once a
+    second), the launcher completes metrics.json from them (completed: false, why), the
+    report is made, every other node stops."""
+    import re
+    from blf_core.record import FLUSH_INTERVAL
+    out = tmp_path / "run"
+    p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
+    try:
+        log = out / "logs" / "blf_sim.log"
+        assert wait_until(lambda: log.exists() and len(re.findall(r"progress: step (\d+)/", log.read_text())) > 12,
+                          90), "the run never got going"           # > 1500 steps, several flushes
+        sim = [pid for pid in swarm_processes(out) if b"blf_sim.sim_node" in pathlib.Path(f"/proc/{pid}/cmdline")
+               .read_bytes()]
+        assert len(sim) == 1
+        done, rate = (int(v) for v in re.findall(r"progress: step (\d+)/\d+ t = \S+ s \((\d+) steps/s\)",
+                                                 log.read_text())[-1])
+        os.kill(sim[0], signal.SIGKILL)
+        rc, stdout, stderr = communicate(p, 90)
+    finally:
+        stop(p)
+    assert rc == 1, stdout + stderr
+    assert f"blf_sim (pid {sim[0]}) killed by SIGKILL" in stdout
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"] is False and "in_progress" not in m and m["rebuilt"]
+    assert m["rows"] >= done - rate * FLUSH_INTERVAL, (m["rows"], done, rate)
+    assert m["stop_reason"].startswith(f"blf_sim (pid {sim[0]}) killed by SIGKILL before the run ended")
+    data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
+    assert len(data) == m["rows"] > 0 and np.array_equal(data[:, 1], np.arange(m["rows"]))
+    assert (out / "report.md").exists() and f"STOPPED: s1_distributed" in stdout
+    assert swarm_processes(out) == []
+
+
+@pytest.mark.timeout(240)
 def test_nodes_end_when_the_launcher_is_killed(tmp_path):
     """SIGKILL of the launcher itself: every node sees it is gone (it is re-parented) and
     ends; the simulator writes its partial record naming why."""

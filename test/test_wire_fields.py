@@ -46,7 +46,7 @@ def test_state_fields_to_the_agents_state_row():
                    euler=[0.1, 0.2, 0.3], body_rates=[0.4, 0.5, 0.6])
     m.header.frame_id = "world"
     for data in (serialize_message(m), serialize_message(_foreign(m))):
-        k, a, x, _ = bw.STATE_WIRE.decode(data)
+        k, a, x, _, _ = bw.STATE_WIRE.decode(data)
         assert (k, a) == (7, 2)
         np.testing.assert_array_equal(x, [1, 2, 3, 4, 5, 6, 0.1, 0.2, 0.3, 0.4, 0.5, 0.6])
 
@@ -92,7 +92,7 @@ def test_control_fields_to_the_simulators_record():
                      saturated=True, ab5=0.004, ab1=1.5, ae1=2.5, ab3=3.5, ae3=4.5, alpha2=-0.5, alpha4=[0.6, -0.7])
     m.header.frame_id = "world"
     for data in (serialize_message(m), serialize_message(_foreign(m))):
-        k, a, v, sat = bw.CONTROL_WIRE.decode(data)
+        k, a, v, sat, _ = bw.CONTROL_WIRE.decode(data)
         # what sim_node does with them: U = v[0:4], D[CONTROL_D] = v[4:], D_SAT = sat
         D = np.full(kn.D_LEN, np.nan)
         D[bw.CONTROL_D] = v[4:]
@@ -142,7 +142,7 @@ def test_consensus_fields_to_the_agents_neighbour_row():
                        q_alpha4=distinct(2 * N, 7.0).tolist())
     m.header.frame_id = "world"
     for data in (serialize_message(m), serialize_message(_foreign(m))):
-        k, j, vals, _ = bw.consensus_wire(N).decode(data)
+        k, j, vals, _, _ = bw.consensus_wire(N).decode(data)
         assert (k, j) == (4, 3)
         # what Agent.control_rows does with them: row[M_E1:] = values
         row = np.full(kn.msg_len(N), np.nan)

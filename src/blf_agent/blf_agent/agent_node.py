@@ -19,6 +19,7 @@ timeout, simulator stopped, SIGINT/SIGTERM), 2 on bad parameters.
 """
 import argparse
 import sys
+from collections import deque
 
 import numpy as np
 import rclpy
@@ -55,7 +56,9 @@ class AgentNode(Node):
             "routes them through a relay, e.g. the fault-injecting blf_sim.relay_node"))
         self.aid = int(self.get_parameter("agent_id").value)
         prefix = self.get_parameter("consensus_prefix").value
-        scn, self.timeout, depth = ri.declare_run_parameters(self)
+        scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
+        self.run = ri.RunIdentity(self, run_id)
+        self.early = deque(maxlen=10000)   # consensus bytes that came before the run id was known
         if self.aid not in scn.graph.agent_ids:
             raise ConfigError(f"parameter agent_id: {self.aid} is not in topology.agent_ids "
                               f"{list(scn.graph.agent_ids)}")
@@ -73,7 +76,8 @@ class AgentNode(Node):
         self.pub_consensus = self.create_publisher(ConsensusState, ri.consensus_topic(self.aid), cqos)
         self.pub_control = self.create_publisher(AgentControl, ri.control_topic(self.aid), qos)
         self.pub_fault = self.create_publisher(String, ri.fault_topic(self.aid), ri.STATUS_QOS)
-        self.create_subscription(AgentState, ri.state_topic(self.aid), self.on_state, qos, raw=True)
+        self.create_subscription(AgentState, ri.state_topic(self.aid), self.on_state,
+                                 ri.lockstep_qos(depth, reader=True), raw=True)
         for j in self.agent.nbr_ids:
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
@@ -82,7 +86,8 @@ class AgentNode(Node):
                 liveliness=lambda info, j=j: info.not_alive_count_change > 0 and self.get_logger().warning(
                     f"agent {self.aid}: QoS liveliness lost: neighbour {j}'s consensus publisher is gone "
                     f"(step {self.step})"))
-            self.create_subscription(ConsensusState, ri.consensus_topic(j, prefix), self.on_consensus, cqos,
+            self.create_subscription(ConsensusState, ri.consensus_topic(j, prefix), self.on_consensus,
+                                     ri.lockstep_qos(depth, watchdog=self.timeout / 2, reader=True),
                                      event_callbacks=events, raw=True)
         self.create_subscription(String, ri.STATUS_TOPIC, self.on_status, ri.STATUS_QOS)
         self.lockstep = AgentLockstep(self.aid, self.agent.nbr_ids, self.K)
@@ -101,12 +106,27 @@ class AgentNode(Node):
 
     def fail(self, message):
         """End this agent on a fault of the run, telling the simulator why first."""
-        self.pub_fault.publish(String(data=message))
+        self.pub_fault.publish(String(data=ri.tag(self.run.run_id or 0, message)))
         self.finish(1, message)
 
     # -------------------------------------------------------------- callbacks
     def on_state(self, data):
-        k, aid, x, _ = bw.STATE_WIRE.decode(data)
+        k, aid, x, _, run = bw.STATE_WIRE.decode(data)
+        if self.run.run_id is None:
+            if k != 0:
+                # whether it is this agent's own run (restarted) or another swarm's, it does not join;
+                # nobody else is told (its run is unknown, and another swarm must not be stopped)
+                self.finish(1, f"agent {self.aid}: found a running swarm (run id {run}, step {k}) on "
+                               f"{ri.state_topic(self.aid)} in domain {self.run.domain} and has no run id of its "
+                               "own: an agent does not join a running swarm; start a new run (blf-launch), or give "
+                               "every node of a run the same -p run_id")
+            self.run.run_id = run       # started without a run id: the first simulator to start a run
+            self.get_logger().info(f"agent {self.aid}: run id {run} (from the simulator's state of step 0)")
+            while self.early:
+                self.on_consensus(self.early.popleft())
+        if run != self.run.run_id:
+            self.run.ours(run, ri.state_topic(self.aid), k)
+            return
         if aid != self.aid:
             self.get_logger().warning(f"ignoring state for agent {aid} on my topic")
             return
@@ -118,7 +138,13 @@ class AgentNode(Node):
             self.advance()
 
     def on_consensus(self, data):
-        k, j, row, _ = self.wire.decode(data)
+        k, j, row, _, run = self.wire.decode(data)
+        if run != self.run.run_id:
+            if self.run.run_id is None:
+                self.early.append(data)
+            else:
+                self.run.ours(run, ri.consensus_topic(j), k)
+            return
         if len(row) != self.wire.size:
             self.get_logger().warning(f"agent {self.aid}: ignoring a consensus message of agent {j} with "
                                       f"{len(row)} values (expected {self.wire.size}: N = {self.agent.n})")
@@ -127,8 +153,9 @@ class AgentNode(Node):
             self.advance()
 
     def on_status(self, m):
-        if m.data.startswith("stopped"):
-            self.finish(1, f"agent {self.aid}: simulator {m.data}")
+        run, text = ri.untag(m.data)
+        if self.run.run_id is not None and self.run.ours(run, ri.STATUS_TOPIC) and text.startswith("stopped"):
+            self.finish(1, f"agent {self.aid}: simulator {text}")
 
     def on_watchdog(self):
         gone = launcher_gone()
@@ -154,7 +181,8 @@ class AgentNode(Node):
             k = work.step
             if work.kind == "publish":
                 row = self.agent.publish_row(k, work.payload)
-                self.pub_consensus.publish(self.wire.encode(k * self.dt, k, self.aid, row[kn.M_E1:]))
+                self.pub_consensus.publish(self.wire.encode(k * self.dt, k, self.aid, row[kn.M_E1:],
+                                                            run_id=self.run.run_id))
                 continue
             try:
                 u = self.agent.control_rows(work.payload)
@@ -162,7 +190,8 @@ class AgentNode(Node):
                 self.fail(str(exc))
             D = self.agent.D
             self.pub_control.publish(bw.CONTROL_WIRE.encode(k * self.dt, k, self.aid,
-                                                            np.concatenate([u, D[bw.CONTROL_D]]), D[kn.D_SAT] != 0))
+                                                            np.concatenate([u, D[bw.CONTROL_D]]), D[kn.D_SAT] != 0,
+                                                            run_id=self.run.run_id))
             if self.lockstep.finished:
                 self.finish(0, f"agent {self.aid}: completed {self.K} steps")
 

@@ -8,15 +8,27 @@ Topics (``<a>`` is the agent id)::
     /blf/agent_<a>/fault      std_msgs/String                agent a   -> simulator (why it stopped)
     /blf/agent_<a>/pose       geometry_msgs/PoseStamped      simulator (RViz)
     /blf/markers              visualization_msgs/MarkerArray simulator (desired positions, formation edges)
-    /blf/sim/status           std_msgs/String                simulator: "running", "completed", "stopped: ..."
+    /blf/sim/status           std_msgs/String                simulator: "run R: running", "run R: completed",
+                                                             "run R: stopped: ..."
     /clock                    rosgraph_msgs/Clock            simulator (simulated time)
-    /blf/bag/status           std_msgs/String                MCAP recorder: "ready" (every lockstep publisher matched)
+    /blf/bag/status           std_msgs/String                MCAP recorder: "run R: ready" (every lockstep
+                                                             publisher matched)
 
 The lockstep messages travel serialized (``wire.py``): nodes subscribe with
 ``raw=True`` and publish bytes.
+
+Run identity: every lockstep message carries the run id R (field ``run_id``) and
+every status or fault string starts with ``run R:``. A node acts only on its own
+run's messages; another run's are dropped and named once per run id
+(:class:`RunIdentity`), so two swarms that share a domain and its topics cannot
+mix. ``blf-launch`` draws R at random for every run; a simulator started by hand
+without ``run_id`` draws its own, and agents without one take the run id of the
+first state of step 0 they receive.
 """
 import math
 import os
+import re
+import secrets
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
@@ -68,9 +80,16 @@ def param_services():
 
 
 
-def lockstep_qos(depth, watchdog=None):
+def lockstep_qos(depth, watchdog=None, reader=False):
     """Reliable, transient-local, keep-last(depth): a message published before a
     subscriber matched is still delivered to it, so start-up order does not matter.
+
+    With *reader*, the subscriber's history is keep-all instead: a message that
+    arrived is never replaced by a newer one before the node takes it. A lockstep
+    writer is at most a step or two ahead of its readers, but another run that
+    shares the topics (one domain, same agent ids) floods them with messages the
+    node drops by run id; a keep-last reader that the scheduler holds up for a
+    moment would lose the one message of its own run among them.
 
     With *watchdog* (s), also a deadline and an automatic liveliness lease of that
     length, so that DDS reports a silent or vanished neighbour (the agents use it on
@@ -78,8 +97,8 @@ def lockstep_qos(depth, watchdog=None):
     be looser than the requested ones). Readers without it (recorder, blf-topic)
     request nothing and stay compatible.
     """
-    q = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth), reliability=ReliabilityPolicy.RELIABLE,
-                   durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    q = QoSProfile(history=HistoryPolicy.KEEP_ALL if reader else HistoryPolicy.KEEP_LAST, depth=int(depth),
+                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
     if watchdog:
         q.deadline = Duration(seconds=float(watchdog))
         q.liveliness = LivelinessPolicy.AUTOMATIC
@@ -89,6 +108,57 @@ def lockstep_qos(depth, watchdog=None):
 
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+RUN_ID_MAX = 2 ** 32 - 1
+_TAG = re.compile(r"run (\d{1,10}): (.*)", re.DOTALL)
+
+
+def new_run_id():
+    """A random run id, 1..RUN_ID_MAX (0 means "not given")."""
+    return 1 + secrets.randbelow(RUN_ID_MAX)
+
+
+def tag(run_id, text):
+    """A status or fault string of run *run_id*."""
+    return f"run {run_id}: {text}"
+
+
+def untag(data):
+    """(run id, text) of a status or fault string; (None, data) if it carries no run id."""
+    m = _TAG.fullmatch(data)
+    return (int(m.group(1)), m.group(2)) if m else (None, data)
+
+
+class RunIdentity:
+    """A node's run id and the other runs it has seen on its topics.
+
+    ``ours(run_id, topic)`` is True for this run's messages; a message of another run
+    is to be dropped, and the first one of each other run is reported as a warning
+    naming that run, the topic and the domain. ``foreign`` lists them (the simulator
+    writes them into metrics.json). While ``run_id`` is None (an agent started
+    without one, before its first state), nothing is ours.
+    """
+
+    def __init__(self, node, run_id=None):
+        self.node = node
+        self.run_id = run_id or None
+        self.foreign = []             # [{"run_id", "topic", "step"}], first sighting of each other run
+        self._seen = set()
+        self.domain = node.context.get_domain_id()
+
+    def ours(self, run_id, topic, step=None):
+        if run_id == self.run_id and run_id is not None:
+            return True
+        if self.run_id is not None and run_id not in self._seen:
+            self._seen.add(run_id)
+            self.foreign.append({"run_id": run_id, "topic": topic, "step": step})
+            who = f"run id {run_id}" if run_id is not None else "with no run id"
+            at = f" (its step {step})" if step is not None else ""
+            self.node.get_logger().warning(
+                f"another swarm, {who}, is publishing on {topic}{at} in domain {self.domain}: this run "
+                f"({self.run_id}) ignores its messages")
+        return False
 
 
 def describe(text, fmin=None, fmax=None, imin=None, imax=None, read_only=True):
@@ -121,6 +191,12 @@ def declare_run_parameters(node):
     gains.<name> : double      overrides of single gains (NaN: the scenario's value)
     step_timeout : double      s to wait for any expected message before giving up
     qos_depth : int            history depth of the lockstep topics
+    run_id : int               identity of the run, 1..2^32-1 (0: the simulator draws one, the
+                               agents take the simulator's); see RunIdentity
+
+    Returns
+    -------
+    (Scenario, step_timeout, qos_depth, run_id or None)
 
     Raises
     ------
@@ -138,6 +214,8 @@ def declare_run_parameters(node):
                                describe(f"override of gain {name} (NaN: the scenario's value)"))
     node.declare_parameter("step_timeout", 10.0, describe("seconds to wait for an expected message", 0.01, 3600.0))
     node.declare_parameter("qos_depth", 50, describe("history depth of the lockstep topics", imin=1, imax=10000))
+    node.declare_parameter("run_id", 0, describe("identity of the run (0: drawn by the simulator, taken from "
+                                                 "its first state by the agents)", imin=0, imax=RUN_ID_MAX))
 
     path = node.get_parameter("scenario_file").value
     if not path:
@@ -155,4 +233,4 @@ def declare_run_parameters(node):
     scn = cfg.load_scenario(path, overrides, mode="distributed", topology=topo or None)
     timeout = float(node.get_parameter("step_timeout").value)
     depth = int(node.get_parameter("qos_depth").value)
-    return scn, timeout, depth
+    return scn, timeout, depth, int(node.get_parameter("run_id").value) or None

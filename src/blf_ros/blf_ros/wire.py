@@ -8,6 +8,7 @@ messages for every other reader (``ros2 topic echo``, the recorder, the relay).
 import functools
 import math
 import struct
+from collections import namedtuple
 
 import numpy as np
 from rosgraph_msgs.msg import Clock
@@ -39,8 +40,12 @@ FRAME_ID = "world"
 _STAMP, _U64, _U32 = struct.Struct("<iI"), struct.Struct("<Q"), struct.Struct("<I")
 
 
+Message = namedtuple("Message", "step agent_id values flag run_id")
+"""A decoded lockstep message: step, sender, float64 values (a copy), flag, run id."""
+
+
 class Wire:
-    """One lockstep message type as (step, agent_id, float64 values, flag) <-> CDR bytes.
+    """One lockstep message type as (step, agent_id, float64 values, flag, run_id) <-> CDR bytes.
 
     *floats* are the message's float64 fields (arrays expanded) in the order of the
     values; *flag* an optional boolean field. Bytes with the layout of our own
@@ -66,28 +71,42 @@ class Wire:
         self.size = len(self.idx)
         self.o_stamp = self.layout.offset("header.stamp.sec")       # nanosec follows it
         self.o_step, self.o_id = self.layout.offset("step"), self.layout.offset("agent_id")
+        self.o_run = self.layout.offset("run_id")
         self.o_flag = self.layout.offset(flag) if flag else None
 
-    def encode(self, t, step, agent_id, values, flag=False):
-        """CDR bytes of a message stamped t (s) for *step* from *agent_id* with *values* (size,)."""
+    def encode(self, t, step, agent_id, values, flag=False, run_id=0):
+        """CDR bytes of a message of run *run_id* stamped t (s) for *step* from *agent_id*
+        with *values* (size,)."""
         buf = bytearray(self.layout.template)
         _STAMP.pack_into(buf, self.o_stamp, *stamp_parts(t))
         _U64.pack_into(buf, self.o_step, step)
         _U32.pack_into(buf, self.o_id, agent_id)
+        _U32.pack_into(buf, self.o_run, run_id)
         if self.o_flag is not None:
             buf[self.o_flag] = 1 if flag else 0
         np.frombuffer(buf, "<f8", self.layout.n_doubles, 4)[self.idx] = values
         return bytes(buf)
 
     def decode(self, data):
-        """(step, agent_id, values (a float64 copy), flag) of CDR bytes."""
+        """The :data:`Message` of CDR bytes."""
         if self.layout.matches(data):
             v = np.frombuffer(data, "<f8", self.layout.n_doubles, 4)[self.idx]
-            return (_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0], v,
-                    bool(data[self.o_flag]) if self.o_flag is not None else False)
+            return Message(_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0], v,
+                           bool(data[self.o_flag]) if self.o_flag is not None else False,
+                           _U32.unpack_from(data, self.o_run)[0])
         m = self.layout.codec.decode(data)
         v = np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in self.floats])
-        return int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False
+        return Message(int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False,
+                       int(m.run_id))
+
+    def run_of(self, data):
+        """The run id of CDR bytes (what the recorder filters on), or None if they do not decode."""
+        if self.layout.matches(data):
+            return _U32.unpack_from(data, self.o_run)[0]
+        try:
+            return int(self.layout.codec.decode(data).run_id)
+        except (ValueError, IndexError, struct.error):
+            return None
 
 
 _CLOCK = Layout(Clock, {"clock": {"sec": 0, "nanosec": 0}})

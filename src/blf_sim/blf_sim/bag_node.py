@@ -21,8 +21,9 @@ from rclpy.qos import QoSProfile
 from std_msgs.msg import String
 
 from blf_ros import interface as ri
+from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import launcher_gone
+from blf_ros.runtime import launcher_gone, profiled
 from blf_core.errors import BlfError, ConfigError
 
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
@@ -93,10 +94,22 @@ def topics_of(ids):
     return out
 
 
+def _status_run(data):
+    """Run id of a serialized std_msgs/String status or fault message (None if untagged)."""
+    n = int.from_bytes(data[4:8], "little") if len(data) >= 8 else 0
+    return ri.untag(bytes(data[8:8 + max(n - 1, 0)]).decode("utf-8", "replace"))[0]
+
+
 class BagNode(Node):
     def __init__(self):
         super().__init__("blf_bag", start_parameter_services=ri.param_services())
-        scn, self.timeout, depth = ri.declare_run_parameters(self)
+        scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
+        # with a run id (blf-launch gives one), other runs' lockstep and status messages are
+        # dropped; without, everything on the topics is recorded
+        self.run = ri.RunIdentity(self, run_id) if run_id else None
+        self.dropped = 0
+        wires = {"blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE, "blf_swarm_msgs/msg/AgentControl": bw.CONTROL_WIRE,
+                 "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n)}
         self.declare_parameter("mcap_file", "", ri.describe("output .mcap file"))
         path = self.get_parameter("mcap_file").value
         if not path:
@@ -108,6 +121,7 @@ class BagNode(Node):
         self.w = Writer(self.f, compression=CompressionType.ZSTD)
         self.w.start(profile="ros2", library="blf-swarm")
         self.count = 0
+        self.write_error = None
         self.end_at = None
         schemas = {}
         self.lockstep_subs = []       # subscriptions whose publishers must be matched before the run
@@ -119,10 +133,12 @@ class BagNode(Node):
             ch = self.w.register_channel(topic=topic, message_encoding="cdr", schema_id=schemas[tname])
             pkg, sub, name = tname.split("/")
             cls = getattr(importlib.import_module(f"{pkg}.{sub}"), name)
-            qos = ri.lockstep_qos(depth) if kind is True else (ri.STATUS_QOS if kind == "status"
+            qos = ri.lockstep_qos(depth, reader=True) if kind is True else (ri.STATUS_QOS if kind == "status"
                                                                 else QoSProfile(depth=50))
-            sub = self.create_subscription(cls, topic, lambda data, ch=ch, topic=topic: self.on_msg(ch, topic, data),
-                                           qos, raw=True)
+            run_of = wires[tname].run_of if kind is True else (_status_run if kind == "status" else None)
+            sub = self.create_subscription(
+                cls, topic, lambda data, ch=ch, topic=topic, run_of=run_of: self.on_msg(ch, topic, data, run_of),
+                qos, raw=True)
             if kind is True:
                 self.lockstep_subs.append(sub)
         self.pub_ready = self.create_publisher(String, ri.RECORDER_TOPIC, ri.STATUS_QOS)
@@ -130,9 +146,21 @@ class BagNode(Node):
         self.create_timer(0.05, self.on_timer)
         self.get_logger().info(f"recording {len(topics_of(scn.graph.agent_ids))} topics to {self.path}")
 
-    def on_msg(self, ch, topic, data):
+    def on_msg(self, ch, topic, data, run_of):
+        if self.run is not None and run_of is not None and not self.run.ours(run_of(data), topic):
+            self.dropped += 1
+            return
+        if self.write_error is not None:
+            return
         now = time.time_ns()
-        self.w.add_message(channel_id=ch, log_time=now, publish_time=now, data=data, sequence=self.count)
+        try:
+            self.w.add_message(channel_id=ch, log_time=now, publish_time=now, data=data, sequence=self.count)
+        except OSError as exc:
+            # disk full: the run goes on (its record is the simulator's); the file keeps what it has
+            self.write_error = f"{self.tmp}: {exc.strerror or exc}"
+            self.get_logger().error(f"mcap: cannot write {self.write_error}; recording stopped after "
+                                    f"{self.count} messages")
+            return
         self.count += 1
         if topic == ri.STATUS_TOPIC and (b"completed" in data or b"stopped" in data) and self.end_at is None:
             self.end_at = time.monotonic() + 1.0          # drain what is still in flight
@@ -144,15 +172,29 @@ class BagNode(Node):
             # every state, consensus and control publisher is matched to this recorder: from now on
             # nothing of the lockstep can be published before the recorder hears it
             self.ready = True
-            self.pub_ready.publish(String(data="ready"))
+            self.pub_ready.publish(String(data=ri.tag(self.run.run_id if self.run else 0, "ready")))
         if self.end_at is not None and time.monotonic() > self.end_at:
             raise SystemExit(0)
 
     def close(self):
-        self.w.finish()
-        self.f.close()
+        try:
+            self.w.finish()
+            self.f.close()
+        except OSError as exc:
+            self.write_error = self.write_error or f"{self.tmp}: {exc.strerror or exc}"
         self.tmp.replace(self.path)
+        if self.write_error:
+            size = self.path.stat().st_size
+            kept = (f"{self.path} keeps the {size} bytes written before, without an index (a streaming reader "
+                    "reads the complete messages in them)" if size else f"nothing of it reached {self.path}")
+            print(f"mcap: error: cannot write {self.write_error}: recording stopped after {self.count} messages; "
+                  f"{kept}", flush=True)
+            return
         print(f"mcap: {self.count} messages in {self.path}", flush=True)
+        if self.run is not None and self.run.foreign:
+            print(f"mcap: warning: dropped {self.dropped} lockstep and status messages of other runs "
+                  f"{sorted(str(f['run_id']) for f in self.run.foreign)} in this domain; the pose, marker and /clock "
+                  "topics carry no run id and may hold some of theirs", flush=True)
 
 
 def main(args=None):
@@ -174,10 +216,11 @@ def main(args=None):
     finally:
         if node is not None:
             node.close()
+            code = code or (1 if node.write_error else 0)
             node.destroy_node()
         rclpy.try_shutdown()
     return code
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    sys.exit(profiled(main, "bag"))

@@ -6,7 +6,9 @@ process per agent, per-node logs, progress, a clean stop of every child.
 - validates the scenario and topology (blf_core checks) and the t = 0 barriers
   before anything starts; bad input: one line, exit 2, nothing written;
 - starts ``blf_sim`` and one ``blf_agent`` per agent id, each in its own process
-  group, logs in ``DIR/logs/<node>.log``, parameters in ``DIR/params.yaml``;
+  group, logs in ``DIR/logs/<node>.log``, parameters in ``DIR/params.yaml``,
+  with a fresh random run id (nodes ignore other runs' messages) in a free
+  ROS domain unless ``--domain-id`` names one;
 - shows progress; when any node exits with an error, or on Ctrl-C / SIGTERM,
   stops every child: SIGINT, then SIGTERM, then SIGKILL, each after ``--grace``
   seconds (an rclpy process stuck in its executor can ignore SIGTERM), and checks
@@ -28,7 +30,8 @@ import yaml
 from blf_core import checker
 from blf_core import config as cfg
 from blf_core.errors import BlfError, ConfigError
-from blf_core.record import prepare_dir
+from blf_core.record import prepare_dir, rebuild_metrics, write_metrics
+from blf_ros.interface import new_run_id
 from blf_ros.runtime import LAUNCHER_PID
 
 from .processes import group_alive, stop_groups
@@ -180,7 +183,9 @@ def main(argv=None):
     else:
         env["ROS_DOMAIN_ID"] = str(domain)
 
+    run_id = new_run_id()          # every node acts only on messages of this run (blf_ros.interface)
     params = {"/**": {"ros__parameters": {
+        "run_id": run_id,
         "scenario_file": str(pathlib.Path(args.scenario).resolve()),
         "overrides": list(args.set),
         "step_timeout": float(args.step_timeout),
@@ -199,7 +204,7 @@ def main(argv=None):
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     say(f"{scn.name}: {scn.n} agents {list(scn.graph.agent_ids)}, {scn.steps} steps of {scn.dt} s "
-        f"(t = {scn.horizon} s); ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
+        f"(t = {scn.horizon} s); run id {run_id}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     say(f"run directory {run_dir} (logs in logs/)")
     reason, failed = None, False
@@ -235,6 +240,9 @@ def main(argv=None):
                 failed = True
                 break
             if sim.poll() is not None:
+                if sim.proc.returncode < 0:
+                    reason = f"{sim.name} (pid {sim.pid}) {sim.describe_exit()}: stopping the swarm"
+                    failed = True
                 break
             dead = [c for c in agents + ([bag] if bag else []) if c.poll() is not None and c.proc.returncode != 0]
             if dead:
@@ -275,15 +283,23 @@ def main(argv=None):
         print(f"blf-launch: no run record was written (simulator {sim.describe_exit()}); logs in {run_dir}/logs",
               file=sys.stderr)
         return EXIT_FAILED
-    m = json.loads(mfile.read_text())
-    if reason:
-        m["launcher"] = {"stop_reason": reason}
-        if str(m.get("stop_reason")).startswith("interrupted"):
-            # the simulator only saw the launcher's signal: what failed is the launcher's finding
-            m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m['stop_reason']}"
-        tmp = mfile.with_name(".metrics.json.tmp")
-        tmp.write_text(json.dumps(m, indent=2))
-        os.replace(tmp, mfile)
+    try:
+        m = json.loads(mfile.read_text())
+        if m.get("in_progress"):
+            # the simulator died without ending its record: its rows are on disk, the metrics are rebuilt
+            m, _ = rebuild_metrics(run_dir, f"{sim.name} (pid {sim.pid}) {sim.describe_exit()} before the run "
+                                   "ended; the rows up to its last flush are kept")
+        if reason:
+            m["launcher"] = {"stop_reason": reason}
+            if str(m.get("stop_reason")).startswith("interrupted"):
+                # the simulator only saw the launcher's signal: what failed is the launcher's finding
+                m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m['stop_reason']}"
+            write_metrics(run_dir, m)
+    except (BlfError, OSError, ValueError) as exc:
+        print(f"blf-launch: error: the run record in {run_dir} cannot be completed: {exc}", file=sys.stderr)
+        return EXIT_FAILED
+    if m.get("record_error"):
+        args.no_report = True                      # no space for figures either; the record is what counts
     from blf_core.cli import _summary, report_or_warn
     if not args.no_report:
         report_or_warn(run_dir)

@@ -40,7 +40,7 @@ class RelayNode(Node):
         self.delay = float(self.get_parameter("delay_s").value)
         self.drop_every = int(self.get_parameter("drop_every").value)
         depth = int(self.get_parameter("qos_depth").value)
-        qos_in = ri.lockstep_qos(depth)
+        qos_in = ri.lockstep_qos(depth, reader=True)
         qos_out = ri.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))
         self.queue = deque()
         self.count = {}

@@ -47,7 +47,8 @@ times out first and names it (on its fault topic), which the simulator cannot.""
 class SimNode(Node):
     def __init__(self):
         super().__init__("blf_sim", start_parameter_services=ri.param_services())
-        scn, self.timeout, depth = ri.declare_run_parameters(self)
+        scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
+        self.run = ri.RunIdentity(self, run_id or ri.new_run_id())
         self.declare_parameter("out_dir", "", ri.describe("directory of the run record"))
         self.declare_parameter("startup_timeout", 60.0, ri.describe("s to wait for every agent to connect",
                                                                  0.1, 3600.0))
@@ -69,7 +70,7 @@ class SimNode(Node):
         self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
         self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
         self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
-        self.rec = Recorder(scn)
+        self.rec = Recorder(scn, self.out_dir)   # written as the run goes: a killed simulator leaves its rows
         self.seq = StepSequence(scn, self.plant, self.rec)
         self.lockstep = PlantLockstep(self.ids, self.K)
         qos = ri.lockstep_qos(depth)
@@ -82,15 +83,17 @@ class SimNode(Node):
         if self.wait_for_recorder:
             self.create_subscription(String, ri.RECORDER_TOPIC, self.on_recorder, ri.STATUS_QOS)
         for a in self.ids:
-            self.create_subscription(AgentControl, ri.control_topic(a), self.on_control, qos, raw=True)
-            self.create_subscription(String, ri.fault_topic(a), self.on_fault, ri.STATUS_QOS)
+            self.create_subscription(AgentControl, ri.control_topic(a), self.on_control,
+                                     ri.lockstep_qos(depth, reader=True), raw=True)
+            self.create_subscription(String, ri.fault_topic(a), lambda m, t=ri.fault_topic(a): self.on_fault(m, t),
+                                     ri.STATUS_QOS)
         self.t_start = time.monotonic()
         self.wall0 = None
         self.next_report = 0
         self.done = False
         self.create_timer(0.05, self.on_timer)
-        self.get_logger().info(f"simulator: {len(self.ids)} agents {self.ids}, {self.K} steps of {self.dt} s, "
-                               f"record -> {self.out_dir}")
+        self.get_logger().info(f"simulator: run id {self.run.run_id}, {len(self.ids)} agents {self.ids}, {self.K} "
+                               f"steps of {self.dt} s, record -> {self.out_dir}")
 
     # -------------------------------------------------------------- start-up
     def _missing_agents(self):
@@ -118,7 +121,7 @@ class SimNode(Node):
             missing = self._missing_agents()
             if not missing:
                 self.get_logger().info("simulator: every agent connected; starting")
-                self.pub_status.publish(String(data="running"))
+                self.publish_status("running")
                 self.wall0 = now
                 self.lockstep.start()
                 try:
@@ -142,9 +145,9 @@ class SimNode(Node):
         return self.lockstep.step
 
     def publish_states(self):
-        k, x, t = self.step, self.plant.x, self.step * self.dt
+        k, x, t, run = self.step, self.plant.x, self.step * self.dt, self.run.run_id
         for i, a in enumerate(self.ids):
-            self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i]))
+            self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i], run_id=run))
         self.pub_clock.publish(bw.clock_cdr(t))
         if k % self.viz_every == 0:
             self.publish_viz(t)
@@ -156,7 +159,9 @@ class SimNode(Node):
     def on_control(self, data):
         if self.done:
             return
-        k, a, v, sat = bw.CONTROL_WIRE.decode(data)
+        k, a, v, sat, run = bw.CONTROL_WIRE.decode(data)
+        if run != self.run.run_id and not self.run.ours(run, ri.control_topic(a), k):
+            return
         if self.lockstep.offer_control(k, a, (v, sat)) is not Offer.ACCEPTED or not self.lockstep.complete():
             return
         k, controls = self.lockstep.take()
@@ -177,12 +182,18 @@ class SimNode(Node):
         except RunStopped as exc:
             self.stop(str(exc))
 
-    def on_recorder(self, m):
-        self.recorder_ready = self.recorder_ready or m.data == "ready"
+    def publish_status(self, text):
+        self.pub_status.publish(String(data=ri.tag(self.run.run_id, text)))
 
-    def on_fault(self, m):
-        if not self.done:
-            self.stop(m.data)
+    def on_recorder(self, m):
+        run, text = ri.untag(m.data)
+        if self.run.ours(run, ri.RECORDER_TOPIC):
+            self.recorder_ready = self.recorder_ready or text == "ready"
+
+    def on_fault(self, m, topic):
+        run, text = ri.untag(m.data)
+        if not self.done and self.run.ours(run, topic):
+            self.stop(text)
 
     # -------------------------------------------------------------- end
     def write(self, completed, reason):
@@ -191,17 +202,21 @@ class SimNode(Node):
         steps = max(self.rec.rows - 1, 0)
         extra = {"engine": "ros", "wall_time_s": wall, "real_time_factor": steps * self.dt / wall if wall else None,
                  "steps_per_s": steps / wall if wall else None,
-                 "barrier_check_t0": checker.as_records(checker.check(self.scn))}
+                 "barrier_check_t0": checker.as_records(checker.check(self.scn)),
+                 "run_id": self.run.run_id, "foreign_runs": self.run.foreign}
         return self.rec.write(self.out_dir, completed, reason, extra)
 
     def finish(self):
-        self.write(True, None)
-        self.pub_status.publish(String(data="completed"))
+        m = self.write(True, None)
+        if m.get("record_error"):                 # the last rows did not fit on the disk
+            self.publish_status(f"stopped: {m['record_error']}")
+            raise Finished(1, f"run stopped: {m['record_error']}; partial record in {self.out_dir}")
+        self.publish_status("completed")
         raise Finished(0, f"simulator: completed {self.K} steps; record in {self.out_dir}")
 
     def stop(self, reason):
         self.write(False, reason)
-        self.pub_status.publish(String(data=f"stopped: {reason}"))
+        self.publish_status(f"stopped: {reason}")
         raise Finished(1, f"run stopped: {reason}; partial record in {self.out_dir}")
 
     # -------------------------------------------------------------- RViz

@@ -10,6 +10,7 @@
 std_msgs/Header header     # stamp = simulated time of `step`
 uint64 step                # lockstep index k this control is for
 uint32 agent_id            # 1-based agent id
+uint32 run_id              # identity of the run (blf-launch draws it); nodes drop other runs' messages
 
 float64 thrust             # u1: total rotor thrust along body z, N
 float64[3] torque          # [tau_phi, tau_theta, tau_psi] body torques (paper u2, u3, u4), N m

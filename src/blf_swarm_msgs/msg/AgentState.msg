@@ -7,6 +7,7 @@
 std_msgs/Header header     # stamp = simulated time t = step * dt; frame_id = "world"
 uint64 step                # lockstep index k (t = k * dt)
 uint32 agent_id            # 1-based agent id, as in the topology YAML
+uint32 run_id              # identity of the run (blf-launch draws it); nodes drop other runs' messages
 
 float64[3] position        # [x, y, z] in the world frame, m
 float64[3] velocity        # [xdot, ydot, zdot] in the world frame, m/s

@@ -10,6 +10,7 @@
 std_msgs/Header header     # stamp = simulated time of `step`
 uint64 step                # lockstep index k whose states produced these values
 uint32 agent_id            # 1-based id of the publishing agent
+uint32 run_id              # identity of the run (blf-launch draws it); nodes drop other runs' messages
 
 float64 e1                 # altitude tracking error e_1i = z_i - z_id, m
 float64[2] e3              # planar tracking error e_3i = [x_i - x_id, y_i - y_id], m
