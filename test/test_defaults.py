@@ -104,3 +104,19 @@ def test_launcher_defaults_are_the_documented_ones():
     a = parse_args(["scenario.yaml"])
     assert (a.step_timeout, a.grace, a.startup_timeout) == (10.0, 3.0, 60.0)
     assert a.agents_per_process == 1 and not a.force and not a.no_mcap
+
+
+def test_record_timing_defaults_are_the_documented_ones():
+    # RUN_RECORD.md / FAILURE_MODES.md: rows flushed at least once a second, 16 KiB reserved
+    from blf_core import record
+    assert record.FLUSH_INTERVAL == 1.0 and record.METRICS_RESERVE == 16384
+
+
+def test_every_test_the_failure_mode_table_names_exists():
+    import re
+    text = (ROOT / "docs" / "FAILURE_MODES.md").read_text()
+    names = set(re.findall(r"`(test_[a-z0-9_]+)(?:\[[a-z]+\])?`", text)) | set(re.findall(r"`(test_[a-z0-9_]+)\.py`",
+                                                                                          text))
+    source = "".join(p.read_text() for p in (ROOT / "test").glob("test_*.py"))
+    missing = [n for n in sorted(names) if f"def {n}(" not in source and not (ROOT / "test" / f"{n}.py").exists()]
+    assert len(names) > 20 and missing == [], missing

@@ -125,3 +125,24 @@ def test_launcher_refuses_an_output_path_that_is_a_file(tmp_path, root):
                         "--out", str(afile)], cwd=root, capture_output=True, text=True, timeout=60)
     assert r.returncode == 2 and "exists and is not a directory" in r.stderr, r.stderr
     assert r.stderr.count("\n") == 1 and "Traceback" not in r.stderr and afile.read_text() == "x"
+
+
+@pytest.mark.parametrize("name, value, expect", [
+    ("ROS_AUTOMATIC_DISCOVERY_RANGE", "localhost", "environment ROS_AUTOMATIC_DISCOVERY_RANGE: must be one of SUBNET, "
+                                                   "LOCALHOST, OFF, SYSTEM_DEFAULT, got 'localhost'"),
+    ("RMW_IMPLEMENTATION", "rmw_cyclonedds_cpp", "environment RMW_IMPLEMENTATION: 'rmw_cyclonedds_cpp' is not "
+                                                 "installed here (installed: rmw_fastrtps_cpp)"),
+    ("BLF_EXECUTOR", "fast" * 100, "environment BLF_EXECUTOR: must be one of lean, single, events, got 'fastfast"),
+    ("BLF_JIT", "yes", "environment BLF_JIT: must be one of 0, 1, got 'yes'"),
+    ("BLF_PARAM_SERVICES", "true", "environment BLF_PARAM_SERVICES: must be one of 0, 1, got 'true'"),
+    ("BLF_PROFILE_CLOCK", "CPU", "environment BLF_PROFILE_CLOCK: must be one of wall, cpu, got 'CPU'"),
+    ("BLF_PROFILE_DIR", "/proc/blf-prof", "environment BLF_PROFILE_DIR: '/proc/blf-prof': cannot write there"),
+])
+def test_launcher_refuses_a_bad_environment_value_before_starting_anything(tmp_path, root, name, value, expect):
+    env = dict(os.environ, **{name: value})
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "blf_sim.launch", str(root / "config/s1_distributed.yaml"),
+                        "--out", str(out)], cwd=root, capture_output=True, text=True, timeout=60, env=env)
+    assert r.returncode == 2 and expect in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and len(r.stderr) < 300 and "Traceback" not in r.stderr
+    assert not out.exists()

@@ -27,8 +27,6 @@ first state of step 0 they receive.
 """
 import math
 import os
-import re
-import secrets
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
 from rclpy.duration import Duration
@@ -38,6 +36,8 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 
 from blf_core import config as cfg
 from blf_core.errors import ConfigError
+
+from .identity import RUN_ID_MAX, new_run_id, tag, untag  # noqa: F401 (part of this module's interface)
 
 NS = "/blf"
 
@@ -108,26 +108,6 @@ def lockstep_qos(depth, watchdog=None, reader=False):
 
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-
-
-RUN_ID_MAX = 2 ** 32 - 1
-_TAG = re.compile(r"run (\d{1,10}): (.*)", re.DOTALL)
-
-
-def new_run_id():
-    """A random run id, 1..RUN_ID_MAX (0 means "not given")."""
-    return 1 + secrets.randbelow(RUN_ID_MAX)
-
-
-def tag(run_id, text):
-    """A status or fault string of run *run_id*."""
-    return f"run {run_id}: {text}"
-
-
-def untag(data):
-    """(run id, text) of a status or fault string; (None, data) if it carries no run id."""
-    m = _TAG.fullmatch(data)
-    return (int(m.group(1)), m.group(2)) if m else (None, data)
 
 
 class RunIdentity:

@@ -9,8 +9,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 RCLError = _rclpy.RCLError
 """rclpy's error of a failed rcl call (e.g. publishing on a context a signal shut down)."""
 
-LAUNCHER_PID = "BLF_LAUNCHER_PID"
-"""Environment variable blf-launch sets for its children: its own pid."""
+from .identity import LAUNCHER_PID  # noqa: F401 (read by launcher_gone; set by blf-launch)
 
 
 def launcher_gone():

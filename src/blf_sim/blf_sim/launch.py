@@ -31,8 +31,7 @@ from blf_core import checker
 from blf_core import config as cfg
 from blf_core.errors import BlfError, ConfigError
 from blf_core.record import prepare_dir, rebuild_metrics, write_metrics
-from blf_ros.interface import new_run_id
-from blf_ros.runtime import LAUNCHER_PID
+from blf_ros.identity import LAUNCHER_PID, new_run_id      # no rclpy: it is loaded by the nodes only
 
 from .processes import group_alive, stop_groups
 
@@ -136,6 +135,38 @@ def check_options(args):
     return d
 
 
+DISCOVERY_RANGES = ("SUBNET", "LOCALHOST", "OFF", "SYSTEM_DEFAULT")
+CHOICES = {"BLF_EXECUTOR": ("lean", "single", "events"), "BLF_JIT": ("0", "1"), "BLF_PARAM_SERVICES": ("0", "1"),
+           "BLF_PROFILE_CLOCK": ("wall", "cpu"), "ROS_AUTOMATIC_DISCOVERY_RANGE": DISCOVERY_RANGES}
+
+
+def check_environment(env):
+    """Validate the environment variables the nodes read, before anything starts (a bad
+    value would otherwise surface in every node's log, or not at all)."""
+    from blf_core.errors import short_repr
+    for name, allowed in CHOICES.items():
+        v = env.get(name)
+        if v is not None and v not in allowed:
+            raise ConfigError(f"environment {name}: must be one of {', '.join(allowed)}, got {short_repr(v)}")
+    rmw = env.get("RMW_IMPLEMENTATION")
+    if rmw:
+        from ament_index_python import get_resources
+        known = sorted(set(get_resources("rmw_typesupport")) - {"rmw_implementation"})
+        if rmw not in known:
+            raise ConfigError(f"environment RMW_IMPLEMENTATION: {short_repr(rmw)} is not installed here "
+                              f"(installed: {', '.join(known) or 'none'})")
+    prof = env.get("BLF_PROFILE_DIR")
+    if prof:
+        try:
+            pathlib.Path(prof).mkdir(parents=True, exist_ok=True)
+            probe = pathlib.Path(prof) / f".blf-probe-{os.getpid()}"
+            probe.write_bytes(b"0")
+            probe.unlink()
+        except OSError as exc:
+            raise ConfigError(f"environment BLF_PROFILE_DIR: {short_repr(prof)}: cannot write there: "
+                              f"{exc.strerror or exc}") from None
+
+
 def load(args):
     """Validate everything before anything starts; returns (scenario, topology params dict or None)."""
     scn = cfg.load_scenario(args.scenario, args.set, mode="distributed", topology=args.topology)
@@ -154,6 +185,7 @@ def main(argv=None):
     say = (lambda s: None) if args.quiet else (lambda s: print(f"[blf-launch] {s}", flush=True))
     try:
         domain = check_options(args)
+        check_environment(os.environ)
         scn, topo = load(args)
     except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)
