@@ -60,7 +60,8 @@ DETECT = {
     "agent-kill": r"blf_agent_2 \(pid \d+\) killed by SIGKILL",
     "sim-kill": r"blf_sim \(pid \d+\) killed by SIGKILL",
     "launcher-kill": r"the launcher \(pid \d+\) is gone",
-    "agent-freeze": r"timed out after .* waiting for consensus of step \d+ from neighbour\(s\) \[2\]",
+    "agent-freeze": r"timed out after .* waiting for (consensus of step \d+ from neighbour\(s\) \[2\]|the control of "
+                    r"agent\(s\) \[2\])",
 }
 
 
@@ -136,7 +137,8 @@ def main(argv=None):
         for i in range(args.repeat):
             r = one(fault, args.step_timeout, work)
             res.append(r)
-            print(f"  {fault} #{i + 1}: detected after {r['detect']:.2f} s, all gone after {r['end']:.2f} s; "
+            det = f"{r['detect']:.2f} s" if r["detect"] is not None else "never"
+            print(f"  {fault} #{i + 1}: detected after {det}, all gone after {r['end']:.2f} s; "
                   f"rows kept {r['rows']}, completed {r['completed']}", flush=True)
         det = [r["detect"] for r in res if r["detect"] is not None]
         ends = [r["end"] for r in res]

@@ -265,6 +265,7 @@ def main(argv=None):
             children.append(c)
             agents.append(c)
         last_print, last_line = 0.0, ""
+        dead = []
         while True:
             time.sleep(0.1)
             if stopping["sig"] is not None:
@@ -281,8 +282,10 @@ def main(argv=None):
                 c = dead[0]
                 reason = f"{c.name} (pid {c.pid}) {c.describe_exit()}: stopping the swarm"
                 failed = True
-                # give the simulator a moment to record the fault the agent may have published
-                end = time.monotonic() + min(args.grace, 2.0)
+                say(reason)
+                # an agent that failed on its own told the simulator why: give it a moment to record
+                # that (one killed by a signal told nobody)
+                end = time.monotonic() + (min(args.grace, 2.0) if c.proc.returncode > 0 else 0.0)
                 while time.monotonic() < end and sim.poll() is None:
                     time.sleep(0.05)
                 break
@@ -291,9 +294,9 @@ def main(argv=None):
             if line and line != last_line and now - last_print > 2.0:
                 say(line)
                 last_print, last_line = now, line
-        if reason:
+        if reason and not dead:
             say(reason)
-        if sim.poll() is not None:
+        if sim.poll() is not None and not failed:
             # the simulator is done: the agents finish on their own (status topic); wait for them briefly
             end = time.monotonic() + args.grace
             while time.monotonic() < end + (2.0 if bag else 0.0) and any(c.poll() is None for c in children

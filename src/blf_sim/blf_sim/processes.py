@@ -3,7 +3,9 @@ process group, each after a grace period.
 
 Every child is expected to lead its own process group (``start_new_session=True``),
 so that a signal reaches its own children too. An rclpy process stuck in its
-executor can ignore SIGINT and SIGTERM; SIGKILL is the last step. Used by the
+executor can ignore SIGINT and SIGTERM; SIGKILL is the last step. SIGINT and
+SIGTERM are followed by SIGCONT, so that a stopped process (``kill -STOP``, a
+debugger's stop) handles them instead of waiting for SIGKILL. Used by the
 launcher (:func:`blf_sim.launch.stop_all`) and by the tests' process helpers.
 """
 import os
@@ -58,6 +60,8 @@ def stop_groups(procs, grace, say=None, name=None):
             say(f"{', '.join(name(p) for p in live)} still running after {grace} s: {sig.name}")
         for p in live:
             signal_group(p.pid, sig)
+            if sig != signal.SIGKILL:
+                signal_group(p.pid, signal.SIGCONT)    # a stopped (frozen) process handles it only then
         end = time.monotonic() + grace
         while time.monotonic() < end and any(running(p) for p in live):
             time.sleep(0.05)
