@@ -296,8 +296,9 @@ def main(argv=None):
                 last_print, last_line = now, line
         if reason and not dead:
             say(reason)
-        if sim.poll() is not None and not failed:
-            # the simulator is done: the agents finish on their own (status topic); wait for them briefly
+        if sim.poll() == 0 and not failed:
+            # the run completed: the agents finish on their own (status topic); wait for them briefly
+            # (after a failure, SIGINT stops them at once: one of them may be frozen)
             end = time.monotonic() + args.grace
             while time.monotonic() < end + (2.0 if bag else 0.0) and any(c.poll() is None for c in children
                                                                           if c is not sim):
