@@ -31,20 +31,7 @@ import time
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
-
-def processes_of(run_dir):
-    needle = str(run_dir / "params.yaml").encode()
-    out = {}
-    for d in os.listdir("/proc"):
-        if d.isdigit():
-            try:
-                cmd = pathlib.Path(f"/proc/{d}/cmdline").read_bytes()
-                state = pathlib.Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[0]
-            except OSError:
-                continue
-            if needle in cmd and state != "Z":
-                out[int(d)] = cmd
-    return out
+from blf_sim.processes import run_processes as processes_of  # noqa: E402
 
 
 def wait_for(pred, timeout, interval=0.02):

@@ -32,19 +32,8 @@ def launch(out, scenario="s1_distributed.yaml", *extra, topology=None):
 
 def swarm_processes(run_dir):
     """PIDs of live processes started for *run_dir* (their command line names its params.yaml)."""
-    needle = str(run_dir / "params.yaml").encode()
-    pids = []
-    for d in os.listdir("/proc"):
-        if not d.isdigit():
-            continue
-        try:
-            cmd = pathlib.Path(f"/proc/{d}/cmdline").read_bytes()
-            state = pathlib.Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[0]
-        except OSError:
-            continue
-        if needle in cmd and state != "Z":
-            pids.append(int(d))
-    return pids
+    from blf_sim.processes import run_processes
+    return list(run_processes(run_dir))
 
 
 def wait_for_steps(out, timeout=90):

@@ -9,6 +9,7 @@ debugger's stop) handles them instead of waiting for SIGKILL. Used by the
 launcher (:func:`blf_sim.launch.stop_all`) and by the tests' process helpers.
 """
 import os
+import pathlib
 import signal
 import time
 
@@ -28,6 +29,24 @@ def group_alive(pgid):
         if int(fields[2]) == pgid and fields[0] not in ("Z", "X"):
             return True
     return False
+
+
+def run_processes(run_dir):
+    """{pid: command line bytes} of the live (non-zombie) processes of the run in *run_dir*:
+    every node blf-launch starts names the run's params.yaml on its command line."""
+    needle = str(pathlib.Path(run_dir) / "params.yaml").encode()
+    out = {}
+    for d in os.listdir("/proc"):
+        if not d.isdigit():
+            continue
+        try:
+            cmd = pathlib.Path(f"/proc/{d}/cmdline").read_bytes()
+            state = pathlib.Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()[0]
+        except OSError:
+            continue
+        if needle in cmd and state != "Z":
+            out[int(d)] = cmd
+    return out
 
 
 def signal_group(pgid, sig):
