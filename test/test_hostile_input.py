@@ -146,3 +146,76 @@ def test_launcher_refuses_a_bad_environment_value_before_starting_anything(tmp_p
     assert r.returncode == 2 and expect in r.stderr, r.stderr
     assert r.stderr.count("\n") == 1 and len(r.stderr) < 300 and "Traceback" not in r.stderr
     assert not out.exists()
+
+
+@pytest.mark.parametrize("setting, expect", [
+    ("horizon=1e308", "is inf steps, far more than a run record can hold"),
+    ("dt=1e-320", "is inf steps, far more than a run record can hold"),
+    ("gains.k2=" + "9" * 400, "gains.k2: must be a finite float64, got 99999"),
+    ("name=../../escape", "name: must not contain '/' or be made of dots only"),
+    ("name=a/b", "name: must not contain '/'"),
+    ("name=..", "made of dots only"),
+])
+def test_values_that_overflow_or_escape_are_refused_in_one_line(tmp_path, root, setting, expect):
+    r = blf_run(root, root / "config/s1_distributed.yaml", tmp_path / "out", "--set", setting)
+    assert r.returncode == 2 and expect in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1 and len(r.stderr) < 400 and not (tmp_path / "out").exists()
+
+
+def test_an_empty_output_path_is_refused(tmp_path, root):
+    before = sorted(p.name for p in root.iterdir())
+    r = blf_run(root, root / "config/s1_distributed.yaml", "")
+    assert r.returncode == 2 and "--out: an empty path" in r.stderr, r.stderr
+    assert sorted(p.name for p in root.iterdir()) == before       # nothing written where it runs
+
+
+@pytest.mark.parametrize("opt, value, expect", [
+    ("--step-timeout", "1e308", "--step-timeout: must be 0.01..3600 s, got 1e+308"),
+    ("--step-timeout", "0.001", "--step-timeout: must be 0.01..3600 s"),
+    ("--startup-timeout", "1e6", "--startup-timeout: must be 0.1..3600 s"),
+    ("--grace", "nan", "--grace: must be 0.01..600 s, got nan"),
+])
+def test_launcher_timeouts_outside_the_nodes_ranges_are_refused_before_start(tmp_path, root, opt, value, expect):
+    out = tmp_path / "run"
+    r = subprocess.run([sys.executable, "-m", "blf_sim.launch", str(root / "config/s1_distributed.yaml"),
+                        "--out", str(out), opt, value], cwd=root, capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2 and expect in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("corrupt, expect", [
+    ({"metrics.json": b"{not json"}, "metrics.json: not valid JSON"),
+    ({"metrics.json": b"[1, 2, 3]"}, "metrics.json: expected a JSON object, got list"),
+    ({"metrics.json": b"\xff\xfe\x00binary"}, "metrics.json: not valid JSON"),
+    ({"metrics.json": b"[" * 100000 + b"]" * 100000}, "metrics.json: not valid JSON"),
+    ({"timeseries.csv": b""}, "timeseries.csv: not a run record's time series"),
+    ({"timeseries.csv": None}, "timeseries.csv: not a run record's time series"),
+    ({"config.yaml": b"- 1\n- 2\n"}, "config.yaml"),
+])
+def test_blf_report_refuses_a_corrupt_record_in_one_line(tmp_path, root, corrupt, expect):
+    import shutil
+    from blf_core.config import load_scenario
+    from blf_core.engine import run
+    d = tmp_path / "rec"
+    run(load_scenario(root / "config/s1_distributed.yaml", ["horizon=0.1"]), d, progress=False)
+    for name, data in corrupt.items():
+        if data is None:                                    # a malformed middle row
+            lines = (d / name).read_text().splitlines(keepends=True)
+            data = "".join(lines[:3] + ["1,2,3,4\n"] + lines[3:]).encode()
+        (d / name).write_bytes(data)
+    r = subprocess.run([sys.executable, "-m", "blf_core.report", str(d)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, r.stderr
+    assert r.stderr.count("\n") == 1
+    shutil.rmtree(d)
+
+
+def test_blf_report_warns_when_metrics_and_rows_do_not_belong_together(tmp_path, root):
+    from blf_core.config import load_scenario
+    from blf_core.engine import run
+    d = tmp_path / "rec"
+    run(load_scenario(root / "config/s1_distributed.yaml", ["horizon=1"]), d, progress=False)
+    data = (d / "timeseries.csv").read_bytes()
+    (d / "timeseries.csv").write_bytes(data[:len(data) // 3])      # cut mid-line after the run
+    r = subprocess.run([sys.executable, "-m", "blf_core.report", str(d)], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    assert "metrics.json says 101 rows, timeseries.csv holds" in r.stderr and "do not belong together" in r.stderr

@@ -108,8 +108,8 @@ BAD_LAUNCH = [
     (["config/s1_distributed.yaml", "--agents-per-process", "0"], "--agents-per-process: must be >= 1, got 0"),
     (["config/s1_distributed.yaml", "--domain-id", "abc"], "--domain-id: expected a number 0..232 or 'auto', got 'abc'"),
     (["config/s1_distributed.yaml", "--domain-id", "300"], "--domain-id: must be in 0..232, got 300"),
-    (["config/s1_distributed.yaml", "--step-timeout", "-1"], "--step-timeout: must be a positive number of seconds"),
-    (["config/s1_distributed.yaml", "--grace", "nan"], "--grace: must be a positive number of seconds, got nan"),
+    (["config/s1_distributed.yaml", "--step-timeout", "-1"], "--step-timeout: must be 0.01..3600 s, got -1.0"),
+    (["config/s1_distributed.yaml", "--grace", "nan"], "--grace: must be 0.01..600 s, got nan"),
 ]
 
 

@@ -59,6 +59,7 @@ class AgentNode(Node):
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
         self.run = ri.RunIdentity(self, run_id)
         self.early = deque(maxlen=10000)   # consensus bytes that came before the run id was known
+        self.adopted = False               # the run id was taken from the first state, not given
         if self.aid not in scn.graph.agent_ids:
             raise ConfigError(f"parameter agent_id: {self.aid} is not in topology.agent_ids "
                               f"{list(scn.graph.agent_ids)}")
@@ -121,10 +122,18 @@ class AgentNode(Node):
                                "own: an agent does not join a running swarm; start a new run (blf-launch), or give "
                                "every node of a run the same -p run_id")
             self.run.run_id = run       # started without a run id: the first simulator to start a run
+            self.adopted = True
             self.get_logger().info(f"agent {self.aid}: run id {run} (from the simulator's state of step 0)")
             while self.early:
                 self.on_consensus(self.early.popleft())
         if run != self.run.run_id:
+            if self.adopted and k == 0:
+                # a second simulator started a run on this agent's topic: which one is this agent's
+                # is unknowable without a run id, so the run it joined stops too (no silent mix)
+                self.fail(f"agent {self.aid}: two simulators (run ids {self.run.run_id} and {run}) started runs "
+                          f"on {ri.state_topic(self.aid)} in domain {self.run.domain}; started without a run id, "
+                          "this agent cannot tell which is its own: give every node of a run the same -p run_id, "
+                          "or each run its own ROS_DOMAIN_ID")
             self.run.ours(run, ri.state_topic(self.aid), k)
             return
         if aid != self.aid:

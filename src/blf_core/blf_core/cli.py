@@ -71,6 +71,8 @@ def run_main(argv=None):
     from .config import load_scenario
     from .engine import run
     try:
+        if not args.out.strip():
+            raise BlfError("--out: an empty path (give a directory)")
         scn = load_scenario(args.scenario, args.set, args.mode)
         out = pathlib.Path(args.out)
         with _sigterm_as_interrupt():

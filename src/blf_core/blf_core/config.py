@@ -77,7 +77,10 @@ GAIN_NAMES = [f for f in Gains.__dataclass_fields__]
 def _num(v, key, positive=False, nonneg=False):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(f"{key}: expected a number, got {v!r}")
-    v = float(v)
+    try:
+        v = float(v)
+    except OverflowError:                      # an integer with hundreds of digits
+        raise ConfigError(f"{key}: must be a finite float64, got {short_repr(v)}") from None
     if not math.isfinite(v):
         raise ConfigError(f"{key}: must be finite, got {v}")
     if positive and v <= 0:
@@ -270,9 +273,12 @@ class Scenario:
                 raise ConfigError(f"scenario: missing key '{key}'")
         self.source = source
         self.name = str(raw.get("name", pathlib.Path(source).stem if source else "scenario"))
-        if len(self.name) > MAX_NAME or not self.name.strip():
+        if len(self.name) > MAX_NAME or not self.name.strip() or raw.get("name", "") is None:
             raise ConfigError(f"name: must be 1..{MAX_NAME} characters (it names the run directory), "
-                              f"got {len(self.name)}: {short_repr(self.name)}")
+                              f"got {len(self.name)}: {short_repr(raw.get('name'))}")
+        if "/" in self.name or "\0" in self.name or self.name.strip(".") == "":
+            raise ConfigError(f"name: must not contain '/' or be made of dots only (it names the run "
+                              f"directory), got {short_repr(self.name)}")
         self.description = str(raw.get("description", ""))
         self.mode = mode or raw.get("mode", "distributed")
         if self.mode not in MODES:
@@ -280,6 +286,10 @@ class Scenario:
         self.dt = _num(raw["dt"], "dt", positive=True)
         self.horizon = _num(raw["horizon"], "horizon", positive=True)
         steps = self.horizon / self.dt
+        if not steps < 2 ** 62:                # also inf (1e308 / 1e-10): far beyond any record size
+            raise ConfigError(f"horizon: {self.horizon} s at dt = {self.dt} s is {steps:.3g} steps, far more "
+                              f"than a run record can hold ({MAX_RECORD_BYTES / 2 ** 30:.3g} GiB): shorten the "
+                              "horizon or raise dt")
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             raise ConfigError(f"horizon: {self.horizon} s is not a whole number of steps dt = {self.dt} s")
         self.steps = int(round(steps))

@@ -79,7 +79,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         log(f"warning: {fail}; running anyway (--force)")
     prepare_dir(out_dir)
     ctrl = Controllers(scn)
-    rec = Recorder(scn, out_dir)             # written as the run goes (crash-consistent)
+    rec = Recorder(scn, out_dir, head={"engine": "offline"})     # written as the run goes (crash-consistent)
     seq = StepSequence(scn, Plant(scn.x0, scn.params), rec, check_barriers=blf)
     lockstep = PlantLockstep(rec.ids, scn.steps)
     K = scn.steps

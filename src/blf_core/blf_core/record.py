@@ -119,6 +119,8 @@ def prepare_dir(out_dir, what="--out"):
     BlfError
         Naming the path and the system's reason (not a directory, read-only, no space, ...).
     """
+    if str(out_dir).strip() == "":
+        raise BlfError(f"{what}: an empty path (give a directory)")
     out = pathlib.Path(out_dir)
     try:
         if out.exists() and not out.is_dir():
@@ -144,9 +146,12 @@ class Recorder:
         s of wall time between flushes of the rows to disk (:data:`FLUSH_INTERVAL`).
     clock : callable
         Wall clock in s (``time.monotonic``).
+    head : dict, optional
+        Keys of metrics.json known at the start (e.g. ``engine``, ``run_id``): in the
+        in-progress metrics too, so a killed writer's record keeps them.
     """
 
-    def __init__(self, scn, out_dir=None, flush_interval=FLUSH_INTERVAL, clock=time.monotonic):
+    def __init__(self, scn, out_dir=None, flush_interval=FLUSH_INTERVAL, clock=time.monotonic, head=None):
         self.scn = scn
         self.ids = list(scn.graph.agent_ids)
         self.n = len(self.ids)
@@ -160,6 +165,7 @@ class Recorder:
         self.flush_interval, self.clock = float(flush_interval), clock
         self.out = self.csv = self.error = None
         self.flushed = 0              # rows on disk
+        self.head = dict(head or {})
         self.last_flush = clock()
         if out_dir is not None:
             self.open(out_dir)
@@ -181,7 +187,7 @@ class Recorder:
             path = out / "columns.json"
             _atomic_write(path, json.dumps(cols, indent=1))
             path = out / "metrics.json"
-            first = json.dumps(self._head(False, IN_PROGRESS.format(pid=os.getpid())) |
+            first = json.dumps(self._head(False, IN_PROGRESS.format(pid=os.getpid())) | _clean(self.head) |
                                {"in_progress": True, "writer_pid": os.getpid()}, indent=2)
             _atomic_write(path, first + " " * max(METRICS_RESERVE - len(first) - 1, 0) + "\n")
             path = out / "timeseries.csv"
@@ -303,6 +309,7 @@ class Recorder:
                 f"{stop_reason}; {self.error}"
         m = self._head(completed, stop_reason)
         m.update(self.metrics())
+        m.update(_clean(self.head))
         m.update(_clean(extra or {}))            # plain JSON: no numpy scalars, NaN or inf
         if self.error is not None:
             m["record_error"] = self.error
@@ -370,16 +377,38 @@ class Record:
     """
 
     def __init__(self, run_dir):
+        from .config import read_yaml
         d = pathlib.Path(run_dir)
+        if not d.is_dir():
+            raise BlfError(f"{d}: no such directory")
         for f in ("config.yaml", "timeseries.csv", "metrics.json"):
             if not (d / f).is_file():
                 raise BlfError(f"{d}: not a run record (missing {f})")
         self.dir = d
-        self.config = yaml.safe_load((d / "config.yaml").read_text())
-        self.metrics = json.loads((d / "metrics.json").read_text())
-        with open(d / "timeseries.csv") as f:
-            self.cols = f.readline().strip().split(",")
-        self.data = _read_rows(d / "timeseries.csv", len(self.cols))
+        self.config = read_yaml(d / "config.yaml", "run record config")
+        ids = self.config.get("topology", {}).get("agent_ids") if isinstance(self.config, dict) else None
+        if not isinstance(ids, list):
+            raise BlfError(f"{d / 'config.yaml'}: not a run record's config (no topology.agent_ids)")
+        try:
+            self.metrics = json.loads((d / "metrics.json").read_bytes().decode("utf-8"))
+        except (ValueError, RecursionError) as exc:     # JSONDecodeError, UnicodeDecodeError
+            raise BlfError(f"{d / 'metrics.json'}: not valid JSON ({type(exc).__name__}: "
+                           f"{str(exc)[:100]})") from None
+        if not isinstance(self.metrics, dict):
+            raise BlfError(f"{d / 'metrics.json'}: expected a JSON object, got {type(self.metrics).__name__}")
+        try:
+            with open(d / "timeseries.csv", encoding="utf-8") as f:
+                self.cols = f.readline().strip().split(",")
+            if "t" not in self.cols or "step" not in self.cols:
+                raise ValueError("no header row with t and step")
+            self.data = _read_rows(d / "timeseries.csv", len(self.cols))
+        except (ValueError, UnicodeDecodeError) as exc:
+            raise BlfError(f"{d / 'timeseries.csv'}: not a run record's time series ({str(exc)[:120]})") from None
+        rows = self.metrics.get("rows")
+        self.inconsistent = None
+        if not self.metrics.get("in_progress") and rows != len(self.data):
+            self.inconsistent = (f"metrics.json says {rows!r} rows, timeseries.csv holds {len(self.data)}: "
+                                 "the files do not belong together (changed or cut after the run)")
         self.idx = {c: k for k, c in enumerate(self.cols)}
         self.ids = self.config["topology"]["agent_ids"]
         self.t = self.col("t")

@@ -306,10 +306,14 @@ def main(argv=None):
             elif m.get("in_progress"):
                 print(f"{d}: the run is still in progress (writer pid {m.get('writer_pid')}): reporting the rows "
                       "so far")
+            bad = Record(d).inconsistent
+            if bad:
+                print(f"blf-report: warning: {d}: {bad}; reporting the rows as they are", file=sys.stderr)
             figs = make_report(d)
             print(f"{d}: report.md and {len(figs)} figures in {pathlib.Path(d) / 'figures'}")
     except OSError as exc:
-        print(f"blf-report: error: {exc.filename or ''}: {exc.strerror or exc}", file=sys.stderr)
+        where = exc.filename or d
+        print(f"blf-report: error: cannot write the report of {d}: {where}: {exc.strerror or exc}", file=sys.stderr)
         return 1
     except BlfError as exc:
         print(f"blf-report: error: {exc}", file=sys.stderr)

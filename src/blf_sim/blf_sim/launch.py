@@ -119,10 +119,10 @@ MAX_DOMAIN_ID = 232        # the largest ROS_DOMAIN_ID rmw accepts
 def check_options(args):
     """Validate the launcher's own options before anything is loaded or started; returns
     the requested ROS_DOMAIN_ID, or None for a free one (``auto``, the default)."""
-    for name in ("step_timeout", "startup_timeout", "grace"):
+    for name, lo, hi in (("step_timeout", 0.01, 3600.0), ("startup_timeout", 0.1, 3600.0), ("grace", 0.01, 600.0)):
         v = getattr(args, name)
-        if not (v > 0 and v < float("inf")):
-            raise ConfigError(f"--{name.replace('_', '-')}: must be a positive number of seconds, got {v}")
+        if not lo <= v <= hi:                   # the nodes' parameter ranges (NaN fails too)
+            raise ConfigError(f"--{name.replace('_', '-')}: must be {lo:g}..{hi:g} s, got {v}")
     if args.domain_id in (None, "auto"):
         return None
     try:
@@ -148,6 +148,9 @@ def check_environment(env):
         v = env.get(name)
         if v is not None and v not in allowed:
             raise ConfigError(f"environment {name}: must be one of {', '.join(allowed)}, got {short_repr(v)}")
+    if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "OFF" and not env.get("ROS_STATIC_PEERS"):
+        raise ConfigError("environment ROS_AUTOMATIC_DISCOVERY_RANGE: OFF without ROS_STATIC_PEERS: the nodes could "
+                          "not find each other")
     rmw = env.get("RMW_IMPLEMENTATION")
     if rmw:
         from ament_index_python import get_resources
@@ -197,8 +200,11 @@ def main(argv=None):
             raise ConfigError(f"--out {run_dir} exists and is not empty")
         prepare_dir(run_dir)
         (run_dir / "logs").mkdir(exist_ok=True)
-    except (BlfError, OSError) as exc:
+    except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    except OSError as exc:                      # e.g. a path component too long for the file system
+        print(f"blf-launch: error: --out {run_dir}: {exc.strerror or exc}", file=sys.stderr)
         return EXIT_USAGE
 
     env = dict(os.environ)
@@ -248,7 +254,8 @@ def main(argv=None):
             children.append(bag)
         sim = Child("blf_sim", [py, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
                                 "-p", f"out_dir:={run_dir}", "-p", f"startup_timeout:={float(args.startup_timeout)}",
-                                "-p", f"wait_for_recorder:={'false' if args.no_mcap else 'true'}"],
+                                "-p", f"wait_for_recorder:={'false' if args.no_mcap else 'true'}",
+                                "-p", f"force:={'true' if args.force else 'false'}"],
                     run_dir / "logs" / "blf_sim.log", env)
         children.append(sim)
         agents = []
@@ -340,8 +347,12 @@ def main(argv=None):
     if not args.no_report:
         report_or_warn(run_dir)
     print(_summary(m, run_dir))
-    if (run_dir / "run.mcap").exists():
-        print(f"  mcap: {run_dir / 'run.mcap'} (every topic; Foxglove, PlotJuggler, ros2 bag)")
+    if bag is not None and (run_dir / "run.mcap").exists():
+        if bag.proc.returncode == 0:
+            print(f"  mcap: {run_dir / 'run.mcap'} (every topic; Foxglove, PlotJuggler, ros2 bag)")
+        else:
+            print(f"  mcap: {run_dir / 'run.mcap'} is incomplete: the recorder {bag.describe_exit()} "
+                  f"(logs/blf_bag.log)")
     if m.get("steps_per_s"):
         print(f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
               f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)")

@@ -56,9 +56,13 @@ class SimNode(Node):
                                                                     "(blf_bag) is subscribed too"))
         self.declare_parameter("viz_every", 10, ri.describe("publish poses and markers every this many steps",
                                                          imin=1, imax=10 ** 9))
+        self.declare_parameter("force", False, ri.describe("start even if a barrier is violated at t = 0"))
         self.out_dir = self.get_parameter("out_dir").value
         if not self.out_dir:
             raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
+        fail = checker.first_failure(checker.check(scn))
+        if fail and not self.get_parameter("force").value:
+            raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; -p force:=true runs anyway)")
         self.startup_timeout = float(self.get_parameter("startup_timeout").value)
         self.viz_every = int(self.get_parameter("viz_every").value)
         self.wait_for_recorder = bool(self.get_parameter("wait_for_recorder").value)
@@ -70,7 +74,8 @@ class SimNode(Node):
         self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
         self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
         self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
-        self.rec = Recorder(scn, self.out_dir)   # written as the run goes: a killed simulator leaves its rows
+        # written as the run goes: a killed simulator leaves its rows
+        self.rec = Recorder(scn, self.out_dir, head={"engine": "ros", "run_id": self.run.run_id})
         self.seq = StepSequence(scn, self.plant, self.rec)
         self.lockstep = PlantLockstep(self.ids, self.K)
         qos = ri.lockstep_qos(depth)
@@ -187,7 +192,8 @@ class SimNode(Node):
 
     def on_recorder(self, m):
         run, text = ri.untag(m.data)
-        if self.run.ours(run, ri.RECORDER_TOPIC):
+        # run 0: a recorder started without a run id, which records whatever runs (it is ours too)
+        if run == 0 or self.run.ours(run, ri.RECORDER_TOPIC):
             self.recorder_ready = self.recorder_ready or text == "ready"
 
     def on_fault(self, m, topic):
