@@ -7,15 +7,13 @@ start two real swarms with the same ``--domain-id``, together and one while the
 other runs, and compare each record with its offline run bit for bit.
 """
 import json
-import os
 import pathlib
-import sys
 import types
 
 import numpy as np
 import pytest
 
-from proc import communicate, spawn, wait_until
+from proc import communicate
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CFG = ROOT / "config"
@@ -67,12 +65,9 @@ def test_a_node_names_each_other_run_once_and_never_takes_its_messages():
 
 # ------------------------------------------------------------------ two real swarms, one domain
 def _launch(out, *extra, topology=None):
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml")]
-    if topology:
-        cmd.append(str(CFG / topology))
-    cmd += ["--out", str(out), "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--step-timeout", "10",
-            "--no-report", *extra]
-    return spawn(cmd, cwd=ROOT)
+    # two swarms share two cores here: a longer step timeout than test_ros_system's 5 s (the last one counts)
+    from test_ros_system import launch
+    return launch(out, "s1_distributed.yaml", "--step-timeout", "10", "--no-report", *extra, topology=topology)
 
 
 def _offline(tmp, sets, topology=None):
@@ -143,9 +138,8 @@ def test_two_swarms_started_together_on_one_domain_both_equal_their_offline_runs
 def test_a_swarm_started_mid_run_on_the_same_domain_disturbs_neither(tmp_path):
     sets_a, sets_b = ["horizon=60"], ["horizon=3", "gains.k2=5.0"]
     pa = _launch(tmp_path / "A", *sum((["--set", s] for s in sets_a), []))
-    log = tmp_path / "A" / "logs" / "blf_sim.log"
-    assert wait_until(lambda: log.exists() and "progress: step" in log.read_text()
-                      and "step 0/" not in log.read_text().splitlines()[-1], 120), "A never started"
+    from test_ros_system import wait_for_steps
+    wait_for_steps(tmp_path / "A", 120)
     pb = _launch(tmp_path / "B", *sum((["--set", s] for s in sets_b), []), topology="topology_complete3.yaml")
     rcb, outb, errb = communicate(pb, 300)
     a_running = pa.poll() is None

@@ -116,7 +116,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
             bar.close()
     wall = time.perf_counter() - t0
     extra = {"wall_time_s": wall, "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None,
-             "engine": "offline", "barrier_check_t0": checker.as_records(conds)}
+             "barrier_check_t0": checker.as_records(conds)}
     m = rec.write(out_dir, completed, reason, extra)
     if m.get("record_error") and m["record_error"] != reason:
         log(f"run stopped: {m['record_error']}")        # the last rows did not fit

@@ -410,7 +410,7 @@ class Record:
             self.inconsistent = (f"metrics.json says {rows!r} rows, timeseries.csv holds {len(self.data)}: "
                                  "the files do not belong together (changed or cut after the run)")
         self.idx = {c: k for k, c in enumerate(self.cols)}
-        self.ids = self.config["topology"]["agent_ids"]
+        self.ids = ids
         self.t = self.col("t")
 
     def col(self, name):

@@ -11,6 +11,7 @@ and always closes the file properly.
 """
 import pathlib
 import re
+import struct
 import sys
 import time
 
@@ -22,6 +23,7 @@ from std_msgs.msg import String
 
 from blf_ros import interface as ri
 from blf_ros import wire as bw
+from blf_ros.cdr import Codec
 from blf_ros.executor import make_executor
 from blf_ros.runtime import launcher_gone, profiled
 from blf_core.errors import BlfError, ConfigError
@@ -94,10 +96,15 @@ def topics_of(ids):
     return out
 
 
+_STRING = Codec(String)
+
+
 def _status_run(data):
-    """Run id of a serialized std_msgs/String status or fault message (None if untagged)."""
-    n = int.from_bytes(data[4:8], "little") if len(data) >= 8 else 0
-    return ri.untag(bytes(data[8:8 + max(n - 1, 0)]).decode("utf-8", "replace"))[0]
+    """Run id of a serialized std_msgs/String status or fault message (None if untagged or malformed)."""
+    try:
+        return ri.untag(_STRING.decode(data).data)[0]
+    except (ValueError, IndexError, struct.error):     # bytes of a stranger (UnicodeDecodeError is a ValueError)
+        return None
 
 
 class BagNode(Node):

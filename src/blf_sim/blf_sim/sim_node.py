@@ -60,7 +60,8 @@ class SimNode(Node):
         self.out_dir = self.get_parameter("out_dir").value
         if not self.out_dir:
             raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
-        fail = checker.first_failure(checker.check(scn))
+        self.conds = checker.check(scn)          # the t = 0 barriers: refused here, recorded at the end
+        fail = checker.first_failure(self.conds)
         if fail and not self.get_parameter("force").value:
             raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; -p force:=true runs anyway)")
         self.startup_timeout = float(self.get_parameter("startup_timeout").value)
@@ -165,7 +166,8 @@ class SimNode(Node):
         if self.done:
             return
         k, a, v, sat, run = bw.CONTROL_WIRE.decode(data)
-        if run != self.run.run_id and not self.run.ours(run, ri.control_topic(a), k):
+        if run != self.run.run_id:
+            self.run.ours(run, ri.control_topic(a), k)      # another run's: named once, dropped
             return
         if self.lockstep.offer_control(k, a, (v, sat)) is not Offer.ACCEPTED or not self.lockstep.complete():
             return
@@ -206,10 +208,9 @@ class SimNode(Node):
         self.done = True
         wall = time.monotonic() - self.wall0 if self.wall0 else 0.0
         steps = max(self.rec.rows - 1, 0)
-        extra = {"engine": "ros", "wall_time_s": wall, "real_time_factor": steps * self.dt / wall if wall else None,
-                 "steps_per_s": steps / wall if wall else None,
-                 "barrier_check_t0": checker.as_records(checker.check(self.scn)),
-                 "run_id": self.run.run_id, "foreign_runs": self.run.foreign}
+        extra = {"wall_time_s": wall, "real_time_factor": steps * self.dt / wall if wall else None,
+                 "steps_per_s": steps / wall if wall else None, "barrier_check_t0": checker.as_records(self.conds),
+                 "foreign_runs": self.run.foreign}           # engine and run_id: the Recorder's head
         return self.rec.write(self.out_dir, completed, reason, extra)
 
     def finish(self):
