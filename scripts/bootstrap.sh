@@ -84,10 +84,13 @@ fi
 
 # ---------------------------------------------------------------- 4. colcon build
 cd "$ROOT"
-# content hash of every file of a package (tracked by git or not), plus the install stamp
+# content hash of every file of a package (tracked by git or not), plus the install stamp;
+# blf_sim installs the repository's config/ too (its setup.py), so that folder counts for it
 pkg_hash() {
-  { find "$1" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum; echo "$WANT"; } \
-    | sha256sum | cut -d' ' -f1
+  local extra=()
+  [[ "$(basename "$1")" == blf_sim ]] && extra=(config)
+  { find "$1" "${extra[@]}" -type f ! -name '*.pyc' ! -path '*/__pycache__/*' -print0 | sort -z | xargs -0 sha256sum
+    echo "$WANT"; } | sha256sum | cut -d' ' -f1
 }
 CHANGED=()
 for pkg_xml in src/*/package.xml; do

@@ -13,8 +13,12 @@
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
 
+  <!-- the repository's test suite (test/) covers every package; its general
+       test-only imports (pytest, scipy) and plugins are declared here -->
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-scipy</test_depend>
+  <!-- pytest.ini sets timeout = 300: a pytest-timeout option -->
+  <test_depend>python3-pytest-timeout</test_depend>
 
   <export>
     <build_type>ament_python</build_type>
