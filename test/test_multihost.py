@@ -80,7 +80,7 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
     scn = load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"])
     pfile = tmp_path / "params.yaml"
     pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "scenario_file": str(CFG / "s1_distributed.yaml"), "overrides": ["horizon=1"], "step_timeout": 20.0,
+        "scenario": str(CFG / "s1_distributed.yaml"), "overrides": ["horizon=1"], "step_timeout": 20.0,
         "topology": scn.graph.to_dict()}}}))
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     hosts = ["sim", "a1", "a2", "a3"]

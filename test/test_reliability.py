@@ -22,7 +22,7 @@ def params_file(tmp, scenario, timeout, sets=(), run_id=None):
     from blf_core.config import load_scenario
     scn = load_scenario(CFG / scenario, list(sets))
     p = tmp / "params.yaml"
-    params = {"scenario_file": str(CFG / scenario), "step_timeout": float(timeout), "topology": scn.graph.to_dict()}
+    params = {"scenario": str(CFG / scenario), "step_timeout": float(timeout), "topology": scn.graph.to_dict()}
     if sets:
         params["overrides"] = list(sets)
     if run_id is not None:

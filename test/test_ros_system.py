@@ -81,15 +81,15 @@ def test_ros_run_is_recorded_as_mcap_with_every_topic(short_run):
         counts = {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
         for a in (1, 2, 3):
             for kind in ("state", "consensus", "control"):
-                assert counts[f"/blf/agent_{a}/{kind}"] == 101, (a, kind, counts)
+                assert counts[f"/agent_{a}/{kind}"] == 101, (a, kind, counts)
         assert counts["/clock"] == 101 and counts["/blf/sim/status"] >= 2
         # RViz topics every viz_every = 10 steps (published because the recorder subscribes)
-        assert all(counts[f"/blf/agent_{a}/pose"] == 11 for a in (1, 2, 3)) and counts["/blf/markers"] == 11, counts
+        assert all(counts[f"/agent_{a}/pose"] == 11 for a in (1, 2, 3)) and counts["/blf/markers"] == 11, counts
         schemas = {s.name: s for s in summary.schemas.values()}
         assert schemas["blf_swarm_msgs/msg/ConsensusState"].encoding == "ros2msg"
         assert b"MSG: std_msgs/Header" in schemas["blf_swarm_msgs/msg/ConsensusState"].data
         steps = []
-        for schema, channel, message in reader.iter_messages(topics=["/blf/agent_2/consensus"]):
+        for schema, channel, message in reader.iter_messages(topics=["/agent_2/consensus"]):
             m = deserialize_message(message.data, ConsensusState)
             assert m.agent_id == 2 and len(m.q_alpha2) == 3
             steps.append(m.step)
@@ -111,10 +111,10 @@ def test_recorded_messages_equal_the_run_record(short_run):
     seen = {}
     with open(out / "run.mcap", "rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
-            parts = channel.topic.split("/")            # /blf/agent_<a>/<kind>
-            if len(parts) != 4 or parts[3] not in types:
+            parts = channel.topic.split("/")            # /agent_<a>/<kind>
+            if len(parts) != 3 or parts[2] not in types:
                 continue
-            a, kind = int(parts[2].split("_")[1]), parts[3]
+            a, kind = int(parts[1].split("_")[1]), parts[2]
             m = deserialize_message(message.data, types[kind])
             assert m.agent_id == a
             row = data[int(m.step)]
@@ -211,19 +211,20 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
         for a, nb in neighbours.items():
             def graph():
                 rclpy.spin_once(node, timeout_sec=0.1)
-                subs = {t for t, _ in node.get_subscriber_names_and_types_by_node(f"blf_agent_{a}", "/")}
-                pubs = {t for t, _ in node.get_publisher_names_and_types_by_node(f"blf_agent_{a}", "/")}
+                subs = {t for t, _ in node.get_subscriber_names_and_types_by_node(f"blf_agent_{a}", f"/agent_{a}")}
+                pubs = {t for t, _ in node.get_publisher_names_and_types_by_node(f"blf_agent_{a}", f"/agent_{a}")}
                 return subs, pubs
-            expect_subs = {ri.state_topic(a), ri.STATUS_TOPIC} | {ri.consensus_topic(j) for j in nb}
-            expect_pubs = {ri.consensus_topic(a), ri.control_topic(a), ri.fault_topic(a), "/rosout",
+            # each agent in its own namespace /agent_<a> (the default names of topology.names)
+            expect_subs = {f"/agent_{a}/state", "/blf/sim/status"} | {f"/agent_{j}/consensus" for j in nb}
+            expect_pubs = {f"/agent_{a}/consensus", f"/agent_{a}/control", f"/agent_{a}/fault", "/rosout",
                            "/parameter_events"}
             assert wait_until(lambda: graph() == (expect_subs, expect_pubs), 20), (a, graph())
         sim_subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("blf_sim", "/")}
-        assert {ri.control_topic(a) for a in (1, 2, 3)} <= sim_subs
+        assert {f"/agent_{a}/control" for a in (1, 2, 3)} <= sim_subs
         assert not any("consensus" in t for t in sim_subs)
         got = {1: [], 2: [], 3: []}
         for a in got:
-            node.create_subscription(ConsensusState, ri.consensus_topic(a),
+            node.create_subscription(ConsensusState, f"/agent_{a}/consensus",
                                      lambda m, a=a: got[a].append((m.agent_id, m.step)), ri.lockstep_qos(10))
         assert wait_until(lambda: (rclpy.spin_once(node, timeout_sec=0.05),
                                    all(len(v) >= 20 for v in got.values()))[1], 60), {a: len(v) for a, v in got.items()}
@@ -232,7 +233,7 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
             steps = [k for _, k in msgs]
             assert steps == sorted(steps)
         # the ros2cli stand-in sees the same
-        echo = spawn([sys.executable, "-m", "blf_agent.topic_tool", "echo", ri.consensus_topic(3), "--count", "1",
+        echo = spawn([sys.executable, "-m", "blf_agent.topic_tool", "echo", "/agent_3/consensus", "--count", "1",
                       "--timeout", "20"])
         code, text, err = communicate(echo, 40)
         assert code == 0 and "agent_id: 3" in text and "q_alpha2: [" in text, err

@@ -116,7 +116,7 @@ def _check_pair(tmp_path, a, b, sets_a, sets_b, topo_b):
 
 def _names_other(run_dir, other_id):
     text = "".join(p.read_text() for p in (run_dir / "logs").iterdir())
-    return f"another swarm, run id {other_id}, is publishing on /blf/" in text
+    return f"another swarm, run id {other_id}, is publishing on /" in text
 
 
 @pytest.mark.ros

@@ -1,12 +1,15 @@
 """Agent node: one rclpy node per quadcopter, the distributed BLF controller.
 
-It subscribes to its own state (``/blf/agent_<a>/state``) and to its graph
-neighbours' consensus topics only; it publishes its own consensus state and its
-own control. The mathematics is :class:`blf_core.distributed.Agent`; this node
+It subscribes to its own state (``<ns>/state``) and to its graph neighbours'
+consensus topics only (``<swarm>/<neighbour>/consensus``); it publishes its own
+consensus state and its own control (``<ns>/consensus``, ``<ns>/control``). Its
+namespace ``<ns>`` is ``/<name>`` (``topology.names``, default ``agent_<id>``)
+unless ``-r __ns:=...`` gives another; the swarm's is the one above it
+(``blf_ros.interface``). The mathematics is :class:`blf_core.distributed.Agent`; this node
 only moves messages in and out of it; when a step may advance is decided by
 :class:`blf_core.protocol.AgentLockstep`.
 
-    ros2 run blf_agent agent --ros-args -p agent_id:=2 -p scenario_file:=config/s1_distributed.yaml \\
+    ros2 run blf_agent agent --ros-args -p agent_id:=2 -p scenario:=s1_distributed \\
         --params-file config/topology_path3.yaml
 
 With ``--agents 1,2,3`` (before ``--ros-args``) one process hosts several agent
@@ -39,7 +42,7 @@ from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, profiled
+from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, profiled, wall_timer
 
 
 class AgentNode(Node):
@@ -51,9 +54,10 @@ class AgentNode(Node):
         self.result = None            # (exit code, message) once this agent finished
         self.declare_parameter("agent_id", 0, ri.describe("id of this quadcopter in the topology", imin=0,
                                                           imax=2 ** 31 - 1))
-        self.declare_parameter("consensus_prefix", ri.NS, ri.describe(
-            "namespace of the neighbours' consensus topics (<prefix>/agent_<j>/consensus); another value "
-            "routes them through a relay, e.g. the fault-injecting blf_sim.relay_node"))
+        self.declare_parameter("consensus_prefix", "", ri.describe(
+            "namespace of the neighbours' consensus topics (<prefix>/<name>/consensus; empty: the swarm's "
+            "namespace); another value routes them through a relay, e.g. the fault-injecting "
+            "blf_sim.relay_node"))
         self.aid = int(self.get_parameter("agent_id").value)
         prefix = self.get_parameter("consensus_prefix").value
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
@@ -64,6 +68,11 @@ class AgentNode(Node):
             raise ConfigError(f"parameter agent_id: {self.aid} is not in topology.agent_ids "
                               f"{list(scn.graph.agent_ids)}")
         self.scn = scn
+        ns = ri.agent_namespace(self, scn.graph.name(self.aid))
+        swarm = ri.SwarmTopics(scn.graph, ri.parent(ns))
+        via = ri.SwarmTopics(scn.graph, prefix) if prefix else swarm
+        self.topic = {kind: ri.join(ns, kind) for kind in ("state", "consensus", "control", "fault")}
+        self.topic["status"] = swarm.status
         i = scn.graph.index(self.aid)
         self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
         kn.warm_up()                  # load the compiled kernels before connecting (not in step 0)
@@ -74,10 +83,11 @@ class AgentNode(Node):
         # deadline + liveliness on neighbour links, at half the step timeout so that DDS reports
         # a silent or vanished neighbour before the watchdog ends the run
         cqos = ri.lockstep_qos(depth, watchdog=self.timeout / 2)
-        self.pub_consensus = self.create_publisher(ConsensusState, ri.consensus_topic(self.aid), cqos)
-        self.pub_control = self.create_publisher(AgentControl, ri.control_topic(self.aid), qos)
-        self.pub_fault = self.create_publisher(String, ri.fault_topic(self.aid), ri.STATUS_QOS)
-        self.create_subscription(AgentState, ri.state_topic(self.aid), self.on_state,
+        self.pub_consensus = self.create_publisher(ConsensusState, self.topic["consensus"], cqos)
+        self.pub_control = self.create_publisher(AgentControl, self.topic["control"], qos)
+        self.pub_fault = self.create_publisher(String, self.topic["fault"], ri.STATUS_QOS)
+        self.nbr_topic = {j: via.agent(j, "consensus") for j in self.agent.nbr_ids}
+        self.create_subscription(AgentState, self.topic["state"], self.on_state,
                                  ri.lockstep_qos(depth, reader=True), raw=True)
         for j in self.agent.nbr_ids:
             events = SubscriptionEventCallbacks(
@@ -87,14 +97,15 @@ class AgentNode(Node):
                 liveliness=lambda info, j=j: info.not_alive_count_change > 0 and self.get_logger().warning(
                     f"agent {self.aid}: QoS liveliness lost: neighbour {j}'s consensus publisher is gone "
                     f"(step {self.step})"))
-            self.create_subscription(ConsensusState, ri.consensus_topic(j, prefix), self.on_consensus,
+            self.create_subscription(ConsensusState, self.nbr_topic[j], self.on_consensus,
                                      ri.lockstep_qos(depth, watchdog=self.timeout / 2, reader=True),
                                      event_callbacks=events, raw=True)
-        self.create_subscription(String, ri.STATUS_TOPIC, self.on_status, ri.STATUS_QOS)
+        self.create_subscription(String, self.topic["status"], self.on_status, ri.STATUS_QOS)
         self.lockstep = AgentLockstep(self.aid, self.agent.nbr_ids, self.K)
-        self.create_timer(min(0.5, self.timeout / 4), self.on_watchdog)
-        self.get_logger().info(f"agent {self.aid}: neighbours {self.agent.nbr_ids}, {self.K} steps of "
-                               f"{self.dt} s, step timeout {self.timeout} s")
+        wall_timer(self, min(0.5, self.timeout / 4), self.on_watchdog)
+        self.get_logger().info(f"agent {self.aid}: topics {ns}/..., neighbours {self.agent.nbr_ids} "
+                               f"({', '.join(self.nbr_topic.values()) or 'none'}), {self.K} steps of {self.dt} s, "
+                               f"step timeout {self.timeout} s")
 
     @property
     def step(self):
@@ -118,7 +129,7 @@ class AgentNode(Node):
                 # whether it is this agent's own run (restarted) or another swarm's, it does not join;
                 # nobody else is told (its run is unknown, and another swarm must not be stopped)
                 self.finish(1, f"agent {self.aid}: found a running swarm (run id {run}, step {k}) on "
-                               f"{ri.state_topic(self.aid)} in domain {self.run.domain} and has no run id of its "
+                               f"{self.topic['state']} in domain {self.run.domain} and has no run id of its "
                                "own: an agent does not join a running swarm; start a new run (blf-launch), or give "
                                "every node of a run the same -p run_id")
             self.run.run_id = run       # started without a run id: the first simulator to start a run
@@ -131,10 +142,10 @@ class AgentNode(Node):
                 # a second simulator started a run on this agent's topic: which one is this agent's
                 # is unknowable without a run id, so the run it joined stops too (no silent mix)
                 self.fail(f"agent {self.aid}: two simulators (run ids {self.run.run_id} and {run}) started runs "
-                          f"on {ri.state_topic(self.aid)} in domain {self.run.domain}; started without a run id, "
+                          f"on {self.topic['state']} in domain {self.run.domain}; started without a run id, "
                           "this agent cannot tell which is its own: give every node of a run the same -p run_id, "
                           "or each run its own ROS_DOMAIN_ID")
-            self.run.ours(run, ri.state_topic(self.aid), k)
+            self.run.ours(run, self.topic["state"], k)
             return
         if aid != self.aid:
             self.get_logger().warning(f"ignoring state for agent {aid} on my topic")
@@ -152,7 +163,7 @@ class AgentNode(Node):
             if self.run.run_id is None:
                 self.early.append(data)
             else:
-                self.run.ours(run, ri.consensus_topic(j), k)
+                self.run.ours(run, self.nbr_topic.get(j, f"agent {j}'s consensus"), k)
             return
         if len(row) != self.wire.size:
             self.get_logger().warning(f"agent {self.aid}: ignoring a consensus message of agent {j} with "
@@ -163,7 +174,7 @@ class AgentNode(Node):
 
     def on_status(self, m):
         run, text = ri.untag(m.data)
-        if self.run.run_id is not None and self.run.ours(run, ri.STATUS_TOPIC) and text.startswith("stopped"):
+        if self.run.run_id is not None and self.run.ours(run, self.topic["status"]) and text.startswith("stopped"):
             self.finish(1, f"agent {self.aid}: simulator {text}")
 
     def on_watchdog(self):
@@ -208,7 +219,11 @@ class AgentNode(Node):
 def main(args=None):
     argv = sys.argv if args is None else args
     rclpy.init(args=argv)
-    ap = argparse.ArgumentParser(prog="blf_agent", description="distributed BLF agent node(s)")
+    ap = argparse.ArgumentParser(prog="agent", description="The agent node of one quadcopter (or several, "
+                                 "with --agents): the distributed BLF controller, configured by ROS parameters "
+                                 "(exit 0 completed, 1 stopped, 2 bad parameters).",
+                                 epilog="ROS parameters: --ros-args -p NAME:=VALUE, --params-file FILE (the module's "
+                                        "docstring lists them).")
     ap.add_argument("--agents", help="comma-separated agent ids to host in this process, one node each "
                                      "(default: the agent_id parameter)")
     opts = ap.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])

@@ -11,7 +11,12 @@ format (flat lists only), e.g.::
           agent_ids: [1, 2, 3]
           edges: [1, 2, 2, 3]
           weights: [1.0, 1.0]
+          names: [cf1, cf2, cf3]     # optional; default agent_<id>
+
+``names`` are the agents' ROS names: agent ``a`` publishes under ``/<name>/``
+(``blf_ros.interface``). They do not enter the mathematics.
 """
+import re
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -63,6 +68,8 @@ class Graph:
         L = D - A (positive semi-definite, L 1 = 0).
     eigvals, eigvecs : ndarray
         L = V diag(lambda) V^T, used for the resolvent (a_e I + a_b L)^-1.
+    names : tuple of str
+        The agents' ROS names in array order (default ``agent_<id>``).
     """
 
     agent_ids: tuple
@@ -70,6 +77,15 @@ class Graph:
     laplacian: np.ndarray = field(repr=False)
     eigvals: np.ndarray = field(repr=False)
     eigvecs: np.ndarray = field(repr=False)
+    names: tuple = None
+
+    def __post_init__(self):
+        if self.names is None:
+            object.__setattr__(self, "names", tuple(default_name(a) for a in self.agent_ids))
+
+    def name(self, agent_id):
+        """The ROS name of *agent_id* (its namespace: ``/<name>/state`` ...)."""
+        return self.names[self.index(agent_id)]
 
     @property
     def n(self):
@@ -115,16 +131,44 @@ class Graph:
         return self.eigvecs @ (Y / (d if np.ndim(X) == 1 else d[:, None]))
 
     def to_dict(self):
+        """The topology mapping (``from_dict`` of it gives this graph); ``names`` only where not the default."""
         e = self.edges()
-        return {
+        d = {
             "agent_ids": list(self.agent_ids),
             "edges": [self.agent_ids[k] for i, j, _ in e for k in (i, j)],
             "weights": [w for _, _, w in e],
         }
+        if self.names != tuple(default_name(a) for a in self.agent_ids):
+            d["names"] = list(self.names)
+        return d
 
 
-def from_adjacency(adjacency, agent_ids=None):
-    """Validate an adjacency matrix and build a :class:`Graph`.
+def default_name(agent_id):
+    """The ROS name of an agent whose topology gives none: ``agent_<id>``."""
+    return f"agent_{agent_id}"
+
+
+NAME_RE = re.compile(r"[A-Za-z][A-Za-z0-9_]*")
+
+
+def _as_names(value, ids):
+    """Validate ``topology.names``: one ROS name token per agent id, unique."""
+    if not isinstance(value, (list, tuple)):
+        raise GraphError(f"topology.names: expected a list of names, got {short_repr(value)}")
+    if len(value) != len(ids):
+        raise GraphError(f"topology.names: {len(value)} names for {len(ids)} agent ids {list(ids)}")
+    for k, v in enumerate(value):
+        if not isinstance(v, str) or not NAME_RE.fullmatch(v) or "__" in v or len(v) > 100:
+            raise GraphError(f"topology.names[{k}]: {short_repr(v)} is not a ROS name (a letter, then letters, "
+                             "digits and single underscores; at most 100 characters)")
+    dup = sorted({v for v in value if list(value).count(v) > 1})
+    if dup:
+        raise GraphError(f"topology.names: duplicate names {dup}")
+    return tuple(value)
+
+
+def from_adjacency(adjacency, agent_ids=None, names=None):
+    """Validate an adjacency matrix and build a :class:`Graph` (*names*: see ``topology.names``).
 
     Raises
     ------
@@ -170,7 +214,7 @@ def from_adjacency(adjacency, agent_ids=None):
         comps = _components(a)
         raise GraphError(f"topology: not connected (algebraic connectivity {w[1]:.3g}); components: "
                          + ", ".join(str([agent_ids[k] for k in c]) for c in comps))
-    return Graph(agent_ids, a, lap, w, v)
+    return Graph(agent_ids, a, lap, w, v, None if names is None else _as_names(names, agent_ids))
 
 
 def _components(a):
@@ -192,7 +236,7 @@ def _components(a):
     return comps
 
 
-TOPOLOGY_KEYS = {"agent_ids", "edges", "weights", "adjacency"}
+TOPOLOGY_KEYS = {"agent_ids", "edges", "weights", "adjacency", "names"}
 
 
 def from_dict(d):
@@ -217,7 +261,7 @@ def from_dict(d):
         if len(flat) != n * n:
             raise GraphError(f"topology.adjacency: expected {n}*{n} = {n * n} numbers (row-major) for "
                              f"{n} agents, got {len(flat)}")
-        return from_adjacency(np.reshape(flat, (n, n)), ids)
+        return from_adjacency(np.reshape(flat, (n, n)), ids, d.get("names"))
     flat = _as_id_list(d["edges"], "edges")
     if len(flat) % 2:
         raise GraphError(f"topology.edges: expected pairs of agent ids (even length), got {len(flat)} ids")
@@ -244,7 +288,7 @@ def from_dict(d):
         if not np.isfinite(w) or w <= 0:
             raise GraphError(f"topology.weights: edge {u}-{v} has weight {w}; weights must be finite and > 0")
         a[pos[u], pos[v]] = a[pos[v], pos[u]] = w
-    return from_adjacency(a, ids)
+    return from_adjacency(a, ids, d.get("names"))
 
 
 def path(n):

@@ -1,18 +1,29 @@
 """The ROS interface of a blf swarm: topic names, QoS profiles and node parameters.
 
-Topics (``<a>`` is the agent id)::
+Topics (``<name>`` is an agent's ROS name, ``topology.names``, default
+``agent_<id>``; every name is relative to the swarm's namespace, ``/`` unless
+the nodes are started in another)::
 
-    /blf/agent_<a>/state      blf_swarm_msgs/AgentState      simulator -> agent a
-    /blf/agent_<a>/consensus  blf_swarm_msgs/ConsensusState  agent a   -> a's graph neighbours
-    /blf/agent_<a>/control    blf_swarm_msgs/AgentControl    agent a   -> simulator
-    /blf/agent_<a>/fault      std_msgs/String                agent a   -> simulator (why it stopped)
-    /blf/agent_<a>/pose       geometry_msgs/PoseStamped      simulator (RViz)
-    /blf/markers              visualization_msgs/MarkerArray simulator (desired positions, formation edges)
-    /blf/sim/status           std_msgs/String                simulator: "run R: running", "run R: completed",
-                                                             "run R: stopped: ..."
-    /clock                    rosgraph_msgs/Clock            simulator (simulated time)
-    /blf/bag/status           std_msgs/String                MCAP recorder: "run R: ready" (every lockstep
-                                                             publisher matched)
+    /<name>/state          blf_swarm_msgs/AgentState      simulator -> agent
+    /<name>/consensus      blf_swarm_msgs/ConsensusState  agent     -> its graph neighbours
+    /<name>/control        blf_swarm_msgs/AgentControl    agent     -> simulator
+    /<name>/fault          std_msgs/String                agent     -> simulator (why it stopped)
+    /<name>/pose           geometry_msgs/PoseStamped      simulator (RViz)
+    /<name>/path           nav_msgs/Path                  simulator (RViz: the agent's trail)
+    /blf/markers           visualization_msgs/MarkerArray simulator (desired positions, formation edges)
+    /blf/sim/status        std_msgs/String                simulator: "run R: running", "run R: completed",
+                                                          "run R: stopped: ..."
+    /blf/bag/status        std_msgs/String                MCAP recorder: "run R: ready" (every lockstep
+                                                          publisher matched)
+    /blf/bag/progress      std_msgs/String                MCAP recorder: "run R: recorded K" (it holds
+                                                          every lockstep message of steps <= K)
+    /clock                 rosgraph_msgs/Clock            simulator (simulated time)
+
+An agent node's namespace is its own: ``/<name>`` when it is started without
+one, or whatever ``-r __ns:=/...`` (or a launch file's ``namespace``) gives it;
+its own topics are under it, and the swarm's namespace is the one above it, where
+it finds its neighbours (``<swarm>/<neighbour>/consensus``) and the simulator's
+status. The simulator and the recorder live in the swarm's namespace.
 
 The lockstep messages travel serialized (``wire.py``): nodes subscribe with
 ``raw=True`` and publish bytes.
@@ -39,34 +50,71 @@ from blf_core.errors import ConfigError
 
 from .identity import RUN_ID_MAX, new_run_id, tag, untag  # noqa: F401 (part of this module's interface)
 
-NS = "/blf"
+AGENT_TOPICS = ("state", "consensus", "control", "fault", "pose", "path")
+"""The topics under an agent's namespace."""
 
 
-def state_topic(a):
-    return f"{NS}/agent_{a}/state"
+def join(*parts):
+    """Absolute ROS name of namespace and name parts: ``join("/", "cf1", "state")`` is ``/cf1/state``."""
+    tokens = [t for p in parts for t in str(p).split("/") if t]
+    return "/" + "/".join(tokens)
 
 
-def consensus_topic(a, prefix=NS):
-    return f"{prefix}/agent_{a}/consensus"
+def parent(ns):
+    """The namespace above *ns* (``/swarm`` for ``/swarm/cf1``, ``/`` for ``/cf1``)."""
+    return join(*join(ns).split("/")[:-1])
 
 
-def control_topic(a):
-    return f"{NS}/agent_{a}/control"
+class SwarmTopics:
+    """Topic names of one swarm in namespace *ns*.
+
+    ``agent(a, kind)`` is agent *a*'s topic *kind* (one of ``AGENT_TOPICS``);
+    ``status``, ``markers`` and ``recorder`` are the swarm-wide ones.
+    """
+
+    def __init__(self, graph, ns="/"):
+        self.ns = join(ns)
+        self.names = dict(zip(graph.agent_ids, graph.names))
+
+    def agent(self, a, kind):
+        return join(self.ns, self.names[a], kind)
+
+    @property
+    def status(self):
+        return join(self.ns, "blf/sim/status")
+
+    @property
+    def markers(self):
+        return join(self.ns, "blf/markers")
+
+    @property
+    def recorder(self):
+        """std_msgs/String, STATUS_QOS: the MCAP recorder says "ready" once every lockstep topic's
+        publisher is matched to it (the simulator waits for that with wait_for_recorder)."""
+        return join(self.ns, "blf/bag/status")
+
+    @property
+    def progress(self):
+        """std_msgs/String, PROGRESS_QOS: the MCAP recorder's ``recorded K`` (it holds every lockstep
+        message of steps <= K); the simulator paces itself to it (recorder_window)."""
+        return join(self.ns, "blf/bag/progress")
 
 
-def fault_topic(a):
-    return f"{NS}/agent_{a}/fault"
+def agent_namespace(node, name):
+    """The namespace an agent node's topics go under: the node's own, or ``/<name>`` at the root.
 
-
-def pose_topic(a):
-    return f"{NS}/agent_{a}/pose"
-
-
-MARKERS_TOPIC = f"{NS}/markers"
-STATUS_TOPIC = f"{NS}/sim/status"
-RECORDER_TOPIC = f"{NS}/bag/status"
-"""std_msgs/String, STATUS_QOS: the MCAP recorder says "ready" once every lockstep topic's
-publisher is matched to it (the simulator waits for that with wait_for_recorder)."""
+    A node whose namespace (from ``__ns``) does not end in its topology *name* is told so:
+    the simulator and its neighbours look for its topics under ``<swarm>/<name>``.
+    """
+    ns = node.get_namespace()
+    if ns in ("", "/"):
+        return join(name)
+    if ns.rstrip("/").split("/")[-1] != name:
+        node.get_logger().warning(
+            f"namespace {ns} does not end in this agent's topology name {name!r}: its topics are under {ns}, "
+            f"but the simulator and its neighbours use {join(parent(ns), name)}/... (topology.names gives the "
+            "names)")
+    return join(ns)
 
 
 def param_services():
@@ -108,6 +156,12 @@ def lockstep_qos(depth, watchdog=None, reader=False):
 
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.VOLATILE)
+"""The recorder's progress reports: frequent, each superseding the last, so volatile; keep-all so that
+another run's reports on a shared topic cannot push one of this run's out before it is read."""
 
 
 class RunIdentity:
@@ -163,10 +217,11 @@ def declare_run_parameters(node):
 
     Parameters (all read-only)
     --------------------------
-    scenario_file : string     scenario YAML (config/*.yaml)
+    scenario : string          the scenario: a name installed with blf_sim (``s1_distributed``: its
+                               share/blf_sim/config/s1_distributed.yaml) or a YAML file
     overrides : string[]       KEY=VALUE entries as blf-run --set
-    topology.agent_ids, topology.edges : int[];  topology.weights, topology.adjacency : double[]
-                               the topology (a ROS 2 params YAML via --params-file); when
+    topology.agent_ids, topology.edges : int[];  topology.weights, topology.adjacency : double[];
+    topology.names : string[]  the topology (a ROS 2 params YAML via --params-file); when
                                given it replaces the scenario's topology
     gains.<name> : double      overrides of single gains (NaN: the scenario's value)
     step_timeout : double      s to wait for any expected message before giving up
@@ -182,13 +237,15 @@ def declare_run_parameters(node):
     ------
     ConfigError naming the parameter or key and the value.
     """
-    node.declare_parameter("scenario_file", "", describe("scenario YAML file"))
+    node.declare_parameter("scenario", "", describe("scenario: an installed name (s1_distributed) or a YAML file"))
     node.declare_parameter("overrides", Parameter.Type.STRING_ARRAY,
                            describe("KEY=VALUE overrides of the scenario, as blf-run --set"))
     node.declare_parameter("topology.agent_ids", Parameter.Type.INTEGER_ARRAY, describe("agent ids of the topology"))
     node.declare_parameter("topology.edges", Parameter.Type.INTEGER_ARRAY, describe("flat list of id pairs"))
     node.declare_parameter("topology.weights", Parameter.Type.DOUBLE_ARRAY, describe("one weight per edge, > 0"))
     node.declare_parameter("topology.adjacency", Parameter.Type.DOUBLE_ARRAY, describe("row-major N*N adjacency"))
+    node.declare_parameter("topology.names", Parameter.Type.STRING_ARRAY,
+                           describe("the agents' ROS names (namespaces), default agent_<id>"))
     for name in cfg.GAIN_NAMES:
         node.declare_parameter(f"gains.{name}", float("nan"),
                                describe(f"override of gain {name} (NaN: the scenario's value)"))
@@ -197,16 +254,18 @@ def declare_run_parameters(node):
     node.declare_parameter("run_id", 0, describe("identity of the run (0: drawn by the simulator, taken from "
                                                  "its first state by the agents)", imin=0, imax=RUN_ID_MAX))
 
-    path = node.get_parameter("scenario_file").value
-    if not path:
-        raise ConfigError("parameter scenario_file: not set (--ros-args -p scenario_file:=config/....yaml)")
+    from .share import find_scenario
+    spec = node.get_parameter("scenario").value
+    if not spec:
+        raise ConfigError("parameter scenario: not set (--ros-args -p scenario:=s1_distributed, or a YAML file)")
+    path = find_scenario(spec)
     overrides = list(optional(node, "overrides") or [])
     for name in cfg.GAIN_NAMES:
         v = node.get_parameter(f"gains.{name}").value
         if v is not None and not (isinstance(v, float) and math.isnan(v)):
             overrides.append(f"gains.{name}={v!r}")
     topo = {}
-    for key in ("agent_ids", "edges", "weights", "adjacency"):
+    for key in ("agent_ids", "edges", "weights", "adjacency", "names"):
         v = optional(node, f"topology.{key}")
         if v is not None:
             topo[key] = list(v)

@@ -22,6 +22,37 @@ def launcher_gone():
     return f"the launcher (pid {pid}) is gone"
 
 
+def node_arguments(argv, prog, description):
+    """Parse a node's own command-line arguments (those before ``--ros-args``).
+
+    A node is configured by ROS parameters; its own arguments are ``--help`` (the
+    usage and the *description*, exit 0) and what the caller adds to the returned
+    parser before calling ``parse_args`` on the second value.
+
+    Returns
+    -------
+    (argparse.ArgumentParser, list of str): the parser and the arguments left after
+    removing the ROS ones.
+    """
+    import argparse
+    from rclpy.utilities import remove_ros_args
+    ap = argparse.ArgumentParser(prog=prog, description=description,
+                                 epilog="ROS parameters: --ros-args -p NAME:=VALUE, --params-file FILE "
+                                        "(the module's docstring lists them).")
+    return ap, remove_ros_args(argv)[1:]
+
+
+def wall_timer(node, period, callback):
+    """A timer of *node* on the steady clock (rclcpp's ``create_wall_timer``).
+
+    The nodes' timers are watchdogs and polls of wall time: on the node's own clock
+    they would follow ``/clock`` under ``use_sim_time:=true`` and stop while the
+    simulated time stands still (before the first step, or while a step waits).
+    """
+    from rclpy.clock import Clock, ClockType
+    return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+
 class Finished(Exception):
     """A node's normal or faulty end: *code* is the process exit code, the message says why."""
 

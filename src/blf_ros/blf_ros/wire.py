@@ -99,14 +99,22 @@ class Wire:
         return Message(int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False,
                        int(m.run_id))
 
-    def run_of(self, data):
-        """The run id of CDR bytes (what the recorder filters on), or None if they do not decode."""
+    def head(self, data):
+        """(step, agent_id, run_id) of CDR bytes without their values (what the recorder
+        reads), or None if they do not decode."""
         if self.layout.matches(data):
-            return _U32.unpack_from(data, self.o_run)[0]
+            return (_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0],
+                    _U32.unpack_from(data, self.o_run)[0])
         try:
-            return int(self.layout.codec.decode(data).run_id)
+            m = self.layout.codec.decode(data)
         except (ValueError, IndexError, struct.error):
             return None
+        return int(m.step), int(m.agent_id), int(m.run_id)
+
+    def run_of(self, data):
+        """The run id of CDR bytes, or None if they do not decode."""
+        h = self.head(data)
+        return None if h is None else h[2]
 
 
 _CLOCK = Layout(Clock, {"clock": {"sec": 0, "nanosec": 0}})

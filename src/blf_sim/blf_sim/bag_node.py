@@ -1,11 +1,13 @@
 """MCAP recorder node: every topic of a swarm run into one ``run.mcap``.
 
 Subscribes to every blf topic of the scenario's agents (state, consensus,
-control, fault, pose), ``/blf/markers``, ``/blf/sim/status`` and ``/clock`` as
+control, fault, pose), the markers, the simulator's status and ``/clock`` as
 raw CDR bytes (no deserialisation) and writes them with the ``mcap`` library,
-schema encoding ``ros2msg`` and message encoding ``cdr``: the layout rosbag2's
-MCAP storage uses, so Foxglove Studio, PlotJuggler and ``ros2 bag info/play`` on
-a real install open the file. It stops when the simulator reports
+schema encoding ``ros2msg`` and message encoding ``cdr``, each channel with
+rosbag2's ``offered_qos_profiles`` metadata: the layout rosbag2's MCAP storage
+uses, so Foxglove Studio, PlotJuggler and ``ros2 bag info/play`` on a real
+install open the file. Log times are simulated time (the message's stamp; the
+latest one seen for unstamped messages), publish times the wall clock at receipt. It stops when the simulator reports
 ``completed`` or ``stopped: ...`` (after a short drain), or on SIGINT/SIGTERM,
 and always closes the file properly.
 """
@@ -18,14 +20,14 @@ import time
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile
 from std_msgs.msg import String
 
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.cdr import Codec
 from blf_ros.executor import make_executor
-from blf_ros.runtime import launcher_gone, profiled
+from blf_ros.runtime import launcher_gone, node_arguments, profiled, wall_timer
 from blf_core.errors import BlfError, ConfigError
 
 PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
@@ -81,18 +83,22 @@ def ros2msg_schema(type_name):
     return "\n".join(parts) + "\n"
 
 
-def topics_of(ids):
-    """(topic, type, lockstep?) of a run with agents *ids*."""
+def topics_of(graph, ns="/"):
+    """(topic, type, kind) of every topic the recorder records for the swarm of *graph* in
+    namespace *ns*; kind is "lockstep" (state, consensus, control), "status" (strings
+    tagged with the run id) or "viz" (poses, markers, /clock). The trails
+    (``<name>/path``) are left out: they repeat the poses."""
+    tp = ri.SwarmTopics(graph, ns)
     out = []
-    for a in ids:
-        out += [(ri.state_topic(a), "blf_swarm_msgs/msg/AgentState", True),
-                (ri.consensus_topic(a), "blf_swarm_msgs/msg/ConsensusState", True),
-                (ri.control_topic(a), "blf_swarm_msgs/msg/AgentControl", True),
-                (ri.fault_topic(a), "std_msgs/msg/String", "status"),
-                (ri.pose_topic(a), "geometry_msgs/msg/PoseStamped", False)]
-    out += [(ri.MARKERS_TOPIC, "visualization_msgs/msg/MarkerArray", False),
-            (ri.STATUS_TOPIC, "std_msgs/msg/String", "status"),
-            ("/clock", "rosgraph_msgs/msg/Clock", False)]
+    for a in graph.agent_ids:
+        out += [(tp.agent(a, "state"), "blf_swarm_msgs/msg/AgentState", "lockstep"),
+                (tp.agent(a, "consensus"), "blf_swarm_msgs/msg/ConsensusState", "lockstep"),
+                (tp.agent(a, "control"), "blf_swarm_msgs/msg/AgentControl", "lockstep"),
+                (tp.agent(a, "fault"), "std_msgs/msg/String", "status"),
+                (tp.agent(a, "pose"), "geometry_msgs/msg/PoseStamped", "viz")]
+    out += [(tp.markers, "visualization_msgs/msg/MarkerArray", "viz"),
+            (tp.status, "std_msgs/msg/String", "status"),
+            ("/clock", "rosgraph_msgs/msg/Clock", "viz")]
     return out
 
 
@@ -107,7 +113,49 @@ def _status_run(data):
         return None
 
 
+STAMPED = {"blf_swarm_msgs/msg/AgentState", "blf_swarm_msgs/msg/ConsensusState", "blf_swarm_msgs/msg/AgentControl",
+           "geometry_msgs/msg/PoseStamped", "rosgraph_msgs/msg/Clock"}
+"""Types whose CDR bytes start with a builtin_interfaces/Time (a Header's stamp, or Clock's clock):
+their simulated time is the MCAP log time."""
+_TIME = struct.Struct("<iI")
+
+_DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}      # RMW_DURATION_INFINITE
+
+
+def _duration(d):
+    ns = d.nanoseconds
+    if ns <= 0 or ns >= 9223372036854775807:      # 0: the default, unset, which rmw reports as infinite
+        return dict(_DURATION_INFINITE)
+    return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+
+
+def qos_yaml(profiles):
+    """rosbag2's ``offered_qos_profiles`` channel metadata of rclpy QoS profiles: a YAML list in
+    the string-enum form rosbag2 writes since its serialization version 9 (Jazzy)."""
+    import yaml
+    out = []
+    for q in profiles:
+        out.append({
+            "history": q.history.name.lower(), "depth": int(q.depth),
+            "reliability": q.reliability.name.lower(), "durability": q.durability.name.lower(),
+            "deadline": _duration(q.deadline), "lifespan": _duration(q.lifespan),
+            "liveliness": q.liveliness.name.lower(),
+            "liveliness_lease_duration": _duration(q.liveliness_lease_duration),
+            "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions)})
+    return yaml.safe_dump(out, sort_keys=False)
+
+
 class BagNode(Node):
+    """The recorder: every message of the run's topics into an MCAP file, nothing lost.
+
+    Loss-free by construction on the lockstep topics: its readers are keep-all, and
+    it tells the simulator (``recorded K`` on the progress topic) the last step
+    of which it holds every state, consensus and control message; the simulator
+    stays within ``recorder_window`` steps of it (sim_node), which is less than the
+    writers' keep-last depth, so no writer drops a message before the recorder has it.
+    The viz topics and /clock are published with the same depth.
+    """
+
     def __init__(self):
         super().__init__("blf_bag", start_parameter_services=ri.param_services())
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
@@ -115,8 +163,10 @@ class BagNode(Node):
         # dropped; without, everything on the topics is recorded
         self.run = ri.RunIdentity(self, run_id) if run_id else None
         self.dropped = 0
-        wires = {"blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE, "blf_swarm_msgs/msg/AgentControl": bw.CONTROL_WIRE,
-                 "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n)}
+        self.n_lockstep = 3 * scn.n
+        self.wires = {"blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE,
+                      "blf_swarm_msgs/msg/AgentControl": bw.CONTROL_WIRE,
+                      "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n)}
         self.declare_parameter("mcap_file", "", ri.describe("output .mcap file"))
         path = self.get_parameter("mcap_file").value
         if not path:
@@ -128,40 +178,74 @@ class BagNode(Node):
         self.w = Writer(self.f, compression=CompressionType.ZSTD)
         self.w.start(profile="ros2", library="blf-swarm")
         self.count = 0
+        self.counts = {}              # topic -> messages recorded
         self.write_error = None
         self.end_at = None
-        schemas = {}
+        self.sim_ns = 0               # the latest simulated time seen (ns): log time of unstamped messages
+        self.step_count = {}          # step -> lockstep messages recorded of it
+        self.through = -1             # every lockstep message of steps <= through is recorded
+        self.reported = -1
+        self.report_every = max(1, depth // 8)
+        self.schemas = {}
+        self.channels = {}            # topic -> channel id, registered at its first message
         self.lockstep_subs = []       # subscriptions whose publishers must be matched before the run
+        self.topics = topics_of(scn.graph, self.get_namespace())
+        self.tp = ri.SwarmTopics(scn.graph, self.get_namespace())
         import importlib
-        for topic, tname, kind in topics_of(scn.graph.agent_ids):
-            if tname not in schemas:
-                schemas[tname] = self.w.register_schema(name=tname, encoding="ros2msg",
-                                                        data=ros2msg_schema(tname).encode())
-            ch = self.w.register_channel(topic=topic, message_encoding="cdr", schema_id=schemas[tname])
+        for topic, tname, kind in self.topics:
+            self.counts[topic] = 0
             pkg, sub, name = tname.split("/")
             cls = getattr(importlib.import_module(f"{pkg}.{sub}"), name)
-            qos = ri.lockstep_qos(depth, reader=True) if kind is True else (ri.STATUS_QOS if kind == "status"
-                                                                else QoSProfile(depth=50))
-            run_of = wires[tname].run_of if kind is True else (_status_run if kind == "status" else None)
+            # keep-all readers: a message DDS delivered stays until it is written (the writers' keep-last
+            # history is what the simulator's pacing protects)
+            qos = ri.lockstep_qos(depth, reader=True) if kind == "lockstep" else (
+                ri.STATUS_QOS if kind == "status" else QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=depth))
             sub = self.create_subscription(
-                cls, topic, lambda data, ch=ch, topic=topic, run_of=run_of: self.on_msg(ch, topic, data, run_of),
+                cls, topic, lambda data, topic=topic, tname=tname, kind=kind: self.on_msg(topic, tname, kind, data),
                 qos, raw=True)
-            if kind is True:
+            if kind == "lockstep":
                 self.lockstep_subs.append(sub)
-        self.pub_ready = self.create_publisher(String, ri.RECORDER_TOPIC, ri.STATUS_QOS)
+        self.pub_ready = self.create_publisher(String, self.tp.recorder, ri.STATUS_QOS)
+        self.pub_progress = self.create_publisher(String, self.tp.progress, ri.PROGRESS_QOS)
         self.ready = False
-        self.create_timer(0.05, self.on_timer)
-        self.get_logger().info(f"recording {len(topics_of(scn.graph.agent_ids))} topics to {self.path}")
+        wall_timer(self, 0.05, self.on_timer)
+        self.get_logger().info(f"recording {len(self.topics)} topics to {self.path}")
 
-    def on_msg(self, ch, topic, data, run_of):
-        if self.run is not None and run_of is not None and not self.run.ours(run_of(data), topic):
+    def channel(self, topic, tname):
+        """The MCAP channel of *topic*, registered at its first message with the QoS its
+        publishers offer (what ``ros2 bag play`` republishes with)."""
+        ch = self.channels.get(topic)
+        if ch is None:
+            if tname not in self.schemas:
+                self.schemas[tname] = self.w.register_schema(name=tname, encoding="ros2msg",
+                                                             data=ros2msg_schema(tname).encode())
+            offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
+            ch = self.channels[topic] = self.w.register_channel(
+                topic=topic, message_encoding="cdr", schema_id=self.schemas[tname],
+                metadata={"offered_qos_profiles": qos_yaml(offered) if offered else ""})
+        return ch
+
+    def on_msg(self, topic, tname, kind, data):
+        head = None
+        if kind == "lockstep":
+            head = self.wires[tname].head(data)
+            run = None if head is None else head[2]
+        elif kind == "status":
+            run = _status_run(data)
+        if self.run is not None and kind != "viz" and not self.run.ours(run, topic):
             self.dropped += 1
             return
         if self.write_error is not None:
             return
-        now = time.time_ns()
+        if tname in STAMPED and len(data) >= 12:
+            sec, nsec = _TIME.unpack_from(data, 4)
+            self.sim_ns = max(self.sim_ns, sec * 1_000_000_000 + nsec)
+            log_time = sec * 1_000_000_000 + nsec
+        else:
+            log_time = self.sim_ns
         try:
-            self.w.add_message(channel_id=ch, log_time=now, publish_time=now, data=data, sequence=self.count)
+            self.w.add_message(channel_id=self.channel(topic, tname), log_time=max(log_time, 0),
+                               publish_time=time.time_ns(), data=data, sequence=self.counts[topic])
         except OSError as exc:
             # disk full: the run goes on (its record is the simulator's); the file keeps what it has
             self.write_error = f"{self.tmp}: {exc.strerror or exc}"
@@ -169,8 +253,25 @@ class BagNode(Node):
                                     f"{self.count} messages")
             return
         self.count += 1
-        if topic == ri.STATUS_TOPIC and (b"completed" in data or b"stopped" in data) and self.end_at is None:
+        self.counts[topic] += 1
+        if head is not None:
+            self.lockstep_done(head[0])
+        if topic == self.tp.status and (b"completed" in data or b"stopped" in data) and self.end_at is None:
             self.end_at = time.monotonic() + 1.0          # drain what is still in flight
+
+    def lockstep_done(self, step):
+        """Count one recorded lockstep message of *step*; tell the simulator how far the
+        recording is complete every ``report_every`` steps."""
+        n = self.step_count[step] = self.step_count.get(step, 0) + 1
+        if n < self.n_lockstep or step != self.through + 1:
+            return
+        while self.step_count.get(self.through + 1, 0) >= self.n_lockstep:
+            self.through += 1
+            del self.step_count[self.through]
+        if self.through - self.reported >= self.report_every:
+            self.reported = self.through
+            self.pub_progress.publish(String(data=ri.tag(self.run.run_id if self.run else 0,
+                                                         f"recorded {self.through}")))
 
     def on_timer(self):
         if launcher_gone():
@@ -197,15 +298,58 @@ class BagNode(Node):
             print(f"mcap: error: cannot write {self.write_error}: recording stopped after {self.count} messages; "
                   f"{kept}", flush=True)
             return
-        print(f"mcap: {self.count} messages in {self.path}", flush=True)
+        print(f"mcap: {self.count} messages on {sum(1 for n in self.counts.values() if n)} topics in {self.path}",
+              flush=True)
         if self.run is not None and self.run.foreign:
             print(f"mcap: warning: dropped {self.dropped} lockstep and status messages of other runs "
                   f"{sorted(str(f['run_id']) for f in self.run.foreign)} in this domain; the pose, marker and /clock "
                   "topics carry no run id and may hold some of theirs", flush=True)
 
 
+def mcap_counts(path):
+    """Messages per topic in an MCAP file (from its summary; a file without one is read through)."""
+    from mcap.reader import make_reader
+    with open(path, "rb") as f:
+        reader = make_reader(f)
+        summary = reader.get_summary()
+        if summary is not None and summary.statistics is not None:
+            return {summary.channels[c].topic: n for c, n in summary.statistics.channel_message_counts.items()}
+        counts = {}
+        for _, channel, _ in reader.iter_messages():
+            counts[channel.topic] = counts.get(channel.topic, 0) + 1
+        return counts
+
+
+def check_counts(published, path):
+    """Compare what the simulator says was published with what *path* holds.
+
+    Parameters
+    ----------
+    published : dict
+        ``metrics.json``'s ``published``: topic -> count (see sim_node).
+    path : path of the MCAP file
+
+    Returns
+    -------
+    dict
+        ``{"file", "topics": {topic: {"expected", "recorded", "lost"}}, "lost", "recorded"}``.
+    """
+    recorded = mcap_counts(path)
+    topics = {}
+    for topic, expected in published.items():
+        r = recorded.get(topic, 0)
+        topics[topic] = {"expected": int(expected), "recorded": int(r), "lost": max(0, int(expected) - r)}
+    return {"file": str(path), "topics": topics, "lost": sum(t["lost"] for t in topics.values()),
+            "recorded": sum(recorded.values())}
+
+
 def main(args=None):
-    rclpy.init(args=args)
+    argv = sys.argv if args is None else args
+    ap, own = node_arguments(argv, "bag", "The MCAP recorder of a blf swarm: every message of the run's topics "
+                             "into one file (-p mcap_file:=PATH), until the simulator reports the end (exit 0; 1 "
+                             "when the file could not be written whole; 2 bad parameters).")
+    ap.parse_args(own)
+    rclpy.init(args=argv)
     node = None
     code = 0
     try:

@@ -16,7 +16,6 @@ process per agent, per-node logs, progress, a clean stop of every child.
 - exit code 0 only for a completed run; prints the summary and where the record is.
 """
 import argparse
-import datetime
 import json
 import os
 import pathlib
@@ -25,14 +24,11 @@ import subprocess
 import sys
 import time
 
-import yaml
-
-from blf_core import checker
-from blf_core import config as cfg
 from blf_core.errors import BlfError, ConfigError
-from blf_core.record import prepare_dir, rebuild_metrics, write_metrics
-from blf_ros.identity import LAUNCHER_PID, new_run_id      # no rclpy: it is loaded by the nodes only
+from blf_core.record import rebuild_metrics, write_metrics
+from blf_ros.identity import LAUNCHER_PID      # no rclpy: it is loaded by the nodes only
 
+from .plan import command, prepare_run, swarm_plan
 from .processes import group_alive, stop_groups
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -95,16 +91,20 @@ def stop_all(children, grace, say):
 def parse_args(argv):
     ap = argparse.ArgumentParser(prog="blf-launch", description="Run the distributed swarm as ROS 2 processes: "
                                  "one simulator node and one agent node per quadcopter.")
-    ap.add_argument("scenario", help="scenario YAML (config/)")
-    ap.add_argument("topology", nargs="?", help="topology in ROS 2 params YAML format (overrides the scenario's)")
+    ap.add_argument("scenario", help="scenario: a YAML file, or the name of one installed with blf_sim "
+                    "(s1_distributed: share/blf_sim/config/s1_distributed.yaml)")
+    ap.add_argument("topology", nargs="?", help="topology in ROS 2 params YAML format, or an installed name "
+                    "(path3, ring4, complete3); replaces the scenario's")
     ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario entry")
     ap.add_argument("--step-timeout", type=float, default=10.0, help="s a node waits for a message (default 10)")
-    ap.add_argument("--startup-timeout", type=float, default=60.0, help="s to wait for every node to connect")
+    ap.add_argument("--startup-timeout", type=float, default=60.0, help="s to wait for every node to connect (default 60)")
     ap.add_argument("--grace", type=float, default=3.0, help="s between SIGINT, SIGTERM and SIGKILL (default 3)")
     ap.add_argument("--domain-id", default=None, help="ROS_DOMAIN_ID for the swarm: a number 0..232, or 'auto' "
                     "(the default) to reserve a free one, so that two runs never share a domain by accident")
     ap.add_argument("--force", action="store_true", help="start even if a barrier is violated at t = 0")
+    ap.add_argument("--use-sim-time", action="store_true", help="run every node with use_sim_time:=true (their "
+                    "clocks follow /clock; the results are the same)")
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md at the end")
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
@@ -170,14 +170,37 @@ def check_environment(env):
                               f"{exc.strerror or exc}") from None
 
 
-def load(args):
-    """Validate everything before anything starts; returns (scenario, topology params dict or None)."""
-    scn = cfg.load_scenario(args.scenario, args.set, mode="distributed", topology=args.topology)
-    topo_params = scn.graph.to_dict()     # validated, weights as floats (ROS double arrays)
-    fail = checker.first_failure(checker.check(scn))
-    if fail and not args.force:
-        raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
-    return scn, topo_params
+def mcap_check(published, path):
+    """metrics.json's ``mcap`` entry: expected / recorded / lost per topic (bag_node.check_counts),
+    or the reason the file cannot be read."""
+    from .bag_node import check_counts
+    try:
+        return check_counts(published, path)
+    except Exception as exc:          # noqa: BLE001 (any reader error: the file is damaged, the run is not)
+        return {"file": str(path), "error": f"cannot read: {exc}"}
+
+
+def mcap_lines(check, path, bag):
+    """The summary's lines about the MCAP file: where it is, its counts, every loss as a warning."""
+    if bag.proc.returncode != 0:
+        yield f"  mcap: {path} is incomplete: the recorder {bag.describe_exit()} (logs/blf_bag.log)"
+    if not check:
+        if bag.proc.returncode == 0:
+            yield f"  mcap: {path} (Foxglove, PlotJuggler, ros2 bag)"
+        return
+    if "error" in check:
+        yield f"  warning: mcap: {path}: {check['error']}"
+        return
+    topics = check["topics"]
+    expected = sum(t["expected"] for t in topics.values())
+    if not check["lost"]:
+        yield (f"  mcap: {path}: every published message recorded ({check['recorded']} messages, "
+               f"{len(topics)} topics; Foxglove, PlotJuggler, ros2 bag)")
+        return
+    yield f"  mcap: {path}: {expected - check['lost']} of {expected} published messages recorded"
+    for topic, t in topics.items():
+        if t["lost"]:
+            yield f"  warning: mcap lost {t['lost']} of {t['expected']} messages on {topic}"
 
 
 def main(argv=None):
@@ -189,23 +212,12 @@ def main(argv=None):
     try:
         domain = check_options(args)
         check_environment(os.environ)
-        scn, topo = load(args)
+        run = prepare_run(args.scenario, args.topology, args.set, args.out, args.step_timeout, args.force,
+                          args.use_sim_time)
     except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
-    run_dir = pathlib.Path(args.out or f"runs/{scn.name}-{stamp}").resolve()
-    try:
-        if run_dir.is_dir() and any(run_dir.iterdir()):
-            raise ConfigError(f"--out {run_dir} exists and is not empty")
-        prepare_dir(run_dir)
-        (run_dir / "logs").mkdir(exist_ok=True)
-    except BlfError as exc:
-        print(f"blf-launch: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except OSError as exc:                      # e.g. a path component too long for the file system
-        print(f"blf-launch: error: --out {run_dir}: {exc.strerror or exc}", file=sys.stderr)
-        return EXIT_USAGE
+    scn, run_dir, pfile, run_id = run.scenario, run.run_dir, run.params_file, run.run_id
 
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -221,18 +233,6 @@ def main(argv=None):
     else:
         env["ROS_DOMAIN_ID"] = str(domain)
 
-    run_id = new_run_id()          # every node acts only on messages of this run (blf_ros.interface)
-    params = {"/**": {"ros__parameters": {
-        "run_id": run_id,
-        "scenario_file": str(pathlib.Path(args.scenario).resolve()),
-        "overrides": list(args.set),
-        "step_timeout": float(args.step_timeout),
-        "topology": topo,
-    }}}
-    if not args.set:
-        params["/**"]["ros__parameters"].pop("overrides")
-    pfile = run_dir / "params.yaml"
-    pfile.write_text(yaml.safe_dump(params, sort_keys=False))
     py = sys.executable
     children = []
     stopping = {"sig": None}
@@ -247,30 +247,17 @@ def main(argv=None):
     say(f"run directory {run_dir} (logs in logs/)")
     reason, failed = None, False
     try:
-        bag = None
-        if not args.no_mcap:
-            bag = Child("blf_bag", [py, "-m", "blf_sim.bag_node", "--ros-args", "--params-file", str(pfile),
-                                    "-p", f"mcap_file:={run_dir / 'run.mcap'}"], run_dir / "logs" / "blf_bag.log", env)
-            children.append(bag)
-        sim = Child("blf_sim", [py, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
-                                "-p", f"out_dir:={run_dir}", "-p", f"startup_timeout:={float(args.startup_timeout)}",
-                                "-p", f"wait_for_recorder:={'false' if args.no_mcap else 'true'}",
-                                "-p", f"force:={'true' if args.force else 'false'}"],
-                    run_dir / "logs" / "blf_sim.log", env)
-        children.append(sim)
-        agents = []
-        ids = list(scn.graph.agent_ids)
-        k = args.agents_per_process
-        for group in (ids[s:s + k] for s in range(0, len(ids), k)):
-            if k == 1:
-                a = group[0]
-                name, cmd = f"blf_agent_{a}", ["--ros-args", "--params-file", str(pfile), "-p", f"agent_id:={a}"]
-            else:
-                name = f"blf_agents_{group[0]}-{group[-1]}"
-                cmd = ["--agents", ",".join(str(a) for a in group), "--ros-args", "--params-file", str(pfile)]
-            c = Child(name, [py, "-m", "blf_agent.agent_node", *cmd], run_dir / "logs" / f"{name}.log", env)
+        bag, sim, agents = None, None, []
+        for spec in swarm_plan(scn, run_dir, mcap=not args.no_mcap, startup_timeout=args.startup_timeout,
+                               force=args.force, agents_per_process=args.agents_per_process):
+            c = Child(spec.name, command(spec, py, pfile), run_dir / "logs" / f"{spec.name}.log", env)
             children.append(c)
-            agents.append(c)
+            if spec.module == "blf_sim.bag_node":
+                bag = c
+            elif spec.module == "blf_sim.sim_node":
+                sim = c
+            else:
+                agents.append(c)
         last_print, last_line = 0.0, ""
         dead = []
         while True:
@@ -337,6 +324,10 @@ def main(argv=None):
             if str(m.get("stop_reason")).startswith("interrupted"):
                 # the simulator only saw the launcher's signal: what failed is the launcher's finding
                 m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m['stop_reason']}"
+        mcap_file = run_dir / "run.mcap"
+        if bag is not None and mcap_file.exists() and m.get("published"):
+            m["mcap"] = mcap_check(m["published"], mcap_file)
+        if reason or "mcap" in m:
             write_metrics(run_dir, m)
     except (BlfError, OSError, ValueError) as exc:
         print(f"blf-launch: error: the run record in {run_dir} cannot be completed: {exc}", file=sys.stderr)
@@ -348,11 +339,8 @@ def main(argv=None):
         report_or_warn(run_dir)
     print(_summary(m, run_dir))
     if bag is not None and (run_dir / "run.mcap").exists():
-        if bag.proc.returncode == 0:
-            print(f"  mcap: {run_dir / 'run.mcap'} (every topic; Foxglove, PlotJuggler, ros2 bag)")
-        else:
-            print(f"  mcap: {run_dir / 'run.mcap'} is incomplete: the recorder {bag.describe_exit()} "
-                  f"(logs/blf_bag.log)")
+        for line in mcap_lines(m.get("mcap"), run_dir / "run.mcap", bag):
+            print(line)
     if m.get("steps_per_s"):
         print(f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
               f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)")

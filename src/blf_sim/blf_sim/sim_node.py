@@ -2,24 +2,31 @@
 
 Step k: publish every agent's state k; wait for every agent's control k; record
 the row; integrate one RK4 step; k + 1. Also publishes ``/clock``, a
-``geometry_msgs/PoseStamped`` per agent and ``visualization_msgs/MarkerArray``
-(desired positions, formation edges) for RViz, and at the end the run record
-(the same files as ``blf-run``; a partial one marked incomplete when stopped).
+``geometry_msgs/PoseStamped`` and a ``nav_msgs/Path`` trail per agent and a
+``visualization_msgs/MarkerArray`` (desired positions, formation edges) for
+RViz, and at the end the run record (the same files as ``blf-run``; a partial
+one marked incomplete when stopped). Topic names: ``blf_ros.interface``.
 
-    ros2 run blf_sim sim --ros-args -p scenario_file:=config/s1_distributed.yaml -p out_dir:=runs/x \\
+    ros2 run blf_sim sim --ros-args -p scenario:=s1_distributed -p out_dir:=runs/x \\
         --params-file config/topology_path3.yaml
+
+Frame: poses and markers are in ``world``, the paper's inertial frame of eqs.
+(6)-(8) unchanged: x, y horizontal, z up (gravity is -g along z in (8)),
+right-handed, i.e. REP 103's ENU convention.
 
 Exit codes: 0 completed, 1 stopped (fault, timeout, barrier, signal) with the
 partial record written, 2 bad parameters.
 """
 import sys
 import time
+from collections import deque
 
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PoseStamped
+from nav_msgs.msg import Path
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -29,7 +36,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, profiled
+from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, node_arguments, profiled, wall_timer
 from blf_core.dynamics import Plant
 from blf_core import checker, kernels
 from blf_core.stepping import StepSequence
@@ -57,6 +64,12 @@ class SimNode(Node):
         self.declare_parameter("viz_every", 10, ri.describe("publish poses and markers every this many steps",
                                                          imin=1, imax=10 ** 9))
         self.declare_parameter("force", False, ri.describe("start even if a barrier is violated at t = 0"))
+        self.declare_parameter("recorder_window", 0, ri.describe(
+            "with wait_for_recorder: steps the simulator may run ahead of the last step the MCAP recorder holds "
+            "completely (0: qos_depth / 2; it must stay below qos_depth, or a writer may drop a message before "
+            "the recorder has it)", imin=0, imax=10 ** 6))
+        self.declare_parameter("trail_length", 1000, ri.describe(
+            "poses in each agent's nav_msgs/Path trail (one every viz_every steps)", imin=1, imax=10 ** 6))
         self.out_dir = self.get_parameter("out_dir").value
         if not self.out_dir:
             raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
@@ -66,7 +79,13 @@ class SimNode(Node):
             raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; -p force:=true runs anyway)")
         self.startup_timeout = float(self.get_parameter("startup_timeout").value)
         self.viz_every = int(self.get_parameter("viz_every").value)
+        self.trail = deque(maxlen=int(self.get_parameter("trail_length").value))   # (t, positions, angles)
         self.wait_for_recorder = bool(self.get_parameter("wait_for_recorder").value)
+        self.window = int(self.get_parameter("recorder_window").value) or max(1, depth // 2)
+        self.recorded = -1            # the recorder holds every lockstep message of steps <= this
+        self.pending = None           # (step, since): the next step waits for the recorder
+        self.published = {}           # topic -> messages published (metrics.json "published")
+        self.received = {}            # topic -> messages of this run received (controls, faults)
         self.scn = scn
         self.ids = list(scn.graph.agent_ids)
         self.K, self.dt = scn.steps, scn.dt
@@ -79,33 +98,39 @@ class SimNode(Node):
         self.rec = Recorder(scn, self.out_dir, head={"engine": "ros", "run_id": self.run.run_id})
         self.seq = StepSequence(scn, self.plant, self.rec)
         self.lockstep = PlantLockstep(self.ids, self.K)
+        self.topics = tp = ri.SwarmTopics(scn.graph, self.get_namespace())
         qos = ri.lockstep_qos(depth)
-        self.pub_state = {a: self.create_publisher(AgentState, ri.state_topic(a), qos) for a in self.ids}
-        self.pub_pose = {a: self.create_publisher(PoseStamped, ri.pose_topic(a), 10) for a in self.ids}
-        self.pub_markers = self.create_publisher(MarkerArray, ri.MARKERS_TOPIC, 10)
-        self.pub_clock = self.create_publisher(Clock, "/clock", 10)
-        self.pub_status = self.create_publisher(String, ri.STATUS_TOPIC, ri.STATUS_QOS)
+        self.pub_state = {a: self.create_publisher(AgentState, tp.agent(a, "state"), qos) for a in self.ids}
+        self.pub_pose = {a: self.create_publisher(PoseStamped, tp.agent(a, "pose"), depth) for a in self.ids}
+        self.pub_path = {a: self.create_publisher(Path, tp.agent(a, "path"), 1) for a in self.ids}
+        self.pub_markers = self.create_publisher(MarkerArray, tp.markers, depth)
+        self.pub_clock = self.create_publisher(Clock, "/clock", depth)
+        self.pub_status = self.create_publisher(String, tp.status, ri.STATUS_QOS)
+        # the viz topics and /clock with the lockstep's depth: the recorder may lag that far (recorder_window)
         self.recorder_ready = False
         if self.wait_for_recorder:
-            self.create_subscription(String, ri.RECORDER_TOPIC, self.on_recorder, ri.STATUS_QOS)
+            self.create_subscription(String, tp.recorder, lambda m: self.on_recorder(m, tp.recorder), ri.STATUS_QOS)
+            self.create_subscription(String, tp.progress, lambda m: self.on_recorder(m, tp.progress), ri.PROGRESS_QOS)
         for a in self.ids:
-            self.create_subscription(AgentControl, ri.control_topic(a), self.on_control,
+            self.create_subscription(AgentControl, tp.agent(a, "control"), self.on_control,
                                      ri.lockstep_qos(depth, reader=True), raw=True)
-            self.create_subscription(String, ri.fault_topic(a), lambda m, t=ri.fault_topic(a): self.on_fault(m, t),
-                                     ri.STATUS_QOS)
+            fault = tp.agent(a, "fault")
+            self.create_subscription(String, fault, lambda m, t=fault: self.on_fault(m, t), ri.STATUS_QOS)
         self.t_start = time.monotonic()
         self.wall0 = None
         self.next_report = 0
         self.done = False
-        self.create_timer(0.05, self.on_timer)
+        wall_timer(self, 0.05, self.on_timer)
         self.get_logger().info(f"simulator: run id {self.run.run_id}, {len(self.ids)} agents {self.ids}, {self.K} "
-                               f"steps of {self.dt} s, record -> {self.out_dir}")
+                               f"steps of {self.dt} s, topics {tp.agent(self.ids[0], 'state')} ..., record -> "
+                               f"{self.out_dir}")
 
     # -------------------------------------------------------------- start-up
     def _missing_agents(self):
         missing = []
         for a in self.ids:
-            if self.pub_state[a].get_subscription_count() < 1 or self.count_publishers(ri.control_topic(a)) < 1:
+            if (self.pub_state[a].get_subscription_count() < 1
+                    or self.count_publishers(self.topics.agent(a, "control")) < 1):
                 missing.append(a)
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
@@ -130,15 +155,18 @@ class SimNode(Node):
                 self.publish_status("running")
                 self.wall0 = now
                 self.lockstep.start()
-                try:
-                    self.seq.begin(0)
-                    self.publish_states()
-                    self.seq.observe(0)
-                except RunStopped as exc:
-                    self.stop(str(exc))
+                self.start_step(0)
             elif now - self.t_start > self.startup_timeout:
                 self.stop(f"simulator: timed out after {self.startup_timeout} s at start-up waiting for agent(s) "
                           f"{missing} to connect")
+            return
+        if self.pending is not None:
+            if now - self.pending[1] > self.timeout:
+                self.get_logger().warning(
+                    f"simulator: the MCAP recorder holds nothing past step {self.recorded} after {self.timeout} s: "
+                    "the run goes on without waiting for it (run.mcap will miss messages)")
+                self.wait_for_recorder = False
+                self.start_step(self.pending[0])
             return
         what = self.lockstep.overdue(self.timeout * SIM_TIMEOUT_FACTOR)
         if what is not None:
@@ -150,11 +178,33 @@ class SimNode(Node):
     def step(self):
         return self.lockstep.step
 
+    def start_step(self, k):
+        """Check state k, publish it, compute its true margins; or, while the MCAP recorder is
+        more than recorder_window steps behind, leave that to when it has caught up."""
+        if self.wait_for_recorder and k - self.recorded > self.window:
+            self.pending = (k, time.monotonic()) if self.pending is None else self.pending
+            return
+        self.pending = None
+        try:
+            self.seq.begin(k)
+            # the agents start on step k while the true margins of k (recorded with that
+            # step; off the critical path of the lockstep) are computed here
+            self.publish_states()
+            self.lockstep.progressed()       # the agents' time to answer starts now (not at take())
+            self.seq.observe(k)
+        except RunStopped as exc:
+            self.stop(str(exc))
+
+    def _count(self, book, topic):
+        book[topic] = book.get(topic, 0) + 1
+
     def publish_states(self):
         k, x, t, run = self.step, self.plant.x, self.step * self.dt, self.run.run_id
         for i, a in enumerate(self.ids):
             self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i], run_id=run))
+            self._count(self.published, self.pub_state[a].topic_name)
         self.pub_clock.publish(bw.clock_cdr(t))
+        self._count(self.published, "/clock")
         if k % self.viz_every == 0:
             self.publish_viz(t)
         if k >= self.next_report:
@@ -167,9 +217,12 @@ class SimNode(Node):
             return
         k, a, v, sat, run = bw.CONTROL_WIRE.decode(data)
         if run != self.run.run_id:
-            self.run.ours(run, ri.control_topic(a), k)      # another run's: named once, dropped
+            self.run.ours(run, self.topics.agent(a, "control") if a in self.index else f"agent {a}'s control", k)
             return
-        if self.lockstep.offer_control(k, a, (v, sat)) is not Offer.ACCEPTED or not self.lockstep.complete():
+        offer = self.lockstep.offer_control(k, a, (v, sat))
+        if offer is Offer.ACCEPTED:
+            self._count(self.received, self.topics.agent(a, "control"))
+        if offer is not Offer.ACCEPTED or not self.lockstep.complete():
             return
         k, controls = self.lockstep.take()
         for i, (v, sat) in enumerate(controls):
@@ -181,26 +234,28 @@ class SimNode(Node):
             if k == self.K:
                 self.finish()
             self.seq.advance(self.U)
-            self.seq.begin(k + 1)
-            # the agents start on step k + 1 while the true margins of k + 1 (recorded with
-            # that step; off the critical path of the lockstep) are computed here
-            self.publish_states()
-            self.seq.observe(k + 1)
         except RunStopped as exc:
             self.stop(str(exc))
+        self.start_step(k + 1)
 
     def publish_status(self, text):
         self.pub_status.publish(String(data=ri.tag(self.run.run_id, text)))
+        self._count(self.published, self.topics.status)
 
-    def on_recorder(self, m):
+    def on_recorder(self, m, topic):
         run, text = ri.untag(m.data)
         # run 0: a recorder started without a run id, which records whatever runs (it is ours too)
-        if run == 0 or self.run.ours(run, ri.RECORDER_TOPIC):
+        if run == 0 or self.run.ours(run, topic):
             self.recorder_ready = self.recorder_ready or text == "ready"
+            if text.startswith("recorded "):
+                self.recorded = max(self.recorded, int(text.split()[1]))
+                if self.pending is not None and self.pending[0] - self.recorded <= self.window:
+                    self.start_step(self.pending[0])
 
     def on_fault(self, m, topic):
         run, text = ri.untag(m.data)
         if not self.done and self.run.ours(run, topic):
+            self._count(self.received, topic)
             self.stop(text)
 
     # -------------------------------------------------------------- end
@@ -210,8 +265,26 @@ class SimNode(Node):
         steps = max(self.rec.rows - 1, 0)
         extra = {"wall_time_s": wall, "real_time_factor": steps * self.dt / wall if wall else None,
                  "steps_per_s": steps / wall if wall else None, "barrier_check_t0": checker.as_records(self.conds),
-                 "foreign_runs": self.run.foreign}           # engine and run_id: the Recorder's head
+                 "foreign_runs": self.run.foreign,           # engine and run_id: the Recorder's head
+                 "published": self.published_counts()}
         return self.rec.write(self.out_dir, completed, reason, extra)
+
+    def published_counts(self):
+        """Messages of this run on every recorded topic, as the simulator knows them: what it
+        published, the controls and faults it received, and for each agent's consensus topic
+        as many as its controls (an agent publishes consensus k before control k: a lower
+        bound after a stop, exact for a completed run). The status count includes the
+        final status, published after these metrics are written."""
+        out = dict(self.published)
+        for a in self.ids:
+            control = self.received.get(self.topics.agent(a, "control"), 0)
+            out[self.topics.agent(a, "control")] = control
+            out[self.topics.agent(a, "consensus")] = control
+            out[self.topics.agent(a, "fault")] = self.received.get(self.topics.agent(a, "fault"), 0)
+            out.setdefault(self.topics.agent(a, "pose"), 0)
+        out.setdefault(self.topics.markers, 0)
+        out[self.topics.status] = out.get(self.topics.status, 0) + 1      # the final one
+        return dict(sorted(out.items()))
 
     def finish(self):
         m = self.write(True, None)
@@ -227,36 +300,46 @@ class SimNode(Node):
         raise Finished(1, f"run stopped: {reason}; partial record in {self.out_dir}")
 
     # -------------------------------------------------------------- RViz
+    PATH_EVERY = 10
+    """A trail is published every this many pose samples (a Path of trail_length poses is large)."""
+
     def publish_viz(self, t):
-        """Poses and markers for RViz, built only for topics somebody subscribes to."""
-        poses = [a for a in self.ids if self.pub_pose[a].get_subscription_count()]
-        markers = self.pub_markers.get_subscription_count() > 0
-        if not poses and not markers:
-            return
+        """Poses, trails and markers for RViz, built only for topics somebody subscribes to."""
         x = self.plant.x
+        self.trail.append((t, x[:, 0:3].copy(), x[:, 6:9].copy()))
+        poses = [a for a in self.ids if self.pub_pose[a].get_subscription_count()]
+        paths = [a for a in self.ids if self.pub_path[a].get_subscription_count()] \
+            if len(self.trail) % self.PATH_EVERY == 1 else []
+        markers = self.pub_markers.get_subscription_count() > 0
+        if not poses and not markers and not paths:
+            return
         pd = self.seq.desired[0]
         stamp = Time()
         bw.stamp_of(stamp, t)
         for a in poses:
             i = self.index[a]
-            ps = PoseStamped()
-            ps.header.stamp, ps.header.frame_id = stamp, "world"
-            ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in x[i, 0:3])
-            qx, qy, qz, qw = _quaternion(*x[i, 6:9])
-            ps.pose.orientation.x, ps.pose.orientation.y = qx, qy
-            ps.pose.orientation.z, ps.pose.orientation.w = qz, qw
-            self.pub_pose[a].publish(ps)
+            self.pub_pose[a].publish(_pose(stamp, x[i, 0:3], x[i, 6:9]))
+            self._count(self.published, self.pub_pose[a].topic_name)
+        for a in paths:
+            i = self.index[a]
+            path = Path()
+            path.header.stamp, path.header.frame_id = stamp, FRAME
+            for tk, pos, ang in self.trail:
+                st = Time()
+                bw.stamp_of(st, tk)
+                path.poses.append(_pose(st, pos[i], ang[i]))
+            self.pub_path[a].publish(path)
         if not markers:
             return
         arr = MarkerArray()
         desired = Marker(ns="desired", id=0, type=Marker.SPHERE_LIST, action=Marker.ADD)
-        desired.header.stamp, desired.header.frame_id = stamp, "world"
+        desired.header.stamp, desired.header.frame_id = stamp, FRAME
         desired.scale.x = desired.scale.y = desired.scale.z = 0.15
         desired.color = ColorRGBA(r=0.1, g=0.4, b=1.0, a=0.8)
         desired.pose.orientation.w = 1.0
         desired.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pd]
         edges = Marker(ns="formation_edges", id=1, type=Marker.LINE_LIST, action=Marker.ADD)
-        edges.header.stamp, edges.header.frame_id = stamp, "world"
+        edges.header.stamp, edges.header.frame_id = stamp, FRAME
         edges.scale.x = 0.03
         edges.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=0.9)
         edges.pose.orientation.w = 1.0
@@ -265,6 +348,22 @@ class SimNode(Node):
                              Point(x=float(x[j, 0]), y=float(x[j, 1]), z=float(x[j, 2]))]
         arr.markers = [desired, edges]
         self.pub_markers.publish(arr)
+        self._count(self.published, self.topics.markers)
+
+
+FRAME = "world"
+"""The fixed frame of poses, trails and markers: the paper's inertial frame, z up (REP 103)."""
+
+
+def _pose(stamp, position, angles):
+    """geometry_msgs/PoseStamped in FRAME of a position (m) and Z-Y-X Euler angles (rad)."""
+    ps = PoseStamped()
+    ps.header.stamp, ps.header.frame_id = stamp, FRAME
+    ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in position)
+    qx, qy, qz, qw = _quaternion(*angles)
+    ps.pose.orientation.x, ps.pose.orientation.y = qx, qy
+    ps.pose.orientation.z, ps.pose.orientation.w = qz, qw
+    return ps
 
 
 def _quaternion(phi, theta, psi):
@@ -277,7 +376,12 @@ def _quaternion(phi, theta, psi):
 
 
 def main(args=None):
-    rclpy.init(args=args)
+    argv = sys.argv if args is None else args
+    ap, own = node_arguments(argv, "sim", "The simulator node of a blf swarm: integrates every quadcopter in "
+                             "lockstep with the agent nodes and writes the run record (exit 0 completed, 1 stopped, "
+                             "2 bad parameters).")
+    ap.parse_args(own)
+    rclpy.init(args=argv)
     node = None
     code = 0
     ex = make_executor()
@@ -300,8 +404,9 @@ def main(args=None):
         # as RCLError "context is invalid" instead of ExternalShutdownException)
         code = 1
         if node is not None and not node.done:
-            node.write(False, f"interrupted by a signal at step {node.step}")
-            print(f"run stopped: interrupted at step {node.step}; partial record in {node.out_dir}", flush=True)
+            at = f"at step {node.step}" if node.lockstep.started else "before the run started"
+            node.write(False, f"interrupted by a signal {at}")
+            print(f"run stopped: interrupted {at}; partial record in {node.out_dir}", flush=True)
     finally:
         if node is not None:
             node.destroy_node()
