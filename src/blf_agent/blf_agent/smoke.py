@@ -49,10 +49,14 @@ def _sub(node, count, deadline):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="smoke", description=__doc__.splitlines()[0])
-    ap.add_argument("role", choices=["pub", "sub"])
-    ap.add_argument("--count", type=int, default=20)
-    ap.add_argument("--timeout", type=float, default=20.0, help="seconds (default 20)")
+    ap = argparse.ArgumentParser(prog="smoke", description=__doc__.splitlines()[0],
+                                 epilog=f"Run 'smoke sub' and 'smoke pub' in two shells with the same ROS_DOMAIN_ID; "
+                                        f"the messages are blf_swarm_msgs/AgentState on {TOPIC}. Exit codes: 0 "
+                                        "every message sent / received in order; 1 otherwise (time-out, Ctrl-C).")
+    ap.add_argument("role", choices=["pub", "sub"], help="pub: publish the messages; sub: receive and check them")
+    ap.add_argument("--count", type=int, default=20, metavar="N", help="messages to send / receive (default 20)")
+    ap.add_argument("--timeout", type=float, default=20.0, metavar="S",
+                    help="give up after S seconds, exit 1 (default 20)")
     args = ap.parse_args(argv)
     rclpy.init()
     node = rclpy.create_node(f"blf_smoke_{args.role}")

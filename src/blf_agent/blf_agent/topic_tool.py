@@ -2,19 +2,31 @@
 
     blf-topic list                         # topics and types seen on the domain
     blf-topic echo /blf/agent_2/consensus  # print messages as YAML documents (--count N)
-    blf-topic hz /clock                    # message rate over a window (--window S)
+    blf-topic hz /clock                    # rate every second until Ctrl-C (--window N, --duration S)
 
 On a real ROS 2 install use ``ros2 topic list|echo|hz`` instead: same topics.
-Every command gives up after ``--timeout`` seconds with a message and exit code 1.
+``hz`` prints, once a second while messages arrive, the rate over the last
+``--window`` intervals between messages, as ``ros2 topic hz`` does::
+
+    average rate: 50.012
+            min: 0.019s max: 0.021s std dev: 0.00041s window: 51
+
+Exit codes: 0 done (also on Ctrl-C); 1 no publisher of TOPIC, or too few messages,
+within ``--timeout`` seconds (a message names the topic); 2 bad usage.
 """
 import argparse
+import collections
 import importlib
+import math
+import os
 import sys
 import time
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
+from rclpy.validate_full_topic_name import validate_full_topic_name
+from rclpy.exceptions import InvalidTopicNameException
 
 
 def message_class(type_name):
@@ -75,19 +87,178 @@ def _qos_for(node, topic):
     return QoSProfile(depth=100, reliability=rel, durability=dur)
 
 
+DEFAULT_WINDOW = 10000        # intervals, as ros2 topic hz
+
+
+def _positive_int(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 1, got {text!r}") from None
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {v}")
+    return v
+
+
+def _count(text):
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number >= 0, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
+def _non_negative(text):
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not v >= 0 or math.isinf(v):               # NaN fails too
+        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    return v
+
+
+def _positive(text):
+    v = _non_negative(text)
+    if v == 0:
+        raise argparse.ArgumentTypeError("must be > 0")
+    return v
+
+
+def _topic_name(text):
+    name = text if text.startswith("/") else "/" + text       # relative names: in the root namespace
+    try:
+        validate_full_topic_name(name)
+    except InvalidTopicNameException as exc:
+        raise argparse.ArgumentTypeError(f"not a valid topic name: {text!r} ({str(exc).splitlines()[0]})") from None
+    return name
+
+
+def build_parser():
+    """The argument parser of ``blf-topic`` (also read by test/test_cli_help.py)."""
+    ap = argparse.ArgumentParser(
+        prog="blf-topic",
+        description="List, echo or measure the rate of ROS 2 topics with rclpy alone: a small stand-in for "
+                    "'ros2 topic list|echo|hz' where ros2cli is not installed. Run it with the swarm's "
+                    "ROS_DOMAIN_ID (the launcher prints it).",
+        epilog="Exit codes: 0 done (also on Ctrl-C); 1 no publisher of TOPIC, or too few messages, within "
+               "--timeout seconds; 2 bad usage. 'blf-topic COMMAND --help' for each command's options.")
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND", help="one of:")
+    lst = sub.add_parser("list", help="print the topics seen on the domain and their types",
+                         description="Print every topic seen on the domain with its types, after 2 s of "
+                                     "discovery (or --timeout, if shorter).")
+    e = sub.add_parser("echo", help="print the messages of TOPIC as YAML documents",
+                       description="Print the messages of TOPIC as YAML documents separated by '---', "
+                                   "until --count messages, Ctrl-C or --timeout.")
+    e.add_argument("topic", type=_topic_name, help="topic name, e.g. /blf/agent_2/consensus")
+    e.add_argument("--count", type=_count, default=0, metavar="N",
+                   help="stop after N messages; exit 1 if fewer arrive within --timeout (default 0: until "
+                        "Ctrl-C or --timeout)")
+    e.add_argument("--timeout", type=_positive, default=30.0, metavar="S",
+                   help="stop after S seconds in all: without a publisher of TOPIC, or with fewer than --count "
+                        "messages, exit 1 (default 30)")
+    h = sub.add_parser("hz", help="print the message rate of TOPIC every second, as 'ros2 topic hz'",
+                       description="Print, once a second while messages arrive, the average rate of TOPIC and "
+                                   "the min / max / standard deviation of the intervals between its last "
+                                   "--window messages, until Ctrl-C, --duration or --count. The times are "
+                                   "the receive times on this host.")
+    h.add_argument("topic", type=_topic_name, help="topic name, e.g. /clock")
+    h.add_argument("--window", "-w", type=_positive_int, default=DEFAULT_WINDOW, metavar="N",
+                   help=f"measure over the last N intervals between messages (default {DEFAULT_WINDOW})")
+    h.add_argument("--duration", type=_non_negative, default=0.0, metavar="S",
+                   help="stop S seconds after the first message, printing the rate once more "
+                        "(default 0: until Ctrl-C)")
+    h.add_argument("--count", type=_count, default=0, metavar="N",
+                   help="stop after N messages, printing the rate once more (default 0: until Ctrl-C)")
+    h.add_argument("--timeout", type=_positive, default=30.0, metavar="S",
+                   help="exit 1 if TOPIC has no publisher, or sends no message, within S seconds (default 30)")
+    lst.add_argument("--timeout", type=_positive, default=30.0, metavar="S",
+                     help="discovery lasts 2 s, or S seconds if shorter (default 30)")
+    return ap
+
+
+class RateWindow:
+    """Receive times of a topic's messages; the statistics of the last *window* intervals."""
+
+    def __init__(self, window):
+        self.deltas = collections.deque(maxlen=window)
+        self.last = None
+        self.count = 0
+
+    def add(self, t):
+        if self.last is not None:
+            self.deltas.append(t - self.last)
+        self.last = t
+        self.count += 1
+
+    def stats(self):
+        """(rate Hz, min s, max s, std dev s, messages in the window), or None before two messages."""
+        n = len(self.deltas)
+        if n == 0:
+            return None
+        mean = sum(self.deltas) / n
+        std = math.sqrt(sum((d - mean) ** 2 for d in self.deltas) / n)
+        return (1.0 / mean if mean > 0 else float("inf"), min(self.deltas), max(self.deltas), std, n + 1)
+
+
+def format_rate(stats):
+    rate, lo, hi, std, n = stats
+    return f"average rate: {rate:.3f}\n\tmin: {lo:.3f}s max: {hi:.3f}s std dev: {std:.5f}s window: {n}"
+
+
+def _hz(node, args, cls, t_wait_end):
+    rw = RateWindow(args.window)
+
+    def cb(_raw, info):            # raw: the rate needs no deserialisation
+        ts = info.get("received_timestamp") if isinstance(info, dict) else None
+        rw.add(ts * 1e-9 if ts else time.monotonic())
+    node.create_subscription(cls, args.topic, cb, _qos_for(node, args.topic), raw=True)
+    while rw.count == 0:
+        if time.monotonic() > t_wait_end:
+            print(f"blf-topic: error: no message on {args.topic} within {args.timeout:g} s "
+                  f"(a publisher was seen)", file=sys.stderr)
+            return 1
+        rclpy.spin_once(node, timeout_sec=0.05)
+    t0 = time.monotonic()
+    stop_at = t0 + args.duration if args.duration else math.inf
+    next_print, printed = t0 + 1.0, 0
+    while True:
+        now = time.monotonic()
+        done = now >= stop_at or (args.count and rw.count >= args.count)
+        if now >= next_print or done:
+            while next_print <= now:
+                next_print += 1.0
+            st = rw.stats()
+            if st is not None and rw.count != printed:
+                print(format_rate(st), flush=True)
+                printed = rw.count
+            elif st is not None and not done:
+                print("no new messages", flush=True)
+        if done:
+            break
+        rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, min(next_print, stop_at) - now)))
+    if rw.count < 2:
+        print(f"blf-topic: error: only 1 message on {args.topic} before --duration / --count ended: no rate",
+              file=sys.stderr)
+        return 1
+    return 0
+
+
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="blf-topic", description=__doc__.splitlines()[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
-    lst = sub.add_parser("list", help="topics and their types")
-    e = sub.add_parser("echo", help="print messages of TOPIC as YAML")
-    e.add_argument("topic")
-    e.add_argument("--count", type=int, default=0, help="stop after N messages (0: until Ctrl-C / timeout)")
-    h = sub.add_parser("hz", help="message rate of TOPIC")
-    h.add_argument("topic")
-    h.add_argument("--window", type=float, default=2.0, help="seconds to measure (default 2)")
-    for p in (lst, e, h):
-        p.add_argument("--timeout", type=float, default=30.0, help="give up after this many seconds (default 30)")
-    args = ap.parse_args(argv)
+    args = build_parser().parse_args(argv)
+    try:
+        return _run(args)
+    except KeyboardInterrupt:          # Ctrl-C while starting up or shutting down
+        return 0
+    except BrokenPipeError:            # e.g. blf-topic hz /clock | head -4
+        import os
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
+        return 0
+
+
+def _run(args):
     rclpy.init()
     node = rclpy.create_node("blf_topic", start_parameter_services=False)
     deadline = time.monotonic() + args.timeout
@@ -101,35 +272,30 @@ def main(argv=None):
             return 0
         tname = _wait_type(node, args.topic, deadline)
         if tname is None:
-            print(f"blf-topic: error: no publisher of {args.topic} seen within {args.timeout} s", file=sys.stderr)
+            print(f"blf-topic: error: no publisher of {args.topic} seen within {args.timeout:g} s "
+                  f"(ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0 (unset)')}; 'blf-topic list' "
+                  "shows the topics)", file=sys.stderr)
             return 1
-        cls = message_class(tname)
+        try:
+            cls = message_class(tname)
+        except (ImportError, AttributeError, ValueError) as exc:
+            print(f"blf-topic: error: {args.topic}: cannot load its type {tname} ({exc}; source the workspace "
+                  "that defines it)", file=sys.stderr)
+            return 1
+        if args.cmd == "hz":
+            return _hz(node, args, cls, deadline)
         got = []
-        if args.cmd == "echo":
-            def cb(m):
-                print(_yaml(to_plain(m)) + "\n---", flush=True)
-                got.append(1)
-            node.create_subscription(cls, args.topic, cb, _qos_for(node, args.topic))
-            while time.monotonic() < deadline and (args.count == 0 or len(got) < args.count):
-                rclpy.spin_once(node, timeout_sec=0.1)
-            if args.count and len(got) < args.count:
-                print(f"blf-topic: error: {len(got)} of {args.count} messages within {args.timeout} s",
-                      file=sys.stderr)
-                return 1
-            return 0
-        stamps = []
-        node.create_subscription(cls, args.topic, lambda m: stamps.append(time.monotonic()),
-                                 _qos_for(node, args.topic))
-        while time.monotonic() < deadline and not stamps:
+
+        def cb(m):
+            print(_yaml(to_plain(m)) + "\n---", flush=True)
+            got.append(1)
+        node.create_subscription(cls, args.topic, cb, _qos_for(node, args.topic))
+        while time.monotonic() < deadline and (args.count == 0 or len(got) < args.count):
             rclpy.spin_once(node, timeout_sec=0.1)
-        end = min(deadline, time.monotonic() + args.window)
-        while time.monotonic() < end:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        if len(stamps) < 2:
-            print(f"blf-topic: error: fewer than 2 messages on {args.topic}", file=sys.stderr)
+        if args.count and len(got) < args.count:
+            print(f"blf-topic: error: {len(got)} of {args.count} messages on {args.topic} within "
+                  f"{args.timeout:g} s", file=sys.stderr)
             return 1
-        span = stamps[-1] - stamps[0]
-        print(f"average rate: {(len(stamps) - 1) / span:.1f} Hz over {len(stamps)} messages ({span:.2f} s)")
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0

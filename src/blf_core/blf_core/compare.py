@@ -59,10 +59,22 @@ def fmt(v):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="blf-compare", description=__doc__.splitlines()[0])
-    ap.add_argument("--out", default="runs/comparison")
-    ap.add_argument("--horizon", type=float, default=30.0, help="s, the same for every method (default 30)")
-    ap.add_argument("--config-dir", default=None, help="where the s1_*.yaml live (default: the repo's config/)")
+    ap = argparse.ArgumentParser(
+        prog="blf-compare",
+        description="The comparison of Section VI-A.3 on scenario 1: centralized BLF, distributed BLF, "
+                    "finite-time leader-follower and backstepping without barriers, run offline from the same "
+                    "initial conditions over the same horizon.",
+        epilog="Writes OUT/<method>/ (run records with figures), OUT/comparison.md, OUT/comparison.json and "
+               "OUT/comparison.png. Exit codes: 0 comparison written; 2 bad input (a missing or bad "
+               "scenario file).")
+    ap.add_argument("--out", default="runs/comparison", metavar="DIR",
+                    help="output directory: one run record per method and the comparison files (a previous "
+                         "comparison there is overwritten; default runs/comparison)")
+    ap.add_argument("--horizon", type=float, default=30.0, metavar="S",
+                    help="simulated seconds, the same for every method (default 30)")
+    ap.add_argument("--config-dir", default=None, metavar="DIR",
+                    help="where the s1_*.yaml live (default: the repo's config/, from BLF_SWARM_ROOT, "
+                         "else ./config)")
     args = ap.parse_args(argv)
     from .config import load_scenario
     from .engine import run

@@ -155,13 +155,30 @@ def _fmt(b):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="blf-bench", description=__doc__.splitlines()[0])
-    ap.add_argument("--ros-n", type=int, nargs="*", default=[3, 6, 10, 16])
-    ap.add_argument("--ros-steps", type=int, default=1500)
-    ap.add_argument("--offline-n", type=int, nargs="*", default=[3, 10, 30, 100])
-    ap.add_argument("--offline-steps", type=int, default=6000)
-    ap.add_argument("--pings", type=int, default=2000)
-    ap.add_argument("--json")
+    ap = argparse.ArgumentParser(
+        prog="blf-bench",
+        description="Benchmark (not a test) of the middleware floor (rclpy ping-pong round trips per second), "
+                    "the ROS lockstep (steps per second and memory per agent process for N agents) and the "
+                    "offline engine (steps per second and real-time factor, both modes), plus the per-agent "
+                    "cost of the matrix M = (a_e I + a_b L)^-1 and the fitted exponent b of cost ~ N^b. "
+                    "Prints a table; checks nothing. A full run takes about 5 minutes.",
+        epilog="Exit codes: 0 figures printed; 1 a benchmark failed (traceback). Runs in a ROS_DOMAIN_ID of its "
+               "own and with LOCALHOST discovery unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. See "
+               "docs/PERFORMANCE.md.")
+    ap.add_argument("--ros-n", type=int, nargs="*", default=[3, 6, 10, 16], metavar="N",
+                    help="numbers of agents N of the ROS lockstep runs (default: 3 6 10 16; --ros-n alone: no "
+                         "ROS runs)")
+    ap.add_argument("--ros-steps", type=int, default=1500, metavar="STEPS",
+                    help="lockstep steps per ROS run, at dt = 0.01 s (default 1500, i.e. 15 s simulated)")
+    ap.add_argument("--offline-n", type=int, nargs="*", default=[3, 10, 30, 100], metavar="N",
+                    help="numbers of agents for the offline engine runs, each in both modes; also the N of the "
+                         "M cost, with N = 300 (default: 3 10 30 100; --offline-n alone: no offline runs)")
+    ap.add_argument("--offline-steps", type=int, default=6000, metavar="STEPS",
+                    help="steps per offline run, at dt = 0.01 s (default 6000: the paper's 60 s horizon)")
+    ap.add_argument("--pings", type=int, default=2000, metavar="COUNT",
+                    help="ping-pong round trips per floor measurement, each executor (default 2000)")
+    ap.add_argument("--json", metavar="FILE",
+                    help="also write every figure to FILE as JSON (default: print only)")
     args = ap.parse_args(argv)
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
