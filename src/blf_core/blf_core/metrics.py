@@ -113,7 +113,8 @@ def summarize_table(cols, data, agent_ids, mode, tol, window):
         st = signal_stats(t, u, window)
         eff = control_effort(t, u)
         ctrl[name] = {"unit": unit, **{k: {"mean": float(np.mean(v)), "per_agent": per(v)} for k, v in st.items()},
-                      "effort": {"mean": float(np.mean(eff)), "per_agent": per(eff), "unit": f"({unit})^2 s"}}
+                      "effort": {"mean": float(np.mean(eff)), "per_agent": per(eff),
+                                 "unit": " ".join(f"{f}^2" for f in unit.split()) + " s"}}     # N^2 s, N^2 m^2 s
     out["controls"] = ctrl
     tau = np.stack([per_agent(n) for n in ("tau_phi", "tau_theta", "tau_psi")], axis=2)
     tau_norm = np.linalg.norm(tau, axis=2)

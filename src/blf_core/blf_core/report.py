@@ -590,7 +590,8 @@ MAKERS = dict(zip(FIGURES, [fig_trajectories, fig_position_errors, fig_formation
 
 
 def _unit(u):
-    """A unit as the report writes it: ``(N m)^2 s`` (metrics.json's effort unit) as ``N^2 m^2 s``."""
+    """A unit as the report writes it: ``(N m)^2 s`` (the effort unit of records written before
+    metrics.json said ``N^2 m^2 s``) as ``N^2 m^2 s``; any other unit as it is."""
     m = re.fullmatch(r"\(([^()]*)\)\^2(.*)", str(u))
     return " ".join(f"{f}^2" for f in m.group(1).split()) + m.group(2) if m else u
 

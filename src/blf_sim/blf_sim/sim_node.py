@@ -84,6 +84,7 @@ class SimNode(Node):
         self.window = int(self.get_parameter("recorder_window").value) or max(1, depth // 2)
         self.recorded = -1            # the recorder holds every lockstep message of steps <= this
         self.pending = None           # (step, since): the next step waits for the recorder
+        self.recorder_waits = 0       # steps held back for the recorder (metrics.json)
         self.published = {}           # topic -> messages published (metrics.json "published")
         self.received = {}            # topic -> messages of this run received (controls, faults)
         self.scn = scn
@@ -182,7 +183,9 @@ class SimNode(Node):
         """Check state k, publish it, compute its true margins; or, while the MCAP recorder is
         more than recorder_window steps behind, leave that to when it has caught up."""
         if self.wait_for_recorder and k - self.recorded > self.window:
-            self.pending = (k, time.monotonic()) if self.pending is None else self.pending
+            if self.pending is None:
+                self.pending = (k, time.monotonic())
+                self.recorder_waits += 1
             return
         self.pending = None
         try:
@@ -266,7 +269,7 @@ class SimNode(Node):
         extra = {"wall_time_s": wall, "real_time_factor": steps * self.dt / wall if wall else None,
                  "steps_per_s": steps / wall if wall else None, "barrier_check_t0": checker.as_records(self.conds),
                  "foreign_runs": self.run.foreign,           # engine and run_id: the Recorder's head
-                 "published": self.published_counts()}
+                 "published": self.published_counts(), "recorder_waits": self.recorder_waits}
         return self.rec.write(self.out_dir, completed, reason, extra)
 
     def published_counts(self):
