@@ -104,7 +104,7 @@ def test_the_plan_names_every_node_its_namespace_and_parameters(tmp_path):
 def _entry_points(package):
     """console_scripts of src/<package>/setup.py: name -> module."""
     text = (ROOT / "src" / package / "setup.py").read_text()
-    return {m.group(1): m.group(2) for m in re.finditer(r'"([\w-]+) = ([\w.]+):main"', text)}
+    return {m.group(1): m.group(2) for m in re.finditer(r'"([\w-]+) = ([\w.]+):\w+"', text)}
 
 
 def test_every_planned_executable_is_the_module_blf_launch_runs(tmp_path):

@@ -18,8 +18,8 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "agent = blf_agent.agent_node:main",
-            "blf-agent = blf_agent.agent_node:main",
+            "agent = blf_agent.agent_node:run",
+            "blf-agent = blf_agent.agent_node:run",
             "smoke = blf_agent.smoke:main",
             "blf-topic = blf_agent.topic_tool:main",
         ],

@@ -47,9 +47,9 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "sim = blf_sim.sim_node:main",
-            "blf-sim = blf_sim.sim_node:main",
-            "bag = blf_sim.bag_node:main",
+            "sim = blf_sim.sim_node:run",
+            "blf-sim = blf_sim.sim_node:run",
+            "bag = blf_sim.bag_node:run",
             "relay = blf_sim.relay_node:main",
             "blf-launch = blf_sim.launch:main",
             "blf-bench = blf_sim.bench:main",

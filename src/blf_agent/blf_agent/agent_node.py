@@ -281,5 +281,11 @@ def _agent_id_hint(argv):
     return None
 
 
+def run():
+    """The console entry point (``ros2 run``): ``main()`` as ``python -m`` runs it (profiling,
+    output streams that never raise)."""
+    return profiled(main, "agent")
+
+
 if __name__ == "__main__":
-    sys.exit(profiled(main, "agent"))
+    sys.exit(run())

@@ -373,5 +373,11 @@ def main(args=None):
     return code
 
 
+def run():
+    """The console entry point (``ros2 run``): ``main()`` as ``python -m`` runs it (profiling,
+    output streams that never raise)."""
+    return profiled(main, "bag")
+
+
 if __name__ == "__main__":
-    sys.exit(profiled(main, "bag"))
+    sys.exit(run())
