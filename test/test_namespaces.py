@@ -154,17 +154,20 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
     out = tmp_path / "named"
     p = spawn([sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), str(topo), "--out", str(out),
                "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--step-timeout", "5", "--no-report",
-               "--set", "horizon=3"], cwd=ROOT)
+               "--set", "horizon=5"], cwd=ROOT)
+    from nav_msgs.msg import Path
     rclpy.init()
     node = rclpy.create_node("blf_test_names")
-    seen = set()
+    seen, trails = set(), []
+    node.create_subscription(Path, "/cf2/path", trails.append, 1)       # what RViz's trail display reads
     try:
         def look():
             rclpy.spin_once(node, timeout_sec=0.05)
             seen.update(t for t, _ in node.get_topic_names_and_types())
-            return p.poll() is not None or {f"/cf{a}/{k}" for a in (1, 2, 3)
-                                            for k in ("state", "consensus", "control", "pose")} <= seen
-        assert wait_until(look, 120), seen
+            return p.poll() is not None or ({f"/cf{a}/{k}" for a in (1, 2, 3)
+                                             for k in ("state", "consensus", "control", "pose")} <= seen
+                                            and len(trails) >= 2)
+        assert wait_until(look, 120), (seen, len(trails))
     finally:
         node.destroy_node()
         rclpy.try_shutdown()
@@ -173,13 +176,17 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
     agent_topics = {t for t in seen if t not in ("/rosout", "/parameter_events", "/clock") and not t.startswith("/blf/")}
     assert agent_topics and all(re.fullmatch(r"/cf[123]/(state|consensus|control|fault|pose|path)", t)
                                 for t in agent_topics), sorted(seen)
+    # the trail: poses of agent 2 in the world frame, in time order, growing
+    assert trails and trails[-1].header.frame_id == "world" and len(trails[-1].poses) > len(trails[0].poses)
+    stamps = [q.header.stamp.sec + q.header.stamp.nanosec * 1e-9 for q in trails[-1].poses]
+    assert stamps == sorted(stamps) and all(q.header.frame_id == "world" for q in trails[-1].poses)
     # the agents' nodes live in the namespaces
     log = (out / "logs" / "blf_agent_2.log").read_text()
     assert "topics /cf2/..." in log and "/cf1/consensus, /cf3/consensus" in log, log
     # bit for bit the default run (the offline engine equals the ROS run: test_ros_system)
     ref = tmp_path / "default"
     code = spawn([sys.executable, "-c", "import sys; from blf_core.cli import run_main; sys.exit(run_main())",
-                  str(CFG / "s1_distributed.yaml"), "--out", str(ref), "--set", "horizon=3", "--no-report"], cwd=ROOT)
+                  str(CFG / "s1_distributed.yaml"), "--out", str(ref), "--set", "horizon=5", "--no-report"], cwd=ROOT)
     rc2, o2, e2 = communicate(code, 120)
     assert rc2 == 0, o2 + e2
     assert (out / "timeseries.csv").read_bytes() == (ref / "timeseries.csv").read_bytes()
