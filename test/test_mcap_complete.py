@@ -61,6 +61,9 @@ def test_every_published_message_is_in_the_file(long_run):
                 assert timestamp == msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
                 if conn.msgtype.endswith("ConsensusState"):
                     assert len(msg.q_alpha2) == 3 and len(msg.q_alpha4) == 6
+            elif conn.msgtype == "visualization_msgs/msg/MarkerArray":
+                stamp = msg.markers[0].header.stamp                # markers: their own simulated time
+                assert timestamp == stamp.sec * 10 ** 9 + stamp.nanosec
         assert seen == {t: n for t, n in counts.items() if n}
     # the comparison is in metrics.json and the summary
     check = m["mcap"]

@@ -212,3 +212,33 @@ def test_use_sim_time_changes_nothing_but_the_nodes_clocks(tmp_path):
     rc2, o2, e2 = communicate(code, 120)
     assert rc2 == 0, o2 + e2
     assert (out / "timeseries.csv").read_bytes() == (ref / "timeseries.csv").read_bytes()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+@pytest.mark.parametrize("module, extra", [
+    ("blf_sim.sim_node", ["-p", "out_dir:={tmp}/run"]),
+    ("blf_agent.agent_node", ["-p", "agent_id:=1"]),
+    ("blf_sim.bag_node", ["-p", "mcap_file:={tmp}/run.mcap"]),
+])
+def test_a_node_refuses_a_parameter_it_does_not_declare(tmp_path, module, extra):
+    """``-p horizon:=5.0`` is a scenario key, not a parameter: rclpy would ignore it and run
+    the scenario's horizon; the nodes say so and exit 2 before anything is written."""
+    cmd = [sys.executable, "-m", module, "--ros-args", "-p", "scenario:=s1_distributed", "-p", "horizon:=5.0",
+           *[a.format(tmp=tmp_path) for a in extra]]
+    rc, out, err = communicate(spawn(cmd, cwd=tmp_path), 60)
+    assert rc == 2, out + err
+    assert "parameter horizon: not a parameter of node /" in err and "overrides:=['horizon=VALUE']" in err, err
+    assert "Traceback" not in err and not (tmp_path / "run").exists() and not (tmp_path / "run.mcap").exists()
+
+
+@pytest.mark.ros
+@pytest.mark.timeout(120)
+def test_the_recorder_makes_its_folder_and_names_an_unwritable_one(tmp_path):
+    blocker = tmp_path / "file"
+    blocker.write_text("")
+    cmd = [sys.executable, "-m", "blf_sim.bag_node", "--ros-args", "-p", "scenario:=s1_distributed",
+           "-p", f"mcap_file:={blocker}/sub/run.mcap"]
+    rc, out, err = communicate(spawn(cmd, cwd=tmp_path), 60)
+    assert rc == 2 and err.strip().startswith(f"blf_bag: error: parameter mcap_file: cannot write {blocker}/sub/"), err
+    assert "Traceback" not in err

@@ -454,7 +454,7 @@ def test_missing_path_and_missing_package_are_config_errors(fake_install, monkey
     from blf_ros.share import find_scenario, find_topology
     with pytest.raises(ConfigError, match=r"scenario file not found: 'nowhere/alpha.yaml'.*alpha, beta"):
         find_scenario("nowhere/alpha.yaml")
-    with pytest.raises(ConfigError, match=r"available topology names: topology_ring9"):
+    with pytest.raises(ConfigError, match=r"available topology names: ring9"):
         find_topology("ring5")
     with pytest.raises(ConfigError, match="empty"):
         find_scenario("")

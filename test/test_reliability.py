@@ -105,6 +105,7 @@ BAD_LAUNCH = [
     (["config/s1_distributed.yaml", "config/missing_topology.yaml"], "topology file not found"),
     (["config/s1_distributed.yaml", "--set", "gains.kb_1=2"], "unknown key(s) ['kb_1']"),
     (["config/s1_printed_distributed.yaml"], "refusing to run"),
+    (["config/s1_centralized.yaml"], "is a 'centralized' scenario, but the ROS swarm runs only the distributed"),
     (["config/s1_distributed.yaml", "--agents-per-process", "0"], "--agents-per-process: must be >= 1, got 0"),
     (["config/s1_distributed.yaml", "--domain-id", "abc"], "--domain-id: expected a number 0..232 or 'auto', got 'abc'"),
     (["config/s1_distributed.yaml", "--domain-id", "300"], "--domain-id: must be in 0..232, got 300"),
@@ -114,7 +115,7 @@ BAD_LAUNCH = [
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize("args,expect", BAD_LAUNCH, ids=["no_scenario", "no_topology", "typo", "infeasible",
+@pytest.mark.parametrize("args,expect", BAD_LAUNCH, ids=["no_scenario", "no_topology", "typo", "infeasible", "centralized",
                                                          "no_agents_per_process", "domain_not_a_number",
                                                          "domain_out_of_range", "negative_timeout", "nan_grace"])
 def test_launcher_rejects_bad_input_before_starting_anything(tmp_path, args, expect):

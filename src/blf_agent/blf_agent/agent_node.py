@@ -67,6 +67,7 @@ class AgentNode(Node):
         if self.aid not in scn.graph.agent_ids:
             raise ConfigError(f"parameter agent_id: {self.aid} is not in topology.agent_ids "
                               f"{list(scn.graph.agent_ids)}")
+        ri.refuse_undeclared(self)
         self.scn = scn
         ns = ri.agent_namespace(self, scn.graph.name(self.aid))
         swarm = ri.SwarmTopics(scn.graph, ri.parent(ns))

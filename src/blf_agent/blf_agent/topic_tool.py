@@ -1,7 +1,7 @@
 """``blf-topic``: a small rclpy stand-in for ``ros2 topic`` where ros2cli is not installed.
 
     blf-topic list                         # topics and types seen on the domain
-    blf-topic echo /blf/agent_2/consensus  # print messages as YAML documents (--count N)
+    blf-topic echo /agent_2/consensus  # print messages as YAML documents (--count N)
     blf-topic hz /clock                    # rate every second until Ctrl-C (--window N, --duration S)
 
 On a real ROS 2 install use ``ros2 topic list|echo|hz`` instead: same topics.
@@ -148,7 +148,7 @@ def build_parser():
     e = sub.add_parser("echo", help="print the messages of TOPIC as YAML documents",
                        description="Print the messages of TOPIC as YAML documents separated by '---', "
                                    "until --count messages, Ctrl-C or --timeout.")
-    e.add_argument("topic", type=_topic_name, help="topic name, e.g. /blf/agent_2/consensus")
+    e.add_argument("topic", type=_topic_name, help="topic name, e.g. /agent_2/consensus")
     e.add_argument("--count", type=_count, default=0, metavar="N",
                    help="stop after N messages; exit 1 if fewer arrive within --timeout (default 0: until "
                         "Ctrl-C or --timeout)")

@@ -409,7 +409,7 @@ class Scenario:
         }
 
 
-def load_scenario(path, sets=None, mode=None, topology=None):
+def load_scenario(path, sets=None, mode=None, topology=None, require_mode=None):
     """Read, override and validate a scenario file: the one loader of blf-run, blf-check,
     blf-launch and the nodes.
 
@@ -425,6 +425,9 @@ def load_scenario(path, sets=None, mode=None, topology=None):
         Replaces the scenario's topology: a ROS 2 parameter file (or a YAML with a
         top-level ``topology`` mapping), or the topology mapping itself
         (``agent_ids``, ``edges``/``adjacency``, ``weights``).
+    require_mode : str, optional
+        The only mode the caller runs (the ROS swarm: ``distributed``): a scenario of
+        another mode (after the overrides) is refused, naming both.
 
     Raises
     ------
@@ -433,6 +436,9 @@ def load_scenario(path, sets=None, mode=None, topology=None):
     """
     p = pathlib.Path(path)
     raw = apply_overrides(read_yaml(p, "scenario file"), sets)
+    if require_mode is not None and raw.get("mode", "distributed") != require_mode:
+        raise ConfigError(f"mode: {p} is a {raw.get('mode')!r} scenario, but the ROS swarm runs only the "
+                          f"{require_mode} controller: run it with blf-run, or set mode={require_mode}")
     topology_file = None
     if isinstance(topology, (str, pathlib.Path)):
         raw["topology"] = topology_from_params_yaml(read_yaml(topology, "topology file"), str(topology))

@@ -419,7 +419,7 @@ def fig_controls(r):
                             xycoords="axes fraction", ha="right", va="top", fontsize=7, color=REFERENCE_STYLE["color"])
     axs[0, 0].set_title("whole run, every sample")
     if zoom:
-        axs[0, 1].set_title(f"after the start-up (t >= {t0:g} s), zoomed: every sample of that time")
+        axs[0, 1].set_title(f"t >= {t0:g} s (after the start-up), zoomed")
         axs[0, 1].set_xlim(t0, r.t[-1])
     for ax in axs[-1]:
         ax.set_xlabel("t [s]")

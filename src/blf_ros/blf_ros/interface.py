@@ -212,6 +212,26 @@ def optional(node, name):
         return None
 
 
+def refuse_undeclared(node):
+    """Refuse parameters given to *node* (``-p``, a params file) that it does not declare.
+
+    rclpy ignores them silently, so ``-p horizon:=5.0`` (a scenario key, not a node
+    parameter) would run the scenario's horizon unchanged. Called by every node once
+    it has declared all of its parameters.
+
+    Raises
+    ------
+    ConfigError naming the first unknown parameter and how scenario keys are set.
+    """
+    given = getattr(node, "_parameter_overrides", {})          # rclpy keeps no public list of them
+    unknown = sorted(set(given) - set(node._parameters))
+    if unknown:
+        raise ConfigError(f"parameter {unknown[0]}: not a parameter of node {node.get_fully_qualified_name()}"
+                          + (f" (nor {', '.join(unknown[1:4])})" if len(unknown) > 1 else "")
+                          + f"; a scenario key is set with -p \"overrides:=['{unknown[0]}=VALUE']\" (as blf-run "
+                          "--set), a gain with -p gains.NAME:=VALUE")
+
+
 def declare_run_parameters(node):
     """Declare the parameters every blf node reads and build the validated Scenario.
 
@@ -269,7 +289,7 @@ def declare_run_parameters(node):
         v = optional(node, f"topology.{key}")
         if v is not None:
             topo[key] = list(v)
-    scn = cfg.load_scenario(path, overrides, mode="distributed", topology=topo or None)
+    scn = cfg.load_scenario(path, overrides, topology=topo or None, require_mode="distributed")
     timeout = float(node.get_parameter("step_timeout").value)
     depth = int(node.get_parameter("qos_depth").value)
     return scn, timeout, depth, int(node.get_parameter("run_id").value) or None

@@ -145,7 +145,8 @@ def _names(kind, folder=None):
         names = available(kind, folder)
     except ConfigError as exc:
         return f"none ({exc})"
-    return ", ".join(names) or "none"
+    prefix = KINDS[kind][1]           # topology_ring4.yaml is given as ring4
+    return ", ".join(n[len(prefix):] if prefix and n.startswith(prefix) else n for n in names) or "none"
 
 
 def find_scenario(name_or_path):

@@ -113,10 +113,12 @@ def _status_run(data):
         return None
 
 
-STAMPED = {"blf_swarm_msgs/msg/AgentState", "blf_swarm_msgs/msg/ConsensusState", "blf_swarm_msgs/msg/AgentControl",
-           "geometry_msgs/msg/PoseStamped", "rosgraph_msgs/msg/Clock"}
-"""Types whose CDR bytes start with a builtin_interfaces/Time (a Header's stamp, or Clock's clock):
-their simulated time is the MCAP log time."""
+STAMP_OFFSET = {"blf_swarm_msgs/msg/AgentState": 4, "blf_swarm_msgs/msg/ConsensusState": 4,
+                "blf_swarm_msgs/msg/AgentControl": 4, "geometry_msgs/msg/PoseStamped": 4,
+                "rosgraph_msgs/msg/Clock": 4, "visualization_msgs/msg/MarkerArray": 8}
+"""Where the CDR bytes of a type hold a builtin_interfaces/Time (after the 4-byte encapsulation
+header: a Header's stamp, Clock's clock; in a MarkerArray, after the sequence length, the first
+marker's stamp): that simulated time is the message's MCAP log time."""
 _TIME = struct.Struct("<iI")
 
 _DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}      # RMW_DURATION_INFINITE
@@ -168,13 +170,18 @@ class BagNode(Node):
                       "blf_swarm_msgs/msg/AgentControl": bw.CONTROL_WIRE,
                       "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n)}
         self.declare_parameter("mcap_file", "", ri.describe("output .mcap file"))
+        ri.refuse_undeclared(self)
         path = self.get_parameter("mcap_file").value
         if not path:
             raise ConfigError("parameter mcap_file: not set (-p mcap_file:=runs/NAME/run.mcap)")
         from mcap.writer import CompressionType, Writer
         self.path = pathlib.Path(path)
         self.tmp = self.path.with_name("." + self.path.name + ".tmp")
-        self.f = open(self.tmp, "wb")
+        try:
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+            self.f = open(self.tmp, "wb")
+        except OSError as exc:
+            raise ConfigError(f"parameter mcap_file: cannot write {self.tmp}: {exc.strerror or exc}") from None
         self.w = Writer(self.f, compression=CompressionType.ZSTD)
         self.w.start(profile="ros2", library="blf-swarm")
         self.count = 0
@@ -237,8 +244,9 @@ class BagNode(Node):
             return
         if self.write_error is not None:
             return
-        if tname in STAMPED and len(data) >= 12:
-            sec, nsec = _TIME.unpack_from(data, 4)
+        at = STAMP_OFFSET.get(tname)
+        if at is not None and len(data) >= at + 8:
+            sec, nsec = _TIME.unpack_from(data, at)
             self.sim_ns = max(self.sim_ns, sec * 1_000_000_000 + nsec)
             log_time = sec * 1_000_000_000 + nsec
         else:

@@ -193,9 +193,10 @@ def mcap_lines(check, path, bag):
         return
     topics = check["topics"]
     expected = sum(t["expected"] for t in topics.values())
+    used = sum(1 for t in topics.values() if t["expected"])        # fault topics usually carry none
     if not check["lost"]:
         yield (f"  mcap: {path}: every published message recorded ({check['recorded']} messages, "
-               f"{len(topics)} topics; Foxglove, PlotJuggler, ros2 bag)")
+               f"{used} topics; Foxglove, PlotJuggler, ros2 bag)")
         return
     yield f"  mcap: {path}: {expected - check['lost']} of {expected} published messages recorded"
     for topic, t in topics.items():

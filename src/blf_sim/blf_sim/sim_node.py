@@ -70,6 +70,7 @@ class SimNode(Node):
             "the recorder has it)", imin=0, imax=10 ** 6))
         self.declare_parameter("trail_length", 1000, ri.describe(
             "poses in each agent's nav_msgs/Path trail (one every viz_every steps)", imin=1, imax=10 ** 6))
+        ri.refuse_undeclared(self)
         self.out_dir = self.get_parameter("out_dir").value
         if not self.out_dir:
             raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
