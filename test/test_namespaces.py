@@ -154,12 +154,14 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
     out = tmp_path / "named"
     p = spawn([sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), str(topo), "--out", str(out),
                "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--step-timeout", "5", "--no-report",
-               "--set", "horizon=5"], cwd=ROOT)
+               "--set", "horizon=20"], cwd=ROOT)
     from nav_msgs.msg import Path
     rclpy.init()
     node = rclpy.create_node("blf_test_names")
     seen, trails = set(), []
-    node.create_subscription(Path, "/cf2/path", trails.append, 1)       # what RViz's trail display reads
+    # what RViz's trail display reads; this node is discovered by the simulator a second or so after
+    # it starts (no node waits for it), so the run is long enough for several trails
+    node.create_subscription(Path, "/cf2/path", trails.append, 1)
     try:
         def look():
             rclpy.spin_once(node, timeout_sec=0.05)
@@ -186,7 +188,7 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
     # bit for bit the default run (the offline engine equals the ROS run: test_ros_system)
     ref = tmp_path / "default"
     code = spawn([sys.executable, "-c", "import sys; from blf_core.cli import run_main; sys.exit(run_main())",
-                  str(CFG / "s1_distributed.yaml"), "--out", str(ref), "--set", "horizon=5", "--no-report"], cwd=ROOT)
+                  str(CFG / "s1_distributed.yaml"), "--out", str(ref), "--set", "horizon=20", "--no-report"], cwd=ROOT)
     rc2, o2, e2 = communicate(code, 120)
     assert rc2 == 0, o2 + e2
     assert (out / "timeseries.csv").read_bytes() == (ref / "timeseries.csv").read_bytes()
