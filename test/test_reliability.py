@@ -274,10 +274,40 @@ def test_qos_events_report_a_vanished_neighbour_before_the_timeout(tmp_path):
         assert log.index(events[0]) < log.index("timed out after 4.0 s")     # reported before the timeout
 
 
-def relay(pfile, agents, delay, drop_every):
+def relay(pfile, agents, delay, drop_every, *extra):
     return spawn([sys.executable, "-m", "blf_sim.relay_node", "--ros-args", "-p", f"agents:={agents}",
                   "-p", "prefix:=/blf_relay", "-p", f"delay_s:={delay}", "-p", f"drop_every:={drop_every}",
-                  "-p", "watchdog:=1.0"])
+                  "-p", "watchdog:=1.0", *extra])
+
+
+@pytest.mark.timeout(180)
+def test_random_delays_that_reorder_messages_leave_the_result_unchanged(tmp_path):
+    """Delays uniform in 0..20 ms, drawn per message (the neighbours' messages of a step arrive
+    in any order, each late by its own delay): the lockstep waits for each, and the record is
+    the offline run's bit for bit."""
+    from blf_core.config import load_scenario
+    from blf_core.engine import run
+    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 5.0, ["horizon=1"])
+    r = relay(pfile, [1, 2, 3], 0.0, 0, "-p", "delay_model:=uniform:0.0,0.02", "-p", "seed:=11")
+    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
+                                        ["-p", "startup_timeout:=60.0"])
+    try:
+        code = communicate(sim, 120)[0]
+    finally:
+        for p in list(agents.values()) + [sim, r]:
+            stop(p)
+    assert code == 0, sim_log.read_text()[-1500:]
+    run(load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"]), tmp_path / "offline", progress=False)
+    a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(tmp_path / "offline" / "timeseries.csv", delimiter=",", skiprows=1)
+    assert np.array_equal(a, b, equal_nan=True)
+
+
+@pytest.mark.timeout(120)
+def test_relay_refuses_a_bad_link_model(tmp_path):
+    rc, out, err = communicate(relay(None, [1], 0.0, 0, "-p", "loss_model:=ge:0.5"), 60)
+    assert rc == 2 and "blf_relay: error: loss 'ge:0.5': expected 2 or 3 or 4 comma-separated numbers" in err, err
+    assert "Traceback" not in err
 
 
 @pytest.mark.timeout(180)

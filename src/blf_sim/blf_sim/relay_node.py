@@ -1,10 +1,16 @@
-"""Fault-injecting relay for tests and studies: delays or drops consensus messages.
+"""Fault-injecting relay for tests and studies: delays, reorders or drops consensus messages.
 
 Subscribes ``<swarm>/<name>/consensus`` of the given agents (``<swarm>``: the
 relay's namespace; names from ``names``, default ``agent_<id>``) and republishes
-each message on ``<prefix>/<name>/consensus`` after ``delay_s`` seconds, dropping
-every ``drop_every``-th message of each agent (0: none; 40 drops steps 39, 79, ...). Agents started with
-``-p consensus_prefix:=<prefix>`` then hear their neighbours only through it.
+each message on ``<prefix>/<name>/consensus`` after a delay: ``delay_s`` seconds,
+or one drawn from ``delay_model`` (``uniform:0.005,0.03``, ``normal:0.02,0.005``,
+``exponential:0.01``: :mod:`blf_core.links`; messages whose delays cross are
+republished out of order). It drops every ``drop_every``-th message of each agent
+(0: none; 40 drops steps 39, 79, ...) and those ``loss_model`` loses
+(``bernoulli:0.05``, Gilbert-Elliott ``ge:0.01,0.3``). Each agent's link has its
+own generator from ``seed``, so a seed fixes which messages are delayed how much
+and which are lost. Agents started with ``-p consensus_prefix:=<prefix>`` then hear
+their neighbours only through it.
 
 Defined behaviour of the swarm (tests in test_reliability.py): a delay shorter
 than the agents' step_timeout only slows the lockstep, the results stay bit for
@@ -12,16 +18,19 @@ bit the same; a dropped message (reliable QoS would have retransmitted it, the
 relay does not) stops the run within step_timeout with a message naming the
 agent, the neighbour and the step.
 """
+import heapq
+import itertools
 import sys
 import time
-from collections import deque
 
 import rclpy
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
+from blf_core.errors import BlfError
 from blf_core.graph import default_name
+from blf_core.links import Delay, Loss, link_seeds
 from blf_ros import interface as ri
 from blf_ros.runtime import node_arguments, wall_timer
 from blf_swarm_msgs.msg import ConsensusState
@@ -37,6 +46,13 @@ class RelayNode(Node):
         self.declare_parameter("delay_s", 0.0, ri.describe("delay of every message, s", 0.0, 60.0))
         self.declare_parameter("drop_every", 0, ri.describe("drop every n-th message (0: none)", imin=0,
                                                          imax=10 ** 9))
+        self.declare_parameter("delay_model", "", ri.describe(
+            "delay distribution of each message (blf_core.links: fixed:D, uniform:LO,HI, normal:MEAN,STD, "
+            "exponential:MEAN; empty: delay_s)"))
+        self.declare_parameter("loss_model", "", ri.describe(
+            "losses (blf_core.links: bernoulli:P, ge:P,R[,H,K]; empty: none besides drop_every)"))
+        self.declare_parameter("seed", 0, ri.describe("seed of the links' delays and losses", imin=0,
+                                                      imax=2 ** 63 - 1))
         self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
         self.declare_parameter("watchdog", 5.0, ri.describe(
             "deadline / liveliness lease offered, s: at most what the agents request (step_timeout / 2, "
@@ -49,10 +65,16 @@ class RelayNode(Node):
         prefix = self.get_parameter("prefix").value
         self.delay = float(self.get_parameter("delay_s").value)
         self.drop_every = int(self.get_parameter("drop_every").value)
+        delay_spec = self.get_parameter("delay_model").value or f"fixed:{self.delay!r}"
+        loss_spec = self.get_parameter("loss_model").value
+        seeds = link_seeds(self.get_parameter("seed").value, 2 * len(names))
+        self.delays = {a: Delay(delay_spec, seeds[2 * k]) for k, a in enumerate(ids)}
+        self.losses = {a: Loss(loss_spec, seeds[2 * k + 1]) for k, a in enumerate(ids)}
+        self.order = itertools.count()       # ties of the delivery time keep the arrival order
         depth = int(self.get_parameter("qos_depth").value)
         qos_in = ri.lockstep_qos(depth, reader=True)
         qos_out = ri.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))
-        self.queue = deque()
+        self.queue = []                      # heap of (due time, arrival number, publisher, message)
         self.count = {}
         self.dropped = []
         for name in names:
@@ -60,43 +82,55 @@ class RelayNode(Node):
             self.create_subscription(ConsensusState, ri.join(ns, name, "consensus"),
                                      lambda m, pub=pub: self.on_msg(pub, m), qos_in)
         wall_timer(self, 0.001, self.flush)
-        self.get_logger().info(f"relaying consensus of agents {ids} to {prefix} with delay {self.delay} s, "
-                               f"dropping every {self.drop_every or 'no'} message")
+        self.get_logger().info(f"relaying consensus of agents {ids} to {prefix}: delay {delay_spec}, losses "
+                               f"{loss_spec or 'none'}, dropping every {self.drop_every or 'no'} message "
+                               f"(seed {self.get_parameter('seed').value})")
 
     def on_msg(self, pub, m):
-        n = self.count[m.agent_id] = self.count.get(m.agent_id, 0) + 1
-        if self.drop_every and n % self.drop_every == 0:
-            self.dropped.append((m.agent_id, m.step))
-            self.get_logger().warning(f"dropped consensus of agent {m.agent_id} step {m.step}")
+        a = m.agent_id
+        n = self.count[a] = self.count.get(a, 0) + 1
+        link_loss = a in self.losses and self.losses[a].lost()
+        if (self.drop_every and n % self.drop_every == 0) or link_loss:
+            self.dropped.append((a, m.step))
+            if len(self.dropped) <= 20:
+                self.get_logger().warning(f"dropped consensus of agent {a} step {m.step}"
+                                          + (" (and from now on not every loss is logged)"
+                                             if len(self.dropped) == 20 else ""))
             return
-        self.queue.append((time.monotonic() + self.delay, pub, m))
+        delay = self.delays[a].sample() if a in self.delays else self.delay
+        heapq.heappush(self.queue, (time.monotonic() + delay, next(self.order), pub, m))
         self.flush()
 
     def flush(self):
         now = time.monotonic()
         while self.queue and self.queue[0][0] <= now:
-            _, pub, m = self.queue.popleft()
+            _, _, pub, m = heapq.heappop(self.queue)
             pub.publish(m)
 
 
 def main(args=None):
     argv = sys.argv if args is None else args
     ap, own = node_arguments(argv, "relay", "The fault-injecting relay of consensus messages: republishes the "
-                             "given agents' consensus topics under another prefix, delayed or with some dropped "
+                             "given agents' consensus topics under another prefix, delayed (fixed or random, so also "
+                             "reordered) or with some dropped "
                              "(for tests and studies; runs until Ctrl-C).")
     ap.parse_args(own)
     rclpy.init(args=argv)
     node = None
+    code = 0
     try:
         node = RelayNode()
         rclpy.spin(node)
+    except BlfError as exc:
+        print(f"blf_relay: error: {exc}", file=sys.stderr)
+        code = 2
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
         if node is not None:
             node.destroy_node()
         rclpy.try_shutdown()
-    return 0
+    return code
 
 
 if __name__ == "__main__":
