@@ -122,3 +122,69 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
     # nothing of the test network is left
     left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert f"blf{tag}" not in left
+
+
+def add_loss(ns, percent):
+    """An nftables rule in namespace *ns*: every UDP datagram it sends on eth0 is dropped with
+    probability *percent* %, before the wire (the DDS stack sees real lost datagrams). The
+    table lives in the namespace and goes with it."""
+    sh("ip", "netns", "exec", ns, "nft", "add", "table", "inet", "blfloss")
+    sh("ip", "netns", "exec", ns, "nft", "add", "chain", "inet", "blfloss", "out",
+       "{ type filter hook output priority 0 ; }")
+    sh("ip", "netns", "exec", ns, "nft", "add", "rule", "inet", "blfloss", "out", "oifname", "eth0",
+       "meta", "l4proto", "udp", "numgen", "random", "mod", "1000", "<", str(int(percent * 10)), "counter", "drop")
+
+
+def dropped(ns):
+    out = subprocess.run(["ip", "netns", "exec", ns, "nft", "list", "chain", "inet", "blfloss", "out"],
+                         capture_output=True, text=True, timeout=30).stdout
+    return sum(int(n) for n in __import__("re").findall(r"counter packets (\d+)", out))
+
+
+@pytest.mark.timeout(400)
+@pytest.mark.skipif(shutil.which("nft") is None, reason="nftables not installed (apt-get install nftables)")
+def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_path):
+    """1 % of every host's UDP datagrams dropped by nftables on its link (this kernel has no
+    netem): reliable DDS retransmits what was lost, the lockstep only waits, and the record
+    equals the single-host run bit for bit."""
+    from blf_core.config import load_scenario
+    from blf_core.engine import run
+    scn = load_scenario(CFG / "s1_distributed.yaml", ["horizon=0.5"])
+    pfile = tmp_path / "params.yaml"
+    pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
+        "scenario": str(CFG / "s1_distributed.yaml"), "overrides": ["horizon=0.5"], "step_timeout": 30.0,
+        "topology": scn.graph.to_dict()}}}))
+    env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+    hosts = ["sim", "a1", "a2", "a3"]
+    tag = f"{(os.getpid() + 1) % 10000}"
+    procs = []
+    with Network(tag, hosts) as net:
+        for ns in net.hosts.values():
+            add_loss(ns, 1.0)
+        t0 = time.monotonic()
+        try:
+            sim = net.run("sim", [sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
+                                  "-p", f"out_dir:={tmp_path / 'run'}", "-p", "startup_timeout:=120.0"], env,
+                          tmp_path / "sim.log")
+            procs.append(sim)
+            for a in scn.graph.agent_ids:
+                procs.append(net.run(f"a{a}", [sys.executable, "-m", "blf_agent.agent_node", "--ros-args",
+                                               "--params-file", str(pfile), "-p", f"agent_id:={a}"], env,
+                                     tmp_path / f"agent{a}.log"))
+            code = communicate(sim, 330)[0]
+            for p in procs[1:]:
+                communicate(p, 30)
+        finally:
+            for p in procs:
+                stop(p)
+        wall = time.monotonic() - t0
+        lost = {h: dropped(ns) for h, ns in net.hosts.items()}
+    print(f"datagrams dropped on the links: {lost}; run {wall:.1f} s")
+    assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
+    assert sum(lost.values()) > 0, lost                # the rule did drop datagrams of the run
+    run(scn, tmp_path / "offline", progress=False)
+    a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(tmp_path / "offline" / "timeseries.csv", delimiter=",", skiprows=1)
+    assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+    left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert f"blf{tag}" not in left
