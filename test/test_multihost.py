@@ -73,10 +73,40 @@ class Network:
                      stderr=subprocess.STDOUT)
 
 
+def run_swarm(net, scn, pfile, tmp_path, env, timeout):
+    """The simulator and one agent per host of *net*, started in their namespaces; waits at
+    most *timeout* s for the simulator, stops every process; returns its exit code."""
+    procs = []
+    try:
+        sim = net.run("sim", [sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
+                              "-p", f"out_dir:={tmp_path / 'run'}", "-p", f"startup_timeout:={float(timeout) / 2}"],
+                      env, tmp_path / "sim.log")
+        procs.append(sim)
+        for a in scn.graph.agent_ids:
+            procs.append(net.run(f"a{a}", [sys.executable, "-m", "blf_agent.agent_node", "--ros-args",
+                                           "--params-file", str(pfile), "-p", f"agent_id:={a}"], env,
+                                 tmp_path / f"agent{a}.log"))
+        code = communicate(sim, timeout)[0]
+        for p in procs[1:]:
+            communicate(p, 30)
+        return code
+    finally:
+        for p in procs:
+            stop(p)
+
+
+def equals_offline(scn, tmp_path):
+    """The run record in tmp_path/run equals the offline run of *scn* bit for bit."""
+    from blf_core.engine import run
+    run(scn, tmp_path / "offline", progress=False)
+    a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
+    b = np.loadtxt(tmp_path / "offline" / "timeseries.csv", delimiter=",", skiprows=1)
+    return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+
+
 @pytest.mark.timeout(300)
 def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
     from blf_core.config import load_scenario
-    from blf_core.engine import run
     scn = load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"])
     pfile = tmp_path / "params.yaml"
     pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
@@ -85,27 +115,14 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     hosts = ["sim", "a1", "a2", "a3"]
     tag = f"{os.getpid() % 10000}"
-    procs = []
     with Network(tag, hosts) as net:
         pcap = tmp_path / "bridge.pcap"
         cap = spawn(["ip", "netns", "exec", net.switch, "tcpdump", "-i", "br0", "-n", "-U", "-w", str(pcap),
                      "udp and portrange 7400-32767"])
         wait_for_line(cap, "listening on br0", 30)     # attached before any traffic starts
         try:
-            sim = net.run("sim", [sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
-                                  "-p", f"out_dir:={tmp_path / 'run'}", "-p", "startup_timeout:=90.0"], env,
-                          tmp_path / "sim.log")
-            procs.append(sim)
-            for a in scn.graph.agent_ids:
-                procs.append(net.run(f"a{a}", [sys.executable, "-m", "blf_agent.agent_node", "--ros-args",
-                                               "--params-file", str(pfile), "-p", f"agent_id:={a}"], env,
-                                     tmp_path / f"agent{a}.log"))
-            code = communicate(sim, 200)[0]
-            for p in procs[1:]:
-                communicate(p, 30)
+            code = run_swarm(net, scn, pfile, tmp_path, env, 200)
         finally:
-            for p in procs:
-                stop(p)
             time.sleep(0.5)
             stop(cap)
         assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
@@ -115,10 +132,7 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
     # every host sent RTPS traffic over the links (not shared memory)
     assert set(seen) == set(hosts), seen
     assert all(n > 50 for n in seen.values()), seen
-    run(scn, tmp_path / "offline", progress=False)
-    a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
-    b = np.loadtxt(tmp_path / "offline" / "timeseries.csv", delimiter=",", skiprows=1)
-    assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+    assert equals_offline(scn, tmp_path)
     # nothing of the test network is left
     left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert f"blf{tag}" not in left
@@ -148,7 +162,6 @@ def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_pat
     netem): reliable DDS retransmits what was lost, the lockstep only waits, and the record
     equals the single-host run bit for bit."""
     from blf_core.config import load_scenario
-    from blf_core.engine import run
     scn = load_scenario(CFG / "s1_distributed.yaml", ["horizon=0.5"])
     pfile = tmp_path / "params.yaml"
     pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
@@ -157,34 +170,16 @@ def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_pat
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     hosts = ["sim", "a1", "a2", "a3"]
     tag = f"{(os.getpid() + 1) % 10000}"
-    procs = []
     with Network(tag, hosts) as net:
         for ns in net.hosts.values():
             add_loss(ns, 1.0)
         t0 = time.monotonic()
-        try:
-            sim = net.run("sim", [sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
-                                  "-p", f"out_dir:={tmp_path / 'run'}", "-p", "startup_timeout:=120.0"], env,
-                          tmp_path / "sim.log")
-            procs.append(sim)
-            for a in scn.graph.agent_ids:
-                procs.append(net.run(f"a{a}", [sys.executable, "-m", "blf_agent.agent_node", "--ros-args",
-                                               "--params-file", str(pfile), "-p", f"agent_id:={a}"], env,
-                                     tmp_path / f"agent{a}.log"))
-            code = communicate(sim, 330)[0]
-            for p in procs[1:]:
-                communicate(p, 30)
-        finally:
-            for p in procs:
-                stop(p)
+        code = run_swarm(net, scn, pfile, tmp_path, env, 330)
         wall = time.monotonic() - t0
         lost = {h: dropped(ns) for h, ns in net.hosts.items()}
     print(f"datagrams dropped on the links: {lost}; run {wall:.1f} s")
     assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
     assert sum(lost.values()) > 0, lost                # the rule did drop datagrams of the run
-    run(scn, tmp_path / "offline", progress=False)
-    a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
-    b = np.loadtxt(tmp_path / "offline" / "timeseries.csv", delimiter=",", skiprows=1)
-    assert a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+    assert equals_offline(scn, tmp_path)
     left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert f"blf{tag}" not in left

@@ -280,15 +280,14 @@ def relay(pfile, agents, delay, drop_every, *extra):
                   "-p", "watchdog:=1.0", *extra])
 
 
-@pytest.mark.timeout(180)
-def test_random_delays_that_reorder_messages_leave_the_result_unchanged(tmp_path):
-    """Delays uniform in 0..20 ms, drawn per message (the neighbours' messages of a step arrive
-    in any order, each late by its own delay): the lockstep waits for each, and the record is
-    the offline run's bit for bit."""
+def relayed_run(tmp_path, delay, *relay_args):
+    """A 1 s run of scenario 1 whose agents hear each other only through the relay (delay_s
+    *delay*, *relay_args*); returns (simulator exit code, its log, metrics, the record equals
+    the offline run's bit for bit)."""
     from blf_core.config import load_scenario
     from blf_core.engine import run
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 5.0, ["horizon=1"])
-    r = relay(pfile, [1, 2, 3], 0.0, 0, "-p", "delay_model:=uniform:0.0,0.02", "-p", "seed:=11")
+    r = relay(pfile, [1, 2, 3], delay, 0, *relay_args)
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
                                         ["-p", "startup_timeout:=60.0"])
     try:
@@ -296,11 +295,23 @@ def test_random_delays_that_reorder_messages_leave_the_result_unchanged(tmp_path
     finally:
         for p in list(agents.values()) + [sim, r]:
             stop(p)
-    assert code == 0, sim_log.read_text()[-1500:]
+    if code != 0:
+        return code, sim_log.read_text()[-1500:], None, False
     run(load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"]), tmp_path / "offline", progress=False)
     a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
     b = np.loadtxt(tmp_path / "offline" / "timeseries.csv", delimiter=",", skiprows=1)
-    assert np.array_equal(a, b, equal_nan=True)
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    return code, sim_log.read_text()[-1500:], m, np.array_equal(a, b, equal_nan=True)
+
+
+@pytest.mark.timeout(180)
+def test_random_delays_that_reorder_messages_leave_the_result_unchanged(tmp_path):
+    """Delays uniform in 0..20 ms, drawn per message (the neighbours' messages of a step arrive
+    in any order, each late by its own delay): the lockstep waits for each, and the record is
+    the offline run's bit for bit."""
+    code, log, m, same = relayed_run(tmp_path, 0.0, "-p", "delay_model:=uniform:0.0,0.02", "-p", "seed:=11")
+    assert code == 0, log
+    assert m["completed"] and same
 
 
 @pytest.mark.timeout(120)
@@ -312,24 +323,10 @@ def test_relay_refuses_a_bad_link_model(tmp_path):
 
 @pytest.mark.timeout(180)
 def test_delayed_neighbour_messages_slow_the_run_but_not_its_result(tmp_path):
-    from blf_core.config import load_scenario
-    from blf_core.engine import run
-    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 5.0, ["horizon=1"])
-    r = relay(pfile, [1, 2, 3], 0.02, 0)
-    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
-                                        ["-p", "startup_timeout:=60.0"])
-    try:
-        code = communicate(sim, 120)[0]
-    finally:
-        for p in list(agents.values()) + [sim, r]:
-            stop(p)
-    assert code == 0, sim_log.read_text()[-1500:]
-    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    code, log, m, same = relayed_run(tmp_path, 0.02)
+    assert code == 0, log
     assert m["completed"] and m["steps_per_s"] < 1 / 0.02 * 1.1        # every step waited for the delay
-    run(load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"]), tmp_path / "offline", progress=False)
-    a = np.loadtxt(tmp_path / "run" / "timeseries.csv", delimiter=",", skiprows=1)
-    b = np.loadtxt(tmp_path / "offline" / "timeseries.csv", delimiter=",", skiprows=1)
-    assert np.array_equal(a, b, equal_nan=True)
+    assert same
 
 
 @pytest.mark.timeout(180)
