@@ -247,8 +247,8 @@ class BagNode(Node):
         at = STAMP_OFFSET.get(tname)
         if at is not None and len(data) >= at + 8:
             sec, nsec = _TIME.unpack_from(data, at)
-            self.sim_ns = max(self.sim_ns, sec * 1_000_000_000 + nsec)
             log_time = sec * 1_000_000_000 + nsec
+            self.sim_ns = max(self.sim_ns, log_time)
         else:
             log_time = self.sim_ns
         try:

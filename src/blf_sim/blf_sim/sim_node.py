@@ -86,10 +86,14 @@ class SimNode(Node):
         self.recorded = -1            # the recorder holds every lockstep message of steps <= this
         self.pending = None           # (step, since): the next step waits for the recorder
         self.recorder_waits = 0       # steps held back for the recorder (metrics.json)
-        self.published = {}           # topic -> messages published (metrics.json "published")
-        self.received = {}            # topic -> messages of this run received (controls, faults)
         self.scn = scn
         self.ids = list(scn.graph.agent_ids)
+        # what this run published and received (metrics.json "published"): counted by kind, named at the end
+        self.states_published = 0     # publish_states calls: one state per agent and one /clock each
+        self.markers_published = self.statuses_published = 0
+        self.poses_published = dict.fromkeys(self.ids, 0)
+        self.controls_received = dict.fromkeys(self.ids, 0)
+        self.faults_received = dict.fromkeys(self.ids, 0)
         self.K, self.dt = scn.steps, scn.dt
         self.plant = Plant(scn.x0, scn.params)
         kernels.warm_up()             # load the compiled kernels before the agents connect (not in step 0)
@@ -116,8 +120,7 @@ class SimNode(Node):
         for a in self.ids:
             self.create_subscription(AgentControl, tp.agent(a, "control"), self.on_control,
                                      ri.lockstep_qos(depth, reader=True), raw=True)
-            fault = tp.agent(a, "fault")
-            self.create_subscription(String, fault, lambda m, t=fault: self.on_fault(m, t), ri.STATUS_QOS)
+            self.create_subscription(String, tp.agent(a, "fault"), lambda m, a=a: self.on_fault(m, a), ri.STATUS_QOS)
         self.t_start = time.monotonic()
         self.wall0 = None
         self.next_report = 0
@@ -199,16 +202,12 @@ class SimNode(Node):
         except RunStopped as exc:
             self.stop(str(exc))
 
-    def _count(self, book, topic):
-        book[topic] = book.get(topic, 0) + 1
-
     def publish_states(self):
         k, x, t, run = self.step, self.plant.x, self.step * self.dt, self.run.run_id
         for i, a in enumerate(self.ids):
             self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i], run_id=run))
-            self._count(self.published, self.pub_state[a].topic_name)
         self.pub_clock.publish(bw.clock_cdr(t))
-        self._count(self.published, "/clock")
+        self.states_published += 1
         if k % self.viz_every == 0:
             self.publish_viz(t)
         if k >= self.next_report:
@@ -225,7 +224,7 @@ class SimNode(Node):
             return
         offer = self.lockstep.offer_control(k, a, (v, sat))
         if offer is Offer.ACCEPTED:
-            self._count(self.received, self.topics.agent(a, "control"))
+            self.controls_received[a] += 1
         if offer is not Offer.ACCEPTED or not self.lockstep.complete():
             return
         k, controls = self.lockstep.take()
@@ -244,7 +243,7 @@ class SimNode(Node):
 
     def publish_status(self, text):
         self.pub_status.publish(String(data=ri.tag(self.run.run_id, text)))
-        self._count(self.published, self.topics.status)
+        self.statuses_published += 1
 
     def on_recorder(self, m, topic):
         run, text = ri.untag(m.data)
@@ -256,10 +255,10 @@ class SimNode(Node):
                 if self.pending is not None and self.pending[0] - self.recorded <= self.window:
                     self.start_step(self.pending[0])
 
-    def on_fault(self, m, topic):
+    def on_fault(self, m, a):
         run, text = ri.untag(m.data)
-        if not self.done and self.run.ours(run, topic):
-            self._count(self.received, topic)
+        if not self.done and self.run.ours(run, self.topics.agent(a, "fault")):
+            self.faults_received[a] += 1
             self.stop(text)
 
     # -------------------------------------------------------------- end
@@ -279,15 +278,14 @@ class SimNode(Node):
         as many as its controls (an agent publishes consensus k before control k: a lower
         bound after a stop, exact for a completed run). The status count includes the
         final status, published after these metrics are written."""
-        out = dict(self.published)
+        tp = self.topics
+        out = {"/clock": self.states_published, tp.markers: self.markers_published,
+               tp.status: self.statuses_published + 1}                    # + 1: the final one
         for a in self.ids:
-            control = self.received.get(self.topics.agent(a, "control"), 0)
-            out[self.topics.agent(a, "control")] = control
-            out[self.topics.agent(a, "consensus")] = control
-            out[self.topics.agent(a, "fault")] = self.received.get(self.topics.agent(a, "fault"), 0)
-            out.setdefault(self.topics.agent(a, "pose"), 0)
-        out.setdefault(self.topics.markers, 0)
-        out[self.topics.status] = out.get(self.topics.status, 0) + 1      # the final one
+            out.update({tp.agent(a, "state"): self.states_published, tp.agent(a, "pose"): self.poses_published[a],
+                        tp.agent(a, "control"): self.controls_received[a],
+                        tp.agent(a, "consensus"): self.controls_received[a],
+                        tp.agent(a, "fault"): self.faults_received[a]})
         return dict(sorted(out.items()))
 
     def finish(self):
@@ -323,7 +321,7 @@ class SimNode(Node):
         for a in poses:
             i = self.index[a]
             self.pub_pose[a].publish(_pose(stamp, x[i, 0:3], x[i, 6:9]))
-            self._count(self.published, self.pub_pose[a].topic_name)
+            self.poses_published[a] += 1
         for a in paths:
             i = self.index[a]
             path = Path()
@@ -352,7 +350,7 @@ class SimNode(Node):
                              Point(x=float(x[j, 0]), y=float(x[j, 1]), z=float(x[j, 2]))]
         arr.markers = [desired, edges]
         self.pub_markers.publish(arr)
-        self._count(self.published, self.topics.markers)
+        self.markers_published += 1
 
 
 FRAME = "world"
