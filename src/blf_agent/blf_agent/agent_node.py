@@ -20,7 +20,6 @@ Exit codes (as every blf command and node): 0 after the control of the last step
 (of every hosted agent), 1 when the run stopped (barrier, numerical fault,
 timeout, simulator stopped, SIGINT/SIGTERM), 2 on bad parameters.
 """
-import argparse
 import sys
 from collections import deque
 
@@ -42,7 +41,7 @@ from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, profiled, wall_timer
+from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, node_arguments, profiled, wall_timer
 
 
 class AgentNode(Node):
@@ -220,14 +219,12 @@ class AgentNode(Node):
 def main(args=None):
     argv = sys.argv if args is None else args
     rclpy.init(args=argv)
-    ap = argparse.ArgumentParser(prog="agent", description="The agent node of one quadcopter (or several, "
-                                 "with --agents): the distributed BLF controller, configured by ROS parameters "
-                                 "(exit 0 completed, 1 stopped, 2 bad parameters).",
-                                 epilog="ROS parameters: --ros-args -p NAME:=VALUE, --params-file FILE (the module's "
-                                        "docstring lists them).")
+    ap, own = node_arguments(argv, "agent", "The agent node of one quadcopter (or several, with --agents): the "
+                             "distributed BLF controller, configured by ROS parameters (exit 0 completed, 1 stopped, "
+                             "2 bad parameters).")
     ap.add_argument("--agents", help="comma-separated agent ids to host in this process, one node each "
                                      "(default: the agent_id parameter)")
-    opts = ap.parse_args(rclpy.utilities.remove_ros_args(argv)[1:])
+    opts = ap.parse_args(own)
     nodes = []
     code = 0
     ex = make_executor()

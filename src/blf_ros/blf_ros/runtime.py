@@ -37,8 +37,10 @@ def node_arguments(argv, prog, description):
     import argparse
     from rclpy.utilities import remove_ros_args
     ap = argparse.ArgumentParser(prog=prog, description=description,
-                                 epilog="ROS parameters: --ros-args -p NAME:=VALUE, --params-file FILE "
-                                        "(the module's docstring lists them).")
+                                 epilog="ROS parameters: --ros-args -p NAME:=VALUE, --params-file FILE; the "
+                                        "ones every node reads are documented in blf_ros/interface.py "
+                                        "(declare_run_parameters), a node's own where its module declares them "
+                                        "(ros2 param describe, with BLF_PARAM_SERVICES=1).")
     return ap, remove_ros_args(argv)[1:]
 
 
