@@ -73,6 +73,18 @@ class Network:
                      stderr=subprocess.STDOUT)
 
 
+def swarm_params(tmp_path, horizon, step_timeout):
+    """Scenario 1 over *horizon* s and its shared parameter file (as blf-launch writes it, run id 0:
+    the simulator draws one); returns (Scenario, path)."""
+    from blf_core.config import load_scenario
+    from blf_sim.plan import shared_parameters
+    sets = [f"horizon={horizon}"]
+    scn = load_scenario(CFG / "s1_distributed.yaml", sets)
+    pfile = tmp_path / "params.yaml"
+    pfile.write_text(yaml.safe_dump(shared_parameters(scn, CFG / "s1_distributed.yaml", 0, step_timeout, sets)))
+    return scn, pfile
+
+
 def run_swarm(net, scn, pfile, tmp_path, env, timeout):
     """The simulator and one agent per host of *net*, started in their namespaces; waits at
     most *timeout* s for the simulator, stops every process; returns its exit code."""
@@ -106,12 +118,7 @@ def equals_offline(scn, tmp_path):
 
 @pytest.mark.timeout(300)
 def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
-    from blf_core.config import load_scenario
-    scn = load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"])
-    pfile = tmp_path / "params.yaml"
-    pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "scenario": str(CFG / "s1_distributed.yaml"), "overrides": ["horizon=1"], "step_timeout": 20.0,
-        "topology": scn.graph.to_dict()}}}))
+    scn, pfile = swarm_params(tmp_path, 1, 20.0)
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     hosts = ["sim", "a1", "a2", "a3"]
     tag = f"{os.getpid() % 10000}"
@@ -161,12 +168,7 @@ def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_pat
     """1 % of every host's UDP datagrams dropped by nftables on its link (this kernel has no
     netem): reliable DDS retransmits what was lost, the lockstep only waits, and the record
     equals the single-host run bit for bit."""
-    from blf_core.config import load_scenario
-    scn = load_scenario(CFG / "s1_distributed.yaml", ["horizon=0.5"])
-    pfile = tmp_path / "params.yaml"
-    pfile.write_text(yaml.safe_dump({"/**": {"ros__parameters": {
-        "scenario": str(CFG / "s1_distributed.yaml"), "overrides": ["horizon=0.5"], "step_timeout": 30.0,
-        "topology": scn.graph.to_dict()}}}))
+    scn, pfile = swarm_params(tmp_path, 0.5, 30.0)
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     hosts = ["sim", "a1", "a2", "a3"]
     tag = f"{(os.getpid() + 1) % 10000}"

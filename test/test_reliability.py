@@ -19,15 +19,12 @@ pytestmark = [pytest.mark.ros]
 
 
 def params_file(tmp, scenario, timeout, sets=(), run_id=None):
+    """The shared parameter file blf-launch would write (run id 0, the default: the simulator draws one)."""
     from blf_core.config import load_scenario
+    from blf_sim.plan import shared_parameters
     scn = load_scenario(CFG / scenario, list(sets))
     p = tmp / "params.yaml"
-    params = {"scenario": str(CFG / scenario), "step_timeout": float(timeout), "topology": scn.graph.to_dict()}
-    if sets:
-        params["overrides"] = list(sets)
-    if run_id is not None:
-        params["run_id"] = int(run_id)            # as blf-launch writes it
-    p.write_text(yaml.safe_dump({"/**": {"ros__parameters": params}}))
+    p.write_text(yaml.safe_dump(shared_parameters(scn, CFG / scenario, run_id or 0, timeout, sets)))
     return p, scn
 
 
