@@ -67,13 +67,19 @@ def run_main(argv=None):
     ap.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress")
     ap.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md (blf-report does them)")
+    ap.add_argument("--timing", choices=["lockstep", "async"],
+                    help="lockstep (default): every agent waits for its neighbours' messages of the step; async: "
+                         "every agent on its own clock over links that delay and drop (the scenario's timing: "
+                         "section, e.g. --set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; "
+                         "blf_core/timing.py lists the keys)")
     args = ap.parse_args(argv)
     from .config import load_scenario
     from .engine import run
     try:
         if not args.out.strip():
             raise BlfError("--out: an empty path (give a directory)")
-        scn = load_scenario(args.scenario, args.set, args.mode)
+        sets = list(args.set) + ([f"timing.mode={args.timing}"] if args.timing else [])
+        scn = load_scenario(args.scenario, sets, args.mode)
         out = pathlib.Path(args.out)
         with _sigterm_as_interrupt():
             m = run(scn, out, progress=args.progress, force=args.force)

@@ -19,6 +19,7 @@ A scenario is one YAML file (see ``config/*.yaml``)::
             k1: 1, k2: 1, k3: 1, k4: 1, k5: 1, k6: 1, max_tilt: 0.5}
     params: {mass: 1.47, ...}      # optional: one mapping for all agents, or a list of N
     metrics: {settling_tolerance: 0.05, steady_window: 5.0}
+    timing: {mode: lockstep}       # optional: agents on their own clocks (blf_core.timing)
 
 Every key is checked: unknown keys (typos), wrong types, non-finite numbers
 and out-of-range values raise :class:`ConfigError` naming the key and the value.
@@ -33,12 +34,13 @@ import numpy as np
 import yaml
 
 from . import graph as graph_mod
+from . import timing as timing_mod
 from . import trajectory as traj_mod
 from .errors import ConfigError, short_repr
 from .params import QuadParams
 
 TOP_KEYS = {"name", "description", "mode", "dt", "horizon", "topology", "trajectory", "initial",
-            "gains", "params", "metrics"}
+            "gains", "params", "metrics", "timing"}
 MODES = ("centralized", "distributed", "backstepping", "finite_time")
 BLF_MODES = ("centralized", "distributed")
 INITIAL_KEYS = ("X1", "X2", "X3", "X4", "x5", "x6")
@@ -316,6 +318,10 @@ class Scenario:
         self.gains = self._gains(raw["gains"])
         self.params = self._params(raw.get("params"), n)
         self.metrics = self._metrics(raw.get("metrics", {}))
+        self.timing = timing_mod.parse(raw.get("timing"), self.dt)
+        if self.timing.asynchronous and self.mode != "distributed":
+            raise ConfigError(f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
+                              f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)")
         if self.mode == "distributed" and self.dt * self.graph.lambda_max >= 2.0:
             raise ConfigError(f"dt: dt * lambda_max(L) = {self.dt * self.graph.lambda_max:.4g} >= 2: the discrete "
                               "consensus filters (forward Euler of eq. 1) diverge; use a smaller dt")
@@ -405,6 +411,7 @@ class Scenario:
             "params": [asdict(p) for p in self.params] if len({id(p) for p in self.params}) > 1
             else asdict(self.params[0]),
             "metrics": dict(self.metrics),
+            "timing": self.timing.as_dict(),
             "agents": n,
         }
 

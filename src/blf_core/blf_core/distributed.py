@@ -133,6 +133,7 @@ class Agent(_AgentBase):
         self.wv = np.ascontiguousarray(self.w, dtype=float)
         self.u = np.zeros(4)
         self.D = np.zeros(kn.D_LEN)
+        self.R = np.zeros(kn.state_len(n))    # the filter rates of the last control
 
     @property
     def q_alpha2(self):
@@ -183,7 +184,7 @@ class Agent(_AgentBase):
 
     def _control(self):
         code, value = kn.agent_control(self.i, self.x, self.vd, self.ad, self.me, self.nb, self.wv, self.lam,
-                                       self.V, self.cols, self.P, self.S, self.u, self.D)
+                                       self.V, self.cols, self.P, self.S, self.u, self.D, self.R)
         if code != kn.OK:
             raise_fault(code, value, self.step, self.step * self.dt, self.who())
         self.last = diag_dict(self.D)

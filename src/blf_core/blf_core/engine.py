@@ -57,6 +57,9 @@ class InfeasibleStart(BlfError):
 def run(scn, out_dir, progress=None, force=False, log=None):
     """Run a scenario offline and write its record into *out_dir*; returns metrics.
 
+    The scenario's ``timing.mode`` picks the protocol: the lockstep here, or ``async``
+    (:func:`blf_core.asynchronous.run`).
+
     Parameters
     ----------
     scn : config.Scenario
@@ -69,6 +72,12 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     log : callable, optional
         Receives the run's warnings and stop reason as lines (default: stderr).
     """
+    if scn.timing.mode == "async":
+        from . import asynchronous
+        return asynchronous.run(scn, out_dir, progress=progress, force=force, log=log)
+    if scn.timing.mode == "realtime":
+        raise BlfError("timing.mode: 'realtime' is the ROS swarm's mode (blf-launch --timing realtime); offline, "
+                       "the same protocol runs as 'async' (blf-run --timing async)")
     log = log or (lambda s: print(s, file=sys.stderr))
     blf = scn.mode not in BASELINES          # the baselines have no barriers: margins are only recorded
     conds = checker.check(scn)

@@ -59,7 +59,7 @@ def warm_up():
     ml, sl = msg_len(n), state_len(n)
     agent_publish(0, 1, z(12), z(3), z(3), z(sl), z(ml))
     agent_control(0, z(12), z(3), z(3), z(ml), z((1, ml)), np.ones(1), lam, V, np.array([0, 1], dtype=np.int64),
-                  P, z(sl), z(4), z(D_LEN))
+                  P, z(sl), z(4), z(D_LEN), z(sl))
     swarm_control(0, np.arange(1, n + 1, dtype=np.int64), z((n, 12)), z((n, 3)), z((n, 3)), z((n, 3)), z((n, ml)),
                   z((n, sl)), np.array([0, 1, 3, 4], dtype=np.int64), np.array([1, 0, 2, 1], dtype=np.int64),
                   np.ones(4), lam, V, np.tile(P, (n, 1)), z((n, 4)), z((n, D_LEN)))

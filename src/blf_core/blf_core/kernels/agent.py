@@ -15,8 +15,9 @@ from .jit import kernel
 from .layout import (BAD_AB1, BAD_AB3, BAD_AB5, BAD_AE1, BAD_AE3, D_AB1, D_AB3, D_AB5, D_AE1, D_AE3, D_ALPHA2,
                      D_ALPHA4, D_SAT, D_X5D, GAIN_K1, GAIN_K2, GAIN_K3, GAIN_K4, GAIN_K5, GAIN_K6, GAIN_KB1,
                      GAIN_KB3, GAIN_KB5, GAIN_KE1, GAIN_KE3, GAIN_TILT, GAINS_LEN, M_E1, M_E1D, M_E3, M_E3D, M_ID,
-                     M_QA2, M_QAB1, M_QAB3, M_QAE1, M_QAE3, M_RAE1, M_RAE3, M_STEP, OK, P_DT, P_GAINS, P_N, P_YAW,
-                     PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3, S_RAE1, S_RAE3, THRUST_NOT_POSITIVE)
+                     M_QA2, M_QAB1, M_QAB3, M_QAE1, M_QAE3, M_RAE1, M_RAE3, M_STEP, OK, P_DT, P_GAINS, P_H1, P_H2,
+                     P_N, P_YAW, PLANT_LEN, PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3, S_RAE1,
+                     S_RAE3, THRUST_NOT_POSITIVE)
 from .translation import desired_angles, virtual_input_axis
 
 
@@ -58,7 +59,7 @@ def estimates_fault(ab1, ae1, ab3, ae3):
 
 
 @kernel
-def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
+def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     """Control of agent index i at step k; advances its state S to k + 1.
 
     Parameters
@@ -75,6 +76,7 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
     P : (P_LEN,)       parameters (layout.agent_params);  S : (state_len,) state, updated on success
     u_out : (4,)       [u1, tau_phi, tau_theta, tau_psi], N and N m
     D : (D_LEN,)       diagnostics
+    R : (state_len,)   receives the filter rates qdot(k) in S's layout (S advanced by P[P_DT] R)
 
     Returns
     -------
@@ -82,9 +84,8 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
     """
     n, nf, dt = int(P[P_N]), P[P_N], P[P_DT]
     K = P[P_GAINS:P_GAINS + GAINS_LEN]
-    pp = P[PLANT_P:]
+    pp = P[PLANT_P:PLANT_P + PLANT_LEN]
     e1, e1d, e3x, e3y = me[M_E1], me[M_E1D], me[M_E3], me[M_E3 + 1]
-    R = np.empty(S.shape[0])                # qdot of the filter states, in S's layout
     # ---- Table 1 steps 1-2 (a_b1, a_e1) and Section IV-B.1 (a_b3, a_e3)
     ab1, ab1d, dq_ab1 = tracking_margin(w, me, nb, M_E1, M_E1D, 1, M_QAB1, S[S_QAB1], K[GAIN_KB1], nf)
     ae1, ae1d, dq_ae1, r_ae1 = formation_margin(w, me, nb, M_E1, M_E1D, 1, M_QAE1, M_RAE1, S[S_QAE1],
@@ -134,7 +135,7 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D):
         return BAD_AB5, ab5
     A6 = np.empty(3)
     u_out[0] = u1
-    attitude_control(x, x5d, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, dt, S, A6, u_out[1:])
+    attitude_control(x, x5d, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, P[P_H1], P[P_H2], S, A6, u_out[1:])
     # ---- diagnostics, then advance the state to k + 1
     D[D_AB1], D[D_AE1], D[D_AB3], D[D_AE3] = ab1, ae1, ab3, ae3
     D[D_ALPHA2], D[D_ALPHA4], D[D_ALPHA4 + 1] = alpha2, alpha4x, alpha4y
@@ -156,6 +157,7 @@ def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, lam, V, P, U, D
     calls. Returns (code, agent index, value): OK, -1, 0.0 or the first agent's failed check.
     """
     n = X.shape[0]
+    R = np.empty(S.shape[1])
     for i in range(n):
         agent_publish(step, ids[i], X[i], PD[i], VD[i], S[i], MSG[i])
     for i in range(n):
@@ -166,7 +168,7 @@ def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, lam, V, P, U, D
         for j in range(b - a):
             nb[j] = MSG[nbr[a + j]]
             cols[j + 1] = nbr[a + j]
-        code, value = agent_control(i, X[i], VD[i], AD[i], MSG[i], nb, W[a:b], lam, V, cols, P[i], S[i], U[i], D[i])
+        code, value = agent_control(i, X[i], VD[i], AD[i], MSG[i], nb, W[a:b], lam, V, cols, P[i], S[i], U[i], D[i], R)
         if code != OK:
             return code, i, value
     return OK, -1, 0.0

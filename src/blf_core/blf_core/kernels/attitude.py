@@ -2,8 +2,9 @@
 eq. 49 with g(x5)^T; docs/DERIVATIONS.md). Readable twin: :class:`blf_core.laws.AttitudeController`.
 
 x5 = [phi, theta, psi] (rad) and x6 = [p, q, r] (rad/s) are x[6:9] and x[9:12] of the
-state row; xdot_5d and Adot_6 are backward differences over dt from the samples kept in
-the agent state (S_X5D1, S_X5D2, S_A61, S_A62, S_COUNT).
+state row; xdot_5d and Adot_6 are backward differences from the samples kept in the agent
+state (S_X5D1, S_X5D2, S_A61, S_A62, S_COUNT) over the elapsed times h1 (since the previous
+sample) and h2 (between the two before); the lockstep has h1 = h2 = dt.
 """
 import math
 
@@ -15,14 +16,27 @@ from .plant import omega_r, rate_drift
 
 
 @kernel
-def backward_difference(v, prev, prev2, count, dt, out):
-    """d/dt of a 3-vector v from its *count* previous samples prev, prev2 (laws.BackwardDifference:
-    second order once two exist, first order with one, 0 at the first sample)."""
+def backward_difference(v, prev, prev2, count, h1, h2, out):
+    """d/dt of a 3-vector v from its *count* previous samples prev (h1 s before v) and prev2
+    (h2 s before prev) (laws.BackwardDifference: second order once two exist, first order
+    with one, 0 at the first sample).
+
+    Equal steps h1 = h2 = h: (3 v - 4 prev + prev2) / (2 h). Unequal steps (an asynchronous
+    agent's ticks): the second-order formula of the parabola through the three samples,
+    ``(2 h1 + h2) / (h1 (h1 + h2)) v - (h1 + h2) / (h1 h2) prev + h1 / (h2 (h1 + h2)) prev2``,
+    which is the equal-step one for h1 = h2 (docs/DERIVATIONS.md, "Elapsed time")."""
+    uniform = h1 == h2
+    c0 = (2.0 * h1 + h2) / (h1 * (h1 + h2))
+    c1 = (h1 + h2) / (h1 * h2)
+    c2 = h1 / (h2 * (h1 + h2))
     for c in range(3):
         if count >= 2.0:
-            out[c] = (3.0 * v[c] - 4.0 * prev[c] + prev2[c]) / (2.0 * dt)
+            if uniform:
+                out[c] = (3.0 * v[c] - 4.0 * prev[c] + prev2[c]) / (2.0 * h1)
+            else:
+                out[c] = c0 * v[c] - c1 * prev[c] + c2 * prev2[c]
         elif count == 1.0:
-            out[c] = (v[c] - prev[c]) / dt
+            out[c] = (v[c] - prev[c]) / h1
         else:
             out[c] = 0.0
 
@@ -67,16 +81,17 @@ def torques(x, e5, ab5, A6, A6_dot, om, k6, pp, out):
 
 
 @kernel
-def attitude_control(x, x5d, e5, ab5, k5, k6, pp, dt, S, A6, out):
+def attitude_control(x, x5d, e5, ab5, k5, k6, pp, h1, h2, S, A6, out):
     """Torques (3,) of eqs. (45)-(49) into *out* for the desired attitude x5d (3,), given
     e5 and a_b5 > 0 (attitude_margin); A6 (3,) receives eq. (45)'s value. Omega_r comes
-    from the previous input in S, the backward differences from S's samples (S is only read)."""
+    from the previous input in S, the backward differences from S's samples over the elapsed
+    times h1, h2 s (backward_difference; S is only read)."""
     x5d_dot = np.empty(3)
     cnt = S[S_COUNT]
-    backward_difference(x5d, S[S_X5D1:S_X5D1 + 3], S[S_X5D2:S_X5D2 + 3], cnt, dt, x5d_dot)
+    backward_difference(x5d, S[S_X5D1:S_X5D1 + 3], S[S_X5D2:S_X5D2 + 3], cnt, h1, h2, x5d_dot)
     virtual_rates(x, x5d_dot, e5, k5 * ab5, A6)
     A6_dot = np.empty(3)
-    backward_difference(A6, S[S_A61:S_A61 + 3], S[S_A62:S_A62 + 3], cnt, dt, A6_dot)
+    backward_difference(A6, S[S_A61:S_A61 + 3], S[S_A62:S_A62 + 3], cnt, h1, h2, A6_dot)
     om = omega_r(S[S_PREV_U:S_PREV_U + 4], pp)
     torques(x, e5, ab5, A6, A6_dot, om, k6, pp, out)
 

@@ -12,8 +12,9 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
   :func:`blf_core.kernels.truth` read the same block);
 - plant parameters (``PLANT_LEN``): mass, a1..a5 and b of eq. (6), the mixer constants,
   offsets ``PP_*``, packed by :func:`plant_params`;
-- agent parameters (``P_LEN``): N, dt, psi_d, then the gains block at ``P_GAINS`` and the
-  plant block at ``PLANT_P``, packed by :func:`agent_params`;
+- agent parameters (``P_LEN``): N, dt, psi_d, then the gains block at ``P_GAINS``, the
+  plant block at ``PLANT_P`` and the elapsed times of the backward differences at
+  ``P_H1``, ``P_H2``, packed by :func:`agent_params`;
 - diagnostics (``D_LEN``): the estimates, alpha values, x5d, a_b5, saturation flag,
   offsets ``D_*``.
 
@@ -63,8 +64,10 @@ PP_MASS, PP_A1, PP_B, PP_KF, PP_KD, PP_ARM, PP_MIXER = 0, 1, 6, 9, 10, 11, 12   
 PLANT_LEN = 13
 
 P_N, P_DT, P_YAW, P_GAINS = 0, 1, 2, 3
-PLANT_P = P_GAINS + GAINS_LEN   # the plant's parameters are the slice P[PLANT_P:]
-P_LEN = PLANT_P + PLANT_LEN
+PLANT_P = P_GAINS + GAINS_LEN   # the plant's parameters start here (P[PLANT_P:PLANT_P + PLANT_LEN])
+P_H1 = PLANT_P + PLANT_LEN      # s since the previous control (backward differences, eqs. 45, 49)
+P_H2 = P_H1 + 1                 # s between the two controls before that
+P_LEN = P_H2 + 1
 
 
 def plant_params(pa, i):
@@ -76,9 +79,15 @@ def plant_params(pa, i):
 
 
 def agent_params(n, dt, gains, yaw_d, pa, i):
-    """Parameter vector (P_LEN,) of agent index i: N, dt (s), psi_d (rad), gains, plant."""
+    """Parameter vector (P_LEN,) of agent index i: N, dt (s), psi_d (rad), gains, plant, and the
+    backward differences' elapsed times h1 = h2 = dt.
+
+    P_DT is the step of the consensus filters' forward Euler (eq. 1) from this control to the
+    next; P_H1, P_H2 are the elapsed times of the last two intervals between controls. The
+    lockstep has all three equal to dt; the asynchronous agent (blf_core.asynchronous) writes
+    them per tick."""
     head = np.array([n, dt, yaw_d], dtype=float)
-    return np.concatenate([head, pack_gains(gains), plant_params(pa, i)])
+    return np.concatenate([head, pack_gains(gains), plant_params(pa, i), [dt, dt]])
 
 
 # ---------------------------------------------------------------- diagnostics, status codes

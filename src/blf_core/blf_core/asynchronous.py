@@ -1,0 +1,505 @@
+"""Agents on their own clocks: the asynchronous protocol, and its offline engine (``blf-run --timing async``).
+
+In the lockstep every agent waits for every neighbour's message of step k. Here
+nobody waits: each agent runs its control law on its own timer and uses the
+latest message it holds from each neighbour; the plant integrates on its own
+step with each agent's latest control held. The same classes serve the ROS
+real-time mode (``blf-launch --timing realtime``: the agent node drives an
+:class:`AsyncAgent` from its clock, the simulator node a :class:`HeldControls`)
+and the offline engine below (:func:`run`), which plays the same events in
+simulated time, deterministically for a seed.
+
+Time is integer nanoseconds. An event at t ns has the float time
+``k dt + r / 1e9`` (``(k, r) = divmod(t, dt_ns)``, :class:`TimeBase`), which is the
+lockstep's k dt at the record's rows.
+
+Events at one instant are ordered: the plant's state sample is delivered, every
+agent that ticks publishes its consensus row, rows sent with no delay are
+delivered, those agents compute their controls, controls sent with no delay are
+delivered, then the plant records the row (at multiples of dt) and integrates
+one physics step with the controls it holds. With no delays, every agent ticking
+at t = k dt and a physics step of dt, that is the lockstep's order, and the run
+equals the lockstep's bit for bit (test_async.py).
+
+Agent tick (:class:`AsyncAgent`), at its clock's time t:
+
+1. without a state of its own yet, nothing (counted as a skipped tick);
+2. publish: the consensus row from the latest own state (stamp t_s) with the
+   desired values of t_s (the errors of the sampled instant) and the filter states;
+3. control, once every neighbour has been heard from at least once (else a
+   skipped tick): with the latest row of each neighbour, however old (a row older
+   than ``stale_after`` is counted stale, and used: the law holds the last value);
+   the elapsed time h1 since the previous control (and h2 before it) feeds the
+   backward differences (eqs. 45, 49); the filters' forward Euler (eq. 1) steps
+   by the nominal period and the step is corrected at the next tick by the
+   elapsed time actually taken, so q advances by exactly h qdot per interval;
+   the local bound h d_i <= 1 of that step (d_i = sum_j a_ij; it implies
+   h lambda_max(L) <= 2) is checked per tick and violations are counted.
+
+Plant (:class:`HeldControls`): each agent's latest control (by the tick that
+made it) is held; a control older than ``control_timeout``, or none yet, is
+replaced by the fallback of a flight controller that lost its offboard link:
+level the attitude (PD on roll and pitch, rate damping on yaw) at hover thrust
+m g / (cos phi cos theta) (:func:`fallback_control`). Fallback steps are counted
+per agent.
+
+Links: each directed consensus link (i -> j) has its own delay and loss
+(``timing.delay``, ``timing.loss``; blf_core.links); the state link simulator ->
+agent and the control link agent -> simulator have delays only
+(``state_delay``, ``control_delay``). Rows whose delays cross arrive out of
+order; an agent keeps the newest by stamp.
+"""
+import heapq
+import math
+import sys
+import time
+
+import numpy as np
+
+from . import checker
+from . import kernels as kn
+from .distributed import Agent, raise_fault
+from .dynamics import Plant
+from .errors import RunStopped
+from .links import Delay, Loss
+from .params import G
+from .record import Recorder, _atomic_write, prepare_dir
+from .stepping import StepSequence
+from .timing import NS, periods_ns
+
+# event priorities at one instant (module docstring)
+STATE, PUBLISH, CONSENSUS, CONTROL, DELIVER = range(5)
+
+FALLBACK_KP, FALLBACK_KD = 16.0, 8.0
+"""Fallback attitude gains: roll and pitch as a critically damped 4 rad/s loop (1/s^2, 1/s)."""
+
+
+class TimeBase:
+    """Float seconds of integer ns times, anchored on the record step: ``k dt + r / 1e9``."""
+
+    def __init__(self, dt, dt_ns):
+        self.dt, self.dt_ns = float(dt), int(dt_ns)
+
+    def seconds(self, t_ns):
+        k, r = divmod(int(t_ns), self.dt_ns)
+        return k * self.dt + r / NS if r else k * self.dt
+
+
+def seeds(seed, n, n_links):
+    """The run's independent generator seeds: per agent a clock; per directed consensus link a
+    delay and a loss; per agent a state-link and a control-link delay (SeedSequence.spawn)."""
+    kids = np.random.SeedSequence([int(seed), 0x61737963]).spawn(n + 2 * n_links + 2 * n)
+    return {"clock": kids[:n], "delay": kids[n:n + n_links], "loss": kids[n + n_links:n + 2 * n_links],
+            "state": kids[n + 2 * n_links:2 * n + 2 * n_links], "control": kids[2 * n + 2 * n_links:]}
+
+
+def directed_links(graph):
+    """The directed consensus links (i, j) of *graph* by agent id, in a fixed order."""
+    return [(a, b) for a in graph.agent_ids for b in graph.neighbour_ids(a)]
+
+
+class Schedule:
+    """The tick times (ns) of one agent's timer.
+
+    Tick k is due at ``phase + round(k period / (1 + skew))`` and fires ``lateness`` later,
+    ``|N(0, jitter)|`` capped at half a period (a timer fires late, never early).
+    """
+
+    def __init__(self, period_ns, timing, seed):
+        rng = np.random.default_rng(seed)
+        self.period_ns = int(period_ns)
+        self.phase_ns = int(rng.integers(0, self.period_ns)) if timing.phase == "random" else 0
+        self.skew = float(rng.uniform(-timing.skew_ppm, timing.skew_ppm)) * 1e-6 if timing.skew_ppm else 0.0
+        self.jitter_ns = timing.jitter * NS
+        self.rng = rng
+        self.k = -1
+
+    def nominal(self, k):
+        if self.skew == 0.0:
+            return self.phase_ns + k * self.period_ns
+        return self.phase_ns + int(round(k * self.period_ns / (1.0 + self.skew)))
+
+    def next(self):
+        """(due time, firing time) of the next tick, ns."""
+        self.k += 1
+        due = self.nominal(self.k)
+        late = 0
+        if self.jitter_ns:
+            late = int(round(min(abs(self.rng.normal(0.0, self.jitter_ns)), self.period_ns / 2)))
+        return due, due + late
+
+
+def fallback_control(x, pa, i):
+    """The fallback input [u1, tau_phi, tau_theta, tau_psi] of agent index i in state x (12,): hover
+    thrust m g / (cos phi cos theta) (capped at 2 m g), torques I (-kp (phi, theta) - kd (p, q, r))
+    with no yaw angle term (yaw rate damped only)."""
+    c = math.cos(x[6]) * math.cos(x[7])
+    m = pa.m[i]
+    u1 = min(m * G / c, 2.0 * m * G) if c > 0.5 else 2.0 * m * G
+    I = (pa.Ixx[i], pa.Iyy[i], pa.Izz[i])
+    tp = I[0] * (-FALLBACK_KP * x[6] - FALLBACK_KD * x[9])
+    tt = I[1] * (-FALLBACK_KP * x[7] - FALLBACK_KD * x[10])
+    ty = I[2] * (-FALLBACK_KD * x[11])
+    return np.array([u1, tp, tt, ty])
+
+
+class AsyncAgent:
+    """The agent side of the asynchronous protocol around one :class:`distributed.Agent`
+    (module docstring, "Agent tick"). Used by the offline engine and the ROS agent node.
+
+    Parameters
+    ----------
+    agent : distributed.Agent
+    period_ns : int
+        The nominal control period (the filters' predicted Euler step).
+    stale_after_ns : int
+        A neighbour row older than this at a tick counts as stale.
+    timebase : TimeBase
+    """
+
+    def __init__(self, agent, period_ns, stale_after_ns, timebase):
+        self.agent = agent
+        self.id = agent.id
+        self.period_ns, self.stale_ns, self.tb = int(period_ns), int(stale_after_ns), timebase
+        self.x = None
+        self.state_ns = None                          # stamp of the held own state
+        deg = len(agent.nbr_ids)
+        self.slot = {j: k for k, j in enumerate(agent.nbr_ids)}
+        self.rows = np.zeros((deg, kn.msg_len(agent.n)))
+        self.row_ns = [None] * deg                    # stamp of each neighbour's held row
+        self.heard = 0
+        self.count = 0                                # controls computed
+        self.last_ns = None                           # time of the previous control
+        self.h_prev = None                            # the interval before it, s
+        self.step_taken = None                        # the Euler step the filters took at the previous control, s
+        self.wsum = float(np.sum(agent.wv))
+        self.skipped = 0
+        self.euler_exceeded = 0
+        self.published = False
+
+    # ------------------------------------------------------------------ inputs
+    def offer_state(self, stamp_ns, x):
+        """Hold the own state *x* (12,) sampled at *stamp_ns* if it is newer; returns whether held."""
+        if self.state_ns is not None and stamp_ns <= self.state_ns:
+            return False
+        self.x = np.array(x, dtype=float)
+        self.state_ns = int(stamp_ns)
+        return True
+
+    def offer_neighbour(self, sender, stamp_ns, row):
+        """Hold neighbour *sender*'s row (from kernels.M_E1 on, or a whole message row) stamped
+        *stamp_ns* if it is newer than the held one; returns whether held (False: older, or not a
+        neighbour)."""
+        k = self.slot.get(sender)
+        if k is None:
+            return False
+        held = self.row_ns[k]
+        if held is not None and stamp_ns <= held:
+            return False
+        if held is None:
+            self.heard += 1
+        r = np.asarray(row, dtype=float)
+        self.rows[k, kn.M_E1:] = r[kn.M_E1:] if r.shape[0] == self.rows.shape[1] else r
+        self.rows[k, kn.M_ID] = sender
+        self.row_ns[k] = int(stamp_ns)
+        return True
+
+    # ------------------------------------------------------------------ the tick
+    def publish(self, t_ns):
+        """The consensus message row (kernels.msg_len) of the tick at *t_ns*, or None without an
+        own state yet. The row is reused at the next call."""
+        a = self.agent
+        self.published = False
+        if self.x is None:
+            return None
+        a.step = self.count
+        a.x = self.x
+        ts = self.tb.seconds(self.state_ns)
+        pd, a.vd, a.ad = a.traj.agent(a.i, ts)
+        kn.agent_publish(self.count, a.id, self.x, pd, a.vd, a.S, a.me)
+        self.published = True
+        return a.me
+
+    def control(self, t_ns):
+        """The control of the tick at *t_ns* after :meth:`publish`: (u (4,), D, stats) or None (no
+        own state, or a neighbour never heard from). *stats*: dict of the tick (s): ``h`` elapsed
+        since the previous control, ``state_age``, ``nbr_age_max``, ``nbr_age_mean``, ``stale``.
+        Raises RunStopped (with the time) when a check of the law fails."""
+        a = self.agent
+        if not self.published or self.heard < len(self.row_ns):
+            self.skipped += 1
+            return None
+        P, S = a.P, a.S
+        nominal = self.period_ns / NS
+        if self.last_ns is None:
+            h1 = nominal
+        else:
+            h1 = (t_ns - self.last_ns) / NS
+            if h1 != self.step_taken:                  # the filters stepped by the prediction: correct
+                corr = h1 - self.step_taken
+                for c in (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3):
+                    S[c] += corr * a.R[c]
+                S[kn.S_QA2:] += corr * a.R[kn.S_QA2:]
+        h2 = h1 if self.h_prev is None else self.h_prev
+        if h1 * self.wsum > 1.0:
+            self.euler_exceeded += 1
+        P[kn.P_DT], P[kn.P_H1], P[kn.P_H2] = nominal, h1, h2
+        a.nb[:] = self.rows
+        a.nb[:, kn.M_STEP] = self.count
+        code, value = kn.agent_control(a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.lam, a.V, a.cols, P, S, a.u, a.D,
+                                       a.R)
+        if code != kn.OK:
+            raise_fault(code, value, self.count, self.tb.seconds(t_ns), a.who())
+        self.step_taken = nominal
+        self.h_prev, self.last_ns = h1, int(t_ns)
+        self.count += 1
+        ages = [(t_ns - s) / NS for s in self.row_ns]
+        stats = {"h": h1, "state_age": (t_ns - self.state_ns) / NS,
+                 "nbr_age_max": max(ages) if ages else 0.0,
+                 "nbr_age_mean": sum(ages) / len(ages) if ages else 0.0,
+                 "stale": sum(1 for g in ages if g * NS > self.stale_ns)}
+        return a.u, a.D, stats
+
+
+class HeldControls:
+    """The plant side of the asynchronous protocol: every agent's latest control, held, with the
+    fallback for a control that is missing or older than *timeout_ns* (module docstring).
+
+    Parameters
+    ----------
+    agent_ids : list of int
+    pa : dynamics.ParamArrays
+    timeout_ns : int
+    """
+
+    def __init__(self, agent_ids, pa, timeout_ns):
+        n = len(agent_ids)
+        self.ids = list(agent_ids)
+        self.index = {a: i for i, a in enumerate(self.ids)}
+        self.pa, self.timeout_ns = pa, int(timeout_ns)
+        self.U = np.zeros((n, 4))
+        self.D = np.full((n, kn.D_LEN), np.nan)
+        self.tick_ns = [None] * n                      # tick time of the held control
+        self.state_ns = [None] * n                     # stamp of the state it was computed from
+        self.fallback_steps = np.zeros(n, dtype=np.int64)
+        self.fallback_first = [None] * n
+        self.applied = np.zeros((n, 4))
+        self.falling = np.zeros(n, dtype=bool)
+
+    def offer(self, agent_id, tick_ns, u, D=None, state_ns=None):
+        """Hold agent *agent_id*'s control made at *tick_ns* if newer than the held one; returns whether held."""
+        i = self.index.get(agent_id)
+        if i is None or (self.tick_ns[i] is not None and tick_ns <= self.tick_ns[i]):
+            return False
+        self.U[i] = u
+        if D is not None:
+            self.D[i] = D
+        self.tick_ns[i], self.state_ns[i] = int(tick_ns), state_ns
+        return True
+
+    def controls(self, t_ns, x, t_s=None):
+        """The inputs (N, 4) to integrate with from *t_ns* on, for states x (N, 12): the held
+        controls, the fallback where one is missing or stale (counted; *t_s* names the time)."""
+        out = self.applied
+        for i, s in enumerate(self.tick_ns):
+            if s is not None and t_ns - s <= self.timeout_ns:
+                out[i] = self.U[i]
+                self.falling[i] = False
+                continue
+            out[i] = fallback_control(x[i], self.pa, i)
+            self.falling[i] = True
+            self.fallback_steps[i] += 1
+            if self.fallback_first[i] is None and s is not None:
+                self.fallback_first[i] = t_s if t_s is not None else t_ns / NS
+        return out
+
+
+TICK_COLS = ("agent", "t", "h", "lateness", "state_age", "latency", "nbr_age_max", "nbr_age_mean", "stale")
+TICK_UNITS = ("", "s", "s", "s", "s", "s", "s", "s", "neighbours")
+
+
+class TickLog:
+    """Every control tick of every agent (ticks.csv) and its summary (metrics.json ``timing``)."""
+
+    def __init__(self, agent_ids):
+        self.ids = list(agent_ids)
+        self.rows = []
+
+    def add(self, agent_id, t, lateness, stats, latency):
+        self.rows.append((agent_id, t, stats["h"], lateness, stats["state_age"], latency, stats["nbr_age_max"],
+                          stats["nbr_age_mean"], stats["stale"]))
+
+    def table(self):
+        return np.array(self.rows, dtype=float).reshape(-1, len(TICK_COLS))
+
+    def write(self, out_dir):
+        import io
+        text = io.StringIO()
+        text.write(",".join(TICK_COLS) + "\n")
+        np.savetxt(text, self.table(), delimiter=",", fmt="%.12g")
+        _atomic_write(out_dir / "ticks.csv", text.getvalue())
+
+    def summary(self, duration, nominal_rate, degree, extra=None):
+        """Per agent: achieved control rate (Hz), tick jitter |h - period| (ms), state-to-control
+        latency (ms), neighbour row ages (ms): p50 and p99; the stale fraction of the rows used."""
+        T = self.table()
+        out = {}
+        q = lambda v: {"p50": float(np.percentile(v, 50)) * 1e3, "p99": float(np.percentile(v, 99)) * 1e3} \
+            if len(v) else {"p50": None, "p99": None}  # noqa: E731
+        for a in self.ids:
+            r = T[T[:, 0] == a]
+            h = r[1:, 2] if len(r) > 1 else r[:0, 2]
+            lat = r[:, 5][np.isfinite(r[:, 5])]
+            out[str(a)] = {
+                "ticks": int(len(r)),
+                "control_rate_hz": len(r) / duration if duration > 0 else None,
+                "asked_rate_hz": nominal_rate,
+                "jitter_ms": q(np.abs(h - 1.0 / nominal_rate)),
+                "lateness_ms": q(r[:, 3]),
+                "latency_ms": q(lat),
+                "neighbour_age_ms": q(r[:, 7]),
+                "neighbour_age_max_ms": q(r[:, 6]),
+                "stale_fraction": float(r[:, 8].sum() / (len(r) * degree[a])) if len(r) and degree[a] else 0.0,
+            }
+            if extra and a in extra:
+                out[str(a)].update(extra[a])
+        return out
+
+
+def run(scn, out_dir, progress=None, force=False, log=None):
+    """Run a scenario offline with the asynchronous protocol (module docstring) and write its record
+    into *out_dir* (as :func:`blf_core.engine.run`, plus ``ticks.csv`` and metrics ``timing``)."""
+    from .engine import InfeasibleStart
+    log = log or (lambda s: print(s, file=sys.stderr))
+    tm = scn.timing
+    conds = checker.check(scn)
+    fail = checker.first_failure(conds)
+    if fail and not force:
+        raise InfeasibleStart(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
+    if fail:
+        log(f"warning: {fail}; running anyway (--force)")
+    prepare_dir(out_dir)
+    G_ = scn.graph
+    dt_ns, h_ns, period_ns = periods_ns(tm, scn.dt)
+    tb = TimeBase(scn.dt, dt_ns)
+    h = h_ns / NS
+    links = directed_links(G_)
+    sd = seeds(tm.seed, G_.n, len(links))
+    agents = [Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt) for i, a in enumerate(G_.agent_ids)]
+    aa = {a.id: AsyncAgent(a, period_ns, round(tm.stale_after * NS), tb) for a in agents}
+    clocks = {a: Schedule(period_ns, tm, sd["clock"][i]) for i, a in enumerate(G_.agent_ids)}
+    delay = {ln: Delay(tm.delay, sd["delay"][k]) for k, ln in enumerate(links)}
+    loss = {ln: Loss(tm.loss, sd["loss"][k]) for k, ln in enumerate(links)}
+    sdelay = {a: Delay(tm.state_delay, sd["state"][i]) for i, a in enumerate(G_.agent_ids)}
+    cdelay = {a: Delay(tm.control_delay, sd["control"][i]) for i, a in enumerate(G_.agent_ids)}
+    plant = Plant(scn.x0, scn.params)
+    held = HeldControls(G_.agent_ids, plant.pa, round(tm.control_timeout * NS))
+    rec = Recorder(scn, out_dir, head={"engine": "offline", "timing": "async"})
+    seq = StepSequence(scn, plant, rec, check_barriers=True)
+    ticks = TickLog(G_.agent_ids)
+    K = scn.steps
+    end_ns = K * dt_ns
+    heap, n_ev = [], 0
+    sent = lost = 0
+    due_of = {}
+
+    def push(t, pri, kind, payload):
+        nonlocal n_ev
+        heapq.heappush(heap, (t, pri, n_ev, kind, payload))
+        n_ev += 1
+
+    def to_ns(d):
+        return int(round(d * NS))
+
+    for a in G_.agent_ids:
+        due, fire = clocks[a].next()
+        due_of[a] = due
+        push(fire, PUBLISH, "tick", a)
+    show = progress if progress is not None else K >= 5000
+    bar = None
+    if show:
+        from tqdm import tqdm
+        bar = tqdm(total=K, unit="step", desc=f"{scn.name} [async]", file=sys.stderr, mininterval=0.5,
+                   dynamic_ncols=True)
+    per_row = dt_ns // h_ns
+    completed, reason, wall0 = False, None, time.perf_counter()
+    p = 0
+    try:
+        while True:
+            t = p * h_ns
+            row = p % per_row == 0
+            if row:
+                k = p // per_row
+                x = seq.begin(k)
+                for i, a in enumerate(G_.agent_ids):
+                    push(t + to_ns(sdelay[a].sample()), STATE, "state", (a, t, x[i].copy()))
+            while heap and heap[0][0] <= t:
+                te, _, _, kind, pay = heapq.heappop(heap)
+                if kind == "state":
+                    a, stamp, xs = pay
+                    aa[a].offer_state(stamp, xs)
+                elif kind == "tick":
+                    a = pay
+                    msg = aa[a].publish(te)
+                    if msg is not None:
+                        for j in G_.neighbour_ids(a):
+                            sent += 1
+                            if loss[(a, j)].lost():
+                                lost += 1
+                                continue
+                            push(te + to_ns(delay[(a, j)].sample()), CONSENSUS, "row", (j, a, te, msg.copy()))
+                    push(te, CONTROL, "control", a)
+                elif kind == "row":
+                    j, a, stamp, r = pay
+                    aa[j].offer_neighbour(a, stamp, r)
+                elif kind == "control":
+                    a = pay
+                    res = aa[a].control(te)
+                    if res is not None:
+                        u, D, st = res
+                        push(te + to_ns(cdelay[a].sample()), DELIVER, "deliver",
+                             (a, te, u.copy(), D.copy(), aa[a].state_ns, te - due_of[a], st))
+                    due, fire = clocks[a].next()
+                    due_of[a] = due
+                    push(fire, PUBLISH, "tick", a)
+                else:                                   # "deliver": the control reaches the plant
+                    a, tick, u, D, sns, late, st = pay
+                    held.offer(a, tick, u, D, sns)
+                    ticks.add(a, tb.seconds(tick), late / NS, st, (te - sns) / NS)
+            U = held.controls(t, plant.x, tb.seconds(t))
+            if row:
+                seq.observe(k)
+                seq.record(k, U, held.D)
+                if bar is not None and k:
+                    bar.update(1)
+                if k == K:
+                    break
+            plant.step(U, h)
+            p += 1
+        completed = True
+    except RunStopped as exc:
+        reason = str(exc)
+        log(f"run stopped: {reason}")
+    except KeyboardInterrupt:
+        reason = f"interrupted (Ctrl-C or SIGTERM) at step {rec.rows}"
+        log(reason)
+    finally:
+        if bar is not None:
+            bar.close()
+    wall = time.perf_counter() - wall0
+    duration = min(p * h_ns, end_ns) / NS
+    degree = {a: len(G_.neighbour_ids(a)) for a in G_.agent_ids}
+    extra = {a: {"skipped_ticks": aa[a].skipped, "euler_bound_exceeded": aa[a].euler_exceeded,
+                 "fallback_steps": int(held.fallback_steps[i]), "fallback_s": float(held.fallback_steps[i] * h),
+                 "clock_phase_ms": clocks[a].phase_ns / 1e6, "clock_skew_ppm": clocks[a].skew * 1e6}
+             for i, a in enumerate(G_.agent_ids)}
+    timing = {"mode": "async", "physics_step_s": h, "control_rate_hz": tm.control_rate,
+              "consensus": {"sent": sent, "lost": lost, "delay": tm.delay, "loss": tm.loss},
+              "agents": ticks.summary(duration, tm.control_rate, degree, extra), "settings": tm.as_dict()}
+    ticks.write(rec.out)
+    m = rec.write(out_dir, completed, reason, {"wall_time_s": wall,
+                                               "real_time_factor": duration / wall if wall > 0 else None,
+                                               "barrier_check_t0": checker.as_records(conds), "timing": timing})
+    if m.get("record_error") and m["record_error"] != reason:
+        log(f"run stopped: {m['record_error']}")
+    return m

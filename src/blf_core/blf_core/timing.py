@@ -1,0 +1,150 @@
+"""The ``timing:`` section of a scenario: lockstep, or agents on their own clocks.
+
+::
+
+    timing:
+      mode: lockstep         # lockstep (default) | async (blf-run) | realtime (blf-launch)
+      physics_step: 0.001    # s, RK4 step of the plant; divides dt
+      control_rate: 100.0    # Hz, each agent's timer (default 1 / dt)
+      phase: random          # random: each agent's first tick uniform in [0, period); zero: all at t = 0
+      jitter: 0.0            # s, scale of each tick's lateness (half-normal: |N(0, jitter)|, at most period / 2)
+      skew_ppm: 0.0          # each agent's clock rate off by a uniform draw in [-skew_ppm, skew_ppm] ppm
+      delay: fixed:0         # one-way delay of every consensus link (blf_core.links.Delay)
+      loss: none             # loss of every consensus link (blf_core.links.Loss)
+      state_delay: fixed:0   # simulator -> agent state link, offline only (in ROS it is what it is)
+      control_delay: fixed:0 # agent -> simulator control link, offline only
+      stale_after: 0.1       # s: a neighbour message older than this counts as stale
+      control_timeout: 0.1   # s: a control older than this is replaced by the fallback
+      seed: 0                # clocks, jitter, delays and losses of the run
+      rtf: 1.0               # real-time factor of the ROS real-time mode
+      qos: reliable          # ROS consensus links: reliable, or best_effort (depth 1)
+
+In the lockstep (the default) only ``mode`` is read: every other key is accepted
+and recorded, and changes nothing. ``dt`` stays the record's step (rows at
+t = k dt, the simulator's state rate) and the nominal control period when
+``control_rate`` is not given. The semantics of the two asynchronous modes:
+:mod:`blf_core.asynchronous`.
+"""
+import math
+from dataclasses import asdict, dataclass
+
+from .errors import ConfigError, short_repr
+from .links import Delay, Loss
+
+NS = 1_000_000_000
+"""Nanoseconds per second: every asynchronous time is an integer number of ns."""
+
+MODES = ("lockstep", "async", "realtime")
+PHASES = ("random", "zero")
+QOS = ("reliable", "best_effort")
+
+
+def to_ns(seconds, key):
+    """*seconds* as an integer number of ns, refusing values that are not whole ns."""
+    t = round(seconds * NS)
+    if abs(t - seconds * NS) > 1e-6 * max(1.0, abs(seconds * NS)):
+        raise ConfigError(f"{key}: {seconds!r} s is not a whole number of nanoseconds")
+    return int(t)
+
+
+@dataclass
+class Timing:
+    """A validated ``timing:`` section (module docstring); times in s, rates in Hz."""
+
+    mode: str = "lockstep"
+    physics_step: float = 0.001
+    control_rate: float = None
+    phase: str = "random"
+    jitter: float = 0.0
+    skew_ppm: float = 0.0
+    delay: str = "fixed:0"
+    loss: str = "none"
+    state_delay: str = "fixed:0"
+    control_delay: str = "fixed:0"
+    stale_after: float = 0.1
+    control_timeout: float = 0.1
+    seed: int = 0
+    rtf: float = 1.0
+    qos: str = "reliable"
+
+    @property
+    def asynchronous(self):
+        return self.mode != "lockstep"
+
+    def as_dict(self):
+        return asdict(self)
+
+
+def _number(d, key, default, positive=False, nonneg=False):
+    v = d.get(key, default)
+    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+        raise ConfigError(f"timing.{key}: expected a finite number, got {short_repr(v)}")
+    if positive and not v > 0:
+        raise ConfigError(f"timing.{key}: must be > 0, got {v!r}")
+    if nonneg and v < 0:
+        raise ConfigError(f"timing.{key}: must be >= 0, got {v!r}")
+    return float(v)
+
+
+def _choice(d, key, default, options):
+    v = d.get(key, default)
+    if v not in options:
+        raise ConfigError(f"timing.{key}: must be one of {list(options)}, got {short_repr(v)}")
+    return v
+
+
+def parse(d, dt):
+    """The :class:`Timing` of a scenario's ``timing:`` mapping *d* (None: the lockstep) for the
+    record step *dt* (s). Raises ConfigError naming the key and the value."""
+    if d is None:
+        d = {}
+    if not isinstance(d, dict):
+        raise ConfigError(f"timing: expected a mapping, got {short_repr(d)}")
+    unknown = sorted(set(d) - set(Timing.__dataclass_fields__))
+    if unknown:
+        raise ConfigError(f"timing: unknown key(s) {unknown}; allowed: {sorted(Timing.__dataclass_fields__)}")
+    t = Timing(
+        mode=_choice(d, "mode", "lockstep", MODES),
+        physics_step=_number(d, "physics_step", 0.001, positive=True),
+        control_rate=_number(d, "control_rate", 1.0 / dt, positive=True),
+        phase=_choice(d, "phase", "random", PHASES),
+        jitter=_number(d, "jitter", 0.0, nonneg=True),
+        skew_ppm=_number(d, "skew_ppm", 0.0, nonneg=True),
+        stale_after=_number(d, "stale_after", 0.1, positive=True),
+        control_timeout=_number(d, "control_timeout", 0.1, positive=True),
+        rtf=_number(d, "rtf", 1.0, positive=True),
+        qos=_choice(d, "qos", "reliable", QOS),
+    )
+    for key in ("delay", "loss", "state_delay", "control_delay"):
+        v = d.get(key, getattr(t, key))
+        if not isinstance(v, str):
+            raise ConfigError(f"timing.{key}: expected a specification string such as "
+                              f"{'fixed:0.01' if key != 'loss' else 'bernoulli:0.1'}, got {short_repr(v)}")
+        (Loss if key == "loss" else Delay)(v)          # validates, naming the specification
+        setattr(t, key, v)
+    seed = d.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ConfigError(f"timing.seed: expected an integer >= 0, got {short_repr(seed)}")
+    t.seed = seed
+    if t.skew_ppm >= 1e5:
+        raise ConfigError(f"timing.skew_ppm: {t.skew_ppm!r} ppm is a clock 10 % off or more; at most 99999")
+    if not t.asynchronous:
+        return t
+    dt_ns = to_ns(dt, "dt")
+    if dt_ns / NS != dt:
+        raise ConfigError(f"dt: {dt!r} s is not a whole number of nanoseconds (asynchronous timing counts ns)")
+    h_ns = to_ns(t.physics_step, "timing.physics_step")
+    if dt_ns % h_ns:
+        raise ConfigError(f"timing.physics_step: {t.physics_step!r} s does not divide dt = {dt!r} s (the record's "
+                          "rows are states of the plant's steps)")
+    period_ns = NS / t.control_rate
+    if abs(period_ns - round(period_ns)) > 1e-6 * period_ns:
+        raise ConfigError(f"timing.control_rate: {t.control_rate!r} Hz is not a period of whole nanoseconds")
+    if t.jitter * NS > period_ns:
+        raise ConfigError(f"timing.jitter: {t.jitter!r} s is more than the control period {period_ns / NS!r} s")
+    return t
+
+
+def periods_ns(t, dt):
+    """(record step, physics step, control period) of Timing *t* in integer ns."""
+    return to_ns(dt, "dt"), to_ns(t.physics_step, "timing.physics_step"), int(round(NS / t.control_rate))
