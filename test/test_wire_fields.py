@@ -74,7 +74,7 @@ def test_control_fields_from_the_agents_control_and_diagnostics():
     u = np.array([14.7, 0.01, -0.02, 0.03])          # u1, tau_phi, tau_theta, tau_psi
     D, v = _diagnostics()
     # what agent_node publishes: [u, D[CONTROL_D]], saturated flag from D_SAT
-    data = bw.CONTROL_WIRE.encode(0.3, 30, 2, np.concatenate([u, D[bw.CONTROL_D]]), D[kn.D_SAT] != 0)
+    data = bw.CONTROL_WIRE.encode(0.3, 30, 2, bw.control_values(u, D), D[kn.D_SAT] != 0)
     m = deserialize_message(data, AgentControl)
     assert (m.step, m.agent_id) == (30, 2)
     assert m.thrust == 14.7 and list(m.torque) == [0.01, -0.02, 0.03]
@@ -82,7 +82,7 @@ def test_control_fields_from_the_agents_control_and_diagnostics():
     assert (m.ab5, m.ab1, m.ae1, m.ab3, m.ae3) == (v["ab5"], v["ab1"], v["ae1"], v["ab3"], v["ae3"])
     assert m.alpha2 == v["alpha2"] and list(m.alpha4) == [v["alpha4x"], v["alpha4y"]]
     assert m.saturated is True
-    m = deserialize_message(bw.CONTROL_WIRE.encode(0.3, 30, 2, np.concatenate([u, D[bw.CONTROL_D]]), False),
+    m = deserialize_message(bw.CONTROL_WIRE.encode(0.3, 30, 2, bw.control_values(u, D), False),
                             AgentControl)
     assert m.saturated is False
 
@@ -95,7 +95,7 @@ def test_control_fields_to_the_simulators_record():
         k, a, v, sat, _ = bw.CONTROL_WIRE.decode(data)
         # what sim_node does with them: U = v[0:4], D[CONTROL_D] = v[4:], D_SAT = sat
         D = np.full(kn.D_LEN, np.nan)
-        D[bw.CONTROL_D] = v[4:]
+        D[bw.CONTROL_D] = bw.control_parts(v)[1]
         assert (k, a, sat) == (5, 3, True)
         np.testing.assert_array_equal(v[0:4], [15.0, 0.1, 0.2, 0.3])
         assert list(D[kn.D_X5D:kn.D_X5D + 3]) == [0.01, 0.02, 0.03]

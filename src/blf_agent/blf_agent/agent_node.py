@@ -21,6 +21,7 @@ Exit codes (as every blf command and node): 0 after the control of the last step
 timeout, simulator stopped, SIGINT/SIGTERM), 2 on bad parameters.
 """
 import sys
+import time
 from collections import deque
 
 import numpy as np
@@ -30,12 +31,15 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rclpy.parameter import Parameter
+from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
+from blf_core import asynchronous as an
 from blf_core import kernels as kn
 from blf_core.distributed import Agent
 from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_core.protocol import AgentLockstep, JoinedRunningSwarm, Offer
+from blf_core.timing import NS, periods_ns
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
 from blf_ros import interface as ri
@@ -80,9 +84,12 @@ class AgentNode(Node):
         self.K = scn.steps
         self.dt = scn.dt
         qos = ri.lockstep_qos(depth)
-        # deadline + liveliness on neighbour links, at half the step timeout so that DDS reports
-        # a silent or vanished neighbour before the watchdog ends the run
-        cqos = ri.lockstep_qos(depth, watchdog=self.timeout / 2)
+        self.realtime = scn.timing.mode == "realtime"
+        # lockstep: deadline + liveliness on neighbour links, at half the step timeout so that DDS
+        # reports a silent or vanished neighbour before the watchdog ends the run; real time:
+        # timing.qos, and a silent neighbour is a stale one (its age is measured per tick)
+        cqos = ri.consensus_qos(scn.timing, depth) if self.realtime else \
+            ri.lockstep_qos(depth, watchdog=self.timeout / 2)
         self.pub_consensus = self.create_publisher(ConsensusState, self.topic["consensus"], cqos)
         self.pub_control = self.create_publisher(AgentControl, self.topic["control"], qos)
         self.pub_fault = self.create_publisher(String, self.topic["fault"], ri.STATUS_QOS)
@@ -90,6 +97,10 @@ class AgentNode(Node):
         self.create_subscription(AgentState, self.topic["state"], self.on_state,
                                  ri.lockstep_qos(depth, reader=True), raw=True)
         for j in self.agent.nbr_ids:
+            if self.realtime:
+                self.create_subscription(ConsensusState, self.nbr_topic[j], self.on_consensus,
+                                         ri.consensus_qos(scn.timing, depth, reader=True), raw=True)
+                continue
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
                     f"agent {self.aid}: QoS deadline missed: no consensus from neighbour {j} for {self.timeout / 2} s "
@@ -102,14 +113,31 @@ class AgentNode(Node):
                                      event_callbacks=events, raw=True)
         self.create_subscription(String, self.topic["status"], self.on_status, ri.STATUS_QOS)
         self.lockstep = AgentLockstep(self.aid, self.agent.nbr_ids, self.K)
+        if self.realtime:
+            self._start_realtime(scn, i)
         wall_timer(self, min(0.5, self.timeout / 4), self.on_watchdog)
         self.get_logger().info(f"agent {self.aid}: topics {ns}/..., neighbours {self.agent.nbr_ids} "
                                f"({', '.join(self.nbr_topic.values()) or 'none'}), {self.K} steps of {self.dt} s, "
                                f"step timeout {self.timeout} s")
 
+    def _start_realtime(self, scn, i):
+        """Real-time mode: the asynchronous protocol (blf_core.asynchronous.AsyncAgent) driven by this
+        agent's own timer on the simulated time of /clock, with the clock phase, jitter and skew the
+        offline engine draws for the same seed."""
+        tm = scn.timing
+        self.dt_ns, _, period_ns = periods_ns(tm, scn.dt)
+        sd = an.seeds(tm.seed, scn.n, len(an.directed_links(scn.graph)))
+        self.schedule = an.Schedule(period_ns, tm, sd["clock"][i])
+        self.rt = an.AsyncAgent(self.agent, period_ns, round(tm.stale_after * NS), an.TimeBase(scn.dt, self.dt_ns))
+        self.due, self.fire = self.schedule.next()
+        self.now_ns = None            # the latest simulated time on /clock
+        self.last_clock = None        # steady time it arrived
+        self.missed = 0               # ticks that came due while an earlier one was still late
+        self.create_subscription(Clock, "/clock", self.on_clock, ri.CLOCK_QOS)
+
     @property
     def step(self):
-        return self.lockstep.step
+        return self.rt.count if self.realtime else self.lockstep.step
 
     def finish(self, code, message):
         """End this agent: remember why and leave the executor's spin."""
@@ -150,6 +178,9 @@ class AgentNode(Node):
         if aid != self.aid:
             self.get_logger().warning(f"ignoring state for agent {aid} on my topic")
             return
+        if self.realtime:
+            self.rt.offer_state(k * self.dt_ns, x)       # states are published at the record's rows, t = k dt
+            return
         try:
             accepted = self.lockstep.offer_state(k, x) is Offer.ACCEPTED
         except JoinedRunningSwarm as exc:
@@ -169,18 +200,31 @@ class AgentNode(Node):
             self.get_logger().warning(f"agent {self.aid}: ignoring a consensus message of agent {j} with "
                                       f"{len(row)} values (expected {self.wire.size}: N = {self.agent.n})")
             return
-        if self.lockstep.offer_neighbour(k, j, row) is Offer.ACCEPTED:
+        if self.realtime:
+            self.rt.offer_neighbour(j, self.wire.stamp_ns(data), row)
+        elif self.lockstep.offer_neighbour(k, j, row) is Offer.ACCEPTED:
             self.advance()
 
     def on_status(self, m):
         run, text = ri.untag(m.data)
-        if self.run.run_id is not None and self.run.ours(run, self.topic["status"]) and text.startswith("stopped"):
+        if self.run.run_id is None or not self.run.ours(run, self.topic["status"]):
+            return
+        if text.startswith("stopped"):
             self.finish(1, f"agent {self.aid}: simulator {text}")
+        if self.realtime and text == "completed":
+            self.finish(0, f"agent {self.aid}: completed {self.rt.count} controls in real time "
+                           f"({self.rt.skipped} ticks skipped, {self.missed} missed, {self.rt.euler_exceeded} over the "
+                           "Euler bound)")
 
     def on_watchdog(self):
         gone = launcher_gone()
         if gone:
             self.finish(1, f"agent {self.aid}: stopping at step {self.step}: {gone}")
+        if self.realtime:
+            if self.last_clock is not None and time.monotonic() - self.last_clock > self.timeout:
+                self.finish(1, f"agent {self.aid}: no /clock from the simulator for {self.timeout} s "
+                               f"(after {self.rt.count} controls)")
+            return
         what = self.lockstep.overdue(self.timeout)
         if what is None:
             return
@@ -193,6 +237,38 @@ class AgentNode(Node):
         # waiting for the simulator's state: an effect, not the cause (the simulator is gone,
         # or waits for another agent, whose neighbours report it), so not sent as the run's fault
         self.finish(1, msg)
+
+    # -------------------------------------------------------------- real time
+    def on_clock(self, msg):
+        """A tick of this agent's timer whenever the simulated time passes its next firing time."""
+        now = msg.clock.sec * NS + msg.clock.nanosec
+        self.now_ns, self.last_clock = now, time.monotonic()
+        if self.run.run_id is None or now < self.fire:
+            return
+        self.tick(now, self.due)
+        self.due, self.fire = self.schedule.next()
+        while self.fire <= now:                 # the clock jumped over later ticks: they are missed
+            self.missed += 1
+            self.due, self.fire = self.schedule.next()
+
+    def tick(self, now, due):
+        """Publish the consensus row of the tick at *now* (ns), then the control from the newest
+        messages held (blf_core.asynchronous.AsyncAgent)."""
+        rt, run = self.rt, self.run.run_id
+        row = rt.publish(now)
+        if row is not None:
+            self.pub_consensus.publish(self.wire.encode(0.0, rt.count, self.aid, row[kn.M_E1:], run_id=run,
+                                                        stamp_ns=rt.state_ns))    # the time its errors are of
+        try:
+            res = rt.control(now)
+        except RunStopped as exc:
+            self.fail(str(exc))
+        if res is None:
+            return
+        u, D, st = res
+        timing = [rt.state_ns / NS, (now - due) / NS, st["nbr_age_max"], st["nbr_age_mean"], st["stale"]]
+        self.pub_control.publish(bw.CONTROL_WIRE.encode(0.0, rt.count - 1, self.aid, bw.control_values(u, D, timing),
+                                                        D[kn.D_SAT] != 0, run_id=run, stamp_ns=now))
 
     # -------------------------------------------------------------- lockstep
     def advance(self):
@@ -209,9 +285,8 @@ class AgentNode(Node):
             except RunStopped as exc:
                 self.fail(str(exc))
             D = self.agent.D
-            self.pub_control.publish(bw.CONTROL_WIRE.encode(k * self.dt, k, self.aid,
-                                                            np.concatenate([u, D[bw.CONTROL_D]]), D[kn.D_SAT] != 0,
-                                                            run_id=self.run.run_id))
+            self.pub_control.publish(bw.CONTROL_WIRE.encode(k * self.dt, k, self.aid, bw.control_values(u, D),
+                                                            D[kn.D_SAT] != 0, run_id=self.run.run_id))
             if self.lockstep.finished:
                 self.finish(0, f"agent {self.aid}: completed {self.K} steps")
 

@@ -25,16 +25,28 @@ Agent tick (:class:`AsyncAgent`), at its clock's time t:
 
 1. without a state of its own yet, nothing (counted as a skipped tick);
 2. publish: the consensus row from the latest own state (stamp t_s) with the
-   desired values of t_s (the errors of the sampled instant) and the filter states;
+   desired values of t_s (the errors of the sampled instant) and the filter states,
+   stamped t_s: a row's age is the age of its information;
 3. control, once every neighbour has been heard from at least once (else a
-   skipped tick): with the latest row of each neighbour, however old (a row older
-   than ``stale_after`` is counted stale, and used: the law holds the last value);
-   the elapsed time h1 since the previous control (and h2 before it) feeds the
-   backward differences (eqs. 45, 49); the filters' forward Euler (eq. 1) steps
-   by the nominal period and the step is corrected at the next tick by the
-   elapsed time actually taken, so q advances by exactly h qdot per interval;
-   the local bound h d_i <= 1 of that step (d_i = sum_j a_ij; it implies
-   h lambda_max(L) <= 2) is checked per tick and violations are counted.
+   skipped tick) and only from an own state newer than the previous control's
+   (else the plant keeps holding that control: ``same_state`` ticks): with the
+   latest row of each neighbour, however old (a row older than ``stale_after`` is
+   counted stale, and used: the law holds the last value), its errors carried to
+   the own state's time t_s with the rates the row holds, e_j + (t_s - t_j) edot_j
+   (a first-order hold: without it the difference terms of (35), (38) jump by
+   edot_j times the change in the offset between the two sampling times, which
+   the backward differences below turn into torque spikes). The elapsed time h1
+   between the state samples of this control and the previous one (and h2 before
+   it) feeds the backward differences (eqs. 45, 49): x5d and A6 are functions of
+   the sampled state, so their differences are over the samples' times, not over
+   the ticks' (with the ticks' times, a state that arrived a little late makes
+   one difference 0 and the next twice the change, and the torque (49), which
+   contains Adot6, chatters until a_b5 is crossed: docs/DERIVATIONS.md, "Elapsed
+   time"). The filters' forward Euler (eq. 1) steps by the nominal period and the
+   step is corrected at the next control by the elapsed h1 actually taken, so q
+   advances by exactly h1 qdot per interval; the local bound h1 d_i <= 1 of that
+   step (d_i = sum_j a_ij; it implies h1 lambda_max(L) <= 2) is checked per
+   control and violations are counted.
 
 Plant (:class:`HeldControls`): each agent's latest control (by the tick that
 made it) is held; a control older than ``control_timeout``, or none yet, is
@@ -170,6 +182,8 @@ class AsyncAgent:
         self.heard = 0
         self.count = 0                                # controls computed
         self.last_ns = None                           # time of the previous control
+        self.last_state_ns = None                     # stamp of the state it was computed from
+        self.same_state = 0                           # ticks with no state newer than the last control's
         self.h_prev = None                            # the interval before it, s
         self.step_taken = None                        # the Euler step the filters took at the previous control, s
         self.wsum = float(np.sum(agent.wv))
@@ -188,8 +202,8 @@ class AsyncAgent:
 
     def offer_neighbour(self, sender, stamp_ns, row):
         """Hold neighbour *sender*'s row (from kernels.M_E1 on, or a whole message row) stamped
-        *stamp_ns* if it is newer than the held one; returns whether held (False: older, or not a
-        neighbour)."""
+        *stamp_ns* (the time of the state its errors were sampled at) if it is newer than the held
+        one; returns whether held (False: older, or not a neighbour)."""
         k = self.slot.get(sender)
         if k is None:
             return False
@@ -229,12 +243,16 @@ class AsyncAgent:
         if not self.published or self.heard < len(self.row_ns):
             self.skipped += 1
             return None
+        if self.last_state_ns is not None and self.state_ns <= self.last_state_ns:
+            self.same_state += 1                       # nothing new to control from: the plant holds the last
+            return None
         P, S = a.P, a.S
         nominal = self.period_ns / NS
-        if self.last_ns is None:
+        tick_h = (t_ns - self.last_ns) / NS if self.last_ns is not None else nominal
+        if self.last_state_ns is None:
             h1 = nominal
         else:
-            h1 = (t_ns - self.last_ns) / NS
+            h1 = (self.state_ns - self.last_state_ns) / NS
             if h1 != self.step_taken:                  # the filters stepped by the prediction: correct
                 corr = h1 - self.step_taken
                 for c in (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3):
@@ -246,15 +264,21 @@ class AsyncAgent:
         P[kn.P_DT], P[kn.P_H1], P[kn.P_H2] = nominal, h1, h2
         a.nb[:] = self.rows
         a.nb[:, kn.M_STEP] = self.count
+        for k, s in enumerate(self.row_ns):               # the neighbours' errors at this state's time
+            d = (self.state_ns - s) / NS
+            if d != 0.0:
+                a.nb[k, kn.M_E1] += d * a.nb[k, kn.M_E1D]
+                a.nb[k, kn.M_E3] += d * a.nb[k, kn.M_E3D]
+                a.nb[k, kn.M_E3 + 1] += d * a.nb[k, kn.M_E3D + 1]
         code, value = kn.agent_control(a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.lam, a.V, a.cols, P, S, a.u, a.D,
                                        a.R)
         if code != kn.OK:
             raise_fault(code, value, self.count, self.tb.seconds(t_ns), a.who())
         self.step_taken = nominal
-        self.h_prev, self.last_ns = h1, int(t_ns)
+        self.h_prev, self.last_ns, self.last_state_ns = h1, int(t_ns), self.state_ns
         self.count += 1
         ages = [(t_ns - s) / NS for s in self.row_ns]
-        stats = {"h": h1, "state_age": (t_ns - self.state_ns) / NS,
+        stats = {"h": tick_h, "state_age": (t_ns - self.state_ns) / NS,
                  "nbr_age_max": max(ages) if ages else 0.0,
                  "nbr_age_mean": sum(ages) / len(ages) if ages else 0.0,
                  "stale": sum(1 for g in ages if g * NS > self.stale_ns)}
@@ -447,7 +471,8 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                             if loss[(a, j)].lost():
                                 lost += 1
                                 continue
-                            push(te + to_ns(delay[(a, j)].sample()), CONSENSUS, "row", (j, a, te, msg.copy()))
+                            push(te + to_ns(delay[(a, j)].sample()), CONSENSUS, "row",
+                                 (j, a, aa[a].state_ns, msg.copy()))
                     push(te, CONTROL, "control", a)
                 elif kind == "row":
                     j, a, stamp, r = pay
@@ -489,7 +514,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     wall = time.perf_counter() - wall0
     duration = min(p * h_ns, end_ns) / NS
     degree = {a: len(G_.neighbour_ids(a)) for a in G_.agent_ids}
-    extra = {a: {"skipped_ticks": aa[a].skipped, "euler_bound_exceeded": aa[a].euler_exceeded,
+    extra = {a: {"skipped_ticks": aa[a].skipped, "same_state_ticks": aa[a].same_state, "euler_bound_exceeded": aa[a].euler_exceeded,
                  "fallback_steps": int(held.fallback_steps[i]), "fallback_s": float(held.fallback_steps[i] * h),
                  "clock_phase_ms": clocks[a].phase_ns / 1e6, "clock_skew_ppm": clocks[a].skew * 1e6}
              for i, a in enumerate(G_.agent_ids)}

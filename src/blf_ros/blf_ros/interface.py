@@ -154,6 +154,22 @@ def lockstep_qos(depth, watchdog=None, reader=False):
     return q
 
 
+def consensus_qos(timing, depth, reader=False):
+    """QoS of the consensus links in real-time mode (``timing.qos``): ``reliable`` is the
+    lockstep's (:func:`lockstep_qos`, keep-all readers); ``best_effort`` is what swarms over
+    Wi-Fi use: best effort, volatile, keep-last 1 (a lost or superseded message is gone; the
+    agent uses the newest it holds)."""
+    if timing.qos == "best_effort":
+        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                          durability=DurabilityPolicy.VOLATILE)
+    return lockstep_qos(depth, reader=reader)
+
+
+CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
+                       durability=DurabilityPolicy.VOLATILE)
+"""The real-time agents' /clock reader: only the newest simulated time matters."""
+
+
 STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 

@@ -74,11 +74,12 @@ class Wire:
         self.o_run = self.layout.offset("run_id")
         self.o_flag = self.layout.offset(flag) if flag else None
 
-    def encode(self, t, step, agent_id, values, flag=False, run_id=0):
-        """CDR bytes of a message of run *run_id* stamped t (s) for *step* from *agent_id*
-        with *values* (size,)."""
+    def encode(self, t, step, agent_id, values, flag=False, run_id=0, stamp_ns=None):
+        """CDR bytes of a message of run *run_id* stamped t (s), or *stamp_ns* (int ns) if given,
+        for *step* from *agent_id* with *values* (size,)."""
         buf = bytearray(self.layout.template)
-        _STAMP.pack_into(buf, self.o_stamp, *stamp_parts(t))
+        _STAMP.pack_into(buf, self.o_stamp, *(stamp_parts(t) if stamp_ns is None else divmod(int(stamp_ns),
+                                                                                            1_000_000_000)))
         _U64.pack_into(buf, self.o_step, step)
         _U32.pack_into(buf, self.o_id, agent_id)
         _U32.pack_into(buf, self.o_run, run_id)
@@ -86,6 +87,14 @@ class Wire:
             buf[self.o_flag] = 1 if flag else 0
         np.frombuffer(buf, "<f8", self.layout.n_doubles, 4)[self.idx] = values
         return bytes(buf)
+
+    def stamp_ns(self, data):
+        """header.stamp of CDR bytes in integer ns (the asynchronous protocol's time)."""
+        if self.layout.matches(data):
+            sec, nsec = _STAMP.unpack_from(data, self.o_stamp)
+            return sec * 1_000_000_000 + nsec
+        st = self.layout.codec.decode(data).header.stamp
+        return int(st.sec) * 1_000_000_000 + int(st.nanosec)
 
     def decode(self, data):
         """The :data:`Message` of CDR bytes."""
@@ -130,11 +139,26 @@ def clock_cdr(t):
 STATE_WIRE = Wire(AgentState, ["position", "velocity", "euler", "body_rates"])
 """AgentState: values = the (12,) state row (blf_core.dynamics layout)."""
 
+CONTROL_TIMING = ("state_stamp", "lateness", "neighbour_age_max", "neighbour_age_mean", "stale")
+"""AgentControl's timing fields (real-time mode), in the order of the values' tail."""
 CONTROL_WIRE = Wire(AgentControl, ["thrust", "torque", "desired_euler", "ab5", "ab1", "ae1", "ab3", "ae3",
-                                   "alpha2", "alpha4"], flag="saturated")
-"""AgentControl: values = [u (4), then the diagnostics CONTROL_D of a kernels.D_* row], flag = saturated."""
+                                   "alpha2", "alpha4", *CONTROL_TIMING], flag="saturated")
+"""AgentControl: values = [u (4), the diagnostics CONTROL_D of a kernels.D_* row, CONTROL_TIMING],
+flag = saturated (:func:`control_values`, :func:`control_parts`)."""
 CONTROL_D = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_AB1, kn.D_AE1, kn.D_AB3, kn.D_AE3,
                       kn.D_ALPHA2, kn.D_ALPHA4, kn.D_ALPHA4 + 1])
+_ND = len(CONTROL_D)
+
+
+def control_values(u, D, timing=None):
+    """The values of an AgentControl: control u (4,), diagnostics row D (kernels.D_LEN), and the
+    timing fields (CONTROL_TIMING; zeros in the lockstep)."""
+    return np.concatenate([u, D[CONTROL_D], np.zeros(len(CONTROL_TIMING)) if timing is None else timing])
+
+
+def control_parts(v):
+    """(u (4,), diagnostics in CONTROL_D order, timing (CONTROL_TIMING order)) of decoded AgentControl values."""
+    return v[0:4], v[4:4 + _ND], v[4 + _ND:]
 
 CONSENSUS_FLOATS = ["e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "q_ab3", "q_ae3", "r_ae3",
                     "q_alpha2", "q_alpha4"]

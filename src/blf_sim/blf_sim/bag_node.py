@@ -166,6 +166,7 @@ class BagNode(Node):
         self.run = ri.RunIdentity(self, run_id) if run_id else None
         self.dropped = 0
         self.n_lockstep = 3 * scn.n
+        self.realtime = scn.timing.mode == "realtime"
         self.wires = {"blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE,
                       "blf_swarm_msgs/msg/AgentControl": bw.CONTROL_WIRE,
                       "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n)}
@@ -207,6 +208,8 @@ class BagNode(Node):
             # history is what the simulator's pacing protects)
             qos = ri.lockstep_qos(depth, reader=True) if kind == "lockstep" else (
                 ri.STATUS_QOS if kind == "status" else QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=depth))
+            if tname.endswith("ConsensusState") and scn.timing.mode == "realtime":
+                qos = ri.consensus_qos(scn.timing, depth, reader=True)      # best effort is matched only so
             sub = self.create_subscription(
                 cls, topic, lambda data, topic=topic, tname=tname, kind=kind: self.on_msg(topic, tname, kind, data),
                 qos, raw=True)
@@ -262,8 +265,8 @@ class BagNode(Node):
             return
         self.count += 1
         self.counts[topic] += 1
-        if head is not None:
-            self.lockstep_done(head[0])
+        if head is not None and not self.realtime:
+            self.lockstep_done(head[0])         # real time: steps are each agent's own ticks, nobody paces
         if topic == self.tp.status and (b"completed" in data or b"stopped" in data) and self.end_at is None:
             self.end_at = time.monotonic() + 1.0          # drain what is still in flight
 

@@ -87,6 +87,9 @@ def prepare_run(scenario, topology=None, sets=(), out=None, step_timeout=10.0, f
     from blf_ros.share import find_scenario, find_topology
     topo = find_topology(topology) if topology else None
     scn = cfg.load_scenario(find_scenario(scenario), sets, topology=topo, require_mode="distributed")
+    if scn.timing.mode == "async":
+        raise ConfigError("timing.mode: 'async' is the offline engine's (blf-run --timing async); the ROS swarm runs "
+                          "the same protocol in real time as 'realtime' (blf-launch --timing realtime)")
     fail = checker.first_failure(checker.check(scn))
     if fail and not force:
         raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")

@@ -38,7 +38,9 @@ from blf_ros import wire as bw
 from blf_ros.executor import make_executor
 from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, node_arguments, profiled, wall_timer
 from blf_core.dynamics import Plant
+from blf_core import asynchronous as an
 from blf_core import checker, kernels
+from blf_core.timing import NS, periods_ns
 from blf_core.stepping import StepSequence
 from blf_core.protocol import Offer, PlantLockstep
 from blf_core.record import Recorder
@@ -89,7 +91,8 @@ class SimNode(Node):
         self.scn = scn
         self.ids = list(scn.graph.agent_ids)
         # what this run published and received (metrics.json "published"): counted by kind, named at the end
-        self.states_published = 0     # publish_states calls: one state per agent and one /clock each
+        self.states_published = 0     # publish_states calls: one state per agent each
+        self.clocks_published = 0
         self.markers_published = self.statuses_published = 0
         self.poses_published = dict.fromkeys(self.ids, 0)
         self.controls_received = dict.fromkeys(self.ids, 0)
@@ -125,6 +128,9 @@ class SimNode(Node):
         self.wall0 = None
         self.next_report = 0
         self.done = False
+        self.realtime = scn.timing.mode == "realtime"
+        if self.realtime:
+            self._init_realtime()
         wall_timer(self, 0.05, self.on_timer)
         self.get_logger().info(f"simulator: run id {self.run.run_id}, {len(self.ids)} agents {self.ids}, {self.K} "
                                f"steps of {self.dt} s, topics {tp.agent(self.ids[0], 'state')} ..., record -> "
@@ -160,11 +166,16 @@ class SimNode(Node):
                 self.publish_status("running")
                 self.wall0 = now
                 self.lockstep.start()
-                self.start_step(0)
+                if self.realtime:
+                    self.rt_start()
+                else:
+                    self.start_step(0)
             elif now - self.t_start > self.startup_timeout:
                 self.stop(f"simulator: timed out after {self.startup_timeout} s at start-up waiting for agent(s) "
                           f"{missing} to connect")
             return
+        if self.realtime:
+            return                               # real time waits for nobody: there is nothing overdue
         if self.pending is not None:
             if now - self.pending[1] > self.timeout:
                 self.get_logger().warning(
@@ -208,6 +219,7 @@ class SimNode(Node):
             self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i], run_id=run))
         self.pub_clock.publish(bw.clock_cdr(t))
         self.states_published += 1
+        self.clocks_published += 1
         if k % self.viz_every == 0:
             self.publish_viz(t)
         if k >= self.next_report:
@@ -222,6 +234,9 @@ class SimNode(Node):
         if run != self.run.run_id:
             self.run.ours(run, self.topics.agent(a, "control") if a in self.index else f"agent {a}'s control", k)
             return
+        if self.realtime:
+            self.rt_control(a, bw.CONTROL_WIRE.stamp_ns(data), v, sat)
+            return
         offer = self.lockstep.offer_control(k, a, (v, sat))
         if offer is Offer.ACCEPTED:
             self.controls_received[a] += 1
@@ -229,8 +244,7 @@ class SimNode(Node):
             return
         k, controls = self.lockstep.take()
         for i, (v, sat) in enumerate(controls):
-            self.U[i] = v[0:4]
-            self.D[i, bw.CONTROL_D] = v[4:]
+            self.U[i], self.D[i, bw.CONTROL_D], _ = bw.control_parts(v)
             self.D[i, kernels.D_SAT] = 1.0 if sat else 0.0
         try:
             self.seq.record(k, self.U, self.D)
@@ -270,6 +284,12 @@ class SimNode(Node):
                  "steps_per_s": steps / wall if wall else None, "barrier_check_t0": checker.as_records(self.conds),
                  "foreign_runs": self.run.foreign,           # engine and run_id: the Recorder's head
                  "published": self.published_counts(), "recorder_waits": self.recorder_waits}
+        if self.realtime:
+            extra["timing"] = self.rt_summary(wall)
+            try:
+                self.ticklog.write(self.rec.out)
+            except OSError as exc:
+                self.get_logger().error(f"cannot write ticks.csv: {exc.strerror or exc}")
         return self.rec.write(self.out_dir, completed, reason, extra)
 
     def published_counts(self):
@@ -279,13 +299,14 @@ class SimNode(Node):
         bound after a stop, exact for a completed run). The status count includes the
         final status, published after these metrics are written."""
         tp = self.topics
-        out = {"/clock": self.states_published, tp.markers: self.markers_published,
+        out = {"/clock": self.clocks_published, tp.markers: self.markers_published,
                tp.status: self.statuses_published + 1}                    # + 1: the final one
         for a in self.ids:
             out.update({tp.agent(a, "state"): self.states_published, tp.agent(a, "pose"): self.poses_published[a],
                         tp.agent(a, "control"): self.controls_received[a],
-                        tp.agent(a, "consensus"): self.controls_received[a],
                         tp.agent(a, "fault"): self.faults_received[a]})
+            if not self.realtime:               # in real time a tick may publish consensus and no control
+                out[tp.agent(a, "consensus")] = self.controls_received[a]
         return dict(sorted(out.items()))
 
     def finish(self):
@@ -300,6 +321,134 @@ class SimNode(Node):
         self.write(False, reason)
         self.publish_status(f"stopped: {reason}")
         raise Finished(1, f"run stopped: {reason}; partial record in {self.out_dir}")
+
+    # -------------------------------------------------------------- real time
+    MAX_BATCH = 200
+    """Physics steps one timer callback may integrate to catch up; beyond, the simulated time
+    slips against the wall clock (counted as an overrun; the achieved rtf shows it)."""
+
+    def _init_realtime(self):
+        """Real-time mode (timing.mode realtime): the plant on its own timer, each agent's newest
+        control held (blf_core.asynchronous.HeldControls, with its fallback)."""
+        tm = self.scn.timing
+        self.dt_ns, self.h_ns, _ = periods_ns(tm, self.dt)
+        self.h = self.h_ns / NS
+        self.per_row = self.dt_ns // self.h_ns
+        self.tb = an.TimeBase(self.dt, self.dt_ns)
+        self.held = an.HeldControls(self.ids, self.plant.pa, round(tm.control_timeout * NS))
+        self.ticklog = an.TickLog(self.ids)
+        self.rtf = tm.rtf
+        self.p = 0                    # physics steps integrated; the plant is at t = p h
+        self.slip_ns = 0              # simulated time given up against the wall clock (overruns)
+        self.overruns = 0
+        self.callbacks = 0
+        self.last_tick = {}
+        self.Drow = np.zeros(kernels.D_LEN)
+        # made now, started at the run's start (the executor sees only entities made before its first spin)
+        self.physics_timer = wall_timer(self, self.h / self.rtf, self.on_physics)
+        self.physics_timer.cancel()
+
+    @property
+    def t_ns(self):
+        return self.p * self.h_ns
+
+    def sim_now_ns(self):
+        """The simulated time the wall clock asks for now (rtf, minus the slip)."""
+        return int((time.monotonic() - self.wall0) * self.rtf * NS) - self.slip_ns
+
+    def rt_start(self):
+        try:
+            self.seq.begin(0)
+        except RunStopped as exc:
+            self.stop(str(exc))
+        self.rt_publish_states(0)
+        self.pub_clock.publish(bw.clock_cdr(0.0))
+        self.clocks_published += 1
+        self.physics_timer.reset()
+
+    def on_physics(self):
+        if self.done:
+            return
+        self.callbacks += 1
+        target = self.sim_now_ns()
+        n = 0
+        try:
+            while self.t_ns + self.h_ns <= target:
+                if n == self.MAX_BATCH:
+                    self.slip_ns += target - self.t_ns
+                    self.overruns += 1
+                    break
+                self.rt_step()
+                n += 1
+        except RunStopped as exc:
+            self.stop(str(exc))
+        if n:
+            self.pub_clock.publish(bw.clock_cdr(self.tb.seconds(self.t_ns)))
+            self.clocks_published += 1
+
+    def rt_step(self):
+        """Integrate one physics step from t = p h with the held controls; record the row and
+        publish the states at multiples of dt."""
+        t, x = self.t_ns, self.plant.x
+        U = self.held.controls(t, x, self.tb.seconds(t))
+        row = self.p % self.per_row == 0
+        if row:
+            k = self.p // self.per_row
+            self.seq.observe(k)
+            self.seq.record(k, U, self.held.D)
+            if k == self.K:
+                self.finish()
+        self.plant.step(U, self.h)
+        self.p += 1
+        if self.p % self.per_row == 0:
+            k = self.p // self.per_row
+            self.seq.begin(k)
+            self.rt_publish_states(k)
+
+    def rt_publish_states(self, k):
+        x, t, run = self.plant.x, k * self.dt, self.run.run_id
+        for i, a in enumerate(self.ids):
+            self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i], run_id=run))
+        self.states_published += 1
+        if k % self.viz_every == 0:
+            self.publish_viz(t)
+        if k >= self.next_report:
+            wall = time.monotonic() - self.wall0
+            print(f"progress: step {k}/{self.K} t = {t:.2f} s (real-time factor {t / wall if wall else 0:.2f})",
+                  flush=True)
+            self.next_report = k + max(1, self.K // 50)
+
+    def rt_control(self, a, tick_ns, v, sat):
+        """An agent's control arrives: held from the next physics step on, and its tick logged."""
+        if a not in self.index:
+            return
+        u, d, tv = bw.control_parts(v)
+        self.Drow[bw.CONTROL_D] = d
+        self.Drow[kernels.D_SAT] = 1.0 if sat else 0.0
+        state_ns = int(round(tv[0] * NS))
+        if not self.held.offer(a, tick_ns, u, self.Drow, state_ns):
+            return
+        self.controls_received[a] += 1
+        prev = self.last_tick.get(a)
+        self.last_tick[a] = tick_ns
+        arrival = max(self.sim_now_ns(), tick_ns)
+        stats = {"h": (tick_ns - prev) / NS if prev is not None else float("nan"),
+                 "state_age": (tick_ns - state_ns) / NS, "nbr_age_max": tv[2], "nbr_age_mean": tv[3],
+                 "stale": tv[4]}
+        self.ticklog.add(a, self.tb.seconds(tick_ns), tv[1], stats, (arrival - state_ns) / NS)
+
+    def rt_summary(self, wall):
+        """metrics.json ``timing`` of a real-time run: the achieved rtf, overruns, and per agent the
+        tick statistics (TickLog.summary) with the fallback steps."""
+        tm, G_ = self.scn.timing, self.scn.graph
+        sim = self.t_ns / NS
+        extra = {a: {"fallback_steps": int(self.held.fallback_steps[i]),
+                     "fallback_s": float(self.held.fallback_steps[i] * self.h)} for i, a in enumerate(self.ids)}
+        degree = {a: len(G_.neighbour_ids(a)) for a in self.ids}
+        return {"mode": "realtime", "physics_step_s": self.h, "control_rate_hz": tm.control_rate,
+                "rtf_asked": self.rtf, "rtf_achieved": sim / wall if wall else None, "overruns": self.overruns,
+                "slip_s": self.slip_ns / NS, "physics_callbacks": self.callbacks, "qos": tm.qos,
+                "agents": self.ticklog.summary(sim, tm.control_rate, degree, extra), "settings": tm.as_dict()}
 
     # -------------------------------------------------------------- RViz
     PATH_EVERY = 10

@@ -26,3 +26,12 @@ float64 ab3                # the agent's estimate of a_b3, m^2
 float64 ae3                # the agent's estimate of a_e3, m^2
 float64 alpha2             # alpha_2i used for u1, m/s (eq. 37)
 float64[2] alpha4          # alpha_4i used for u_v, m/s (eq. 40)
+
+# Asynchronous timing (timing.mode realtime; 0 in the lockstep, where header.stamp is
+# the step's time). In real-time mode header.stamp is the simulated time of the agent's
+# control tick and `step` counts its ticks.
+float64 state_stamp        # simulated time of the own state this control was computed from, s
+float64 lateness           # how late the tick fired after it was due on the agent's clock, s
+float64 neighbour_age_max  # age of the oldest neighbour consensus message used at the tick, s
+float64 neighbour_age_mean # mean age of the neighbour consensus messages used, s
+float64 stale              # how many of them were older than timing.stale_after (a count)
