@@ -22,6 +22,7 @@ setup(
             "blf-check = blf_core.cli:check_main",
             "blf-report = blf_core.report:main",
             "blf-compare = blf_core.compare:main",
+            "blf-robustness = blf_core.robustness:main",
         ],
     },
 )

@@ -255,6 +255,8 @@ class AgentNode(Node):
         """Publish the consensus row of the tick at *now* (ns), then the control from the newest
         messages held (blf_core.asynchronous.AsyncAgent)."""
         rt, run = self.rt, self.run.run_id
+        if rt.state_ns is not None and rt.state_ns > now:
+            now = rt.state_ns         # a state stamped after the last /clock seen: the time is at least that
         row = rt.publish(now)
         if row is not None:
             self.pub_consensus.publish(self.wire.encode(0.0, rt.count, self.aid, row[kn.M_E1:], run_id=run,

@@ -365,7 +365,9 @@ class TickLog:
 
     def summary(self, duration, nominal_rate, degree, extra=None):
         """Per agent: achieved control rate (Hz), tick jitter |h - period| (ms), state-to-control
-        latency (ms), neighbour row ages (ms): p50 and p99; the stale fraction of the rows used."""
+        latency (ms: from the state's sampling to its control reaching the plant), delivery (ms: from
+        the tick to the plant), neighbour row ages (ms): p50 and p99; the stale fraction of the rows
+        used."""
         T = self.table()
         out = {}
         q = lambda v: {"p50": float(np.percentile(v, 50)) * 1e3, "p99": float(np.percentile(v, 99)) * 1e3} \
@@ -381,6 +383,7 @@ class TickLog:
                 "jitter_ms": q(np.abs(h - 1.0 / nominal_rate)),
                 "lateness_ms": q(r[:, 3]),
                 "latency_ms": q(lat),
+                "delivery_ms": q((r[:, 5] - r[:, 4])[np.isfinite(r[:, 5])]),
                 "neighbour_age_ms": q(r[:, 7]),
                 "neighbour_age_max_ms": q(r[:, 6]),
                 "stale_fraction": float(r[:, 8].sum() / (len(r) * degree[a])) if len(r) and degree[a] else 0.0,

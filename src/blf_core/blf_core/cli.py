@@ -40,10 +40,32 @@ def _summary(m, out):
     mins = m.get("min_barrier_margin") or {}
     if mins:
         lines.append("  min barrier margins: " + ", ".join(f"{k} {v:.4g}" for k, v in mins.items() if v is not None))
+    lines += timing_lines(m.get("timing"))
     if not m["completed"]:
         lines.append(f"  stop reason: {m['stop_reason']}")
     lines.append(f"  record: {out}")
     return "\n".join(lines)
+
+
+def timing_lines(t):
+    """Summary lines of an asynchronous or real-time run's ``timing`` metrics (none for the lockstep)."""
+    if not t or not isinstance(t, dict) or "agents" not in t:
+        return []
+    head = f"  timing: {t['mode']}, physics step {t['physics_step_s'] * 1e3:g} ms, control {t['control_rate_hz']:g} Hz"
+    if t["mode"] == "realtime" and t.get("rtf_achieved") is not None:
+        head += (f", real-time factor {t['rtf_achieved']:.2f} (asked {t['rtf_asked']:g}), {t['overruns']} overruns, "
+                 f"consensus QoS {t['qos']}")
+    c = t.get("consensus")
+    if c and c.get("sent"):
+        head += f", consensus {c['lost']} of {c['sent']} lost"
+    out = [head]
+    fmt = lambda v: "-" if v is None else f"{v:.3g}"  # noqa: E731
+    for a, s in t["agents"].items():
+        out.append(f"    agent {a}: {fmt(s['control_rate_hz'])} Hz, jitter p99 {fmt(s['jitter_ms']['p99'])} ms, "
+                   f"state-to-control p50/p99 {fmt(s['latency_ms']['p50'])}/{fmt(s['latency_ms']['p99'])} ms, "
+                   f"neighbour age p50 {fmt(s['neighbour_age_ms']['p50'])} ms, stale {100 * s['stale_fraction']:.3g} %, "
+                   f"fallback {fmt(s.get('fallback_s'))} s")
+    return out
 
 
 @contextlib.contextmanager

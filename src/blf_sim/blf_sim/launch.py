@@ -350,7 +350,7 @@ def main(argv=None):
     if bag is not None and (run_dir / "run.mcap").exists():
         for line in mcap_lines(m.get("mcap"), run_dir / "run.mcap", bag):
             print(line)
-    if m.get("steps_per_s"):
+    if m.get("steps_per_s") and scn.timing.mode == "lockstep":
         print(f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
               f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)")
     ok = m.get("completed") and sim.proc.returncode == 0 and not failed and not left

@@ -426,9 +426,9 @@ class SimNode(Node):
         self.Drow[bw.CONTROL_D] = d
         self.Drow[kernels.D_SAT] = 1.0 if sat else 0.0
         state_ns = int(round(tv[0] * NS))
+        self.controls_received[a] += 1            # every one of the run (the MCAP count), held or not
         if not self.held.offer(a, tick_ns, u, self.Drow, state_ns):
             return
-        self.controls_received[a] += 1
         prev = self.last_tick.get(a)
         self.last_tick[a] = tick_ns
         arrival = max(self.sim_now_ns(), tick_ns)

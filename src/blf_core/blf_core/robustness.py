@@ -1,0 +1,637 @@
+"""``blf-robustness SCENARIO --out DIR``: the controller's robustness map under communication faults.
+
+Runs a distributed scenario on the offline asynchronous engine
+(:func:`blf_core.asynchronous.run`) over a grid of consensus-link faults: one-way
+delay of every consensus link (``timing.delay=fixed:D``, ms on the command line)
+x Bernoulli loss (``timing.loss=bernoulli:P``, % on the command line) x seeds
+(``timing.seed`` 0..S-1: clock phases and losses). The ``--set`` overrides apply
+first, then ``timing.mode=async`` and the grid point's delay, loss and seed. Every
+run is deterministic for its seed, and the rows are ordered by (delay, loss,
+seed), so the results do not depend on ``--workers``.
+
+A run *held every barrier* when it reached the horizon: the engine checks the true
+margins a_b1, a_e1, a_b3, a_e3 at every record step and each agent its a_b5 and
+its distributed estimates at every control, and stops at the first one <= 0 (a
+crossing). A run can also stop on a numerical fault (thrust <= 0, singular
+attitude): that is no crossing, but it did not hold either.
+
+Output files in DIR:
+
+=======================  ===================================================================
+``runs.csv``             one row per run: grid point, seed, completed, how it stopped
+                         (``completed``, ``barrier``, ``fault``), the barrier crossed (margin
+                         a_b1/a_e1/a_b3/a_e3/a_b5, ``true`` or ``estimate``, who, time,
+                         value), position RMSE, settling time, steady-state error, the
+                         minimum of every margin (true and estimated; for the margin
+                         crossed, the value at the crossing), consensus messages sent/lost
+``table.csv``            one row per grid point (delay_ms, loss_pct): runs, completed,
+                         crossed (count), faults, the barriers crossed, RMSE mean/max and
+                         settling time max over the completed runs (NaN: none completed,
+                         or one did not settle), steady-state error mean, the minimum true
+                         margins over the seeds, messages sent/lost
+``summary.json``         the settings, the table, and per loss the largest delay at which
+                         every run of every smaller-or-equal delay held every barrier
+``README.md``            the grid as a markdown table, and the largest delays
+``figures/*.png``        heat maps (delay x loss, values in the cells): ``rmse.png``,
+                         ``settling.png``, ``min_ab5.png``, ``min_ae3.png``,
+                         ``crossed_fraction.png``
+``runs/<name>/``         with ``--keep-runs`` only: each run's record (blf-report reads it)
+=======================  ===================================================================
+
+Exit codes: 0 the study ran (crossings are results); 1 interrupted (Ctrl-C or
+SIGTERM: the files hold the runs that finished); 2 bad input (scenario, grid
+values, an existing non-empty ``--out``).
+"""
+import argparse
+import concurrent.futures as cf
+from concurrent.futures.process import BrokenProcessPool
+import csv
+import json
+import math
+import os
+import pathlib
+import re
+import shutil
+import signal
+import sys
+import tempfile
+import time
+
+from .errors import BlfError
+
+EXIT_OK, EXIT_INTERRUPTED, EXIT_USAGE = 0, 1, 2
+DEFAULT_DELAYS_MS = "0,10,20,50,100,200"
+DEFAULT_LOSSES_PCT = "0,10,30,50"
+MARGINS = ("ab1", "ae1", "ab3", "ae3", "ab5")
+"""The true margins of the table, as metrics.json names them."""
+ESTIMATES = ("ab1_est", "ae1_est", "ab3_est", "ae3_est")
+
+_CROSSING = re.compile(r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
+                       r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)")
+INTERRUPTED = "interrupted"
+"""How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.asynchronous.run)."""
+
+RUN_COLS = (["name", "delay_ms", "loss_pct", "seed", "completed", "stop", "barrier", "barrier_kind", "barrier_who",
+             "crossed_t_s", "crossed_value", "t_final_s", "rmse_m", "settling_s", "steady_state_m"]
+            + [f"min_{k}" for k in MARGINS + ESTIMATES] + ["sent", "lost", "stop_reason"])
+TABLE_COLS = (["delay_ms", "loss_pct", "runs", "completed", "crossed", "faults", "barriers", "first_crossing_t_s",
+               "rmse_mean_m", "rmse_max_m", "settling_max_s", "steady_state_mean_m"]
+              + [f"min_{k}" for k in MARGINS] + ["sent", "lost"])
+
+
+# ------------------------------------------------------------------ input
+def parse_values(text, option, lo, hi, unit):
+    """The sorted numbers of a comma-separated list *text* of option *option*.
+
+    Parameters
+    ----------
+    text : str
+        e.g. ``"0,10,50"``.
+    option : str
+        The option's name, for the error message.
+    lo, hi : float
+        Allowed range (inclusive); *hi* may be ``math.inf``.
+    unit : str
+        Unit of the values (``ms``, ``%``), for the error message.
+
+    Returns
+    -------
+    list of float, ascending.
+
+    Raises
+    ------
+    BlfError
+        Naming the value at fault: not a number, out of range, repeated, or an empty list.
+    """
+    out = []
+    for part in str(text).split(","):
+        p = part.strip()
+        try:
+            v = float(p)
+        except ValueError:
+            raise BlfError(f"{option}: {p!r} is not a number (give a comma-separated list in {unit}, "
+                           f"e.g. {option} 0,10,50)") from None
+        if not math.isfinite(v):
+            raise BlfError(f"{option}: {p!r} is not a finite number")
+        if not lo <= v <= hi:
+            rng = f">= {lo:g} {unit}" if hi == math.inf else f"in {lo:g}..{hi:g} {unit}"
+            raise BlfError(f"{option}: {p} {unit} is out of range (each value must be {rng})")
+        if v in out:
+            raise BlfError(f"{option}: {p} {unit} is given twice")
+        out.append(v)
+    return sorted(out)
+
+
+def parse_int(text, option, minimum):
+    """Integer *text* of *option*, at least *minimum*; raises BlfError naming the value."""
+    try:
+        v = int(str(text).strip())
+    except ValueError:
+        raise BlfError(f"{option}: {text!r} is not an integer") from None
+    if v < minimum:
+        raise BlfError(f"{option}: {v} is less than {minimum}")
+    return v
+
+
+def parse_stop(reason):
+    """What stopped a run, from the engine's stop reason.
+
+    Parameters
+    ----------
+    reason : str or None
+        ``metrics.json`` ``stop_reason``; None for a completed run.
+
+    Returns
+    -------
+    dict
+        ``stop``: ``completed``, ``barrier``, ``interrupted`` or ``fault`` (any other stop:
+        thrust <= 0, singular attitude, non-finite state); for ``barrier`` also ``barrier``
+        (``a_b1``, ``a_e1``, ``a_b3``, ``a_e3``, ``a_b5``), ``barrier_kind`` (``true``: the swarm's
+        true margin or an agent's own a_b5; ``estimate``: an agent's distributed estimate),
+        ``barrier_who`` (``swarm`` or ``agent N``), ``crossed_t_s`` and ``crossed_value``.
+    """
+    if reason is None:
+        return {"stop": "completed"}
+    if reason.startswith(INTERRUPTED):
+        return {"stop": "interrupted"}
+    m = _CROSSING.match(reason)
+    if not m:
+        return {"stop": "fault"}
+    kind = "estimate" if "estimate" in (m["kind"] or "") else "true"
+    return {"stop": "barrier", "barrier": m["name"], "barrier_kind": kind, "barrier_who": m["who"],
+            "crossed_t_s": float(m["t"]), "crossed_value": float(m["value"])}
+
+
+def margin_key(barrier, kind):
+    """The metrics.json key of margin *barrier* (``a_e3``) of *kind* (``true``/``estimate``): ``ae3``, ``ae3_est``."""
+    return barrier.replace("_", "") + ("_est" if kind == "estimate" else "")
+
+
+def run_name(delay_ms, loss_pct, seed):
+    """Directory name of one run: ``d50ms-l30pct-s2``."""
+    return f"d{delay_ms:g}ms-l{loss_pct:g}pct-s{seed}"
+
+
+def grid_sets(delay_ms, loss_pct, seed):
+    """The ``--set`` overrides of one grid point (after the user's)."""
+    loss = "none" if loss_pct == 0 else f"bernoulli:{loss_pct / 100.0!r}"
+    return ["timing.mode=async", f"timing.delay=fixed:{delay_ms / 1000.0!r}", f"timing.loss={loss}",
+            f"timing.seed={seed}"]
+
+
+# ------------------------------------------------------------------ one run
+def _num(v):
+    return float(v) if isinstance(v, (int, float)) and not isinstance(v, bool) and v is not None else math.nan
+
+
+def run_one(job):
+    """Run one grid point and seed; returns its ``runs.csv`` row (dict).
+
+    Parameters
+    ----------
+    job : dict
+        ``scenario`` (path), ``sets`` (list of str), ``delay_ms``, ``loss_pct``, ``seed``,
+        ``force`` (bool), ``dir`` (the run record's directory), ``keep`` (keep the record).
+    """
+    from .asynchronous import run
+    from .config import load_scenario
+    scn = load_scenario(job["scenario"], list(job["sets"]) + grid_sets(job["delay_ms"], job["loss_pct"], job["seed"]))
+    d = pathlib.Path(job["dir"])
+    try:
+        m = run(scn, d, progress=False, force=job["force"], log=lambda _line: None)
+    finally:
+        if not job["keep"]:
+            shutil.rmtree(d, ignore_errors=True)
+    st = parse_stop(m.get("stop_reason"))
+    mins = dict(m.get("min_barrier_margin") or {})
+    row = {"name": run_name(job["delay_ms"], job["loss_pct"], job["seed"]), "delay_ms": job["delay_ms"],
+           "loss_pct": job["loss_pct"], "seed": job["seed"], "completed": bool(m["completed"]), "stop": st["stop"],
+           "barrier": st.get("barrier", ""), "barrier_kind": st.get("barrier_kind", ""),
+           "barrier_who": st.get("barrier_who", ""), "crossed_t_s": st.get("crossed_t_s", math.nan),
+           "crossed_value": st.get("crossed_value", math.nan), "t_final_s": _num(m.get("t_final")),
+           "rmse_m": _num((m.get("rmse_position_m") or {}).get("mean")),
+           "settling_s": _num((m.get("settling_time_s") or {}).get("max")),
+           "steady_state_m": _num((m.get("steady_state_error_m") or {}).get("mean"))}
+    for k in MARGINS + ESTIMATES:
+        row[f"min_{k}"] = _num(mins.get(k))
+    if st["stop"] == "barrier":           # the record stops before the crossing: count the crossing in
+        key = f"min_{margin_key(st['barrier'], st['barrier_kind'])}"
+        if key in row:
+            row[key] = min(row[key], st["crossed_value"]) if math.isfinite(row[key]) else st["crossed_value"]
+    c = (m.get("timing") or {}).get("consensus") or {}
+    row["sent"], row["lost"] = int(c.get("sent", 0)), int(c.get("lost", 0))
+    row["stop_reason"] = m.get("stop_reason") or ""
+    return row
+
+
+def _worker_init():
+    """A worker ignores Ctrl-C (the parent decides what it does) and dies of SIGTERM (the parent's
+    SIGTERM-as-Ctrl-C handler is not inherited)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+
+
+# ------------------------------------------------------------------ aggregation
+def _nanmin(values):
+    v = [x for x in values if math.isfinite(x)]
+    return min(v) if v else math.nan
+
+
+def aggregate(rows, delays, losses):
+    """The ``table.csv`` rows: one per grid point (delay, loss), in grid order (module docstring).
+
+    RMSE, settling time and steady-state error are over the completed runs (a stopped
+    run's are over a shorter time); the margins' minima are over every run.
+    """
+    table = []
+    for d in delays:
+        for p in losses:
+            rs = [r for r in rows if r["delay_ms"] == d and r["loss_pct"] == p]
+            ok = [r for r in rs if r["completed"]]
+            crossed = [r for r in rs if r["stop"] == "barrier"]
+            kinds = {}
+            for r in crossed:
+                k = r["barrier"] + (" est" if r["barrier_kind"] == "estimate" else "")
+                kinds[k] = kinds.get(k, 0) + 1
+            rm = [r["rmse_m"] for r in ok]
+            st = [r["settling_s"] for r in ok]
+            row = {"delay_ms": d, "loss_pct": p, "runs": len(rs), "completed": len(ok), "crossed": len(crossed),
+                   "faults": sum(1 for r in rs if r["stop"] == "fault"),
+                   "barriers": " ".join(f"{k}:{n}" for k, n in sorted(kinds.items())),
+                   "first_crossing_t_s": _nanmin([r["crossed_t_s"] for r in crossed]),
+                   "rmse_mean_m": sum(rm) / len(rm) if rm else math.nan,
+                   "rmse_max_m": max(rm) if rm else math.nan,
+                   "settling_max_s": max(st) if st and all(math.isfinite(s) for s in st) else math.nan,
+                   "steady_state_mean_m": sum(r["steady_state_m"] for r in ok) / len(ok) if ok else math.nan}
+            for k in MARGINS:
+                row[f"min_{k}"] = _nanmin([r[f"min_{k}"] for r in rs])
+            row["sent"], row["lost"] = sum(r["sent"] for r in rs), sum(r["lost"] for r in rs)
+            table.append(row)
+    return table
+
+
+def largest_delays(table, delays, losses, seeds):
+    """Per loss, the largest delay at which every run of every smaller-or-equal delay completed.
+
+    Returns
+    -------
+    list of dict
+        ``loss_pct``, ``largest_delay_ms`` (None: not even the smallest delay held),
+        ``first_failing_delay_ms`` (None: every tested delay held, or the scan stopped at
+        a grid point with missing runs), ``every_tested_delay_held`` (bool).
+    """
+    out = []
+    for p in losses:
+        best, failing = None, None
+        for d in delays:
+            t = next(r for r in table if r["delay_ms"] == d and r["loss_pct"] == p)
+            if t["runs"] < seeds:            # interrupted: no verdict from here on
+                break
+            if t["completed"] < t["runs"]:
+                failing = d
+                break
+            best = d
+        out.append({"loss_pct": p, "largest_delay_ms": best, "first_failing_delay_ms": failing,
+                    "every_tested_delay_held": best == delays[-1]})
+    return out
+
+
+# ------------------------------------------------------------------ output
+def _cell(v):
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        return repr(v) if math.isfinite(v) else "nan"
+    return str(v)
+
+
+def write_csv(path, cols, rows):
+    """*rows* (dicts) as CSV with header *cols*; floats in full precision (repr), NaN as ``nan``."""
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f, lineterminator="\n")
+        w.writerow(cols)
+        for r in rows:
+            w.writerow([_cell(r[c]) for c in cols])
+
+
+def _json(v):
+    if isinstance(v, float):
+        return v if math.isfinite(v) else None
+    if isinstance(v, dict):
+        return {k: _json(x) for k, x in v.items()}
+    if isinstance(v, (list, tuple)):
+        return [_json(x) for x in v]
+    return v
+
+
+def _f(v, fmt=".3g", none="-"):
+    return format(v, fmt) if isinstance(v, float) and math.isfinite(v) else none
+
+
+def text_table(table):
+    """The grid as a compact fixed-width text table (one line per grid point)."""
+    head = (f"{'delay':>7} {'loss':>5} {'held':>6} {'crossed':>8} {'barriers':<22} {'RMSE':>7} {'settle':>7} "
+            f"{'min ab5':>9} {'min ae3':>9} {'lost/sent':>11}")
+    lines = [head, f"{'ms':>7} {'%':>5} {'':>6} {'':>8} {'':<22} {'m':>7} {'s':>7}", "-" * len(head)]
+    for r in table:
+        lines.append(f"{r['delay_ms']:>7g} {r['loss_pct']:>5g} {r['completed']:>2}/{r['runs']:<3} {r['crossed']:>8} "
+                     f"{(r['barriers'] or '-'):<22} {_f(r['rmse_mean_m']):>7} {_f(r['settling_max_s'], '.2f'):>7} "
+                     f"{_f(r['min_ab5'], '.3g'):>9} {_f(r['min_ae3'], '.3g'):>9} {r['lost']:>5}/{r['sent']:<5}")
+    return "\n".join(lines)
+
+
+def markdown(table, largest, settings, interrupted):
+    """README.md of the study: what ran, the grid as a markdown table, the largest delays."""
+    lines = [f"# Robustness of {settings['scenario_name']} under consensus delay and loss", "",
+             f"Scenario `{settings['scenario']}`, overrides `{' '.join(settings['sets']) or 'none'}`, "
+             f"{settings['seeds']} seed(s) per grid point, offline asynchronous engine "
+             f"(`blf_core.asynchronous`). Held: runs that reached the horizon with every barrier "
+             "positive. RMSE and settling time over the completed runs; minimum margins over every run "
+             "(a crossed margin counts with its value at the crossing)."]
+    if interrupted:
+        lines += ["", "**Interrupted**: the table holds only the runs that finished."]
+    lines += ["", "| delay [ms] | loss [%] | held | crossed | barriers | RMSE mean [m] | RMSE max [m] | "
+              "settling max [s] | min a_b5 | min a_e3 | lost / sent |", "|" + "---|" * 11]
+    for r in table:
+        lines.append(f"| {r['delay_ms']:g} | {r['loss_pct']:g} | {r['completed']}/{r['runs']} | {r['crossed']} | "
+                     f"{r['barriers'] or '-'} | {_f(r['rmse_mean_m'], '.4g')} | {_f(r['rmse_max_m'], '.4g')} | "
+                     f"{_f(r['settling_max_s'], '.2f', 'not settled')} | {_f(r['min_ab5'], '.4g')} | "
+                     f"{_f(r['min_ae3'], '.4g')} | {r['lost']} / {r['sent']} |")
+    lines += ["", "Largest delay at which every barrier held (every run of every smaller-or-equal delay):", ""]
+    for x in largest:
+        lines.append(f"- loss {x['loss_pct']:g} %: {_largest_text(x)}")
+    lines += ["", "Files: `runs.csv` (one row per run), `table.csv` (one row per grid point), `summary.json`, "
+              "`figures/` (heat maps).", ""]
+    lines += [f"![{n}](figures/{n}.png)" for n, *_ in HEATMAPS]
+    return "\n".join(lines) + "\n"
+
+
+def _largest_text(x):
+    if x["largest_delay_ms"] is None:
+        return ("none (crossed at the smallest delay)" if x["first_failing_delay_ms"] is not None
+                else "no verdict (runs missing)")
+    s = f"{x['largest_delay_ms']:g} ms"
+    if x["every_tested_delay_held"]:
+        return s + " (every tested delay held)"
+    if x["first_failing_delay_ms"] is not None:
+        return s + f" (failed at {x['first_failing_delay_ms']:g} ms)"
+    return s + " (runs missing beyond)"
+
+
+HEATMAPS = (("rmse", "rmse_mean_m", "position RMSE, mean of completed runs [m]", ".3g", "RdYlGn_r"),
+            ("settling", "settling_max_s", "settling time, max of completed runs [s]", ".1f", "RdYlGn_r"),
+            ("min_ab5", "min_ab5", "minimum a_b5 margin over the runs [rad^2]", ".3g", "RdYlGn"),
+            ("min_ae3", "min_ae3", "minimum a_e3 margin over the runs [m^2]", ".3g", "RdYlGn"),
+            ("crossed_fraction", None, "fraction of runs that crossed a barrier", ".2f", "RdYlGn_r"))
+"""(file stem, table column (None: crossed / runs), title, cell format, colour map) of each heat map."""
+
+
+def heatmaps(table, delays, losses, fig_dir, title):
+    """Write the heat maps of :data:`HEATMAPS` into *fig_dir*; returns their paths.
+
+    Delay on the x axis, loss on the y axis (one cell per grid point, equal widths),
+    the value in each cell (``none held``: no run of the point completed; ``not settled``: a
+    completed run did not settle; ``no runs``: interrupted before any run of the point).
+    """
+    import numpy as np
+    from .report import _plt
+    plt = _plt()
+    fig_dir.mkdir(parents=True, exist_ok=True)
+    at = {(r["delay_ms"], r["loss_pct"]): r for r in table}
+    paths = []
+    for stem, col, label, fmt, cmap in HEATMAPS:
+        Z = np.full((len(losses), len(delays)), np.nan)
+        for i, p in enumerate(losses):
+            for j, d in enumerate(delays):
+                r = at[(d, p)]
+                if col is None:
+                    Z[i, j] = r["crossed"] / r["runs"] if r["runs"] else np.nan
+                else:
+                    Z[i, j] = r[col]
+        fig, ax = plt.subplots(figsize=(1.1 * len(delays) + 2.6, 0.75 * len(losses) + 1.9))
+        cm = plt.get_cmap(cmap).copy()
+        cm.set_bad("0.85")
+        finite = Z[np.isfinite(Z)]
+        kw = {"vmin": 0.0, "vmax": 1.0} if col is None else {}
+        if col is not None and finite.size and finite.min() == finite.max():
+            kw = {"vmin": finite.min() - 0.5 * abs(finite.min() or 1.0), "vmax": finite.max() + 0.5 * abs(finite.max() or 1.0)}
+        im = ax.imshow(np.ma.masked_invalid(Z), origin="lower", aspect="auto", cmap=cm, **kw)
+        for i in range(len(losses)):
+            for j in range(len(delays)):
+                v, r = Z[i, j], at[(delays[j], losses[i])]
+                if not r["runs"]:
+                    txt = "no runs"
+                elif col is None:
+                    txt = f"{r['crossed']}/{r['runs']}"
+                elif np.isfinite(v):
+                    txt = format(v, fmt)
+                elif col in ("rmse_mean_m", "settling_max_s") and not r["completed"]:
+                    txt = "none held"
+                else:
+                    txt = "not settled" if col == "settling_max_s" else "n/a"
+                ax.text(j, i, txt, ha="center", va="center", fontsize=8,
+                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7})
+        ax.set_xticks(range(len(delays)), [f"{d:g}" for d in delays])
+        ax.set_yticks(range(len(losses)), [f"{p:g}" for p in losses])
+        ax.set_xlabel("one-way consensus delay [ms]")
+        ax.set_ylabel("consensus loss (Bernoulli) [%]")
+        ax.set_title(f"{title}: {label}", fontsize=9)
+        if finite.size:
+            fig.colorbar(im, ax=ax, shrink=0.9)
+        fig.tight_layout()
+        path = fig_dir / f"{stem}.png"
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+def write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall, workers):
+    """Write runs.csv, table.csv, summary.json, README.md and the heat maps into *out*; returns
+    (table, largest delays)."""
+    key = lambda r: (r["delay_ms"], r["loss_pct"], r["seed"])  # noqa: E731
+    rows = sorted(rows, key=key)
+    table = aggregate(rows, delays, losses)
+    largest = largest_delays(table, delays, losses, seeds)
+    write_csv(out / "runs.csv", RUN_COLS, rows)
+    write_csv(out / "table.csv", TABLE_COLS, table)
+    summary = {"settings": settings, "interrupted": interrupted, "runs_finished": len(rows),
+               "runs_planned": len(delays) * len(losses) * seeds,
+               "criterion": "a grid point held when every run of it reached the horizon (no barrier crossed, "
+                            "no numerical fault)",
+               "largest_delay_all_barriers_held": largest, "table": table,
+               "execution": {"workers": workers, "wall_time_s": wall}}
+    (out / "summary.json").write_text(json.dumps(_json(summary), indent=1) + "\n")
+    (out / "README.md").write_text(markdown(table, largest, settings, interrupted))
+    heatmaps(table, delays, losses, out / "figures", settings["scenario_name"])
+    return table, largest
+
+
+# ------------------------------------------------------------------ the study
+def _parser():
+    ap = argparse.ArgumentParser(
+        prog="blf-robustness",
+        description="Map the distributed controller's robustness under communication faults: run a scenario on "
+                    "the offline asynchronous engine over a grid of one-way consensus delay x Bernoulli loss x "
+                    "seeds, and write runs.csv, table.csv, summary.json, README.md and heat maps (figures/) "
+                    "into the output directory.",
+        epilog="Exit codes: 0 the study ran (barrier crossings are results); 1 interrupted (the files hold the "
+               "runs that finished); 2 bad input.")
+    ap.add_argument("scenario", help="scenario YAML file of mode distributed (see config/)")
+    ap.add_argument("--out", required=True, metavar="DIR", help="output directory (new or empty)")
+    ap.add_argument("--delays", default=DEFAULT_DELAYS_MS, metavar="MS,...",
+                    help=f"one-way delays of every consensus link, ms, comma-separated (default {DEFAULT_DELAYS_MS})")
+    ap.add_argument("--losses", default=DEFAULT_LOSSES_PCT, metavar="PCT,...",
+                    help=f"Bernoulli loss of every consensus link, %%, comma-separated, in 0..100 "
+                         f"(default {DEFAULT_LOSSES_PCT})")
+    ap.add_argument("--seeds", default="3", metavar="N",
+                    help="runs per grid point, with timing.seed 0..N-1 (default 3)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a config entry, e.g. --set gains.kb5=0.45 (repeatable; applied before the "
+                         "grid's timing.mode, timing.delay, timing.loss and timing.seed)")
+    ap.add_argument("--horizon", metavar="S", help="simulated seconds per run (shortcut for --set horizon=S)")
+    ap.add_argument("--workers", default=None, metavar="N",
+                    help="parallel worker processes (default: the number of CPUs; 1 runs in this process)")
+    ap.add_argument("--keep-runs", action="store_true",
+                    help="keep each run's record under DIR/runs/<name> (else only the metrics are kept)")
+    ap.add_argument("--force", action="store_true", help="run even if the t = 0 barrier check fails")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    return ap
+
+
+def _check_out(text):
+    if not text.strip():
+        raise BlfError("--out: an empty path (give a directory)")
+    out = pathlib.Path(text)
+    if out.exists():
+        if not out.is_dir():
+            raise BlfError(f"--out {out}: exists and is not a directory")
+        if any(out.iterdir()):
+            raise BlfError(f"--out {out}: exists and is not empty (give a new or empty directory)")
+    from .record import prepare_dir
+    return prepare_dir(out)
+
+
+def _stop_workers(ex):
+    """Terminate the pool's worker processes (a Ctrl-C must not wait for the runs in flight)."""
+    for p in list((getattr(ex, "_processes", None) or {}).values()):
+        if p.is_alive():
+            p.terminate()
+
+
+def main(argv=None):
+    """``blf-robustness``: parse, validate, run the grid, write the outputs; returns the exit code."""
+    args = _parser().parse_args(argv)
+    prog = "blf-robustness"
+    from . import checker
+    from .cli import _sigterm_as_interrupt
+    from .config import load_scenario
+    try:
+        delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
+        losses = parse_values(args.losses, "--losses", 0.0, 100.0, "%")
+        seeds = parse_int(args.seeds, "--seeds", 1)
+        workers = parse_int(args.workers, "--workers", 1) if args.workers is not None else (os.cpu_count() or 1)
+        sets = list(args.set)
+        if args.horizon is not None:
+            try:
+                h = float(args.horizon)
+            except ValueError:
+                raise BlfError(f"--horizon: {args.horizon!r} is not a number of seconds") from None
+            if not (math.isfinite(h) and h > 0):
+                raise BlfError(f"--horizon: {args.horizon} s must be > 0")
+            sets.append(f"horizon={h!r}")
+        overridden = sorted({s.split("=", 1)[0].strip() for s in sets}
+                            & {"timing.mode", "timing.delay", "timing.loss", "timing.seed"})
+        # validates the scenario and every grid value; the async mode needs a distributed scenario
+        scn = None
+        for d in delays:
+            for p in losses:
+                scn = load_scenario(args.scenario, sets + grid_sets(d, p, seeds - 1))
+        fail = checker.first_failure(checker.check(scn))
+        if fail and not args.force:
+            raise BlfError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
+        out = _check_out(args.out)
+    except BlfError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    if overridden:
+        print(f"{prog}: warning: --set {', '.join(overridden)} is overridden by the grid", file=sys.stderr)
+    if fail:
+        print(f"{prog}: warning: {fail}; running anyway (--force)", file=sys.stderr)
+    points = [(d, p, s) for d in delays for p in losses for s in range(seeds)]
+    workers = min(workers, len(points))
+    tmp = None
+    if args.keep_runs:
+        base = out / "runs"
+    else:
+        base = pathlib.Path(tempfile.mkdtemp(prefix="blf-robustness-"))
+        tmp = base
+    jobs = [{"scenario": str(args.scenario), "sets": sets, "delay_ms": d, "loss_pct": p, "seed": s,
+             "force": bool(args.force), "dir": str(base / run_name(d, p, s)), "keep": bool(args.keep_runs)}
+            for d, p, s in points]
+    settings = {"scenario": str(args.scenario), "scenario_name": scn.name, "sets": sets, "horizon_s": scn.horizon,
+                "dt_s": scn.dt, "delays_ms": delays, "losses_pct": losses, "seeds": seeds,
+                "timing": {k: v for k, v in scn.timing.as_dict().items() if k not in ("delay", "loss", "seed")},
+                "force": bool(args.force), "keep_runs": bool(args.keep_runs)}
+    from tqdm import tqdm
+    bar = tqdm(total=len(jobs), unit="run", desc=f"{scn.name} robustness", file=sys.stderr,
+               disable=args.no_progress, dynamic_ncols=True)
+    rows, interrupted, t0 = [], False, time.perf_counter()
+    try:
+        with _sigterm_as_interrupt():
+            try:
+                if workers == 1:
+                    for job in jobs:
+                        r = run_one(job)
+                        if r["stop"] == "interrupted":     # the engine caught the Ctrl-C: not a result
+                            raise KeyboardInterrupt
+                        rows.append(r)
+                        bar.update(1)
+                else:
+                    ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+                    futs = []
+                    try:
+                        futs = [ex.submit(run_one, job) for job in jobs]
+                        for f in cf.as_completed(futs):
+                            rows.append(f.result())
+                            bar.update(1)
+                    except BaseException:
+                        for f in futs:
+                            f.cancel()
+                        _stop_workers(ex)
+                        raise
+                    finally:
+                        ex.shutdown(wait=True, cancel_futures=True)
+            except KeyboardInterrupt:
+                interrupted = True
+            except BrokenProcessPool as exc:      # a worker died (killed, out of memory)
+                interrupted = True
+                print(f"{prog}: error: a worker process died ({exc}); writing the runs that finished",
+                      file=sys.stderr)
+    except BlfError as exc:               # a grid point the validation above let through
+        bar.close()
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    finally:
+        bar.close()
+        if tmp is not None:
+            shutil.rmtree(tmp, ignore_errors=True)
+    wall = time.perf_counter() - t0
+    table, largest = write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall, workers)
+    print(text_table(table))
+    print("largest delay at which every barrier held:")
+    for x in largest:
+        print(f"  loss {x['loss_pct']:>3g} %: {_largest_text(x)}")
+    if interrupted:
+        print(f"{prog}: interrupted: {len(rows)} of {len(jobs)} runs finished; written what finished",
+              file=sys.stderr)
+    print(f"{len(rows)} runs in {wall:.1f} s ({workers} worker{'s' if workers > 1 else ''})")
+    for name in ("runs.csv", "table.csv", "summary.json", "README.md", "figures"):
+        print(f"  {out / name}")
+    if args.keep_runs:
+        print(f"  {out / 'runs'}")
+    return EXIT_INTERRUPTED if interrupted else EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

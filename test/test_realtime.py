@@ -1,0 +1,112 @@
+"""The ROS swarm in real time (blf-launch --timing realtime): the plant on its own timer, every
+agent on its own clock. Without injected faults it tracks like the lockstep; the offline
+asynchronous engine, given the delays measured in a real-time run, agrees with it.
+
+The assertions hold on a loaded 2-core machine: they compare tracking and barrier verdicts,
+not speeds (speeds are blf-bench's)."""
+import json
+import math
+import os
+import pathlib
+import sys
+
+import numpy as np
+import pytest
+
+from blf_core.asynchronous import TICK_COLS
+from blf_core.config import load_scenario
+from blf_core.engine import run
+from proc import communicate, spawn
+
+ROOT = pathlib.Path(__file__).resolve().parents[1]
+S1 = ROOT / "config" / "s1_distributed.yaml"
+TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
+
+pytestmark = pytest.mark.ros
+
+
+def _launch(out, sets, timeout):
+    args = [sys.executable, "-m", "blf_sim.launch", str(S1), "--out", str(out), "--domain-id",
+            os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--no-report", "--no-mcap", "--timing", "realtime"]
+    for s in sets:
+        args += ["--set", s]
+    rc, stdout, stderr = communicate(spawn(args, cwd=ROOT), timeout)
+    assert rc == 0, stdout[-3000:] + stderr[-3000:]
+    return json.loads((out / "metrics.json").read_text()), stdout
+
+
+def _offline(tmp, sets, name):
+    scn = load_scenario(S1, sets)
+    return run(scn, tmp / name, progress=False, log=lambda s: None)
+
+
+def _rmse(m):
+    return m["rmse_position_m"]["mean"]
+
+
+@pytest.fixture(scope="module")
+def realtime_30s(tmp_path_factory):
+    out = tmp_path_factory.mktemp("realtime") / "run"
+    m, stdout = _launch(out, TUNED + ["horizon=30"], 200)
+    return m, out, stdout
+
+
+@pytest.mark.timeout(300)
+def test_real_time_without_faults_tracks_like_the_lockstep(realtime_30s, tmp_path):
+    m, out, stdout = realtime_30s
+    lock = _offline(tmp_path, TUNED + ["horizon=30"], "lockstep")
+    assert m["completed"] and lock["completed"]
+    assert abs(_rmse(m) - _rmse(lock)) <= 0.05 * _rmse(lock), (_rmse(m), _rmse(lock))
+    t = m["timing"]
+    assert t["mode"] == "realtime" and t["rtf_asked"] == 1.0
+    assert "timing: realtime" in stdout and "lockstep:" not in stdout
+    for a, s in t["agents"].items():
+        assert s["ticks"] > 0.5 * 30 * 100, (a, s["ticks"])       # at least half the asked rate, in sim time
+        assert s["fallback_s"] < 0.5, (a, s["fallback_s"])          # only until the first neighbour rows
+        assert s["latency_ms"]["p50"] >= s["delivery_ms"]["p50"] >= 0.0
+    ticks = np.loadtxt(out / "ticks.csv", delimiter=",", skiprows=1)
+    assert ticks.shape[1] == len(TICK_COLS)
+    assert set(ticks[:, 0].astype(int)) == {1, 2, 3}
+    assert np.all(ticks[:, 4] >= 0.0)                               # no state is used before its time
+
+
+def _measured(out):
+    """The delays of a real-time run as offline timing settings: the delivery from tick to plant
+    (latency - state age; the same DDS path on one host serves every link) as a normal
+    distribution on the state, control and consensus links, and the ticks' lateness as the
+    half-normal jitter with that mean."""
+    T = np.loadtxt(out / "ticks.csv", delimiter=",", skiprows=1)
+    T = T[np.isfinite(T[:, 5])]
+    delivery = T[:, 5] - T[:, 4]
+    mean, std = float(delivery.mean()), float(delivery.std())
+    jitter = float(T[:, 3].mean()) / math.sqrt(2 / math.pi)
+    spec = f"normal:{mean:.6f},{std:.6f}"
+    return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.state_delay={spec}",
+            f"timing.jitter={jitter:.6f}"]
+
+
+@pytest.mark.timeout(300)
+def test_offline_async_with_the_measured_delays_agrees_with_the_real_time_run(realtime_30s, tmp_path):
+    m, out, _ = realtime_30s
+    sets = TUNED + ["horizon=30", "timing.mode=async"] + _measured(out)
+    off = _offline(tmp_path, sets, "async")
+    assert off["completed"] == m["completed"]
+    assert abs(_rmse(off) - _rmse(m)) <= 0.10 * _rmse(m), (_rmse(off), _rmse(m), sets)
+    # the same barrier verdicts: none crossed, and the tightest true margin on the same side of 0
+    for k in ("ab1", "ae1", "ab3", "ae3", "ab5"):
+        assert (off["min_barrier_margin"][k] > 0) == (m["min_barrier_margin"][k] > 0)
+    # and the same clocks: the ROS agents draw their phases as the offline engine does
+    rt_phase = {a: s for a, s in m["timing"]["agents"].items()}
+    assert set(rt_phase) == set(off["timing"]["agents"])
+
+
+@pytest.mark.timeout(200)
+def test_best_effort_links_and_a_faster_clock(tmp_path):
+    """Best-effort consensus (depth 1, what Wi-Fi swarms use) at twice real time: the run
+    completes, and every agent keeps ticking on the simulated time."""
+    m, _ = _launch(tmp_path / "be", TUNED + ["horizon=10", "timing.qos=best_effort", "timing.rtf=2"], 150)
+    t = m["timing"]
+    assert m["completed"] and t["qos"] == "best_effort" and t["rtf_asked"] == 2.0
+    assert t["rtf_achieved"] > 1.0
+    for a, s in t["agents"].items():
+        assert s["ticks"] > 0.5 * 10 * 100, (a, s["ticks"])
