@@ -409,8 +409,7 @@ def heatmaps(table, delays, losses, fig_dir, title):
                 else:
                     Z[i, j] = r[col]
         fig, ax = plt.subplots(figsize=(1.1 * len(delays) + 2.6, 0.75 * len(losses) + 1.9))
-        cm = plt.get_cmap(cmap).copy()
-        cm.set_bad("0.85")
+        cm = plt.get_cmap(cmap).with_extremes(bad="0.85")
         finite = Z[np.isfinite(Z)]
         kw = {"vmin": 0.0, "vmax": 1.0} if col is None else {}
         if col is not None and finite.size and finite.min() == finite.max():
