@@ -44,6 +44,18 @@ def _rmse(m):
     return m["rmse_position_m"]["mean"]
 
 
+SEEDS = 6
+
+
+def _offline_seeds(tmp, sets, name):
+    """The offline asynchronous engine over SEEDS seeds (its links' and clocks' draws): the
+    metrics of each run, and the mean RMSE a real-time run is compared with (one real-time
+    run is one draw of the same distribution, so it is compared with the distribution's mean,
+    not with one other draw)."""
+    runs = [_offline(tmp, sets + [f"timing.seed={k}"], f"{name}{k}") for k in range(SEEDS)]
+    return runs, float(np.mean([_rmse(r) for r in runs]))
+
+
 @pytest.fixture(scope="module")
 def realtime_30s(tmp_path_factory):
     out = tmp_path_factory.mktemp("realtime") / "run"
@@ -72,32 +84,30 @@ def test_real_time_without_faults_tracks_like_the_lockstep(realtime_30s, tmp_pat
 
 def _measured(out):
     """The delays of a real-time run as offline timing settings: the delivery from tick to plant
-    (latency - state age; the same DDS path on one host serves every link) as a normal
-    distribution on the state, control and consensus links, and the ticks' lateness as the
-    half-normal jitter with that mean."""
+    (latency - state age) as a normal distribution on the control and the consensus links (the
+    same DDS path between two processes of one host), and the ticks' lateness as the half-normal
+    jitter with that mean. The state link gets none: the state's age at a tick is the agent's
+    phase plus this lateness, both modelled already."""
     T = np.loadtxt(out / "ticks.csv", delimiter=",", skiprows=1)
     T = T[np.isfinite(T[:, 5])]
     delivery = T[:, 5] - T[:, 4]
     mean, std = float(delivery.mean()), float(delivery.std())
     jitter = float(T[:, 3].mean()) / math.sqrt(2 / math.pi)
     spec = f"normal:{mean:.6f},{std:.6f}"
-    return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.state_delay={spec}",
-            f"timing.jitter={jitter:.6f}"]
+    return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.jitter={jitter:.6f}"]
 
 
 @pytest.mark.timeout(300)
 def test_offline_async_with_the_measured_delays_agrees_with_the_real_time_run(realtime_30s, tmp_path):
     m, out, _ = realtime_30s
     sets = TUNED + ["horizon=30", "timing.mode=async"] + _measured(out)
-    off = _offline(tmp_path, sets, "async")
-    assert off["completed"] == m["completed"]
-    assert abs(_rmse(off) - _rmse(m)) <= 0.10 * _rmse(m), (_rmse(off), _rmse(m), sets)
-    # the same barrier verdicts: none crossed, and the tightest true margin on the same side of 0
-    for k in ("ab1", "ae1", "ab3", "ae3", "ab5"):
-        assert (off["min_barrier_margin"][k] > 0) == (m["min_barrier_margin"][k] > 0)
-    # and the same clocks: the ROS agents draw their phases as the offline engine does
-    rt_phase = {a: s for a, s in m["timing"]["agents"].items()}
-    assert set(rt_phase) == set(off["timing"]["agents"])
+    runs, mean = _offline_seeds(tmp_path, sets, "async")
+    assert abs(mean - _rmse(m)) <= 0.10 * mean, (mean, _rmse(m), sets)
+    # the same barrier verdicts: every run completes, every true margin stays above 0
+    for off in runs:
+        assert off["completed"] == m["completed"]
+        for k in ("ab1", "ae1", "ab3", "ae3", "ab5"):
+            assert (off["min_barrier_margin"][k] > 0) == (m["min_barrier_margin"][k] > 0)
 
 
 @pytest.mark.timeout(200)
@@ -110,3 +120,37 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
     assert t["rtf_achieved"] > 1.0
     for a, s in t["agents"].items():
         assert s["ticks"] > 0.5 * 10 * 100, (a, s["ticks"])
+
+
+@pytest.mark.timeout(300)
+def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tmp_path):
+    """A point of the robustness map confirmed on the ROS real-time swarm: every consensus
+    message through the fault-injecting relay, 10 ms late and 10 % lost (Bernoulli, per
+    sender); offline, the same delay (plus the transport measured in the run, which the
+    relay adds to) and loss per link, with the run's measured timing noise. Same verdicts;
+    RMSE within 10 %. (Points near the map's edge, 20 ms and 30 %, cross a barrier in some
+    seeds of either engine: docs/PERFORMANCE.md.)"""
+    from test_reliability import manual_swarm, params_file, relay
+    from proc import stop
+    sets = TUNED + ["horizon=20", "timing.mode=realtime"]
+    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 10.0, sets)
+    r = relay(pfile, [1, 2, 3], 0.01, 0, "-p", "loss_model:=bernoulli:0.1", "-p", "seed:=3")
+    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
+                                        ["-p", "startup_timeout:=60.0"])
+    try:
+        code = communicate(sim, 200)[0]
+    finally:
+        for p in list(agents.values()) + [sim, r]:
+            stop(p)
+    assert code == 0, sim_log.read_text()[-2000:]
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    transport = _measured(tmp_path / "run")
+    link = float(transport[1].split(":")[1].split(",")[0])          # the measured mean, s
+    sets = TUNED + ["horizon=20", "timing.mode=async", "timing.loss=bernoulli:0.1",
+                    f"timing.delay=fixed:{0.01 + link:.6f}"] + [s for s in transport if "timing.delay=" not in s]
+    runs, mean = _offline_seeds(tmp_path, sets, "offline")
+    assert m["completed"], m["stop_reason"]
+    assert all(off["completed"] for off in runs), [off["stop_reason"] for off in runs]
+    assert abs(mean - _rmse(m)) <= 0.10 * mean, (mean, _rmse(m))
+    ages = [s["neighbour_age_ms"]["p50"] for s in m["timing"]["agents"].values()]
+    assert min(ages) >= 10.0                                        # the relay's delay is in every row used

@@ -94,12 +94,14 @@ class AgentNode(Node):
         self.pub_control = self.create_publisher(AgentControl, self.topic["control"], qos)
         self.pub_fault = self.create_publisher(String, self.topic["fault"], ri.STATUS_QOS)
         self.nbr_topic = {j: via.agent(j, "consensus") for j in self.agent.nbr_ids}
+        self.nbr_subs = []
         self.create_subscription(AgentState, self.topic["state"], self.on_state,
                                  ri.lockstep_qos(depth, reader=True), raw=True)
         for j in self.agent.nbr_ids:
             if self.realtime:
-                self.create_subscription(ConsensusState, self.nbr_topic[j], self.on_consensus,
-                                         ri.consensus_qos(scn.timing, depth, reader=True), raw=True)
+                self.nbr_subs.append(self.create_subscription(
+                    ConsensusState, self.nbr_topic[j], self.on_consensus,
+                    ri.consensus_qos(scn.timing, depth, reader=True), raw=True))
                 continue
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
@@ -134,6 +136,14 @@ class AgentNode(Node):
         self.last_clock = None        # steady time it arrived
         self.missed = 0               # ticks that came due while an earlier one was still late
         self.create_subscription(Clock, "/clock", self.on_clock, ri.CLOCK_QOS)
+        self.ready_timer = wall_timer(self, 0.05, self.on_ready_check)
+
+    def on_ready_check(self):
+        """Say READY (blf_sim.sim_node) once every neighbour's consensus publisher is matched: the
+        simulator starts the clock only then, since nobody waits for a link afterwards."""
+        if all(s.get_publisher_count() >= 1 for s in self.nbr_subs):
+            self.pub_fault.publish(String(data=ri.tag(self.run.run_id or 0, "ready")))
+            self.ready_timer.cancel()
 
     @property
     def step(self):

@@ -48,6 +48,10 @@ from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_swarm_msgs.msg import AgentControl, AgentState
 
 
+READY = "ready"
+"""What a real-time agent says on its fault topic once it hears every neighbour's consensus
+publisher: in real time nobody waits after the start, so the start waits for the links."""
+
 SIM_TIMEOUT_FACTOR = 1.5
 """The simulator waits this many step timeouts: an agent that waits for a silent neighbour
 times out first and names it (on its fault topic), which the simulator cannot."""
@@ -141,7 +145,8 @@ class SimNode(Node):
         missing = []
         for a in self.ids:
             if (self.pub_state[a].get_subscription_count() < 1
-                    or self.count_publishers(self.topics.agent(a, "control")) < 1):
+                    or self.count_publishers(self.topics.agent(a, "control")) < 1
+                    or (self.realtime and a not in self.ready)):
                 missing.append(a)
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
@@ -271,6 +276,13 @@ class SimNode(Node):
 
     def on_fault(self, m, a):
         run, text = ri.untag(m.data)
+        if text == READY:
+            # a real-time agent has matched every neighbour's consensus publisher (run 0: it has no
+            # run id yet; it takes the simulator's from the first state)
+            if run == 0 or self.run.ours(run, self.topics.agent(a, "fault")):
+                self.faults_received[a] += 1
+                self.ready.add(a)
+            return
         if not self.done and self.run.ours(run, self.topics.agent(a, "fault")):
             self.faults_received[a] += 1
             self.stop(text)
@@ -343,6 +355,7 @@ class SimNode(Node):
         self.overruns = 0
         self.callbacks = 0
         self.last_tick = {}
+        self.ready = set()            # agents that said READY: nobody waits once the clock runs
         self.Drow = np.zeros(kernels.D_LEN)
         # made now, started at the run's start (the executor sees only entities made before its first spin)
         self.physics_timer = wall_timer(self, self.h / self.rtf, self.on_physics)
