@@ -335,6 +335,11 @@ class SimNode(Node):
         raise Finished(1, f"run stopped: {reason}; partial record in {self.out_dir}")
 
     # -------------------------------------------------------------- real time
+    MIN_PERIOD = 0.001
+    """s of wall time between physics callbacks at least: above rtf = physics_step / MIN_PERIOD a
+    callback integrates several steps and /clock advances by as many (the agents' ticks then
+    fall on that coarser grid of simulated time)."""
+
     MAX_BATCH = 200
     """Physics steps one timer callback may integrate to catch up; beyond, the simulated time
     slips against the wall clock (counted as an overrun; the achieved rtf shows it)."""
@@ -358,7 +363,7 @@ class SimNode(Node):
         self.ready = set()            # agents that said READY: nobody waits once the clock runs
         self.Drow = np.zeros(kernels.D_LEN)
         # made now, started at the run's start (the executor sees only entities made before its first spin)
-        self.physics_timer = wall_timer(self, self.h / self.rtf, self.on_physics)
+        self.physics_timer = wall_timer(self, max(self.h / self.rtf, self.MIN_PERIOD), self.on_physics)
         self.physics_timer.cancel()
 
     @property
