@@ -47,6 +47,80 @@ def window(r, name, t0, t1=None):
     return r.agent(name)[mask]
 
 
+TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
+"""Gains of scenario 1 (distributed) that converge in about 10 s with room in every barrier (by hand;
+blf-tune is to find such gains): the maps below use them, the file's own gains start barely inside."""
+HOST_NOISE = ["timing.state_delay=normal:0.002,0.001", "timing.control_delay=normal:0.002,0.001",
+              "timing.jitter=0.0006"]
+"""The timing noise of the real-time ROS swarm on one host (docs/PERFORMANCE.md: delivery about
+2-4 ms, tick lateness about 1 ms)."""
+
+
+def robustness(out, name, extra):
+    """blf-robustness on scenario 1 (distributed, TUNED, 30 s); its summary.json."""
+    d = out / name
+    if d.exists():
+        import shutil
+        shutil.rmtree(d)
+    cmd = [sys.executable, "-m", "blf_core.robustness", str(CFG / "s1_distributed.yaml"), "--out", str(d),
+           "--horizon", "30", "--seeds", "3", "--no-progress"]
+    for x in TUNED + extra:
+        cmd += ["--set", x]
+    subprocess.run(cmd, check=True, stdout=subprocess.DEVNULL)
+    return json.loads((d / "summary.json").read_text())
+
+
+def robustness_lines(ideal, noisy):
+    """REPRODUCTION.md's section on delay and loss: what the guarantees cover, and the two maps."""
+    def cell(row):
+        held = row["completed"] == row["runs"]
+        return f"{row['completed']}/{row['runs']}" + ("" if held else " ✗")
+
+    def table(summary):
+        rows = summary["table"]
+        delays = sorted({r["delay_ms"] for r in rows})
+        losses = sorted({r["loss_pct"] for r in rows})
+        at = {(r["delay_ms"], r["loss_pct"]): r for r in rows}
+        out = ["| delay \\ loss | " + " | ".join(f"{l:g} %" for l in losses) + " |",
+               "|---|" + "---|" * len(losses)]
+        for d in delays:
+            out.append(f"| {d:g} ms | " + " | ".join(cell(at[(d, l)]) for l in losses) + " |")
+        largest = summary["largest_delay_all_barriers_held"]
+        out += ["", "Largest delay at which every run held every barrier: " + "; ".join(
+            f"loss {r['loss_pct']:g} %: " + ("none" if r["largest_delay_ms"] is None else f"{r['largest_delay_ms']:g} ms")
+            for r in largest) + "."]
+        return out
+
+    lines = ["## Under delay and loss (beyond Section VI)", "",
+             "What the paper proves: Theorems 1-2 and Section V bound the errors inside the barriers for the "
+             "continuous-time closed loop, with every agent's consensus states exchanged instantly and "
+             "exactly. Nothing in them covers a sampled law on separate clocks, a delayed or lost message, or "
+             "the high-pass filters' invariant (the sum of the q states stays 0 only when both ends of an "
+             "edge exchange the same values at the same time; docs/DERIVATIONS.md, \"Asynchronous timing\"). "
+             "So the barrier guarantee is an empirical question once the links are real: the maps below "
+             "answer it for scenario 1 (distributed), agents on their own clocks (`blf-run --timing async`, "
+             "random phases, 1 ms physics step), every consensus link delayed by a fixed one-way delay and "
+             "losing messages independently, 3 seeds per cell, 30 s; a cell counts the runs that held every "
+             "barrier to the end (✗: at least one crossed). The gains are " + ", ".join(f"`{x}`" for x in TUNED)
+             + " (the shipped file's gains start barely inside the attitude barrier and cross it at the first "
+             "fault).", "",
+             "**Ideal host** (no other timing noise):", ""]
+    lines += table(ideal)
+    lines += ["", "**With the timing noise of the ROS real-time swarm on this host** (state and control links "
+              "normal(2 ms, 1 ms), tick lateness 0.6 ms: " + ", ".join(f"`{x}`" for x in HOST_NOISE) + "):", ""]
+    lines += table(noisy)
+    lines += ["", "What crosses: with pure delay from 100 ms on the formation barrier a_e3 (its true margin "
+              "starts at ke3^2, the tightest of the run) or the attitude barrier a_b5; with loss and with host "
+              "noise the attitude barrier. The law's (45) and (49) differentiate the desired attitude twice "
+              "(backward differences), so a jump in the neighbours' data becomes a torque spike: a command "
+              "filter there is the known remedy, not implemented. A few points of the map are confirmed on "
+              "the ROS real-time swarm with the faults injected by the relay (test_realtime.py and "
+              "docs/PERFORMANCE.md): the noisy map is the one it follows.", "",
+              "Figures: `runs/reproduction/robustness_ideal/figures/`, `runs/reproduction/robustness_noise/"
+              "figures/` (regenerated, not committed).", ""]
+    return lines
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--out", default=str(ROOT / "runs" / "reproduction"))
@@ -68,6 +142,8 @@ def main(argv=None):
     subprocess.run([sys.executable, "-m", "blf_core.compare", "--out", str(out / "comparison"), "--horizon", "30",
                     "--config-dir", str(CFG)], check=True)
     comp = json.loads((out / "comparison" / "comparison.json").read_text())
+    ideal = robustness(out, "robustness_ideal", [])
+    noisy = robustness(out, "robustness_noise", HOST_NOISE)
     cm = {r["method"]: r for r in comp}
 
     r1c, r1d = Record(d1c), Record(d1d)
@@ -161,9 +237,10 @@ def main(argv=None):
               f"({m1d.get('real_time_factor'):.1f}x real time); position RMSE {m1d['rmse_position_m']['mean']:.4f} m; "
               f"steady-state error (last 5 s) {m1d['steady_state_error_m']['mean']:.4f} m.", "",
               "![errors](runs/reproduction/s1_distributed/figures/position_errors.png)", "",
-              "(figures are regenerated, not committed)", "",
-              "## Regenerate", "", "```bash", "source scripts/env.sh",
-              "python scripts/reproduce.py            # everything above, about 4 minutes",
+              "(figures are regenerated, not committed)", ""]
+    lines += robustness_lines(ideal, noisy)
+    lines += ["## Regenerate", "", "```bash", "source scripts/env.sh",
+              "python scripts/reproduce.py            # everything above, about 5 minutes",
               "blf-check config/s1_printed_centralized.yaml", "blf-run config/s1_distributed.yaml --set horizon=1000 --out runs/s1d",
               "blf-compare --out runs/comparison", "```", ""]
     pathlib.Path(args.md).write_text("\n".join(lines))

@@ -9,6 +9,7 @@ the bridge only). tcpdump on the bridge shows the RTPS traffic crossed the links
 The run must equal the single-host offline run bit for bit. Everything is
 removed afterwards (deleting a namespace deletes its veth end and processes' links).
 """
+import json
 import os
 import pathlib
 import shutil
@@ -183,5 +184,41 @@ def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_pat
     assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
     assert sum(lost.values()) > 0, lost                # the rule did drop datagrams of the run
     assert equals_offline(scn, tmp_path)
+    left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
+    assert f"blf{tag}" not in left
+
+
+@pytest.mark.timeout(400)
+@pytest.mark.skipif(shutil.which("nft") is None, reason="nftables not installed (apt-get install nftables)")
+def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp_path):
+    """Real time across the namespaces, consensus best effort (depth 1): 5 % of every agent
+    host's UDP datagrams dropped on its link are consensus messages that never arrive (no
+    retransmission) or controls that reliable DDS resends late. Nobody waits: the run
+    completes and tracks as the offline asynchronous engine does without faults (RMSE within
+    10 %)."""
+    from blf_core.config import load_scenario
+    from blf_core.engine import run
+    from blf_sim.plan import shared_parameters
+    sets = ["horizon=10", "timing.mode=realtime", "timing.qos=best_effort", "gains.kb5=0.45", "gains.k1=1.0e-2",
+            "gains.k3=1.0e-2", "gains.k2=5.0"]
+    scn = load_scenario(CFG / "s1_distributed.yaml", sets)
+    pfile = tmp_path / "params.yaml"
+    pfile.write_text(yaml.safe_dump(shared_parameters(scn, CFG / "s1_distributed.yaml", 0, 20.0, sets)))
+    env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
+    tag = f"{(os.getpid() + 2) % 10000}"
+    with Network(tag, ["sim", "a1", "a2", "a3"]) as net:
+        for h in ("a1", "a2", "a3"):
+            add_loss(net.hosts[h], 5.0)
+        code = run_swarm(net, scn, pfile, tmp_path, env, 330)
+        lost = {h: dropped(net.hosts[h]) for h in ("a1", "a2", "a3")}
+    assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
+    assert all(v > 0 for v in lost.values()), lost
+    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
+    assert m["completed"] and m["timing"]["qos"] == "best_effort"
+    offline = [run(load_scenario(CFG / "s1_distributed.yaml", [s.replace("realtime", "async") for s in sets]
+                                 + [f"timing.seed={k}"]), tmp_path / f"offline{k}", progress=False)
+               for k in range(3)]
+    mean = float(np.mean([o["rmse_position_m"]["mean"] for o in offline]))
+    assert abs(m["rmse_position_m"]["mean"] - mean) <= 0.10 * mean, (m["rmse_position_m"]["mean"], mean)
     left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert f"blf{tag}" not in left
