@@ -153,3 +153,19 @@ def test_consensus_fields_to_the_agents_neighbour_row():
         assert (row[kn.M_QAB3], row[kn.M_QAE3], row[kn.M_RAE3]) == (2.1, 2.2, 2.3)
         np.testing.assert_array_equal(row[kn.M_QA2:kn.M_QA2 + N], distinct(N, 5.0))
         np.testing.assert_array_equal(row[kn.M_QA2 + N:kn.M_QA2 + 3 * N], distinct(2 * N, 7.0))
+
+
+def test_control_timing_fields_round_trip_through_rclpy():
+    """A real-time agent's tick timing (state stamp, lateness, neighbour ages, stale count) in the
+    AgentControl fields rclpy reads, and back as control_parts' tail; stamp_ns sets header.stamp."""
+    u = np.array([14.7, 0.01, -0.02, 0.03])
+    D, _ = _diagnostics()
+    timing = np.array([1.23, 0.0007, 0.052, 0.031, 1.0])
+    data = bw.CONTROL_WIRE.encode(0.0, 7, 2, bw.control_values(u, D, timing), False, stamp_ns=1_234_567_891)
+    m = deserialize_message(data, AgentControl)
+    assert (m.header.stamp.sec, m.header.stamp.nanosec) == (1, 234_567_891)
+    assert [getattr(m, f) for f in bw.CONTROL_TIMING] == list(timing)
+    assert bw.CONTROL_WIRE.stamp_ns(data) == 1_234_567_891
+    got_u, _, got_t = bw.control_parts(bw.CONTROL_WIRE.decode(data).values)
+    assert list(got_u) == list(u) and list(got_t) == list(timing)
+    assert bw.CONTROL_WIRE.stamp_ns(serialize_message(m)) == 1_234_567_891      # the generic decoder too
