@@ -64,7 +64,6 @@ order; an agent keeps the newest by stamp.
 import heapq
 import math
 import sys
-import time
 
 import numpy as np
 
@@ -72,10 +71,9 @@ from . import checker
 from . import kernels as kn
 from .distributed import Agent, raise_fault
 from .dynamics import Plant
-from .errors import RunStopped
 from .links import Delay, Loss
 from .params import G
-from .record import Recorder, _atomic_write, prepare_dir
+from .record import Recorder, _atomic_write
 from .stepping import StepSequence
 from .timing import NS, periods_ns
 
@@ -396,16 +394,10 @@ class TickLog:
 def run(scn, out_dir, progress=None, force=False, log=None):
     """Run a scenario offline with the asynchronous protocol (module docstring) and write its record
     into *out_dir* (as :func:`blf_core.engine.run`, plus ``ticks.csv`` and metrics ``timing``)."""
-    from .engine import InfeasibleStart
+    from .engine import Outcome, preflight, progress_bar
     log = log or (lambda s: print(s, file=sys.stderr))
     tm = scn.timing
-    conds = checker.check(scn)
-    fail = checker.first_failure(conds)
-    if fail and not force:
-        raise InfeasibleStart(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
-    if fail:
-        log(f"warning: {fail}; running anyway (--force)")
-    prepare_dir(out_dir)
+    conds = preflight(scn, out_dir, force, log)
     G_ = scn.graph
     dt_ns, h_ns, period_ns = periods_ns(tm, scn.dt)
     tb = TimeBase(scn.dt, dt_ns)
@@ -442,16 +434,10 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         due, fire = clocks[a].next()
         due_of[a] = due
         push(fire, PUBLISH, "tick", a)
-    show = progress if progress is not None else K >= 5000
-    bar = None
-    if show:
-        from tqdm import tqdm
-        bar = tqdm(total=K, unit="step", desc=f"{scn.name} [async]", file=sys.stderr, mininterval=0.5,
-                   dynamic_ncols=True)
+    bar = progress_bar(progress, K, f"{scn.name} [async]")
     per_row = dt_ns // h_ns
-    completed, reason, wall0 = False, None, time.perf_counter()
     p = 0
-    try:
+    with Outcome(rec, log, bar) as end:
         while True:
             t = p * h_ns
             row = p % per_row == 0
@@ -504,20 +490,11 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                     break
             plant.step(U, h)
             p += 1
-        completed = True
-    except RunStopped as exc:
-        reason = str(exc)
-        log(f"run stopped: {reason}")
-    except KeyboardInterrupt:
-        reason = f"interrupted (Ctrl-C or SIGTERM) at step {rec.rows}"
-        log(reason)
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = time.perf_counter() - wall0
+    wall = end.wall
     duration = min(p * h_ns, end_ns) / NS
     degree = {a: len(G_.neighbour_ids(a)) for a in G_.agent_ids}
-    extra = {a: {"skipped_ticks": aa[a].skipped, "same_state_ticks": aa[a].same_state, "euler_bound_exceeded": aa[a].euler_exceeded,
+    extra = {a: {"skipped_ticks": aa[a].skipped, "same_state_ticks": aa[a].same_state,
+                 "euler_bound_exceeded": aa[a].euler_exceeded,
                  "fallback_steps": int(held.fallback_steps[i]), "fallback_s": float(held.fallback_steps[i] * h),
                  "clock_phase_ms": clocks[a].phase_ns / 1e6, "clock_skew_ppm": clocks[a].skew * 1e6}
              for i, a in enumerate(G_.agent_ids)}
@@ -525,9 +502,5 @@ def run(scn, out_dir, progress=None, force=False, log=None):
               "consensus": {"sent": sent, "lost": lost, "delay": tm.delay, "loss": tm.loss},
               "agents": ticks.summary(duration, tm.control_rate, degree, extra), "settings": tm.as_dict()}
     ticks.write(rec.out)
-    m = rec.write(out_dir, completed, reason, {"wall_time_s": wall,
-                                               "real_time_factor": duration / wall if wall > 0 else None,
-                                               "barrier_check_t0": checker.as_records(conds), "timing": timing})
-    if m.get("record_error") and m["record_error"] != reason:
-        log(f"run stopped: {m['record_error']}")
-    return m
+    return end.write(out_dir, {"wall_time_s": wall, "real_time_factor": duration / wall if wall > 0 else None,
+                               "barrier_check_t0": checker.as_records(conds), "timing": timing})

@@ -54,6 +54,64 @@ class InfeasibleStart(BlfError):
     """The scenario starts outside a barrier (checker verdict) and was not forced."""
 
 
+def preflight(scn, out_dir, force, log, blf=True):
+    """Before a run: the t = 0 barrier check (refused unless *force*; only recorded when not
+    *blf*), then the output directory. Returns the checker's conditions."""
+    conds = checker.check(scn)
+    fail = checker.first_failure(conds) if blf else None
+    if fail and not force:
+        raise InfeasibleStart(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
+    if fail:
+        log(f"warning: {fail}; running anyway (--force)")
+    prepare_dir(out_dir)
+    return conds
+
+
+class Outcome:
+    """How an offline run's loop ended, as a context manager around it: ``completed`` if it left
+    normally; a RunStopped or an interrupt (Ctrl-C, SIGTERM) is caught, logged and kept as
+    ``reason``. Closes the progress bar *bar*, and times the loop (``wall``, s)."""
+
+    def __init__(self, rec, log, bar=None):
+        self.rec, self.log, self.bar = rec, log, bar
+        self.completed, self.reason, self.wall = False, None, 0.0
+
+    def __enter__(self):
+        self.t0 = time.perf_counter()
+        return self
+
+    def __exit__(self, typ, exc, _tb):
+        self.wall = time.perf_counter() - self.t0
+        if self.bar is not None:
+            self.bar.close()
+        if typ is None:
+            self.completed = True
+        elif issubclass(typ, RunStopped):
+            self.reason = str(exc)
+            self.log(f"run stopped: {self.reason}")
+        elif issubclass(typ, KeyboardInterrupt):
+            self.reason = f"interrupted (Ctrl-C or SIGTERM) at step {self.rec.rows}"
+            self.log(self.reason)
+        else:
+            return False
+        return True
+
+    def write(self, out_dir, extra):
+        """The record's end (Recorder.write); a record error other than the stop reason is logged."""
+        m = self.rec.write(out_dir, self.completed, self.reason, extra)
+        if m.get("record_error") and m["record_error"] != self.reason:
+            self.log(f"run stopped: {m['record_error']}")        # the last rows did not fit
+        return m
+
+
+def progress_bar(show, total, desc):
+    """A tqdm bar on stderr when *show* (None: for runs of 5000 steps or more), else None."""
+    if not (show if show is not None else total >= 5000):
+        return None
+    from tqdm import tqdm
+    return tqdm(total=total, unit="step", desc=desc, file=sys.stderr, mininterval=0.5, dynamic_ncols=True)
+
+
 def run(scn, out_dir, progress=None, force=False, log=None):
     """Run a scenario offline and write its record into *out_dir*; returns metrics.
 
@@ -80,26 +138,14 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                        "the same protocol runs as 'async' (blf-run --timing async)")
     log = log or (lambda s: print(s, file=sys.stderr))
     blf = scn.mode not in BASELINES          # the baselines have no barriers: margins are only recorded
-    conds = checker.check(scn)
-    fail = checker.first_failure(conds) if blf else None
-    if fail and not force:
-        raise InfeasibleStart(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
-    if fail:
-        log(f"warning: {fail}; running anyway (--force)")
-    prepare_dir(out_dir)
+    conds = preflight(scn, out_dir, force, log, blf)
     ctrl = Controllers(scn)
     rec = Recorder(scn, out_dir, head={"engine": "offline"})     # written as the run goes (crash-consistent)
     seq = StepSequence(scn, Plant(scn.x0, scn.params), rec, check_barriers=blf)
     lockstep = PlantLockstep(rec.ids, scn.steps)
     K = scn.steps
-    show = progress if progress is not None else K >= 5000
-    bar = None
-    if show:
-        from tqdm import tqdm
-        bar = tqdm(total=K, unit="step", desc=f"{scn.name} [{scn.mode}]", file=sys.stderr, mininterval=0.5,
-                   dynamic_ncols=True)
-    completed, reason, t0 = False, None, time.perf_counter()
-    try:
+    bar = progress_bar(progress, K, f"{scn.name} [{scn.mode}]")
+    with Outcome(rec, log, bar) as end:
         lockstep.start()
         while not lockstep.finished:
             k = lockstep.step
@@ -113,23 +159,9 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                 seq.advance(u)
                 if bar is not None:
                     bar.update(1)
-        completed = True
-    except RunStopped as exc:
-        reason = str(exc)
-        log(f"run stopped: {reason}")
-    except KeyboardInterrupt:
-        reason = f"interrupted (Ctrl-C or SIGTERM) at step {rec.rows}"
-        log(reason)
-    finally:
-        if bar is not None:
-            bar.close()
-    wall = time.perf_counter() - t0
-    extra = {"wall_time_s": wall, "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None,
-             "barrier_check_t0": checker.as_records(conds)}
-    m = rec.write(out_dir, completed, reason, extra)
-    if m.get("record_error") and m["record_error"] != reason:
-        log(f"run stopped: {m['record_error']}")        # the last rows did not fit
-    return m
+    wall = end.wall
+    return end.write(out_dir, {"wall_time_s": wall, "barrier_check_t0": checker.as_records(conds),
+                               "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None})
 
 
 __all__ = ["run", "Controllers", "StepSequence", "truth_terms", "InfeasibleStart"]
