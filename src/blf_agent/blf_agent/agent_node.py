@@ -88,20 +88,24 @@ class AgentNode(Node):
         # lockstep: deadline + liveliness on neighbour links, at half the step timeout so that DDS
         # reports a silent or vanished neighbour before the watchdog ends the run; real time:
         # timing.qos, and a silent neighbour is a stale one (its age is measured per tick)
-        cqos = ri.consensus_qos(scn.timing, depth) if self.realtime else \
+        cqos = ri.realtime_qos(scn.timing, depth) if self.realtime else \
             ri.lockstep_qos(depth, watchdog=self.timeout / 2)
+        if self.realtime:
+            qos = ri.realtime_qos(scn.timing, depth)
         self.pub_consensus = self.create_publisher(ConsensusState, self.topic["consensus"], cqos)
         self.pub_control = self.create_publisher(AgentControl, self.topic["control"], qos)
         self.pub_fault = self.create_publisher(String, self.topic["fault"], ri.STATUS_QOS)
         self.nbr_topic = {j: via.agent(j, "consensus") for j in self.agent.nbr_ids}
         self.nbr_subs = []
+        self.via_relay = bool(prefix)
         self.create_subscription(AgentState, self.topic["state"], self.on_state,
+                                 ri.realtime_qos(scn.timing, depth, reader=True) if self.realtime else
                                  ri.lockstep_qos(depth, reader=True), raw=True)
         for j in self.agent.nbr_ids:
             if self.realtime:
                 self.nbr_subs.append(self.create_subscription(
                     ConsensusState, self.nbr_topic[j], self.on_consensus,
-                    ri.consensus_qos(scn.timing, depth, reader=True), raw=True))
+                    ri.realtime_qos(scn.timing, depth, reader=True), raw=True))
                 continue
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
@@ -141,7 +145,12 @@ class AgentNode(Node):
     def on_ready_check(self):
         """Say READY (blf_sim.sim_node) once every neighbour's consensus publisher is matched: the
         simulator starts the clock only then, since nobody waits for a link afterwards."""
-        if all(s.get_publisher_count() >= 1 for s in self.nbr_subs):
+        # both ends of every link: this agent hears each neighbour's publisher, and its own consensus
+        # publisher knows its readers (each neighbour; through a relay, the relay), for a best-effort
+        # writer sends only to the readers it has discovered
+        readers = 1 if self.via_relay else len(self.nbr_subs)
+        if (all(s.get_publisher_count() >= 1 for s in self.nbr_subs)
+                and self.pub_consensus.get_subscription_count() >= readers):
             self.pub_fault.publish(String(data=ri.tag(self.run.run_id or 0, "ready")))
             self.ready_timer.cancel()
 
@@ -248,6 +257,18 @@ class AgentNode(Node):
         # or waits for another agent, whose neighbours report it), so not sent as the run's fault
         self.finish(1, msg)
 
+    def flush_reliable(self, timeout=5.0):
+        """Before a completed agent exits: wait (at most *timeout* s) until every reader has
+        acknowledged its last messages. A datagram of the last control lost on the wire is
+        resent only after the writer's next heartbeat (Fast DDS: up to 3 s); an agent that left
+        before that would leave the simulator waiting for a control nobody can resend."""
+        from rclpy.duration import Duration
+        for pub in (self.pub_control, self.pub_consensus, self.pub_fault):
+            try:
+                pub.wait_for_all_acked(Duration(seconds=timeout))
+            except Exception:          # noqa: BLE001 (best effort: a context shut down by a signal)
+                return
+
     # -------------------------------------------------------------- real time
     def on_clock(self, msg):
         """A tick of this agent's timer whenever the simulated time passes its next firing time."""
@@ -340,6 +361,9 @@ def main(args=None):
                 if f.code != 0:
                     code = f.code
                     break
+        if code == 0:
+            for n in nodes:
+                n.flush_reliable()
         linger(ex)
     except (BlfError, ParameterException) as exc:
         print(f"blf_agent: error: {exc}", file=sys.stderr)

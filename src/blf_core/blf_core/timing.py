@@ -17,7 +17,7 @@
       control_timeout: 0.1   # s: a control older than this is replaced by the fallback
       seed: 0                # clocks, jitter, delays and losses of the run
       rtf: 1.0               # real-time factor of the ROS real-time mode
-      qos: reliable          # ROS consensus links: reliable, or best_effort (depth 1)
+      qos: reliable          # ROS real-time state, consensus and control links: reliable, or best_effort (depth 1)
 
 In the lockstep (the default) only ``mode`` is read: every other key is accepted
 and recorded, and changes nothing. ``dt`` stays the record's step (rows at

@@ -154,11 +154,13 @@ def lockstep_qos(depth, watchdog=None, reader=False):
     return q
 
 
-def consensus_qos(timing, depth, reader=False):
-    """QoS of the consensus links in real-time mode (``timing.qos``): ``reliable`` is the
-    lockstep's (:func:`lockstep_qos`, keep-all readers); ``best_effort`` is what swarms over
+def realtime_qos(timing, depth, reader=False):
+    """QoS of the real-time links, state, consensus and control (``timing.qos``): ``reliable`` is
+    the lockstep's (:func:`lockstep_qos`, keep-all readers); ``best_effort`` is what swarms over
     Wi-Fi use: best effort, volatile, keep-last 1 (a lost or superseded message is gone; the
-    agent uses the newest it holds)."""
+    reader uses the newest it holds). Under datagram loss a reliable stream also delays every
+    message after a lost one until the writer resends it (in order delivery), which the
+    asynchronous protocol does not need: it keeps only the newest message anyway."""
     if timing.qos == "best_effort":
         return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
                           durability=DurabilityPolicy.VOLATILE)

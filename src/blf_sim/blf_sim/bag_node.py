@@ -208,8 +208,8 @@ class BagNode(Node):
             # history is what the simulator's pacing protects)
             qos = ri.lockstep_qos(depth, reader=True) if kind == "lockstep" else (
                 ri.STATUS_QOS if kind == "status" else QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=depth))
-            if tname.endswith("ConsensusState") and scn.timing.mode == "realtime":
-                qos = ri.consensus_qos(scn.timing, depth, reader=True)      # best effort is matched only so
+            if kind == "lockstep" and scn.timing.mode == "realtime":
+                qos = ri.realtime_qos(scn.timing, depth, reader=True)       # best effort is matched only so
             sub = self.create_subscription(
                 cls, topic, lambda data, topic=topic, tname=tname, kind=kind: self.on_msg(topic, tname, kind, data),
                 qos, raw=True)

@@ -112,7 +112,7 @@ class SimNode(Node):
         self.seq = StepSequence(scn, self.plant, self.rec)
         self.lockstep = PlantLockstep(self.ids, self.K)
         self.topics = tp = ri.SwarmTopics(scn.graph, self.get_namespace())
-        qos = ri.lockstep_qos(depth)
+        qos = ri.realtime_qos(scn.timing, depth) if scn.timing.mode == "realtime" else ri.lockstep_qos(depth)
         self.pub_state = {a: self.create_publisher(AgentState, tp.agent(a, "state"), qos) for a in self.ids}
         self.pub_pose = {a: self.create_publisher(PoseStamped, tp.agent(a, "pose"), depth) for a in self.ids}
         self.pub_path = {a: self.create_publisher(Path, tp.agent(a, "path"), 1) for a in self.ids}
@@ -126,7 +126,8 @@ class SimNode(Node):
             self.create_subscription(String, tp.progress, lambda m: self.on_recorder(m, tp.progress), ri.PROGRESS_QOS)
         for a in self.ids:
             self.create_subscription(AgentControl, tp.agent(a, "control"), self.on_control,
-                                     ri.lockstep_qos(depth, reader=True), raw=True)
+                                     ri.realtime_qos(scn.timing, depth, reader=True)
+                                     if scn.timing.mode == "realtime" else ri.lockstep_qos(depth, reader=True), raw=True)
             self.create_subscription(String, tp.agent(a, "fault"), lambda m, a=a: self.on_fault(m, a), ri.STATUS_QOS)
         self.t_start = time.monotonic()
         self.wall0 = None
