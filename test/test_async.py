@@ -111,9 +111,9 @@ def test_a_control_link_slower_than_the_timeout_gets_the_fallback(tmp_path):
     """Every control arrives 0.15 s after its tick, past the 0.1 s timeout: the plant flies the
     fallback all along (hover thrust, levelling torques) and counts it."""
     m, out = _run(S1, tmp_path, TUNED + ["horizon=0.5", "timing.mode=async", "timing.control_delay=fixed:0.15"])
-    steps = int(round(0.5 / 0.001)) + 1
+    steps = int(round(0.5 / 0.001))                      # every physics step integrated (none after the last row)
     for s in m["timing"]["agents"].values():
-        assert s["fallback_steps"] == steps
+        assert s["fallback_steps"] == steps and s["fallback_s"] == pytest.approx(0.5)
     scn = load_scenario(S1, TUNED)
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     pa = an.Plant(scn.x0, scn.params).pa

@@ -99,7 +99,9 @@ def test_a_frozen_recorder_does_not_stop_the_run_and_its_loss_is_reported(tmp_pa
     out = tmp_path / "run"
     p = spawn([sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), "--out", str(out),
                "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--step-timeout", "3", "--no-report",
-               "--set", "horizon=40"], cwd=ROOT)
+               "--set", "horizon=100"], cwd=ROOT)
+    # long enough that the run cannot end while the recorder is stopped (at ~700 steps/s without it,
+    # 40 s of simulated time could: the launcher then killed the stopped recorder)
     log = out / "logs" / "blf_sim.log"
     bag = None
     try:

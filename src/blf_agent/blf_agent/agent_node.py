@@ -138,6 +138,7 @@ class AgentNode(Node):
         self.due, self.fire = self.schedule.next()
         self.now_ns = None            # the latest simulated time on /clock
         self.last_clock = None        # steady time it arrived
+        self.created = time.monotonic()
         self.missed = 0               # ticks that came due while an earlier one was still late
         self.create_subscription(Clock, "/clock", self.on_clock, ri.CLOCK_QOS)
         self.ready_timer = wall_timer(self, 0.05, self.on_ready_check)
@@ -150,7 +151,7 @@ class AgentNode(Node):
         # writer sends only to the readers it has discovered
         readers = 1 if self.via_relay else len(self.nbr_subs)
         if (all(s.get_publisher_count() >= 1 for s in self.nbr_subs)
-                and self.pub_consensus.get_subscription_count() >= readers):
+                and ri.matched_peers(self, self.topic["consensus"], self.pub_consensus) >= readers):
             self.pub_fault.publish(String(data=ri.tag(self.run.run_id or 0, "ready")))
             self.ready_timer.cancel()
 
@@ -240,7 +241,8 @@ class AgentNode(Node):
         if gone:
             self.finish(1, f"agent {self.aid}: stopping at step {self.step}: {gone}")
         if self.realtime:
-            if self.last_clock is not None and time.monotonic() - self.last_clock > self.timeout:
+            since = self.last_clock if self.last_clock is not None else self.created
+            if time.monotonic() - since > self.timeout:
                 self.finish(1, f"agent {self.aid}: no /clock from the simulator for {self.timeout} s "
                                f"(after {self.rt.count} controls)")
             return

@@ -43,8 +43,9 @@ Agent tick (:class:`AsyncAgent`), at its clock's time t:
    one difference 0 and the next twice the change, and the torque (49), which
    contains Adot6, chatters until a_b5 is crossed: docs/DERIVATIONS.md, "Elapsed
    time"). The filters' forward Euler (eq. 1) steps by the nominal period and the
-   step is corrected at the next control by the elapsed h1 actually taken, so q
-   advances by exactly h1 qdot per interval; the local bound h1 d_i <= 1 of that
+   step is corrected by the elapsed h1 actually taken at the next tick with a new
+   sample, before its row is published, so q advances by exactly h1 qdot per
+   interval and the neighbours get the corrected q; the local bound h1 d_i <= 1 of that
    step (d_i = sum_j a_ij; it implies h1 lambda_max(L) <= 2) is checked per
    control and violations are counted.
 
@@ -224,6 +225,16 @@ class AsyncAgent:
         self.published = False
         if self.x is None:
             return None
+        if self.last_state_ns is not None and self.state_ns > self.last_state_ns:
+            # a new sample: the filters stepped by the nominal period at the last control; carry them
+            # to the step actually taken before they are published (once: step_taken records it)
+            h1 = (self.state_ns - self.last_state_ns) / NS
+            if h1 != self.step_taken:
+                corr, S = h1 - self.step_taken, a.S
+                for c in (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3):
+                    S[c] += corr * a.R[c]
+                S[kn.S_QA2:] += corr * a.R[kn.S_QA2:]
+                self.step_taken = h1
         a.step = self.count
         a.x = self.x
         ts = self.tb.seconds(self.state_ns)
@@ -247,15 +258,8 @@ class AsyncAgent:
         P, S = a.P, a.S
         nominal = self.period_ns / NS
         tick_h = (t_ns - self.last_ns) / NS if self.last_ns is not None else nominal
-        if self.last_state_ns is None:
-            h1 = nominal
-        else:
-            h1 = (self.state_ns - self.last_state_ns) / NS
-            if h1 != self.step_taken:                  # the filters stepped by the prediction: correct
-                corr = h1 - self.step_taken
-                for c in (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3):
-                    S[c] += corr * a.R[c]
-                S[kn.S_QA2:] += corr * a.R[kn.S_QA2:]
+        # the filters' Euler step was corrected to h1 by publish()
+        h1 = nominal if self.last_state_ns is None else (self.state_ns - self.last_state_ns) / NS
         h2 = h1 if self.h_prev is None else self.h_prev
         if h1 * self.wsum > 1.0:
             self.euler_exceeded += 1
@@ -271,7 +275,7 @@ class AsyncAgent:
         code, value = kn.agent_control(a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.lam, a.V, a.cols, P, S, a.u, a.D,
                                        a.R)
         if code != kn.OK:
-            raise_fault(code, value, self.count, self.tb.seconds(t_ns), a.who())
+            raise_fault(code, value, self.state_ns // self.tb.dt_ns, self.tb.seconds(t_ns), a.who())
         self.step_taken = nominal
         self.h_prev, self.last_ns, self.last_state_ns = h1, int(t_ns), self.state_ns
         self.count += 1
@@ -279,7 +283,7 @@ class AsyncAgent:
         stats = {"h": tick_h, "state_age": (t_ns - self.state_ns) / NS,
                  "nbr_age_max": max(ages) if ages else 0.0,
                  "nbr_age_mean": sum(ages) / len(ages) if ages else 0.0,
-                 "stale": sum(1 for g in ages if g * NS > self.stale_ns)}
+                 "stale": sum(1 for s in self.row_ns if t_ns - s > self.stale_ns)}
         return a.u, a.D, stats
 
 
@@ -319,9 +323,10 @@ class HeldControls:
         self.tick_ns[i], self.state_ns[i] = int(tick_ns), state_ns
         return True
 
-    def controls(self, t_ns, x, t_s=None):
+    def controls(self, t_ns, x, t_s=None, count=True):
         """The inputs (N, 4) to integrate with from *t_ns* on, for states x (N, 12): the held
-        controls, the fallback where one is missing or stale (counted; *t_s* names the time)."""
+        controls, the fallback where one is missing or stale (counted unless not *count*: the
+        last row, after which nothing is integrated; *t_s* names the time)."""
         out = self.applied
         for i, s in enumerate(self.tick_ns):
             if s is not None and t_ns - s <= self.timeout_ns:
@@ -330,7 +335,7 @@ class HeldControls:
                 continue
             out[i] = fallback_control(x[i], self.pa, i)
             self.falling[i] = True
-            self.fallback_steps[i] += 1
+            self.fallback_steps[i] += 1 if count else 0
             if self.fallback_first[i] is None and s is not None:
                 self.fallback_first[i] = t_s if t_s is not None else t_ns / NS
         return out
@@ -444,6 +449,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
             if row:
                 k = p // per_row
                 x = seq.begin(k)
+                seq.observe(k)                          # the true margins of x_k first, as the lockstep
                 for i, a in enumerate(G_.agent_ids):
                     push(t + to_ns(sdelay[a].sample()), STATE, "state", (a, t, x[i].copy()))
             while heap and heap[0][0] <= t:
@@ -480,9 +486,8 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                     a, tick, u, D, sns, late, st = pay
                     held.offer(a, tick, u, D, sns)
                     ticks.add(a, tb.seconds(tick), late / NS, st, (te - sns) / NS)
-            U = held.controls(t, plant.x, tb.seconds(t))
+            U = held.controls(t, plant.x, tb.seconds(t), count=not (row and k == K))
             if row:
-                seq.observe(k)
                 seq.record(k, U, held.D)
                 if bar is not None and k:
                     bar.update(1)
@@ -501,6 +506,9 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     timing = {"mode": "async", "physics_step_s": h, "control_rate_hz": tm.control_rate,
               "consensus": {"sent": sent, "lost": lost, "delay": tm.delay, "loss": tm.loss},
               "agents": ticks.summary(duration, tm.control_rate, degree, extra), "settings": tm.as_dict()}
-    ticks.write(rec.out)
+    try:
+        ticks.write(rec.out)
+    except OSError as exc:
+        log(f"warning: cannot write {rec.out / 'ticks.csv'}: {exc.strerror or exc} (the run record is kept)")
     return end.write(out_dir, {"wall_time_s": wall, "real_time_factor": duration / wall if wall > 0 else None,
                                "barrier_check_t0": checker.as_records(conds), "timing": timing})

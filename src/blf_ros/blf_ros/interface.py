@@ -162,9 +162,19 @@ def realtime_qos(timing, depth, reader=False):
     message after a lost one until the writer resends it (in order delivery), which the
     asynchronous protocol does not need: it keeps only the newest message anyway."""
     if timing.qos == "best_effort":
-        return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                          durability=DurabilityPolicy.VOLATILE)
+        # readers keep all: a reader that lags a message period keeps what arrived (the recorder
+        # records it; an agent takes the newest); depth does not enter the QoS match
+        return QoSProfile(history=HistoryPolicy.KEEP_ALL if reader else HistoryPolicy.KEEP_LAST, depth=1,
+                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
     return lockstep_qos(depth, reader=reader)
+
+
+def matched_peers(node, topic, publisher, recorder="blf_bag"):
+    """Readers matched to *publisher* of *topic* that are not the MCAP recorder: the matched count
+    minus the recorder's subscriptions the node has discovered on the topic (a recorder discovered
+    but not matched yet only makes this stricter)."""
+    bags = sum(1 for i in node.get_subscriptions_info_by_topic(topic) if i.node_name == recorder)
+    return publisher.get_subscription_count() - bags
 
 
 CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,

@@ -54,6 +54,9 @@ class RelayNode(Node):
         self.declare_parameter("seed", 0, ri.describe("seed of the links' delays and losses", imin=0,
                                                       imax=2 ** 63 - 1))
         self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
+        self.declare_parameter("qos", "reliable", ri.describe(
+            "QoS of both sides: reliable (the lockstep's, and real time's default) or best_effort (to relay a "
+            "real-time swarm run with timing.qos best_effort)"))
         self.declare_parameter("watchdog", 5.0, ri.describe(
             "deadline / liveliness lease offered, s: at most what the agents request (step_timeout / 2, "
             "5 s by default), or DDS does not match them", 0.01, 3600.0))
@@ -72,8 +75,16 @@ class RelayNode(Node):
         self.losses = {a: Loss(loss_spec, seeds[2 * k + 1]) for k, a in enumerate(ids)}
         self.order = itertools.count()       # ties of the delivery time keep the arrival order
         depth = int(self.get_parameter("qos_depth").value)
-        qos_in = ri.lockstep_qos(depth, reader=True)
-        qos_out = ri.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))
+        qos = self.get_parameter("qos").value
+        if qos not in ("reliable", "best_effort"):
+            raise SystemExit(f"blf_relay: error: parameter qos: must be reliable or best_effort, got {qos!r}")
+        if qos == "best_effort":
+            from blf_core.timing import Timing
+            qos_in = ri.realtime_qos(Timing(qos=qos), depth, reader=True)
+            qos_out = ri.realtime_qos(Timing(qos=qos), depth)
+        else:
+            qos_in = ri.lockstep_qos(depth, reader=True)
+            qos_out = ri.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))
         self.queue = []                      # heap of (due time, arrival number, publisher, message)
         self.count = {}
         self.dropped = []

@@ -145,7 +145,8 @@ class SimNode(Node):
     def _missing_agents(self):
         missing = []
         for a in self.ids:
-            if (self.pub_state[a].get_subscription_count() < 1
+            if ((ri.matched_peers(self, self.topics.agent(a, "state"), self.pub_state[a]) < 1 if self.realtime
+                 else self.pub_state[a].get_subscription_count() < 1)
                     or self.count_publishers(self.topics.agent(a, "control")) < 1
                     or (self.realtime and a not in self.ready)):
                 missing.append(a)
@@ -198,7 +199,7 @@ class SimNode(Node):
     # -------------------------------------------------------------- lockstep
     @property
     def step(self):
-        return self.lockstep.step
+        return self.p // self.per_row if self.realtime else self.lockstep.step
 
     def start_step(self, k):
         """Check state k, publish it, compute its true margins; or, while the MCAP recorder is
@@ -277,7 +278,7 @@ class SimNode(Node):
 
     def on_fault(self, m, a):
         run, text = ri.untag(m.data)
-        if text == READY:
+        if text == READY and self.realtime:
             # a real-time agent has matched every neighbour's consensus publisher (run 0: it has no
             # run id yet; it takes the simulator's from the first state)
             if run == 0 or self.run.ours(run, self.topics.agent(a, "fault")):
@@ -378,9 +379,10 @@ class SimNode(Node):
     def rt_start(self):
         try:
             self.seq.begin(0)
+            self.rt_publish_states(0)
+            self.seq.observe(0)
         except RunStopped as exc:
             self.stop(str(exc))
-        self.rt_publish_states(0)
         self.pub_clock.publish(bw.clock_cdr(0.0))
         self.clocks_published += 1
         self.physics_timer.reset()
@@ -409,11 +411,11 @@ class SimNode(Node):
         """Integrate one physics step from t = p h with the held controls; record the row and
         publish the states at multiples of dt."""
         t, x = self.t_ns, self.plant.x
-        U = self.held.controls(t, x, self.tb.seconds(t))
         row = self.p % self.per_row == 0
+        last = row and self.p // self.per_row == self.K
+        U = self.held.controls(t, x, self.tb.seconds(t), count=not last)
         if row:
             k = self.p // self.per_row
-            self.seq.observe(k)
             self.seq.record(k, U, self.held.D)
             if k == self.K:
                 self.finish()
@@ -423,6 +425,7 @@ class SimNode(Node):
             k = self.p // self.per_row
             self.seq.begin(k)
             self.rt_publish_states(k)
+            self.seq.observe(k)               # the true margins of x_k, as the lockstep: after publishing
 
     def rt_publish_states(self, k):
         x, t, run = self.plant.x, k * self.dt, self.run.run_id

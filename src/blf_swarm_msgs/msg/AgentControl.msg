@@ -29,7 +29,7 @@ float64[2] alpha4          # alpha_4i used for u_v, m/s (eq. 40)
 
 # Asynchronous timing (timing.mode realtime; 0 in the lockstep, where header.stamp is
 # the step's time). In real-time mode header.stamp is the simulated time of the agent's
-# control tick and `step` counts its ticks.
+# control tick and `step` counts its controls (0 first; ticks without a new state make none).
 float64 state_stamp        # simulated time of the own state this control was computed from, s
 float64 lateness           # how late the tick fired after it was due on the agent's clock, s
 float64 neighbour_age_max  # age of the oldest neighbour consensus message used at the tick, s
