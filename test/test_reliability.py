@@ -196,13 +196,17 @@ def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
         assert wait_until(lambda: "progress: step" in sim_log.read_text() and
                           int(re.findall(r"progress: step (\d+)/", sim_log.read_text())[-1]) >= 1500, 120), \
             sim_log.read_text()[-2000:]
-        last = re.findall(r"progress: step (\d+)/\d+ t = \S+ s \((\d+) steps/s\)", sim_log.read_text())[-1]
+        lines = re.findall(r"progress: step (\d+)/\d+ t = \S+ s \((\d+) steps/s\)", sim_log.read_text())
         os.killpg(sim.pid, signal.SIGKILL)
         sim.wait(timeout=10)
     finally:
         for p in list(agents.values()) + [sim]:
             stop(p)
-    done, rate = int(last[0]), int(last[1])       # steps done at least (a progress line is printed after them)
+    # steps done at least (a progress line is printed after them), and the rate of the last stretch:
+    # the lines give the mean rate since the start, k / T; the start is slower (the agents warm up),
+    # so the rows of the last FLUSH_INTERVAL come at (k2 - k1) / (k2 / r2 - k1 / r1)
+    (k1, r1), (k2, r2) = [(int(k), int(r)) for k, r in lines[-2:]]
+    done, rate = k2, (k2 - k1) / (k2 / r2 - k1 / r1)
     run = tmp_path / "run"
     r = Record(run)
     assert r.metrics["completed"] is False and r.metrics["in_progress"] is True
