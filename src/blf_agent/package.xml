@@ -13,7 +13,6 @@
   <exec_depend>blf_swarm_msgs</exec_depend>
   <exec_depend>blf_core</exec_depend>
   <exec_depend>blf_ros</exec_depend>
-  <exec_depend>python3-numpy</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

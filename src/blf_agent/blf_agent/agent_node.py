@@ -24,7 +24,6 @@ import sys
 import time
 from collections import deque
 
-import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
@@ -83,15 +82,12 @@ class AgentNode(Node):
         self.wire = bw.consensus_wire(self.agent.n)
         self.K = scn.steps
         self.dt = scn.dt
-        qos = ri.lockstep_qos(depth)
+        qos = ri.link_qos(scn.timing, depth)
         self.realtime = scn.timing.mode == "realtime"
         # lockstep: deadline + liveliness on neighbour links, at half the step timeout so that DDS
         # reports a silent or vanished neighbour before the watchdog ends the run; real time:
         # timing.qos, and a silent neighbour is a stale one (its age is measured per tick)
-        cqos = ri.realtime_qos(scn.timing, depth) if self.realtime else \
-            ri.lockstep_qos(depth, watchdog=self.timeout / 2)
-        if self.realtime:
-            qos = ri.realtime_qos(scn.timing, depth)
+        cqos = qos if self.realtime else ri.lockstep_qos(depth, watchdog=self.timeout / 2)
         self.pub_consensus = self.create_publisher(ConsensusState, self.topic["consensus"], cqos)
         self.pub_control = self.create_publisher(AgentControl, self.topic["control"], qos)
         self.pub_fault = self.create_publisher(String, self.topic["fault"], ri.STATUS_QOS)
@@ -99,13 +95,12 @@ class AgentNode(Node):
         self.nbr_subs = []
         self.via_relay = bool(prefix)
         self.create_subscription(AgentState, self.topic["state"], self.on_state,
-                                 ri.realtime_qos(scn.timing, depth, reader=True) if self.realtime else
-                                 ri.lockstep_qos(depth, reader=True), raw=True)
+                                 ri.link_qos(scn.timing, depth, reader=True), raw=True)
         for j in self.agent.nbr_ids:
             if self.realtime:
                 self.nbr_subs.append(self.create_subscription(
                     ConsensusState, self.nbr_topic[j], self.on_consensus,
-                    ri.realtime_qos(scn.timing, depth, reader=True), raw=True))
+                    ri.link_qos(scn.timing, depth, reader=True), raw=True))
                 continue
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
@@ -120,24 +115,20 @@ class AgentNode(Node):
         self.create_subscription(String, self.topic["status"], self.on_status, ri.STATUS_QOS)
         self.lockstep = AgentLockstep(self.aid, self.agent.nbr_ids, self.K)
         if self.realtime:
-            self._start_realtime(scn, i)
+            self._start_realtime(scn)
         wall_timer(self, min(0.5, self.timeout / 4), self.on_watchdog)
         self.get_logger().info(f"agent {self.aid}: topics {ns}/..., neighbours {self.agent.nbr_ids} "
                                f"({', '.join(self.nbr_topic.values()) or 'none'}), {self.K} steps of {self.dt} s, "
                                f"step timeout {self.timeout} s")
 
-    def _start_realtime(self, scn, i):
+    def _start_realtime(self, scn):
         """Real-time mode: the asynchronous protocol (blf_core.asynchronous.AsyncAgent) driven by this
         agent's own timer on the simulated time of /clock, with the clock phase, jitter and skew the
         offline engine draws for the same seed."""
-        tm = scn.timing
-        self.dt_ns, _, period_ns = periods_ns(tm, scn.dt)
-        sd = an.seeds(tm.seed, scn.n, len(an.directed_links(scn.graph)))
-        self.schedule = an.Schedule(period_ns, tm, sd["clock"][i])
-        self.rt = an.AsyncAgent(self.agent, period_ns, round(tm.stale_after * NS), an.TimeBase(scn.dt, self.dt_ns))
+        self.dt_ns = periods_ns(scn.timing, scn.dt)[0]
+        self.rt, self.schedule = an.agent_side(scn, self.agent)
         self.due, self.fire = self.schedule.next()
-        self.now_ns = None            # the latest simulated time on /clock
-        self.last_clock = None        # steady time it arrived
+        self.last_clock = None        # steady time the latest /clock arrived
         self.created = time.monotonic()
         self.missed = 0               # ticks that came due while an earlier one was still late
         self.create_subscription(Clock, "/clock", self.on_clock, ri.CLOCK_QOS)
@@ -275,7 +266,7 @@ class AgentNode(Node):
     def on_clock(self, msg):
         """A tick of this agent's timer whenever the simulated time passes its next firing time."""
         now = msg.clock.sec * NS + msg.clock.nanosec
-        self.now_ns, self.last_clock = now, time.monotonic()
+        self.last_clock = time.monotonic()
         if self.run.run_id is None or now < self.fire:
             return
         self.tick(now, self.due)

@@ -306,13 +306,15 @@ class HeldControls:
         self.U = np.zeros((n, 4))
         self.D = np.full((n, kn.D_LEN), np.nan)
         self.tick_ns = [None] * n                      # tick time of the held control
-        self.state_ns = [None] * n                     # stamp of the state it was computed from
         self.fallback_steps = np.zeros(n, dtype=np.int64)
-        self.fallback_first = [None] * n
         self.applied = np.zeros((n, 4))
-        self.falling = np.zeros(n, dtype=bool)
 
-    def offer(self, agent_id, tick_ns, u, D=None, state_ns=None):
+    @classmethod
+    def of(cls, scn, pa):
+        """The plant side of scenario *scn* (its agents, timing.control_timeout) for parameters *pa*."""
+        return cls(scn.graph.agent_ids, pa, round(scn.timing.control_timeout * NS))
+
+    def offer(self, agent_id, tick_ns, u, D=None):
         """Hold agent *agent_id*'s control made at *tick_ns* if newer than the held one; returns whether held."""
         i = self.index.get(agent_id)
         if i is None or (self.tick_ns[i] is not None and tick_ns <= self.tick_ns[i]):
@@ -320,36 +322,32 @@ class HeldControls:
         self.U[i] = u
         if D is not None:
             self.D[i] = D
-        self.tick_ns[i], self.state_ns[i] = int(tick_ns), state_ns
+        self.tick_ns[i] = int(tick_ns)
         return True
 
-    def controls(self, t_ns, x, t_s=None, count=True):
+    def controls(self, t_ns, x, count=True):
         """The inputs (N, 4) to integrate with from *t_ns* on, for states x (N, 12): the held
         controls, the fallback where one is missing or stale (counted unless not *count*: the
-        last row, after which nothing is integrated; *t_s* names the time)."""
+        last row, after which nothing is integrated)."""
         out = self.applied
         for i, s in enumerate(self.tick_ns):
             if s is not None and t_ns - s <= self.timeout_ns:
                 out[i] = self.U[i]
-                self.falling[i] = False
-                continue
-            out[i] = fallback_control(x[i], self.pa, i)
-            self.falling[i] = True
-            self.fallback_steps[i] += 1 if count else 0
-            if self.fallback_first[i] is None and s is not None:
-                self.fallback_first[i] = t_s if t_s is not None else t_ns / NS
+            else:
+                out[i] = fallback_control(x[i], self.pa, i)
+                self.fallback_steps[i] += 1 if count else 0
         return out
 
 
 TICK_COLS = ("agent", "t", "h", "lateness", "state_age", "latency", "nbr_age_max", "nbr_age_mean", "stale")
-TICK_UNITS = ("", "s", "s", "s", "s", "s", "s", "s", "neighbours")
 
 
 class TickLog:
-    """Every control tick of every agent (ticks.csv) and its summary (metrics.json ``timing``)."""
+    """Every control tick of every agent of *graph* (ticks.csv) and its summary (metrics.json ``timing``)."""
 
-    def __init__(self, agent_ids):
-        self.ids = list(agent_ids)
+    def __init__(self, graph):
+        self.ids = list(graph.agent_ids)
+        self.degree = {a: len(graph.neighbour_ids(a)) for a in self.ids}
         self.rows = []
 
     def add(self, agent_id, t, lateness, stats, latency):
@@ -366,7 +364,7 @@ class TickLog:
         np.savetxt(text, self.table(), delimiter=",", fmt="%.12g")
         _atomic_write(out_dir / "ticks.csv", text.getvalue())
 
-    def summary(self, duration, nominal_rate, degree, extra=None):
+    def summary(self, duration, nominal_rate, extra=None):
         """Per agent: achieved control rate (Hz), tick jitter |h - period| (ms), state-to-control
         latency (ms: from the state's sampling to its control reaching the plant), delivery (ms: from
         the tick to the plant), neighbour row ages (ms): p50 and p99; the stale fraction of the rows
@@ -389,11 +387,23 @@ class TickLog:
                 "delivery_ms": q((r[:, 5] - r[:, 4])[np.isfinite(r[:, 5])]),
                 "neighbour_age_ms": q(r[:, 7]),
                 "neighbour_age_max_ms": q(r[:, 6]),
-                "stale_fraction": float(r[:, 8].sum() / (len(r) * degree[a])) if len(r) and degree[a] else 0.0,
+                "stale_fraction": float(r[:, 8].sum() / (len(r) * self.degree[a]))
+                if len(r) and self.degree[a] else 0.0,
             }
             if extra and a in extra:
                 out[str(a)].update(extra[a])
         return out
+
+
+def agent_side(scn, agent):
+    """The asynchronous parts of one agent of scenario *scn*, as the offline engine and the ROS
+    agent node both build them: its :class:`AsyncAgent` around *agent* (a distributed.Agent) and
+    its :class:`Schedule`, drawn from ``timing.seed`` (:func:`seeds`), so both have the same clocks."""
+    tm = scn.timing
+    dt_ns, _, period_ns = periods_ns(tm, scn.dt)
+    clock_seed = seeds(tm.seed, scn.n, len(directed_links(scn.graph)))["clock"][agent.i]
+    return (AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns)),
+            Schedule(period_ns, tm, clock_seed))
 
 
 def run(scn, out_dir, progress=None, force=False, log=None):
@@ -404,23 +414,24 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     tm = scn.timing
     conds = preflight(scn, out_dir, force, log)
     G_ = scn.graph
-    dt_ns, h_ns, period_ns = periods_ns(tm, scn.dt)
+    dt_ns, h_ns, _ = periods_ns(tm, scn.dt)
     tb = TimeBase(scn.dt, dt_ns)
     h = h_ns / NS
     links = directed_links(G_)
     sd = seeds(tm.seed, G_.n, len(links))
-    agents = [Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt) for i, a in enumerate(G_.agent_ids)]
-    aa = {a.id: AsyncAgent(a, period_ns, round(tm.stale_after * NS), tb) for a in agents}
-    clocks = {a: Schedule(period_ns, tm, sd["clock"][i]) for i, a in enumerate(G_.agent_ids)}
+    sides = {a: agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt))
+             for i, a in enumerate(G_.agent_ids)}
+    aa = {a: s[0] for a, s in sides.items()}
+    clocks = {a: s[1] for a, s in sides.items()}
     delay = {ln: Delay(tm.delay, sd["delay"][k]) for k, ln in enumerate(links)}
     loss = {ln: Loss(tm.loss, sd["loss"][k]) for k, ln in enumerate(links)}
     sdelay = {a: Delay(tm.state_delay, sd["state"][i]) for i, a in enumerate(G_.agent_ids)}
     cdelay = {a: Delay(tm.control_delay, sd["control"][i]) for i, a in enumerate(G_.agent_ids)}
     plant = Plant(scn.x0, scn.params)
-    held = HeldControls(G_.agent_ids, plant.pa, round(tm.control_timeout * NS))
+    held = HeldControls.of(scn, plant.pa)
     rec = Recorder(scn, out_dir, head={"engine": "offline", "timing": "async"})
     seq = StepSequence(scn, plant, rec, check_barriers=True)
-    ticks = TickLog(G_.agent_ids)
+    ticks = TickLog(G_)
     K = scn.steps
     end_ns = K * dt_ns
     heap, n_ev = [], 0
@@ -484,9 +495,9 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                     push(fire, PUBLISH, "tick", a)
                 else:                                   # "deliver": the control reaches the plant
                     a, tick, u, D, sns, late, st = pay
-                    held.offer(a, tick, u, D, sns)
+                    held.offer(a, tick, u, D)
                     ticks.add(a, tb.seconds(tick), late / NS, st, (te - sns) / NS)
-            U = held.controls(t, plant.x, tb.seconds(t), count=not (row and k == K))
+            U = held.controls(t, plant.x, count=not (row and k == K))
             if row:
                 seq.record(k, U, held.D)
                 if bar is not None and k:
@@ -497,7 +508,6 @@ def run(scn, out_dir, progress=None, force=False, log=None):
             p += 1
     wall = end.wall
     duration = min(p * h_ns, end_ns) / NS
-    degree = {a: len(G_.neighbour_ids(a)) for a in G_.agent_ids}
     extra = {a: {"skipped_ticks": aa[a].skipped, "same_state_ticks": aa[a].same_state,
                  "euler_bound_exceeded": aa[a].euler_exceeded,
                  "fallback_steps": int(held.fallback_steps[i]), "fallback_s": float(held.fallback_steps[i] * h),
@@ -505,7 +515,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
              for i, a in enumerate(G_.agent_ids)}
     timing = {"mode": "async", "physics_step_s": h, "control_rate_hz": tm.control_rate,
               "consensus": {"sent": sent, "lost": lost, "delay": tm.delay, "loss": tm.loss},
-              "agents": ticks.summary(duration, tm.control_rate, degree, extra), "settings": tm.as_dict()}
+              "agents": ticks.summary(duration, tm.control_rate, extra), "settings": tm.as_dict()}
     try:
         ticks.write(rec.out)
     except OSError as exc:

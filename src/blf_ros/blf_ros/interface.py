@@ -154,14 +154,15 @@ def lockstep_qos(depth, watchdog=None, reader=False):
     return q
 
 
-def realtime_qos(timing, depth, reader=False):
-    """QoS of the real-time links, state, consensus and control (``timing.qos``): ``reliable`` is
-    the lockstep's (:func:`lockstep_qos`, keep-all readers); ``best_effort`` is what swarms over
+def link_qos(timing, depth, reader=False):
+    """QoS of a run's links, state, consensus and control, for its ``timing``: the lockstep's
+    (:func:`lockstep_qos`) in the lockstep; in real time ``timing.qos``: ``reliable`` is the
+    lockstep's (keep-all readers), ``best_effort`` is what swarms over
     Wi-Fi use: best effort, volatile, keep-last 1 (a lost or superseded message is gone; the
     reader uses the newest it holds). Under datagram loss a reliable stream also delays every
     message after a lost one until the writer resends it (in order delivery), which the
     asynchronous protocol does not need: it keeps only the newest message anyway."""
-    if timing.qos == "best_effort":
+    if timing.mode == "realtime" and timing.qos == "best_effort":
         # readers keep all: a reader that lags a message period keeps what arrived (the recorder
         # records it; an agent takes the newest); depth does not enter the QoS match
         return QoSProfile(history=HistoryPolicy.KEEP_ALL if reader else HistoryPolicy.KEEP_LAST, depth=1,

@@ -206,10 +206,9 @@ class BagNode(Node):
             cls = getattr(importlib.import_module(f"{pkg}.{sub}"), name)
             # keep-all readers: a message DDS delivered stays until it is written (the writers' keep-last
             # history is what the simulator's pacing protects)
-            qos = ri.lockstep_qos(depth, reader=True) if kind == "lockstep" else (
+            # (a best-effort link of a real-time run is matched only by a best-effort reader)
+            qos = ri.link_qos(scn.timing, depth, reader=True) if kind == "lockstep" else (
                 ri.STATUS_QOS if kind == "status" else QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=depth))
-            if kind == "lockstep" and scn.timing.mode == "realtime":
-                qos = ri.realtime_qos(scn.timing, depth, reader=True)       # best effort is matched only so
             sub = self.create_subscription(
                 cls, topic, lambda data, topic=topic, tname=tname, kind=kind: self.on_msg(topic, tname, kind, data),
                 qos, raw=True)

@@ -80,8 +80,8 @@ class RelayNode(Node):
             raise SystemExit(f"blf_relay: error: parameter qos: must be reliable or best_effort, got {qos!r}")
         if qos == "best_effort":
             from blf_core.timing import Timing
-            qos_in = ri.realtime_qos(Timing(qos=qos), depth, reader=True)
-            qos_out = ri.realtime_qos(Timing(qos=qos), depth)
+            qos_in = ri.link_qos(Timing(mode="realtime", qos=qos), depth, reader=True)
+            qos_out = ri.link_qos(Timing(mode="realtime", qos=qos), depth)
         else:
             qos_in = ri.lockstep_qos(depth, reader=True)
             qos_out = ri.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))

@@ -112,7 +112,7 @@ class SimNode(Node):
         self.seq = StepSequence(scn, self.plant, self.rec)
         self.lockstep = PlantLockstep(self.ids, self.K)
         self.topics = tp = ri.SwarmTopics(scn.graph, self.get_namespace())
-        qos = ri.realtime_qos(scn.timing, depth) if scn.timing.mode == "realtime" else ri.lockstep_qos(depth)
+        qos = ri.link_qos(scn.timing, depth)
         self.pub_state = {a: self.create_publisher(AgentState, tp.agent(a, "state"), qos) for a in self.ids}
         self.pub_pose = {a: self.create_publisher(PoseStamped, tp.agent(a, "pose"), depth) for a in self.ids}
         self.pub_path = {a: self.create_publisher(Path, tp.agent(a, "path"), 1) for a in self.ids}
@@ -126,8 +126,7 @@ class SimNode(Node):
             self.create_subscription(String, tp.progress, lambda m: self.on_recorder(m, tp.progress), ri.PROGRESS_QOS)
         for a in self.ids:
             self.create_subscription(AgentControl, tp.agent(a, "control"), self.on_control,
-                                     ri.realtime_qos(scn.timing, depth, reader=True)
-                                     if scn.timing.mode == "realtime" else ri.lockstep_qos(depth, reader=True), raw=True)
+                                     ri.link_qos(scn.timing, depth, reader=True), raw=True)
             self.create_subscription(String, tp.agent(a, "fault"), lambda m, a=a: self.on_fault(m, a), ri.STATUS_QOS)
         self.t_start = time.monotonic()
         self.wall0 = None
@@ -214,24 +213,29 @@ class SimNode(Node):
             self.seq.begin(k)
             # the agents start on step k while the true margins of k (recorded with that
             # step; off the critical path of the lockstep) are computed here
-            self.publish_states()
+            self.publish_states(k)
             self.lockstep.progressed()       # the agents' time to answer starts now (not at take())
             self.seq.observe(k)
         except RunStopped as exc:
             self.stop(str(exc))
 
-    def publish_states(self):
-        k, x, t, run = self.step, self.plant.x, self.step * self.dt, self.run.run_id
+    def publish_states(self, k):
+        """Every agent's state of row k (t = k dt), and in the lockstep /clock (real time publishes it
+        per physics callback); poses and markers every viz_every rows; a progress line every K / 50."""
+        x, t, run = self.plant.x, k * self.dt, self.run.run_id
         for i, a in enumerate(self.ids):
             self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i], run_id=run))
-        self.pub_clock.publish(bw.clock_cdr(t))
         self.states_published += 1
-        self.clocks_published += 1
+        if not self.realtime:
+            self.pub_clock.publish(bw.clock_cdr(t))
+            self.clocks_published += 1
         if k % self.viz_every == 0:
             self.publish_viz(t)
         if k >= self.next_report:
-            rate = k / (time.monotonic() - self.wall0) if k else 0.0
-            print(f"progress: step {k}/{self.K} t = {t:.2f} s ({rate:.0f} steps/s)", flush=True)
+            wall = time.monotonic() - self.wall0
+            speed = (f"real-time factor {t / wall if wall else 0:.2f}" if self.realtime else
+                     f"{k / wall if k else 0.0:.0f} steps/s")
+            print(f"progress: step {k}/{self.K} t = {t:.2f} s ({speed})", flush=True)
             self.next_report = k + max(1, self.K // 50)
 
     def on_control(self, data):
@@ -354,8 +358,8 @@ class SimNode(Node):
         self.h = self.h_ns / NS
         self.per_row = self.dt_ns // self.h_ns
         self.tb = an.TimeBase(self.dt, self.dt_ns)
-        self.held = an.HeldControls(self.ids, self.plant.pa, round(tm.control_timeout * NS))
-        self.ticklog = an.TickLog(self.ids)
+        self.held = an.HeldControls.of(self.scn, self.plant.pa)
+        self.ticklog = an.TickLog(self.scn.graph)
         self.rtf = tm.rtf
         self.p = 0                    # physics steps integrated; the plant is at t = p h
         self.slip_ns = 0              # simulated time given up against the wall clock (overruns)
@@ -379,7 +383,7 @@ class SimNode(Node):
     def rt_start(self):
         try:
             self.seq.begin(0)
-            self.rt_publish_states(0)
+            self.publish_states(0)
             self.seq.observe(0)
         except RunStopped as exc:
             self.stop(str(exc))
@@ -413,7 +417,7 @@ class SimNode(Node):
         t, x = self.t_ns, self.plant.x
         row = self.p % self.per_row == 0
         last = row and self.p // self.per_row == self.K
-        U = self.held.controls(t, x, self.tb.seconds(t), count=not last)
+        U = self.held.controls(t, x, count=not last)
         if row:
             k = self.p // self.per_row
             self.seq.record(k, U, self.held.D)
@@ -424,21 +428,8 @@ class SimNode(Node):
         if self.p % self.per_row == 0:
             k = self.p // self.per_row
             self.seq.begin(k)
-            self.rt_publish_states(k)
+            self.publish_states(k)
             self.seq.observe(k)               # the true margins of x_k, as the lockstep: after publishing
-
-    def rt_publish_states(self, k):
-        x, t, run = self.plant.x, k * self.dt, self.run.run_id
-        for i, a in enumerate(self.ids):
-            self.pub_state[a].publish(bw.STATE_WIRE.encode(t, k, a, x[i], run_id=run))
-        self.states_published += 1
-        if k % self.viz_every == 0:
-            self.publish_viz(t)
-        if k >= self.next_report:
-            wall = time.monotonic() - self.wall0
-            print(f"progress: step {k}/{self.K} t = {t:.2f} s (real-time factor {t / wall if wall else 0:.2f})",
-                  flush=True)
-            self.next_report = k + max(1, self.K // 50)
 
     def rt_control(self, a, tick_ns, v, sat):
         """An agent's control arrives: held from the next physics step on, and its tick logged."""
@@ -449,7 +440,7 @@ class SimNode(Node):
         self.Drow[kernels.D_SAT] = 1.0 if sat else 0.0
         state_ns = int(round(tv[0] * NS))
         self.controls_received[a] += 1            # every one of the run (the MCAP count), held or not
-        if not self.held.offer(a, tick_ns, u, self.Drow, state_ns):
+        if not self.held.offer(a, tick_ns, u, self.Drow):
             return
         prev = self.last_tick.get(a)
         self.last_tick[a] = tick_ns
@@ -462,15 +453,14 @@ class SimNode(Node):
     def rt_summary(self, wall):
         """metrics.json ``timing`` of a real-time run: the achieved rtf, overruns, and per agent the
         tick statistics (TickLog.summary) with the fallback steps."""
-        tm, G_ = self.scn.timing, self.scn.graph
+        tm = self.scn.timing
         sim = self.t_ns / NS
         extra = {a: {"fallback_steps": int(self.held.fallback_steps[i]),
                      "fallback_s": float(self.held.fallback_steps[i] * self.h)} for i, a in enumerate(self.ids)}
-        degree = {a: len(G_.neighbour_ids(a)) for a in self.ids}
         return {"mode": "realtime", "physics_step_s": self.h, "control_rate_hz": tm.control_rate,
                 "rtf_asked": self.rtf, "rtf_achieved": sim / wall if wall else None, "overruns": self.overruns,
                 "slip_s": self.slip_ns / NS, "physics_callbacks": self.callbacks, "qos": tm.qos,
-                "agents": self.ticklog.summary(sim, tm.control_rate, degree, extra), "settings": tm.as_dict()}
+                "agents": self.ticklog.summary(sim, tm.control_rate, extra), "settings": tm.as_dict()}
 
     # -------------------------------------------------------------- RViz
     PATH_EVERY = 10
