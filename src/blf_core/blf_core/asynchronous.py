@@ -116,8 +116,9 @@ class Schedule:
     ``|N(0, jitter)|`` capped at half a period (a timer fires late, never early).
     """
 
-    def __init__(self, period_ns, timing, seed):
+    def __init__(self, period_ns, timing, seed, start_ns=0):
         rng = np.random.default_rng(seed)
+        self.start_ns = int(start_ns)
         self.period_ns = int(period_ns)
         self.phase_ns = int(rng.integers(0, self.period_ns)) if timing.phase == "random" else 0
         self.skew = float(rng.uniform(-timing.skew_ppm, timing.skew_ppm)) * 1e-6 if timing.skew_ppm else 0.0
@@ -127,8 +128,8 @@ class Schedule:
 
     def nominal(self, k):
         if self.skew == 0.0:
-            return self.phase_ns + k * self.period_ns
-        return self.phase_ns + int(round(k * self.period_ns / (1.0 + self.skew)))
+            return self.start_ns + self.phase_ns + k * self.period_ns
+        return self.start_ns + self.phase_ns + int(round(k * self.period_ns / (1.0 + self.skew)))
 
     def next(self):
         """(due time, firing time) of the next tick, ns."""
@@ -168,27 +169,45 @@ class AsyncAgent:
     timebase : TimeBase
     """
 
-    def __init__(self, agent, period_ns, stale_after_ns, timebase):
+    def __init__(self, agent, period_ns, stale_after_ns, timebase, membership=None, leave_after_ns=None,
+                 remedy="reset", topology=None):
         self.agent = agent
         self.id = agent.id
         self.period_ns, self.stale_ns, self.tb = int(period_ns), int(stale_after_ns), timebase
         self.x = None
         self.state_ns = None                          # stamp of the held own state
-        deg = len(agent.nbr_ids)
-        self.slot = {j: k for k, j in enumerate(agent.nbr_ids)}
-        self.rows = np.zeros((deg, kn.msg_len(agent.n)))
-        self.row_ns = [None] * deg                    # stamp of each neighbour's held row
-        self.heard = 0
         self.count = 0                                # controls computed
         self.last_ns = None                           # time of the previous control
         self.last_state_ns = None                     # stamp of the state it was computed from
         self.same_state = 0                           # ticks with no state newer than the last control's
         self.h_prev = None                            # the interval before it, s
         self.step_taken = None                        # the Euler step the filters took at the previous control, s
-        self.wsum = float(np.sum(agent.wv))
         self.skipped = 0
         self.euler_exceeded = 0
         self.published = False
+        # membership (blf_core.membership): None keeps the graph fixed (nobody leaves or joins)
+        self.mem, self.remedy = membership, remedy
+        self.leave_ns = None if leave_after_ns is None else int(leave_after_ns)
+        self.topology = topology if topology is not None else agent.graph
+        self.nbr_all = list(self.topology.neighbour_ids(self.id))   # whose rows it reads at all
+        self.heard_ns = {}                            # newest stamp heard from each (liveness)
+        self.last_row = {}                            # newest row of each (the departure remedy's q)
+        self.events = []                              # (t_ns, what, dict) of membership changes it made or saw
+        self.started_ns = None
+        self.joining = membership is not None and not membership.member(self.id)
+        self.view = membership.view(self.id) if membership is not None else None
+        if self.view is not None and self.view.members and len(self.view.members) != agent.graph.n:
+            self.view = None                          # not everybody at t = 0: the first tick builds the view
+        self._slots()
+
+    def _slots(self):
+        a = self.agent
+        deg = len(a.nbr_ids)
+        self.slot = {j: k for k, j in enumerate(a.nbr_ids)}
+        self.rows = np.zeros((deg, kn.msg_len(a.n)))
+        self.row_ns = [None] * deg                    # stamp of each neighbour's held row
+        self.heard = 0
+        self.wsum = float(np.sum(a.wv))
 
     # ------------------------------------------------------------------ inputs
     def offer_state(self, stamp_ns, x):
@@ -199,10 +218,23 @@ class AsyncAgent:
         self.state_ns = int(stamp_ns)
         return True
 
-    def offer_neighbour(self, sender, stamp_ns, row):
+    def offer_neighbour(self, sender, stamp_ns, row, epochs=None, topology_version=0):
         """Hold neighbour *sender*'s row (from kernels.M_E1 on, or a whole message row) stamped
         *stamp_ns* (the time of the state its errors were sampled at) if it is newer than the held
-        one; returns whether held (False: older, or not a neighbour)."""
+        one; returns whether held (False: older, not a neighbour, or made in another view of the
+        swarm). *epochs*: the sender's membership epochs (blf_core.membership), merged first."""
+        if self.mem is not None and sender in self.nbr_all:
+            if self.heard_ns.get(sender, -1) < stamp_ns:
+                self.heard_ns[sender] = int(stamp_ns)
+                r = np.asarray(row, dtype=float)
+                full = np.zeros(kn.msg_len(self.agent.n))
+                full[kn.M_E1:] = r[kn.M_E1:] if r.shape[0] == full.shape[0] else r
+                self.last_row[sender] = full
+            if epochs is not None:
+                self.mem.merge(epochs)
+                if (topology_version != self.mem.topology_version
+                        or not np.array_equal(np.asarray(epochs, dtype=np.int64), self.mem.epochs)):
+                    return False                       # made in another view: not used for control
         k = self.slot.get(sender)
         if k is None:
             return False
@@ -217,14 +249,116 @@ class AsyncAgent:
         self.row_ns[k] = int(stamp_ns)
         return True
 
+    # ------------------------------------------------------------------ membership
+    def _membership(self, t_ns):
+        """At a tick: neighbours silent past leave_after leave; a joining agent joins once it heard
+        its neighbours (or leave_after passed in silence); an agent marked out rejoins; then, if the
+        epochs or the topology changed, the agent moves to its new view (membership.remap)."""
+        from . import membership as mb
+        mem = self.mem
+        if self.started_ns is None:
+            self.started_ns = int(t_ns)
+        if not self.joining:
+            for j in self.agent.nbr_ids:
+                if t_ns - self.heard_ns.get(j, self.started_ns) > self.leave_ns and mem.leave(j):
+                    self.events.append((int(t_ns), "left", {"agent": j, "silent_s": (t_ns - self.heard_ns.get(
+                        j, self.started_ns)) / NS}))
+            if not mem.member(self.id):
+                # the neighbours took this agent for gone: it rejoins as a new member, filters at 0
+                self.events.append((int(t_ns), "marked out", {"agent": self.id}))
+                self.joining = True
+        if self.joining:
+            heard_all = all(j in self.heard_ns for j in self.nbr_all)
+            if not heard_all and t_ns - self.started_ns <= self.leave_ns:
+                return False
+            trial = mb.Membership(mem.topology)
+            trial.topology_version, trial.epochs[:] = mem.topology_version, mem.epochs
+            trial.join(self.id)
+            reason = self._join_check(trial.view(self.id))
+            if reason:
+                raise JoinRefused(f"agent {self.id}: join refused: {reason}")
+            self.agent.S[:] = 0.0
+            self.agent.R[:] = 0.0
+            self.last_state_ns = self.h_prev = self.step_taken = None
+            mem.epochs[:] = trial.epochs
+            self.joining = False
+            self.events.append((int(t_ns), "joined", {"agent": self.id, "epoch": int(mem.epochs[mem.index[self.id]])}))
+        if self.view is not None and mem.view(self.id).key == self.view.key:
+            return True
+        self._move(t_ns, mem.view(self.id))
+        return True
+
+    def _join_check(self, view):
+        """Why joining *view* now would start outside a barrier (the t = 0 conditions of
+        blf-check with the view's N, for this agent and from its neighbours' last rows), or ''."""
+        a, n = self.agent, view.n
+        if self.x is None:
+            return "no state of its own yet"
+        K = a.P[kn.P_GAINS:kn.P_GAINS + kn.GAINS_LEN]
+        pd, _, _ = a.traj.agent(a.i, self.tb.seconds(self.state_ns))
+        e1, e3 = self.x[2] - pd[2], self.x[0:2] - pd[0:2]
+        G = view.graph
+        i = G.index(self.id)
+        r1 = r3 = 0.0
+        for j in G.neighbour_ids(self.id):
+            row = self.last_row.get(j)
+            if row is None:
+                return f"no message from neighbour {j} yet"
+            w = G.adjacency[i, G.index(j)]
+            r1 += w * (e1 - row[kn.M_E1]) ** 2
+            r3 += w * float(np.sum((e3 - row[kn.M_E3:kn.M_E3 + 2]) ** 2))
+            for name, kb, v in (("a_b1", K[kn.GAIN_KB1], row[kn.M_QAB1] + row[kn.M_E1] ** 2),
+                                ("a_b3", K[kn.GAIN_KB3], row[kn.M_QAB3] + float(np.sum(row[kn.M_E3:kn.M_E3 + 2] ** 2)))):
+                if not kb * kb - n * v > 0:
+                    return (f"neighbour {j}'s estimate {name} = {kb * kb - n * v:.4g} would not be positive "
+                            f"with N = {n}")
+        checks = (("N e1^2 < kb1^2 (a_b1)", n * e1 * e1, K[kn.GAIN_KB1] ** 2),
+                  ("(N/2) r_ae1 < ke1^2 (a_e1)", 0.5 * n * r1, K[kn.GAIN_KE1] ** 2),
+                  ("N |e3|^2 < kb3^2 (a_b3)", n * float(e3 @ e3), K[kn.GAIN_KB3] ** 2),
+                  ("(N/2) r_ae3 < ke3^2 (a_e3)", 0.5 * n * r3, K[kn.GAIN_KE3] ** 2),
+                  ("|(phi, theta)|^2 < kb5^2 (a_b5, level desired attitude)",
+                   float(self.x[6] ** 2 + self.x[7] ** 2), K[kn.GAIN_KB5] ** 2))
+        for name, v, bound in checks:
+            if not v < bound:
+                return f"{name}: {v:.4g} >= {bound:.4g} at t = {self.tb.seconds(self.state_ns):.3f} s (N = {n})"
+        return ""
+
+    def _move(self, t_ns, view):
+        """Rebuild the agent on *view* (same arrays, the component's edges and N), its state carried
+        over by membership.remap with the remedy."""
+        from . import membership as mb
+        from .distributed import Agent
+        a, old = self.agent, self.view
+        old_epochs = np.array(old.key[1]) if old is not None else self.mem.epochs.copy()
+        done = {"departed": [], "joined": list(view.members), "absorbed": {}}
+        if old is not None:
+            done = mb.remap(a.S, old, view, self.id, old_epochs, self.mem.epochs, self.last_row, self.remedy,
+                            self.mem.ids)
+        if view.members:
+            b = Agent(self.id, view.graph, a.g, a.params, a.traj, a.dt, state=a.S)
+            b.P[kn.P_NF] = view.n
+            b.R[:] = a.R
+            self.agent = b
+        self.view = view
+        self._slots()
+        self.events.append((int(t_ns), "view", {"members": list(view.members), "n": view.n,
+                                                "departed": done["departed"], "joined": done["joined"],
+                                                "topology_version": view.key[0]}))
+
+    def membership_key(self):
+        """(topology version, epochs) to send with a row (None without membership)."""
+        return None if self.mem is None else (self.mem.topology_version, self.mem.epochs)
+
     # ------------------------------------------------------------------ the tick
     def publish(self, t_ns):
         """The consensus message row (kernels.msg_len) of the tick at *t_ns*, or None without an
         own state yet. The row is reused at the next call."""
-        a = self.agent
         self.published = False
         if self.x is None:
             return None
+        if self.mem is not None and not self._membership(t_ns):
+            return None
+        a = self.agent
         if self.last_state_ns is not None and self.state_ns > self.last_state_ns:
             # a new sample: the filters stepped by the nominal period at the last control; carry them
             # to the step actually taken before they are published (once: step_taken records it)
@@ -285,6 +419,10 @@ class AsyncAgent:
                  "nbr_age_mean": sum(ages) / len(ages) if ages else 0.0,
                  "stale": sum(1 for s in self.row_ns if t_ns - s > self.stale_ns)}
         return a.u, a.D, stats
+
+
+class JoinRefused(RuntimeError):
+    """A started agent would join outside a barrier (the message says which and by how much)."""
 
 
 class HeldControls:
@@ -395,15 +533,131 @@ class TickLog:
         return out
 
 
-def agent_side(scn, agent):
+class SwarmLog:
+    """Who is in the swarm as the plant side sees it (the epochs the controls carry, merged), and
+    the record of it: the scheduled faults, every change of the members, each agent's own
+    membership events, refused joins; :meth:`summary` is metrics.json ``membership``."""
+
+    def __init__(self, scn):
+        from . import membership as mb
+        self.scn = scn
+        self.initial = mb.initial_members(scn.timing.faults, scn.graph)
+        self.mem = mb.Membership(scn.graph, self.initial)
+        self.changes = []                          # (t s, members, components)
+        self.faults = []                           # (t s, kind, agent)
+        self.refusals = []
+        self.by_agent = {}                         # agent -> [(t s, what, detail)] of its incarnations
+        self.last = {}
+
+    def merge(self, t_ns, epochs):
+        """Merge the epochs a control carried; returns whether the members changed (then recorded)."""
+        if not self.mem.merge(epochs):
+            return False
+        self.changes.append((t_ns / NS, self.mem.members(), [list(v.members) for v in self.mem.views()],
+                             [int(e) for e in self.mem.epochs]))
+        return True
+
+    def fault(self, t_ns, kind, agent):
+        self.faults.append((t_ns / NS, kind, agent))
+
+    def refused(self, t_ns, agent, why, log):
+        self.refusals.append({"t": t_ns / NS, "agent": agent, "reason": why})
+        log(f"warning: {why}")
+
+    def agent_events(self, agent, ag):
+        self.last[agent] = ag
+        self.by_agent.setdefault(agent, []).extend((t / NS, what, d) for t, what, d in ag.events)
+
+    def in_swarm(self, t):
+        """(T, N) bool: whether each agent was a member (as the plant saw it) at the times *t* (s)."""
+        ids = list(self.scn.graph.agent_ids)
+        mask = np.zeros((len(t), len(ids)), dtype=bool)
+        members, since = set(self.initial), -np.inf
+        for tc, m, _, _ in self.changes + [(np.inf, [], None, None)]:
+            sel = (t >= since) & (t < tc)
+            for i, a in enumerate(ids):
+                if a in members:
+                    mask[sel, i] = True
+            members, since = set(m), tc
+        return mask
+
+    def member_metrics(self, cols, data):
+        """Metrics over the members only: per agent position RMSE over its time in the swarm, the
+        steady-state error, and the distributed estimates against the true margins of the
+        agent's component (largest |estimate - true| over the last steady window, m^2)."""
+        data = np.asarray(data, dtype=float)
+        if not len(data):
+            return {}
+        ids = list(self.scn.graph.agent_ids)
+        c = {n: k for k, n in enumerate(cols)}
+        t = data[:, c["t"]]
+        mask = self.in_swarm(t)
+        win = t >= t[-1] - self.scn.metrics["steady_window"]
+        out = {"rmse_m": {}, "steady_state_error_m": {}, "estimate_error": {}}
+        for i, a in enumerate(ids):
+            e = np.sqrt(sum((data[:, c[f"{v}_{a}"]] - data[:, c[f"{v}d_{a}"]]) ** 2 for v in "xyz"))
+            m = mask[:, i]
+            out["rmse_m"][str(a)] = float(np.sqrt(np.mean(e[m] ** 2))) if m.any() else None
+            out["steady_state_error_m"][str(a)] = float(np.mean(e[m & win])) if (m & win).any() else None
+            sel = m & win
+            if sel.any():
+                out["estimate_error"][str(a)] = {
+                    k: float(np.max(np.abs(data[sel, c[f"{k}_est_{a}"]] - data[sel, c[k]])))
+                    for k in ("ab1", "ae1", "ab3", "ae3")}
+        vals = [v for v in out["rmse_m"].values() if v is not None]
+        out["rmse_mean_m"] = float(np.mean(vals)) if vals else None
+        return out
+
+    def summary(self, cols=None, data=None):
+        """{} when nothing happened; else the faults with their detection, the changes, per agent
+        events, and (given the record table) the members' metrics."""
+        if not (self.faults or self.changes or self.refusals):
+            return {}
+        faults = []
+        for t, kind, a in self.faults:
+            f = {"t": t, "kind": kind, "agent": a}
+            if kind == "kill":
+                seen = [(ts, who) for who, evs in self.by_agent.items() for ts, what, d in evs
+                        if what == "left" and d["agent"] == a and ts >= t]
+                if seen:
+                    ts, who = min(seen)
+                    f["detected_t"], f["detected_by"], f["detection_s"] = ts, who, ts - t
+                plant = [tc for tc, members, _, _ in self.changes if tc >= t and a not in members]
+                if plant:
+                    f["plant_sees_s"] = plant[0] - t
+            else:
+                joined = [ts for ts, what, d in self.by_agent.get(a, []) if what == "joined" and ts >= t]
+                if joined:
+                    f["joined_t"], f["join_s"] = joined[0], joined[0] - t
+            faults.append(f)
+        return {"initial_members": list(self.initial), "remedy": self.scn.timing.remedy,
+                "leave_after_s": self.scn.timing.leave_after, "faults": faults,
+                "changes": [{"t": t, "members": m, "components": c, "epochs": e} for t, m, c, e in self.changes],
+                "refused_joins": self.refusals,
+                "members_only": self.member_metrics(cols, data) if cols is not None else {},
+                "agents": {str(a): [{"t": t, "event": what, **d} for t, what, d in evs]
+                           for a, evs in sorted(self.by_agent.items())}}
+
+
+def agent_side(scn, agent, start_ns=0, incarnation=0):
     """The asynchronous parts of one agent of scenario *scn*, as the offline engine and the ROS
     agent node both build them: its :class:`AsyncAgent` around *agent* (a distributed.Agent) and
-    its :class:`Schedule`, drawn from ``timing.seed`` (:func:`seeds`), so both have the same clocks."""
+    its :class:`Schedule`, drawn from ``timing.seed`` (:func:`seeds`), so both have the same clocks.
+
+    The agent knows the swarm's membership (blf_core.membership): an agent running at t = 0
+    (*start_ns* 0 and *incarnation* 0) starts with the initial members; one started later (a
+    scheduled start, a restart: *incarnation* counts them) knows nobody and joins."""
+    from . import membership as mb
     tm = scn.timing
     dt_ns, _, period_ns = periods_ns(tm, scn.dt)
     clock_seed = seeds(tm.seed, scn.n, len(directed_links(scn.graph)))["clock"][agent.i]
-    return (AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns)),
-            Schedule(period_ns, tm, clock_seed))
+    if incarnation:
+        clock_seed = np.random.SeedSequence([int(tm.seed), 0x6a6f696e, agent.i, int(incarnation)])
+    first = start_ns == 0 and incarnation == 0 and agent.id in mb.initial_members(tm.faults, scn.graph)
+    mem = mb.Membership(scn.graph, mb.initial_members(tm.faults, scn.graph) if first else None)
+    return (AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns), membership=mem,
+                       leave_after_ns=round(tm.leave_after * NS), remedy=tm.remedy),
+            Schedule(period_ns, tm, clock_seed, start_ns))
 
 
 def run(scn, out_dir, progress=None, force=False, log=None):
@@ -432,11 +686,15 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     rec = Recorder(scn, out_dir, head={"engine": "offline", "timing": "async"})
     seq = StepSequence(scn, plant, rec, check_barriers=True)
     ticks = TickLog(G_)
+    swarm = SwarmLog(scn)
+    if tm.faults:
+        seq.views = swarm.mem.views()
     K = scn.steps
     end_ns = K * dt_ns
     heap, n_ev = [], 0
     sent = lost = 0
     due_of = {}
+    incarnation = {a: 0 for a in G_.agent_ids}
 
     def push(t, pri, kind, payload):
         nonlocal n_ev
@@ -447,9 +705,14 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         return int(round(d * NS))
 
     for a in G_.agent_ids:
+        if a not in swarm.initial:
+            aa[a] = None                               # started later by the fault schedule
+            continue
         due, fire = clocks[a].next()
         due_of[a] = due
-        push(fire, PUBLISH, "tick", a)
+        push(fire, PUBLISH, "tick", aa[a])
+    for kind, a, t_f in tm.faults:
+        push(to_ns(t_f), STATE, "fault", (kind, a))
     bar = progress_bar(progress, K, f"{scn.name} [async]")
     per_row = dt_ns // h_ns
     p = 0
@@ -467,36 +730,68 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                 te, _, _, kind, pay = heapq.heappop(heap)
                 if kind == "state":
                     a, stamp, xs = pay
-                    aa[a].offer_state(stamp, xs)
+                    if aa[a] is not None:
+                        aa[a].offer_state(stamp, xs)
                 elif kind == "tick":
-                    a = pay
-                    msg = aa[a].publish(te)
+                    ag = pay
+                    a = ag.id
+                    if aa[a] is not ag:
+                        continue                       # a killed incarnation's timer
+                    try:
+                        msg = ag.publish(te)
+                    except JoinRefused as exc:
+                        swarm.refused(te, a, str(exc), log)
+                        aa[a] = None
+                        continue
                     if msg is not None:
+                        key = ag.membership_key()
                         for j in G_.neighbour_ids(a):
                             sent += 1
                             if loss[(a, j)].lost():
                                 lost += 1
                                 continue
                             push(te + to_ns(delay[(a, j)].sample()), CONSENSUS, "row",
-                                 (j, a, aa[a].state_ns, msg.copy()))
-                    push(te, CONTROL, "control", a)
+                                 (j, a, ag.state_ns, msg.copy(), key[0], key[1].copy()))
+                    push(te, CONTROL, "control", ag)
                 elif kind == "row":
-                    j, a, stamp, r = pay
-                    aa[j].offer_neighbour(a, stamp, r)
+                    j, a, stamp, r, topo, ep = pay
+                    if aa[j] is not None:
+                        aa[j].offer_neighbour(a, stamp, r, ep, topo)
                 elif kind == "control":
-                    a = pay
-                    res = aa[a].control(te)
+                    ag = pay
+                    a = ag.id
+                    if aa[a] is not ag:
+                        continue
+                    res = ag.control(te)
                     if res is not None:
                         u, D, st = res
                         push(te + to_ns(cdelay[a].sample()), DELIVER, "deliver",
-                             (a, te, u.copy(), D.copy(), aa[a].state_ns, te - due_of[a], st))
+                             (a, te, u.copy(), D.copy(), ag.state_ns, te - due_of[a], st, ag.mem.epochs.copy()))
                     due, fire = clocks[a].next()
                     due_of[a] = due
-                    push(fire, PUBLISH, "tick", a)
+                    push(fire, PUBLISH, "tick", ag)
+                elif kind == "fault":
+                    what, a = pay
+                    swarm.fault(te, what, a)
+                    if what == "kill":
+                        if aa[a] is not None:
+                            swarm.agent_events(a, aa[a])
+                        aa[a] = None
+                        continue
+                    incarnation[a] += 1
+                    i = G_.index(a)
+                    ag, clocks[a] = agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt),
+                                               start_ns=te, incarnation=incarnation[a])
+                    aa[a] = ag
+                    due, fire = clocks[a].next()
+                    due_of[a] = due
+                    push(fire, PUBLISH, "tick", ag)
                 else:                                   # "deliver": the control reaches the plant
-                    a, tick, u, D, sns, late, st = pay
+                    a, tick, u, D, sns, late, st, ep = pay
                     held.offer(a, tick, u, D)
                     ticks.add(a, tb.seconds(tick), late / NS, st, (te - sns) / NS)
+                    if swarm.merge(te, ep):
+                        seq.views = swarm.mem.views()
             U = held.controls(t, plant.x, count=not (row and k == K))
             if row:
                 seq.record(k, U, held.D)
@@ -506,19 +801,25 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                     break
             plant.step(U, h)
             p += 1
+    for a in G_.agent_ids:
+        if aa[a] is not None:
+            swarm.agent_events(a, aa[a])
+    aa.update({a: ag for a, ag in swarm.last.items() if aa[a] is None})
     wall = end.wall
     duration = min(p * h_ns, end_ns) / NS
-    extra = {a: {"skipped_ticks": aa[a].skipped, "same_state_ticks": aa[a].same_state,
-                 "euler_bound_exceeded": aa[a].euler_exceeded,
+    extra = {a: {**({"skipped_ticks": aa[a].skipped, "same_state_ticks": aa[a].same_state,
+                     "euler_bound_exceeded": aa[a].euler_exceeded} if aa[a] is not None else {}),
                  "fallback_steps": int(held.fallback_steps[i]), "fallback_s": float(held.fallback_steps[i] * h),
                  "clock_phase_ms": clocks[a].phase_ns / 1e6, "clock_skew_ppm": clocks[a].skew * 1e6}
              for i, a in enumerate(G_.agent_ids)}
     timing = {"mode": "async", "physics_step_s": h, "control_rate_hz": tm.control_rate,
               "consensus": {"sent": sent, "lost": lost, "delay": tm.delay, "loss": tm.loss},
               "agents": ticks.summary(duration, tm.control_rate, extra), "settings": tm.as_dict()}
+    memb = swarm.summary(rec.cols, rec.data())
     try:
         ticks.write(rec.out)
     except OSError as exc:
         log(f"warning: cannot write {rec.out / 'ticks.csv'}: {exc.strerror or exc} (the run record is kept)")
     return end.write(out_dir, {"wall_time_s": wall, "real_time_factor": duration / wall if wall > 0 else None,
-                               "barrier_check_t0": checker.as_records(conds), "timing": timing})
+                               "barrier_check_t0": checker.as_records(conds), "timing": timing,
+                               **({"membership": memb} if memb else {})})

@@ -68,6 +68,21 @@ def timing_lines(t):
     return out
 
 
+def fault_args(ap):
+    """The fault schedule options of blf-run and blf-launch (timing.faults)."""
+    for kind, what in (("kill", "agent A's process ends at T s (its neighbours find it gone after "
+                                "timing.leave_after)"),
+                       ("start", "agent A starts at T s and joins the running swarm (after a kill: a restart)")):
+        ap.add_argument(f"--{kind}", action="append", default=[], metavar="A@T",
+                        help=f"{what}; repeatable; asynchronous timing only")
+
+
+def fault_sets(args):
+    """The --set entry of --kill / --start (none if neither was given)."""
+    entries = [f"{kind} {v}" for kind in ("kill", "start") for v in getattr(args, kind)]
+    return [f"timing.faults={','.join(entries)}"] if entries else []
+
+
 @contextlib.contextmanager
 def _sigterm_as_interrupt():
     """SIGTERM stops a run as Ctrl-C does: the record so far is written, exit 1."""
@@ -94,13 +109,14 @@ def run_main(argv=None):
                          "every agent on its own clock over links that delay and drop (the scenario's timing: "
                          "section, e.g. --set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; "
                          "blf_core/timing.py lists the keys)")
+    fault_args(ap)
     args = ap.parse_args(argv)
     from .config import load_scenario
     from .engine import run
     try:
         if not args.out.strip():
             raise BlfError("--out: an empty path (give a directory)")
-        sets = list(args.set) + ([f"timing.mode={args.timing}"] if args.timing else [])
+        sets = list(args.set) + ([f"timing.mode={args.timing}"] if args.timing else []) + fault_sets(args)
         scn = load_scenario(args.scenario, sets, args.mode)
         out = pathlib.Path(args.out)
         with _sigterm_as_interrupt():

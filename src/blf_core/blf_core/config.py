@@ -322,6 +322,9 @@ class Scenario:
         if self.timing.asynchronous and self.mode != "distributed":
             raise ConfigError(f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
                               f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)")
+        if self.timing.faults:
+            from .membership import check_faults
+            check_faults(self.timing.faults, self.graph, self.horizon)
         if self.mode == "distributed" and self.dt * self.graph.lambda_max >= 2.0:
             raise ConfigError(f"dt: dt * lambda_max(L) = {self.dt * self.graph.lambda_max:.4g} >= 2: the discrete "
                               "consensus filters (forward Euler of eq. 1) diverge; use a smaller dt")

@@ -67,6 +67,7 @@ class _AgentBase:
         self.g = gains
         self.traj = trajectory
         self.dt = float(dt)
+        self.params = params
         self.pa = ParamArrays([params])
         self.nbr_idx = graph.neighbours(self.i)
         self.nbr_ids = graph.neighbour_ids(agent_id)

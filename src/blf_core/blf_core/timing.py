@@ -18,14 +18,19 @@
       seed: 0                # clocks, jitter, delays and losses of the run
       rtf: 1.0               # real-time factor of the ROS real-time mode
       qos: reliable          # ROS real-time state, consensus and control links: reliable, or best_effort (depth 1)
+      leave_after: 0.5       # s: a neighbour whose newest message is older than this has left the swarm
+      remedy: reset          # what the survivors do with a departed agent's filter states: reset | absorb | none
+      faults: []             # fault schedule: "kill A@T" (agent A's process ends at T s), "start A@T" (it starts)
 
 In the lockstep (the default) only ``mode`` is read: every other key is accepted
 and recorded, and changes nothing. ``dt`` stays the record's step (rows at
 t = k dt, the simulator's state rate) and the nominal control period when
 ``control_rate`` is not given. The semantics of the two asynchronous modes:
-:mod:`blf_core.asynchronous`.
+:mod:`blf_core.asynchronous`; of ``leave_after``, ``remedy`` and ``faults``:
+:mod:`blf_core.membership`.
 """
 import math
+import re
 from dataclasses import asdict, dataclass
 
 from .errors import ConfigError, short_repr
@@ -36,6 +41,8 @@ NS = 1_000_000_000
 
 MODES = ("lockstep", "async", "realtime")
 PHASES = ("random", "zero")
+REMEDIES = ("absorb", "reset", "none")
+FAULT_RE = re.compile(r"^\s*(kill|start)\s+(\d+)\s*@\s*([0-9.eE+-]+)\s*$")
 QOS = ("reliable", "best_effort")
 
 
@@ -66,13 +73,18 @@ class Timing:
     seed: int = 0
     rtf: float = 1.0
     qos: str = "reliable"
+    leave_after: float = 0.5
+    remedy: str = "reset"
+    faults: tuple = ()
 
     @property
     def asynchronous(self):
         return self.mode != "lockstep"
 
     def as_dict(self):
-        return asdict(self)
+        d = asdict(self)
+        d["faults"] = [fault_text(e) for e in self.faults]
+        return d
 
 
 def _number(d, key, default, positive=False, nonneg=False):
@@ -114,6 +126,9 @@ def parse(d, dt):
         control_timeout=_number(d, "control_timeout", 0.1, positive=True),
         rtf=_number(d, "rtf", 1.0, positive=True),
         qos=_choice(d, "qos", "reliable", QOS),
+        leave_after=_number(d, "leave_after", 0.5, positive=True),
+        remedy=_choice(d, "remedy", "reset", REMEDIES),
+        faults=parse_faults(d.get("faults", [])),
     )
     for key in ("delay", "loss", "state_delay", "control_delay"):
         v = d.get(key, getattr(t, key))
@@ -140,9 +155,48 @@ def parse(d, dt):
     period_ns = NS / t.control_rate
     if abs(period_ns - round(period_ns)) > 1e-6 * period_ns:
         raise ConfigError(f"timing.control_rate: {t.control_rate!r} Hz is not a period of whole nanoseconds")
+    if t.leave_after <= period_ns / NS:
+        raise ConfigError(f"timing.leave_after: {t.leave_after!r} s is not longer than the control period "
+                          f"{period_ns / NS!r} s (every neighbour would leave at once)")
+    if t.faults and t.mode == "lockstep":
+        raise ConfigError("timing.faults: a fault schedule needs timing.mode async or realtime")
     if t.jitter * NS > period_ns:
         raise ConfigError(f"timing.jitter: {t.jitter!r} s is more than the control period {period_ns / NS!r} s")
     return t
+
+
+def parse_faults(v):
+    """The fault schedule ``timing.faults`` (module docstring) as a tuple of (kind, agent id, t s),
+    sorted by time; accepts the strings ``"kill A@T"``, ``"start A@T"`` (a list, or one string
+    with several separated by commas). Raises ConfigError naming the entry."""
+    if isinstance(v, str):
+        v = [x for x in v.split(",") if x.strip()]
+    if not isinstance(v, (list, tuple)):
+        raise ConfigError(f"timing.faults: expected a list of 'kill A@T' / 'start A@T', got {short_repr(v)}")
+    out = []
+    for k, e in enumerate(v):
+        if isinstance(e, (list, tuple)) and len(e) == 3:
+            kind, a, t = e
+        else:
+            m = FAULT_RE.match(e) if isinstance(e, str) else None
+            if m is None:
+                raise ConfigError(f"timing.faults[{k}]: expected 'kill A@T' or 'start A@T' (agent id A, time T in s), "
+                                  f"got {short_repr(e)}")
+            kind, a, t = m.group(1), int(m.group(2)), m.group(3)
+        try:
+            t = float(t)
+        except (TypeError, ValueError):
+            raise ConfigError(f"timing.faults[{k}]: time {short_repr(t)} is not a number") from None
+        if kind not in ("kill", "start") or not math.isfinite(t) or t < 0:
+            raise ConfigError(f"timing.faults[{k}]: {short_repr(e)}: the kind must be kill or start and the time "
+                              "finite and >= 0")
+        out.append((kind, int(a), t))
+    return tuple(sorted(out, key=lambda e: (e[2], e[1])))
+
+
+def fault_text(e):
+    """The schedule entry (kind, agent, t) as its string, e.g. ``kill 3@10``."""
+    return f"{e[0]} {e[1]}@{e[2]:g}"
 
 
 def periods_ns(t, dt):

@@ -16,7 +16,7 @@ from .layout import (BAD_AB1, BAD_AB3, BAD_AB5, BAD_AE1, BAD_AE3, D_AB1, D_AB3, 
                      D_ALPHA4, D_SAT, D_X5D, GAIN_K1, GAIN_K2, GAIN_K3, GAIN_K4, GAIN_K5, GAIN_K6, GAIN_KB1,
                      GAIN_KB3, GAIN_KB5, GAIN_KE1, GAIN_KE3, GAIN_TILT, GAINS_LEN, M_E1, M_E1D, M_E3, M_E3D, M_ID,
                      M_QA2, M_QAB1, M_QAB3, M_QAE1, M_QAE3, M_RAE1, M_RAE3, M_STEP, OK, P_DT, P_GAINS, P_H1, P_H2,
-                     P_N, P_YAW, PLANT_LEN, PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3, S_RAE1,
+                     P_N, P_NF, P_YAW, PLANT_LEN, PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3, S_RAE1,
                      S_RAE3, THRUST_NOT_POSITIVE)
 from .translation import desired_angles, virtual_input_axis
 
@@ -82,7 +82,7 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     -------
     (code, value): OK and 0.0, or the failed check and the offending value (S, u_out, D untouched).
     """
-    n, nf, dt = int(P[P_N]), P[P_N], P[P_DT]
+    n, nf, dt = int(P[P_N]), P[P_NF], P[P_DT]
     K = P[P_GAINS:P_GAINS + GAINS_LEN]
     pp = P[PLANT_P:PLANT_P + PLANT_LEN]
     e1, e1d, e3x, e3y = me[M_E1], me[M_E1D], me[M_E3], me[M_E3 + 1]

@@ -13,8 +13,8 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
 - plant parameters (``PLANT_LEN``): mass, a1..a5 and b of eq. (6), the mixer constants,
   offsets ``PP_*``, packed by :func:`plant_params`;
 - agent parameters (``P_LEN``): N, dt, psi_d, then the gains block at ``P_GAINS``, the
-  plant block at ``PLANT_P`` and the elapsed times of the backward differences at
-  ``P_H1``, ``P_H2``, packed by :func:`agent_params`;
+  plant block at ``PLANT_P``, the elapsed times of the backward differences at
+  ``P_H1``, ``P_H2`` and the law's N at ``P_NF``, packed by :func:`agent_params`;
 - diagnostics (``D_LEN``): the estimates, alpha values, x5d, a_b5, saturation flag,
   offsets ``D_*``.
 
@@ -67,7 +67,8 @@ P_N, P_DT, P_YAW, P_GAINS = 0, 1, 2, 3
 PLANT_P = P_GAINS + GAINS_LEN   # the plant's parameters start here (P[PLANT_P:PLANT_P + PLANT_LEN])
 P_H1 = PLANT_P + PLANT_LEN      # s since the previous control (backward differences, eqs. 45, 49)
 P_H2 = P_H1 + 1                 # s between the two controls before that
-P_LEN = P_H2 + 1
+P_NF = P_H2 + 1                 # the N of the law (a_b1i = kb1^2 - N l_i ...): the agent's swarm size
+P_LEN = P_NF + 1
 
 
 def plant_params(pa, i):
@@ -85,9 +86,10 @@ def agent_params(n, dt, gains, yaw_d, pa, i):
     P_DT is the step of the consensus filters' forward Euler (eq. 1) from this control to the
     next; P_H1, P_H2 are the elapsed times of the last two intervals between controls. The
     lockstep has all three equal to dt; the asynchronous agent (blf_core.asynchronous) writes
-    them per tick."""
+    them per tick. P_NF, the N of the law, is *n* unless the agent's swarm is a part of the
+    topology (blf_core.membership: the arrays keep the topology's size, N counts the members)."""
     head = np.array([n, dt, yaw_d], dtype=float)
-    return np.concatenate([head, pack_gains(gains), plant_params(pa, i), [dt, dt]])
+    return np.concatenate([head, pack_gains(gains), plant_params(pa, i), [dt, dt, n]])
 
 
 # ---------------------------------------------------------------- diagnostics, status codes

@@ -1,0 +1,269 @@
+"""Who is in the swarm: membership by max-consensus, the graph of the members, the departure remedy.
+
+The paper assumes a fixed, connected graph of N agents. In the asynchronous modes
+(``timing.mode`` async or realtime) agents may leave (their neighbours stop hearing them)
+and join (a started agent asks in), and the graph may change at run time; this module
+holds the rules, without any ROS, for the offline engine and the nodes alike.
+
+Membership (:class:`Membership`) is an *epoch* per agent id of the topology: odd = in,
+even = out. Every consensus row carries its sender's epoch vector; a receiver merges it
+by the element-wise maximum (a max-consensus that floods over the remaining graph: a
+change reaches every agent of a component within its diameter in ticks, and merging in
+any order gives the same result):
+
+- an agent whose newest message from a neighbour is older than ``timing.leave_after``
+  raises that neighbour's epoch to the next even number (it has left);
+- a started agent learns the epochs from its neighbours' rows and raises its own to the
+  next odd number (it joins; a restarted agent is a new member, its old self has left);
+- an agent that finds itself marked out (its neighbours took it for gone) rejoins the
+  same way, with its filters reset.
+
+Two concurrent detections of the same departure give the same epoch; members are
+compared by (id, epoch), so a restart is a departure and a join.
+
+The graph an agent controls with (:meth:`Membership.view`) is the topology restricted to
+the connected component of the members that contains it: the arrays keep the topology's
+size (message rows and filter states do not change length), the other agents are
+isolated nodes of that graph, and the law's N (``kernels.P_NF``) is the component's size.
+With isolated nodes M = (a_e I + a_b L)^-1 is block diagonal, so the rows of the
+per-row filters of agents outside the component have zero inputs. When removing an
+agent disconnects the graph, every component goes on as a swarm of its own (its own N,
+its own consensus): docs/DERIVATIONS.md, "Leaving and joining".
+
+The high-pass filters' sum of q is 0 over a connected graph (that is why l converges
+to the mean of r); an agent d that leaves takes q_d with it, and the survivors would
+converge to mean(r) - q_d / (N - 1) for ever. Worse, until d is found gone (leave_after)
+its neighbours keep exchanging with its last row, and that flow into them is not returned
+by anybody. ``timing.remedy`` (:func:`remap`):
+
+- ``reset`` (default): every member sets its filter states to 0 when it moves to the new
+  view. Rows are used only between agents of the same view, so every agent of the new
+  view starts from q = 0 and the sum is 0 again exactly, whatever happened before; the
+  price is a transient: each estimate restarts from its own r;
+- ``absorb``: each neighbour j of d adds q_d a_jd / sum_k a_kd, with q_d from the last
+  row it holds of d: it returns what d took, not the flow of the detection window;
+- ``none``: nothing (the bias stays; for comparison).
+
+A joining agent starts its filters at 0, which keeps the sum at 0; the rows of agents
+outside the view are held at 0 for the same reason.
+"""
+from dataclasses import dataclass
+
+import numpy as np
+
+from . import kernels as kn
+from .errors import ConfigError
+from .graph import CONNECTIVITY_TOL, Graph, _components
+from .timing import fault_text
+
+Q_SCALARS = (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3)
+"""The scalar filter states of an agent state vector (the a_b, a_e filters)."""
+M_Q_SCALARS = (kn.M_QAB1, kn.M_QAE1, kn.M_QAB3, kn.M_QAE3)
+"""The same states in a message row."""
+
+
+def check_faults(faults, graph, horizon):
+    """Validate a fault schedule (timing.parse_faults) against the topology and the horizon: known
+    agents, times inside the run, per agent alternating kill and start, and somebody at t = 0."""
+    alive = {a: True for a in graph.agent_ids}
+    first = {}
+    for e in faults:
+        kind, a, t = e
+        if a not in alive:
+            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is not in topology.agent_ids "
+                              f"{list(graph.agent_ids)}")
+        if t >= horizon:
+            raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon {horizon:g} s")
+        if a not in first:
+            first[a] = kind
+            alive[a] = kind == "kill"                 # an agent first started later is absent at t = 0
+        if (kind == "kill") != alive[a]:
+            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is "
+                              f"{'not running' if kind == 'kill' else 'already running'} then")
+        alive[a] = kind == "start"
+    if not initial_members(faults, graph):
+        raise ConfigError("timing.faults: no agent is running at t = 0 (each one's first event is a start)")
+
+
+def initial_members(faults, graph):
+    """The agents running at t = 0: all, except those whose first scheduled event is a start."""
+    first = {}
+    for kind, a, _ in faults:
+        first.setdefault(a, kind)
+    return [a for a in graph.agent_ids if first.get(a) != "start" or _start_at_zero(faults, a)]
+
+
+def _start_at_zero(faults, a):
+    return any(k == "start" and b == a and t == 0.0 for k, b, t in faults)
+
+
+@dataclass(frozen=True)
+class View:
+    """The swarm as one agent sees it: *graph* (the topology's ids, edges only inside the
+    component), *members* (ids of the component, ascending), *key* (what two agents must share
+    to use each other's rows: the topology version and the epochs)."""
+
+    graph: Graph
+    members: tuple
+    key: tuple
+
+    @property
+    def n(self):
+        """The law's N: the size of the component."""
+        return len(self.members)
+
+
+def component_graph(topology, members):
+    """A :class:`Graph` over all ids of *topology* whose edges are those among *members*
+    (the other agents isolated); not required to be connected."""
+    idx = [topology.index(a) for a in members]
+    a = np.zeros_like(topology.adjacency)
+    a[np.ix_(idx, idx)] = topology.adjacency[np.ix_(idx, idx)]
+    lap = np.diag(a.sum(axis=1)) - a
+    w, v = np.linalg.eigh(lap)
+    w[np.abs(w) < 1e-12] = 0.0
+    return Graph(topology.agent_ids, a, lap, w, v, topology.names)
+
+
+def components(topology, members):
+    """The connected components (lists of ids, each ascending) of *topology* restricted to *members*."""
+    ids = [a for a in topology.agent_ids if a in set(members)]
+    idx = [topology.index(a) for a in ids]
+    sub = topology.adjacency[np.ix_(idx, idx)]
+    return [[ids[k] for k in c] for c in _components(sub)] if ids else []
+
+
+def connected(topology, members):
+    """(lambda_2 of *topology* restricted to *members*, the components): connected iff one component."""
+    ids = [a for a in topology.agent_ids if a in set(members)]
+    if len(ids) < 2:
+        return float("inf"), [ids]
+    idx = [topology.index(a) for a in ids]
+    sub = topology.adjacency[np.ix_(idx, idx)]
+    lam = np.linalg.eigvalsh(np.diag(sub.sum(axis=1)) - sub)
+    comps = components(topology, ids)
+    return float(lam[1]) if lam[1] > CONNECTIVITY_TOL else 0.0, comps
+
+
+class Membership:
+    """The epoch vector of the swarm as one agent (or the plant) knows it (module docstring).
+
+    Parameters
+    ----------
+    topology : graph.Graph
+        The run's topology: every agent that may ever be a member.
+    initial : iterable of int, optional
+        The members at t = 0 (epoch 1); the others start at 0 (out). None: nobody known yet
+        (a started agent, which learns the epochs from its neighbours).
+    """
+
+    def __init__(self, topology, initial=None):
+        self.topology = topology
+        self.topology_version = 0
+        self.ids = tuple(topology.agent_ids)
+        self.index = {a: i for i, a in enumerate(self.ids)}
+        self.epochs = np.zeros(len(self.ids), dtype=np.int64)
+        for a in initial or ():
+            self.epochs[self.index[a]] = 1
+
+    def member(self, a):
+        return bool(self.epochs[self.index[a]] % 2)
+
+    def members(self):
+        return [a for a in self.ids if self.member(a)]
+
+    def merge(self, epochs):
+        """Element-wise max with another epoch vector; returns whether anything changed."""
+        e = np.asarray(epochs, dtype=np.int64)
+        if e.shape != self.epochs.shape:
+            return False
+        if np.any(e > self.epochs):
+            np.maximum(self.epochs, e, out=self.epochs)
+            return True
+        return False
+
+    def leave(self, a):
+        """Mark *a* out (next even epoch); returns whether it was in."""
+        i = self.index[a]
+        if self.epochs[i] % 2:
+            self.epochs[i] += 1
+            return True
+        return False
+
+    def join(self, a):
+        """Mark *a* in as a new member (next odd epoch above any it had); returns the epoch."""
+        i = self.index[a]
+        self.epochs[i] += 1 if self.epochs[i] % 2 == 0 else 2
+        return int(self.epochs[i])
+
+    def set_topology(self, topology, version):
+        """Take a new topology (same ids) of a higher *version*; returns whether it was taken."""
+        if version <= self.topology_version:
+            return False
+        if tuple(topology.agent_ids) != self.ids:
+            raise ConfigError(f"topology change: agent ids {list(topology.agent_ids)} differ from the run's "
+                              f"{list(self.ids)} (a change may add, remove or reweight edges only)")
+        self.topology, self.topology_version = topology, int(version)
+        return True
+
+    def view(self, me):
+        """The :class:`View` of agent *me* (module docstring); members () if *me* is not a member."""
+        key = (self.topology_version, tuple(int(e) for e in self.epochs))
+        if not self.member(me):
+            return View(component_graph(self.topology, []), (), key)
+        comp = next(c for c in components(self.topology, self.members()) if me in c)
+        return View(component_graph(self.topology, comp), tuple(comp), key)
+
+    def views(self):
+        """The components of the members, each as a :class:`View` (the plant side's truth)."""
+        key = (self.topology_version, tuple(int(e) for e in self.epochs))
+        return [View(component_graph(self.topology, c), tuple(c), key)
+                for c in components(self.topology, self.members())]
+
+
+def incarnations(view, epochs, ids):
+    """{id: epoch} of the members of *view* (epochs in the order of *ids*)."""
+    pos = {a: i for i, a in enumerate(ids)}
+    return {a: int(epochs[pos[a]]) for a in view.members}
+
+
+def remap(S, old, new, me, old_epochs, new_epochs, last_rows, remedy, ids):
+    """Carry agent *me*'s state vector S (kernels.state_len, in place) from View *old* to *new*.
+
+    *last_rows*: {id: the last message row held of that neighbour}; *old_epochs*,
+    *new_epochs*: the epoch vectors of the two views, in the order of *ids*. Returns a dict
+    of what was done: ``departed``, ``joined`` (ids), ``absorbed`` (the q added, per filter).
+    """
+    n = len(ids)
+    pos = {a: i for i, a in enumerate(ids)}
+    was = incarnations(old, old_epochs, ids)
+    now = incarnations(new, new_epochs, ids)
+    departed = sorted(a for a in was if now.get(a) != was[a])
+    joined = sorted(a for a in now if was.get(a) != now[a])
+    out = {"departed": departed, "joined": joined, "absorbed": {}}
+    q2 = S[kn.S_QA2:kn.S_QA2 + n]
+    q4 = S[kn.S_QA2 + n:kn.S_QA2 + 3 * n].reshape(n, 2)
+    if remedy == "reset" and (departed or joined):
+        for c in Q_SCALARS:
+            S[c] = 0.0
+        S[kn.S_QA2:] = 0.0
+    elif remedy == "absorb":
+        A = old.graph.adjacency
+        i = pos[me]
+        for d in departed:
+            k = pos[d]
+            row = last_rows.get(d)
+            if row is None or A[i, k] <= 0 or d == me:
+                continue
+            share = A[i, k] / A[:, k].sum()
+            for c, mc in zip(Q_SCALARS, M_Q_SCALARS):
+                S[c] += share * row[mc]
+            q2 += share * row[kn.M_QA2:kn.M_QA2 + n]
+            q4 += share * row[kn.M_QA2 + n:kn.M_QA2 + 3 * n].reshape(n, 2)
+            out["absorbed"][d] = {"share": float(share), "q_ab1": float(share * row[kn.M_QAB1])}
+    # rows of agents outside the new view (or new incarnations) start at 0 (module docstring)
+    for a in ids:
+        if a not in now or a in joined:
+            q2[pos[a]] = 0.0
+            q4[pos[a]] = 0.0
+    return out
