@@ -39,6 +39,8 @@ def random_values(msg_type, rng):
             out[name] = rng.normal(size=int(t[7:-1]))
         elif t == "sequence<double>":
             out[name] = rng.normal(size=rng.integers(0, 40))
+        elif t == "sequence<uint32>":
+            out[name] = []        # the membership epochs: their round trip is test_wire_fields' and the ROS tests'
         else:
             pkg, typ = t.split("/")
             import importlib
@@ -60,8 +62,8 @@ def assert_same(decoded, values):
         got = getattr(decoded, k)
         if isinstance(v, dict):
             assert_same(got, v)
-        elif isinstance(v, np.ndarray):
-            np.testing.assert_array_equal(np.asarray(got), v, err_msg=k)
+        elif isinstance(v, (np.ndarray, list)):
+            np.testing.assert_array_equal(np.asarray(got), np.asarray(v), err_msg=k)
         else:
             assert got == v, (k, got, v)
 

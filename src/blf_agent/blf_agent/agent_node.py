@@ -60,7 +60,11 @@ class AgentNode(Node):
             "namespace of the neighbours' consensus topics (<prefix>/<name>/consensus; empty: the swarm's "
             "namespace); another value routes them through a relay, e.g. the fault-injecting "
             "blf_sim.relay_node"))
+        self.declare_parameter("incarnation", 0, ri.describe(
+            "real time: 0 for an agent of the swarm's start; k > 0 for the k-th start of this agent in a running "
+            "swarm (blf-launch --start), which then joins it (blf_core.membership)", imin=0, imax=2 ** 31 - 1))
         self.aid = int(self.get_parameter("agent_id").value)
+        self.incarnation = int(self.get_parameter("incarnation").value)
         prefix = self.get_parameter("consensus_prefix").value
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
         self.run = ri.RunIdentity(self, run_id)
@@ -79,11 +83,12 @@ class AgentNode(Node):
         i = scn.graph.index(self.aid)
         self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
         kn.warm_up()                  # load the compiled kernels before connecting (not in step 0)
-        self.wire = bw.consensus_wire(self.agent.n)
+        self.realtime = scn.timing.mode == "realtime"
+        self.wire = bw.consensus_wire(self.agent.n, members=self.realtime)
+        self.control_wire = bw.control_wire(self.agent.n) if self.realtime else bw.CONTROL_WIRE
         self.K = scn.steps
         self.dt = scn.dt
         qos = ri.link_qos(scn.timing, depth)
-        self.realtime = scn.timing.mode == "realtime"
         # lockstep: deadline + liveliness on neighbour links, at half the step timeout so that DDS
         # reports a silent or vanished neighbour before the watchdog ends the run; real time:
         # timing.qos, and a silent neighbour is a stale one (its age is measured per tick)
@@ -126,8 +131,10 @@ class AgentNode(Node):
         agent's own timer on the simulated time of /clock, with the clock phase, jitter and skew the
         offline engine draws for the same seed."""
         self.dt_ns = periods_ns(scn.timing, scn.dt)[0]
-        self.rt, self.schedule = an.agent_side(scn, self.agent)
-        self.due, self.fire = self.schedule.next()
+        self.rt = self.schedule = None
+        if not self.incarnation:
+            self.rt, self.schedule = an.agent_side(scn, self.agent)
+            self.due, self.fire = self.schedule.next()
         self.last_clock = None        # steady time the latest /clock arrived
         self.created = time.monotonic()
         self.missed = 0               # ticks that came due while an earlier one was still late
@@ -148,7 +155,7 @@ class AgentNode(Node):
 
     @property
     def step(self):
-        return self.rt.count if self.realtime else self.lockstep.step
+        return (self.rt.count if self.rt is not None else 0) if self.realtime else self.lockstep.step
 
     def finish(self, code, message):
         """End this agent: remember why and leave the executor's spin."""
@@ -190,6 +197,8 @@ class AgentNode(Node):
             self.get_logger().warning(f"ignoring state for agent {aid} on my topic")
             return
         if self.realtime:
+            if self.rt is None:
+                self._start_joining(k * self.dt_ns)
             self.rt.offer_state(k * self.dt_ns, x)       # states are published at the record's rows, t = k dt
             return
         try:
@@ -212,7 +221,11 @@ class AgentNode(Node):
                                       f"{len(row)} values (expected {self.wire.size}: N = {self.agent.n})")
             return
         if self.realtime:
-            self.rt.offer_neighbour(j, self.wire.stamp_ns(data), row)
+            if self.rt is None:
+                return                                  # a joining agent before its first state
+            epochs, u32 = self.wire.int_fields(data)
+            self.rt.offer_neighbour(j, self.wire.stamp_ns(data), row, epochs if len(epochs) else None,
+                                    u32["topology_version"])
         elif self.lockstep.offer_neighbour(k, j, row) is Offer.ACCEPTED:
             self.advance()
 
@@ -222,7 +235,7 @@ class AgentNode(Node):
             return
         if text.startswith("stopped"):
             self.finish(1, f"agent {self.aid}: simulator {text}")
-        if self.realtime and text == "completed":
+        if self.realtime and text == "completed" and self.rt is not None:
             self.finish(0, f"agent {self.aid}: completed {self.rt.count} controls in real time "
                            f"({self.rt.skipped} ticks skipped, {self.missed} missed, {self.rt.euler_exceeded} over the "
                            "Euler bound)")
@@ -235,7 +248,7 @@ class AgentNode(Node):
             since = self.last_clock if self.last_clock is not None else self.created
             if time.monotonic() - since > self.timeout:
                 self.finish(1, f"agent {self.aid}: no /clock from the simulator for {self.timeout} s "
-                               f"(after {self.rt.count} controls)")
+                               f"(after {self.step} controls)")
             return
         what = self.lockstep.overdue(self.timeout)
         if what is None:
@@ -263,11 +276,19 @@ class AgentNode(Node):
                 return
 
     # -------------------------------------------------------------- real time
+    def _start_joining(self, now):
+        """A started agent in a running swarm (parameter incarnation > 0): its clock starts now (ns),
+        and it knows nobody until its neighbours' rows tell it the members (blf_core.membership)."""
+        self.rt, self.schedule = an.agent_side(self.scn, self.agent, start_ns=now, incarnation=self.incarnation)
+        self.due, self.fire = self.schedule.next()
+        self.get_logger().info(f"agent {self.aid}: joining the running swarm at t = {now / NS:.3f} s "
+                               f"(start {self.incarnation})")
+
     def on_clock(self, msg):
         """A tick of this agent's timer whenever the simulated time passes its next firing time."""
         now = msg.clock.sec * NS + msg.clock.nanosec
         self.last_clock = time.monotonic()
-        if self.run.run_id is None or now < self.fire:
+        if self.run.run_id is None or self.rt is None or now < self.fire:
             return
         self.tick(now, self.due)
         self.due, self.fire = self.schedule.next()
@@ -281,10 +302,19 @@ class AgentNode(Node):
         rt, run = self.rt, self.run.run_id
         if rt.state_ns is not None and rt.state_ns > now:
             now = rt.state_ns         # a state stamped after the last /clock seen: the time is at least that
-        row = rt.publish(now)
+        seen = len(rt.events)
+        try:
+            row = rt.publish(now)
+        except an.JoinRefused as exc:
+            self.pub_fault.publish(String(data=ri.tag(run or 0, str(exc))))
+            self.finish(1, str(exc))
+        for t_ev, what, d in rt.events[seen:]:
+            self.get_logger().info(f"agent {self.aid}: membership: {what} at t = {t_ev / NS:.3f} s: {d}")
+        topo, epochs = rt.membership_key()
         if row is not None:
             self.pub_consensus.publish(self.wire.encode(0.0, rt.count, self.aid, row[kn.M_E1:], run_id=run,
-                                                        stamp_ns=rt.state_ns))    # the time its errors are of
+                                                        stamp_ns=rt.state_ns, ints=epochs,   # the time its errors are of
+                                                        topology_version=topo))
         try:
             res = rt.control(now)
         except RunStopped as exc:
@@ -293,8 +323,8 @@ class AgentNode(Node):
             return
         u, D, st = res
         timing = [rt.state_ns / NS, (now - due) / NS, st["nbr_age_max"], st["nbr_age_mean"], st["stale"]]
-        self.pub_control.publish(bw.CONTROL_WIRE.encode(0.0, rt.count - 1, self.aid, bw.control_values(u, D, timing),
-                                                        D[kn.D_SAT] != 0, run_id=run, stamp_ns=now))
+        self.pub_control.publish(self.control_wire.encode(0.0, rt.count - 1, self.aid, bw.control_values(u, D, timing),
+                                                          D[kn.D_SAT] != 0, run_id=run, stamp_ns=now, ints=epochs))
 
     # -------------------------------------------------------------- lockstep
     def advance(self):

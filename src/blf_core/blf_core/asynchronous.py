@@ -268,8 +268,13 @@ class AsyncAgent:
                 self.events.append((int(t_ns), "marked out", {"agent": self.id}))
                 self.joining = True
         if self.joining:
-            heard_all = all(j in self.heard_ns for j in self.nbr_all)
-            if not heard_all and t_ns - self.started_ns <= self.leave_ns:
+            # it joins once it has heard every neighbour the epochs it learned call a member (a silent
+            # one is marked out by the others, and that reaches it too); having heard nobody at all
+            # for leave_after, it starts alone
+            if self.heard_ns:
+                if any(mem.member(j) and j not in self.heard_ns for j in self.nbr_all):
+                    return False
+            elif t_ns - self.started_ns <= self.leave_ns:
                 return False
             trial = mb.Membership(mem.topology)
             trial.topology_version, trial.epochs[:] = mem.topology_version, mem.epochs
@@ -303,7 +308,7 @@ class AsyncAgent:
         for j in G.neighbour_ids(self.id):
             row = self.last_row.get(j)
             if row is None:
-                return f"no message from neighbour {j} yet"
+                return f"no message from neighbour {j}, a member, yet"
             w = G.adjacency[i, G.index(j)]
             r1 += w * (e1 - row[kn.M_E1]) ** 2
             r3 += w * float(np.sum((e3 - row[kn.M_E3:kn.M_E3 + 2]) ** 2))

@@ -55,12 +55,12 @@ class Wire:
     give the values bit for bit (test_cdr.py).
     """
 
-    def __init__(self, msg_type, floats, flag=None, **sequences):
+    def __init__(self, msg_type, floats, flag=None, ints=None, u32=(), **sequences):
         sample = {"header": _header(0.0)}
         for name, t in msg_type.get_fields_and_field_types().items():
             if name != "header":
                 if t.startswith("sequence"):
-                    sample[name] = np.zeros(sequences[name])
+                    sample[name] = np.zeros(sequences.get(name, 0), dtype=np.uint32 if "int" in t else float)
                 elif t.endswith("]"):
                     sample[name] = np.zeros(int(t[t.index("[") + 1:-1]))
                 else:
@@ -73,11 +73,20 @@ class Wire:
         self.o_step, self.o_id = self.layout.offset("step"), self.layout.offset("agent_id")
         self.o_run = self.layout.offset("run_id")
         self.o_flag = self.layout.offset(flag) if flag else None
+        # an unsigned 32-bit sequence (the membership epochs) and scalar uint32 fields besides the ids
+        self.ints, self.n_ints = ints, sequences.get(ints, 0) if ints else 0
+        self.o_ints = self.layout.offset(ints) if ints else None
+        self.o_u32 = {name: self.layout.offset(name) for name in u32}
 
-    def encode(self, t, step, agent_id, values, flag=False, run_id=0, stamp_ns=None):
+    def encode(self, t, step, agent_id, values, flag=False, run_id=0, stamp_ns=None, ints=None, **u32):
         """CDR bytes of a message of run *run_id* stamped t (s), or *stamp_ns* (int ns) if given,
-        for *step* from *agent_id* with *values* (size,)."""
+        for *step* from *agent_id* with *values* (size,); *ints* the uint32 sequence (n_ints,) and
+        *u32* the named uint32 fields, where the wire has them."""
         buf = bytearray(self.layout.template)
+        if ints is not None and self.n_ints:
+            np.frombuffer(buf, "<u4", self.n_ints, self.o_ints)[:] = ints
+        for name, v in u32.items():
+            _U32.pack_into(buf, self.o_u32[name], int(v))
         _STAMP.pack_into(buf, self.o_stamp, *(stamp_parts(t) if stamp_ns is None else divmod(int(stamp_ns),
                                                                                             1_000_000_000)))
         _U64.pack_into(buf, self.o_step, step)
@@ -107,6 +116,16 @@ class Wire:
         v = np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in self.floats])
         return Message(int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False,
                        int(m.run_id))
+
+    def int_fields(self, data):
+        """(the uint32 sequence (a copy; empty if the bytes carry none), {name: value} of the
+        uint32 fields) of CDR bytes."""
+        if self.layout.matches(data):
+            seq = np.frombuffer(data, "<u4", self.n_ints, self.o_ints).copy() if self.n_ints else np.zeros(0, np.uint32)
+            return seq, {n: _U32.unpack_from(data, o)[0] for n, o in self.o_u32.items()}
+        m = self.layout.codec.decode(data)
+        seq = np.asarray(getattr(m, self.ints), dtype=np.uint32).copy() if self.ints else np.zeros(0, np.uint32)
+        return seq, {n: int(getattr(m, n)) for n in self.o_u32}
 
     def head(self, data):
         """(step, agent_id, run_id) of CDR bytes without their values (what the recorder
@@ -141,8 +160,9 @@ STATE_WIRE = Wire(AgentState, ["position", "velocity", "euler", "body_rates"])
 
 CONTROL_TIMING = ("state_stamp", "lateness", "neighbour_age_max", "neighbour_age_mean", "stale")
 """AgentControl's timing fields (real-time mode), in the order of the values' tail."""
-CONTROL_WIRE = Wire(AgentControl, ["thrust", "torque", "desired_euler", "ab5", "ab1", "ae1", "ab3", "ae3",
-                                   "alpha2", "alpha4", *CONTROL_TIMING], flag="saturated")
+CONTROL_FLOATS = ["thrust", "torque", "desired_euler", "ab5", "ab1", "ae1", "ab3", "ae3", "alpha2", "alpha4",
+                  *CONTROL_TIMING]
+CONTROL_WIRE = Wire(AgentControl, CONTROL_FLOATS, flag="saturated")
 """AgentControl: values = [u (4), the diagnostics CONTROL_D of a kernels.D_* row, CONTROL_TIMING],
 flag = saturated (:func:`control_values`, :func:`control_parts`)."""
 CONTROL_D = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_AB1, kn.D_AE1, kn.D_AB3, kn.D_AE3,
@@ -166,6 +186,15 @@ CONSENSUS_FLOATS = ["e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "
 
 
 @functools.lru_cache(maxsize=None)
-def consensus_wire(n):
-    """ConsensusState of an N-agent run: values = message row[M_E1:] (kernels.msg_len(N) - 2)."""
-    return Wire(ConsensusState, CONSENSUS_FLOATS, q_alpha2=n, q_alpha4=2 * n)
+def consensus_wire(n, members=False):
+    """ConsensusState of an N-agent run: values = message row[M_E1:] (kernels.msg_len(N) - 2);
+    with *members* (real time) the N membership epochs and the topology version as well."""
+    return Wire(ConsensusState, CONSENSUS_FLOATS, ints="membership", u32=("topology_version",), q_alpha2=n,
+                q_alpha4=2 * n, membership=n if members else 0)
+
+
+@functools.lru_cache(maxsize=None)
+def control_wire(n):
+    """AgentControl of the real-time mode of an N-agent run: CONTROL_WIRE's values, and the
+    sender's N membership epochs."""
+    return Wire(AgentControl, CONTROL_FLOATS, flag="saturated", ints="membership", membership=n)

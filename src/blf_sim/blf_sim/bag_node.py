@@ -168,8 +168,8 @@ class BagNode(Node):
         self.n_lockstep = 3 * scn.n
         self.realtime = scn.timing.mode == "realtime"
         self.wires = {"blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE,
-                      "blf_swarm_msgs/msg/AgentControl": bw.CONTROL_WIRE,
-                      "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n)}
+                      "blf_swarm_msgs/msg/AgentControl": bw.control_wire(scn.n) if self.realtime else bw.CONTROL_WIRE,
+                      "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n, members=self.realtime)}
         self.declare_parameter("mcap_file", "", ri.describe("output .mcap file"))
         ri.refuse_undeclared(self)
         path = self.get_parameter("mcap_file").value

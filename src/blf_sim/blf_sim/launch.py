@@ -35,12 +35,12 @@ EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
 
 
 class Child:
-    def __init__(self, name, cmd, log_path, env):
+    def __init__(self, name, cmd, log_path, env, pass_fds=()):
         self.name = name
         self.log_path = log_path
         self.log = open(log_path, "w")
         self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT, env=env,
-                                     start_new_session=True, stdin=subprocess.DEVNULL)
+                                     start_new_session=True, stdin=subprocess.DEVNULL, pass_fds=pass_fds)
         self.pid = self.proc.pid
 
     def poll(self):
@@ -69,6 +69,65 @@ class Child:
         except OSError:
             return []
         return lines[-n:]
+
+
+class FaultSchedule:
+    """--kill / --start (timing.faults) carried out on the processes: the simulator writes each
+    entry to a pipe at its simulated time (``kill A T_NS`` / ``start A T_NS``); this kills the
+    agent's process group (SIGKILL: it tells nobody) or starts a new process of the agent
+    (parameter ``incarnation``: it joins the running swarm, blf_core.membership)."""
+
+    def __init__(self, scn, run_dir, python, params_file, env, say):
+        from blf_core.membership import initial_members
+        self.initial = set(initial_members(scn.timing.faults, scn.graph))
+        self.run_dir, self.python, self.pfile, self.env, self.say = run_dir, python, params_file, env, say
+        self.specs, self.running, self.killed, self.refused = {}, {}, set(), set()
+        self.starts = {}
+        self.done = []
+        self.r, self.w = os.pipe()
+        os.set_blocking(self.r, False)
+        self.buf = b""
+
+    def opened(self):
+        """The simulator holds the write end: close ours, so that its death ends the pipe."""
+        os.close(self.w)
+
+    def expected(self, c):
+        """Whether *c* ended by the schedule (killed) or was a started agent whose join was refused."""
+        return c in self.killed or (c in self.refused or (c.name.endswith("_start") and c.proc.returncode == 1))
+
+    def poll(self):
+        """Carry out what the simulator asked for; returns the processes started."""
+        try:
+            self.buf += os.read(self.r, 4096)
+        except (BlockingIOError, OSError):
+            pass
+        started = []
+        while b"\n" in self.buf:
+            line, self.buf = self.buf.split(b"\n", 1)
+            kind, a, t_ns = line.decode().split()
+            a, t = int(a), int(t_ns) / 1e9
+            c = self.running.get(a)
+            if kind == "kill":
+                if c is not None and c.alive():
+                    c.signal(signal.SIGKILL)
+                    self.killed.add(c)
+                    self.say(f"fault schedule: killed {c.name} (pid {c.pid}) at t = {t:.3f} s")
+                self.done.append({"kind": kind, "agent": a, "t": t, "pid": c.pid if c else None})
+                continue
+            self.starts[a] = self.starts.get(a, 0) + 1
+            spec = self.specs[a]
+            cmd = command(spec, self.python, self.pfile) + ["-p", f"incarnation:={self.starts[a]}"]
+            name = f"{spec.name}_{self.starts[a]}_start"
+            c = Child(name, cmd, self.run_dir / "logs" / f"{name}.log", self.env)
+            self.running[a] = c
+            started.append(c)
+            self.say(f"fault schedule: started {name} (pid {c.pid}) at t = {t:.3f} s")
+            self.done.append({"kind": kind, "agent": a, "t": t, "pid": c.pid, "log": f"logs/{name}.log"})
+        return started
+
+    def close(self):
+        os.close(self.r)
 
 
 def stop_all(children, grace, say):
@@ -115,9 +174,12 @@ def parse_args(argv):
                          "realtime: the plant on its own timer, every agent on its own clock (the scenario's "
                          "timing: section, e.g. --set timing.rtf=2 --set timing.qos=best_effort; "
                          "blf_core/timing.py lists the keys)")
+    from blf_core.cli import fault_args, fault_sets
+    fault_args(ap)
     args = ap.parse_args(argv)
     if args.timing:
         args.set.append(f"timing.mode={args.timing}")
+    args.set += fault_sets(args)
     return args
 
 
@@ -227,6 +289,10 @@ def main(argv=None):
         print(f"blf-launch: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     scn, run_dir, pfile, run_id = run.scenario, run.run_dir, run.params_file, run.run_id
+    if scn.timing.faults and args.agents_per_process != 1:
+        print("blf-launch: error: --kill / --start (timing.faults) need one agent per process "
+              f"(--agents-per-process {args.agents_per_process})", file=sys.stderr)
+        return EXIT_USAGE
 
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
@@ -255,11 +321,18 @@ def main(argv=None):
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     say(f"run directory {run_dir} (logs in logs/)")
     reason, failed = None, False
+    faults = FaultSchedule(scn, run_dir, py, pfile, env, say) if scn.timing.faults else None
     try:
         bag, sim, agents = None, None, []
         for spec in swarm_plan(scn, run_dir, mcap=not args.no_mcap, startup_timeout=args.startup_timeout,
                                force=args.force, agents_per_process=args.agents_per_process):
-            c = Child(spec.name, command(spec, py, pfile), run_dir / "logs" / f"{spec.name}.log", env)
+            if faults is not None and spec.module == "blf_agent.agent_node":
+                faults.specs[spec.parameters["agent_id"]] = spec
+                if spec.parameters["agent_id"] not in faults.initial:
+                    continue                          # started later by the schedule
+            fds = (faults.w,) if faults is not None and spec.module == "blf_sim.sim_node" else ()
+            c = Child(spec.name, command(spec, py, pfile), run_dir / "logs" / f"{spec.name}.log",
+                      dict(env, BLF_FAULT_FD=str(faults.w)) if fds else env, pass_fds=fds)
             children.append(c)
             if spec.module == "blf_sim.bag_node":
                 bag = c
@@ -267,6 +340,10 @@ def main(argv=None):
                 sim = c
             else:
                 agents.append(c)
+                if faults is not None:
+                    faults.running[spec.parameters["agent_id"]] = c
+        if faults is not None:
+            faults.opened()
         last_print, last_line = 0.0, ""
         dead = []
         while True:
@@ -280,7 +357,12 @@ def main(argv=None):
                     reason = f"{sim.name} (pid {sim.pid}) {sim.describe_exit()}: stopping the swarm"
                     failed = True
                 break
-            dead = [c for c in agents + ([bag] if bag else []) if c.poll() is not None and c.proc.returncode != 0]
+            if faults is not None:
+                for c in faults.poll():
+                    children.append(c)
+                    agents.append(c)
+            dead = [c for c in agents + ([bag] if bag else []) if c.poll() is not None and c.proc.returncode != 0
+                    and not (faults is not None and faults.expected(c))]
             if dead:
                 c = dead[0]
                 reason = f"{c.name} (pid {c.pid}) {c.describe_exit()}: stopping the swarm"
@@ -308,6 +390,8 @@ def main(argv=None):
                 time.sleep(0.05)
     finally:
         left = stop_all(children, args.grace, say)
+        if faults is not None:
+            faults.close()
         for s, h in old.items():
             signal.signal(s, h)
         if domain_ctx is not None:
@@ -328,15 +412,17 @@ def main(argv=None):
             # the simulator died without ending its record: its rows are on disk, the metrics are rebuilt
             m, _ = rebuild_metrics(run_dir, f"{sim.name} (pid {sim.pid}) {sim.describe_exit()} before the run "
                                    "ended; the rows up to its last flush are kept")
+        if faults is not None:
+            m.setdefault("launcher", {})["faults"] = faults.done
         if reason:
-            m["launcher"] = {"stop_reason": reason}
+            m.setdefault("launcher", {})["stop_reason"] = reason
             if str(m.get("stop_reason")).startswith("interrupted"):
                 # the simulator only saw the launcher's signal: what failed is the launcher's finding
                 m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m['stop_reason']}"
         mcap_file = run_dir / "run.mcap"
         if bag is not None and mcap_file.exists() and m.get("published"):
             m["mcap"] = mcap_check(m["published"], mcap_file)
-        if reason or "mcap" in m:
+        if reason or "mcap" in m or faults is not None:
             write_metrics(run_dir, m)
     except (BlfError, OSError, ValueError) as exc:
         print(f"blf-launch: error: the run record in {run_dir} cannot be completed: {exc}", file=sys.stderr)

@@ -17,6 +17,7 @@ right-handed, i.e. REP 103's ENU convention.
 Exit codes: 0 completed, 1 stopped (fault, timeout, barrier, signal) with the
 partial record written, 2 bad parameters.
 """
+import os
 import sys
 import time
 from collections import deque
@@ -143,7 +144,7 @@ class SimNode(Node):
     # -------------------------------------------------------------- start-up
     def _missing_agents(self):
         missing = []
-        for a in self.ids:
+        for a in (self.swarm.initial if self.realtime else self.ids):
             if ((ri.matched_peers(self, self.topics.agent(a, "state"), self.pub_state[a]) < 1 if self.realtime
                  else self.pub_state[a].get_subscription_count() < 1)
                     or self.count_publishers(self.topics.agent(a, "control")) < 1
@@ -241,12 +242,17 @@ class SimNode(Node):
     def on_control(self, data):
         if self.done:
             return
-        k, a, v, sat, run = bw.CONTROL_WIRE.decode(data)
+        k, a, v, sat, run = (self.control_wire if self.realtime else bw.CONTROL_WIRE).decode(data)
         if run != self.run.run_id:
             self.run.ours(run, self.topics.agent(a, "control") if a in self.index else f"agent {a}'s control", k)
             return
         if self.realtime:
-            self.rt_control(a, bw.CONTROL_WIRE.stamp_ns(data), v, sat)
+            epochs, _ = self.control_wire.int_fields(data)
+            if len(epochs) == len(self.ids) and self.swarm.merge(self.t_ns, epochs):
+                self.seq.views = self.swarm.mem.views()
+                self.get_logger().info(f"simulator: members {self.swarm.mem.members()} at t = {self.t_ns / NS:.3f} s "
+                                       f"(components {[list(v.members) for v in self.seq.views]})")
+            self.rt_control(a, self.control_wire.stamp_ns(data), v, sat)
             return
         offer = self.lockstep.offer_control(k, a, (v, sat))
         if offer is Offer.ACCEPTED:
@@ -291,6 +297,10 @@ class SimNode(Node):
             return
         if not self.done and self.run.ours(run, self.topics.agent(a, "fault")):
             self.faults_received[a] += 1
+            if self.realtime and "join refused" in text:
+                # a started agent that would join outside a barrier: it stays out, the swarm goes on
+                self.swarm.refused(self.t_ns, a, text, self.get_logger().warning)
+                return
             self.stop(text)
 
     # -------------------------------------------------------------- end
@@ -304,6 +314,9 @@ class SimNode(Node):
                  "published": self.published_counts(), "recorder_waits": self.recorder_waits}
         if self.realtime:
             extra["timing"] = self.rt_summary(wall)
+            memb = self.swarm.summary(self.rec.cols, self.rec.data())
+            if memb:
+                extra["membership"] = memb
             try:
                 self.ticklog.write(self.rec.out)
             except OSError as exc:
@@ -368,6 +381,18 @@ class SimNode(Node):
         self.last_tick = {}
         self.ready = set()            # agents that said READY: nobody waits once the clock runs
         self.Drow = np.zeros(kernels.D_LEN)
+        self.control_wire = bw.control_wire(len(self.ids))
+        # who is in the swarm (the epochs the controls carry), the fault schedule carried out by the
+        # launcher (kill, start: written to the file descriptor BLF_FAULT_FD at their simulated time)
+        self.swarm = an.SwarmLog(self.scn)
+        if tm.faults:
+            self.seq.views = self.swarm.mem.views()
+        self.faults = [(round(t * NS), kind, a) for kind, a, t in tm.faults]
+        fd = os.environ.get("BLF_FAULT_FD")
+        self.fault_fd = int(fd) if fd and fd.isdigit() else None
+        if self.faults and self.fault_fd is None:
+            self.get_logger().warning("simulator: timing.faults given but no launcher to carry them out "
+                                      "(BLF_FAULT_FD unset): they are recorded only")
         # made now, started at the run's start (the executor sees only entities made before its first spin)
         self.physics_timer = wall_timer(self, max(self.h / self.rtf, self.MIN_PERIOD), self.on_physics)
         self.physics_timer.cancel()
@@ -425,11 +450,24 @@ class SimNode(Node):
                 self.finish()
         self.plant.step(U, self.h)
         self.p += 1
+        while self.faults and self.faults[0][0] <= self.t_ns:
+            self.carry_out(*self.faults.pop(0))
         if self.p % self.per_row == 0:
             k = self.p // self.per_row
             self.seq.begin(k)
             self.publish_states(k)
             self.seq.observe(k)               # the true margins of x_k, as the lockstep: after publishing
+
+    def carry_out(self, t_ns, kind, a):
+        """A scheduled fault at its simulated time: told to the launcher, which kills or starts the
+        agent's process; recorded (metrics.json membership)."""
+        self.swarm.fault(t_ns, kind, a)
+        self.get_logger().info(f"simulator: fault schedule: {kind} agent {a} at t = {t_ns / NS:.3f} s")
+        if self.fault_fd is not None:
+            try:
+                os.write(self.fault_fd, f"{kind} {a} {t_ns}\n".encode())
+            except OSError as exc:
+                self.get_logger().error(f"simulator: cannot tell the launcher to {kind} agent {a}: {exc}")
 
     def rt_control(self, a, tick_ns, v, sat):
         """An agent's control arrives: held from the next physics step on, and its tick logged."""

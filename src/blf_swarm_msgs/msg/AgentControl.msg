@@ -35,3 +35,8 @@ float64 lateness           # how late the tick fired after it was due on the age
 float64 neighbour_age_max  # age of the oldest neighbour consensus message used at the tick, s
 float64 neighbour_age_mean # mean age of the neighbour consensus messages used, s
 float64 stale              # how many of them were older than timing.stale_after (a count)
+
+# Membership (real-time mode; blf_core.membership): the sender's epochs, one per agent id of the
+# topology (odd = in the swarm); the simulator merges them to know the swarm's members. Empty in
+# the lockstep.
+uint32[] membership

@@ -29,3 +29,9 @@ float64 q_ae3              # consensus state q_{i,a_e3}, m^2
 float64 r_ae3              # its input r_{i,a_e3} = sum_{j in N_i} a_ij |e3i - e3j|^2 of step - 1, m^2
 float64[] q_alpha4         # per-row 2-vector consensus states q_{i,alpha4_l}, l = 1..N,
                            # flattened [l1_x, l1_y, l2_x, l2_y, ...] (length 2N)
+
+# Membership (real-time mode; blf_core.membership): who is in the swarm as the sender knows it.
+# An epoch per agent of the topology, in the order of topology.agent_ids: odd = in the swarm,
+# even = out; merged by element-wise max. Empty in the lockstep.
+uint32 topology_version    # version of the topology the sender controls with (0: the run's own)
+uint32[] membership        # epochs, one per agent id of the topology (length N or 0)
