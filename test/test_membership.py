@@ -335,9 +335,6 @@ def test_check_faults_by_hand_refuses_alternation_errors():
         mb.check_faults((("kill", 2, 1.0), ("kill", 2, 3.0)), topo, 10.0)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG timing.py: parse() returns at 'if not t.asynchronous' (line 146) "
-                                       "before the lockstep check of faults (line 161): a schedule in the "
-                                       "lockstep is accepted and silently ignored")
 def test_a_fault_schedule_in_the_lockstep_is_refused():
     """timing.faults with timing.mode lockstep: ConfigError saying a schedule needs async or realtime
     (timing.py documents it; a lockstep run cannot kill anybody)."""

@@ -143,6 +143,8 @@ def parse(d, dt):
     t.seed = seed
     if t.skew_ppm >= 1e5:
         raise ConfigError(f"timing.skew_ppm: {t.skew_ppm!r} ppm is a clock 10 % off or more; at most 99999")
+    if t.faults and t.mode == "lockstep":
+        raise ConfigError("timing.faults: a fault schedule (--kill, --start) needs timing.mode async or realtime")
     if not t.asynchronous:
         return t
     dt_ns = to_ns(dt, "dt")
@@ -158,8 +160,6 @@ def parse(d, dt):
     if t.leave_after <= period_ns / NS:
         raise ConfigError(f"timing.leave_after: {t.leave_after!r} s is not longer than the control period "
                           f"{period_ns / NS!r} s (every neighbour would leave at once)")
-    if t.faults and t.mode == "lockstep":
-        raise ConfigError("timing.faults: a fault schedule needs timing.mode async or realtime")
     if t.jitter * NS > period_ns:
         raise ConfigError(f"timing.jitter: {t.jitter!r} s is more than the control period {period_ns / NS!r} s")
     return t
