@@ -144,7 +144,7 @@ def parse(d, dt):
     if t.skew_ppm >= 1e5:
         raise ConfigError(f"timing.skew_ppm: {t.skew_ppm!r} ppm is a clock 10 % off or more; at most 99999")
     if t.faults and t.mode == "lockstep":
-        raise ConfigError("timing.faults: a fault schedule (--kill, --start) needs timing.mode async or realtime")
+        raise ConfigError("timing.faults: a fault schedule needs timing.mode async or realtime")
     if not t.asynchronous:
         return t
     dt_ns = to_ns(dt, "dt")
