@@ -227,9 +227,10 @@ class AsyncAgent:
             if self.heard_ns.get(sender, -1) < stamp_ns:
                 self.heard_ns[sender] = int(stamp_ns)
                 r = np.asarray(row, dtype=float)
-                full = np.zeros(kn.msg_len(self.agent.n))
+                full = self.last_row.get(sender)
+                if full is None:
+                    full = self.last_row[sender] = np.zeros(kn.msg_len(self.agent.n))
                 full[kn.M_E1:] = r[kn.M_E1:] if r.shape[0] == full.shape[0] else r
-                self.last_row[sender] = full
             if epochs is not None:
                 self.mem.merge(epochs)
                 if (topology_version != self.mem.topology_version
@@ -288,9 +289,8 @@ class AsyncAgent:
             mem.epochs[:] = trial.epochs
             self.joining = False
             self.events.append((int(t_ns), "joined", {"agent": self.id, "epoch": int(mem.epochs[mem.index[self.id]])}))
-        if self.view is not None and mem.view(self.id).key == self.view.key:
-            return True
-        self._move(t_ns, mem.view(self.id))
+        if self.view is None or mem.key() != self.view.key:
+            self._move(t_ns, mem.view(self.id))
         return True
 
     def _join_check(self, view):
@@ -548,6 +548,7 @@ class SwarmLog:
         self.scn = scn
         self.initial = mb.initial_members(scn.timing.faults, scn.graph)
         self.mem = mb.Membership(scn.graph, self.initial)
+        self.views = self.mem.views()              # the components of the members, as the plant sees them
         self.changes = []                          # (t s, members, components)
         self.faults = []                           # (t s, kind, agent)
         self.refusals = []
@@ -558,7 +559,8 @@ class SwarmLog:
         """Merge the epochs a control carried; returns whether the members changed (then recorded)."""
         if not self.mem.merge(epochs):
             return False
-        self.changes.append((t_ns / NS, self.mem.members(), [list(v.members) for v in self.mem.views()],
+        self.views = self.mem.views()
+        self.changes.append((t_ns / NS, self.mem.members(), [list(v.members) for v in self.views],
                              [int(e) for e in self.mem.epochs]))
         return True
 
@@ -569,9 +571,13 @@ class SwarmLog:
         self.refusals.append({"t": t_ns / NS, "agent": agent, "reason": why})
         log(f"warning: {why}")
 
-    def agent_events(self, agent, ag):
-        self.last[agent] = ag
-        self.by_agent.setdefault(agent, []).extend((t / NS, what, d) for t, what, d in ag.events)
+    def retire(self, agent, ag):
+        """An incarnation *ag* (AsyncAgent, or None) of *agent* ends (killed, refused, or the run is
+        over): its membership events are kept, it is the agent's last; returns None (its place)."""
+        if ag is not None:
+            self.last[agent] = ag
+            self.by_agent.setdefault(agent, []).extend((t / NS, what, d) for t, what, d in ag.events)
+        return None
 
     def in_swarm(self, t):
         """(T, N) bool: whether each agent was a member (as the plant saw it) at the times *t* (s)."""
@@ -658,8 +664,9 @@ def agent_side(scn, agent, start_ns=0, incarnation=0):
     clock_seed = seeds(tm.seed, scn.n, len(directed_links(scn.graph)))["clock"][agent.i]
     if incarnation:
         clock_seed = np.random.SeedSequence([int(tm.seed), 0x6a6f696e, agent.i, int(incarnation)])
-    first = start_ns == 0 and incarnation == 0 and agent.id in mb.initial_members(tm.faults, scn.graph)
-    mem = mb.Membership(scn.graph, mb.initial_members(tm.faults, scn.graph) if first else None)
+    initial = mb.initial_members(tm.faults, scn.graph)
+    first = start_ns == 0 and incarnation == 0 and agent.id in initial
+    mem = mb.Membership(scn.graph, initial if first else None)
     return (AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns), membership=mem,
                        leave_after_ns=round(tm.leave_after * NS), remedy=tm.remedy),
             Schedule(period_ns, tm, clock_seed, start_ns))
@@ -678,8 +685,11 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     h = h_ns / NS
     links = directed_links(G_)
     sd = seeds(tm.seed, G_.n, len(links))
-    sides = {a: agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt))
-             for i, a in enumerate(G_.agent_ids)}
+    def make(a, start_ns=0, incarnation=0):
+        i = G_.index(a)
+        return agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt), start_ns, incarnation)
+
+    sides = {a: make(a) for a in G_.agent_ids}
     aa = {a: s[0] for a, s in sides.items()}
     clocks = {a: s[1] for a, s in sides.items()}
     delay = {ln: Delay(tm.delay, sd["delay"][k]) for k, ln in enumerate(links)}
@@ -693,7 +703,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     ticks = TickLog(G_)
     swarm = SwarmLog(scn)
     if tm.faults:
-        seq.views = swarm.mem.views()
+        seq.views = swarm.views
     K = scn.steps
     end_ns = K * dt_ns
     heap, n_ev = [], 0
@@ -746,7 +756,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                         msg = ag.publish(te)
                     except JoinRefused as exc:
                         swarm.refused(te, a, str(exc), log)
-                        aa[a] = None
+                        aa[a] = swarm.retire(a, ag)
                         continue
                     if msg is not None:
                         key = ag.membership_key()
@@ -779,14 +789,10 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                     what, a = pay
                     swarm.fault(te, what, a)
                     if what == "kill":
-                        if aa[a] is not None:
-                            swarm.agent_events(a, aa[a])
-                        aa[a] = None
+                        aa[a] = swarm.retire(a, aa[a])
                         continue
                     incarnation[a] += 1
-                    i = G_.index(a)
-                    ag, clocks[a] = agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt),
-                                               start_ns=te, incarnation=incarnation[a])
+                    ag, clocks[a] = make(a, te, incarnation[a])
                     aa[a] = ag
                     due, fire = clocks[a].next()
                     due_of[a] = due
@@ -796,7 +802,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                     held.offer(a, tick, u, D)
                     ticks.add(a, tb.seconds(tick), late / NS, st, (te - sns) / NS)
                     if swarm.merge(te, ep):
-                        seq.views = swarm.mem.views()
+                        seq.views = swarm.views
             U = held.controls(t, plant.x, count=not (row and k == K))
             if row:
                 seq.record(k, U, held.D)
@@ -807,13 +813,12 @@ def run(scn, out_dir, progress=None, force=False, log=None):
             plant.step(U, h)
             p += 1
     for a in G_.agent_ids:
-        if aa[a] is not None:
-            swarm.agent_events(a, aa[a])
-    aa.update({a: ag for a, ag in swarm.last.items() if aa[a] is None})
+        swarm.retire(a, aa[a])
+    aa = swarm.last                                    # each agent's last incarnation, for its counts
     wall = end.wall
     duration = min(p * h_ns, end_ns) / NS
     extra = {a: {**({"skipped_ticks": aa[a].skipped, "same_state_ticks": aa[a].same_state,
-                     "euler_bound_exceeded": aa[a].euler_exceeded} if aa[a] is not None else {}),
+                     "euler_bound_exceeded": aa[a].euler_exceeded} if a in aa else {}),
                  "fallback_steps": int(held.fallback_steps[i]), "fallback_s": float(held.fallback_steps[i] * h),
                  "clock_phase_ms": clocks[a].phase_ns / 1e6, "clock_skew_ppm": clocks[a].skew * 1e6}
              for i, a in enumerate(G_.agent_ids)}

@@ -68,8 +68,10 @@ def timing_lines(t):
     return out
 
 
-def fault_args(ap):
-    """The fault schedule options of blf-run and blf-launch (timing.faults)."""
+def timing_args(ap, mode, mode_help):
+    """The timing options of blf-run (*mode* async) and blf-launch (*mode* realtime): --timing
+    lockstep | *mode*, and the fault schedule --kill / --start (timing.faults)."""
+    ap.add_argument("--timing", choices=["lockstep", mode], help=mode_help)
     for kind, what in (("kill", "agent A's process ends at T s (its neighbours find it gone after "
                                 "timing.leave_after)"),
                        ("start", "agent A starts at T s and joins the running swarm (after a kill: a restart)")):
@@ -77,10 +79,11 @@ def fault_args(ap):
                         help=f"{what}; repeatable; asynchronous timing only")
 
 
-def fault_sets(args):
-    """The --set entry of --kill / --start (none if neither was given)."""
+def timing_sets(args):
+    """The --set entries of timing_args' options (none of those not given)."""
     entries = [f"{kind} {v}" for kind in ("kill", "start") for v in getattr(args, kind)]
-    return [f"timing.faults={','.join(entries)}"] if entries else []
+    return (([f"timing.mode={args.timing}"] if args.timing else [])
+            + ([f"timing.faults={','.join(entries)}"] if entries else []))
 
 
 @contextlib.contextmanager
@@ -104,19 +107,16 @@ def run_main(argv=None):
     ap.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress")
     ap.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md (blf-report does them)")
-    ap.add_argument("--timing", choices=["lockstep", "async"],
-                    help="lockstep (default): every agent waits for its neighbours' messages of the step; async: "
-                         "every agent on its own clock over links that delay and drop (the scenario's timing: "
-                         "section, e.g. --set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; "
-                         "blf_core/timing.py lists the keys)")
-    fault_args(ap)
+    timing_args(ap, "async", "lockstep (default): every agent waits for its neighbours' messages of the step; async: "
+                "every agent on its own clock over links that delay and drop (the scenario's timing: section, e.g. "
+                "--set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; blf_core/timing.py lists the keys)")
     args = ap.parse_args(argv)
     from .config import load_scenario
     from .engine import run
     try:
         if not args.out.strip():
             raise BlfError("--out: an empty path (give a directory)")
-        sets = list(args.set) + ([f"timing.mode={args.timing}"] if args.timing else []) + fault_sets(args)
+        sets = list(args.set) + timing_sets(args)
         scn = load_scenario(args.scenario, sets, args.mode)
         out = pathlib.Path(args.out)
         with _sigterm_as_interrupt():

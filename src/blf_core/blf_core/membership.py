@@ -206,9 +206,14 @@ class Membership:
         self.topology, self.topology_version = topology, int(version)
         return True
 
+    def key(self):
+        """What two views must share for their agents to use each other's rows: (topology version,
+        epochs); cheap, so that an agent can see whether anything changed without building its view."""
+        return (self.topology_version, tuple(int(e) for e in self.epochs))
+
     def view(self, me):
         """The :class:`View` of agent *me* (module docstring); members () if *me* is not a member."""
-        key = (self.topology_version, tuple(int(e) for e in self.epochs))
+        key = self.key()
         if not self.member(me):
             return View(component_graph(self.topology, []), (), key)
         comp = next(c for c in components(self.topology, self.members()) if me in c)
@@ -216,7 +221,7 @@ class Membership:
 
     def views(self):
         """The components of the members, each as a :class:`View` (the plant side's truth)."""
-        key = (self.topology_version, tuple(int(e) for e in self.epochs))
+        key = self.key()
         return [View(component_graph(self.topology, c), tuple(c), key)
                 for c in components(self.topology, self.members())]
 

@@ -33,27 +33,38 @@ def truth_terms(scn, step, x, pd=None, vd=None, gains=None):
     return out
 
 
-def truth_of_views(scn, x, pd, vd, gains, views):
-    """truth_terms over the members only, per component of the swarm (blf_core.membership.View):
+def component_arrays(scn, views):
+    """What truth_of_views needs of each component of the swarm (blf_core.membership.View),
+    computed once per change of the members: the agents' indices, the component's Laplacian
+    and its eigen-decomposition."""
+    G = scn.graph
+    out = []
+    for v in views:
+        idx = np.array([G.index(a) for a in v.members])
+        sub = np.ascontiguousarray(v.graph.laplacian[np.ix_(idx, idx)])
+        lam, V = np.linalg.eigh(sub)
+        out.append((idx, sub, lam, np.ascontiguousarray(V)))
+    return out
+
+
+def truth_of_views(scn, x, pd, vd, gains, comps):
+    """truth_terms over the members only, per component of the swarm (*comps*: component_arrays):
     the margins are the smallest over the components (each component is a swarm of its own), the
     alphas those of each component's agents (NaN for agents in no component)."""
     G = scn.graph
     a2, a4 = np.full(G.n, np.nan), np.full((G.n, 2), np.nan)
     out = {"ab1": np.inf, "ae1": np.inf, "ab3": np.inf, "ae3": np.inf}
     all_ok = True
-    for v in views:
-        idx = np.array([G.index(a) for a in v.members])
-        sub = v.graph.laplacian[np.ix_(idx, idx)]
-        lam, V = np.linalg.eigh(sub)
+    for idx, sub, lam, V in comps:
         b2, b4 = np.empty(len(idx)), np.empty((len(idx), 2))
         r = kn.truth(np.ascontiguousarray(x[idx]), np.ascontiguousarray(pd[idx]), np.ascontiguousarray(vd[idx]),
-                     np.ascontiguousarray(sub), lam, np.ascontiguousarray(V), gains, b2, b4)
+                     sub, lam, V, gains, b2, b4)
         for name, val in zip(("ab1", "ae1", "ab3", "ae3"), r[:4]):
             out[name] = min(out[name], val)
         if r[4]:
             a2[idx], a4[idx] = b2, b4
         all_ok = all_ok and r[4]
-    if views and all_ok:
+    if comps and all_ok:
         out["alpha2"], out["alpha4"] = a2, a4
     return out
 
@@ -87,7 +98,18 @@ class StepSequence:
         self.check_barriers = check_barriers
         self.gains = kn.pack_gains(scn.gains)
         self.desired = self.truth = None
-        self.views = None          # the swarm's components (blf_core.membership) when agents leave or join
+        self._comps = None
+
+    @property
+    def views(self):
+        """The swarm's components (blf_core.membership.View) when agents leave or join, else None
+        (the whole graph); setting them prepares their arrays once (component_arrays)."""
+        return self._views if self._comps is not None else None
+
+    @views.setter
+    def views(self, views):
+        self._views = views
+        self._comps = None if views is None else component_arrays(self.scn, views)
 
     def begin(self, k):
         x = self.plant.x
@@ -98,10 +120,10 @@ class StepSequence:
 
     def observe(self, k):
         pd, vd, _ = self.desired
-        if self.views is None:
+        if self._comps is None:
             self.truth = truth_terms(self.scn, k, self.plant.x, pd, vd, self.gains)
         else:
-            self.truth = truth_of_views(self.scn, self.plant.x, pd, vd, self.gains, self.views)
+            self.truth = truth_of_views(self.scn, self.plant.x, pd, vd, self.gains, self._comps)
         if self.check_barriers:
             check_truth(self.truth, k, k * self.scn.dt)
         return self.truth

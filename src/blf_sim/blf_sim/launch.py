@@ -169,17 +169,12 @@ def parse_args(argv):
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
     ap.add_argument("--agents-per-process", type=int, default=1, metavar="K",
                     help="host K agent nodes per process (still one node per agent; default 1)")
-    ap.add_argument("--timing", choices=["lockstep", "realtime"],
-                    help="lockstep (default): every step waits for every message, bit for bit the offline run; "
-                         "realtime: the plant on its own timer, every agent on its own clock (the scenario's "
-                         "timing: section, e.g. --set timing.rtf=2 --set timing.qos=best_effort; "
-                         "blf_core/timing.py lists the keys)")
-    from blf_core.cli import fault_args, fault_sets
-    fault_args(ap)
+    from blf_core.cli import timing_args, timing_sets
+    timing_args(ap, "realtime", "lockstep (default): every step waits for every message, bit for bit the offline "
+                "run; realtime: the plant on its own timer, every agent on its own clock (the scenario's timing: "
+                "section, e.g. --set timing.rtf=2 --set timing.qos=best_effort; blf_core/timing.py lists the keys)")
     args = ap.parse_args(argv)
-    if args.timing:
-        args.set.append(f"timing.mode={args.timing}")
-    args.set += fault_sets(args)
+    args.set += timing_sets(args)
     return args
 
 

@@ -249,7 +249,7 @@ class SimNode(Node):
         if self.realtime:
             epochs, _ = self.control_wire.int_fields(data)
             if len(epochs) == len(self.ids) and self.swarm.merge(self.t_ns, epochs):
-                self.seq.views = self.swarm.mem.views()
+                self.seq.views = self.swarm.views
                 self.get_logger().info(f"simulator: members {self.swarm.mem.members()} at t = {self.t_ns / NS:.3f} s "
                                        f"(components {[list(v.members) for v in self.seq.views]})")
             self.rt_control(a, self.control_wire.stamp_ns(data), v, sat)
@@ -386,7 +386,7 @@ class SimNode(Node):
         # launcher (kill, start: written to the file descriptor BLF_FAULT_FD at their simulated time)
         self.swarm = an.SwarmLog(self.scn)
         if tm.faults:
-            self.seq.views = self.swarm.mem.views()
+            self.seq.views = self.swarm.views
         self.faults = [(round(t * NS), kind, a) for kind, a, t in tm.faults]
         fd = os.environ.get("BLF_FAULT_FD")
         self.fault_fd = int(fd) if fd and fd.isdigit() else None
