@@ -25,7 +25,9 @@ def test_message_fields_match_the_ros_message():
     from blf_swarm_msgs.msg import ConsensusState
     assert {f.name for f in dataclasses.fields(ConsensusMsg)} == MSG_FIELDS
     ros = set(ConsensusState.get_fields_and_field_types()) - {"header"}
-    assert ros == MSG_FIELDS | {"run_id"}        # run_id: which run sent it (transport, not the law's)
+    # run_id: which run sent it; membership, topology_version: who is in the swarm as the sender
+    # knows it (blf_core.membership); transport, not the law's
+    assert ros == MSG_FIELDS | {"run_id", "membership", "topology_version"}
 
 
 def test_agent_uses_only_neighbour_messages_of_the_same_step():
