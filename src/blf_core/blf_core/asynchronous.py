@@ -194,6 +194,7 @@ class AsyncAgent:
         self.last_row = {}                            # newest row of each (the departure remedy's q)
         self.events = []                              # (t_ns, what, dict) of membership changes it made or saw
         self.started_ns = None
+        self.pending_topology = None                  # (graph, version, at_ns) of an announced change
         self.joining = membership is not None and not membership.member(self.id)
         self.view = membership.view(self.id) if membership is not None else None
         if self.view is not None and self.view.members and len(self.view.members) != agent.graph.n:
@@ -251,6 +252,40 @@ class AsyncAgent:
         return True
 
     # ------------------------------------------------------------------ membership
+    def take_topology(self, graph, version, at_ns):
+        """An accepted topology change (blf_core.membership.judge_change): *graph* from its first tick
+        at or after *at_ns*; returns whether it is new (a version above the held and pending ones)."""
+        pending = self.pending_topology[1] if self.pending_topology is not None else -1
+        if self.mem is None or version <= max(self.mem.topology_version, pending):
+            return False
+        self.pending_topology = (graph, int(version), int(at_ns))
+        return True
+
+    def neighbours_ahead(self):
+        """Whose rows the agent reads now or after the announced change (a node subscribes to these)."""
+        if self.pending_topology is None:
+            return self.nbr_all
+        return self.nbr_all + [j for j in self.pending_topology[0].neighbour_ids(self.id) if j not in self.nbr_all]
+
+    def _switch(self, t_ns):
+        """Take the pending topology: new neighbours are heard from now on (a member's silence counts
+        from the switch), dropped ones forgotten; the view follows (the states are kept:
+        docs/DERIVATIONS.md, "Leaving and joining")."""
+        g, version, _ = self.pending_topology
+        self.pending_topology = None
+        if not self.mem.set_topology(g, version):
+            return
+        old = set(self.nbr_all)
+        self.topology = g
+        self.nbr_all = list(g.neighbour_ids(self.id))
+        for j in self.nbr_all:
+            if j not in old and not self.joining:      # (a joining agent must hear them first)
+                self.heard_ns[j] = max(self.heard_ns.get(j, -1), int(t_ns))
+        for j in old - set(self.nbr_all):
+            self.heard_ns.pop(j, None)
+            self.last_row.pop(j, None)
+        self.events.append((int(t_ns), "topology", {"version": int(version), "neighbours": list(self.nbr_all)}))
+
     def _membership(self, t_ns):
         """At a tick: neighbours silent past leave_after leave; a joining agent joins once it heard
         its neighbours (or leave_after passed in silence); an agent marked out rejoins; then, if the
@@ -259,6 +294,8 @@ class AsyncAgent:
         mem = self.mem
         if self.started_ns is None:
             self.started_ns = int(t_ns)
+        if self.pending_topology is not None and t_ns >= self.pending_topology[2]:
+            self._switch(t_ns)
         if not self.joining:
             for j in self.agent.nbr_ids:
                 if t_ns - self.heard_ns.get(j, self.started_ns) > self.leave_ns and mem.leave(j):
@@ -554,6 +591,47 @@ class SwarmLog:
         self.refusals = []
         self.by_agent = {}                         # agent -> [(t s, what, detail)] of its incarnations
         self.last = {}
+        self.topology_changes = []                 # every change asked for: judged, with its times
+        self.accepted = []                         # (at_ns, graph, version) not yet in effect
+        self.latest = None                         # (graph, version, at_ns) of the last accepted change
+
+    def ask_topology(self, t_ns, graph, source, x=None):
+        """A topology change asked for at *t_ns*: judged (membership.judge_change, with the true
+        errors of the plant state *x* (N, 12) if given) and recorded. Returns (version, at_ns),
+        the change every agent takes from its first tick at or after at_ns, or (None, reason)."""
+        from . import membership as mb
+        errors = None
+        if x is not None:
+            pd = self.scn.trajectory(t_ns / NS)[0]
+            errors = (x[:, 2] - pd[:, 2], x[:, 0:2] - pd[:, 0:2])
+        lam, why = mb.judge_change(graph, self.mem.members(), self.scn.dt, errors, self.scn.gains)
+        entry = {"t": t_ns / NS, "source": str(source), "lambda2": lam, "members": self.mem.members(),
+                 "accepted": not why}
+        self.topology_changes.append(entry)
+        if why:
+            entry["reason"] = why
+            return None, why
+        version = max([self.mem.topology_version] + [v for _, _, v in self.accepted]) + 1
+        at_ns = int(t_ns + round(self.scn.timing.switch_after * NS))
+        entry.update(version=version, effective_t=at_ns / NS,
+                     edges=[[graph.agent_ids[i], graph.agent_ids[j], w] for i, j, w in graph.edges()])
+        self.accepted.append((at_ns, graph, version))
+        self.latest = (graph, version, at_ns)
+        return version, at_ns
+
+    def switch(self, t_ns):
+        """Put the accepted changes due by *t_ns* into effect on the plant side (its truth per
+        component); returns whether the views changed."""
+        due = [c for c in self.accepted if c[0] <= t_ns]
+        if not due:
+            return False
+        self.accepted = [c for c in self.accepted if c[0] > t_ns]
+        for at_ns, g, v in due:
+            self.mem.set_topology(g, v)
+        self.views = self.mem.views()
+        self.changes.append((t_ns / NS, self.mem.members(), [list(v.members) for v in self.views],
+                             [int(e) for e in self.mem.epochs]))
+        return True
 
     def merge(self, t_ns, epochs):
         """Merge the epochs a control carried; returns whether the members changed (then recorded)."""
@@ -570,6 +648,10 @@ class SwarmLog:
     def refused(self, t_ns, agent, why, log):
         self.refusals.append({"t": t_ns / NS, "agent": agent, "reason": why})
         log(f"warning: {why}")
+
+    def event(self, agent, t, what, detail):
+        """One membership event of *agent* at *t* s (the ROS simulator hears them as they happen)."""
+        self.by_agent.setdefault(agent, []).append((t, what, detail))
 
     def retire(self, agent, ag):
         """An incarnation *ag* (AsyncAgent, or None) of *agent* ends (killed, refused, or the run is
@@ -622,7 +704,7 @@ class SwarmLog:
     def summary(self, cols=None, data=None):
         """{} when nothing happened; else the faults with their detection, the changes, per agent
         events, and (given the record table) the members' metrics."""
-        if not (self.faults or self.changes or self.refusals):
+        if not (self.faults or self.changes or self.refusals or self.topology_changes):
             return {}
         faults = []
         for t, kind, a in self.faults:
@@ -644,20 +726,21 @@ class SwarmLog:
         return {"initial_members": list(self.initial), "remedy": self.scn.timing.remedy,
                 "leave_after_s": self.scn.timing.leave_after, "faults": faults,
                 "changes": [{"t": t, "members": m, "components": c, "epochs": e} for t, m, c, e in self.changes],
-                "refused_joins": self.refusals,
+                "refused_joins": self.refusals, "topology_changes": self.topology_changes,
                 "members_only": self.member_metrics(cols, data) if cols is not None else {},
                 "agents": {str(a): [{"t": t, "event": what, **d} for t, what, d in evs]
                            for a, evs in sorted(self.by_agent.items())}}
 
 
-def agent_side(scn, agent, start_ns=0, incarnation=0):
+def agent_side(scn, agent, start_ns=0, incarnation=0, latest=None):
     """The asynchronous parts of one agent of scenario *scn*, as the offline engine and the ROS
     agent node both build them: its :class:`AsyncAgent` around *agent* (a distributed.Agent) and
     its :class:`Schedule`, drawn from ``timing.seed`` (:func:`seeds`), so both have the same clocks.
 
     The agent knows the swarm's membership (blf_core.membership): an agent running at t = 0
     (*start_ns* 0 and *incarnation* 0) starts with the initial members; one started later (a
-    scheduled start, a restart: *incarnation* counts them) knows nobody and joins."""
+    scheduled start, a restart: *incarnation* counts them) knows nobody and joins; *latest*:
+    (graph, version, at_ns) of the last accepted topology change, which it takes first."""
     from . import membership as mb
     tm = scn.timing
     dt_ns, _, period_ns = periods_ns(tm, scn.dt)
@@ -667,9 +750,11 @@ def agent_side(scn, agent, start_ns=0, incarnation=0):
     initial = mb.initial_members(tm.faults, scn.graph)
     first = start_ns == 0 and incarnation == 0 and agent.id in initial
     mem = mb.Membership(scn.graph, initial if first else None)
-    return (AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns), membership=mem,
-                       leave_after_ns=round(tm.leave_after * NS), remedy=tm.remedy),
-            Schedule(period_ns, tm, clock_seed, start_ns))
+    ag = AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns), membership=mem,
+                    leave_after_ns=round(tm.leave_after * NS), remedy=tm.remedy)
+    if latest is not None:
+        ag.take_topology(*latest)
+    return ag, Schedule(period_ns, tm, clock_seed, start_ns)
 
 
 def run(scn, out_dir, progress=None, force=False, log=None):
@@ -685,15 +770,25 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     h = h_ns / NS
     links = directed_links(G_)
     sd = seeds(tm.seed, G_.n, len(links))
+    swarm = SwarmLog(scn)
+
     def make(a, start_ns=0, incarnation=0):
         i = G_.index(a)
-        return agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt), start_ns, incarnation)
+        return agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt), start_ns, incarnation,
+                          swarm.latest)
 
     sides = {a: make(a) for a in G_.agent_ids}
     aa = {a: s[0] for a, s in sides.items()}
     clocks = {a: s[1] for a, s in sides.items()}
     delay = {ln: Delay(tm.delay, sd["delay"][k]) for k, ln in enumerate(links)}
     loss = {ln: Loss(tm.loss, sd["loss"][k]) for k, ln in enumerate(links)}
+
+    def link(a, j):
+        """The delay and loss of link a -> j (one a topology change made: seeded by its ends)."""
+        if (a, j) not in delay:
+            d, l_ = np.random.SeedSequence([int(tm.seed), 0x6c696e6b, int(a), int(j)]).spawn(2)
+            delay[(a, j)], loss[(a, j)] = Delay(tm.delay, d), Loss(tm.loss, l_)
+        return delay[(a, j)], loss[(a, j)]
     sdelay = {a: Delay(tm.state_delay, sd["state"][i]) for i, a in enumerate(G_.agent_ids)}
     cdelay = {a: Delay(tm.control_delay, sd["control"][i]) for i, a in enumerate(G_.agent_ids)}
     plant = Plant(scn.x0, scn.params)
@@ -701,7 +796,6 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     rec = Recorder(scn, out_dir, head={"engine": "offline", "timing": "async"})
     seq = StepSequence(scn, plant, rec, check_barriers=True)
     ticks = TickLog(G_)
-    swarm = SwarmLog(scn)
     if tm.faults:
         seq.views = swarm.views
     K = scn.steps
@@ -760,12 +854,13 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                         continue
                     if msg is not None:
                         key = ag.membership_key()
-                        for j in G_.neighbour_ids(a):
+                        for j in ag.neighbours_ahead():        # who reads its topic (ROS: subscribes)
                             sent += 1
-                            if loss[(a, j)].lost():
+                            dl, ls = link(a, j)
+                            if ls.lost():
                                 lost += 1
                                 continue
-                            push(te + to_ns(delay[(a, j)].sample()), CONSENSUS, "row",
+                            push(te + to_ns(dl.sample()), CONSENSUS, "row",
                                  (j, a, ag.state_ns, msg.copy(), key[0], key[1].copy()))
                     push(te, CONTROL, "control", ag)
                 elif kind == "row":
@@ -785,6 +880,19 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                     due, fire = clocks[a].next()
                     due_of[a] = due
                     push(fire, PUBLISH, "tick", ag)
+                elif kind == "switch":
+                    if swarm.switch(te):
+                        seq.views = swarm.views
+                elif kind == "fault" and pay[0] == "graph":
+                    g = scn.topology_changes[pay[1]]
+                    version, at = swarm.ask_topology(te, g, pay[1], plant.x)
+                    if version is None:
+                        log(f"warning: topology change {pay[1]} at t = {te / NS:g} s refused: {at}")
+                        continue
+                    for ag in aa.values():
+                        if ag is not None:
+                            ag.take_topology(g, version, at)
+                    push(at, STATE, "switch", None)
                 elif kind == "fault":
                     what, a = pay
                     swarm.fault(te, what, a)

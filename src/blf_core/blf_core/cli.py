@@ -7,6 +7,7 @@ stops early exits 1 (its record is written); a completed run exits 0.
 import argparse
 import contextlib
 import json
+import os
 import pathlib
 import signal
 import sys
@@ -70,20 +71,27 @@ def timing_lines(t):
 
 def timing_args(ap, mode, mode_help):
     """The timing options of blf-run (*mode* async) and blf-launch (*mode* realtime): --timing
-    lockstep | *mode*, and the fault schedule --kill / --start (timing.faults)."""
+    lockstep | *mode*, and the schedule --kill / --start / --graph (timing.faults)."""
     ap.add_argument("--timing", choices=["lockstep", mode], help=mode_help)
-    for kind, what in (("kill", "agent A's process ends at T s (its neighbours find it gone after "
-                                "timing.leave_after)"),
-                       ("start", "agent A starts at T s and joins the running swarm (after a kill: a restart)")):
-        ap.add_argument(f"--{kind}", action="append", default=[], metavar="A@T",
+    for kind, meta, what in (
+            ("kill", "A@T", "agent A's process ends at T s (its neighbours find it gone after timing.leave_after)"),
+            ("start", "A@T", "agent A starts at T s and joins the running swarm (after a kill: a restart)"),
+            ("graph", "FILE@T", "at T s the running swarm is asked to take the topology of FILE (a topology YAML as "
+                                "topology: takes); refused, and recorded so, if it is not connected over the "
+                                "members; taken timing.switch_after later")):
+        ap.add_argument(f"--{kind}", action="append", default=[], metavar=meta,
                         help=f"{what}; repeatable; asynchronous timing only")
 
 
 def timing_sets(args):
-    """The --set entries of timing_args' options (none of those not given)."""
+    """The --set entries of timing_args' options (none of those not given); a --graph FILE
+    relative to the working directory is made absolute."""
     entries = [f"{kind} {v}" for kind in ("kill", "start") for v in getattr(args, kind)]
+    for v in args.graph:
+        f, at, t = v.rpartition("@")
+        entries.append(f"graph {os.path.abspath(f) if at and f.strip() else f}{at}{t}")
     return (([f"timing.mode={args.timing}"] if args.timing else [])
-            + ([f"timing.faults={','.join(entries)}"] if entries else []))
+            + ([f"timing.faults={json.dumps(entries)}"] if entries else []))
 
 
 @contextlib.contextmanager

@@ -228,15 +228,16 @@ def topology_from_params_yaml(data, where):
     return found
 
 
-def load_topology(spec, base_dir):
-    """A :class:`graph.Graph` from an inline mapping or a ROS 2 params YAML path."""
+def load_topology(spec, base_dir, connected=True):
+    """(:class:`graph.Graph`, its file or None) from an inline mapping or a ROS 2 params YAML path
+    (*connected*: graph.from_adjacency)."""
     if isinstance(spec, str):
         p = pathlib.Path(spec)
         if not p.is_absolute():
             p = pathlib.Path(base_dir) / p
         data = read_yaml(p, "topology file")
-        return graph_mod.from_dict(topology_from_params_yaml(data, str(p))), str(p)
-    return graph_mod.from_dict(spec), None
+        return graph_mod.from_dict(topology_from_params_yaml(data, str(p)), connected), str(p)
+    return graph_mod.from_dict(spec, connected), None
 
 
 def apply_overrides(raw, sets):
@@ -325,9 +326,27 @@ class Scenario:
         if self.timing.faults:
             from .membership import check_faults
             check_faults(self.timing.faults, self.graph, self.horizon)
+        # the topologies a "graph FILE@T" entry asks for: read and checked now, judged when asked for
+        self.topology_changes = {f: self.change_topology(f, base_dir) for kind, f, _ in self.timing.faults
+                                 if kind == "graph"}
         if self.mode == "distributed" and self.dt * self.graph.lambda_max >= 2.0:
             raise ConfigError(f"dt: dt * lambda_max(L) = {self.dt * self.graph.lambda_max:.4g} >= 2: the discrete "
                               "consensus filters (forward Euler of eq. 1) diverge; use a smaller dt")
+
+    def change_topology(self, spec, base_dir, where="timing.faults: graph"):
+        """The graph of a topology change (a file as ``topology:`` takes, relative to *base_dir*):
+        its agents and names must be the run's (a change adds, removes or reweights edges); its
+        connectivity is judged when it is asked for (membership.judge_change). Errors start
+        with *where* and the file."""
+        try:
+            g, _ = load_topology(spec, base_dir, connected=False)
+        except ConfigError as exc:
+            raise ConfigError(f"{where} {spec}: {exc}") from None
+        if g.agent_ids != self.graph.agent_ids or g.names != self.graph.names:
+            raise ConfigError(f"{where} {spec}: agents {list(g.agent_ids)} (names {list(g.names)}) are not the "
+                              f"run's {list(self.graph.agent_ids)} ({list(self.graph.names)}): a topology change "
+                              "may add, remove or reweight edges only")
+        return g
 
     @staticmethod
     def _initial(d, n):

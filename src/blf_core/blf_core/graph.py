@@ -167,8 +167,10 @@ def _as_names(value, ids):
     return tuple(value)
 
 
-def from_adjacency(adjacency, agent_ids=None, names=None):
-    """Validate an adjacency matrix and build a :class:`Graph` (*names*: see ``topology.names``).
+def from_adjacency(adjacency, agent_ids=None, names=None, connected=True):
+    """Validate an adjacency matrix and build a :class:`Graph` (*names*: see ``topology.names``;
+    *connected* False: a disconnected graph is accepted, for a change that is judged later,
+    blf_core.membership.judge_change).
 
     Raises
     ------
@@ -210,7 +212,7 @@ def from_adjacency(adjacency, agent_ids=None, names=None):
     lap = np.diag(a.sum(axis=1)) - a
     w, v = np.linalg.eigh(lap)
     w[0] = 0.0 if abs(w[0]) < 1e-12 else w[0]
-    if w[1] <= CONNECTIVITY_TOL:
+    if connected and w[1] <= CONNECTIVITY_TOL:
         comps = _components(a)
         raise GraphError(f"topology: not connected (algebraic connectivity {w[1]:.3g}); components: "
                          + ", ".join(str([agent_ids[k] for k in c]) for c in comps))
@@ -239,8 +241,9 @@ def _components(a):
 TOPOLOGY_KEYS = {"agent_ids", "edges", "weights", "adjacency", "names"}
 
 
-def from_dict(d):
-    """Build a :class:`Graph` from the ``topology`` mapping (see module docstring)."""
+def from_dict(d, connected=True):
+    """Build a :class:`Graph` from the ``topology`` mapping (see module docstring; *connected*:
+    :func:`from_adjacency`)."""
     if not isinstance(d, dict):
         raise GraphError(f"topology: expected a mapping, got {type(d).__name__}")
     unknown = set(d) - TOPOLOGY_KEYS
@@ -261,7 +264,7 @@ def from_dict(d):
         if len(flat) != n * n:
             raise GraphError(f"topology.adjacency: expected {n}*{n} = {n * n} numbers (row-major) for "
                              f"{n} agents, got {len(flat)}")
-        return from_adjacency(np.reshape(flat, (n, n)), ids, d.get("names"))
+        return from_adjacency(np.reshape(flat, (n, n)), ids, d.get("names"), connected)
     flat = _as_id_list(d["edges"], "edges")
     if len(flat) % 2:
         raise GraphError(f"topology.edges: expected pairs of agent ids (even length), got {len(flat)} ids")
@@ -288,7 +291,7 @@ def from_dict(d):
         if not np.isfinite(w) or w <= 0:
             raise GraphError(f"topology.weights: edge {u}-{v} has weight {w}; weights must be finite and > 0")
         a[pos[u], pos[v]] = a[pos[v], pos[u]] = w
-    return from_adjacency(a, ids, d.get("names"))
+    return from_adjacency(a, ids, d.get("names"), connected)
 
 
 def path(n):

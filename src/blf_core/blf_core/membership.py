@@ -46,6 +46,11 @@ by anybody. ``timing.remedy`` (:func:`remap`):
 
 A joining agent starts its filters at 0, which keeps the sum at 0; the rows of agents
 outside the view are held at 0 for the same reason.
+
+A change of the graph at run time (same agents, other edges or weights) is judged on the
+plant side by :func:`judge_change`; an accepted one has the next topology version and takes
+effect ``timing.switch_after`` after it is announced (:func:`topology_payload`); the filter
+states are kept (the sum of q stays 0 on any symmetric graph): docs/DERIVATIONS.md.
 """
 from dataclasses import dataclass
 
@@ -69,6 +74,11 @@ def check_faults(faults, graph, horizon):
     first = {}
     for e in faults:
         kind, a, t = e
+        if kind == "graph":
+            if t >= horizon:
+                raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon "
+                                  f"{horizon:g} s")
+            continue
         if a not in alive:
             raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is not in topology.agent_ids "
                               f"{list(graph.agent_ids)}")
@@ -89,12 +99,66 @@ def initial_members(faults, graph):
     """The agents running at t = 0: all, except those whose first scheduled event is a start."""
     first = {}
     for kind, a, _ in faults:
-        first.setdefault(a, kind)
+        if kind != "graph":
+            first.setdefault(a, kind)
     return [a for a in graph.agent_ids if first.get(a) != "start" or _start_at_zero(faults, a)]
 
 
 def _start_at_zero(faults, a):
     return any(k == "start" and b == a and t == 0.0 for k, b, t in faults)
+
+
+def judge_change(new, members, dt, errors=None, gains=None):
+    """Whether the running swarm may take topology *new* (a :class:`Graph`, maybe disconnected) now
+    that *members* are in it: ``(lambda_2, '')`` if accepted, else ``(lambda_2, reason)``.
+
+    Refused when the new graph is not connected over all its agents (lambda_2(L) = 0: the
+    paper's standing assumption), when it is not connected over the current members (the
+    change would split the swarm: unlike a departure, nothing forces it), when
+    dt lambda_max(L) >= 2 (the forward-Euler consensus filters would diverge), or, given the
+    true *errors* (e1 (N,), e3 (N, 2) in topology order, m) and *gains* (config gains), when
+    the members would be outside the a_e barriers of Theorems 1-2 with the new Laplacian:
+    E1^T L E1 < ke1^2 and E3^T (L kron I2) E3 < ke3^2 (the a_b barriers do not depend on the
+    graph). lambda_2 is that of the whole new graph."""
+    lam_all = new.algebraic_connectivity
+    if lam_all <= CONNECTIVITY_TOL:
+        comps = ", ".join(str([new.agent_ids[k] for k in c]) for c in _components(new.adjacency))
+        return 0.0, f"the new graph is not connected (lambda_2 = {lam_all:.3g}); components: {comps}"
+    lam, comps = connected(new, members)
+    if len(comps) > 1:
+        return lam_all, (f"the new graph would disconnect the members {sorted(members)} (lambda_2 of their "
+                         f"graph = {lam:.3g}); components: {', '.join(str(c) for c in comps)}")
+    if dt * new.lambda_max >= 2.0:
+        return lam_all, (f"dt * lambda_max(L) = {dt * new.lambda_max:.4g} >= 2 with the new graph: the discrete "
+                         "consensus filters would diverge")
+    if errors is not None:
+        lap = component_graph(new, members).laplacian
+        e1, e3 = (np.asarray(e, dtype=float) for e in errors)
+        for name, v, kb in (("E1^T L E1 < ke1^2", float(e1 @ lap @ e1), gains.ke1),
+                            ("E3^T (L kron I2) E3 < ke3^2", float(np.sum(e3 * (lap @ e3))), gains.ke3)):
+            if not v < kb * kb:
+                return lam_all, f"{name} would not hold with the new graph: {v:.4g} >= {kb * kb:.4g}"
+    return lam_all, ""
+
+
+def topology_payload(graph, version, at_ns, source=""):
+    """An accepted change as a JSON-able dict (the ROS topology topic carries it as JSON): the
+    topology mapping, its *version* and the time *at_ns* it takes effect."""
+    return {"version": int(version), "at_ns": int(at_ns), "source": str(source), "topology": graph.to_dict()}
+
+
+def topology_of_payload(d, topology):
+    """(Graph, version, at_ns) of a :func:`topology_payload`, checked against the run's *topology*
+    (same agents and names); raises ConfigError naming what is wrong."""
+    from .graph import from_dict
+    try:
+        g = from_dict(d["topology"], connected=False)
+        version, at_ns = int(d["version"]), int(d["at_ns"])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise ConfigError(f"topology change: malformed announcement ({type(exc).__name__}: {exc})") from None
+    if g.agent_ids != topology.agent_ids or g.names != topology.names:
+        raise ConfigError(f"topology change: agents {list(g.agent_ids)} are not the run's {list(topology.agent_ids)}")
+    return g, version, at_ns
 
 
 @dataclass(frozen=True)
@@ -197,7 +261,8 @@ class Membership:
         return int(self.epochs[i])
 
     def set_topology(self, topology, version):
-        """Take a new topology (same ids) of a higher *version*; returns whether it was taken."""
+        """Take a new topology (same ids; judged by :func:`judge_change` before) of a higher *version*;
+        returns whether it was taken."""
         if version <= self.topology_version:
             return False
         if tuple(topology.agent_ids) != self.ids:

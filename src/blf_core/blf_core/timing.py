@@ -20,13 +20,17 @@
       qos: reliable          # ROS real-time state, consensus and control links: reliable, or best_effort (depth 1)
       leave_after: 0.5       # s: a neighbour whose newest message is older than this has left the swarm
       remedy: reset          # what the survivors do with a departed agent's filter states: reset | absorb | none
-      faults: []             # fault schedule: "kill A@T" (agent A's process ends at T s), "start A@T" (it starts)
+      faults: []             # fault schedule: "kill A@T" (agent A's process ends at T s), "start A@T" (it starts),
+                             # "graph FILE@T" (the topology of FILE is asked for at T s: a run-time change)
+      switch_after: 0.5      # s: an accepted topology change takes effect this long after it is announced
 
 In the lockstep (the default) only ``mode`` is read: every other key is accepted
-and recorded, and changes nothing. ``dt`` stays the record's step (rows at
+and recorded, and changes nothing. A ``graph`` entry's FILE is a topology file as
+``topology:`` takes (relative to the scenario's directory); the change is judged when
+it is asked for (blf_core.membership.judge_change). ``dt`` stays the record's step (rows at
 t = k dt, the simulator's state rate) and the nominal control period when
 ``control_rate`` is not given. The semantics of the two asynchronous modes:
-:mod:`blf_core.asynchronous`; of ``leave_after``, ``remedy`` and ``faults``:
+:mod:`blf_core.asynchronous`; of ``leave_after``, ``remedy``, ``faults`` and ``switch_after``:
 :mod:`blf_core.membership`.
 """
 import math
@@ -43,6 +47,7 @@ MODES = ("lockstep", "async", "realtime")
 PHASES = ("random", "zero")
 REMEDIES = ("absorb", "reset", "none")
 FAULT_RE = re.compile(r"^\s*(kill|start)\s+(\d+)\s*@\s*([0-9.eE+-]+)\s*$")
+GRAPH_RE = re.compile(r"^\s*graph\s+(\S(?:.*\S)?)\s*@\s*([0-9.eE+-]+)\s*$")
 QOS = ("reliable", "best_effort")
 
 
@@ -76,6 +81,7 @@ class Timing:
     leave_after: float = 0.5
     remedy: str = "reset"
     faults: tuple = ()
+    switch_after: float = 0.5
 
     @property
     def asynchronous(self):
@@ -129,6 +135,7 @@ def parse(d, dt):
         leave_after=_number(d, "leave_after", 0.5, positive=True),
         remedy=_choice(d, "remedy", "reset", REMEDIES),
         faults=parse_faults(d.get("faults", [])),
+        switch_after=_number(d, "switch_after", 0.5, positive=True),
     )
     for key in ("delay", "loss", "state_delay", "control_delay"):
         v = d.get(key, getattr(t, key))
@@ -166,36 +173,41 @@ def parse(d, dt):
 
 
 def parse_faults(v):
-    """The fault schedule ``timing.faults`` (module docstring) as a tuple of (kind, agent id, t s),
-    sorted by time; accepts the strings ``"kill A@T"``, ``"start A@T"`` (a list, or one string
-    with several separated by commas). Raises ConfigError naming the entry."""
+    """The fault schedule ``timing.faults`` (module docstring) as a tuple of (kind, arg, t s),
+    sorted by time; *arg* is the agent id of ``"kill A@T"`` / ``"start A@T"`` and the file of
+    ``"graph FILE@T"`` (a list, or one string with several separated by commas). Raises
+    ConfigError naming the entry."""
     if isinstance(v, str):
         v = [x for x in v.split(",") if x.strip()]
     if not isinstance(v, (list, tuple)):
-        raise ConfigError(f"timing.faults: expected a list of 'kill A@T' / 'start A@T', got {short_repr(v)}")
+        raise ConfigError(f"timing.faults: expected a list of 'kill A@T' / 'start A@T' / 'graph FILE@T', "
+                          f"got {short_repr(v)}")
     out = []
     for k, e in enumerate(v):
         if isinstance(e, (list, tuple)) and len(e) == 3:
             kind, a, t = e
         else:
             m = FAULT_RE.match(e) if isinstance(e, str) else None
-            if m is None:
-                raise ConfigError(f"timing.faults[{k}]: expected 'kill A@T' or 'start A@T' (agent id A, time T in s), "
-                                  f"got {short_repr(e)}")
-            kind, a, t = m.group(1), int(m.group(2)), m.group(3)
+            g = GRAPH_RE.match(e) if isinstance(e, str) and m is None else None
+            if m is None and g is None:
+                raise ConfigError(f"timing.faults[{k}]: expected 'kill A@T', 'start A@T' (agent id A, time T in s) "
+                                  f"or 'graph FILE@T' (a topology file), got {short_repr(e)}")
+            kind, a, t = (m.group(1), int(m.group(2)), m.group(3)) if m else ("graph", g.group(1), g.group(2))
         try:
             t = float(t)
         except (TypeError, ValueError):
             raise ConfigError(f"timing.faults[{k}]: time {short_repr(t)} is not a number") from None
-        if kind not in ("kill", "start") or not math.isfinite(t) or t < 0:
-            raise ConfigError(f"timing.faults[{k}]: {short_repr(e)}: the kind must be kill or start and the time "
-                              "finite and >= 0")
-        out.append((kind, int(a), t))
-    return tuple(sorted(out, key=lambda e: (e[2], e[1])))
+        if kind not in ("kill", "start", "graph") or not math.isfinite(t) or t < 0:
+            raise ConfigError(f"timing.faults[{k}]: {short_repr(e)}: the kind must be kill, start or graph and the "
+                              "time finite and >= 0")
+        if (kind == "graph") != isinstance(a, str) or (isinstance(a, str) and not a.strip()):
+            raise ConfigError(f"timing.faults[{k}]: {short_repr(e)}: kill and start take an agent id, graph a file")
+        out.append((kind, a if kind == "graph" else int(a), t))
+    return tuple(sorted(out, key=lambda e: (e[2], e[0] == "graph", str(e[1]))))
 
 
 def fault_text(e):
-    """The schedule entry (kind, agent, t) as its string, e.g. ``kill 3@10``."""
+    """The schedule entry (kind, arg, t) as its string, e.g. ``kill 3@10``, ``graph ring.yaml@5``."""
     return f"{e[0]} {e[1]}@{e[2]:g}"
 
 
