@@ -76,3 +76,92 @@ def test_a_join_outside_the_formation_barrier_is_refused_and_the_swarm_goes_on(t
     ref = m["membership"]["refused_joins"]
     assert ref and ref[0]["agent"] == 3 and "join refused" in ref[0]["reason"] and "a_e3" in ref[0]["reason"], ref
     assert m["membership"]["changes"][-1]["members"] == [1, 2, 4]
+
+
+def _topology(path, timeout=30):
+    """blf-topology FILE against the running simulator of this test's domain: (exit code, output)."""
+    rc, out, err = communicate(spawn([sys.executable, "-m", "blf_sim.topology_tool", str(path), "--timeout", "20"],
+                                     cwd=ROOT), timeout)
+    return rc, out + err
+
+
+def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_recorded(tmp_path):
+    """Ring of 4: the chord 1-3 scheduled at 3 s (--graph) is accepted and every agent takes it
+    0.5 s later; while the run goes, the simulator's topology_file parameter (blf-topology) is
+    set to a disconnected graph, refused with the reason (exit 1, nothing changes), then back to
+    the ring, accepted as version 2; the run completes with every agent on the ring."""
+    from proc import wait_for_line, wait_until
+    chord, split = ROOT / "config" / "topology_ring4_chord.yaml", ROOT / "config" / "topology_ring4_split.yaml"
+    ring = ROOT / "config" / "topology_ring4.yaml"
+    out = tmp_path / "topo"
+    cmd = [sys.executable, "-m", "blf_sim.launch", str(HELIX4), "--out", str(out), "--domain-id",
+           os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--no-report", "--no-mcap", "--timing", "realtime",
+           "--set", "horizon=16", "--graph", f"{chord}@3"]
+    for s in TUNED:
+        cmd += ["--set", s]
+    proc = spawn(cmd, cwd=ROOT)
+    try:
+        lines = wait_for_line(proc, "progress: step", 120, stream="stdout")
+
+        def sim_time():
+            ts = [float(ln.split("t = ")[1].split()[0]) for ln in list(lines) if "progress: step" in ln]
+            return max(ts, default=0.0)
+        assert wait_until(lambda: sim_time() >= 4.5 or proc.poll() is not None, 60), lines
+        rc, text = _topology(split)
+        assert rc == 1 and "refused" in text and "not connected" in text and "[1, 2], [3, 4]" in text, text
+        rc, text = _topology(ring)
+        assert rc == 0 and "accepted" in text, text
+        rc, stdout, stderr = communicate(proc, 120)
+    finally:
+        if proc.poll() is None:
+            from proc import stop
+            stop(proc)
+    assert rc == 0, "".join(lines)[-3000:] + stderr[-3000:]
+    m = json.loads((out / "metrics.json").read_text())
+    assert m["completed"]
+    tc = m["membership"]["topology_changes"]
+    assert [(c["source"], c["accepted"], c.get("version")) for c in tc] == [
+        (str(chord), True, 1), (str(split), False, None), (str(ring), True, 2)], tc
+    assert tc[0]["t"] == 3.0 and tc[0]["effective_t"] == 3.5 and tc[1]["t"] >= 4.5
+    neighbours = {1: [2, 4], 2: [1, 3], 3: [2, 4], 4: [1, 3]}
+    for a, evs in m["membership"]["agents"].items():
+        took = [(e["version"], e["t"]) for e in evs if e["event"] == "topology"]
+        assert [v for v, _ in took] == [1, 2], (a, evs)
+        assert 3.5 <= took[0][1] < 3.5 + 0.3 and took[1][1] >= tc[2]["effective_t"]
+        assert [e["neighbours"] for e in evs if e["event"] == "topology"][-1] == neighbours[int(a)]
+    assert m["published"]["/blf/sim/topology"] == 2
+
+
+SLOW_HELIX = ["trajectory.path.x.sines=[[4.0, 0.05, 0.0]]", "trajectory.path.y.sines=[[4.0, 0.05, 1.5707963267948966]]",
+              "trajectory.path.z.rate=-0.01", "initial.X2=[-0.005, -0.005, -0.005, -0.005]",
+              "initial.X4=[0.19, 0, 0.19, 0, 0.19, 0, 0.19, 0]"]
+"""helix4 ten times slower (0.2 m/s): the killed quad, hovering under the fallback for the ~2 s its new
+process takes to start, stays inside the formation barrier (test_membership.SLOW_HELIX)."""
+
+
+def test_a_killed_agent_restarted_rejoins_and_the_run_completes(tmp_path):
+    """Slow helix4, agent 3 killed at 5 s and started again at 6 s: it is found gone, its new process
+    (incarnation 1) joins as epoch 3 once it runs and has heard its neighbours (measured 2.3 s after
+    the start: the process start-up), every agent ends on the 4-agent view, and after the join's
+    transient (the filters restart at 0: errors up to 0.14 m at 9 s) every agent tracks again at the
+    end (measured 0.006 m at 14 s)."""
+    sets = ["--set", "horizon=16", "--kill", "3@5", "--start", "3@6"]
+    for s in SLOW_HELIX:
+        sets += ["--set", s]
+    m, out = _launch(HELIX4, tmp_path / "restart", sets)
+    assert m["completed"]
+    mb = m["membership"]
+    assert mb["refused_joins"] == []
+    kill, start = mb["faults"]
+    assert kill["kind"] == "kill" and 0.5 - 0.02 <= kill["detection_s"] <= 1.5
+    assert start["kind"] == "start" and start["join_s"] > 0
+    assert [c["epochs"] for c in mb["changes"]] == [[1, 1, 2, 1], [1, 1, 3, 1]]
+    assert [e["epoch"] for e in mb["agents"]["3"] if e["event"] == "joined"] == [3]
+    for a in ("1", "2", "3", "4"):
+        assert [e["members"] for e in mb["agents"][a] if e["event"] == "view"][-1] == [1, 2, 3, 4]
+    import numpy as np
+    d = np.genfromtxt(tmp_path / "restart" / "timeseries.csv", delimiter=",", names=True)
+    for a in (1, 2, 3, 4):
+        e = np.sqrt(sum((d[f"{v}_{a}"][-1] - d[f"{v}d_{a}"][-1]) ** 2 for v in "xyz"))
+        assert e < 0.02, (a, e)
+    assert "started blf_agent_3_1_start" in out

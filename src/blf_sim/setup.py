@@ -53,6 +53,7 @@ setup(
             "relay = blf_sim.relay_node:main",
             "blf-launch = blf_sim.launch:main",
             "blf-bench = blf_sim.bench:main",
+            "blf-topology = blf_sim.topology_tool:main",
         ],
     },
 )

@@ -20,6 +20,7 @@ Exit codes (as every blf command and node): 0 after the control of the last step
 (of every hosted agent), 1 when the run stopped (barrier, numerical fault,
 timeout, simulator stopped, SIGINT/SIGTERM), 2 on bad parameters.
 """
+import json
 import sys
 import time
 from collections import deque
@@ -43,7 +44,7 @@ from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
 from blf_ros import interface as ri
 from blf_ros import wire as bw
-from blf_ros.executor import make_executor
+from blf_ros.executor import entities_changed, make_executor
 from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, node_arguments, profiled, wall_timer
 
 
@@ -80,6 +81,7 @@ class AgentNode(Node):
         via = ri.SwarmTopics(scn.graph, prefix) if prefix else swarm
         self.topic = {kind: ri.join(ns, kind) for kind in ("state", "consensus", "control", "fault")}
         self.topic["status"] = swarm.status
+        self.topology_topic = swarm.topology
         i = scn.graph.index(self.aid)
         self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
         kn.warm_up()                  # load the compiled kernels before connecting (not in step 0)
@@ -96,16 +98,15 @@ class AgentNode(Node):
         self.pub_consensus = self.create_publisher(ConsensusState, self.topic["consensus"], cqos)
         self.pub_control = self.create_publisher(AgentControl, self.topic["control"], qos)
         self.pub_fault = self.create_publisher(String, self.topic["fault"], ri.STATUS_QOS)
+        self.via, self.depth = via, depth
         self.nbr_topic = {j: via.agent(j, "consensus") for j in self.agent.nbr_ids}
-        self.nbr_subs = []
+        self.nbr_subs = {}                 # real time: neighbour id -> its consensus subscription
         self.via_relay = bool(prefix)
         self.create_subscription(AgentState, self.topic["state"], self.on_state,
                                  ri.link_qos(scn.timing, depth, reader=True), raw=True)
         for j in self.agent.nbr_ids:
             if self.realtime:
-                self.nbr_subs.append(self.create_subscription(
-                    ConsensusState, self.nbr_topic[j], self.on_consensus,
-                    ri.link_qos(scn.timing, depth, reader=True), raw=True))
+                self._subscribe(j)
                 continue
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, j=j: self.get_logger().warning(
@@ -139,7 +140,55 @@ class AgentNode(Node):
         self.created = time.monotonic()
         self.missed = 0               # ticks that came due while an earlier one was still late
         self.create_subscription(Clock, "/clock", self.on_clock, ri.CLOCK_QOS)
+        self.latest_topology = None   # (graph, version, at_ns) of the newest announced change
+        self.subscribed_version = 0   # the topology version whose neighbours it subscribes to
+        self.create_subscription(String, self.topology_topic, self.on_topology, ri.STATUS_QOS)
         self.ready_timer = wall_timer(self, 0.05, self.on_ready_check)
+
+    def _subscribe(self, j):
+        """Real time: subscribe to neighbour *j*'s consensus topic."""
+        self.nbr_topic.setdefault(j, self.via.agent(j, "consensus"))
+        self.nbr_subs[j] = self.create_subscription(ConsensusState, self.nbr_topic[j], self.on_consensus,
+                                                    ri.link_qos(self.scn.timing, self.depth, reader=True), raw=True)
+
+    def on_topology(self, m):
+        """An accepted run-time topology change (blf_sim.sim_node.ask_topology): taken from the tick
+        at its time on; the new neighbours' topics are subscribed to now (their links are made by
+        then: the simulator announces it timing.switch_after ahead)."""
+        from blf_core import membership as mb
+        run, text = ri.untag(m.data)
+        if self.run.run_id is None or not self.run.ours(run, self.topology_topic):
+            return
+        try:
+            g, version, at = mb.topology_of_payload(json.loads(text), self.scn.graph)
+        except (ValueError, ConfigError) as exc:
+            self.get_logger().error(f"agent {self.aid}: ignoring a topology announcement: {exc}")
+            return
+        if self.latest_topology is not None and version <= self.latest_topology[1]:
+            return
+        self.latest_topology = (g, version, at)
+        self.get_logger().info(f"agent {self.aid}: topology version {version} from t = {at / NS:.3f} s: neighbours "
+                               f"{g.neighbour_ids(self.aid)}")
+        if self.rt is not None:
+            self.rt.take_topology(g, version, at)
+        self._sync_subscriptions()
+
+    def _sync_subscriptions(self):
+        """Subscribe to the neighbours of the held and the announced topology, and to nobody else."""
+        if self.rt is not None:
+            want = set(self.rt.neighbours_ahead())
+            self.subscribed_version = self.rt.mem.topology_version
+        else:
+            want = set(self.nbr_subs) | set(self.latest_topology[0].neighbour_ids(self.aid))
+        changed = False
+        for j in sorted(want - set(self.nbr_subs)):
+            self._subscribe(j)
+            changed = True
+        for j in sorted(set(self.nbr_subs) - want):
+            self.destroy_subscription(self.nbr_subs.pop(j))
+            changed = True
+        if changed:
+            entities_changed(self)
 
     def on_ready_check(self):
         """Say READY (blf_sim.sim_node) once every neighbour's consensus publisher is matched: the
@@ -148,7 +197,7 @@ class AgentNode(Node):
         # publisher knows its readers (each neighbour; through a relay, the relay), for a best-effort
         # writer sends only to the readers it has discovered
         readers = 1 if self.via_relay else len(self.nbr_subs)
-        if (all(s.get_publisher_count() >= 1 for s in self.nbr_subs)
+        if (all(s.get_publisher_count() >= 1 for s in self.nbr_subs.values())
                 and ri.matched_peers(self, self.topic["consensus"], self.pub_consensus) >= readers):
             self.pub_fault.publish(String(data=ri.tag(self.run.run_id or 0, "ready")))
             self.ready_timer.cancel()
@@ -279,7 +328,8 @@ class AgentNode(Node):
     def _start_joining(self, now):
         """A started agent in a running swarm (parameter incarnation > 0): its clock starts now (ns),
         and it knows nobody until its neighbours' rows tell it the members (blf_core.membership)."""
-        self.rt, self.schedule = an.agent_side(self.scn, self.agent, start_ns=now, incarnation=self.incarnation)
+        self.rt, self.schedule = an.agent_side(self.scn, self.agent, start_ns=now, incarnation=self.incarnation,
+                                               latest=self.latest_topology)
         self.due, self.fire = self.schedule.next()
         self.get_logger().info(f"agent {self.aid}: joining the running swarm at t = {now / NS:.3f} s "
                                f"(start {self.incarnation})")
@@ -310,6 +360,10 @@ class AgentNode(Node):
             self.finish(1, str(exc))
         for t_ev, what, d in rt.events[seen:]:
             self.get_logger().info(f"agent {self.aid}: membership: {what} at t = {t_ev / NS:.3f} s: {d}")
+            self.pub_fault.publish(String(data=ri.tag(run or 0, ri.MEMBERSHIP_EVENT + json.dumps(
+                {"t_ns": int(t_ev), "event": what, **d}))))
+        if rt.mem.topology_version != self.subscribed_version:
+            self._sync_subscriptions()           # a change taken: the dropped neighbours' topics go
         topo, epochs = rt.membership_key()
         if row is not None:
             self.pub_consensus.publish(self.wire.encode(0.0, rt.count, self.aid, row[kn.M_E1:], run_id=run,

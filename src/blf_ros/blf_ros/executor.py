@@ -2,6 +2,7 @@
 import inspect
 import os
 import time
+import weakref
 
 from rclpy.executors import ExternalShutdownException
 
@@ -28,6 +29,20 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+_LEAN = weakref.WeakKeyDictionary()
+"""node -> the LeanExecutor that spins it (entities_changed finds it here)."""
+
+
+def entities_changed(node):
+    """Tell the executor of *node* that it created or destroyed a subscription, timer or service
+    (after its first spin): a :class:`LeanExecutor` rebuilds its wait set before it waits again
+    and does no more work in the current ``spin_once`` (what it left is still queued); rclpy's
+    executors notice by themselves."""
+    ex = _LEAN.get(node)
+    if ex is not None:
+        ex._stale = True
+
+
 class LeanExecutor:
     """A single-threaded executor for nodes whose entities are fixed after construction.
 
@@ -50,7 +65,7 @@ class LeanExecutor:
     Supported: subscriptions (plain callbacks), timers, services, guard conditions
     and waitables that follow rclpy's protocol (QoS event handlers). Clients and
     coroutine callbacks are not (use ``BLF_EXECUTOR=single``). Entities created
-    after the first spin are not seen.
+    or destroyed after the first spin are seen only after :func:`entities_changed`.
     """
 
     def __init__(self, context=None, event_period=0.1):
@@ -60,6 +75,7 @@ class LeanExecutor:
         self._sigint_gc = SignalHandlerGuardCondition(self._context)
         self._nodes = []
         self._ws = None
+        self._stale = False
         self._event_period = float(event_period)
         self._next_events = 0.0
 
@@ -67,12 +83,14 @@ class LeanExecutor:
         if node in self._nodes:
             return False
         self._nodes.append(node)
+        _LEAN[node] = self
         self._ws = None
         return True
 
     def remove_node(self, node):
         if node in self._nodes:
             self._nodes.remove(node)
+            _LEAN.pop(node, None)
             self._ws = None
 
     def get_nodes(self):
@@ -109,8 +127,10 @@ class LeanExecutor:
         self._waitables = waitables
 
     def spin_once(self, timeout_sec=None):
-        """Wait up to *timeout_sec* (None: forever) for work and do all of it."""
-        if self._ws is None:
+        """Wait up to *timeout_sec* (None: forever) for work and do all of it (up to a callback that
+        changed the entities: :func:`entities_changed`)."""
+        if self._ws is None or self._stale:
+            self._stale = False
             self._build()
         if not self._context.ok():
             raise ExternalShutdownException()
@@ -143,6 +163,8 @@ class LeanExecutor:
                 if ptr in ready and h.is_timer_ready():
                     h.call_timer()
                     cb()
+                    if self._stale:
+                        return
         ready = ws.get_ready_entities("subscription")
         for h, ptr, mtype, raw, cb, info in self._subs:
             if ptr in ready:
@@ -151,6 +173,8 @@ class LeanExecutor:
                     if taken is None:
                         break
                     cb(*taken) if info else cb(taken[0])
+                    if self._stale:
+                        return
         if self._srvs:
             ready = ws.get_ready_entities("service")
             for s, ptr in self._srvs:

@@ -7,12 +7,16 @@ the nodes are started in another)::
     /<name>/state          blf_swarm_msgs/AgentState      simulator -> agent
     /<name>/consensus      blf_swarm_msgs/ConsensusState  agent     -> its graph neighbours
     /<name>/control        blf_swarm_msgs/AgentControl    agent     -> simulator
-    /<name>/fault          std_msgs/String                agent     -> simulator (why it stopped)
+    /<name>/fault          std_msgs/String                agent     -> simulator (why it stopped; in real time
+                                                          also "ready" and "membership {JSON}", its own
+                                                          membership events, for the record)
     /<name>/pose           geometry_msgs/PoseStamped      simulator (RViz)
     /<name>/path           nav_msgs/Path                  simulator (RViz: the agent's trail)
     /blf/markers           visualization_msgs/MarkerArray simulator (desired positions, formation edges)
     /blf/sim/status        std_msgs/String                simulator: "run R: running", "run R: completed",
                                                           "run R: stopped: ..."
+    /blf/sim/topology      std_msgs/String                simulator (real time): "run R: {JSON}", an accepted
+                                                          topology change (blf_core.membership.topology_payload)
     /blf/bag/status        std_msgs/String                MCAP recorder: "run R: ready" (every lockstep
                                                           publisher matched)
     /blf/bag/progress      std_msgs/String                MCAP recorder: "run R: recorded K" (it holds
@@ -65,6 +69,11 @@ def parent(ns):
     return join(*join(ns).split("/")[:-1])
 
 
+MEMBERSHIP_EVENT = "membership "
+"""Prefix of a real-time agent's membership event on its fault topic: ``membership {JSON}``
+with ``t_ns``, ``event`` and the event's details (blf_core.asynchronous.AsyncAgent.events)."""
+
+
 class SwarmTopics:
     """Topic names of one swarm in namespace *ns*.
 
@@ -82,6 +91,12 @@ class SwarmTopics:
     @property
     def status(self):
         return join(self.ns, "blf/sim/status")
+
+    @property
+    def topology(self):
+        """std_msgs/String, STATUS_QOS: the accepted run-time topology changes (real time), each
+        ``run R: {JSON}`` (blf_core.membership.topology_payload); a late joiner gets the last ones."""
+        return join(self.ns, "blf/sim/topology")
 
     @property
     def markers(self):

@@ -98,6 +98,7 @@ def topics_of(graph, ns="/"):
                 (tp.agent(a, "pose"), "geometry_msgs/msg/PoseStamped", "viz")]
     out += [(tp.markers, "visualization_msgs/msg/MarkerArray", "viz"),
             (tp.status, "std_msgs/msg/String", "status"),
+            (tp.topology, "std_msgs/msg/String", "status"),
             ("/clock", "rosgraph_msgs/msg/Clock", "viz")]
     return out
 

@@ -284,7 +284,8 @@ def main(argv=None):
         print(f"blf-launch: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     scn, run_dir, pfile, run_id = run.scenario, run.run_dir, run.params_file, run.run_id
-    if scn.timing.faults and args.agents_per_process != 1:
+    processes = [e for e in scn.timing.faults if e[0] != "graph"]      # what the launcher carries out
+    if processes and args.agents_per_process != 1:
         print("blf-launch: error: --kill / --start (timing.faults) need one agent per process "
               f"(--agents-per-process {args.agents_per_process})", file=sys.stderr)
         return EXIT_USAGE
@@ -316,7 +317,7 @@ def main(argv=None):
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     say(f"run directory {run_dir} (logs in logs/)")
     reason, failed = None, False
-    faults = FaultSchedule(scn, run_dir, py, pfile, env, say) if scn.timing.faults else None
+    faults = FaultSchedule(scn, run_dir, py, pfile, env, say) if processes else None
     try:
         bag, sim, agents = None, None, []
         for spec in swarm_plan(scn, run_dir, mcap=not args.no_mcap, startup_timeout=args.startup_timeout,

@@ -17,6 +17,7 @@ right-handed, i.e. REP 103's ENU convention.
 Exit codes: 0 completed, 1 stopped (fault, timeout, barrier, signal) with the
 partial record written, 2 bad parameters.
 """
+import json
 import os
 import sys
 import time
@@ -41,6 +42,7 @@ from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, node_argu
 from blf_core.dynamics import Plant
 from blf_core import asynchronous as an
 from blf_core import checker, kernels
+from blf_core import membership as mb
 from blf_core.timing import NS, periods_ns
 from blf_core.stepping import StepSequence
 from blf_core.protocol import Offer, PlantLockstep
@@ -77,7 +79,16 @@ class SimNode(Node):
             "the recorder has it)", imin=0, imax=10 ** 6))
         self.declare_parameter("trail_length", 1000, ri.describe(
             "poses in each agent's nav_msgs/Path trail (one every viz_every steps)", imin=1, imax=10 ** 6))
+        self.declare_parameter("topology_file", "", ri.describe(
+            "real time: set it on the running swarm (ros2 param set /blf_sim topology_file FILE) to change the graph: "
+            "FILE is a topology YAML as topology: takes; refused with the reason if it is not connected over the "
+            "members or starts outside an a_e barrier (blf_core.membership.judge_change); empty at the start",
+            read_only=False))
         ri.refuse_undeclared(self)
+        if self.get_parameter("topology_file").value:
+            raise ConfigError("parameter topology_file: a change of the running swarm's graph, so empty at the start "
+                              f"(got {self.get_parameter('topology_file').value!r}); the run's topology is the "
+                              "topology.* parameters (--params-file)")
         self.out_dir = self.get_parameter("out_dir").value
         if not self.out_dir:
             raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
@@ -134,6 +145,7 @@ class SimNode(Node):
         self.next_report = 0
         self.done = False
         self.realtime = scn.timing.mode == "realtime"
+        self.add_on_set_parameters_callback(self.on_set_parameters)
         if self.realtime:
             self._init_realtime()
         wall_timer(self, 0.05, self.on_timer)
@@ -297,6 +309,13 @@ class SimNode(Node):
             return
         if not self.done and self.run.ours(run, self.topics.agent(a, "fault")):
             self.faults_received[a] += 1
+            if self.realtime and text.startswith(ri.MEMBERSHIP_EVENT):
+                try:
+                    ev = json.loads(text[len(ri.MEMBERSHIP_EVENT):])
+                    self.swarm.event(a, ev.pop("t_ns") / NS, ev.pop("event"), ev)
+                except (ValueError, KeyError, TypeError) as exc:
+                    self.get_logger().warning(f"simulator: agent {a}: malformed membership event ({exc}): {text!r}")
+                return
             if self.realtime and "join refused" in text:
                 # a started agent that would join outside a barrier: it stays out, the swarm goes on
                 self.swarm.refused(self.t_ns, a, text, self.get_logger().warning)
@@ -338,6 +357,8 @@ class SimNode(Node):
                         tp.agent(a, "fault"): self.faults_received[a]})
             if not self.realtime:               # in real time a tick may publish consensus and no control
                 out[tp.agent(a, "consensus")] = self.controls_received[a]
+        if self.realtime:
+            out[tp.topology] = self.topologies_published
         return dict(sorted(out.items()))
 
     def finish(self):
@@ -390,9 +411,15 @@ class SimNode(Node):
         self.faults = [(round(t * NS), kind, a) for kind, a, t in tm.faults]
         fd = os.environ.get("BLF_FAULT_FD")
         self.fault_fd = int(fd) if fd and fd.isdigit() else None
-        if self.faults and self.fault_fd is None:
+        if any(kind != "graph" for _, kind, _ in self.faults) and self.fault_fd is None:
             self.get_logger().warning("simulator: timing.faults given but no launcher to carry them out "
                                       "(BLF_FAULT_FD unset): they are recorded only")
+        # run-time topology changes: scheduled ("graph FILE@T") or by the parameter topology_file
+        self.pub_topology = self.create_publisher(String, self.topics.topology, ri.STATUS_QOS)
+        self.topologies_published = 0
+        if not ri.param_services():
+            from rclpy.parameter_service import ParameterService
+            self._blf_parameter_service = ParameterService(self)    # ros2 param set, in real time always
         # made now, started at the run's start (the executor sees only entities made before its first spin)
         self.physics_timer = wall_timer(self, max(self.h / self.rtf, self.MIN_PERIOD), self.on_physics)
         self.physics_timer.cancel()
@@ -452,6 +479,8 @@ class SimNode(Node):
         self.p += 1
         while self.faults and self.faults[0][0] <= self.t_ns:
             self.carry_out(*self.faults.pop(0))
+        if self.swarm.accepted and self.swarm.switch(self.t_ns):
+            self.seq.views = self.swarm.views
         if self.p % self.per_row == 0:
             k = self.p // self.per_row
             self.seq.begin(k)
@@ -460,7 +489,10 @@ class SimNode(Node):
 
     def carry_out(self, t_ns, kind, a):
         """A scheduled fault at its simulated time: told to the launcher, which kills or starts the
-        agent's process; recorded (metrics.json membership)."""
+        agent's process; recorded (metrics.json membership). A topology change is asked for here."""
+        if kind == "graph":
+            self.ask_topology(self.scn.topology_changes[a], a)
+            return
         self.swarm.fault(t_ns, kind, a)
         self.get_logger().info(f"simulator: fault schedule: {kind} agent {a} at t = {t_ns / NS:.3f} s")
         if self.fault_fd is not None:
@@ -468,6 +500,42 @@ class SimNode(Node):
                 os.write(self.fault_fd, f"{kind} {a} {t_ns}\n".encode())
             except OSError as exc:
                 self.get_logger().error(f"simulator: cannot tell the launcher to {kind} agent {a}: {exc}")
+
+    def ask_topology(self, graph, source):
+        """Judge a topology change now (blf_core.asynchronous.SwarmLog.ask_topology, with the plant's
+        true errors); announce an accepted one to the agents. Returns the reason of a refusal, or ''."""
+        version, at = self.swarm.ask_topology(self.t_ns, graph, source, self.plant.x)
+        if version is None:
+            self.get_logger().warning(f"simulator: topology change {source} at t = {self.t_ns / NS:.3f} s refused: {at}")
+            return at
+        payload = mb.topology_payload(graph, version, at, source)
+        self.pub_topology.publish(String(data=ri.tag(self.run.run_id, json.dumps(payload))))
+        self.topologies_published += 1
+        self.get_logger().info(f"simulator: topology change {source} accepted at t = {self.t_ns / NS:.3f} s: version "
+                               f"{version} from t = {at / NS:.3f} s, edges {graph.to_dict()['edges']}")
+        return ""
+
+    def on_set_parameters(self, params):
+        """``topology_file`` set on the running swarm: a topology change, judged now."""
+        from rcl_interfaces.msg import SetParametersResult
+        for p in params:
+            if p.name != "topology_file":
+                continue
+            if not self.realtime:
+                return SetParametersResult(successful=False, reason="topology_file: the lockstep runs on a fixed "
+                                           "graph; a run-time change needs timing.mode realtime")
+            if not isinstance(p.value, str) or not p.value:
+                return SetParametersResult(successful=False, reason="topology_file: expected the path of a topology YAML")
+            if not self.lockstep.started or self.done:
+                return SetParametersResult(successful=False, reason="topology_file: the run is not running")
+            try:
+                g = self.scn.change_topology(p.value, os.getcwd(), where="topology_file")
+            except ConfigError as exc:
+                return SetParametersResult(successful=False, reason=str(exc))
+            why = self.ask_topology(g, p.value)
+            if why:
+                return SetParametersResult(successful=False, reason=f"topology_file {p.value}: refused: {why}")
+        return SetParametersResult(successful=True)
 
     def rt_control(self, a, tick_ns, v, sat):
         """An agent's control arrives: held from the next physics step on, and its tick logged."""

@@ -1,0 +1,72 @@
+"""``blf-topology``: ask a running real-time swarm to change its graph.
+
+    blf-topology config/topology_ring4_chord.yaml          # the simulator /blf_sim of this domain
+    blf-topology ring.yaml --node /swarm/blf_sim --timeout 20
+
+It sets the simulator's parameter ``topology_file`` to the file's absolute path, as
+``ros2 param set /blf_sim topology_file FILE`` does on a full ROS 2 install; the
+simulator judges the change (connected over the members, inside the a_e barriers:
+blf_core.membership.judge_change), records it, and announces an accepted one to the
+agents, which take it ``timing.switch_after`` later.
+
+Exit codes: 0 accepted; 1 refused (the reason is printed), or no simulator answered
+within ``--timeout`` s; 2 bad usage (no such file).
+"""
+import argparse
+import os
+import sys
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(prog="blf-topology", description="Ask the running real-time swarm to take the "
+                                 "topology of FILE (exit 0 accepted, 1 refused or no simulator, 2 bad usage).")
+    ap.add_argument("file", metavar="FILE", help="a topology YAML (as topology: takes, e.g. config/topology_ring4.yaml)")
+    ap.add_argument("--node", default="/blf_sim", help="the simulator node (default /blf_sim)")
+    ap.add_argument("--timeout", type=float, default=10.0, help="s to wait for the simulator's answer (default 10)")
+    args = ap.parse_args(argv)
+    path = os.path.abspath(args.file)
+    if not os.path.isfile(path):
+        print(f"blf-topology: error: no such file: {args.file}", file=sys.stderr)
+        return 2
+    if not args.timeout > 0:
+        print(f"blf-topology: error: --timeout: expected a positive number of s, got {args.timeout}", file=sys.stderr)
+        return 2
+    import rclpy
+    from rcl_interfaces.srv import SetParameters
+    from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter import Parameter
+
+    rclpy.init(args=[sys.argv[0]])
+    node = rclpy.create_node("blf_topology")
+    ex = SingleThreadedExecutor()
+    ex.add_node(node)
+    try:
+        service = args.node.rstrip("/") + "/set_parameters"
+        client = node.create_client(SetParameters, service)
+        if not client.wait_for_service(timeout_sec=args.timeout):
+            print(f"blf-topology: no simulator answers on {service} within {args.timeout:g} s (is a real-time run "
+                  "going in this ROS_DOMAIN_ID?)", file=sys.stderr)
+            return 1
+        req = SetParameters.Request()
+        req.parameters = [Parameter("topology_file", value=path).to_parameter_msg()]
+        future = client.call_async(req)
+        ex.spin_until_future_complete(future, timeout_sec=args.timeout)
+        if not future.done():
+            print(f"blf-topology: {service} did not answer within {args.timeout:g} s", file=sys.stderr)
+            return 1
+        result = future.result().results[0]
+        if result.successful:
+            print(f"blf-topology: accepted: {path}")
+            return 0
+        print(f"blf-topology: refused: {result.reason}")
+        return 1
+    except KeyboardInterrupt:
+        return 1
+    finally:
+        ex.shutdown()
+        node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
