@@ -519,9 +519,6 @@ def test_killing_the_middle_of_a_path_leaves_two_one_agent_swarms(split):
     assert mo["steady_state_error_m"]["2"] is None
 
 
-@pytest.mark.xfail(strict=True, reason="BUG asynchronous.py SwarmLog.member_metrics: compares each agent's "
-                                       "estimates with the record's ab1.. columns, which truth_of_views fills "
-                                       "with the smallest margin over all components, not the agent's own")
 def test_members_estimate_error_is_against_the_agents_own_component(tmp_path):
     """member_metrics documents 'the distributed estimates against the true margins of the agent's
     component'. Path split at 5 s, the steady window (6.4 s of 12 s) covering the transient after

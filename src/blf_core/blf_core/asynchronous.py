@@ -586,6 +586,7 @@ class SwarmLog:
         self.initial = mb.initial_members(scn.timing.faults, scn.graph)
         self.mem = mb.Membership(scn.graph, self.initial)
         self.views = self.mem.views()              # the components of the members, as the plant sees them
+        self.segments = [(-np.inf, self.mem.topology, self._components())]   # (from t s, topology, components)
         self.changes = []                          # (t s, members, components)
         self.faults = []                           # (t s, kind, agent)
         self.refusals = []
@@ -628,19 +629,24 @@ class SwarmLog:
         self.accepted = [c for c in self.accepted if c[0] > t_ns]
         for at_ns, g, v in due:
             self.mem.set_topology(g, v)
-        self.views = self.mem.views()
-        self.changes.append((t_ns / NS, self.mem.members(), [list(v.members) for v in self.views],
-                             [int(e) for e in self.mem.epochs]))
+        self._changed(t_ns)
         return True
 
     def merge(self, t_ns, epochs):
         """Merge the epochs a control carried; returns whether the members changed (then recorded)."""
         if not self.mem.merge(epochs):
             return False
-        self.views = self.mem.views()
-        self.changes.append((t_ns / NS, self.mem.members(), [list(v.members) for v in self.views],
-                             [int(e) for e in self.mem.epochs]))
+        self._changed(t_ns)
         return True
+
+    def _components(self):
+        return [list(v.members) for v in self.views]
+
+    def _changed(self, t_ns):
+        """The members or the topology changed at *t_ns*: new views, recorded."""
+        self.views = self.mem.views()
+        self.changes.append((t_ns / NS, self.mem.members(), self._components(), [int(e) for e in self.mem.epochs]))
+        self.segments.append((t_ns / NS, self.mem.topology, self._components()))
 
     def fault(self, t_ns, kind, agent):
         self.faults.append((t_ns / NS, kind, agent))
@@ -692,14 +698,41 @@ class SwarmLog:
             m = mask[:, i]
             out["rmse_m"][str(a)] = float(np.sqrt(np.mean(e[m] ** 2))) if m.any() else None
             out["steady_state_error_m"][str(a)] = float(np.mean(e[m & win])) if (m & win).any() else None
-            sel = m & win
-            if sel.any():
-                out["estimate_error"][str(a)] = {
-                    k: float(np.max(np.abs(data[sel, c[f"{k}_est_{a}"]] - data[sel, c[k]])))
-                    for k in ("ab1", "ae1", "ab3", "ae3")}
+        out["estimate_error"] = self._own_estimate_errors(c, data, win)
         vals = [v for v in out["rmse_m"].values() if v is not None]
         out["rmse_mean_m"] = float(np.mean(vals)) if vals else None
         return out
+
+    def _own_estimate_errors(self, c, data, win):
+        """Each agent's largest |estimate - true margin of its own component| (m^2) over the rows of
+        *win* it was a member in: the true margins of eqs. (23), (34) recomputed from the record's
+        positions per component and topology in force (the record's ab1.. columns hold the smallest
+        over the components)."""
+        g = self.scn.gains
+        t = data[:, c["t"]]
+        ends = [s[0] for s in self.segments[1:]] + [np.inf]
+        worst = {}
+        for (t0, topo, comps), t1 in zip(self.segments, ends):
+            rows = win & (t >= t0) & (t < t1)
+            if not rows.any():
+                continue
+            for comp in comps:
+                E1 = np.stack([data[rows, c[f"z_{a}"]] - data[rows, c[f"zd_{a}"]] for a in comp], 1)
+                E3 = [np.stack([data[rows, c[f"{v}_{a}"]] - data[rows, c[f"{v}d_{a}"]] for a in comp], 1)
+                      for v in "xy"]
+                idx = [topo.index(a) for a in comp]
+                sub = topo.adjacency[np.ix_(idx, idx)]
+                lap = np.diag(sub.sum(axis=1)) - sub
+                true = {"ab1": g.kb1 ** 2 - np.sum(E1 ** 2, 1),
+                        "ae1": g.ke1 ** 2 - np.einsum("ti,ij,tj->t", E1, lap, E1),
+                        "ab3": g.kb3 ** 2 - sum(np.sum(E ** 2, 1) for E in E3),
+                        "ae3": g.ke3 ** 2 - sum(np.einsum("ti,ij,tj->t", E, lap, E) for E in E3)}
+                for a in comp:
+                    w = worst.setdefault(str(a), {})
+                    for k, v in true.items():
+                        err = float(np.max(np.abs(data[rows, c[f"{k}_est_{a}"]] - v)))
+                        w[k] = max(w.get(k, 0.0), err)
+        return {a: worst[a] for a in sorted(worst, key=int)}
 
     def summary(self, cols=None, data=None):
         """{} when nothing happened; else the faults with their detection, the changes, per agent
