@@ -47,6 +47,7 @@ ROSDEP_KEYS = {
 # requirements/tools.txt (how an install on a system ROS 2 gets it)
 NO_ROSDEP_KEY = {
     "mcap": "mcap",
+    "optuna": "optuna",
 }
 # ROS 2 Jazzy packages (ros/rosdistro jazzy/distribution.yaml) that the wheel
 # environment (requirements/lock.txt) does not install, so not in its ament index

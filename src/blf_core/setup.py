@@ -23,6 +23,7 @@ setup(
             "blf-report = blf_core.report:main",
             "blf-compare = blf_core.compare:main",
             "blf-robustness = blf_core.robustness:main",
+            "blf-tune = blf_core.tune:main",
         ],
     },
 )

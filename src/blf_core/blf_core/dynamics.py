@@ -53,6 +53,22 @@ class ParamArrays:
         return len(self.params)
 
 
+def rotor_thrusts(u, kf, kd, arm):
+    """The four rotor thrusts f_i = kf w_i^2, N, shape (T, 4), that give the inputs u (T, 4)
+    [u1, tau_phi, tau_theta, tau_psi] through the mixer of :func:`relative_rotor_speed` (one
+    agent's kf, kd, arm), not clipped: a negative one is an input no rotor set can make. With
+    kf or kd = 0 (no mixer) the yaw torque's split is unknown and taken as none.
+
+        f1 + f3 - f2 - f4 = tau_psi kf / kd,   f3 - f1 = tau_theta / l,   f4 - f2 = tau_phi / l
+    """
+    u = np.atleast_2d(np.asarray(u, dtype=float))
+    u1, tp, tt, ty = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
+    yaw = ty * (kf / kd) if kf > 0 and kd > 0 else np.zeros_like(ty)
+    f13, f24 = 0.5 * (u1 + yaw), 0.5 * (u1 - yaw)
+    return np.stack([0.5 * (f13 - tt / arm), 0.5 * (f24 - tp / arm), 0.5 * (f13 + tt / arm),
+                     0.5 * (f24 + tp / arm)], axis=1)
+
+
 def relative_rotor_speed(u, pa):
     """Omega_r = w1 - w2 + w3 - w4 (eq. 6) from the inputs, rad/s, shape (N,).
 

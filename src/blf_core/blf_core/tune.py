@@ -1,0 +1,559 @@
+"""``blf-tune SCENARIO --out DIR``: constrained search for gains with Optuna.
+
+Each trial draws gains (by default k1..k6 log-uniform and kb5 uniform up to the
+scenario's tilt limit ``gains.max_tilt``; ``--range NAME=LO:HI[:log]`` adds or replaces
+one), runs the scenario on the offline engine (:func:`blf_core.engine.run`, its own
+timing section: the lockstep unless it says otherwise) and scores it.
+
+Objectives (all minimised; ``--objectives`` picks them, in this order of priority):
+
+==============  ===========================================================================
+``settling``    settling time (|e| < ``metrics.settling_tolerance``) of the slowest agent, s;
+                a run that does not settle scores horizon * (1 + steady-state error /
+                tolerance), so that less unsettled is better
+``effort``      torque effort: the integral of tau_phi^2 + tau_theta^2 + tau_psi^2 over the
+                run, mean over the agents, N^2 m^2 s (the thrust is mostly the weight)
+``peak``        the largest torque norm of any agent, N m
+==============  ===========================================================================
+
+Constraints (each must be <= 0; Optuna's samplers prefer feasible trials):
+
+1. ``t0``: the blf-check conditions at t = 0: the largest (value - bound) / bound; a
+   trial that fails it is not run;
+2. ``completed``: 0 if the run reached its horizon (no barrier crossed, no fault), else 1;
+3. ``safety``: ``--safety`` minus the smallest margin over the run as a fraction of its
+   barrier (a_b1 / kb1^2, a_e1 / ke1^2, a_b3 / kb3^2, a_e3 / ke3^2, a_b5 / kb5^2; true
+   and, distributed, estimated);
+4. ``rotors``: every rotor thrust, from the inputs through the mixer
+   (:func:`blf_core.dynamics.rotor_thrusts`), within [0, ``--max-rotor-thrust``] (default
+   twice the hover thrust m g / 4): the larger of max f / f_max - 1 and -min f / f_max.
+
+The study lives in ``--storage`` (default ``sqlite:///DIR/study.db``): running the same
+command again resumes it until it holds ``--trials`` trials, and several machines join
+one study by giving the same database URL (Optuna's own distributed mode). ``--workers``
+processes on this machine share the storage the same way.
+
+Output files in DIR: ``trials.csv`` (every trial: parameters, objectives, constraints,
+metrics), ``best.yaml`` (the scenario with the best feasible trial's gains, each changed
+value commented; lexicographic on the objectives), ``pareto.png`` (the objectives of
+every trial, the feasible Pareto front marked), ``summary.json``.
+
+Exit codes: 0 the study ran (infeasible trials are results; no feasible one: no
+best.yaml, said so); 1 interrupted (what finished is kept in the storage and the files);
+2 bad input.
+"""
+import argparse
+import csv
+import json
+import math
+import multiprocessing as mp
+import os
+import pathlib
+import shutil
+import signal
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+from .errors import BlfError
+
+EXIT_USAGE = 2
+OBJECTIVES = ("settling", "effort", "peak")
+CONSTRAINTS = ("t0", "completed", "safety", "rotors")
+DEFAULT_SPACE = {"k1": (1e-6, 1.0, True), "k2": (0.1, 100.0, True), "k3": (1e-6, 1.0, True),
+                 "k4": (0.1, 100.0, True), "k5": (0.1, 100.0, True), "k6": (0.1, 100.0, True)}
+"""name -> (low, high, log) of the gains searched by default; kb5 is added up to max_tilt."""
+KB5_LOW = 0.05
+"""rad: the lower end of kb5's default range."""
+try:
+    from optuna.trial import TrialState
+    FINISHED = (TrialState.COMPLETE, TrialState.FAIL, TrialState.PRUNED)
+except ImportError:                     # optuna is needed only to run a study
+    FINISHED = None
+MARGINS = (("ab1", "kb1"), ("ae1", "ke1"), ("ab3", "kb3"), ("ae3", "ke3"), ("ab5", "kb5"))
+
+
+# ------------------------------------------------------------------ the search space
+def parse_range(text, names):
+    """``NAME=LO:HI`` or ``NAME=LO:HI:log`` -> (name, (lo, hi, log)); ConfigError naming the problem."""
+    name, eq, rest = text.partition("=")
+    name = name.strip()
+    if not eq or name not in names:
+        raise BlfError(f"--range {text!r}: expected NAME=LO:HI[:log] with NAME one of {', '.join(names)}")
+    parts = rest.split(":")
+    if len(parts) not in (2, 3) or (len(parts) == 3 and parts[2] != "log"):
+        raise BlfError(f"--range {text!r}: expected NAME=LO:HI or NAME=LO:HI:log")
+    try:
+        lo, hi = float(parts[0]), float(parts[1])
+    except ValueError:
+        raise BlfError(f"--range {text!r}: LO and HI must be numbers") from None
+    log = len(parts) == 3
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo < hi):
+        raise BlfError(f"--range {text!r}: needs 0 < LO < HI (gains and barriers are positive)")
+    return name, (lo, hi, log)
+
+
+def search_space(gains, ranges):
+    """The default space for *gains* (config.Gains), with the ``--range`` entries applied."""
+    from .config import GAIN_NAMES
+    space = dict(DEFAULT_SPACE)
+    if gains.max_tilt > KB5_LOW:
+        space["kb5"] = (KB5_LOW, float(gains.max_tilt), False)
+    for text in ranges:
+        name, r = parse_range(text, [n for n in GAIN_NAMES if n != "max_tilt"])
+        if name == "kb5" and r[1] > gains.max_tilt:
+            raise BlfError(f"--range {text!r}: kb5 above the tilt limit gains.max_tilt = {gains.max_tilt} rad")
+        space[name] = r
+    return space
+
+
+# ------------------------------------------------------------------ one trial
+def score(scn, m, out_dir, safety, max_rotor):
+    """(objectives dict, constraints dict, metrics dict) of a finished run with metrics *m*
+    and record in *out_dir* (module docstring)."""
+    from .dynamics import rotor_thrusts
+    g = scn.gains
+    tol = scn.metrics["settling_tolerance"]
+    settle = (m.get("settling_time_s") or {}).get("max")
+    steady = (m.get("steady_state_error_m") or {}).get("mean")
+    if settle is None or not m["completed"]:
+        sse = steady if isinstance(steady, (int, float)) and math.isfinite(steady) else 10 * tol
+        settle_obj = scn.horizon * (1.0 + min(sse / tol, 10.0))
+    else:
+        settle_obj = float(settle)
+    ctl = m.get("controls") or {}
+    effort = float(sum((ctl.get(k) or {}).get("effort", {}).get("mean", 0.0) or 0.0
+                       for k in ("tau_phi", "tau_theta", "tau_psi")))
+    peak = max((v for v in ((m.get("torque_norm_N_m") or {}).get("peak") or {}).get("per_agent", {}).values()
+                if v is not None), default=math.nan)
+    mins = m.get("min_barrier_margin") or {}
+    fractions = [mins[k] / getattr(g, b) ** 2 for k, b in MARGINS if mins.get(k) is not None]
+    fractions += [mins[k + "_est"] / getattr(g, b) ** 2 for k, b in MARGINS if mins.get(k + "_est") is not None]
+    min_frac = min(fractions) if fractions else -1.0
+    d = np.genfromtxt(pathlib.Path(out_dir) / "timeseries.csv", delimiter=",", names=True)
+    d = np.atleast_1d(d)
+    from .dynamics import ParamArrays
+    pa = ParamArrays(scn.params)
+    fmax, fmin = -math.inf, math.inf
+    for i, a in enumerate(scn.graph.agent_ids):
+        u = np.stack([d[f"{c}_{a}"] for c in ("u1", "tau_phi", "tau_theta", "tau_psi")], 1)
+        f = rotor_thrusts(u, pa.kf[i], pa.kd[i], pa.arm[i])
+        fmax, fmin = max(fmax, float(np.max(f))), min(fmin, float(np.min(f)))
+    objectives = {"settling": settle_obj, "effort": effort, "peak": float(peak)}
+    constraints = {"t0": 0.0, "completed": 0.0 if m["completed"] else 1.0, "safety": safety - min_frac,
+                   "rotors": max(fmax / max_rotor - 1.0, -fmin / max_rotor)}
+    metrics = {"completed": bool(m["completed"]), "stop_reason": m.get("stop_reason") or "",
+               "settling_s": settle if settle is not None else math.nan,
+               "steady_state_m": steady if steady is not None else math.nan,
+               "rmse_m": (m.get("rmse_position_m") or {}).get("mean", math.nan),
+               "min_margin_fraction": min_frac, "rotor_max_N": fmax, "rotor_min_N": fmin}
+    return objectives, constraints, metrics
+
+
+def t0_violation(conds):
+    """The largest (value - bound) / bound of the t = 0 conditions: < 0 when all hold; 1 when one
+    could not be evaluated (e.g. the step-0 thrust is not positive)."""
+    from .checker import first_failure
+    v = [(c.value - c.bound) / c.bound if c.bound else c.value - c.bound for c in conds]
+    finite = [x for x in v if math.isfinite(x)]
+    worst = max(finite) if finite else 1.0
+    if first_failure(conds):
+        return max(worst, 1.0 if len(finite) < len(v) else 1e-9)
+    return min(worst, -1e-12)
+
+
+class Objective:
+    """The trial function of one study (picklable: the worker processes build their own)."""
+
+    def __init__(self, settings):
+        self.s = settings
+
+    def __call__(self, trial):
+        from . import checker
+        from .config import load_scenario
+        from .engine import run
+        s = self.s
+        gains = {name: trial.suggest_float(name, lo, hi, log=log) for name, (lo, hi, log) in s["space"].items()}
+        sets = list(s["sets"]) + [f"gains.{k}={v!r}" for k, v in gains.items()]
+        scn = load_scenario(s["scenario"], sets)
+        viol = t0_violation(checker.check(scn))
+        worst = {"settling": scn.horizon * 11.0, "effort": math.inf, "peak": math.inf}
+        if viol >= 0:
+            cons = {"t0": viol + 1e-9, "completed": 1.0, "safety": 1.0, "rotors": 1.0}
+            metrics = {"completed": False, "stop_reason": "t = 0 barrier check failed"}
+            return self._finish(trial, worst, cons, metrics)
+        d = tempfile.mkdtemp(prefix=f"trial{trial.number}-", dir=s["scratch"])
+        try:
+            m = run(scn, d, progress=False, log=lambda _line: None)
+            obj, cons, metrics = score(scn, m, d, s["safety"], s["max_rotor"])
+        finally:
+            shutil.rmtree(d, ignore_errors=True)
+        cons["t0"] = viol
+        obj = {k: (v if math.isfinite(v) else worst[k]) for k, v in obj.items()}
+        return self._finish(trial, obj, cons, metrics)
+
+    def _finish(self, trial, obj, cons, metrics):
+        for k in CONSTRAINTS:
+            trial.set_constraint(k, float(cons[k]))
+        trial.set_user_attr("objectives", {k: float(v) for k, v in obj.items()})
+        trial.set_user_attr("metrics", {k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool)
+                                            else v) for k, v in metrics.items()})
+        vals = [min(float(obj[k]), 1e300) for k in self.s["objectives"]]
+        return vals[0] if len(vals) == 1 else vals
+
+
+def constraints_of(trial):
+    """The trial's constraint values in the order of CONSTRAINTS (<= 0 feasible; a trial that
+    failed has none: all 1)."""
+    c = trial.constraints or {}
+    return [float(c.get(k, 1.0)) for k in CONSTRAINTS]
+
+
+# ------------------------------------------------------------------ the study
+def make_sampler(kind, seed):
+    """The sampler; both take the trials' constraints (Trial.set_constraint) into account."""
+    import warnings
+    import optuna
+    if kind == "nsga2":
+        return optuna.samplers.NSGAIISampler(seed=seed)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        return optuna.samplers.TPESampler(seed=seed, multivariate=True)
+
+
+def open_study(settings, create):
+    import warnings
+    import optuna
+    # heartbeats: a trial whose process died (Ctrl-C, a lost machine) is marked failed by the next
+    # worker that starts, instead of staying "running" for ever
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
+        storage = optuna.storages.RDBStorage(settings["storage"], heartbeat_interval=5, grace_period=30,
+                                             engine_kwargs={"connect_args": {"timeout": 60}}
+                                             if settings["storage"].startswith("sqlite") else {})
+    kw = dict(study_name=settings["study"], storage=storage,
+              sampler=make_sampler(settings["sampler"], settings["seed"]))
+    if not create:
+        return optuna.load_study(**kw)
+    return optuna.create_study(directions=["minimize"] * len(settings["objectives"]), load_if_exists=True, **kw)
+
+
+def worker(settings, n_trials, share, wid):
+    """One process of the study: *share* trials at most, and none once the study holds
+    *n_trials* (over every worker and machine)."""
+    import optuna
+    from optuna.study import MaxTrialsCallback
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    s = dict(settings)
+    s["seed"] = None if settings["seed"] is None else settings["seed"] + wid
+    study = open_study(s, create=False)
+    study.optimize(Objective(s), n_trials=share, callbacks=[MaxTrialsCallback(n_trials, states=FINISHED)],
+                   catch=(BlfError,))
+
+
+def finished(study):
+    """Trials of *study* that ended (complete or failed): what --trials counts."""
+    return study.get_trials(deepcopy=False, states=FINISHED)
+
+
+def feasible(t):
+    return t.state.name == "COMPLETE" and all(c <= 0 for c in constraints_of(t))
+
+
+def best_trial(trials, objectives):
+    """The feasible trial best in the objectives taken in order (lexicographic), or None."""
+    ok = [t for t in trials if feasible(t)]
+    return min(ok, key=lambda t: [t.user_attrs["objectives"][k] for k in objectives]) if ok else None
+
+
+def pareto_front(trials, objectives):
+    """The feasible trials no other feasible trial dominates in *objectives*."""
+    ok = [t for t in trials if feasible(t)]
+    vals = {t.number: [t.user_attrs["objectives"][k] for k in objectives] for t in ok}
+
+    def dominated(a):
+        return any(all(x <= y for x, y in zip(vals[b], vals[a])) and vals[b] != vals[a] for b in vals if b != a)
+    return [t for t in ok if not dominated(t.number)]
+
+
+# ------------------------------------------------------------------ outputs
+def write_trials(path, trials, space):
+    cols = (["number", "state", "feasible"] + list(space) + [f"obj_{k}" for k in OBJECTIVES]
+            + [f"c_{k}" for k in CONSTRAINTS]
+            + ["completed", "settling_s", "steady_state_m", "rmse_m", "min_margin_fraction", "rotor_max_N",
+               "rotor_min_N", "stop_reason"])
+    with open(path, "w", newline="") as f:
+        w = csv.writer(f)
+        w.writerow(cols)
+        for t in trials:
+            obj, met = t.user_attrs.get("objectives", {}), t.user_attrs.get("metrics", {})
+            w.writerow([t.number, t.state.name, feasible(t)] + [t.params.get(k, "") for k in space]
+                       + [obj.get(k, "") for k in OBJECTIVES] + list(constraints_of(t))
+                       + [met.get(k, "") for k in cols[-8:]])
+
+
+def write_best(path, settings, trial, command):
+    """The scenario YAML with the trial's gains, each changed value commented (and the topology
+    file made absolute, so that the file runs from anywhere)."""
+    import yaml
+    from .config import apply_overrides, read_yaml
+    src = pathlib.Path(settings["scenario"]).resolve()
+    raw = apply_overrides(read_yaml(src, "scenario"), settings["sets"])
+    if isinstance(raw.get("topology"), str) and not pathlib.Path(raw["topology"]).is_absolute():
+        raw["topology"] = str(src.parent / raw["topology"])
+    old = dict(raw.pop("gains", None) or {})
+    gains = dict(old)
+    for k, v in trial.params.items():
+        gains[k] = float(f"{v:.6g}")
+    lines = yaml.safe_dump(raw, sort_keys=False, default_flow_style=None).splitlines() + ["gains:"]
+    for k, v in gains.items():
+        ln = f"  {k}: {yaml.safe_dump(v, default_flow_style=True).strip().removesuffix('...').strip()}"
+        if k in trial.params:
+            ln += f"  # blf-tune trial {trial.number}; was {old.get(k, 'unset')}"
+        lines.append(ln)
+    obj = trial.user_attrs["objectives"]
+    met = trial.user_attrs["metrics"]
+    head = [f"# Tuned by blf-tune: {command}",
+            f"# trial {trial.number}: settling time {met.get('settling_s'):.4g} s (nan: not settled), steady-state error "
+            f"{met.get('steady_state_m'):.4g} m, torque effort {obj['effort']:.4g} N^2 m^2 s, peak torque "
+            f"{obj['peak']:.4g} N m, smallest margin {met.get('min_margin_fraction'):.3g} of its barrier",
+            f"# from {src}"]
+    path.write_text("\n".join(head + lines) + "\n")
+
+
+def pareto_figure(path, trials, objectives, title):
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    done = [t for t in trials if t.state.name == "COMPLETE" and "objectives" in t.user_attrs]
+    if not done:
+        return False
+    x_key = objectives[0]
+    y_key = objectives[1] if len(objectives) > 1 else ("effort" if x_key != "effort" else "settling")
+    front = {t.number for t in pareto_front(done, objectives)}
+    fig, ax = plt.subplots(figsize=(7, 5))
+    for group, style in (("infeasible", dict(c="0.7", marker="x", s=18)),
+                         ("feasible", dict(c="tab:blue", marker="o", s=18)),
+                         ("Pareto front", dict(c="tab:red", marker="o", s=40))):
+        sel = [t for t in done if (not feasible(t) if group == "infeasible"
+                                   else (t.number in front) == (group == "Pareto front") and feasible(t))]
+        if sel:
+            ax.scatter([t.user_attrs["objectives"][x_key] for t in sel],
+                       [t.user_attrs["objectives"][y_key] for t in sel], label=f"{group} ({len(sel)})", **style)
+    ax.set_xlabel({"settling": "settling time, s", "effort": "torque effort, N^2 m^2 s",
+                   "peak": "peak torque, N m"}[x_key])
+    ax.set_ylabel({"settling": "settling time, s", "effort": "torque effort, N^2 m^2 s",
+                   "peak": "peak torque, N m"}[y_key])
+    ax.set_yscale("log")
+    ax.set_title(title)
+    ax.legend()
+    ax.grid(True, alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return True
+
+
+# ------------------------------------------------------------------ command line
+def _parser():
+    ap = argparse.ArgumentParser(
+        prog="blf-tune",
+        description="Search the gains of a scenario with Optuna under the barrier constraints: every trial runs "
+                    "the scenario offline, and the study (resumable, shareable through a database URL) writes "
+                    "trials.csv, best.yaml, pareto.png and summary.json into the output directory.",
+        epilog="Exit codes: 0 the study ran; 1 interrupted (finished trials are kept); 2 bad input.")
+    ap.add_argument("scenario", help="scenario YAML file (see config/)")
+    ap.add_argument("--out", required=True, metavar="DIR", help="output directory: new, empty, or an earlier "
+                                                                  "study's (it is resumed)")
+    ap.add_argument("--trials", default="50", metavar="N", help="trials the study holds when done (default 50)")
+    ap.add_argument("--workers", default="1", metavar="N", help="worker processes on this machine (default 1)")
+    ap.add_argument("--objectives", default=",".join(OBJECTIVES), metavar="LIST",
+                    help=f"comma-separated, in order of priority, from {', '.join(OBJECTIVES)} (default all)")
+    ap.add_argument("--sampler", choices=["tpe", "nsga2"], default="tpe",
+                    help="Optuna sampler: tpe (default; multivariate, constraint-aware) or nsga2 (multi-objective)")
+    ap.add_argument("--range", action="append", default=[], metavar="NAME=LO:HI[:log]",
+                    help="search gain NAME uniformly (or log-uniformly) in [LO, HI]; repeatable; default k1..k6 "
+                         f"log-uniform and kb5 in [{KB5_LOW}, max_tilt]")
+    ap.add_argument("--safety", default="0.05", metavar="F",
+                    help="smallest allowed margin over the run as a fraction of its barrier, in [0, 1) (default 0.05)")
+    ap.add_argument("--max-rotor-thrust", metavar="N", help="per-rotor thrust limit, N (default twice hover, "
+                                                              "m g / 2, of the heaviest agent)")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a scenario entry for every trial (repeatable), e.g. --set horizon=20")
+    ap.add_argument("--horizon", metavar="S", help="simulated seconds per trial (shortcut for --set horizon=S)")
+    ap.add_argument("--storage", metavar="URL", help="Optuna storage URL (default sqlite:///DIR/study.db); the same "
+                                                      "URL on several machines runs one study")
+    ap.add_argument("--study", metavar="NAME", help="study name in the storage (default: the scenario's name)")
+    ap.add_argument("--seed", default=None, metavar="N", help="sampler seed (worker k uses N + k)")
+    ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    return ap
+
+
+def _positive_int(text, option, minimum=1):
+    try:
+        v = int(text)
+    except (TypeError, ValueError):
+        raise BlfError(f"{option}: expected an integer, got {text!r}") from None
+    if v < minimum:
+        raise BlfError(f"{option}: {v} is less than {minimum}")
+    return v
+
+
+def _settings(args):
+    from .config import load_scenario
+    from .params import G
+    sets = list(args.set)
+    if args.horizon is not None:
+        try:
+            h = float(args.horizon)
+        except ValueError:
+            raise BlfError(f"--horizon: {args.horizon!r} is not a number of seconds") from None
+        if not (math.isfinite(h) and h > 0):
+            raise BlfError(f"--horizon: {args.horizon} s must be > 0")
+        sets.append(f"horizon={h!r}")
+    scn = load_scenario(args.scenario, sets)
+    objectives = [o.strip() for o in args.objectives.split(",") if o.strip()]
+    bad = [o for o in objectives if o not in OBJECTIVES] or (len(set(objectives)) != len(objectives) and ["twice"])
+    if not objectives or bad:
+        raise BlfError(f"--objectives {args.objectives!r}: a comma-separated list of distinct names from "
+                       f"{', '.join(OBJECTIVES)}")
+    try:
+        safety = float(args.safety)
+    except ValueError:
+        raise BlfError(f"--safety: {args.safety!r} is not a number") from None
+    if not 0 <= safety < 1:
+        raise BlfError(f"--safety: {safety} is not in [0, 1)")
+    hover = max(p.mass for p in scn.params) * G / 4
+    if args.max_rotor_thrust is None:
+        max_rotor = 2 * hover
+    else:
+        try:
+            max_rotor = float(args.max_rotor_thrust)
+        except ValueError:
+            raise BlfError(f"--max-rotor-thrust: {args.max_rotor_thrust!r} is not a number of N") from None
+        if not max_rotor > hover:
+            raise BlfError(f"--max-rotor-thrust: {max_rotor} N does not hold the hover thrust {hover:.4g} N per rotor")
+    seed = None if args.seed is None else _positive_int(args.seed, "--seed", 0)
+    out = pathlib.Path(args.out)
+    if not args.out.strip():
+        raise BlfError("--out: an empty path (give a directory)")
+    if out.exists() and not out.is_dir():
+        raise BlfError(f"--out {out}: exists and is not a directory")
+    if args.storage is None and out.is_dir() and any(out.iterdir()) and not (out / "study.db").exists():
+        raise BlfError(f"--out {out}: not empty and holds no study.db (give a new or empty directory, or an earlier "
+                       "study's)")
+    return scn, {"scenario": str(pathlib.Path(args.scenario).resolve()), "sets": sets,
+                 "space": search_space(scn.gains, args.range), "objectives": objectives, "safety": safety,
+                 "max_rotor": max_rotor, "sampler": args.sampler, "seed": seed,
+                 "storage": args.storage or f"sqlite:///{(out / 'study.db').resolve()}",
+                 "study": args.study or scn.name}
+
+
+def _check_resume(study, settings):
+    """A study resumed must search the same problem."""
+    same = ("scenario", "sets", "space", "objectives", "safety", "max_rotor")
+    held = study.user_attrs.get("settings")
+    mine = json.loads(json.dumps({k: settings[k] for k in same}))
+    if held is None:
+        study.set_user_attr("settings", mine)
+        return
+    diff = [k for k in same if held.get(k) != mine[k]]
+    if diff:
+        raise BlfError(f"study {settings['study']!r} in {settings['storage']} was started with other "
+                       f"{', '.join(diff)}: {', '.join(f'{k} = {held.get(k)!r}' for k in diff)} (give another --study "
+                       "or --out)")
+
+
+def main(argv=None):
+    """``blf-tune``: validate, run the study, write the outputs; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else argv
+    args = _parser().parse_args(argv)
+    prog = "blf-tune"
+    try:
+        n_trials = _positive_int(args.trials, "--trials")
+        workers = _positive_int(args.workers, "--workers")
+        scn, settings = _settings(args)
+        out = pathlib.Path(args.out)
+        out.mkdir(parents=True, exist_ok=True)
+        import optuna
+        optuna.logging.set_verbosity(optuna.logging.WARNING)
+        try:
+            study = open_study(settings, create=True)
+        except Exception as exc:        # noqa: BLE001 (a bad URL, an unreachable database, other directions)
+            raise BlfError(f"study {settings['study']!r} in {settings['storage']}: "
+                           f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+        _check_resume(study, settings)
+    except BlfError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    scratch = tempfile.mkdtemp(prefix="blf-tune-")
+    settings["scratch"] = scratch
+    from tqdm import tqdm
+    have = len(finished(study))
+    bar = tqdm(total=n_trials, initial=min(have, n_trials), unit="trial", desc=f"{scn.name} tune", file=sys.stderr,
+               disable=args.no_progress, dynamic_ncols=True)
+    from .cli import _sigterm_as_interrupt
+    interrupted, t0 = False, time.perf_counter()
+    procs = []
+    try:
+        with _sigterm_as_interrupt():
+            ctx = mp.get_context("spawn")
+            todo = max(0, n_trials - have)
+            shares = [todo // workers + (1 if k < todo % workers else 0) for k in range(workers)]
+            procs = [ctx.Process(target=worker, args=(settings, n_trials, shares[k], k), daemon=True)
+                     for k in range(workers) if shares[k]]
+            for p in procs:
+                p.start()
+            while any(p.is_alive() for p in procs):
+                time.sleep(0.5)
+                n = len(finished(study))
+                bar.update(max(0, min(n, n_trials) - bar.n))
+    except KeyboardInterrupt:
+        interrupted = True
+    finally:
+        for p in procs:
+            if p.is_alive():
+                p.terminate()
+            p.join(timeout=10)
+        bar.close()
+        shutil.rmtree(scratch, ignore_errors=True)
+    failed = [p.exitcode for p in procs if p.exitcode not in (0, None, -signal.SIGTERM)]
+    trials = study.get_trials(deepcopy=False)
+    write_trials(out / "trials.csv", trials, settings["space"])
+    best = best_trial(trials, settings["objectives"])
+    command = " ".join(["blf-tune"] + [a for a in argv])
+    if best is not None:
+        write_best(out / "best.yaml", settings, best, command)
+    pareto_figure(out / "pareto.png", trials, settings["objectives"], f"{scn.name}: {len(trials)} trials")
+    front = pareto_front(trials, settings["objectives"])
+    summary = {"study": settings["study"], "storage": settings["storage"], "trials": len(trials),
+               "complete": sum(t.state.name == "COMPLETE" for t in trials),
+               "feasible": sum(feasible(t) for t in trials), "objectives": settings["objectives"],
+               "space": {k: list(v) for k, v in settings["space"].items()}, "safety": settings["safety"],
+               "max_rotor_thrust_N": settings["max_rotor"], "wall_s": time.perf_counter() - t0,
+               "best": None if best is None else {"number": best.number, "params": best.params,
+                                                  "objectives": best.user_attrs["objectives"],
+                                                  "metrics": best.user_attrs["metrics"]},
+               "pareto_front": [{"number": t.number, "params": t.params, "objectives": t.user_attrs["objectives"]}
+                                for t in front], "interrupted": interrupted}
+    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    print(f"{prog}: {summary['trials']} trials ({summary['feasible']} feasible) in {settings['storage']}")
+    if best is None:
+        print(f"{prog}: no feasible trial: no best.yaml (the constraints in trials.csv say which failed)")
+    else:
+        met = best.user_attrs["metrics"]
+        st = met["settling_s"]
+        settled = f"settling {st:.3g} s" if math.isfinite(st) else "not settled"
+        print(f"{prog}: best trial {best.number}: {settled}, steady-state {met['steady_state_m']:.3g} m, smallest "
+              f"margin {met['min_margin_fraction']:.3g} of its barrier -> {out / 'best.yaml'}")
+    if failed:
+        print(f"{prog}: warning: worker processes ended with {failed}", file=sys.stderr)
+    return 1 if interrupted else 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
