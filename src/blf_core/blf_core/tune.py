@@ -335,19 +335,24 @@ def pareto_figure(path, trials, objectives, title):
     x_key = objectives[0]
     y_key = objectives[1] if len(objectives) > 1 else ("effort" if x_key != "effort" else "settling")
     front = {t.number for t in pareto_front(done, objectives)}
-    fig, ax = plt.subplots(figsize=(7, 5))
+    labels = {"settling": "settling time, s (not settled: horizon (1 + error / tolerance))",
+              "effort": "torque effort, N^2 m^2 s", "peak": "peak torque, N m"}
+    not_run = sum(1 for t in done if not all(math.isfinite(v) for v in t.user_attrs["objectives"].values()))
+    fig, ax = plt.subplots(figsize=(7.5, 5))
     for group, style in (("infeasible", dict(c="0.7", marker="x", s=18)),
                          ("feasible", dict(c="tab:blue", marker="o", s=18)),
                          ("Pareto front", dict(c="tab:red", marker="o", s=40))):
         sel = [t for t in done if (not feasible(t) if group == "infeasible"
-                                   else (t.number in front) == (group == "Pareto front") and feasible(t))]
+                                   else (t.number in front) == (group == "Pareto front") and feasible(t))
+               and all(math.isfinite(t.user_attrs["objectives"][k]) for k in (x_key, y_key))]
+        name = {"Pareto front": f"Pareto front of {', '.join(objectives)}"}.get(group, group)
         if sel:
             ax.scatter([t.user_attrs["objectives"][x_key] for t in sel],
-                       [t.user_attrs["objectives"][y_key] for t in sel], label=f"{group} ({len(sel)})", **style)
-    ax.set_xlabel({"settling": "settling time, s", "effort": "torque effort, N^2 m^2 s",
-                   "peak": "peak torque, N m"}[x_key])
-    ax.set_ylabel({"settling": "settling time, s", "effort": "torque effort, N^2 m^2 s",
-                   "peak": "peak torque, N m"}[y_key])
+                       [t.user_attrs["objectives"][y_key] for t in sel], label=f"{name} ({len(sel)})", **style)
+    if not_run:
+        ax.plot([], [], " ", label=f"not run: t = 0 check failed ({not_run})")
+    ax.set_xlabel(labels[x_key])
+    ax.set_ylabel(labels[y_key])
     ax.set_yscale("log")
     ax.set_title(title)
     ax.legend()
