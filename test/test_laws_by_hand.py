@@ -15,7 +15,8 @@ written as matrices and without the kernels' or laws' helpers:
 - (42)-(49): A6 = g^-1 (xdot_5d - k5 a_b5 e5), u = B6^-1 (-f + Adot6 - g^T e5 / a_b5 - k6 e6),
   with g the inverse of the body-rate map, f from Euler's equations with the rotor momentum
   (Omega_r of the previous input, rotor speeds by solving the mixer), backward differences
-  of the previous samples;
+  of the previous samples, the first A6 re-evaluated at the second step with the xdot_5d
+  then known (the start-up of docs/DERIVATIONS.md, "Time derivatives");
 - the centralized Theorems 1-2: (18)-(19), (30)-(31) with the true margins.
 
 A plausible slip (a sign, g for g^T, a swapped index, a dropped factor N, the wrong
@@ -130,7 +131,12 @@ class Attitude:
         ab5 = g.kb5 ** 2 - e5 @ e5
         gm = np.linalg.inv(body_rate_map(x[6], x[7]))        # g(x5): eta_dot = g w
         self.x5d.append(x5d)
-        A6 = np.linalg.solve(gm, backward(self.x5d) - g.k5 * ab5 * e5)
+        x5d_dot = backward(self.x5d)
+        A6 = np.linalg.solve(gm, x5d_dot - g.k5 * ab5 * e5)
+        if len(self.A6) == 0:
+            self.first = (gm, g.k5 * ab5 * e5)              # g(x5) and the feedback term of step 0
+        elif len(self.A6) == 1:                              # step 0's A6 with this xdot_5d in it
+            self.A6[0] = np.linalg.solve(self.first[0], x5d_dot - self.first[1])
         self.A6.append(A6)
         w = x[9:12]
         f = np.linalg.solve(self.I, -np.cross(w, self.I @ w) - np.cross(w, [0, 0, p.Ir * omega_r(u_prev, p)]))

@@ -197,11 +197,18 @@ def test_every_figure_gives_each_agent_its_own_colour_and_line_style(records, fi
     assert len({(to_rgba(ln.get_color()), ln.get_linestyle()) for ln in pairs}) == len(pairs)
 
 
-def test_curves_that_lie_on_each_other_are_named(records, figure):
-    """s1_distributed: the three agents' x errors coincide (same start, same offsets in x)."""
-    r = records["s1_distributed"]
+def test_curves_that_lie_on_each_other_are_named(tmp_path, figure):
+    """s1_distributed on the complete graph with the same altitude error for every agent: the three
+    agents are alike (same start errors, same neighbours), so their x errors coincide."""
+    from blf_core.config import load_scenario
+    from blf_core.engine import run
+    sets = ["horizon=2", "topology=topology_complete3.yaml"]
+    zd0 = load_scenario(CFG / "s1_distributed.yaml", sets).trajectory(0.0)[0][:, 2]
+    sets.append(f"initial.X1={[float(z) + 0.25 for z in zd0]}")          # e1(0) = 0.25 m for every agent
+    run(load_scenario(CFG / "s1_distributed.yaml", sets), tmp_path / "r", progress=False)
+    r = Record(tmp_path / "r")
     e = r.agent("x") - r.agent("xd")
-    assert np.ptp(e[:, 0] - e[:, 1]) < 0.01 * np.ptp(e)
+    assert np.ptp(e[:, 0] - e[:, 1]) < 1e-9 * np.ptp(e) and np.ptp(e[:, 0] - e[:, 2]) < 1e-9 * np.ptp(e)
     fig = figure(report.fig_position_errors, r)
     notes = [t.get_text() for leg in fig.axes[0].artists for t in leg.get_texts()]
     assert any("agents 1, 2, 3 coincide" in n for n in notes), notes

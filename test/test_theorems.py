@@ -219,6 +219,7 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
         return np.linalg.solve(inertia, -np.cross(w, inertia @ w) - np.cross(w, [0.0, 0.0, p.Ir * om]))
 
     V, x5d_hist, A6_hist = [], [[] for _ in agents], [[] for _ in agents]
+    first = [None] * len(agents)
     u_prev = np.zeros((3, 4))
     worst = 0.0
     for k in range(int(round(3.0 / dt))):
@@ -237,6 +238,10 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
             sp, cp, st, ct = np.sin(x5[0]), np.cos(x5[0]), np.sin(x5[1]), np.cos(x5[1])
             gm = np.linalg.inv([[1.0, 0.0, -st], [0.0, cp, sp * ct], [0.0, -sp, cp * ct]])   # g = W^-1, Z-Y-X
             xd_dot = backward(x5d_hist[i])
+            if len(A6_hist[i]) == 0:
+                first[i] = (gm, g.k5 * ab5 * e5)
+            elif len(A6_hist[i]) == 1:     # the start-up: step 0's A6 re-evaluated with this xdot_5d
+                A6_hist[i][0] = np.linalg.solve(first[i][0], xd_dot - first[i][1])
             A6_hist[i].append(np.linalg.solve(gm, xd_dot - g.k5 * ab5 * e5))
             e6 = w - A6_hist[i][-1]
             A6_dot = backward(A6_hist[i])

@@ -13,7 +13,9 @@ controller and every engine:
   differentiates its filter outputs the same way);
 - xdot5d and Adot6 as backward differences over the control step dt
   (:class:`BackwardDifference`), 0 at the first step. Their closed forms would need
-  the third derivative of the position errors.
+  the third derivative of the position errors. The first A6 is made with xdot5d = 0;
+  at the second step it is re-evaluated with the xdot5d then known, so that Adot6
+  does not jump (:class:`AttitudeController`).
 """
 import math
 
@@ -48,6 +50,17 @@ class BackwardDifference:
             d = (3.0 * value - 4.0 * self.prev + self.prev2) / (2.0 * self.dt)
         self.prev2, self.prev = self.prev, value
         return d
+
+
+def g_inverse(x5, v):
+    """g(x5)^-1 v of eq. (42) for each agent's attitude x5 (n, 3) and vector v (n, 3)."""
+    sp, cp = np.sin(x5[:, 0]), np.cos(x5[:, 0])
+    st, ct = np.sin(x5[:, 1]), np.cos(x5[:, 1])
+    out = np.empty_like(v)
+    out[:, 0] = v[:, 0] - st * v[:, 2]
+    out[:, 1] = cp * v[:, 1] + sp * ct * v[:, 2]
+    out[:, 2] = -sp * v[:, 1] + cp * ct * v[:, 2]
+    return out
 
 
 def margins(graph, kb, ke, E):
@@ -189,6 +202,7 @@ class AttitudeController:
         self.kb5, self.k5, self.k6 = (np.asarray(v, dtype=float) for v in (kb5, k5, k6))
         self.dx5d = BackwardDifference(dt)
         self.dA6 = BackwardDifference(dt)
+        self.x5_first = None          # the attitude of the first step (its A6 is re-evaluated at the second)
 
     def __call__(self, x5, x6, x5d, omega_r, step, t, who=""):
         """Torques (n, 3) in N m, plus diagnostics dict (e5, a_b5, A6, x5d_dot)."""
@@ -211,6 +225,12 @@ class AttitudeController:
         A6[:, 1] = cp * b[:, 1] + sp * ct * b[:, 2]
         A6[:, 2] = -sp * b[:, 1] + cp * ct * b[:, 2]
         e6 = x6 - A6
+        if self.dA6.prev is None:
+            self.x5_first = np.array(x5, dtype=float)
+        elif self.dA6.prev2 is None:
+            # the first A6 had xdot5d = 0 (one sample: unknown); with this step's xdot5d in it, Adot6
+            # is the derivative of A6, not of the feedforward switched on (a jump of g^-1 xdot5d / dt)
+            self.dA6.prev = self.dA6.prev + g_inverse(self.x5_first, x5d_dot)
         A6_dot = self.dA6(A6)
         f = rate_drift(x6, omega_r, pa)
         gte5 = np.empty_like(e5)                            # g(x5)^T e5, eq. (49)

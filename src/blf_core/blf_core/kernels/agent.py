@@ -25,7 +25,7 @@ from .translation import desired_angles, virtual_input_axis
 def agent_publish(step, agent_id, x, pd, vd, S, out):
     """Message row of step k into *out* (msg_len,) from the own state x (12,), the desired
     pd (m), vd (m/s) (3,) and the agent state S: errors, their rates, the filter states."""
-    n = (S.shape[0] - 23) // 3
+    n = (S.shape[0] - S_QA2) // 3
     out[M_STEP] = step
     out[M_ID] = agent_id
     out[M_E1] = x[2] - pd[2]

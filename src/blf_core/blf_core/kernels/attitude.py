@@ -4,14 +4,18 @@ eq. 49 with g(x5)^T; docs/DERIVATIONS.md). Readable twin: :class:`blf_core.laws.
 x5 = [phi, theta, psi] (rad) and x6 = [p, q, r] (rad/s) are x[6:9] and x[9:12] of the
 state row; xdot_5d and Adot_6 are backward differences from the samples kept in the agent
 state (S_X5D1, S_X5D2, S_A61, S_A62, S_COUNT) over the elapsed times h1 (since the previous
-sample) and h2 (between the two before); the lockstep has h1 = h2 = dt.
+sample) and h2 (between the two before); the lockstep has h1 = h2 = dt. At the first sample
+xdot_5d is unknown (0), so the first A6 lacks its feedforward g^-1 xdot_5d; at the second
+that sample is re-evaluated with the xdot_5d then known (from the attitude kept in S_X50),
+so that Adot_6 carries no jump of size g^-1 xdot_5d / dt (docs/DERIVATIONS.md, "Time
+derivatives").
 """
 import math
 
 import numpy as np
 
 from .jit import kernel
-from .layout import PP_B, S_A61, S_A62, S_COUNT, S_PREV_U, S_X5D1, S_X5D2
+from .layout import PP_B, S_A61, S_A62, S_COUNT, S_PREV_U, S_X50, S_X5D1, S_X5D2
 from .plant import omega_r, rate_drift
 
 
@@ -50,17 +54,20 @@ def attitude_margin(x, x5d, kb5, e5):
 
 
 @kernel
-def virtual_rates(x, x5d_dot, e5, k5w, out):
-    """A6 = g(x5)^-1 (xdot_5d - k5 a_b5 e5) of eq. (45) into out (3,), rad/s; k5w = k5 a_b5.
+def g_inverse(phi, theta, b0, b1, b2, out):
+    """g(x5)^-1 b into out (3,) for the attitude (phi, theta):
     g^-1 = [[1, 0, -sin th], [0, cos phi, sin phi cos th], [0, -sin phi, cos phi cos th]]."""
-    sp, cp = math.sin(x[6]), math.cos(x[6])
-    st, ct = math.sin(x[7]), math.cos(x[7])
-    b0 = x5d_dot[0] - k5w * e5[0]
-    b1 = x5d_dot[1] - k5w * e5[1]
-    b2 = x5d_dot[2] - k5w * e5[2]
+    sp, cp = math.sin(phi), math.cos(phi)
+    st, ct = math.sin(theta), math.cos(theta)
     out[0] = b0 - st * b2
     out[1] = cp * b1 + sp * ct * b2
     out[2] = -sp * b1 + cp * ct * b2
+
+
+@kernel
+def virtual_rates(x, x5d_dot, e5, k5w, out):
+    """A6 = g(x5)^-1 (xdot_5d - k5 a_b5 e5) of eq. (45) into out (3,), rad/s; k5w = k5 a_b5."""
+    g_inverse(x[6], x[7], x5d_dot[0] - k5w * e5[0], x5d_dot[1] - k5w * e5[1], x5d_dot[2] - k5w * e5[2], out)
 
 
 @kernel
@@ -85,11 +92,20 @@ def attitude_control(x, x5d, e5, ab5, k5, k6, pp, h1, h2, S, A6, out):
     """Torques (3,) of eqs. (45)-(49) into *out* for the desired attitude x5d (3,), given
     e5 and a_b5 > 0 (attitude_margin); A6 (3,) receives eq. (45)'s value. Omega_r comes
     from the previous input in S, the backward differences from S's samples over the elapsed
-    times h1, h2 s (backward_difference; S is only read)."""
+    times h1, h2 s (backward_difference). S is written only at the start-up (module
+    docstring): the first sample's attitude, then its A6 re-evaluated."""
     x5d_dot = np.empty(3)
     cnt = S[S_COUNT]
     backward_difference(x5d, S[S_X5D1:S_X5D1 + 3], S[S_X5D2:S_X5D2 + 3], cnt, h1, h2, x5d_dot)
     virtual_rates(x, x5d_dot, e5, k5 * ab5, A6)
+    if cnt == 0.0:
+        for c in range(3):
+            S[S_X50 + c] = x[6 + c]
+    elif cnt == 1.0:
+        ff = np.empty(3)
+        g_inverse(S[S_X50], S[S_X50 + 1], x5d_dot[0], x5d_dot[1], x5d_dot[2], ff)
+        for c in range(3):
+            S[S_A61 + c] += ff[c]
     A6_dot = np.empty(3)
     backward_difference(A6, S[S_A61:S_A61 + 3], S[S_A62:S_A62 + 3], cnt, h1, h2, A6_dot)
     om = omega_r(S[S_PREV_U:S_PREV_U + 4], pp)

@@ -4,9 +4,10 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
 
 - message row (``msg_len(N) = 14 + 3 N`` floats): what ``ConsensusState`` carries
   (:class:`ConsensusMsg` is the same record as a dataclass), offsets ``M_*``;
-- agent state (``state_len(N) = 23 + 3 N``): consensus filter states q (eq. 1), the a_e
-  filters' inputs of the previous step, the attitude law's backward-difference samples
-  and the previous input (for Omega_r), offsets ``S_*``;
+- agent state (``state_len(N) = 26 + 3 N``): consensus filter states q (eq. 1), the a_e
+  filters' inputs of the previous step, the attitude law's backward-difference samples,
+  the attitude of the first sample (``S_X50``, its start-up) and the previous input (for
+  Omega_r), offsets ``S_*``;
 - gains (``GAINS_LEN``): the fields of :class:`blf_core.config.Gains` in their order,
   offsets ``GAIN_*``, packed by :func:`pack_gains` (the agent kernels and
   :func:`blf_core.kernels.truth` read the same block);
@@ -37,12 +38,12 @@ def msg_len(n):
 
 # ---------------------------------------------------------------- agent state
 S_QAB1, S_QAE1, S_QAB3, S_QAE3, S_RAE1, S_RAE3, S_COUNT = 0, 1, 2, 3, 4, 5, 6
-S_PREV_U, S_X5D1, S_X5D2, S_A61, S_A62, S_QA2 = 7, 11, 14, 17, 20, 23
+S_PREV_U, S_X5D1, S_X5D2, S_A61, S_A62, S_X50, S_QA2 = 7, 11, 14, 17, 20, 23, 26
 
 
 def state_len(n):
-    """Length of an agent's state vector: 23 scalars, q_alpha2 (N), q_alpha4 (2N)."""
-    return 23 + 3 * n
+    """Length of an agent's state vector: 26 scalars, q_alpha2 (N), q_alpha4 (2N)."""
+    return 26 + 3 * n
 
 
 # ---------------------------------------------------------------- gains
