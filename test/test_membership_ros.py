@@ -69,12 +69,14 @@ def test_killing_the_middle_of_a_path_leaves_two_swarms_of_one(tmp_path):
 def test_a_join_outside_the_formation_barrier_is_refused_and_the_swarm_goes_on(tmp_path):
     """Agent 3 killed at t = 5 s and started again at t = 6.5 s: the killed quadcopter flew on
     under the plant's fallback (level, hover thrust) and drifted from the formation until the new
-    process runs (about 2 s later); it would join outside the formation barrier (ke3 = 0.4 m), so
-    its agent is refused with the reason, and the three others complete."""
+    process runs (about 2 s later, 4 s on a loaded machine); it would join outside the horizontal
+    barriers (the formation barrier ke3 = 0.4 m after 2 s of drift, the tracking barrier kb3 too
+    after 4 s), so its agent is refused with the reason, and the three others complete."""
     m, _ = _launch(HELIX4, tmp_path / "refused", ["--set", "horizon=12", "--kill", "3@5", "--start", "3@6.5"])
     assert m["completed"]
     ref = m["membership"]["refused_joins"]
-    assert ref and ref[0]["agent"] == 3 and "join refused" in ref[0]["reason"] and "a_e3" in ref[0]["reason"], ref
+    assert ref and ref[0]["agent"] == 3 and "join refused" in ref[0]["reason"], ref
+    assert "(a_e3)" in ref[0]["reason"] or "(a_b3)" in ref[0]["reason"], ref
     assert m["membership"]["changes"][-1]["members"] == [1, 2, 4]
 
 

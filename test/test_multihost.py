@@ -203,7 +203,10 @@ def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp
             "gains.k3=1.0e-2", "gains.k2=5.0"]
     scn = load_scenario(CFG / "s1_distributed.yaml", sets)
     pfile = tmp_path / "params.yaml"
-    pfile.write_text(yaml.safe_dump(shared_parameters(scn, CFG / "s1_distributed.yaml", 0, 20.0, sets)))
+    # a run id for every node, as blf-launch gives: with best-effort state links an agent may lose the
+    # state of step 0, and without a run id of its own it would refuse the run it then finds going
+    run_id = 1 + os.getpid() % 100000
+    pfile.write_text(yaml.safe_dump(shared_parameters(scn, CFG / "s1_distributed.yaml", run_id, 20.0, sets)))
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4", ROS_AUTOMATIC_DISCOVERY_RANGE="SUBNET")
     tag = f"{(os.getpid() + 2) % 10000}"
     with Network(tag, ["sim", "a1", "a2", "a3"]) as net:

@@ -195,6 +195,7 @@ class AsyncAgent:
         self.events = []                              # (t_ns, what, dict) of membership changes it made or saw
         self.started_ns = None
         self.pending_topology = None                  # (graph, version, at_ns) of an announced change
+        self.waiting = False                          # a joining agent that has heard nobody yet said so
         self.joining = membership is not None and not membership.member(self.id)
         self.view = membership.view(self.id) if membership is not None else None
         if self.view is not None and self.view.members and len(self.view.members) != agent.graph.n:
@@ -307,12 +308,16 @@ class AsyncAgent:
                 self.joining = True
         if self.joining:
             # it joins once it has heard every neighbour the epochs it learned call a member (a silent
-            # one is marked out by the others, and that reaches it too); having heard nobody at all
-            # for leave_after, it starts alone
-            if self.heard_ns:
-                if any(mem.member(j) and j not in self.heard_ns for j in self.nbr_all):
-                    return False
-            elif t_ns - self.started_ns <= self.leave_ns:
+            # one is marked out by the others, and that reaches it too). Having heard nobody, it waits:
+            # a new process may take longer than leave_after to be discovered, and joining alone
+            # (N = 1, no formation terms) in the middle of a swarm would fly it off its slot
+            if not self.heard_ns:
+                if t_ns - self.started_ns > self.leave_ns and not self.waiting:
+                    self.waiting = True
+                    self.events.append((int(t_ns), "waiting", {"agent": self.id, "for": "a neighbour's row",
+                                                               "neighbours": list(self.nbr_all)}))
+                return False
+            if any(mem.member(j) and j not in self.heard_ns for j in self.nbr_all):
                 return False
             trial = mb.Membership(mem.topology)
             trial.topology_version, trial.epochs[:] = mem.topology_version, mem.epochs
