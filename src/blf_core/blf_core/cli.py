@@ -7,6 +7,7 @@ stops early exits 1 (its record is written); a completed run exits 0.
 import argparse
 import contextlib
 import json
+import math
 import os
 import pathlib
 import signal
@@ -92,6 +93,18 @@ def timing_sets(args):
         entries.append(f"graph {os.path.abspath(f) if at and f.strip() else f}{at}{t}")
     return (([f"timing.mode={args.timing}"] if args.timing else [])
             + ([f"timing.faults={json.dumps(entries)}"] if entries else []))
+
+
+def horizon_set(text):
+    """The ``--set horizon=S`` entry of a ``--horizon S`` option (blf-robustness, blf-tune); BlfError
+    naming a value that is not a positive number of seconds."""
+    try:
+        h = float(text)
+    except ValueError:
+        raise BlfError(f"--horizon: {text!r} is not a number of seconds") from None
+    if not (math.isfinite(h) and h > 0):
+        raise BlfError(f"--horizon: {text} s must be > 0")
+    return f"horizon={h!r}"
 
 
 @contextlib.contextmanager

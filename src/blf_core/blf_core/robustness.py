@@ -532,13 +532,8 @@ def main(argv=None):
         workers = parse_int(args.workers, "--workers", 1) if args.workers is not None else (os.cpu_count() or 1)
         sets = list(args.set)
         if args.horizon is not None:
-            try:
-                h = float(args.horizon)
-            except ValueError:
-                raise BlfError(f"--horizon: {args.horizon!r} is not a number of seconds") from None
-            if not (math.isfinite(h) and h > 0):
-                raise BlfError(f"--horizon: {args.horizon} s must be > 0")
-            sets.append(f"horizon={h!r}")
+            from .cli import horizon_set
+            sets.append(horizon_set(args.horizon))
         overridden = sorted({s.split("=", 1)[0].strip() for s in sets}
                             & {"timing.mode", "timing.delay", "timing.loss", "timing.seed"})
         # validates the scenario and every grid value; the async mode needs a distributed scenario

@@ -58,6 +58,7 @@ import time
 import numpy as np
 
 from .errors import BlfError
+from .robustness import parse_int
 
 EXIT_USAGE = 2
 OBJECTIVES = ("settling", "effort", "peak")
@@ -398,28 +399,11 @@ def _parser():
     return ap
 
 
-def _positive_int(text, option, minimum=1):
-    try:
-        v = int(text)
-    except (TypeError, ValueError):
-        raise BlfError(f"{option}: expected an integer, got {text!r}") from None
-    if v < minimum:
-        raise BlfError(f"{option}: {v} is less than {minimum}")
-    return v
-
-
 def _settings(args):
     from .config import load_scenario
     from .params import G
-    sets = list(args.set)
-    if args.horizon is not None:
-        try:
-            h = float(args.horizon)
-        except ValueError:
-            raise BlfError(f"--horizon: {args.horizon!r} is not a number of seconds") from None
-        if not (math.isfinite(h) and h > 0):
-            raise BlfError(f"--horizon: {args.horizon} s must be > 0")
-        sets.append(f"horizon={h!r}")
+    from .cli import horizon_set
+    sets = list(args.set) + ([horizon_set(args.horizon)] if args.horizon is not None else [])
     scn = load_scenario(args.scenario, sets)
     objectives = [o.strip() for o in args.objectives.split(",") if o.strip()]
     bad = [o for o in objectives if o not in OBJECTIVES] or (len(set(objectives)) != len(objectives) and ["twice"])
@@ -442,7 +426,7 @@ def _settings(args):
             raise BlfError(f"--max-rotor-thrust: {args.max_rotor_thrust!r} is not a number of N") from None
         if not max_rotor > hover:
             raise BlfError(f"--max-rotor-thrust: {max_rotor} N does not hold the hover thrust {hover:.4g} N per rotor")
-    seed = None if args.seed is None else _positive_int(args.seed, "--seed", 0)
+    seed = None if args.seed is None else parse_int(args.seed, "--seed", 0)
     out = pathlib.Path(args.out)
     if not args.out.strip():
         raise BlfError("--out: an empty path (give a directory)")
@@ -479,8 +463,8 @@ def main(argv=None):
     args = _parser().parse_args(argv)
     prog = "blf-tune"
     try:
-        n_trials = _positive_int(args.trials, "--trials")
-        workers = _positive_int(args.workers, "--workers")
+        n_trials = parse_int(args.trials, "--trials", 1)
+        workers = parse_int(args.workers, "--workers", 1)
         scn, settings = _settings(args)
         out = pathlib.Path(args.out)
         out.mkdir(parents=True, exist_ok=True)
