@@ -3,9 +3,10 @@
 # barrier, completion, 5 % margin and rotor-thrust (7.2 N, twice hover)
 # constraints, 20 s trials:
 #   blf-tune config/s2_distributed.yaml --out runs/tune-s2 --trials 400 --workers 2 --horizon 20 --seed 0
-# Trial 309 (the study's best.yaml): settled (|e| < 5 cm) in 3.58 s; its error then
-# creeps down slowly (21.7 mm over 15..20 s; no trial of the 400 was below 17.9 mm at
-# 20 s). docs/PERFORMANCE.md has the study. The paper-feasible gains: config/s2_distributed.yaml.
+# Trial 309 (the study's best.yaml): settled (|e| < 5 cm) in 3.58 s, then a constant
+# altitude offset of 21.7 mm, the same for the three agents, at 20 s as at 100 s (no trial
+# of the 400 was below 17.9 mm at 20 s). docs/PERFORMANCE.md has the study. The
+# paper-feasible gains: config/s2_distributed.yaml.
 name: s2_distributed_tuned
 mode: distributed
 dt: 0.01             # s (not printed)

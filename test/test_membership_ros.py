@@ -131,6 +131,7 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
         assert [v for v, _ in took] == [1, 2], (a, evs)
         assert 3.5 <= took[0][1] < 3.5 + 0.3 and took[1][1] >= tc[2]["effective_t"]
         assert [e["neighbours"] for e in evs if e["event"] == "topology"][-1] == neighbours[int(a)]
+        assert not [e for e in evs if e["event"] in ("left", "marked out")], (a, evs)   # an edge removed is no departure
     assert m["published"]["/blf/sim/topology"] == 2
 
 

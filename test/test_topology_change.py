@@ -269,3 +269,33 @@ def test_a_change_while_an_agent_is_gone_is_judged_on_the_members_and_the_restar
         last = [e for e in mem["agents"][a] if e["event"] == "view"][-1]
         assert last["members"] == [1, 2, 3, 4] and last["topology_version"] == 1
     assert mem["changes"][-1]["members"] == [1, 2, 3, 4]
+
+
+def test_removing_an_edge_is_no_departure_and_keeps_the_states(tmp_path):
+    """The chord added at 0.5 s (in force 1.0 s), then the plain ring asked for at 2 s (in force
+    2.5 s): agents 1 and 3 stop reading each other, and nobody takes that for a departure (no
+    'left' event, epochs stay 1, no filter reset: no 'view' with departed agents)."""
+    ring = ROOT / "config" / "topology_ring4.yaml"
+    m, _, _ = _run(tmp_path / "r", ["horizon=4", _graph_entries((CHORD, 0.5), (ring, 2.0))])
+    assert m["completed"], m["stop_reason"]
+    mem = m["membership"]
+    assert [(c["accepted"], c.get("version")) for c in mem["topology_changes"]] == [(True, 1), (True, 2)]
+    for a, evs in mem["agents"].items():
+        assert not [e for e in evs if e["event"] in ("left", "marked out")], (a, evs)
+        assert all(e["departed"] == [] and e["joined"] == [] for e in evs if e["event"] == "view"), (a, evs)
+        assert [e["version"] for e in evs if e["event"] == "topology"] == [1, 2]
+    assert [c["epochs"] for c in mem["changes"]] == [[1, 1, 1, 1]] * 2
+
+
+def test_a_change_asked_for_while_another_is_pending_is_refused():
+    """One change at a time: a request inside the switch_after of an accepted one is refused with
+    the reason (agents hold one pending change; the plant's truth must follow what they fly)."""
+    scn = load_scenario(HELIX4, TUNED + ASYNC)
+    log = an.SwarmLog(scn)
+    chord = G.from_dict({"agent_ids": [1, 2, 3, 4], "edges": [1, 2, 2, 3, 3, 4, 4, 1, 1, 3]})
+    assert log.ask_topology(int(1.0 * NS), chord, "a")[0] == 1
+    version, why = log.ask_topology(int(1.2 * NS), ring4(), "b")
+    assert version is None and "takes effect only at t = 1.5 s" in why
+    assert log.switch(int(1.5 * NS))
+    assert log.ask_topology(int(1.6 * NS), ring4(), "c")[0] == 2
+    assert [c["accepted"] for c in log.topology_changes] == [True, False, True]

@@ -161,3 +161,12 @@ def test_a_non_empty_directory_without_a_study_is_refused(tmp_path, capsys):
     (tmp_path / "x" / "f").write_text("")
     assert _tune(tmp_path / "x", "--trials", "1") == 2
     assert "holds no study.db" in capsys.readouterr().err
+
+
+def test_a_realtime_scenario_and_an_out_under_a_file_are_refused(tmp_path, capsys):
+    assert _tune(tmp_path / "x", "--trials", "1", "--set", "timing.mode=realtime") == 2
+    assert "realtime runs only as ROS processes" in capsys.readouterr().err
+    (tmp_path / "f").write_text("")
+    assert _tune(tmp_path / "f" / "sub", "--trials", "1") == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "Traceback" not in err

@@ -288,9 +288,10 @@ class AsyncAgent:
         self.events.append((int(t_ns), "topology", {"version": int(version), "neighbours": list(self.nbr_all)}))
 
     def _membership(self, t_ns):
-        """At a tick: neighbours silent past leave_after leave; a joining agent joins once it heard
-        its neighbours (or leave_after passed in silence); an agent marked out rejoins; then, if the
-        epochs or the topology changed, the agent moves to its new view (membership.remap)."""
+        """At a tick: an announced topology change due now is taken; neighbours silent past
+        leave_after leave; a joining agent joins once it heard its neighbours (it never joins
+        alone); an agent marked out rejoins; then, if the epochs or the topology changed, the agent
+        moves to its new view (membership.remap)."""
         from . import membership as mb
         mem = self.mem
         if self.started_ns is None:
@@ -299,6 +300,8 @@ class AsyncAgent:
             self._switch(t_ns)
         if not self.joining:
             for j in self.agent.nbr_ids:
+                if j not in self.nbr_all:
+                    continue                           # an edge the switch just removed: not a departure
                 if t_ns - self.heard_ns.get(j, self.started_ns) > self.leave_ns and mem.leave(j):
                     self.events.append((int(t_ns), "left", {"agent": j, "silent_s": (t_ns - self.heard_ns.get(
                         j, self.started_ns)) / NS}))
@@ -611,6 +614,11 @@ class SwarmLog:
             pd = self.scn.trajectory(t_ns / NS)[0]
             errors = (x[:, 2] - pd[:, 2], x[:, 0:2] - pd[:, 0:2])
         lam, why = mb.judge_change(graph, self.mem.members(), self.scn.dt, errors, self.scn.gains)
+        if self.accepted and not why:
+            # one change at a time: an agent holds one pending change, and the plant's truth must
+            # follow the graphs the agents actually fly
+            why = (f"the change to version {self.accepted[-1][2]} takes effect only at t = "
+                   f"{self.accepted[-1][0] / NS:g} s; ask again after it")
         entry = {"t": t_ns / NS, "source": str(source), "lambda2": lam, "members": self.mem.members(),
                  "accepted": not why}
         self.topology_changes.append(entry)

@@ -9,8 +9,9 @@ Objectives (all minimised; ``--objectives`` picks them, in this order of priorit
 
 ==============  ===========================================================================
 ``settling``    settling time (|e| < ``metrics.settling_tolerance``) of the slowest agent, s;
-                a run that does not settle scores horizon * (1 + steady-state error /
-                tolerance), so that less unsettled is better
+                a run that does not settle or does not complete scores horizon * (1 +
+                min(steady-state error / tolerance, 10)), so that less unsettled is better
+                (a trial not run: horizon * 11)
 ``effort``      torque effort: the integral of tau_phi^2 + tau_theta^2 + tau_psi^2 over the
                 run, mean over the agents, N^2 m^2 s (the thrust is mostly the weight)
 ``peak``        the largest torque norm of any agent, N m
@@ -39,8 +40,9 @@ value commented; lexicographic on the objectives), ``pareto.png`` (the objective
 every trial, the feasible Pareto front marked), ``summary.json``.
 
 Exit codes: 0 the study ran (infeasible trials are results; no feasible one: no
-best.yaml, said so); 1 interrupted (what finished is kept in the storage and the files);
-2 bad input.
+best.yaml, said so); 1 interrupted, or a worker process failed (what finished is kept in
+the storage and the files); 2 bad input. best.yaml holds the trial's scenario: with the
+``--set`` and ``--horizon`` of the study (a 20 s horizon runs 20 s).
 """
 import argparse
 import csv
@@ -141,6 +143,9 @@ def score(scn, m, out_dir, safety, max_rotor):
     for i, a in enumerate(scn.graph.agent_ids):
         u = np.stack([d[f"{c}_{a}"] for c in ("u1", "tau_phi", "tau_theta", "tau_psi")], 1)
         f = rotor_thrusts(u, pa.kf[i], pa.kd[i], pa.arm[i])
+        if not np.all(np.isfinite(f)):
+            fmax = math.inf                  # an input that is no number violates every limit
+            continue
         fmax, fmin = max(fmax, float(np.max(f))), min(fmin, float(np.min(f)))
     objectives = {"settling": settle_obj, "effort": effort, "peak": float(peak)}
     constraints = {"t0": 0.0, "completed": 0.0 if m["completed"] else 1.0, "safety": safety - min_frac,
@@ -405,6 +410,9 @@ def _settings(args):
     from .cli import horizon_set
     sets = list(args.set) + ([horizon_set(args.horizon)] if args.horizon is not None else [])
     scn = load_scenario(args.scenario, sets)
+    if scn.timing.mode == "realtime":
+        raise BlfError("timing.mode: realtime runs only as ROS processes (blf-launch); blf-tune's trials run "
+                       "offline: lockstep or async")
     objectives = [o.strip() for o in args.objectives.split(",") if o.strip()]
     bad = [o for o in objectives if o not in OBJECTIVES] or (len(set(objectives)) != len(objectives) and ["twice"])
     if not objectives or bad:
@@ -467,7 +475,10 @@ def main(argv=None):
         workers = parse_int(args.workers, "--workers", 1)
         scn, settings = _settings(args)
         out = pathlib.Path(args.out)
-        out.mkdir(parents=True, exist_ok=True)
+        try:
+            out.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise BlfError(f"--out {out}: cannot create it: {exc.strerror or exc}") from None
         import optuna
         optuna.logging.set_verbosity(optuna.logging.WARNING)
         try:
@@ -540,8 +551,9 @@ def main(argv=None):
         print(f"{prog}: best trial {best.number}: {settled}, steady-state {met['steady_state_m']:.3g} m, smallest "
               f"margin {met['min_margin_fraction']:.3g} of its barrier -> {out / 'best.yaml'}")
     if failed:
-        print(f"{prog}: warning: worker processes ended with {failed}", file=sys.stderr)
-    return 1 if interrupted else 0
+        print(f"{prog}: error: worker processes ended with exit codes {failed} (their trials are missing; the "
+              "traceback is above); the files hold the trials that finished", file=sys.stderr)
+    return 1 if interrupted or failed else 0
 
 
 if __name__ == "__main__":
