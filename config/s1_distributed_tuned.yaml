@@ -6,6 +6,8 @@
 # Trial 247, the fastest to settle of those with a steady-state error <= 5 mm
 # (the lexicographic best.yaml, trial 302, settles in 4.39 s with 7.7 mm): settled
 # (|e| < 5 cm) in 4.68 s, 3.4 mm over 15..20 s. docs/PERFORMANCE.md has the study.
+# Tuned in the lockstep: under asynchronous timing with jitter these gains cross the
+# attitude barrier (docs/PERFORMANCE.md); not for --timing async / realtime.
 # The paper-feasible gains: config/s1_distributed.yaml (scripts/run.sh --gains paper).
 name: s1_distributed_tuned
 mode: distributed
