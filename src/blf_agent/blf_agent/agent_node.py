@@ -318,9 +318,13 @@ class AgentNode(Node):
         resent only after the writer's next heartbeat (Fast DDS: up to 3 s); an agent that left
         before that would leave the simulator waiting for a control nobody can resend."""
         from rclpy.duration import Duration
+        end = time.monotonic() + timeout           # one deadline for all: a gone reader must not cost it thrice
         for pub in (self.pub_control, self.pub_consensus, self.pub_fault):
+            left = end - time.monotonic()
+            if left <= 0:
+                return
             try:
-                pub.wait_for_all_acked(Duration(seconds=timeout))
+                pub.wait_for_all_acked(Duration(seconds=left))
             except Exception:          # noqa: BLE001 (best effort: a context shut down by a signal)
                 return
 
