@@ -721,6 +721,7 @@ class SwarmLog:
         *win* it was a member in: the true margins of eqs. (23), (34) recomputed from the record's
         positions per component and topology in force (the record's ab1.. columns hold the smallest
         over the components)."""
+        from . import membership as mb
         g = self.scn.gains
         t = data[:, c["t"]]
         ends = [s[0] for s in self.segments[1:]] + [np.inf]
@@ -733,9 +734,7 @@ class SwarmLog:
                 E1 = np.stack([data[rows, c[f"z_{a}"]] - data[rows, c[f"zd_{a}"]] for a in comp], 1)
                 E3 = [np.stack([data[rows, c[f"{v}_{a}"]] - data[rows, c[f"{v}d_{a}"]] for a in comp], 1)
                       for v in "xy"]
-                idx = [topo.index(a) for a in comp]
-                sub = topo.adjacency[np.ix_(idx, idx)]
-                lap = np.diag(sub.sum(axis=1)) - sub
+                lap = mb.sub_laplacian(topo, comp)
                 true = {"ab1": g.kb1 ** 2 - np.sum(E1 ** 2, 1),
                         "ae1": g.ke1 ** 2 - np.einsum("ti,ij,tj->t", E1, lap, E1),
                         "ab3": g.kb3 ** 2 - sum(np.sum(E ** 2, 1) for E in E3),

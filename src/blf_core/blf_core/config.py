@@ -342,10 +342,8 @@ class Scenario:
             g, _ = load_topology(spec, base_dir, connected=False)
         except ConfigError as exc:
             raise ConfigError(f"{where} {spec}: {exc}") from None
-        if g.agent_ids != self.graph.agent_ids or g.names != self.graph.names:
-            raise ConfigError(f"{where} {spec}: agents {list(g.agent_ids)} (names {list(g.names)}) are not the "
-                              f"run's {list(self.graph.agent_ids)} ({list(self.graph.names)}): a topology change "
-                              "may add, remove or reweight edges only")
+        from .membership import same_agents
+        same_agents(g, self.graph, f"{where} {spec}")
         return g
 
     @staticmethod

@@ -156,8 +156,7 @@ def topology_of_payload(d, topology):
         version, at_ns = int(d["version"]), int(d["at_ns"])
     except (KeyError, TypeError, ValueError) as exc:
         raise ConfigError(f"topology change: malformed announcement ({type(exc).__name__}: {exc})") from None
-    if g.agent_ids != topology.agent_ids or g.names != topology.names:
-        raise ConfigError(f"topology change: agents {list(g.agent_ids)} are not the run's {list(topology.agent_ids)}")
+    same_agents(g, topology, "topology change")
     return g, version, at_ns
 
 
@@ -175,6 +174,22 @@ class View:
     def n(self):
         """The law's N: the size of the component."""
         return len(self.members)
+
+
+def sub_laplacian(topology, members):
+    """The Laplacian (len(members) square) of *topology* restricted to *members*, in their order."""
+    idx = [topology.index(a) for a in members]
+    sub = topology.adjacency[np.ix_(idx, idx)]
+    return np.diag(sub.sum(axis=1)) - sub
+
+
+def same_agents(g, topology, where):
+    """Refuse graph *g* unless it has the agents and names of *topology* (a change may add,
+    remove or reweight edges only); ConfigError starting with *where*."""
+    if g.agent_ids != topology.agent_ids or g.names != topology.names:
+        raise ConfigError(f"{where}: agents {list(g.agent_ids)} (names {list(g.names)}) are not the run's "
+                          f"{list(topology.agent_ids)} ({list(topology.names)}): a topology change may add, "
+                          "remove or reweight edges only")
 
 
 def component_graph(topology, members):
@@ -202,9 +217,7 @@ def connected(topology, members):
     ids = [a for a in topology.agent_ids if a in set(members)]
     if len(ids) < 2:
         return float("inf"), [ids]
-    idx = [topology.index(a) for a in ids]
-    sub = topology.adjacency[np.ix_(idx, idx)]
-    lam = np.linalg.eigvalsh(np.diag(sub.sum(axis=1)) - sub)
+    lam = np.linalg.eigvalsh(sub_laplacian(topology, ids))
     comps = components(topology, ids)
     return float(lam[1]) if lam[1] > CONNECTIVITY_TOL else 0.0, comps
 
