@@ -56,8 +56,11 @@ def test_a_killed_agent_of_a_ring_leaves_and_the_three_survivors_complete(tmp_pa
 
 def test_killing_the_middle_of_a_path_leaves_two_swarms_of_one(tmp_path):
     """Path 1-2-3, agent 2 killed at t = 6 s: the graph of the members falls apart; each end goes
-    on as a swarm of its own (N = 1) and the run completes with both tracking."""
-    m, _ = _launch(S1, tmp_path / "mid", ["--set", "horizon=14", "--kill", "2@6"])
+    on as a swarm of its own (N = 1) and the run completes with both tracking over the last 5 s.
+    The run goes on 10 s after the kill: on a loaded machine one survivor's process was seen
+    held up for 0.9 s right after the kill (its control missing, the plant flying the fallback,
+    0.5 m off at 8 s); tracking is judged after it had time to recover (5 mm by 14 s then)."""
+    m, _ = _launch(S1, tmp_path / "mid", ["--set", "horizon=16", "--kill", "2@6"])
     assert m["completed"]
     ch = m["membership"]["changes"]
     assert ch[-1]["members"] == [1, 3] and ch[-1]["components"] == [[1], [3]]

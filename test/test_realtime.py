@@ -122,20 +122,14 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
         assert s["ticks"] > 0.5 * 10 * 100, (a, s["ticks"])
 
 
-@pytest.mark.timeout(300)
-def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tmp_path):
-    """A point of the robustness map confirmed on the ROS real-time swarm: every consensus
-    message through the fault-injecting relay, 10 ms late and 10 % lost (Bernoulli, per
-    sender); offline, the same delay (plus the transport measured in the run, which the
-    relay adds to) and loss per link, with the run's measured timing noise. Same verdicts;
-    RMSE within 10 %. (Points near the map's edge, 20 ms and 30 %, cross a barrier in some
-    seeds of either engine: docs/PERFORMANCE.md.)"""
+def _relayed_realtime(tmp, sets):
+    """One real-time run of scenario 1 whose consensus goes through the relay, 10 ms late and
+    10 % lost (Bernoulli, seed 3); its metrics."""
     from test_reliability import manual_swarm, params_file, relay
     from proc import stop
-    sets = TUNED + ["horizon=20", "timing.mode=realtime"]
-    pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 10.0, sets)
+    pfile, scn = params_file(tmp, "s1_distributed.yaml", 10.0, sets)
     r = relay(pfile, [1, 2, 3], 0.01, 0, "-p", "loss_model:=bernoulli:0.1", "-p", "seed:=3")
-    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
+    sim, sim_log, agents = manual_swarm(tmp, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
                                         ["-p", "startup_timeout:=60.0"])
     try:
         code = communicate(sim, 200)[0]
@@ -143,8 +137,35 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
         for p in list(agents.values()) + [sim, r]:
             stop(p)
     assert code == 0, sim_log.read_text()[-2000:]
-    m = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    transport = _measured(tmp_path / "run")
+    return json.loads((tmp / "run" / "metrics.json").read_text())
+
+
+@pytest.mark.timeout(600)
+def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tmp_path):
+    """A point of the robustness map confirmed on the ROS real-time swarm: every consensus
+    message through the fault-injecting relay, 10 ms late and 10 % lost (Bernoulli, per
+    sender); offline, the same delay (plus the transport measured in the run, which the
+    relay adds to) and loss per link, with the run's measured timing noise. Same verdicts;
+    RMSE within 10 %. (Points near the map's edge, 20 ms and 30 %, cross a barrier in some
+    seeds of either engine: docs/PERFORMANCE.md.)
+
+    The run must have flown that point: with 10 % independent loss a neighbour's row is older
+    than timing.stale_after (0.1 s: nine losses in a row) with probability 1e-9, so a stale
+    tick means the loaded host held the relay or an agent up, a burst the point does not
+    model (offline, bursts of that length cross a_b5: docs/PERFORMANCE.md). Such a run is
+    repeated once; two in a row fail the test."""
+    sets = TUNED + ["horizon=20", "timing.mode=realtime"]
+    for attempt in (1, 2):
+        tmp = tmp_path / f"attempt{attempt}"
+        tmp.mkdir()
+        m = _relayed_realtime(tmp, sets)
+        stale = {a: s["stale_fraction"] for a, s in m["timing"]["agents"].items()}
+        if not any(v > 0 for v in stale.values()):
+            break
+        print(f"attempt {attempt}: stale ticks {stale} ({m['stop_reason']}): not the grid point")
+    else:
+        pytest.fail(f"two runs with stale neighbour rows (a held-up relay or agent): {stale}")
+    transport = _measured(tmp / "run")
     link = float(transport[1].split(":")[1].split(",")[0])          # the measured mean, s
     sets = TUNED + ["horizon=20", "timing.mode=async", "timing.loss=bernoulli:0.1",
                     f"timing.delay=fixed:{0.01 + link:.6f}"] + [s for s in transport if "timing.delay=" not in s]

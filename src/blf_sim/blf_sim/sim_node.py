@@ -162,6 +162,11 @@ class SimNode(Node):
                     or self.count_publishers(self.topics.agent(a, "control")) < 1
                     or (self.realtime and a not in self.ready)):
                 missing.append(a)
+        # real time: each agent ticks on /clock, a volatile (best-effort) topic whose writer sends only
+        # to the readers it has matched: one matched late misses the start (its neighbours then find it
+        # silent and take it for gone)
+        if self.realtime and ri.matched_peers(self, "/clock", self.pub_clock) < len(self.swarm.initial):
+            missing.append("/clock readers")
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
             volatile = [self.pub_clock, self.pub_markers, *self.pub_pose.values()]
