@@ -48,6 +48,8 @@ ROSDEP_KEYS = {
 NO_ROSDEP_KEY = {
     "mcap": "mcap",
     "optuna": "optuna",
+    "dask": "dask",
+    "distributed": "distributed",
 }
 # ROS 2 Jazzy packages (ros/rosdistro jazzy/distribution.yaml) that the wheel
 # environment (requirements/lock.txt) does not install, so not in its ament index

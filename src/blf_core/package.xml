@@ -14,7 +14,8 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <!-- optuna (blf-tune's search, PyPI "optuna") has no rosdep key in ros/rosdistro
        rosdep/python.yaml: on a system ROS 2 it comes from requirements/tools.txt
-       (pip), in the wheel environment from requirements/lock.txt -->
+       (pip), in the wheel environment from requirements/lock.txt; likewise dask and
+       distributed (blf-sweep's parallel engine, PyPI "dask", "distributed") -->
 
   <!-- the repository's test suite (test/) covers every package; its general
        test-only imports (pytest, scipy) and plugins are declared here -->

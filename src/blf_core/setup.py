@@ -24,6 +24,7 @@ setup(
             "blf-compare = blf_core.compare:main",
             "blf-robustness = blf_core.robustness:main",
             "blf-tune = blf_core.tune:main",
+            "blf-sweep = blf_core.sweep:main",
         ],
     },
 )

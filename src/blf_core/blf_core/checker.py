@@ -77,6 +77,29 @@ def check(scn, mode=None):
     return out
 
 
+def desired_attitude(scn, mode=None):
+    """x5d(0) (N, 3) in rad and the flags of the agents whose desired tilt was clipped: the
+    step-0 control of *mode* (default the scenario's) from the initial state, with the attitude
+    barrier lifted so that e5(0) can be measured even where it lies outside kb5. Raises
+    RunStopped when the step-0 control cannot be made (e.g. a position barrier is crossed)."""
+    mode = mode or scn.mode
+    g, G, x0 = scn.gains, scn.graph, scn.x0
+    x5d = np.full((G.n, 3), np.nan)
+    sat = np.zeros(G.n, dtype=bool)
+    big = replace(g, kb5=1e6)
+    if mode == "centralized":
+        ctrl = CentralizedController(G, big, scn.params, scn.trajectory, scn.dt)
+        _, diag = ctrl(0, x0.copy())
+        return diag["x5d"], diag["saturated"]
+    agents = [Agent(a, G, big, scn.params[i], scn.trajectory, scn.dt) for i, a in enumerate(G.agent_ids)]
+    msgs = {ag.id: ag.publish(0, x0[ag.i]) for ag in agents}
+    for ag in agents:
+        ag.control({j: msgs[j] for j in ag.nbr_ids})
+        x5d[ag.i] = ag.last["x5d"]
+        sat[ag.i] = ag.last["saturated"]
+    return x5d, sat
+
+
 def _attitude(scn, mode, position_ok):
     """||e5i(0)||^2 < kb5^2 with x5d(0) from the step-0 control of *mode*."""
     g, G = scn.gains, scn.graph
@@ -86,23 +109,8 @@ def _attitude(scn, mode, position_ok):
         return [Condition("||e5i||^2 < kb5^2", f"agent {a}", float("nan"), kb5sq,
                           "not evaluated: x5d(0) needs the position barriers above to hold")
                 for a in G.agent_ids]
-    x5d = np.full((G.n, 3), np.nan)
-    sat = np.zeros(G.n, dtype=bool)
-    # the step-0 control with the attitude barrier lifted, so that e5(0) can be measured
-    # even where it lies outside kb5 (that is what is being checked)
-    big = replace(g, kb5=1e6)
     try:
-        if mode == "centralized":
-            ctrl = CentralizedController(G, big, scn.params, scn.trajectory, scn.dt)
-            _, diag = ctrl(0, x0.copy())
-            x5d, sat = diag["x5d"], diag["saturated"]
-        else:
-            agents = [Agent(a, G, big, scn.params[i], scn.trajectory, scn.dt) for i, a in enumerate(G.agent_ids)]
-            msgs = {ag.id: ag.publish(0, x0[ag.i]) for ag in agents}
-            for ag in agents:
-                ag.control({j: msgs[j] for j in ag.nbr_ids})
-                x5d[ag.i] = ag.last["x5d"]
-                sat[ag.i] = ag.last["saturated"]
+        x5d, sat = desired_attitude(scn, mode)
     except RunStopped as exc:
         return [Condition("||e5i||^2 < kb5^2", f"agent {a}", float("nan"), kb5sq, f"not evaluated: {exc}")
                 for a in G.agent_ids]
