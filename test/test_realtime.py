@@ -125,17 +125,10 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
 def _relayed_realtime(tmp, sets):
     """One real-time run of scenario 1 whose consensus goes through the relay, 10 ms late and
     10 % lost (Bernoulli, seed 3); its metrics."""
-    from test_reliability import manual_swarm, params_file, relay
-    from proc import stop
+    from test_reliability import params_file, relayed_swarm
     pfile, scn = params_file(tmp, "s1_distributed.yaml", 10.0, sets)
-    r = relay(pfile, [1, 2, 3], 0.01, 0, "-p", "loss_model:=bernoulli:0.1", "-p", "seed:=3")
-    sim, sim_log, agents = manual_swarm(tmp, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
-                                        ["-p", "startup_timeout:=60.0"])
-    try:
-        code = communicate(sim, 200)[0]
-    finally:
-        for p in list(agents.values()) + [sim, r]:
-            stop(p)
+    code, sim_log = relayed_swarm(tmp, pfile, scn, 0.01, "-p", "loss_model:=bernoulli:0.1", "-p", "seed:=3",
+                                  timeout=200)
     assert code == 0, sim_log.read_text()[-2000:]
     return json.loads((tmp / "run" / "metrics.json").read_text())
 

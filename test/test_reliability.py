@@ -281,6 +281,21 @@ def relay(pfile, agents, delay, drop_every, *extra):
                   "-p", "watchdog:=1.0", *extra])
 
 
+def relayed_swarm(tmp, pfile, scn, delay, *relay_args, timeout=120):
+    """Run the swarm of *pfile* with its consensus through the relay (delay_s *delay*,
+    *relay_args*) until the simulator exits; (its exit code, its log path). Every process is
+    stopped."""
+    r = relay(pfile, [1, 2, 3], delay, 0, *relay_args)
+    sim, sim_log, agents = manual_swarm(tmp, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
+                                        ["-p", "startup_timeout:=60.0"])
+    try:
+        code = communicate(sim, timeout)[0]
+    finally:
+        for p in list(agents.values()) + [sim, r]:
+            stop(p)
+    return code, sim_log
+
+
 def relayed_run(tmp_path, delay, *relay_args):
     """A 1 s run of scenario 1 whose agents hear each other only through the relay (delay_s
     *delay*, *relay_args*); returns (simulator exit code, its log, metrics, the record equals
@@ -288,14 +303,7 @@ def relayed_run(tmp_path, delay, *relay_args):
     from blf_core.config import load_scenario
     from blf_core.engine import run
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 5.0, ["horizon=1"])
-    r = relay(pfile, [1, 2, 3], delay, 0, *relay_args)
-    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
-                                        ["-p", "startup_timeout:=60.0"])
-    try:
-        code = communicate(sim, 120)[0]
-    finally:
-        for p in list(agents.values()) + [sim, r]:
-            stop(p)
+    code, sim_log = relayed_swarm(tmp_path, pfile, scn, delay, *relay_args)
     if code != 0:
         return code, sim_log.read_text()[-1500:], None, False
     run(load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"]), tmp_path / "offline", progress=False)

@@ -85,6 +85,7 @@ def _position_ratios(scn):
 def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets):
     """The scenario mapping of sample *k* (module docstring) and its descriptors."""
     from .config import Scenario
+    from .trajectory import Trajectory
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(k)]))
     n = int(rng.integers(agents[0], agents[1] + 1))
     raw = copy.deepcopy(base_raw)
@@ -108,15 +109,15 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
     x0 = base_scn.x0
     raw["initial"] = {"X1": [0.0] * n, "X2": [0.0] * n, "X3": [0.0] * (2 * n), "X4": [0.0] * (2 * n),
                       "x5": x0[0, 6:9].tolist(), "x6": x0[0, 9:12].tolist()}
-    probe = Scenario(raw, base_dir=_base_dir(base_scn), mode=base_scn.mode)
-    pd, vd, _ = probe.trajectory(0.0)
+    pd, vd, _ = Trajectory(spec, n)(0.0)
 
     def place(scale):
         raw["initial"].update({"X1": (pd[:, 2] + scale * e1).tolist(), "X2": vd[:, 2].tolist(),
                                "X3": (pd[:, 0:2] + scale * e3).reshape(-1).tolist(),
                                "X4": vd[:, 0:2].reshape(-1).tolist()})
     place(1.0)
-    worst = float(np.max(_position_ratios(Scenario(raw, base_dir=_base_dir(base_scn), mode=base_scn.mode))))
+    unit = Scenario(raw, base_dir=_base_dir(base_scn), mode=base_scn.mode)
+    worst = float(np.max(_position_ratios(unit)))
     place(math.sqrt(u / worst))
     # the attitude at its desired value of t = 0 (x5d(0) depends on the attitude through the
     # thrust direction: two passes of the fixed point; what is left of e5 is checked before the run)
@@ -128,7 +129,7 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
         except RunStopped:
             break
         raw["initial"]["x5"] = x5d.tolist()
-    edges = int(np.count_nonzero(np.triu(probe.graph.adjacency, 1)))
+    edges = int(np.count_nonzero(np.triu(unit.graph.adjacency, 1)))
     return raw, {"sample": int(k), "agents": n, "edges": edges, "fill": u, "gain_set": gi}
 
 
@@ -208,11 +209,15 @@ def sweep_figure(path, rows, title):
     ax[0].plot(ns, rates, "o-")
     ax[0].set(xlabel="agents N", ylabel="success rate", ylim=(-0.05, 1.05), title="completed, every barrier held")
     st = [r["settling_s"] for r in rows if r["outcome"] == "success" and math.isfinite(r["settling_s"])]
-    ax[1].hist(st, bins=20) if st else ax[1].text(0.5, 0.5, "none settled", ha="center", transform=ax[1].transAxes)
+    if st:
+        ax[1].hist(st, bins=20)
+    else:
+        ax[1].text(0.5, 0.5, "none settled", ha="center", transform=ax[1].transAxes)
     ax[1].set(xlabel="settling time, s", ylabel="samples", title="successes that settled")
     mm = [r["min_margin_fraction"] for r in rows if r["outcome"] != "infeasible"
           and math.isfinite(r["min_margin_fraction"])]
-    ax[2].hist(mm, bins=20) if mm else None
+    if mm:
+        ax[2].hist(mm, bins=20)
     ax[2].axvline(0.0, color="r", lw=1)
     ax[2].set(xlabel="smallest margin / its barrier", ylabel="samples", title="over the run")
     fig.suptitle(title)
@@ -261,20 +266,16 @@ def _parser():
     ap.add_argument("--workers", default="2", metavar="N", help="worker processes of the local cluster (default 2)")
     ap.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (e.g. tcp://10.0.0.5:8786) "
                                                            "instead of a local cluster")
-    ap.add_argument("--max-rotor-thrust", metavar="N", help="rotor limit reported against, N (default twice "
-                                                              "hover, m g / 2, of the heaviest agent)")
+    ap.add_argument("--max-rotor-thrust", metavar="N", help="rotor limit reported against, N, above hover "
+                                                              "(default twice hover, m g / 2, of the heaviest agent)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return ap
 
 
 def _read_inputs(args):
-    from .cli import horizon_set
-    from .config import Scenario, apply_overrides, load_scenario, read_yaml
-    from .params import G
-    sets = list(args.set) + ([horizon_set(args.horizon)] if args.horizon is not None else [])
-    scn = load_scenario(args.scenario, sets)
-    if scn.timing.mode == "realtime":
-        raise BlfError(f"{args.scenario}: timing.mode realtime runs on the ROS swarm; the sweep runs offline")
+    from .config import Scenario, apply_overrides, read_yaml
+    from .tune import offline_scenario, rotor_limit
+    scn, sets = offline_scenario(args, "blf-sweep's samples")
     if scn.timing.faults:
         raise BlfError(f"{args.scenario}: timing.faults {scn.timing.faults[0]!r}: a fault schedule names agents of "
                        "the scenario's graph, which the samples replace; remove it for a sweep")
@@ -307,15 +308,7 @@ def _read_inputs(args):
         except BlfError as exc:
             raise BlfError(f"--gains {f}: {exc}") from None
         gain_sets.append(g)
-    if args.max_rotor_thrust is not None:
-        try:
-            max_rotor = float(args.max_rotor_thrust)
-        except ValueError:
-            raise BlfError(f"--max-rotor-thrust: {args.max_rotor_thrust!r} is not a number") from None
-        if not (math.isfinite(max_rotor) and max_rotor > 0):
-            raise BlfError(f"--max-rotor-thrust: {max_rotor} must be > 0")
-    else:
-        max_rotor = max(p.mass for p in scn.params) * G / 2.0
+    max_rotor = rotor_limit(args.max_rotor_thrust, scn)
     return scn, base_raw, n_samples, seed, workers, agents, fill, edge_prob, gain_sets, max_rotor
 
 
@@ -358,8 +351,7 @@ def main(argv=None):
                 print(f"{prog}: error: --scheduler {args.scheduler}: {exc}", file=sys.stderr)
                 return EXIT_USAGE
             from dask.distributed import as_completed
-            futures = [client.submit(run_sample, raw, _base_dir(scn), scn.mode, desc, max_rotor, pure=False,
-                                     key=f"blf-sweep-{seed}-{desc['sample']}-{time.time_ns()}")
+            futures = [client.submit(run_sample, raw, _base_dir(scn), scn.mode, desc, max_rotor, pure=False)
                        for raw, desc in specs]
             for fut in as_completed(futures):
                 try:

@@ -404,15 +404,37 @@ def _parser():
     return ap
 
 
-def _settings(args):
+def offline_scenario(args, runs):
+    """(scenario, its --set list with --horizon's entry) of an offline tool's arguments; BlfError
+    for a real-time scenario (*runs*: what the tool runs, for the message)."""
     from .config import load_scenario
-    from .params import G
     from .cli import horizon_set
     sets = list(args.set) + ([horizon_set(args.horizon)] if args.horizon is not None else [])
     scn = load_scenario(args.scenario, sets)
     if scn.timing.mode == "realtime":
-        raise BlfError("timing.mode: realtime runs only as ROS processes (blf-launch); blf-tune's trials run "
+        raise BlfError(f"timing.mode: realtime runs only as ROS processes (blf-launch); {runs} run "
                        "offline: lockstep or async")
+    return scn, sets
+
+
+def rotor_limit(text, scn):
+    """The per-rotor thrust limit of ``--max-rotor-thrust`` *text*, N (None: twice the hover thrust
+    m g / 4 of the heaviest agent); BlfError unless it holds that hover thrust."""
+    from .params import G
+    hover = max(p.mass for p in scn.params) * G / 4
+    if text is None:
+        return 2 * hover
+    try:
+        max_rotor = float(text)
+    except ValueError:
+        raise BlfError(f"--max-rotor-thrust: {text!r} is not a number of N") from None
+    if not max_rotor > hover:
+        raise BlfError(f"--max-rotor-thrust: {max_rotor} N does not hold the hover thrust {hover:.4g} N per rotor")
+    return max_rotor
+
+
+def _settings(args):
+    scn, sets = offline_scenario(args, "blf-tune's trials")
     objectives = [o.strip() for o in args.objectives.split(",") if o.strip()]
     bad = [o for o in objectives if o not in OBJECTIVES] or (len(set(objectives)) != len(objectives) and ["twice"])
     if not objectives or bad:
@@ -424,16 +446,7 @@ def _settings(args):
         raise BlfError(f"--safety: {args.safety!r} is not a number") from None
     if not 0 <= safety < 1:
         raise BlfError(f"--safety: {safety} is not in [0, 1)")
-    hover = max(p.mass for p in scn.params) * G / 4
-    if args.max_rotor_thrust is None:
-        max_rotor = 2 * hover
-    else:
-        try:
-            max_rotor = float(args.max_rotor_thrust)
-        except ValueError:
-            raise BlfError(f"--max-rotor-thrust: {args.max_rotor_thrust!r} is not a number of N") from None
-        if not max_rotor > hover:
-            raise BlfError(f"--max-rotor-thrust: {max_rotor} N does not hold the hover thrust {hover:.4g} N per rotor")
+    max_rotor = rotor_limit(args.max_rotor_thrust, scn)
     seed = None if args.seed is None else parse_int(args.seed, "--seed", 0)
     out = pathlib.Path(args.out)
     if not args.out.strip():
