@@ -160,7 +160,8 @@ from blf_core import kernels as kn
 from blf_core.config import load_scenario
 from blf_core.distributed import Agent
 from blf_core.engine import run
-names = ["agent_publish", "agent_control", "swarm_control", "rk4_step", "truth", "state_fault", "resolvent_columns"]
+names = ["agent_publish", "agent_control", "swarm_control", "rk4_step", "rotor_stats", "truth", "state_fault",
+         "resolvent_columns"]
 kn.warm_up()
 before = {n: list(getattr(kn, n).signatures) for n in names}
 with tempfile.TemporaryDirectory() as d:

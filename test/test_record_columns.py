@@ -10,7 +10,7 @@ from blf_core import kernels as kn
 from blf_core.centralized import CentralizedController
 from blf_core.config import load_scenario
 from blf_core.distributed import Swarm
-from blf_core.dynamics import Plant
+from blf_core.dynamics import Plant, rotor_thrusts
 from blf_core.engine import run, truth_terms
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -61,6 +61,11 @@ def test_record_columns_replayed(tmp_path, name):
             assert [c("alpha2"), c("alpha4x"), c("alpha4y")] == [dg["alpha2"], *dg["alpha4"]]
             assert [c("alpha2_true"), c("alpha4x_true"), c("alpha4y_true")] == \
                 [tr["alpha2"][i], tr["alpha4"][i, 0], tr["alpha4"][i, 1]]
+            p = scn.params[i]
+            f = rotor_thrusts(U[i:i + 1], p.lift_coefficient, p.drag_coefficient, p.arm)[0]
+            assert c("rotor_max") == pytest.approx(f.max(), rel=1e-12)
+            assert c("rotor_min") == pytest.approx(f.min(), rel=1e-12)
+            assert c("rotors_clipped") == np.sum((f < 0) | (f > p.rotor_limit))
         plant.step(U, scn.dt)
 
 
@@ -69,6 +74,6 @@ def test_every_column_has_a_unit_and_a_description(tmp_path):
     run(load_scenario(ROOT / "config/s1_distributed.yaml", ["horizon=0.02"]), tmp_path, progress=False)
     cols = json.loads((tmp_path / "columns.json").read_text())
     header = (tmp_path / "timeseries.csv").read_text().splitlines()[0].split(",")
-    assert list(cols) == header and len(header) == 6 + 3 * 37
+    assert list(cols) == header and len(header) == 6 + 3 * 40
     missing = [c for c, v in cols.items() if not v["unit"] or not v["description"]]
     assert missing == []

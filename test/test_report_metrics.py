@@ -79,12 +79,12 @@ def short_records(tmp_path_factory):
     return out
 
 
-@pytest.mark.parametrize("name,count", [("s1_centralized", 7), ("s1_distributed", 8)])
+@pytest.mark.parametrize("name,count", [("s1_centralized", 8), ("s1_distributed", 9)])
 def test_short_run_produces_every_figure_and_a_report(short_records, name, count):
     from blf_core.report import FIGURES
     d, made = short_records[name]
     assert len(made) == count
-    expect = [f for f in FIGURES if count == 8 or f != "consensus_estimates"]
+    expect = [f for f in FIGURES if count == 9 or f != "consensus_estimates"]
     assert made == expect
     for f in made:
         png = d / "figures" / f"{f}.png"

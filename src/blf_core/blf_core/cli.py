@@ -42,11 +42,22 @@ def _summary(m, out):
     mins = m.get("min_barrier_margin") or {}
     if mins:
         lines.append("  min barrier margins: " + ", ".join(f"{k} {v:.4g}" for k, v in mins.items() if v is not None))
+    lines += rotor_lines(m.get("rotors"))
     lines += timing_lines(m.get("timing"))
     if not m["completed"]:
         lines.append(f"  stop reason: {m['stop_reason']}")
     lines.append(f"  record: {out}")
     return "\n".join(lines)
+
+
+def rotor_lines(r):
+    """The summary line of the plant's rotor saturation (none when no rotor was clipped)."""
+    if not r or not r.get("clipped_steps"):
+        return []
+    lims = sorted({v for v in (r.get("limit_N") or {}).values() if v is not None})
+    return [f"  rotors clipped: {r['clipped_steps']} agent-steps, first at t = {r['first_clipped_t']:.3f} s; "
+            f"commanded rotor thrust {r['commanded_min_N']:.3g}..{r['commanded_max_N']:.3g} N, limit "
+            + "/".join(f"{v:.3g}" for v in lims) + " N"]
 
 
 def timing_lines(t):

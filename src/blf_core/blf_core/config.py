@@ -18,6 +18,7 @@ A scenario is one YAML file (see ``config/*.yaml``)::
     gains: {kb1: 1.0, ke1: 0.43, kb3: 1.12, ke3: 0.14, kb5: 0.17,
             k1: 1, k2: 1, k3: 1, k4: 1, k5: 1, k6: 1, max_tilt: 0.5}
     params: {mass: 1.47, ...}      # optional: one mapping for all agents, or a list of N
+                                   # (max_rotor_thrust: N per rotor, null = twice hover)
     metrics: {settling_tolerance: 0.05, steady_window: 5.0}
     timing: {mode: lockstep}       # optional: agents on their own clocks (blf_core.timing)
 
@@ -28,7 +29,7 @@ import copy
 import math
 import pathlib
 import re
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 import numpy as np
 import yaml
@@ -114,7 +115,7 @@ def check_mapping(d, where, allowed):
 
 MAX_RECORD_BYTES = 2 << 30
 """Largest run record (its time series is allocated in memory for the whole horizon)."""
-RECORD_GLOBAL_COLS, RECORD_AGENT_COLS = 6, 37
+RECORD_GLOBAL_COLS, RECORD_AGENT_COLS = 6, 40
 """Columns of the run record: global, and per agent (record.GLOBAL_COLS, record.AGENT_COLS)."""
 MAX_NAME = 100
 """Longest scenario name (it names the run directory)."""
@@ -391,9 +392,21 @@ class Scenario:
             check_mapping(m, where, names)
             vals = {}
             for k, v in m.items():
+                if k == "max_rotor_thrust":
+                    continue
                 coef = k in ("lift_coefficient", "drag_coefficient")
                 vals[k] = _num(v, f"{where}.{k}", positive=not coef and k != "Ir", nonneg=coef or k == "Ir")
-            return QuadParams(**vals)
+            p = QuadParams(**vals)
+            v = m.get("max_rotor_thrust")
+            if v is None:
+                return p
+            key = f"{where}.max_rotor_thrust"
+            lim = float("inf") if isinstance(v, float) and v == float("inf") else _num(v, key, positive=True)
+            if not lim > p.hover_rotor_thrust:
+                raise ConfigError(f"{key}: {lim:g} N does not hold the hover thrust m g / 4 = "
+                                  f"{p.hover_rotor_thrust:.4g} N of one rotor (give more, .inf for no limit, or "
+                                  "null for twice hover)")
+            return replace(p, max_rotor_thrust=lim)
 
         if d is None:
             return [QuadParams()] * n

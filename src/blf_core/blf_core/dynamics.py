@@ -10,7 +10,8 @@ State of agent i (one row of an (N, 12) array)::
 
 Input of agent i (one row of an (N, 4) array): ``[u1, tau_phi, tau_theta, tau_psi]``,
 thrust in N and body torques in N m (docs/DERIVATIONS.md, "Input convention").
-Inputs are held constant over a step (zero-order hold).
+Inputs are held constant over a step (zero-order hold). The plant applies what the rotors
+can make of them: each rotor thrust in [0, ``max_rotor_thrust``] (:func:`saturate_rotors`).
 
 Departures from the printed equations (docs/DERIVATIONS.md):
 
@@ -47,6 +48,7 @@ class ParamArrays:
         self.a5 = (self.Ixx - self.Iyy) / self.Izz
         self.b = np.stack([1.0 / self.Ixx, 1.0 / self.Iyy, 1.0 / self.Izz], axis=1)  # (N, 3)
         self.mixer = (self.kf > 0) & (self.kd > 0)     # agents whose Omega_r comes from the mixer
+        self.fmax = np.array([p.rotor_limit for p in self.params])   # N per rotor, may be inf
         self.mixer_all = bool(self.mixer.all())
 
     def __len__(self):
@@ -67,6 +69,31 @@ def rotor_thrusts(u, kf, kd, arm):
     f13, f24 = 0.5 * (u1 + yaw), 0.5 * (u1 - yaw)
     return np.stack([0.5 * (f13 - tt / arm), 0.5 * (f24 - tp / arm), 0.5 * (f13 + tt / arm),
                      0.5 * (f24 + tp / arm)], axis=1)
+
+
+def saturate_rotors(u, pa):
+    """What the rotors make of the commands u (N, 4): every rotor thrust of
+    :func:`rotor_thrusts` clipped to [0, ``pa.fmax``] and mixed back. Returns the applied
+    inputs (N, 4) and the number of rotors clipped per agent (N,). Without a mixer (kf or kd
+    = 0) the yaw torque passes unchanged. The numpy form of the plant kernel's
+    :func:`blf_core.kernels.plant.rotor_clip`.
+
+    Clipping each rotor on its own is the simplest allocation: a saturated command loses
+    thrust and torque together, and yaw is not given up first (docs/DERIVATIONS.md,
+    "Rotor limits").
+    """
+    u = np.atleast_2d(np.asarray(u, dtype=float))
+    out = u.copy()
+    n = np.zeros(u.shape[0], dtype=int)
+    for i in range(u.shape[0]):
+        f = rotor_thrusts(u[i:i + 1], pa.kf[i], pa.kd[i], pa.arm[i])[0]
+        g = np.clip(f, 0.0, pa.fmax[i])
+        n[i] = int(np.sum(g != f))
+        if n[i]:
+            l = pa.arm[i]
+            yaw = (g[0] - g[1] + g[2] - g[3]) * pa.kd[i] / pa.kf[i] if pa.mixer[i] else u[i, 3]
+            out[i] = [g.sum(), l * (g[3] - g[1]), l * (g[2] - g[0]), yaw]
+    return out, n
 
 
 def relative_rotor_speed(u, pa):
@@ -167,8 +194,16 @@ class Plant:
             raise ValueError(f"x0 must have shape ({len(self.pa)}, 12), got {self.x.shape}")
         self.pp = np.stack([kernels.plant_params(self.pa, i) for i in range(len(self.pa))])
 
+    def rotor_stats(self, u):
+        """Per agent of the commands u (N, 4): rotors clipped (0..4), largest and smallest
+        commanded rotor thrust (N), shape (N, 3) (kernels.rotor_stats)."""
+        out = np.empty((len(self.pa), 3))
+        kernels.rotor_stats(np.ascontiguousarray(u, dtype=float), self.pp, out)
+        return out
+
     def step(self, u, dt):
-        """Advance by dt seconds with inputs u (N, 4) held constant; returns the new state."""
+        """Advance by dt seconds with the commands u (N, 4) held constant, each rotor clipped
+        to [0, its limit] (:func:`saturate_rotors`); returns the new state."""
         u = np.ascontiguousarray(u, dtype=float)
         out = np.empty_like(self.x)
         kernels.rk4_step(self.x, u, self.pp, float(dt), out)

@@ -124,7 +124,27 @@ def summarize_table(cols, data, agent_ids, mode, tol, window):
     out["min_inter_agent_distance_m"] = {"value": d, "pair": [agent_ids[pair[0]], agent_ids[pair[1]]] if pair else None}
     out["barrier_violations"] = {k: int(np.sum(np.asarray(v) <= 0)) for k, v in margins.items()}
     out["saturated_steps"] = int(np.sum(per_agent("saturated") > 0))
+    if f"rotors_clipped_{agent_ids[0]}" in idx:          # records from before the rotor limits lack them
+        out["rotors"] = rotor_summary(t, per_agent("rotors_clipped"), per_agent("rotor_max"),
+                                      per_agent("rotor_min"), agent_ids)
     return _clean(out)
+
+
+def rotor_summary(t, clipped, fmax, fmin, agent_ids):
+    """The ``rotors`` entry of metrics.json from (T, N) series of rotors clipped and of the
+    largest and smallest commanded rotor thrust (N): agent-steps with a rotor clipped (in total
+    and per agent), the first time one was, and the commanded extremes. The last row (its
+    control is not applied) is left out of the clipped counts."""
+    per = lambda v: {str(a): x for a, x in zip(agent_ids, v)}  # noqa: E731
+    fmax, fmin = np.asarray(fmax, dtype=float), np.asarray(fmin, dtype=float)
+    applied = np.asarray(clipped)[:-1] > 0
+    hit = np.flatnonzero(applied.any(axis=1))
+    top = [float(np.nanmax(c)) if np.isfinite(c).any() else None for c in fmax.T]
+    return {"clipped_steps": int(applied.sum()), "clipped_steps_per_agent": per(applied.sum(axis=0).tolist()),
+            "first_clipped_t": float(t[hit[0]]) if hit.size else None,
+            "commanded_max_N": float(np.nanmax(fmax)) if np.isfinite(fmax).any() else None,
+            "commanded_min_N": float(np.nanmin(fmin)) if np.isfinite(fmin).any() else None,
+            "commanded_max_N_per_agent": per(top)}
 
 
 def summarize(t, pos, pos_d, margins, tol, window, agent_ids):

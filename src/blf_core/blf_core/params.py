@@ -28,6 +28,10 @@ class QuadParams:
         speeds for the gyroscopic term Omega_r; 0 disables the term).
     drag_coefficient : float
         k_d in tau_M = k_d omega^2, N m s^2 (not in the paper; see lift_coefficient).
+    max_rotor_thrust : float or None
+        Largest thrust one rotor makes, N (not in the paper). None: twice the hover thrust,
+        2 m g / 4 (:attr:`rotor_limit`); ``inf``: no upper limit. The plant clips every
+        rotor to [0, limit] (:func:`blf_core.dynamics.saturate_rotors`).
     """
 
     mass: float = 1.47
@@ -38,7 +42,17 @@ class QuadParams:
     arm: float = 0.28
     lift_coefficient: float = 2.98e-6
     drag_coefficient: float = 1.14e-7
+    max_rotor_thrust: float | None = None
 
+    @property
+    def hover_rotor_thrust(self):
+        """m g / 4, N: what each rotor makes in hover."""
+        return self.mass * G / 4.0
+
+    @property
+    def rotor_limit(self):
+        """The per-rotor thrust limit in N: ``max_rotor_thrust``, or twice hover when None."""
+        return 2.0 * self.hover_rotor_thrust if self.max_rotor_thrust is None else float(self.max_rotor_thrust)
     @classmethod
     def field_names(cls):
         return [f.name for f in fields(cls)]

@@ -65,6 +65,7 @@ AGENT_COLS = STATE_COLS + [
     ("ab1_est", "m^2"), ("ae1_est", "m^2"), ("ab3_est", "m^2"), ("ae3_est", "m^2"),
     ("alpha2", "m/s"), ("alpha2_true", "m/s"),
     ("alpha4x", "m/s"), ("alpha4x_true", "m/s"), ("alpha4y", "m/s"), ("alpha4y_true", "m/s"),
+    ("rotors_clipped", "0..4"), ("rotor_max", "N"), ("rotor_min", "N"),
 ]
 GLOBAL_COLS = [("t", "s"), ("step", "-"), ("ab1", "m^2"), ("ae1", "m^2"), ("ab3", "m^2"), ("ae3", "m^2")]
 DESCRIPTIONS = {
@@ -87,6 +88,9 @@ DESCRIPTIONS = {
     "alpha2_true": "alpha_2i of the centralized formula (19) with the true margins",
     "alpha4x": "alpha_4i x component used by the controller (31)/(40)", "alpha4x_true": "centralized alpha_4i x",
     "alpha4y": "alpha_4i y component used by the controller", "alpha4y_true": "centralized alpha_4i y",
+    "rotors_clipped": "rotors whose commanded thrust the plant clipped to [0, max_rotor_thrust]",
+    "rotor_max": "largest commanded rotor thrust (the control through the mixer)",
+    "rotor_min": "smallest commanded rotor thrust (negative: a pull no rotor makes)",
 }
 
 
@@ -162,6 +166,7 @@ class Recorder:
         self.rows = 0
         self.col = {c: k for k, c in enumerate([c for c, _ in AGENT_COLS])}
         self.diag_cols = np.array([self.col[c] for c in DIAG_COLS])
+        self.rotor_cols = np.array([self.col[c] for c in ("rotors_clipped", "rotor_max", "rotor_min")])
         self.flush_interval, self.clock = float(flush_interval), clock
         self.out = self.csv = self.error = None
         self.flushed = 0              # rows on disk
@@ -247,9 +252,10 @@ class Recorder:
             self.csv = None
 
     # ------------------------------------------------------------------ rows
-    def add(self, step, x, u, D, truth, pd=None, vd=None):
+    def add(self, step, x, u, D, truth, pd=None, vd=None, rotors=None):
         """Record step k: state x (N, 12), control u (N, 4), diagnostics D (N, kernels.D_LEN),
-        truth dict (truth_terms), and the desired pd, vd (N, 3) if known (else evaluated).
+        truth dict (truth_terms), the desired pd, vd (N, 3) if known (else evaluated), and the
+        rotor statistics of u (N, 3; dynamics.Plant.rotor_stats) if known (else NaN).
         Flushes to disk when FLUSH_INTERVAL has passed (RecordWriteError on a write failure)."""
         scn = self.scn
         t = step * scn.dt
@@ -263,6 +269,8 @@ class Recorder:
         blk[:, 15:18] = vd
         blk[:, 21:25] = u
         blk[:, self.diag_cols] = D[:, DIAG_SRC]
+        if rotors is not None:
+            blk[:, self.rotor_cols] = rotors
         if "alpha2" in truth:
             c = self.col
             blk[:, c["alpha2_true"]] = truth["alpha2"]
@@ -280,8 +288,11 @@ class Recorder:
 
     def metrics(self):
         scn = self.scn
-        return summarize_table(self.cols, self.data(), self.ids, scn.mode, scn.metrics["settling_tolerance"],
-                               scn.metrics["steady_window"])
+        m = summarize_table(self.cols, self.data(), self.ids, scn.mode, scn.metrics["settling_tolerance"],
+                            scn.metrics["steady_window"])
+        if "rotors" in m:
+            m["rotors"]["limit_N"] = {str(a): _clean(p.rotor_limit) for a, p in zip(self.ids, scn.params)}
+        return m
 
     def _head(self, completed, stop_reason):
         scn = self.scn

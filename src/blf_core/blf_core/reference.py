@@ -30,7 +30,7 @@ order |rdot| / lambda_2(L). The Euler step is stable for dt lambda_max(L) < 2.
 import numpy as np
 
 from .distributed import _AgentBase
-from .dynamics import rate_drift, relative_rotor_speed
+from .dynamics import rate_drift, relative_rotor_speed, saturate_rotors
 from .kernels.layout import ConsensusMsg
 from .laws import AttitudeController, desired_angles, require_positive, thrust, virtual_input
 from .params import G
@@ -120,8 +120,9 @@ def derivative(x, u, omega_r, pa):
 def plant_step(x, u, dt, pa):
     """One RK4 step of dt seconds of the (N, 12) states x under the held (N, 4) inputs u,
     in numpy with :func:`derivative` (:meth:`blf_core.dynamics.Plant.step`'s reference).
-    pa: dynamics.ParamArrays. Returns the new (N, 12) state."""
-    u = np.asarray(u, dtype=float)
+    pa: dynamics.ParamArrays. Returns the new (N, 12) state. The rotors are clipped first
+    (dynamics.saturate_rotors)."""
+    u, _ = saturate_rotors(u, pa)
     om = relative_rotor_speed(u, pa)
     k1 = derivative(x, u, om, pa)
     k2 = derivative(x + 0.5 * dt * k1, u, om, pa)

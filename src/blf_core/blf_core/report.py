@@ -33,8 +33,8 @@ import numpy as np
 from .errors import BlfError
 from .record import Record, rebuild_metrics
 
-FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "distances",
-           "barrier_margins", "consensus_estimates"]
+FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "rotor_thrusts",
+           "distances", "barrier_margins", "consensus_estimates"]
 
 AGENT_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
                 "tab:cyan")
@@ -427,6 +427,43 @@ def fig_controls(r):
     return fig
 
 
+def fig_rotors(r):
+    """The largest and smallest commanded rotor thrust of every agent (the control through the
+    mixer) against the limits the plant clips to: [0, max_rotor_thrust] (red).
+
+    Parameters
+    ----------
+    r : record.Record
+
+    Returns
+    -------
+    matplotlib.figure.Figure
+    """
+    plt = _plt()
+    fig, axs = plt.subplots(2, 1, figsize=(8.5, 6.5), sharex=True, layout="constrained")
+    lims = sorted({v for v in ((r.metrics.get("rotors") or {}).get("limit_N") or {}).values() if v is not None})
+    hi, lo = r.agent("rotor_max"), r.agent("rotor_min")
+    _plot_agents(axs[0], r.t, hi, r.ids)
+    _plot_agents(axs[1], r.t, lo, r.ids)
+    for ax, vals in ((axs[0], lims), (axs[1], [0.0])):
+        for v in vals:
+            ax.axhline(v, label="rotor limit", **BOUND_STYLE).set_gid("bound")
+            ax.annotate(f"{v:.4g} N", xy=(0.995, v), xycoords=("axes fraction", "data"), xytext=(0, -3),
+                        textcoords="offset points", ha="right", va="top", fontsize=8, color=BOUND_STYLE["color"])
+    _set_ylim(axs[0], hi, *lims)
+    _set_ylim(axs[1], lo, 0.0)
+    clipped = (r.agent("rotors_clipped") > 0).any(axis=1)
+    n = int(np.sum(clipped[:-1]))
+    axs[0].set_title("commanded rotor thrusts" + (f" ({n} steps with a rotor clipped)" if n else " (none clipped)"))
+    axs[0].set_ylabel("largest rotor [N]")
+    axs[1].set_ylabel("smallest rotor [N]")
+    axs[1].set_xlabel("t [s]")
+    for ax in axs:
+        ax.grid(alpha=0.3)
+    _figure_legend(fig, axs)
+    return fig
+
+
 def fig_distances(r):
     """Distance of every pair of agents (own colour and style) against the desired one (thin black).
 
@@ -585,7 +622,7 @@ def fig_estimates(r):
 
 
 MAKERS = dict(zip(FIGURES, [fig_trajectories, fig_position_errors, fig_formation, fig_euler, fig_controls,
-                            fig_distances, fig_margins, fig_estimates]))
+                            fig_rotors, fig_distances, fig_margins, fig_estimates]))
 """The function making each figure of :data:`FIGURES` from a record."""
 
 
@@ -641,6 +678,12 @@ def report_md(r, figs):
     mind = m.get("min_inter_agent_distance_m") or {}
     lines.append(f"- minimum inter-agent distance: {_fmt(mind.get('value'))} m (agents {mind.get('pair')})")
     lines.append(f"- steps with the desired attitude clipped to max_tilt: {m.get('saturated_steps')}")
+    rot = m.get("rotors")
+    if rot:
+        lims = sorted({v for v in (rot.get("limit_N") or {}).values() if v is not None})
+        lines.append(f"- agent-steps with a rotor clipped to [0, {'/'.join(f'{v:.4g}' for v in lims) or 'no limit'}] N: "
+                     f"{rot.get('clipped_steps')} (first at t = {_fmt(rot.get('first_clipped_t'))} s); commanded rotor "
+                     f"thrust {_fmt(rot.get('commanded_min_N'))}..{_fmt(rot.get('commanded_max_N'))} N")
     lines += ["", "| barrier margin | minimum | samples <= 0 |", "|---|---|---|"]
     viol = m.get("barrier_violations") or {}
     for k, v in (m.get("min_barrier_margin") or {}).items():
@@ -662,6 +705,8 @@ def make_report(run_dir, log=None):
         return made
     for name in FIGURES:
         if name == "consensus_estimates" and r.metrics.get("mode") != "distributed":
+            continue
+        if name == "rotor_thrusts" and f"rotor_max_{r.ids[0]}" not in r.idx:    # a record without rotor columns
             continue
         _save(MAKERS[name](r), figdir / f"{name}.png")
         made.append(name)

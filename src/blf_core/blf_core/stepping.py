@@ -84,8 +84,8 @@ class StepSequence:
     2. ``observe(k)``: the true (centralized) margins and alphas of x_k
        (``truth_terms``); for the BLF modes every true margin must be positive;
     3. the controls of step k are computed (agents or controller);
-    4. ``record(k, u, D)``: row k of the run record;
-    5. ``advance(u)``: one RK4 step of the plant to x_{k+1}.
+    4. ``record(k, u, D)``: row k of the run record, with what the rotors make of u;
+    5. ``advance(u)``: one RK4 step of the plant to x_{k+1} (rotors clipped to their limits).
 
     A check that fails raises :class:`RunStopped` before row k is recorded, so a
     run stopped at step k keeps rows 0..k-1 wherever it runs. The simulator node
@@ -130,7 +130,7 @@ class StepSequence:
 
     def record(self, k, u, D):
         pd, vd, _ = self.desired
-        self.rec.add(k, self.plant.x, u, D, self.truth, pd, vd)
+        self.rec.add(k, self.plant.x, u, D, self.truth, pd, vd, self.plant.rotor_stats(u))
 
     def advance(self, u):
         self.plant.step(u, self.scn.dt)

@@ -25,9 +25,11 @@ Constraints (each must be <= 0; Optuna's samplers prefer feasible trials):
 3. ``safety``: ``--safety`` minus the smallest margin over the run as a fraction of its
    barrier (a_b1 / kb1^2, a_e1 / ke1^2, a_b3 / kb3^2, a_e3 / ke3^2, a_b5 / kb5^2; true
    and, distributed, estimated);
-4. ``rotors``: every rotor thrust, from the inputs through the mixer
-   (:func:`blf_core.dynamics.rotor_thrusts`), within [0, ``--max-rotor-thrust``] (default
-   twice the hover thrust m g / 4): the larger of max f / f_max - 1 and -min f / f_max.
+4. ``rotors``: every commanded rotor thrust (the inputs through the mixer, the record's
+   ``rotor_max`` / ``rotor_min``) within [0, ``--max-rotor-thrust``] (default twice the hover
+   thrust m g / 4): the larger of max f / f_max - 1 and -min f / f_max. The plant clips the
+   rotors at the scenario's ``params.max_rotor_thrust``; the constraint keeps a gain set from
+   leaning on that clipping.
 
 The study lives in ``--storage`` (default ``sqlite:///DIR/study.db``): running the same
 command again resumes it until it holds ``--trials`` trials, and several machines join
@@ -57,7 +59,6 @@ import sys
 import tempfile
 import time
 
-import numpy as np
 
 from .errors import BlfError
 from .robustness import parse_int
@@ -116,7 +117,6 @@ def search_space(gains, ranges):
 def score(scn, m, out_dir, safety, max_rotor):
     """(objectives dict, constraints dict, metrics dict) of a finished run with metrics *m*
     and record in *out_dir* (module docstring)."""
-    from .dynamics import rotor_thrusts
     g = scn.gains
     tol = scn.metrics["settling_tolerance"]
     settle = (m.get("settling_time_s") or {}).get("max")
@@ -135,18 +135,10 @@ def score(scn, m, out_dir, safety, max_rotor):
     fractions = [mins[k] / getattr(g, b) ** 2 for k, b in MARGINS if mins.get(k) is not None]
     fractions += [mins[k + "_est"] / getattr(g, b) ** 2 for k, b in MARGINS if mins.get(k + "_est") is not None]
     min_frac = min(fractions) if fractions else -1.0
-    d = np.genfromtxt(pathlib.Path(out_dir) / "timeseries.csv", delimiter=",", names=True)
-    d = np.atleast_1d(d)
-    from .dynamics import ParamArrays
-    pa = ParamArrays(scn.params)
-    fmax, fmin = -math.inf, math.inf
-    for i, a in enumerate(scn.graph.agent_ids):
-        u = np.stack([d[f"{c}_{a}"] for c in ("u1", "tau_phi", "tau_theta", "tau_psi")], 1)
-        f = rotor_thrusts(u, pa.kf[i], pa.kd[i], pa.arm[i])
-        if not np.all(np.isfinite(f)):
-            fmax = math.inf                  # an input that is no number violates every limit
-            continue
-        fmax, fmin = max(fmax, float(np.max(f))), min(fmin, float(np.min(f)))
+    rot = m.get("rotors") or {}
+    fmax, fmin = rot.get("commanded_max_N"), rot.get("commanded_min_N")
+    fmax = math.inf if fmax is None else fmax        # no finite command recorded violates every limit
+    fmin = -math.inf if fmin is None else fmin
     objectives = {"settling": settle_obj, "effort": effort, "peak": float(peak)}
     constraints = {"t0": 0.0, "completed": 0.0 if m["completed"] else 1.0, "safety": safety - min_frac,
                    "rotors": max(fmax / max_rotor - 1.0, -fmin / max_rotor)}

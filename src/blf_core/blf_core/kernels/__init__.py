@@ -41,7 +41,8 @@ from .consensus_filters import (alpha2_filter_rates, alpha4_filter_rates, filter
 from .jit import JIT, kernel
 from .layout import *  # noqa: F401,F403  (every offset constant and converter of the layouts)
 from .layout import D_LEN, GAINS_LEN, P_LEN, P_N, PLANT_LEN, msg_len, state_len
-from .plant import derivative, omega_r, rate_drift, rk4_stage, rk4_step, state_fault
+from .plant import (derivative, omega_r, rate_drift, rk4_stage, rk4_step, rotor_clip, rotor_forces, rotor_stats,
+                    state_fault)
 from .truth import matrix_product, truth
 from .translation import desired_angles, virtual_input_axis
 
@@ -64,6 +65,7 @@ def warm_up():
                   z((n, sl)), np.array([0, 1, 3, 4], dtype=np.int64), np.array([1, 0, 2, 1], dtype=np.int64),
                   np.ones(4), lam, V, np.tile(P, (n, 1)), z((n, 4)), z((n, D_LEN)))
     rk4_step(z((n, 12)), z((n, 4)), np.ones((n, PLANT_LEN)), 0.01, z((n, 12)))
+    rotor_stats(z((n, 4)), np.ones((n, PLANT_LEN)), z((n, 3)))
     truth(z((n, 12)), z((n, 3)), z((n, 3)), z((n, n)), lam, V, np.ones(GAINS_LEN), z(n), z((n, 2)))
     state_fault(z((n, 12)), 1e-3)
     resolvent_columns(V, np.ones(n), np.array([0, 1], dtype=np.int64), z((n, 2)))

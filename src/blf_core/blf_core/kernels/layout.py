@@ -12,7 +12,7 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
   offsets ``GAIN_*``, packed by :func:`pack_gains` (the agent kernels and
   :func:`blf_core.kernels.truth` read the same block);
 - plant parameters (``PLANT_LEN``): mass, a1..a5 and b of eq. (6), the mixer constants,
-  offsets ``PP_*``, packed by :func:`plant_params`;
+  the rotor thrust limit, offsets ``PP_*``, packed by :func:`plant_params`;
 - agent parameters (``P_LEN``): N, dt, psi_d, then the gains block at ``P_GAINS``, the
   plant block at ``PLANT_P``, the elapsed times of the backward differences at
   ``P_H1``, ``P_H2`` and the law's N at ``P_NF``, packed by :func:`agent_params`;
@@ -61,8 +61,8 @@ def pack_gains(gains):
 
 
 # ---------------------------------------------------------------- plant and agent parameters
-PP_MASS, PP_A1, PP_B, PP_KF, PP_KD, PP_ARM, PP_MIXER = 0, 1, 6, 9, 10, 11, 12   # a1..a5, b (3)
-PLANT_LEN = 13
+PP_MASS, PP_A1, PP_B, PP_KF, PP_KD, PP_ARM, PP_MIXER, PP_FMAX = 0, 1, 6, 9, 10, 11, 12, 13   # a1..a5, b (3)
+PLANT_LEN = 14
 
 P_N, P_DT, P_YAW, P_GAINS = 0, 1, 2, 3
 PLANT_P = P_GAINS + GAINS_LEN   # the plant's parameters start here (P[PLANT_P:PLANT_P + PLANT_LEN])
@@ -74,10 +74,11 @@ P_LEN = P_NF + 1
 
 def plant_params(pa, i):
     """Row i of ParamArrays *pa* as the kernel's physical-parameter block (PLANT_LEN,):
-    mass (kg), a1..a5 and b (1/(kg m^2)) of eq. (6), kf, kd, arm (m), mixer flag."""
+    mass (kg), a1..a5 and b (1/(kg m^2)) of eq. (6), kf, kd, arm (m), mixer flag, rotor thrust
+    limit (N, may be inf)."""
     return np.array([pa.m[i], pa.a1[i], pa.a2[i], pa.a3[i], pa.a4[i], pa.a5[i],
                      pa.b[i, 0], pa.b[i, 1], pa.b[i, 2], pa.kf[i], pa.kd[i], pa.arm[i],
-                     1.0 if pa.mixer[i] else 0.0])
+                     1.0 if pa.mixer[i] else 0.0, pa.fmax[i]])
 
 
 def agent_params(n, dt, gains, yaw_d, pa, i):

@@ -1,5 +1,5 @@
-"""The quadcopter plant, eqs. (6)-(8): relative rotor speed, state derivative, RK4 step,
-state test. Readable twin: :mod:`blf_core.reference` (``derivative``, ``plant_step``).
+"""The quadcopter plant, eqs. (6)-(8): rotor saturation, relative rotor speed, state
+derivative, RK4 step, state test. Readable twin: :mod:`blf_core.reference` (``derivative``, ``plant_step``).
 
 State rows x (12,) and inputs u (4,) as in :mod:`blf_core.dynamics`; plant parameters
 pp (PLANT_LEN,) as in :mod:`.layout`.
@@ -10,7 +10,55 @@ import numpy as np
 
 from ..params import G
 from .jit import kernel
-from .layout import PP_A1, PP_ARM, PP_B, PP_KD, PP_KF, PP_MASS, PP_MIXER
+from .layout import PP_A1, PP_ARM, PP_B, PP_FMAX, PP_KD, PP_KF, PP_MASS, PP_MIXER
+
+
+@kernel
+def rotor_forces(u, pp, f):
+    """The four rotor thrusts (N) that make the input u (4,) through the mixer, into f (4,)
+    (dynamics.rotor_thrusts; without a mixer the yaw torque's split is taken as none)."""
+    yaw = u[3] * (pp[PP_KF] / pp[PP_KD]) if pp[PP_MIXER] != 0.0 else 0.0
+    f13, f24 = 0.5 * (u[0] + yaw), 0.5 * (u[0] - yaw)
+    tt, tp = u[2] / pp[PP_ARM], u[1] / pp[PP_ARM]
+    f[0], f[1], f[2], f[3] = 0.5 * (f13 - tt), 0.5 * (f24 - tp), 0.5 * (f13 + tt), 0.5 * (f24 + tp)
+
+
+@kernel
+def rotor_clip(u, pp, f, ua):
+    """The input the rotors make from the command u (4,): each rotor thrust clipped to
+    [0, PP_FMAX], mixed back into ua (4,) (dynamics.saturate_rotors). f (4,) is scratch space
+    (left holding the commanded thrusts). Returns the number of rotors clipped (0..4)."""
+    rotor_forces(u, pp, f)
+    fmax = pp[PP_FMAX]
+    n = 0
+    for j in range(4):
+        if f[j] < 0.0 or f[j] > fmax:
+            n += 1
+    if n == 0:
+        for c in range(4):
+            ua[c] = u[c]
+        return 0
+    g0 = min(max(f[0], 0.0), fmax)
+    g1 = min(max(f[1], 0.0), fmax)
+    g2 = min(max(f[2], 0.0), fmax)
+    g3 = min(max(f[3], 0.0), fmax)
+    ua[0] = g0 + g1 + g2 + g3
+    ua[1] = pp[PP_ARM] * (g3 - g1)
+    ua[2] = pp[PP_ARM] * (g2 - g0)
+    ua[3] = (g0 - g1 + g2 - g3) * (pp[PP_KD] / pp[PP_KF]) if pp[PP_MIXER] != 0.0 else u[3]
+    return n
+
+
+@kernel
+def rotor_stats(U, PP, out):
+    """Per agent of the commands U (N, 4): rotors clipped (0..4), largest and smallest commanded
+    rotor thrust (N), into out (N, 3)."""
+    f = np.empty(4)
+    ua = np.empty(4)
+    for i in range(U.shape[0]):
+        out[i, 0] = rotor_clip(U[i], PP[i], f, ua)
+        out[i, 1] = max(max(f[0], f[1]), max(f[2], f[3]))
+        out[i, 2] = min(min(f[0], f[1]), min(f[2], f[3]))
 
 
 @kernel
@@ -73,16 +121,20 @@ def rk4_stage(x, h, k_prev, u, om, pp, y, k_out):
 
 @kernel
 def rk4_step(X, U, PP, dt, out):
-    """One RK4 step of dt seconds of N agents: X (N, 12), U (N, 4) held, PP (N, PLANT_LEN) -> out (N, 12)."""
+    """One RK4 step of dt seconds of N agents: X (N, 12), commands U (N, 4) held (each agent's
+    rotors clipped, rotor_clip), PP (N, PLANT_LEN) -> out (N, 12)."""
     n = X.shape[0]
     k1 = np.empty(12)
     k2 = np.empty(12)
     k3 = np.empty(12)
     k4 = np.empty(12)
     y = np.empty(12)
+    f = np.empty(4)
+    u = np.empty(4)
     h = 0.5 * dt
     for i in range(n):
-        x, u, pp = X[i], U[i], PP[i]
+        x, pp = X[i], PP[i]
+        rotor_clip(U[i], pp, f, u)                 # what the rotors make of the command
         om = omega_r(u, pp)
         derivative(x, u, om, pp, k1)
         rk4_stage(x, h, k1, u, om, pp, y, k2)
