@@ -37,10 +37,10 @@ def random_values(msg_type, rng):
             out[name] = "".join(rng.choice(list("abcxyz/_ä"), rng.integers(0, 12)))
         elif t.startswith("double["):
             out[name] = rng.normal(size=int(t[7:-1]))
-        elif t == "sequence<double>":
-            out[name] = rng.normal(size=rng.integers(0, 40))
+        elif t == "sequence<double>":           # empty a quarter of the time: Fast CDR does not align those
+            out[name] = rng.normal(size=0 if rng.random() < 0.25 else rng.integers(1, 40))
         elif t == "sequence<uint32>":
-            out[name] = []        # the membership epochs: their round trip is test_wire_fields' and the ROS tests'
+            out[name] = rng.integers(0, 2 ** 32, size=rng.integers(0, 6), dtype=np.uint64).astype(np.uint32)
         else:
             pkg, typ = t.split("/")
             import importlib
@@ -68,20 +68,31 @@ def assert_same(decoded, values):
             assert got == v, (k, got, v)
 
 
-@pytest.mark.parametrize("msg_type", [pytest.param(t, marks=pytest.mark.xfail(
-    reason="since ConsensusState gained topology_version and membership, rclpy refuses to deserialize the "
-           "codec's bytes of some random messages (not yet understood; fixed-layout cases pass)"))
-    if t.__name__ == "ConsensusState" else t for t in TYPES], ids=lambda t: t.__name__)
+def _empty_sequences(values):
+    return sum(_empty_sequences(v) if isinstance(v, dict) else
+               int(isinstance(v, (np.ndarray, list)) and np.asarray(v).ndim == 1 and len(v) == 0)
+               for v in values.values())
+
+
+@pytest.mark.parametrize("msg_type", TYPES, ids=lambda t: t.__name__)
 def test_codec_agrees_with_rclpy_both_ways(msg_type):
+    """Random messages, empty sequences among them: rclpy reads our bytes and we read rclpy's.
+    rclpy sizes its buffer as if every empty sequence were aligned (it is not), so its bytes
+    may be longer by that padding, never otherwise (cdr module docstring)."""
     rng = np.random.default_rng(11)
     codec = Codec(msg_type)
+    empties = 0
     for _ in range(200):
         values = random_values(msg_type, rng)
         ours = codec.encode(values)
         theirs = serialize_message(fill(msg_type(), values))
-        assert len(ours) == len(theirs)
+        e = _empty_sequences(values)
+        empties += e
+        assert len(ours) == len(theirs) if e == 0 else len(ours) <= len(theirs) <= len(ours) + 8 * e
         assert_same(deserialize_message(ours, msg_type), values)      # rclpy reads our bytes
         assert_same(codec.decode(theirs), values)                     # we read rclpy's bytes
+    if msg_type.__name__ == "ConsensusState":
+        assert empties > 50                                           # the case that matters was drawn
 
 
 def _fields_of(wire, m):

@@ -13,8 +13,11 @@ Wire format: the RTPS encapsulation header ``00 01 00 00`` (CDR, little endian),
 then the fields in declaration order, each primitive aligned to its size (at most
 8) counted from the end of that header; a string is a uint32 length including the
 terminating NUL, the bytes and the NUL; an unbounded sequence a uint32 count and
-the elements (aligned to their size even when there are none, as Fast CDR
-does); a fixed array just the elements. Nested messages (std_msgs/Header,
+the elements (aligned to their size; an empty one is not aligned, as Fast CDR
+serializes it: the next field follows its count directly); a fixed array just the
+elements. rclpy's ``serialize_message`` sizes its buffer as if an empty sequence were
+aligned, so its bytes can end in padding our encoding does not have (same fields,
+more bytes: read through the generic path). Nested messages (std_msgs/Header,
 builtin_interfaces/Time) are laid out inline.
 
 Supported field types: the numeric primitives, boolean, string, fixed arrays and
@@ -82,8 +85,9 @@ def _encode(plan, values, buf):
             a = np.asarray(v, dtype=arg).reshape(-1)
             buf += b"\x00" * _pad(len(buf) - 4, 4)
             buf += _U32.pack(a.size)
-            buf += b"\x00" * _pad(len(buf) - 4, arg.itemsize)   # Fast CDR aligns even an empty one
-            buf += a.tobytes()
+            if a.size:                                             # Fast CDR does not align an empty one
+                buf += b"\x00" * _pad(len(buf) - 4, arg.itemsize)
+                buf += a.tobytes()
         elif kind == "string":
             s = v.encode()
             buf += b"\x00" * _pad(len(buf) - 4, 4)
@@ -108,9 +112,12 @@ def _decode(plan, data, off):
             off += _pad(off - 4, 4)
             n = _U32.unpack_from(data, off)[0]
             off += 4
-            off += _pad(off - 4, arg.itemsize)
-            setattr(out, name, np.frombuffer(data, arg, n, off) if n else np.empty(0, arg))
-            off += n * arg.itemsize
+            if n:
+                off += _pad(off - 4, arg.itemsize)
+                setattr(out, name, np.frombuffer(data, arg, n, off))
+                off += n * arg.itemsize
+            else:
+                setattr(out, name, np.empty(0, arg))
         elif kind == "string":
             off += _pad(off - 4, 4)
             n = _U32.unpack_from(data, off)[0]
@@ -163,7 +170,7 @@ def _walk(plan, values, off, prefix, slots, checks):
             n = np.asarray(v).size
             off += _pad(off - 4, 4)
             checks.append((off, _U32.pack(n)))
-            off += 4 + _pad(off + 4 - 4, arg.itemsize)
+            off += 4 + (_pad(off + 4 - 4, arg.itemsize) if n else 0)
             slots[key] = (off, arg.itemsize, n)
             off += n * arg.itemsize
         elif kind == "string":
@@ -193,6 +200,9 @@ class Layout:
         end = _walk(self.codec.plan, sample, 4, "", self.slots, self.checks)
         assert end == len(self.template), (end, len(self.template))
         self.n_doubles = (len(self.template) - 4) // 8
+        # rclpy's serialize_message sizes its buffer as if each empty sequence were aligned: its
+        # bytes of this layout can carry up to that much trailing padding (module docstring)
+        self.slack = 8 * sum(1 for off, b in self.checks if b == _U32.pack(0))
 
     def offset(self, name):
         """Byte offset of a primitive field (dotted name for nested ones, e.g. 'header.stamp.sec')."""
@@ -203,13 +213,16 @@ class Layout:
         out = []
         for name in names:
             off, size, n = self.slots[name]
+            if size == 8 and n == 0:
+                continue                        # an empty float64 sequence: nothing to move, not aligned
             if size != 8 or (off - 4) % 8:
                 raise TypeError(f"cdr: field {name} is not a float64 field of {self.codec.msg_type.__name__}")
             out.extend(range((off - 4) // 8, (off - 4) // 8 + n))
         return np.array(out, dtype=np.intp)
 
     def matches(self, data):
-        """True if *data* has this layout (same length, string and sequence lengths)."""
-        if len(data) != len(self.template) or data[:2] != ENCAPSULATION[:2]:
+        """True if *data* has this layout (same string and sequence lengths, the same length up to
+        the trailing padding rclpy adds after empty sequences)."""
+        if not 0 <= len(data) - len(self.template) <= self.slack or data[:2] != ENCAPSULATION[:2]:
             return False
         return all(data[o:o + len(b)] == b for o, b in self.checks)
