@@ -197,7 +197,8 @@ def main(argv=None):
         ("Distributed estimates converge to the centralized values (Section IV)",
          pf(est_err < 1e-3),
          f"largest relative error of a_b1, a_e1, a_b3, a_e3 estimates at the end: {est_err:.2g}; alpha_2 keeps "
-         "a small bias (docs/DERIVATIONS.md, 'A bias of Table 1')"),
+         "a small bias in the printed form, removed by `consensus.row_inputs: sum_preserving` (docs/DERIVATIONS.md, "
+         "'A bias of Table 1')"),
         ("Centralized has the lowest RMSE of the compared methods (Table 2)",
          pf(c_bl["rmse_position_m"] == min(r["rmse_position_m"] for r in comp)),
          ", ".join(f"{r['method']}: {r['rmse_position_m']:.4f} m" for r in comp)),

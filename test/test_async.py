@@ -171,7 +171,7 @@ def test_neighbour_errors_are_carried_to_the_own_sample_time():
 def test_the_filters_step_by_the_elapsed_sample_time_and_a_repeated_state_makes_no_control():
     scn, aa = _agent()
     rows = _rows(scn, 0.0)
-    filt = [kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3] + list(range(kn.S_QA2, kn.state_len(scn.n)))
+    filt = [kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3] + list(range(kn.S_QA2, kn.s_rows(scn.n)))
     aa.offer_state(0, scn.x0[1])
     for j in (1, 3):
         aa.offer_neighbour(j, 0, rows[j])

@@ -133,8 +133,10 @@ def test_fixed_layout_wire_agrees_with_rclpy_both_ways(which):
     assert wire.run_of(b"\x00\x01\x00\x00" + bytes(6)) is None                  # truncated: not a run's
 
 
-def test_consensus_wire_carries_the_kernel_message_row():
-    """ConsensusState's floats in CONSENSUS_FLOATS order are a kernel message row from M_E1 on."""
+@pytest.mark.parametrize("rows", [False, True])
+def test_consensus_wire_carries_the_kernel_message_row(rows):
+    """ConsensusState's floats in CONSENSUS_FLOATS order are a kernel message row from M_E1 on:
+    all of it in the sum-preserving form, without the per-row inputs (empty) in the paper's."""
     from blf_core import kernels as kn
     from blf_core.distributed import message_from_row, message_row
     rng = np.random.default_rng(5)
@@ -142,8 +144,13 @@ def test_consensus_wire_carries_the_kernel_message_row():
     row = rng.normal(size=kn.msg_len(n))
     row[kn.M_STEP], row[kn.M_ID] = 41, 3
     c = message_from_row(row)
-    m = deserialize_message(bw.consensus_wire(n).encode(0.41, 41, 3, row[kn.M_E1:]), ConsensusState)
+    wire = bw.consensus_wire(n, rows=rows)
+    assert wire.size == kn.wire_len(n, rows) == (kn.msg_len(n) - kn.M_E1 if rows else kn.m_rows(n) - kn.M_E1)
+    m = deserialize_message(wire.encode(0.41, 41, 3, row[kn.M_E1:kn.M_E1 + wire.size]), ConsensusState)
     for f in ConsensusMsg.__dataclass_fields__:
+        if f.startswith("r_alpha") and not rows:
+            assert len(getattr(m, f)) == 0, f
+            continue
         np.testing.assert_array_equal(np.asarray(getattr(m, f)), getattr(c, f), err_msg=f)
     back = np.zeros_like(row)
     message_row(c, back)

@@ -14,7 +14,7 @@ from blf_core.errors import RunStopped
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 MSG_FIELDS = {"step", "agent_id", "e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "q_alpha2",
-              "q_ab3", "q_ae3", "r_ae3", "q_alpha4"}
+              "q_ab3", "q_ae3", "r_ae3", "q_alpha4", "r_alpha2", "r_alpha4"}
 
 
 def scenario(name="s1_distributed", sets=()):

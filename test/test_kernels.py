@@ -40,12 +40,14 @@ CASES = [lambda: scenario("s1_distributed", ["horizon=6"]), lambda: scenario("s2
          lambda: scenario("helix4_distributed", ["horizon=6"]), lambda: uneven(7)]
 
 
+@pytest.mark.parametrize("rows", ["paper", "sum_preserving"])
 @pytest.mark.parametrize("case", range(len(CASES)))
-def test_agent_kernel_equals_the_numpy_reference_along_a_run(case):
+def test_agent_kernel_equals_the_numpy_reference_along_a_run(case, rows):
     """Kernel Agents and ReferenceAgents are fed the same states at every step (those of the
-    closed loop under the kernel's controls); controls and diagnostics agree to rounding."""
+    closed loop under the kernel's controls); controls and diagnostics agree to rounding, in
+    both forms of the per-row filters' inputs."""
     scn = CASES[case]()
-    mk = lambda cls: [cls(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)  # noqa: E731
+    mk = lambda cls: [cls(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows)  # noqa: E731
                       for i, a in enumerate(scn.graph.agent_ids)]
     fast, ref = mk(Agent), mk(ReferenceAgent)
     plant = Plant(scn.x0, scn.params)
@@ -98,12 +100,13 @@ def test_truth_kernel_equals_position_terms():
     assert t["ab1"] < 0 and "alpha2" not in t
 
 
-def test_swarm_step_equals_the_per_agent_interface_bit_for_bit():
+@pytest.mark.parametrize("rows", ["paper", "sum_preserving"])
+def test_swarm_step_equals_the_per_agent_interface_bit_for_bit(rows):
     """The offline engine's one-call step (Swarm) gives exactly the numbers of the Agent
     publish/control interface the ROS agent nodes call: the ROS-equals-offline promise."""
     for scn in (scenario("s1_distributed", ["horizon=3"]), uneven(7)):
-        swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
-        agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+        swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=rows)
+        agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows)
                   for i, a in enumerate(scn.graph.agent_ids)]
         plant = Plant(scn.x0, scn.params)
         for k in range(scn.steps):
@@ -175,7 +178,7 @@ wire = bw.consensus_wire(scn.n)
 sent = {}
 for a in agents:                               # the agent node's path: Wire bytes in and out
     x = bw.STATE_WIRE.decode(bw.STATE_WIRE.encode(0.0, 0, a.id, scn.x0[a.i]))[2]
-    sent[a.id] = wire.encode(0.0, 0, a.id, a.publish_row(0, x)[kn.M_E1:])
+    sent[a.id] = wire.encode(0.0, 0, a.id, a.publish_row(0, x)[kn.M_E1:kn.M_E1 + wire.size])
 for a in agents:
     a.control_rows([wire.decode(sent[j])[2] for j in a.nbr_ids])
     a.resolvent_columns(np.ones(scn.n))

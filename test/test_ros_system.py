@@ -157,6 +157,27 @@ def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
 
 
 @pytest.mark.timeout(180)
+def test_the_sum_preserving_form_runs_on_ros_as_offline(tmp_path):
+    """consensus.row_inputs: sum_preserving: the agent nodes publish their per-row inputs
+    (ConsensusState r_alpha2, r_alpha4) and read their neighbours'; the record equals the
+    offline engine's bit for bit, and differs from the paper's form."""
+    from blf_core.config import load_scenario
+    from blf_core.engine import run
+    sets = ["horizon=1", "consensus.row_inputs=sum_preserving"]
+    p = launch(tmp_path / "ros", "s1_distributed_tuned.yaml", *[a for s in sets for a in ("--set", s)])
+    rc, stdout, stderr = communicate(p, 150)
+    assert rc == 0, stdout + stderr
+    run(load_scenario(CFG / "s1_distributed_tuned.yaml", sets), tmp_path / "offline", progress=False)
+    run(load_scenario(CFG / "s1_distributed_tuned.yaml", sets[:1]), tmp_path / "paper", progress=False)
+    a, b = read_csv(tmp_path / "ros" / "timeseries.csv"), read_csv(tmp_path / "offline" / "timeseries.csv")
+    c = read_csv(tmp_path / "paper" / "timeseries.csv")
+    assert a.shape == b.shape == c.shape
+    assert np.array_equal(np.isnan(a), np.isnan(b))
+    np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
+    assert not np.array_equal(b[~np.isnan(b)], c[~np.isnan(c)])
+
+
+@pytest.mark.timeout(180)
 def test_rclpy_executor_gives_the_same_record_as_the_lean_one(short_run, tmp_path):
     """The default LeanExecutor is a speed-up only: rclpy's SingleThreadedExecutor
     (BLF_EXECUTOR=single) produces the same run record."""

@@ -112,7 +112,8 @@ def _agent():
     return Agent(2, graph, gains, QuadParams(), traj, 0.01), traj
 
 
-def test_consensus_fields_from_the_agents_message_row():
+@pytest.mark.parametrize("rows", [False, True])
+def test_consensus_fields_from_the_agents_message_row(rows):
     ag, traj = _agent()
     S = ag.S
     S[kn.S_QAB1], S[kn.S_QAE1], S[kn.S_RAE1] = 0.11, 0.22, 0.33
@@ -121,11 +122,15 @@ def test_consensus_fields_from_the_agents_message_row():
     q4 = distinct(2 * N, 20.0)
     S[kn.S_QA2:kn.S_QA2 + N] = q2
     S[kn.S_QA2 + N:kn.S_QA2 + 3 * N] = q4
+    r2, r4 = distinct(N, 30.0), distinct(2 * N, 40.0)
+    S[kn.s_rows(N):kn.s_rows(N) + N] = r2
+    S[kn.s_rows(N) + N:kn.s_rows(N) + 3 * N] = r4
     x = distinct(12, 3.0)
     row = ag.publish_row(12, x)
     pd, vd, _ = traj.agent(ag.i, 0.12)
-    # what agent_node publishes: the row from M_E1 on
-    m = deserialize_message(bw.consensus_wire(N).encode(0.12, 12, 2, row[kn.M_E1:]), ConsensusState)
+    # what agent_node publishes: the row from M_E1 on, as much of it as the form sends
+    wire = bw.consensus_wire(N, rows=rows)
+    m = deserialize_message(wire.encode(0.12, 12, 2, row[kn.M_E1:kn.M_E1 + wire.size]), ConsensusState)
     assert (m.step, m.agent_id) == (12, 2)
     assert m.e1 == pytest.approx(x[2] - pd[2], abs=1e-15)                      # z error
     np.testing.assert_allclose(m.e3, [x[0] - pd[0], x[1] - pd[1]], atol=1e-15)  # x, y errors
@@ -134,19 +139,29 @@ def test_consensus_fields_from_the_agents_message_row():
     assert (m.q_ab1, m.q_ae1, m.r_ae1, m.q_ab3, m.q_ae3, m.r_ae3) == (0.11, 0.22, 0.33, 0.44, 0.55, 0.66)
     np.testing.assert_array_equal(m.q_alpha2, q2)
     np.testing.assert_array_equal(m.q_alpha4, q4)            # rows [x, y] flattened
+    np.testing.assert_array_equal(m.r_alpha2, r2 if rows else [])
+    np.testing.assert_array_equal(m.r_alpha4, r4 if rows else [])
 
 
-def test_consensus_fields_to_the_agents_neighbour_row():
+@pytest.mark.parametrize("rows", [False, True])
+def test_consensus_fields_to_the_agents_neighbour_row(rows):
+    extra = {"r_alpha2": distinct(N, 8.0).tolist(), "r_alpha4": distinct(2 * N, 9.0).tolist()} if rows else {}
     m = ConsensusState(step=4, agent_id=3, e1=0.1, e3=[0.2, 0.3], e1_dot=0.4, e3_dot=[0.5, 0.6], q_ab1=1.1,
                        q_ae1=1.2, r_ae1=1.3, q_alpha2=distinct(N, 5.0).tolist(), q_ab3=2.1, q_ae3=2.2, r_ae3=2.3,
-                       q_alpha4=distinct(2 * N, 7.0).tolist())
+                       q_alpha4=distinct(2 * N, 7.0).tolist(), **extra)
     m.header.frame_id = "world"
     for data in (serialize_message(m), serialize_message(_foreign(m))):
-        k, j, vals, _, _ = bw.consensus_wire(N).decode(data)
+        k, j, vals, _, _ = bw.consensus_wire(N, rows=rows).decode(data)
         assert (k, j) == (4, 3)
-        # what Agent.control_rows does with them: row[M_E1:] = values
+        # what Agent.control_rows does with them: row[M_E1:M_E1 + len] = values
         row = np.full(kn.msg_len(N), np.nan)
-        row[kn.M_E1:] = vals
+        row[kn.M_E1:kn.M_E1 + len(vals)] = vals
+        r = kn.m_rows(N)
+        if rows:
+            np.testing.assert_array_equal(row[r:r + N], distinct(N, 8.0))
+            np.testing.assert_array_equal(row[r + N:r + 3 * N], distinct(2 * N, 9.0))
+        else:
+            assert np.isnan(row[r:]).all()          # the paper's form sends no row inputs
         assert (row[kn.M_E1], row[kn.M_E3], row[kn.M_E3 + 1]) == (0.1, 0.2, 0.3)
         assert (row[kn.M_E1D], row[kn.M_E3D], row[kn.M_E3D + 1]) == (0.4, 0.5, 0.6)
         assert (row[kn.M_QAB1], row[kn.M_QAE1], row[kn.M_RAE1]) == (1.1, 1.2, 1.3)

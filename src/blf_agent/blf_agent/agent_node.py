@@ -83,10 +83,11 @@ class AgentNode(Node):
         self.topic["status"] = swarm.status
         self.topology_topic = swarm.topology
         i = scn.graph.index(self.aid)
-        self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
+        self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt,
+                           rows=scn.row_inputs)
         kn.warm_up()                  # load the compiled kernels before connecting (not in step 0)
         self.realtime = scn.timing.mode == "realtime"
-        self.wire = bw.consensus_wire(self.agent.n, members=self.realtime)
+        self.wire = bw.consensus_wire_of(scn, members=self.realtime)
         self.control_wire = bw.control_wire(self.agent.n) if self.realtime else bw.CONTROL_WIRE
         self.K = scn.steps
         self.dt = scn.dt
@@ -370,7 +371,8 @@ class AgentNode(Node):
             self._sync_subscriptions()           # a change taken: the dropped neighbours' topics go
         topo, epochs = rt.membership_key()
         if row is not None:
-            self.pub_consensus.publish(self.wire.encode(0.0, rt.count, self.aid, row[kn.M_E1:], run_id=run,
+            vals = row[kn.M_E1:kn.M_E1 + self.wire.size]
+            self.pub_consensus.publish(self.wire.encode(0.0, rt.count, self.aid, vals, run_id=run,
                                                         stamp_ns=rt.state_ns, ints=epochs,   # the time its errors are of
                                                         topology_version=topo))
         try:
@@ -391,7 +393,8 @@ class AgentNode(Node):
             k = work.step
             if work.kind == "publish":
                 row = self.agent.publish_row(k, work.payload)
-                self.pub_consensus.publish(self.wire.encode(k * self.dt, k, self.aid, row[kn.M_E1:],
+                self.pub_consensus.publish(self.wire.encode(k * self.dt, k, self.aid,
+                                                            row[kn.M_E1:kn.M_E1 + self.wire.size],
                                                             run_id=self.run.run_id))
                 continue
             try:

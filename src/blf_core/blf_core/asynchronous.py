@@ -155,6 +155,16 @@ def fallback_control(x, pa, i):
     return np.array([u1, tp, tt, ty])
 
 
+
+def put_row(full, r):
+    """Write a neighbour's row *r* into the message row *full* (kernels.msg_len): *r* is a whole
+    row, or its part from kernels.M_E1 on as a ConsensusState carries it (in the paper's form
+    without the per-row inputs, kernels.wire_len), whose missing tail is left as it is."""
+    if r.shape[0] == full.shape[0]:
+        full[kn.M_E1:] = r[kn.M_E1:]
+    else:
+        full[kn.M_E1:kn.M_E1 + r.shape[0]] = r
+
 class AsyncAgent:
     """The agent side of the asynchronous protocol around one :class:`distributed.Agent`
     (module docstring, "Agent tick"). Used by the offline engine and the ROS agent node.
@@ -232,7 +242,7 @@ class AsyncAgent:
                 full = self.last_row.get(sender)
                 if full is None:
                     full = self.last_row[sender] = np.zeros(kn.msg_len(self.agent.n))
-                full[kn.M_E1:] = r[kn.M_E1:] if r.shape[0] == full.shape[0] else r
+                put_row(full, r)
             if epochs is not None:
                 self.mem.merge(epochs)
                 if (topology_version != self.mem.topology_version
@@ -247,7 +257,7 @@ class AsyncAgent:
         if held is None:
             self.heard += 1
         r = np.asarray(row, dtype=float)
-        self.rows[k, kn.M_E1:] = r[kn.M_E1:] if r.shape[0] == self.rows.shape[1] else r
+        put_row(self.rows[k], r)
         self.rows[k, kn.M_ID] = sender
         self.row_ns[k] = int(stamp_ns)
         return True
@@ -385,7 +395,7 @@ class AsyncAgent:
             done = mb.remap(a.S, old, view, self.id, old_epochs, self.mem.epochs, self.last_row, self.remedy,
                             self.mem.ids)
         if view.members:
-            b = Agent(self.id, view.graph, a.g, a.params, a.traj, a.dt, state=a.S)
+            b = Agent(self.id, view.graph, a.g, a.params, a.traj, a.dt, state=a.S, rows=a.rows)
             b.P[kn.P_NF] = view.n
             b.R[:] = a.R
             self.agent = b
@@ -417,7 +427,8 @@ class AsyncAgent:
                 corr, S = h1 - self.step_taken, a.S
                 for c in (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3):
                     S[c] += corr * a.R[c]
-                S[kn.S_QA2:] += corr * a.R[kn.S_QA2:]
+                q = slice(kn.S_QA2, kn.s_rows(a.n))          # the per-row filters' states (not their inputs)
+                S[q] += corr * a.R[q]
                 self.step_taken = h1
         a.step = self.count
         a.x = self.x
@@ -819,7 +830,8 @@ def run(scn, out_dir, progress=None, force=False, log=None):
 
     def make(a, start_ns=0, incarnation=0):
         i = G_.index(a)
-        return agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt), start_ns, incarnation,
+        return agent_side(scn, Agent(a, G_, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs),
+                          start_ns, incarnation,
                           swarm.latest)
 
     sides = {a: make(a) for a in G_.agent_ids}

@@ -20,6 +20,7 @@ A scenario is one YAML file (see ``config/*.yaml``)::
     params: {mass: 1.47, ...}      # optional: one mapping for all agents, or a list of N
                                    # (max_rotor_thrust: N per rotor, null = twice hover)
     metrics: {settling_tolerance: 0.05, steady_window: 5.0}
+    consensus: {row_inputs: paper} # optional: or sum_preserving (docs/DERIVATIONS.md, "A bias of Table 1")
     timing: {mode: lockstep}       # optional: agents on their own clocks (blf_core.timing)
 
 Every key is checked: unknown keys (typos), wrong types, non-finite numbers
@@ -41,7 +42,7 @@ from .errors import ConfigError, short_repr
 from .params import QuadParams
 
 TOP_KEYS = {"name", "description", "mode", "dt", "horizon", "topology", "trajectory", "initial",
-            "gains", "params", "metrics", "timing"}
+            "gains", "params", "metrics", "timing", "consensus"}
 MODES = ("centralized", "distributed", "backstepping", "finite_time")
 BLF_MODES = ("centralized", "distributed")
 INITIAL_KEYS = ("X1", "X2", "X3", "X4", "x5", "x6")
@@ -320,6 +321,7 @@ class Scenario:
         self.gains = self._gains(raw["gains"])
         self.params = self._params(raw.get("params"), n)
         self.metrics = self._metrics(raw.get("metrics", {}))
+        self.row_inputs = self._consensus(raw.get("consensus"))
         self.timing = timing_mod.parse(raw.get("timing"), self.dt)
         if self.timing.asynchronous and self.mode != "distributed":
             raise ConfigError(f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
@@ -417,6 +419,19 @@ class Scenario:
         return [one(d, "params")] * n
 
     @staticmethod
+    def _consensus(d):
+        """``consensus: {row_inputs: paper | sum_preserving}`` (distributed mode): how the per-row
+        filters of Table 1 steps 3, 5 take a neighbour's input (kernels.ROW_INPUTS)."""
+        from .kernels.layout import ROW_INPUTS
+        if d is None:
+            return ROW_INPUTS[0]
+        check_mapping(d, "consensus", ["row_inputs"])
+        v = d.get("row_inputs", ROW_INPUTS[0])
+        if v not in ROW_INPUTS:
+            raise ConfigError(f"consensus.row_inputs: must be one of {list(ROW_INPUTS)}, got {short_repr(v)}")
+        return v
+
+    @staticmethod
     def _metrics(d):
         check_mapping(d, "metrics", sorted(METRIC_DEFAULTS))
         return {k: _num(d.get(k, v), f"metrics.{k}", positive=True) for k, v in METRIC_DEFAULTS.items()}
@@ -444,6 +459,7 @@ class Scenario:
             "params": [asdict(p) for p in self.params] if len({id(p) for p in self.params}) > 1
             else asdict(self.params[0]),
             "metrics": dict(self.metrics),
+            "consensus": {"row_inputs": self.row_inputs},
             "timing": self.timing.as_dict(),
             "agents": n,
         }

@@ -18,7 +18,9 @@ Discrete-time consensus filter (eq. 1), forward Euler over the control step::
 
 The inputs r of the a_b filters (e1^2, |e3|^2) and of the per-row alpha filters
 (Table 1 steps 3, 5: [M_i]_lj e1j with agent i's own matrix M_i) are formed from
-the step-k errors in the message. The inputs of the a_e filters,
+the step-k errors in the message. In the sum-preserving form (``rows="sum_preserving"``)
+every agent publishes its own per-row inputs [M_j]_lj e1j instead, and they are
+exchanged one step late like the a_e filters' inputs below. The inputs of the a_e filters,
 r_ae1_i = sum_j a_ij (e1i - e1j)^2, need the neighbours' errors at step k
 themselves, so a one-round lockstep can only exchange them one step late: the
 difference term of those two filters uses r(k-1) (0 at k = 0), the output l_i(k)
@@ -119,13 +121,15 @@ class Agent(_AgentBase):
     run by the compiled kernels of :mod:`blf_core.kernels` on a flat state vector.
 
     Parameters as :class:`_AgentBase`; *state*, if given, is the (kernels.state_len(N),)
-    array to keep the state in (a row of :class:`Swarm`'s matrix).
+    array to keep the state in (a row of :class:`Swarm`'s matrix); *rows* how the per-row
+    filters take their neighbours' inputs (kernels.ROW_INPUTS: ``paper`` or ``sum_preserving``).
     """
 
-    def __init__(self, agent_id, graph, gains, params, trajectory, dt, state=None):
+    def __init__(self, agent_id, graph, gains, params, trajectory, dt, state=None, rows="paper"):
         super().__init__(agent_id, graph, gains, params, trajectory, dt)
         n = self.n
-        self.P = kn.agent_params(n, self.dt, gains, float(trajectory.yaw[self.i]), self.pa, 0)
+        self.rows = rows
+        self.P = kn.agent_params(n, self.dt, gains, float(trajectory.yaw[self.i]), self.pa, 0, rows)
         self.S = np.zeros(kn.state_len(n)) if state is None else state
         self.me = np.zeros(kn.msg_len(n))
         self.nb = np.zeros((len(self.nbr_idx), kn.msg_len(n)))
@@ -174,13 +178,14 @@ class Agent(_AgentBase):
 
     def control_rows(self, rows):
         """:meth:`control` from the neighbours' message rows of step k from kernels.M_E1 on
-        (what ConsensusState carries besides step and id), in the order of ``nbr_ids``;
-        the caller has checked that they are the neighbours' messages of this step."""
+        (what ConsensusState carries besides step and id; in the paper's form without the
+        row inputs, kernels.wire_len), in the order of ``nbr_ids``; the caller has checked that
+        they are the neighbours' messages of this step."""
         if self.step is None:
             raise RuntimeError(f"{self.who()}: control() before publish()")
         for j, (a, r) in enumerate(zip(self.nbr_ids, rows)):
             self.nb[j, kn.M_STEP], self.nb[j, kn.M_ID] = self.step, a
-            self.nb[j, kn.M_E1:] = r
+            self.nb[j, kn.M_E1:kn.M_E1 + len(r)] = r
         return self._control()
 
     def _control(self):
@@ -200,10 +205,10 @@ class Swarm:
     ``agents[i]`` are ordinary Agents whose states are the rows of ``S``.
     """
 
-    def __init__(self, graph, gains, params, trajectory, dt):
+    def __init__(self, graph, gains, params, trajectory, dt, rows="paper"):
         n = graph.n
         self.S = np.zeros((n, kn.state_len(n)))
-        self.agents = [Agent(a, graph, gains, params[i], trajectory, dt, state=self.S[i])
+        self.agents = [Agent(a, graph, gains, params[i], trajectory, dt, state=self.S[i], rows=rows)
                        for i, a in enumerate(graph.agent_ids)]
         self.dt = float(dt)
         self.ids = np.array(graph.agent_ids, dtype=np.int64)

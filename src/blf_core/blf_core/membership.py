@@ -329,7 +329,7 @@ def remap(S, old, new, me, old_epochs, new_epochs, last_rows, remedy, ids):
     if remedy == "reset" and (departed or joined):
         for c in Q_SCALARS:
             S[c] = 0.0
-        S[kn.S_QA2:] = 0.0
+        S[kn.S_QA2:kn.s_rows(n)] = 0.0          # the per-row states; their inputs of the last step stay
     elif remedy == "absorb":
         A = old.graph.adjacency
         i = pos[me]

@@ -157,8 +157,9 @@ class ReferenceAgent(_AgentBase):
     Same interface as Agent; slower (many small numpy calls a step).
     """
 
-    def __init__(self, agent_id, graph, gains, params, trajectory, dt):
+    def __init__(self, agent_id, graph, gains, params, trajectory, dt, rows="paper"):
         super().__init__(agent_id, graph, gains, params, trajectory, dt)
+        self.rows = rows
         self.wl = self.w.tolist()
         self.wsum = float(self.w.sum())
         self.Vc = np.ascontiguousarray(self.V[self.cols].T)   # (N, 1 + deg)
@@ -173,6 +174,8 @@ class ReferenceAgent(_AgentBase):
         self.q_alpha4 = np.zeros((n, 2))
         self.r_ae1_prev = 0.0
         self.r_ae3_prev = 0.0
+        self.r_alpha2_prev = np.zeros(n)            # own per-row inputs of step k - 1 (sum-preserving form)
+        self.r_alpha4_prev = np.zeros((n, 2))
         self.att = AttitudeController(self.pa, [gains.kb5], [gains.k5], [gains.k6], dt)
         self.prev_u = np.zeros((1, 4))
 
@@ -203,7 +206,8 @@ class ReferenceAgent(_AgentBase):
                             e1_dot=self.e1d, e3_dot=self.e3d.copy(),
                             q_ab1=self.q_ab1, q_ae1=self.q_ae1, r_ae1=self.r_ae1_prev,
                             q_alpha2=self.q_alpha2.copy(), q_ab3=self.q_ab3, q_ae3=self.q_ae3,
-                            r_ae3=self.r_ae3_prev, q_alpha4=self.q_alpha4.reshape(-1).copy())
+                            r_ae3=self.r_ae3_prev, q_alpha4=self.q_alpha4.reshape(-1).copy(),
+                            r_alpha2=self.r_alpha2_prev.copy(), r_alpha4=self.r_alpha4_prev.reshape(-1).copy())
 
     # -------------------------------------------------------------- control
     def control(self, msgs):
@@ -257,8 +261,17 @@ class ReferenceAgent(_AgentBase):
         for a, m in zip(wl, nb):
             Q2 += a * m.q_alpha2
             Q4 += a * m.q_alpha4.reshape(n, 2)
-        dq_alpha2 = Q2 + M1[:, 1:] @ we1j - (W * e1) * M1[:, 0]
-        dq_alpha4 = Q4 + M3[:, 1:] @ we3j - W * M3[:, 0:1] * e3[None, :]
+        r_alpha2 = M1[:, 0] * e1                                # own inputs [M_i]_li e1i of every row l
+        r_alpha4 = M3[:, 0:1] * e3[None, :]
+        if self.rows == "paper":        # the neighbours' inputs [M_i]_lj e1j, with this agent's M_i
+            dq_alpha2 = Q2 + M1[:, 1:] @ we1j - (W * e1) * M1[:, 0]
+            dq_alpha4 = Q4 + M3[:, 1:] @ we3j - W * M3[:, 0:1] * e3[None, :]
+        else:                           # sum-preserving: the inputs each neighbour published, one step late
+            dq_alpha2 = Q2 - W * self.r_alpha2_prev
+            dq_alpha4 = Q4 - W * self.r_alpha4_prev
+            for a, m in zip(wl, nb):
+                dq_alpha2 = dq_alpha2 + a * m.r_alpha2
+                dq_alpha4 = dq_alpha4 + a * m.r_alpha4.reshape(n, 2)
         M1ii, M3ii = float(M1[i, 0]), float(M3[i, 0])
         l_alpha2 = self.q_alpha2[i] + M1ii * e1
         l_alpha4 = self.q_alpha4[i] + M3ii * e3
@@ -302,6 +315,7 @@ class ReferenceAgent(_AgentBase):
         self.q_alpha2 = self.q_alpha2 + dt * dq_alpha2
         self.q_alpha4 = self.q_alpha4 + dt * dq_alpha4
         self.r_ae1_prev, self.r_ae3_prev = r_ae1, r_ae3
+        self.r_alpha2_prev, self.r_alpha4_prev = r_alpha2, r_alpha4
         self.last = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3, "alpha2": alpha2, "alpha4": alpha4,
                      "x5d": x5d[0], "ab5": float(att["ab5"][0]), "saturated": bool(sat[0])}
         return u

@@ -181,16 +181,24 @@ def control_parts(v):
     return v[0:4], v[4:4 + _ND], v[4 + _ND:]
 
 CONSENSUS_FLOATS = ["e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "q_ab3", "q_ae3", "r_ae3",
-                    "q_alpha2", "q_alpha4"]
+                    "q_alpha2", "q_alpha4", "r_alpha2", "r_alpha4"]
 """ConsensusState's float64 fields in the order of a kernel message row from kernels.M_E1 on."""
 
 
 @functools.lru_cache(maxsize=None)
-def consensus_wire(n, members=False):
-    """ConsensusState of an N-agent run: values = message row[M_E1:] (kernels.msg_len(N) - 2);
-    with *members* (real time) the N membership epochs and the topology version as well."""
+def consensus_wire(n, members=False, rows=False):
+    """ConsensusState of an N-agent run: values = message row[M_E1:M_E1 + size], size =
+    kernels.wire_len(N, rows): with *rows* (the sum-preserving form) the per-row inputs too,
+    else they are empty. With *members* (real time) the N membership epochs and the topology
+    version as well."""
     return Wire(ConsensusState, CONSENSUS_FLOATS, ints="membership", u32=("topology_version",), q_alpha2=n,
-                q_alpha4=2 * n, membership=n if members else 0)
+                q_alpha4=2 * n, r_alpha2=n if rows else 0, r_alpha4=2 * n if rows else 0,
+                membership=n if members else 0)
+
+
+def consensus_wire_of(scn, members=False):
+    """:func:`consensus_wire` of scenario *scn* (its N and ``consensus.row_inputs``)."""
+    return consensus_wire(scn.n, members, scn.row_inputs != "paper")
 
 
 @functools.lru_cache(maxsize=None)

@@ -170,7 +170,7 @@ class BagNode(Node):
         self.realtime = scn.timing.mode == "realtime"
         self.wires = {"blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE,
                       "blf_swarm_msgs/msg/AgentControl": bw.control_wire(scn.n) if self.realtime else bw.CONTROL_WIRE,
-                      "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire(scn.n, members=self.realtime)}
+                      "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire_of(scn, members=self.realtime)}
         self.declare_parameter("mcap_file", "", ri.describe("output .mcap file"))
         ri.refuse_undeclared(self)
         path = self.get_parameter("mcap_file").value

@@ -30,6 +30,11 @@ float64 r_ae3              # its input r_{i,a_e3} = sum_{j in N_i} a_ij |e3i - e
 float64[] q_alpha4         # per-row 2-vector consensus states q_{i,alpha4_l}, l = 1..N,
                            # flattened [l1_x, l1_y, l2_x, l2_y, ...] (length 2N)
 
+# Sum-preserving form of Table 1 (scenario consensus.row_inputs: sum_preserving; empty in the
+# paper's form): the sender's own inputs of its per-row filters at step - 1, 1/m.
+float64[] r_alpha2         # [(a_e1 I + a_b1 L)^-1]_{l,i} e_1i with the sender's estimates, l = 1..N (length N)
+float64[] r_alpha4         # the same with e_3i, flattened like q_alpha4 (length 2N)
+
 # Membership (real-time mode; blf_core.membership): who is in the swarm as the sender knows it.
 # An epoch per agent of the topology, in the order of topology.agent_ids: odd = in the swarm,
 # even = out; merged by element-wise max. Empty in the lockstep.

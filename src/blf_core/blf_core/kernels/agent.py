@@ -16,8 +16,8 @@ from .layout import (BAD_AB1, BAD_AB3, BAD_AB5, BAD_AE1, BAD_AE3, D_AB1, D_AB3, 
                      D_ALPHA4, D_SAT, D_X5D, GAIN_K1, GAIN_K2, GAIN_K3, GAIN_K4, GAIN_K5, GAIN_K6, GAIN_KB1,
                      GAIN_KB3, GAIN_KB5, GAIN_KE1, GAIN_KE3, GAIN_TILT, GAINS_LEN, M_E1, M_E1D, M_E3, M_E3D, M_ID,
                      M_QA2, M_QAB1, M_QAB3, M_QAE1, M_QAE3, M_RAE1, M_RAE3, M_STEP, OK, P_DT, P_GAINS, P_H1, P_H2,
-                     P_N, P_NF, P_YAW, PLANT_LEN, PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3, S_RAE1,
-                     S_RAE3, THRUST_NOT_POSITIVE)
+                     P_N, P_NF, P_ROWS, P_YAW, PLANT_LEN, PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3,
+                     S_RAE1, S_RAE3, THRUST_NOT_POSITIVE)
 from .translation import desired_angles, virtual_input_axis
 
 
@@ -25,7 +25,7 @@ from .translation import desired_angles, virtual_input_axis
 def agent_publish(step, agent_id, x, pd, vd, S, out):
     """Message row of step k into *out* (msg_len,) from the own state x (12,), the desired
     pd (m), vd (m/s) (3,) and the agent state S: errors, their rates, the filter states."""
-    n = (S.shape[0] - S_QA2) // 3
+    n = (S.shape[0] - S_QA2) // 6
     out[M_STEP] = step
     out[M_ID] = agent_id
     out[M_E1] = x[2] - pd[2]
@@ -40,7 +40,7 @@ def agent_publish(step, agent_id, x, pd, vd, S, out):
     out[M_QAB3] = S[S_QAB3]
     out[M_QAE3] = S[S_QAE3]
     out[M_RAE3] = S[S_RAE3]
-    for r in range(3 * n):
+    for r in range(6 * n):              # q_alpha2, q_alpha4, then the row inputs of step - 1
         out[M_QA2 + r] = S[S_QA2 + r]
 
 
@@ -97,17 +97,21 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     if code != OK:
         return code, value
     R[S_QAB1], R[S_QAE1], R[S_QAB3], R[S_QAE3] = dq_ab1, dq_ae1, dq_ab3, dq_ae3
-    # ---- Table 1 steps 3, 5: per-row alpha filters with the agent's own M_i (kron I2 for alpha_4)
+    # ---- Table 1 steps 3, 5: per-row alpha filters with the agent's own M_i (kron I2 for alpha_4);
+    #      the neighbours' inputs formed with M_i (paper) or as they published them (sum-preserving)
     wsum = neighbour_weight(w)
     q2, dq2 = S[S_QA2:S_QA2 + n], R[S_QA2:S_QA2 + n]
     q4, dq4 = S[S_QA2 + n:S_QA2 + 3 * n], R[S_QA2 + n:S_QA2 + 3 * n]
+    rows = int(P[P_ROWS])
+    r_prev = S[S_QA2 + 3 * n:S_QA2 + 6 * n]         # the own row inputs of step k - 1
+    r_now = np.empty(3 * n)
     M1 = np.empty((n, cols.shape[0]))
     M1ii_dot = own_resolvent(i, V, lam, cols, ae1, ab1, ae1d, ab1d, M1)
-    alpha2_filter_rates(w, nb, wsum, M1, e1, q2, dq2)
+    alpha2_filter_rates(w, nb, wsum, M1, e1, q2, dq2, rows, r_prev[:n], r_now[:n])
     l2, l2_dot = filter_output(q2[i], dq2[i], M1[i, 0], M1ii_dot, e1, e1d)
     M3 = np.empty((n, cols.shape[0]))
     M3ii_dot = own_resolvent(i, V, lam, cols, ae3, ab3, ae3d, ab3d, M3)
-    alpha4_filter_rates(w, nb, wsum, M3, e3x, e3y, q4, dq4)
+    alpha4_filter_rates(w, nb, wsum, M3, e3x, e3y, q4, dq4, rows, r_prev[n:], r_now[n:])
     l4x, l4x_dot = filter_output(q4[2 * i], dq4[2 * i], M3[i, 0], M3ii_dot, e3x, me[M_E3D])
     l4y, l4y_dot = filter_output(q4[2 * i + 1], dq4[2 * i + 1], M3[i, 0], M3ii_dot, e3y, me[M_E3D + 1])
     # ---- Table 1 step 4: eqs. (37), (35), altitude
@@ -142,7 +146,7 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     D[D_X5D], D[D_X5D + 1], D[D_X5D + 2] = phi_d, theta_d, P[P_YAW]
     D[D_AB5] = ab5
     D[D_SAT] = 1.0 if sat else 0.0
-    advance_filters(S, R, dt, r_ae1, r_ae3)
+    advance_filters(S, R, dt, r_ae1, r_ae3, r_now)
     advance_attitude(S, x5d, A6, u_out)
     return OK, 0.0
 

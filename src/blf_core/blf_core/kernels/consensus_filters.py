@@ -162,29 +162,53 @@ def own_resolvent(i, V, lam, cols, ae, ab, aed, abd, M):
 
 
 @kernel
-def alpha2_filter_rates(w, nb, wsum, M, e1, q, dq):
-    """Table 1 steps 3 and 5: qdot of the per-row filters l = 1..N of alpha_2 into dq (N,),
-    inputs r_i = [M_i]_li e1i, r_j = [M_i]_lj e1j; q (N,) the own states, M = own_resolvent's."""
-    for r in range(q.shape[0]):
-        s = -wsum * q[r] - (wsum * e1) * M[r, 0]
-        for j in range(nb.shape[0]):
-            a = w[j]
-            s += a * nb[j, M_QA2 + r] + M[r, j + 1] * (a * nb[j, M_E1])
+def alpha2_filter_rates(w, nb, wsum, M, e1, q, dq, rows, r_prev, r_now):
+    """Table 1 steps 3 and 5: qdot of the per-row filters l = 1..N of alpha_2 into dq (N,);
+    q (N,) the own states, M = own_resolvent's. The own input of row l is r_i = [M_i]_li e1i
+    (into r_now (N,)). A neighbour's input: with *rows* 0 (the paper) r_j = [M_i]_lj e1j of the
+    step-k errors and the own M_i; with *rows* 1 (sum-preserving) the r_j(k-1) it published,
+    against the own r_prev = r_i(k-1) (docs/DERIVATIONS.md, "A bias of Table 1")."""
+    n = q.shape[0]
+    ro = M_QA2 + 3 * n
+    for r in range(n):
+        r_now[r] = M[r, 0] * e1
+        if rows == 0:
+            s = -wsum * q[r] - (wsum * e1) * M[r, 0]
+            for j in range(nb.shape[0]):
+                a = w[j]
+                s += a * nb[j, M_QA2 + r] + M[r, j + 1] * (a * nb[j, M_E1])
+        else:
+            s = -wsum * q[r] - wsum * r_prev[r]
+            for j in range(nb.shape[0]):
+                a = w[j]
+                s += a * nb[j, M_QA2 + r] + a * nb[j, ro + r]
         dq[r] = s
 
 
 @kernel
-def alpha4_filter_rates(w, nb, wsum, M, e3x, e3y, q, dq):
+def alpha4_filter_rates(w, nb, wsum, M, e3x, e3y, q, dq, rows, r_prev, r_now):
     """The per-row filters of alpha_4 (Section IV-B.2, Table 1 steps 3 and 5 with 2-vectors):
-    qdot into dq (2N,), rows [x, y]; q (2N,) the own states; the same M as alpha_2's."""
+    qdot into dq (2N,), rows [x, y]; q (2N,) the own states; the same M as alpha_2's; the own
+    inputs into r_now (2N,); *rows*, r_prev as alpha2_filter_rates."""
     n = q.shape[0] // 2
+    ro = M_QA2 + 4 * n
     for r in range(n):
-        sx = -wsum * q[2 * r] - wsum * M[r, 0] * e3x
-        sy = -wsum * q[2 * r + 1] - wsum * M[r, 0] * e3y
-        for j in range(nb.shape[0]):
-            a = w[j]
-            sx += a * nb[j, M_QA2 + n + 2 * r] + M[r, j + 1] * (a * nb[j, M_E3])
-            sy += a * nb[j, M_QA2 + n + 2 * r + 1] + M[r, j + 1] * (a * nb[j, M_E3 + 1])
+        r_now[2 * r] = M[r, 0] * e3x
+        r_now[2 * r + 1] = M[r, 0] * e3y
+        if rows == 0:
+            sx = -wsum * q[2 * r] - wsum * M[r, 0] * e3x
+            sy = -wsum * q[2 * r + 1] - wsum * M[r, 0] * e3y
+            for j in range(nb.shape[0]):
+                a = w[j]
+                sx += a * nb[j, M_QA2 + n + 2 * r] + M[r, j + 1] * (a * nb[j, M_E3])
+                sy += a * nb[j, M_QA2 + n + 2 * r + 1] + M[r, j + 1] * (a * nb[j, M_E3 + 1])
+        else:
+            sx = -wsum * q[2 * r] - wsum * r_prev[2 * r]
+            sy = -wsum * q[2 * r + 1] - wsum * r_prev[2 * r + 1]
+            for j in range(nb.shape[0]):
+                a = w[j]
+                sx += a * (nb[j, M_QA2 + n + 2 * r] + nb[j, ro + 2 * r])
+                sy += a * (nb[j, M_QA2 + n + 2 * r + 1] + nb[j, ro + 2 * r + 1])
         dq[2 * r] = sx
         dq[2 * r + 1] = sy
 
@@ -198,11 +222,15 @@ def filter_output(q_i, dq_i, m_ii, m_ii_dot, e, e_dot):
 
 # ---------------------------------------------------------------- advance to k + 1
 @kernel
-def advance_filters(S, R, dt, r_ae1, r_ae3):
+def advance_filters(S, R, dt, r_ae1, r_ae3, r_rows):
     """q(k+1) = q(k) + dt qdot(k) for every filter state of S (state_len,), with the rates R in
-    S's layout; stores the a_e filters' inputs r_ae1, r_ae3 of step k for the next message."""
+    S's layout; stores the a_e filters' inputs r_ae1, r_ae3 and the per-row inputs r_rows (3N,)
+    of step k for the next message."""
     for c in (S_QAB1, S_QAE1, S_QAB3, S_QAE3):
         S[c] = S[c] + dt * R[c]
-    for c in range(S_QA2, S.shape[0]):
+    n3 = r_rows.shape[0]
+    for c in range(S_QA2, S_QA2 + n3):
         S[c] = S[c] + dt * R[c]
+    for c in range(n3):
+        S[S_QA2 + n3 + c] = r_rows[c]
     S[S_RAE1], S[S_RAE3] = r_ae1, r_ae3

@@ -2,10 +2,11 @@
 
 Every kernel works on flat float64 vectors whose entries sit at the offsets below:
 
-- message row (``msg_len(N) = 14 + 3 N`` floats): what ``ConsensusState`` carries
-  (:class:`ConsensusMsg` is the same record as a dataclass), offsets ``M_*``;
-- agent state (``state_len(N) = 26 + 3 N``): consensus filter states q (eq. 1), the a_e
-  filters' inputs of the previous step, the attitude law's backward-difference samples,
+- message row (``msg_len(N) = 14 + 6 N`` floats): what ``ConsensusState`` carries
+  (:class:`ConsensusMsg` is the same record as a dataclass), offsets ``M_*``; the last 3 N
+  (the per-row inputs, :func:`m_rows`) are sent only in the sum-preserving form;
+- agent state (``state_len(N) = 26 + 6 N``): consensus filter states q (eq. 1), the a_e
+  filters' and the per-row filters' inputs of the previous step, the attitude law's backward-difference samples,
   the attitude of the first sample (``S_X50``, its start-up) and the previous input (for
   Omega_r), offsets ``S_*``;
 - gains (``GAINS_LEN``): the fields of :class:`blf_core.config.Gains` in their order,
@@ -32,8 +33,20 @@ M_QAB1, M_QAE1, M_RAE1, M_QAB3, M_QAE3, M_RAE3, M_QA2 = 8, 9, 10, 11, 12, 13, 14
 
 
 def msg_len(n):
-    """Length of a message row: 14 scalars, q_alpha2 (N), q_alpha4 (2N, rows [x, y])."""
-    return 14 + 3 * n
+    """Length of a message row: 14 scalars, q_alpha2 (N), q_alpha4 (2N, rows [x, y]), then the
+    per-row inputs r_alpha2 (N), r_alpha4 (2N) of the step before (at :func:`m_rows`)."""
+    return 14 + 6 * n
+
+
+def m_rows(n):
+    """Offset of r_alpha2 in a message row (r_alpha4 follows at + N)."""
+    return M_QA2 + 3 * n
+
+
+def wire_len(n, rows):
+    """How many values of a message row from M_E1 on an agent sends: all of them with the
+    sum-preserving row inputs (*rows* true), else up to the q_alpha4 block (the paper's form)."""
+    return msg_len(n) - M_E1 - (0 if rows else 3 * n)
 
 
 # ---------------------------------------------------------------- agent state
@@ -42,8 +55,14 @@ S_PREV_U, S_X5D1, S_X5D2, S_A61, S_A62, S_X50, S_QA2 = 7, 11, 14, 17, 20, 23, 26
 
 
 def state_len(n):
-    """Length of an agent's state vector: 26 scalars, q_alpha2 (N), q_alpha4 (2N)."""
-    return 26 + 3 * n
+    """Length of an agent's state vector: 26 scalars, q_alpha2 (N), q_alpha4 (2N), then the own
+    per-row inputs r_alpha2 (N), r_alpha4 (2N) of the last control (at :func:`s_rows`)."""
+    return 26 + 6 * n
+
+
+def s_rows(n):
+    """Offset of the own per-row inputs in an agent's state vector."""
+    return S_QA2 + 3 * n
 
 
 # ---------------------------------------------------------------- gains
@@ -69,7 +88,13 @@ PLANT_P = P_GAINS + GAINS_LEN   # the plant's parameters start here (P[PLANT_P:P
 P_H1 = PLANT_P + PLANT_LEN      # s since the previous control (backward differences, eqs. 45, 49)
 P_H2 = P_H1 + 1                 # s between the two controls before that
 P_NF = P_H2 + 1                 # the N of the law (a_b1i = kb1^2 - N l_i ...): the agent's swarm size
-P_LEN = P_NF + 1
+P_ROWS = P_NF + 1               # 1: the per-row filters take their neighbours' published inputs (sum-preserving)
+P_LEN = P_ROWS + 1
+
+ROW_INPUTS = ("paper", "sum_preserving")
+"""How the per-row alpha filters (Table 1 steps 3, 5) form a neighbour's input: ``paper``,
+[M_i]_lj e_j with the agent's own M_i; ``sum_preserving``, the neighbour's own [M_j]_lj e_j,
+which it publishes (docs/DERIVATIONS.md, "A bias of Table 1")."""
 
 
 def plant_params(pa, i):
@@ -81,9 +106,10 @@ def plant_params(pa, i):
                      1.0 if pa.mixer[i] else 0.0, pa.fmax[i]])
 
 
-def agent_params(n, dt, gains, yaw_d, pa, i):
-    """Parameter vector (P_LEN,) of agent index i: N, dt (s), psi_d (rad), gains, plant, and the
-    backward differences' elapsed times h1 = h2 = dt.
+def agent_params(n, dt, gains, yaw_d, pa, i, rows="paper"):
+    """Parameter vector (P_LEN,) of agent index i: N, dt (s), psi_d (rad), gains, plant, the
+    backward differences' elapsed times h1 = h2 = dt, N, and the row-input form *rows*
+    (:data:`ROW_INPUTS`).
 
     P_DT is the step of the consensus filters' forward Euler (eq. 1) from this control to the
     next; P_H1, P_H2 are the elapsed times of the last two intervals between controls. The
@@ -91,7 +117,7 @@ def agent_params(n, dt, gains, yaw_d, pa, i):
     them per tick. P_NF, the N of the law, is *n* unless the agent's swarm is a part of the
     topology (blf_core.membership: the arrays keep the topology's size, N counts the members)."""
     head = np.array([n, dt, yaw_d], dtype=float)
-    return np.concatenate([head, pack_gains(gains), plant_params(pa, i), [dt, dt, n]])
+    return np.concatenate([head, pack_gains(gains), plant_params(pa, i), [dt, dt, n, ROW_INPUTS.index(rows)]])
 
 
 # ---------------------------------------------------------------- diagnostics, status codes
@@ -121,18 +147,21 @@ class ConsensusMsg:
     q_ae3: float
     r_ae3: float                        # input of the a_e3 filter at step - 1
     q_alpha4: np.ndarray = field(default=None)  # (2N,) flattened rows [x, y]
+    r_alpha2: np.ndarray = field(default=None)  # (N,) own per-row inputs at step - 1 (sum-preserving form)
+    r_alpha4: np.ndarray = field(default=None)  # (2N,) the same, rows [x, y]
 
 
 def message_from_row(row):
     """The ConsensusMsg of a message row (msg_len(N),)."""
-    n = (len(row) - 14) // 3
-    q = M_QA2
+    n = (len(row) - 14) // 6
+    q, r = M_QA2, m_rows(n)
     return ConsensusMsg(step=int(row[M_STEP]), agent_id=int(row[M_ID]), e1=float(row[M_E1]),
                         e3=row[M_E3:M_E3 + 2].copy(), e1_dot=float(row[M_E1D]),
                         e3_dot=row[M_E3D:M_E3D + 2].copy(), q_ab1=float(row[M_QAB1]),
                         q_ae1=float(row[M_QAE1]), r_ae1=float(row[M_RAE1]), q_alpha2=row[q:q + n].copy(),
                         q_ab3=float(row[M_QAB3]), q_ae3=float(row[M_QAE3]), r_ae3=float(row[M_RAE3]),
-                        q_alpha4=row[q + n:q + 3 * n].copy())
+                        q_alpha4=row[q + n:q + 3 * n].copy(), r_alpha2=row[r:r + n].copy(),
+                        r_alpha4=row[r + n:r + 3 * n].copy())
 
 
 def message_row(m, out):
@@ -146,6 +175,9 @@ def message_row(m, out):
     out[M_QAB3], out[M_QAE3], out[M_RAE3] = m.q_ab3, m.q_ae3, m.r_ae3
     out[M_QA2:M_QA2 + n] = m.q_alpha2
     out[M_QA2 + n:M_QA2 + 3 * n] = m.q_alpha4
+    r = m_rows(n)
+    out[r:r + n] = 0.0 if m.r_alpha2 is None else m.r_alpha2
+    out[r + n:r + 3 * n] = 0.0 if m.r_alpha4 is None else m.r_alpha4
 
 
 def diag_dict(D):
