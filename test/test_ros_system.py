@@ -65,7 +65,7 @@ def test_launcher_runs_three_agents_to_a_complete_record(short_run):
     assert sorted(p.name for p in (out / "logs").iterdir()) == ["blf_agent_1.log", "blf_agent_2.log",
                                                                 "blf_agent_3.log", "blf_bag.log", "blf_sim.log"]
     assert swarm_processes(out) == []
-    assert (out / "report.md").exists() and len(list((out / "figures").glob("*.png"))) == 8
+    assert (out / "report.md").exists() and len(list((out / "figures").glob("*.png"))) == 9
 
 
 @pytest.mark.timeout(180)
