@@ -163,3 +163,16 @@ def test_unreadable_file(tmp_path):
         f.chmod(0)
         r = cli("check_main", str(f))
         assert r.returncode == 2 and "cannot read" in r.stderr
+
+
+def test_blf_check_notes_a_step_large_against_the_graph():
+    """dt lambda_max(L) of 0.09 (complete graph of 3, lambda_max = 3, dt = 30 ms): a note naming the
+    value and a smaller step; the shipped scenario 1 (path, 0.03) has none; centralized never."""
+    dense = ["--set", "topology={agent_ids: [1, 2, 3], edges: [1, 2, 2, 3, 1, 3]}", "--set", "dt=0.03",
+             "--set", "horizon=3"]
+    r = cli("check_main", str(CFG / "s1_distributed.yaml"), *dense)
+    note = [ln for ln in r.stdout.splitlines() if ln.startswith("note: dt * lambda_max(L)")]
+    assert len(note) == 1 and "= 0.09 " in note[0] and "lambda_max = 3)" in note[0] and "0.012 s" in note[0], r.stdout
+    for args in ([str(CFG / "s1_distributed.yaml")], [str(CFG / "s1_distributed.yaml"), *dense, "--mode", "centralized"]):
+        r = cli("check_main", *args)
+        assert "lambda_max(L)" not in r.stdout, r.stdout

@@ -40,6 +40,7 @@ def test_a_sample_starts_inside_every_barrier_at_the_drawn_fill():
         assert first_failure(check(scn)) is None
         again, d2 = draw_sample(RAW, SCN, k, 5, [3, 12], [0.1, 0.9], 0.2, [])
         assert again == raw and d2 == d
+        assert d["dt_lambda_max"] == pytest.approx(scn.dt * np.max(np.linalg.eigvalsh(scn.graph.laplacian)), rel=1e-12)
     other, _ = draw_sample(RAW, SCN, 0, 6, [3, 12], [0.1, 0.9], 0.2, [])
     assert other != draw_sample(RAW, SCN, 0, 5, [3, 12], [0.1, 0.9], 0.2, [])[0]
 
@@ -61,6 +62,7 @@ def test_results_are_the_same_with_one_and_two_workers(tmp_path):
     o = s["overall"]
     assert o["samples"] == 6 and o["success"] == sum(r["outcome"] == "success" for r in a)
     assert sum(v["samples"] for v in s["per_agents"].values()) == 6
+    assert sum(v["samples"] for v in s["per_dt_lambda_max"].values()) == 6
     assert (tmp_path / "w2" / "sweep.png").stat().st_size > 10000
     for r in a:                       # a success completed with every margin above 0
         if r["outcome"] == "success":

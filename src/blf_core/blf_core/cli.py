@@ -196,4 +196,7 @@ def check_main(argv=None):
         print(checker.format_table(conds))
         print("verdict: " + ("feasible: every barrier holds at t = 0" if ok else
                              "INFEASIBLE: " + checker.first_failure(conds)))
+        note = checker.step_note(scn)
+        if note:
+            print("note: " + note)
     return EXIT_OK if ok else EXIT_STOPPED

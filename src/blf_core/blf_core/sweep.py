@@ -26,10 +26,10 @@ counted ``infeasible`` and not run. A sample succeeds when its run
 completes with every barrier margin (true and estimated) above 0 over the run.
 
 Writes into DIR: ``samples.csv`` (one row per sample, in sample order: N, edges, u, gain
-set, outcome, settling time, steady-state error, RMSE, smallest margin as a fraction of
-its barrier, largest rotor thrust, what stopped it), ``summary.json`` (success rate over
-all samples and per N) and ``sweep.png`` (success rate against N, the settling-time and
-margin distributions).
+set, dt lambda_max(L), outcome, settling time, steady-state error, RMSE, smallest margin as
+a fraction of its barrier, largest rotor thrust, what stopped it), ``summary.json`` (success
+rate over all samples, per N and per class of dt lambda_max(L)) and ``sweep.png`` (success
+rate against N and against dt lambda_max(L), the settling-time and margin distributions).
 
 Runs on a Dask local cluster of ``--workers`` processes on 127.0.0.1 (default 2), or on an
 existing cluster with ``--scheduler ADDRESS`` (its workers need this package installed).
@@ -55,8 +55,10 @@ from .robustness import parse_int
 EXIT_USAGE = 2
 LINE_SPACING = 0.5
 """m: the vertical spacing of the formation of an N the scenario has no offsets for."""
-COLUMNS = ("sample", "agents", "edges", "fill", "gain_set", "outcome", "completed", "settling_s", "steady_state_m",
-           "rmse_m", "min_margin_fraction", "rotor_max_N", "stop_reason")
+COLUMNS = ("sample", "agents", "edges", "dt_lambda_max", "fill", "gain_set", "outcome", "completed", "settling_s",
+           "steady_state_m", "rmse_m", "min_margin_fraction", "rotor_max_N", "stop_reason")
+LAMBDA_BINS = (0.0, 0.025, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5, 1.0, 2.0)
+"""Edges of the dt * lambda_max(L) classes of summary.json and sweep.png (the loader refuses >= 2)."""
 
 
 # ------------------------------------------------------------------ drawing the samples
@@ -130,7 +132,8 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
             break
         raw["initial"]["x5"] = x5d.tolist()
     edges = int(np.count_nonzero(np.triu(unit.graph.adjacency, 1)))
-    return raw, {"sample": int(k), "agents": n, "edges": edges, "fill": u, "gain_set": gi}
+    return raw, {"sample": int(k), "agents": n, "edges": edges, "dt_lambda_max": unit.dt * unit.graph.lambda_max,
+                 "fill": u, "gain_set": gi}
 
 
 def _base_dir(scn):
@@ -182,6 +185,8 @@ def summarize(rows):
     return {"overall": rate(rows),
             "per_agents": {str(n): rate([r for r in rows if r["agents"] == n])
                            for n in sorted({r["agents"] for r in rows})},
+            "per_dt_lambda_max": {f"{a:g}:{b:g}": rate(sel) for a, b in zip(LAMBDA_BINS, LAMBDA_BINS[1:])
+                                  if (sel := [r for r in rows if a <= r["dt_lambda_max"] < b])},
             "settling_s": quantiles([r["settling_s"] for r in ok]),
             "settled": sum(math.isfinite(r["settling_s"]) for r in ok),
             "min_margin_fraction": quantiles([r["min_margin_fraction"] for r in rows if r["outcome"] != "infeasible"])}
@@ -200,14 +205,28 @@ def sweep_figure(path, rows, title):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-    fig, ax = plt.subplots(1, 3, figsize=(13, 3.8))
+    fig, axs = plt.subplots(2, 2, figsize=(11, 7.5))
+    ax = [axs[0, 0], axs[1, 0], axs[1, 1], axs[0, 1]]
+
+    def rate_of(sel):
+        ran = [r for r in sel if r["outcome"] != "infeasible"]
+        return (sum(r["outcome"] == "success" for r in ran) / len(ran) if ran else math.nan), len(ran)
     ns = sorted({r["agents"] for r in rows})
-    rates = []
-    for n in ns:
-        ran = [r for r in rows if r["agents"] == n and r["outcome"] != "infeasible"]
-        rates.append(sum(r["outcome"] == "success" for r in ran) / len(ran) if ran else math.nan)
+    rates = [rate_of([r for r in rows if r["agents"] == n])[0] for n in ns]
     ax[0].plot(ns, rates, "o-")
     ax[0].set(xlabel="agents N", ylabel="success rate", ylim=(-0.05, 1.05), title="completed, every barrier held")
+    mids, lrates, counts = [], [], []
+    for a, b in zip(LAMBDA_BINS, LAMBDA_BINS[1:]):
+        v, c = rate_of([r for r in rows if a <= r["dt_lambda_max"] < b])
+        if c:
+            mids.append(0.5 * (a + b))
+            lrates.append(v)
+            counts.append(c)
+    ax[3].plot(mids, lrates, "o-")
+    for x, y, c in zip(mids, lrates, counts):
+        ax[3].annotate(str(c), (x, y), textcoords="offset points", xytext=(0, 5), ha="center", fontsize=7)
+    ax[3].set(xlabel=r"dt $\lambda_{max}(L)$", ylabel="success rate", ylim=(-0.05, 1.1),
+              title="against the graph's fastest mode (samples per class)")
     st = [r["settling_s"] for r in rows if r["outcome"] == "success" and math.isfinite(r["settling_s"])]
     if st:
         ax[1].hist(st, bins=20)
@@ -219,7 +238,8 @@ def sweep_figure(path, rows, title):
     if mm:
         ax[2].hist(mm, bins=20)
     ax[2].axvline(0.0, color="r", lw=1)
-    ax[2].set(xlabel="smallest margin / its barrier", ylabel="samples", title="over the run")
+    ax[2].set(xlabel="smallest margin / its barrier", ylabel="samples",
+              title="over the recorded rows (a failure: up to its stop)")
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
