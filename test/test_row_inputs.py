@@ -53,7 +53,7 @@ def test_the_sum_preserving_form_removes_the_alpha2_bias(tmp_path):
     """Scenario 2 with the tuned gains: the paper's form keeps a bias of alpha_2 (its estimate
     against the centralized formula with the true margins) and a steady-state error of about
     2 cm; the sum-preserving form brings the estimate to the true value and the error below
-    1 mm, the same gains."""
+    1 mm, the same gains (its start-up spike is clipped by the rotor limits: docs/DERIVATIONS.md)."""
     out = {}
     for rows in ("paper", "sum_preserving"):
         d = tmp_path / rows
