@@ -211,6 +211,12 @@ def _q4(S, r):
     return S[kn.S_QA2 + N4 + 2 * r:kn.S_QA2 + N4 + 2 * r + 2]
 
 
+def _inputs_of_row(r):
+    """Indices of the own per-row inputs of row r (r_alpha2, r_alpha4 x, y) in a state vector."""
+    o = kn.s_rows(N4)
+    return [o + r, o + N4 + 2 * r, o + N4 + 2 * r + 1]
+
+
 def test_absorb_returns_the_departed_agents_q_to_its_neighbours():
     """remedy 'absorb', weighted ring (a_23 = 2, a_34 = 3), agent 3 leaves: agents 2 and 4 take
     2/5 and 3/5 of q_3 from its last row, agent 1 (not a neighbour) nothing; for every scalar
@@ -242,8 +248,10 @@ def test_absorb_returns_the_departed_agents_q_to_its_neighbours():
                                    sum(_q4(before[a], r) for a in surv) + _q4(before[3], r), rtol=1e-13, atol=1e-14)
     for a in surv:
         assert _q2(S[a], r3) == 0.0 and not _q4(S[a], r3).any()
-        rest = [k for k in range(kn.state_len(N4)) if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop]
+        rest = [k for k in range(kn.state_len(N4)) if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop
+                and k not in _inputs_of_row(r3)]
         np.testing.assert_array_equal(S[a][rest], before[a][rest])
+        assert not S[a][_inputs_of_row(r3)].any()
     # agent 1 took nothing: its filter states are as before but for agent 3's rows
     np.testing.assert_array_equal(S[1][list(mb.Q_SCALARS)], before[1][list(mb.Q_SCALARS)])
 
@@ -254,8 +262,9 @@ def test_reset_zeroes_every_filter_state_and_none_keeps_them_but_the_departed_ro
     the non-filter states."""
     topo = ring4()
     old, new, old_ep, new_ep = _departure(topo)
-    rest = [k for k in range(kn.state_len(N4)) if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop]
     r3 = topo.index(3)
+    rest = [k for k in range(kn.state_len(N4)) if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop
+            and k not in _inputs_of_row(r3)]
     for remedy in ("reset", "none"):
         S, row3 = _states(1)
         before = {a: S[a].copy() for a in S}
@@ -263,12 +272,14 @@ def test_reset_zeroes_every_filter_state_and_none_keeps_them_but_the_departed_ro
             done = mb.remap(S[a], old[a], new[a], a, old_ep, new_ep, {3: row3}, remedy, topo.agent_ids)
             assert done["departed"] == [3] and done["absorbed"] == {}
             np.testing.assert_array_equal(S[a][rest], before[a][rest])
+            assert not S[a][_inputs_of_row(r3)].any()
             if remedy == "reset":
                 assert not S[a][list(mb.Q_SCALARS)].any() and not S[a][Q_ROWS].any()
             else:
                 want = before[a].copy()
                 want[kn.S_QA2 + r3] = 0.0
                 want[kn.S_QA2 + N4 + 2 * r3:kn.S_QA2 + N4 + 2 * r3 + 2] = 0.0
+                want[_inputs_of_row(r3)] = 0.0
                 np.testing.assert_array_equal(S[a], want)
 
 
@@ -293,6 +304,7 @@ def test_a_joining_agent_gets_zero_rows_under_every_remedy():
             want = before.copy()
             want[kn.S_QA2 + r3] = 0.0
             want[kn.S_QA2 + N4 + 2 * r3:kn.S_QA2 + N4 + 2 * r3 + 2] = 0.0
+            want[_inputs_of_row(r3)] = 0.0
             np.testing.assert_array_equal(S[1], want)
 
 

@@ -151,3 +151,20 @@ def test_a_tight_limit_is_clipped_recorded_and_counted(tmp_path):
     fd = np.genfromtxt(tmp_path / "free" / "timeseries.csv", delimiter=",", names=True)
     assert data["z_2"][k] == fd["z_2"][k]                    # the same up to the first clipped step
     assert max(abs(data[f"z_{a}"][k + 2] - fd[f"z_{a}"][k + 2]) for a in ids) > 0
+
+
+def test_a_stopped_run_counts_its_last_rows_clipped_control(tmp_path):
+    """A run that stops flew the control of every row it recorded (the check that stops it comes
+    before the row): its last row counts; a completed run's last row (not flown) does not."""
+    from blf_core.metrics import rotor_summary
+    t = np.array([0.0, 0.01, 0.02])
+    clipped = np.array([[0], [0], [2]])
+    hi, lo = np.full((3, 1), 4.0), np.full((3, 1), 1.0)
+    assert rotor_summary(t, clipped, hi, lo, [1], completed=True)["clipped_steps"] == 0
+    r = rotor_summary(t, clipped, hi, lo, [1], completed=False)
+    assert r["clipped_steps"] == 1 and r["first_clipped_t"] == 0.02
+    m = run(load_scenario(ROOT / "config/s1_distributed_tuned.yaml", ["params.max_rotor_thrust=3.75"]),
+            tmp_path / "r", progress=False)
+    data = np.genfromtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", names=True)
+    clip = np.stack([data[f"rotors_clipped_{a}"] for a in (1, 2, 3)], axis=1)
+    assert not m["completed"] and m["rotors"]["clipped_steps"] == int(np.sum(clip > 0))

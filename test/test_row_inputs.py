@@ -76,3 +76,18 @@ def test_a_bad_row_input_form_is_named():
             load_scenario(ROOT / "config/s1_distributed.yaml", [bad])
         assert all(w in str(e.value) for w in words), str(e.value)
     assert load_scenario(ROOT / "config/s1_distributed.yaml").row_inputs == "paper"
+
+
+def test_the_t0_check_takes_the_scenarios_form():
+    """blf-check's x5d(0) (the attitude condition, the sweep's initial attitudes) is the step-0
+    control of the scenario's own form: the engine's step-0 x5d in both forms, and they differ."""
+    from blf_core.checker import desired_attitude
+    got = {}
+    for rows in ("paper", "sum_preserving"):
+        scn = load_scenario(ROOT / "config/s2_distributed_tuned.yaml", [f"consensus.row_inputs={rows}"])
+        x5d, _ = desired_attitude(scn)
+        sw = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=rows)
+        _, D = sw(0, scn.x0, *scn.trajectory(0.0))
+        np.testing.assert_array_equal(x5d, D[:, kn.D_X5D:kn.D_X5D + 3])
+        got[rows] = x5d
+    assert np.max(np.abs(got["paper"] - got["sum_preserving"])) > 1e-3

@@ -57,7 +57,7 @@ def rotor_lines(r):
     lims = sorted({v for v in (r.get("limit_N") or {}).values() if v is not None})
     return [f"  rotors clipped: {r['clipped_steps']} agent-steps, first at t = {r['first_clipped_t']:.3f} s; "
             f"commanded rotor thrust {r['commanded_min_N']:.3g}..{r['commanded_max_N']:.3g} N, limit "
-            + "/".join(f"{v:.3g}" for v in lims) + " N"]
+            + ("/".join(f"{v:.3g}" for v in lims) + " N" if lims else "0 N (no upper limit)")]
 
 
 def timing_lines(t):

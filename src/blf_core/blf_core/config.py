@@ -420,8 +420,9 @@ class Scenario:
 
     @staticmethod
     def _consensus(d):
-        """``consensus: {row_inputs: paper | sum_preserving}`` (distributed mode): how the per-row
-        filters of Table 1 steps 3, 5 take a neighbour's input (kernels.ROW_INPUTS)."""
+        """``consensus: {row_inputs: paper | sum_preserving}``: how the per-row filters of Table 1
+        steps 3, 5 take a neighbour's input (kernels.ROW_INPUTS); the other modes have no such
+        filters and ignore it."""
         from .kernels.layout import ROW_INPUTS
         if d is None:
             return ROW_INPUTS[0]

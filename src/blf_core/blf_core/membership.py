@@ -345,8 +345,10 @@ def remap(S, old, new, me, old_epochs, new_epochs, last_rows, remedy, ids):
             q4 += share * row[kn.M_QA2 + n:kn.M_QA2 + 3 * n].reshape(n, 2)
             out["absorbed"][d] = {"share": float(share), "q_ab1": float(share * row[kn.M_QAB1])}
     # rows of agents outside the new view (or new incarnations) start at 0 (module docstring)
+    r2 = S[kn.s_rows(n):kn.s_rows(n) + n]                    # the own row inputs of the last step
+    r4 = S[kn.s_rows(n) + n:kn.s_rows(n) + 3 * n].reshape(n, 2)
     for a in ids:
         if a not in now or a in joined:
-            q2[pos[a]] = 0.0
-            q4[pos[a]] = 0.0
+            q2[pos[a]] = r2[pos[a]] = 0.0
+            q4[pos[a]] = r4[pos[a]] = 0.0
     return out

@@ -83,7 +83,7 @@ def _clean(v):
     return v
 
 
-def summarize_table(cols, data, agent_ids, mode, tol, window):
+def summarize_table(cols, data, agent_ids, mode, tol, window, completed=True):
     """All metrics of a record table (header *cols*, rows *data*), as written to metrics.json.
 
     Per agent and averaged: position RMSE, steady-state error, settling time, thrust
@@ -126,18 +126,19 @@ def summarize_table(cols, data, agent_ids, mode, tol, window):
     out["saturated_steps"] = int(np.sum(per_agent("saturated") > 0))
     if f"rotors_clipped_{agent_ids[0]}" in idx:          # records from before the rotor limits lack them
         out["rotors"] = rotor_summary(t, per_agent("rotors_clipped"), per_agent("rotor_max"),
-                                      per_agent("rotor_min"), agent_ids)
+                                      per_agent("rotor_min"), agent_ids, completed)
     return _clean(out)
 
 
-def rotor_summary(t, clipped, fmax, fmin, agent_ids):
+def rotor_summary(t, clipped, fmax, fmin, agent_ids, completed=True):
     """The ``rotors`` entry of metrics.json from (T, N) series of rotors clipped and of the
     largest and smallest commanded rotor thrust (N): agent-steps with a rotor clipped (in total
-    and per agent), the first time one was, and the commanded extremes. The last row (its
-    control is not applied) is left out of the clipped counts."""
+    and per agent), the first time one was, and the commanded extremes. The last row of a
+    *completed* run (its control is not flown) is left out of the clipped counts; a run that
+    stopped flew every recorded row's control."""
     per = lambda v: {str(a): x for a, x in zip(agent_ids, v)}  # noqa: E731
     fmax, fmin = np.asarray(fmax, dtype=float), np.asarray(fmin, dtype=float)
-    applied = np.asarray(clipped)[:-1] > 0
+    applied = (np.asarray(clipped)[:-1] if completed else np.asarray(clipped)) > 0
     hit = np.flatnonzero(applied.any(axis=1))
     top = [float(np.nanmax(c)) if np.isfinite(c).any() else None for c in fmax.T]
     return {"clipped_steps": int(applied.sum()), "clipped_steps_per_agent": per(applied.sum(axis=0).tolist()),

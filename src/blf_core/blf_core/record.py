@@ -286,10 +286,12 @@ class Recorder:
     def column(self, name):
         return self.data()[:, self.cols.index(name)]
 
-    def metrics(self):
+    def metrics(self, completed=True):
+        """The metrics of the rows so far; *completed*: whether the run reached its horizon (then
+        the last row's control was not flown)."""
         scn = self.scn
         m = summarize_table(self.cols, self.data(), self.ids, scn.mode, scn.metrics["settling_tolerance"],
-                            scn.metrics["steady_window"])
+                            scn.metrics["steady_window"], completed)
         if "rotors" in m:
             m["rotors"]["limit_N"] = {str(a): _clean(p.rotor_limit) for a, p in zip(self.ids, scn.params)}
         return m
@@ -319,7 +321,7 @@ class Recorder:
             stop_reason = self.error if stop_reason is None or self.error in stop_reason else \
                 f"{stop_reason}; {self.error}"
         m = self._head(completed, stop_reason)
-        m.update(self.metrics())
+        m.update(self.metrics(completed))
         m.update(_clean(self.head))
         m.update(_clean(extra or {}))            # plain JSON: no numpy scalars, NaN or inf
         if self.error is not None:
@@ -452,7 +454,7 @@ def rebuild_metrics(run_dir, reason=None):
     rec.buf[:rec.rows] = r.data
     rebuilt = rec._head(False, reason or f"the writer of this record (pid {m.get('writer_pid')}) stopped at "
                         f"step {max(rec.rows - 1, 0)} before the run ended (killed, or the machine went down)")
-    rebuilt.update(rec.metrics())
+    rebuilt.update(rec.metrics(completed=False))
     rebuilt["barrier_check_t0"] = _clean(checker.as_records(checker.check(scn)))
     rebuilt["rebuilt"] = "metrics recomputed from the whole rows on disk after the writer stopped"
     rebuilt.update({k: v for k, v in m.items() if k not in rebuilt and k not in ("in_progress", "writer_pid")})

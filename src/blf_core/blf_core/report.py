@@ -453,7 +453,7 @@ def fig_rotors(r):
     _set_ylim(axs[0], hi, *lims)
     _set_ylim(axs[1], lo, 0.0)
     clipped = (r.agent("rotors_clipped") > 0).any(axis=1)
-    n = int(np.sum(clipped[:-1]))
+    n = int(np.sum(clipped[:-1] if r.metrics.get("completed") else clipped))
     axs[0].set_title("commanded rotor thrusts" + (f" ({n} steps with a rotor clipped)" if n else " (none clipped)"))
     axs[0].set_ylabel("largest rotor [N]")
     axs[1].set_ylabel("smallest rotor [N]")

@@ -287,7 +287,7 @@ def _parser():
     ap.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (e.g. tcp://10.0.0.5:8786) "
                                                            "instead of a local cluster")
     ap.add_argument("--max-rotor-thrust", metavar="N", help="rotor limit reported against, N, above hover "
-                                                              "(default twice hover, m g / 2, of the heaviest agent)")
+                                                              "(default the scenario's params.max_rotor_thrust)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return ap
 

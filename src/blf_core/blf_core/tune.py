@@ -26,8 +26,8 @@ Constraints (each must be <= 0; Optuna's samplers prefer feasible trials):
    barrier (a_b1 / kb1^2, a_e1 / ke1^2, a_b3 / kb3^2, a_e3 / ke3^2, a_b5 / kb5^2; true
    and, distributed, estimated);
 4. ``rotors``: every commanded rotor thrust (the inputs through the mixer, the record's
-   ``rotor_max`` / ``rotor_min``) within [0, ``--max-rotor-thrust``] (default twice the hover
-   thrust m g / 4): the larger of max f / f_max - 1 and -min f / f_max. The plant clips the
+   ``rotor_max`` / ``rotor_min``) within [0, ``--max-rotor-thrust``] (default the scenario's
+   ``params.max_rotor_thrust``, twice the hover thrust m g / 4 unless set): the larger of max f / f_max - 1 and -min f / f_max. The plant clips the
    rotors at the scenario's ``params.max_rotor_thrust``; the constraint keeps a gain set from
    leaning on that clipping.
 
@@ -383,8 +383,8 @@ def _parser():
                          f"log-uniform and kb5 in [{KB5_LOW}, max_tilt]")
     ap.add_argument("--safety", default="0.05", metavar="F",
                     help="smallest allowed margin over the run as a fraction of its barrier, in [0, 1) (default 0.05)")
-    ap.add_argument("--max-rotor-thrust", metavar="N", help="per-rotor thrust limit, N (default twice hover, "
-                                                              "m g / 2, of the heaviest agent)")
+    ap.add_argument("--max-rotor-thrust", metavar="N", help="per-rotor thrust limit, N (default the scenario's "
+                                                              "params.max_rotor_thrust: twice hover)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scenario entry for every trial (repeatable), e.g. --set horizon=20")
     ap.add_argument("--horizon", metavar="S", help="simulated seconds per trial (shortcut for --set horizon=S)")
@@ -410,12 +410,13 @@ def offline_scenario(args, runs):
 
 
 def rotor_limit(text, scn):
-    """The per-rotor thrust limit of ``--max-rotor-thrust`` *text*, N (None: twice the hover thrust
-    m g / 4 of the heaviest agent); BlfError unless it holds that hover thrust."""
+    """The per-rotor thrust limit of ``--max-rotor-thrust`` *text*, N (None: the smallest of the
+    scenario's ``params.max_rotor_thrust``, by default twice the hover thrust m g / 4); BlfError
+    unless it holds the hover thrust of the heaviest agent."""
     from .params import G
     hover = max(p.mass for p in scn.params) * G / 4
     if text is None:
-        return 2 * hover
+        return min(p.rotor_limit for p in scn.params)
     try:
         max_rotor = float(text)
     except ValueError:

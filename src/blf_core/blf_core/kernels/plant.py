@@ -32,7 +32,7 @@ def rotor_clip(u, pp, f, ua):
     fmax = pp[PP_FMAX]
     n = 0
     for j in range(4):
-        if f[j] < 0.0 or f[j] > fmax:
+        if not 0.0 <= f[j] <= fmax:           # a NaN counts as clipped, as in saturate_rotors
             n += 1
     if n == 0:
         for c in range(4):
