@@ -74,8 +74,10 @@ def test_a_join_outside_the_formation_barrier_is_refused_and_the_swarm_goes_on(t
     under the plant's fallback (level, hover thrust) and drifted from the formation until the new
     process runs (about 2 s later, 4 s on a loaded machine); it would join outside the horizontal
     barriers (the formation barrier ke3 = 0.4 m after 2 s of drift, the tracking barrier kb3 too
-    after 4 s), so its agent is refused with the reason, and the three others complete."""
-    m, _ = _launch(HELIX4, tmp_path / "refused", ["--set", "horizon=12", "--kill", "3@5", "--start", "3@6.5"])
+    after 4 s), so its agent is refused with the reason, and the three others complete. The run
+    goes on 9.5 s after the start: once a CI run's new process logged its topics 1.9 s after the
+    start and had no state 3.6 s later (DDS discovery of a new participant), past a 12 s horizon."""
+    m, _ = _launch(HELIX4, tmp_path / "refused", ["--set", "horizon=16", "--kill", "3@5", "--start", "3@6.5"])
     assert m["completed"]
     ref = m["membership"]["refused_joins"]
     assert ref and ref[0]["agent"] == 3 and "join refused" in ref[0]["reason"], ref
