@@ -31,10 +31,13 @@ def wait_for_line(proc, text, timeout, stream="stderr"):
     lines, seen = [], threading.Event()
 
     def read():
-        for ln in getattr(proc, stream):
-            lines.append(ln)
-            if text in ln:
-                seen.set()
+        try:
+            for ln in getattr(proc, stream):
+                lines.append(ln)
+                if text in ln:
+                    seen.set()
+        except ValueError:          # the pipe was closed by the test (communicate) while this read
+            pass
         seen.set()
 
     threading.Thread(target=read, daemon=True).start()
