@@ -21,7 +21,7 @@ def test_the_tuned_scenario_settles_within_5_s_to_5_mm_inside_every_limit(tmp_pa
     assert m["steady_state_error_m"]["mean"] <= 0.005
     assert all(v == 0 for v in m["barrier_violations"].values())
     hover = scn.params[0].mass * 9.81 / 4
-    _, cons, met = tune.score(scn, m, tmp_path / "r", 0.05, 2 * hover)
+    _, cons, met = tune.score(scn, m, 0.05, 2 * hover)
     assert cons["safety"] <= 0 and cons["rotors"] <= 0, (cons, met)
 
 

@@ -50,7 +50,7 @@ def test_the_score_of_a_run_is_its_metrics_and_rotor_thrusts(tmp_path):
     are those of the record's inputs through the mixer."""
     scn = load_scenario(S1, TUNED + ["horizon=15"])
     m = run(scn, tmp_path / "r", progress=False, log=lambda s: None)
-    obj, cons, met = tune.score(scn, m, tmp_path / "r", 0.05, 7.2)
+    obj, cons, met = tune.score(scn, m, 0.05, 7.2)
     assert obj["settling"] == m["settling_time_s"]["max"] and met["completed"]
     effort = sum(m["controls"][k]["effort"]["mean"] for k in ("tau_phi", "tau_theta", "tau_psi"))
     assert obj["effort"] == pytest.approx(effort)
@@ -62,7 +62,7 @@ def test_the_score_of_a_run_is_its_metrics_and_rotor_thrusts(tmp_path):
     assert met["rotor_max_N"] == pytest.approx(f.max()) and met["rotor_min_N"] == pytest.approx(f.min())
     assert cons["completed"] == 0 and cons["safety"] < 0 and cons["rotors"] < 0
     # a rotor limit below the peak thrust is a violation of exactly the excess
-    _, cons2, _ = tune.score(scn, m, tmp_path / "r", 0.05, f.max() / 1.1)
+    _, cons2, _ = tune.score(scn, m, 0.05, f.max() / 1.1)
     assert cons2["rotors"] == pytest.approx(0.1)
 
 
@@ -80,7 +80,7 @@ def _score_without_record(scn, m, tmp=None):
     d = pathlib.Path(tempfile.mkdtemp())
     cols = ["t"] + [f"{c}_{a}" for a in scn.graph.agent_ids for c in ("u1", "tau_phi", "tau_theta", "tau_psi")]
     (d / "timeseries.csv").write_text(",".join(cols) + "\n" + ",".join(["0"] + ["14.4", "0", "0", "0"] * scn.n) + "\n")
-    return tune.score(scn, m, d, 0.05, 7.2)
+    return tune.score(scn, m, 0.05, 7.2)
 
 
 def test_t0_violation_is_negative_only_when_every_condition_holds():

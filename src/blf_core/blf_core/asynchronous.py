@@ -155,7 +155,6 @@ def fallback_control(x, pa, i):
     return np.array([u1, tp, tt, ty])
 
 
-
 def put_row(full, r):
     """Write a neighbour's row *r* into the message row *full* (kernels.msg_len): *r* is a whole
     row, or its part from kernels.M_E1 on as a ConsensusState carries it (in the paper's form
@@ -164,6 +163,7 @@ def put_row(full, r):
         full[kn.M_E1:] = r[kn.M_E1:]
     else:
         full[kn.M_E1:kn.M_E1 + r.shape[0]] = r
+
 
 class AsyncAgent:
     """The agent side of the asynchronous protocol around one :class:`distributed.Agent`

@@ -54,7 +54,8 @@ def rotor_lines(r):
     """The summary line of the plant's rotor saturation (none when no rotor was clipped)."""
     if not r or not r.get("clipped_steps"):
         return []
-    lims = sorted({v for v in (r.get("limit_N") or {}).values() if v is not None})
+    from .metrics import rotor_limits
+    lims = rotor_limits(r)
     return [f"  rotors clipped: {r['clipped_steps']} agent-steps, first at t = {r['first_clipped_t']:.3f} s; "
             f"commanded rotor thrust {r['commanded_min_N']:.3g}..{r['commanded_max_N']:.3g} N, limit "
             + ("/".join(f"{v:.3g}" for v in lims) + " N" if lims else "0 N (no upper limit)")]

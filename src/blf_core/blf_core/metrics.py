@@ -148,6 +148,12 @@ def rotor_summary(t, clipped, fmax, fmin, agent_ids, completed=True):
             "commanded_max_N_per_agent": per(top)}
 
 
+def rotor_limits(rotors):
+    """The distinct finite per-rotor limits (N, sorted) of a metrics ``rotors`` entry: [] when
+    there is none or no rotor has an upper limit."""
+    return sorted({v for v in ((rotors or {}).get("limit_N") or {}).values() if v is not None})
+
+
 def summarize(t, pos, pos_d, margins, tol, window, agent_ids):
     """The metrics.json body for a record.
 

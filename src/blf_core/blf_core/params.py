@@ -53,6 +53,7 @@ class QuadParams:
     def rotor_limit(self):
         """The per-rotor thrust limit in N: ``max_rotor_thrust``, or twice hover when None."""
         return 2.0 * self.hover_rotor_thrust if self.max_rotor_thrust is None else float(self.max_rotor_thrust)
+
     @classmethod
     def field_names(cls):
         return [f.name for f in fields(cls)]

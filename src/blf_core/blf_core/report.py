@@ -31,6 +31,7 @@ import sys
 import numpy as np
 
 from .errors import BlfError
+from .metrics import rotor_limits
 from .record import Record, rebuild_metrics
 
 FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "rotor_thrusts",
@@ -441,7 +442,7 @@ def fig_rotors(r):
     """
     plt = _plt()
     fig, axs = plt.subplots(2, 1, figsize=(8.5, 6.5), sharex=True, layout="constrained")
-    lims = sorted({v for v in ((r.metrics.get("rotors") or {}).get("limit_N") or {}).values() if v is not None})
+    lims = rotor_limits(r.metrics.get("rotors"))
     hi, lo = r.agent("rotor_max"), r.agent("rotor_min")
     _plot_agents(axs[0], r.t, hi, r.ids)
     _plot_agents(axs[1], r.t, lo, r.ids)
@@ -680,7 +681,7 @@ def report_md(r, figs):
     lines.append(f"- steps with the desired attitude clipped to max_tilt: {m.get('saturated_steps')}")
     rot = m.get("rotors")
     if rot:
-        lims = sorted({v for v in (rot.get("limit_N") or {}).values() if v is not None})
+        lims = rotor_limits(rot)
         lines.append(f"- agent-steps with a rotor clipped to [0, {'/'.join(f'{v:.4g}' for v in lims) or 'no limit'}] N: "
                      f"{rot.get('clipped_steps')} (first at t = {_fmt(rot.get('first_clipped_t'))} s); commanded rotor "
                      f"thrust {_fmt(rot.get('commanded_min_N'))}..{_fmt(rot.get('commanded_max_N'))} N")

@@ -157,7 +157,7 @@ def run_sample(raw, base_dir, mode, desc, max_rotor):
     with tempfile.TemporaryDirectory(prefix="blf-sweep-") as d:
         out = pathlib.Path(d) / "run"
         m = run(scn, out, progress=False, log=lambda s: None)
-        _, _, met = score(scn, m, out, 0.0, max_rotor)
+        _, _, met = score(scn, m, 0.0, max_rotor)
     ok = met["completed"] and met["min_margin_fraction"] > 0
     # a failed run's record ends where it stopped: its margins are those recorded until then, and
     # it has no settling time

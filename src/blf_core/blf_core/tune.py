@@ -27,9 +27,9 @@ Constraints (each must be <= 0; Optuna's samplers prefer feasible trials):
    and, distributed, estimated);
 4. ``rotors``: every commanded rotor thrust (the inputs through the mixer, the record's
    ``rotor_max`` / ``rotor_min``) within [0, ``--max-rotor-thrust``] (default the scenario's
-   ``params.max_rotor_thrust``, twice the hover thrust m g / 4 unless set): the larger of max f / f_max - 1 and -min f / f_max. The plant clips the
-   rotors at the scenario's ``params.max_rotor_thrust``; the constraint keeps a gain set from
-   leaning on that clipping.
+   ``params.max_rotor_thrust``, twice the hover thrust m g / 4 unless set): the larger of
+   max f / f_max - 1 and -min f / f_max. The plant clips the rotors at the scenario's
+   ``params.max_rotor_thrust``; the constraint keeps a gain set from leaning on that clipping.
 
 The study lives in ``--storage`` (default ``sqlite:///DIR/study.db``): running the same
 command again resumes it until it holds ``--trials`` trials, and several machines join
@@ -58,7 +58,6 @@ import signal
 import sys
 import tempfile
 import time
-
 
 from .errors import BlfError
 from .robustness import parse_int
@@ -114,9 +113,9 @@ def search_space(gains, ranges):
 
 
 # ------------------------------------------------------------------ one trial
-def score(scn, m, out_dir, safety, max_rotor):
-    """(objectives dict, constraints dict, metrics dict) of a finished run with metrics *m*
-    and record in *out_dir* (module docstring)."""
+def score(scn, m, safety, max_rotor):
+    """(objectives dict, constraints dict, metrics dict) of a finished run of *scn* with
+    metrics *m* (module docstring)."""
     g = scn.gains
     tol = scn.metrics["settling_tolerance"]
     settle = (m.get("settling_time_s") or {}).get("max")
@@ -185,7 +184,7 @@ class Objective:
         d = tempfile.mkdtemp(prefix=f"trial{trial.number}-", dir=s["scratch"])
         try:
             m = run(scn, d, progress=False, log=lambda _line: None)
-            obj, cons, metrics = score(scn, m, d, s["safety"], s["max_rotor"])
+            obj, cons, metrics = score(scn, m, s["safety"], s["max_rotor"])
         finally:
             shutil.rmtree(d, ignore_errors=True)
         cons["t0"] = viol
