@@ -124,13 +124,13 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
 
 def _relayed_realtime(tmp, sets):
     """One real-time run of scenario 1 whose consensus goes through the relay, 10 ms late and
-    10 % lost (Bernoulli, seed 3); its metrics."""
+    10 % lost (Bernoulli, seed 3): the simulator's exit code, the end of its log, its metrics
+    (also of a run that stopped)."""
     from test_reliability import params_file, relayed_swarm
     pfile, scn = params_file(tmp, "s1_distributed.yaml", 10.0, sets)
     code, sim_log = relayed_swarm(tmp, pfile, scn, 0.01, "-p", "loss_model:=bernoulli:0.1", "-p", "seed:=3",
                                   timeout=200)
-    assert code == 0, sim_log.read_text()[-2000:]
-    return json.loads((tmp / "run" / "metrics.json").read_text())
+    return code, sim_log.read_text()[-2000:], json.loads((tmp / "run" / "metrics.json").read_text())
 
 
 @pytest.mark.timeout(600)
@@ -145,15 +145,16 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
     The run must have flown that point: with 10 % independent loss a neighbour's row is older
     than timing.stale_after (0.1 s: nine losses in a row) with probability 1e-9, so a stale
     tick means the loaded host held the relay or an agent up, a burst the point does not
-    model (offline, bursts of that length cross a_b5: docs/PERFORMANCE.md). Such a run is
-    repeated once; two in a row fail the test."""
+    model (offline, bursts of that length cross a_b5: docs/PERFORMANCE.md). Such a run, also one
+    that stopped after such a tick, is repeated once; two in a row fail the test."""
     sets = TUNED + ["horizon=20", "timing.mode=realtime"]
     for attempt in (1, 2):
         tmp = tmp_path / f"attempt{attempt}"
         tmp.mkdir()
-        m = _relayed_realtime(tmp, sets)
+        code, log, m = _relayed_realtime(tmp, sets)
         stale = {a: s["stale_fraction"] for a, s in m["timing"]["agents"].items()}
         if not any(v > 0 for v in stale.values()):
+            assert code == 0, log
             break
         print(f"attempt {attempt}: stale ticks {stale} ({m['stop_reason']}): not the grid point")
     else:
