@@ -59,6 +59,12 @@ SIM_TIMEOUT_FACTOR = 1.5
 """The simulator waits this many step timeouts: an agent that waits for a silent neighbour
 times out first and names it (on its fault topic), which the simulator cannot."""
 
+RECORDER_WAIT_FACTOR = 0.5
+"""The simulator holds a step for a silent MCAP recorder at most this many step timeouts. The
+agents wait one step timeout for their next state, counted from their last control: a longer
+hold would time them out (and stop the run) in the same instant the simulator gives up on the
+recorder."""
+
 
 class SimNode(Node):
     def __init__(self):
@@ -201,9 +207,10 @@ class SimNode(Node):
         if self.realtime:
             return                               # real time waits for nobody: there is nothing overdue
         if self.pending is not None:
-            if now - self.pending[1] > self.timeout:
+            wait = self.timeout * RECORDER_WAIT_FACTOR
+            if now - self.pending[1] > wait:
                 self.get_logger().warning(
-                    f"simulator: the MCAP recorder holds nothing past step {self.recorded} after {self.timeout} s: "
+                    f"simulator: the MCAP recorder holds nothing past step {self.recorded} after {wait:g} s: "
                     "the run goes on without waiting for it (run.mcap will miss messages)")
                 self.wait_for_recorder = False
                 self.start_step(self.pending[0])
