@@ -581,6 +581,36 @@ def test_a_restarted_agent_rejoins_as_a_new_incarnation(tmp_path):
     for a in ("1", "2", "3", "4"):
         assert mo["steady_state_error_m"][a] < 0.01, (a, mo["steady_state_error_m"])
         assert max(mo["estimate_error"][a].values()) < 1e-3, (a, mo["estimate_error"][a])
+    # the x5d its join check predicted is what its first control (one period later, from the
+    # neighbours' rows of the new view) asks for (measured 3.1e-4 rad apart)
+    d = np.genfromtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", names=True)
+    k = int(np.flatnonzero(d["t"] >= joined[0]["t"] + PERIOD)[0])
+    first = np.array([d["phid_3"][k], d["thetad_3"][k], d["psid_3"][k]])
+    assert np.max(np.abs(first - joined[0]["x5d"])) < 2e-3, (first, joined[0]["x5d"])
+
+
+def test_a_restart_whose_first_control_would_cross_the_attitude_barrier_is_refused(tmp_path):
+    """Slow helix4, kill 3@5, start 3@11: after 6 s under the fallback the quad is level (so a
+    check against a level desired attitude passes) but 1.1 m from its slot, and its first control
+    would ask for x5d = (0.437, -0.234, 0.1) rad: |x5 - x5d|^2 = 0.246 >= kb5^2 = 0.2025. The join
+    is refused naming a_b5 with that value, which is |x5 - x5d|^2 from the record's attitude at
+    t = 11 s (before the check, this join crossed a_b5 at its first control, 17 ms later, and
+    stopped the run); agent 3 stays out and the others complete."""
+    out = tmp_path / "r"
+    m, logs = _run(HELIX4, out, ["horizon=11.5", "timing.faults=kill 3@5,start 3@11"] + SLOW_HELIX)
+    assert m["completed"], m["stop_reason"]
+    (r,) = m["membership"]["refused_joins"]
+    assert r["agent"] == 3 and 11.0 <= r["t"] < 11.0 + 2 * PERIOD
+    assert "|x5 - x5d|^2 < kb5^2 (a_b5)" in r["reason"] and "(N = 4)" in r["reason"], r["reason"]
+    value = float(r["reason"].split("(a_b5): ")[1].split(" >= ")[0])
+    x5d = np.array([float(v) for v in r["reason"].split("x5d = [")[1].split("]")[0].split(",")])
+    d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    k = int(np.flatnonzero(np.isclose(d["t"], r["t"] - r["t"] % DT))[0])
+    x5 = np.array([d["phi_3"][k], d["theta_3"][k], d["psi_3"][k]])
+    assert value == pytest.approx(float((x5 - x5d) @ (x5 - x5d)), rel=2e-3) and value >= 0.45 ** 2
+    assert x5[0] ** 2 + x5[1] ** 2 < 0.45 ** 2                    # level: the old check let it in
+    assert [c["members"] for c in m["membership"]["changes"]] == [[1, 2, 4]]
+    assert any("join refused" in s for s in logs)
 
 
 def test_a_restart_before_anybody_noticed_is_a_departure_and_a_join(tmp_path):

@@ -140,20 +140,25 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
     assert m["published"]["/blf/sim/topology"] == 2
 
 
-SLOW_HELIX = ["trajectory.path.x.sines=[[4.0, 0.05, 0.0]]", "trajectory.path.y.sines=[[4.0, 0.05, 1.5707963267948966]]",
+SLOW_HELIX = ["trajectory.path.x.sines=[[4.0, 0.0125, 0.0]]",
+              "trajectory.path.y.sines=[[4.0, 0.0125, 1.5707963267948966]]",
               "trajectory.path.z.rate=-0.01", "initial.X2=[-0.005, -0.005, -0.005, -0.005]",
               "initial.X4=[0.19, 0, 0.19, 0, 0.19, 0, 0.19, 0]"]
-"""helix4 ten times slower (0.2 m/s): the killed quad, hovering under the fallback for the ~2 s its new
-process takes to start, stays inside the formation barrier (test_membership.SLOW_HELIX)."""
+"""helix4 forty times slower (0.05 m/s): the killed quad hovers under the fallback for as long as
+its new process takes to start (measured 2.3 s, 5.4 s on a loaded host) and drifts from its slot
+with the formation's speed. Offline (test_membership), this speed lets a restart at 6 s join as
+late as 16 s and still be inside every barrier at its first control, and the swarm be within
+0.02 m again 4 s after a join at up to 14 s; at 0.2 m/s a join after 10.9 s is refused (a_b5)."""
 
 
 def test_a_killed_agent_restarted_rejoins_and_the_run_completes(tmp_path):
     """Slow helix4, agent 3 killed at 5 s and started again at 6 s: it is found gone, its new process
-    (incarnation 1) joins as epoch 3 once it runs and has heard its neighbours (measured 2.3 s after
-    the start: the process start-up), every agent ends on the 4-agent view, and after the join's
-    transient (the filters restart at 0: errors up to 0.14 m at 9 s) every agent tracks again at the
-    end (measured 0.006 m at 14 s)."""
-    sets = ["--set", "horizon=16", "--kill", "3@5", "--start", "3@6"]
+    (incarnation 1) joins as epoch 3 once it runs and has heard its neighbours (measured 2.8 s after
+    the start: the process start-up; 4.8 s with two busy-looping processes beside), every agent ends
+    on the 4-agent view, and after the join's transient (the filters restart at 0: errors up to
+    0.03 m a second after the loaded join) every agent tracks again at the end (measured 1e-4 m at
+    18 s, 4e-4 m loaded)."""
+    sets = ["--set", "horizon=18", "--kill", "3@5", "--start", "3@6"]
     for s in SLOW_HELIX:
         sets += ["--set", s]
     m, out = _launch(HELIX4, tmp_path / "restart", sets)

@@ -71,6 +71,7 @@ import numpy as np
 from . import checker
 from . import kernels as kn
 from .distributed import Agent, raise_fault
+from .errors import RunStopped
 from .dynamics import Plant
 from .links import Delay, Loss
 from .params import G
@@ -206,6 +207,7 @@ class AsyncAgent:
         self.started_ns = None
         self.pending_topology = None                  # (graph, version, at_ns) of an announced change
         self.waiting = False                          # a joining agent that has heard nobody yet said so
+        self.join_x5d = None                          # the x5d (rad) its join check predicted
         self.joining = membership is not None and not membership.member(self.id)
         self.view = membership.view(self.id) if membership is not None else None
         if self.view is not None and self.view.members and len(self.view.members) != agent.graph.n:
@@ -343,14 +345,16 @@ class AsyncAgent:
             self.last_state_ns = self.h_prev = self.step_taken = None
             mem.epochs[:] = trial.epochs
             self.joining = False
-            self.events.append((int(t_ns), "joined", {"agent": self.id, "epoch": int(mem.epochs[mem.index[self.id]])}))
+            self.events.append((int(t_ns), "joined", {"agent": self.id, "epoch": int(mem.epochs[mem.index[self.id]]),
+                                                      "x5d": [float(v) for v in self.join_x5d]}))
         if self.view is None or mem.key() != self.view.key:
             self._move(t_ns, mem.view(self.id))
         return True
 
     def _join_check(self, view):
         """Why joining *view* now would start outside a barrier (the t = 0 conditions of
-        blf-check with the view's N, for this agent and from its neighbours' last rows), or ''."""
+        blf-check with the view's N, for this agent and from its neighbours' last rows, the
+        attitude against the x5d its first control asks for, kept in ``join_x5d``), or ''."""
         a, n = self.agent, view.n
         if self.x is None:
             return "no state of its own yet"
@@ -381,7 +385,49 @@ class AsyncAgent:
         for name, v, bound in checks:
             if not v < bound:
                 return f"{name}: {v:.4g} >= {bound:.4g} at t = {self.tb.seconds(self.state_ns):.3f} s (N = {n})"
+        try:
+            self.join_x5d = x5d = self._first_desired_attitude(view)
+        except RunStopped as exc:
+            return f"its first control could not be made: {exc}"
+        e5 = self.x[6:9] - x5d
+        if not float(e5 @ e5) < K[kn.GAIN_KB5] ** 2:
+            return (f"|x5 - x5d|^2 < kb5^2 (a_b5): {float(e5 @ e5):.4g} >= {K[kn.GAIN_KB5] ** 2:.4g} at t = "
+                    f"{self.tb.seconds(self.state_ns):.3f} s, x5d = [{x5d[0]:.4f}, {x5d[1]:.4f}, {x5d[2]:.4f}] rad "
+                    f"(N = {n})")
         return ""
+
+    def _first_desired_attitude(self, view):
+        """x5d (3,) rad that the agent's first control in *view* asks for, the attitude barrier
+        lifted (as blf-check's ``checker.desired_attitude`` at t = 0): from its own state, filters
+        at 0, and its neighbours' last rows carried to its state's time, their per-row fields 0 (a
+        joiner's rows start there, membership.remap) and, under the ``reset`` remedy, their scalar
+        filter states 0 too. Its neighbours' rows in the joined view are not known yet, so this is
+        what they will send if nothing moves meanwhile. Raises RunStopped when that control fails
+        another check of the law."""
+        from dataclasses import replace
+        from . import membership as mb
+        a = self.agent
+        b = Agent(self.id, view.graph, replace(a.g, kb5=1e6), a.params, a.traj, a.dt, rows=a.rows)
+        b.P[kn.P_NF] = view.n
+        nominal = self.period_ns / NS
+        b.P[kn.P_DT] = b.P[kn.P_H1] = b.P[kn.P_H2] = nominal
+        ts = self.tb.seconds(self.state_ns)
+        pd, vd, ad = a.traj.agent(b.i, ts)
+        kn.agent_publish(0, self.id, self.x, pd, vd, b.S, b.me)
+        for k, j in enumerate(b.nbr_ids):
+            row, out = self.last_row[j], b.nb[k]
+            out[kn.M_ID] = j
+            out[kn.M_E1:kn.M_QA2] = row[kn.M_E1:kn.M_QA2]
+            if self.remedy == "reset":
+                out[list(mb.M_Q_SCALARS)] = 0.0
+            d = (self.state_ns - self.heard_ns[j]) / NS
+            out[kn.M_E1] += d * out[kn.M_E1D]
+            out[kn.M_E3:kn.M_E3 + 2] += d * out[kn.M_E3D:kn.M_E3D + 2]
+        code, value = kn.agent_control(b.i, self.x, vd, ad, b.me, b.nb, b.wv, b.lam, b.V, b.cols, b.P, b.S, b.u,
+                                       b.D, b.R)
+        if code != kn.OK:
+            raise_fault(code, value, self.state_ns // self.tb.dt_ns, ts, a.who())
+        return b.D[kn.D_X5D:kn.D_X5D + 3].copy()
 
     def _move(self, t_ns, view):
         """Rebuild the agent on *view* (same arrays, the component's edges and N), its state carried
