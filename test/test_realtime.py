@@ -122,13 +122,21 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
         assert s["ticks"] > 0.5 * 10 * 100, (a, s["ticks"])
 
 
+RELAY_DELAY, RELAY_LOSS = 0.005, 0.1
+"""The grid point the relayed run flies (s, fraction). Offline (seeds 0-5, transport 1.5 ms
+on each link) 5 ms with 10 % loss holds every barrier with tick jitter up to 8 ms; 10 ms with 10 %
+crosses a_b5 in 1 of 6 seeds at 5 ms of jitter, which a slow or loaded host reaches (the
+x5d jumps of late rows, amplified in Adot6: docs/PERFORMANCE.md)."""
+
+
 def _relayed_realtime(tmp, sets):
-    """One real-time run of scenario 1 whose consensus goes through the relay, 10 ms late and
-    10 % lost (Bernoulli, seed 3): the simulator's exit code, the end of its log, its metrics
-    (also of a run that stopped)."""
+    """One real-time run of scenario 1 whose consensus goes through the relay, RELAY_DELAY late
+    and RELAY_LOSS lost (Bernoulli, seed 3): the simulator's exit code, the end of its log, its
+    metrics (also of a run that stopped)."""
     from test_reliability import params_file, relayed_swarm
     pfile, scn = params_file(tmp, "s1_distributed.yaml", 10.0, sets)
-    code, sim_log = relayed_swarm(tmp, pfile, scn, 0.01, "-p", "loss_model:=bernoulli:0.1", "-p", "seed:=3",
+    code, sim_log = relayed_swarm(tmp, pfile, scn, RELAY_DELAY, "-p", f"loss_model:=bernoulli:{RELAY_LOSS}",
+                                  "-p", "seed:=3",
                                   timeout=200)
     return code, sim_log.read_text()[-2000:], json.loads((tmp / "run" / "metrics.json").read_text())
 
@@ -136,8 +144,8 @@ def _relayed_realtime(tmp, sets):
 @pytest.mark.timeout(600)
 def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tmp_path):
     """A point of the robustness map confirmed on the ROS real-time swarm: every consensus
-    message through the fault-injecting relay, 10 ms late and 10 % lost (Bernoulli, per
-    sender); offline, the same delay (plus the transport measured in the run, which the
+    message through the fault-injecting relay, 5 ms late and 10 % lost (Bernoulli, per
+    sender: RELAY_DELAY, RELAY_LOSS); offline, the same delay (plus the transport measured in the run, which the
     relay adds to) and loss per link, with the run's measured timing noise. Same verdicts;
     RMSE within 10 %. (Points near the map's edge, 20 ms and 30 %, cross a barrier in some
     seeds of either engine: docs/PERFORMANCE.md.)
@@ -161,11 +169,11 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
         pytest.fail(f"two runs with stale neighbour rows (a held-up relay or agent): {stale}")
     transport = _measured(tmp / "run")
     link = float(transport[1].split(":")[1].split(",")[0])          # the measured mean, s
-    sets = TUNED + ["horizon=20", "timing.mode=async", "timing.loss=bernoulli:0.1",
-                    f"timing.delay=fixed:{0.01 + link:.6f}"] + [s for s in transport if "timing.delay=" not in s]
+    sets = TUNED + ["horizon=20", "timing.mode=async", f"timing.loss=bernoulli:{RELAY_LOSS}",
+                    f"timing.delay=fixed:{RELAY_DELAY + link:.6f}"] + [s for s in transport if "timing.delay=" not in s]
     runs, mean = _offline_seeds(tmp_path, sets, "offline")
     assert m["completed"], m["stop_reason"]
     assert all(off["completed"] for off in runs), [off["stop_reason"] for off in runs]
     assert abs(mean - _rmse(m)) <= 0.10 * mean, (mean, _rmse(m))
     ages = [s["neighbour_age_ms"]["p50"] for s in m["timing"]["agents"].values()]
-    assert min(ages) >= 10.0                                        # the relay's delay is in every row used
+    assert min(ages) >= 1e3 * RELAY_DELAY                           # the relay's delay is in every row used
