@@ -2,7 +2,8 @@
 
 Children that ignore SIGINT and SIGTERM (as an rclpy process stuck in its executor
 can) must still be stopped, by SIGKILL, together with their own children; the
-launcher says what it escalated. No ROS needed.
+launcher says what it escalated. A node whose shutdown hangs ends by its exit guard
+(blf_ros.runtime; imports rclpy, starts no node). No ROS graph needed.
 """
 import os
 import signal
@@ -113,3 +114,22 @@ def test_test_helper_stops_an_orphaned_group_member_too():
             os.killpg(p.pid, signal.SIGKILL)
         except ProcessLookupError:
             pass
+
+
+def test_a_node_whose_shutdown_hangs_exits_with_its_code_after_the_exit_guard():
+    """blf_ros.runtime.exit_guard: a process that armed it and then hangs (deaf to SIGTERM, as an
+    rclpy shutdown can) still ends, with the code it was given and a line on stderr."""
+    from proc import communicate
+    hang = ("import signal, time\nfrom blf_ros.runtime import exit_guard\n"
+            "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nexit_guard(3, 0.5, 'blf_test')\ntime.sleep(600)\n")
+    code, out, err = communicate(spawn([sys.executable, "-c", hang]), 60)
+    assert code == 3
+    assert "blf_test: shutdown did not end within 0.5 s; exiting with code 3" in err
+
+
+def test_a_node_that_ends_in_time_keeps_its_own_exit_code():
+    """The guard does not change an exit that comes before it fires."""
+    from proc import communicate
+    quick = "import sys\nfrom blf_ros.runtime import exit_guard\nexit_guard(3, 30, 'blf_test')\nsys.exit(0)\n"
+    code, out, err = communicate(spawn([sys.executable, "-c", quick]), 60)
+    assert code == 0 and "shutdown did not end" not in err

@@ -157,6 +157,15 @@ def manual_swarm(tmp, pfile, scn, agent_extra=(), sim_extra=()):
     return sim, sim_log, agents
 
 
+def ended(proc, log, timeout):
+    """*proc*'s exit code once it ends (at most *timeout* s); on time-out the AssertionError
+    carries the end of its *log* (a node of manual_swarm writes there, not to a pipe)."""
+    try:
+        return communicate(proc, timeout)[0]
+    except AssertionError as exc:
+        raise AssertionError(f"{exc}\nend of {log.name}:\n{log.read_text()[-3000:]}") from None
+
+
 def started(sim_log):
     text = sim_log.read_text()
     return "progress: step" in text and "step 0/" not in text.splitlines()[-1]
@@ -238,7 +247,7 @@ def test_restarted_agent_fails_the_run_clearly(tmp_path):
         code_new, out_new, err_new = communicate(new, 60)
         code_sim = communicate(sim, 60)[0]
         # the neighbours end on the simulator's "stopped" status, well before their own 15 s timeout
-        codes = {a: communicate(agents[a], 30)[0] for a in (1, 3)}
+        codes = {a: ended(agents[a], tmp_path / f"agent{a}.log", 30) for a in (1, 3)}
     finally:
         for p in list(agents.values()) + [sim] + ([new] if new else []):
             stop(p)

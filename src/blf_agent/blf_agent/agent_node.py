@@ -45,7 +45,7 @@ from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import entities_changed, make_executor
-from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, node_arguments, profiled, wall_timer
+from blf_ros.runtime import Finished, RCLError, exit_guard, launcher_gone, linger, node_arguments, profiled, wall_timer
 
 
 class AgentNode(Node):
@@ -445,6 +445,7 @@ def main(args=None):
                 if f.code != 0:
                     code = f.code
                     break
+        exit_guard(code, who="blf_agent")         # the flush (at most 5 s), linger and shutdown below
         if code == 0:
             for n in nodes:
                 n.flush_reliable()

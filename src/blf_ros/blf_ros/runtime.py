@@ -63,6 +63,26 @@ class Finished(Exception):
         self.code = code
 
 
+def exit_guard(code, seconds=15.0, who="node"):
+    """From now on the process has *seconds* to end: a daemon timer then says so on stderr and
+    exits with *code* at once (os._exit, no further clean-up). For the shutdown of a finished
+    node, where rclpy has been seen to hang (spinning at 100 % CPU, deaf to SIGTERM): its
+    result is decided, and nobody should have to kill it to learn it."""
+    import threading
+
+    def fire():
+        try:
+            sys.stderr.write(f"{who}: shutdown did not end within {seconds:g} s; exiting with code {code}\n")
+            sys.stderr.flush()
+        finally:
+            os._exit(code)
+
+    t = threading.Timer(seconds, fire)
+    t.daemon = True
+    t.start()
+    return t
+
+
 def linger(ex, seconds=0.5):
     """Keep spinning briefly after a node finished, so that reliable messages in flight
     (its last control, the simulator's status) reach their readers."""

@@ -38,7 +38,7 @@ from visualization_msgs.msg import Marker, MarkerArray
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, RCLError, launcher_gone, linger, node_arguments, profiled, wall_timer
+from blf_ros.runtime import Finished, RCLError, exit_guard, launcher_gone, linger, node_arguments, profiled, wall_timer
 from blf_core.dynamics import Plant
 from blf_core import asynchronous as an
 from blf_core import checker, kernels
@@ -674,6 +674,7 @@ def main(args=None):
         code = f.code
         (node.get_logger().info if code == 0 else node.get_logger().error)(str(f))
         print(str(f), flush=True)
+        exit_guard(code, who="blf_sim")          # the record is written: the linger and shutdown below
         linger(ex)
     except (BlfError, ParameterException) as exc:
         print(f"blf_sim: error: {exc}", file=sys.stderr)
