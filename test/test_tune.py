@@ -170,3 +170,63 @@ def test_a_realtime_scenario_and_an_out_under_a_file_are_refused(tmp_path, capsy
     assert _tune(tmp_path / "f" / "sub", "--trials", "1") == 2
     err = capsys.readouterr().err
     assert "--out" in err and "Traceback" not in err
+
+
+ASYNC_FAULTS = ["--robust", "timing.mode=async", "--robust", "timing.loss=bernoulli:0.1", "--robust",
+                "timing.delay=fixed:0.012", "--robust", "timing.jitter=0.002"]
+"""10 % Bernoulli loss, 12 ms delay, 2 ms jitter: the shipped tuned gains of scenario 1 cross a_b5
+there within 1.4 s in seeds 0..2, the hand-found TUNED gains hold (docs/PERFORMANCE.md)."""
+
+
+def _pinned(gains):
+    """--range entries that pin every searched gain to within 1e-6 of *gains* (dict)."""
+    out = []
+    for k, v in gains.items():
+        out += ["--range", f"{k}={v * (1 - 1e-6)!r}:{v * (1 + 1e-6)!r}"]
+    return out
+
+
+def test_robust_runs_make_a_trial_infeasible_that_holds_only_in_the_lockstep(tmp_path, capsys):
+    """The shipped tuned gains, pinned: the trial is feasible in the lockstep (c_completed,
+    c_safety, c_rotors <= 0) but none of its 2 runs under the asynchronous faults completes:
+    c_robust = 1, the trial is infeasible and no best.yaml is written."""
+    tuned = load_scenario(ROOT / "config" / "s1_distributed_tuned.yaml").gains
+    gains = {k: getattr(tuned, k) for k in ("k1", "k2", "k3", "k4", "k5", "k6", "kb5")}
+    out = tmp_path / "s"
+    assert _tune(out, "--trials", "1", "--robust-seeds", "2", *ASYNC_FAULTS, *_pinned(gains)) == 0
+    (row,) = list(csv.DictReader(open(out / "trials.csv")))
+    assert row["completed"] == "True" and all(float(row[f"c_{k}"]) <= 0 for k in ("completed", "safety", "rotors"))
+    assert float(row["c_robust"]) >= 1.0 and row["feasible"] == "False"
+    assert row["robust_completed"] == "0" and "a_b5" in row["robust_stop_reason"]
+    assert not (out / "best.yaml").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["robust"] == {"overrides": ASYNC_FAULTS[1::2], "seeds": 2}
+    assert "no feasible trial" in capsys.readouterr().out
+
+
+def test_robust_runs_keep_a_trial_feasible_that_holds_under_the_faults(tmp_path, capsys):
+    """The hand-found gains, pinned: both robust runs complete with every margin above the
+    safety fraction (c_robust = safety - their smallest margin fraction < 0); best.yaml says so."""
+    base = load_scenario(S1).gains
+    gains = {k: getattr(base, k) for k in ("k4", "k5", "k6")}
+    gains.update({"kb5": 0.45, "k1": 1.0e-2, "k3": 1.0e-2, "k2": 5.0})
+    out = tmp_path / "s"
+    assert _tune(out, "--trials", "1", "--robust-seeds", "2", *ASYNC_FAULTS, *_pinned(gains)) == 0
+    (row,) = list(csv.DictReader(open(out / "trials.csv")))
+    assert row["feasible"] == "True" and row["robust_completed"] == "2"
+    assert float(row["c_robust"]) == pytest.approx(0.05 - float(row["robust_min_margin_fraction"]))
+    assert float(row["c_robust"]) < 0
+    text = (out / "best.yaml").read_text()
+    assert "# robust: 2 of 2 runs with timing.mode=async timing.loss=bernoulli:0.1" in text
+    assert "2 of 2 --robust runs completed" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--robust", "timing.mode=realtime"], "--robust timing.mode=realtime"),
+    (["--robust", "timing.mode=async", "--robust-seeds", "0"], "--robust-seeds: 0 is less than 1"),
+    (["--robust", "timing.loss=often"], "--robust timing.loss=often: loss 'often'"),
+])
+def test_bad_robust_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
+    assert _tune(tmp_path / "x", "--trials", "1", *args) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and err.count("\n") == 1, err

@@ -29,7 +29,13 @@ Constraints (each must be <= 0; Optuna's samplers prefer feasible trials):
    ``rotor_max`` / ``rotor_min``) within [0, ``--max-rotor-thrust``] (default the scenario's
    ``params.max_rotor_thrust``, twice the hover thrust m g / 4 unless set): the larger of
    max f / f_max - 1 and -min f / f_max. The plant clips the rotors at the scenario's
-   ``params.max_rotor_thrust``; the constraint keeps a gain set from leaning on that clipping.
+   ``params.max_rotor_thrust``; the constraint keeps a gain set from leaning on that clipping;
+5. ``robust``: with ``--robust KEY=VALUE`` entries (e.g. ``timing.mode=async``,
+   ``timing.loss=bernoulli:0.1``, ``timing.delay=fixed:0.012``, ``timing.jitter=0.002``), a
+   trial feasible in 1-4 is run again ``--robust-seeds`` times (default 3) under those
+   overrides with ``timing.seed=0..N-1``: the largest over those runs of ``--safety`` minus
+   the run's smallest margin fraction (at least 1 for a run that did not complete); 1 when
+   1-4 already fail (not run), 0 without ``--robust``. The objectives stay those of the run without the overrides.
 
 The study lives in ``--storage`` (default ``sqlite:///DIR/study.db``): running the same
 command again resumes it until it holds ``--trials`` trials, and several machines join
@@ -64,7 +70,7 @@ from .robustness import parse_int
 
 EXIT_USAGE = 2
 OBJECTIVES = ("settling", "effort", "peak")
-CONSTRAINTS = ("t0", "completed", "safety", "rotors")
+CONSTRAINTS = ("t0", "completed", "safety", "rotors", "robust")
 DEFAULT_SPACE = {"k1": (1e-6, 1.0, True), "k2": (0.1, 100.0, True), "k3": (1e-6, 1.0, True),
                  "k4": (0.1, 100.0, True), "k5": (0.1, 100.0, True), "k6": (0.1, 100.0, True)}
 """name -> (low, high, log) of the gains searched by default; kb5 is added up to max_tilt."""
@@ -149,6 +155,16 @@ def score(scn, m, safety, max_rotor):
     return objectives, constraints, metrics
 
 
+def robust_score(scores, safety):
+    """(the ``robust`` constraint, metrics) of the (objectives, constraints, metrics) *scores*
+    of a trial's runs under the ``--robust`` overrides, one per seed (module docstring)."""
+    worst = max(safety - m["min_margin_fraction"] if m["completed"] else max(1.0, safety - m["min_margin_fraction"])
+                for _, _, m in scores)
+    return float(worst), {"robust_completed": sum(1 for _, _, m in scores if m["completed"]),
+                          "robust_min_margin_fraction": min(m["min_margin_fraction"] for _, _, m in scores),
+                          "robust_stop_reason": next((m["stop_reason"] for _, _, m in scores if m["stop_reason"]), "")}
+
+
 def t0_violation(conds):
     """The largest (value - bound) / bound of the t = 0 conditions: < 0 when all hold; 1 when one
     could not be evaluated (e.g. the step-0 thrust is not positive)."""
@@ -170,7 +186,6 @@ class Objective:
     def __call__(self, trial):
         from . import checker
         from .config import load_scenario
-        from .engine import run
         s = self.s
         gains = {name: trial.suggest_float(name, lo, hi, log=log) for name, (lo, hi, log) in s["space"].items()}
         sets = list(s["sets"]) + [f"gains.{k}={v!r}" for k, v in gains.items()]
@@ -178,25 +193,36 @@ class Objective:
         viol = t0_violation(checker.check(scn))
         worst = {"settling": scn.horizon * 11.0, "effort": math.inf, "peak": math.inf}
         if viol >= 0:
-            cons = {"t0": viol + 1e-9, "completed": 1.0, "safety": 1.0, "rotors": 1.0}
+            cons = {"t0": viol + 1e-9, "completed": 1.0, "safety": 1.0, "rotors": 1.0, "robust": 1.0}
             metrics = {"completed": False, "stop_reason": "t = 0 barrier check failed"}
             return self._finish(trial, worst, cons, metrics)
-        d = tempfile.mkdtemp(prefix=f"trial{trial.number}-", dir=s["scratch"])
-        try:
-            m = run(scn, d, progress=False, log=lambda _line: None)
-            obj, cons, metrics = score(scn, m, s["safety"], s["max_rotor"])
-        finally:
-            shutil.rmtree(d, ignore_errors=True)
+        obj, cons, metrics = self._run(scn, trial.number, "")
         cons["t0"] = viol
+        cons["robust"] = 0.0 if not s["robust"] else 1.0
+        if s["robust"] and all(cons[k] <= 0 for k in ("completed", "safety", "rotors")):
+            scores = [self._run(load_scenario(s["scenario"], sets + list(s["robust"]) + [f"timing.seed={k}"]),
+                                trial.number, f"-robust{k}") for k in range(s["robust_seeds"])]
+            cons["robust"], more = robust_score(scores, s["safety"])
+            metrics.update(more)
         obj = {k: (v if math.isfinite(v) else worst[k]) for k, v in obj.items()}
         return self._finish(trial, obj, cons, metrics)
+
+    def _run(self, scn, number, tag):
+        """score() of one offline run of *scn* (its record in a scratch directory, removed)."""
+        from .engine import run
+        d = tempfile.mkdtemp(prefix=f"trial{number}{tag}-", dir=self.s["scratch"])
+        try:
+            m = run(scn, d, progress=False, log=lambda _line: None)
+            return score(scn, m, self.s["safety"], self.s["max_rotor"])
+        finally:
+            shutil.rmtree(d, ignore_errors=True)
 
     def _finish(self, trial, obj, cons, metrics):
         for k in CONSTRAINTS:
             trial.set_constraint(k, float(cons[k]))
         trial.set_user_attr("objectives", {k: float(v) for k, v in obj.items()})
-        trial.set_user_attr("metrics", {k: (float(v) if isinstance(v, (int, float)) and not isinstance(v, bool)
-                                            else v) for k, v in metrics.items()})
+        trial.set_user_attr("metrics", {k: (v if isinstance(v, (bool, int, str)) else float(v))
+                                        for k, v in metrics.items()})
         vals = [min(float(obj[k]), 1e300) for k in self.s["objectives"]]
         return vals[0] if len(vals) == 1 else vals
 
@@ -278,11 +304,14 @@ def pareto_front(trials, objectives):
 
 
 # ------------------------------------------------------------------ outputs
+TRIAL_METRICS = ("completed", "settling_s", "steady_state_m", "rmse_m", "min_margin_fraction", "rotor_max_N",
+                 "rotor_min_N", "stop_reason", "robust_completed", "robust_min_margin_fraction", "robust_stop_reason")
+"""The metrics columns of trials.csv (the robust ones empty for a trial not run under --robust)."""
+
+
 def write_trials(path, trials, space):
     cols = (["number", "state", "feasible"] + list(space) + [f"obj_{k}" for k in OBJECTIVES]
-            + [f"c_{k}" for k in CONSTRAINTS]
-            + ["completed", "settling_s", "steady_state_m", "rmse_m", "min_margin_fraction", "rotor_max_N",
-               "rotor_min_N", "stop_reason"])
+            + [f"c_{k}" for k in CONSTRAINTS] + list(TRIAL_METRICS))
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
@@ -290,7 +319,7 @@ def write_trials(path, trials, space):
             obj, met = t.user_attrs.get("objectives", {}), t.user_attrs.get("metrics", {})
             w.writerow([t.number, t.state.name, feasible(t)] + [t.params.get(k, "") for k in space]
                        + [obj.get(k, "") for k in OBJECTIVES] + list(constraints_of(t))
-                       + [met.get(k, "") for k in cols[-8:]])
+                       + [met.get(k, "") for k in TRIAL_METRICS])
 
 
 def write_best(path, settings, trial, command):
@@ -319,6 +348,10 @@ def write_best(path, settings, trial, command):
             f"{met.get('steady_state_m'):.4g} m, torque effort {obj['effort']:.4g} N^2 m^2 s, peak torque "
             f"{obj['peak']:.4g} N m, smallest margin {met.get('min_margin_fraction'):.3g} of its barrier",
             f"# from {src}"]
+    if settings["robust"]:
+        head.insert(2, f"# robust: {met.get('robust_completed')} of {settings['robust_seeds']} runs with "
+                       f"{' '.join(settings['robust'])} completed, smallest margin "
+                       f"{met.get('robust_min_margin_fraction'):.3g} of its barrier")
     path.write_text("\n".join(head + lines) + "\n")
 
 
@@ -386,6 +419,11 @@ def _parser():
                                                               "params.max_rotor_thrust: twice hover)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a scenario entry for every trial (repeatable), e.g. --set horizon=20")
+    ap.add_argument("--robust", action="append", default=[], metavar="KEY=VALUE",
+                    help="a feasible trial must also hold its barriers with these overrides (repeatable), e.g. "
+                         "--robust timing.mode=async --robust timing.loss=bernoulli:0.1")
+    ap.add_argument("--robust-seeds", default="3", metavar="N",
+                    help="runs per trial under --robust, with timing.seed 0..N-1 (default 3)")
     ap.add_argument("--horizon", metavar="S", help="simulated seconds per trial (shortcut for --set horizon=S)")
     ap.add_argument("--storage", metavar="URL", help="Optuna storage URL (default sqlite:///DIR/study.db); the same "
                                                       "URL on several machines runs one study")
@@ -439,6 +477,17 @@ def _settings(args):
     if not 0 <= safety < 1:
         raise BlfError(f"--safety: {safety} is not in [0, 1)")
     max_rotor = rotor_limit(args.max_rotor_thrust, scn)
+    robust, robust_seeds = list(args.robust), 0
+    if robust:
+        robust_seeds = parse_int(args.robust_seeds, "--robust-seeds", 1)
+        from .config import load_scenario
+        try:
+            rob = load_scenario(args.scenario, sets + robust + ["timing.seed=0"])
+        except BlfError as exc:
+            raise BlfError(f"--robust {' '.join(robust)}: {exc}") from None
+        if rob.timing.mode == "realtime":
+            raise BlfError("--robust timing.mode=realtime: realtime runs only as ROS processes (blf-launch); "
+                           "blf-tune's trials run offline: lockstep or async")
     seed = None if args.seed is None else parse_int(args.seed, "--seed", 0)
     out = pathlib.Path(args.out)
     if not args.out.strip():
@@ -450,20 +499,22 @@ def _settings(args):
                        "study's)")
     return scn, {"scenario": str(pathlib.Path(args.scenario).resolve()), "sets": sets,
                  "space": search_space(scn.gains, args.range), "objectives": objectives, "safety": safety,
-                 "max_rotor": max_rotor, "sampler": args.sampler, "seed": seed,
+                 "max_rotor": max_rotor, "robust": robust, "robust_seeds": robust_seeds,
+                 "sampler": args.sampler, "seed": seed,
                  "storage": args.storage or f"sqlite:///{(out / 'study.db').resolve()}",
                  "study": args.study or scn.name}
 
 
 def _check_resume(study, settings):
     """A study resumed must search the same problem."""
-    same = ("scenario", "sets", "space", "objectives", "safety", "max_rotor")
+    same = ("scenario", "sets", "space", "objectives", "safety", "max_rotor", "robust", "robust_seeds")
     held = study.user_attrs.get("settings")
     mine = json.loads(json.dumps({k: settings[k] for k in same}))
     if held is None:
         study.set_user_attr("settings", mine)
         return
-    diff = [k for k in same if held.get(k) != mine[k]]
+    unset = {"robust": [], "robust_seeds": 0}           # a study from before --robust had none
+    diff = [k for k in same if held.get(k, unset.get(k)) != mine[k]]
     if diff:
         raise BlfError(f"study {settings['study']!r} in {settings['storage']} was started with other "
                        f"{', '.join(diff)}: {', '.join(f'{k} = {held.get(k)!r}' for k in diff)} (give another --study "
@@ -539,7 +590,9 @@ def main(argv=None):
                "complete": sum(t.state.name == "COMPLETE" for t in trials),
                "feasible": sum(feasible(t) for t in trials), "objectives": settings["objectives"],
                "space": {k: list(v) for k, v in settings["space"].items()}, "safety": settings["safety"],
-               "max_rotor_thrust_N": settings["max_rotor"], "wall_s": time.perf_counter() - t0,
+               "max_rotor_thrust_N": settings["max_rotor"],
+               "robust": {"overrides": settings["robust"], "seeds": settings["robust_seeds"]},
+               "wall_s": time.perf_counter() - t0,
                "best": None if best is None else {"number": best.number, "params": best.params,
                                                   "objectives": best.user_attrs["objectives"],
                                                   "metrics": best.user_attrs["metrics"]},
@@ -553,8 +606,10 @@ def main(argv=None):
         met = best.user_attrs["metrics"]
         st = met["settling_s"]
         settled = f"settling {st:.3g} s" if math.isfinite(st) else "not settled"
+        rob = (f"; {met['robust_completed']} of {settings['robust_seeds']} --robust runs completed, smallest "
+               f"margin {met['robust_min_margin_fraction']:.3g}") if settings["robust"] else ""
         print(f"{prog}: best trial {best.number}: {settled}, steady-state {met['steady_state_m']:.3g} m, smallest "
-              f"margin {met['min_margin_fraction']:.3g} of its barrier -> {out / 'best.yaml'}")
+              f"margin {met['min_margin_fraction']:.3g} of its barrier{rob} -> {out / 'best.yaml'}")
     if failed:
         print(f"{prog}: error: worker processes ended with exit codes {failed} (their trials are missing; the "
               "traceback is above); the files hold the trials that finished", file=sys.stderr)
