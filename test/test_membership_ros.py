@@ -146,9 +146,9 @@ SLOW_HELIX = ["trajectory.path.x.sines=[[4.0, 0.0125, 0.0]]",
               "initial.X4=[0.19, 0, 0.19, 0, 0.19, 0, 0.19, 0]"]
 """helix4 forty times slower (0.05 m/s): the killed quad hovers under the fallback for as long as
 its new process takes to start (measured 2.3 s, 5.4 s on a loaded host) and drifts from its slot
-with the formation's speed. Offline (test_membership), this speed lets a restart at 6 s join as
-late as 16 s and still be inside every barrier at its first control, and the swarm be within
-0.02 m again 4 s after a join at up to 14 s; at 0.2 m/s a join after 10.9 s is refused (a_b5)."""
+with the formation's speed. Offline (docs/PERFORMANCE.md), this speed lets a restart at 6 s join
+as late as 16 s and still be inside every barrier at its first control, and the swarm be within
+0.02 m again 4 s after a join at up to 15 s; at 0.2 m/s a join after 10.9 s is refused (a_b5)."""
 
 
 def test_a_killed_agent_restarted_rejoins_and_the_run_completes(tmp_path):

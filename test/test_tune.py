@@ -225,8 +225,21 @@ def test_robust_runs_keep_a_trial_feasible_that_holds_under_the_faults(tmp_path,
     (["--robust", "timing.mode=realtime"], "--robust timing.mode=realtime"),
     (["--robust", "timing.mode=async", "--robust-seeds", "0"], "--robust-seeds: 0 is less than 1"),
     (["--robust", "timing.loss=often"], "--robust timing.loss=often: loss 'often'"),
+    (["--robust", "timing.mode"], "--robust 'timing.mode': expected KEY=VALUE"),
+    (["--robust", "gains.k1=0.1"], "--robust 'gains.k1=0.1': the gains are what the trials search"),
+    (["--robust-seeds", "abc"], "--robust-seeds"),
 ])
 def test_bad_robust_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
     assert _tune(tmp_path / "x", "--trials", "1", *args) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err and err.count("\n") == 1, err
+
+
+def test_a_trial_of_a_study_from_before_the_robust_constraint_counts_as_run_without_it():
+    """constraints_of: a trial holding only the four older constraints gets robust = 0 (it was
+    judged without robust runs, and a resumed study without --robust keeps it feasible); a
+    trial with none (it failed) gets 1 for each."""
+    from types import SimpleNamespace
+    old = SimpleNamespace(constraints={"t0": -0.5, "completed": 0.0, "safety": -0.4, "rotors": -0.4})
+    assert tune.constraints_of(old) == [-0.5, 0.0, -0.4, -0.4, 0.0]
+    assert tune.constraints_of(SimpleNamespace(constraints=None)) == [1.0] * len(tune.CONSTRAINTS)

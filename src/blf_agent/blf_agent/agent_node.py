@@ -445,7 +445,7 @@ def main(args=None):
                 if f.code != 0:
                     code = f.code
                     break
-        exit_guard(code, who="blf_agent")         # the flush (at most 5 s), linger and shutdown below
+        exit_guard(code, 15.0 + 5.0 * len(nodes), "blf_agent")   # the flushes (5 s each at most), linger, shutdown
         if code == 0:
             for n in nodes:
                 n.flush_reliable()

@@ -221,7 +221,7 @@ class Objective:
         for k in CONSTRAINTS:
             trial.set_constraint(k, float(cons[k]))
         trial.set_user_attr("objectives", {k: float(v) for k, v in obj.items()})
-        trial.set_user_attr("metrics", {k: (v if isinstance(v, (bool, int, str)) else float(v))
+        trial.set_user_attr("metrics", {k: (v if v is None or isinstance(v, (bool, int, str)) else float(v))
                                         for k, v in metrics.items()})
         vals = [min(float(obj[k]), 1e300) for k in self.s["objectives"]]
         return vals[0] if len(vals) == 1 else vals
@@ -231,7 +231,8 @@ def constraints_of(trial):
     """The trial's constraint values in the order of CONSTRAINTS (<= 0 feasible; a trial that
     failed has none: all 1)."""
     c = trial.constraints or {}
-    return [float(c.get(k, 1.0)) for k in CONSTRAINTS]
+    # a trial of a study made before the robust constraint existed had no robust runs: 0
+    return [float(c.get(k, 0.0 if k == "robust" and c else 1.0)) for k in CONSTRAINTS]
 
 
 # ------------------------------------------------------------------ the study
@@ -477,9 +478,17 @@ def _settings(args):
     if not 0 <= safety < 1:
         raise BlfError(f"--safety: {safety} is not in [0, 1)")
     max_rotor = rotor_limit(args.max_rotor_thrust, scn)
-    robust, robust_seeds = list(args.robust), 0
-    if robust:
-        robust_seeds = parse_int(args.robust_seeds, "--robust-seeds", 1)
+    robust, robust_seeds = list(args.robust), parse_int(args.robust_seeds, "--robust-seeds", 1)
+    for entry in robust:
+        key = entry.partition("=")[0].strip()
+        if "=" not in entry or not key:
+            raise BlfError(f"--robust {entry!r}: expected KEY=VALUE (a scenario entry, as --set takes)")
+        if key.split(".")[0] == "gains":
+            raise BlfError(f"--robust {entry!r}: the gains are what the trials search; --robust sets the "
+                           "conditions they must hold under (timing.*, initial.*, params.*)")
+    if not robust:
+        robust_seeds = 0
+    else:
         from .config import load_scenario
         try:
             rob = load_scenario(args.scenario, sets + robust + ["timing.seed=0"])
