@@ -320,9 +320,10 @@ def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path
 
 @pytest.mark.timeout(240)
 def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path):
-    """SIGKILL of the simulator: the rows it recorded are on disk (flushed at least once a
-    second), the launcher completes metrics.json from them (completed: false, why), the
-    report is made, every other node stops."""
+    """SIGKILL of the simulator: the rows it recorded are on disk (the file grows while the run
+    goes: flushed at least once a second, test_record_safety checks the interval on a fake
+    clock), the launcher completes metrics.json from every row on disk at the kill (completed:
+    false, why), the report is made, every other node stops."""
     import re
     from blf_core.record import FLUSH_INTERVAL
     out = tmp_path / "run"
@@ -334,8 +335,13 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
         sim = [pid for pid in swarm_processes(out) if b"blf_sim.sim_node" in pathlib.Path(f"/proc/{pid}/cmdline")
                .read_bytes()]
         assert len(sim) == 1
-        done, rate = (int(v) for v in re.findall(r"progress: step (\d+)/\d+ t = \S+ s \((\d+) steps/s\)",
-                                                 log.read_text())[-1])
+        series = out / "timeseries.csv"
+
+        def on_disk():              # whole rows in the file now (after its header line)
+            return max(series.read_bytes().count(b"\n") - 1, 0)
+        first = on_disk()
+        time.sleep(2.5 * FLUSH_INTERVAL)          # (more than one flush interval on a loaded host)
+        last = on_disk()
         os.kill(sim[0], signal.SIGKILL)
         rc, stdout, stderr = communicate(p, 90)
     finally:
@@ -344,7 +350,8 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
     assert f"blf_sim (pid {sim[0]}) killed by SIGKILL" in stdout
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] is False and "in_progress" not in m and m["rebuilt"]
-    assert m["rows"] >= done - rate * FLUSH_INTERVAL, (m["rows"], done, rate)
+    assert last > first > 0, (first, last)              # flushed while the run went on, not only at its end
+    assert m["rows"] >= last, (m["rows"], last)          # every row on disk at the kill is in the record
     assert m["stop_reason"].startswith(f"blf_sim (pid {sim[0]}) killed by SIGKILL before the run ended")
     data = np.loadtxt(out / "timeseries.csv", delimiter=",", skiprows=1, ndmin=2)
     assert len(data) == m["rows"] > 0 and np.array_equal(data[:, 1], np.arange(m["rows"]))
