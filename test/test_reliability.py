@@ -195,31 +195,33 @@ def test_an_agent_without_run_id_does_not_join_a_running_swarm(tmp_path):
 
 @pytest.mark.timeout(180)
 def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
-    """SIGKILL of the simulator: timeseries.csv holds every row up to its last flush (at most
-    record.FLUSH_INTERVAL of wall time before the kill), metrics.json says it did not
-    complete, and blf-report completes the metrics from the rows."""
+    """SIGKILL of the simulator: timeseries.csv holds every row up to its last flush (the file
+    grows while the run goes; the interval itself, record.FLUSH_INTERVAL, is checked on a fake
+    clock in test_record_safety), metrics.json says it did not complete, and blf-report
+    completes the metrics from the rows."""
     from blf_core.record import FLUSH_INTERVAL, Record
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0, ["horizon=300"])
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
+    run = tmp_path / "run"
+
+    def on_disk():                  # whole rows in the file now (after its header line)
+        return max((run / "timeseries.csv").read_bytes().count(b"\n") - 1, 0)
     try:
         assert wait_until(lambda: "progress: step" in sim_log.read_text() and
                           int(re.findall(r"progress: step (\d+)/", sim_log.read_text())[-1]) >= 1500, 120), \
             sim_log.read_text()[-2000:]
-        lines = re.findall(r"progress: step (\d+)/\d+ t = \S+ s \((\d+) steps/s\)", sim_log.read_text())
+        first = on_disk()
+        time.sleep(2.5 * FLUSH_INTERVAL)          # (more than one flush interval on a loaded host)
+        last = on_disk()
         os.killpg(sim.pid, signal.SIGKILL)
         sim.wait(timeout=10)
     finally:
         for p in list(agents.values()) + [sim]:
             stop(p)
-    # steps done at least (a progress line is printed after them), and the rate of the last stretch:
-    # the lines give the mean rate since the start, k / T; the start is slower (the agents warm up),
-    # so the rows of the last FLUSH_INTERVAL come at (k2 - k1) / (k2 / r2 - k1 / r1)
-    (k1, r1), (k2, r2) = [(int(k), int(r)) for k, r in lines[-2:]]
-    done, rate = k2, (k2 - k1) / (k2 / r2 - k1 / r1)
-    run = tmp_path / "run"
     r = Record(run)
     assert r.metrics["completed"] is False and r.metrics["in_progress"] is True
-    assert len(r.data) >= done - rate * FLUSH_INTERVAL, (len(r.data), done, rate)
+    assert last > first > 0, (first, last)                # flushed while the run went on
+    assert len(r.data) >= last, (len(r.data), last)       # every row on disk at the kill is read back
     np.testing.assert_array_equal(r.col("step"), np.arange(len(r.data)))           # whole rows, in order
     code, out, err = communicate(spawn([sys.executable, "-m", "blf_core.report", str(run)]), 120)
     assert code == 0, out + err
