@@ -156,6 +156,15 @@ def fallback_control(x, pa, i):
     return np.array([u1, tp, tt, ty])
 
 
+def carry_row(row, d):
+    """Carry a neighbour's message row *row* (kernels.msg_len) *d* s forward in place: its errors
+    e1, e3 by their rates (the first-order hold, docs/DERIVATIONS.md "Asynchronous timing")."""
+    if d != 0.0:
+        row[kn.M_E1] += d * row[kn.M_E1D]
+        row[kn.M_E3] += d * row[kn.M_E3D]
+        row[kn.M_E3 + 1] += d * row[kn.M_E3D + 1]
+
+
 def put_row(full, r):
     """Write a neighbour's row *r* into the message row *full* (kernels.msg_len): *r* is a whole
     row, or its part from kernels.M_E1 on as a ConsensusState carries it (in the paper's form
@@ -207,7 +216,6 @@ class AsyncAgent:
         self.started_ns = None
         self.pending_topology = None                  # (graph, version, at_ns) of an announced change
         self.waiting = False                          # a joining agent that has heard nobody yet said so
-        self.join_x5d = None                          # the x5d (rad) its join check predicted
         self.joining = membership is not None and not membership.member(self.id)
         self.view = membership.view(self.id) if membership is not None else None
         if self.view is not None and self.view.members and len(self.view.members) != agent.graph.n:
@@ -337,7 +345,7 @@ class AsyncAgent:
             trial = mb.Membership(mem.topology)
             trial.topology_version, trial.epochs[:] = mem.topology_version, mem.epochs
             trial.join(self.id)
-            reason = self._join_check(trial.view(self.id))
+            reason, x5d = self._join_check(trial.view(self.id))
             if reason:
                 raise JoinRefused(f"agent {self.id}: join refused: {reason}")
             self.agent.S[:] = 0.0
@@ -346,7 +354,7 @@ class AsyncAgent:
             mem.epochs[:] = trial.epochs
             self.joining = False
             self.events.append((int(t_ns), "joined", {"agent": self.id, "epoch": int(mem.epochs[mem.index[self.id]]),
-                                                      "x5d": [float(v) for v in self.join_x5d]}))
+                                                      "x5d": [float(v) for v in x5d]}))
         if self.view is None or mem.key() != self.view.key:
             self._move(t_ns, mem.view(self.id))
         return True
@@ -354,10 +362,11 @@ class AsyncAgent:
     def _join_check(self, view):
         """Why joining *view* now would start outside a barrier (the t = 0 conditions of
         blf-check with the view's N, for this agent and from its neighbours' last rows, the
-        attitude against the x5d its first control asks for, kept in ``join_x5d``), or ''."""
+        attitude against the x5d its first control asks for), or '', and that x5d (rad; None
+        when a condition before it failed)."""
         a, n = self.agent, view.n
         if self.x is None:
-            return "no state of its own yet"
+            return "no state of its own yet", None
         K = a.P[kn.P_GAINS:kn.P_GAINS + kn.GAINS_LEN]
         pd, _, _ = a.traj.agent(a.i, self.tb.seconds(self.state_ns))
         e1, e3 = self.x[2] - pd[2], self.x[0:2] - pd[0:2]
@@ -367,7 +376,7 @@ class AsyncAgent:
         for j in G.neighbour_ids(self.id):
             row = self.last_row.get(j)
             if row is None:
-                return f"no message from neighbour {j}, a member, yet"
+                return f"no message from neighbour {j}, a member, yet", None
             w = G.adjacency[i, G.index(j)]
             r1 += w * (e1 - row[kn.M_E1]) ** 2
             r3 += w * float(np.sum((e3 - row[kn.M_E3:kn.M_E3 + 2]) ** 2))
@@ -375,7 +384,7 @@ class AsyncAgent:
                                 ("a_b3", K[kn.GAIN_KB3], row[kn.M_QAB3] + float(np.sum(row[kn.M_E3:kn.M_E3 + 2] ** 2)))):
                 if not kb * kb - n * v > 0:
                     return (f"neighbour {j}'s estimate {name} = {kb * kb - n * v:.4g} would not be positive "
-                            f"with N = {n}")
+                            f"with N = {n}"), None
         checks = (("N e1^2 < kb1^2 (a_b1)", n * e1 * e1, K[kn.GAIN_KB1] ** 2),
                   ("(N/2) r_ae1 < ke1^2 (a_e1)", 0.5 * n * r1, K[kn.GAIN_KE1] ** 2),
                   ("N |e3|^2 < kb3^2 (a_b3)", n * float(e3 @ e3), K[kn.GAIN_KB3] ** 2),
@@ -384,17 +393,17 @@ class AsyncAgent:
                    float(self.x[6] ** 2 + self.x[7] ** 2), K[kn.GAIN_KB5] ** 2))
         for name, v, bound in checks:
             if not v < bound:
-                return f"{name}: {v:.4g} >= {bound:.4g} at t = {self.tb.seconds(self.state_ns):.3f} s (N = {n})"
+                return f"{name}: {v:.4g} >= {bound:.4g} at t = {self.tb.seconds(self.state_ns):.3f} s (N = {n})", None
         try:
-            self.join_x5d = x5d = self._first_desired_attitude(view)
+            x5d = self._first_desired_attitude(view)
         except RunStopped as exc:
-            return f"its first control could not be made: {exc}"
+            return f"its first control could not be made: {exc}", None
         e5 = self.x[6:9] - x5d
         if not float(e5 @ e5) < K[kn.GAIN_KB5] ** 2:
             return (f"|x5 - x5d|^2 < kb5^2 (a_b5): {float(e5 @ e5):.4g} >= {K[kn.GAIN_KB5] ** 2:.4g} at t = "
                     f"{self.tb.seconds(self.state_ns):.3f} s, x5d = [{x5d[0]:.4f}, {x5d[1]:.4f}, {x5d[2]:.4f}] rad "
-                    f"(N = {n})")
-        return ""
+                    f"(N = {n})"), x5d
+        return "", x5d
 
     def _first_desired_attitude(self, view):
         """x5d (3,) rad that the agent's first control in *view* asks for, the attitude barrier
@@ -404,10 +413,9 @@ class AsyncAgent:
         filter states 0 too. Its neighbours' rows in the joined view are not known yet, so this is
         what they will send if nothing moves meanwhile. Raises RunStopped when that control fails
         another check of the law."""
-        from dataclasses import replace
         from . import membership as mb
         a = self.agent
-        b = Agent(self.id, view.graph, replace(a.g, kb5=1e6), a.params, a.traj, a.dt, rows=a.rows)
+        b = Agent(self.id, view.graph, checker.lifted_attitude_barrier(a.g), a.params, a.traj, a.dt, rows=a.rows)
         b.P[kn.P_NF] = view.n
         nominal = self.period_ns / NS
         b.P[kn.P_DT] = b.P[kn.P_H1] = b.P[kn.P_H2] = nominal
@@ -420,9 +428,7 @@ class AsyncAgent:
             out[kn.M_E1:kn.M_QA2] = row[kn.M_E1:kn.M_QA2]
             if self.remedy == "reset":
                 out[list(mb.M_Q_SCALARS)] = 0.0
-            d = (self.state_ns - self.heard_ns[j]) / NS
-            out[kn.M_E1] += d * out[kn.M_E1D]
-            out[kn.M_E3:kn.M_E3 + 2] += d * out[kn.M_E3D:kn.M_E3D + 2]
+            carry_row(out, (self.state_ns - self.heard_ns[j]) / NS)
         code, value = kn.agent_control(b.i, self.x, vd, ad, b.me, b.nb, b.wv, b.lam, b.V, b.cols, b.P, b.S, b.u,
                                        b.D, b.R)
         if code != kn.OK:
@@ -508,11 +514,7 @@ class AsyncAgent:
         a.nb[:] = self.rows
         a.nb[:, kn.M_STEP] = self.count
         for k, s in enumerate(self.row_ns):               # the neighbours' errors at this state's time
-            d = (self.state_ns - s) / NS
-            if d != 0.0:
-                a.nb[k, kn.M_E1] += d * a.nb[k, kn.M_E1D]
-                a.nb[k, kn.M_E3] += d * a.nb[k, kn.M_E3D]
-                a.nb[k, kn.M_E3 + 1] += d * a.nb[k, kn.M_E3D + 1]
+            carry_row(a.nb[k], (self.state_ns - s) / NS)
         code, value = kn.agent_control(a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.lam, a.V, a.cols, P, S, a.u, a.D,
                                        a.R)
         if code != kn.OK:

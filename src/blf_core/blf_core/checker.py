@@ -77,6 +77,12 @@ def check(scn, mode=None):
     return out
 
 
+def lifted_attitude_barrier(gains):
+    """*gains* (config.Gains) with kb5 so large that no attitude error crosses it: for computing
+    the x5d a control asks for where e5 may lie outside the real kb5."""
+    return replace(gains, kb5=1e6)
+
+
 def desired_attitude(scn, mode=None):
     """x5d(0) (N, 3) in rad and the flags of the agents whose desired tilt was clipped: the
     step-0 control of *mode* (default the scenario's) from the initial state, with the attitude
@@ -86,7 +92,7 @@ def desired_attitude(scn, mode=None):
     g, G, x0 = scn.gains, scn.graph, scn.x0
     x5d = np.full((G.n, 3), np.nan)
     sat = np.zeros(G.n, dtype=bool)
-    big = replace(g, kb5=1e6)
+    big = lifted_attitude_barrier(g)
     if mode == "centralized":
         ctrl = CentralizedController(G, big, scn.params, scn.trajectory, scn.dt)
         _, diag = ctrl(0, x0.copy())
