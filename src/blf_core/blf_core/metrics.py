@@ -130,6 +130,12 @@ def summarize_table(cols, data, agent_ids, mode, tol, window, completed=True):
     return _clean(out)
 
 
+def flown(rows, completed):
+    """The rows of a record series whose controls the plant flew: all but the last of a
+    *completed* run (its control is not applied), every row of a run that stopped."""
+    return rows[:-1] if completed else rows
+
+
 def rotor_summary(t, clipped, fmax, fmin, agent_ids, completed=True):
     """The ``rotors`` entry of metrics.json from (T, N) series of rotors clipped and of the
     largest and smallest commanded rotor thrust (N): agent-steps with a rotor clipped (in total
@@ -138,7 +144,7 @@ def rotor_summary(t, clipped, fmax, fmin, agent_ids, completed=True):
     stopped flew every recorded row's control."""
     per = lambda v: {str(a): x for a, x in zip(agent_ids, v)}  # noqa: E731
     fmax, fmin = np.asarray(fmax, dtype=float), np.asarray(fmin, dtype=float)
-    applied = (np.asarray(clipped)[:-1] if completed else np.asarray(clipped)) > 0
+    applied = flown(np.asarray(clipped), completed) > 0
     hit = np.flatnonzero(applied.any(axis=1))
     top = [float(np.nanmax(c)) if np.isfinite(c).any() else None for c in fmax.T]
     return {"clipped_steps": int(applied.sum()), "clipped_steps_per_agent": per(applied.sum(axis=0).tolist()),

@@ -31,7 +31,7 @@ import sys
 import numpy as np
 
 from .errors import BlfError
-from .metrics import rotor_limits
+from .metrics import flown, rotor_limits
 from .record import Record, rebuild_metrics
 
 FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "rotor_thrusts",
@@ -454,7 +454,7 @@ def fig_rotors(r):
     _set_ylim(axs[0], hi, *lims)
     _set_ylim(axs[1], lo, 0.0)
     clipped = (r.agent("rotors_clipped") > 0).any(axis=1)
-    n = int(np.sum(clipped[:-1] if r.metrics.get("completed") else clipped))
+    n = int(np.sum(flown(clipped, r.metrics.get("completed"))))
     axs[0].set_title("commanded rotor thrusts" + (f" ({n} steps with a rotor clipped)" if n else " (none clipped)"))
     axs[0].set_ylabel("largest rotor [N]")
     axs[1].set_ylabel("smallest rotor [N]")
