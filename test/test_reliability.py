@@ -166,6 +166,12 @@ def ended(proc, log, timeout):
         raise AssertionError(f"{exc}\nend of {log.name}:\n{log.read_text()[-3000:]}") from None
 
 
+def rows_on_disk(run):
+    """The whole rows in run directory *run*'s timeseries.csv now (after its header line)."""
+    path = run / "timeseries.csv"
+    return max(path.read_bytes().count(b"\n") - 1, 0) if path.exists() else 0
+
+
 def started(sim_log):
     text = sim_log.read_text()
     return "progress: step" in text and "step 0/" not in text.splitlines()[-1]
@@ -203,16 +209,13 @@ def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0, ["horizon=300"])
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
     run = tmp_path / "run"
-
-    def on_disk():                  # whole rows in the file now (after its header line)
-        return max((run / "timeseries.csv").read_bytes().count(b"\n") - 1, 0)
     try:
         assert wait_until(lambda: "progress: step" in sim_log.read_text() and
                           int(re.findall(r"progress: step (\d+)/", sim_log.read_text())[-1]) >= 1500, 120), \
             sim_log.read_text()[-2000:]
-        first = on_disk()
+        first = rows_on_disk(run)
         time.sleep(2.5 * FLUSH_INTERVAL)          # (more than one flush interval on a loaded host)
-        last = on_disk()
+        last = rows_on_disk(run)
         os.killpg(sim.pid, signal.SIGKILL)
         sim.wait(timeout=10)
     finally:

@@ -326,6 +326,7 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
     false, why), the report is made, every other node stops."""
     import re
     from blf_core.record import FLUSH_INTERVAL
+    from test_reliability import rows_on_disk
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     try:
@@ -335,13 +336,9 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
         sim = [pid for pid in swarm_processes(out) if b"blf_sim.sim_node" in pathlib.Path(f"/proc/{pid}/cmdline")
                .read_bytes()]
         assert len(sim) == 1
-        series = out / "timeseries.csv"
-
-        def on_disk():              # whole rows in the file now (after its header line)
-            return max(series.read_bytes().count(b"\n") - 1, 0)
-        first = on_disk()
+        first = rows_on_disk(out)
         time.sleep(2.5 * FLUSH_INTERVAL)          # (more than one flush interval on a loaded host)
-        last = on_disk()
+        last = rows_on_disk(out)
         os.kill(sim[0], signal.SIGKILL)
         rc, stdout, stderr = communicate(p, 90)
     finally:
