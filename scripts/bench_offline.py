@@ -16,7 +16,7 @@ import time
 
 def scenario_dict(n, dt, steps):
     """The N-agent helix of blf-bench (one definition for both benchmarks)."""
-    from blf_core.scenarios import helix_line
+    from blf_core.scenario.generated import helix_line
     return helix_line(n, dt, steps)
 
 
@@ -27,7 +27,7 @@ def main(argv=None):
     ap.add_argument("--dt", type=float, default=0.01)
     ap.add_argument("--json")
     args = ap.parse_args(argv)
-    from blf_core.config import Scenario
+    from blf_core.scenario.config import Scenario
     from blf_core.engine import run
     rows = []
     print(f"{'N':>4} {'mode':<12} {'steps/s':>10} {'real-time x':>12} {'completed':>9}")

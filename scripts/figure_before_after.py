@@ -15,7 +15,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 
 
 def errors(config, out):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     scn = load_scenario(ROOT / "config" / config, ["horizon=60"])
     m = run(scn, out, progress=False, log=lambda s: None)

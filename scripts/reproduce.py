@@ -24,17 +24,17 @@ CFG = ROOT / "config"
 
 
 def check(name):
-    from blf_core import checker
-    from blf_core.config import load_scenario
+    from blf_core.control import checker
+    from blf_core.scenario.config import load_scenario
     conds = checker.check(load_scenario(CFG / f"{name}.yaml"))
     fail = checker.first_failure(conds)
     return ("feasible" if fail is None else "INFEASIBLE: " + fail)
 
 
 def run(name, out, sets=()):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run as run_
-    from blf_core.report import make_report
+    from blf_core.tools.report import make_report
     d = out / name
     m = run_(load_scenario(CFG / f"{name}.yaml", list(sets)), d, progress=True)
     make_report(d)
@@ -62,7 +62,7 @@ def robustness(out, name, extra):
     if d.exists():
         import shutil
         shutil.rmtree(d)
-    cmd = [sys.executable, "-m", "blf_core.robustness", str(CFG / "s1_distributed.yaml"), "--out", str(d),
+    cmd = [sys.executable, "-m", "blf_core.studies.robustness", str(CFG / "s1_distributed.yaml"), "--out", str(d),
            "--horizon", "30", "--seeds", "3", "--no-progress"]
     for x in TUNED + extra:
         cmd += ["--set", x]
@@ -127,7 +127,7 @@ def main(argv=None):
     ap.add_argument("--quick", action="store_true")
     ap.add_argument("--md", default=str(ROOT / "REPRODUCTION.md"))
     args = ap.parse_args(argv)
-    from blf_core.record import Record
+    from blf_core.record.store import Record
     out = pathlib.Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     long_h = 200.0 if args.quick else 1000.0
@@ -139,7 +139,7 @@ def main(argv=None):
     d1d, m1d = run("s1_distributed", out, [f"horizon={long_h}"])
     d2c, m2c = run("s2_centralized", out)
     d2d, m2d = run("s2_distributed", out)
-    subprocess.run([sys.executable, "-m", "blf_core.compare", "--out", str(out / "comparison"), "--horizon", "30",
+    subprocess.run([sys.executable, "-m", "blf_core.tools.compare", "--out", str(out / "comparison"), "--horizon", "30",
                     "--config-dir", str(CFG)], check=True)
     comp = json.loads((out / "comparison" / "comparison.json").read_text())
     ideal = robustness(out, "robustness_ideal", [])
@@ -231,7 +231,7 @@ def main(argv=None):
               "## Table 2: comparison (scenario 1, t = 0..30 s)", ""]
     lines += (out / "comparison" / "comparison.md").read_text().splitlines()[2:-2]
     lines += ["", "The finite-time method is ours in the structure of Nguyen et al., Drones 6(7):172, 2022 "
-              "(blf_core/baselines.py); Table 2's printed numbers did not survive the paper's extraction, so "
+              "(blf_core/control/baselines.py); Table 2's printed numbers did not survive the paper's extraction, so "
               "only the orderings the text states can be checked.", "",
               f"## The decentralized {r1d.t[-1]:.0f} s run (Figs. 11-13)", "",
               f"`runs/reproduction/s1_distributed/`: wall time {wall:.1f} s "

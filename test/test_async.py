@@ -1,4 +1,4 @@
-"""The asynchronous protocol offline (blf-run --timing async, blf_core.asynchronous): its
+"""The asynchronous protocol offline (blf-run --timing async, blf_core.protocol.asynchronous): its
 degenerate case is the lockstep bit for bit; its clocks, links, fallback and the law's
 handling of unequal steps behave as documented."""
 import json
@@ -9,13 +9,13 @@ import sys
 import numpy as np
 import pytest
 
-from blf_core import asynchronous as an
+from blf_core.protocol import asynchronous as an
 from blf_core import kernels as kn
-from blf_core.config import load_scenario
-from blf_core.distributed import Agent
+from blf_core.scenario.config import load_scenario
+from blf_core.control.distributed import Agent
 from blf_core.engine import run
 from blf_core.errors import ConfigError
-from blf_core.timing import NS, Timing, parse
+from blf_core.scenario.timing import NS, Timing, parse
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 S1 = ROOT / "config" / "s1_distributed.yaml"
@@ -227,7 +227,7 @@ def test_bad_timing_is_refused_naming_the_key(d, where):
 ])
 def test_the_cli_refuses_bad_timing_in_one_line(tmp_path, args, needle):
     argv = [str(S1), "--out", str(tmp_path / "x"), *args]
-    p = subprocess.run([sys.executable, "-c", "import sys; from blf_core.cli import run_main; "
+    p = subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; "
                         f"sys.exit(run_main({argv!r}))"], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     assert needle in p.stderr and "Traceback" not in p.stderr

@@ -11,7 +11,7 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from blf_ros import wire as bw
 from blf_ros.cdr import Codec
-from blf_core.distributed import ConsensusMsg
+from blf_core.control.distributed import ConsensusMsg
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
@@ -138,7 +138,7 @@ def test_consensus_wire_carries_the_kernel_message_row(rows):
     """ConsensusState's floats in CONSENSUS_FLOATS order are a kernel message row from M_E1 on:
     all of it in the sum-preserving form, without the per-row inputs (empty) in the paper's."""
     from blf_core import kernels as kn
-    from blf_core.distributed import message_from_row, message_row
+    from blf_core.control.distributed import message_from_row, message_row
     rng = np.random.default_rng(5)
     n = 4
     row = rng.normal(size=kn.msg_len(n))

@@ -5,8 +5,8 @@ import numpy as np
 import pytest
 import yaml
 
-from blf_core import checker
-from blf_core.config import Scenario
+from blf_core.control import checker
+from blf_core.scenario.config import Scenario
 
 UP = lambda v: float(np.nextafter(v, np.inf))  # noqa: E731   one ulp more
 
@@ -87,5 +87,5 @@ def test_runners_refuse_a_start_on_the_barrier(tmp_path, mode):
     assert not (tmp_path / "run").exists()
     p = tmp_path / "s.yaml"
     p.write_text(yaml.safe_dump(dict(r, mode=mode)))
-    from blf_core.cli import check_main
+    from blf_core.tools.cli import check_main
     assert check_main([str(p)]) == 1                                  # blf-check: infeasible

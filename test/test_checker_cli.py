@@ -7,8 +7,8 @@ import sys
 
 import pytest
 
-from blf_core import checker
-from blf_core.config import load_scenario
+from blf_core.control import checker
+from blf_core.scenario.config import load_scenario
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CFG = ROOT / "config"
@@ -51,7 +51,7 @@ def test_shipped_variants_are_feasible(name):
 
 
 def cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-c", "import sys; from blf_core.cli import " + args[0]
+    return subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import " + args[0]
                            + " as m; sys.exit(m())", *args[1:]], capture_output=True, text=True, timeout=timeout,
                           cwd=ROOT)
 

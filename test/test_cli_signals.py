@@ -17,7 +17,7 @@ def stop_at_100(self, step, *args):
     return call(self, step, *args)
 
 engine.Controllers.__call__ = stop_at_100
-from blf_core.cli import run_main
+from blf_core.tools.cli import run_main
 sys.exit(run_main(["config/s1_centralized.yaml", "--out", sys.argv[1], "--no-report", "--no-progress"]))
 """
 

@@ -2,8 +2,8 @@
 import numpy as np
 import pytest
 
-from blf_core import graph as G
-from blf_core.reference import NetworkFilter, node_rate
+from blf_core.model import graph as G
+from blf_core.control.reference import NetworkFilter, node_rate
 
 
 @pytest.mark.parametrize("g", [G.path(3), G.from_dict({"agent_ids": [1, 2, 3, 4, 5],

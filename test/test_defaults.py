@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 import yaml
 
-from blf_core import config as cfg
+from blf_core.scenario import config as cfg
 from blf_core.params import QuadParams
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -108,7 +108,7 @@ def test_launcher_defaults_are_the_documented_ones():
 
 def test_record_timing_defaults_are_the_documented_ones():
     # RUN_RECORD.md / FAILURE_MODES.md: rows flushed at least once a second, 16 KiB reserved
-    from blf_core import record
+    from blf_core.record import store as record
     assert record.FLUSH_INTERVAL == 1.0 and record.METRICS_RESERVE == 16384
 
 

@@ -5,10 +5,10 @@ import pathlib
 import numpy as np
 import pytest
 
-from blf_core.centralized import CentralizedController
-from blf_core.config import load_scenario
-from blf_core.distributed import Agent, ConsensusMsg, diag_dict
-from blf_core.dynamics import Plant
+from blf_core.control.centralized import CentralizedController
+from blf_core.scenario.config import load_scenario
+from blf_core.control.distributed import Agent, ConsensusMsg, diag_dict
+from blf_core.model.dynamics import Plant
 from blf_core.engine import Controllers, truth_terms
 from blf_core.errors import RunStopped
 
@@ -26,7 +26,7 @@ def test_message_fields_match_the_ros_message():
     assert {f.name for f in dataclasses.fields(ConsensusMsg)} == MSG_FIELDS
     ros = set(ConsensusState.get_fields_and_field_types()) - {"header"}
     # run_id: which run sent it; membership, topology_version: who is in the swarm as the sender
-    # knows it (blf_core.membership); transport, not the law's
+    # knows it (blf_core.protocol.membership); transport, not the law's
     assert ros == MSG_FIELDS | {"run_id", "membership", "topology_version"}
 
 
@@ -119,8 +119,8 @@ def test_agent_resolvent_columns_equal_the_printed_inverse(n):
     """Each agent's O(N^2) columns of M = (a_e I + a_b L)^-1 (eqs. 37, 40) equal the
     printed form's O(N^3) inverse; the 2N x 2N matrix of the translational part is
     M kron I2, so its columns are the same numbers."""
-    from blf_core.config import Scenario
-    from blf_core.scenarios import helix_line
+    from blf_core.scenario.config import Scenario
+    from blf_core.scenario.generated import helix_line
     rng = np.random.default_rng(n)
     raw = helix_line(n, 0.01, 10)
     if n > 3:                                             # a ring plus a chord: uneven degrees

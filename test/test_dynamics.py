@@ -4,7 +4,7 @@ import pytest
 from scipy.linalg import expm
 from scipy.spatial.transform import Rotation
 
-from blf_core.dynamics import ParamArrays, Plant, check_state, relative_rotor_speed
+from blf_core.model.dynamics import ParamArrays, Plant, check_state, relative_rotor_speed
 from blf_core.errors import NumericalFault
 from blf_core.params import G, QuadParams
 
@@ -87,8 +87,8 @@ def test_faults_are_reported():
 def test_attitude_law_uses_the_exact_inverse_and_transpose_of_g():
     """The attitude controller applies g(x5)^-1 and g(x5)^T (eqs. 45, 49) in closed form;
     they must equal a linear solve with, and the transpose of, euler_rate_matrix."""
-    from blf_core.reference import euler_rate_matrix
-    from blf_core.laws import AttitudeController
+    from blf_core.control.reference import euler_rate_matrix
+    from blf_core.control.laws import AttitudeController
     rng = np.random.default_rng(3)
     n = 7
     pa = ParamArrays([QuadParams()] * n)

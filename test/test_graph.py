@@ -2,9 +2,9 @@
 import numpy as np
 import pytest
 
-from blf_core import graph as G
+from blf_core.model import graph as G
 from blf_core.errors import GraphError
-from blf_core.reference import resolvent
+from blf_core.control.reference import resolvent
 
 
 def ring(n):

@@ -7,7 +7,7 @@ import sys
 
 import pytest
 
-from blf_core.config import MAX_YAML_BYTES, apply_overrides, read_yaml
+from blf_core.scenario.config import MAX_YAML_BYTES, apply_overrides, read_yaml
 from blf_core.errors import ConfigError
 
 BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
@@ -15,7 +15,7 @@ BOMB = "a: &a [x, x, x, x, x, x, x, x, x]\n" + "".join(
 
 
 def blf_run(root, scenario, out, *extra, timeout=60):
-    return subprocess.run([sys.executable, "-c", "import sys; from blf_core.cli import run_main; "
+    return subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; "
                            "sys.argv[0] = 'blf-run'; sys.exit(run_main())", str(scenario), "--out", str(out), *extra],
                           cwd=root, capture_output=True, text=True, timeout=timeout)
 
@@ -66,7 +66,7 @@ def test_error_lines_do_not_echo_a_huge_value(tmp_path):
     f = tmp_path / "s.yaml"
     f.write_text("initial: [" + ", ".join(["1"] * 20000) + "]\n")
     with pytest.raises(ConfigError) as e:
-        from blf_core.config import check_mapping
+        from blf_core.scenario.config import check_mapping
         check_mapping(read_yaml(f)["initial"], "initial", ["X1"])
     assert len(str(e.value)) < 200
 
@@ -84,7 +84,7 @@ def test_sizes_are_refused_before_anything_is_allocated(tmp_path, root, sets, ex
 
 @pytest.mark.timeout(60)
 def test_a_huge_topology_is_refused_before_its_matrices_exist(tmp_path, root):
-    from blf_core.graph import MAX_AGENTS
+    from blf_core.model.graph import MAX_AGENTS
     n = 10 ** 6
     topo = tmp_path / "topo.yaml"
     topo.write_text("topology:\n  agent_ids: [" + ", ".join(map(str, range(1, n + 1))) + "]\n  edges: [1, 2]\n")
@@ -92,7 +92,7 @@ def test_a_huge_topology_is_refused_before_its_matrices_exist(tmp_path, root):
         expect = "bytes"
     else:
         expect = f"more than the {MAX_AGENTS} supported"
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     with pytest.raises(ConfigError, match=expect):
         load_scenario(root / "config/s1_distributed.yaml", topology=topo)
     small = tmp_path / "topo2.yaml"
@@ -102,8 +102,8 @@ def test_a_huge_topology_is_refused_before_its_matrices_exist(tmp_path, root):
 
 
 def test_record_size_bound_counts_the_record_columns():
-    from blf_core.config import RECORD_AGENT_COLS, RECORD_GLOBAL_COLS
-    from blf_core.record import AGENT_COLS, GLOBAL_COLS
+    from blf_core.scenario.config import RECORD_AGENT_COLS, RECORD_GLOBAL_COLS
+    from blf_core.record.store import AGENT_COLS, GLOBAL_COLS
     assert (RECORD_GLOBAL_COLS, RECORD_AGENT_COLS) == (len(GLOBAL_COLS), len(AGENT_COLS))
 
 
@@ -194,7 +194,7 @@ def test_launcher_timeouts_outside_the_nodes_ranges_are_refused_before_start(tmp
 ])
 def test_blf_report_refuses_a_corrupt_record_in_one_line(tmp_path, root, corrupt, expect):
     import shutil
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     d = tmp_path / "rec"
     run(load_scenario(root / "config/s1_distributed.yaml", ["horizon=0.1"]), d, progress=False)
@@ -203,19 +203,19 @@ def test_blf_report_refuses_a_corrupt_record_in_one_line(tmp_path, root, corrupt
             lines = (d / name).read_text().splitlines(keepends=True)
             data = "".join(lines[:3] + ["1,2,3,4\n"] + lines[3:]).encode()
         (d / name).write_bytes(data)
-    r = subprocess.run([sys.executable, "-m", "blf_core.report", str(d)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "blf_core.tools.report", str(d)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 2 and expect in r.stderr and "Traceback" not in r.stderr, r.stderr
     assert r.stderr.count("\n") == 1
     shutil.rmtree(d)
 
 
 def test_blf_report_warns_when_metrics_and_rows_do_not_belong_together(tmp_path, root):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     d = tmp_path / "rec"
     run(load_scenario(root / "config/s1_distributed.yaml", ["horizon=1"]), d, progress=False)
     data = (d / "timeseries.csv").read_bytes()
     (d / "timeseries.csv").write_bytes(data[:len(data) // 3])      # cut mid-line after the run
-    r = subprocess.run([sys.executable, "-m", "blf_core.report", str(d)], capture_output=True, text=True, timeout=120)
+    r = subprocess.run([sys.executable, "-m", "blf_core.tools.report", str(d)], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "metrics.json says 101 rows, timeseries.csv holds" in r.stderr and "do not belong together" in r.stderr

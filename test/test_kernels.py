@@ -10,14 +10,14 @@ import numpy as np
 import pytest
 
 from blf_core import kernels as kn
-from blf_core.centralized import position_terms
-from blf_core.config import Scenario, load_scenario
-from blf_core.distributed import Agent, Swarm
-from blf_core.dynamics import Plant
+from blf_core.control.centralized import position_terms
+from blf_core.scenario.config import Scenario, load_scenario
+from blf_core.control.distributed import Agent, Swarm
+from blf_core.model.dynamics import Plant
 from blf_core.engine import truth_terms
 from blf_core.errors import BarrierViolation
 from blf_core.params import QuadParams
-from blf_core.reference import ReferenceAgent, plant_step
+from blf_core.control.reference import ReferenceAgent, plant_step
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -28,7 +28,7 @@ def scenario(name, sets=()):
 
 def uneven(n):
     """An N-agent helix on a path plus two chords, with uneven weights and parameters."""
-    from blf_core.scenarios import helix_line
+    from blf_core.scenario.generated import helix_line
     raw = helix_line(n, 0.01, 300)
     raw["topology"]["edges"] += [1, n, 2, n - 1]
     raw["topology"]["weights"] = [1.0 + 0.1 * k for k in range(len(raw["topology"]["edges"]) // 2)]
@@ -127,7 +127,7 @@ def test_compiled_kernels_equal_the_interpreted_ones_bit_for_bit(tmp_path):
     for jit in ("1", "0"):
         out = tmp_path / f"jit{jit}"
         env = dict(os.environ, BLF_JIT=jit)
-        r = subprocess.run([sys.executable, "-c", "import sys; from blf_core.cli import run_main; sys.exit(run_main())",
+        r = subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; sys.exit(run_main())",
                             str(ROOT / "config/s1_distributed.yaml"), "--set", "horizon=1", "--out", str(out),
                             "--no-report", "--no-progress"], env=env, capture_output=True, text=True, timeout=300)
         assert r.returncode == 0, r.stderr
@@ -160,8 +160,8 @@ sys.path.insert(0, sys.argv[1])
 from test_kernels import ROOT, uneven
 from blf_ros import wire as bw
 from blf_core import kernels as kn
-from blf_core.config import load_scenario
-from blf_core.distributed import Agent
+from blf_core.scenario.config import load_scenario
+from blf_core.control.distributed import Agent
 from blf_core.engine import run
 names = ["agent_publish", "agent_control", "swarm_control", "rk4_step", "rotor_stats", "truth", "state_fault",
          "resolvent_columns"]
@@ -201,7 +201,7 @@ def test_warm_up_compiles_every_signature_the_engine_and_the_nodes_use():
 
 def test_packed_gains_follow_config_gains():
     """One gains layout for the agent kernels and truth: the fields of config.Gains, in order."""
-    from blf_core.config import GAIN_NAMES
+    from blf_core.scenario.config import GAIN_NAMES
     scn = scenario("s1_distributed")
     K = kn.pack_gains(scn.gains)
     assert kn.GAIN_FIELDS == tuple(GAIN_NAMES) and K.shape == (kn.GAINS_LEN,)

@@ -1,6 +1,6 @@
 """The control laws of the code that runs, each step against a hand model written here.
 
-The distributed agent (blf_core.distributed.Agent, what the ROS agent node runs, and
+The distributed agent (blf_core.control.distributed.Agent, what the ROS agent node runs, and
 Swarm, what the offline engine runs) and the centralized controller are driven for a
 few lockstep steps with states chosen here (not from a plant: the laws do not care),
 and every output is compared with a plain-numpy model of the paper's equations,
@@ -26,13 +26,13 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from blf_core import graph as Gm
-from blf_core.centralized import CentralizedController
-from blf_core.config import Gains
-from blf_core.distributed import Agent, Swarm
+from blf_core.model import graph as Gm
+from blf_core.control.centralized import CentralizedController
+from blf_core.scenario.config import Gains
+from blf_core.control.distributed import Agent, Swarm
 from blf_core import kernels as kn
 from blf_core.params import G, QuadParams
-from blf_core.trajectory import Trajectory
+from blf_core.model.trajectory import Trajectory
 
 DT = 0.01
 GAINS = Gains(kb1=2.0, ke1=1.6, kb3=3.0, ke3=2.2, kb5=1.2, k1=0.8, k2=1.3, k3=0.7, k4=1.1, k5=1.7, k6=2.3,

@@ -1,9 +1,9 @@
-"""Link models (blf_core.links): delay distributions and losses, seeded and checked against theory."""
+"""Link models (blf_core.model.links): delay distributions and losses, seeded and checked against theory."""
 import numpy as np
 import pytest
 
 from blf_core.errors import ConfigError
-from blf_core.links import Delay, Loss, link_seeds
+from blf_core.model.links import Delay, Loss, link_seeds
 
 N = 200_000
 

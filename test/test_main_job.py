@@ -5,8 +5,8 @@ a bad --gains is refused."""
 import pathlib
 import subprocess
 
-from blf_core import tune
-from blf_core.config import load_scenario
+from blf_core.studies import tune
+from blf_core.scenario.config import load_scenario
 from blf_core.engine import run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

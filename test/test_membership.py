@@ -1,4 +1,4 @@
-"""Membership of the asynchronous swarm (blf_core.membership, blf_core.asynchronous): the epoch
+"""Membership of the asynchronous swarm (blf_core.protocol.membership, blf_core.protocol.asynchronous): the epoch
 CRDT and its views, the departure remedies by hand, the validation of a fault schedule, and the
 offline engine with agents killed, split off, restarted and refused.
 
@@ -11,14 +11,15 @@ import pathlib
 import numpy as np
 import pytest
 
-from blf_core import graph as G
+from blf_core.model import graph as G
 from blf_core import kernels as kn
-from blf_core import membership as mb
-from blf_core.cli import run_main
-from blf_core.config import load_scenario
+from blf_core.protocol import membership as mb
+from blf_core.tools.cli import run_main
+from blf_core.scenario.config import load_scenario
+from blf_core.scenario.timing import check_faults, initial_members
 from blf_core.engine import run
 from blf_core.errors import ConfigError
-from blf_core.timing import parse
+from blf_core.scenario.timing import parse
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 S1 = ROOT / "config" / "s1_distributed.yaml"            # path 1-2-3
@@ -172,9 +173,9 @@ def test_connected_gives_lambda_2_of_the_members_and_zero_for_two_components():
 def test_initial_members_are_those_whose_first_event_is_not_a_start():
     """An agent first started later is absent at t = 0; a killed (and restarted) one is present."""
     topo = ring4()
-    assert mb.initial_members((("start", 4, 2.0),), topo) == [1, 2, 3]
-    assert mb.initial_members((("kill", 3, 5.0), ("start", 3, 8.0)), topo) == [1, 2, 3, 4]
-    assert mb.initial_members((), topo) == [1, 2, 3, 4]
+    assert initial_members((("start", 4, 2.0),), topo) == [1, 2, 3]
+    assert initial_members((("kill", 3, 5.0), ("start", 3, 8.0)), topo) == [1, 2, 3, 4]
+    assert initial_members((), topo) == [1, 2, 3, 4]
 
 
 # ====================================================================== remap by hand
@@ -336,15 +337,15 @@ def test_a_valid_schedule_is_parsed_sorted_by_time_and_a_late_starter_is_absent_
     the horizon is accepted."""
     scn = load_scenario(S1, ASYNC + ["horizon=6", "timing.faults=start 3@2,kill 1@1,kill 2@5.99"])
     assert scn.timing.faults == (("kill", 1, 1.0), ("start", 3, 2.0), ("kill", 2, 5.99))
-    assert mb.initial_members(scn.timing.faults, scn.graph) == [1, 2]
+    assert initial_members(scn.timing.faults, scn.graph) == [1, 2]
 
 
 def test_check_faults_by_hand_refuses_alternation_errors():
     """check_faults on tuples: kill, start, kill of one agent is valid; kill twice is not."""
     topo = path3()
-    mb.check_faults((("kill", 2, 1.0), ("start", 2, 2.0), ("kill", 2, 3.0)), topo, 10.0)
+    check_faults((("kill", 2, 1.0), ("start", 2, 2.0), ("kill", 2, 3.0)), topo, 10.0)
     with pytest.raises(ConfigError, match=r"kill 2@3: agent 2 is not running then"):
-        mb.check_faults((("kill", 2, 1.0), ("kill", 2, 3.0)), topo, 10.0)
+        check_faults((("kill", 2, 1.0), ("kill", 2, 3.0)), topo, 10.0)
 
 
 def test_a_fault_schedule_in_the_lockstep_is_refused():

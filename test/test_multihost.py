@@ -77,7 +77,7 @@ class Network:
 def swarm_params(tmp_path, horizon, step_timeout):
     """Scenario 1 over *horizon* s and its shared parameter file (as blf-launch writes it, run id 0:
     the simulator draws one); returns (Scenario, path)."""
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_sim.plan import shared_parameters
     sets = [f"horizon={horizon}"]
     scn = load_scenario(CFG / "s1_distributed.yaml", sets)
@@ -199,7 +199,7 @@ def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp
     Not the RMSE over the run: it is dominated by the first seconds, which depend on when
     each process gets going on the loaded host (a run here was 11 % above the offline mean
     in RMSE and 5 % in steady-state error)."""
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     from blf_sim.plan import shared_parameters
     sets = ["horizon=10", "timing.mode=realtime", "timing.qos=best_effort", "gains.kb5=0.45", "gains.k1=1.0e-2",

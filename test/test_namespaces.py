@@ -16,8 +16,8 @@ import numpy as np
 import pytest
 import yaml
 
-from blf_core import config as cfg
-from blf_core import graph
+from blf_core.scenario import config as cfg
+from blf_core.model import graph
 from blf_core.errors import GraphError
 from proc import communicate, spawn, wait_until
 
@@ -187,7 +187,7 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
     assert "topics /cf2/..." in log and "/cf1/consensus, /cf3/consensus" in log, log
     # bit for bit the default run (the offline engine equals the ROS run: test_ros_system)
     ref = tmp_path / "default"
-    code = spawn([sys.executable, "-c", "import sys; from blf_core.cli import run_main; sys.exit(run_main())",
+    code = spawn([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; sys.exit(run_main())",
                   str(CFG / "s1_distributed.yaml"), "--out", str(ref), "--set", "horizon=20", "--no-report"], cwd=ROOT)
     rc2, o2, e2 = communicate(code, 120)
     assert rc2 == 0, o2 + e2
@@ -209,7 +209,7 @@ def test_use_sim_time_changes_nothing_but_the_nodes_clocks(tmp_path):
     rc, stdout, stderr = communicate(p, 150)
     assert rc == 0, stdout + stderr
     assert yaml.safe_load((out / "params.yaml").read_text())["/**"]["ros__parameters"]["use_sim_time"] is True
-    code = spawn([sys.executable, "-c", "import sys; from blf_core.cli import run_main; sys.exit(run_main())",
+    code = spawn([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; sys.exit(run_main())",
                   str(CFG / "s1_distributed.yaml"), "--out", str(ref), "--set", "horizon=1", "--no-report"], cwd=ROOT)
     rc2, o2, e2 = communicate(code, 120)
     assert rc2 == 0, o2 + e2

@@ -386,7 +386,7 @@ def test_install_has_every_config_file():
 
 
 def test_installed_scenario_loads_by_name_from_any_folder(tmp_path, monkeypatch):
-    from blf_core import config as cfg
+    from blf_core.scenario import config as cfg
     from blf_ros.share import find_scenario
     monkeypatch.chdir(tmp_path)
     path = find_scenario("s1_distributed")

@@ -16,7 +16,7 @@ from scipy.integrate import solve_ivp
 from scipy.spatial.transform import Rotation
 
 from blf_core import kernels
-from blf_core.dynamics import ParamArrays, Plant
+from blf_core.model.dynamics import ParamArrays, Plant
 from blf_core.params import G, QuadParams
 
 # unequal inertias so that every coupling term is non-zero

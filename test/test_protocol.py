@@ -1,11 +1,11 @@
-"""The step protocol (blf_core.protocol) without ROS: buffering by step, late and
+"""The step protocol (blf_core.protocol.lockstep) without ROS: buffering by step, late and
 duplicate messages, a restarted agent, when a step may advance, what is missing."""
 import random
 
 import numpy as np
 import pytest
 
-from blf_core.protocol import AgentLockstep, JoinedRunningSwarm, Offer, PlantLockstep, Work
+from blf_core.protocol.lockstep import AgentLockstep, JoinedRunningSwarm, Offer, PlantLockstep, Work
 
 
 class FakeClock:
@@ -180,10 +180,10 @@ def test_any_delivery_order_gives_the_lockstep_sequence(seed):
 
 def test_offline_engine_stops_where_its_checks_say_and_keeps_the_rows_before(tmp_path):
     """The engine's per-step sequence: a state fault of step k keeps rows 0..k-1."""
-    from blf_core.config import load_scenario
-    from blf_core.stepping import StepSequence
-    from blf_core.record import Recorder
-    from blf_core.dynamics import Plant
+    from blf_core.scenario.config import load_scenario
+    from blf_core.protocol.stepping import StepSequence
+    from blf_core.record.store import Recorder
+    from blf_core.model.dynamics import Plant
     from blf_core.errors import NumericalFault
     scn = load_scenario("config/s1_distributed.yaml", ["horizon=0.05"])
     plant = Plant(scn.x0, scn.params)

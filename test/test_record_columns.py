@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 
 from blf_core import kernels as kn
-from blf_core.centralized import CentralizedController
-from blf_core.config import load_scenario
-from blf_core.distributed import Swarm
-from blf_core.dynamics import Plant, rotor_thrusts
+from blf_core.control.centralized import CentralizedController
+from blf_core.scenario.config import load_scenario
+from blf_core.control.distributed import Swarm
+from blf_core.model.dynamics import Plant, rotor_thrusts
 from blf_core.engine import run, truth_terms
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -21,12 +21,12 @@ from proc import communicate, spawn, wait_until
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CFG = ROOT / "config"
-BLF_RUN = [sys.executable, "-c", "import sys; from blf_core.cli import run_main; sys.argv[0] = 'blf-run'; "
+BLF_RUN = [sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; sys.argv[0] = 'blf-run'; "
            "sys.exit(run_main())"]
 
 
 def _scenario(sets=("horizon=0.5",)):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     return load_scenario(CFG / "s1_distributed.yaml", list(sets))
 
 
@@ -39,12 +39,12 @@ def _row(rec, k):
 
 
 def _disk_rows(path):
-    from blf_core.record import Record
+    from blf_core.record.store import Record
     return len(Record(path).data)
 
 
 def test_rows_reach_the_disk_every_flush_interval_not_only_at_the_end(tmp_path):
-    from blf_core.record import Record, Recorder
+    from blf_core.record.store import Record, Recorder
     now = [0.0]
     rec = Recorder(_scenario(), tmp_path, flush_interval=1.0, clock=lambda: now[0])
     m0 = json.loads((tmp_path / "metrics.json").read_text())
@@ -66,7 +66,7 @@ def test_rows_reach_the_disk_every_flush_interval_not_only_at_the_end(tmp_path):
 
 
 def test_a_partial_last_line_of_a_killed_writer_is_left_out(tmp_path):
-    from blf_core.record import Record, Recorder
+    from blf_core.record.store import Record, Recorder
     rec = Recorder(_scenario(), tmp_path, flush_interval=0.0)
     for k in range(5):
         _row(rec, k)
@@ -77,7 +77,7 @@ def test_a_partial_last_line_of_a_killed_writer_is_left_out(tmp_path):
 
 
 def test_a_killed_blf_run_keeps_its_rows_and_blf_report_completes_the_metrics(tmp_path):
-    from blf_core.record import FLUSH_INTERVAL, Record
+    from blf_core.record.store import FLUSH_INTERVAL, Record
     out = tmp_path / "run"
     p = spawn([*BLF_RUN, str(CFG / "s1_distributed.yaml"), "--set", "horizon=5000", "--out", str(out),
                "--no-report", "--progress"])
@@ -93,7 +93,7 @@ def test_a_killed_blf_run_keeps_its_rows_and_blf_report_completes_the_metrics(tm
     r = Record(out)
     assert r.metrics["in_progress"] is True and r.metrics["completed"] is False
     np.testing.assert_array_equal(r.col("step"), np.arange(len(r.data)))
-    code, stdout, stderr = communicate(spawn([sys.executable, "-m", "blf_core.report", str(out)]), 120)
+    code, stdout, stderr = communicate(spawn([sys.executable, "-m", "blf_core.tools.report", str(out)]), 120)
     assert code == 0 and "metrics.json rebuilt from its rows (completed: false)" in stdout, stdout + stderr
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] is False and m["rows"] == len(r.data) and m["steps"] == len(r.data) - 1
@@ -101,7 +101,7 @@ def test_a_killed_blf_run_keeps_its_rows_and_blf_report_completes_the_metrics(tm
     assert m["rmse_position_m"]["mean"] > 0 and (out / "report.md").exists()
     assert FLUSH_INTERVAL <= 1.0
     # a second report leaves the rebuilt metrics as they are
-    code, stdout, _ = communicate(spawn([sys.executable, "-m", "blf_core.report", str(out)]), 120)
+    code, stdout, _ = communicate(spawn([sys.executable, "-m", "blf_core.tools.report", str(out)]), 120)
     assert code == 0 and "rebuilt" not in stdout and json.loads((out / "metrics.json").read_text()) == m
 
 
@@ -123,7 +123,7 @@ def small_disk(size_kib):
 
 
 def _check_full_disk_record(out, text):
-    from blf_core.record import Record
+    from blf_core.record.store import Record
     assert "Traceback" not in text
     errors = [ln for ln in text.splitlines() if "No space left on device" in ln]
     assert any(str(out / "timeseries.csv") in ln for ln in errors), text

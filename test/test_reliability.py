@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.ros]
 
 def params_file(tmp, scenario, timeout, sets=(), run_id=None):
     """The shared parameter file blf-launch would write (run id 0, the default: the simulator draws one)."""
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_sim.plan import shared_parameters
     scn = load_scenario(CFG / scenario, list(sets))
     p = tmp / "params.yaml"
@@ -68,7 +68,7 @@ def test_two_swarms_on_different_domains_do_not_interfere(tmp_path, how):
     import contextlib
     import re
     import domain_coordinator
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     runs = [("s1_distributed.yaml", None, ["horizon=1"]),
             ("s1_distributed.yaml", "topology_complete3.yaml", ["horizon=1", "gains.k2=5.0"])]
@@ -205,7 +205,7 @@ def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
     grows while the run goes; the interval itself, record.FLUSH_INTERVAL, is checked on a fake
     clock in test_record_safety), metrics.json says it did not complete, and blf-report
     completes the metrics from the rows."""
-    from blf_core.record import FLUSH_INTERVAL, Record
+    from blf_core.record.store import FLUSH_INTERVAL, Record
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0, ["horizon=300"])
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
     run = tmp_path / "run"
@@ -226,7 +226,7 @@ def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
     assert last > first > 0, (first, last)                # flushed while the run went on
     assert len(r.data) >= last, (len(r.data), last)       # every row on disk at the kill is read back
     np.testing.assert_array_equal(r.col("step"), np.arange(len(r.data)))           # whole rows, in order
-    code, out, err = communicate(spawn([sys.executable, "-m", "blf_core.report", str(run)]), 120)
+    code, out, err = communicate(spawn([sys.executable, "-m", "blf_core.tools.report", str(run)]), 120)
     assert code == 0, out + err
     assert "metrics.json rebuilt from its rows (completed: false)" in out
     m = json.loads((run / "metrics.json").read_text())
@@ -314,7 +314,7 @@ def relayed_run(tmp_path, delay, *relay_args):
     """A 1 s run of scenario 1 whose agents hear each other only through the relay (delay_s
     *delay*, *relay_args*); returns (simulator exit code, its log, metrics, the record equals
     the offline run's bit for bit)."""
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 5.0, ["horizon=1"])
     code, sim_log = relayed_swarm(tmp_path, pfile, scn, delay, *relay_args)

@@ -14,8 +14,8 @@ import numpy as np
 import pytest
 from matplotlib.colors import to_rgba
 
-from blf_core import report
-from blf_core.record import Record
+from blf_core.tools import report
+from blf_core.record.store import Record
 
 CFG = pathlib.Path(__file__).resolve().parents[1] / "config"
 RUNS = ("s1_distributed", "s1_centralized", "helix4_distributed")
@@ -23,7 +23,7 @@ RUNS = ("s1_distributed", "s1_centralized", "helix4_distributed")
 
 @pytest.fixture(scope="module")
 def records(tmp_path_factory):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     base = tmp_path_factory.mktemp("figs")
     out = {}
@@ -200,7 +200,7 @@ def test_every_figure_gives_each_agent_its_own_colour_and_line_style(records, fi
 def test_curves_that_lie_on_each_other_are_named(tmp_path, figure):
     """s1_distributed on the complete graph with the same altitude error for every agent: the three
     agents are alike (same start errors, same neighbours), so their x errors coincide."""
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     sets = ["horizon=2", "topology=topology_complete3.yaml"]
     zd0 = load_scenario(CFG / "s1_distributed.yaml", sets).trajectory(0.0)[0][:, 2]
@@ -295,7 +295,7 @@ def test_every_axis_has_a_unit_and_none_is_written_as_a_parenthesised_square(rec
 
 
 def test_the_report_writes_effort_units_as_squares(tmp_path):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     run(load_scenario(CFG / "s1_centralized.yaml", ["horizon=0.5"]), tmp_path / "r", progress=False)
     made = report.make_report(tmp_path / "r")

@@ -5,7 +5,7 @@ import pathlib
 import numpy as np
 import pytest
 
-from blf_core import metrics as M
+from blf_core.record import metrics as M
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 CFG = ROOT / "config"
@@ -67,9 +67,9 @@ def test_settling_and_violation_counts_at_their_thresholds():
 
 @pytest.fixture(scope="module")
 def short_records(tmp_path_factory):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
-    from blf_core.report import make_report
+    from blf_core.tools.report import make_report
     base = tmp_path_factory.mktemp("rep")
     out = {}
     for name in ("s1_centralized", "s1_distributed"):
@@ -81,7 +81,7 @@ def short_records(tmp_path_factory):
 
 @pytest.mark.parametrize("name,count", [("s1_centralized", 8), ("s1_distributed", 9)])
 def test_short_run_produces_every_figure_and_a_report(short_records, name, count):
-    from blf_core.report import FIGURES
+    from blf_core.tools.report import FIGURES
     d, made = short_records[name]
     assert len(made) == count
     expect = [f for f in FIGURES if count == 9 or f != "consensus_estimates"]
@@ -106,13 +106,13 @@ def test_short_run_produces_every_figure_and_a_report(short_records, name, count
 
 
 def test_report_of_a_missing_record_is_a_clear_error(tmp_path):
-    from blf_core.report import main
+    from blf_core.tools.report import main
     assert main([str(tmp_path)]) == 2
 
 
 @pytest.mark.parametrize("mode", ["backstepping", "finite_time"])
 def test_comparison_methods_track_scenario_1(tmp_path, mode):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     m = run(load_scenario(CFG / "s1_centralized.yaml", ["horizon=15"], mode), tmp_path, progress=False)
     assert m["completed"] and m["mode"] == mode
@@ -122,8 +122,8 @@ def test_comparison_methods_track_scenario_1(tmp_path, mode):
 
 def test_finite_time_followers_solve_the_formation_error_dynamics():
     """a_F = 1 a_L + (L_F + B)^-1 v makes (L_F + B)(a_F - 1 a_L) = v: check the algebra on the path graph."""
-    from blf_core.baselines import FiniteTimeController
-    from blf_core.config import load_scenario
+    from blf_core.control.baselines import FiniteTimeController
+    from blf_core.scenario.config import load_scenario
     scn = load_scenario(CFG / "s1_centralized.yaml", [], "finite_time")
     c = FiniteTimeController(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
     # followers 2, 3: agent 2 links to the leader and to 3, agent 3 only to 2

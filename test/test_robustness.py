@@ -1,4 +1,4 @@
-"""blf-robustness (blf_core.robustness): the delay x loss study on the offline asynchronous engine.
+"""blf-robustness (blf_core.studies.robustness): the delay x loss study on the offline asynchronous engine.
 
 A 2 x 2 grid (0 and 100 ms, 0 and 50 % loss), one seed, 5 s, on scenario 1 with gains
 that converge: the files and their columns, the same results with one worker or two, the
@@ -12,7 +12,7 @@ import sys
 
 import pytest
 
-from blf_core import robustness as rb
+from blf_core.studies import robustness as rb
 
 pytestmark = pytest.mark.timeout(180)
 
@@ -111,7 +111,7 @@ def test_stop_reasons_are_parsed():
 
 @pytest.mark.parametrize("bad, named", [("0,-5", "-5"), ("0,ten", "ten"), ("0,nan", "nan")])
 def test_bad_delay_exits_2_with_one_line(tmp_path, bad, named):
-    r = subprocess.run([sys.executable, "-m", "blf_core.robustness", S1, "--out", str(tmp_path / "o"), "--delays",
+    r = subprocess.run([sys.executable, "-m", "blf_core.studies.robustness", S1, "--out", str(tmp_path / "o"), "--delays",
                         bad], capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()

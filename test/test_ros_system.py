@@ -143,7 +143,7 @@ def test_recorded_messages_equal_the_run_record(short_run):
 
 @pytest.mark.timeout(180)
 def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     out, rc, _, _ = short_run
     assert rc == 0
@@ -161,7 +161,7 @@ def test_the_sum_preserving_form_runs_on_ros_as_offline(tmp_path):
     """consensus.row_inputs: sum_preserving: the agent nodes publish their per-row inputs
     (ConsensusState r_alpha2, r_alpha4) and read their neighbours'; the record equals the
     offline engine's bit for bit, and differs from the paper's form."""
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     sets = ["horizon=1", "consensus.row_inputs=sum_preserving"]
     p = launch(tmp_path / "ros", "s1_distributed_tuned.yaml", *[a for s in sets for a in ("--set", s)])
@@ -325,7 +325,7 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
     clock), the launcher completes metrics.json from every row on disk at the kill (completed:
     false, why), the report is made, every other node stops."""
     import re
-    from blf_core.record import FLUSH_INTERVAL
+    from blf_core.record.store import FLUSH_INTERVAL
     from test_reliability import rows_on_disk
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")

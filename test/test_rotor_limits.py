@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from blf_core import kernels as kn
-from blf_core.config import ConfigError, load_scenario
-from blf_core.dynamics import ParamArrays, Plant, saturate_rotors
+from blf_core.scenario.config import ConfigError, load_scenario
+from blf_core.model.dynamics import ParamArrays, Plant, saturate_rotors
 from blf_core.engine import run
 from blf_core.params import G, QuadParams
 
@@ -128,7 +128,7 @@ def test_a_tight_limit_is_clipped_recorded_and_counted(tmp_path):
     d = tmp_path / "tight"
     argv = [str(ROOT / "config/s1_distributed_tuned.yaml"), "--out", str(d), "--no-report", "--set", "horizon=1.5",
             "--set", "params.max_rotor_thrust=3.75"]
-    r = subprocess.run([sys.executable, "-c", "import sys; from blf_core.cli import run_main; "
+    r = subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; "
                         f"sys.exit(run_main({argv!r}))"], capture_output=True, text=True, timeout=300)
     assert r.returncode == 0, r.stderr
     m = json.loads((d / "metrics.json").read_text())
@@ -156,7 +156,7 @@ def test_a_tight_limit_is_clipped_recorded_and_counted(tmp_path):
 def test_a_stopped_run_counts_its_last_rows_clipped_control(tmp_path):
     """A run that stops flew the control of every row it recorded (the check that stops it comes
     before the row): its last row counts; a completed run's last row (not flown) does not."""
-    from blf_core.metrics import rotor_summary
+    from blf_core.record.metrics import rotor_summary
     t = np.array([0.0, 0.01, 0.02])
     clipped = np.array([[0], [0], [2]])
     hi, lo = np.full((3, 1), 4.0), np.full((3, 1), 1.0)

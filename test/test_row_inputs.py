@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 
 from blf_core import kernels as kn
-from blf_core.config import ConfigError, load_scenario
-from blf_core.distributed import Swarm
-from blf_core.dynamics import Plant
+from blf_core.scenario.config import ConfigError, load_scenario
+from blf_core.control.distributed import Swarm
+from blf_core.model.dynamics import Plant
 from blf_core.engine import run
-from blf_core.record import Record
+from blf_core.record.store import Record
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 
@@ -81,7 +81,7 @@ def test_a_bad_row_input_form_is_named():
 def test_the_t0_check_takes_the_scenarios_form():
     """blf-check's x5d(0) (the attitude condition, the sweep's initial attitudes) is the step-0
     control of the scenario's own form: the engine's step-0 x5d in both forms, and they differ."""
-    from blf_core.checker import desired_attitude
+    from blf_core.control.checker import desired_attitude
     got = {}
     for rows in ("paper", "sum_preserving"):
         scn = load_scenario(ROOT / "config/s2_distributed_tuned.yaml", [f"consensus.row_inputs={rows}"])

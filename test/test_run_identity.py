@@ -71,7 +71,7 @@ def _launch(out, *extra, topology=None):
 
 
 def _offline(tmp, sets, topology=None):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     out = tmp / ("offline-" + "-".join(sets).replace("=", "_") + (topology or ""))
     run(load_scenario(CFG / "s1_distributed.yaml", sets, topology=str(CFG / topology) if topology else None),

@@ -4,10 +4,10 @@ non-finite and singular states, and the desired-attitude clip (41). No ROS neede
 import numpy as np
 import pytest
 
-from blf_core.centralized import CentralizedController
-from blf_core.config import Scenario
-from blf_core.distributed import Agent, Swarm
-from blf_core.dynamics import COS_THETA_MIN, check_state
+from blf_core.control.centralized import CentralizedController
+from blf_core.scenario.config import Scenario
+from blf_core.control.distributed import Agent, Swarm
+from blf_core.model.dynamics import COS_THETA_MIN, check_state
 from blf_core.errors import BarrierViolation, NumericalFault
 from test_checker_boundary import E1, E3, raw
 
@@ -165,7 +165,7 @@ def test_singular_attitude_threshold_is_strict():
 def test_numerical_faults_stop_with_a_named_reason():
     """thrust <= 0 (B4 singular), cos(phi) cos(theta) ~ 0 (B2 singular) and |sin| > 1 in (41)
     in the numpy laws (the centralized path). Moved here from the ROS-marked test_reliability.py."""
-    from blf_core.laws import desired_angles, thrust, virtual_input
+    from blf_core.control.laws import desired_angles, thrust, virtual_input
     z = np.zeros(1)
     with pytest.raises(NumericalFault, match=r"thrust u1 = -1 N <= 0 at step 7"):
         virtual_input(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)), 1.0, 1.0, np.zeros((1, 2)), 1.0,

@@ -1,5 +1,5 @@
 """The simulator node and the offline engine run one per-step sequence
-(blf_core.stepping.StepSequence): under --force a run that starts outside a barrier
+(blf_core.protocol.stepping.StepSequence): under --force a run that starts outside a barrier
 stops at the same step, with the same reason and the same rows, in both."""
 import json
 import os
@@ -20,7 +20,7 @@ pytestmark = [pytest.mark.ros]
     ("s1_distributed.yaml", ["gains.kb3=0.5"]),               # the true a_b3 < 0 at t = 0
 ])
 def test_forced_infeasible_start_stops_at_the_same_step_in_ros_and_offline(tmp_path, scenario, sets):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     cfg = ROOT / "config" / scenario
     args = [a for s in ["horizon=1", *sets] for a in ("--set", s)]

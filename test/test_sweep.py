@@ -9,10 +9,10 @@ import sys
 import numpy as np
 import pytest
 
-from blf_core.config import Scenario, load_scenario
-from blf_core.checker import check, first_failure
-from blf_core.graph import from_dict
-from blf_core.sweep import draw_sample, main, random_connected_edges, _position_ratios
+from blf_core.scenario.config import Scenario, load_scenario
+from blf_core.control.checker import check, first_failure
+from blf_core.model.graph import from_dict
+from blf_core.studies.sweep import draw_sample, main, random_connected_edges, _position_ratios
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 S1 = ROOT / "config" / "s1_distributed_tuned.yaml"
@@ -81,7 +81,7 @@ def test_results_are_the_same_with_one_and_two_workers(tmp_path):
     (["--set", "gains.k1=-1"], "gains.k1: must be > 0, got -1.0"),
 ])
 def test_bad_input_is_refused_with_exit_2_and_no_traceback(tmp_path, extra, text):
-    p = subprocess.run([sys.executable, "-m", "blf_core.sweep", str(S1), "--out", str(tmp_path / "o"), *extra],
+    p = subprocess.run([sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), *extra],
                        capture_output=True, text=True, timeout=120)
     assert p.returncode == 2, p.stderr
     assert text in p.stderr and "Traceback" not in p.stderr
@@ -90,6 +90,6 @@ def test_bad_input_is_refused_with_exit_2_and_no_traceback(tmp_path, extra, text
 def test_a_gains_file_without_gains_is_refused(tmp_path):
     f = tmp_path / "g.yaml"
     f.write_text("name: x\n")
-    p = subprocess.run([sys.executable, "-m", "blf_core.sweep", str(S1), "--out", str(tmp_path / "o"), "--gains",
+    p = subprocess.run([sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), "--gains",
                         str(f)], capture_output=True, text=True, timeout=120)
     assert p.returncode == 2 and f"--gains {f}: no 'gains' mapping in it" in p.stderr

@@ -14,9 +14,9 @@ import pytest
 import yaml
 from scipy.integrate import solve_ivp
 
-from blf_core import graph as Gm
-from blf_core.dynamics import ParamArrays, Plant
-from blf_core.laws import AttitudeController, stabilizer, thrust, virtual_input
+from blf_core.model import graph as Gm
+from blf_core.model.dynamics import ParamArrays, Plant
+from blf_core.control.laws import AttitudeController, stabilizer, thrust, virtual_input
 from blf_core.params import G, QuadParams
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -159,7 +159,7 @@ def test_attitude_lyapunov_decreases_and_barrier_holds():
 
 
 def test_full_model_never_crosses_a_barrier(tmp_path):
-    from blf_core.config import load_scenario
+    from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     for name in ("s1_centralized", "s2_centralized"):
         scn = load_scenario(ROOT / f"config/{name}.yaml", ["horizon=10"])
@@ -184,8 +184,8 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
     f(x6) with Omega_r of its previous command, the plant runs with the current one. With g in
     place of g^T in (49) the residual e5^T (g - g^T) e6 / a_b5 remains. V6 also decreases."""
     from dataclasses import replace
-    from blf_core.config import Scenario
-    from blf_core.distributed import Agent
+    from blf_core.scenario.config import Scenario
+    from blf_core.control.distributed import Agent
     # hover at fixed points, wide position barriers (the tilt throws the agents sideways), an
     # attitude barrier wide enough for large tilts, k5 = k6 = 1
     raw = yaml.safe_load((ROOT / "config/s1_distributed.yaml").read_text())
@@ -207,7 +207,7 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
     agents = [Agent(a, scn.graph, g, scn.params[i], scn.trajectory, dt) for i, a in enumerate(scn.graph.agent_ids)]
     plant = Plant(x0, scn.params)
     pa = ParamArrays(scn.params)
-    from blf_core.dynamics import relative_rotor_speed
+    from blf_core.model.dynamics import relative_rotor_speed
 
     def backward(h):
         return (np.zeros(3) if len(h) == 1 else (h[-1] - h[-2]) / dt if len(h) == 2

@@ -1,6 +1,6 @@
 """Run-time topology changes of the asynchronous swarm (timing.faults "graph FILE@T",
 blf-run --graph, the simulator's topology_file parameter): how a change is judged
-(blf_core.membership.judge_change), how an agent takes it (AsyncAgent.take_topology), and the
+(blf_core.protocol.membership.judge_change), how an agent takes it (AsyncAgent.take_topology), and the
 offline engine with changes accepted and refused.
 
 Every numerical bound below was measured first (seed 0, the value quoted next to it) and is set
@@ -12,15 +12,15 @@ import pathlib
 import numpy as np
 import pytest
 
-from blf_core import asynchronous as an
-from blf_core import graph as G
-from blf_core import membership as mb
-from blf_core.cli import run_main, timing_args, timing_sets
-from blf_core.config import load_scenario
-from blf_core.distributed import Agent
+from blf_core.protocol import asynchronous as an
+from blf_core.model import graph as G
+from blf_core.protocol import membership as mb
+from blf_core.tools.cli import run_main, timing_args, timing_sets
+from blf_core.scenario.config import load_scenario
+from blf_core.control.distributed import Agent
 from blf_core.engine import run
 from blf_core.errors import ConfigError
-from blf_core.timing import NS, parse_faults
+from blf_core.scenario.timing import NS, parse_faults
 
 from test_membership import SLOW_HELIX, TUNED, ring4
 

@@ -1,4 +1,4 @@
-"""blf-tune (blf_core.tune): the constrained Optuna study over the gains, on small studies.
+"""blf-tune (blf_core.studies.tune): the constrained Optuna study over the gains, on small studies.
 
 A study of a few short trials runs in seconds; what is asserted is how trials are scored and
 constrained, that the study resumes and that its outputs say what they claim, not how good the
@@ -10,10 +10,10 @@ import pathlib
 import numpy as np
 import pytest
 
-from blf_core import checker
-from blf_core import tune
-from blf_core.config import load_scenario
-from blf_core.dynamics import ParamArrays, rotor_thrusts
+from blf_core.control import checker
+from blf_core.studies import tune
+from blf_core.scenario.config import load_scenario
+from blf_core.model.dynamics import ParamArrays, rotor_thrusts
 from blf_core.engine import run
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -8,7 +8,7 @@ list), with a distinct value in every slot, in both directions:
 - encode with the Wire exactly as the node does, decode with rclpy, compare field by field;
 - serialize with rclpy from named fields, decode with the Wire, and check each value
   arrives where the consumer (agent, simulator) reads it: the (12,) state row of
-  blf_core.dynamics, the kernel's message row (kernels.M_*), the diagnostics row (kernels.D_*).
+  blf_core.model.dynamics, the kernel's message row (kernels.M_*), the diagnostics row (kernels.D_*).
 """
 import numpy as np
 import pytest
@@ -16,11 +16,11 @@ from rclpy.serialization import deserialize_message, serialize_message
 
 from blf_ros import wire as bw
 from blf_core import kernels as kn
-from blf_core import graph as Gm
-from blf_core.config import Gains
-from blf_core.distributed import Agent
+from blf_core.model import graph as Gm
+from blf_core.scenario.config import Gains
+from blf_core.control.distributed import Agent
 from blf_core.params import QuadParams
-from blf_core.trajectory import Trajectory
+from blf_core.model.trajectory import Trajectory
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
 N = 4

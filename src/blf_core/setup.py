@@ -18,13 +18,13 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "blf-run = blf_core.cli:run_main",
-            "blf-check = blf_core.cli:check_main",
-            "blf-report = blf_core.report:main",
-            "blf-compare = blf_core.compare:main",
-            "blf-robustness = blf_core.robustness:main",
-            "blf-tune = blf_core.tune:main",
-            "blf-sweep = blf_core.sweep:main",
+            "blf-run = blf_core.tools.cli:run_main",
+            "blf-check = blf_core.tools.cli:check_main",
+            "blf-report = blf_core.tools.report:main",
+            "blf-compare = blf_core.tools.compare:main",
+            "blf-robustness = blf_core.studies.robustness:main",
+            "blf-tune = blf_core.studies.tune:main",
+            "blf-sweep = blf_core.studies.sweep:main",
         ],
     },
 )

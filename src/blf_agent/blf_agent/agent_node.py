@@ -5,9 +5,9 @@ consensus topics only (``<swarm>/<neighbour>/consensus``); it publishes its own
 consensus state and its own control (``<ns>/consensus``, ``<ns>/control``). Its
 namespace ``<ns>`` is ``/<name>`` (``topology.names``, default ``agent_<id>``)
 unless ``-r __ns:=...`` gives another; the swarm's is the one above it
-(``blf_ros.interface``). The mathematics is :class:`blf_core.distributed.Agent`; this node
+(``blf_ros.interface``). The mathematics is :class:`blf_core.control.distributed.Agent`; this node
 only moves messages in and out of it; when a step may advance is decided by
-:class:`blf_core.protocol.AgentLockstep`.
+:class:`blf_core.protocol.lockstep.AgentLockstep`.
 
     ros2 run blf_agent agent --ros-args -p agent_id:=2 -p scenario:=s1_distributed \\
         --params-file config/topology_path3.yaml
@@ -34,12 +34,12 @@ from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
-from blf_core import asynchronous as an
+from blf_core.protocol import asynchronous as an
 from blf_core import kernels as kn
-from blf_core.distributed import Agent
+from blf_core.control.distributed import Agent
 from blf_core.errors import BlfError, ConfigError, RunStopped
-from blf_core.protocol import AgentLockstep, JoinedRunningSwarm, Offer
-from blf_core.timing import NS, periods_ns
+from blf_core.protocol.lockstep import AgentLockstep, JoinedRunningSwarm, Offer
+from blf_core.scenario.timing import NS, periods_ns
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
 from blf_ros import interface as ri
@@ -63,7 +63,7 @@ class AgentNode(Node):
             "blf_sim.relay_node"))
         self.declare_parameter("incarnation", 0, ri.describe(
             "real time: 0 for an agent of the swarm's start; k > 0 for the k-th start of this agent in a running "
-            "swarm (blf-launch --start), which then joins it (blf_core.membership)", imin=0, imax=2 ** 31 - 1))
+            "swarm (blf-launch --start), which then joins it (blf_core.protocol.membership)", imin=0, imax=2 ** 31 - 1))
         self.aid = int(self.get_parameter("agent_id").value)
         self.incarnation = int(self.get_parameter("incarnation").value)
         prefix = self.get_parameter("consensus_prefix").value
@@ -129,7 +129,7 @@ class AgentNode(Node):
                                f"step timeout {self.timeout} s")
 
     def _start_realtime(self, scn):
-        """Real-time mode: the asynchronous protocol (blf_core.asynchronous.AsyncAgent) driven by this
+        """Real-time mode: the asynchronous protocol (blf_core.protocol.asynchronous.AsyncAgent) driven by this
         agent's own timer on the simulated time of /clock, with the clock phase, jitter and skew the
         offline engine draws for the same seed."""
         self.dt_ns = periods_ns(scn.timing, scn.dt)[0]
@@ -156,7 +156,7 @@ class AgentNode(Node):
         """An accepted run-time topology change (blf_sim.sim_node.ask_topology): taken from the tick
         at its time on; the new neighbours' topics are subscribed to now (their links are made by
         then: the simulator announces it timing.switch_after ahead)."""
-        from blf_core import membership as mb
+        from blf_core.protocol import membership as mb
         run, text = ri.untag(m.data)
         if self.run.run_id is None or not self.run.ours(run, self.topology_topic):
             return
@@ -332,7 +332,7 @@ class AgentNode(Node):
     # -------------------------------------------------------------- real time
     def _start_joining(self, now):
         """A started agent in a running swarm (parameter incarnation > 0): its clock starts now (ns),
-        and it knows nobody until its neighbours' rows tell it the members (blf_core.membership)."""
+        and it knows nobody until its neighbours' rows tell it the members (blf_core.protocol.membership)."""
         self.rt, self.schedule = an.agent_side(self.scn, self.agent, start_ns=now, incarnation=self.incarnation,
                                                latest=self.latest_topology)
         self.due, self.fire = self.schedule.next()
@@ -353,7 +353,7 @@ class AgentNode(Node):
 
     def tick(self, now, due):
         """Publish the consensus row of the tick at *now* (ns), then the control from the newest
-        messages held (blf_core.asynchronous.AsyncAgent)."""
+        messages held (blf_core.protocol.asynchronous.AsyncAgent)."""
         rt, run = self.rt, self.run.run_id
         if rt.state_ns is not None and rt.state_ns > now:
             now = rt.state_ns         # a state stamped after the last /clock seen: the time is at least that

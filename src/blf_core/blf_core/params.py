@@ -31,7 +31,7 @@ class QuadParams:
     max_rotor_thrust : float or None
         Largest thrust one rotor makes, N (not in the paper). None: twice the hover thrust,
         2 m g / 4 (:attr:`rotor_limit`); ``inf``: no upper limit. The plant clips every
-        rotor to [0, limit] (:func:`blf_core.dynamics.saturate_rotors`).
+        rotor to [0, limit] (:func:`blf_core.model.dynamics.saturate_rotors`).
     """
 
     mass: float = 1.47

@@ -16,7 +16,7 @@ the nodes are started in another)::
     /blf/sim/status        std_msgs/String                simulator: "run R: running", "run R: completed",
                                                           "run R: stopped: ..."
     /blf/sim/topology      std_msgs/String                simulator (real time): "run R: {JSON}", an accepted
-                                                          topology change (blf_core.membership.topology_payload)
+                                                          topology change (blf_core.protocol.membership.topology_payload)
     /blf/bag/status        std_msgs/String                MCAP recorder: "run R: ready" (every lockstep
                                                           publisher matched)
     /blf/bag/progress      std_msgs/String                MCAP recorder: "run R: recorded K" (it holds
@@ -49,7 +49,7 @@ from rclpy.exceptions import ParameterUninitializedException
 from rclpy.parameter import Parameter
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-from blf_core import config as cfg
+from blf_core.scenario import config as cfg
 from blf_core.errors import ConfigError
 
 from .identity import RUN_ID_MAX, new_run_id, tag, untag  # noqa: F401 (part of this module's interface)
@@ -71,7 +71,7 @@ def parent(ns):
 
 MEMBERSHIP_EVENT = "membership "
 """Prefix of a real-time agent's membership event on its fault topic: ``membership {JSON}``
-with ``t_ns``, ``event`` and the event's details (blf_core.asynchronous.AsyncAgent.events)."""
+with ``t_ns``, ``event`` and the event's details (blf_core.protocol.asynchronous.AsyncAgent.events)."""
 
 
 class SwarmTopics:
@@ -95,7 +95,7 @@ class SwarmTopics:
     @property
     def topology(self):
         """std_msgs/String, STATUS_QOS: the accepted run-time topology changes (real time), each
-        ``run R: {JSON}`` (blf_core.membership.topology_payload); a late joiner gets the last ones."""
+        ``run R: {JSON}`` (blf_core.protocol.membership.topology_payload); a late joiner gets the last ones."""
         return join(self.ns, "blf/sim/topology")
 
     @property

@@ -156,7 +156,7 @@ def clock_cdr(t):
 
 
 STATE_WIRE = Wire(AgentState, ["position", "velocity", "euler", "body_rates"])
-"""AgentState: values = the (12,) state row (blf_core.dynamics layout)."""
+"""AgentState: values = the (12,) state row (blf_core.model.dynamics layout)."""
 
 CONTROL_TIMING = ("state_stamp", "lateness", "neighbour_age_max", "neighbour_age_mean", "stale")
 """AgentControl's timing fields (real-time mode), in the order of the values' tail."""

@@ -36,7 +36,7 @@ import time
 
 import yaml
 
-from blf_core.scenarios import helix_line
+from blf_core.scenario.generated import helix_line
 
 
 def floor(count, env, executor="lean"):
@@ -123,10 +123,10 @@ def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
 
 def resolvent_cost(n, repeat=200):
     """Seconds per agent-step for M's columns: printed form (inv of N x N and 2N x 2N) vs
-    :meth:`blf_core.distributed.Agent.resolvent_columns` (the middle agent of a path)."""
+    :meth:`blf_core.control.distributed.Agent.resolvent_columns` (the middle agent of a path)."""
     import numpy as np
-    from blf_core.config import Scenario
-    from blf_core.distributed import Agent
+    from blf_core.scenario.config import Scenario
+    from blf_core.control.distributed import Agent
     scn = Scenario(helix_line(n, 0.01, 10), mode="distributed")
     g, i = scn.graph, n // 2
     agent = Agent(g.agent_ids[i], g, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs)
@@ -155,7 +155,7 @@ def offline(n, steps, mode):
     10-step warm-up run that loads the compiled kernels (timed separately, ``load_s``).
     ``steps_per_s`` / ``real_time_factor``: the whole ``run()`` call, barrier check and
     record writing included; ``loop_*``: the stepping loop alone (metrics wall_time_s)."""
-    from blf_core.config import Scenario
+    from blf_core.scenario.config import Scenario
     from blf_core.engine import run
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()

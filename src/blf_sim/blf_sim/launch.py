@@ -25,7 +25,7 @@ import sys
 import time
 
 from blf_core.errors import BlfError, ConfigError
-from blf_core.record import rebuild_metrics, write_metrics
+from blf_core.record.store import rebuild_metrics, write_metrics
 from blf_ros.identity import LAUNCHER_PID      # no rclpy: it is loaded by the nodes only
 
 from .plan import command, prepare_run, swarm_plan
@@ -75,10 +75,10 @@ class FaultSchedule:
     """--kill / --start (timing.faults) carried out on the processes: the simulator writes each
     entry to a pipe at its simulated time (``kill A T_NS`` / ``start A T_NS``); this kills the
     agent's process group (SIGKILL: it tells nobody) or starts a new process of the agent
-    (parameter ``incarnation``: it joins the running swarm, blf_core.membership)."""
+    (parameter ``incarnation``: it joins the running swarm, blf_core.protocol.membership)."""
 
     def __init__(self, scn, run_dir, python, params_file, env, say):
-        from blf_core.membership import initial_members
+        from blf_core.scenario.timing import initial_members
         self.initial = set(initial_members(scn.timing.faults, scn.graph))
         self.run_dir, self.python, self.pfile, self.env, self.say = run_dir, python, params_file, env, say
         self.specs, self.running, self.killed, self.refused = {}, {}, set(), set()
@@ -169,10 +169,10 @@ def parse_args(argv):
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
     ap.add_argument("--agents-per-process", type=int, default=1, metavar="K",
                     help="host K agent nodes per process (still one node per agent; default 1)")
-    from blf_core.cli import timing_args, timing_sets
+    from blf_core.tools.cli import timing_args, timing_sets
     timing_args(ap, "realtime", "lockstep (default): every step waits for every message, bit for bit the offline "
                 "run; realtime: the plant on its own timer, every agent on its own clock (the scenario's timing: "
-                "section, e.g. --set timing.rtf=2 --set timing.qos=best_effort; blf_core/timing.py lists the keys)")
+                "section, e.g. --set timing.rtf=2 --set timing.qos=best_effort; blf_core/scenario/timing.py lists the keys)")
     args = ap.parse_args(argv)
     args.set += timing_sets(args)
     return args
@@ -425,7 +425,7 @@ def main(argv=None):
         return EXIT_FAILED
     if m.get("record_error"):
         args.no_report = True                      # no space for figures either; the record is what counts
-    from blf_core.cli import _summary, report_or_warn
+    from blf_core.tools.cli import _summary, report_or_warn
     if not args.no_report:
         report_or_warn(run_dir)
     print(_summary(m, run_dir))

@@ -16,10 +16,10 @@ from collections import namedtuple
 
 import yaml
 
-from blf_core import checker
-from blf_core import config as cfg
+from blf_core.control import checker
+from blf_core.scenario import config as cfg
 from blf_core.errors import ConfigError
-from blf_core.record import prepare_dir
+from blf_core.record.store import prepare_dir
 from blf_ros.identity import new_run_id
 
 NodeSpec = namedtuple("NodeSpec", "name package executable module namespace arguments parameters")
@@ -39,7 +39,7 @@ def shared_parameters(scn, scenario, run_id, step_timeout, overrides=(), use_sim
 
     Parameters
     ----------
-    scn : blf_core.config.Scenario
+    scn : blf_core.scenario.config.Scenario
         The validated scenario (its topology is written out, validated, with float weights).
     scenario : str
         The scenario file the nodes load (absolute path).

@@ -4,7 +4,7 @@ Subscribes ``<swarm>/<name>/consensus`` of the given agents (``<swarm>``: the
 relay's namespace; names from ``names``, default ``agent_<id>``) and republishes
 each message on ``<prefix>/<name>/consensus`` after a delay: ``delay_s`` seconds,
 or one drawn from ``delay_model`` (``uniform:0.005,0.03``, ``normal:0.02,0.005``,
-``exponential:0.01``: :mod:`blf_core.links`; messages whose delays cross are
+``exponential:0.01``: :mod:`blf_core.model.links`; messages whose delays cross are
 republished out of order). It drops every ``drop_every``-th message of each agent
 (0: none; 40 drops steps 39, 79, ...) and those ``loss_model`` loses
 (``bernoulli:0.05``, Gilbert-Elliott ``ge:0.01,0.3``). Each agent's link has its
@@ -29,8 +29,8 @@ from rclpy.node import Node
 from rclpy.parameter import Parameter
 
 from blf_core.errors import BlfError
-from blf_core.graph import default_name
-from blf_core.links import Delay, Loss, link_seeds
+from blf_core.model.graph import default_name
+from blf_core.model.links import Delay, Loss, link_seeds
 from blf_ros import interface as ri
 from blf_ros.runtime import node_arguments, wall_timer
 from blf_swarm_msgs.msg import ConsensusState
@@ -47,10 +47,10 @@ class RelayNode(Node):
         self.declare_parameter("drop_every", 0, ri.describe("drop every n-th message (0: none)", imin=0,
                                                          imax=10 ** 9))
         self.declare_parameter("delay_model", "", ri.describe(
-            "delay distribution of each message (blf_core.links: fixed:D, uniform:LO,HI, normal:MEAN,STD, "
+            "delay distribution of each message (blf_core.model.links: fixed:D, uniform:LO,HI, normal:MEAN,STD, "
             "exponential:MEAN; empty: delay_s)"))
         self.declare_parameter("loss_model", "", ri.describe(
-            "losses (blf_core.links: bernoulli:P, ge:P,R[,H,K]; empty: none besides drop_every)"))
+            "losses (blf_core.model.links: bernoulli:P, ge:P,R[,H,K]; empty: none besides drop_every)"))
         self.declare_parameter("seed", 0, ri.describe("seed of the links' delays and losses", imin=0,
                                                       imax=2 ** 63 - 1))
         self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
@@ -79,7 +79,7 @@ class RelayNode(Node):
         if qos not in ("reliable", "best_effort"):
             raise SystemExit(f"blf_relay: error: parameter qos: must be reliable or best_effort, got {qos!r}")
         if qos == "best_effort":
-            from blf_core.timing import Timing
+            from blf_core.scenario.timing import Timing
             qos_in = ri.link_qos(Timing(mode="realtime", qos=qos), depth, reader=True)
             qos_out = ri.link_qos(Timing(mode="realtime", qos=qos), depth)
         else:

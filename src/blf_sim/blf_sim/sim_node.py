@@ -39,14 +39,15 @@ from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
 from blf_ros.runtime import Finished, RCLError, exit_guard, launcher_gone, linger, node_arguments, profiled, wall_timer
-from blf_core.dynamics import Plant
-from blf_core import asynchronous as an
-from blf_core import checker, kernels
-from blf_core import membership as mb
-from blf_core.timing import NS, periods_ns
-from blf_core.stepping import StepSequence
-from blf_core.protocol import Offer, PlantLockstep
-from blf_core.record import Recorder
+from blf_core.model.dynamics import Plant
+from blf_core.protocol import asynchronous as an
+from blf_core.control import checker
+from blf_core import kernels
+from blf_core.protocol import membership as mb
+from blf_core.scenario.timing import NS, periods_ns
+from blf_core.protocol.stepping import StepSequence
+from blf_core.protocol.lockstep import Offer, PlantLockstep
+from blf_core.record.store import Recorder
 from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_swarm_msgs.msg import AgentControl, AgentState
 
@@ -88,7 +89,7 @@ class SimNode(Node):
         self.declare_parameter("topology_file", "", ri.describe(
             "real time: set it on the running swarm (ros2 param set /blf_sim topology_file FILE) to change the graph: "
             "FILE is a topology YAML as topology: takes; refused with the reason if it is not connected over the "
-            "members or starts outside an a_e barrier (blf_core.membership.judge_change); empty at the start",
+            "members or starts outside an a_e barrier (blf_core.protocol.membership.judge_change); empty at the start",
             read_only=False))
         ri.refuse_undeclared(self)
         if self.get_parameter("topology_file").value:
@@ -398,7 +399,7 @@ class SimNode(Node):
 
     def _init_realtime(self):
         """Real-time mode (timing.mode realtime): the plant on its own timer, each agent's newest
-        control held (blf_core.asynchronous.HeldControls, with its fallback)."""
+        control held (blf_core.protocol.asynchronous.HeldControls, with its fallback)."""
         tm = self.scn.timing
         self.dt_ns, self.h_ns, _ = periods_ns(tm, self.dt)
         self.h = self.h_ns / NS
@@ -514,7 +515,7 @@ class SimNode(Node):
                 self.get_logger().error(f"simulator: cannot tell the launcher to {kind} agent {a}: {exc}")
 
     def ask_topology(self, graph, source):
-        """Judge a topology change now (blf_core.asynchronous.SwarmLog.ask_topology, with the plant's
+        """Judge a topology change now (blf_core.protocol.asynchronous.SwarmLog.ask_topology, with the plant's
         true errors); announce an accepted one to the agents. Returns the reason of a refusal, or ''."""
         version, at = self.swarm.ask_topology(self.t_ns, graph, source, self.plant.x)
         if version is None:

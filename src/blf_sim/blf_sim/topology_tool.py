@@ -6,7 +6,7 @@
 It sets the simulator's parameter ``topology_file`` to the file's absolute path, as
 ``ros2 param set /blf_sim topology_file FILE`` does on a full ROS 2 install; the
 simulator judges the change (connected over the members, inside the a_e barriers:
-blf_core.membership.judge_change), records it, and announces an accepted one to the
+blf_core.protocol.membership.judge_change), records it, and announces an accepted one to the
 agents, which take it ``timing.switch_after`` later.
 
 Exit codes: 0 accepted; 1 refused (the reason is printed), or no simulator answered

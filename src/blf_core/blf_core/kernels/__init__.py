@@ -1,6 +1,6 @@
 """Compiled per-step kernels: the distributed agent's control law, the plant's RK4 step and
 the true margins, as scalar loops that numba compiles. One module per concern, each the
-compiled mirror of a readable numpy form (:mod:`blf_core.reference` unless named otherwise):
+compiled mirror of a readable numpy form (:mod:`blf_core.control.reference` unless named otherwise):
 
 ==================== =============================================================
 ``jit``              the ``kernel`` decorator, ``JIT`` and the ``BLF_JIT`` switch
@@ -28,7 +28,7 @@ functions as plain Python. The kernels use only + - * /, comparisons and ``math`
 functions on float64 scalars, in a fixed order, with no reductions handed to BLAS and no
 fast-math, so the compiled and the interpreted run give bit-identical results
 (test_kernels.py checks that too), and the ROS agent nodes, which call the same compiled
-kernel through :class:`blf_core.distributed.Agent`, give the offline engine's numbers bit
+kernel through :class:`blf_core.control.distributed.Agent`, give the offline engine's numbers bit
 for bit.
 """
 import numpy as np

@@ -1,7 +1,7 @@
 """The distributed agent's step (Table 1 and Sections IV-V) as a composition of the named
 kernels of :mod:`.consensus_filters`, :mod:`.altitude`, :mod:`.translation` and
 :mod:`.attitude`; and the offline engine's one-call step of N agents.
-Readable twin: :class:`blf_core.reference.ReferenceAgent`, step for step.
+Readable twin: :class:`blf_core.control.reference.ReferenceAgent`, step for step.
 """
 import math
 

@@ -1,10 +1,10 @@
 """Distributed altitude control of agent i, eqs. (35)-(37) (Table 1 step 4).
-Readable twin: :class:`blf_core.reference.ReferenceAgent` and :func:`blf_core.laws.thrust`.
+Readable twin: :class:`blf_core.control.reference.ReferenceAgent` and :func:`blf_core.control.laws.thrust`.
 The consensus filters that feed it (Table 1 steps 1-3, 5) are in :mod:`.consensus_filters`.
 """
 import math
 
-from ..params import G
+from blf_core.params import G
 from .jit import kernel
 from .layout import B2_SINGULAR, OK
 

@@ -1,5 +1,5 @@
 """Attitude control of agent i, Section V, eqs. (42)-(49) corrected (eq. 45 with xdot_5d,
-eq. 49 with g(x5)^T; docs/DERIVATIONS.md). Readable twin: :class:`blf_core.laws.AttitudeController`.
+eq. 49 with g(x5)^T; docs/DERIVATIONS.md). Readable twin: :class:`blf_core.control.laws.AttitudeController`.
 
 x5 = [phi, theta, psi] (rad) and x6 = [p, q, r] (rad/s) are x[6:9] and x[9:12] of the
 state row; xdot_5d and Adot_6 are backward differences from the samples kept in the agent

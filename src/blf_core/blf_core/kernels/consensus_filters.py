@@ -1,6 +1,6 @@
 """The high-pass consensus filters of the distributed agent: paper eq. (1), Table 1 steps
 1, 2, 3 and 5, and their translational twins (Section IV-B). Readable twin:
-:class:`blf_core.reference.ReferenceAgent`.
+:class:`blf_core.control.reference.ReferenceAgent`.
 
 Agent i reads its own message row ``me`` and its neighbours' rows ``nb`` (deg, msg_len)
 with the weights ``w`` (deg,) = a_ij. An error block of a row is ``dim`` columns from
@@ -99,7 +99,7 @@ def formation_margin(w, me, nb, e_col, ed_col, dim, q_col, r_col, q_i, r_prev, k
     """Table 1 step 2: a_e1i = ke1^2 - (N/2) l_i, l_i = q_i + r_ae1i (a_e3i with dim = 2).
 
     The neighbours' inputs r_j arrive one step late (their rows carry r(k-1)), so the
-    difference term of eq. (1) uses the own r_prev = r_i(k-1) as well (blf_core.distributed).
+    difference term of eq. (1) uses the own r_prev = r_i(k-1) as well (blf_core.control.distributed).
     Returns (a_e, d/dt a_e, qdot_i, r_i(k)).
     """
     r_i = edge_sum(w, me, nb, e_col, e_col, dim)

@@ -9,7 +9,7 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
   filters' and the per-row filters' inputs of the previous step, the attitude law's backward-difference samples,
   the attitude of the first sample (``S_X50``, its start-up) and the previous input (for
   Omega_r), offsets ``S_*``;
-- gains (``GAINS_LEN``): the fields of :class:`blf_core.config.Gains` in their order,
+- gains (``GAINS_LEN``): the fields of :class:`blf_core.scenario.config.Gains` in their order,
   offsets ``GAIN_*``, packed by :func:`pack_gains` (the agent kernels and
   :func:`blf_core.kernels.truth` read the same block);
 - plant parameters (``PLANT_LEN``): mass, a1..a5 and b of eq. (6), the mixer constants,
@@ -21,7 +21,7 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
   offsets ``D_*``.
 
 Errors leave a kernel as a status code (``OK``, ``BAD_AB1`` ...) with the offending value;
-:func:`blf_core.distributed.raise_fault` turns them into the usual exceptions.
+:func:`blf_core.control.distributed.raise_fault` turns them into the usual exceptions.
 """
 from dataclasses import dataclass, field
 
@@ -74,7 +74,7 @@ GAINS_LEN = len(GAIN_FIELDS)
 
 
 def pack_gains(gains):
-    """The gains block (GAINS_LEN,) of a :class:`blf_core.config.Gains`: barriers in m and rad,
+    """The gains block (GAINS_LEN,) of a :class:`blf_core.scenario.config.Gains`: barriers in m and rad,
     gains k1..k6, max_tilt in rad, at the offsets GAIN_*."""
     return np.array([float(getattr(gains, f)) for f in GAIN_FIELDS])
 
@@ -113,9 +113,9 @@ def agent_params(n, dt, gains, yaw_d, pa, i, rows="paper"):
 
     P_DT is the step of the consensus filters' forward Euler (eq. 1) from this control to the
     next; P_H1, P_H2 are the elapsed times of the last two intervals between controls. The
-    lockstep has all three equal to dt; the asynchronous agent (blf_core.asynchronous) writes
+    lockstep has all three equal to dt; the asynchronous agent (blf_core.protocol.asynchronous) writes
     them per tick. P_NF, the N of the law, is *n* unless the agent's swarm is a part of the
-    topology (blf_core.membership: the arrays keep the topology's size, N counts the members)."""
+    topology (blf_core.protocol.membership: the arrays keep the topology's size, N counts the members)."""
     head = np.array([n, dt, yaw_d], dtype=float)
     return np.concatenate([head, pack_gains(gains), plant_params(pa, i), [dt, dt, n, ROW_INPUTS.index(rows)]])
 

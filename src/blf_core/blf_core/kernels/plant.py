@@ -1,14 +1,14 @@
 """The quadcopter plant, eqs. (6)-(8): rotor saturation, relative rotor speed, state
-derivative, RK4 step, state test. Readable twin: :mod:`blf_core.reference` (``derivative``, ``plant_step``).
+derivative, RK4 step, state test. Readable twin: :mod:`blf_core.control.reference` (``derivative``, ``plant_step``).
 
-State rows x (12,) and inputs u (4,) as in :mod:`blf_core.dynamics`; plant parameters
+State rows x (12,) and inputs u (4,) as in :mod:`blf_core.model.dynamics`; plant parameters
 pp (PLANT_LEN,) as in :mod:`.layout`.
 """
 import math
 
 import numpy as np
 
-from ..params import G
+from blf_core.params import G
 from .jit import kernel
 from .layout import PP_A1, PP_ARM, PP_B, PP_FMAX, PP_KD, PP_KF, PP_MASS, PP_MIXER
 

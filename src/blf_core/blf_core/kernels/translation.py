@@ -1,6 +1,6 @@
 """Distributed translational control of agent i, eqs. (38)-(41): the virtual input u_v and
-the desired roll and pitch it asks for. Readable twin: :class:`blf_core.reference.ReferenceAgent`,
-:func:`blf_core.laws.virtual_input` and :func:`blf_core.laws.desired_angles`. alpha_4 of
+the desired roll and pitch it asks for. Readable twin: :class:`blf_core.control.reference.ReferenceAgent`,
+:func:`blf_core.control.laws.virtual_input` and :func:`blf_core.control.laws.desired_angles`. alpha_4 of
 eq. (40) is :func:`.altitude.stabilizing_function` per axis; the filters that feed it are
 in :mod:`.consensus_filters` (r_ae3 of eq. 39 there).
 """

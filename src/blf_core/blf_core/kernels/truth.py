@@ -1,6 +1,6 @@
 """The true (centralized) barrier margins and alpha values of the whole swarm, eqs. (19),
 (23), (31), (34): what the distributed estimates are compared with in the run record.
-Readable twin: :func:`blf_core.centralized.position_terms` (live code of the centralized
+Readable twin: :func:`blf_core.control.centralized.position_terms` (live code of the centralized
 controller).
 """
 import numpy as np

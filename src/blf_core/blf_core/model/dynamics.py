@@ -1,5 +1,5 @@
 """Quadcopter dynamics, paper eqs. (6)-(8), for N agents; fixed-step RK4 (the compiled
-:mod:`blf_core.kernels.plant`; the numpy form of eqs. (6)-(8) is in :mod:`blf_core.reference`).
+:mod:`blf_core.kernels.plant`; the numpy form of eqs. (6)-(8) is in :mod:`blf_core.control.reference`).
 
 State of agent i (one row of an (N, 12) array)::
 
@@ -24,8 +24,8 @@ Departures from the printed equations (docs/DERIVATIONS.md):
 """
 import numpy as np
 
-from . import kernels
-from .errors import NumericalFault
+from blf_core import kernels
+from blf_core.errors import NumericalFault
 
 COS_THETA_MIN = 1e-3
 """|cos(theta)| below this is treated as the singular attitude theta = +-pi/2 (eq. 7)."""
@@ -176,7 +176,7 @@ class Plant:
     """N quadcopters integrated with fixed-step RK4 and zero-order-hold inputs.
 
     The step runs in the compiled kernel :func:`blf_core.kernels.rk4_step`; its numpy
-    form is :func:`blf_core.reference.plant_step` with :func:`blf_core.reference.derivative`
+    form is :func:`blf_core.control.reference.plant_step` with :func:`blf_core.control.reference.derivative`
     (test_kernels.py compares the two).
 
     Parameters

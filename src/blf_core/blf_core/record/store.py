@@ -39,9 +39,9 @@ import time
 import numpy as np
 import yaml
 
-from . import kernels as kn
-from .errors import BlfError, RunStopped
-from .metrics import _clean, summarize_table
+from blf_core import kernels as kn
+from blf_core.errors import BlfError, RunStopped
+from blf_core.record.metrics import _clean, summarize_table
 
 FLUSH_INTERVAL = 1.0
 """s of wall time between two flushes of the recorded rows to disk (at most)."""
@@ -390,7 +390,7 @@ class Record:
     """
 
     def __init__(self, run_dir):
-        from .config import read_yaml
+        from blf_core.scenario.config import read_yaml
         d = pathlib.Path(run_dir)
         if not d.is_dir():
             raise BlfError(f"{d}: no such directory")
@@ -442,8 +442,8 @@ def rebuild_metrics(run_dir, reason=None):
     writes metrics.json. Returns (metrics, rebuilt now?): a record that is finished, or
     whose writer still runs, is left as it is.
     """
-    from . import checker
-    from .config import scenario_of_record
+    from blf_core.control import checker
+    from blf_core.scenario.config import scenario_of_record
     r = Record(run_dir)
     m = r.metrics
     if not m.get("in_progress") or writer_alive(m):

@@ -41,7 +41,7 @@ import enum
 import time
 from collections import namedtuple
 
-from .errors import RunStopped
+from blf_core.errors import RunStopped
 
 
 class Offer(enum.Enum):

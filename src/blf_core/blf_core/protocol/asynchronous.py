@@ -57,7 +57,7 @@ m g / (cos phi cos theta) (:func:`fallback_control`). Fallback steps are counted
 per agent.
 
 Links: each directed consensus link (i -> j) has its own delay and loss
-(``timing.delay``, ``timing.loss``; blf_core.links); the state link simulator ->
+(``timing.delay``, ``timing.loss``; blf_core.model.links); the state link simulator ->
 agent and the control link agent -> simulator have delays only
 (``state_delay``, ``control_delay``). Rows whose delays cross arrive out of
 order; an agent keeps the newest by stamp.
@@ -68,16 +68,16 @@ import sys
 
 import numpy as np
 
-from . import checker
-from . import kernels as kn
-from .distributed import Agent, raise_fault
-from .errors import RunStopped
-from .dynamics import Plant
-from .links import Delay, Loss
-from .params import G
-from .record import Recorder, _atomic_write
-from .stepping import StepSequence
-from .timing import NS, periods_ns
+from blf_core.control import checker
+from blf_core import kernels as kn
+from blf_core.control.distributed import Agent, raise_fault
+from blf_core.errors import RunStopped
+from blf_core.model.dynamics import Plant
+from blf_core.model.links import Delay, Loss
+from blf_core.params import G
+from blf_core.record.store import Recorder, _atomic_write
+from blf_core.protocol.stepping import StepSequence
+from blf_core.scenario.timing import NS, initial_members, periods_ns
 
 # event priorities at one instant (module docstring)
 STATE, PUBLISH, CONSENSUS, CONTROL, DELIVER = range(5)
@@ -205,7 +205,7 @@ class AsyncAgent:
         self.skipped = 0
         self.euler_exceeded = 0
         self.published = False
-        # membership (blf_core.membership): None keeps the graph fixed (nobody leaves or joins)
+        # membership (blf_core.protocol.membership): None keeps the graph fixed (nobody leaves or joins)
         self.mem, self.remedy = membership, remedy
         self.leave_ns = None if leave_after_ns is None else int(leave_after_ns)
         self.topology = topology if topology is not None else agent.graph
@@ -244,7 +244,7 @@ class AsyncAgent:
         """Hold neighbour *sender*'s row (from kernels.M_E1 on, or a whole message row) stamped
         *stamp_ns* (the time of the state its errors were sampled at) if it is newer than the held
         one; returns whether held (False: older, not a neighbour, or made in another view of the
-        swarm). *epochs*: the sender's membership epochs (blf_core.membership), merged first."""
+        swarm). *epochs*: the sender's membership epochs (blf_core.protocol.membership), merged first."""
         if self.mem is not None and sender in self.nbr_all:
             if self.heard_ns.get(sender, -1) < stamp_ns:
                 self.heard_ns[sender] = int(stamp_ns)
@@ -274,7 +274,7 @@ class AsyncAgent:
 
     # ------------------------------------------------------------------ membership
     def take_topology(self, graph, version, at_ns):
-        """An accepted topology change (blf_core.membership.judge_change): *graph* from its first tick
+        """An accepted topology change (blf_core.protocol.membership.judge_change): *graph* from its first tick
         at or after *at_ns*; returns whether it is new (a version above the held and pending ones)."""
         pending = self.pending_topology[1] if self.pending_topology is not None else -1
         if self.mem is None or version <= max(self.mem.topology_version, pending):
@@ -312,7 +312,7 @@ class AsyncAgent:
         leave_after leave; a joining agent joins once it heard its neighbours (it never joins
         alone); an agent marked out rejoins; then, if the epochs or the topology changed, the agent
         moves to its new view (membership.remap)."""
-        from . import membership as mb
+        from blf_core.protocol import membership as mb
         mem = self.mem
         if self.started_ns is None:
             self.started_ns = int(t_ns)
@@ -413,7 +413,7 @@ class AsyncAgent:
         filter states 0 too. Its neighbours' rows in the joined view are not known yet, so this is
         what they will send if nothing moves meanwhile. Raises RunStopped when that control fails
         another check of the law."""
-        from . import membership as mb
+        from blf_core.protocol import membership as mb
         a = self.agent
         b = Agent(self.id, view.graph, checker.lifted_attitude_barrier(a.g), a.params, a.traj, a.dt, rows=a.rows)
         b.P[kn.P_NF] = view.n
@@ -438,8 +438,8 @@ class AsyncAgent:
     def _move(self, t_ns, view):
         """Rebuild the agent on *view* (same arrays, the component's edges and N), its state carried
         over by membership.remap with the remedy."""
-        from . import membership as mb
-        from .distributed import Agent
+        from blf_core.protocol import membership as mb
+        from blf_core.control.distributed import Agent
         a, old = self.agent, self.view
         old_epochs = np.array(old.key[1]) if old is not None else self.mem.epochs.copy()
         done = {"departed": [], "joined": list(view.members), "absorbed": {}}
@@ -648,9 +648,9 @@ class SwarmLog:
     membership events, refused joins; :meth:`summary` is metrics.json ``membership``."""
 
     def __init__(self, scn):
-        from . import membership as mb
+        from blf_core.protocol import membership as mb
         self.scn = scn
-        self.initial = mb.initial_members(scn.timing.faults, scn.graph)
+        self.initial = initial_members(scn.timing.faults, scn.graph)
         self.mem = mb.Membership(scn.graph, self.initial)
         self.views = self.mem.views()              # the components of the members, as the plant sees them
         self.segments = [(-np.inf, self.mem.topology, self._components())]   # (from t s, topology, components)
@@ -667,7 +667,7 @@ class SwarmLog:
         """A topology change asked for at *t_ns*: judged (membership.judge_change, with the true
         errors of the plant state *x* (N, 12) if given) and recorded. Returns (version, at_ns),
         the change every agent takes from its first tick at or after at_ns, or (None, reason)."""
-        from . import membership as mb
+        from blf_core.protocol import membership as mb
         errors = None
         if x is not None:
             pd = self.scn.trajectory(t_ns / NS)[0]
@@ -780,7 +780,7 @@ class SwarmLog:
         *win* it was a member in: the true margins of eqs. (23), (34) recomputed from the record's
         positions per component and topology in force (the record's ab1.. columns hold the smallest
         over the components)."""
-        from . import membership as mb
+        from blf_core.protocol import membership as mb
         g = self.scn.gains
         t = data[:, c["t"]]
         ends = [s[0] for s in self.segments[1:]] + [np.inf]
@@ -841,17 +841,17 @@ def agent_side(scn, agent, start_ns=0, incarnation=0, latest=None):
     agent node both build them: its :class:`AsyncAgent` around *agent* (a distributed.Agent) and
     its :class:`Schedule`, drawn from ``timing.seed`` (:func:`seeds`), so both have the same clocks.
 
-    The agent knows the swarm's membership (blf_core.membership): an agent running at t = 0
+    The agent knows the swarm's membership (blf_core.protocol.membership): an agent running at t = 0
     (*start_ns* 0 and *incarnation* 0) starts with the initial members; one started later (a
     scheduled start, a restart: *incarnation* counts them) knows nobody and joins; *latest*:
     (graph, version, at_ns) of the last accepted topology change, which it takes first."""
-    from . import membership as mb
+    from blf_core.protocol import membership as mb
     tm = scn.timing
     dt_ns, _, period_ns = periods_ns(tm, scn.dt)
     clock_seed = seeds(tm.seed, scn.n, len(directed_links(scn.graph)))["clock"][agent.i]
     if incarnation:
         clock_seed = np.random.SeedSequence([int(tm.seed), 0x6a6f696e, agent.i, int(incarnation)])
-    initial = mb.initial_members(tm.faults, scn.graph)
+    initial = initial_members(tm.faults, scn.graph)
     first = start_ns == 0 and incarnation == 0 and agent.id in initial
     mem = mb.Membership(scn.graph, initial if first else None)
     ag = AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns), membership=mem,
@@ -864,7 +864,7 @@ def agent_side(scn, agent, start_ns=0, incarnation=0, latest=None):
 def run(scn, out_dir, progress=None, force=False, log=None):
     """Run a scenario offline with the asynchronous protocol (module docstring) and write its record
     into *out_dir* (as :func:`blf_core.engine.run`, plus ``ticks.csv`` and metrics ``timing``)."""
-    from .engine import Outcome, preflight, progress_bar
+    from blf_core.engine import Outcome, preflight, progress_bar
     log = log or (lambda s: print(s, file=sys.stderr))
     tm = scn.timing
     conds = preflight(scn, out_dir, force, log)

@@ -13,7 +13,7 @@ import pathlib
 import signal
 import sys
 
-from .errors import BlfError
+from blf_core.errors import BlfError
 
 EXIT_OK, EXIT_STOPPED, EXIT_USAGE = 0, 1, 2
 
@@ -21,7 +21,7 @@ EXIT_OK, EXIT_STOPPED, EXIT_USAGE = 0, 1, 2
 def _scenario_args(ap):
     ap.add_argument("scenario", help="scenario YAML file (see config/)")
     ap.add_argument("--mode", choices=["centralized", "distributed", "backstepping", "finite_time"],
-                    help="overrides the scenario's mode (the last two: comparison methods, blf_core/baselines.py)")
+                    help="overrides the scenario's mode (the last two: comparison methods, blf_core/control/baselines.py)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a config entry, e.g. --set gains.kb1=2.0 --set horizon=10 (repeatable)")
 
@@ -54,7 +54,7 @@ def rotor_lines(r):
     """The summary line of the plant's rotor saturation (none when no rotor was clipped)."""
     if not r or not r.get("clipped_steps"):
         return []
-    from .metrics import rotor_limits
+    from blf_core.record.metrics import rotor_limits
     lims = rotor_limits(r)
     return [f"  rotors clipped: {r['clipped_steps']} agent-steps, first at t = {r['first_clipped_t']:.3f} s; "
             f"commanded rotor thrust {r['commanded_min_N']:.3g}..{r['commanded_max_N']:.3g} N, limit "
@@ -142,10 +142,10 @@ def run_main(argv=None):
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md (blf-report does them)")
     timing_args(ap, "async", "lockstep (default): every agent waits for its neighbours' messages of the step; async: "
                 "every agent on its own clock over links that delay and drop (the scenario's timing: section, e.g. "
-                "--set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; blf_core/timing.py lists the keys)")
+                "--set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; blf_core/scenario/timing.py lists the keys)")
     args = ap.parse_args(argv)
-    from .config import load_scenario
-    from .engine import run
+    from blf_core.scenario.config import load_scenario
+    from blf_core.engine import run
     try:
         if not args.out.strip():
             raise BlfError("--out: an empty path (give a directory)")
@@ -165,7 +165,7 @@ def run_main(argv=None):
 
 def report_or_warn(run_dir):
     """Figures and report.md for a finished run; a failure here never loses the record."""
-    from .report import make_report
+    from blf_core.tools.report import make_report
     try:
         figs = make_report(run_dir)
         print(f"report: {pathlib.Path(run_dir) / 'report.md'} ({len(figs)} figures in figures/)", file=sys.stderr)
@@ -180,8 +180,8 @@ def check_main(argv=None):
     _scenario_args(ap)
     ap.add_argument("--json", action="store_true", help="print the conditions as JSON")
     args = ap.parse_args(argv)
-    from . import checker
-    from .config import load_scenario
+    from blf_core.control import checker
+    from blf_core.scenario.config import load_scenario
     try:
         scn = load_scenario(args.scenario, args.set, args.mode)
         conds = checker.check(scn)
@@ -190,7 +190,7 @@ def check_main(argv=None):
         return EXIT_USAGE
     ok = all(c.ok for c in conds)
     if args.json:
-        from .metrics import _clean
+        from blf_core.record.metrics import _clean
         print(json.dumps(_clean([c.__dict__ | {"margin": c.margin, "ok": c.ok} for c in conds]), indent=1))
     else:
         print(f"{scn.name} [{scn.mode}], N = {scn.n}, t = 0")

@@ -49,8 +49,8 @@ import time
 
 import numpy as np
 
-from .errors import BlfError
-from .robustness import parse_int
+from blf_core.errors import BlfError
+from blf_core.studies.robustness import parse_int
 
 EXIT_USAGE = 2
 LINE_SPACING = 0.5
@@ -78,7 +78,7 @@ def random_connected_edges(n, rng, p):
 
 def _position_ratios(scn):
     """value / bound of every position condition of blf-check at t = 0 (quadratic in the errors)."""
-    from .checker import check
+    from blf_core.control.checker import check
     conds = check(scn)
     n_pos = 4 + (4 * scn.n if scn.mode == "distributed" else 0)   # checker.check lists them first
     return np.array([c.value / c.bound for c in conds[:n_pos]])
@@ -86,8 +86,8 @@ def _position_ratios(scn):
 
 def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets):
     """The scenario mapping of sample *k* (module docstring) and its descriptors."""
-    from .config import Scenario
-    from .trajectory import Trajectory
+    from blf_core.scenario.config import Scenario
+    from blf_core.model.trajectory import Trajectory
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(k)]))
     n = int(rng.integers(agents[0], agents[1] + 1))
     raw = copy.deepcopy(base_raw)
@@ -123,8 +123,8 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
     place(math.sqrt(u / worst))
     # the attitude at its desired value of t = 0 (x5d(0) depends on the attitude through the
     # thrust direction: two passes of the fixed point; what is left of e5 is checked before the run)
-    from .checker import desired_attitude
-    from .errors import RunStopped
+    from blf_core.control.checker import desired_attitude
+    from blf_core.errors import RunStopped
     for _ in range(2):
         try:
             x5d, _sat = desired_attitude(Scenario(raw, base_dir=_base_dir(base_scn), mode=base_scn.mode))
@@ -143,10 +143,10 @@ def _base_dir(scn):
 # ------------------------------------------------------------------ one sample (a Dask task)
 def run_sample(raw, base_dir, mode, desc, max_rotor):
     """Run one sample offline; its row of samples.csv (a dict of COLUMNS)."""
-    from .checker import check, first_failure
-    from .config import Scenario
-    from .engine import run
-    from .tune import score
+    from blf_core.control.checker import check, first_failure
+    from blf_core.scenario.config import Scenario
+    from blf_core.engine import run
+    from blf_core.studies.tune import score
     row = dict(desc, outcome="", completed=False, settling_s=math.nan, steady_state_m=math.nan, rmse_m=math.nan,
                min_margin_fraction=math.nan, rotor_max_N=math.nan, stop_reason="")
     scn = Scenario(raw, base_dir=base_dir, mode=mode)
@@ -293,8 +293,8 @@ def _parser():
 
 
 def _read_inputs(args):
-    from .config import Scenario, apply_overrides, read_yaml
-    from .tune import offline_scenario, rotor_limit
+    from blf_core.scenario.config import Scenario, apply_overrides, read_yaml
+    from blf_core.studies.tune import offline_scenario, rotor_limit
     scn, sets = offline_scenario(args, "blf-sweep's samples")
     if scn.timing.faults:
         raise BlfError(f"{args.scenario}: timing.faults {scn.timing.faults[0]!r}: a fault schedule names agents of "
@@ -358,7 +358,7 @@ def main(argv=None):
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     from tqdm import tqdm
-    from .cli import _sigterm_as_interrupt
+    from blf_core.tools.cli import _sigterm_as_interrupt
     rows, failed, interrupted, t0 = {}, [], False, time.perf_counter()
     bar = tqdm(total=n_samples, unit="sample", desc=f"{scn.name} sweep", file=sys.stderr, disable=args.no_progress,
                dynamic_ncols=True)

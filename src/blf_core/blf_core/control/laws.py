@@ -1,5 +1,5 @@
 """BLF control laws in numpy: what the centralized controller runs, and the numpy
-distributed agent of :mod:`blf_core.reference` (the distributed runs use the
+distributed agent of :mod:`blf_core.control.reference` (the distributed runs use the
 compiled :mod:`blf_core.kernels`, the same arithmetic; test_kernels.py).
 
 Everything here works on arrays over the agents a controller is responsible
@@ -21,10 +21,10 @@ import math
 
 import numpy as np
 
-from .dynamics import rate_drift
-from .errors import BarrierViolation, NumericalFault
-from .kernels import B2_MIN
-from .params import G
+from blf_core.model.dynamics import rate_drift
+from blf_core.errors import BarrierViolation, NumericalFault
+from blf_core.kernels import B2_MIN
+from blf_core.params import G
 
 
 class BackwardDifference:

@@ -65,8 +65,8 @@ import sys
 import tempfile
 import time
 
-from .errors import BlfError
-from .robustness import parse_int
+from blf_core.errors import BlfError
+from blf_core.studies.robustness import parse_int
 
 EXIT_USAGE = 2
 OBJECTIVES = ("settling", "effort", "peak")
@@ -106,7 +106,7 @@ def parse_range(text, names):
 
 def search_space(gains, ranges):
     """The default space for *gains* (config.Gains), with the ``--range`` entries applied."""
-    from .config import GAIN_NAMES
+    from blf_core.scenario.config import GAIN_NAMES
     space = dict(DEFAULT_SPACE)
     if gains.max_tilt > KB5_LOW:
         space["kb5"] = (KB5_LOW, float(gains.max_tilt), False)
@@ -168,7 +168,7 @@ def robust_score(scores, safety):
 def t0_violation(conds):
     """The largest (value - bound) / bound of the t = 0 conditions: < 0 when all hold; 1 when one
     could not be evaluated (e.g. the step-0 thrust is not positive)."""
-    from .checker import first_failure
+    from blf_core.control.checker import first_failure
     v = [(c.value - c.bound) / c.bound if c.bound else c.value - c.bound for c in conds]
     finite = [x for x in v if math.isfinite(x)]
     worst = max(finite) if finite else 1.0
@@ -184,8 +184,8 @@ class Objective:
         self.s = settings
 
     def __call__(self, trial):
-        from . import checker
-        from .config import load_scenario
+        from blf_core.control import checker
+        from blf_core.scenario.config import load_scenario
         s = self.s
         gains = {name: trial.suggest_float(name, lo, hi, log=log) for name, (lo, hi, log) in s["space"].items()}
         sets = list(s["sets"]) + [f"gains.{k}={v!r}" for k, v in gains.items()]
@@ -209,7 +209,7 @@ class Objective:
 
     def _run(self, scn, number, tag):
         """score() of one offline run of *scn* (its record in a scratch directory, removed)."""
-        from .engine import run
+        from blf_core.engine import run
         d = tempfile.mkdtemp(prefix=f"trial{number}{tag}-", dir=self.s["scratch"])
         try:
             m = run(scn, d, progress=False, log=lambda _line: None)
@@ -327,7 +327,7 @@ def write_best(path, settings, trial, command):
     """The scenario YAML with the trial's gains, each changed value commented (and the topology
     file made absolute, so that the file runs from anywhere)."""
     import yaml
-    from .config import apply_overrides, read_yaml
+    from blf_core.scenario.config import apply_overrides, read_yaml
     src = pathlib.Path(settings["scenario"]).resolve()
     raw = apply_overrides(read_yaml(src, "scenario"), settings["sets"])
     if isinstance(raw.get("topology"), str) and not pathlib.Path(raw["topology"]).is_absolute():
@@ -437,8 +437,8 @@ def _parser():
 def offline_scenario(args, runs):
     """(scenario, its --set list with --horizon's entry) of an offline tool's arguments; BlfError
     for a real-time scenario (*runs*: what the tool runs, for the message)."""
-    from .config import load_scenario
-    from .cli import horizon_set
+    from blf_core.scenario.config import load_scenario
+    from blf_core.tools.cli import horizon_set
     sets = list(args.set) + ([horizon_set(args.horizon)] if args.horizon is not None else [])
     scn = load_scenario(args.scenario, sets)
     if scn.timing.mode == "realtime":
@@ -451,7 +451,7 @@ def rotor_limit(text, scn):
     """The per-rotor thrust limit of ``--max-rotor-thrust`` *text*, N (None: the smallest of the
     scenario's ``params.max_rotor_thrust``, by default twice the hover thrust m g / 4); BlfError
     unless it holds the hover thrust of the heaviest agent."""
-    from .params import G
+    from blf_core.params import G
     hover = max(p.mass for p in scn.params) * G / 4
     if text is None:
         return min(p.rotor_limit for p in scn.params)
@@ -489,7 +489,7 @@ def _settings(args):
     if not robust:
         robust_seeds = 0
     else:
-        from .config import load_scenario
+        from blf_core.scenario.config import load_scenario
         try:
             rob = load_scenario(args.scenario, sets + robust + ["timing.seed=0"])
         except BlfError as exc:
@@ -561,7 +561,7 @@ def main(argv=None):
     have = len(finished(study))
     bar = tqdm(total=n_trials, initial=min(have, n_trials), unit="trial", desc=f"{scn.name} tune", file=sys.stderr,
                disable=args.no_progress, dynamic_ncols=True)
-    from .cli import _sigterm_as_interrupt
+    from blf_core.tools.cli import _sigterm_as_interrupt
     interrupted, t0 = False, time.perf_counter()
     procs = []
     try:

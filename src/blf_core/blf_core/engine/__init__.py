@@ -1,25 +1,25 @@
 """Offline engine: the lockstep loop of a whole swarm in one process (``blf-run``).
 
 The plant side runs :class:`StepSequence` (the same per-step sequence as the
-simulator node) and :class:`blf_core.protocol.PlantLockstep`; the controls come
+simulator node) and :class:`blf_core.protocol.lockstep.PlantLockstep`; the controls come
 from the centralized controller, a baseline, or the N distributed agents of a
-:class:`distributed.Swarm`. The record it writes is :mod:`blf_core.record`'s.
+:class:`distributed.Swarm`. The record it writes is :mod:`blf_core.record.store`'s.
 """
 import sys
 import time
 
 import numpy as np
 
-from . import checker
-from . import kernels as kn
-from .centralized import CentralizedController
-from .baselines import BASELINES
-from .distributed import Swarm, diag_row
-from .dynamics import Plant
-from .errors import BlfError, RunStopped
-from .protocol import PlantLockstep
-from .record import Recorder, prepare_dir
-from .stepping import StepSequence, truth_terms
+from blf_core.control import checker
+from blf_core import kernels as kn
+from blf_core.control.centralized import CentralizedController
+from blf_core.control.baselines import BASELINES
+from blf_core.control.distributed import Swarm, diag_row
+from blf_core.model.dynamics import Plant
+from blf_core.errors import BlfError, RunStopped
+from blf_core.protocol.lockstep import PlantLockstep
+from blf_core.record.store import Recorder, prepare_dir
+from blf_core.protocol.stepping import StepSequence, truth_terms
 
 
 class Controllers:
@@ -116,7 +116,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     """Run a scenario offline and write its record into *out_dir*; returns metrics.
 
     The scenario's ``timing.mode`` picks the protocol: the lockstep here, or ``async``
-    (:func:`blf_core.asynchronous.run`).
+    (:func:`blf_core.protocol.asynchronous.run`).
 
     Parameters
     ----------
@@ -131,7 +131,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         Receives the run's warnings and stop reason as lines (default: stderr).
     """
     if scn.timing.mode == "async":
-        from . import asynchronous
+        from blf_core.protocol import asynchronous
         return asynchronous.run(scn, out_dir, progress=progress, force=force, log=log)
     if scn.timing.mode == "realtime":
         raise BlfError("timing.mode: 'realtime' is the ROS swarm's mode (blf-launch --timing realtime); offline, "

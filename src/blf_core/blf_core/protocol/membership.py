@@ -56,56 +56,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from . import kernels as kn
-from .errors import ConfigError
-from .graph import CONNECTIVITY_TOL, Graph, _components
-from .timing import fault_text
+from blf_core import kernels as kn
+from blf_core.errors import ConfigError
+from blf_core.model.graph import CONNECTIVITY_TOL, Graph, _components, same_agents
 
 Q_SCALARS = (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3)
 """The scalar filter states of an agent state vector (the a_b, a_e filters)."""
 M_Q_SCALARS = (kn.M_QAB1, kn.M_QAE1, kn.M_QAB3, kn.M_QAE3)
 """The same states in a message row."""
-
-
-def check_faults(faults, graph, horizon):
-    """Validate a fault schedule (timing.parse_faults) against the topology and the horizon: known
-    agents, times inside the run, per agent alternating kill and start, and somebody at t = 0."""
-    alive = {a: True for a in graph.agent_ids}
-    first = {}
-    for e in faults:
-        kind, a, t = e
-        if kind == "graph":
-            if t >= horizon:
-                raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon "
-                                  f"{horizon:g} s")
-            continue
-        if a not in alive:
-            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is not in topology.agent_ids "
-                              f"{list(graph.agent_ids)}")
-        if t >= horizon:
-            raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon {horizon:g} s")
-        if a not in first:
-            first[a] = kind
-            alive[a] = kind == "kill"                 # an agent first started later is absent at t = 0
-        if (kind == "kill") != alive[a]:
-            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is "
-                              f"{'not running' if kind == 'kill' else 'already running'} then")
-        alive[a] = kind == "start"
-    if not initial_members(faults, graph):
-        raise ConfigError("timing.faults: no agent is running at t = 0 (each one's first event is a start)")
-
-
-def initial_members(faults, graph):
-    """The agents running at t = 0: all, except those whose first scheduled event is a start."""
-    first = {}
-    for kind, a, _ in faults:
-        if kind != "graph":
-            first.setdefault(a, kind)
-    return [a for a in graph.agent_ids if first.get(a) != "start" or _start_at_zero(faults, a)]
-
-
-def _start_at_zero(faults, a):
-    return any(k == "start" and b == a and t == 0.0 for k, b, t in faults)
 
 
 def judge_change(new, members, dt, errors=None, gains=None):
@@ -150,7 +108,7 @@ def topology_payload(graph, version, at_ns, source=""):
 def topology_of_payload(d, topology):
     """(Graph, version, at_ns) of a :func:`topology_payload`, checked against the run's *topology*
     (same agents and names); raises ConfigError naming what is wrong."""
-    from .graph import from_dict
+    from blf_core.model.graph import from_dict
     try:
         g = from_dict(d["topology"], connected=False)
         version, at_ns = int(d["version"]), int(d["at_ns"])
@@ -181,15 +139,6 @@ def sub_laplacian(topology, members):
     idx = [topology.index(a) for a in members]
     sub = topology.adjacency[np.ix_(idx, idx)]
     return np.diag(sub.sum(axis=1)) - sub
-
-
-def same_agents(g, topology, where):
-    """Refuse graph *g* unless it has the agents and names of *topology* (a change may add,
-    remove or reweight edges only); ConfigError starting with *where*."""
-    if g.agent_ids != topology.agent_ids or g.names != topology.names:
-        raise ConfigError(f"{where}: agents {list(g.agent_ids)} (names {list(g.names)}) are not the run's "
-                          f"{list(topology.agent_ids)} ({list(topology.names)}): a topology change may add, "
-                          "remove or reweight edges only")
 
 
 def component_graph(topology, members):

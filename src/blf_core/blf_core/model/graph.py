@@ -21,7 +21,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from .errors import GraphError, short_repr
+from blf_core.errors import ConfigError, GraphError, short_repr
 
 CONNECTIVITY_TOL = 1e-9
 
@@ -170,7 +170,7 @@ def _as_names(value, ids):
 def from_adjacency(adjacency, agent_ids=None, names=None, connected=True):
     """Validate an adjacency matrix and build a :class:`Graph` (*names*: see ``topology.names``;
     *connected* False: a disconnected graph is accepted, for a change that is judged later,
-    blf_core.membership.judge_change).
+    blf_core.protocol.membership.judge_change).
 
     Raises
     ------
@@ -300,3 +300,12 @@ def path(n):
     for i in range(n - 1):
         a[i, i + 1] = a[i + 1, i] = 1.0
     return from_adjacency(a)
+
+
+def same_agents(g, topology, where):
+    """Refuse graph *g* unless it has the agents and names of *topology* (a change may add,
+    remove or reweight edges only); ConfigError starting with *where*."""
+    if g.agent_ids != topology.agent_ids or g.names != topology.names:
+        raise ConfigError(f"{where}: agents {list(g.agent_ids)} (names {list(g.names)}) are not the run's "
+                          f"{list(topology.agent_ids)} ({list(topology.names)}): a topology change may add, "
+                          "remove or reweight edges only")

@@ -9,8 +9,8 @@
       phase: random          # random: each agent's first tick uniform in [0, period); zero: all at t = 0
       jitter: 0.0            # s, scale of each tick's lateness (half-normal: |N(0, jitter)|, at most period / 2)
       skew_ppm: 0.0          # each agent's clock rate off by a uniform draw in [-skew_ppm, skew_ppm] ppm
-      delay: fixed:0         # one-way delay of every consensus link (blf_core.links.Delay)
-      loss: none             # loss of every consensus link (blf_core.links.Loss)
+      delay: fixed:0         # one-way delay of every consensus link (blf_core.model.links.Delay)
+      loss: none             # loss of every consensus link (blf_core.model.links.Loss)
       state_delay: fixed:0   # simulator -> agent state link, offline only (in ROS it is what it is)
       control_delay: fixed:0 # agent -> simulator control link, offline only
       stale_after: 0.1       # s: a neighbour message older than this counts as stale
@@ -27,18 +27,18 @@
 In the lockstep (the default) only ``mode`` is read: every other key is accepted
 and recorded, and changes nothing. A ``graph`` entry's FILE is a topology file as
 ``topology:`` takes (relative to the scenario's directory); the change is judged when
-it is asked for (blf_core.membership.judge_change). ``dt`` stays the record's step (rows at
+it is asked for (blf_core.protocol.membership.judge_change). ``dt`` stays the record's step (rows at
 t = k dt, the simulator's state rate) and the nominal control period when
 ``control_rate`` is not given. The semantics of the two asynchronous modes:
-:mod:`blf_core.asynchronous`; of ``leave_after``, ``remedy``, ``faults`` and ``switch_after``:
-:mod:`blf_core.membership`.
+:mod:`blf_core.protocol.asynchronous`; of ``leave_after``, ``remedy``, ``faults`` and ``switch_after``:
+:mod:`blf_core.protocol.membership`.
 """
 import math
 import re
 from dataclasses import asdict, dataclass
 
-from .errors import ConfigError, short_repr
-from .links import Delay, Loss
+from blf_core.errors import ConfigError, short_repr
+from blf_core.model.links import Delay, Loss
 
 NS = 1_000_000_000
 """Nanoseconds per second: every asynchronous time is an integer number of ns."""
@@ -214,3 +214,44 @@ def fault_text(e):
 def periods_ns(t, dt):
     """(record step, physics step, control period) of Timing *t* in integer ns."""
     return to_ns(dt, "dt"), to_ns(t.physics_step, "timing.physics_step"), int(round(NS / t.control_rate))
+
+
+def check_faults(faults, graph, horizon):
+    """Validate a fault schedule (timing.parse_faults) against the topology and the horizon: known
+    agents, times inside the run, per agent alternating kill and start, and somebody at t = 0."""
+    alive = {a: True for a in graph.agent_ids}
+    first = {}
+    for e in faults:
+        kind, a, t = e
+        if kind == "graph":
+            if t >= horizon:
+                raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon "
+                                  f"{horizon:g} s")
+            continue
+        if a not in alive:
+            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is not in topology.agent_ids "
+                              f"{list(graph.agent_ids)}")
+        if t >= horizon:
+            raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon {horizon:g} s")
+        if a not in first:
+            first[a] = kind
+            alive[a] = kind == "kill"                 # an agent first started later is absent at t = 0
+        if (kind == "kill") != alive[a]:
+            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is "
+                              f"{'not running' if kind == 'kill' else 'already running'} then")
+        alive[a] = kind == "start"
+    if not initial_members(faults, graph):
+        raise ConfigError("timing.faults: no agent is running at t = 0 (each one's first event is a start)")
+
+
+def initial_members(faults, graph):
+    """The agents running at t = 0: all, except those whose first scheduled event is a start."""
+    first = {}
+    for kind, a, _ in faults:
+        if kind != "graph":
+            first.setdefault(a, kind)
+    return [a for a in graph.agent_ids if first.get(a) != "start" or _start_at_zero(faults, a)]
+
+
+def _start_at_zero(faults, a):
+    return any(k == "start" and b == a and t == 0.0 for k, b, t in faults)

@@ -40,8 +40,8 @@ BacksteppingController
 """
 import numpy as np
 
-from .dynamics import ParamArrays, relative_rotor_speed
-from .laws import AttitudeController, desired_angles, thrust, virtual_input
+from blf_core.model.dynamics import ParamArrays, relative_rotor_speed
+from blf_core.control.laws import AttitudeController, desired_angles, thrust, virtual_input
 
 
 def sig(x, a):

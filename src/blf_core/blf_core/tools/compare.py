@@ -4,7 +4,7 @@ Runs, from the same initial conditions and over the same horizon:
 
 - centralized BLF  (config/s1_centralized.yaml)
 - distributed BLF  (config/s1_distributed.yaml, the paper's distributed gains)
-- finite-time leader-follower (blf_core/baselines.py, agent 1 leader; attitude gains of s1_centralized)
+- finite-time leader-follower (blf_core/control/baselines.py, agent 1 leader; attitude gains of s1_centralized)
 - backstepping without barriers (the same structure and gains as s1_centralized)
 
 and writes OUT/<method>/ (run records with figures), OUT/comparison.md,
@@ -17,7 +17,7 @@ import sys
 
 import numpy as np
 
-from .errors import BlfError
+from blf_core.errors import BlfError
 
 METHODS = [("centralized BLF", "s1_centralized.yaml", "centralized"),
            ("distributed BLF", "s1_distributed.yaml", "distributed"),
@@ -76,10 +76,10 @@ def main(argv=None):
                     help="where the s1_*.yaml live (default: the repo's config/, from BLF_SWARM_ROOT, "
                          "else ./config)")
     args = ap.parse_args(argv)
-    from .config import load_scenario
-    from .engine import run
-    from .record import Record
-    from .report import make_report
+    from blf_core.scenario.config import load_scenario
+    from blf_core.engine import run
+    from blf_core.record.store import Record
+    from blf_core.tools.report import make_report
     if args.config_dir:
         cdir = pathlib.Path(args.config_dir)
     else:   # the repository's config/ (scripts/env.sh sets BLF_SWARM_ROOT), else ./config
@@ -121,7 +121,7 @@ def main(argv=None):
 
 
 def _figure(recs, path):
-    from .report import _plt
+    from blf_core.tools.report import _plt
     plt = _plt()
     fig, axs = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     for name, r in recs.items():

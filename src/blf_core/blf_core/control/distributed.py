@@ -31,16 +31,16 @@ Two classes carry this: :class:`Agent` runs the arithmetic in the compiled
 kernels of :mod:`blf_core.kernels` (what the ROS agent node and the offline
 engine use); :class:`Swarm` steps N Agents in one kernel call for the offline
 engine. Their numpy form, written as the paper prints it, is
-:class:`blf_core.reference.ReferenceAgent`; test_kernels.py holds the three to
+:class:`blf_core.control.reference.ReferenceAgent`; test_kernels.py holds the three to
 each other.
 """
 import numpy as np
 
-from . import kernels as kn
-from .dynamics import ParamArrays
-from .errors import RunStopped
-from .kernels.layout import ConsensusMsg, diag_dict, diag_row, message_from_row, message_row  # noqa: F401 (re-exported)
-from .laws import b2_singular, require_positive, thrust_not_positive
+from blf_core import kernels as kn
+from blf_core.model.dynamics import ParamArrays
+from blf_core.errors import RunStopped
+from blf_core.kernels.layout import ConsensusMsg, diag_dict, diag_row, message_from_row, message_row  # noqa: F401 (re-exported)
+from blf_core.control.laws import b2_singular, require_positive, thrust_not_positive
 
 
 class _AgentBase:
@@ -117,7 +117,7 @@ def raise_fault(code, value, step, t, who):
 
 class Agent(_AgentBase):
     """Distributed controller of one quadcopter: the ROS agent node's and the offline
-    engine's. The arithmetic is :class:`blf_core.reference.ReferenceAgent`'s (numbered equations there),
+    engine's. The arithmetic is :class:`blf_core.control.reference.ReferenceAgent`'s (numbered equations there),
     run by the compiled kernels of :mod:`blf_core.kernels` on a flat state vector.
 
     Parameters as :class:`_AgentBase`; *state*, if given, is the (kernels.state_len(N),)

@@ -30,9 +30,9 @@ import sys
 
 import numpy as np
 
-from .errors import BlfError
-from .metrics import flown, rotor_limits
-from .record import Record, rebuild_metrics
+from blf_core.errors import BlfError
+from blf_core.record.metrics import flown, rotor_limits
+from blf_core.record.store import Record, rebuild_metrics
 
 FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "rotor_thrusts",
            "distances", "barrier_margins", "consensus_estimates"]

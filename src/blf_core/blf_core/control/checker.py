@@ -19,9 +19,9 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from .centralized import CentralizedController, position_terms
-from .distributed import Agent
-from .errors import RunStopped
+from blf_core.control.centralized import CentralizedController, position_terms
+from blf_core.control.distributed import Agent
+from blf_core.errors import RunStopped
 
 
 @dataclass

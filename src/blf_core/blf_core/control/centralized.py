@@ -13,8 +13,10 @@ and the same with E3, L kron I2 for A4 (31) and U_v (30).
 """
 import numpy as np
 
-from .dynamics import ParamArrays, relative_rotor_speed
-from .laws import AttitudeController, desired_angles, margins, require_positive, stabilizer, thrust, virtual_input
+from blf_core.model.dynamics import ParamArrays, relative_rotor_speed
+from blf_core.control.laws import (
+    AttitudeController, desired_angles, margins, require_positive, stabilizer, thrust, virtual_input,
+)
 
 
 def position_terms(graph, gains, e1, e3):

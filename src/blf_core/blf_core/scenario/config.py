@@ -21,7 +21,7 @@ A scenario is one YAML file (see ``config/*.yaml``)::
                                    # (max_rotor_thrust: N per rotor, null = twice hover)
     metrics: {settling_tolerance: 0.05, steady_window: 5.0}
     consensus: {row_inputs: paper} # optional: or sum_preserving (docs/DERIVATIONS.md, "A bias of Table 1")
-    timing: {mode: lockstep}       # optional: agents on their own clocks (blf_core.timing)
+    timing: {mode: lockstep}       # optional: agents on their own clocks (blf_core.scenario.timing)
 
 Every key is checked: unknown keys (typos), wrong types, non-finite numbers
 and out-of-range values raise :class:`ConfigError` naming the key and the value.
@@ -35,11 +35,11 @@ from dataclasses import asdict, dataclass, replace
 import numpy as np
 import yaml
 
-from . import graph as graph_mod
-from . import timing as timing_mod
-from . import trajectory as traj_mod
-from .errors import ConfigError, short_repr
-from .params import QuadParams
+from blf_core.model import graph as graph_mod
+from blf_core.scenario import timing as timing_mod
+from blf_core.model import trajectory as traj_mod
+from blf_core.errors import ConfigError, short_repr
+from blf_core.params import QuadParams
 
 TOP_KEYS = {"name", "description", "mode", "dt", "horizon", "topology", "trajectory", "initial",
             "gains", "params", "metrics", "timing", "consensus"}
@@ -327,8 +327,7 @@ class Scenario:
             raise ConfigError(f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
                               f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)")
         if self.timing.faults:
-            from .membership import check_faults
-            check_faults(self.timing.faults, self.graph, self.horizon)
+            timing_mod.check_faults(self.timing.faults, self.graph, self.horizon)
         # the topologies a "graph FILE@T" entry asks for: read and checked now, judged when asked for
         self.topology_changes = {f: self.change_topology(f, base_dir) for kind, f, _ in self.timing.faults
                                  if kind == "graph"}
@@ -345,8 +344,7 @@ class Scenario:
             g, _ = load_topology(spec, base_dir, connected=False)
         except ConfigError as exc:
             raise ConfigError(f"{where} {spec}: {exc}") from None
-        from .membership import same_agents
-        same_agents(g, self.graph, f"{where} {spec}")
+        graph_mod.same_agents(g, self.graph, f"{where} {spec}")
         return g
 
     @staticmethod
@@ -423,7 +421,7 @@ class Scenario:
         """``consensus: {row_inputs: paper | sum_preserving}``: how the per-row filters of Table 1
         steps 3, 5 take a neighbour's input (kernels.ROW_INPUTS); the other modes have no such
         filters and ignore it."""
-        from .kernels.layout import ROW_INPUTS
+        from blf_core.kernels.layout import ROW_INPUTS
         if d is None:
             return ROW_INPUTS[0]
         check_mapping(d, "consensus", ["row_inputs"])

@@ -1,7 +1,7 @@
 """``blf-robustness SCENARIO --out DIR``: the controller's robustness map under communication faults.
 
 Runs a distributed scenario on the offline asynchronous engine
-(:func:`blf_core.asynchronous.run`) over a grid of consensus-link faults: one-way
+(:func:`blf_core.protocol.asynchronous.run`) over a grid of consensus-link faults: one-way
 delay of every consensus link (``timing.delay=fixed:D``, ms on the command line)
 x Bernoulli loss (``timing.loss=bernoulli:P``, % on the command line) x seeds
 (``timing.seed`` 0..S-1: clock phases and losses). The ``--set`` overrides apply
@@ -57,7 +57,7 @@ import sys
 import tempfile
 import time
 
-from .errors import BlfError
+from blf_core.errors import BlfError
 
 EXIT_OK, EXIT_INTERRUPTED, EXIT_USAGE = 0, 1, 2
 DEFAULT_DELAYS_MS = "0,10,20,50,100,200"
@@ -69,7 +69,7 @@ ESTIMATES = ("ab1_est", "ae1_est", "ab3_est", "ae3_est")
 _CROSSING = re.compile(r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
                        r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)")
 INTERRUPTED = "interrupted"
-"""How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.asynchronous.run)."""
+"""How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.protocol.asynchronous.run)."""
 
 RUN_COLS = (["name", "delay_ms", "loss_pct", "seed", "completed", "stop", "barrier", "barrier_kind", "barrier_who",
              "crossed_t_s", "crossed_value", "t_final_s", "rmse_m", "settling_s", "steady_state_m"]
@@ -193,8 +193,8 @@ def run_one(job):
         ``scenario`` (path), ``sets`` (list of str), ``delay_ms``, ``loss_pct``, ``seed``,
         ``force`` (bool), ``dir`` (the run record's directory), ``keep`` (keep the record).
     """
-    from .asynchronous import run
-    from .config import load_scenario
+    from blf_core.protocol.asynchronous import run
+    from blf_core.scenario.config import load_scenario
     scn = load_scenario(job["scenario"], list(job["sets"]) + grid_sets(job["delay_ms"], job["loss_pct"], job["seed"]))
     d = pathlib.Path(job["dir"])
     try:
@@ -345,7 +345,7 @@ def markdown(table, largest, settings, interrupted):
     lines = [f"# Robustness of {settings['scenario_name']} under consensus delay and loss", "",
              f"Scenario `{settings['scenario']}`, overrides `{' '.join(settings['sets']) or 'none'}`, "
              f"{settings['seeds']} seed(s) per grid point, offline asynchronous engine "
-             f"(`blf_core.asynchronous`). Held: runs that reached the horizon with every barrier "
+             f"(`blf_core.protocol.asynchronous`). Held: runs that reached the horizon with every barrier "
              "positive. RMSE and settling time over the completed runs; minimum margins over every run "
              "(a crossed margin counts with its value at the crossing)."]
     if interrupted:
@@ -394,7 +394,7 @@ def heatmaps(table, delays, losses, fig_dir, title):
     completed run did not settle; ``no runs``: interrupted before any run of the point).
     """
     import numpy as np
-    from .report import _plt
+    from blf_core.tools.report import _plt
     plt = _plt()
     fig_dir.mkdir(parents=True, exist_ok=True)
     at = {(r["delay_ms"], r["loss_pct"]): r for r in table}
@@ -507,7 +507,7 @@ def _check_out(text):
             raise BlfError(f"--out {out}: exists and is not a directory")
         if any(out.iterdir()):
             raise BlfError(f"--out {out}: exists and is not empty (give a new or empty directory)")
-    from .record import prepare_dir
+    from blf_core.record.store import prepare_dir
     return prepare_dir(out)
 
 
@@ -522,9 +522,9 @@ def main(argv=None):
     """``blf-robustness``: parse, validate, run the grid, write the outputs; returns the exit code."""
     args = _parser().parse_args(argv)
     prog = "blf-robustness"
-    from . import checker
-    from .cli import _sigterm_as_interrupt
-    from .config import load_scenario
+    from blf_core.control import checker
+    from blf_core.tools.cli import _sigterm_as_interrupt
+    from blf_core.scenario.config import load_scenario
     try:
         delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
         losses = parse_values(args.losses, "--losses", 0.0, 100.0, "%")
@@ -532,7 +532,7 @@ def main(argv=None):
         workers = parse_int(args.workers, "--workers", 1) if args.workers is not None else (os.cpu_count() or 1)
         sets = list(args.set)
         if args.horizon is not None:
-            from .cli import horizon_set
+            from blf_core.tools.cli import horizon_set
             sets.append(horizon_set(args.horizon))
         overridden = sorted({s.split("=", 1)[0].strip() for s in sets}
                             & {"timing.mode", "timing.delay", "timing.loss", "timing.seed"})

@@ -9,9 +9,9 @@ reason in both.
 """
 import numpy as np
 
-from . import kernels as kn
-from .dynamics import check_state
-from .laws import require_positive
+from blf_core import kernels as kn
+from blf_core.model.dynamics import check_state
+from blf_core.control.laws import require_positive
 
 
 def truth_terms(scn, step, x, pd=None, vd=None, gains=None):
@@ -34,7 +34,7 @@ def truth_terms(scn, step, x, pd=None, vd=None, gains=None):
 
 
 def component_arrays(scn, views):
-    """What truth_of_views needs of each component of the swarm (blf_core.membership.View),
+    """What truth_of_views needs of each component of the swarm (blf_core.protocol.membership.View),
     computed once per change of the members: the agents' indices, the component's Laplacian
     and its eigen-decomposition."""
     G = scn.graph
@@ -102,7 +102,7 @@ class StepSequence:
 
     @property
     def views(self):
-        """The swarm's components (blf_core.membership.View) when agents leave or join, else None
+        """The swarm's components (blf_core.protocol.membership.View) when agents leave or join, else None
         (the whole graph); setting them prepares their arrays once (component_arrays)."""
         return self._views if self._comps is not None else None
 

@@ -27,7 +27,7 @@ import math
 
 import numpy as np
 
-from .errors import ConfigError, short_repr
+from blf_core.errors import ConfigError, short_repr
 
 
 def _numbers(spec, text, count, what):

@@ -18,7 +18,7 @@ import math
 
 import numpy as np
 
-from .errors import ConfigError
+from blf_core.errors import ConfigError
 
 AXES = ("x", "y", "z")
 AXIS_KEYS = {"offset", "rate", "sines"}

@@ -29,11 +29,11 @@ order |rdot| / lambda_2(L). The Euler step is stable for dt lambda_max(L) < 2.
 """
 import numpy as np
 
-from .distributed import _AgentBase
-from .dynamics import rate_drift, relative_rotor_speed, saturate_rotors
-from .kernels.layout import ConsensusMsg
-from .laws import AttitudeController, desired_angles, require_positive, thrust, virtual_input
-from .params import G
+from blf_core.control.distributed import _AgentBase
+from blf_core.model.dynamics import rate_drift, relative_rotor_speed, saturate_rotors
+from blf_core.kernels.layout import ConsensusMsg
+from blf_core.control.laws import AttitudeController, desired_angles, require_positive, thrust, virtual_input
+from blf_core.params import G
 
 
 # ---------------------------------------------------------------- consensus filters, eqs. (1)-(2)
@@ -119,7 +119,7 @@ def derivative(x, u, omega_r, pa):
 
 def plant_step(x, u, dt, pa):
     """One RK4 step of dt seconds of the (N, 12) states x under the held (N, 4) inputs u,
-    in numpy with :func:`derivative` (:meth:`blf_core.dynamics.Plant.step`'s reference).
+    in numpy with :func:`derivative` (:meth:`blf_core.model.dynamics.Plant.step`'s reference).
     pa: dynamics.ParamArrays. Returns the new (N, 12) state. The rotors are clipped first
     (dynamics.saturate_rotors)."""
     u, _ = saturate_rotors(u, pa)
@@ -152,7 +152,7 @@ def euler_rate_matrix(phi, theta):
 # ---------------------------------------------------------------- distributed agent, Table 1, Sections IV-V
 class ReferenceAgent(_AgentBase):
     """The distributed controller of one quadcopter in numpy, written as the paper prints
-    it (equation numbers below): the readable reference :class:`blf_core.distributed.Agent`
+    it (equation numbers below): the readable reference :class:`blf_core.control.distributed.Agent`
     and the kernels of :mod:`blf_core.kernels.agent` are tested against (test_kernels.py).
     Same interface as Agent; slower (many small numpy calls a step).
     """
