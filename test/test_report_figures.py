@@ -45,7 +45,7 @@ def figure():
 
     yield make
     for fig in made:
-        report._plt().close(fig)
+        report.pyplot().close(fig)
 
 
 def lines(ax, gid=None, prefix=None):

@@ -425,10 +425,10 @@ def main(argv=None):
         return EXIT_FAILED
     if m.get("record_error"):
         args.no_report = True                      # no space for figures either; the record is what counts
-    from blf_core.tools.cli import _summary, report_or_warn
+    from blf_core.tools.cli import summary_text, report_or_warn
     if not args.no_report:
         report_or_warn(run_dir)
-    print(_summary(m, run_dir))
+    print(summary_text(m, run_dir))
     if bag is not None and (run_dir / "run.mcap").exists():
         for line in mcap_lines(m.get("mcap"), run_dir / "run.mcap", bag):
             print(line)

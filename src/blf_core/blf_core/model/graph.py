@@ -213,13 +213,13 @@ def from_adjacency(adjacency, agent_ids=None, names=None, connected=True):
     w, v = np.linalg.eigh(lap)
     w[0] = 0.0 if abs(w[0]) < 1e-12 else w[0]
     if connected and w[1] <= CONNECTIVITY_TOL:
-        comps = _components(a)
+        comps = adjacency_components(a)
         raise GraphError(f"topology: not connected (algebraic connectivity {w[1]:.3g}); components: "
                          + ", ".join(str([agent_ids[k] for k in c]) for c in comps))
     return Graph(agent_ids, a, lap, w, v, None if names is None else _as_names(names, agent_ids))
 
 
-def _components(a):
+def adjacency_components(a):
     n = a.shape[0]
     seen, comps = set(), []
     for s in range(n):

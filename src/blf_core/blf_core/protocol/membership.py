@@ -58,7 +58,7 @@ import numpy as np
 
 from blf_core import kernels as kn
 from blf_core.errors import ConfigError
-from blf_core.model.graph import CONNECTIVITY_TOL, Graph, _components, same_agents
+from blf_core.model.graph import CONNECTIVITY_TOL, Graph, adjacency_components, same_agents
 
 Q_SCALARS = (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3)
 """The scalar filter states of an agent state vector (the a_b, a_e filters)."""
@@ -80,7 +80,7 @@ def judge_change(new, members, dt, errors=None, gains=None):
     graph). lambda_2 is that of the whole new graph."""
     lam_all = new.algebraic_connectivity
     if lam_all <= CONNECTIVITY_TOL:
-        comps = ", ".join(str([new.agent_ids[k] for k in c]) for c in _components(new.adjacency))
+        comps = ", ".join(str([new.agent_ids[k] for k in c]) for c in adjacency_components(new.adjacency))
         return 0.0, f"the new graph is not connected (lambda_2 = {lam_all:.3g}); components: {comps}"
     lam, comps = connected(new, members)
     if len(comps) > 1:
@@ -158,7 +158,7 @@ def components(topology, members):
     ids = [a for a in topology.agent_ids if a in set(members)]
     idx = [topology.index(a) for a in ids]
     sub = topology.adjacency[np.ix_(idx, idx)]
-    return [[ids[k] for k in c] for c in _components(sub)] if ids else []
+    return [[ids[k] for k in c] for c in adjacency_components(sub)] if ids else []
 
 
 def connected(topology, members):

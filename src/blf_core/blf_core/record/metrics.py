@@ -71,15 +71,15 @@ def min_pair_distance(pos):
     return best, pair
 
 
-def _clean(v):
+def json_clean(v):
     if isinstance(v, (np.floating, float)):
         return None if not np.isfinite(v) else float(v)
     if isinstance(v, np.ndarray):
-        return [_clean(x) for x in v.tolist()]
+        return [json_clean(x) for x in v.tolist()]
     if isinstance(v, list):
-        return [_clean(x) for x in v]
+        return [json_clean(x) for x in v]
     if isinstance(v, dict):
-        return {k: _clean(x) for k, x in v.items()}
+        return {k: json_clean(x) for k, x in v.items()}
     return v
 
 
@@ -127,7 +127,7 @@ def summarize_table(cols, data, agent_ids, mode, tol, window, completed=True):
     if f"rotors_clipped_{agent_ids[0]}" in idx:          # records from before the rotor limits lack them
         out["rotors"] = rotor_summary(t, per_agent("rotors_clipped"), per_agent("rotor_max"),
                                       per_agent("rotor_min"), agent_ids, completed)
-    return _clean(out)
+    return json_clean(out)
 
 
 def flown(rows, completed):
@@ -176,8 +176,8 @@ def summarize(t, pos, pos_d, margins, tol, window, agent_ids):
     r = rmse(err)
     ss = steady_state_error(t, err, window)
     st = settling_time(t, err, tol)
-    per = lambda v: {str(a): _clean(float(x)) for a, x in zip(agent_ids, v)}  # noqa: E731
-    return _clean({
+    per = lambda v: {str(a): json_clean(float(x)) for a, x in zip(agent_ids, v)}  # noqa: E731
+    return json_clean({
         "rmse_position_m": {"mean": float(np.mean(r)), "per_agent": per(r)},
         "steady_state_error_m": {"mean": float(np.mean(ss)), "per_agent": per(ss), "window_s": window},
         "settling_time_s": {"max": float(np.max(st)) if np.all(np.isfinite(st)) else None,

@@ -41,7 +41,7 @@ import yaml
 
 from blf_core import kernels as kn
 from blf_core.errors import BlfError, RunStopped
-from blf_core.record.metrics import _clean, summarize_table
+from blf_core.record.metrics import json_clean, summarize_table
 
 FLUSH_INTERVAL = 1.0
 """s of wall time between two flushes of the recorded rows to disk (at most)."""
@@ -101,7 +101,7 @@ DIAG_SRC = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_SAT, k
 """Where each of DIAG_COLS comes from in a diagnostics row (kernels.D_*)."""
 
 
-def _atomic_write(path, text):
+def atomic_write(path, text):
     tmp = path.with_name(f".{path.name}.tmp")
     try:
         tmp.write_text(text)
@@ -185,16 +185,16 @@ class Recorder:
         try:
             out.mkdir(parents=True, exist_ok=True)
             path = out / "config.yaml"
-            _atomic_write(path, yaml.safe_dump(scn.resolved(), sort_keys=False))
+            atomic_write(path, yaml.safe_dump(scn.resolved(), sort_keys=False))
             cols = {c: {"unit": self.units[c], "description": DESCRIPTIONS.get(c.rsplit("_", 1)[0] if c not in
                                                                                 DESCRIPTIONS else c, "")}
                     for c in self.cols}
             path = out / "columns.json"
-            _atomic_write(path, json.dumps(cols, indent=1))
+            atomic_write(path, json.dumps(cols, indent=1))
             path = out / "metrics.json"
-            first = json.dumps(self._head(False, IN_PROGRESS.format(pid=os.getpid())) | _clean(self.head) |
+            first = json.dumps(self._head(False, IN_PROGRESS.format(pid=os.getpid())) | json_clean(self.head) |
                                {"in_progress": True, "writer_pid": os.getpid()}, indent=2)
-            _atomic_write(path, first + " " * max(METRICS_RESERVE - len(first) - 1, 0) + "\n")
+            atomic_write(path, first + " " * max(METRICS_RESERVE - len(first) - 1, 0) + "\n")
             path = out / "timeseries.csv"
             self.csv = open(path, "wb", buffering=0)
             self._write_all((",".join(self.cols) + "\n").encode())
@@ -293,7 +293,7 @@ class Recorder:
         m = summarize_table(self.cols, self.data(), self.ids, scn.mode, scn.metrics["settling_tolerance"],
                             scn.metrics["steady_window"], completed)
         if "rotors" in m:
-            m["rotors"]["limit_N"] = {str(a): _clean(p.rotor_limit) for a, p in zip(self.ids, scn.params)}
+            m["rotors"]["limit_N"] = {str(a): json_clean(p.rotor_limit) for a, p in zip(self.ids, scn.params)}
         return m
 
     def _head(self, completed, stop_reason):
@@ -322,8 +322,8 @@ class Recorder:
                 f"{stop_reason}; {self.error}"
         m = self._head(completed, stop_reason)
         m.update(self.metrics(completed))
-        m.update(_clean(self.head))
-        m.update(_clean(extra or {}))            # plain JSON: no numpy scalars, NaN or inf
+        m.update(json_clean(self.head))
+        m.update(json_clean(extra or {}))            # plain JSON: no numpy scalars, NaN or inf
         if self.error is not None:
             m["record_error"] = self.error
         write_metrics(self.out, m)
@@ -334,7 +334,7 @@ def write_metrics(out_dir, m):
     path = pathlib.Path(out_dir) / "metrics.json"
     text = json.dumps(m, indent=2)
     try:
-        _atomic_write(path, text)
+        atomic_write(path, text)
         return
     except OSError as exc:
         first_error = exc
@@ -455,7 +455,7 @@ def rebuild_metrics(run_dir, reason=None):
     rebuilt = rec._head(False, reason or f"the writer of this record (pid {m.get('writer_pid')}) stopped at "
                         f"step {max(rec.rows - 1, 0)} before the run ended (killed, or the machine went down)")
     rebuilt.update(rec.metrics(completed=False))
-    rebuilt["barrier_check_t0"] = _clean(checker.as_records(checker.check(scn)))
+    rebuilt["barrier_check_t0"] = json_clean(checker.as_records(checker.check(scn)))
     rebuilt["rebuilt"] = "metrics recomputed from the whole rows on disk after the writer stopped"
     rebuilt.update({k: v for k, v in m.items() if k not in rebuilt and k not in ("in_progress", "writer_pid")})
     write_metrics(r.dir, rebuilt)

@@ -1,7 +1,7 @@
 """``blf-robustness SCENARIO --out DIR``: the controller's robustness map under communication faults.
 
 Runs a distributed scenario on the offline asynchronous engine
-(:func:`blf_core.protocol.asynchronous.run`) over a grid of consensus-link faults: one-way
+(:func:`blf_core.engine.asynchronous.run`) over a grid of consensus-link faults: one-way
 delay of every consensus link (``timing.delay=fixed:D``, ms on the command line)
 x Bernoulli loss (``timing.loss=bernoulli:P``, % on the command line) x seeds
 (``timing.seed`` 0..S-1: clock phases and losses). The ``--set`` overrides apply
@@ -69,7 +69,7 @@ ESTIMATES = ("ab1_est", "ae1_est", "ab3_est", "ae3_est")
 _CROSSING = re.compile(r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
                        r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)")
 INTERRUPTED = "interrupted"
-"""How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.protocol.asynchronous.run)."""
+"""How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.engine.asynchronous.run)."""
 
 RUN_COLS = (["name", "delay_ms", "loss_pct", "seed", "completed", "stop", "barrier", "barrier_kind", "barrier_who",
              "crossed_t_s", "crossed_value", "t_final_s", "rmse_m", "settling_s", "steady_state_m"]
@@ -394,8 +394,8 @@ def heatmaps(table, delays, losses, fig_dir, title):
     completed run did not settle; ``no runs``: interrupted before any run of the point).
     """
     import numpy as np
-    from blf_core.tools.report import _plt
-    plt = _plt()
+    from blf_core.tools.report import pyplot
+    plt = pyplot()
     fig_dir.mkdir(parents=True, exist_ok=True)
     at = {(r["delay_ms"], r["loss_pct"]): r for r in table}
     paths = []
@@ -523,7 +523,7 @@ def main(argv=None):
     args = _parser().parse_args(argv)
     prog = "blf-robustness"
     from blf_core.control import checker
-    from blf_core.tools.cli import _sigterm_as_interrupt
+    from blf_core.tools.cli import sigterm_as_interrupt
     from blf_core.scenario.config import load_scenario
     try:
         delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
@@ -572,7 +572,7 @@ def main(argv=None):
                disable=args.no_progress, dynamic_ncols=True)
     rows, interrupted, t0 = [], False, time.perf_counter()
     try:
-        with _sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             try:
                 if workers == 1:
                     for job in jobs:

@@ -358,13 +358,13 @@ def main(argv=None):
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     from tqdm import tqdm
-    from blf_core.tools.cli import _sigterm_as_interrupt
+    from blf_core.tools.cli import sigterm_as_interrupt
     rows, failed, interrupted, t0 = {}, [], False, time.perf_counter()
     bar = tqdm(total=n_samples, unit="sample", desc=f"{scn.name} sweep", file=sys.stderr, disable=args.no_progress,
                dynamic_ncols=True)
     client = cluster = None
     try:
-        with _sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             try:
                 client, cluster = _client(args.scheduler, workers)
             except (OSError, TimeoutError) as exc:

@@ -561,11 +561,11 @@ def main(argv=None):
     have = len(finished(study))
     bar = tqdm(total=n_trials, initial=min(have, n_trials), unit="trial", desc=f"{scn.name} tune", file=sys.stderr,
                disable=args.no_progress, dynamic_ncols=True)
-    from blf_core.tools.cli import _sigterm_as_interrupt
+    from blf_core.tools.cli import sigterm_as_interrupt
     interrupted, t0 = False, time.perf_counter()
     procs = []
     try:
-        with _sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             ctx = mp.get_context("spawn")
             todo = max(0, n_trials - have)
             shares = [todo // workers + (1 if k < todo % workers else 0) for k in range(workers)]

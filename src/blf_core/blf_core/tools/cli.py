@@ -26,7 +26,7 @@ def _scenario_args(ap):
                     help="override a config entry, e.g. --set gains.kb1=2.0 --set horizon=10 (repeatable)")
 
 
-def _summary(m, out):
+def summary_text(m, out):
     r = m.get("rmse_position_m") or {}
     s = m.get("settling_time_s") or {}
     ss = m.get("steady_state_error_m") or {}
@@ -120,7 +120,7 @@ def horizon_set(text):
 
 
 @contextlib.contextmanager
-def _sigterm_as_interrupt():
+def sigterm_as_interrupt():
     """SIGTERM stops a run as Ctrl-C does: the record so far is written, exit 1."""
     def on_term(_sig, _frame):
         raise KeyboardInterrupt
@@ -152,14 +152,14 @@ def run_main(argv=None):
         sets = list(args.set) + timing_sets(args)
         scn = load_scenario(args.scenario, sets, args.mode)
         out = pathlib.Path(args.out)
-        with _sigterm_as_interrupt():
+        with sigterm_as_interrupt():
             m = run(scn, out, progress=args.progress, force=args.force)
     except BlfError as exc:
         print(f"blf-run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     if not args.no_report and not m.get("record_error"):     # a full disk takes no figures either
         report_or_warn(out)
-    print(_summary(m, out))
+    print(summary_text(m, out))
     return EXIT_OK if m["completed"] else EXIT_STOPPED
 
 
@@ -190,8 +190,8 @@ def check_main(argv=None):
         return EXIT_USAGE
     ok = all(c.ok for c in conds)
     if args.json:
-        from blf_core.record.metrics import _clean
-        print(json.dumps(_clean([c.__dict__ | {"margin": c.margin, "ok": c.ok} for c in conds]), indent=1))
+        from blf_core.record.metrics import json_clean
+        print(json.dumps(json_clean([c.__dict__ | {"margin": c.margin, "ok": c.ok} for c in conds]), indent=1))
     else:
         print(f"{scn.name} [{scn.mode}], N = {scn.n}, t = 0")
         print(checker.format_table(conds))

@@ -121,8 +121,8 @@ def main(argv=None):
 
 
 def _figure(recs, path):
-    from blf_core.tools.report import _plt
-    plt = _plt()
+    from blf_core.tools.report import pyplot
+    plt = pyplot()
     fig, axs = plt.subplots(2, 1, figsize=(8, 6.5), sharex=True)
     for name, r in recs.items():
         e = np.stack([np.sqrt(sum((r.col(f"{c}_{a}") - r.col(f"{c}d_{a}")) ** 2 for c in "xyz")) for a in r.ids])

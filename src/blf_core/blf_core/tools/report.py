@@ -62,7 +62,7 @@ BARRIERS = (("ab1", "kb1", r"$\|E_1\|^2$", r"m$^2$", r"k_{b1}"),
 """Each barrier: margin column, bound gain, the quantity bound^2 - margin, its unit, the bound's symbol."""
 
 
-def _plt():
+def pyplot():
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -88,7 +88,7 @@ def agent_styles(n):
     if n <= len(AGENT_COLORS):
         colors = list(AGENT_COLORS[:n])
     else:
-        cmap = _plt().get_cmap("viridis")
+        cmap = pyplot().get_cmap("viridis")
         colors = [cmap(i / (n - 1)) for i in range(n)]
     return [{"color": colors[i], "ls": AGENT_LINESTYLES[i % len(AGENT_LINESTYLES)], "lw": max(2.2 - 0.45 * i, 0.9)}
             for i in range(n)]
@@ -96,7 +96,7 @@ def agent_styles(n):
 
 def _save(fig, path):
     fig.savefig(path, dpi=110)
-    _plt().close(fig)
+    pyplot().close(fig)
 
 
 def _thin(n_rows, max_points=4000):
@@ -211,7 +211,7 @@ def fig_trajectories(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     fig = plt.figure(figsize=(7.5, 7), layout="constrained")
     ax = fig.add_subplot(projection="3d")
     s = _thin(len(r.t))
@@ -248,7 +248,7 @@ def fig_position_errors(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     g = r.config["gains"]
     rows = (("x", "kb3", r"k_{b3}"), ("y", "kb3", r"k_{b3}"), ("z", "kb1", r"k_{b1}"))
     err = {c: r.agent(c) - r.agent(f"{c}d") for c in "xyz"}
@@ -295,7 +295,7 @@ def fig_formation(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     from matplotlib.lines import Line2D
     edges = r.config["topology"]["edges"]
     idx = {a: k for k, a in enumerate(r.ids)}
@@ -355,7 +355,7 @@ def fig_euler(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     kb5 = r.config["gains"]["kb5"]
     fig, axs = plt.subplots(3, 2, figsize=(12, 8), sharex=True, layout="constrained")
     for row, (c, sym) in zip(axs, (("phi", r"\phi"), ("theta", r"\theta"), ("psi", r"\psi"))):
@@ -395,7 +395,7 @@ def fig_controls(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     rows = (("u1", r"thrust $u_1$ [N]", (15.0, "15 N (paper)")), ("tau_phi", r"$\tau_\phi$ ($u_2$) [N m]", None),
             ("tau_theta", r"$\tau_\theta$ ($u_3$) [N m]", None), ("tau_psi", r"$\tau_\psi$ ($u_4$) [N m]", None))
     t0 = _startup(r)
@@ -440,7 +440,7 @@ def fig_rotors(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(2, 1, figsize=(8.5, 6.5), sharex=True, layout="constrained")
     lims = rotor_limits(r.metrics.get("rotors"))
     hi, lo = r.agent("rotor_max"), r.agent("rotor_min")
@@ -476,7 +476,7 @@ def fig_distances(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     fig, ax = plt.subplots(figsize=(8.5, 4.8), layout="constrained")
     pos = np.stack([r.agent(c) for c in "xyz"], axis=2)
     des = np.stack([r.agent(f"{c}d") for c in "xyz"], axis=2)
@@ -537,7 +537,7 @@ def fig_margins(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     g = r.config["gains"]
     t0 = _startup(r)
     early = r.t <= t0
@@ -599,7 +599,7 @@ def fig_estimates(r):
     -------
     matplotlib.figure.Figure
     """
-    plt = _plt()
+    plt = pyplot()
     fig, axs = plt.subplots(3, 2, figsize=(11, 8.5), sharex=True, layout="constrained")
     items = (("ab1", r"$a_{b1}$ [m$^2$]"), ("ae1", r"$a_{e1}$ [m$^2$]"), ("ab3", r"$a_{b3}$ [m$^2$]"),
              ("ae3", r"$a_{e3}$ [m$^2$]"))
