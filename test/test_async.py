@@ -14,7 +14,9 @@ from blf_core import kernels as kn
 from blf_core.scenario.config import load_scenario
 from blf_core.control.distributed import Agent
 from blf_core.engine import run
+from blf_core.engine.logs import TICK_COLS
 from blf_core.errors import ConfigError
+from blf_core.model.dynamics import Plant
 from blf_core.scenario.timing import NS, Timing, parse
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
@@ -104,7 +106,7 @@ def test_a_fixed_delay_shows_in_the_neighbour_ages(tmp_path):
         # a row is at least the link's 50 ms old, and at most that plus the sender's period and state age
         assert 50.0 <= s["neighbour_age_ms"]["p50"] <= 50.0 + 2 * 10.0 + 1e-6, (a, s["neighbour_age_ms"])
     ticks = np.loadtxt(out / "ticks.csv", delimiter=",", skiprows=1)
-    assert ticks.shape[1] == len(an.TICK_COLS) and np.all(ticks[:, 7] >= 0.05 - 1e-12)
+    assert ticks.shape[1] == len(TICK_COLS) and np.all(ticks[:, 7] >= 0.05 - 1e-12)
 
 
 def test_a_control_link_slower_than_the_timeout_gets_the_fallback(tmp_path):
@@ -116,7 +118,7 @@ def test_a_control_link_slower_than_the_timeout_gets_the_fallback(tmp_path):
         assert s["fallback_steps"] == steps and s["fallback_s"] == pytest.approx(0.5)
     scn = load_scenario(S1, TUNED)
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
-    pa = an.Plant(scn.x0, scn.params).pa
+    pa = Plant(scn.x0, scn.params).pa
     for i, a in enumerate(scn.graph.agent_ids):
         x0 = scn.x0[i]
         np.testing.assert_allclose(data[f"u1_{a}"][0], an.fallback_control(x0, pa, i)[0], rtol=1e-12)

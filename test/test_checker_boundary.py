@@ -80,7 +80,8 @@ def test_a_start_on_the_barrier_is_infeasible_and_one_ulp_inside_is_feasible(mod
 
 @pytest.mark.parametrize("mode", ["centralized", "distributed"])
 def test_runners_refuse_a_start_on_the_barrier(tmp_path, mode):
-    from blf_core.engine import InfeasibleStart, run
+    from blf_core.engine import run
+    from blf_core.engine.common import InfeasibleStart
     r = raw(e1=E1, kb1=0.5 if mode == "centralized" else 1.0)
     with pytest.raises(InfeasibleStart, match="start outside the barrier"):
         run(Scenario(r, mode=mode), tmp_path / "run", progress=False)

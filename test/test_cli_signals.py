@@ -8,7 +8,7 @@ import os, signal, sys
 # a child of a background job inherits SIGINT ignored (no KeyboardInterrupt): this test is about
 # the answer to the signal, so the child takes Python's own handler first
 signal.signal(signal.SIGINT, signal.default_int_handler)
-from blf_core import engine
+from blf_core.engine import lockstep as engine
 call = engine.Controllers.__call__
 
 def stop_at_100(self, step, *args):

@@ -9,7 +9,8 @@ from blf_core.control.centralized import CentralizedController
 from blf_core.scenario.config import load_scenario
 from blf_core.control.distributed import Agent, ConsensusMsg, diag_dict
 from blf_core.model.dynamics import Plant
-from blf_core.engine import Controllers, truth_terms
+from blf_core.engine.lockstep import Controllers
+from blf_core.protocol.stepping import truth_terms
 from blf_core.errors import RunStopped
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]

@@ -14,7 +14,7 @@ from blf_core.control.centralized import position_terms
 from blf_core.scenario.config import Scenario, load_scenario
 from blf_core.control.distributed import Agent, Swarm
 from blf_core.model.dynamics import Plant
-from blf_core.engine import truth_terms
+from blf_core.protocol.stepping import truth_terms
 from blf_core.errors import BarrierViolation
 from blf_core.params import QuadParams
 from blf_core.control.reference import ReferenceAgent, plant_step

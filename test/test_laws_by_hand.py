@@ -349,9 +349,9 @@ def test_centralized_controller_equals_the_hand_model(name):
 
 @pytest.mark.parametrize("name", ["path3", "weighted4"])
 def test_recorded_true_margins_and_alphas_equal_the_hand_model(name):
-    """engine.truth_terms (the record's ab1..ae3 and alpha*_true columns) against (23), (34),
+    """stepping.truth_terms (the record's ab1..ae3 and alpha*_true columns) against (23), (34),
     (19), (31) with the true margins and np.linalg.inv."""
-    from blf_core.engine import truth_terms
+    from blf_core.protocol.stepping import truth_terms
 
     class Scn:                                    # what truth_terms reads of a scenario
         pass

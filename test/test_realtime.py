@@ -13,7 +13,7 @@ import sys
 import numpy as np
 import pytest
 
-from blf_core.protocol.asynchronous import TICK_COLS
+from blf_core.engine.logs import TICK_COLS
 from blf_core.scenario.config import load_scenario
 from blf_core.engine import run
 from proc import communicate, spawn

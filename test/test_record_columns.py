@@ -11,7 +11,8 @@ from blf_core.control.centralized import CentralizedController
 from blf_core.scenario.config import load_scenario
 from blf_core.control.distributed import Swarm
 from blf_core.model.dynamics import Plant, rotor_thrusts
-from blf_core.engine import run, truth_terms
+from blf_core.engine import run
+from blf_core.protocol.stepping import truth_terms
 
 ROOT = pathlib.Path(__file__).resolve().parents[1]
 

@@ -19,6 +19,7 @@ from blf_core.tools.cli import run_main, timing_args, timing_sets
 from blf_core.scenario.config import load_scenario
 from blf_core.control.distributed import Agent
 from blf_core.engine import run
+from blf_core.engine.logs import SwarmLog
 from blf_core.errors import ConfigError
 from blf_core.scenario.timing import NS, parse_faults
 
@@ -291,7 +292,7 @@ def test_a_change_asked_for_while_another_is_pending_is_refused():
     """One change at a time: a request inside the switch_after of an accepted one is refused with
     the reason (agents hold one pending change; the plant's truth must follow what they fly)."""
     scn = load_scenario(HELIX4, TUNED + ASYNC)
-    log = an.SwarmLog(scn)
+    log = SwarmLog(scn)
     chord = G.from_dict({"agent_ids": [1, 2, 3, 4], "edges": [1, 2, 2, 3, 3, 4, 4, 1, 1, 3]})
     assert log.ask_topology(int(1.0 * NS), chord, "a")[0] == 1
     version, why = log.ask_topology(int(1.2 * NS), ring4(), "b")
