@@ -1,10 +1,10 @@
 """Simulator node: integrates every quadcopter (eqs. 6-8) in lockstep with the agents.
 
 Step k: publish every agent's state k; wait for every agent's control k; record
-the row; integrate one RK4 step; k + 1. Also publishes ``/clock``, a
-``geometry_msgs/PoseStamped`` and a ``nav_msgs/Path`` trail per agent and a
-``visualization_msgs/MarkerArray`` (desired positions, formation edges) for
-RViz, and at the end the run record (the same files as ``blf-run``; a partial
+the row; integrate one RK4 step; k + 1. In real time (``timing.mode realtime``) the
+plant runs on its own timer instead, each agent's newest control held: the plant side
+is blf_core.engine.plant.AsyncPlant, the offline asynchronous engine's. Also publishes
+``/clock``, the RViz topics (blf_sim.viz), and at the end the run record (the same files as ``blf-run``; a partial
 one marked incomplete when stopped). Topic names: ``blf_ros.interface``.
 
     ros2 run blf_sim sim --ros-args -p scenario:=s1_distributed -p out_dir:=runs/x \\
@@ -21,34 +21,30 @@ import json
 import os
 import sys
 import time
-from collections import deque
 
 import numpy as np
 import rclpy
 from rclpy.exceptions import ParameterException
-from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, PoseStamped
-from nav_msgs.msg import Path
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import ColorRGBA, String
-from visualization_msgs.msg import Marker, MarkerArray
+from std_msgs.msg import String
 
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
 from blf_ros.runtime import Finished, RCLError, exit_guard, launcher_gone, linger, node_arguments, profiled, wall_timer
+from blf_core.engine.plant import AsyncPlant
 from blf_core.model.dynamics import Plant
-from blf_core.protocol import asynchronous as an
 from blf_core.control import checker
 from blf_core import kernels
 from blf_core.protocol import membership as mb
-from blf_core.scenario.timing import NS, periods_ns
+from blf_core.scenario.timing import NS
 from blf_core.protocol.stepping import StepSequence
 from blf_core.protocol.lockstep import Offer, PlantLockstep
 from blf_core.record.store import Recorder
 from blf_core.errors import BlfError, ConfigError, RunStopped
+from blf_sim.viz import Viz
 from blf_swarm_msgs.msg import AgentControl, AgentState
 
 
@@ -72,6 +68,78 @@ class SimNode(Node):
         super().__init__("blf_sim", start_parameter_services=ri.param_services())
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
         self.run = ri.RunIdentity(self, run_id or ri.new_run_id())
+        self._declare_parameters()
+        ri.refuse_undeclared(self)
+        if self.get_parameter("topology_file").value:
+            raise ConfigError("parameter topology_file: a change of the running swarm's graph, so empty at the start "
+                              f"(got {self.get_parameter('topology_file').value!r}); the run's topology is the "
+                              "topology.* parameters (--params-file)")
+        self.out_dir = self.get_parameter("out_dir").value
+        if not self.out_dir:
+            raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
+        self.conds = checker.check(scn)          # the t = 0 barriers: refused here, recorded at the end
+        fail = checker.first_failure(self.conds)
+        if fail and not self.get_parameter("force").value:
+            raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; -p force:=true runs anyway)")
+        self.startup_timeout = float(self.get_parameter("startup_timeout").value)
+        self.viz_every = int(self.get_parameter("viz_every").value)
+        self.wait_for_recorder = bool(self.get_parameter("wait_for_recorder").value)
+        self.window = int(self.get_parameter("recorder_window").value) or max(1, depth // 2)
+        self.recorded = -1            # the recorder holds every lockstep message of steps <= this
+        self.pending = None           # (step, since): the next step waits for the recorder
+        self.recorder_waits = 0       # steps held back for the recorder (metrics.json)
+        self.scn = scn
+        self.ids = list(scn.graph.agent_ids)
+        # what this run published and received (metrics.json "published"): counted by kind, named at the end
+        self.states_published = 0     # publish_states calls: one state per agent each
+        self.clocks_published = 0
+        self.statuses_published = 0
+        self.controls_received = dict.fromkeys(self.ids, 0)
+        self.faults_received = dict.fromkeys(self.ids, 0)
+        self.K, self.dt = scn.steps, scn.dt
+        self.realtime = scn.timing.mode == "realtime"
+        # written as the run goes: a killed simulator leaves its rows
+        self.rec = Recorder(scn, self.out_dir, head={"engine": "ros", "run_id": self.run.run_id})
+        if self.realtime:            # the plant side of the asynchronous protocol, as the offline engine's
+            self.ap = AsyncPlant(scn, self.rec)
+            self.plant, self.seq = self.ap.plant, self.ap.seq
+        else:
+            self.plant = Plant(scn.x0, scn.params)
+            self.seq = StepSequence(scn, self.plant, self.rec)
+        kernels.warm_up()             # load the compiled kernels before the agents connect (not in step 0)
+        self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
+        self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
+        self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
+        self.lockstep = PlantLockstep(self.ids, self.K)
+        self.topics = tp = ri.SwarmTopics(scn.graph, self.get_namespace())
+        qos = ri.link_qos(scn.timing, depth)
+        self.pub_state = {a: self.create_publisher(AgentState, tp.agent(a, "state"), qos) for a in self.ids}
+        self.viz = Viz(self, tp, scn.graph, depth, self.get_parameter("trail_length").value)
+        self.pub_clock = self.create_publisher(Clock, "/clock", depth)
+        self.pub_status = self.create_publisher(String, tp.status, ri.STATUS_QOS)
+        # the viz topics and /clock with the lockstep's depth: the recorder may lag that far (recorder_window)
+        self.recorder_ready = False
+        if self.wait_for_recorder:
+            self.create_subscription(String, tp.recorder, lambda m: self.on_recorder(m, tp.recorder), ri.STATUS_QOS)
+            self.create_subscription(String, tp.progress, lambda m: self.on_recorder(m, tp.progress), ri.PROGRESS_QOS)
+        for a in self.ids:
+            self.create_subscription(AgentControl, tp.agent(a, "control"), self.on_control,
+                                     ri.link_qos(scn.timing, depth, reader=True), raw=True)
+            self.create_subscription(String, tp.agent(a, "fault"), lambda m, a=a: self.on_fault(m, a), ri.STATUS_QOS)
+        self.t_start = time.monotonic()
+        self.wall0 = None
+        self.next_report = 0
+        self.done = False
+        self.add_on_set_parameters_callback(self.on_set_parameters)
+        if self.realtime:
+            self._init_realtime()
+        wall_timer(self, 0.05, self.on_timer)
+        self.get_logger().info(f"simulator: run id {self.run.run_id}, {len(self.ids)} agents {self.ids}, {self.K} "
+                               f"steps of {self.dt} s, topics {tp.agent(self.ids[0], 'state')} ..., record -> "
+                               f"{self.out_dir}")
+
+    def _declare_parameters(self):
+        """The simulator's own parameters (the run's, shared with the agents: blf_ros.interface)."""
         self.declare_parameter("out_dir", "", ri.describe("directory of the run record"))
         self.declare_parameter("startup_timeout", 60.0, ri.describe("s to wait for every agent to connect",
                                                                  0.1, 3600.0))
@@ -91,74 +159,6 @@ class SimNode(Node):
             "FILE is a topology YAML as topology: takes; refused with the reason if it is not connected over the "
             "members or starts outside an a_e barrier (blf_core.protocol.membership.judge_change); empty at the start",
             read_only=False))
-        ri.refuse_undeclared(self)
-        if self.get_parameter("topology_file").value:
-            raise ConfigError("parameter topology_file: a change of the running swarm's graph, so empty at the start "
-                              f"(got {self.get_parameter('topology_file').value!r}); the run's topology is the "
-                              "topology.* parameters (--params-file)")
-        self.out_dir = self.get_parameter("out_dir").value
-        if not self.out_dir:
-            raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
-        self.conds = checker.check(scn)          # the t = 0 barriers: refused here, recorded at the end
-        fail = checker.first_failure(self.conds)
-        if fail and not self.get_parameter("force").value:
-            raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; -p force:=true runs anyway)")
-        self.startup_timeout = float(self.get_parameter("startup_timeout").value)
-        self.viz_every = int(self.get_parameter("viz_every").value)
-        self.trail = deque(maxlen=int(self.get_parameter("trail_length").value))   # (t, positions, angles)
-        self.wait_for_recorder = bool(self.get_parameter("wait_for_recorder").value)
-        self.window = int(self.get_parameter("recorder_window").value) or max(1, depth // 2)
-        self.recorded = -1            # the recorder holds every lockstep message of steps <= this
-        self.pending = None           # (step, since): the next step waits for the recorder
-        self.recorder_waits = 0       # steps held back for the recorder (metrics.json)
-        self.scn = scn
-        self.ids = list(scn.graph.agent_ids)
-        # what this run published and received (metrics.json "published"): counted by kind, named at the end
-        self.states_published = 0     # publish_states calls: one state per agent each
-        self.clocks_published = 0
-        self.markers_published = self.statuses_published = 0
-        self.poses_published = dict.fromkeys(self.ids, 0)
-        self.controls_received = dict.fromkeys(self.ids, 0)
-        self.faults_received = dict.fromkeys(self.ids, 0)
-        self.K, self.dt = scn.steps, scn.dt
-        self.plant = Plant(scn.x0, scn.params)
-        kernels.warm_up()             # load the compiled kernels before the agents connect (not in step 0)
-        self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
-        self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
-        self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
-        # written as the run goes: a killed simulator leaves its rows
-        self.rec = Recorder(scn, self.out_dir, head={"engine": "ros", "run_id": self.run.run_id})
-        self.seq = StepSequence(scn, self.plant, self.rec)
-        self.lockstep = PlantLockstep(self.ids, self.K)
-        self.topics = tp = ri.SwarmTopics(scn.graph, self.get_namespace())
-        qos = ri.link_qos(scn.timing, depth)
-        self.pub_state = {a: self.create_publisher(AgentState, tp.agent(a, "state"), qos) for a in self.ids}
-        self.pub_pose = {a: self.create_publisher(PoseStamped, tp.agent(a, "pose"), depth) for a in self.ids}
-        self.pub_path = {a: self.create_publisher(Path, tp.agent(a, "path"), 1) for a in self.ids}
-        self.pub_markers = self.create_publisher(MarkerArray, tp.markers, depth)
-        self.pub_clock = self.create_publisher(Clock, "/clock", depth)
-        self.pub_status = self.create_publisher(String, tp.status, ri.STATUS_QOS)
-        # the viz topics and /clock with the lockstep's depth: the recorder may lag that far (recorder_window)
-        self.recorder_ready = False
-        if self.wait_for_recorder:
-            self.create_subscription(String, tp.recorder, lambda m: self.on_recorder(m, tp.recorder), ri.STATUS_QOS)
-            self.create_subscription(String, tp.progress, lambda m: self.on_recorder(m, tp.progress), ri.PROGRESS_QOS)
-        for a in self.ids:
-            self.create_subscription(AgentControl, tp.agent(a, "control"), self.on_control,
-                                     ri.link_qos(scn.timing, depth, reader=True), raw=True)
-            self.create_subscription(String, tp.agent(a, "fault"), lambda m, a=a: self.on_fault(m, a), ri.STATUS_QOS)
-        self.t_start = time.monotonic()
-        self.wall0 = None
-        self.next_report = 0
-        self.done = False
-        self.realtime = scn.timing.mode == "realtime"
-        self.add_on_set_parameters_callback(self.on_set_parameters)
-        if self.realtime:
-            self._init_realtime()
-        wall_timer(self, 0.05, self.on_timer)
-        self.get_logger().info(f"simulator: run id {self.run.run_id}, {len(self.ids)} agents {self.ids}, {self.K} "
-                               f"steps of {self.dt} s, topics {tp.agent(self.ids[0], 'state')} ..., record -> "
-                               f"{self.out_dir}")
 
     # -------------------------------------------------------------- start-up
     def _missing_agents(self):
@@ -176,7 +176,7 @@ class SimNode(Node):
             missing.append("/clock readers")
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
-            volatile = [self.pub_clock, self.pub_markers, *self.pub_pose.values()]
+            volatile = [self.pub_clock, *self.viz.volatile()]
             # and it must have matched every agent's lockstep publishers (it says so itself)
             if (not self.recorder_ready or self.pub_status.get_subscription_count() < len(self.ids) + 1
                     or any(p.get_subscription_count() < 1 for p in volatile)):
@@ -224,7 +224,7 @@ class SimNode(Node):
     # -------------------------------------------------------------- lockstep
     @property
     def step(self):
-        return self.p // self.per_row if self.realtime else self.lockstep.step
+        return self.ap.p // self.ap.per_row if self.realtime else self.lockstep.step
 
     def start_step(self, k):
         """Check state k, publish it, compute its true margins; or, while the MCAP recorder is
@@ -256,7 +256,7 @@ class SimNode(Node):
             self.pub_clock.publish(bw.clock_cdr(t))
             self.clocks_published += 1
         if k % self.viz_every == 0:
-            self.publish_viz(t)
+            self.viz.publish(t, self.plant.x, self.seq.desired[0])
         if k >= self.next_report:
             wall = time.monotonic() - self.wall0
             speed = (f"real-time factor {t / wall if wall else 0:.2f}" if self.realtime else
@@ -273,8 +273,7 @@ class SimNode(Node):
             return
         if self.realtime:
             epochs, _ = self.control_wire.int_fields(data)
-            if len(epochs) == len(self.ids) and self.swarm.merge(self.t_ns, epochs):
-                self.seq.views = self.swarm.views
+            if len(epochs) == len(self.ids) and self.ap.merge(self.t_ns, epochs):
                 self.get_logger().info(f"simulator: members {self.swarm.mem.members()} at t = {self.t_ns / NS:.3f} s "
                                        f"(components {[list(v.members) for v in self.seq.views]})")
             self.rt_control(a, self.control_wire.stamp_ns(data), v, sat)
@@ -346,13 +345,10 @@ class SimNode(Node):
                  "published": self.published_counts(), "recorder_waits": self.recorder_waits}
         if self.realtime:
             extra["timing"] = self.rt_summary(wall)
-            memb = self.swarm.summary(self.rec.cols, self.rec.data())
+            memb = self.ap.membership_metrics(self.rec)
             if memb:
                 extra["membership"] = memb
-            try:
-                self.ticklog.write(self.rec.out)
-            except OSError as exc:
-                self.get_logger().error(f"cannot write ticks.csv: {exc.strerror or exc}")
+            self.ap.write_ticks(self.rec.out, self.get_logger().error)
         return self.rec.write(self.out_dir, completed, reason, extra)
 
     def published_counts(self):
@@ -362,10 +358,10 @@ class SimNode(Node):
         bound after a stop, exact for a completed run). The status count includes the
         final status, published after these metrics are written."""
         tp = self.topics
-        out = {"/clock": self.clocks_published, tp.markers: self.markers_published,
+        out = {"/clock": self.clocks_published, tp.markers: self.viz.markers_published,
                tp.status: self.statuses_published + 1}                    # + 1: the final one
         for a in self.ids:
-            out.update({tp.agent(a, "state"): self.states_published, tp.agent(a, "pose"): self.poses_published[a],
+            out.update({tp.agent(a, "state"): self.states_published, tp.agent(a, "pose"): self.viz.poses_published[a],
                         tp.agent(a, "control"): self.controls_received[a],
                         tp.agent(a, "fault"): self.faults_received[a]})
             if not self.realtime:               # in real time a tick may publish consensus and no control
@@ -399,16 +395,9 @@ class SimNode(Node):
 
     def _init_realtime(self):
         """Real-time mode (timing.mode realtime): the plant on its own timer, each agent's newest
-        control held (blf_core.protocol.asynchronous.HeldControls, with its fallback)."""
+        control held with its fallback: blf_core.engine.plant.AsyncPlant, made in __init__)."""
         tm = self.scn.timing
-        self.dt_ns, self.h_ns, _ = periods_ns(tm, self.dt)
-        self.h = self.h_ns / NS
-        self.per_row = self.dt_ns // self.h_ns
-        self.tb = an.TimeBase(self.dt, self.dt_ns)
-        self.held = an.HeldControls.of(self.scn, self.plant.pa)
-        self.ticklog = an.TickLog(self.scn.graph)
         self.rtf = tm.rtf
-        self.p = 0                    # physics steps integrated; the plant is at t = p h
         self.slip_ns = 0              # simulated time given up against the wall clock (overruns)
         self.overruns = 0
         self.callbacks = 0
@@ -418,9 +407,7 @@ class SimNode(Node):
         self.control_wire = bw.control_wire(len(self.ids))
         # who is in the swarm (the epochs the controls carry), the fault schedule carried out by the
         # launcher (kill, start: written to the file descriptor BLF_FAULT_FD at their simulated time)
-        self.swarm = an.SwarmLog(self.scn)
-        if tm.faults:
-            self.seq.views = self.swarm.views
+        self.swarm = self.ap.swarm
         self.faults = [(round(t * NS), kind, a) for kind, a, t in tm.faults]
         fd = os.environ.get("BLF_FAULT_FD")
         self.fault_fd = int(fd) if fd and fd.isdigit() else None
@@ -434,12 +421,12 @@ class SimNode(Node):
             from rclpy.parameter_service import ParameterService
             self._blf_parameter_service = ParameterService(self)    # ros2 param set, in real time always
         # made now, started at the run's start (the executor sees only entities made before its first spin)
-        self.physics_timer = wall_timer(self, max(self.h / self.rtf, self.MIN_PERIOD), self.on_physics)
+        self.physics_timer = wall_timer(self, max(self.ap.h / self.rtf, self.MIN_PERIOD), self.on_physics)
         self.physics_timer.cancel()
 
     @property
     def t_ns(self):
-        return self.p * self.h_ns
+        return self.ap.t_ns
 
     def sim_now_ns(self):
         """The simulated time the wall clock asks for now (rtf, minus the slip)."""
@@ -447,9 +434,9 @@ class SimNode(Node):
 
     def rt_start(self):
         try:
-            self.seq.begin(0)
+            self.ap.begin()
             self.publish_states(0)
-            self.seq.observe(0)
+            self.ap.observe()
         except RunStopped as exc:
             self.stop(str(exc))
         self.pub_clock.publish(bw.clock_cdr(0.0))
@@ -463,7 +450,7 @@ class SimNode(Node):
         target = self.sim_now_ns()
         n = 0
         try:
-            while self.t_ns + self.h_ns <= target:
+            while self.t_ns + self.ap.h_ns <= target:
                 if n == self.MAX_BATCH:
                     self.slip_ns += target - self.t_ns
                     self.overruns += 1
@@ -473,32 +460,25 @@ class SimNode(Node):
         except RunStopped as exc:
             self.stop(str(exc))
         if n:
-            self.pub_clock.publish(bw.clock_cdr(self.tb.seconds(self.t_ns)))
+            self.pub_clock.publish(bw.clock_cdr(self.ap.tb.seconds(self.t_ns)))
             self.clocks_published += 1
 
     def rt_step(self):
-        """Integrate one physics step from t = p h with the held controls; record the row and
-        publish the states at multiples of dt."""
-        t, x = self.t_ns, self.plant.x
-        row = self.p % self.per_row == 0
-        last = row and self.p // self.per_row == self.K
-        U = self.held.controls(t, x, count=not last)
-        if row:
-            k = self.p // self.per_row
-            self.seq.record(k, U, self.held.D)
-            if k == self.K:
-                self.finish()
-        self.plant.step(U, self.h)
-        self.p += 1
-        while self.faults and self.faults[0][0] <= self.t_ns:
+        """One physics step of the asynchronous plant (blf_core.engine.plant.AsyncPlant.step: held
+        controls, the row recorded at multiples of dt); then the faults due, the topology changes due,
+        and at a row the states published."""
+        ap = self.ap
+        if ap.step() == self.K:
+            self.finish()
+        while self.faults and self.faults[0][0] <= ap.t_ns:
             self.carry_out(*self.faults.pop(0))
-        if self.swarm.accepted and self.swarm.switch(self.t_ns):
-            self.seq.views = self.swarm.views
-        if self.p % self.per_row == 0:
-            k = self.p // self.per_row
-            self.seq.begin(k)
+        if self.swarm.accepted:
+            ap.switch(ap.t_ns)
+        k = ap.row
+        if k is not None:
+            ap.begin()
             self.publish_states(k)
-            self.seq.observe(k)               # the true margins of x_k, as the lockstep: after publishing
+            ap.observe()                      # the true margins of x_k, as the lockstep: after publishing
 
     def carry_out(self, t_ns, kind, a):
         """A scheduled fault at its simulated time: told to the launcher, which kills or starts the
@@ -559,7 +539,7 @@ class SimNode(Node):
         self.Drow[kernels.D_SAT] = 1.0 if sat else 0.0
         state_ns = int(round(tv[0] * NS))
         self.controls_received[a] += 1            # every one of the run (the MCAP count), held or not
-        if not self.held.offer(a, tick_ns, u, self.Drow):
+        if not self.ap.deliver(a, tick_ns, u, self.Drow):
             return
         prev = self.last_tick.get(a)
         self.last_tick[a] = tick_ns
@@ -567,94 +547,16 @@ class SimNode(Node):
         stats = {"h": (tick_ns - prev) / NS if prev is not None else float("nan"),
                  "state_age": (tick_ns - state_ns) / NS, "nbr_age_max": tv[2], "nbr_age_mean": tv[3],
                  "stale": tv[4]}
-        self.ticklog.add(a, self.tb.seconds(tick_ns), tv[1], stats, (arrival - state_ns) / NS)
+        self.ap.ticks.add(a, self.ap.tb.seconds(tick_ns), tv[1], stats, (arrival - state_ns) / NS)
 
     def rt_summary(self, wall):
         """metrics.json ``timing`` of a real-time run: the achieved rtf, overruns, and per agent the
         tick statistics (TickLog.summary) with the fallback steps."""
-        tm = self.scn.timing
+        tm, ap = self.scn.timing, self.ap
         sim = self.t_ns / NS
-        extra = {a: {"fallback_steps": int(self.held.fallback_steps[i]),
-                     "fallback_s": float(self.held.fallback_steps[i] * self.h)} for i, a in enumerate(self.ids)}
-        return {"mode": "realtime", "physics_step_s": self.h, "control_rate_hz": tm.control_rate,
-                "rtf_asked": self.rtf, "rtf_achieved": sim / wall if wall else None, "overruns": self.overruns,
-                "slip_s": self.slip_ns / NS, "physics_callbacks": self.callbacks, "qos": tm.qos,
-                "agents": self.ticklog.summary(sim, tm.control_rate, extra), "settings": tm.as_dict()}
-
-    # -------------------------------------------------------------- RViz
-    PATH_EVERY = 10
-    """A trail is published every this many pose samples (a Path of trail_length poses is large)."""
-
-    def publish_viz(self, t):
-        """Poses, trails and markers for RViz, built only for topics somebody subscribes to."""
-        x = self.plant.x
-        self.trail.append((t, x[:, 0:3].copy(), x[:, 6:9].copy()))
-        poses = [a for a in self.ids if self.pub_pose[a].get_subscription_count()]
-        paths = [a for a in self.ids if self.pub_path[a].get_subscription_count()] \
-            if len(self.trail) % self.PATH_EVERY == 1 else []
-        markers = self.pub_markers.get_subscription_count() > 0
-        if not poses and not markers and not paths:
-            return
-        pd = self.seq.desired[0]
-        stamp = Time()
-        bw.stamp_of(stamp, t)
-        for a in poses:
-            i = self.index[a]
-            self.pub_pose[a].publish(_pose(stamp, x[i, 0:3], x[i, 6:9]))
-            self.poses_published[a] += 1
-        for a in paths:
-            i = self.index[a]
-            path = Path()
-            path.header.stamp, path.header.frame_id = stamp, FRAME
-            for tk, pos, ang in self.trail:
-                st = Time()
-                bw.stamp_of(st, tk)
-                path.poses.append(_pose(st, pos[i], ang[i]))
-            self.pub_path[a].publish(path)
-        if not markers:
-            return
-        arr = MarkerArray()
-        desired = Marker(ns="desired", id=0, type=Marker.SPHERE_LIST, action=Marker.ADD)
-        desired.header.stamp, desired.header.frame_id = stamp, FRAME
-        desired.scale.x = desired.scale.y = desired.scale.z = 0.15
-        desired.color = ColorRGBA(r=0.1, g=0.4, b=1.0, a=0.8)
-        desired.pose.orientation.w = 1.0
-        desired.points = [Point(x=float(p[0]), y=float(p[1]), z=float(p[2])) for p in pd]
-        edges = Marker(ns="formation_edges", id=1, type=Marker.LINE_LIST, action=Marker.ADD)
-        edges.header.stamp, edges.header.frame_id = stamp, FRAME
-        edges.scale.x = 0.03
-        edges.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=0.9)
-        edges.pose.orientation.w = 1.0
-        for i, j, _ in self.scn.graph.edges():
-            edges.points += [Point(x=float(x[i, 0]), y=float(x[i, 1]), z=float(x[i, 2])),
-                             Point(x=float(x[j, 0]), y=float(x[j, 1]), z=float(x[j, 2]))]
-        arr.markers = [desired, edges]
-        self.pub_markers.publish(arr)
-        self.markers_published += 1
-
-
-FRAME = "world"
-"""The fixed frame of poses, trails and markers: the paper's inertial frame, z up (REP 103)."""
-
-
-def _pose(stamp, position, angles):
-    """geometry_msgs/PoseStamped in FRAME of a position (m) and Z-Y-X Euler angles (rad)."""
-    ps = PoseStamped()
-    ps.header.stamp, ps.header.frame_id = stamp, FRAME
-    ps.pose.position.x, ps.pose.position.y, ps.pose.position.z = (float(v) for v in position)
-    qx, qy, qz, qw = _quaternion(*angles)
-    ps.pose.orientation.x, ps.pose.orientation.y = qx, qy
-    ps.pose.orientation.z, ps.pose.orientation.w = qz, qw
-    return ps
-
-
-def _quaternion(phi, theta, psi):
-    """Z-Y-X Euler angles -> quaternion (x, y, z, w)."""
-    cr, sr = np.cos(phi / 2), np.sin(phi / 2)
-    cp, sp = np.cos(theta / 2), np.sin(theta / 2)
-    cy, sy = np.cos(psi / 2), np.sin(psi / 2)
-    return (float(sr * cp * cy - cr * sp * sy), float(cr * sp * cy + sr * cp * sy),
-            float(cr * cp * sy - sr * sp * cy), float(cr * cp * cy + sr * sp * sy))
+        return ap.timing_metrics("realtime", sim, ap.fallback_metrics(), rtf_asked=self.rtf,
+                                 rtf_achieved=sim / wall if wall else None, overruns=self.overruns,
+                                 slip_s=self.slip_ns / NS, physics_callbacks=self.callbacks, qos=tm.qos)
 
 
 def main(args=None):
