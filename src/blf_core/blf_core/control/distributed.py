@@ -43,7 +43,7 @@ from blf_core.kernels.layout import ConsensusMsg, diag_dict, diag_row, message_f
 from blf_core.control.laws import b2_singular, require_positive, thrust_not_positive
 
 
-class _AgentBase:
+class AgentBase:
     """What every form of the distributed agent knows: its place in the graph.
 
     Parameters
@@ -115,12 +115,12 @@ def raise_fault(code, value, step, t, who):
     raise RuntimeError(f"{who}: control kernel returned status {code} (value {value!r}) at step {step}")
 
 
-class Agent(_AgentBase):
+class Agent(AgentBase):
     """Distributed controller of one quadcopter: the ROS agent node's and the offline
     engine's. The arithmetic is :class:`blf_core.control.reference.ReferenceAgent`'s (numbered equations there),
     run by the compiled kernels of :mod:`blf_core.kernels` on a flat state vector.
 
-    Parameters as :class:`_AgentBase`; *state*, if given, is the (kernels.state_len(N),)
+    Parameters as :class:`AgentBase`; *state*, if given, is the (kernels.state_len(N),)
     array to keep the state in (a row of :class:`Swarm`'s matrix); *rows* how the per-row
     filters take their neighbours' inputs (kernels.ROW_INPUTS: ``paper`` or ``sum_preserving``).
     """

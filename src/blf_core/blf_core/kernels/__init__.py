@@ -30,6 +30,9 @@ fast-math, so the compiled and the interpreted run give bit-identical results
 (test_kernels.py checks that too), and the ROS agent nodes, which call the same compiled
 kernel through :class:`blf_core.control.distributed.Agent`, give the offline engine's numbers bit
 for bit.
+
+May import params and errors only (and each other): the kernels know nothing of the layers
+above them (model, scenario, control, ...).
 """
 import numpy as np
 
