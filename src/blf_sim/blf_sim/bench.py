@@ -182,7 +182,7 @@ def _fmt(b):
     return "n/a" if b is None else f"{b:.2f}"
 
 
-def main(argv=None):
+def _parser():
     ap = argparse.ArgumentParser(
         prog="blf-bench",
         description="Benchmark (not a test) of the middleware floor (rclpy ping-pong round trips per second), "
@@ -211,52 +211,59 @@ def main(argv=None):
                     help="simulated seconds per real-time run (default 10)")
     ap.add_argument("--json", metavar="FILE",
                     help="also write every figure to FILE as JSON (default: print only)")
-    args = ap.parse_args(argv)
-    env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    import domain_coordinator
-    cpus = os.cpu_count() or 1
-    from blf_core import kernels
-    res = {"machine": {"cpus": cpus}, "compiled_kernels": kernels.JIT}
-    print(f"kernels: {'compiled (numba)' if kernels.JIT else 'interpreted (BLF_JIT=0 or no numba)'}", flush=True)
-    with domain_coordinator.domain_id() as dom, tempfile.TemporaryDirectory() as tmp:
-        env["ROS_DOMAIN_ID"] = str(dom)
-        tmp = pathlib.Path(tmp)
-        fl = floor(args.pings, env)
-        res["floor_round_trips_per_s"] = fl
-        res["floor_round_trips_per_s_single"] = floor(args.pings, env, "single")
-        print(f"floor: {fl:.0f} rclpy round trips/s with LeanExecutor, "
-              f"{res['floor_round_trips_per_s_single']:.0f} with SingleThreadedExecutor "
-              f"(target for N = 3: 0.5 x floor / 1.5 = {fl / 3:.0f} steps/s)", flush=True)
-        res["ros"] = []
-        for n in args.ros_n:
-            runs = [(1, "lean")]
-            if n == 3:
-                runs += [(1, "single"), (3, "lean")]      # rclpy's executor; all three agents in one process
-            if n >= 6 and cpus > 1:
-                runs.append((math.ceil(n / cpus), "lean"))
-            for k, ex in runs:
-                r = ros_lockstep(n, args.ros_steps, env, tmp, k, ex)
-                res["ros"].append(r)
-                procs = math.ceil(n / k)
-                print(f"ROS lockstep N = {n:>3}: {r['steps_per_s']:7.1f} steps/s ({procs} agent process(es), "
-                      f"{'LeanExecutor' if ex == 'lean' else 'SingleThreadedExecutor'}), per agent: peak RSS "
-                      f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB, private "
-                      f"{r['peak_private_mb_per_agent'] or float('nan'):.0f} MB", flush=True)
-        res["realtime"] = []
-        for n in args.realtime_n:
-            runs = [(1, 1.0)] + ([(1, 5.0)] if n == 3 else []) + \
-                ([(math.ceil(n / cpus), 1.0)] if n >= 6 and cpus > 1 else [])
-            for k, rtf in runs:
-                r = ros_realtime(n, args.realtime_s, env, tmp, k, rtf)
-                res["realtime"].append(r)
-                f = lambda v, d=1: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
-                print(f"ROS real time N = {n:>3}, rtf {rtf:g} asked: {'completed' if r['completed'] else 'STOPPED'}"
-                      f", rtf {f(r['rtf_achieved'], 2)} achieved, {r['overruns']} overruns; control rate min "
-                      f"{f(r['rate_min_hz'])} Hz (100 asked); p99 jitter {f(r['jitter_p99_ms'])} ms, p99 latency "
-                      f"{f(r['latency_p99_ms'])} ms, p99 delivery {f(r['delivery_p99_ms'])} ms "
-                      f"({math.ceil(n / k)} agent process(es))" + ("" if r["completed"] else
-                                                                   f"; stop: {r['stop_reason']}"), flush=True)
+    return ap
+
+
+def _bench_floor(args, env, res):
+    """The middleware floor with both executors into *res*; returns LeanExecutor's round trips/s."""
+    fl = floor(args.pings, env)
+    res["floor_round_trips_per_s"] = fl
+    res["floor_round_trips_per_s_single"] = floor(args.pings, env, "single")
+    print(f"floor: {fl:.0f} rclpy round trips/s with LeanExecutor, "
+          f"{res['floor_round_trips_per_s_single']:.0f} with SingleThreadedExecutor "
+          f"(target for N = 3: 0.5 x floor / 1.5 = {fl / 3:.0f} steps/s)", flush=True)
+    return fl
+
+
+def _bench_lockstep(args, env, tmp, cpus, res):
+    """The ROS lockstep runs of ``--ros-n`` into res["ros"], each printed."""
+    res["ros"] = []
+    for n in args.ros_n:
+        runs = [(1, "lean")]
+        if n == 3:
+            runs += [(1, "single"), (3, "lean")]      # rclpy's executor; all three agents in one process
+        if n >= 6 and cpus > 1:
+            runs.append((math.ceil(n / cpus), "lean"))
+        for k, ex in runs:
+            r = ros_lockstep(n, args.ros_steps, env, tmp, k, ex)
+            res["ros"].append(r)
+            procs = math.ceil(n / k)
+            print(f"ROS lockstep N = {n:>3}: {r['steps_per_s']:7.1f} steps/s ({procs} agent process(es), "
+                  f"{'LeanExecutor' if ex == 'lean' else 'SingleThreadedExecutor'}), per agent: peak RSS "
+                  f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB, private "
+                  f"{r['peak_private_mb_per_agent'] or float('nan'):.0f} MB", flush=True)
+
+
+def _bench_realtime(args, env, tmp, cpus, res):
+    """The ROS real-time runs of ``--realtime-n`` into res["realtime"], each printed."""
+    res["realtime"] = []
+    for n in args.realtime_n:
+        runs = [(1, 1.0)] + ([(1, 5.0)] if n == 3 else []) + \
+            ([(math.ceil(n / cpus), 1.0)] if n >= 6 and cpus > 1 else [])
+        for k, rtf in runs:
+            r = ros_realtime(n, args.realtime_s, env, tmp, k, rtf)
+            res["realtime"].append(r)
+            f = lambda v, d=1: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
+            print(f"ROS real time N = {n:>3}, rtf {rtf:g} asked: {'completed' if r['completed'] else 'STOPPED'}"
+                  f", rtf {f(r['rtf_achieved'], 2)} achieved, {r['overruns']} overruns; control rate min "
+                  f"{f(r['rate_min_hz'])} Hz (100 asked); p99 jitter {f(r['jitter_p99_ms'])} ms, p99 latency "
+                  f"{f(r['latency_p99_ms'])} ms, p99 delivery {f(r['delivery_p99_ms'])} ms "
+                  f"({math.ceil(n / k)} agent process(es))" + ("" if r["completed"] else
+                                                               f"; stop: {r['stop_reason']}"), flush=True)
+
+
+def _bench_offline(args, res):
+    """The offline engine runs of ``--offline-n``, both modes, into res["offline"], each printed."""
     res["offline"] = []
     for mode in ("centralized", "distributed"):
         for n in args.offline_n:
@@ -266,12 +273,21 @@ def main(argv=None):
                   f"{r['real_time_factor']:7.2f} x real time (dt = 0.01 s, {r['steps']} steps, record written); "
                   f"loop alone {r['loop_steps_per_s']:8.0f} steps/s; kernels loaded in {r['load_s']:.2f} s",
                   flush=True)
+
+
+def _bench_resolvent(args, res):
+    """The per-agent cost of M for ``--offline-n`` and N = 300 into res["resolvent"], each printed."""
     res["resolvent"] = []
     for n in sorted(set(args.offline_n) | {300}):
         c = resolvent_cost(n)
         res["resolvent"].append({"n": n, "printed_s": c["printed"], "ours_s": c["ours"]})
         print(f"M = (a_e I + a_b L)^-1 per agent-step, N = {n:>3}: printed form (2 inversions) "
               f"{c['printed'] * 1e6:9.1f} us, ours (1 + deg columns) {c['ours'] * 1e6:7.1f} us", flush=True)
+
+
+def _fit_exponents(res):
+    """The exponents b of cost ~ N^b into *res*, printed; returns the lockstep runs with one
+    agent per process and LeanExecutor (the ROS exponent's)."""
     single = [r for r in res["ros"] if r["agents_per_process"] == 1 and r["executor"] == "lean"]
     res["exponent_ros"] = exponent([r["n"] for r in single], [1.0 / r["steps_per_s"] for r in single])
     for mode in ("centralized", "distributed"):
@@ -288,6 +304,12 @@ def main(argv=None):
           f"per-agent M: printed b = {_fmt(res['exponent_resolvent_printed'])} (before), "
           f"ours b = {_fmt(res['exponent_resolvent_ours'])} (after); between the two largest N: printed "
           f"{_fmt(res['slope_resolvent_printed_top'])}, ours {_fmt(res['slope_resolvent_ours_top'])}")
+    return single
+
+
+def _print_throughput_targets(res, single, fl):
+    """The heading "targets:" and the step-rate targets: ROS lockstep N = 3 (against the floor
+    *fl*) and N = 10, offline N = 3."""
     n3 = next((r for r in single if r["n"] == 3), None)
     n10 = [r for r in res["ros"] if r["n"] == 10 and r["executor"] == "lean"]
     off3 = next((r for r in res["offline"] if r["n"] == 3 and r["mode"] == "distributed"), None)
@@ -304,6 +326,10 @@ def main(argv=None):
     if off3:
         print(f"  offline N = 3 >= 100 x real time: {off3['real_time_factor']:.1f} -> "
               f"{'met' if off3['real_time_factor'] >= 100 else 'NOT met'}")
+
+
+def _print_realtime_targets(res):
+    """The targets of the ROS real-time mode: the largest N holding 100 Hz, N = 10's delivery, N = 3 at rtf 5."""
     rt = [r for r in res.get("realtime", []) if r["completed"] and r["rtf_asked"] == 1.0]
     holds = [r["n"] for r in rt if r["rate_min_hz"] >= 99.0 and r["jitter_p99_ms"] is not None
              and r["jitter_p99_ms"] < 2.0]
@@ -324,10 +350,31 @@ def main(argv=None):
         print(f"  real time N = 3 at rtf >= 5, every agent at its rate in simulated time: rtf "
               f"{r['rtf_achieved'] or float('nan'):.2f}, rate min {r['rate_min_hz'] or float('nan'):.1f} Hz -> "
               f"{'met' if ok else 'NOT met'}")
+
+
+def main(argv=None):
+    args = _parser().parse_args(argv)
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    import domain_coordinator
+    cpus = os.cpu_count() or 1
+    from blf_core import kernels
+    res = {"machine": {"cpus": cpus}, "compiled_kernels": kernels.JIT}
+    print(f"kernels: {'compiled (numba)' if kernels.JIT else 'interpreted (BLF_JIT=0 or no numba)'}", flush=True)
+    with domain_coordinator.domain_id() as dom, tempfile.TemporaryDirectory() as tmp:
+        env["ROS_DOMAIN_ID"] = str(dom)
+        tmp = pathlib.Path(tmp)
+        fl = _bench_floor(args, env, res)
+        _bench_lockstep(args, env, tmp, cpus, res)
+        _bench_realtime(args, env, tmp, cpus, res)
+    _bench_offline(args, res)
+    _bench_resolvent(args, res)
+    single = _fit_exponents(res)
+    _print_throughput_targets(res, single, fl)
+    _print_realtime_targets(res)
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(res, indent=1))
     return 0
-
 
 if __name__ == "__main__":
     sys.exit(main())

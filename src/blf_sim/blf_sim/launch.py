@@ -269,6 +269,171 @@ def mcap_lines(check, path, bag):
             yield f"  warning: mcap lost {t['lost']} of {t['expected']} messages on {topic}"
 
 
+def launcher_env(domain):
+    """The nodes' environment: this process's, with DDS discovery on this machine unless set,
+    unbuffered output, this launcher's pid (every node ends itself if it dies) and the
+    ROS_DOMAIN_ID *domain*, or (None) a free one reserved for the run.
+
+    Returns (env, the reservation to release at the end, or None).
+    """
+    env = dict(os.environ)
+    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
+    env["PYTHONUNBUFFERED"] = "1"
+    env[LAUNCHER_PID] = str(os.getpid())     # every node ends itself if this process dies
+    domain_ctx = None
+    if domain is None:
+        # a free domain of this machine, held for the run (another launcher, or a test
+        # session, reserving through domain_coordinator gets a different one)
+        import domain_coordinator
+        domain_ctx = domain_coordinator.domain_id()
+        env["ROS_DOMAIN_ID"] = str(domain_ctx.__enter__())
+    else:
+        env["ROS_DOMAIN_ID"] = str(domain)
+    return env, domain_ctx
+
+
+def start_swarm(args, scn, run_dir, py, pfile, env, faults, children):
+    """Start the processes of the run's plan (blf_sim.plan.swarm_plan), appending each to
+    *children* as it starts; an agent the fault schedule *faults* starts later is only handed
+    to it, and the simulator gets the schedule's pipe.
+
+    Returns (bag, sim, agents): the recorder's Child (None without MCAP), the simulator's and
+    the agent processes'.
+    """
+    bag, sim, agents = None, None, []
+    for spec in swarm_plan(scn, run_dir, mcap=not args.no_mcap, startup_timeout=args.startup_timeout,
+                           force=args.force, agents_per_process=args.agents_per_process):
+        if faults is not None and spec.module == "blf_agent.agent_node":
+            faults.specs[spec.parameters["agent_id"]] = spec
+            if spec.parameters["agent_id"] not in faults.initial:
+                continue                          # started later by the schedule
+        fds = (faults.w,) if faults is not None and spec.module == "blf_sim.sim_node" else ()
+        c = Child(spec.name, command(spec, py, pfile), run_dir / "logs" / f"{spec.name}.log",
+                  dict(env, BLF_FAULT_FD=str(faults.w)) if fds else env, pass_fds=fds)
+        children.append(c)
+        if spec.module == "blf_sim.bag_node":
+            bag = c
+        elif spec.module == "blf_sim.sim_node":
+            sim = c
+        else:
+            agents.append(c)
+            if faults is not None:
+                faults.running[spec.parameters["agent_id"]] = c
+    if faults is not None:
+        faults.opened()
+    return bag, sim, agents
+
+
+def supervise(sim, bag, agents, children, faults, stopping, grace, say):
+    """Watch the swarm until the simulator ends, a node fails or a signal arrives
+    (``stopping["sig"]``): the simulator's progress lines every 2 s at most, the fault
+    schedule's starts (appended to *children* and *agents*).
+
+    Returns (reason, failed): why the swarm is stopped (None: the simulator exited) and whether
+    the run failed.
+    """
+    reason, failed = None, False
+    last_print, last_line = 0.0, ""
+    dead = []
+    while True:
+        time.sleep(0.1)
+        if stopping["sig"] is not None:
+            reason = f"{signal.Signals(stopping['sig']).name} received: stopping the swarm"
+            failed = True
+            break
+        if sim.poll() is not None:
+            if sim.proc.returncode < 0:
+                reason = f"{sim.name} (pid {sim.pid}) {sim.describe_exit()}: stopping the swarm"
+                failed = True
+            break
+        if faults is not None:
+            for c in faults.poll():
+                children.append(c)
+                agents.append(c)
+        dead = [c for c in agents + ([bag] if bag else []) if c.poll() is not None and c.proc.returncode != 0
+                and not (faults is not None and faults.expected(c))]
+        if dead:
+            c = dead[0]
+            reason = f"{c.name} (pid {c.pid}) {c.describe_exit()}: stopping the swarm"
+            failed = True
+            say(reason)
+            # an agent that failed on its own told the simulator why: give it a moment to record
+            # that (one killed by a signal told nobody)
+            end = time.monotonic() + (min(grace, 2.0) if c.proc.returncode > 0 else 0.0)
+            while time.monotonic() < end and sim.poll() is None:
+                time.sleep(0.05)
+            break
+        line = next((ln for ln in reversed(sim.tail(3)) if ln.startswith("progress:")), "")
+        now = time.monotonic()
+        if line and line != last_line and now - last_print > 2.0:
+            say(line)
+            last_print, last_line = now, line
+    if reason and not dead:
+        say(reason)
+    return reason, failed
+
+
+def wait_for_agents(sim, bag, children, grace):
+    """After a completed run the agents finish on their own (status topic): wait *grace* s at
+    most for every child but the simulator (2 s more with the recorder *bag*)."""
+    end = time.monotonic() + grace
+    while time.monotonic() < end + (2.0 if bag else 0.0) and any(c.poll() is None for c in children
+                                                                  if c is not sim):
+        time.sleep(0.05)
+
+
+def report_exits(children, say):
+    """Say how every child that failed ended, with the last lines of its log."""
+    for c in children:
+        if c.proc.returncode not in (0, None):
+            tail = [ln for ln in c.tail(4) if ln.strip()]
+            say(f"{c.name}: {c.describe_exit()}" + ("; last log lines:\n    " + "\n    ".join(tail) if tail else ""))
+
+
+def complete_record(run_dir, mfile, sim, bag, faults, reason):
+    """The run's metrics (*mfile*), completed with what the launcher knows: rebuilt from the
+    rows on disk if the simulator died mid-run, the fault schedule carried out, the launcher's
+    stop reason, the MCAP file's counts; written back when any of these was added.
+
+    Returns the metrics; BlfError, OSError or ValueError when the record cannot be completed.
+    """
+    m = json.loads(mfile.read_text())
+    if m.get("in_progress"):
+        # the simulator died without ending its record: its rows are on disk, the metrics are rebuilt
+        m, _ = rebuild_metrics(run_dir, f"{sim.name} (pid {sim.pid}) {sim.describe_exit()} before the run "
+                               "ended; the rows up to its last flush are kept")
+    if faults is not None:
+        m.setdefault("launcher", {})["faults"] = faults.done
+    if reason:
+        m.setdefault("launcher", {})["stop_reason"] = reason
+        if str(m.get("stop_reason")).startswith("interrupted"):
+            # the simulator only saw the launcher's signal: what failed is the launcher's finding
+            m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m['stop_reason']}"
+    mcap_file = run_dir / "run.mcap"
+    if bag is not None and mcap_file.exists() and m.get("published"):
+        m["mcap"] = mcap_check(m["published"], mcap_file)
+    if reason or "mcap" in m or faults is not None:
+        write_metrics(run_dir, m)
+    return m
+
+
+def print_summary(args, scn, m, run_dir, bag, agents):
+    """The report (unless ``--no-report``, or the record could not be written in full), then the
+    summary: the run, the MCAP file, the lockstep's rate."""
+    if m.get("record_error"):
+        args.no_report = True                      # no space for figures either; the record is what counts
+    from blf_core.tools.cli import summary_text, report_or_warn
+    if not args.no_report:
+        report_or_warn(run_dir)
+    print(summary_text(m, run_dir))
+    if bag is not None and (run_dir / "run.mcap").exists():
+        for line in mcap_lines(m.get("mcap"), run_dir / "run.mcap", bag):
+            print(line)
+    if m.get("steps_per_s") and scn.timing.mode == "lockstep":
+        print(f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
+              f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)")
+
+
 def main(argv=None):
     args = parse_args(argv)
     if args.agents_per_process < 1:
@@ -290,20 +455,7 @@ def main(argv=None):
               f"(--agents-per-process {args.agents_per_process})", file=sys.stderr)
         return EXIT_USAGE
 
-    env = dict(os.environ)
-    env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
-    env["PYTHONUNBUFFERED"] = "1"
-    env[LAUNCHER_PID] = str(os.getpid())     # every node ends itself if this process dies
-    domain_ctx = None
-    if domain is None:
-        # a free domain of this machine, held for the run (another launcher, or a test
-        # session, reserving through domain_coordinator gets a different one)
-        import domain_coordinator
-        domain_ctx = domain_coordinator.domain_id()
-        env["ROS_DOMAIN_ID"] = str(domain_ctx.__enter__())
-    else:
-        env["ROS_DOMAIN_ID"] = str(domain)
-
+    env, domain_ctx = launcher_env(domain)
     py = sys.executable
     children = []
     stopping = {"sig": None}
@@ -316,74 +468,14 @@ def main(argv=None):
         f"(t = {scn.horizon} s); run id {run_id}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
     say(f"run directory {run_dir} (logs in logs/)")
-    reason, failed = None, False
     faults = FaultSchedule(scn, run_dir, py, pfile, env, say) if processes else None
     try:
-        bag, sim, agents = None, None, []
-        for spec in swarm_plan(scn, run_dir, mcap=not args.no_mcap, startup_timeout=args.startup_timeout,
-                               force=args.force, agents_per_process=args.agents_per_process):
-            if faults is not None and spec.module == "blf_agent.agent_node":
-                faults.specs[spec.parameters["agent_id"]] = spec
-                if spec.parameters["agent_id"] not in faults.initial:
-                    continue                          # started later by the schedule
-            fds = (faults.w,) if faults is not None and spec.module == "blf_sim.sim_node" else ()
-            c = Child(spec.name, command(spec, py, pfile), run_dir / "logs" / f"{spec.name}.log",
-                      dict(env, BLF_FAULT_FD=str(faults.w)) if fds else env, pass_fds=fds)
-            children.append(c)
-            if spec.module == "blf_sim.bag_node":
-                bag = c
-            elif spec.module == "blf_sim.sim_node":
-                sim = c
-            else:
-                agents.append(c)
-                if faults is not None:
-                    faults.running[spec.parameters["agent_id"]] = c
-        if faults is not None:
-            faults.opened()
-        last_print, last_line = 0.0, ""
-        dead = []
-        while True:
-            time.sleep(0.1)
-            if stopping["sig"] is not None:
-                reason = f"{signal.Signals(stopping['sig']).name} received: stopping the swarm"
-                failed = True
-                break
-            if sim.poll() is not None:
-                if sim.proc.returncode < 0:
-                    reason = f"{sim.name} (pid {sim.pid}) {sim.describe_exit()}: stopping the swarm"
-                    failed = True
-                break
-            if faults is not None:
-                for c in faults.poll():
-                    children.append(c)
-                    agents.append(c)
-            dead = [c for c in agents + ([bag] if bag else []) if c.poll() is not None and c.proc.returncode != 0
-                    and not (faults is not None and faults.expected(c))]
-            if dead:
-                c = dead[0]
-                reason = f"{c.name} (pid {c.pid}) {c.describe_exit()}: stopping the swarm"
-                failed = True
-                say(reason)
-                # an agent that failed on its own told the simulator why: give it a moment to record
-                # that (one killed by a signal told nobody)
-                end = time.monotonic() + (min(args.grace, 2.0) if c.proc.returncode > 0 else 0.0)
-                while time.monotonic() < end and sim.poll() is None:
-                    time.sleep(0.05)
-                break
-            line = next((ln for ln in reversed(sim.tail(3)) if ln.startswith("progress:")), "")
-            now = time.monotonic()
-            if line and line != last_line and now - last_print > 2.0:
-                say(line)
-                last_print, last_line = now, line
-        if reason and not dead:
-            say(reason)
+        bag, sim, agents = start_swarm(args, scn, run_dir, py, pfile, env, faults, children)
+        reason, failed = supervise(sim, bag, agents, children, faults, stopping, args.grace, say)
         if sim.poll() == 0 and not failed:
             # the run completed: the agents finish on their own (status topic); wait for them briefly
             # (after a failure, SIGINT stops them at once: one of them may be frozen)
-            end = time.monotonic() + args.grace
-            while time.monotonic() < end + (2.0 if bag else 0.0) and any(c.poll() is None for c in children
-                                                                          if c is not sim):
-                time.sleep(0.05)
+            wait_for_agents(sim, bag, children, args.grace)
     finally:
         left = stop_all(children, args.grace, say)
         if faults is not None:
@@ -393,51 +485,20 @@ def main(argv=None):
         if domain_ctx is not None:
             domain_ctx.__exit__(None, None, None)
 
-    for c in children:
-        if c.proc.returncode not in (0, None):
-            tail = [ln for ln in c.tail(4) if ln.strip()]
-            say(f"{c.name}: {c.describe_exit()}" + (f"; last log lines:\n    " + "\n    ".join(tail) if tail else ""))
+    report_exits(children, say)
     mfile = run_dir / "metrics.json"
     if not mfile.exists():
         print(f"blf-launch: no run record was written (simulator {sim.describe_exit()}); logs in {run_dir}/logs",
               file=sys.stderr)
         return EXIT_FAILED
     try:
-        m = json.loads(mfile.read_text())
-        if m.get("in_progress"):
-            # the simulator died without ending its record: its rows are on disk, the metrics are rebuilt
-            m, _ = rebuild_metrics(run_dir, f"{sim.name} (pid {sim.pid}) {sim.describe_exit()} before the run "
-                                   "ended; the rows up to its last flush are kept")
-        if faults is not None:
-            m.setdefault("launcher", {})["faults"] = faults.done
-        if reason:
-            m.setdefault("launcher", {})["stop_reason"] = reason
-            if str(m.get("stop_reason")).startswith("interrupted"):
-                # the simulator only saw the launcher's signal: what failed is the launcher's finding
-                m["stop_reason"] = f"{reason.replace(': stopping the swarm', '')}; simulator: {m['stop_reason']}"
-        mcap_file = run_dir / "run.mcap"
-        if bag is not None and mcap_file.exists() and m.get("published"):
-            m["mcap"] = mcap_check(m["published"], mcap_file)
-        if reason or "mcap" in m or faults is not None:
-            write_metrics(run_dir, m)
+        m = complete_record(run_dir, mfile, sim, bag, faults, reason)
     except (BlfError, OSError, ValueError) as exc:
         print(f"blf-launch: error: the run record in {run_dir} cannot be completed: {exc}", file=sys.stderr)
         return EXIT_FAILED
-    if m.get("record_error"):
-        args.no_report = True                      # no space for figures either; the record is what counts
-    from blf_core.tools.cli import summary_text, report_or_warn
-    if not args.no_report:
-        report_or_warn(run_dir)
-    print(summary_text(m, run_dir))
-    if bag is not None and (run_dir / "run.mcap").exists():
-        for line in mcap_lines(m.get("mcap"), run_dir / "run.mcap", bag):
-            print(line)
-    if m.get("steps_per_s") and scn.timing.mode == "lockstep":
-        print(f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
-              f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)")
+    print_summary(args, scn, m, run_dir, bag, agents)
     ok = m.get("completed") and sim.proc.returncode == 0 and not failed and not left
     return EXIT_OK if ok else EXIT_FAILED
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -29,7 +29,7 @@ order |rdot| / lambda_2(L). The Euler step is stable for dt lambda_max(L) < 2.
 """
 import numpy as np
 
-from blf_core.control.distributed import _AgentBase
+from blf_core.control.distributed import AgentBase
 from blf_core.model.dynamics import rate_drift, relative_rotor_speed, saturate_rotors
 from blf_core.kernels.layout import ConsensusMsg
 from blf_core.control.laws import AttitudeController, desired_angles, require_positive, thrust, virtual_input
@@ -150,7 +150,7 @@ def euler_rate_matrix(phi, theta):
 
 
 # ---------------------------------------------------------------- distributed agent, Table 1, Sections IV-V
-class ReferenceAgent(_AgentBase):
+class ReferenceAgent(AgentBase):
     """The distributed controller of one quadcopter in numpy, written as the paper prints
     it (equation numbers below): the readable reference :class:`blf_core.control.distributed.Agent`
     and the kernels of :mod:`blf_core.kernels.agent` are tested against (test_kernels.py).
@@ -214,20 +214,71 @@ class ReferenceAgent(_AgentBase):
         """Control [u1, tau_phi, tau_theta, tau_psi] of step k from the neighbours'
         messages of step k (mapping id -> ConsensusMsg); advances the filters to k+1."""
         nb = self._gather(msgs)
-        g, n, w, W, k, dt = self.g, self.n, self.w, self.wsum, self.step, self.dt
+        w, k, dt = self.w, self.step, self.dt
         t = k * dt
         who = self.who()
-        x, i = self.x, self.i
+        i = self.i
         e1, e3, e1d, e3d = self.e1, self.e3, self.e1d, self.e3d
-        wl = self.wl
         e1j = [m.e1 for m in nb]
         e3j = np.array([m.e3 for m in nb]).reshape(-1, 2)
         e1dj = [m.e1_dot for m in nb]
         e3dj = np.array([m.e3_dot for m in nb]).reshape(-1, 2)
-        e3sq = float(e3[0] * e3[0] + e3[1] * e3[1])
         d3 = e3 - e3j                                           # (deg, 2): e3i - e3j
-        d3sq = (d3 * d3).sum(axis=1).tolist()
 
+        # ---- Table 1 steps 1-2 and Section IV-B.1: the margin estimates
+        (ab1, ae1, ab3, ae3), dq, (r_ae1, r_ae3) = self._margin_estimates(nb, e1j, e3j, d3)
+        for name, v in (("a_b1", ab1), ("a_e1", ae1), ("a_b3", ab3), ("a_e3", ae3)):
+            require_positive(name + " (distributed estimate)", v, k, t, who)
+
+        # ---- step 3/5: per-row alpha filters, with this agent's own M_i = (a_e I + a_b L)^-1:
+        # columns [i, nbrs] of M_i = V diag(1 / (a_e + a_b lambda)) V[cols]^T, O(N^2 (1 + deg))
+        lam = self.graph.eigvals
+        d1, d3m = ae1 + ab1 * lam, ae3 + ab3 * lam
+        M1 = self.resolvent_columns(d1)                         # (N, 1 + deg)
+        M3 = self.resolvent_columns(d3m)
+        we1j = w * e1j
+        we3j = w[:, None] * e3j
+        dq_alpha2, dq_alpha4, r_alpha2, r_alpha4 = self._alpha_filter_rates(nb, M1, M3, we1j, we3j)
+        M1ii, M3ii = float(M1[i, 0]), float(M3[i, 0])
+        l_alpha2 = self.q_alpha2[i] + M1ii * e1
+        l_alpha4 = self.q_alpha4[i] + M3ii * e3
+
+        # ---- exact time derivatives of the estimates (docs/DERIVATIONS.md, "Time derivatives"):
+        # l = q + r with q_dot from the filter equation and r_dot from the errors' rates
+        ab1d, ae1d, ab3d, ae3d = self._estimate_rates(dq, e1j, e1dj, d3, e3dj)
+        M1ii_dot = -float(self.vi2 @ ((ae1d + ab1d * lam) / (d1 * d1)))    # [M (aed I + abd L) M]_ii
+        M3ii_dot = -float(self.vi2 @ ((ae3d + ab3d * lam) / (d3m * d3m)))
+        l_alpha2_dot = dq_alpha2[i] + M1ii_dot * e1 + M1ii * e1d
+        l_alpha4_dot = dq_alpha4[i] + M3ii_dot * e3 + M3ii * e3d
+
+        alpha2, u1 = self._altitude_control(ab1, ae1, ab1d, ae1d, l_alpha2, l_alpha2_dot, we1j, k, t, who)
+        alpha4, uv = self._translational_control(ab3, ae3, ab3d, ae3d, l_alpha4, l_alpha4_dot, we3j, u1, k, t, who)
+        u, x5d, att, sat = self._attitude_control(uv, u1, k, t, who)
+        self._advance_filters(dq, dq_alpha2, dq_alpha4, r_ae1, r_ae3, r_alpha2, r_alpha4)
+        self.last = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3, "alpha2": alpha2, "alpha4": alpha4,
+                     "x5d": x5d[0], "ab5": float(att["ab5"][0]), "saturated": bool(sat[0])}
+        return u
+
+    def _margin_estimates(self, nb, e1j, e3j, d3):
+        """Table 1 steps 1-2 (a_b1, a_e1) and their translational twins (a_b3, a_e3, Section IV-B.1).
+
+        Parameters
+        ----------
+        nb : list of ConsensusMsg
+            The neighbours' messages of step k, in the order of the weights.
+        e1j : list (deg,)
+            The neighbours' altitude errors.
+        e3j, d3 : ndarray (deg, 2)
+            The neighbours' translational errors, and e3i - e3j.
+
+        Returns
+        -------
+        ((ab1, ae1, ab3, ae3), (dq_ab1, dq_ae1, dq_ab3, dq_ae3), (r_ae1, r_ae3))
+            The estimates, the rates of their filters (eq. 1) and the a_e filters' own inputs of step k.
+        """
+        g, n, wl, e1, e3 = self.g, self.n, self.wl, self.e1, self.e3
+        e3sq = float(e3[0] * e3[0] + e3[1] * e3[1])
+        d3sq = (d3 * d3).sum(axis=1).tolist()
         # ---- Table 1 step 1: a_b1
         l_ab1 = self.q_ab1 + e1 * e1
         ab1 = g.kb1 ** 2 - n * l_ab1
@@ -245,17 +296,18 @@ class ReferenceAgent(_AgentBase):
         l_ae3 = self.q_ae3 + r_ae3
         ae3 = g.ke3 ** 2 - 0.5 * n * l_ae3
         dq_ae3 = node_rate(wl, self.q_ae3, [m.q_ae3 for m in nb], self.r_ae3_prev, [m.r_ae3 for m in nb])
-        for name, v in (("a_b1", ab1), ("a_e1", ae1), ("a_b3", ab3), ("a_e3", ae3)):
-            require_positive(name + " (distributed estimate)", v, k, t, who)
+        return (ab1, ae1, ab3, ae3), (dq_ab1, dq_ae1, dq_ab3, dq_ae3), (r_ae1, r_ae3)
 
-        # ---- step 3/5: per-row alpha filters, with this agent's own M_i = (a_e I + a_b L)^-1:
-        # columns [i, nbrs] of M_i = V diag(1 / (a_e + a_b lambda)) V[cols]^T, O(N^2 (1 + deg))
-        lam = self.graph.eigvals
-        d1, d3m = ae1 + ab1 * lam, ae3 + ab3 * lam
-        M1 = self.resolvent_columns(d1)                         # (N, 1 + deg)
-        M3 = self.resolvent_columns(d3m)
-        we1j = w * e1j
-        we3j = w[:, None] * e3j
+    def _alpha_filter_rates(self, nb, M1, M3, we1j, we3j):
+        """Table 1 steps 3 and 5: the rates of the per-row filters of alpha_2 (N,) and alpha_4 (N, 2).
+
+        M1, M3 are the columns [i, nbrs] of the agent's own M_i (:meth:`resolvent_columns`), we1j,
+        we3j the weighted neighbours' errors a_ij e1j, a_ij e3j. The own input of row l is
+        [M_i]_li e_i; a neighbour's is [M_i]_lj e_j with this agent's M_i (``rows="paper"``) or
+        the one it published, one step late (sum-preserving).
+        Returns (dq_alpha2, dq_alpha4, r_alpha2, r_alpha4): the rates and the own inputs of step k.
+        """
+        n, W, wl, e1, e3 = self.n, self.wsum, self.wl, self.e1, self.e3
         Q2 = -W * self.q_alpha2
         Q4 = -W * self.q_alpha4
         for a, m in zip(wl, nb):
@@ -272,42 +324,70 @@ class ReferenceAgent(_AgentBase):
             for a, m in zip(wl, nb):
                 dq_alpha2 = dq_alpha2 + a * m.r_alpha2
                 dq_alpha4 = dq_alpha4 + a * m.r_alpha4.reshape(n, 2)
-        M1ii, M3ii = float(M1[i, 0]), float(M3[i, 0])
-        l_alpha2 = self.q_alpha2[i] + M1ii * e1
-        l_alpha4 = self.q_alpha4[i] + M3ii * e3
+        return dq_alpha2, dq_alpha4, r_alpha2, r_alpha4
 
-        # ---- exact time derivatives of the estimates (docs/DERIVATIONS.md, "Time derivatives"):
-        # l = q + r with q_dot from the filter equation and r_dot from the errors' rates
+    def _estimate_rates(self, dq, e1j, e1dj, d3, e3dj):
+        """Exact d/dt of a_b1, a_e1, a_b3, a_e3 (docs/DERIVATIONS.md, "Time derivatives").
+
+        dq: the rates of their filters (:meth:`_margin_estimates`); e1j, e1dj: the neighbours'
+        altitude errors and rates; d3 = e3i - e3j and e3dj (deg, 2): the translational ones.
+        Returns (ab1d, ae1d, ab3d, ae3d).
+        """
+        n, w, wl, e1, e3, e1d, e3d = self.n, self.w, self.wl, self.e1, self.e3, self.e1d, self.e3d
+        dq_ab1, dq_ae1, dq_ab3, dq_ae3 = dq
         ab1d = -n * (dq_ab1 + 2.0 * e1 * e1d)
         ae1d = -0.5 * n * (dq_ae1 + 2.0 * sum(a * (e1 - v) * (e1d - vd) for a, v, vd in zip(wl, e1j, e1dj)))
         ab3d = -n * (dq_ab3 + 2.0 * float(e3[0] * e3d[0] + e3[1] * e3d[1]))
         ae3d = -0.5 * n * (dq_ae3 + 2.0 * float(w @ (d3 * (e3d - e3dj)).sum(axis=1)))
-        M1ii_dot = -float(self.vi2 @ ((ae1d + ab1d * lam) / (d1 * d1)))    # [M (aed I + abd L) M]_ii
-        M3ii_dot = -float(self.vi2 @ ((ae3d + ab3d * lam) / (d3m * d3m)))
-        l_alpha2_dot = dq_alpha2[i] + M1ii_dot * e1 + M1ii * e1d
-        l_alpha4_dot = dq_alpha4[i] + M3ii_dot * e3 + M3ii * e3d
+        return ab1d, ae1d, ab3d, ae3d
 
-        # ---- eqs. (37), (35): altitude
+    def _altitude_control(self, ab1, ae1, ab1d, ae1d, l_alpha2, l_alpha2_dot, we1j, k, t, who):
+        """Table 1 step 4: alpha_2 of eq. (37) and the thrust u1 of eq. (35) (laws.thrust).
+
+        we1j: the weighted neighbours' errors a_ij e1j; k, t, who: for the messages of a failed
+        check. Returns (alpha2, u1), u1 of shape (1,).
+        """
+        g, n, W, x, e1 = self.g, self.n, self.wsum, self.x, self.e1
         alpha2 = self.vd[2] - n * g.k1 * ab1 * ae1 * l_alpha2          # (37)
         alpha2_dot = self.ad[2] - n * g.k1 * ((ab1d * ae1 + ab1 * ae1d) * l_alpha2 + ab1 * ae1 * l_alpha2_dot)
         e2 = x[5] - alpha2
         u1 = thrust(np.array([alpha2_dot]), np.array([e1]), np.array([e2]), ab1, ae1,
                     np.array([W * e1 - float(we1j.sum())]), g.k2, self.pa.m, x[6:7], x[7:8], k, t, who)
-        # ---- eqs. (40), (38): translational
+        return alpha2, u1
+
+    def _translational_control(self, ab3, ae3, ab3d, ae3d, l_alpha4, l_alpha4_dot, we3j, u1, k, t, who):
+        """alpha_4 of eq. (40) and the virtual input u_v of eq. (38) (laws.virtual_input).
+
+        we3j: the weighted neighbours' errors a_ij e3j (deg, 2); u1: the thrust (1,); k, t, who:
+        for the messages of a failed check. Returns (alpha4 (2,), u_v (1, 2)).
+        """
+        g, n, W, x, e3 = self.g, self.n, self.wsum, self.x, self.e3
         alpha4 = self.vd[0:2] - n * g.k3 * ab3 * ae3 * l_alpha4        # (40)
         alpha4_dot = self.ad[0:2] - n * g.k3 * ((ab3d * ae3 + ab3 * ae3d) * l_alpha4 + ab3 * ae3 * l_alpha4_dot)
         e4 = x[3:5] - alpha4
         uv = virtual_input(alpha4_dot[None, :], e3[None, :], e4[None, :], ab3, ae3,
                            (W * e3 - we3j.sum(axis=0))[None, :], g.k4, self.pa.m, u1, k, t, who)
-        # ---- Section V: attitude
-        phi_d, theta_d, sat = desired_angles(uv, x[8:9], g.max_tilt)
-        x5d = np.array([[phi_d[0], theta_d[0], self.traj.yaw[i]]])
+        return alpha4, uv
+
+    def _attitude_control(self, uv, u1, k, t, who):
+        """Section V: the desired roll and pitch of eq. (41) and the torques of eqs. (42)-(49)
+        (laws.AttitudeController); keeps the input for the next step's Omega_r.
+
+        Returns (u (4,), x5d (1, 3), the controller's diagnostics, saturated (1,)).
+        """
+        x = self.x
+        phi_d, theta_d, sat = desired_angles(uv, x[8:9], self.g.max_tilt)
+        x5d = np.array([[phi_d[0], theta_d[0], self.traj.yaw[self.i]]])
         om = relative_rotor_speed(self.prev_u, self.pa)
         tau, att = self.att(x[None, 6:9], x[None, 9:12], x5d, om, k, t, who)
         u = np.concatenate([u1, tau[0]])
         self.prev_u = u[None, :]
+        return u, x5d, att, sat
 
-        # ---- advance the filters to k+1
+    def _advance_filters(self, dq, dq_alpha2, dq_alpha4, r_ae1, r_ae3, r_alpha2, r_alpha4):
+        """Advance the filters to k+1 (forward Euler over dt) and keep the inputs of step k."""
+        dt = self.dt
+        dq_ab1, dq_ae1, dq_ab3, dq_ae3 = dq
         self.q_ab1 += dt * dq_ab1
         self.q_ae1 += dt * dq_ae1
         self.q_ab3 += dt * dq_ab3
@@ -316,6 +396,3 @@ class ReferenceAgent(_AgentBase):
         self.q_alpha4 = self.q_alpha4 + dt * dq_alpha4
         self.r_ae1_prev, self.r_ae3_prev = r_ae1, r_ae3
         self.r_alpha2_prev, self.r_alpha4_prev = r_alpha2, r_alpha4
-        self.last = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3, "alpha2": alpha2, "alpha4": alpha4,
-                     "x5d": x5d[0], "ab5": float(att["ab5"][0]), "saturated": bool(sat[0])}
-        return u

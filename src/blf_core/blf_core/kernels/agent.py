@@ -59,6 +59,82 @@ def estimates_fault(ab1, ae1, ab3, ae3):
 
 
 @kernel
+def alpha2_filters(i, w, me, nb, wsum, V, lam, cols, ae1, ab1, ae1d, ab1d, q, dq, rows, r_prev, r_now):
+    """Table 1 steps 3 and 5 for alpha_2: the columns of the agent's own M_i (own_resolvent),
+    the rates of the per-row filters into dq (N,) and the own inputs into r_now (N,)
+    (alpha2_filter_rates).
+
+    q (N,): the filter states; r_prev (N,): the own row inputs of step k - 1.
+    Returns (l_i, d/dt l_i) of the own row (filter_output), the l of eq. (37).
+    """
+    n = q.shape[0]
+    e1, e1d = me[M_E1], me[M_E1D]
+    M1 = np.empty((n, cols.shape[0]))
+    M1ii_dot = own_resolvent(i, V, lam, cols, ae1, ab1, ae1d, ab1d, M1)
+    alpha2_filter_rates(w, nb, wsum, M1, e1, q, dq, rows, r_prev, r_now)
+    return filter_output(q[i], dq[i], M1[i, 0], M1ii_dot, e1, e1d)
+
+
+@kernel
+def alpha4_filters(i, w, me, nb, wsum, V, lam, cols, ae3, ab3, ae3d, ab3d, q, dq, rows, r_prev, r_now):
+    """Table 1 steps 3 and 5 for alpha_4 (Section IV-B.2): as :func:`alpha2_filters` with the
+    2-vector rows [x, y] (q, dq, r_prev, r_now of shape (2N,)) and M_i kron I2.
+
+    Returns (l_ix, d/dt l_ix, l_iy, d/dt l_iy) of the own row, the l of eq. (40).
+    """
+    n = q.shape[0] // 2
+    e3x, e3y = me[M_E3], me[M_E3 + 1]
+    M3 = np.empty((n, cols.shape[0]))
+    M3ii_dot = own_resolvent(i, V, lam, cols, ae3, ab3, ae3d, ab3d, M3)
+    alpha4_filter_rates(w, nb, wsum, M3, e3x, e3y, q, dq, rows, r_prev, r_now)
+    l4x, l4x_dot = filter_output(q[2 * i], dq[2 * i], M3[i, 0], M3ii_dot, e3x, me[M_E3D])
+    l4y, l4y_dot = filter_output(q[2 * i + 1], dq[2 * i + 1], M3[i, 0], M3ii_dot, e3y, me[M_E3D + 1])
+    return l4x, l4x_dot, l4y, l4y_dot
+
+
+@kernel
+def altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d, l2, l2_dot):
+    """Table 1 step 4: alpha_2 of eq. (37) and the thrust u1 of eq. (35), N.
+
+    x (12,): the own state; vd, ad (3,): the desired velocity and acceleration; me, nb, w,
+    wsum: the own and the neighbours' message rows, their weights and its sum; K, pp: the
+    gains and the plant parameters; the estimates and the alpha_2 filter's output l2, l2_dot.
+    Returns (OK, u1, alpha2), or (code, value, alpha2) of the failed check: thrust's, or
+    THRUST_NOT_POSITIVE with u1.
+    """
+    e1 = me[M_E1]
+    alpha2, alpha2_dot = stabilizing_function(vd[2], ad[2], nf, K[GAIN_K1], ab1, ae1, ab1d, ae1d, l2, l2_dot)
+    code, u1 = thrust(alpha2_dot, e1, x[5] - alpha2, ab1, ae1, laplacian_row(w, nb, M_E1, e1, wsum), K[GAIN_K2],
+                      pp[PP_MASS], x[6], x[7])
+    if code != OK:
+        return code, u1, alpha2
+    if not (u1 > 0.0):
+        return THRUST_NOT_POSITIVE, u1, alpha2
+    return OK, u1, alpha2
+
+
+@kernel
+def translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y,
+                          l4y_dot):
+    """Eqs. (40), (38), (41): alpha_4 per axis, the virtual input u_v with mu = m / u1 (u1 > 0)
+    and the desired roll and pitch it asks for.
+
+    Arguments as :func:`altitude_control`'s, with the translational estimates and the alpha_4
+    filter's outputs. Returns (alpha4x, alpha4y, phi_d, theta_d, saturated).
+    """
+    e3x, e3y = me[M_E3], me[M_E3 + 1]
+    alpha4x, alpha4x_dot = stabilizing_function(vd[0], ad[0], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4x, l4x_dot)
+    alpha4y, alpha4y_dot = stabilizing_function(vd[1], ad[1], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4y, l4y_dot)
+    mu = pp[PP_MASS] / u1
+    ux = virtual_input_axis(mu, alpha4x_dot, e3x, x[3] - alpha4x, ab3, ae3, laplacian_row(w, nb, M_E3, e3x, wsum),
+                            K[GAIN_K4])
+    uy = virtual_input_axis(mu, alpha4y_dot, e3y, x[4] - alpha4y, ab3, ae3,
+                            laplacian_row(w, nb, M_E3 + 1, e3y, wsum), K[GAIN_K4])
+    phi_d, theta_d, sat = desired_angles(ux, uy, x[8], K[GAIN_TILT])
+    return alpha4x, alpha4y, phi_d, theta_d, sat
+
+
+@kernel
 def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     """Control of agent index i at step k; advances its state S to k + 1.
 
@@ -85,7 +161,6 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     n, nf, dt = int(P[P_N]), P[P_NF], P[P_DT]
     K = P[P_GAINS:P_GAINS + GAINS_LEN]
     pp = P[PLANT_P:PLANT_P + PLANT_LEN]
-    e1, e1d, e3x, e3y = me[M_E1], me[M_E1D], me[M_E3], me[M_E3 + 1]
     # ---- Table 1 steps 1-2 (a_b1, a_e1) and Section IV-B.1 (a_b3, a_e3)
     ab1, ab1d, dq_ab1 = tracking_margin(w, me, nb, M_E1, M_E1D, 1, M_QAB1, S[S_QAB1], K[GAIN_KB1], nf)
     ae1, ae1d, dq_ae1, r_ae1 = formation_margin(w, me, nb, M_E1, M_E1D, 1, M_QAE1, M_RAE1, S[S_QAE1],
@@ -105,32 +180,17 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     rows = int(P[P_ROWS])
     r_prev = S[S_QA2 + 3 * n:S_QA2 + 6 * n]         # the own row inputs of step k - 1
     r_now = np.empty(3 * n)
-    M1 = np.empty((n, cols.shape[0]))
-    M1ii_dot = own_resolvent(i, V, lam, cols, ae1, ab1, ae1d, ab1d, M1)
-    alpha2_filter_rates(w, nb, wsum, M1, e1, q2, dq2, rows, r_prev[:n], r_now[:n])
-    l2, l2_dot = filter_output(q2[i], dq2[i], M1[i, 0], M1ii_dot, e1, e1d)
-    M3 = np.empty((n, cols.shape[0]))
-    M3ii_dot = own_resolvent(i, V, lam, cols, ae3, ab3, ae3d, ab3d, M3)
-    alpha4_filter_rates(w, nb, wsum, M3, e3x, e3y, q4, dq4, rows, r_prev[n:], r_now[n:])
-    l4x, l4x_dot = filter_output(q4[2 * i], dq4[2 * i], M3[i, 0], M3ii_dot, e3x, me[M_E3D])
-    l4y, l4y_dot = filter_output(q4[2 * i + 1], dq4[2 * i + 1], M3[i, 0], M3ii_dot, e3y, me[M_E3D + 1])
+    l2, l2_dot = alpha2_filters(i, w, me, nb, wsum, V, lam, cols, ae1, ab1, ae1d, ab1d, q2, dq2, rows, r_prev[:n],
+                                r_now[:n])
+    l4x, l4x_dot, l4y, l4y_dot = alpha4_filters(i, w, me, nb, wsum, V, lam, cols, ae3, ab3, ae3d, ab3d, q4, dq4, rows,
+                                                r_prev[n:], r_now[n:])
     # ---- Table 1 step 4: eqs. (37), (35), altitude
-    alpha2, alpha2_dot = stabilizing_function(vd[2], ad[2], nf, K[GAIN_K1], ab1, ae1, ab1d, ae1d, l2, l2_dot)
-    code, u1 = thrust(alpha2_dot, e1, x[5] - alpha2, ab1, ae1, laplacian_row(w, nb, M_E1, e1, wsum), K[GAIN_K2],
-                      pp[PP_MASS], x[6], x[7])
+    code, u1, alpha2 = altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d, l2, l2_dot)
     if code != OK:
         return code, u1
-    if not (u1 > 0.0):
-        return THRUST_NOT_POSITIVE, u1
     # ---- eqs. (40), (38), (41): translational, then the desired attitude
-    alpha4x, alpha4x_dot = stabilizing_function(vd[0], ad[0], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4x, l4x_dot)
-    alpha4y, alpha4y_dot = stabilizing_function(vd[1], ad[1], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4y, l4y_dot)
-    mu = pp[PP_MASS] / u1
-    ux = virtual_input_axis(mu, alpha4x_dot, e3x, x[3] - alpha4x, ab3, ae3, laplacian_row(w, nb, M_E3, e3x, wsum),
-                            K[GAIN_K4])
-    uy = virtual_input_axis(mu, alpha4y_dot, e3y, x[4] - alpha4y, ab3, ae3,
-                            laplacian_row(w, nb, M_E3 + 1, e3y, wsum), K[GAIN_K4])
-    phi_d, theta_d, sat = desired_angles(ux, uy, x[8], K[GAIN_TILT])
+    alpha4x, alpha4y, phi_d, theta_d, sat = translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3,
+                                                                  ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot)
     # ---- Section V, eqs. (42)-(49): attitude
     x5d = np.array([phi_d, theta_d, P[P_YAW]])
     e5 = np.empty(3)

@@ -518,33 +518,123 @@ def _stop_workers(ex):
             p.terminate()
 
 
+def _validate(args):
+    """Parse the grid and the options, load the scenario at every grid point and check its
+    t = 0 barriers (refused unless ``--force``), check ``--out``; BlfError for bad input.
+
+    Returns (delays, losses, seeds, workers, sets, the --set keys the grid overrides,
+    scenario, the t = 0 failure or None, out).
+    """
+    from blf_core.control import checker
+    from blf_core.scenario.config import load_scenario
+    delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
+    losses = parse_values(args.losses, "--losses", 0.0, 100.0, "%")
+    seeds = parse_int(args.seeds, "--seeds", 1)
+    workers = parse_int(args.workers, "--workers", 1) if args.workers is not None else (os.cpu_count() or 1)
+    sets = list(args.set)
+    if args.horizon is not None:
+        from blf_core.tools.cli import horizon_set
+        sets.append(horizon_set(args.horizon))
+    overridden = sorted({s.split("=", 1)[0].strip() for s in sets}
+                        & {"timing.mode", "timing.delay", "timing.loss", "timing.seed"})
+    # validates the scenario and every grid value; the async mode needs a distributed scenario
+    scn = None
+    for d in delays:
+        for p in losses:
+            scn = load_scenario(args.scenario, sets + grid_sets(d, p, seeds - 1))
+    fail = checker.first_failure(checker.check(scn))
+    if fail and not args.force:
+        raise BlfError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
+    out = _check_out(args.out)
+    return delays, losses, seeds, workers, sets, overridden, scn, fail, out
+
+
+def _jobs(args, points, sets, base):
+    """One job (run_one's argument) per grid point (delay_ms, loss_pct, seed) of *points*, its
+    record under *base*."""
+    return [{"scenario": str(args.scenario), "sets": sets, "delay_ms": d, "loss_pct": p, "seed": s,
+             "force": bool(args.force), "dir": str(base / run_name(d, p, s)), "keep": bool(args.keep_runs)}
+            for d, p, s in points]
+
+
+def _settings(args, scn, sets, delays, losses, seeds):
+    """The study's settings, as summary.json and README.md state them."""
+    return {"scenario": str(args.scenario), "scenario_name": scn.name, "sets": sets, "horizon_s": scn.horizon,
+            "dt_s": scn.dt, "delays_ms": delays, "losses_pct": losses, "seeds": seeds,
+            "timing": {k: v for k, v in scn.timing.as_dict().items() if k not in ("delay", "loss", "seed")},
+            "force": bool(args.force), "keep_runs": bool(args.keep_runs)}
+
+
+def _run_serial(jobs, rows, bar):
+    """Run *jobs* in this process, appending each result to *rows*; KeyboardInterrupt when the
+    engine caught a Ctrl-C."""
+    for job in jobs:
+        r = run_one(job)
+        if r["stop"] == "interrupted":     # the engine caught the Ctrl-C: not a result
+            raise KeyboardInterrupt
+        rows.append(r)
+        bar.update(1)
+
+
+def _run_pool(jobs, workers, rows, bar):
+    """Run *jobs* in a pool of *workers* processes, appending each result to *rows* as it
+    finishes; on any exception the pending runs are cancelled and the workers terminated."""
+    ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
+    futs = []
+    try:
+        futs = [ex.submit(run_one, job) for job in jobs]
+        for f in cf.as_completed(futs):
+            rows.append(f.result())
+            bar.update(1)
+    except BaseException:
+        for f in futs:
+            f.cancel()
+        _stop_workers(ex)
+        raise
+    finally:
+        ex.shutdown(wait=True, cancel_futures=True)
+
+
+def _run_grid(prog, jobs, workers, rows, bar):
+    """Run *jobs* (in this process with one worker), appending the results to *rows*; returns
+    whether the study was interrupted (Ctrl-C, or a worker process died: said on stderr)."""
+    try:
+        if workers == 1:
+            _run_serial(jobs, rows, bar)
+        else:
+            _run_pool(jobs, workers, rows, bar)
+    except KeyboardInterrupt:
+        return True
+    except BrokenProcessPool as exc:      # a worker died (killed, out of memory)
+        print(f"{prog}: error: a worker process died ({exc}); writing the runs that finished",
+              file=sys.stderr)
+        return True
+    return False
+
+
+def _report(prog, out, table, largest, rows, jobs, interrupted, wall, workers, keep_runs):
+    """Print the table, the largest delays, the run count and the files written."""
+    print(text_table(table))
+    print("largest delay at which every barrier held:")
+    for x in largest:
+        print(f"  loss {x['loss_pct']:>3g} %: {_largest_text(x)}")
+    if interrupted:
+        print(f"{prog}: interrupted: {len(rows)} of {len(jobs)} runs finished; written what finished",
+              file=sys.stderr)
+    print(f"{len(rows)} runs in {wall:.1f} s ({workers} worker{'s' if workers > 1 else ''})")
+    for name in ("runs.csv", "table.csv", "summary.json", "README.md", "figures"):
+        print(f"  {out / name}")
+    if keep_runs:
+        print(f"  {out / 'runs'}")
+
+
 def main(argv=None):
     """``blf-robustness``: parse, validate, run the grid, write the outputs; returns the exit code."""
     args = _parser().parse_args(argv)
     prog = "blf-robustness"
-    from blf_core.control import checker
     from blf_core.tools.cli import sigterm_as_interrupt
-    from blf_core.scenario.config import load_scenario
     try:
-        delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
-        losses = parse_values(args.losses, "--losses", 0.0, 100.0, "%")
-        seeds = parse_int(args.seeds, "--seeds", 1)
-        workers = parse_int(args.workers, "--workers", 1) if args.workers is not None else (os.cpu_count() or 1)
-        sets = list(args.set)
-        if args.horizon is not None:
-            from blf_core.tools.cli import horizon_set
-            sets.append(horizon_set(args.horizon))
-        overridden = sorted({s.split("=", 1)[0].strip() for s in sets}
-                            & {"timing.mode", "timing.delay", "timing.loss", "timing.seed"})
-        # validates the scenario and every grid value; the async mode needs a distributed scenario
-        scn = None
-        for d in delays:
-            for p in losses:
-                scn = load_scenario(args.scenario, sets + grid_sets(d, p, seeds - 1))
-        fail = checker.first_failure(checker.check(scn))
-        if fail and not args.force:
-            raise BlfError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
-        out = _check_out(args.out)
+        delays, losses, seeds, workers, sets, overridden, scn, fail, out = _validate(args)
     except BlfError as exc:
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -560,48 +650,15 @@ def main(argv=None):
     else:
         base = pathlib.Path(tempfile.mkdtemp(prefix="blf-robustness-"))
         tmp = base
-    jobs = [{"scenario": str(args.scenario), "sets": sets, "delay_ms": d, "loss_pct": p, "seed": s,
-             "force": bool(args.force), "dir": str(base / run_name(d, p, s)), "keep": bool(args.keep_runs)}
-            for d, p, s in points]
-    settings = {"scenario": str(args.scenario), "scenario_name": scn.name, "sets": sets, "horizon_s": scn.horizon,
-                "dt_s": scn.dt, "delays_ms": delays, "losses_pct": losses, "seeds": seeds,
-                "timing": {k: v for k, v in scn.timing.as_dict().items() if k not in ("delay", "loss", "seed")},
-                "force": bool(args.force), "keep_runs": bool(args.keep_runs)}
+    jobs = _jobs(args, points, sets, base)
+    settings = _settings(args, scn, sets, delays, losses, seeds)
     from tqdm import tqdm
     bar = tqdm(total=len(jobs), unit="run", desc=f"{scn.name} robustness", file=sys.stderr,
                disable=args.no_progress, dynamic_ncols=True)
     rows, interrupted, t0 = [], False, time.perf_counter()
     try:
         with sigterm_as_interrupt():
-            try:
-                if workers == 1:
-                    for job in jobs:
-                        r = run_one(job)
-                        if r["stop"] == "interrupted":     # the engine caught the Ctrl-C: not a result
-                            raise KeyboardInterrupt
-                        rows.append(r)
-                        bar.update(1)
-                else:
-                    ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
-                    futs = []
-                    try:
-                        futs = [ex.submit(run_one, job) for job in jobs]
-                        for f in cf.as_completed(futs):
-                            rows.append(f.result())
-                            bar.update(1)
-                    except BaseException:
-                        for f in futs:
-                            f.cancel()
-                        _stop_workers(ex)
-                        raise
-                    finally:
-                        ex.shutdown(wait=True, cancel_futures=True)
-            except KeyboardInterrupt:
-                interrupted = True
-            except BrokenProcessPool as exc:      # a worker died (killed, out of memory)
-                interrupted = True
-                print(f"{prog}: error: a worker process died ({exc}); writing the runs that finished",
-                      file=sys.stderr)
+            interrupted = _run_grid(prog, jobs, workers, rows, bar)
     except BlfError as exc:               # a grid point the validation above let through
         bar.close()
         print(f"{prog}: error: {exc}", file=sys.stderr)
@@ -612,20 +669,8 @@ def main(argv=None):
             shutil.rmtree(tmp, ignore_errors=True)
     wall = time.perf_counter() - t0
     table, largest = write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall, workers)
-    print(text_table(table))
-    print("largest delay at which every barrier held:")
-    for x in largest:
-        print(f"  loss {x['loss_pct']:>3g} %: {_largest_text(x)}")
-    if interrupted:
-        print(f"{prog}: interrupted: {len(rows)} of {len(jobs)} runs finished; written what finished",
-              file=sys.stderr)
-    print(f"{len(rows)} runs in {wall:.1f} s ({workers} worker{'s' if workers > 1 else ''})")
-    for name in ("runs.csv", "table.csv", "summary.json", "README.md", "figures"):
-        print(f"  {out / name}")
-    if args.keep_runs:
-        print(f"  {out / 'runs'}")
+    _report(prog, out, table, largest, rows, jobs, interrupted, wall, workers, args.keep_runs)
     return EXIT_INTERRUPTED if interrupted else EXIT_OK
-
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -57,7 +57,6 @@ import csv
 import json
 import math
 import multiprocessing as mp
-import os
 import pathlib
 import shutil
 import signal
@@ -530,37 +529,43 @@ def _check_resume(study, settings):
                        "or --out)")
 
 
-def main(argv=None):
-    """``blf-tune``: validate, run the study, write the outputs; returns the exit code."""
-    argv = sys.argv[1:] if argv is None else argv
-    args = _parser().parse_args(argv)
-    prog = "blf-tune"
+def _prepare(args):
+    """Validate the arguments, create the output directory and open (or resume) the study.
+
+    Returns (n_trials, workers, scenario, settings, out, study); BlfError for bad input.
+    """
+    n_trials = parse_int(args.trials, "--trials", 1)
+    workers = parse_int(args.workers, "--workers", 1)
+    scn, settings = _settings(args)
+    out = pathlib.Path(args.out)
     try:
-        n_trials = parse_int(args.trials, "--trials", 1)
-        workers = parse_int(args.workers, "--workers", 1)
-        scn, settings = _settings(args)
-        out = pathlib.Path(args.out)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise BlfError(f"--out {out}: cannot create it: {exc.strerror or exc}") from None
-        import optuna
-        optuna.logging.set_verbosity(optuna.logging.WARNING)
-        try:
-            study = open_study(settings, create=True)
-        except Exception as exc:        # noqa: BLE001 (a bad URL, an unreachable database, other directions)
-            raise BlfError(f"study {settings['study']!r} in {settings['storage']}: "
-                           f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
-        _check_resume(study, settings)
-    except BlfError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise BlfError(f"--out {out}: cannot create it: {exc.strerror or exc}") from None
+    import optuna
+    optuna.logging.set_verbosity(optuna.logging.WARNING)
+    try:
+        study = open_study(settings, create=True)
+    except Exception as exc:        # noqa: BLE001 (a bad URL, an unreachable database, other directions)
+        raise BlfError(f"study {settings['study']!r} in {settings['storage']}: "
+                       f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+    _check_resume(study, settings)
+    return n_trials, workers, scn, settings, out, study
+
+
+def _run_workers(study, settings, scn, n_trials, workers, no_progress):
+    """Run the study in *workers* spawned processes until it holds *n_trials* finished trials,
+    with a progress bar on stderr (none with *no_progress*); the trials' scratch directory is
+    removed at the end, a Ctrl-C or SIGTERM stops the workers.
+
+    Returns (interrupted, the exit codes of the workers that failed, perf_counter at the start).
+    """
     scratch = tempfile.mkdtemp(prefix="blf-tune-")
     settings["scratch"] = scratch
     from tqdm import tqdm
     have = len(finished(study))
     bar = tqdm(total=n_trials, initial=min(have, n_trials), unit="trial", desc=f"{scn.name} tune", file=sys.stderr,
-               disable=args.no_progress, dynamic_ncols=True)
+               disable=no_progress, dynamic_ncols=True)
     from blf_core.tools.cli import sigterm_as_interrupt
     interrupted, t0 = False, time.perf_counter()
     procs = []
@@ -587,6 +592,13 @@ def main(argv=None):
         bar.close()
         shutil.rmtree(scratch, ignore_errors=True)
     failed = [p.exitcode for p in procs if p.exitcode not in (0, None, -signal.SIGTERM)]
+    return interrupted, failed, t0
+
+
+def _write_outputs(out, study, settings, scn, argv, interrupted, t0):
+    """Write trials.csv, best.yaml (when a trial is feasible), pareto.png and summary.json into
+    *out*; *argv*: the command's arguments, for best.yaml. Returns (summary, best trial or None).
+    """
     trials = study.get_trials(deepcopy=False)
     write_trials(out / "trials.csv", trials, settings["space"])
     best = best_trial(trials, settings["objectives"])
@@ -608,6 +620,11 @@ def main(argv=None):
                "pareto_front": [{"number": t.number, "params": t.params, "objectives": t.user_attrs["objectives"]}
                                 for t in front], "interrupted": interrupted}
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    return summary, best
+
+
+def _report(prog, summary, best, settings, out, failed):
+    """Print the study's outcome: trials, the best feasible one, the workers that failed (stderr)."""
     print(f"{prog}: {summary['trials']} trials ({summary['feasible']} feasible) in {settings['storage']}")
     if best is None:
         print(f"{prog}: no feasible trial: no best.yaml (the constraints in trials.csv say which failed)")
@@ -622,8 +639,22 @@ def main(argv=None):
     if failed:
         print(f"{prog}: error: worker processes ended with exit codes {failed} (their trials are missing; the "
               "traceback is above); the files hold the trials that finished", file=sys.stderr)
-    return 1 if interrupted or failed else 0
 
+
+def main(argv=None):
+    """``blf-tune``: validate, run the study, write the outputs; returns the exit code."""
+    argv = sys.argv[1:] if argv is None else argv
+    args = _parser().parse_args(argv)
+    prog = "blf-tune"
+    try:
+        n_trials, workers, scn, settings, out, study = _prepare(args)
+    except BlfError as exc:
+        print(f"{prog}: error: {exc}", file=sys.stderr)
+        return EXIT_USAGE
+    interrupted, failed, t0 = _run_workers(study, settings, scn, n_trials, workers, args.no_progress)
+    summary, best = _write_outputs(out, study, settings, scn, argv, interrupted, t0)
+    _report(prog, summary, best, settings, out, failed)
+    return 1 if interrupted or failed else 0
 
 if __name__ == "__main__":
     sys.exit(main())
