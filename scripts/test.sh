@@ -2,7 +2,7 @@
 # Run the blf-swarm test suite. Sets everything up first (scripts/bootstrap.sh),
 # reserves a ROS domain per session and keeps discovery on localhost.
 #   scripts/test.sh                       # the whole suite
-#   scripts/test.sh test/test_graph.py    # one file; any pytest arguments work
+#   scripts/test.sh test/core/test_graph.py    # one file; any pytest arguments work
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 "$ROOT/scripts/bootstrap.sh"

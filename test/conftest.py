@@ -1,5 +1,12 @@
 """Shared test set-up.
 
+The folders mirror the packages: core/ (blf_core, no ROS process), ros/ (the ROS
+packages: nodes, messages, bags, networks), studies/ (blf-tune, blf-sweep,
+blf-robustness), system/ (the commands, packaging, set-up and documentation as a
+user meets them). Each test gets its folder's marker (``-m core`` and so on);
+``slow`` marks what takes more than ~20 s here (the fast loop, ``scripts/test.sh
+--fast``, leaves it out); ``ros`` marks every test that starts rclpy processes.
+
 Every test session reserves its own ROS_DOMAIN_ID with ament's
 ``domain_coordinator`` (a held TCP port per id, so parallel sessions on one
 machine never share a domain) and forces LOCALHOST discovery, before any
@@ -11,8 +18,8 @@ import sys
 
 import pytest
 
-ROOT = pathlib.Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))   # helpers.py, proc.py
+from helpers import ROOT  # noqa: E402
 
 _domain_ctx = None
 
@@ -35,6 +42,18 @@ def pytest_unconfigure(config):
 def pytest_report_header(config):
     return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
             f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}")
+
+
+FOLDERS = ("core", "ros", "studies", "system")
+
+
+def pytest_collection_modifyitems(config, items):
+    """Mark each test with its folder's name (pytest.ini declares them)."""
+    here = pathlib.Path(__file__).resolve().parent
+    for item in items:
+        rel = pathlib.Path(str(item.fspath)).resolve().relative_to(here)
+        if rel.parts[0] in FOLDERS:
+            item.add_marker(rel.parts[0])
 
 
 @pytest.fixture

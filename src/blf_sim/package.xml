@@ -36,7 +36,7 @@
        ROS 2 (scripts/bootstrap.sh installs it), requirements/lock.txt otherwise -->
 
   <test_depend>python3-pytest</test_depend>
-  <!-- test/test_mcap_complete.py reads run.mcap with rosbags (a pip rosdep key) -->
+  <!-- test/ros/test_mcap_complete.py reads run.mcap with rosbags (a pip rosdep key) -->
   <test_depend>python3-rosbags-pip</test_depend>
 
   <export>

@@ -133,7 +133,7 @@ def _topic_name(text):
 
 
 def build_parser():
-    """The argument parser of ``blf-topic`` (also read by test/test_cli_help.py)."""
+    """The argument parser of ``blf-topic`` (also read by test/system/test_cli_help.py)."""
     ap = argparse.ArgumentParser(
         prog="blf-topic",
         description="List, echo or measure the rate of ROS 2 topics with rclpy alone: a small stand-in for "

@@ -6,7 +6,7 @@ more than a lockstep message's whole trip through DDS (docs/PERFORMANCE.md). The
 format directly, field by field, and :class:`Layout` gives the fixed offsets of
 one layout (one frame_id, one set of sequence lengths) so that the nodes'
 ``blf_ros.wire.Wire`` moves all float64 fields with one numpy view. The bytes are exactly what rclpy's ``serialize_message`` makes
-(``test/test_cdr.py`` checks both directions on random messages), so recorders,
+(``test/ros/test_cdr.py`` checks both directions on random messages), so recorders,
 ``ros2 topic echo`` and every other subscriber see ordinary messages.
 
 Wire format: the RTPS encapsulation header ``00 01 00 00`` (CDR, little endian),

@@ -7,7 +7,7 @@ the control law or of the wire encoding. Every agent node drives an
 :class:`AgentLockstep`; the simulator node and the offline engine drive a
 :class:`PlantLockstep` (the engine's agents answer all at once, in one kernel
 call, so it offers whole steps). They are unit-tested without rclpy
-(test/test_protocol.py).
+(test/core/test_protocol.py).
 
 Lockstep of step k (the default timing; a run is deterministic and equals the
 offline run bit for bit):

@@ -1,0 +1,175 @@
+"""The ROS swarm in real time (blf-launch --timing realtime): the plant on its own timer, every
+agent on its own clock. Without injected faults it tracks like the lockstep; the offline
+asynchronous engine, given the delays measured in a real-time run, agrees with it.
+
+The assertions hold on a loaded 2-core machine: they compare tracking and barrier verdicts,
+not speeds (speeds are blf-bench's)."""
+import json
+import math
+import os
+import sys
+
+import numpy as np
+import pytest
+
+from blf_core.engine.logs import TICK_COLS
+from blf_core.scenario.config import load_scenario
+from blf_core.engine import run
+from proc import communicate, spawn
+
+from helpers import ROOT, read_table, position_rmse
+
+S1 = ROOT / "config" / "s1_distributed.yaml"
+TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
+
+pytestmark = pytest.mark.ros
+
+
+def _launch(out, sets, timeout):
+    args = [sys.executable, "-m", "blf_sim.launch", str(S1), "--out", str(out), "--domain-id",
+            os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--no-report", "--no-mcap", "--timing", "realtime"]
+    for s in sets:
+        args += ["--set", s]
+    rc, stdout, stderr = communicate(spawn(args, cwd=ROOT), timeout)
+    assert rc == 0, stdout[-3000:] + stderr[-3000:]
+    return json.loads((out / "metrics.json").read_text()), stdout
+
+
+def _offline(tmp, sets, name):
+    scn = load_scenario(S1, sets)
+    return run(scn, tmp / name, progress=False, log=lambda s: None)
+
+
+SEEDS = 6
+
+
+def _offline_seeds(tmp, sets, name):
+    """The offline asynchronous engine over SEEDS seeds (its links' and clocks' draws): the
+    metrics of each run, and the mean RMSE a real-time run is compared with (one real-time
+    run is one draw of the same distribution, so it is compared with the distribution's mean,
+    not with one other draw)."""
+    runs = [_offline(tmp, sets + [f"timing.seed={k}"], f"{name}{k}") for k in range(SEEDS)]
+    return runs, float(np.mean([position_rmse(r) for r in runs]))
+
+
+@pytest.fixture(scope="module")
+def realtime_30s(tmp_path_factory):
+    out = tmp_path_factory.mktemp("realtime") / "run"
+    m, stdout = _launch(out, TUNED + ["horizon=30"], 200)
+    return m, out, stdout
+
+
+@pytest.mark.timeout(300)
+def test_real_time_without_faults_tracks_like_the_lockstep(realtime_30s, tmp_path):
+    m, out, stdout = realtime_30s
+    lock = _offline(tmp_path, TUNED + ["horizon=30"], "lockstep")
+    assert m["completed"] and lock["completed"]
+    assert abs(position_rmse(m) - position_rmse(lock)) <= 0.05 * position_rmse(lock), (position_rmse(m), position_rmse(lock))
+    t = m["timing"]
+    assert t["mode"] == "realtime" and t["rtf_asked"] == 1.0
+    assert "timing: realtime" in stdout and "lockstep:" not in stdout
+    for a, s in t["agents"].items():
+        assert s["ticks"] > 0.5 * 30 * 100, (a, s["ticks"])       # at least half the asked rate, in sim time
+        assert s["fallback_s"] < 0.5, (a, s["fallback_s"])          # only until the first neighbour rows
+        assert s["latency_ms"]["p50"] >= s["delivery_ms"]["p50"] >= 0.0
+    ticks = read_table(out, "ticks.csv")
+    assert ticks.shape[1] == len(TICK_COLS)
+    assert set(ticks[:, 0].astype(int)) == {1, 2, 3}
+    assert np.all(ticks[:, 4] >= 0.0)                               # no state is used before its time
+
+
+def _measured(out):
+    """The delays of a real-time run as offline timing settings: the delivery from tick to plant
+    (latency - state age) as a normal distribution on the control and the consensus links (the
+    same DDS path between two processes of one host), and the ticks' lateness as the half-normal
+    jitter with that mean. The state link gets none: the state's age at a tick is the agent's
+    phase plus this lateness, both modelled already."""
+    T = read_table(out, "ticks.csv")
+    T = T[np.isfinite(T[:, 5])]
+    delivery = T[:, 5] - T[:, 4]
+    mean, std = float(delivery.mean()), float(delivery.std())
+    jitter = float(T[:, 3].mean()) / math.sqrt(2 / math.pi)
+    spec = f"normal:{mean:.6f},{std:.6f}"
+    return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.jitter={jitter:.6f}"]
+
+
+@pytest.mark.timeout(300)
+def test_offline_async_with_the_measured_delays_agrees_with_the_real_time_run(realtime_30s, tmp_path):
+    m, out, _ = realtime_30s
+    sets = TUNED + ["horizon=30", "timing.mode=async"] + _measured(out)
+    runs, mean = _offline_seeds(tmp_path, sets, "async")
+    assert abs(mean - position_rmse(m)) <= 0.10 * mean, (mean, position_rmse(m), sets)
+    # the same barrier verdicts: every run completes, every true margin stays above 0
+    for off in runs:
+        assert off["completed"] == m["completed"]
+        for k in ("ab1", "ae1", "ab3", "ae3", "ab5"):
+            assert (off["min_barrier_margin"][k] > 0) == (m["min_barrier_margin"][k] > 0)
+
+
+@pytest.mark.timeout(200)
+def test_best_effort_links_and_a_faster_clock(tmp_path):
+    """Best-effort consensus (depth 1, what Wi-Fi swarms use) at twice real time: the run
+    completes, and every agent keeps ticking on the simulated time."""
+    m, _ = _launch(tmp_path / "be", TUNED + ["horizon=10", "timing.qos=best_effort", "timing.rtf=2"], 150)
+    t = m["timing"]
+    assert m["completed"] and t["qos"] == "best_effort" and t["rtf_asked"] == 2.0
+    assert t["rtf_achieved"] > 1.0
+    for a, s in t["agents"].items():
+        assert s["ticks"] > 0.5 * 10 * 100, (a, s["ticks"])
+
+
+RELAY_DELAY, RELAY_LOSS = 0.005, 0.1
+"""The grid point the relayed run flies (s, fraction). Offline (seeds 0-5, transport 1.5 ms
+on each link) 5 ms with 10 % loss holds every barrier with tick jitter up to 8 ms; 10 ms with 10 %
+crosses a_b5 in 1 of 6 seeds at 5 ms of jitter, which a slow or loaded host reaches (the
+x5d jumps of late rows, amplified in Adot6: docs/PERFORMANCE.md)."""
+
+
+def _relayed_realtime(tmp, sets):
+    """One real-time run of scenario 1 whose consensus goes through the relay, RELAY_DELAY late
+    and RELAY_LOSS lost (Bernoulli, seed 3): the simulator's exit code, the end of its log, its
+    metrics (also of a run that stopped)."""
+    from test_reliability import params_file, relayed_swarm
+    pfile, scn = params_file(tmp, "s1_distributed.yaml", 10.0, sets)
+    code, sim_log = relayed_swarm(tmp, pfile, scn, RELAY_DELAY, "-p", f"loss_model:=bernoulli:{RELAY_LOSS}",
+                                  "-p", "seed:=3",
+                                  timeout=200)
+    return code, sim_log.read_text()[-2000:], json.loads((tmp / "run" / "metrics.json").read_text())
+
+
+@pytest.mark.timeout(600)
+def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tmp_path):
+    """A point of the robustness map confirmed on the ROS real-time swarm: every consensus
+    message through the fault-injecting relay, 5 ms late and 10 % lost (Bernoulli, per
+    sender: RELAY_DELAY, RELAY_LOSS); offline, the same delay (plus the transport measured in the run, which the
+    relay adds to) and loss per link, with the run's measured timing noise. Same verdicts;
+    RMSE within 10 %. (Points near the map's edge, 20 ms and 30 %, cross a barrier in some
+    seeds of either engine: docs/PERFORMANCE.md.)
+
+    The run must have flown that point: with 10 % independent loss a neighbour's row is older
+    than timing.stale_after (0.1 s: nine losses in a row) with probability 1e-9, so a stale
+    tick means the loaded host held the relay or an agent up, a burst the point does not
+    model (offline, bursts of that length cross a_b5: docs/PERFORMANCE.md). Such a run, also one
+    that stopped after such a tick, is repeated once; two in a row fail the test."""
+    sets = TUNED + ["horizon=20", "timing.mode=realtime"]
+    for attempt in (1, 2):
+        tmp = tmp_path / f"attempt{attempt}"
+        tmp.mkdir()
+        code, log, m = _relayed_realtime(tmp, sets)
+        stale = {a: s["stale_fraction"] for a, s in m["timing"]["agents"].items()}
+        if not any(v > 0 for v in stale.values()):
+            assert code == 0, log
+            break
+        print(f"attempt {attempt}: stale ticks {stale} ({m['stop_reason']}): not the grid point")
+    else:
+        pytest.fail(f"two runs with stale neighbour rows (a held-up relay or agent): {stale}")
+    transport = _measured(tmp / "run")
+    link = float(transport[1].split(":")[1].split(",")[0])          # the measured mean, s
+    sets = TUNED + ["horizon=20", "timing.mode=async", f"timing.loss=bernoulli:{RELAY_LOSS}",
+                    f"timing.delay=fixed:{RELAY_DELAY + link:.6f}"] + [s for s in transport if "timing.delay=" not in s]
+    runs, mean = _offline_seeds(tmp_path, sets, "offline")
+    assert m["completed"], m["stop_reason"]
+    assert all(off["completed"] for off in runs), [off["stop_reason"] for off in runs]
+    assert abs(mean - position_rmse(m)) <= 0.10 * mean, (mean, position_rmse(m))
+    ages = [s["neighbour_age_ms"]["p50"] for s in m["timing"]["agents"].values()]
+    assert min(ages) >= 1e3 * RELAY_DELAY                           # the relay's delay is in every row used

@@ -1,0 +1,95 @@
+"""blf-sweep: Monte Carlo samples drawn inside the barrier sets, run on a Dask local cluster;
+results independent of the number of workers, bad input refused with exit 2."""
+import csv
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from blf_core.scenario.config import Scenario, load_scenario
+from blf_core.control.checker import check, first_failure
+from blf_core.model.graph import from_dict
+from blf_core.studies.sweep import draw_sample, main, random_connected_edges, _position_ratios
+
+from helpers import ROOT
+
+S1 = ROOT / "config" / "s1_distributed_tuned.yaml"
+SCN = load_scenario(S1)
+RAW = __import__("yaml").safe_load(S1.read_text())
+
+
+@pytest.mark.parametrize("n", [2, 3, 7, 30])
+def test_random_graphs_are_connected_and_seeded(n):
+    for seed in range(20):
+        e = random_connected_edges(n, np.random.default_rng(seed), 0.1)
+        g = from_dict({"agent_ids": list(range(1, n + 1)), "edges": e})     # raises if not connected
+        assert g.n == n and len(e) >= 2 * (n - 1)
+        assert e == random_connected_edges(n, np.random.default_rng(seed), 0.1)
+
+
+def test_a_sample_starts_inside_every_barrier_at_the_drawn_fill():
+    """The tightest position condition is used to the drawn fraction u; every t = 0 condition holds
+    (attitude at its desired value); the same (seed, k) draws the same sample."""
+    for k in range(6):
+        raw, d = draw_sample(RAW, SCN, k, 5, [3, 12], [0.1, 0.9], 0.2, [])
+        scn = Scenario(raw, base_dir=str(S1.parent))
+        assert scn.n == d["agents"] and 3 <= d["agents"] <= 12
+        assert np.max(_position_ratios(scn)) == pytest.approx(d["fill"], rel=1e-9)
+        assert first_failure(check(scn)) is None
+        again, d2 = draw_sample(RAW, SCN, k, 5, [3, 12], [0.1, 0.9], 0.2, [])
+        assert again == raw and d2 == d
+        assert d["dt_lambda_max"] == pytest.approx(scn.dt * np.max(np.linalg.eigvalsh(scn.graph.laplacian)), rel=1e-12)
+    other, _ = draw_sample(RAW, SCN, 0, 6, [3, 12], [0.1, 0.9], 0.2, [])
+    assert other != draw_sample(RAW, SCN, 0, 5, [3, 12], [0.1, 0.9], 0.2, [])[0]
+
+
+def _rows(path):
+    with open(path) as f:
+        return list(csv.DictReader(f))
+
+
+@pytest.mark.timeout(600)
+def test_results_are_the_same_with_one_and_two_workers(tmp_path):
+    args = [str(S1), "--samples", "6", "--seed", "3", "--agents", "3:5", "--horizon", "2", "--no-progress"]
+    assert main(args + ["--out", str(tmp_path / "w1"), "--workers", "1"]) == 0
+    assert main(args + ["--out", str(tmp_path / "w2"), "--workers", "2"]) == 0
+    a, b = _rows(tmp_path / "w1" / "samples.csv"), _rows(tmp_path / "w2" / "samples.csv")
+    assert a == b and [r["sample"] for r in a] == [str(k) for k in range(6)]
+    assert {r["outcome"] for r in a} <= {"success", "failure", "infeasible"}
+    s = json.loads((tmp_path / "w2" / "summary.json").read_text())
+    o = s["overall"]
+    assert o["samples"] == 6 and o["success"] == sum(r["outcome"] == "success" for r in a)
+    assert sum(v["samples"] for v in s["per_agents"].values()) == 6
+    assert sum(v["samples"] for v in s["per_dt_lambda_max"].values()) == 6
+    assert (tmp_path / "w2" / "sweep.png").stat().st_size > 10000
+    for r in a:                       # a success completed with every margin above 0
+        if r["outcome"] == "success":
+            assert r["completed"] == "True" and float(r["min_margin_fraction"]) > 0
+        elif r["outcome"] == "failure":
+            assert r["completed"] == "False" or float(r["min_margin_fraction"]) <= 0
+
+
+@pytest.mark.parametrize("extra, text", [
+    (["--samples", "0"], "--samples: 0 is less than 1"),
+    (["--agents", "1:4"], "--agents: '1:4' must be LO:HI with 2 <= LO <= HI"),
+    (["--agents", "5:3"], "--agents: '5:3' must be LO:HI"),
+    (["--fill", "0.5:1.0"], "--fill: '0.5:1.0' must lie inside (0, 1)"),
+    (["--edge-prob", "1.5"], "--edge-prob: 1.5 must be in [0, 1]"),
+    (["--horizon", "-1"], "--horizon: -1 s must be > 0"),
+    (["--set", "gains.k1=-1"], "gains.k1: must be > 0, got -1.0"),
+])
+def test_bad_input_is_refused_with_exit_2_and_no_traceback(tmp_path, extra, text):
+    p = subprocess.run([sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), *extra],
+                       capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2, p.stderr
+    assert text in p.stderr and "Traceback" not in p.stderr
+
+
+def test_a_gains_file_without_gains_is_refused(tmp_path):
+    f = tmp_path / "g.yaml"
+    f.write_text("name: x\n")
+    p = subprocess.run([sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), "--gains",
+                        str(f)], capture_output=True, text=True, timeout=120)
+    assert p.returncode == 2 and f"--gains {f}: no 'gains' mapping in it" in p.stderr

@@ -1,0 +1,246 @@
+"""blf-tune (blf_core.studies.tune): the constrained Optuna study over the gains, on small studies.
+
+A study of a few short trials runs in seconds; what is asserted is how trials are scored and
+constrained, that the study resumes and that its outputs say what they claim, not how good the
+gains found are (that is a figure of docs/PERFORMANCE.md)."""
+import csv
+import json
+import pathlib
+
+import numpy as np
+import pytest
+
+from blf_core.control import checker
+from blf_core.studies import tune
+from blf_core.scenario.config import load_scenario
+from blf_core.model.dynamics import ParamArrays, rotor_thrusts
+from blf_core.engine import run
+
+from helpers import ROOT
+
+S1 = ROOT / "config" / "s1_distributed.yaml"
+TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
+
+
+def test_rotor_thrusts_invert_the_mixer():
+    """Random rotor thrusts -> inputs by the mixer of dynamics.relative_rotor_speed -> back."""
+    p = load_scenario(S1).params[0]
+    kf, kd, arm = p.lift_coefficient, p.drag_coefficient, p.arm
+    f = np.random.default_rng(0).uniform(0.5, 6.0, (20, 4))
+    u = np.stack([f.sum(1), arm * (f[:, 3] - f[:, 1]), arm * (f[:, 2] - f[:, 0]),
+                  kd / kf * (f[:, 0] - f[:, 1] + f[:, 2] - f[:, 3])], 1)
+    np.testing.assert_allclose(rotor_thrusts(u, kf, kd, arm), f, rtol=1e-12, atol=1e-12)
+    hover = rotor_thrusts([[p.mass * 9.81, 0, 0, 0]], kf, kd, arm)
+    np.testing.assert_allclose(hover, p.mass * 9.81 / 4)
+
+
+def test_a_range_is_parsed_and_a_bad_one_refused():
+    gains = load_scenario(S1).gains
+    space = tune.search_space(gains, ["k2=1:20:log", "ke3=0.1:0.3"])
+    assert space["k2"] == (1.0, 20.0, True) and space["ke3"] == (0.1, 0.3, False)
+    assert space["kb5"] == (tune.KB5_LOW, gains.max_tilt, False) and space["k1"] == tune.DEFAULT_SPACE["k1"]
+    for bad, needle in (("k9=1:2", "NAME one of"), ("k2=2:1", "0 < LO < HI"), ("k2=1:2:lin", "LO:HI:log"),
+                        ("kb5=0.1:0.9", "tilt limit")):
+        with pytest.raises(tune.BlfError, match=needle):
+            tune.search_space(gains, [bad])
+
+
+def test_the_score_of_a_run_is_its_metrics_and_rotor_thrusts(tmp_path):
+    """The hand-found converging gains on scenario 1 (15 s): settled, every constraint met; the
+    objectives are the run's settling time, torque effort and torque peak; the rotor extremes
+    are those of the record's inputs through the mixer."""
+    scn = load_scenario(S1, TUNED + ["horizon=15"])
+    m = run(scn, tmp_path / "r", progress=False, log=lambda s: None)
+    obj, cons, met = tune.score(scn, m, 0.05, 7.2)
+    assert obj["settling"] == m["settling_time_s"]["max"] and met["completed"]
+    effort = sum(m["controls"][k]["effort"]["mean"] for k in ("tau_phi", "tau_theta", "tau_psi"))
+    assert obj["effort"] == pytest.approx(effort)
+    assert obj["peak"] == max(m["torque_norm_N_m"]["peak"]["per_agent"].values())
+    d = np.genfromtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", names=True)
+    pa = ParamArrays(scn.params)
+    f = np.concatenate([rotor_thrusts(np.stack([d[f"{c}_{a}"] for c in ("u1", "tau_phi", "tau_theta", "tau_psi")], 1),
+                                      pa.kf[i], pa.kd[i], pa.arm[i]) for i, a in enumerate(scn.graph.agent_ids)])
+    assert met["rotor_max_N"] == pytest.approx(f.max()) and met["rotor_min_N"] == pytest.approx(f.min())
+    assert cons["completed"] == 0 and cons["safety"] < 0 and cons["rotors"] < 0
+    # a rotor limit below the peak thrust is a violation of exactly the excess
+    _, cons2, _ = tune.score(scn, m, 0.05, f.max() / 1.1)
+    assert cons2["rotors"] == pytest.approx(0.1)
+
+
+def test_an_unsettled_run_scores_by_its_remaining_error():
+    scn = load_scenario(S1, ["horizon=5"])
+    m = {"completed": True, "settling_time_s": {"max": None}, "steady_state_error_m": {"mean": 0.1}}
+    tol = scn.metrics["settling_tolerance"]
+    assert tol == 0.05
+    obj, *_ = _score_without_record(scn, m)
+    assert obj["settling"] == pytest.approx(5 * (1 + 0.1 / 0.05))
+
+
+def _score_without_record(scn, m, tmp=None):
+    import tempfile
+    d = pathlib.Path(tempfile.mkdtemp())
+    cols = ["t"] + [f"{c}_{a}" for a in scn.graph.agent_ids for c in ("u1", "tau_phi", "tau_theta", "tau_psi")]
+    (d / "timeseries.csv").write_text(",".join(cols) + "\n" + ",".join(["0"] + ["14.4", "0", "0", "0"] * scn.n) + "\n")
+    return tune.score(scn, m, 0.05, 7.2)
+
+
+def test_t0_violation_is_negative_only_when_every_condition_holds():
+    ok = checker.check(load_scenario(S1, TUNED))
+    assert tune.t0_violation(ok) < 0
+    bad = checker.check(load_scenario(ROOT / "config" / "s1_printed_distributed.yaml"))   # the printed gains
+    assert not checker.first_failure(ok) and checker.first_failure(bad)
+    assert tune.t0_violation(bad) > 0
+
+
+def _tune(out, *extra):
+    return tune.main([str(S1), "--out", str(out), "--horizon", "8", "--seed", "3", "--no-progress", *extra])
+
+
+@pytest.fixture(scope="module")
+def study(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tune") / "s"
+    rc = _tune(out, "--trials", "6", "--workers", "2", "--range", "kb5=0.3:0.5")
+    return rc, out
+
+
+def test_a_small_study_writes_its_trials_best_yaml_and_figure(study, capsys):
+    rc, out = study
+    assert rc == 0
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert len(rows) == 6 and {r["state"] for r in rows} == {"COMPLETE"}
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["trials"] == 6 and summary["objectives"] == ["settling", "effort", "peak"]
+    assert (out / "pareto.png").stat().st_size > 10000
+    feas = [r for r in rows if r["feasible"] == "True"]
+    for r in rows:          # feasible iff every constraint <= 0
+        assert (r["feasible"] == "True") == all(float(r[f"c_{k}"]) <= 0 for k in tune.CONSTRAINTS)
+    assert feas, rows              # seeds 3 and 4 of the two workers: 3 of the 6 are feasible
+    # best.yaml: the lexicographically best feasible trial, loadable, its gains commented
+    best = min(feas, key=lambda r: [float(r[f"obj_{k}"]) for k in ("settling", "effort", "peak")])
+    assert summary["best"]["number"] == int(best["number"])
+    text = (out / "best.yaml").read_text()
+    assert text.startswith("# Tuned by blf-tune:") and f"# blf-tune trial {best['number']}; was" in text
+    scn = load_scenario(out / "best.yaml")
+    for k in ("k1", "k2", "k3", "k4", "k5", "k6", "kb5"):
+        assert getattr(scn.gains, k) == pytest.approx(float(best[k]), rel=1e-5)
+    # and it runs as the trial did
+    m = run(load_scenario(out / "best.yaml", ["horizon=8"]), out / "again", progress=False, log=lambda s: None)
+    assert m["completed"] == (best["completed"] == "True")
+    assert 0.3 <= scn.gains.kb5 <= 0.5
+
+
+def test_the_same_command_resumes_the_study_to_more_trials(study):
+    rc, out = study
+    assert _tune(out, "--trials", "8", "--range", "kb5=0.3:0.5") == 0
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert [int(r["number"]) for r in rows] == list(range(8))
+
+
+def test_resuming_with_another_problem_is_refused(study, capsys):
+    rc, out = study
+    assert _tune(out, "--trials", "9", "--safety", "0.2", "--range", "kb5=0.3:0.5") == 2
+    err = capsys.readouterr().err
+    assert "was started with other safety" in err and "Traceback" not in err
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--trials", "0"], "--trials: 0 is less than 1"),
+    (["--objectives", "settling,speed"], "--objectives"),
+    (["--safety", "1.5"], "--safety: 1.5 is not in [0, 1)"),
+    (["--max-rotor-thrust", "1"], "does not hold the hover thrust"),
+    (["--range", "k2=5"], "NAME=LO:HI"),
+    (["--storage", "nosuchdb://x"], "study 's1_distributed' in nosuchdb://x: "),
+])
+def test_bad_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
+    assert _tune(tmp_path / "x", *args) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and err.count("\n") == 1
+
+
+def test_a_non_empty_directory_without_a_study_is_refused(tmp_path, capsys):
+    (tmp_path / "x").mkdir()
+    (tmp_path / "x" / "f").write_text("")
+    assert _tune(tmp_path / "x", "--trials", "1") == 2
+    assert "holds no study.db" in capsys.readouterr().err
+
+
+def test_a_realtime_scenario_and_an_out_under_a_file_are_refused(tmp_path, capsys):
+    assert _tune(tmp_path / "x", "--trials", "1", "--set", "timing.mode=realtime") == 2
+    assert "realtime runs only as ROS processes" in capsys.readouterr().err
+    (tmp_path / "f").write_text("")
+    assert _tune(tmp_path / "f" / "sub", "--trials", "1") == 2
+    err = capsys.readouterr().err
+    assert "--out" in err and "Traceback" not in err
+
+
+ASYNC_FAULTS = ["--robust", "timing.mode=async", "--robust", "timing.loss=bernoulli:0.1", "--robust",
+                "timing.delay=fixed:0.012", "--robust", "timing.jitter=0.002"]
+"""10 % Bernoulli loss, 12 ms delay, 2 ms jitter: the shipped tuned gains of scenario 1 cross a_b5
+there within 1.4 s in seeds 0..2, the hand-found TUNED gains hold (docs/PERFORMANCE.md)."""
+
+
+def _pinned(gains):
+    """--range entries that pin every searched gain to within 1e-6 of *gains* (dict)."""
+    out = []
+    for k, v in gains.items():
+        out += ["--range", f"{k}={v * (1 - 1e-6)!r}:{v * (1 + 1e-6)!r}"]
+    return out
+
+
+def test_robust_runs_make_a_trial_infeasible_that_holds_only_in_the_lockstep(tmp_path, capsys):
+    """The shipped tuned gains, pinned: the trial is feasible in the lockstep (c_completed,
+    c_safety, c_rotors <= 0) but none of its 2 runs under the asynchronous faults completes:
+    c_robust = 1, the trial is infeasible and no best.yaml is written."""
+    tuned = load_scenario(ROOT / "config" / "s1_distributed_tuned.yaml").gains
+    gains = {k: getattr(tuned, k) for k in ("k1", "k2", "k3", "k4", "k5", "k6", "kb5")}
+    out = tmp_path / "s"
+    assert _tune(out, "--trials", "1", "--robust-seeds", "2", *ASYNC_FAULTS, *_pinned(gains)) == 0
+    (row,) = list(csv.DictReader(open(out / "trials.csv")))
+    assert row["completed"] == "True" and all(float(row[f"c_{k}"]) <= 0 for k in ("completed", "safety", "rotors"))
+    assert float(row["c_robust"]) >= 1.0 and row["feasible"] == "False"
+    assert row["robust_completed"] == "0" and "a_b5" in row["robust_stop_reason"]
+    assert not (out / "best.yaml").exists()
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["robust"] == {"overrides": ASYNC_FAULTS[1::2], "seeds": 2}
+    assert "no feasible trial" in capsys.readouterr().out
+
+
+def test_robust_runs_keep_a_trial_feasible_that_holds_under_the_faults(tmp_path, capsys):
+    """The hand-found gains, pinned: both robust runs complete with every margin above the
+    safety fraction (c_robust = safety - their smallest margin fraction < 0); best.yaml says so."""
+    base = load_scenario(S1).gains
+    gains = {k: getattr(base, k) for k in ("k4", "k5", "k6")}
+    gains.update({"kb5": 0.45, "k1": 1.0e-2, "k3": 1.0e-2, "k2": 5.0})
+    out = tmp_path / "s"
+    assert _tune(out, "--trials", "1", "--robust-seeds", "2", *ASYNC_FAULTS, *_pinned(gains)) == 0
+    (row,) = list(csv.DictReader(open(out / "trials.csv")))
+    assert row["feasible"] == "True" and row["robust_completed"] == "2"
+    assert float(row["c_robust"]) == pytest.approx(0.05 - float(row["robust_min_margin_fraction"]))
+    assert float(row["c_robust"]) < 0
+    text = (out / "best.yaml").read_text()
+    assert "# robust: 2 of 2 runs with timing.mode=async timing.loss=bernoulli:0.1" in text
+    assert "2 of 2 --robust runs completed" in capsys.readouterr().out
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["--robust", "timing.mode=realtime"], "--robust timing.mode=realtime"),
+    (["--robust", "timing.mode=async", "--robust-seeds", "0"], "--robust-seeds: 0 is less than 1"),
+    (["--robust", "timing.loss=often"], "--robust timing.loss=often: loss 'often'"),
+    (["--robust", "timing.mode"], "--robust 'timing.mode': expected KEY=VALUE"),
+    (["--robust", "gains.k1=0.1"], "--robust 'gains.k1=0.1': the gains are what the trials search"),
+    (["--robust-seeds", "abc"], "--robust-seeds"),
+])
+def test_bad_robust_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
+    assert _tune(tmp_path / "x", "--trials", "1", *args) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err and err.count("\n") == 1, err
+
+
+def test_a_trial_of_a_study_from_before_the_robust_constraint_counts_as_run_without_it():
+    """constraints_of: a trial holding only the four older constraints gets robust = 0 (it was
+    judged without robust runs, and a resumed study without --robust keeps it feasible); a
+    trial with none (it failed) gets 1 for each."""
+    from types import SimpleNamespace
+    old = SimpleNamespace(constraints={"t0": -0.5, "completed": 0.0, "safety": -0.4, "rotors": -0.4})
+    assert tune.constraints_of(old) == [-0.5, 0.0, -0.4, -0.4, 0.0]
+    assert tune.constraints_of(SimpleNamespace(constraints=None)) == [1.0] * len(tune.CONSTRAINTS)
