@@ -1,4 +1,5 @@
 """Life of a blf node process: its normal or faulty end, the last messages in flight, profiling."""
+
 import os
 import pathlib
 import sys
@@ -9,7 +10,7 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 RCLError = _rclpy.RCLError
 """rclpy's error of a failed rcl call (e.g. publishing on a context a signal shut down)."""
 
-from .identity import LAUNCHER_PID  # noqa: F401 (read by launcher_gone; set by blf-launch)
+from .identity import LAUNCHER_PID  # noqa: E402, F401 (read by launcher_gone; set by blf-launch)
 
 
 def launcher_gone():
@@ -36,11 +37,15 @@ def node_arguments(argv, prog, description):
     """
     import argparse
     from rclpy.utilities import remove_ros_args
-    ap = argparse.ArgumentParser(prog=prog, description=description,
-                                 epilog="ROS parameters: --ros-args -p NAME:=VALUE, --params-file FILE; the "
-                                        "ones every node reads are documented in blf_ros/interface.py "
-                                        "(declare_run_parameters), a node's own where its module declares them "
-                                        "(ros2 param describe, with BLF_PARAM_SERVICES=1).")
+
+    ap = argparse.ArgumentParser(
+        prog=prog,
+        description=description,
+        epilog="ROS parameters: --ros-args -p NAME:=VALUE, --params-file FILE; the "
+        "ones every node reads are documented in blf_ros/interface.py "
+        "(declare_run_parameters), a node's own where its module declares them "
+        "(ros2 param describe, with BLF_PARAM_SERVICES=1).",
+    )
     return ap, remove_ros_args(argv)[1:]
 
 
@@ -52,6 +57,7 @@ def wall_timer(node, period, callback):
     simulated time stands still (before the first step, or while a step waits).
     """
     from rclpy.clock import Clock, ClockType
+
     return node.create_timer(period, callback, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
 
@@ -133,6 +139,7 @@ def profiled(main, name):
     if not d:
         return main()
     import cProfile
+
     prof = cProfile.Profile(time.process_time) if os.environ.get("BLF_PROFILE_CLOCK") == "cpu" else cProfile.Profile()
     try:
         return prof.runcall(main)
