@@ -7,6 +7,7 @@ each mode and prints a table; --json writes the figures.
 
     python scripts/bench_offline.py [--n 3 10 30] [--steps 500] [--json out.json]
 """
+
 import argparse
 import json
 import sys
@@ -17,6 +18,7 @@ import time
 def scenario_dict(n, dt, steps):
     """The N-agent helix of blf-bench (one definition for both benchmarks)."""
     from blf_core.scenario.generated import helix_line
+
     return helix_line(n, dt, steps)
 
 
@@ -29,6 +31,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     from blf_core.scenario.config import Scenario
     from blf_core.engine import run
+
     rows = []
     print(f"{'N':>4} {'mode':<12} {'steps/s':>10} {'real-time x':>12} {'completed':>9}")
     for n in args.n:
@@ -39,9 +42,18 @@ def main(argv=None):
                 m = run(scn, d, progress=False)
                 wall = time.perf_counter() - t0
             sps = m["steps"] / wall
-            rows.append({"n": n, "mode": mode, "steps": m["steps"], "wall_s": wall, "steps_per_s": sps,
-                         "real_time_factor": sps * args.dt, "completed": m["completed"],
-                         "stop_reason": m["stop_reason"]})
+            rows.append(
+                {
+                    "n": n,
+                    "mode": mode,
+                    "steps": m["steps"],
+                    "wall_s": wall,
+                    "steps_per_s": sps,
+                    "real_time_factor": sps * args.dt,
+                    "completed": m["completed"],
+                    "stop_reason": m["stop_reason"],
+                }
+            )
             print(f"{n:>4} {mode:<12} {sps:>10.0f} {sps * args.dt:>12.2f} {str(m['completed']):>9}", flush=True)
     if args.json:
         with open(args.json, "w") as f:

@@ -5,6 +5,7 @@ paper-feasible gains (config/s1_distributed.yaml) and with the tuned ones
 
     source scripts/env.sh && python scripts/figure_before_after.py
 """
+
 import pathlib
 import sys
 import tempfile
@@ -17,6 +18,7 @@ ROOT = pathlib.Path(__file__).resolve().parents[1]
 def errors(config, out):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     scn = load_scenario(ROOT / "config" / config, ["horizon=60"])
     m = run(scn, out, progress=False, log=lambda s: None)
     d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
@@ -26,20 +28,28 @@ def errors(config, out):
 
 def main():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
     with tempfile.TemporaryDirectory() as tmp:
-        for ax, (config, title) in zip(axes, (("s1_distributed.yaml", "paper-feasible gains (--gains paper)"),
-                                              ("s1_distributed_tuned.yaml", "tuned gains (blf-tune; default)"))):
+        for ax, (config, title) in zip(
+            axes,
+            (
+                ("s1_distributed.yaml", "paper-feasible gains (--gains paper)"),
+                ("s1_distributed_tuned.yaml", "tuned gains (blf-tune; default)"),
+            ),
+        ):
             t, e, m = errors(config, pathlib.Path(tmp) / config)
             for a, v in e.items():
                 ax.semilogy(t, np.maximum(v, 1e-5), label=f"agent {a}")
             ax.axhline(m["settling_time_s"]["tolerance_m"], color="k", ls="--", lw=0.8, label="5 cm")
             st = m["settling_time_s"]["max"]
             sse = m["steady_state_error_m"]["mean"]
-            ax.set_title(f"{title}\nsettled: {'%.2f s' % st if st is not None else 'no'}; "
-                         f"steady-state {sse * 1000:.3g} mm")
+            ax.set_title(
+                f"{title}\nsettled: {'%.2f s' % st if st is not None else 'no'}; steady-state {sse * 1000:.3g} mm"
+            )
             ax.set_xlabel("t, s")
             ax.grid(True, which="both", alpha=0.3)
     axes[0].set_ylabel("position error |p - p_d|, m")

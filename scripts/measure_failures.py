@@ -16,6 +16,7 @@ median / max over the repeats, and what the record kept. The faults:
 
 Run it with the environment of ``scripts/env.sh``. Figures go to docs/PERFORMANCE.md.
 """
+
 import argparse
 import json
 import os
@@ -48,15 +49,28 @@ DETECT = {
     "sim-kill": r"blf_sim \(pid \d+\) killed by SIGKILL",
     "launcher-kill": r"the launcher \(pid \d+\) is gone",
     "agent-freeze": r"timed out after .* waiting for (consensus of step \d+ from neighbour\(s\) \[2\]|the control of "
-                    r"agent\(s\) \[2\])",
+    r"agent\(s\) \[2\])",
 }
 
 
 def one(fault, step_timeout, workdir):
     run_dir = workdir / f"{fault}-{time.monotonic_ns()}"
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(ROOT / "config" / "s1_distributed.yaml"), "--set",
-           "horizon=60", "--out", str(run_dir), "--step-timeout", str(step_timeout), "--grace", "2", "--no-report"]
-    lines = []                                     # (monotonic time, line) of the launcher's output
+    cmd = [
+        sys.executable,
+        "-m",
+        "blf_sim.launch",
+        str(ROOT / "config" / "s1_distributed.yaml"),
+        "--set",
+        "horizon=60",
+        "--out",
+        str(run_dir),
+        "--step-timeout",
+        str(step_timeout),
+        "--grace",
+        "2",
+        "--no-report",
+    ]
+    lines = []  # (monotonic time, line) of the launcher's output
     p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, start_new_session=True)
     reader = threading.Thread(target=lambda: [lines.append((time.monotonic(), ln)) for ln in p.stdout], daemon=True)
     reader.start()
@@ -87,8 +101,11 @@ def one(fault, step_timeout, workdir):
         end = time.monotonic() + 4 * step_timeout + 30
         while time.monotonic() < end:
             t_detect = t_detect or detected()
-            if not processes_of(run_dir) and p.poll() is not None or (fault == "launcher-kill"
-                                                                     and not processes_of(run_dir)):
+            if (
+                not processes_of(run_dir)
+                and p.poll() is not None
+                or (fault == "launcher-kill" and not processes_of(run_dir))
+            ):
                 break
             time.sleep(0.02)
         t_end = time.monotonic()
@@ -105,8 +122,13 @@ def one(fault, step_timeout, workdir):
             os.killpg(p.pid, signal.SIGKILL)
         p.wait(timeout=10)
     m = json.loads((run_dir / "metrics.json").read_text()) if (run_dir / "metrics.json").exists() else {}
-    return {"detect": (t_detect - t0) if t_detect else None, "end": t_end - t0, "rows": m.get("rows"),
-            "completed": m.get("completed"), "stop_reason": m.get("stop_reason")}
+    return {
+        "detect": (t_detect - t0) if t_detect else None,
+        "end": t_end - t0,
+        "rows": m.get("rows"),
+        "completed": m.get("completed"),
+        "stop_reason": m.get("stop_reason"),
+    }
 
 
 def main(argv=None):
@@ -125,15 +147,22 @@ def main(argv=None):
             r = one(fault, args.step_timeout, work)
             res.append(r)
             det = f"{r['detect']:.2f} s" if r["detect"] is not None else "never"
-            print(f"  {fault} #{i + 1}: detected after {det}, all gone after {r['end']:.2f} s; "
-                  f"rows kept {r['rows']}, completed {r['completed']}", flush=True)
+            print(
+                f"  {fault} #{i + 1}: detected after {det}, all gone after {r['end']:.2f} s; "
+                f"rows kept {r['rows']}, completed {r['completed']}",
+                flush=True,
+            )
         det = [r["detect"] for r in res if r["detect"] is not None]
         ends = [r["end"] for r in res]
         fmt = lambda v: f"{min(v):.2f} / {statistics.median(v):.2f} / {max(v):.2f} s" if v else "never"  # noqa
-        print(f"{fault}: detection {fmt(det)}, everything stopped {fmt(ends)} (min / median / max); "
-              f"stop_reason: {res[-1]['stop_reason']}", flush=True)
+        print(
+            f"{fault}: detection {fmt(det)}, everything stopped {fmt(ends)} (min / median / max); "
+            f"stop_reason: {res[-1]['stop_reason']}",
+            flush=True,
+        )
     if not args.keep:
         import shutil
+
         shutil.rmtree(work, ignore_errors=True)
 
 

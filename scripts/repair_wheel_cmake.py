@@ -14,6 +14,7 @@ no-op (the old prefix no longer occurs). Prints one line per file changed.
 
 Usage: ``repair_wheel_cmake.py VENV``
 """
+
 import pathlib
 import sys
 import sysconfig
@@ -42,7 +43,7 @@ def repair(venv: pathlib.Path) -> list[pathlib.Path]:
         for old, good in table.items():
             new = new.replace(old, good)
         if OLD_PREFIX in new:
-            rest = new[new.index(OLD_PREFIX):].split('"')[0]
+            rest = new[new.index(OLD_PREFIX) :].split('"')[0]
             raise SystemExit(f"repair_wheel_cmake: error: {path} names an unknown path {rest!r}")
         path.write_text(new)
         changed.append(path)

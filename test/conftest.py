@@ -12,13 +12,14 @@ Every test session reserves its own ROS_DOMAIN_ID with ament's
 machine never share a domain) and forces LOCALHOST discovery, before any
 rclpy process is started; subprocesses inherit both.
 """
+
 import os
 import pathlib
 import sys
 
 import pytest
 
-sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))   # helpers.py, proc.py
+sys.path.insert(0, str(pathlib.Path(__file__).resolve().parent))  # helpers.py, proc.py
 from helpers import ROOT  # noqa: E402
 
 _domain_ctx = None
@@ -40,8 +41,10 @@ def pytest_unconfigure(config):
 
 
 def pytest_report_header(config):
-    return (f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
-            f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}")
+    return (
+        f"ROS_DOMAIN_ID={os.environ.get('ROS_DOMAIN_ID')} "
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get('ROS_AUTOMATIC_DISCOVERY_RANGE')}"
+    )
 
 
 FOLDERS = ("core", "ros", "studies", "system")

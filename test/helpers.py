@@ -3,6 +3,7 @@
 Every test file imports from here (test/ is on sys.path, see conftest.py) rather than
 computing its own ROOT or parsing a CSV of the record in its own way.
 """
+
 import pathlib
 
 import numpy as np

@@ -1,5 +1,6 @@
 """Process helpers for tests: every child is started in its own process group
 and stopped with SIGINT, then SIGTERM, then SIGKILL, each after a grace period."""
+
 import subprocess
 import threading
 import time
@@ -36,15 +37,16 @@ def wait_for_line(proc, text, timeout, stream="stderr"):
                 lines.append(ln)
                 if text in ln:
                     seen.set()
-        except ValueError:          # the pipe was closed by the test (communicate) while this read
+        except ValueError:  # the pipe was closed by the test (communicate) while this read
             pass
         seen.set()
 
     threading.Thread(target=read, daemon=True).start()
     seen.wait(timeout)
     if not any(text in ln for ln in lines):
-        raise AssertionError(f"{proc.args}: no line containing {text!r} on {stream} within {timeout} s; "
-                             f"got: {''.join(lines)!r}")
+        raise AssertionError(
+            f"{proc.args}: no line containing {text!r} on {stream} within {timeout} s; got: {''.join(lines)!r}"
+        )
     return lines
 
 
@@ -56,8 +58,7 @@ def communicate(proc, timeout):
     except subprocess.TimeoutExpired:
         stop(proc)
         out, err = proc.communicate()
-        raise AssertionError(f"{proc.args} did not finish within {timeout} s\n"
-                             f"stdout:\n{out}\nstderr:\n{err}") from None
+        raise AssertionError(f"{proc.args} did not finish within {timeout} s\nstdout:\n{out}\nstderr:\n{err}") from None
 
 
 def wait_until(pred, timeout, interval=0.05):

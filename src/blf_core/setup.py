@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="blf-swarm maintainers",
     maintainer_email="maintainers@blf-swarm.invalid",
-    description="Pure-numpy core of blf-swarm: quadcopter dynamics, BLF formation controllers, consensus filters, offline engine.",
+    description=(
+        "Pure-numpy core of blf-swarm: quadcopter dynamics, BLF formation controllers, "
+        "consensus filters, offline engine."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

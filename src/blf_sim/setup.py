@@ -19,9 +19,11 @@ def files(pattern, required=False):
     found = sorted(p for p in glob.glob(os.path.join(HERE, pattern)) if os.path.isfile(p))
     if required and not found:
         # not SystemExit: distutils' run_setup (colcon reads data_files with it) swallows that one
-        raise FileNotFoundError(f"blf_sim/setup.py: no file matches {os.path.normpath(os.path.join(HERE, pattern))}: "
-                         f"the scenario and topology YAML files must be in {CONFIG_DIR} "
-                         "(the repository's config/ folder)")
+        raise FileNotFoundError(
+            f"blf_sim/setup.py: no file matches {os.path.normpath(os.path.join(HERE, pattern))}: "
+            f"the scenario and topology YAML files must be in {CONFIG_DIR} "
+            "(the repository's config/ folder)"
+        )
     return [os.path.relpath(p, HERE) for p in found]
 
 

@@ -1,6 +1,7 @@
 """The asynchronous protocol offline (blf-run --timing async, blf_core.protocol.asynchronous): its
 degenerate case is the lockstep bit for bit; its clocks, links, fallback and the law's
 handling of unequal steps behave as documented."""
+
 import json
 import subprocess
 import sys
@@ -34,11 +35,14 @@ def _run(path, tmp, sets, name="run"):
     return m, out
 
 
-@pytest.mark.parametrize("path, sets", [
-    (S1, ["horizon=10"]),
-    (ROOT / "config" / "helix4_distributed.yaml", ["horizon=5"]),
-    (S2, ["horizon=5"]),
-])
+@pytest.mark.parametrize(
+    "path, sets",
+    [
+        (S1, ["horizon=10"]),
+        (ROOT / "config" / "helix4_distributed.yaml", ["horizon=5"]),
+        (S2, ["horizon=5"]),
+    ],
+)
 def test_no_delays_equal_clocks_and_a_physics_step_of_dt_is_the_lockstep_bit_for_bit(tmp_path, path, sets):
     scn = load_scenario(path, sets)
     lock, dl = _run(path, tmp_path, sets, "lockstep")
@@ -55,8 +59,14 @@ def test_no_delays_equal_clocks_and_a_physics_step_of_dt_is_the_lockstep_bit_for
 
 
 def test_a_seed_fixes_the_run_and_another_seed_changes_it(tmp_path):
-    sets = TUNED + ["horizon=5", "timing.mode=async", "timing.delay=uniform:0,0.03", "timing.loss=ge:0.1,0.3",
-                    "timing.jitter=0.001", "timing.skew_ppm=300"]
+    sets = TUNED + [
+        "horizon=5",
+        "timing.mode=async",
+        "timing.delay=uniform:0,0.03",
+        "timing.loss=ge:0.1,0.3",
+        "timing.jitter=0.001",
+        "timing.skew_ppm=300",
+    ]
     _, a = _run(S1, tmp_path, sets + ["timing.seed=4"], "a")
     _, b = _run(S1, tmp_path, sets + ["timing.seed=4"], "b")
     _, c = _run(S1, tmp_path, sets + ["timing.seed=5"], "c")
@@ -80,9 +90,21 @@ def test_timing_faults_in_the_millisecond_range_keep_every_barrier(tmp_path):
     leave the tracking as it is: the first-order hold of the neighbours' errors and the
     differences over the samples' times (docs/DERIVATIONS.md, "Elapsed time")."""
     lock, _ = _run(S1, tmp_path, TUNED + ["horizon=30"], "lockstep")
-    m, _ = _run(S1, tmp_path, TUNED + ["horizon=30", "timing.mode=async", "timing.jitter=0.002",
-                                       "timing.skew_ppm=500", "timing.state_delay=uniform:0,0.005",
-                                       "timing.control_delay=uniform:0,0.003", "timing.delay=uniform:0,0.005"], "f")
+    m, _ = _run(
+        S1,
+        tmp_path,
+        TUNED
+        + [
+            "horizon=30",
+            "timing.mode=async",
+            "timing.jitter=0.002",
+            "timing.skew_ppm=500",
+            "timing.state_delay=uniform:0,0.005",
+            "timing.control_delay=uniform:0,0.003",
+            "timing.delay=uniform:0,0.005",
+        ],
+        "f",
+    )
     assert m["completed"], m["stop_reason"]
     assert abs(position_rmse(m) - position_rmse(lock)) <= 0.05 * position_rmse(lock)
 
@@ -91,7 +113,7 @@ def test_the_consensus_links_lose_what_the_loss_model_says(tmp_path):
     m, _ = _run(S1, tmp_path, TUNED + ["horizon=10", "timing.mode=async", "timing.loss=bernoulli:0.3"])
     c = m["timing"]["consensus"]
     p, n = 0.3, c["sent"]
-    assert n >= 4 * 1000                                     # 4 directed links at 100 Hz for 10 s
+    assert n >= 4 * 1000  # 4 directed links at 100 Hz for 10 s
     assert abs(c["lost"] / n - p) <= 5 * np.sqrt(p * (1 - p) / n)
 
 
@@ -109,7 +131,7 @@ def test_a_control_link_slower_than_the_timeout_gets_the_fallback(tmp_path):
     """Every control arrives 0.15 s after its tick, past the 0.1 s timeout: the plant flies the
     fallback all along (hover thrust, levelling torques) and counts it."""
     m, out = _run(S1, tmp_path, TUNED + ["horizon=0.5", "timing.mode=async", "timing.control_delay=fixed:0.15"])
-    steps = int(round(0.5 / 0.001))                      # every physics step integrated (none after the last row)
+    steps = int(round(0.5 / 0.001))  # every physics step integrated (none after the last row)
     for s in m["timing"]["agents"].values():
         assert s["fallback_steps"] == steps and s["fallback_s"] == pytest.approx(0.5)
     scn = load_scenario(S1, TUNED)
@@ -122,8 +144,8 @@ def test_a_control_link_slower_than_the_timeout_gets_the_fallback(tmp_path):
 
 
 def test_an_unequal_step_backward_difference_is_exact_for_a_parabola_and_the_equal_one_is_unchanged():
-    f = lambda t: np.array([2.0 * t * t - t + 3.0, -t * t, 0.5 * t])          # noqa: E731
-    df = lambda t: np.array([4.0 * t - 1.0, -2.0 * t, 0.5])                    # noqa: E731
+    f = lambda t: np.array([2.0 * t * t - t + 3.0, -t * t, 0.5 * t])  # noqa: E731
+    df = lambda t: np.array([4.0 * t - 1.0, -2.0 * t, 0.5])  # noqa: E731
     t, h1, h2 = 0.7, 0.009, 0.013
     out = np.empty(3)
     kn.backward_difference(f(t), f(t - h1), f(t - h1 - h2), 2.0, h1, h2, out)
@@ -153,17 +175,19 @@ def test_neighbour_errors_are_carried_to_the_own_sample_time():
     scn, aa = _agent()
     rows = _rows(scn, 0.0)
     aa.offer_state(7_000_000, scn.x0[1])
-    aa.offer_neighbour(1, 7_000_000, rows[1])              # sampled when the own state was
-    aa.offer_neighbour(3, 0, rows[3])                      # 7 ms before it
+    aa.offer_neighbour(1, 7_000_000, rows[1])  # sampled when the own state was
+    aa.offer_neighbour(3, 0, rows[3])  # 7 ms before it
     aa.publish(9_000_000)
     assert aa.control(9_000_000) is not None
     nb = aa.agent.nb
-    np.testing.assert_array_equal(nb[0, kn.M_E1:], rows[1][kn.M_E1:])
+    np.testing.assert_array_equal(nb[0, kn.M_E1 :], rows[1][kn.M_E1 :])
     d = 0.007
     assert nb[1, kn.M_E1] == rows[3][kn.M_E1] + d * rows[3][kn.M_E1D]
-    assert list(nb[1, kn.M_E3:kn.M_E3 + 2]) == list(rows[3][kn.M_E3:kn.M_E3 + 2] + d * rows[3][kn.M_E3D:kn.M_E3D + 2])
-    np.testing.assert_array_equal(nb[1, kn.M_E1D:kn.M_E1D + 1], rows[3][kn.M_E1D:kn.M_E1D + 1])
-    np.testing.assert_array_equal(nb[1, kn.M_QAB1:], rows[3][kn.M_QAB1:])
+    assert list(nb[1, kn.M_E3 : kn.M_E3 + 2]) == list(
+        rows[3][kn.M_E3 : kn.M_E3 + 2] + d * rows[3][kn.M_E3D : kn.M_E3D + 2]
+    )
+    np.testing.assert_array_equal(nb[1, kn.M_E1D : kn.M_E1D + 1], rows[3][kn.M_E1D : kn.M_E1D + 1])
+    np.testing.assert_array_equal(nb[1, kn.M_QAB1 :], rows[3][kn.M_QAB1 :])
 
 
 def test_the_filters_step_by_the_elapsed_sample_time_and_a_repeated_state_makes_no_control():
@@ -177,10 +201,10 @@ def test_the_filters_step_by_the_elapsed_sample_time_and_a_repeated_state_makes_
     aa.publish(1_000_000)
     assert aa.control(1_000_000) is not None
     R0 = aa.agent.R[filt].copy()
-    np.testing.assert_allclose(aa.agent.S[filt], S0 + 0.01 * R0, rtol=1e-12, atol=1e-15)   # predicted: 1 period
+    np.testing.assert_allclose(aa.agent.S[filt], S0 + 0.01 * R0, rtol=1e-12, atol=1e-15)  # predicted: 1 period
     aa.publish(11_000_000)
-    assert aa.control(11_000_000) is None and aa.same_state == 1                        # no newer state
-    aa.offer_state(13_000_000, scn.x0[1])                     # the next sample came 13 ms after the first
+    assert aa.control(11_000_000) is None and aa.same_state == 1  # no newer state
+    aa.offer_state(13_000_000, scn.x0[1])  # the next sample came 13 ms after the first
     aa.publish(21_000_000)
     assert aa.control(21_000_000) is not None
     R1 = aa.agent.R[filt]
@@ -200,33 +224,45 @@ def test_a_timer_fires_late_never_early_and_skew_changes_its_rate():
     assert fast.nominal(k) == round(k * 10_000_000 / (1 + fast.skew))
 
 
-@pytest.mark.parametrize("d, where", [
-    ({"mode": "async", "physics_step": 0.003}, "timing.physics_step"),
-    ({"mode": "async", "delay": "gauss:1"}, "delay 'gauss:1'"),
-    ({"mode": "async", "loss": "bernoulli:1.5"}, "loss 'bernoulli:1.5'"),
-    ({"mode": "sometimes"}, "timing.mode"),
-    ({"mode": "async", "phsics_step": 0.001}, "unknown key(s) ['phsics_step']"),
-    ({"mode": "async", "jitter": 0.5}, "timing.jitter"),
-    ({"mode": "async", "seed": -1}, "timing.seed"),
-    ({"mode": "async", "control_rate": 0.0}, "timing.control_rate"),
-    ({"mode": "async", "qos": "fast"}, "timing.qos"),
-])
+@pytest.mark.parametrize(
+    "d, where",
+    [
+        ({"mode": "async", "physics_step": 0.003}, "timing.physics_step"),
+        ({"mode": "async", "delay": "gauss:1"}, "delay 'gauss:1'"),
+        ({"mode": "async", "loss": "bernoulli:1.5"}, "loss 'bernoulli:1.5'"),
+        ({"mode": "sometimes"}, "timing.mode"),
+        ({"mode": "async", "phsics_step": 0.001}, "unknown key(s) ['phsics_step']"),
+        ({"mode": "async", "jitter": 0.5}, "timing.jitter"),
+        ({"mode": "async", "seed": -1}, "timing.seed"),
+        ({"mode": "async", "control_rate": 0.0}, "timing.control_rate"),
+        ({"mode": "async", "qos": "fast"}, "timing.qos"),
+    ],
+)
 def test_bad_timing_is_refused_naming_the_key(d, where):
     with pytest.raises(ConfigError) as e:
         parse(d, 0.01)
     assert where in str(e.value)
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--timing", "async", "--set", "timing.physics_step=0.003"],
-     "timing.physics_step: 0.003 s does not divide dt = 0.01 s"),
-    (["--set", "timing.mode=realtime"], "'realtime' is the ROS swarm's mode"),
-    (["--timing", "async", "--mode", "centralized"], "mode 'centralized' runs only in the lockstep"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (
+            ["--timing", "async", "--set", "timing.physics_step=0.003"],
+            "timing.physics_step: 0.003 s does not divide dt = 0.01 s",
+        ),
+        (["--set", "timing.mode=realtime"], "'realtime' is the ROS swarm's mode"),
+        (["--timing", "async", "--mode", "centralized"], "mode 'centralized' runs only in the lockstep"),
+    ],
+)
 def test_the_cli_refuses_bad_timing_in_one_line(tmp_path, args, needle):
     argv = [str(S1), "--out", str(tmp_path / "x"), *args]
-    p = subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; "
-                        f"sys.exit(run_main({argv!r}))"], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-c", f"import sys; from blf_core.tools.cli import run_main; sys.exit(run_main({argv!r}))"],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2, p.stderr
     assert needle in p.stderr and "Traceback" not in p.stderr
     assert p.stderr.count("\n") == 1

@@ -1,4 +1,5 @@
 """Barrier checker verdicts (hand-computed), CLI behaviour on good and bad input, run record."""
+
 import json
 import os
 import subprocess
@@ -25,7 +26,7 @@ def test_printed_centralized_values_violate_the_altitude_formation_barrier():
     assert tb.value == pytest.approx(0.0625 + 0.25 + 0.0025) and tb.bound == 1.0 and tb.ok
     fb = c[("swarm", "E1^T L E1 < ke1^2")]
     # path graph: (e1 - e2)^2 + (e2 - e3)^2 = 0.25^2 + 0.55^2
-    assert fb.value == pytest.approx(0.0625 + 0.3025) and fb.bound == pytest.approx(0.43 ** 2)
+    assert fb.value == pytest.approx(0.0625 + 0.3025) and fb.bound == pytest.approx(0.43**2)
     assert not fb.ok
     # e3(0) = [0, 3.5] - [0, 4] for every agent: inside the translational barriers
     assert c[("swarm", "||E3||^2 < kb3^2")].value == pytest.approx(0.75)
@@ -47,13 +48,22 @@ def test_printed_distributed_values_violate_agent2s_estimate():
 def test_shipped_variants_are_feasible(name):
     conds = checker.check(load_scenario(CFG / f"{name}.yaml"))
     assert all(c.ok for c in conds), checker.first_failure(conds)
-    assert any(c.name.startswith("||e5i") for c in conds)   # the attitude barrier was evaluated
+    assert any(c.name.startswith("||e5i") for c in conds)  # the attitude barrier was evaluated
 
 
 def cli(*args, timeout=120):
-    return subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import " + args[0]
-                           + " as m; sys.exit(m())", *args[1:]], capture_output=True, text=True, timeout=timeout,
-                          cwd=ROOT)
+    return subprocess.run(
+        [
+            sys.executable,
+            "-c",
+            "import sys; from blf_core.tools.cli import " + args[0] + " as m; sys.exit(m())",
+            *args[1:],
+        ],
+        capture_output=True,
+        text=True,
+        timeout=timeout,
+        cwd=ROOT,
+    )
 
 
 def test_blf_check_reports_and_exit_codes():
@@ -63,19 +73,24 @@ def test_blf_check_reports_and_exit_codes():
     assert r.returncode == 0 and "feasible" in r.stdout
     r = cli("check_main", str(CFG / "s1_centralized.yaml"), "--json")
     conds = json.loads(r.stdout)
-    assert len(conds) == 4 + 3            # Theorems 1-2 (4) and the attitude barrier of 3 agents
+    assert len(conds) == 4 + 3  # Theorems 1-2 (4) and the attitude barrier of 3 agents
     assert r.returncode == 0 and all(c["ok"] for c in conds)
 
 
 def test_blf_run_writes_a_complete_record(tmp_path):
     out = tmp_path / "run"
-    r = cli("run_main", str(CFG / "s1_centralized.yaml"), "--out", str(out), "--set", "horizon=2",
-            "--no-progress")
+    r = cli("run_main", str(CFG / "s1_centralized.yaml"), "--out", str(out), "--set", "horizon=2", "--no-progress")
     assert r.returncode == 0, r.stderr
-    assert sorted(p.name for p in out.iterdir()) == ["columns.json", "config.yaml", "figures", "metrics.json",
-                                                     "report.md", "timeseries.csv"]
+    assert sorted(p.name for p in out.iterdir()) == [
+        "columns.json",
+        "config.yaml",
+        "figures",
+        "metrics.json",
+        "report.md",
+        "timeseries.csv",
+    ]
     m = json.loads((out / "metrics.json").read_text())
-    assert m["completed"] is True and m["steps"] == 400 and m["rows"] == 401     # dt = 5 ms
+    assert m["completed"] is True and m["steps"] == 400 and m["rows"] == 401  # dt = 5 ms
     for key in ("rmse_position_m", "steady_state_error_m", "settling_time_s", "min_barrier_margin"):
         assert key in m
     assert set(m["min_barrier_margin"]) == {"ab1", "ae1", "ab3", "ae3", "ab5"}
@@ -113,8 +128,11 @@ BAD = [
     ("asymmetric", "SET:topology={agent_ids: [1, 2, 3], adjacency: [0, 1, 0, 2, 0, 1, 0, 1, 0]}", "not symmetric"),
     ("self_loop", "SET:topology={agent_ids: [1, 2, 3], edges: [1, 2, 2, 3, 3, 3]}", "self-loop 3-3"),
     ("duplicate_edge", "SET:topology={agent_ids: [1, 2, 3], edges: [1, 2, 2, 3, 2, 1]}", "duplicate edge 1-2"),
-    ("ids_mismatch", "SET:topology={agent_ids: [1, 2, 3, 4], edges: [1, 2, 2, 3, 3, 4]}",
-     "trajectory.offsets: expected 4 [dx, dy, dz] rows"),
+    (
+        "ids_mismatch",
+        "SET:topology={agent_ids: [1, 2, 3, 4], edges: [1, 2, 2, 3, 3, 4]}",
+        "trajectory.offsets: expected 4 [dx, dy, dz] rows",
+    ),
     ("missing_topology_file", "SET:topology=nowhere.yaml", "topology file not found"),
     ("horizon_not_multiple", "SET:horizon=0.015", "not a whole number of steps"),
     ("bad_preset", "SET:trajectory=spiral", "unknown preset 'spiral'"),
@@ -127,6 +145,7 @@ BAD = [
 @pytest.mark.parametrize("case,edit,expect", BAD, ids=[b[0] for b in BAD])
 def test_bad_input_gives_one_clear_line(tmp_path, case, edit, expect):
     import yaml
+
     src = (CFG / "s1_distributed.yaml").read_text()
     cfg = tmp_path / "scenario.yaml"
     (tmp_path / "topology_path3.yaml").write_text((CFG / "topology_path3.yaml").read_text())
@@ -155,7 +174,7 @@ def test_bad_input_gives_one_clear_line(tmp_path, case, edit, expect):
 
 def test_unreadable_file(tmp_path):
     if os.geteuid() == 0:
-        r = cli("check_main", str(tmp_path))        # a directory (root can read any file)
+        r = cli("check_main", str(tmp_path))  # a directory (root can read any file)
         assert r.returncode == 2 and "is a directory" in r.stderr
     else:
         f = tmp_path / "x.yaml"
@@ -168,11 +187,20 @@ def test_unreadable_file(tmp_path):
 def test_blf_check_notes_a_step_large_against_the_graph():
     """dt lambda_max(L) of 0.09 (complete graph of 3, lambda_max = 3, dt = 30 ms): a note naming the
     value and a smaller step; the shipped scenario 1 (path, 0.03) has none; centralized never."""
-    dense = ["--set", "topology={agent_ids: [1, 2, 3], edges: [1, 2, 2, 3, 1, 3]}", "--set", "dt=0.03",
-             "--set", "horizon=3"]
+    dense = [
+        "--set",
+        "topology={agent_ids: [1, 2, 3], edges: [1, 2, 2, 3, 1, 3]}",
+        "--set",
+        "dt=0.03",
+        "--set",
+        "horizon=3",
+    ]
     r = cli("check_main", str(CFG / "s1_distributed.yaml"), *dense)
     note = [ln for ln in r.stdout.splitlines() if ln.startswith("note: dt * lambda_max(L)")]
     assert len(note) == 1 and "= 0.09 " in note[0] and "lambda_max = 3)" in note[0] and "0.012 s" in note[0], r.stdout
-    for args in ([str(CFG / "s1_distributed.yaml")], [str(CFG / "s1_distributed.yaml"), *dense, "--mode", "centralized"]):
+    for args in (
+        [str(CFG / "s1_distributed.yaml")],
+        [str(CFG / "s1_distributed.yaml"), *dense, "--mode", "centralized"],
+    ):
         r = cli("check_main", *args)
         assert "lambda_max(L)" not in r.stdout, r.stdout

@@ -1,4 +1,5 @@
 """High-pass consensus filter (eqs. 1-2): the output tracks the average of time-varying inputs."""
+
 import numpy as np
 import pytest
 
@@ -6,8 +7,9 @@ from blf_core.model import graph as G
 from blf_core.control.reference import NetworkFilter, node_rate
 
 
-@pytest.mark.parametrize("g", [G.path(3), G.from_dict({"agent_ids": [1, 2, 3, 4, 5],
-                                                       "edges": [1, 2, 2, 3, 3, 4, 4, 5, 5, 1, 1, 3]})])
+@pytest.mark.parametrize(
+    "g", [G.path(3), G.from_dict({"agent_ids": [1, 2, 3, 4, 5], "edges": [1, 2, 2, 3, 3, 4, 4, 5, 5, 1, 1, 3]})]
+)
 def test_output_converges_to_average_of_time_varying_inputs(g):
     dt, n = 0.01, g.n
     f = NetworkFilter(g, dt, (n,))
@@ -24,7 +26,7 @@ def test_output_converges_to_average_of_time_varying_inputs(g):
     np.testing.assert_allclose(sums, 0, atol=1e-10)
     # tracking error bound |rdot - mean rdot| / lambda_2 for the first-order filter
     bound = 2 * omega / g.algebraic_connectivity
-    assert errs[0] > 1.0                      # it starts far from the mean (l(0) = r(0))
+    assert errs[0] > 1.0  # it starts far from the mean (l(0) = r(0))
     assert max(errs[-1000:]) < bound, (max(errs[-1000:]), bound)
 
 

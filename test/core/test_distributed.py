@@ -1,4 +1,5 @@
 """Distributed agents (Section IV, Table 1): locality, estimates, agreement with the centralized law."""
+
 import dataclasses
 
 import numpy as np
@@ -14,8 +15,24 @@ from blf_core.errors import RunStopped
 
 from helpers import ROOT
 
-MSG_FIELDS = {"step", "agent_id", "e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "q_alpha2",
-              "q_ab3", "q_ae3", "r_ae3", "q_alpha4", "r_alpha2", "r_alpha4"}
+MSG_FIELDS = {
+    "step",
+    "agent_id",
+    "e1",
+    "e3",
+    "e1_dot",
+    "e3_dot",
+    "q_ab1",
+    "q_ae1",
+    "r_ae1",
+    "q_alpha2",
+    "q_ab3",
+    "q_ae3",
+    "r_ae3",
+    "q_alpha4",
+    "r_alpha2",
+    "r_alpha4",
+}
 
 
 def scenario(name="s1_distributed", sets=()):
@@ -24,6 +41,7 @@ def scenario(name="s1_distributed", sets=()):
 
 def test_message_fields_match_the_ros_message():
     from blf_swarm_msgs.msg import ConsensusState
+
     assert {f.name for f in dataclasses.fields(ConsensusMsg)} == MSG_FIELDS
     ros = set(ConsensusState.get_fields_and_field_types()) - {"header"}
     # run_id: which run sent it; membership, topology_version: who is in the swarm as the sender
@@ -33,8 +51,9 @@ def test_message_fields_match_the_ros_message():
 
 def test_agent_uses_only_neighbour_messages_of_the_same_step():
     scn = scenario()
-    ag = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
-          for i, a in enumerate(scn.graph.agent_ids)]
+    ag = [
+        Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt) for i, a in enumerate(scn.graph.agent_ids)
+    ]
     msgs = {a.id: a.publish(0, scn.x0[a.i]) for a in ag}
     assert all(m.agent_id == a and len(m.q_alpha2) == 3 and len(m.q_alpha4) == 6 for a, m in msgs.items())
     assert ag[0].nbr_ids == [2] and ag[1].nbr_ids == [1, 3]
@@ -60,7 +79,7 @@ def run_distributed(scn, steps):
         truth = truth_terms(scn, k, x)
         u, D = ctrl(k, x)
         diags = [diag_dict(d) for d in D]
-        uc, _ = shadow(k, x)          # what the centralized law would command in the same state
+        uc, _ = shadow(k, x)  # what the centralized law would command in the same state
         rows.append((truth, diags, u.copy(), uc))
         plant.step(u, scn.dt)
     return rows, ctrl.agents
@@ -74,7 +93,7 @@ def test_estimates_converge_to_centralized_values():
         for name in ("ab1", "ae1", "ab3", "ae3"):
             rel = max(abs(d[name] - truth[name]) / abs(truth[name]) for d in diags)
             if k == 0:
-                assert name not in ("ab1", "ae1") or rel > 1e-3       # they start apart
+                assert name not in ("ab1", "ae1") or rel > 1e-3  # they start apart
             else:
                 assert rel < 1e-5, (name, rel)
     truth, diags, _, _ = rows[-1]
@@ -89,25 +108,27 @@ def test_estimates_converge_to_centralized_values():
         drift = sum(a.q_alpha2[i] for a in agents)
         predicted = -g.k1 * d["ab1"] * d["ae1"] * drift
         err = d["alpha2"] - truth["alpha2"][i]
-        assert abs(err) > 1e-7                                   # the bias is there ...
-        np.testing.assert_allclose(err, predicted, rtol=2e-2)    # ... and it is the sum-of-q drift
+        assert abs(err) > 1e-7  # the bias is there ...
+        np.testing.assert_allclose(err, predicted, rtol=2e-2)  # ... and it is the sum-of-q drift
         drift4 = sum(a.q_alpha4[i] for a in agents)
-        np.testing.assert_allclose(d["alpha4"] - truth["alpha4"][i], -g.k3 * d["ab3"] * d["ae3"] * drift4,
-                                   rtol=2e-2, atol=1e-8)
+        np.testing.assert_allclose(
+            d["alpha4"] - truth["alpha4"][i], -g.k3 * d["ab3"] * d["ae3"] * drift4, rtol=2e-2, atol=1e-8
+        )
     assert n == 3
 
 
 def test_distributed_controls_approach_the_centralized_ones():
     scn = scenario(sets=["horizon=60"])
     rows, _ = run_distributed(scn, 6001)
-    diff = np.array([np.abs(u - uc).max(axis=0) for _, _, u, uc in rows])   # (T, 4)
+    diff = np.array([np.abs(u - uc).max(axis=0) for _, _, u, uc in rows])  # (T, 4)
     early, late = diff[:100].max(axis=0), diff[-500:].max(axis=0)
     assert np.all(late < 0.02 * early), (early, late)
-    assert late[0] < 1e-3                     # thrust within 1 mN of the centralized law
+    assert late[0] < 1e-3  # thrust within 1 mN of the centralized law
 
 
 def test_offline_distributed_run_is_deterministic(tmp_path):
     from blf_core.engine import run
+
     scn = scenario(sets=["horizon=2"])
     a = run(scn, tmp_path / "a", progress=False)
     b = run(scenario(sets=["horizon=2"]), tmp_path / "b", progress=False)
@@ -122,9 +143,10 @@ def test_agent_resolvent_columns_equal_the_printed_inverse(n):
     M kron I2, so its columns are the same numbers."""
     from blf_core.scenario.config import Scenario
     from blf_core.scenario.generated import helix_line
+
     rng = np.random.default_rng(n)
     raw = helix_line(n, 0.01, 10)
-    if n > 3:                                             # a ring plus a chord: uneven degrees
+    if n > 3:  # a ring plus a chord: uneven degrees
         a = int(rng.integers(1, n // 2))
         raw["topology"]["edges"] += [1, n, a, a + n // 2]
     scn = Scenario(raw, mode="distributed")
@@ -137,5 +159,6 @@ def test_agent_resolvent_columns_equal_the_printed_inverse(n):
             ours = ag.resolvent_columns(ae + ab * g.eigvals)
             np.testing.assert_allclose(ours, direct[:, cols], rtol=1e-10, atol=1e-13)
             big = np.linalg.inv(ae * np.eye(2 * n) + ab * np.kron(g.laplacian, np.eye(2)))
-            np.testing.assert_allclose(np.kron(ours, np.eye(2)), big[:, np.ravel([[2 * c, 2 * c + 1] for c in cols])],
-                                       rtol=1e-10, atol=1e-13)
+            np.testing.assert_allclose(
+                np.kron(ours, np.eye(2)), big[:, np.ravel([[2 * c, 2 * c + 1] for c in cols])], rtol=1e-10, atol=1e-13
+            )

@@ -1,4 +1,5 @@
 """Dynamics (eqs. 6-8): hover, free fall, Euler kinematics, rotor mixer."""
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -18,7 +19,7 @@ def test_paper_parameters():
 def test_hover_holds():
     x0 = np.zeros((2, 12))
     x0[:, 0:3] = [[1.0, 2.0, 3.0], [-1.0, 0.5, 10.0]]
-    x0[:, 8] = [0.3, -1.2]          # any yaw
+    x0[:, 8] = [0.3, -1.2]  # any yaw
     plant = Plant(x0, [P, P])
     u = np.array([[P.mass * G, 0, 0, 0]] * 2)
     for _ in range(2000):
@@ -34,7 +35,7 @@ def test_free_fall_is_analytic():
     for _ in range(k):
         plant.step(np.zeros((1, 4)), dt)
     t = dt * k
-    expect = x0[0, 0:3] + x0[0, 3:6] * t + 0.5 * np.array([0, 0, -G]) * t ** 2
+    expect = x0[0, 0:3] + x0[0, 3:6] * t + 0.5 * np.array([0, 0, -G]) * t**2
     np.testing.assert_allclose(plant.x[0, 0:3], expect, rtol=1e-12)
     np.testing.assert_allclose(plant.x[0, 5], 3.0 - G * t, rtol=1e-12)
 
@@ -64,10 +65,11 @@ def test_euler_kinematics_match_rotation_matrix():
 def test_mixer_recovers_rotor_speeds():
     pa = ParamArrays([P])
     w = np.array([1000.0, 1100.0, 1050.0, 980.0])
-    w2 = w ** 2
+    w2 = w**2
     kf, kd, l = P.lift_coefficient, P.drag_coefficient, P.arm
-    u = np.array([[kf * w2.sum(), l * kf * (w2[3] - w2[1]), l * kf * (w2[2] - w2[0]),
-                   kd * (w2[0] - w2[1] + w2[2] - w2[3])]])
+    u = np.array(
+        [[kf * w2.sum(), l * kf * (w2[3] - w2[1]), l * kf * (w2[2] - w2[0]), kd * (w2[0] - w2[1] + w2[2] - w2[3])]]
+    )
     np.testing.assert_allclose(relative_rotor_speed(u, pa), [w[0] - w[1] + w[2] - w[3]], rtol=1e-9)
     off = ParamArrays([QuadParams(lift_coefficient=0.0)])
     assert relative_rotor_speed(u, off)[0] == 0.0
@@ -89,6 +91,7 @@ def test_attitude_law_uses_the_exact_inverse_and_transpose_of_g():
     they must equal a linear solve with, and the transpose of, euler_rate_matrix."""
     from blf_core.control.reference import euler_rate_matrix
     from blf_core.control.laws import AttitudeController
+
     rng = np.random.default_rng(3)
     n = 7
     pa = ParamArrays([QuadParams()] * n)
@@ -99,8 +102,8 @@ def test_attitude_law_uses_the_exact_inverse_and_transpose_of_g():
     om = rng.normal(size=n)
     tau, d = ctl(x5, x6, x5d, om, 0, 0.0)
     g = euler_rate_matrix(x5[:, 0], x5[:, 1])
-    e5, ab5 = x5 - x5d, 1.5 ** 2 - np.sum((x5 - x5d) ** 2, axis=1)
-    A6 = np.linalg.solve(g, (0.0 - 2.0 * ab5[:, None] * e5)[..., None])[..., 0]   # xdot_5d = 0 at step 0
+    e5, ab5 = x5 - x5d, 1.5**2 - np.sum((x5 - x5d) ** 2, axis=1)
+    A6 = np.linalg.solve(g, (0.0 - 2.0 * ab5[:, None] * e5)[..., None])[..., 0]  # xdot_5d = 0 at step 0
     np.testing.assert_allclose(d["A6"], A6, rtol=1e-12, atol=1e-14)
     p, q, r = x6.T
     f = np.stack([pa.a1 * q * r - pa.a2 * om * q, pa.a3 * p * r + pa.a4 * om * p, pa.a5 * p * q], axis=1)

@@ -1,6 +1,7 @@
 """The compiled kernels (blf_core.kernels) against the numpy reference forms, compiled
 against interpreted, and the offline engine's one-call swarm step against the per-agent
 interface the ROS nodes use."""
+
 import os
 import pathlib
 import subprocess
@@ -29,6 +30,7 @@ def scenario(name, sets=()):
 def uneven(n):
     """An N-agent helix on a path plus two chords, with uneven weights and parameters."""
     from blf_core.scenario.generated import helix_line
+
     raw = helix_line(n, 0.01, 300)
     raw["topology"]["edges"] += [1, n, 2, n - 1]
     raw["topology"]["weights"] = [1.0 + 0.1 * k for k in range(len(raw["topology"]["edges"]) // 2)]
@@ -36,8 +38,12 @@ def uneven(n):
     return Scenario(raw, mode="distributed")
 
 
-CASES = [lambda: scenario("s1_distributed", ["horizon=6"]), lambda: scenario("s2_distributed", ["horizon=6"]),
-         lambda: scenario("helix4_distributed", ["horizon=6"]), lambda: uneven(7)]
+CASES = [
+    lambda: scenario("s1_distributed", ["horizon=6"]),
+    lambda: scenario("s2_distributed", ["horizon=6"]),
+    lambda: scenario("helix4_distributed", ["horizon=6"]),
+    lambda: uneven(7),
+]
 
 
 @pytest.mark.parametrize("rows", ["paper", "sum_preserving"])
@@ -47,8 +53,13 @@ def test_agent_kernel_equals_the_numpy_reference_along_a_run(case, rows):
     closed loop under the kernel's controls); controls and diagnostics agree to rounding, in
     both forms of the per-row filters' inputs."""
     scn = CASES[case]()
-    mk = lambda cls: [cls(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows)  # noqa: E731
-                      for i, a in enumerate(scn.graph.agent_ids)]
+
+    def mk(cls):
+        return [
+            cls(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows)
+            for i, a in enumerate(scn.graph.agent_ids)
+        ]
+
     fast, ref = mk(Agent), mk(ReferenceAgent)
     plant = Plant(scn.x0, scn.params)
     for k in range(scn.steps):
@@ -88,14 +99,14 @@ def test_truth_kernel_equals_position_terms():
         pd, vd = np.zeros((7, 3)), rng.normal(size=(7, 3))
         t = truth_terms(scn, 0, x, pd, vd)
         pt = position_terms(scn.graph, scn.gains, x[:, 2], x[:, 0:2])
-        assert "ME1" in pt and "ME3" in pt                # inside every barrier
+        assert "ME1" in pt and "ME3" in pt  # inside every barrier
         for k in ("ab1", "ae1", "ab3", "ae3"):
             np.testing.assert_allclose(t[k], pt[k], rtol=1e-12)
         g = scn.gains
         np.testing.assert_allclose(t["alpha2"], vd[:, 2] - g.k1 * pt["ab1"] * pt["ae1"] * pt["ME1"], rtol=1e-11)
         np.testing.assert_allclose(t["alpha4"], vd[:, 0:2] - g.k3 * pt["ab3"] * pt["ae3"] * pt["ME3"], rtol=1e-11)
     far = np.zeros((7, 12))
-    far[:, 2] = 100.0                                   # outside kb1: margins only, no alpha
+    far[:, 2] = 100.0  # outside kb1: margins only, no alpha
     t = truth_terms(scn, 0, far, np.zeros((7, 3)), np.zeros((7, 3)))
     assert t["ab1"] < 0 and "alpha2" not in t
 
@@ -106,8 +117,10 @@ def test_swarm_step_equals_the_per_agent_interface_bit_for_bit(rows):
     publish/control interface the ROS agent nodes call: the ROS-equals-offline promise."""
     for scn in (scenario("s1_distributed", ["horizon=3"]), uneven(7)):
         swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=rows)
-        agents = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows)
-                  for i, a in enumerate(scn.graph.agent_ids)]
+        agents = [
+            Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows)
+            for i, a in enumerate(scn.graph.agent_ids)
+        ]
         plant = Plant(scn.x0, scn.params)
         for k in range(scn.steps):
             x = plant.x
@@ -127,9 +140,24 @@ def test_compiled_kernels_equal_the_interpreted_ones_bit_for_bit(tmp_path):
     for jit in ("1", "0"):
         out = tmp_path / f"jit{jit}"
         env = dict(os.environ, BLF_JIT=jit)
-        r = subprocess.run([sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; sys.exit(run_main())",
-                            str(ROOT / "config/s1_distributed.yaml"), "--set", "horizon=1", "--out", str(out),
-                            "--no-report", "--no-progress"], env=env, capture_output=True, text=True, timeout=300)
+        r = subprocess.run(
+            [
+                sys.executable,
+                "-c",
+                "import sys; from blf_core.tools.cli import run_main; sys.exit(run_main())",
+                str(ROOT / "config/s1_distributed.yaml"),
+                "--set",
+                "horizon=1",
+                "--out",
+                str(out),
+                "--no-report",
+                "--no-progress",
+            ],
+            env=env,
+            capture_output=True,
+            text=True,
+            timeout=300,
+        )
         assert r.returncode == 0, r.stderr
         runs[jit] = (out / "timeseries.csv").read_text()
     assert runs["1"] == runs["0"]
@@ -137,16 +165,20 @@ def test_compiled_kernels_equal_the_interpreted_ones_bit_for_bit(tmp_path):
 
 def test_kernel_faults_raise_the_named_exceptions():
     scn = scenario("s1_distributed")
-    ag = [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
-          for i, a in enumerate(scn.graph.agent_ids)]
+    ag = [
+        Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt) for i, a in enumerate(scn.graph.agent_ids)
+    ]
     x = np.array(scn.x0, dtype=float)
-    x[:, 2] += 7.0                                     # all 7 m too high, as a formation: only a_b1 < 0
+    x[:, 2] += 7.0  # all 7 m too high, as a formation: only a_b1 < 0
     msgs = {a.id: a.publish(0, x[a.i]) for a in ag}
     before = ag[1].S.copy()
-    with pytest.raises(BarrierViolation, match=r"agent 2: barrier margin a_b1 \(distributed estimate\) = .* <= 0 "
-                                               r"at step 0"):
+    with pytest.raises(
+        BarrierViolation,
+        match=r"agent 2: barrier margin a_b1 \(distributed estimate\) = .* <= 0 "
+        r"at step 0",
+    ):
         ag[1].control({j: msgs[j] for j in ag[1].nbr_ids})
-    assert np.array_equal(ag[1].S, before)            # a failed step leaves the state as it was
+    assert np.array_equal(ag[1].S, before)  # a failed step leaves the state as it was
     swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
     pd, vd, ad = scn.trajectory(0.0)
     with pytest.raises(BarrierViolation, match=r"agent \d: barrier margin a_b1"):
@@ -193,8 +225,12 @@ def test_warm_up_compiles_every_signature_the_engine_and_the_nodes_use():
     """The nodes call kernels.warm_up before they connect; if a run then passed other array
     types (layout, read-only, dtype), numba would compile inside the lockstep's first step.
     In a fresh process, so that no earlier test has compiled anything."""
-    r = subprocess.run([sys.executable, "-c", WARM_CHECK, str(pathlib.Path(__file__).parent)], capture_output=True,
-                       text=True, timeout=300)
+    r = subprocess.run(
+        [sys.executable, "-c", WARM_CHECK, str(pathlib.Path(__file__).parent)],
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "OK", r.stdout
 
@@ -202,13 +238,14 @@ def test_warm_up_compiles_every_signature_the_engine_and_the_nodes_use():
 def test_packed_gains_follow_config_gains():
     """One gains layout for the agent kernels and truth: the fields of config.Gains, in order."""
     from blf_core.scenario.config import GAIN_NAMES
+
     scn = scenario("s1_distributed")
     K = kn.pack_gains(scn.gains)
     assert kn.GAIN_FIELDS == tuple(GAIN_NAMES) and K.shape == (kn.GAINS_LEN,)
     for k, name in enumerate(kn.GAIN_FIELDS):
         assert K[k] == getattr(scn.gains, name)
     P = Agent(1, scn.graph, scn.gains, scn.params[0], scn.trajectory, scn.dt).P
-    assert np.array_equal(P[kn.P_GAINS:kn.P_GAINS + kn.GAINS_LEN], K)
+    assert np.array_equal(P[kn.P_GAINS : kn.P_GAINS + kn.GAINS_LEN], K)
 
 
 CACHE_CHECK = """
@@ -227,6 +264,7 @@ def test_editing_one_kernel_module_recompiles_its_callers(tmp_path, where):
     not load torques' old cached code (numba alone stamps a cache entry with its own file),
     wherever the cache lies."""
     import shutil
+
     shutil.copytree(ROOT / "src/blf_core/blf_core", tmp_path / "blf_core", ignore=shutil.ignore_patterns("__pycache__"))
     env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), os.environ.get("PYTHONPATH", "")]))
     env.pop("NUMBA_CACHE_DIR", None)
@@ -241,7 +279,7 @@ def test_editing_one_kernel_module_recompiles_its_callers(tmp_path, where):
 
     before = torque()
     assert any(p.name.startswith("attitude.torques") for p in pathlib.Path(cache).rglob("*.nbi"))
-    assert torque() == before                           # from the cache
+    assert torque() == before  # from the cache
     src = tmp_path / "blf_core/kernels/plant.py"
     text = src.read_text()
     assert "a5 * p * q" in text

@@ -22,6 +22,7 @@ written as matrices and without the kernels' or laws' helpers:
 A plausible slip (a sign, g for g^T, a swapped index, a dropped factor N, the wrong
 step's r) changes the outputs by far more than the 1e-9 relative tolerance.
 """
+
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
@@ -35,10 +36,14 @@ from blf_core.params import G, QuadParams
 from blf_core.model.trajectory import Trajectory
 
 DT = 0.01
-GAINS = Gains(kb1=2.0, ke1=1.6, kb3=3.0, ke3=2.2, kb5=1.2, k1=0.8, k2=1.3, k3=0.7, k4=1.1, k5=1.7, k6=2.3,
-              max_tilt=0.9)
-SPEC = {"path": {"x": {"sines": [[4.0, 0.5, 0.0]]}, "y": {"sines": [[4.0, 0.5, 1.5707963267948966]]},
-                 "z": {"rate": -0.1, "sines": [[0.3, 0.7, 0.2]]}}}
+GAINS = Gains(kb1=2.0, ke1=1.6, kb3=3.0, ke3=2.2, kb5=1.2, k1=0.8, k2=1.3, k3=0.7, k4=1.1, k5=1.7, k6=2.3, max_tilt=0.9)
+SPEC = {
+    "path": {
+        "x": {"sines": [[4.0, 0.5, 0.0]]},
+        "y": {"sines": [[4.0, 0.5, 1.5707963267948966]]},
+        "z": {"rate": -0.1, "sines": [[0.3, 0.7, 0.2]]},
+    }
+}
 
 
 def weighted4():
@@ -55,8 +60,7 @@ def setup(graph):
     n = graph.n
     spec = dict(SPEC, offsets=[[0.1 * i, -0.2 * i, 0.4 * i] for i in range(n)], yaw=[0.1 + 0.05 * i for i in range(n)])
     traj = Trajectory(spec, n)
-    params = [QuadParams(mass=1.2 + 0.1 * i, Ixx=1.1e-2 + 1e-3 * i, Iyy=1.3e-2, Izz=2.2e-2, Ir=4e-4)
-              for i in range(n)]
+    params = [QuadParams(mass=1.2 + 0.1 * i, Ixx=1.1e-2 + 1e-3 * i, Iyy=1.3e-2, Izz=2.2e-2, Ir=4e-4) for i in range(n)]
     return traj, params
 
 
@@ -114,7 +118,7 @@ def desired_attitude(uv, psi):
     clipped = abs(s_phi) > smax or abs(s_theta) > smax
     if not clipped:
         z = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()[:, 2]
-        np.testing.assert_allclose(z[0:2], uv, rtol=1e-12, atol=1e-12)   # the hand model itself is right
+        np.testing.assert_allclose(z[0:2], uv, rtol=1e-12, atol=1e-12)  # the hand model itself is right
     return phi, theta, clipped
 
 
@@ -128,14 +132,14 @@ class Attitude:
     def __call__(self, x, x5d, u_prev):
         g, p = self.g, self.p
         e5 = x[6:9] - x5d
-        ab5 = g.kb5 ** 2 - e5 @ e5
-        gm = np.linalg.inv(body_rate_map(x[6], x[7]))        # g(x5): eta_dot = g w
+        ab5 = g.kb5**2 - e5 @ e5
+        gm = np.linalg.inv(body_rate_map(x[6], x[7]))  # g(x5): eta_dot = g w
         self.x5d.append(x5d)
         x5d_dot = backward(self.x5d)
         A6 = np.linalg.solve(gm, x5d_dot - g.k5 * ab5 * e5)
         if len(self.A6) == 0:
-            self.first = (gm, g.k5 * ab5 * e5)              # g(x5) and the feedback term of step 0
-        elif len(self.A6) == 1:                              # step 0's A6 with this xdot_5d in it
+            self.first = (gm, g.k5 * ab5 * e5)  # g(x5) and the feedback term of step 0
+        elif len(self.A6) == 1:  # step 0's A6 with this xdot_5d in it
             self.A6[0] = np.linalg.solve(self.first[0], x5d_dot - self.first[1])
         self.A6.append(A6)
         w = x[9:12]
@@ -153,7 +157,7 @@ class HandSwarm:
         self.L = np.diag(graph.adjacency.sum(1)) - graph.adjacency
         self.q = {k: np.zeros(n) for k in ("ab1", "ae1", "ab3", "ae3")}
         self.r_prev = {"ae1": np.zeros(n), "ae3": np.zeros(n)}
-        self.Q2 = np.zeros((n, n))          # Q2[i, l]: agent i's filter of row l
+        self.Q2 = np.zeros((n, n))  # Q2[i, l]: agent i's filter of row l
         self.Q4 = np.zeros((n, n, 2))
         self.att = [Attitude(p, GAINS) for p in params]
         self.u_prev = np.zeros((n, 4))
@@ -163,25 +167,41 @@ class HandSwarm:
         pd, vd, ad = self.traj(k * DT)
         e1, e1d = X[:, 2] - pd[:, 2], X[:, 5] - vd[:, 2]
         e3, e3d = X[:, 0:2] - pd[:, 0:2], X[:, 3:5] - vd[:, 0:2]
-        pub = {"q_ab1": self.q["ab1"].copy(), "q_ae1": self.q["ae1"].copy(), "r_ae1": self.r_prev["ae1"].copy(),
-               "q_ab3": self.q["ab3"].copy(), "q_ae3": self.q["ae3"].copy(), "r_ae3": self.r_prev["ae3"].copy(),
-               "q_alpha2": self.Q2.copy(), "q_alpha4": self.Q4.copy(), "e1": e1, "e3": e3, "e1_dot": e1d,
-               "e3_dot": e3d}
+        pub = {
+            "q_ab1": self.q["ab1"].copy(),
+            "q_ae1": self.q["ae1"].copy(),
+            "r_ae1": self.r_prev["ae1"].copy(),
+            "q_ab3": self.q["ab3"].copy(),
+            "q_ae3": self.q["ae3"].copy(),
+            "r_ae3": self.r_prev["ae3"].copy(),
+            "q_alpha2": self.Q2.copy(),
+            "q_alpha4": self.Q4.copy(),
+            "e1": e1,
+            "e3": e3,
+            "e1_dot": e1d,
+            "e3_dot": e3d,
+        }
         # inputs r of step k and the filter rates (eq. 1: qdot = -L q - L r)
-        r = {"ab1": e1 ** 2, "ab3": np.sum(e3 ** 2, 1),
-             "ae1": np.array([A[i] @ (e1[i] - e1) ** 2 for i in range(n)]),
-             "ae3": np.array([A[i] @ np.sum((e3[i] - e3) ** 2, 1) for i in range(n)])}
-        qd = {"ab1": -L @ self.q["ab1"] - L @ r["ab1"], "ab3": -L @ self.q["ab3"] - L @ r["ab3"],
-              "ae1": -L @ self.q["ae1"] - L @ self.r_prev["ae1"], "ae3": -L @ self.q["ae3"] - L @ self.r_prev["ae3"]}
-        ab1 = g.kb1 ** 2 - n * (self.q["ab1"] + r["ab1"])
-        ae1 = g.ke1 ** 2 - n / 2 * (self.q["ae1"] + r["ae1"])
-        ab3 = g.kb3 ** 2 - n * (self.q["ab3"] + r["ab3"])
-        ae3 = g.ke3 ** 2 - n / 2 * (self.q["ae3"] + r["ae3"])
+        r = {
+            "ab1": e1**2,
+            "ab3": np.sum(e3**2, 1),
+            "ae1": np.array([A[i] @ (e1[i] - e1) ** 2 for i in range(n)]),
+            "ae3": np.array([A[i] @ np.sum((e3[i] - e3) ** 2, 1) for i in range(n)]),
+        }
+        qd = {
+            "ab1": -L @ self.q["ab1"] - L @ r["ab1"],
+            "ab3": -L @ self.q["ab3"] - L @ r["ab3"],
+            "ae1": -L @ self.q["ae1"] - L @ self.r_prev["ae1"],
+            "ae3": -L @ self.q["ae3"] - L @ self.r_prev["ae3"],
+        }
+        ab1 = g.kb1**2 - n * (self.q["ab1"] + r["ab1"])
+        ae1 = g.ke1**2 - n / 2 * (self.q["ae1"] + r["ae1"])
+        ab3 = g.kb3**2 - n * (self.q["ab3"] + r["ab3"])
+        ae3 = g.ke3**2 - n / 2 * (self.q["ae3"] + r["ae3"])
         ab1d = -n * (qd["ab1"] + 2 * e1 * e1d)
         ab3d = -n * (qd["ab3"] + 2 * np.sum(e3 * e3d, 1))
         ae1d = -n / 2 * (qd["ae1"] + 2 * np.array([A[i] @ ((e1[i] - e1) * (e1d[i] - e1d)) for i in range(n)]))
-        ae3d = -n / 2 * (qd["ae3"] + 2 * np.array([A[i] @ np.sum((e3[i] - e3) * (e3d[i] - e3d), 1)
-                                                    for i in range(n)]))
+        ae3d = -n / 2 * (qd["ae3"] + 2 * np.array([A[i] @ np.sum((e3[i] - e3) * (e3d[i] - e3d), 1) for i in range(n)]))
         U, diag = np.zeros((n, 4)), []
         Q2n, Q4n = self.Q2.copy(), self.Q4.copy()
         for i in range(n):
@@ -191,12 +211,24 @@ class HandSwarm:
             M1d = -M1 @ (ae1d[i] * np.eye(n) + ab1d[i] * L) @ M1
             M3d = -M3 @ (ae3d[i] * np.eye(n) + ab3d[i] * L) @ M3
             # per-row filters of agent i: inputs [M_i]_lj e_j at node j (own M_i), eq. (1) per row l
-            in2 = M1 * e1[None, :]                       # in2[l, j]
-            in4 = M3[:, :, None] * e3[None, :, :]        # in4[l, j, :]
-            dq2 = np.array([sum(A[i, j] * ((self.Q2[j, l] - self.Q2[i, l]) + (in2[l, j] - in2[l, i]))
-                                for j in range(n) if nb[j]) for l in range(n)])
-            dq4 = np.array([sum(A[i, j] * ((self.Q4[j, l] - self.Q4[i, l]) + (in4[l, j] - in4[l, i]))
-                                for j in range(n) if nb[j]) for l in range(n)])
+            in2 = M1 * e1[None, :]  # in2[l, j]
+            in4 = M3[:, :, None] * e3[None, :, :]  # in4[l, j, :]
+            dq2 = np.array(
+                [
+                    sum(
+                        A[i, j] * ((self.Q2[j, l] - self.Q2[i, l]) + (in2[l, j] - in2[l, i])) for j in range(n) if nb[j]
+                    )
+                    for l in range(n)
+                ]
+            )
+            dq4 = np.array(
+                [
+                    sum(
+                        A[i, j] * ((self.Q4[j, l] - self.Q4[i, l]) + (in4[l, j] - in4[l, i])) for j in range(n) if nb[j]
+                    )
+                    for l in range(n)
+                ]
+            )
             l2, l2d = self.Q2[i, i] + M1[i, i] * e1[i], dq2[i] + M1d[i, i] * e1[i] + M1[i, i] * e1d[i]
             l4, l4d = self.Q4[i, i] + M3[i, i] * e3[i], dq4[i] + M3d[i, i] * e3[i] + M3[i, i] * e3d[i]
             # (37), (35)
@@ -204,8 +236,11 @@ class HandSwarm:
             alpha2 = vd[i, 2] - c2 * ab1[i] * ae1[i] * l2
             alpha2d = ad[i, 2] - c2 * ((ab1d[i] * ae1[i] + ab1[i] * ae1d[i]) * l2 + ab1[i] * ae1[i] * l2d)
             m = self.params[i].mass
-            u1 = m / (np.cos(X[i, 6]) * np.cos(X[i, 7])) * (alpha2d - e1[i] / ab1[i] - (L @ e1)[i] / ae1[i]
-                                                             - g.k2 * (X[i, 5] - alpha2) + G)
+            u1 = (
+                m
+                / (np.cos(X[i, 6]) * np.cos(X[i, 7]))
+                * (alpha2d - e1[i] / ab1[i] - (L @ e1)[i] / ae1[i] - g.k2 * (X[i, 5] - alpha2) + G)
+            )
             # (40), (38)
             c4 = n * g.k3
             alpha4 = vd[i, 0:2] - c4 * ab3[i] * ae3[i] * l4
@@ -215,8 +250,19 @@ class HandSwarm:
             x5d = np.array([phi_d, theta_d, self.traj.yaw[i]])
             tau, ab5 = self.att[i](X[i], x5d, self.u_prev[i])
             U[i] = [u1, *tau]
-            diag.append({"ab1": ab1[i], "ae1": ae1[i], "ab3": ab3[i], "ae3": ae3[i], "alpha2": alpha2,
-                         "alpha4": alpha4, "x5d": x5d, "ab5": ab5, "saturated": sat})
+            diag.append(
+                {
+                    "ab1": ab1[i],
+                    "ae1": ae1[i],
+                    "ab3": ab3[i],
+                    "ae3": ae3[i],
+                    "alpha2": alpha2,
+                    "alpha4": alpha4,
+                    "x5d": x5d,
+                    "ab5": ab5,
+                    "saturated": sat,
+                }
+            )
             Q2n[i] = self.Q2[i] + DT * dq2
             Q4n[i] = self.Q4[i] + DT * dq4
         self.Q2, self.Q4 = Q2n, Q4n
@@ -277,7 +323,7 @@ def test_offline_swarm_equals_the_hand_model(name):
         np.testing.assert_allclose(U, U_hand, err_msg=f"step {k}", **RT)
         np.testing.assert_allclose(D[:, kn.D_AB1], [d["ab1"] for d in diag], **RT)
         np.testing.assert_allclose(D[:, kn.D_AE3], [d["ae3"] for d in diag], **RT)
-        np.testing.assert_allclose(D[:, kn.D_X5D:kn.D_X5D + 3], [d["x5d"] for d in diag], **RT)
+        np.testing.assert_allclose(D[:, kn.D_X5D : kn.D_X5D + 3], [d["x5d"] for d in diag], **RT)
         np.testing.assert_array_equal(D[:, kn.D_SAT], [float(d["saturated"]) for d in diag])
 
 
@@ -294,7 +340,7 @@ class HandCentral:
     def stabilizing(L, kb, ke, k, E, Ed, vd, ad):
         """A = vd - k ab ae M E and its time derivative, M = (ae I + ab L)^-1, E of shape (N, m)."""
         n = L.shape[0]
-        ab, ae = kb ** 2 - np.sum(E * E), ke ** 2 - np.sum(E * (L @ E))
+        ab, ae = kb**2 - np.sum(E * E), ke**2 - np.sum(E * (L @ E))
         abd, aed = -2 * np.sum(E * Ed), -2 * np.sum(E * (L @ Ed))
         M = np.linalg.inv(ae * np.eye(n) + ab * L)
         Md = -M @ (aed * np.eye(n) + abd * L) @ M
@@ -325,8 +371,16 @@ class HandCentral:
             x5ds.append(x5d)
             sats.append(sat)
         self.u_prev = U.copy()
-        return U, {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3, "alpha2": A2[:, 0], "alpha4": A4,
-                   "x5d": np.array(x5ds), "saturated": np.array(sats)}
+        return U, {
+            "ab1": ab1,
+            "ae1": ae1,
+            "ab3": ab3,
+            "ae3": ae3,
+            "alpha2": A2[:, 0],
+            "alpha4": A4,
+            "x5d": np.array(x5ds),
+            "saturated": np.array(sats),
+        }
 
 
 @pytest.mark.parametrize("name", ["path3", "weighted4"])
@@ -353,7 +407,7 @@ def test_recorded_true_margins_and_alphas_equal_the_hand_model(name):
     (19), (31) with the true margins and np.linalg.inv."""
     from blf_core.protocol.stepping import truth_terms
 
-    class Scn:                                    # what truth_terms reads of a scenario
+    class Scn:  # what truth_terms reads of a scenario
         pass
 
     graph = cases()[name]
@@ -364,10 +418,12 @@ def test_recorded_true_margins_and_alphas_equal_the_hand_model(name):
     for k, X in enumerate(states(traj, graph.n, 3, seed=30 + graph.n)):
         pd, vd, ad = traj(k * DT)
         got = truth_terms(scn, k, np.ascontiguousarray(X))
-        ab1, ae1, _, A2, _ = HandCentral.stabilizing(L, GAINS.kb1, GAINS.ke1, GAINS.k1, X[:, 2:3] - pd[:, 2:3],
-                                                     X[:, 5:6] - vd[:, 2:3], vd[:, 2:3], ad[:, 2:3])
-        ab3, ae3, _, A4, _ = HandCentral.stabilizing(L, GAINS.kb3, GAINS.ke3, GAINS.k3, X[:, 0:2] - pd[:, 0:2],
-                                                     X[:, 3:5] - vd[:, 0:2], vd[:, 0:2], ad[:, 0:2])
+        ab1, ae1, _, A2, _ = HandCentral.stabilizing(
+            L, GAINS.kb1, GAINS.ke1, GAINS.k1, X[:, 2:3] - pd[:, 2:3], X[:, 5:6] - vd[:, 2:3], vd[:, 2:3], ad[:, 2:3]
+        )
+        ab3, ae3, _, A4, _ = HandCentral.stabilizing(
+            L, GAINS.kb3, GAINS.ke3, GAINS.k3, X[:, 0:2] - pd[:, 0:2], X[:, 3:5] - vd[:, 0:2], vd[:, 0:2], ad[:, 0:2]
+        )
         for f, v in (("ab1", ab1), ("ae1", ae1), ("ab3", ab3), ("ae3", ae3)):
             assert got[f] == pytest.approx(v, rel=1e-12), f
         np.testing.assert_allclose(got["alpha2"], A2[:, 0], **RT)
@@ -386,4 +442,4 @@ def test_trajectory_derivatives_are_the_derivatives():
         np.testing.assert_allclose(a, (v_p - v_m) / (2 * h), rtol=1e-7, atol=1e-8)
         for i in range(4):
             np.testing.assert_array_equal(np.concatenate(traj.agent(i, t)), np.concatenate([p[i], v[i], a[i]]))
-    np.testing.assert_allclose(traj(0.0)[0][3] - traj(0.0)[0][0], [0.3, -0.6, 1.2], atol=1e-15)   # offsets
+    np.testing.assert_allclose(traj(0.0)[0][3] - traj(0.0)[0][0], [0.3, -0.6, 1.2], atol=1e-15)  # offsets

@@ -1,6 +1,7 @@
 """blf_core's layers are a fact of its imports (ast over the sources, nothing imported):
 no module imports from a layer above its own, there is no import cycle, no module imports
 another module's private name, and no function in src/ is longer than 80 lines."""
+
 import ast
 
 import pytest
@@ -10,8 +11,18 @@ from helpers import ROOT
 SRC = ROOT / "src"
 CORE = SRC / "blf_core" / "blf_core"
 
-LAYERS = [("errors", "params"), ("kernels",), ("model",), ("scenario",), ("control",), ("protocol",),
-          ("record",), ("engine",), ("tools",), ("studies",)]
+LAYERS = [
+    ("errors", "params"),
+    ("kernels",),
+    ("model",),
+    ("scenario",),
+    ("control",),
+    ("protocol",),
+    ("record",),
+    ("engine",),
+    ("tools",),
+    ("studies",),
+]
 """Bottom to top; a module may import from its own layer and the ones below (blf_core/__init__.py)."""
 RANK = {name: k for k, names in enumerate(LAYERS) for name in names}
 MAX_FUNCTION_LINES = 80
@@ -30,7 +41,7 @@ def imports(path):
     for node in ast.walk(ast.parse(path.read_text(), str(path))):
         if isinstance(node, ast.ImportFrom):
             if node.level:
-                base = package[:len(package) - node.level + 1]
+                base = package[: len(package) - node.level + 1]
                 mod = ".".join(base + ([node.module] if node.module else []))
             else:
                 mod = node.module or ""
@@ -55,8 +66,9 @@ def layer(mod):
 
 def graph():
     files = {module_name(p): p for p in sorted(CORE.rglob("*.py"))}
-    return files, {m: [(line, t) for line, mod, names in imports(p) for t in targets(mod, names, files)]
-                   for m, p in files.items()}
+    return files, {
+        m: [(line, t) for line, mod, names in imports(p) for t in targets(mod, names, files)] for m, p in files.items()
+    }
 
 
 def test_every_subpackage_is_a_layer_and_says_what_it_may_import():
@@ -72,8 +84,12 @@ def test_every_subpackage_is_a_layer_and_says_what_it_may_import():
 
 def test_no_import_goes_up_a_layer():
     _, deps = graph()
-    up = [f"{m}:{line} imports {t}" for m, ds in deps.items() for line, t in ds
-          if layer(m) and layer(t) and RANK[layer(t)] > RANK[layer(m)]]
+    up = [
+        f"{m}:{line} imports {t}"
+        for m, ds in deps.items()
+        for line, t in ds
+        if layer(m) and layer(t) and RANK[layer(t)] > RANK[layer(m)]
+    ]
     assert not up, "imports from a higher layer:\n" + "\n".join(up)
 
 
@@ -85,7 +101,7 @@ def test_there_is_no_import_cycle():
         state[m] = 1
         for _, t in deps.get(m, []):
             if state.get(t) == 1:
-                cycles.append(" -> ".join(path[path.index(t):] + [t]))
+                cycles.append(" -> ".join(path[path.index(t) :] + [t]))
             elif t in deps and not state.get(t):
                 visit(t, path + [t])
         state[m] = 2
@@ -119,8 +135,11 @@ def test_no_module_imports_another_modules_private_name():
             continue
         for node in ast.walk(ast.parse(p.read_text(), str(p))):
             if isinstance(node, ast.ImportFrom) and node.module and node.module.startswith("blf_"):
-                bad += [f"{p.relative_to(SRC)}:{node.lineno} {node.module}.{a.name}" for a in node.names
-                        if a.name.startswith("_") and not a.name.startswith("__")]
+                bad += [
+                    f"{p.relative_to(SRC)}:{node.lineno} {node.module}.{a.name}"
+                    for a in node.names
+                    if a.name.startswith("_") and not a.name.startswith("__")
+                ]
     assert not bad, "private names imported from another module:\n" + "\n".join(bad)
 
 

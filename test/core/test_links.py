@@ -1,4 +1,5 @@
 """Link models (blf_core.model.links): delay distributions and losses, seeded and checked against theory."""
+
 import numpy as np
 import pytest
 
@@ -13,7 +14,7 @@ def test_a_seed_fixes_the_sequence_and_links_differ():
     assert [a.sample() for _ in range(50)] == [b.sample() for _ in range(50)]
     s1, s2 = link_seeds(7, 2)
     x, y = Loss("bernoulli:0.5", s1), Loss("bernoulli:0.5", s2)
-    assert [x.lost() for _ in range(64)] != [y.lost() for _ in range(64)]     # two links, two sequences
+    assert [x.lost() for _ in range(64)] != [y.lost() for _ in range(64)]  # two links, two sequences
 
 
 def test_same_seed_same_losses():
@@ -21,11 +22,14 @@ def test_same_seed_same_losses():
     assert [a.lost() for _ in range(500)] == [b.lost() for _ in range(500)]
 
 
-@pytest.mark.parametrize("spec, mean, lo, hi", [
-    ("fixed:0.02", 0.02, 0.02, 0.02),
-    ("uniform:0.01,0.03", 0.02, 0.01, 0.03),
-    ("exponential:0.01", 0.01, 0.0, np.inf),
-])
+@pytest.mark.parametrize(
+    "spec, mean, lo, hi",
+    [
+        ("fixed:0.02", 0.02, 0.02, 0.02),
+        ("uniform:0.01,0.03", 0.02, 0.01, 0.03),
+        ("exponential:0.01", 0.01, 0.0, np.inf),
+    ],
+)
 def test_delay_distributions_have_their_mean_and_support(spec, mean, lo, hi):
     d = Delay(spec, 1)
     x = np.array([d.sample() for _ in range(N)])
@@ -39,7 +43,7 @@ def test_normal_delay_is_truncated_at_zero():
     d = Delay("normal:0.01,0.01", 2)
     x = np.array([d.sample() for _ in range(N)])
     assert x.min() == 0.0
-    assert abs(np.mean(x == 0.0) - 0.1587) < 0.005          # P(Z < -1)
+    assert abs(np.mean(x == 0.0) - 0.1587) < 0.005  # P(Z < -1)
 
 
 def test_bernoulli_loss_rate():
@@ -64,7 +68,7 @@ def test_gilbert_elliott_rate_and_burst_length():
 
 
 def test_gilbert_elliott_with_partial_losses_in_both_states():
-    p, r, h, k = 0.1, 0.4, 0.3, 0.9           # bad state: 70 % lost, good state: 10 % lost
+    p, r, h, k = 0.1, 0.4, 0.3, 0.9  # bad state: 70 % lost, good state: 10 % lost
     loss = Loss(f"ge:{p},{r},{h},{k}", 6)
     x = np.array([loss.lost() for _ in range(N)])
     expected = (r * (1 - k) + p * (1 - h)) / (p + r)
@@ -75,18 +79,21 @@ def test_no_loss_model_loses_nothing():
     assert not any(Loss("", 0).lost() for _ in range(1000)) and Loss("none").rate == 0.0
 
 
-@pytest.mark.parametrize("cls, spec, message", [
-    (Delay, "uniform:0.03,0.01", "LO must not exceed HI"),
-    (Delay, "fixed:-1", "values must be >= 0 s"),
-    (Delay, "gamma:1,2", "unknown kind 'gamma'"),
-    (Delay, "0.02", "expected KIND:VALUES"),
-    (Delay, "uniform:0.01", "expected 2 comma-separated numbers"),
-    (Delay, "fixed:abc", "not a number"),
-    (Delay, "fixed:nan", "values must be finite"),
-    (Loss, "bernoulli:1.5", "probabilities must be in [0, 1]"),
-    (Loss, "ge:0,0", "P and R are both 0"),
-    (Loss, "ge:0.1", "expected 2 or 3 or 4 comma-separated numbers"),
-])
+@pytest.mark.parametrize(
+    "cls, spec, message",
+    [
+        (Delay, "uniform:0.03,0.01", "LO must not exceed HI"),
+        (Delay, "fixed:-1", "values must be >= 0 s"),
+        (Delay, "gamma:1,2", "unknown kind 'gamma'"),
+        (Delay, "0.02", "expected KIND:VALUES"),
+        (Delay, "uniform:0.01", "expected 2 comma-separated numbers"),
+        (Delay, "fixed:abc", "not a number"),
+        (Delay, "fixed:nan", "values must be finite"),
+        (Loss, "bernoulli:1.5", "probabilities must be in [0, 1]"),
+        (Loss, "ge:0,0", "P and R are both 0"),
+        (Loss, "ge:0.1", "expected 2 or 3 or 4 comma-separated numbers"),
+    ],
+)
 def test_bad_specifications_name_the_problem(cls, spec, message):
     with pytest.raises(ConfigError) as e:
         cls(spec)

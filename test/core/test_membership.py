@@ -5,6 +5,7 @@ offline engine with agents killed, split off, restarted and refused.
 Every numerical bound below was measured first (seed 0, the values quoted next to it) and is
 set with the stated margin; where a wrong behaviour would land is quoted too.
 """
+
 import json
 
 import numpy as np
@@ -22,13 +23,13 @@ from blf_core.scenario.timing import parse
 
 from helpers import ROOT
 
-S1 = ROOT / "config" / "s1_distributed.yaml"            # path 1-2-3
-HELIX4 = ROOT / "config" / "helix4_distributed.yaml"    # ring 1-2-3-4-1
+S1 = ROOT / "config" / "s1_distributed.yaml"  # path 1-2-3
+HELIX4 = ROOT / "config" / "helix4_distributed.yaml"  # ring 1-2-3-4-1
 TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
 ASYNC = ["timing.mode=async"]
-PERIOD = 0.01                                           # s: control period (control_rate 1 / dt)
-DT = 0.01                                               # s: the record (and state) step
-LEAVE_AFTER = 0.5                                       # s: timing.leave_after default
+PERIOD = 0.01  # s: control period (control_rate 1 / dt)
+DT = 0.01  # s: the record (and state) step
+LEAVE_AFTER = 0.5  # s: timing.leave_after default
 
 
 def path3():
@@ -92,7 +93,7 @@ def test_concurrent_detections_of_one_departure_give_the_same_epoch():
     np.testing.assert_array_equal(a.epochs, [1, 1, 2, 1])
     np.testing.assert_array_equal(a.epochs, b.epochs)
     assert not a.merge(b.epochs) and not b.merge(a.epochs)
-    assert not a.leave(3) and list(a.epochs) == [1, 1, 2, 1]        # already out: unchanged
+    assert not a.leave(3) and list(a.epochs) == [1, 1, 2, 1]  # already out: unchanged
     assert a.members() == [1, 2, 4] and not a.member(3)
 
 
@@ -102,9 +103,9 @@ def test_join_after_leave_is_the_next_odd_and_a_restart_is_a_new_incarnation():
     m = mb.Membership(ring4(), [1, 2, 3, 4])
     m.leave(3)
     assert m.join(3) == 3 and m.member(3)
-    assert m.join(3) == 5 and m.member(3)                          # restart while in: +2
-    assert m.join(1) == 3                                          # epoch 1 (in) -> 3
-    never = mb.Membership(ring4())                                 # nobody known yet: all 0
+    assert m.join(3) == 5 and m.member(3)  # restart while in: +2
+    assert m.join(1) == 3  # epoch 1 (in) -> 3
+    never = mb.Membership(ring4())  # nobody known yet: all 0
     assert never.members() == [] and never.join(2) == 1
     np.testing.assert_array_equal(never.epochs, [0, 1, 0, 0])
     # every epoch stays odd for members, even for the others
@@ -151,9 +152,8 @@ def test_a_component_graph_keeps_only_the_component_edges_at_full_size():
     sub = v.graph.laplacian[np.ix_(idx, idx)]
     # path 2 -1- 1 -4- 4 (weights a_12 = 1, a_41 = 4): L = [[5, -1, -4], [-1, 1, 0], [-4, 0, 4]]
     np.testing.assert_allclose(sub, [[5, -1, -4], [-1, 1, 0], [-4, 0, 4]], atol=0)
-    np.testing.assert_allclose(np.sort(v.graph.eigvals), np.sort(np.linalg.eigvalsh(v.graph.laplacian)),
-                               atol=1e-12)
-    assert np.sum(v.graph.eigvals == 0.0) == 2                     # members connected + agent 3 isolated
+    np.testing.assert_allclose(np.sort(v.graph.eigvals), np.sort(np.linalg.eigvalsh(v.graph.laplacian)), atol=1e-12)
+    assert np.sum(v.graph.eigvals == 0.0) == 2  # members connected + agent 3 isolated
 
 
 def test_connected_gives_lambda_2_of_the_members_and_zero_for_two_components():
@@ -190,8 +190,8 @@ def _states(seed=0):
     row3 = np.zeros(kn.msg_len(N4))
     for c, mc in zip(mb.Q_SCALARS, mb.M_Q_SCALARS):
         row3[mc] = S[3][c]
-    row3[kn.M_QA2:] = S[3][kn.S_QA2:]
-    row3[kn.M_E1], row3[kn.M_RAE1] = 0.3, 7.0                       # not filter states: never absorbed
+    row3[kn.M_QA2 :] = S[3][kn.S_QA2 :]
+    row3[kn.M_E1], row3[kn.M_RAE1] = 0.3, 7.0  # not filter states: never absorbed
     return S, row3
 
 
@@ -209,7 +209,7 @@ def _q2(S, r):
 
 
 def _q4(S, r):
-    return S[kn.S_QA2 + N4 + 2 * r:kn.S_QA2 + N4 + 2 * r + 2]
+    return S[kn.S_QA2 + N4 + 2 * r : kn.S_QA2 + N4 + 2 * r + 2]
 
 
 def _inputs_of_row(r):
@@ -237,20 +237,33 @@ def test_absorb_returns_the_departed_agents_q_to_its_neighbours():
     assert done[1]["absorbed"] == {}
     surv = (1, 2, 4)
     for c in mb.Q_SCALARS:
-        np.testing.assert_allclose(sum(S[a][c] for a in surv), sum(before[a][c] for a in surv) + before[3][c],
-                                   rtol=1e-13, atol=1e-14)
-        np.testing.assert_allclose(sum(S[a][c] for a in surv), sum(before[a][c] for a in (1, 2, 3, 4)),
-                                   rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(
+            sum(S[a][c] for a in surv), sum(before[a][c] for a in surv) + before[3][c], rtol=1e-13, atol=1e-14
+        )
+        np.testing.assert_allclose(
+            sum(S[a][c] for a in surv), sum(before[a][c] for a in (1, 2, 3, 4)), rtol=1e-13, atol=1e-14
+        )
     r3 = topo.index(3)
     for r in (topo.index(a) for a in surv):
-        np.testing.assert_allclose(sum(_q2(S[a], r) for a in surv),
-                                   sum(_q2(before[a], r) for a in surv) + _q2(before[3], r), rtol=1e-13, atol=1e-14)
-        np.testing.assert_allclose(sum(_q4(S[a], r) for a in surv),
-                                   sum(_q4(before[a], r) for a in surv) + _q4(before[3], r), rtol=1e-13, atol=1e-14)
+        np.testing.assert_allclose(
+            sum(_q2(S[a], r) for a in surv),
+            sum(_q2(before[a], r) for a in surv) + _q2(before[3], r),
+            rtol=1e-13,
+            atol=1e-14,
+        )
+        np.testing.assert_allclose(
+            sum(_q4(S[a], r) for a in surv),
+            sum(_q4(before[a], r) for a in surv) + _q4(before[3], r),
+            rtol=1e-13,
+            atol=1e-14,
+        )
     for a in surv:
         assert _q2(S[a], r3) == 0.0 and not _q4(S[a], r3).any()
-        rest = [k for k in range(kn.state_len(N4)) if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop
-                and k not in _inputs_of_row(r3)]
+        rest = [
+            k
+            for k in range(kn.state_len(N4))
+            if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop and k not in _inputs_of_row(r3)
+        ]
         np.testing.assert_array_equal(S[a][rest], before[a][rest])
         assert not S[a][_inputs_of_row(r3)].any()
     # agent 1 took nothing: its filter states are as before but for agent 3's rows
@@ -264,8 +277,11 @@ def test_reset_zeroes_every_filter_state_and_none_keeps_them_but_the_departed_ro
     topo = ring4()
     old, new, old_ep, new_ep = _departure(topo)
     r3 = topo.index(3)
-    rest = [k for k in range(kn.state_len(N4)) if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop
-            and k not in _inputs_of_row(r3)]
+    rest = [
+        k
+        for k in range(kn.state_len(N4))
+        if k not in mb.Q_SCALARS and not Q_ROWS.start <= k < Q_ROWS.stop and k not in _inputs_of_row(r3)
+    ]
     for remedy in ("reset", "none"):
         S, row3 = _states(1)
         before = {a: S[a].copy() for a in S}
@@ -279,7 +295,7 @@ def test_reset_zeroes_every_filter_state_and_none_keeps_them_but_the_departed_ro
             else:
                 want = before[a].copy()
                 want[kn.S_QA2 + r3] = 0.0
-                want[kn.S_QA2 + N4 + 2 * r3:kn.S_QA2 + N4 + 2 * r3 + 2] = 0.0
+                want[kn.S_QA2 + N4 + 2 * r3 : kn.S_QA2 + N4 + 2 * r3 + 2] = 0.0
                 want[_inputs_of_row(r3)] = 0.0
                 np.testing.assert_array_equal(S[a], want)
 
@@ -304,24 +320,27 @@ def test_a_joining_agent_gets_zero_rows_under_every_remedy():
         if remedy != "reset":
             want = before.copy()
             want[kn.S_QA2 + r3] = 0.0
-            want[kn.S_QA2 + N4 + 2 * r3:kn.S_QA2 + N4 + 2 * r3 + 2] = 0.0
+            want[kn.S_QA2 + N4 + 2 * r3 : kn.S_QA2 + N4 + 2 * r3 + 2] = 0.0
             want[_inputs_of_row(r3)] = 0.0
             np.testing.assert_array_equal(S[1], want)
 
 
 # ====================================================================== fault schedules refused
-@pytest.mark.parametrize("faults, needles", [
-    ("kill 7@1", ["kill 7@1", "agent 7 is not in topology.agent_ids [1, 2, 3]"]),
-    ("kill 2@6", ["kill 2@6", "t = 6 s is not before the horizon 6 s"]),
-    ("kill 2@7.5", ["kill 2@7.5", "t = 7.5 s"]),
-    ("kill 2@1,kill 2@2", ["kill 2@2", "agent 2 is not running then"]),
-    ("kill 2@1,start 2@2,start 2@3", ["start 2@3", "agent 2 is already running then"]),
-    ("kill2@1", ["timing.faults[0]", "'kill2@1'"]),
-    ("kill 2 @ soon", ["timing.faults[0]", "'kill 2 @ soon'"]),
-    ("explode 2@1", ["timing.faults[0]", "'explode 2@1'"]),
-    ("kill 2@-1", ["timing.faults[0]", "'kill 2@-1'", ">= 0"]),
-    ("start 1@1,start 2@1,start 3@1", ["no agent is running at t = 0"]),
-])
+@pytest.mark.parametrize(
+    "faults, needles",
+    [
+        ("kill 7@1", ["kill 7@1", "agent 7 is not in topology.agent_ids [1, 2, 3]"]),
+        ("kill 2@6", ["kill 2@6", "t = 6 s is not before the horizon 6 s"]),
+        ("kill 2@7.5", ["kill 2@7.5", "t = 7.5 s"]),
+        ("kill 2@1,kill 2@2", ["kill 2@2", "agent 2 is not running then"]),
+        ("kill 2@1,start 2@2,start 2@3", ["start 2@3", "agent 2 is already running then"]),
+        ("kill2@1", ["timing.faults[0]", "'kill2@1'"]),
+        ("kill 2 @ soon", ["timing.faults[0]", "'kill 2 @ soon'"]),
+        ("explode 2@1", ["timing.faults[0]", "'explode 2@1'"]),
+        ("kill 2@-1", ["timing.faults[0]", "'kill 2@-1'", ">= 0"]),
+        ("start 1@1,start 2@1,start 3@1", ["no agent is running at t = 0"]),
+    ],
+)
 def test_a_bad_fault_schedule_is_refused_naming_the_entry(faults, needles):
     """load_scenario refuses the schedule with a ConfigError whose message names the entry and
     the offending value (unknown agent, time at or past the horizon, a kill of an agent not running,
@@ -355,18 +374,22 @@ def test_a_fault_schedule_in_the_lockstep_is_refused():
         parse({"faults": ["kill 2@1"]}, 0.01)
 
 
-@pytest.mark.parametrize("flag, needle", [
-    (["--kill", "9@1"], "kill 9@1: agent 9 is not in topology.agent_ids [1, 2, 3]"),
-    (["--kill", "2"], "got 'kill 2'"),
-    (["--kill", "2@1", "--kill", "2@1.5"], "kill 2@1.5: agent 2 is not running then"),
-    (["--start", "2@3"], "t = 3 s is not before the horizon 2 s"),
-])
+@pytest.mark.parametrize(
+    "flag, needle",
+    [
+        (["--kill", "9@1"], "kill 9@1: agent 9 is not in topology.agent_ids [1, 2, 3]"),
+        (["--kill", "2"], "got 'kill 2'"),
+        (["--kill", "2@1", "--kill", "2@1.5"], "kill 2@1.5: agent 2 is not running then"),
+        (["--start", "2@3"], "t = 3 s is not before the horizon 2 s"),
+    ],
+)
 def test_blf_run_refuses_a_bad_kill_in_one_line_with_status_2(tmp_path, capsys, flag, needle):
     """blf-run --kill / --start with a bad entry: exit status 2, one line 'blf-run: error: ...'
     naming the entry on stderr, no traceback, no record written."""
     out = tmp_path / "x"
-    rc = run_main([str(S1), "--out", str(out), "--no-report", "--no-progress", "--timing", "async",
-                   "--set", "horizon=2", *flag])
+    rc = run_main(
+        [str(S1), "--out", str(out), "--no-report", "--no-progress", "--timing", "async", "--set", "horizon=2", *flag]
+    )
     err = capsys.readouterr().err
     assert rc == 2, err
     assert err.startswith("blf-run: error: ") and err.count("\n") == 1, err
@@ -378,9 +401,22 @@ def test_blf_run_kill_and_start_reach_the_schedule_and_the_record(tmp_path, caps
     """blf-run --timing async --kill 2@0.5 --start 2@0.55 on the path: exit 0, the record's
     settings list both entries, and metrics membership has both faults with the start joined."""
     out = tmp_path / "r"
-    rc = run_main([str(S1), "--out", str(out), "--no-report", "--no-progress", "--timing", "async",
-                   *sum((["--set", s] for s in TUNED + ["horizon=1.5"]), []),
-                   "--start", "2@0.55", "--kill", "2@0.5"])
+    rc = run_main(
+        [
+            str(S1),
+            "--out",
+            str(out),
+            "--no-report",
+            "--no-progress",
+            "--timing",
+            "async",
+            *sum((["--set", s] for s in TUNED + ["horizon=1.5"]), []),
+            "--start",
+            "2@0.55",
+            "--kill",
+            "2@0.5",
+        ]
+    )
     cap = capsys.readouterr()
     assert rc == 0, cap.err
     m = json.loads((out / "metrics.json").read_text())
@@ -423,7 +459,7 @@ def test_a_killed_agent_is_found_gone_after_leave_after_and_the_survivors_reform
     ag = mem["agents"]
     assert ag["3"] == []
     left = {a for a in ("1", "2", "4") for e in ag[a] if e["event"] == "left"}
-    assert left == {"2", "4"}                                   # agent 1 is not 3's neighbour: it learns
+    assert left == {"2", "4"}  # agent 1 is not 3's neighbour: it learns
     for a in ("1", "2", "4"):
         views = [e for e in ag[a] if e["event"] == "view"]
         assert views[-1]["members"] == [1, 2, 4] and views[-1]["n"] == 3 and views[-1]["departed"] == [3]
@@ -451,8 +487,10 @@ def test_after_a_late_kill_with_reset_the_survivors_estimates_match_the_truth(ki
 def early_kill(tmp_path_factory):
     """Kill 3@1 on the ring (during the transient), 10 s, remedies reset and none."""
     root = tmp_path_factory.mktemp("early")
-    return {r: _run(HELIX4, root / r, ["horizon=10", "timing.faults=kill 3@1", f"timing.remedy={r}"])[0]
-            for r in ("reset", "none")}
+    return {
+        r: _run(HELIX4, root / r, ["horizon=10", "timing.faults=kill 3@1", f"timing.remedy={r}"])[0]
+        for r in ("reset", "none")
+    }
 
 
 def test_an_early_kill_with_reset_leaves_far_smaller_estimate_errors_than_none(early_kill):
@@ -541,20 +579,26 @@ def test_members_estimate_error_is_against_the_agents_own_component(tmp_path):
     m, _ = _run(S1, out, ["horizon=12", "metrics.steady_window=6.4", "timing.faults=kill 2@5"])
     d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     win = d["t"] >= d["t"][-1] - 6.4
-    split_t = max([m["membership"]["changes"][0]["t"]]
-                  + [e["t"] for a in ("1", "3") for e in m["membership"]["agents"][a] if e["event"] == "view"])
-    assert d["t"][win][0] > split_t                                    # everybody split before the window
+    split_t = max(
+        [m["membership"]["changes"][0]["t"]]
+        + [e["t"] for a in ("1", "3") for e in m["membership"]["agents"][a] if e["event"] == "view"]
+    )
+    assert d["t"][win][0] > split_t  # everybody split before the window
     kb1 = load_scenario(S1, TUNED).gains.kb1
-    own = kb1 ** 2 - (d["z_3"] - d["zd_3"]) ** 2
+    own = kb1**2 - (d["z_3"] - d["zd_3"]) ** 2
     want = float(np.max(np.abs(d["ab1_est_3"][win] - own[win])))
     got = m["membership"]["members_only"]["estimate_error"]["3"]["ab1"]
     assert got == pytest.approx(want, rel=1e-6, abs=1e-10)
 
 
 # ------------------------------------------------------------------ restarts
-SLOW_HELIX = ["trajectory.path.x.sines=[[4.0, 0.05, 0.0]]", "trajectory.path.y.sines=[[4.0, 0.05, 1.5707963267948966]]",
-              "trajectory.path.z.rate=-0.01", "initial.X2=[-0.005, -0.005, -0.005, -0.005]",
-              "initial.X4=[0.19, 0, 0.19, 0, 0.19, 0, 0.19, 0]"]
+SLOW_HELIX = [
+    "trajectory.path.x.sines=[[4.0, 0.05, 0.0]]",
+    "trajectory.path.y.sines=[[4.0, 0.05, 1.5707963267948966]]",
+    "trajectory.path.z.rate=-0.01",
+    "initial.X2=[-0.005, -0.005, -0.005, -0.005]",
+    "initial.X4=[0.19, 0, 0.19, 0, 0.19, 0, 0.19, 0]",
+]
 """helix4 ten times slower (0.2 m/s): a quad hovering 3 s under the fallback is still inside
 the formation barrier (N/2) r_ae3 < ke3^2 when it restarts."""
 
@@ -608,8 +652,8 @@ def test_a_restart_whose_first_control_would_cross_the_attitude_barrier_is_refus
     d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     k = int(np.flatnonzero(np.isclose(d["t"], r["t"] - r["t"] % DT))[0])
     x5 = np.array([d["phi_3"][k], d["theta_3"][k], d["psi_3"][k]])
-    assert value == pytest.approx(float((x5 - x5d) @ (x5 - x5d)), rel=2e-3) and value >= 0.45 ** 2
-    assert x5[0] ** 2 + x5[1] ** 2 < 0.45 ** 2                    # level: the old check let it in
+    assert value == pytest.approx(float((x5 - x5d) @ (x5 - x5d)), rel=2e-3) and value >= 0.45**2
+    assert x5[0] ** 2 + x5[1] ** 2 < 0.45**2  # level: the old check let it in
     assert [c["members"] for c in m["membership"]["changes"]] == [[1, 2, 4]]
     assert any("join refused" in s for s in logs)
 
@@ -670,7 +714,7 @@ def test_a_late_starter_outside_the_altitude_barrier_is_refused_and_the_others_f
     d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     k = int(np.flatnonzero(np.isclose(d["t"], 2.0))[0])
     e1 = d["z_4"][k] - d["zd_4"][k]
-    assert value == pytest.approx(4 * e1 ** 2, rel=1e-3) and value >= 100.0
+    assert value == pytest.approx(4 * e1**2, rel=1e-3) and value >= 100.0
     assert mem["changes"] == []
     (s,) = _faults(m, "start", 4)
     assert "joined_t" not in s

@@ -10,6 +10,7 @@ independent of both the compiled kernel and its numpy twin:
 - Plant.step (RK4, zero-order hold, Omega_r from the held input) against scipy's solve_ivp
   of the hand-written right-hand side.
 """
+
 import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
@@ -31,23 +32,28 @@ def rotor_inputs(w, p):
     """[u1, tau_phi, tau_theta, tau_psi] of rotor speeds w (4,), rad/s (mixer: rotors 1, 3 on x, 2, 4 on y)."""
     w2 = np.asarray(w, float) ** 2
     kf, kd, l = p.lift_coefficient, p.drag_coefficient, p.arm
-    return np.array([kf * w2.sum(), l * kf * (w2[3] - w2[1]), l * kf * (w2[2] - w2[0]),
-                     kd * (w2[0] - w2[1] + w2[2] - w2[3])])
+    return np.array(
+        [kf * w2.sum(), l * kf * (w2[3] - w2[1]), l * kf * (w2[2] - w2[0]), kd * (w2[0] - w2[1] + w2[2] - w2[3])]
+    )
 
 
 def hand_rhs(x, u, om, p):
     """xdot of eqs. (6)-(8), derived independently (module docstring)."""
     phi, theta, psi = x[6:9]
     w = x[9:12]
-    R = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()          # body -> world
+    R = Rotation.from_euler("ZYX", [psi, theta, phi]).as_matrix()  # body -> world
     acc = R @ np.array([0.0, 0.0, u[0] / p.mass]) - np.array([0.0, 0.0, G])
     sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
-    W = np.array([[1.0, 0.0, -st],              # [p, q, r] = W [phi_dot, theta_dot, psi_dot]
-                  [0.0, cp, sp * ct],
-                  [0.0, -sp, cp * ct]])
+    W = np.array(
+        [
+            [1.0, 0.0, -st],  # [p, q, r] = W [phi_dot, theta_dot, psi_dot]
+            [0.0, cp, sp * ct],
+            [0.0, -sp, cp * ct],
+        ]
+    )
     eta_dot = np.linalg.solve(W, w)
     I = np.diag([p.Ixx, p.Iyy, p.Izz])
-    h_rotor = np.array([0.0, 0.0, p.Ir * om])   # rotor angular momentum along body z
+    h_rotor = np.array([0.0, 0.0, p.Ir * om])  # rotor angular momentum along body z
     w_dot = np.linalg.solve(I, -np.cross(w, I @ w) - np.cross(w, h_rotor) + u[1:4])
     return np.concatenate([x[3:6], acc, eta_dot, w_dot])
 
@@ -65,8 +71,10 @@ def test_omega_r_is_the_relative_rotor_speed():
     pp = pp_of(P)
     for w in ([1000.0, 1100.0, 1050.0, 980.0], [700.0, 650.0, 720.0, 690.0], [900.0, 900.0, 900.0, 900.0]):
         assert kernels.omega_r(rotor_inputs(w, P), pp) == pytest.approx(w[0] - w[1] + w[2] - w[3], abs=1e-6)
-    assert kernels.omega_r(rotor_inputs([1000.0, 1100.0, 1050.0, 980.0], P),
-                           pp_of(QuadParams(drag_coefficient=0.0))) == 0.0
+    assert (
+        kernels.omega_r(rotor_inputs([1000.0, 1100.0, 1050.0, 980.0], P), pp_of(QuadParams(drag_coefficient=0.0)))
+        == 0.0
+    )
 
 
 def test_derivative_matches_eqs_6_to_8_term_by_term():
@@ -76,7 +84,7 @@ def test_derivative_matches_eqs_6_to_8_term_by_term():
     for _ in range(200):
         x = random_state(rng)
         u = np.array([rng.uniform(0, 30), *rng.normal(size=3) * 0.3])
-        om = rng.uniform(-400, 400)                         # the gyroscopic term clearly non-zero
+        om = rng.uniform(-400, 400)  # the gyroscopic term clearly non-zero
         kernels.derivative(x, u, om, pp, out)
         expect = hand_rhs(x, u, om, P)
         np.testing.assert_allclose(out[0:6], expect[0:6], rtol=1e-12, atol=1e-12, err_msg="eq. (8)")
@@ -115,9 +123,9 @@ def test_plant_step_integrates_the_hand_dynamics(rotors):
             plant.step(u[None, :], dt)
         err[dt] = np.max(np.abs(plant.x[0] - sol.y[:, -1]))
     assert err[0.001] < 1e-8, err
-    assert 12 < err[0.002] / err[0.001] < 20, err         # fourth order: the same ODE, not a nearby one
+    assert 12 < err[0.002] / err[0.001] < 20, err  # fourth order: the same ODE, not a nearby one
     without = solve_ivp(lambda t, x: hand_rhs(x, u, 0.0, P), (0, 0.5), x0, rtol=1e-13, atol=1e-13)
-    assert np.max(np.abs(without.y[9:12, -1] - sol.y[9:12, -1])) > 1e-3     # the check can see the term
+    assert np.max(np.abs(without.y[9:12, -1] - sol.y[9:12, -1])) > 1e-3  # the check can see the term
 
 
 def test_plant_steps_agents_independently_with_their_own_parameters():
@@ -125,12 +133,16 @@ def test_plant_steps_agents_independently_with_their_own_parameters():
     rng = np.random.default_rng(3)
     ps = [P, QuadParams(), QuadParams(mass=2.0, Ixx=0.03, Iyy=0.02, Izz=0.04, Ir=1e-4, arm=0.3)]
     x0 = np.stack([random_state(rng) for _ in ps])
-    U = np.stack([rotor_inputs(w, p) for w, p in zip(([1000, 1100, 1050, 980], [900, 950, 870, 940],
-                                                      [1200, 1100, 1250, 1150]), ps)])
+    U = np.stack(
+        [
+            rotor_inputs(w, p)
+            for w, p in zip(([1000, 1100, 1050, 980], [900, 950, 870, 940], [1200, 1100, 1250, 1150]), ps)
+        ]
+    )
     both = Plant(x0, ps)
     both.step(U, 0.01)
     for i, p in enumerate(ps):
-        alone = Plant(x0[i:i + 1], [p])
-        alone.step(U[i:i + 1], 0.01)
+        alone = Plant(x0[i : i + 1], [p])
+        alone.step(U[i : i + 1], 0.01)
         np.testing.assert_array_equal(both.x[i], alone.x[0])
     assert not np.allclose(both.x[0], both.x[1])

@@ -1,5 +1,6 @@
 """The step protocol (blf_core.protocol.lockstep) without ROS: buffering by step, late and
 duplicate messages, a restarted agent, when a step may advance, what is missing."""
+
 import random
 
 import numpy as np
@@ -39,18 +40,18 @@ def test_agent_publishes_on_its_state_then_controls_once_every_neighbour_is_in()
 
 def test_agent_drops_late_duplicate_and_foreign_messages_and_buffers_early_ones():
     p = AgentLockstep(2, [1, 3], last_step=5)
-    assert p.offer_neighbour(1, 1, "early") is Offer.ACCEPTED      # step 1 before step 0 is done
-    assert p.offer_neighbour(0, 7, "m7") is Offer.FOREIGN          # not a neighbour
-    assert p.offer_neighbour(0, 2, "me") is Offer.FOREIGN          # its own id is not a neighbour either
+    assert p.offer_neighbour(1, 1, "early") is Offer.ACCEPTED  # step 1 before step 0 is done
+    assert p.offer_neighbour(0, 7, "m7") is Offer.FOREIGN  # not a neighbour
+    assert p.offer_neighbour(0, 2, "me") is Offer.FOREIGN  # its own id is not a neighbour either
     p.offer_state(0, "x0")
-    assert p.offer_state(0, "x0 again") is Offer.DUPLICATE         # already published
+    assert p.offer_state(0, "x0 again") is Offer.DUPLICATE  # already published
     p.offer_neighbour(0, 1, "m1")
     assert p.offer_neighbour(0, 1, "m1 again") is Offer.DUPLICATE
     p.offer_neighbour(0, 3, "m3")
     assert [w.kind for w in drain(p)] == ["publish", "control"]
     assert p.offer_neighbour(0, 3, "m3 late") is Offer.LATE
     assert p.offer_state(0, "x0 late") is Offer.LATE
-    assert p.offer_state(2, "x2") is Offer.ACCEPTED                # early state: held
+    assert p.offer_state(2, "x2") is Offer.ACCEPTED  # early state: held
     assert p.offer_state(2, "x2 again") is Offer.DUPLICATE
     p.offer_state(1, "x1")
     p.offer_neighbour(1, 3, "m3/1")
@@ -63,11 +64,11 @@ def test_agent_that_sees_a_later_step_first_was_restarted_into_a_running_swarm()
         p.offer_state(41, "x41")
     q = AgentLockstep(3, [2], last_step=100)
     q.offer_state(0, "x0")
-    assert q.offer_state(1, "x1") is Offer.ACCEPTED                # once started, a later step is just early
+    assert q.offer_state(1, "x1") is Offer.ACCEPTED  # once started, a later step is just early
 
 
 def test_agent_finishes_after_the_control_of_the_last_step():
-    p = AgentLockstep(1, [], last_step=2)                          # a lone agent needs no neighbour
+    p = AgentLockstep(1, [], last_step=2)  # a lone agent needs no neighbour
     for k in range(3):
         p.offer_state(k, k)
         assert [w.kind for w in drain(p)] == ["publish", "control"]
@@ -86,7 +87,7 @@ def test_overdue_names_what_is_missing_only_after_the_timeout_since_the_last_adv
     clock.t = 5.01
     assert p.overdue(5.0) == "consensus of step 0 from neighbour(s) [3]"
     p.offer_neighbour(0, 3, "m3")
-    drain(p)                                                       # advancing resets the clock
+    drain(p)  # advancing resets the clock
     clock.t = 10.0
     assert p.overdue(5.0) is None
     clock.t = 10.02
@@ -102,7 +103,7 @@ def test_plant_side_takes_a_step_only_when_every_control_is_in():
     assert p.offer_control(0, 9, "u9") is Offer.FOREIGN
     assert p.offer_control(0, 3, "u3") is Offer.ACCEPTED
     assert p.offer_control(0, 3, "u3 again") is Offer.DUPLICATE
-    assert p.offer_control(1, 1, "u1 next") is Offer.ACCEPTED      # early: held for step 1
+    assert p.offer_control(1, 1, "u1 next") is Offer.ACCEPTED  # early: held for step 1
     p.offer_control(0, 1, "u1")
     assert not p.complete() and p.missing() == "the control of agent(s) [2]"
     with pytest.raises(RuntimeError, match="step 0 is not complete"):
@@ -130,7 +131,7 @@ def test_plant_side_takes_a_whole_step_offered_at_once():
     assert p.take() == (0, ["u4", "u7"])
     assert p.offer_all(0, ["late", "late"]) is Offer.LATE
     p.offer_control(1, 4, "u4/1")
-    assert p.offer_all(1, ["x", "y"]) is Offer.DUPLICATE          # a step partly held is refused whole
+    assert p.offer_all(1, ["x", "y"]) is Offer.DUPLICATE  # a step partly held is refused whole
     p.offer_control(1, 7, "u7/1")
     assert p.take() == (1, ["u4/1", "u7/1"])
 
@@ -149,7 +150,7 @@ def _lockstep_trace(nbrs, steps, rng):
         rng.shuffle(pending)
         kind, to, step, payload = pending.pop()
         if rng.random() < 0.2:
-            pending.append((kind, to, step, payload))               # delivered twice
+            pending.append((kind, to, step, payload))  # delivered twice
         if kind == "control":
             if plant.offer_control(step, to, payload) is Offer.ACCEPTED and plant.complete():
                 k, us = plant.take()
@@ -163,7 +164,7 @@ def _lockstep_trace(nbrs, steps, rng):
             if w.kind == "publish":
                 pending += [("consensus", j, w.step, (to, f"m{to}/{w.step}")) for j in ids if to in nbrs[j]]
             else:
-                assert w.payload == [f"m{j}/{w.step}" for j in nbrs[to]]   # exactly the neighbours' step-k messages
+                assert w.payload == [f"m{j}/{w.step}" for j in nbrs[to]]  # exactly the neighbours' step-k messages
                 seen[to].append(w.step)
                 pending.append(("control", to, w.step, f"u{to}/{w.step}"))
     return seen, taken
@@ -185,6 +186,7 @@ def test_offline_engine_stops_where_its_checks_say_and_keeps_the_rows_before(tmp
     from blf_core.record.store import Recorder
     from blf_core.model.dynamics import Plant
     from blf_core.errors import NumericalFault
+
     scn = load_scenario("config/s1_distributed.yaml", ["horizon=0.05"])
     plant = Plant(scn.x0, scn.params)
     rec = Recorder(scn)

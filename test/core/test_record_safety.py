@@ -5,6 +5,7 @@ kept (record.Recorder, record.Record, record.rebuild_metrics).
 The full-disk tests mount a small tmpfs (root only; skipped with the reason otherwise)
 and always unmount it.
 """
+
 import contextlib
 import json
 import os
@@ -22,12 +23,16 @@ from proc import communicate, spawn, wait_until
 from helpers import ROOT
 
 CFG = ROOT / "config"
-BLF_RUN = [sys.executable, "-c", "import sys; from blf_core.tools.cli import run_main; sys.argv[0] = 'blf-run'; "
-           "sys.exit(run_main())"]
+BLF_RUN = [
+    sys.executable,
+    "-c",
+    "import sys; from blf_core.tools.cli import run_main; sys.argv[0] = 'blf-run'; sys.exit(run_main())",
+]
 
 
 def _scenario(sets=("horizon=0.5",)):
     from blf_core.scenario.config import load_scenario
+
     return load_scenario(CFG / "s1_distributed.yaml", list(sets))
 
 
@@ -36,16 +41,19 @@ def _row(rec, k):
     truth = {"ab1": 1.0, "ae1": 2.0, "ab3": 3.0, "ae3": 4.0}
     rng = np.random.default_rng(k)
     from blf_core import kernels as kn
+
     rec.add(k, rng.normal(size=(n, 12)), rng.normal(size=(n, 4)), rng.normal(size=(n, kn.D_LEN)), truth)
 
 
 def _disk_rows(path):
     from blf_core.record.store import Record
+
     return len(Record(path).data)
 
 
 def test_rows_reach_the_disk_every_flush_interval_not_only_at_the_end(tmp_path):
     from blf_core.record.store import Record, Recorder
+
     now = [0.0]
     rec = Recorder(_scenario(), tmp_path, flush_interval=1.0, clock=lambda: now[0])
     m0 = json.loads((tmp_path / "metrics.json").read_text())
@@ -53,35 +61,47 @@ def test_rows_reach_the_disk_every_flush_interval_not_only_at_the_end(tmp_path):
     assert (tmp_path / "config.yaml").exists() and (tmp_path / "columns.json").exists()
     for k in range(10):
         _row(rec, k)
-    assert _disk_rows(tmp_path) == 0                    # less than a second: still in memory
+    assert _disk_rows(tmp_path) == 0  # less than a second: still in memory
     now[0] = 1.0
     _row(rec, 10)
-    assert _disk_rows(tmp_path) == 11                   # the interval passed: every row so far is on disk
+    assert _disk_rows(tmp_path) == 11  # the interval passed: every row so far is on disk
     for k in range(11, 20):
         _row(rec, k)
     assert _disk_rows(tmp_path) == 11
     m = rec.write(tmp_path, True)
     r = Record(tmp_path)
     assert len(r.data) == 20 == m["rows"] and r.metrics["completed"] is True and "in_progress" not in r.metrics
-    np.testing.assert_array_equal(r.data, rec.data())   # %.17g: the floats read back exactly
+    np.testing.assert_array_equal(r.data, rec.data())  # %.17g: the floats read back exactly
 
 
 def test_a_partial_last_line_of_a_killed_writer_is_left_out(tmp_path):
     from blf_core.record.store import Record, Recorder
+
     rec = Recorder(_scenario(), tmp_path, flush_interval=0.0)
     for k in range(5):
         _row(rec, k)
     with open(tmp_path / "timeseries.csv", "ab") as f:
-        f.write(b"0.05,5,1.0,2.")                      # the start of a row whose write was cut
+        f.write(b"0.05,5,1.0,2.")  # the start of a row whose write was cut
     r = Record(tmp_path)
     assert len(r.data) == 5 and list(r.col("step")) == [0, 1, 2, 3, 4]
 
 
 def test_a_killed_blf_run_keeps_its_rows_and_blf_report_completes_the_metrics(tmp_path):
     from blf_core.record.store import FLUSH_INTERVAL, Record
+
     out = tmp_path / "run"
-    p = spawn([*BLF_RUN, str(CFG / "s1_distributed.yaml"), "--set", "horizon=5000", "--out", str(out),
-               "--no-report", "--progress"])
+    p = spawn(
+        [
+            *BLF_RUN,
+            str(CFG / "s1_distributed.yaml"),
+            "--set",
+            "horizon=5000",
+            "--out",
+            str(out),
+            "--no-report",
+            "--progress",
+        ]
+    )
     try:
         # wait until some rows are on disk (the offline engine is fast: thousands of steps per s)
         assert wait_until(lambda: (out / "timeseries.csv").exists() and _disk_rows(out) > 2000, 120)
@@ -111,8 +131,9 @@ def test_a_killed_blf_run_keeps_its_rows_and_blf_report_completes_the_metrics(tm
 def small_disk(size_kib):
     mnt = pathlib.Path(f"/tmp/blf-full-{uuid.uuid4().hex[:8]}")
     mnt.mkdir()
-    r = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(mnt)],
-                       capture_output=True, text=True)
+    r = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size_kib}k", "tmpfs", str(mnt)], capture_output=True, text=True
+    )
     if r.returncode != 0:
         mnt.rmdir()
         pytest.skip(f"cannot mount a small tmpfs for the full-disk test: {r.stderr.strip()}")
@@ -125,6 +146,7 @@ def small_disk(size_kib):
 
 def _check_full_disk_record(out, text):
     from blf_core.record.store import Record
+
     assert "Traceback" not in text
     errors = [ln for ln in text.splitlines() if "No space left on device" in ln]
     assert any(str(out / "timeseries.csv") in ln for ln in errors), text
@@ -141,8 +163,12 @@ def _check_full_disk_record(out, text):
 def test_blf_run_on_a_full_disk_says_so_in_one_line_and_keeps_the_rows():
     with small_disk(192) as mnt:
         out = mnt / "run"
-        code, stdout, stderr = communicate(spawn([*BLF_RUN, str(CFG / "s1_distributed.yaml"), "--set",
-                                                  "horizon=100", "--out", str(out), "--no-progress"]), 120)
+        code, stdout, stderr = communicate(
+            spawn(
+                [*BLF_RUN, str(CFG / "s1_distributed.yaml"), "--set", "horizon=100", "--out", str(out), "--no-progress"]
+            ),
+            120,
+        )
         assert code == 1, stdout + stderr
         _check_full_disk_record(out, stderr)
         assert len([ln for ln in stderr.splitlines() if ln.strip()]) == 1, stderr
@@ -152,14 +178,29 @@ def test_blf_run_on_a_full_disk_says_so_in_one_line_and_keeps_the_rows():
 @pytest.mark.timeout(300)
 def test_the_swarm_on_a_full_disk_stops_with_the_path_and_keeps_the_rows():
     from test_ros_system import swarm_processes
+
     with small_disk(512) as mnt:
         out = mnt / "run"
-        cmd = [sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), "--set", "horizon=100",
-               "--out", str(out), "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--step-timeout", "5"]
+        cmd = [
+            sys.executable,
+            "-m",
+            "blf_sim.launch",
+            str(CFG / "s1_distributed.yaml"),
+            "--set",
+            "horizon=100",
+            "--out",
+            str(out),
+            "--domain-id",
+            os.environ["ROS_DOMAIN_ID"],
+            "--grace",
+            "2",
+            "--step-timeout",
+            "5",
+        ]
         code, stdout, stderr = communicate(spawn(cmd, cwd=ROOT), 240)
         assert code == 1, stdout + stderr
         logs = "".join(p.read_text(errors="replace") for p in (out / "logs").iterdir())
-        assert "Traceback" not in logs                   # (what of them still fitted on the disk)
+        assert "Traceback" not in logs  # (what of them still fitted on the disk)
         m = _check_full_disk_record(out, stdout + stderr)
         assert "No space left on device" in m["stop_reason"]
         assert swarm_processes(out) == []

@@ -7,6 +7,7 @@ attitude barrier near t = 0 visible, every agent with its own (colour, line styl
 axis limits that hold all the data and the reference lines, a formation drawn at its
 own scale, and a unit on every axis.
 """
+
 import re
 
 import numpy as np
@@ -25,6 +26,7 @@ RUNS = ("s1_distributed", "s1_centralized", "helix4_distributed")
 def records(tmp_path_factory):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     base = tmp_path_factory.mktemp("figs")
     out = {}
     for name in RUNS:
@@ -121,7 +123,7 @@ def test_barrier_axis_is_logarithmic_exactly_where_the_values_span_decades(recor
         scales.append(ax.get_yscale())
         assert ax.get_yscale() == ("log" if spans_decades else "linear"), ax.get_ylabel()
         assert_ylim_holds(ax, np.append(v, b))
-    assert "log" in scales                # the 2 s runs have barriers far from their bounds
+    assert "log" in scales  # the 2 s runs have barriers far from their bounds
 
 
 def test_the_closest_approach_to_the_attitude_barrier_near_t0_is_visible(records, figure):
@@ -132,12 +134,12 @@ def test_the_closest_approach_to_the_attitude_barrier_near_t0_is_visible(records
     closest = 1 - np.min(r.agent("ab5")) / kb5sq
     assert closest > 0.8
     fig = figure(report.fig_margins, r)
-    ax = fig.axes[9]                                  # row ab5, start-up column
+    ax = fig.axes[9]  # row ab5, start-up column
     assert ax.get_yscale() == "linear" and ax.get_xlim()[0] <= 0.0
     lo, hi = ax.get_ylim()
     peak = finite_y(lines(ax, prefix="agent "), ax.get_xlim()).max()
     assert peak == pytest.approx(closest * kb5sq, rel=1e-9)
-    assert (peak - lo) / (hi - lo) > 0.7              # the approach fills most of the axis height
+    assert (peak - lo) / (hi - lo) > 0.7  # the approach fills most of the axis height
     marker = [ln for ln in ax.get_lines() if ln.get_label() == "closest approach"]
     assert marker and marker[0].get_ydata()[0] == pytest.approx(peak)
     notes = [t.get_text() for leg in ax.figure.axes[8].artists for t in leg.get_texts()]
@@ -173,7 +175,7 @@ def test_agent_styles_differ_in_colour_and_line_style():
 def test_every_figure_gives_each_agent_its_own_colour_and_line_style(records, figure, name):
     r = records[name]
     for fig_name, fn in report.MAKERS.items():
-        if fig_name in ("formation_snapshots", "distances"):       # markers, agent pairs: checked elsewhere
+        if fig_name in ("formation_snapshots", "distances"):  # markers, agent pairs: checked elsewhere
             continue
         fig = figure(fn, r)
         checked = 0
@@ -186,8 +188,11 @@ def test_every_figure_gives_each_agent_its_own_colour_and_line_style(records, fi
             assert len(pairs) == len(r.ids), (fig_name, ax.get_ylabel())
             checked += 1
         assert checked, fig_name
-        legend_text = {t.get_text() for leg in fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
-                       for t in leg.get_texts()}
+        legend_text = {
+            t.get_text()
+            for leg in fig.legends + [ax.get_legend() for ax in fig.axes if ax.get_legend()]
+            for t in leg.get_texts()
+        }
         assert {f"agent {a}" for a in r.ids} <= legend_text, (fig_name, legend_text)
     fig = figure(report.fig_distances, r)
     (ax,) = fig.axes
@@ -202,9 +207,10 @@ def test_curves_that_lie_on_each_other_are_named(tmp_path, figure):
     agents are alike (same start errors, same neighbours), so their x errors coincide."""
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     sets = ["horizon=2", "topology=topology_complete3.yaml"]
     zd0 = load_scenario(CFG / "s1_distributed.yaml", sets).trajectory(0.0)[0][:, 2]
-    sets.append(f"initial.X1={[float(z) + 0.25 for z in zd0]}")          # e1(0) = 0.25 m for every agent
+    sets.append(f"initial.X1={[float(z) + 0.25 for z in zd0]}")  # e1(0) = 0.25 m for every agent
     run(load_scenario(CFG / "s1_distributed.yaml", sets), tmp_path / "r", progress=False)
     r = Record(tmp_path / "r")
     e = r.agent("x") - r.agent("xd")
@@ -221,7 +227,7 @@ def test_error_plots_draw_plus_minus_the_barrier_bound(records, figure, name):
     g = r.config["gains"]
     fig = figure(report.fig_position_errors, r)
     ncol = 2 if len(fig.axes) >= 6 else 1
-    left = fig.axes[0:3 * ncol:ncol]
+    left = fig.axes[0 : 3 * ncol : ncol]
     for ax, kb in zip(left, ("kb3", "kb3", "kb1")):
         ys = sorted(float(ln.get_ydata()[0]) for ln in lines(ax, "bound"))
         assert ys == pytest.approx([-g[kb], g[kb]])
@@ -240,12 +246,12 @@ def test_control_limits_hold_every_sample_and_the_15_N_line(records, figure, nam
     fig = figure(report.fig_controls, r)
     ncol = 2 if len(fig.axes) == 8 else 1
     for k, (ax, c) in enumerate(zip(fig.axes[::ncol], ("u1", "tau_phi", "tau_theta", "tau_psi"))):
-        assert_ylim_holds(ax, r.agent(c))          # the whole column: every sample, no percentile clipping
+        assert_ylim_holds(ax, r.agent(c))  # the whole column: every sample, no percentile clipping
         if c == "u1":
             (ref,) = lines(ax, "reference")
             assert ref.get_ydata()[0] == 15.0 and ref.get_label() == "15 N (paper)"
             assert_ylim_holds(ax, [15.0])
-    if ncol == 2:                                   # the zoomed column: every sample of its time window
+    if ncol == 2:  # the zoomed column: every sample of its time window
         for ax, c in zip(fig.axes[1::2], ("u1", "tau_phi", "tau_theta", "tau_psi")):
             t0, t1 = ax.get_xlim()
             assert t0 > 0 and re.search(r"t >= [\d.]+ s", fig.axes[1].get_title())
@@ -264,9 +270,9 @@ def test_formation_snapshots_are_drawn_at_the_formation_scale(records, figure, n
     agent_rgba = {to_rgba(s["color"]) for s in report.agent_styles(len(r.ids))}
     for ax in fig.axes:
         lo, hi = ax.get_xlim()
-        assert hi - lo < 4 * size                  # zoomed on the formation, not the 8 m trajectory
+        assert hi - lo < 4 * size  # zoomed on the formation, not the 8 m trajectory
         assert ax.get_ylim() == (lo, hi) and ax.get_aspect() == 1.0
-        for ln in ax.get_lines():                  # the links: never an agent's colour
+        for ln in ax.get_lines():  # the links: never an agent's colour
             assert to_rgba(ln.get_color()) not in agent_rgba
         assert re.search(r"\[m\]", ax.get_xlabel())
     labels = {t.get_text() for t in fig.legends[0].get_texts()}
@@ -297,6 +303,7 @@ def test_every_axis_has_a_unit_and_none_is_written_as_a_parenthesised_square(rec
 def test_the_report_writes_effort_units_as_squares(tmp_path):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     run(load_scenario(CFG / "s1_centralized.yaml", ["horizon=0.5"]), tmp_path / "r", progress=False)
     made = report.make_report(tmp_path / "r")
     assert made == [f for f in report.FIGURES if f != "consensus_estimates"]

@@ -1,4 +1,5 @@
 """Metrics against hand-computed series; figures and report of a short run; comparison methods."""
+
 import json
 
 import numpy as np
@@ -12,15 +13,15 @@ CFG = ROOT / "config"
 
 
 def test_rmse_steady_state_and_settling_time_by_hand():
-    t = np.arange(0.0, 10.01, 1.0)                       # 11 samples, 0..10 s
+    t = np.arange(0.0, 10.01, 1.0)  # 11 samples, 0..10 s
     e = np.stack([np.exp(-t), np.full_like(t, 0.2), np.where(t < 4, 1.0, 0.01)], axis=1)
     np.testing.assert_allclose(M.rmse(e)[1], 0.2)
-    np.testing.assert_allclose(M.rmse(e)[2], np.sqrt((4 * 1.0 + 7 * 0.01 ** 2) / 11))
+    np.testing.assert_allclose(M.rmse(e)[2], np.sqrt((4 * 1.0 + 7 * 0.01**2) / 11))
     # last 3 s: samples at 7, 8, 9, 10
     np.testing.assert_allclose(M.steady_state_error(t, e, 3.0), [np.mean(np.exp(-t[7:])), 0.2, 0.01])
     st = M.settling_time(t, e, 0.05)
-    assert st[0] == 3.0                                   # exp(-3) = 0.0498 < 0.05, exp(-2) = 0.135
-    assert np.isnan(st[1])                                # never below 0.05
+    assert st[0] == 3.0  # exp(-3) = 0.0498 < 0.05, exp(-2) = 0.135
+    assert np.isnan(st[1])  # never below 0.05
     assert st[2] == 4.0
     assert M.settling_time(t, np.zeros((11, 1)), 0.05)[0] == 0.0
 
@@ -44,24 +45,25 @@ def test_settling_and_violation_counts_at_their_thresholds():
     """docs/RUN_RECORD.md: settling = the error stays *below* the tolerance (a sample equal to it
     is not settled); barrier_violations counts samples where a margin is <= 0 (0 counts)."""
     t = np.arange(0.0, 5.0, 1.0)
-    e = np.array([[0.5], [0.05], [0.01], [0.05], [0.0]])        # equals the tolerance at t = 1 and 3
+    e = np.array([[0.5], [0.05], [0.01], [0.05], [0.0]])  # equals the tolerance at t = 1 and 3
     assert M.settling_time(t, e, 0.05)[0] == 4.0
     assert M.settling_time(t, e, np.nextafter(0.05, 1.0))[0] == 1.0
-    cols = ["t", "ab1", "ae1", "ab3", "ae3"] + [f"{c}_7" for c in ("x", "y", "z", "xd", "yd", "zd", "ab5", "u1",
-                                                                  "tau_phi", "tau_theta", "tau_psi", "saturated")]
+    cols = ["t", "ab1", "ae1", "ab3", "ae3"] + [
+        f"{c}_7" for c in ("x", "y", "z", "xd", "yd", "zd", "ab5", "u1", "tau_phi", "tau_theta", "tau_psi", "saturated")
+    ]
     rows = np.zeros((5, len(cols)))
     rows[:, 0] = t
     rows[:, 1:5] = 1.0
     rows[:, cols.index("ab5_7")] = 1.0
-    rows[2, cols.index("ae1")] = 0.0                           # exactly on the barrier: a violation
+    rows[2, cols.index("ae1")] = 0.0  # exactly on the barrier: a violation
     rows[[1, 3], cols.index("ab3")] = [-1e-300, 0.0]
-    rows[:, cols.index("x_7")] = e[:, 0]                       # position error = e
+    rows[:, cols.index("x_7")] = e[:, 0]  # position error = e
     rows[4, cols.index("saturated_7")] = 1.0
     m = M.summarize_table(cols, rows, [7], "centralized", 0.05, 2.0)
     assert m["barrier_violations"] == {"ab1": 0, "ae1": 1, "ab3": 2, "ae3": 0, "ab5": 0}
     assert m["min_barrier_margin"]["ae1"] == 0.0 and m["min_barrier_margin"]["ab3"] == -1e-300
     assert m["settling_time_s"] == {"max": 4.0, "per_agent": {"7": 4.0}, "tolerance_m": 0.05}
-    assert m["steady_state_error_m"]["per_agent"]["7"] == pytest.approx(np.mean([0.05, 0.0, 0.01]))   # t >= 2
+    assert m["steady_state_error_m"]["per_agent"]["7"] == pytest.approx(np.mean([0.05, 0.0, 0.01]))  # t >= 2
     assert m["saturated_steps"] == 1
 
 
@@ -70,6 +72,7 @@ def short_records(tmp_path_factory):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     from blf_core.tools.report import make_report
+
     base = tmp_path_factory.mktemp("rep")
     out = {}
     for name in ("s1_centralized", "s1_distributed"):
@@ -82,6 +85,7 @@ def short_records(tmp_path_factory):
 @pytest.mark.parametrize("name,count", [("s1_centralized", 8), ("s1_distributed", 9)])
 def test_short_run_produces_every_figure_and_a_report(short_records, name, count):
     from blf_core.tools.report import FIGURES
+
     d, made = short_records[name]
     assert len(made) == count
     expect = [f for f in FIGURES if count == 9 or f != "consensus_estimates"]
@@ -101,12 +105,13 @@ def test_short_run_produces_every_figure_and_a_report(short_records, name, count
     expect_keys = {"ab1", "ae1", "ab3", "ae3", "ab5"}
     if name.endswith("distributed"):
         expect_keys |= {"ab1_est", "ae1_est", "ab3_est", "ae3_est"}
-    assert set(m["barrier_violations"]) == expect_keys, m["barrier_violations"]     # not vacuous
+    assert set(m["barrier_violations"]) == expect_keys, m["barrier_violations"]  # not vacuous
     assert all(v == 0 for v in m["barrier_violations"].values())
 
 
 def test_report_of_a_missing_record_is_a_clear_error(tmp_path):
     from blf_core.tools.report import main
+
     assert main([str(tmp_path)]) == 2
 
 
@@ -114,6 +119,7 @@ def test_report_of_a_missing_record_is_a_clear_error(tmp_path):
 def test_comparison_methods_track_scenario_1(tmp_path, mode):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     m = run(load_scenario(CFG / "s1_centralized.yaml", ["horizon=15"], mode), tmp_path, progress=False)
     assert m["completed"] and m["mode"] == mode
     assert m["settling_time_s"]["max"] is not None and m["settling_time_s"]["max"] < 10
@@ -124,6 +130,7 @@ def test_finite_time_followers_solve_the_formation_error_dynamics():
     """a_F = 1 a_L + (L_F + B)^-1 v makes (L_F + B)(a_F - 1 a_L) = v: check the algebra on the path graph."""
     from blf_core.control.baselines import FiniteTimeController
     from blf_core.scenario.config import load_scenario
+
     scn = load_scenario(CFG / "s1_centralized.yaml", [], "finite_time")
     c = FiniteTimeController(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
     # followers 2, 3: agent 2 links to the leader and to 3, agent 3 only to 2

@@ -7,6 +7,7 @@ difference terms cancel in the sum over the agents, so sum_m q_{m,l} stays at it
 and each row's output converges to the mean of the inputs. With the paper's form the inputs
 that two agents attribute to the same node differ while their estimates differ, and the
 sum drifts (docs/DERIVATIONS.md, "A bias of Table 1")."""
+
 import json
 
 import numpy as np
@@ -31,7 +32,7 @@ def row_sums(scn, rows, seconds):
     worst = big = 0.0
     for k in range(round(seconds / scn.dt)):
         U, _ = sw(k, plant.x, *scn.trajectory(k * scn.dt))
-        q = sw.S[:, kn.S_QA2:kn.s_rows(n)]
+        q = sw.S[:, kn.S_QA2 : kn.s_rows(n)]
         worst = max(worst, float(np.max(np.abs(q.sum(axis=0)))))
         big = max(big, float(np.max(np.abs(q))))
         plant.step(U, scn.dt)
@@ -43,9 +44,9 @@ def test_the_sum_preserving_form_keeps_the_sum_of_every_row_at_zero(name):
     scn = load_scenario(ROOT / f"config/{name}.yaml")
     kept, big_kept = row_sums(scn, "sum_preserving", 3.0)
     drift, big = row_sums(scn, "paper", 3.0)
-    assert big_kept > 1e-3 and big > 1e-3                     # the filters are far from idle
-    assert kept < 1e-12 * max(1.0, big_kept) * scn.n * 100   # rounding only
-    assert drift > 1e-6                                       # the paper's form: the sum moves
+    assert big_kept > 1e-3 and big > 1e-3  # the filters are far from idle
+    assert kept < 1e-12 * max(1.0, big_kept) * scn.n * 100  # rounding only
+    assert drift > 1e-6  # the paper's form: the sum moves
 
 
 def test_the_sum_preserving_form_removes_the_alpha2_bias(tmp_path):
@@ -56,8 +57,11 @@ def test_the_sum_preserving_form_removes_the_alpha2_bias(tmp_path):
     out = {}
     for rows in ("paper", "sum_preserving"):
         d = tmp_path / rows
-        m = run(load_scenario(ROOT / "config/s2_distributed_tuned.yaml", [f"consensus.row_inputs={rows}"]), d,
-                progress=False)
+        m = run(
+            load_scenario(ROOT / "config/s2_distributed_tuned.yaml", [f"consensus.row_inputs={rows}"]),
+            d,
+            progress=False,
+        )
         assert m["completed"]
         r = Record(d)
         err = np.abs(r.agent("alpha2") - r.agent("alpha2_true"))[-1].max()
@@ -69,8 +73,10 @@ def test_the_sum_preserving_form_removes_the_alpha2_bias(tmp_path):
 
 
 def test_a_bad_row_input_form_is_named():
-    for bad, words in (("consensus.row_inputs=shared", ["consensus.row_inputs", "'shared'", "sum_preserving"]),
-                       ("consensus.rows=paper", ["consensus", "unknown key", "rows"])):
+    for bad, words in (
+        ("consensus.row_inputs=shared", ["consensus.row_inputs", "'shared'", "sum_preserving"]),
+        ("consensus.rows=paper", ["consensus", "unknown key", "rows"]),
+    ):
         with pytest.raises(ConfigError) as e:
             load_scenario(ROOT / "config/s1_distributed.yaml", [bad])
         assert all(w in str(e.value) for w in words), str(e.value)
@@ -81,12 +87,13 @@ def test_the_t0_check_takes_the_scenarios_form():
     """blf-check's x5d(0) (the attitude condition, the sweep's initial attitudes) is the step-0
     control of the scenario's own form: the engine's step-0 x5d in both forms, and they differ."""
     from blf_core.control.checker import desired_attitude
+
     got = {}
     for rows in ("paper", "sum_preserving"):
         scn = load_scenario(ROOT / "config/s2_distributed_tuned.yaml", [f"consensus.row_inputs={rows}"])
         x5d, _ = desired_attitude(scn)
         sw = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=rows)
         _, D = sw(0, scn.x0, *scn.trajectory(0.0))
-        np.testing.assert_array_equal(x5d, D[:, kn.D_X5D:kn.D_X5D + 3])
+        np.testing.assert_array_equal(x5d, D[:, kn.D_X5D : kn.D_X5D + 3])
         got[rows] = x5d
     assert np.max(np.abs(got["paper"] - got["sum_preserving"])) > 1e-3

@@ -1,6 +1,7 @@
 """The safety mechanisms, each with an expectation computed here: the barrier stop of every
 margin (exactly at 0, in exact binary arithmetic), thrust u1 <= 0 (B4 singular), B2 singular,
 non-finite and singular states, and the desired-attitude clip (41). No ROS needed."""
+
 import numpy as np
 import pytest
 
@@ -13,8 +14,9 @@ from test_checker_boundary import E1, E3, raw
 
 
 def agents_of(scn):
-    return [Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt)
-            for i, a in enumerate(scn.graph.agent_ids)]
+    return [
+        Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt) for i, a in enumerate(scn.graph.agent_ids)
+    ]
 
 
 def step0(agents, x, who):
@@ -26,8 +28,8 @@ def step0(agents, x, who):
 
 # each distributed estimate at t = 0 (q = 0) lands exactly on 0 for the named agent (checker cases)
 ESTIMATES = [
-    ("a_b1", 1, dict(e1=E1, kb1=1.0)),                                   # 4^2 - 4 * 0.5^2 ... kb1^2 - N e1^2 = 0
-    ("a_e1", 1, dict(e1=E1, ke1=1.0, weights=[2.0, 1.0, 1.0])),          # ke1^2 - (N/2) * 2 * 0.25 = 0
+    ("a_b1", 1, dict(e1=E1, kb1=1.0)),  # 4^2 - 4 * 0.5^2 ... kb1^2 - N e1^2 = 0
+    ("a_e1", 1, dict(e1=E1, ke1=1.0, weights=[2.0, 1.0, 1.0])),  # ke1^2 - (N/2) * 2 * 0.25 = 0
     ("a_b3", 1, dict(e3=E3, kb3=1.0)),
     ("a_e3", 1, dict(e3=E3, ke3=1.0, weights=[2.0, 1.0, 1.0])),
 ]
@@ -38,8 +40,11 @@ def test_a_distributed_estimate_at_zero_stops_the_agent_and_the_swarm(name, who,
     scn = Scenario(raw(**kw), mode="distributed")
     agents = agents_of(scn)
     before = agents[who - 1].S.copy()
-    with pytest.raises(BarrierViolation, match=rf"agent {who}: barrier margin {name} \(distributed estimate\) = 0 "
-                                               r"<= 0 at step 0"):
+    with pytest.raises(
+        BarrierViolation,
+        match=rf"agent {who}: barrier margin {name} \(distributed estimate\) = 0 "
+        r"<= 0 at step 0",
+    ):
         step0(agents, scn.x0, who)
     assert np.array_equal(agents[who - 1].S, before)
     sw = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
@@ -58,8 +63,15 @@ def test_attitude_margin_at_zero_stops(mode):
             step0(agents_of(scn), scn.x0, 2)
 
 
-@pytest.mark.parametrize("name,kw", [("a_b1", dict(e1=E1, kb1=0.5)), ("a_e1", dict(e1=E1, ke1=0.5)),
-                                     ("a_b3", dict(e3=E3, kb3=0.5)), ("a_e3", dict(e3=E3, ke3=0.5))])
+@pytest.mark.parametrize(
+    "name,kw",
+    [
+        ("a_b1", dict(e1=E1, kb1=0.5)),
+        ("a_e1", dict(e1=E1, ke1=0.5)),
+        ("a_b3", dict(e3=E3, kb3=0.5)),
+        ("a_e3", dict(e3=E3, ke3=0.5)),
+    ],
+)
 def test_a_true_margin_at_zero_stops_the_centralized_controller(name, kw):
     scn = Scenario(raw(**kw), mode="centralized")
     ctrl = CentralizedController(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
@@ -94,9 +106,11 @@ def test_thrust_sign_threshold_is_where_the_hand_law_crosses_zero():
     model's u1) and pass the thrust check 0.1 % below."""
     from scipy.optimize import brentq
     from test_laws_by_hand import DT, HandSwarm, cases, setup, states
+
     graph = cases()["path3"]
     traj, params = setup(graph)
     from test_laws_by_hand import GAINS
+
     X0 = states(traj, 3, 1, seed=3)[0]
 
     def at(vz):
@@ -132,7 +146,7 @@ def test_non_finite_thrust_is_not_sent():
 def test_b2_singular_stops(mode):
     scn = Scenario(raw(kb5=4.0), mode=mode)
     x = scn.x0.copy()
-    x[2, 6] = np.pi / 2                                # roll 90 deg: cos(phi) cos(theta) ~ 6e-17
+    x[2, 6] = np.pi / 2  # roll 90 deg: cos(phi) cos(theta) ~ 6e-17
     with pytest.raises(NumericalFault, match="B2 singular"):
         if mode == "centralized":
             CentralizedController(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)(0, x)
@@ -151,25 +165,38 @@ def test_every_non_finite_state_entry_is_a_fault(col, bad):
 
 def test_singular_attitude_threshold_is_strict():
     x = np.zeros((2, 12))
-    x[0, 7] = np.arccos(COS_THETA_MIN) + 1e-9          # |cos| just below the threshold
+    x[0, 7] = np.arccos(COS_THETA_MIN) + 1e-9  # |cos| just below the threshold
     with pytest.raises(NumericalFault, match="singular attitude of agent 1"):
         check_state(x, step=1, t=0.01)
-    x[0, 7] = np.arccos(COS_THETA_MIN) - 1e-9          # just above: fine
+    x[0, 7] = np.arccos(COS_THETA_MIN) - 1e-9  # just above: fine
     check_state(x, step=1, t=0.01)
     x[0, 7] = -np.pi / 2
     with pytest.raises(NumericalFault, match="singular attitude of agent 1"):
         check_state(x, step=1, t=0.01, agent_ids=[1, 2])
-    check_state(np.zeros((2, 12)), step=1, t=0.01)     # a finite, level state passes
+    check_state(np.zeros((2, 12)), step=1, t=0.01)  # a finite, level state passes
 
 
 def test_numerical_faults_stop_with_a_named_reason():
     """thrust <= 0 (B4 singular), cos(phi) cos(theta) ~ 0 (B2 singular) and |sin| > 1 in (41)
     in the numpy laws (the centralized path). Moved here from the ROS-marked test_reliability.py."""
     from blf_core.control.laws import desired_angles, thrust, virtual_input
+
     z = np.zeros(1)
     with pytest.raises(NumericalFault, match=r"thrust u1 = -1 N <= 0 at step 7"):
-        virtual_input(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 2)), 1.0, 1.0, np.zeros((1, 2)), 1.0,
-                      np.ones(1), np.array([-1.0]), 7, 0.07, "agent 1")
+        virtual_input(
+            np.zeros((1, 2)),
+            np.zeros((1, 2)),
+            np.zeros((1, 2)),
+            1.0,
+            1.0,
+            np.zeros((1, 2)),
+            1.0,
+            np.ones(1),
+            np.array([-1.0]),
+            7,
+            0.07,
+            "agent 1",
+        )
     with pytest.raises(NumericalFault, match="B2 singular"):
         thrust(z, z, z, 1.0, 1.0, z, 1.0, np.ones(1), np.array([np.pi / 2]), z, 3, 0.03)
     phi, theta, sat = desired_angles(np.array([[3.0, -2.0]]), np.array([0.1]), 0.5)
@@ -183,8 +210,11 @@ def test_numerical_faults_stop_with_a_named_reason():
     phi, theta, sat = desired_angles(np.array([[0.6, 0.0]]), np.array([0.0]), 0.5)
     assert sat[0] and phi[0] == 0.0 and theta[0] == pytest.approx(0.5)
     phi, theta, sat = desired_angles(np.array([[0.1, 0.05]]), np.array([0.0]), 0.5)
-    assert not sat[0] and phi[0] == pytest.approx(np.arcsin(-0.05)) and \
-        theta[0] == pytest.approx(np.arcsin(0.1 / np.cos(np.arcsin(-0.05))))
+    assert (
+        not sat[0]
+        and phi[0] == pytest.approx(np.arcsin(-0.05))
+        and theta[0] == pytest.approx(np.arcsin(0.1 / np.cos(np.arcsin(-0.05))))
+    )
 
 
 @pytest.mark.parametrize("mode", ["centralized", "distributed"])

@@ -8,6 +8,7 @@ central differences along the solution, not taken from the controller): the
 identity holds only if the control law, the closed-form Adot and the barrier
 terms are all right.
 """
+
 import numpy as np
 import pytest
 import yaml
@@ -37,11 +38,12 @@ def altitude_rhs(kb1, ke1, k1, k2):
     def rhs(t, s):
         x1, x2 = s[:3], s[3:]
         p, v, a = zd(t)
-        ab, ae, A2, A2dot, _ = stabilizer(GRAPH, kb1, ke1, k1, (x1 - p)[:, None], (x2 - v)[:, None],
-                                          v[:, None], a[:, None])
-        u1 = thrust(A2dot[:, 0], x1 - p, x2 - A2[:, 0], ab, ae, L @ (x1 - p), k2, M, np.zeros(3),
-                    np.zeros(3), 0, t)
+        ab, ae, A2, A2dot, _ = stabilizer(
+            GRAPH, kb1, ke1, k1, (x1 - p)[:, None], (x2 - v)[:, None], v[:, None], a[:, None]
+        )
+        u1 = thrust(A2dot[:, 0], x1 - p, x2 - A2[:, 0], ab, ae, L @ (x1 - p), k2, M, np.zeros(3), np.zeros(3), 0, t)
         return np.concatenate([x2, -G + u1 / M])
+
     return rhs
 
 
@@ -58,8 +60,7 @@ def test_theorem1_lyapunov_decreases_and_barriers_hold():
     def a2(t):
         s = sol.sol(t)
         p, v, a = zd(t)
-        return stabilizer(GRAPH, kb1, ke1, k1, (s[:3] - p)[:, None], (s[3:] - v)[:, None], v[:, None],
-                          a[:, None])
+        return stabilizer(GRAPH, kb1, ke1, k1, (s[:3] - p)[:, None], (s[3:] - v)[:, None], v[:, None], a[:, None])
 
     for t in ts[1:-1]:
         s = sol.sol(t)
@@ -67,13 +68,13 @@ def test_theorem1_lyapunov_decreases_and_barriers_hold():
         E1, E1dot = s[:3] - p, s[3:] - v
         ab, ae, A2, A2dot, _ = a2(t)
         A2rate = (a2(t + H)[2] - a2(t - H)[2])[:, 0] / (2 * H)
-        np.testing.assert_allclose(A2dot[:, 0], A2rate, rtol=1e-5, atol=1e-6)   # the closed form is exact
+        np.testing.assert_allclose(A2dot[:, 0], A2rate, rtol=1e-5, atol=1e-6)  # the closed form is exact
         E2 = s[3:] - A2[:, 0]
         E2dot = rhs(t, s)[3:] - A2rate
         ab_min, ae_min = min(ab_min, ab), min(ae_min, ae)
-        V.append(0.5 * np.log(kb1 ** 2 / ab) + 0.5 * np.log(ke1 ** 2 / ae) + 0.5 * E2 @ E2)   # (23) + (27)
-        Vdot.append(E1 @ ((ae * np.eye(3) + ab * L) @ E1dot) / (ae * ab) + E2 @ E2dot)        # (25) + (28)
-        target.append(-k1 * E1 @ E1 - k2 * E2 @ E2)                                          # (29)
+        V.append(0.5 * np.log(kb1**2 / ab) + 0.5 * np.log(ke1**2 / ae) + 0.5 * E2 @ E2)  # (23) + (27)
+        Vdot.append(E1 @ ((ae * np.eye(3) + ab * L) @ E1dot) / (ae * ab) + E2 @ E2dot)  # (25) + (28)
+        target.append(-k1 * E1 @ E1 - k2 * E2 @ E2)  # (29)
     V = np.array(V)
     assert ab_min > 0 and ae_min > 0
     np.testing.assert_allclose(Vdot, target, rtol=1e-5, atol=1e-9)
@@ -106,8 +107,7 @@ def test_theorem2_lyapunov_decreases_and_barriers_hold():
     p0, v0, _ = xyd(0.0)
     x30 = p0 + [[0.0, -0.5], [0.05, -0.5], [0.0, -0.45]]
     x40 = np.array([[1.5, 0.0], [1.5, 0.1], [1.4, 0.0]])
-    sol = solve_ivp(rhs, (0, 15), np.concatenate([x30.ravel(), x40.ravel()]), rtol=1e-11, atol=1e-12,
-                    dense_output=True)
+    sol = solve_ivp(rhs, (0, 15), np.concatenate([x30.ravel(), x40.ravel()]), rtol=1e-11, atol=1e-12, dense_output=True)
     assert sol.success
     V, Vdot, target = [], [], []
     Lk = np.kron(L, np.eye(2))
@@ -119,7 +119,7 @@ def test_theorem2_lyapunov_decreases_and_barriers_hold():
         np.testing.assert_allclose(A4dot, A4rate, rtol=1e-5, atol=1e-6)
         E4 = s[6:].reshape(3, 2) - A4
         E4dot = acc - A4rate
-        V.append(0.5 * np.log(kb3 ** 2 / ab) + 0.5 * np.log(ke3 ** 2 / ae) + 0.5 * np.sum(E4 * E4))  # (34)
+        V.append(0.5 * np.log(kb3**2 / ab) + 0.5 * np.log(ke3**2 / ae) + 0.5 * np.sum(E4 * E4))  # (34)
         e, ed = E3.ravel(), E3dot.ravel()
         Vdot.append(e @ ((ae * np.eye(6) + ab * Lk) @ ed) / (ae * ab) + np.sum(E4 * E4dot))
         target.append(-k3 * e @ e - k4 * np.sum(E4 * E4))
@@ -149,7 +149,7 @@ def test_attitude_lyapunov_decreases_and_barrier_holds():
         tau, d = ctrl(x[:, 6:9], x[:, 9:12], x5d, np.zeros(1), k, k * dt)
         ab5 = d["ab5"][0]
         assert ab5 > 0
-        V.append(0.5 * np.log(kb5 ** 2 / ab5) + 0.5 * float(d["e6"][0] @ d["e6"][0]))
+        V.append(0.5 * np.log(kb5**2 / ab5) + 0.5 * float(d["e6"][0] @ d["e6"][0]))
         plant.step(np.array([[P.mass * G, *tau[0]]]), dt)
     V = np.array(V)
     big = V > 1e-6
@@ -161,12 +161,13 @@ def test_attitude_lyapunov_decreases_and_barrier_holds():
 def test_full_model_never_crosses_a_barrier(tmp_path):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     for name in ("s1_centralized", "s2_centralized"):
         scn = load_scenario(ROOT / f"config/{name}.yaml", ["horizon=10"])
         m = run(scn, tmp_path / name, progress=False)
         assert m["completed"], m["stop_reason"]
         margins = m["min_barrier_margin"]
-        assert set(margins) == {"ab1", "ae1", "ab3", "ae3", "ab5"}, margins     # not vacuous
+        assert set(margins) == {"ab1", "ae1", "ab3", "ae3", "ab5"}, margins  # not vacuous
         assert all(v is not None and v > 0 for v in margins.values()), margins
 
 
@@ -186,34 +187,48 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
     from dataclasses import replace
     from blf_core.scenario.config import Scenario
     from blf_core.control.distributed import Agent
+
     # hover at fixed points, wide position barriers (the tilt throws the agents sideways), an
     # attitude barrier wide enough for large tilts, k5 = k6 = 1
     raw = yaml.safe_load((ROOT / "config/s1_distributed.yaml").read_text())
-    raw.update(dt=0.002, horizon=3.0, trajectory={"path": {"x": {"offset": 0.0}}, "yaw": 0.1,
-                                                   "offsets": [[0, 0, 1.0], [2.0, 0, 1.5], [4.0, 0, 1.0]]})
+    raw.update(
+        dt=0.002,
+        horizon=3.0,
+        trajectory={"path": {"x": {"offset": 0.0}}, "yaw": 0.1, "offsets": [[0, 0, 1.0], [2.0, 0, 1.5], [4.0, 0, 1.0]]},
+    )
     raw["initial"] = {"X1": [1.0, 1.5, 1.0], "X3": [0, 0, 2.0, 0, 4.0, 0], "x5": [0, 0, 0.1]}
     raw["gains"].update(kb1=10.0, ke1=5.0, kb3=30.0, ke3=20.0, kb5=0.7, k5=1.0, k6=1.0)
     scn = Scenario(raw, base_dir=ROOT / "config", source="hover", mode="distributed")
     g, dt = scn.gains, scn.dt
     # x5d(0) of the unchanged start (barrier lifted only to read it), then the attitude moved off it
-    free = [Agent(a, scn.graph, replace(g, kb5=1e6), scn.params[i], scn.trajectory, dt)
-            for i, a in enumerate(scn.graph.agent_ids)]
+    free = [
+        Agent(a, scn.graph, replace(g, kb5=1e6), scn.params[i], scn.trajectory, dt)
+        for i, a in enumerate(scn.graph.agent_ids)
+    ]
     msgs = {ag.id: ag.publish(0, scn.x0[ag.i]) for ag in free}
     for ag in free:
         ag.control({j: msgs[j] for j in ag.nbr_ids})
     x0 = scn.x0.copy()
-    x0[:, 6:9] = np.array([ag.last["x5d"] for ag in free]) + [[0.35, -0.3, 0.2], [-0.3, 0.4, 0.25],
-                                                               [0.4, 0.35, -0.2]]   # |e5| ~ 0.5 < kb5 = 0.7
+    x0[:, 6:9] = np.array([ag.last["x5d"] for ag in free]) + [
+        [0.35, -0.3, 0.2],
+        [-0.3, 0.4, 0.25],
+        [0.4, 0.35, -0.2],
+    ]  # |e5| ~ 0.5 < kb5 = 0.7
     agents = [Agent(a, scn.graph, g, scn.params[i], scn.trajectory, dt) for i, a in enumerate(scn.graph.agent_ids)]
     plant = Plant(x0, scn.params)
     pa = ParamArrays(scn.params)
     from blf_core.model.dynamics import relative_rotor_speed
 
     def backward(h):
-        return (np.zeros(3) if len(h) == 1 else (h[-1] - h[-2]) / dt if len(h) == 2
-                else (3 * h[-1] - 4 * h[-2] + h[-3]) / (2 * dt))
+        return (
+            np.zeros(3)
+            if len(h) == 1
+            else (h[-1] - h[-2]) / dt
+            if len(h) == 2
+            else (3 * h[-1] - 4 * h[-2] + h[-3]) / (2 * dt)
+        )
 
-    def drift(i, w, om):                        # I^-1 (-w x (I w) - w x [0, 0, Ir om]), Euler's equations
+    def drift(i, w, om):  # I^-1 (-w x (I w) - w x [0, 0, Ir om]), Euler's equations
         p = scn.params[i]
         inertia = np.diag([p.Ixx, p.Iyy, p.Izz])
         return np.linalg.solve(inertia, -np.cross(w, inertia @ w) - np.cross(w, [0.0, 0.0, p.Ir * om]))
@@ -233,14 +248,14 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
             x5d_hist[i].append(np.asarray(ag.last["x5d"], dtype=float).copy())
             x5, w = x[i, 6:9], x[i, 9:12]
             e5 = x5 - x5d_hist[i][-1]
-            ab5 = g.kb5 ** 2 - e5 @ e5
+            ab5 = g.kb5**2 - e5 @ e5
             assert ab5 > 0 and ag.last["ab5"] == pytest.approx(ab5, rel=1e-12)
             sp, cp, st, ct = np.sin(x5[0]), np.cos(x5[0]), np.sin(x5[1]), np.cos(x5[1])
-            gm = np.linalg.inv([[1.0, 0.0, -st], [0.0, cp, sp * ct], [0.0, -sp, cp * ct]])   # g = W^-1, Z-Y-X
+            gm = np.linalg.inv([[1.0, 0.0, -st], [0.0, cp, sp * ct], [0.0, -sp, cp * ct]])  # g = W^-1, Z-Y-X
             xd_dot = backward(x5d_hist[i])
             if len(A6_hist[i]) == 0:
                 first[i] = (gm, g.k5 * ab5 * e5)
-            elif len(A6_hist[i]) == 1:     # the start-up: step 0's A6 re-evaluated with this xdot_5d
+            elif len(A6_hist[i]) == 1:  # the start-up: step 0's A6 re-evaluated with this xdot_5d
                 A6_hist[i][0] = np.linalg.solve(first[i][0], xd_dot - first[i][1])
             A6_hist[i].append(np.linalg.solve(gm, xd_dot - g.k5 * ab5 * e5))
             e6 = w - A6_hist[i][-1]
@@ -252,11 +267,11 @@ def test_attitude_lyapunov_identity_in_the_distributed_agent():
             expect = -g.k5 * e5 @ e5 - g.k6 * e6 @ e6 + e6 @ (drift(i, w, om_now[i]) - drift(i, w, om_prev[i]))
             scale = sum(abs(t) for t in terms) + g.k5 * e5 @ e5 + g.k6 * e6 @ e6
             worst = max(worst, abs(vdot - expect) / scale)
-            v.append(0.5 * np.log(g.kb5 ** 2 / ab5) + 0.5 * e6 @ e6)
+            v.append(0.5 * np.log(g.kb5**2 / ab5) + 0.5 * e6 @ e6)
         V.append(v)
         u_prev = u
         plant.step(u, dt)
     assert worst < 1e-9, worst
     V = np.array(V)
-    assert np.all(np.diff(V[6:], axis=0) <= 0)        # once the derivative memories hold true samples
+    assert np.all(np.diff(V[6:], axis=0) <= 0)  # once the derivative memories hold true samples
     assert np.all(V[-1] < 0.05 * V[0]), (V[0], V[-1])

@@ -6,6 +6,7 @@ offline engine with changes accepted and refused.
 Every numerical bound below was measured first (seed 0, the value quoted next to it) and is set
 with the stated margin.
 """
+
 import json
 
 import numpy as np
@@ -26,13 +27,13 @@ from test_membership import SLOW_HELIX, TUNED, ring4
 
 from helpers import ROOT
 
-HELIX4 = ROOT / "config" / "helix4_distributed.yaml"     # ring 1-2-3-4-1, ke1 = 1
-CHORD = ROOT / "config" / "topology_ring4_chord.yaml"   # the ring and 1-3 (weight 0.5)
-SPLIT = ROOT / "config" / "topology_ring4_split.yaml"   # 1-2 and 3-4: not connected
+HELIX4 = ROOT / "config" / "helix4_distributed.yaml"  # ring 1-2-3-4-1, ke1 = 1
+CHORD = ROOT / "config" / "topology_ring4_chord.yaml"  # the ring and 1-3 (weight 0.5)
+SPLIT = ROOT / "config" / "topology_ring4_split.yaml"  # 1-2 and 3-4: not connected
 ASYNC = ["timing.mode=async"]
-PERIOD = 0.01                                            # s: the control period
+PERIOD = 0.01  # s: the control period
 DT = 0.01
-SWITCH_AFTER = 0.5                                       # s: timing.switch_after default
+SWITCH_AFTER = 0.5  # s: timing.switch_after default
 
 
 def _graph_entries(*pairs):
@@ -47,10 +48,11 @@ def _run(out, sets, scenario=HELIX4):
 
 # ====================================================================== judging a change
 def test_a_connected_change_is_accepted_with_its_lambda_2():
-    chord = G.from_dict({"agent_ids": [1, 2, 3, 4], "edges": [1, 2, 2, 3, 3, 4, 4, 1, 1, 3],
-                         "weights": [1, 1, 1, 1, 0.5]})
+    chord = G.from_dict(
+        {"agent_ids": [1, 2, 3, 4], "edges": [1, 2, 2, 3, 3, 4, 4, 1, 1, 3], "weights": [1, 1, 1, 1, 0.5]}
+    )
     lam, why = mb.judge_change(chord, [1, 2, 3, 4], 0.01)
-    assert why == "" and lam == pytest.approx(2.0)        # ring4's lambda_2 (2) is kept by a 1-3 chord
+    assert why == "" and lam == pytest.approx(2.0)  # ring4's lambda_2 (2) is kept by a 1-3 chord
 
 
 def test_a_disconnected_graph_is_refused_naming_lambda_2_and_the_components():
@@ -69,10 +71,10 @@ def test_a_graph_connected_over_all_but_not_over_the_members_is_refused():
 
 
 def test_a_graph_too_stiff_for_the_euler_filters_is_refused():
-    heavy = ring4([60.0] * 4)                                 # lambda_max = 240, dt lambda_max = 2.4
+    heavy = ring4([60.0] * 4)  # lambda_max = 240, dt lambda_max = 2.4
     _, why = mb.judge_change(heavy, [1, 2, 3, 4], 0.01)
     assert "dt * lambda_max(L) = 2.4 >= 2" in why
-    assert mb.judge_change(heavy, [1, 2, 3, 4], 0.008)[1] == ""     # 1.92 < 2
+    assert mb.judge_change(heavy, [1, 2, 3, 4], 0.008)[1] == ""  # 1.92 < 2
 
 
 def test_a_change_that_starts_outside_the_formation_barrier_is_refused_with_the_value():
@@ -82,15 +84,17 @@ def test_a_change_that_starts_outside_the_formation_barrier_is_refused_with_the_
     e1, e3 = np.array([0.3, 0.0, -0.3, 0.0]), np.zeros((4, 2))
     ring = ring4()
     assert mb.judge_change(ring, [1, 2, 3, 4], 0.01, (e1, e3), gains)[1] == ""
-    chord2 = G.from_dict({"agent_ids": [1, 2, 3, 4], "edges": [1, 2, 2, 3, 3, 4, 4, 1, 1, 3],
-                          "weights": [1, 1, 1, 1, 2.0]})
+    chord2 = G.from_dict(
+        {"agent_ids": [1, 2, 3, 4], "edges": [1, 2, 2, 3, 3, 4, 4, 1, 1, 3], "weights": [1, 1, 1, 1, 2.0]}
+    )
     _, why = mb.judge_change(chord2, [1, 2, 3, 4], 0.01, (e1, e3), gains)
     assert why == "E1^T L E1 < ke1^2 would not hold with the new graph: 1.08 >= 1"
     # 0.4 times that error in x: 0.0576 on the ring, 0.1728 >= ke3^2 = 0.16 with the chord (a_e3)
     x = (np.zeros(4), np.c_[0.4 * e1, np.zeros(4)])
     assert mb.judge_change(ring, [1, 2, 3, 4], 0.01, x, gains)[1] == ""
     assert mb.judge_change(chord2, [1, 2, 3, 4], 0.01, x, gains)[1] == (
-        "E3^T (L kron I2) E3 < ke3^2 would not hold with the new graph: 0.1728 >= 0.16")
+        "E3^T (L kron I2) E3 < ke3^2 would not hold with the new graph: 0.1728 >= 0.16"
+    )
 
 
 def test_an_announcement_round_trips_and_a_foreign_one_is_refused():
@@ -99,8 +103,9 @@ def test_an_announcement_round_trips_and_a_foreign_one_is_refused():
     g2, v, at = mb.topology_of_payload(d, ring4())
     assert (v, at) == (3, 5 * NS) and np.array_equal(g2.adjacency, g.adjacency)
     with pytest.raises(ConfigError, match="agents"):
-        mb.topology_of_payload(mb.topology_payload(G.path(4), 1, 0), G.from_dict(
-            {"agent_ids": [1, 2, 3, 5], "edges": [1, 2, 2, 3, 3, 5]}))
+        mb.topology_of_payload(
+            mb.topology_payload(G.path(4), 1, 0), G.from_dict({"agent_ids": [1, 2, 3, 5], "edges": [1, 2, 2, 3, 3, 5]})
+        )
     with pytest.raises(ConfigError, match="malformed"):
         mb.topology_of_payload({"version": 1}, ring4())
 
@@ -115,6 +120,7 @@ def test_graph_entries_parse_sorted_after_the_kills_of_the_same_time():
 
 def test_blf_run_graph_makes_a_relative_file_absolute(tmp_path, monkeypatch):
     import argparse
+
     ap = argparse.ArgumentParser()
     timing_args(ap, "async", "help")
     ap.add_argument("--set", action="append", default=[])
@@ -123,11 +129,14 @@ def test_blf_run_graph_makes_a_relative_file_absolute(tmp_path, monkeypatch):
     assert sets == ['timing.faults=["kill 2@1", "graph ' + str(tmp_path / "ring.yaml") + '@5"]']
 
 
-@pytest.mark.parametrize("entry, needle", [
-    ("graph nowhere.yaml@2", "timing.faults: graph nowhere.yaml: topology file not found: " + str(ROOT / "config")),
-    ("graph topology_path3.yaml@2", "agents [1, 2, 3]"),
-    ("graph topology_ring4_chord.yaml@99", "is not before the horizon"),
-])
+@pytest.mark.parametrize(
+    "entry, needle",
+    [
+        ("graph nowhere.yaml@2", "timing.faults: graph nowhere.yaml: topology file not found: " + str(ROOT / "config")),
+        ("graph topology_path3.yaml@2", "agents [1, 2, 3]"),
+        ("graph topology_ring4_chord.yaml@99", "is not before the horizon"),
+    ],
+)
 def test_a_bad_change_in_the_schedule_is_refused_before_the_run(entry, needle):
     with pytest.raises(ConfigError) as e:
         load_scenario(HELIX4, ASYNC + [f"timing.faults={json.dumps([entry])}"])
@@ -141,8 +150,19 @@ def test_a_disconnected_file_loads_and_is_judged_only_when_asked_for():
 
 
 def test_blf_run_refuses_a_bad_graph_file_in_one_line_with_status_2(tmp_path, capsys):
-    rc = run_main([str(HELIX4), "--out", str(tmp_path / "r"), "--timing", "async", "--graph",
-                   str(ROOT / "config" / "topology_path3.yaml") + "@2", "--no-progress", "--no-report"])
+    rc = run_main(
+        [
+            str(HELIX4),
+            "--out",
+            str(tmp_path / "r"),
+            "--timing",
+            "async",
+            "--graph",
+            str(ROOT / "config" / "topology_path3.yaml") + "@2",
+            "--no-progress",
+            "--no-report",
+        ]
+    )
     err = capsys.readouterr().err
     assert rc == 2 and "Traceback" not in err and "add, remove or reweight edges only" in err
     assert not (tmp_path / "r").exists()
@@ -165,7 +185,7 @@ def test_an_agent_takes_a_change_at_its_first_tick_after_the_switch_time():
     new = G.from_dict({"agent_ids": [1, 2, 3, 4], "edges": [1, 2, 2, 4, 3, 4, 4, 1]})
     at = int(0.5 * NS)
     assert ag.take_topology(new, 1, at)
-    assert not ag.take_topology(ring4(), 1, at)           # not newer than the pending one
+    assert not ag.take_topology(ring4(), 1, at)  # not newer than the pending one
     assert ag.neighbours_ahead() == [1, 3, 4]
     ag.publish(at - 1)
     assert ag.mem.topology_version == 0 and ag.agent.nbr_ids == [1, 3]
@@ -229,8 +249,10 @@ def test_the_mean_estimate_follows_the_new_graph_from_the_switch_on(chord_then_s
     d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
     t = d["t"]
     E1 = np.stack([d[f"z_{a}"] - d[f"zd_{a}"] for a in (1, 2, 3, 4)], 1)
-    truth = {name: scn.gains.ke1 ** 2 - np.einsum("ti,ij,tj->t", E1, g.laplacian, E1)
-             for name, g in (("ring", scn.graph), ("chord", scn.topology_changes[str(CHORD)]))}
+    truth = {
+        name: scn.gains.ke1**2 - np.einsum("ti,ij,tj->t", E1, g.laplacian, E1)
+        for name, g in (("ring", scn.graph), ("chord", scn.topology_changes[str(CHORD)]))
+    }
     mean = np.mean([d[f"ae1_est_{a}"] for a in (1, 2, 3, 4)], 0)
     before, after = (t >= 0.2) & (t < 1.0), t > 1.0 + DT
     assert np.max(abs(mean[before] - truth["ring"][before])) < 5e-4

@@ -5,6 +5,7 @@ layout, Codec for any other); every other subscriber (recorder, ros2 topic echo)
 uses rclpy's typesupport.
 Both directions must agree on every field, for random contents and lengths.
 """
+
 import numpy as np
 import pytest
 from rclpy.serialization import deserialize_message, serialize_message
@@ -24,12 +25,18 @@ def random_values(msg_type, rng):
     out = {}
     for name, t in msg_type.get_fields_and_field_types().items():
         if t in ("double", "float"):
-            out[name] = float(rng.normal() * 10.0 ** int(rng.integers(-300, 300))) if t == "double" else float(
-                np.float32(rng.normal()))
+            out[name] = (
+                float(rng.normal() * 10.0 ** int(rng.integers(-300, 300)))
+                if t == "double"
+                else float(np.float32(rng.normal()))
+            )
         elif t in ("uint64", "uint32", "int32"):
             bits = {"uint64": 64, "uint32": 32, "int32": 31}[t]
-            v = int(rng.integers(0, 2 ** 32)) << (bits - 32) | int(rng.integers(0, 2 ** 32)) if bits == 64 else \
-                int(rng.integers(0, 2 ** bits))
+            v = (
+                int(rng.integers(0, 2**32)) << (bits - 32) | int(rng.integers(0, 2**32))
+                if bits == 64
+                else int(rng.integers(0, 2**bits))
+            )
             out[name] = -v if t == "int32" and rng.integers(2) else v
         elif t == "boolean":
             out[name] = bool(rng.integers(2))
@@ -37,13 +44,14 @@ def random_values(msg_type, rng):
             out[name] = "".join(rng.choice(list("abcxyz/_ä"), rng.integers(0, 12)))
         elif t.startswith("double["):
             out[name] = rng.normal(size=int(t[7:-1]))
-        elif t == "sequence<double>":           # empty a quarter of the time: Fast CDR does not align those
+        elif t == "sequence<double>":  # empty a quarter of the time: Fast CDR does not align those
             out[name] = rng.normal(size=0 if rng.random() < 0.25 else rng.integers(1, 40))
         elif t == "sequence<uint32>":
-            out[name] = rng.integers(0, 2 ** 32, size=rng.integers(0, 6), dtype=np.uint64).astype(np.uint32)
+            out[name] = rng.integers(0, 2**32, size=rng.integers(0, 6), dtype=np.uint64).astype(np.uint32)
         else:
             pkg, typ = t.split("/")
             import importlib
+
             out[name] = random_values(getattr(importlib.import_module(f"{pkg}.msg"), typ), rng)
     return out
 
@@ -69,9 +77,12 @@ def assert_same(decoded, values):
 
 
 def _empty_sequences(values):
-    return sum(_empty_sequences(v) if isinstance(v, dict) else
-               int(isinstance(v, (np.ndarray, list)) and np.asarray(v).ndim == 1 and len(v) == 0)
-               for v in values.values())
+    return sum(
+        _empty_sequences(v)
+        if isinstance(v, dict)
+        else int(isinstance(v, (np.ndarray, list)) and np.asarray(v).ndim == 1 and len(v) == 0)
+        for v in values.values()
+    )
 
 
 @pytest.mark.parametrize("msg_type", TYPES, ids=lambda t: t.__name__)
@@ -89,10 +100,10 @@ def test_codec_agrees_with_rclpy_both_ways(msg_type):
         e = _empty_sequences(values)
         empties += e
         assert len(ours) == len(theirs) if e == 0 else len(ours) <= len(theirs) <= len(ours) + 8 * e
-        assert_same(deserialize_message(ours, msg_type), values)      # rclpy reads our bytes
-        assert_same(codec.decode(theirs), values)                     # we read rclpy's bytes
+        assert_same(deserialize_message(ours, msg_type), values)  # rclpy reads our bytes
+        assert_same(codec.decode(theirs), values)  # we read rclpy's bytes
     if msg_type.__name__ == "ConsensusState":
-        assert empties > 50                                           # the case that matters was drawn
+        assert empties > 50  # the case that matters was drawn
 
 
 def _fields_of(wire, m):
@@ -105,12 +116,15 @@ def test_fixed_layout_wire_agrees_with_rclpy_both_ways(which):
     rclpy's bytes read by us, every float bit for bit, for our layout and for foreign ones."""
     rng = np.random.default_rng(7)
     n = 6
-    wire, msg_type = {"state": (bw.STATE_WIRE, AgentState), "control": (bw.CONTROL_WIRE, AgentControl),
-                      "consensus": (bw.consensus_wire(n), ConsensusState)}[which]
+    wire, msg_type = {
+        "state": (bw.STATE_WIRE, AgentState),
+        "control": (bw.CONTROL_WIRE, AgentControl),
+        "consensus": (bw.consensus_wire(n), ConsensusState),
+    }[which]
     for trial in range(100):
         values = rng.normal(size=wire.size) * 10.0 ** rng.integers(-300, 300, size=wire.size)
-        step, aid, t, flag = int(rng.integers(0, 2 ** 62)), int(rng.integers(0, 2 ** 32)), trial * 0.01, bool(trial % 2)
-        run = int(rng.integers(0, 2 ** 32))
+        step, aid, t, flag = int(rng.integers(0, 2**62)), int(rng.integers(0, 2**32)), trial * 0.01, bool(trial % 2)
+        run = int(rng.integers(0, 2**32))
         data = wire.encode(t, step, aid, values, flag, run_id=run)
         m = deserialize_message(data, msg_type)
         np.testing.assert_array_equal(_fields_of(wire, m), values)
@@ -119,18 +133,18 @@ def test_fixed_layout_wire_agrees_with_rclpy_both_ways(which):
         assert (m.header.stamp.sec, m.header.stamp.nanosec) == bw.stamp_parts(t)
         if wire.flag:
             assert getattr(m, wire.flag) == flag
-        assert wire.layout.matches(serialize_message(m))                # rclpy's bytes have our layout
+        assert wire.layout.matches(serialize_message(m))  # rclpy's bytes have our layout
         k, a, back, f, r = wire.decode(serialize_message(m))
         assert (k, a, f, r) == (step, aid, flag if wire.flag else False, run)
         np.testing.assert_array_equal(back, values)
-        m.header.frame_id = "map"                                        # a foreign publisher: generic path
+        m.header.frame_id = "map"  # a foreign publisher: generic path
         if which == "consensus":
             m.q_alpha2 = rng.normal(size=n + 1)
         assert not wire.layout.matches(serialize_message(m))
         k, a, back, _, r = wire.decode(serialize_message(m))
         np.testing.assert_array_equal(back, _fields_of(wire, m))
         assert r == run and wire.run_of(serialize_message(m)) == run
-    assert wire.run_of(b"\x00\x01\x00\x00" + bytes(6)) is None                  # truncated: not a run's
+    assert wire.run_of(b"\x00\x01\x00\x00" + bytes(6)) is None  # truncated: not a run's
 
 
 @pytest.mark.parametrize("rows", [False, True])
@@ -139,6 +153,7 @@ def test_consensus_wire_carries_the_kernel_message_row(rows):
     all of it in the sum-preserving form, without the per-row inputs (empty) in the paper's."""
     from blf_core import kernels as kn
     from blf_core.control.distributed import message_from_row, message_row
+
     rng = np.random.default_rng(5)
     n = 4
     row = rng.normal(size=kn.msg_len(n))
@@ -146,7 +161,7 @@ def test_consensus_wire_carries_the_kernel_message_row(rows):
     c = message_from_row(row)
     wire = bw.consensus_wire(n, rows=rows)
     assert wire.size == kn.wire_len(n, rows) == (kn.msg_len(n) - kn.M_E1 if rows else kn.m_rows(n) - kn.M_E1)
-    m = deserialize_message(wire.encode(0.41, 41, 3, row[kn.M_E1:kn.M_E1 + wire.size]), ConsensusState)
+    m = deserialize_message(wire.encode(0.41, 41, 3, row[kn.M_E1 : kn.M_E1 + wire.size]), ConsensusState)
     for f in ConsensusMsg.__dataclass_fields__:
         if f.startswith("r_alpha") and not rows:
             assert len(getattr(m, f)) == 0, f

@@ -5,6 +5,7 @@ every other interface that is up while a publisher/subscriber pair runs. The
 loopback capture must see traffic (the capture works and the pair talked over
 UDP); the others must see none.
 """
+
 import os
 import pathlib
 import shutil
@@ -39,7 +40,7 @@ def test_no_dds_traffic_leaves_loopback(tmp_path):
     for dev in devs:
         pcap = tmp_path / f"{dev}.pcap"
         caps[dev] = (pcap, spawn(["tcpdump", "-i", dev, "-n", "-U", "-w", str(pcap), RTPS_FILTER]))
-    for dev, (_, cap) in caps.items():     # attached: a late start would capture nothing and pass
+    for dev, (_, cap) in caps.items():  # attached: a late start would capture nothing and pass
         wait_for_line(cap, f"listening on {dev}", 30)
     env = dict(os.environ, FASTDDS_BUILTIN_TRANSPORTS="UDPv4")  # no shared memory: UDP must be visible
     smoke = [sys.executable, "-m", "blf_agent.smoke"]

@@ -4,6 +4,7 @@ A 100 s run (10,001 steps) through blf-launch; the file is read with ``rosbags``
 (its own CDR decoder, the types taken from the file's ros2msg schemas), not with
 the ``mcap`` library the recorder writes with.
 """
+
 import json
 import os
 import sys
@@ -24,9 +25,24 @@ HORIZON = 100.0
 @pytest.fixture(scope="module")
 def long_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("mcap") / "run"
-    p = spawn([sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), "--out", str(out),
-               "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--no-report",
-               "--set", f"horizon={HORIZON}"], cwd=ROOT)
+    p = spawn(
+        [
+            sys.executable,
+            "-m",
+            "blf_sim.launch",
+            str(CFG / "s1_distributed.yaml"),
+            "--out",
+            str(out),
+            "--domain-id",
+            os.environ["ROS_DOMAIN_ID"],
+            "--grace",
+            "2",
+            "--no-report",
+            "--set",
+            f"horizon={HORIZON}",
+        ],
+        cwd=ROOT,
+    )
     rc, stdout, stderr = communicate(p, 400)
     assert rc == 0, stdout + stderr
     return out, stdout, json.loads((out / "metrics.json").read_text())
@@ -35,6 +51,7 @@ def long_run(tmp_path_factory):
 @pytest.mark.timeout(600)
 def test_every_published_message_is_in_the_file(long_run):
     from rosbags.highlevel import AnyReader
+
     out, stdout, m = long_run
     steps = m["steps"] + 1
     assert steps == 10001
@@ -42,8 +59,8 @@ def test_every_published_message_is_in_the_file(long_run):
     for a in (1, 2, 3):
         for kind in ("state", "consensus", "control"):
             assert published[f"/agent_{a}/{kind}"] == steps, (a, kind)
-        assert published[f"/agent_{a}/pose"] == (steps - 1) // 10 + 1          # viz_every = 10
-    assert published["/clock"] == steps and published["/blf/sim/status"] == 2    # running, completed
+        assert published[f"/agent_{a}/pose"] == (steps - 1) // 10 + 1  # viz_every = 10
+    assert published["/clock"] == steps and published["/blf/sim/status"] == 2  # running, completed
     with AnyReader([out / "run.mcap"]) as reader:
         counts = {}
         for c in reader.connections:
@@ -58,12 +75,12 @@ def test_every_published_message_is_in_the_file(long_run):
             if conn.msgtype.startswith("blf_swarm_msgs/"):
                 assert msg.run_id == m["run_id"] and 0 <= msg.step < steps
                 # log time = simulated time of the message (ns)
-                assert timestamp == msg.header.stamp.sec * 10 ** 9 + msg.header.stamp.nanosec
+                assert timestamp == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec
                 if conn.msgtype.endswith("ConsensusState"):
                     assert len(msg.q_alpha2) == 3 and len(msg.q_alpha4) == 6
             elif conn.msgtype == "visualization_msgs/msg/MarkerArray":
-                stamp = msg.markers[0].header.stamp                # markers: their own simulated time
-                assert timestamp == stamp.sec * 10 ** 9 + stamp.nanosec
+                stamp = msg.markers[0].header.stamp  # markers: their own simulated time
+                assert timestamp == stamp.sec * 10**9 + stamp.nanosec
         assert seen == {t: n for t, n in counts.items() if n}
     # the comparison is in metrics.json and the summary
     check = m["mcap"]
@@ -74,11 +91,12 @@ def test_every_published_message_is_in_the_file(long_run):
 @pytest.mark.timeout(600)
 def test_channels_carry_the_writers_qos_for_ros2_bag_play(long_run):
     from mcap.reader import make_reader
+
     out, _, _ = long_run
     with open(out / "run.mcap", "rb") as f:
         channels = {c.topic: c for c in make_reader(f).get_summary().channels.values()}
     state = yaml.safe_load(channels["/agent_1/state"].metadata["offered_qos_profiles"])
-    assert len(state) == 1                                           # one publisher: the simulator
+    assert len(state) == 1  # one publisher: the simulator
     assert state[0]["reliability"] == "reliable" and state[0]["durability"] == "transient_local"
     consensus = yaml.safe_load(channels["/agent_2/consensus"].metadata["offered_qos_profiles"])
     # the agents offer a deadline and a liveliness lease of step_timeout / 2 (5 s by default)
@@ -96,10 +114,28 @@ def test_a_frozen_recorder_does_not_stop_the_run_and_its_loss_is_reported(tmp_pa
     import time
     from blf_sim.processes import run_processes
     from proc import wait_until
+
     out = tmp_path / "run"
-    p = spawn([sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), "--out", str(out),
-               "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--step-timeout", "3", "--no-report",
-               "--set", "horizon=100"], cwd=ROOT)
+    p = spawn(
+        [
+            sys.executable,
+            "-m",
+            "blf_sim.launch",
+            str(CFG / "s1_distributed.yaml"),
+            "--out",
+            str(out),
+            "--domain-id",
+            os.environ["ROS_DOMAIN_ID"],
+            "--grace",
+            "2",
+            "--step-timeout",
+            "3",
+            "--no-report",
+            "--set",
+            "horizon=100",
+        ],
+        cwd=ROOT,
+    )
     # long enough that the run cannot end while the recorder is stopped (at ~700 steps/s without it,
     # 40 s of simulated time could: the launcher then killed the stopped recorder)
     log = out / "logs" / "blf_sim.log"
@@ -110,7 +146,7 @@ def test_a_frozen_recorder_does_not_stop_the_run_and_its_loss_is_reported(tmp_pa
         assert len(bags) == 1, (bags, log.read_text()[-2000:])
         bag = bags[0]
         os.kill(bag, signal.SIGSTOP)
-        time.sleep(6.0)                        # longer than step_timeout: the simulator stops waiting
+        time.sleep(6.0)  # longer than step_timeout: the simulator stops waiting
         os.kill(bag, signal.SIGCONT)
         bag = None
         rc, stdout, stderr = communicate(p, 200)

@@ -5,6 +5,7 @@ simulated times the simulator tells it; the survivors find the silent neighbour 
 timing.leave_after, agree on the members by max-consensus and go on; a restarted agent joins.
 The assertions compare memberships, completion and tracking, not speeds, so that they hold on a
 loaded 2-core machine."""
+
 import json
 import os
 import sys
@@ -15,16 +16,31 @@ from proc import communicate, spawn
 
 from helpers import ROOT
 
-HELIX4 = ROOT / "config" / "helix4_distributed.yaml"      # ring 1-2-3-4-1
-S1 = ROOT / "config" / "s1_distributed.yaml"              # path 1-2-3
+HELIX4 = ROOT / "config" / "helix4_distributed.yaml"  # ring 1-2-3-4-1
+S1 = ROOT / "config" / "s1_distributed.yaml"  # path 1-2-3
 TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
 
 pytestmark = pytest.mark.ros
 
 
 def _launch(scenario, out, args, timeout=180):
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(scenario), "--out", str(out), "--domain-id",
-           os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--no-report", "--no-mcap", "--timing", "realtime", *args]
+    cmd = [
+        sys.executable,
+        "-m",
+        "blf_sim.launch",
+        str(scenario),
+        "--out",
+        str(out),
+        "--domain-id",
+        os.environ["ROS_DOMAIN_ID"],
+        "--grace",
+        "2",
+        "--no-report",
+        "--no-mcap",
+        "--timing",
+        "realtime",
+        *args,
+    ]
     for s in TUNED:
         cmd += ["--set", s]
     rc, stdout, stderr = communicate(spawn(cmd, cwd=ROOT), timeout)
@@ -50,7 +66,7 @@ def test_a_killed_agent_of_a_ring_leaves_and_the_three_survivors_complete(tmp_pa
     for a in ("1", "2", "4"):
         assert only["steady_state_error_m"][a] < 0.02, only
         for k, v in only["estimate_error"][a].items():
-            assert v < 5e-3, (a, k, v)          # |estimate - true 3-agent margin|, m^2, last 5 s
+            assert v < 5e-3, (a, k, v)  # |estimate - true 3-agent margin|, m^2, last 5 s
     assert "killed blf_agent_3" in out
 
 
@@ -87,8 +103,9 @@ def test_a_join_outside_the_formation_barrier_is_refused_and_the_swarm_goes_on(t
 
 def _topology(path, timeout=30):
     """blf-topology FILE against the running simulator of this test's domain: (exit code, output)."""
-    rc, out, err = communicate(spawn([sys.executable, "-m", "blf_sim.topology_tool", str(path), "--timeout", "20"],
-                                     cwd=ROOT), timeout)
+    rc, out, err = communicate(
+        spawn([sys.executable, "-m", "blf_sim.topology_tool", str(path), "--timeout", "20"], cwd=ROOT), timeout
+    )
     return rc, out + err
 
 
@@ -98,12 +115,30 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
     set to a disconnected graph, refused with the reason (exit 1, nothing changes), then back to
     the ring, accepted as version 2; the run completes with every agent on the ring."""
     from proc import wait_for_line, wait_until
+
     chord, split = ROOT / "config" / "topology_ring4_chord.yaml", ROOT / "config" / "topology_ring4_split.yaml"
     ring = ROOT / "config" / "topology_ring4.yaml"
     out = tmp_path / "topo"
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(HELIX4), "--out", str(out), "--domain-id",
-           os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--no-report", "--no-mcap", "--timing", "realtime",
-           "--set", "horizon=16", "--graph", f"{chord}@3"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "blf_sim.launch",
+        str(HELIX4),
+        "--out",
+        str(out),
+        "--domain-id",
+        os.environ["ROS_DOMAIN_ID"],
+        "--grace",
+        "2",
+        "--no-report",
+        "--no-mcap",
+        "--timing",
+        "realtime",
+        "--set",
+        "horizon=16",
+        "--graph",
+        f"{chord}@3",
+    ]
     for s in TUNED:
         cmd += ["--set", s]
     proc = spawn(cmd, cwd=ROOT)
@@ -113,6 +148,7 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
         def sim_time():
             ts = [float(ln.split("t = ")[1].split()[0]) for ln in list(lines) if "progress: step" in ln]
             return max(ts, default=0.0)
+
         assert wait_until(lambda: sim_time() >= 4.5 or proc.poll() is not None, 60), lines
         rc, text = _topology(split)
         assert rc == 1 and "refused" in text and "not connected" in text and "[1, 2], [3, 4]" in text, text
@@ -122,13 +158,17 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
     finally:
         if proc.poll() is None:
             from proc import stop
+
             stop(proc)
     assert rc == 0, "".join(lines)[-3000:] + stderr[-3000:]
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"]
     tc = m["membership"]["topology_changes"]
     assert [(c["source"], c["accepted"], c.get("version")) for c in tc] == [
-        (str(chord), True, 1), (str(split), False, None), (str(ring), True, 2)], tc
+        (str(chord), True, 1),
+        (str(split), False, None),
+        (str(ring), True, 2),
+    ], tc
     assert tc[0]["t"] == 3.0 and tc[0]["effective_t"] == 3.5 and tc[1]["t"] >= 4.5
     neighbours = {1: [2, 4], 2: [1, 3], 3: [2, 4], 4: [1, 3]}
     for a, evs in m["membership"]["agents"].items():
@@ -136,14 +176,17 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
         assert [v for v, _ in took] == [1, 2], (a, evs)
         assert 3.5 <= took[0][1] < 3.5 + 0.3 and took[1][1] >= tc[2]["effective_t"]
         assert [e["neighbours"] for e in evs if e["event"] == "topology"][-1] == neighbours[int(a)]
-        assert not [e for e in evs if e["event"] in ("left", "marked out")], (a, evs)   # an edge removed is no departure
+        assert not [e for e in evs if e["event"] in ("left", "marked out")], (a, evs)  # an edge removed is no departure
     assert m["published"]["/blf/sim/topology"] == 2
 
 
-SLOW_HELIX = ["trajectory.path.x.sines=[[4.0, 0.0125, 0.0]]",
-              "trajectory.path.y.sines=[[4.0, 0.0125, 1.5707963267948966]]",
-              "trajectory.path.z.rate=-0.01", "initial.X2=[-0.005, -0.005, -0.005, -0.005]",
-              "initial.X4=[0.19, 0, 0.19, 0, 0.19, 0, 0.19, 0]"]
+SLOW_HELIX = [
+    "trajectory.path.x.sines=[[4.0, 0.0125, 0.0]]",
+    "trajectory.path.y.sines=[[4.0, 0.0125, 1.5707963267948966]]",
+    "trajectory.path.z.rate=-0.01",
+    "initial.X2=[-0.005, -0.005, -0.005, -0.005]",
+    "initial.X4=[0.19, 0, 0.19, 0, 0.19, 0, 0.19, 0]",
+]
 """helix4 forty times slower (0.05 m/s): the killed quad hovers under the fallback for as long as
 its new process takes to start (measured 2.3 s, 5.4 s on a loaded host) and drifts from its slot
 with the formation's speed. Offline (docs/PERFORMANCE.md), this speed lets a restart at 6 s join
@@ -173,6 +216,7 @@ def test_a_killed_agent_restarted_rejoins_and_the_run_completes(tmp_path):
     for a in ("1", "2", "3", "4"):
         assert [e["members"] for e in mb["agents"][a] if e["event"] == "view"][-1] == [1, 2, 3, 4]
     import numpy as np
+
     d = np.genfromtxt(tmp_path / "restart" / "timeseries.csv", delimiter=",", names=True)
     for a in (1, 2, 3, 4):
         e = np.sqrt(sum((d[f"{v}_{a}"][-1] - d[f"{v}d_{a}"][-1]) ** 2 for v in "xyz"))

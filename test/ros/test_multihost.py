@@ -9,6 +9,7 @@ the bridge only). tcpdump on the bridge shows the RTPS traffic crossed the links
 The run must equal the single-host offline run bit for bit. Everything is
 removed afterwards (deleting a namespace deletes its veth end and processes' links).
 """
+
 import json
 import os
 import shutil
@@ -25,10 +26,12 @@ from proc import communicate, spawn, stop, wait_for_line
 from helpers import ROOT, read_table
 
 CFG = ROOT / "config"
-pytestmark = [pytest.mark.ros,
-              pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root"),
-              pytest.mark.skipif(shutil.which("ip") is None, reason="iproute2 not installed"),
-              pytest.mark.skipif(shutil.which("tcpdump") is None, reason="tcpdump not installed")]
+pytestmark = [
+    pytest.mark.ros,
+    pytest.mark.skipif(os.geteuid() != 0, reason="network namespaces need root"),
+    pytest.mark.skipif(shutil.which("ip") is None, reason="iproute2 not installed"),
+    pytest.mark.skipif(shutil.which("tcpdump") is None, reason="tcpdump not installed"),
+]
 
 SUBNET = "10.201.7"
 
@@ -70,8 +73,9 @@ class Network:
             subprocess.run(["ip", "netns", "del", ns], capture_output=True, timeout=30)
 
     def run(self, host, cmd, env, log):
-        return spawn(["ip", "netns", "exec", self.hosts[host], *cmd], env=env, stdout=open(log, "w"),
-                     stderr=subprocess.STDOUT)
+        return spawn(
+            ["ip", "netns", "exec", self.hosts[host], *cmd], env=env, stdout=open(log, "w"), stderr=subprocess.STDOUT
+        )
 
 
 def swarm_params(tmp_path, horizon, step_timeout):
@@ -79,6 +83,7 @@ def swarm_params(tmp_path, horizon, step_timeout):
     the simulator draws one); returns (Scenario, path)."""
     from blf_core.scenario.config import load_scenario
     from blf_sim.plan import shared_parameters
+
     sets = [f"horizon={horizon}"]
     scn = load_scenario(CFG / "s1_distributed.yaml", sets)
     pfile = tmp_path / "params.yaml"
@@ -91,14 +96,42 @@ def run_swarm(net, scn, pfile, tmp_path, env, timeout):
     most *timeout* s for the simulator, stops every process; returns its exit code."""
     procs = []
     try:
-        sim = net.run("sim", [sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
-                              "-p", f"out_dir:={tmp_path / 'run'}", "-p", f"startup_timeout:={float(timeout) / 2}"],
-                      env, tmp_path / "sim.log")
+        sim = net.run(
+            "sim",
+            [
+                sys.executable,
+                "-m",
+                "blf_sim.sim_node",
+                "--ros-args",
+                "--params-file",
+                str(pfile),
+                "-p",
+                f"out_dir:={tmp_path / 'run'}",
+                "-p",
+                f"startup_timeout:={float(timeout) / 2}",
+            ],
+            env,
+            tmp_path / "sim.log",
+        )
         procs.append(sim)
         for a in scn.graph.agent_ids:
-            procs.append(net.run(f"a{a}", [sys.executable, "-m", "blf_agent.agent_node", "--ros-args",
-                                           "--params-file", str(pfile), "-p", f"agent_id:={a}"], env,
-                                 tmp_path / f"agent{a}.log"))
+            procs.append(
+                net.run(
+                    f"a{a}",
+                    [
+                        sys.executable,
+                        "-m",
+                        "blf_agent.agent_node",
+                        "--ros-args",
+                        "--params-file",
+                        str(pfile),
+                        "-p",
+                        f"agent_id:={a}",
+                    ],
+                    env,
+                    tmp_path / f"agent{a}.log",
+                )
+            )
         code = communicate(sim, timeout)[0]
         for p in procs[1:]:
             communicate(p, 30)
@@ -111,6 +144,7 @@ def run_swarm(net, scn, pfile, tmp_path, env, timeout):
 def equals_offline(scn, tmp_path):
     """The run record in tmp_path/run equals the offline run of *scn* bit for bit."""
     from blf_core.engine import run
+
     run(scn, tmp_path / "offline", progress=False)
     a = read_table(tmp_path / "run")
     b = read_table(tmp_path / "offline")
@@ -125,9 +159,23 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
     tag = f"{os.getpid() % 10000}"
     with Network(tag, hosts) as net:
         pcap = tmp_path / "bridge.pcap"
-        cap = spawn(["ip", "netns", "exec", net.switch, "tcpdump", "-i", "br0", "-n", "-U", "-w", str(pcap),
-                     "udp and portrange 7400-32767"])
-        wait_for_line(cap, "listening on br0", 30)     # attached before any traffic starts
+        cap = spawn(
+            [
+                "ip",
+                "netns",
+                "exec",
+                net.switch,
+                "tcpdump",
+                "-i",
+                "br0",
+                "-n",
+                "-U",
+                "-w",
+                str(pcap),
+                "udp and portrange 7400-32767",
+            ]
+        )
+        wait_for_line(cap, "listening on br0", 30)  # attached before any traffic starts
         try:
             code = run_swarm(net, scn, pfile, tmp_path, env, 200)
         finally:
@@ -135,7 +183,9 @@ def test_swarm_across_network_namespaces_equals_the_single_host_run(tmp_path):
             stop(cap)
         assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
         r = subprocess.run(["tcpdump", "-n", "-r", str(pcap)], capture_output=True, text=True, timeout=60)
-        seen = {h: sum(1 for ln in r.stdout.splitlines() if f" {ip}." in ln.split(">")[0]) for h, ip in net.addr.items()}
+        seen = {
+            h: sum(1 for ln in r.stdout.splitlines() if f" {ip}." in ln.split(">")[0]) for h, ip in net.addr.items()
+        }
     print("RTPS packets per host on the bridge:", seen)
     # every host sent RTPS traffic over the links (not shared memory)
     assert set(seen) == set(hosts), seen
@@ -151,15 +201,53 @@ def add_loss(ns, percent):
     probability *percent* %, before the wire (the DDS stack sees real lost datagrams). The
     table lives in the namespace and goes with it."""
     sh("ip", "netns", "exec", ns, "nft", "add", "table", "inet", "blfloss")
-    sh("ip", "netns", "exec", ns, "nft", "add", "chain", "inet", "blfloss", "out",
-       "{ type filter hook output priority 0 ; }")
-    sh("ip", "netns", "exec", ns, "nft", "add", "rule", "inet", "blfloss", "out", "oifname", "eth0",
-       "meta", "l4proto", "udp", "numgen", "random", "mod", "1000", "<", str(int(percent * 10)), "counter", "drop")
+    sh(
+        "ip",
+        "netns",
+        "exec",
+        ns,
+        "nft",
+        "add",
+        "chain",
+        "inet",
+        "blfloss",
+        "out",
+        "{ type filter hook output priority 0 ; }",
+    )
+    sh(
+        "ip",
+        "netns",
+        "exec",
+        ns,
+        "nft",
+        "add",
+        "rule",
+        "inet",
+        "blfloss",
+        "out",
+        "oifname",
+        "eth0",
+        "meta",
+        "l4proto",
+        "udp",
+        "numgen",
+        "random",
+        "mod",
+        "1000",
+        "<",
+        str(int(percent * 10)),
+        "counter",
+        "drop",
+    )
 
 
 def dropped(ns):
-    out = subprocess.run(["ip", "netns", "exec", ns, "nft", "list", "chain", "inet", "blfloss", "out"],
-                         capture_output=True, text=True, timeout=30).stdout
+    out = subprocess.run(
+        ["ip", "netns", "exec", ns, "nft", "list", "chain", "inet", "blfloss", "out"],
+        capture_output=True,
+        text=True,
+        timeout=30,
+    ).stdout
     return sum(int(n) for n in __import__("re").findall(r"counter packets (\d+)", out))
 
 
@@ -182,7 +270,7 @@ def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_pat
         lost = {h: dropped(ns) for h, ns in net.hosts.items()}
     print(f"datagrams dropped on the links: {lost}; run {wall:.1f} s")
     assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
-    assert sum(lost.values()) > 0, lost                # the rule did drop datagrams of the run
+    assert sum(lost.values()) > 0, lost  # the rule did drop datagrams of the run
     assert equals_offline(scn, tmp_path)
     left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert f"blf{tag}" not in left
@@ -202,8 +290,16 @@ def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
     from blf_sim.plan import shared_parameters
-    sets = ["horizon=10", "timing.mode=realtime", "timing.qos=best_effort", "gains.kb5=0.45", "gains.k1=1.0e-2",
-            "gains.k3=1.0e-2", "gains.k2=5.0"]
+
+    sets = [
+        "horizon=10",
+        "timing.mode=realtime",
+        "timing.qos=best_effort",
+        "gains.kb5=0.45",
+        "gains.k1=1.0e-2",
+        "gains.k3=1.0e-2",
+        "gains.k2=5.0",
+    ]
     scn = load_scenario(CFG / "s1_distributed.yaml", sets)
     pfile = tmp_path / "params.yaml"
     # a run id for every node, as blf-launch gives: with best-effort state links an agent may lose the
@@ -221,9 +317,17 @@ def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp
     assert all(v > 0 for v in lost.values()), lost
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["completed"] and m["timing"]["qos"] == "best_effort"
-    offline = [run(load_scenario(CFG / "s1_distributed.yaml", [s.replace("realtime", "async") for s in sets]
-                                 + ["timing.loss=bernoulli:0.05", f"timing.seed={k}"]), tmp_path / f"offline{k}",
-                   progress=False) for k in range(3)]
+    offline = [
+        run(
+            load_scenario(
+                CFG / "s1_distributed.yaml",
+                [s.replace("realtime", "async") for s in sets] + ["timing.loss=bernoulli:0.05", f"timing.seed={k}"],
+            ),
+            tmp_path / f"offline{k}",
+            progress=False,
+        )
+        for k in range(3)
+    ]
     for k, v in m["min_barrier_margin"].items():
         assert v > 0 and all(o["min_barrier_margin"][k] > 0 for o in offline), k
     mean = float(np.mean([o["steady_state_error_m"]["mean"] for o in offline]))

@@ -5,6 +5,7 @@ can) must still be stopped, by SIGKILL, together with their own children; the
 launcher says what it escalated. A node whose shutdown hangs ends by its exit guard
 (blf_ros.runtime; imports rclpy, starts no node). No ROS graph needed.
 """
+
 import os
 import signal
 import sys
@@ -38,18 +39,26 @@ def test_launcher_escalates_to_sigkill_for_a_child_that_ignores_sigint_and_sigte
     stubborn = Child("stubborn", [sys.executable, "-c", STUBBORN], tmp_path / "stubborn.log", None)
     polite = Child("polite", [sys.executable, "-c", POLITE], tmp_path / "polite.log", None)
     try:
-        assert wait_until(lambda: "kid ready" in (tmp_path / "stubborn.log").read_text()
-                          and "ready" in (tmp_path / "stubborn.log").read_text().replace("kid ready", ""), 20)
+        assert wait_until(
+            lambda: (
+                "kid ready" in (tmp_path / "stubborn.log").read_text()
+                and "ready" in (tmp_path / "stubborn.log").read_text().replace("kid ready", "")
+            ),
+            20,
+        )
         assert wait_until(lambda: "ready" in (tmp_path / "polite.log").read_text(), 20)
         left = stop_all([stubborn, polite], GRACE, said.append)
     finally:
         for c in (stubborn, polite):
             c.signal(signal.SIGKILL)
     assert left == []
-    assert polite.proc.returncode == -signal.SIGINT          # the first step was enough for it
+    assert polite.proc.returncode == -signal.SIGINT  # the first step was enough for it
     assert stubborn.proc.returncode == -signal.SIGKILL
-    assert not group_alive(stubborn.pid)                     # the grandchild went with it
-    assert said == [f"stubborn still running after {GRACE} s: SIGTERM", f"stubborn still running after {GRACE} s: SIGKILL"]
+    assert not group_alive(stubborn.pid)  # the grandchild went with it
+    assert said == [
+        f"stubborn still running after {GRACE} s: SIGTERM",
+        f"stubborn still running after {GRACE} s: SIGKILL",
+    ]
     assert stubborn.log.closed and polite.log.closed
 
 
@@ -95,9 +104,12 @@ def test_a_group_member_that_outlives_its_leader_is_still_stopped(tmp_path):
         assert wait_until(lambda: "kid ready" in (tmp_path / "leader.log").read_text(), 20)
         left = stop_all([c], GRACE, said.append)
         assert left == []
-        assert c.proc.returncode == -signal.SIGINT                 # the leader went at the first step
-        assert wait_until(lambda: group_gone(c.pid), 5)            # and its orphan by SIGKILL
-        assert said == [f"leader still running after {GRACE} s: SIGTERM", f"leader still running after {GRACE} s: SIGKILL"]
+        assert c.proc.returncode == -signal.SIGINT  # the leader went at the first step
+        assert wait_until(lambda: group_gone(c.pid), 5)  # and its orphan by SIGKILL
+        assert said == [
+            f"leader still running after {GRACE} s: SIGTERM",
+            f"leader still running after {GRACE} s: SIGKILL",
+        ]
     finally:
         c.signal(signal.SIGKILL)
 
@@ -120,8 +132,11 @@ def test_a_node_whose_shutdown_hangs_exits_with_its_code_after_the_exit_guard():
     """blf_ros.runtime.exit_guard: a process that armed it and then hangs (deaf to SIGTERM, as an
     rclpy shutdown can) still ends, with the code it was given and a line on stderr."""
     from proc import communicate
-    hang = ("import signal, time\nfrom blf_ros.runtime import exit_guard\n"
-            "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nexit_guard(3, 0.5, 'blf_test')\ntime.sleep(600)\n")
+
+    hang = (
+        "import signal, time\nfrom blf_ros.runtime import exit_guard\n"
+        "signal.signal(signal.SIGTERM, signal.SIG_IGN)\nexit_guard(3, 0.5, 'blf_test')\ntime.sleep(600)\n"
+    )
     code, out, err = communicate(spawn([sys.executable, "-c", hang]), 60)
     assert code == 3
     assert "blf_test: shutdown did not end within 0.5 s; exiting with code 3" in err
@@ -130,6 +145,7 @@ def test_a_node_whose_shutdown_hangs_exits_with_its_code_after_the_exit_guard():
 def test_a_node_that_ends_in_time_keeps_its_own_exit_code():
     """The guard does not change an exit that comes before it fires."""
     from proc import communicate
+
     quick = "import sys\nfrom blf_ros.runtime import exit_guard\nexit_guard(3, 30, 'blf_test')\nsys.exit(0)\n"
     code, out, err = communicate(spawn([sys.executable, "-c", quick]), 60)
     assert code == 0 and "shutdown did not end" not in err

@@ -4,6 +4,7 @@ asynchronous engine, given the delays measured in a real-time run, agrees with i
 
 The assertions hold on a loaded 2-core machine: they compare tracking and barrier verdicts,
 not speeds (speeds are blf-bench's)."""
+
 import json
 import math
 import os
@@ -26,8 +27,22 @@ pytestmark = pytest.mark.ros
 
 
 def _launch(out, sets, timeout):
-    args = [sys.executable, "-m", "blf_sim.launch", str(S1), "--out", str(out), "--domain-id",
-            os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--no-report", "--no-mcap", "--timing", "realtime"]
+    args = [
+        sys.executable,
+        "-m",
+        "blf_sim.launch",
+        str(S1),
+        "--out",
+        str(out),
+        "--domain-id",
+        os.environ["ROS_DOMAIN_ID"],
+        "--grace",
+        "2",
+        "--no-report",
+        "--no-mcap",
+        "--timing",
+        "realtime",
+    ]
     for s in sets:
         args += ["--set", s]
     rc, stdout, stderr = communicate(spawn(args, cwd=ROOT), timeout)
@@ -64,18 +79,21 @@ def test_real_time_without_faults_tracks_like_the_lockstep(realtime_30s, tmp_pat
     m, out, stdout = realtime_30s
     lock = _offline(tmp_path, TUNED + ["horizon=30"], "lockstep")
     assert m["completed"] and lock["completed"]
-    assert abs(position_rmse(m) - position_rmse(lock)) <= 0.05 * position_rmse(lock), (position_rmse(m), position_rmse(lock))
+    assert abs(position_rmse(m) - position_rmse(lock)) <= 0.05 * position_rmse(lock), (
+        position_rmse(m),
+        position_rmse(lock),
+    )
     t = m["timing"]
     assert t["mode"] == "realtime" and t["rtf_asked"] == 1.0
     assert "timing: realtime" in stdout and "lockstep:" not in stdout
     for a, s in t["agents"].items():
-        assert s["ticks"] > 0.5 * 30 * 100, (a, s["ticks"])       # at least half the asked rate, in sim time
-        assert s["fallback_s"] < 0.5, (a, s["fallback_s"])          # only until the first neighbour rows
+        assert s["ticks"] > 0.5 * 30 * 100, (a, s["ticks"])  # at least half the asked rate, in sim time
+        assert s["fallback_s"] < 0.5, (a, s["fallback_s"])  # only until the first neighbour rows
         assert s["latency_ms"]["p50"] >= s["delivery_ms"]["p50"] >= 0.0
     ticks = read_table(out, "ticks.csv")
     assert ticks.shape[1] == len(TICK_COLS)
     assert set(ticks[:, 0].astype(int)) == {1, 2, 3}
-    assert np.all(ticks[:, 4] >= 0.0)                               # no state is used before its time
+    assert np.all(ticks[:, 4] >= 0.0)  # no state is used before its time
 
 
 def _measured(out):
@@ -130,10 +148,11 @@ def _relayed_realtime(tmp, sets):
     and RELAY_LOSS lost (Bernoulli, seed 3): the simulator's exit code, the end of its log, its
     metrics (also of a run that stopped)."""
     from test_reliability import params_file, relayed_swarm
+
     pfile, scn = params_file(tmp, "s1_distributed.yaml", 10.0, sets)
-    code, sim_log = relayed_swarm(tmp, pfile, scn, RELAY_DELAY, "-p", f"loss_model:=bernoulli:{RELAY_LOSS}",
-                                  "-p", "seed:=3",
-                                  timeout=200)
+    code, sim_log = relayed_swarm(
+        tmp, pfile, scn, RELAY_DELAY, "-p", f"loss_model:=bernoulli:{RELAY_LOSS}", "-p", "seed:=3", timeout=200
+    )
     return code, sim_log.read_text()[-2000:], json.loads((tmp / "run" / "metrics.json").read_text())
 
 
@@ -164,12 +183,20 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
     else:
         pytest.fail(f"two runs with stale neighbour rows (a held-up relay or agent): {stale}")
     transport = _measured(tmp / "run")
-    link = float(transport[1].split(":")[1].split(",")[0])          # the measured mean, s
-    sets = TUNED + ["horizon=20", "timing.mode=async", f"timing.loss=bernoulli:{RELAY_LOSS}",
-                    f"timing.delay=fixed:{RELAY_DELAY + link:.6f}"] + [s for s in transport if "timing.delay=" not in s]
+    link = float(transport[1].split(":")[1].split(",")[0])  # the measured mean, s
+    sets = (
+        TUNED
+        + [
+            "horizon=20",
+            "timing.mode=async",
+            f"timing.loss=bernoulli:{RELAY_LOSS}",
+            f"timing.delay=fixed:{RELAY_DELAY + link:.6f}",
+        ]
+        + [s for s in transport if "timing.delay=" not in s]
+    )
     runs, mean = _offline_seeds(tmp_path, sets, "offline")
     assert m["completed"], m["stop_reason"]
     assert all(off["completed"] for off in runs), [off["stop_reason"] for off in runs]
     assert abs(mean - position_rmse(m)) <= 0.10 * mean, (mean, position_rmse(m))
     ages = [s["neighbour_age_ms"]["p50"] for s in m["timing"]["agents"].values()]
-    assert min(ages) >= 1e3 * RELAY_DELAY                           # the relay's delay is in every row used
+    assert min(ages) >= 1e3 * RELAY_DELAY  # the relay's delay is in every row used

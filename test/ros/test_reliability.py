@@ -1,4 +1,5 @@
 """Reliability: the simulator killed, two swarms side by side, bad launcher input."""
+
 import json
 import os
 import re
@@ -22,6 +23,7 @@ def params_file(tmp, scenario, timeout, sets=(), run_id=None):
     """The shared parameter file blf-launch would write (run id 0, the default: the simulator draws one)."""
     from blf_core.scenario.config import load_scenario
     from blf_sim.plan import shared_parameters
+
     scn = load_scenario(CFG / scenario, list(sets))
     p = tmp / "params.yaml"
     p.write_text(yaml.safe_dump(shared_parameters(scn, CFG / scenario, run_id or 0, timeout, sets)))
@@ -32,13 +34,40 @@ def params_file(tmp, scenario, timeout, sets=(), run_id=None):
 def test_simulator_killed_every_agent_exits_within_its_timeout(tmp_path):
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0)
     sim_log = tmp_path / "sim.log"
-    sim = spawn([sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
-                 "-p", f"out_dir:={tmp_path / 'run'}"], stdout=open(sim_log, "w"), stderr=subprocess_stdout())
-    agents = [spawn([sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile),
-                     "-p", f"agent_id:={a}"]) for a in scn.graph.agent_ids]
+    sim = spawn(
+        [
+            sys.executable,
+            "-m",
+            "blf_sim.sim_node",
+            "--ros-args",
+            "--params-file",
+            str(pfile),
+            "-p",
+            f"out_dir:={tmp_path / 'run'}",
+        ],
+        stdout=open(sim_log, "w"),
+        stderr=subprocess_stdout(),
+    )
+    agents = [
+        spawn(
+            [
+                sys.executable,
+                "-m",
+                "blf_agent.agent_node",
+                "--ros-args",
+                "--params-file",
+                str(pfile),
+                "-p",
+                f"agent_id:={a}",
+            ]
+        )
+        for a in scn.graph.agent_ids
+    ]
     try:
-        assert wait_until(lambda: "progress: step" in sim_log.read_text()
-                          and "step 0/" not in sim_log.read_text().splitlines()[-1], 60), sim_log.read_text()
+        assert wait_until(
+            lambda: "progress: step" in sim_log.read_text() and "step 0/" not in sim_log.read_text().splitlines()[-1],
+            60,
+        ), sim_log.read_text()
         os.killpg(sim.pid, signal.SIGKILL)
         t0 = time.monotonic()
         results = [communicate(a, 30) for a in agents]
@@ -55,6 +84,7 @@ def test_simulator_killed_every_agent_exits_within_its_timeout(tmp_path):
 
 def subprocess_stdout():
     import subprocess
+
     return subprocess.STDOUT
 
 
@@ -70,8 +100,11 @@ def test_two_swarms_on_different_domains_do_not_interfere(tmp_path, how):
     import domain_coordinator
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
-    runs = [("s1_distributed.yaml", None, ["horizon=1"]),
-            ("s1_distributed.yaml", "topology_complete3.yaml", ["horizon=1", "gains.k2=5.0"])]
+
+    runs = [
+        ("s1_distributed.yaml", None, ["horizon=1"]),
+        ("s1_distributed.yaml", "topology_complete3.yaml", ["horizon=1", "gains.k2=5.0"]),
+    ]
     with contextlib.ExitStack() as held:
         doms = [held.enter_context(domain_coordinator.domain_id()) for _ in runs] if how == "explicit" else [None] * 2
         procs = []
@@ -83,7 +116,7 @@ def test_two_swarms_on_different_domains_do_not_interfere(tmp_path, how):
             cmd += ["--out", str(out), "--no-report", "--no-mcap"] + (["--domain-id", str(dom)] if dom else [])
             procs.append((spawn(cmd, cwd=ROOT), out))
         results = [communicate(p, 240) for p, _ in procs]
-    for (code, o, e) in results:
+    for code, o, e in results:
         assert code == 0, o + e
     used = [re.search(r"ROS_DOMAIN_ID=(\d+)", o).group(1) for _, o, _ in results]
     assert used[0] != used[1], used
@@ -104,7 +137,10 @@ BAD_LAUNCH = [
     (["config/s1_printed_distributed.yaml"], "refusing to run"),
     (["config/s1_centralized.yaml"], "is a 'centralized' scenario, but the ROS swarm runs only the distributed"),
     (["config/s1_distributed.yaml", "--agents-per-process", "0"], "--agents-per-process: must be >= 1, got 0"),
-    (["config/s1_distributed.yaml", "--domain-id", "abc"], "--domain-id: expected a number 0..232 or 'auto', got 'abc'"),
+    (
+        ["config/s1_distributed.yaml", "--domain-id", "abc"],
+        "--domain-id: expected a number 0..232 or 'auto', got 'abc'",
+    ),
     (["config/s1_distributed.yaml", "--domain-id", "300"], "--domain-id: must be in 0..232, got 300"),
     (["config/s1_distributed.yaml", "--step-timeout", "-1"], "--step-timeout: must be 0.01..3600 s, got -1.0"),
     (["config/s1_distributed.yaml", "--grace", "nan"], "--grace: must be 0.01..600 s, got nan"),
@@ -112,9 +148,22 @@ BAD_LAUNCH = [
 
 
 @pytest.mark.timeout(120)
-@pytest.mark.parametrize("args,expect", BAD_LAUNCH, ids=["no_scenario", "no_topology", "typo", "infeasible", "centralized",
-                                                         "no_agents_per_process", "domain_not_a_number",
-                                                         "domain_out_of_range", "negative_timeout", "nan_grace"])
+@pytest.mark.parametrize(
+    "args,expect",
+    BAD_LAUNCH,
+    ids=[
+        "no_scenario",
+        "no_topology",
+        "typo",
+        "infeasible",
+        "centralized",
+        "no_agents_per_process",
+        "domain_not_a_number",
+        "domain_out_of_range",
+        "negative_timeout",
+        "nan_grace",
+    ],
+)
 def test_launcher_rejects_bad_input_before_starting_anything(tmp_path, args, expect):
     out = tmp_path / "run"
     p = spawn([sys.executable, "-m", "blf_sim.launch", *args, "--out", str(out)], cwd=ROOT)
@@ -129,8 +178,18 @@ def test_launcher_rejects_bad_input_before_starting_anything(tmp_path, args, exp
 def test_launcher_rejects_a_disconnected_topology_file(tmp_path):
     bad = tmp_path / "topo.yaml"
     bad.write_text("/**:\n  ros__parameters:\n    topology:\n      agent_ids: [1, 2, 3]\n      edges: [1, 2]\n")
-    p = spawn([sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), str(bad),
-               "--out", str(tmp_path / "run")], cwd=ROOT)
+    p = spawn(
+        [
+            sys.executable,
+            "-m",
+            "blf_sim.launch",
+            str(CFG / "s1_distributed.yaml"),
+            str(bad),
+            "--out",
+            str(tmp_path / "run"),
+        ],
+        cwd=ROOT,
+    )
     code, o, e = communicate(p, 60)
     assert code == 2 and "not connected" in e and e.count("\n") == 1
     assert not (tmp_path / "run").exists()
@@ -139,8 +198,9 @@ def test_launcher_rejects_a_disconnected_topology_file(tmp_path):
 @pytest.mark.timeout(60)
 def test_node_with_bad_parameters_exits_2_with_one_line(tmp_path):
     pfile, _ = params_file(tmp_path, "s1_distributed.yaml", 3.0)
-    p = spawn([sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile),
-               "-p", "agent_id:=7"])
+    p = spawn(
+        [sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile), "-p", "agent_id:=7"]
+    )
     code, o, e = communicate(p, 30)
     assert code == 2 and "agent_id: 7 is not in topology.agent_ids [1, 2, 3]" in e and "Traceback" not in e
 
@@ -148,12 +208,39 @@ def test_node_with_bad_parameters_exits_2_with_one_line(tmp_path):
 def manual_swarm(tmp, pfile, scn, agent_extra=(), sim_extra=()):
     """Simulator and agents started one by one (as with ros2 run), logs in tmp."""  # noqa: D401
     sim_log = tmp / "sim.log"
-    sim = spawn([sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile),
-                 "-p", f"out_dir:={tmp / 'run'}", *sim_extra], stdout=open(sim_log, "w"),
-                stderr=subprocess_stdout())
-    agents = {a: spawn([sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile),
-                        "-p", f"agent_id:={a}", *agent_extra], stdout=open(tmp / f"agent{a}.log", "w"),
-                       stderr=subprocess_stdout()) for a in scn.graph.agent_ids}
+    sim = spawn(
+        [
+            sys.executable,
+            "-m",
+            "blf_sim.sim_node",
+            "--ros-args",
+            "--params-file",
+            str(pfile),
+            "-p",
+            f"out_dir:={tmp / 'run'}",
+            *sim_extra,
+        ],
+        stdout=open(sim_log, "w"),
+        stderr=subprocess_stdout(),
+    )
+    agents = {
+        a: spawn(
+            [
+                sys.executable,
+                "-m",
+                "blf_agent.agent_node",
+                "--ros-args",
+                "--params-file",
+                str(pfile),
+                "-p",
+                f"agent_id:={a}",
+                *agent_extra,
+            ],
+            stdout=open(tmp / f"agent{a}.log", "w"),
+            stderr=subprocess_stdout(),
+        )
+        for a in scn.graph.agent_ids
+    }
     return sim, sim_log, agents
 
 
@@ -187,13 +274,23 @@ def test_an_agent_without_run_id_does_not_join_a_running_swarm(tmp_path):
     try:
         assert wait_until(lambda: started(sim_log), 60), sim_log.read_text()
         run_id = re.search(r"simulator: run id (\d+)", sim_log.read_text()).group(1)
-        new = spawn([sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile),
-                     "-p", "agent_id:=2"])
+        new = spawn(
+            [
+                sys.executable,
+                "-m",
+                "blf_agent.agent_node",
+                "--ros-args",
+                "--params-file",
+                str(pfile),
+                "-p",
+                "agent_id:=2",
+            ]
+        )
         code_new, out_new, err_new = communicate(new, 60)
         assert code_new == 1, out_new + err_new
         assert f"agent 2: found a running swarm (run id {run_id}, step " in out_new + err_new
         assert "an agent does not join a running swarm" in out_new + err_new
-        assert sim.poll() is None and "stopped" not in sim_log.read_text()     # the running swarm goes on
+        assert sim.poll() is None and "stopped" not in sim_log.read_text()  # the running swarm goes on
     finally:
         for p in list(agents.values()) + [sim] + ([new] if new else []):
             stop(p)
@@ -206,15 +303,20 @@ def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
     clock in test_record_safety), metrics.json says it did not complete, and blf-report
     completes the metrics from the rows."""
     from blf_core.record.store import FLUSH_INTERVAL, Record
+
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0, ["horizon=300"])
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
     run = tmp_path / "run"
     try:
-        assert wait_until(lambda: "progress: step" in sim_log.read_text() and
-                          int(re.findall(r"progress: step (\d+)/", sim_log.read_text())[-1]) >= 1500, 120), \
-            sim_log.read_text()[-2000:]
+        assert wait_until(
+            lambda: (
+                "progress: step" in sim_log.read_text()
+                and int(re.findall(r"progress: step (\d+)/", sim_log.read_text())[-1]) >= 1500
+            ),
+            120,
+        ), sim_log.read_text()[-2000:]
         first = rows_on_disk(run)
-        time.sleep(2.5 * FLUSH_INTERVAL)          # (more than one flush interval on a loaded host)
+        time.sleep(2.5 * FLUSH_INTERVAL)  # (more than one flush interval on a loaded host)
         last = rows_on_disk(run)
         os.killpg(sim.pid, signal.SIGKILL)
         sim.wait(timeout=10)
@@ -223,9 +325,9 @@ def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
             stop(p)
     r = Record(run)
     assert r.metrics["completed"] is False and r.metrics["in_progress"] is True
-    assert last > first > 0, (first, last)                # flushed while the run went on
-    assert len(r.data) >= last, (len(r.data), last)       # every row on disk at the kill is read back
-    np.testing.assert_array_equal(r.col("step"), np.arange(len(r.data)))           # whole rows, in order
+    assert last > first > 0, (first, last)  # flushed while the run went on
+    assert len(r.data) >= last, (len(r.data), last)  # every row on disk at the kill is read back
+    np.testing.assert_array_equal(r.col("step"), np.arange(len(r.data)))  # whole rows, in order
     code, out, err = communicate(spawn([sys.executable, "-m", "blf_core.tools.report", str(run)]), 120)
     assert code == 0, out + err
     assert "metrics.json rebuilt from its rows (completed: false)" in out
@@ -247,8 +349,18 @@ def test_restarted_agent_fails_the_run_clearly(tmp_path):
         assert wait_until(lambda: started(sim_log), 60), sim_log.read_text()
         os.killpg(agents[2].pid, signal.SIGKILL)
         agents[2].wait(timeout=10)
-        new = spawn([sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile),
-                     "-p", "agent_id:=2"])
+        new = spawn(
+            [
+                sys.executable,
+                "-m",
+                "blf_agent.agent_node",
+                "--ros-args",
+                "--params-file",
+                str(pfile),
+                "-p",
+                "agent_id:=2",
+            ]
+        )
         code_new, out_new, err_new = communicate(new, 60)
         code_sim = communicate(sim, 60)[0]
         # the neighbours end on the simulator's "stopped" status, well before their own 15 s timeout
@@ -282,17 +394,36 @@ def test_qos_events_report_a_vanished_neighbour_before_the_timeout(tmp_path):
             stop(p)
     for a in (1, 3):
         log = (tmp_path / f"agent{a}.log").read_text()
-        events = [ln for ln in log.splitlines() if "QoS liveliness lost: neighbour 2" in ln
-                  or "QoS deadline missed: no consensus from neighbour 2" in ln]
+        events = [
+            ln
+            for ln in log.splitlines()
+            if "QoS liveliness lost: neighbour 2" in ln or "QoS deadline missed: no consensus from neighbour 2" in ln
+        ]
         assert events, log[-1500:]
         assert codes[a] == 1 and "timed out after 4.0 s" in log
-        assert log.index(events[0]) < log.index("timed out after 4.0 s")     # reported before the timeout
+        assert log.index(events[0]) < log.index("timed out after 4.0 s")  # reported before the timeout
 
 
 def relay(pfile, agents, delay, drop_every, *extra):
-    return spawn([sys.executable, "-m", "blf_sim.relay_node", "--ros-args", "-p", f"agents:={agents}",
-                  "-p", "prefix:=/blf_relay", "-p", f"delay_s:={delay}", "-p", f"drop_every:={drop_every}",
-                  "-p", "watchdog:=1.0", *extra])
+    return spawn(
+        [
+            sys.executable,
+            "-m",
+            "blf_sim.relay_node",
+            "--ros-args",
+            "-p",
+            f"agents:={agents}",
+            "-p",
+            "prefix:=/blf_relay",
+            "-p",
+            f"delay_s:={delay}",
+            "-p",
+            f"drop_every:={drop_every}",
+            "-p",
+            "watchdog:=1.0",
+            *extra,
+        ]
+    )
 
 
 def relayed_swarm(tmp, pfile, scn, delay, *relay_args, timeout=120):
@@ -300,8 +431,9 @@ def relayed_swarm(tmp, pfile, scn, delay, *relay_args, timeout=120):
     *relay_args*) until the simulator exits; (its exit code, its log path). Every process is
     stopped."""
     r = relay(pfile, [1, 2, 3], delay, 0, *relay_args)
-    sim, sim_log, agents = manual_swarm(tmp, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
-                                        ["-p", "startup_timeout:=60.0"])
+    sim, sim_log, agents = manual_swarm(
+        tmp, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"], ["-p", "startup_timeout:=60.0"]
+    )
     try:
         code = communicate(sim, timeout)[0]
     finally:
@@ -316,6 +448,7 @@ def relayed_run(tmp_path, delay, *relay_args):
     the offline run's bit for bit)."""
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 5.0, ["horizon=1"])
     code, sim_log = relayed_swarm(tmp_path, pfile, scn, delay, *relay_args)
     if code != 0:
@@ -348,7 +481,7 @@ def test_relay_refuses_a_bad_link_model(tmp_path):
 def test_delayed_neighbour_messages_slow_the_run_but_not_its_result(tmp_path):
     code, log, m, same = relayed_run(tmp_path, 0.02)
     assert code == 0, log
-    assert m["completed"] and m["steps_per_s"] < 1 / 0.02 * 1.1        # every step waited for the delay
+    assert m["completed"] and m["steps_per_s"] < 1 / 0.02 * 1.1  # every step waited for the delay
     assert same
 
 
@@ -368,21 +501,22 @@ def test_a_frozen_agent_is_named_with_the_step_it_stopped_at(tmp_path):
             stop(p)
     assert code == 1
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
-    k = m["rows"]                                   # the step the swarm could not complete
+    k = m["rows"]  # the step the swarm could not complete
     # agent 1 froze before its consensus message of step k (its neighbour names it), or after
     # it and before its control (then only the simulator misses something: agent 1's control)
-    assert m["stop_reason"] in (f"agent 2: timed out after 3.0 s waiting for consensus of step {k} "
-                                f"from neighbour(s) [1]",
-                                f"simulator: timed out after 4.5 s at step {k} waiting for the control of "
-                                f"agent(s) [1]"), m["stop_reason"]
+    assert m["stop_reason"] in (
+        f"agent 2: timed out after 3.0 s waiting for consensus of step {k} from neighbour(s) [1]",
+        f"simulator: timed out after 4.5 s at step {k} waiting for the control of agent(s) [1]",
+    ), m["stop_reason"]
 
 
 @pytest.mark.timeout(180)
 def test_dropped_neighbour_message_stops_the_run_within_the_timeout(tmp_path):
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0)
-    r = relay(pfile, [1, 2, 3], 0.0, 40)          # every agent's step-39 message is lost
-    sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"],
-                                        ["-p", "startup_timeout:=60.0"])
+    r = relay(pfile, [1, 2, 3], 0.0, 40)  # every agent's step-39 message is lost
+    sim, sim_log, agents = manual_swarm(
+        tmp_path, pfile, scn, ["-p", "consensus_prefix:=/blf_relay"], ["-p", "startup_timeout:=60.0"]
+    )
     try:
         code = communicate(sim, 120)[0]
         codes = {a: communicate(p, 30)[0] for a, p in agents.items()}
@@ -395,7 +529,10 @@ def test_dropped_neighbour_message_stops_the_run_within_the_timeout(tmp_path):
     # an agent's timeout (shorter than the simulator's) names the step and the silent neighbours;
     # DDS's deadline event (at half the timeout) names them in the agent's log before that
     a2 = (tmp_path / "agent2.log").read_text()
-    assert re.fullmatch(r"agent \d: timed out after 3.0 s waiting for consensus of step 39 from neighbour\(s\) "
-                        r"\[[\d, ]+\]", m["stop_reason"]), m["stop_reason"]
+    assert re.fullmatch(
+        r"agent \d: timed out after 3.0 s waiting for consensus of step 39 from neighbour\(s\) "
+        r"\[[\d, ]+\]",
+        m["stop_reason"],
+    ), m["stop_reason"]
     assert "QoS deadline missed: no consensus from neighbour" in a2 and "(step 39," in a2
     assert m["rows"] == 39 and all(c == 1 for c in codes.values())

@@ -4,6 +4,7 @@ Every test starts real processes (the launcher, one simulator node, one agent
 node per quadcopter) under the session's reserved ROS_DOMAIN_ID and LOCALHOST
 discovery, and stops all of them.
 """
+
 import json
 import os
 import pathlib
@@ -26,22 +27,36 @@ def launch(out, scenario="s1_distributed.yaml", *extra, topology=None):
     cmd = [sys.executable, "-m", "blf_sim.launch", str(CFG / scenario)]
     if topology:
         cmd.append(str(CFG / topology))
-    cmd += ["--out", str(out), "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2", "--step-timeout", "5",
-            *extra]
+    cmd += [
+        "--out",
+        str(out),
+        "--domain-id",
+        os.environ["ROS_DOMAIN_ID"],
+        "--grace",
+        "2",
+        "--step-timeout",
+        "5",
+        *extra,
+    ]
     return spawn(cmd, cwd=ROOT)
 
 
 def swarm_processes(run_dir):
     """PIDs of live processes started for *run_dir* (their command line names its params.yaml)."""
     from blf_sim.processes import run_processes
+
     return list(run_processes(run_dir))
 
 
 def wait_for_steps(out, timeout=90):
     """Wait until the simulator of the run in *out* reports progress past step 0."""
     log = out / "logs" / "blf_sim.log"
-    assert wait_until(lambda: log.exists() and "progress: step" in log.read_text()
-                      and "step 0/" not in log.read_text().splitlines()[-1], timeout), "the run never started"
+    assert wait_until(
+        lambda: (
+            log.exists() and "progress: step" in log.read_text() and "step 0/" not in log.read_text().splitlines()[-1]
+        ),
+        timeout,
+    ), "the run never started"
 
 
 def read_csv(path):
@@ -63,8 +78,13 @@ def test_launcher_runs_three_agents_to_a_complete_record(short_run):
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] is True and m["engine"] == "ros" and m["steps"] == 100 and m["rows"] == 101
     assert "completed: s1_distributed" in stdout and f"record: {out}" in stdout
-    assert sorted(p.name for p in (out / "logs").iterdir()) == ["blf_agent_1.log", "blf_agent_2.log",
-                                                                "blf_agent_3.log", "blf_bag.log", "blf_sim.log"]
+    assert sorted(p.name for p in (out / "logs").iterdir()) == [
+        "blf_agent_1.log",
+        "blf_agent_2.log",
+        "blf_agent_3.log",
+        "blf_bag.log",
+        "blf_sim.log",
+    ]
     assert swarm_processes(out) == []
     assert (out / "report.md").exists() and len(list((out / "figures").glob("*.png"))) == 9
 
@@ -74,6 +94,7 @@ def test_ros_run_is_recorded_as_mcap_with_every_topic(short_run):
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from blf_swarm_msgs.msg import ConsensusState
+
     out, rc_, _, _ = short_run
     assert rc_ == 0
     with open(out / "run.mcap", "rb") as f:
@@ -105,6 +126,7 @@ def test_recorded_messages_equal_the_run_record(short_run):
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
+
     out, rc_, _, _ = short_run
     assert rc_ == 0
     data = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
@@ -112,7 +134,7 @@ def test_recorded_messages_equal_the_run_record(short_run):
     seen = {}
     with open(out / "run.mcap", "rb") as f:
         for _, channel, message in make_reader(f).iter_messages():
-            parts = channel.topic.split("/")            # /agent_<a>/<kind>
+            parts = channel.topic.split("/")  # /agent_<a>/<kind>
             if len(parts) != 3 or parts[2] not in types:
                 continue
             a, kind = int(parts[1].split("_")[1]), parts[2]
@@ -129,8 +151,13 @@ def test_recorded_messages_equal_the_run_record(short_run):
             elif kind == "control":
                 assert [m.thrust, *m.torque] == [col("u1"), col("tau_phi"), col("tau_theta"), col("tau_psi")]
                 assert list(m.desired_euler) == [col("phid"), col("thetad"), col("psid")]
-                assert [m.ab5, m.ab1, m.ae1, m.ab3, m.ae3] == [col("ab5"), col("ab1_est"), col("ae1_est"),
-                                                              col("ab3_est"), col("ae3_est")]
+                assert [m.ab5, m.ab1, m.ae1, m.ab3, m.ae3] == [
+                    col("ab5"),
+                    col("ab1_est"),
+                    col("ae1_est"),
+                    col("ab3_est"),
+                    col("ae3_est"),
+                ]
                 assert [m.alpha2, *m.alpha4] == [col("alpha2"), col("alpha4x"), col("alpha4y")]
                 assert m.saturated == bool(col("saturated"))
             else:
@@ -146,6 +173,7 @@ def test_recorded_messages_equal_the_run_record(short_run):
 def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     out, rc, _, _ = short_run
     assert rc == 0
     run(load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"]), tmp_path / "offline", progress=False)
@@ -164,6 +192,7 @@ def test_the_sum_preserving_form_runs_on_ros_as_offline(tmp_path):
     offline engine's bit for bit, and differs from the paper's form."""
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     sets = ["horizon=1", "consensus.row_inputs=sum_preserving"]
     p = launch(tmp_path / "ros", "s1_distributed_tuned.yaml", *[a for s in sets for a in ("--set", s)])
     rc, stdout, stderr = communicate(p, 150)
@@ -185,9 +214,24 @@ def test_rclpy_executor_gives_the_same_record_as_the_lean_one(short_run, tmp_pat
     out, rc, _, _ = short_run
     assert rc == 0
     env = dict(os.environ, BLF_EXECUTOR="single")
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(CFG / "s1_distributed.yaml"), "--set", "horizon=1",
-           "--out", str(tmp_path / "single"), "--domain-id", os.environ["ROS_DOMAIN_ID"], "--grace", "2",
-           "--step-timeout", "5", "--no-mcap", "--no-report"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "blf_sim.launch",
+        str(CFG / "s1_distributed.yaml"),
+        "--set",
+        "horizon=1",
+        "--out",
+        str(tmp_path / "single"),
+        "--domain-id",
+        os.environ["ROS_DOMAIN_ID"],
+        "--grace",
+        "2",
+        "--step-timeout",
+        "5",
+        "--no-mcap",
+        "--no-report",
+    ]
     rc2, stdout, stderr = communicate(spawn(cmd, cwd=ROOT, env=env), 120)
     assert rc2 == 0, stdout + stderr
     a, b = read_csv(out / "timeseries.csv"), read_csv(tmp_path / "single" / "timeseries.csv")
@@ -202,8 +246,12 @@ def test_agents_hosted_in_one_process_give_the_same_record(short_run, tmp_path):
     out, rc, _, _ = short_run
     assert rc == 0
     run = tmp_path / "grouped"
-    rc2, stdout, stderr = communicate(launch(run, "s1_distributed.yaml", "--set", "horizon=1", "--no-mcap",
-                                             "--no-report", "--agents-per-process", "2"), 120)
+    rc2, stdout, stderr = communicate(
+        launch(
+            run, "s1_distributed.yaml", "--set", "horizon=1", "--no-mcap", "--no-report", "--agents-per-process", "2"
+        ),
+        120,
+    )
     assert rc2 == 0, stdout + stderr
     assert "3 agent nodes in 2 process(es)" in stdout
     logs = sorted(p.name for p in (run / "logs").iterdir())
@@ -221,42 +269,67 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
     import rclpy
     from blf_swarm_msgs.msg import ConsensusState
     from blf_ros import interface as ri
+
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     rclpy.init()
     node = rclpy.create_node("blf_test_inspector")
     try:
         names = {f"blf_agent_{a}" for a in (1, 2, 3)} | {"blf_sim"}
-        assert wait_until(lambda: (rclpy.spin_once(node, timeout_sec=0.1), names <= set(node.get_node_names()))[1],
-                          60), node.get_node_names()
+        assert wait_until(
+            lambda: (rclpy.spin_once(node, timeout_sec=0.1), names <= set(node.get_node_names()))[1], 60
+        ), node.get_node_names()
         neighbours = {1: [2], 2: [1, 3], 3: [2]}
         for a, nb in neighbours.items():
+
             def graph():
                 rclpy.spin_once(node, timeout_sec=0.1)
                 subs = {t for t, _ in node.get_subscriber_names_and_types_by_node(f"blf_agent_{a}", f"/agent_{a}")}
                 pubs = {t for t, _ in node.get_publisher_names_and_types_by_node(f"blf_agent_{a}", f"/agent_{a}")}
                 return subs, pubs
+
             # each agent in its own namespace /agent_<a> (the default names of topology.names)
             expect_subs = {f"/agent_{a}/state", "/blf/sim/status"} | {f"/agent_{j}/consensus" for j in nb}
-            expect_pubs = {f"/agent_{a}/consensus", f"/agent_{a}/control", f"/agent_{a}/fault", "/rosout",
-                           "/parameter_events"}
+            expect_pubs = {
+                f"/agent_{a}/consensus",
+                f"/agent_{a}/control",
+                f"/agent_{a}/fault",
+                "/rosout",
+                "/parameter_events",
+            }
             assert wait_until(lambda: graph() == (expect_subs, expect_pubs), 20), (a, graph())
         sim_subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("blf_sim", "/")}
         assert {f"/agent_{a}/control" for a in (1, 2, 3)} <= sim_subs
         assert not any("consensus" in t for t in sim_subs)
         got = {1: [], 2: [], 3: []}
         for a in got:
-            node.create_subscription(ConsensusState, f"/agent_{a}/consensus",
-                                     lambda m, a=a: got[a].append((m.agent_id, m.step)), ri.lockstep_qos(10))
-        assert wait_until(lambda: (rclpy.spin_once(node, timeout_sec=0.05),
-                                   all(len(v) >= 20 for v in got.values()))[1], 60), {a: len(v) for a, v in got.items()}
+            node.create_subscription(
+                ConsensusState,
+                f"/agent_{a}/consensus",
+                lambda m, a=a: got[a].append((m.agent_id, m.step)),
+                ri.lockstep_qos(10),
+            )
+        assert wait_until(
+            lambda: (rclpy.spin_once(node, timeout_sec=0.05), all(len(v) >= 20 for v in got.values()))[1], 60
+        ), {a: len(v) for a, v in got.items()}
         for a, msgs in got.items():
             assert {i for i, _ in msgs} == {a}, (a, msgs[:5])
             steps = [k for _, k in msgs]
             assert steps == sorted(steps)
         # the ros2cli stand-in sees the same
-        echo = spawn([sys.executable, "-m", "blf_agent.topic_tool", "echo", "/agent_3/consensus", "--count", "1",
-                      "--timeout", "20"])
+        echo = spawn(
+            [
+                sys.executable,
+                "-m",
+                "blf_agent.topic_tool",
+                "echo",
+                "/agent_3/consensus",
+                "--count",
+                "1",
+                "--timeout",
+                "20",
+            ]
+        )
         code, text, err = communicate(echo, 40)
         assert code == 0 and "agent_id: 3" in text and "q_alpha2: [" in text, err
     finally:
@@ -275,10 +348,13 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
 
 
 @pytest.mark.timeout(240)
-@pytest.mark.parametrize("scenario,topology,extra,n", [
-    ("s1_distributed.yaml", "topology_complete3.yaml", ["--set", "gains.k2=5.0"], 3),
-    ("helix4_distributed.yaml", "topology_ring4.yaml", [], 4),
-])
+@pytest.mark.parametrize(
+    "scenario,topology,extra,n",
+    [
+        ("s1_distributed.yaml", "topology_complete3.yaml", ["--set", "gains.k2=5.0"], 3),
+        ("helix4_distributed.yaml", "topology_ring4.yaml", [], 4),
+    ],
+)
 def test_other_topologies_run_without_code_change(tmp_path, scenario, topology, extra, n):
     out = tmp_path / "run"
     p = launch(out, scenario, "--set", "horizon=0.5", *extra, topology=topology)
@@ -287,6 +363,7 @@ def test_other_topologies_run_without_code_change(tmp_path, scenario, topology, 
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] and m["agents"] == n
     import yaml
+
     resolved = yaml.safe_load((out / "config.yaml").read_text())
     expect = yaml.safe_load((CFG / topology).read_text())["/**"]["ros__parameters"]["topology"]
     assert resolved["topology"]["agent_ids"] == expect["agent_ids"]
@@ -299,8 +376,9 @@ def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     try:
         wait_for_steps(out)
-        victims = [pid for pid in swarm_processes(out)
-                   if b"agent_id:=2" in pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()]
+        victims = [
+            pid for pid in swarm_processes(out) if b"agent_id:=2" in pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()
+        ]
         assert len(victims) == 1
         os.kill(victims[0], signal.SIGKILL)
         t_kill = time.monotonic()
@@ -328,17 +406,22 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
     import re
     from blf_core.record.store import FLUSH_INTERVAL
     from test_reliability import rows_on_disk
+
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     try:
         log = out / "logs" / "blf_sim.log"
-        assert wait_until(lambda: log.exists() and len(re.findall(r"progress: step (\d+)/", log.read_text())) > 12,
-                          90), "the run never got going"           # > 1500 steps, several flushes
-        sim = [pid for pid in swarm_processes(out) if b"blf_sim.sim_node" in pathlib.Path(f"/proc/{pid}/cmdline")
-               .read_bytes()]
+        assert wait_until(
+            lambda: log.exists() and len(re.findall(r"progress: step (\d+)/", log.read_text())) > 12, 90
+        ), "the run never got going"  # > 1500 steps, several flushes
+        sim = [
+            pid
+            for pid in swarm_processes(out)
+            if b"blf_sim.sim_node" in pathlib.Path(f"/proc/{pid}/cmdline").read_bytes()
+        ]
         assert len(sim) == 1
         first = rows_on_disk(out)
-        time.sleep(2.5 * FLUSH_INTERVAL)          # (more than one flush interval on a loaded host)
+        time.sleep(2.5 * FLUSH_INTERVAL)  # (more than one flush interval on a loaded host)
         last = rows_on_disk(out)
         os.kill(sim[0], signal.SIGKILL)
         rc, stdout, stderr = communicate(p, 90)
@@ -348,8 +431,8 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
     assert f"blf_sim (pid {sim[0]}) killed by SIGKILL" in stdout
     m = json.loads((out / "metrics.json").read_text())
     assert m["completed"] is False and "in_progress" not in m and m["rebuilt"]
-    assert last > first > 0, (first, last)              # flushed while the run went on, not only at its end
-    assert m["rows"] >= last, (m["rows"], last)          # every row on disk at the kill is in the record
+    assert last > first > 0, (first, last)  # flushed while the run went on, not only at its end
+    assert m["rows"] >= last, (m["rows"], last)  # every row on disk at the kill is in the record
     assert m["stop_reason"].startswith(f"blf_sim (pid {sim[0]}) killed by SIGKILL before the run ended")
     data = read_table(out)
     assert len(data) == m["rows"] > 0 and np.array_equal(data[:, 1], np.arange(m["rows"]))
@@ -365,8 +448,8 @@ def test_nodes_end_when_the_launcher_is_killed(tmp_path):
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
     try:
         wait_for_steps(out)
-        assert len(swarm_processes(out)) == 5           # simulator, three agents, recorder
-        os.kill(p.pid, signal.SIGKILL)                  # the launcher alone, not its children's groups
+        assert len(swarm_processes(out)) == 5  # simulator, three agents, recorder
+        os.kill(p.pid, signal.SIGKILL)  # the launcher alone, not its children's groups
         p.wait(timeout=10)
         t_kill = time.monotonic()
         gone = wait_until(lambda: swarm_processes(out) == [], 30)

@@ -6,6 +6,7 @@ messages and names the first message of any other run it sees. The ROS tests
 start two real swarms with the same ``--domain-id``, together and one while the
 other runs, and compare each record with its offline run bit for bit.
 """
+
 import json
 import types
 
@@ -29,12 +30,14 @@ class _Logger:
 
 def _node(domain=7):
     log = _Logger()
-    return types.SimpleNamespace(context=types.SimpleNamespace(get_domain_id=lambda: domain),
-                                 get_logger=lambda: log), log
+    return types.SimpleNamespace(
+        context=types.SimpleNamespace(get_domain_id=lambda: domain), get_logger=lambda: log
+    ), log
 
 
 def test_status_strings_carry_the_run_id_and_untagged_ones_belong_to_no_run():
     from blf_ros import interface as ri
+
     assert ri.untag(ri.tag(4294967295, "stopped: agent 2: x\ny")) == (4294967295, "stopped: agent 2: x\ny")
     assert ri.untag("completed") == (None, "completed")
     assert ri.untag("run abc: completed") == (None, "run abc: completed")
@@ -44,21 +47,25 @@ def test_status_strings_carry_the_run_id_and_untagged_ones_belong_to_no_run():
 
 def test_a_node_names_each_other_run_once_and_never_takes_its_messages():
     from blf_ros import interface as ri
+
     node, log = _node(domain=7)
     run = ri.RunIdentity(node, 11)
     assert run.ours(11, "/blf/agent_1/state")
     assert not run.ours(12, "/blf/agent_1/state", 40)
-    assert not run.ours(12, "/blf/agent_2/consensus", 41)          # same other run: named once
-    assert not run.ours(None, "/blf/sim/status")                   # an untagged string: no run's
+    assert not run.ours(12, "/blf/agent_2/consensus", 41)  # same other run: named once
+    assert not run.ours(None, "/blf/sim/status")  # an untagged string: no run's
     assert log.lines == [
         "another swarm, run id 12, is publishing on /blf/agent_1/state (its step 40) in domain 7: this run (11) "
         "ignores its messages",
         "another swarm, with no run id, is publishing on /blf/sim/status in domain 7: this run (11) ignores its "
-        "messages"]
-    assert run.foreign == [{"run_id": 12, "topic": "/blf/agent_1/state", "step": 40},
-                           {"run_id": None, "topic": "/blf/sim/status", "step": None}]
+        "messages",
+    ]
+    assert run.foreign == [
+        {"run_id": 12, "topic": "/blf/agent_1/state", "step": 40},
+        {"run_id": None, "topic": "/blf/sim/status", "step": None},
+    ]
     waiting, log2 = _node()
-    unknown = ri.RunIdentity(waiting, 0)                           # an agent before its first state
+    unknown = ri.RunIdentity(waiting, 0)  # an agent before its first state
     assert unknown.run_id is None and not unknown.ours(None, "/x") and not unknown.ours(5, "/x")
     assert log2.lines == []
 
@@ -67,15 +74,20 @@ def test_a_node_names_each_other_run_once_and_never_takes_its_messages():
 def _launch(out, *extra, topology=None):
     # two swarms share two cores here: a longer step timeout than test_ros_system's 5 s (the last one counts)
     from test_ros_system import launch
+
     return launch(out, "s1_distributed.yaml", "--step-timeout", "10", "--no-report", *extra, topology=topology)
 
 
 def _offline(tmp, sets, topology=None):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     out = tmp / ("offline-" + "-".join(sets).replace("=", "_") + (topology or ""))
-    run(load_scenario(CFG / "s1_distributed.yaml", sets, topology=str(CFG / topology) if topology else None),
-        out, progress=False)
+    run(
+        load_scenario(CFG / "s1_distributed.yaml", sets, topology=str(CFG / topology) if topology else None),
+        out,
+        progress=False,
+    )
     return np.genfromtxt(out / "timeseries.csv", delimiter=",", skip_header=1)
 
 
@@ -90,6 +102,7 @@ def _mcap_runs(path):
     from mcap.reader import make_reader
     from rclpy.serialization import deserialize_message
     from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
+
     kinds = {"state": AgentState, "control": AgentControl, "consensus": ConsensusState}
     runs, counts = set(), {}
     with open(path, "rb") as f:
@@ -109,8 +122,8 @@ def _check_pair(tmp_path, a, b, sets_a, sets_b, topo_b):
     _same(np.genfromtxt(b / "timeseries.csv", delimiter=",", skip_header=1), _offline(tmp_path, sets_b, topo_b))
     for d, m in ((a, ma), (b, mb)):
         runs, counts = _mcap_runs(d / "run.mcap")
-        assert runs == {m["run_id"]}, (d, runs)                  # the recorder kept only its own run
-        assert all(n <= m["rows"] for n in counts.values()), counts   # and none twice
+        assert runs == {m["run_id"]}, (d, runs)  # the recorder kept only its own run
+        assert all(n <= m["rows"] for n in counts.values()), counts  # and none twice
     return ma, mb
 
 
@@ -139,6 +152,7 @@ def test_a_swarm_started_mid_run_on_the_same_domain_disturbs_neither(tmp_path):
     sets_a, sets_b = ["horizon=60"], ["horizon=3", "gains.k2=5.0"]
     pa = _launch(tmp_path / "A", *sum((["--set", s] for s in sets_a), []))
     from test_ros_system import wait_for_steps
+
     wait_for_steps(tmp_path / "A", 120)
     pb = _launch(tmp_path / "B", *sum((["--set", s] for s in sets_b), []), topology="topology_complete3.yaml")
     rcb, outb, errb = communicate(pb, 300)

@@ -4,6 +4,7 @@ A 2 x 2 grid (0 and 100 ms, 0 and 50 % loss), one seed, 5 s, on scenario 1 with 
 that converge: the files and their columns, the same results with one worker or two, the
 fault-free point holds, losses are counted, and bad input exits 2 with one line.
 """
+
 import csv
 import json
 import subprocess
@@ -41,8 +42,12 @@ def test_files_rows_and_columns(study):
     d = study[1]
     cols, runs = rows(d / "runs.csv")
     assert cols == rb.RUN_COLS and len(runs) == 4
-    assert [(float(r["delay_ms"]), float(r["loss_pct"]), int(r["seed"])) for r in runs] == \
-        [(0, 0, 0), (0, 50, 0), (100, 0, 0), (100, 50, 0)]                 # ordered by (delay, loss, seed)
+    assert [(float(r["delay_ms"]), float(r["loss_pct"]), int(r["seed"])) for r in runs] == [
+        (0, 0, 0),
+        (0, 50, 0),
+        (100, 0, 0),
+        (100, 50, 0),
+    ]  # ordered by (delay, loss, seed)
     cols, table = rows(d / "table.csv")
     assert cols == rb.TABLE_COLS and len(table) == 4
     s = json.loads((d / "summary.json").read_text())
@@ -54,7 +59,7 @@ def test_files_rows_and_columns(study):
     assert all((d / "figures" / f).stat().st_size > 1000 for f in figs)
     md = (d / "README.md").read_text()
     assert md.count("\n| 0 | 0 |") == 1 and md.count("\n| 100 | 50 |") == 1
-    assert not (d / "runs").exists()                                      # no --keep-runs: metrics only
+    assert not (d / "runs").exists()  # no --keep-runs: metrics only
 
 
 def test_results_do_not_depend_on_the_workers(study):
@@ -77,7 +82,7 @@ def test_fault_free_point_holds_and_losses_are_counted(study):
         assert int(r["completed"]) + int(r["crossed"]) + int(r["faults"]) == int(r["runs"])
     _, runs = rows(study[1] / "runs.csv")
     for r in runs:
-        if r["stop"] == "barrier":                 # a crossing is named, and its margin's minimum is <= 0
+        if r["stop"] == "barrier":  # a crossing is named, and its margin's minimum is <= 0
             assert r["barrier"] in ("a_b1", "a_e1", "a_b3", "a_e3", "a_b5")
             assert r["barrier_kind"] in ("true", "estimate") and float(r["crossed_t_s"]) <= 5.0
             key = "min_" + rb.margin_key(r["barrier"], r["barrier_kind"])
@@ -85,8 +90,8 @@ def test_fault_free_point_holds_and_losses_are_counted(study):
         else:
             assert r["stop"] == "completed" and r["completed"] == "true" and float(r["t_final_s"]) == 5.0
     s = json.loads((study[1] / "summary.json").read_text())
-    for x in s["largest_delay_all_barriers_held"]:        # consistent with the table
-        assert x["largest_delay_ms"] is not None               # the zero-delay points hold at either loss
+    for x in s["largest_delay_all_barriers_held"]:  # consistent with the table
+        assert x["largest_delay_ms"] is not None  # the zero-delay points hold at either loss
         for (d, p), r in at.items():
             if p == x["loss_pct"] and d <= x["largest_delay_ms"]:
                 assert r["completed"] == r["runs"]
@@ -94,12 +99,17 @@ def test_fault_free_point_holds_and_losses_are_counted(study):
 
 def test_stop_reasons_are_parsed():
     b5 = rb.parse_stop("agent 3: barrier margin a_b5 = -0.01 <= 0 at step 19 (t = 0.25 s)")
-    assert b5 == {"stop": "barrier", "barrier": "a_b5", "barrier_kind": "true", "barrier_who": "agent 3",
-                  "crossed_t_s": 0.25, "crossed_value": -0.01}
+    assert b5 == {
+        "stop": "barrier",
+        "barrier": "a_b5",
+        "barrier_kind": "true",
+        "barrier_who": "agent 3",
+        "crossed_t_s": 0.25,
+        "crossed_value": -0.01,
+    }
     e3 = rb.parse_stop("swarm: barrier margin a_e3 (true) = -0.00230931 <= 0 at step 129 (t = 1.29 s)")
     assert (e3["barrier"], e3["barrier_kind"], e3["barrier_who"]) == ("a_e3", "true", "swarm")
-    est = rb.parse_stop("agent 2: barrier margin a_e1 (distributed estimate) = -8e-4 <= 0 at step 248 "
-                        "(t = 2.59413 s)")
+    est = rb.parse_stop("agent 2: barrier margin a_e1 (distributed estimate) = -8e-4 <= 0 at step 248 (t = 2.59413 s)")
     assert (est["barrier"], est["barrier_kind"], est["crossed_t_s"]) == ("a_e1", "estimate", 2.59413)
     assert rb.margin_key("a_e1", "estimate") == "ae1_est" and rb.margin_key("a_b5", "true") == "ab5"
     assert rb.parse_stop(None) == {"stop": "completed"}
@@ -109,8 +119,13 @@ def test_stop_reasons_are_parsed():
 
 @pytest.mark.parametrize("bad, named", [("0,-5", "-5"), ("0,ten", "ten"), ("0,nan", "nan")])
 def test_bad_delay_exits_2_with_one_line(tmp_path, bad, named):
-    r = subprocess.run([sys.executable, "-m", "blf_core.studies.robustness", S1, "--out", str(tmp_path / "o"), "--delays",
-                        bad], capture_output=True, text=True, timeout=60, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, "-m", "blf_core.studies.robustness", S1, "--out", str(tmp_path / "o"), "--delays", bad],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        cwd=ROOT,
+    )
     assert r.returncode == 2, r.stderr
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1 and lines[0].startswith("blf-robustness: error: --delays: ") and named in lines[0], lines
@@ -118,13 +133,16 @@ def test_bad_delay_exits_2_with_one_line(tmp_path, bad, named):
     assert not (tmp_path / "o").exists()
 
 
-@pytest.mark.parametrize("extra, says", [
-    (["--losses", "0,150"], "--losses: 150 % is out of range"),
-    (["--seeds", "0"], "--seeds: 0 is less than 1"),
-    (["--delays", "10,10"], "given twice"),
-    (["--workers", "0"], "--workers: 0"),
-    (["--horizon", "-1"], "--horizon"),
-])
+@pytest.mark.parametrize(
+    "extra, says",
+    [
+        (["--losses", "0,150"], "--losses: 150 % is out of range"),
+        (["--seeds", "0"], "--seeds: 0 is less than 1"),
+        (["--delays", "10,10"], "given twice"),
+        (["--workers", "0"], "--workers: 0"),
+        (["--horizon", "-1"], "--horizon"),
+    ],
+)
 def test_bad_grid_values_exit_2(tmp_path, capsys, extra, says):
     assert rb.main([S1, "--out", str(tmp_path / "o"), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -1,5 +1,6 @@
 """blf-sweep: Monte Carlo samples drawn inside the barrier sets, run on a Dask local cluster;
 results independent of the number of workers, bad input refused with exit 2."""
+
 import csv
 import json
 import subprocess
@@ -24,7 +25,7 @@ RAW = __import__("yaml").safe_load(S1.read_text())
 def test_random_graphs_are_connected_and_seeded(n):
     for seed in range(20):
         e = random_connected_edges(n, np.random.default_rng(seed), 0.1)
-        g = from_dict({"agent_ids": list(range(1, n + 1)), "edges": e})     # raises if not connected
+        g = from_dict({"agent_ids": list(range(1, n + 1)), "edges": e})  # raises if not connected
         assert g.n == n and len(e) >= 2 * (n - 1)
         assert e == random_connected_edges(n, np.random.default_rng(seed), 0.1)
 
@@ -64,25 +65,32 @@ def test_results_are_the_same_with_one_and_two_workers(tmp_path):
     assert sum(v["samples"] for v in s["per_agents"].values()) == 6
     assert sum(v["samples"] for v in s["per_dt_lambda_max"].values()) == 6
     assert (tmp_path / "w2" / "sweep.png").stat().st_size > 10000
-    for r in a:                       # a success completed with every margin above 0
+    for r in a:  # a success completed with every margin above 0
         if r["outcome"] == "success":
             assert r["completed"] == "True" and float(r["min_margin_fraction"]) > 0
         elif r["outcome"] == "failure":
             assert r["completed"] == "False" or float(r["min_margin_fraction"]) <= 0
 
 
-@pytest.mark.parametrize("extra, text", [
-    (["--samples", "0"], "--samples: 0 is less than 1"),
-    (["--agents", "1:4"], "--agents: '1:4' must be LO:HI with 2 <= LO <= HI"),
-    (["--agents", "5:3"], "--agents: '5:3' must be LO:HI"),
-    (["--fill", "0.5:1.0"], "--fill: '0.5:1.0' must lie inside (0, 1)"),
-    (["--edge-prob", "1.5"], "--edge-prob: 1.5 must be in [0, 1]"),
-    (["--horizon", "-1"], "--horizon: -1 s must be > 0"),
-    (["--set", "gains.k1=-1"], "gains.k1: must be > 0, got -1.0"),
-])
+@pytest.mark.parametrize(
+    "extra, text",
+    [
+        (["--samples", "0"], "--samples: 0 is less than 1"),
+        (["--agents", "1:4"], "--agents: '1:4' must be LO:HI with 2 <= LO <= HI"),
+        (["--agents", "5:3"], "--agents: '5:3' must be LO:HI"),
+        (["--fill", "0.5:1.0"], "--fill: '0.5:1.0' must lie inside (0, 1)"),
+        (["--edge-prob", "1.5"], "--edge-prob: 1.5 must be in [0, 1]"),
+        (["--horizon", "-1"], "--horizon: -1 s must be > 0"),
+        (["--set", "gains.k1=-1"], "gains.k1: must be > 0, got -1.0"),
+    ],
+)
 def test_bad_input_is_refused_with_exit_2_and_no_traceback(tmp_path, extra, text):
-    p = subprocess.run([sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), *extra],
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), *extra],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2, p.stderr
     assert text in p.stderr and "Traceback" not in p.stderr
 
@@ -90,6 +98,10 @@ def test_bad_input_is_refused_with_exit_2_and_no_traceback(tmp_path, extra, text
 def test_a_gains_file_without_gains_is_refused(tmp_path):
     f = tmp_path / "g.yaml"
     f.write_text("name: x\n")
-    p = subprocess.run([sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), "--gains",
-                        str(f)], capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(tmp_path / "o"), "--gains", str(f)],
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2 and f"--gains {f}: no 'gains' mapping in it" in p.stderr

@@ -3,6 +3,7 @@
 A study of a few short trials runs in seconds; what is asserted is how trials are scored and
 constrained, that the study resumes and that its outputs say what they claim, not how good the
 gains found are (that is a figure of docs/PERFORMANCE.md)."""
+
 import csv
 import json
 import pathlib
@@ -27,8 +28,15 @@ def test_rotor_thrusts_invert_the_mixer():
     p = load_scenario(S1).params[0]
     kf, kd, arm = p.lift_coefficient, p.drag_coefficient, p.arm
     f = np.random.default_rng(0).uniform(0.5, 6.0, (20, 4))
-    u = np.stack([f.sum(1), arm * (f[:, 3] - f[:, 1]), arm * (f[:, 2] - f[:, 0]),
-                  kd / kf * (f[:, 0] - f[:, 1] + f[:, 2] - f[:, 3])], 1)
+    u = np.stack(
+        [
+            f.sum(1),
+            arm * (f[:, 3] - f[:, 1]),
+            arm * (f[:, 2] - f[:, 0]),
+            kd / kf * (f[:, 0] - f[:, 1] + f[:, 2] - f[:, 3]),
+        ],
+        1,
+    )
     np.testing.assert_allclose(rotor_thrusts(u, kf, kd, arm), f, rtol=1e-12, atol=1e-12)
     hover = rotor_thrusts([[p.mass * 9.81, 0, 0, 0]], kf, kd, arm)
     np.testing.assert_allclose(hover, p.mass * 9.81 / 4)
@@ -39,8 +47,12 @@ def test_a_range_is_parsed_and_a_bad_one_refused():
     space = tune.search_space(gains, ["k2=1:20:log", "ke3=0.1:0.3"])
     assert space["k2"] == (1.0, 20.0, True) and space["ke3"] == (0.1, 0.3, False)
     assert space["kb5"] == (tune.KB5_LOW, gains.max_tilt, False) and space["k1"] == tune.DEFAULT_SPACE["k1"]
-    for bad, needle in (("k9=1:2", "NAME one of"), ("k2=2:1", "0 < LO < HI"), ("k2=1:2:lin", "LO:HI:log"),
-                        ("kb5=0.1:0.9", "tilt limit")):
+    for bad, needle in (
+        ("k9=1:2", "NAME one of"),
+        ("k2=2:1", "0 < LO < HI"),
+        ("k2=1:2:lin", "LO:HI:log"),
+        ("kb5=0.1:0.9", "tilt limit"),
+    ):
         with pytest.raises(tune.BlfError, match=needle):
             tune.search_space(gains, [bad])
 
@@ -58,8 +70,17 @@ def test_the_score_of_a_run_is_its_metrics_and_rotor_thrusts(tmp_path):
     assert obj["peak"] == max(m["torque_norm_N_m"]["peak"]["per_agent"].values())
     d = np.genfromtxt(tmp_path / "r" / "timeseries.csv", delimiter=",", names=True)
     pa = ParamArrays(scn.params)
-    f = np.concatenate([rotor_thrusts(np.stack([d[f"{c}_{a}"] for c in ("u1", "tau_phi", "tau_theta", "tau_psi")], 1),
-                                      pa.kf[i], pa.kd[i], pa.arm[i]) for i, a in enumerate(scn.graph.agent_ids)])
+    f = np.concatenate(
+        [
+            rotor_thrusts(
+                np.stack([d[f"{c}_{a}"] for c in ("u1", "tau_phi", "tau_theta", "tau_psi")], 1),
+                pa.kf[i],
+                pa.kd[i],
+                pa.arm[i],
+            )
+            for i, a in enumerate(scn.graph.agent_ids)
+        ]
+    )
     assert met["rotor_max_N"] == pytest.approx(f.max()) and met["rotor_min_N"] == pytest.approx(f.min())
     assert cons["completed"] == 0 and cons["safety"] < 0 and cons["rotors"] < 0
     # a rotor limit below the peak thrust is a violation of exactly the excess
@@ -78,6 +99,7 @@ def test_an_unsettled_run_scores_by_its_remaining_error():
 
 def _score_without_record(scn, m, tmp=None):
     import tempfile
+
     d = pathlib.Path(tempfile.mkdtemp())
     cols = ["t"] + [f"{c}_{a}" for a in scn.graph.agent_ids for c in ("u1", "tau_phi", "tau_theta", "tau_psi")]
     (d / "timeseries.csv").write_text(",".join(cols) + "\n" + ",".join(["0"] + ["14.4", "0", "0", "0"] * scn.n) + "\n")
@@ -87,7 +109,7 @@ def _score_without_record(scn, m, tmp=None):
 def test_t0_violation_is_negative_only_when_every_condition_holds():
     ok = checker.check(load_scenario(S1, TUNED))
     assert tune.t0_violation(ok) < 0
-    bad = checker.check(load_scenario(ROOT / "config" / "s1_printed_distributed.yaml"))   # the printed gains
+    bad = checker.check(load_scenario(ROOT / "config" / "s1_printed_distributed.yaml"))  # the printed gains
     assert not checker.first_failure(ok) and checker.first_failure(bad)
     assert tune.t0_violation(bad) > 0
 
@@ -112,9 +134,9 @@ def test_a_small_study_writes_its_trials_best_yaml_and_figure(study, capsys):
     assert summary["trials"] == 6 and summary["objectives"] == ["settling", "effort", "peak"]
     assert (out / "pareto.png").stat().st_size > 10000
     feas = [r for r in rows if r["feasible"] == "True"]
-    for r in rows:          # feasible iff every constraint <= 0
+    for r in rows:  # feasible iff every constraint <= 0
         assert (r["feasible"] == "True") == all(float(r[f"c_{k}"]) <= 0 for k in tune.CONSTRAINTS)
-    assert feas, rows              # seeds 3 and 4 of the two workers: 3 of the 6 are feasible
+    assert feas, rows  # seeds 3 and 4 of the two workers: 3 of the 6 are feasible
     # best.yaml: the lexicographically best feasible trial, loadable, its gains commented
     best = min(feas, key=lambda r: [float(r[f"obj_{k}"]) for k in ("settling", "effort", "peak")])
     assert summary["best"]["number"] == int(best["number"])
@@ -143,14 +165,17 @@ def test_resuming_with_another_problem_is_refused(study, capsys):
     assert "was started with other safety" in err and "Traceback" not in err
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--trials", "0"], "--trials: 0 is less than 1"),
-    (["--objectives", "settling,speed"], "--objectives"),
-    (["--safety", "1.5"], "--safety: 1.5 is not in [0, 1)"),
-    (["--max-rotor-thrust", "1"], "does not hold the hover thrust"),
-    (["--range", "k2=5"], "NAME=LO:HI"),
-    (["--storage", "nosuchdb://x"], "study 's1_distributed' in nosuchdb://x: "),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--trials", "0"], "--trials: 0 is less than 1"),
+        (["--objectives", "settling,speed"], "--objectives"),
+        (["--safety", "1.5"], "--safety: 1.5 is not in [0, 1)"),
+        (["--max-rotor-thrust", "1"], "does not hold the hover thrust"),
+        (["--range", "k2=5"], "NAME=LO:HI"),
+        (["--storage", "nosuchdb://x"], "study 's1_distributed' in nosuchdb://x: "),
+    ],
+)
 def test_bad_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
     assert _tune(tmp_path / "x", *args) == 2
     err = capsys.readouterr().err
@@ -173,8 +198,16 @@ def test_a_realtime_scenario_and_an_out_under_a_file_are_refused(tmp_path, capsy
     assert "--out" in err and "Traceback" not in err
 
 
-ASYNC_FAULTS = ["--robust", "timing.mode=async", "--robust", "timing.loss=bernoulli:0.1", "--robust",
-                "timing.delay=fixed:0.012", "--robust", "timing.jitter=0.002"]
+ASYNC_FAULTS = [
+    "--robust",
+    "timing.mode=async",
+    "--robust",
+    "timing.loss=bernoulli:0.1",
+    "--robust",
+    "timing.delay=fixed:0.012",
+    "--robust",
+    "timing.jitter=0.002",
+]
 """10 % Bernoulli loss, 12 ms delay, 2 ms jitter: the shipped tuned gains of scenario 1 cross a_b5
 there within 1.4 s in seeds 0..2, the hand-found TUNED gains hold (docs/PERFORMANCE.md)."""
 
@@ -222,14 +255,17 @@ def test_robust_runs_keep_a_trial_feasible_that_holds_under_the_faults(tmp_path,
     assert "2 of 2 --robust runs completed" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("args, needle", [
-    (["--robust", "timing.mode=realtime"], "--robust timing.mode=realtime"),
-    (["--robust", "timing.mode=async", "--robust-seeds", "0"], "--robust-seeds: 0 is less than 1"),
-    (["--robust", "timing.loss=often"], "--robust timing.loss=often: loss 'often'"),
-    (["--robust", "timing.mode"], "--robust 'timing.mode': expected KEY=VALUE"),
-    (["--robust", "gains.k1=0.1"], "--robust 'gains.k1=0.1': the gains are what the trials search"),
-    (["--robust-seeds", "abc"], "--robust-seeds"),
-])
+@pytest.mark.parametrize(
+    "args, needle",
+    [
+        (["--robust", "timing.mode=realtime"], "--robust timing.mode=realtime"),
+        (["--robust", "timing.mode=async", "--robust-seeds", "0"], "--robust-seeds: 0 is less than 1"),
+        (["--robust", "timing.loss=often"], "--robust timing.loss=often: loss 'often'"),
+        (["--robust", "timing.mode"], "--robust 'timing.mode': expected KEY=VALUE"),
+        (["--robust", "gains.k1=0.1"], "--robust 'gains.k1=0.1': the gains are what the trials search"),
+        (["--robust-seeds", "abc"], "--robust-seeds"),
+    ],
+)
 def test_bad_robust_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
     assert _tune(tmp_path / "x", "--trials", "1", *args) == 2
     err = capsys.readouterr().err
@@ -241,6 +277,7 @@ def test_a_trial_of_a_study_from_before_the_robust_constraint_counts_as_run_with
     judged without robust runs, and a resumed study without --robust keeps it feasible); a
     trial with none (it failed) gets 1 for each."""
     from types import SimpleNamespace
+
     old = SimpleNamespace(constraints={"t0": -0.5, "completed": 0.0, "safety": -0.4, "rotors": -0.4})
     assert tune.constraints_of(old) == [-0.5, 0.0, -0.4, -0.4, 0.0]
     assert tune.constraints_of(SimpleNamespace(constraints=None)) == [1.0] * len(tune.CONSTRAINTS)

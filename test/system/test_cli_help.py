@@ -10,6 +10,7 @@ intercepting ``ArgumentParser.parse_known_args`` (so nothing else of the command
 domain: a rate line every second with min / max / std dev / window over ``--window``
 intervals, ``--duration`` ends it, Ctrl-C ends it with exit 0, bad input fails clearly.
 """
+
 import json
 import os
 import re
@@ -30,7 +31,7 @@ def console_scripts():
     cmds, seen = {}, set()
     for setup in sorted(ROOT.glob("src/*/setup.py")):
         for name, mod, func in re.findall(r'"([\w-]+)\s*=\s*([\w.]+):(\w+)"', setup.read_text()):
-            if (mod, func) not in seen:          # agent / blf-agent, sim / blf-sim: one target
+            if (mod, func) not in seen:  # agent / blf-agent, sim / blf-sim: one target
                 seen.add((mod, func))
                 cmds[name] = (mod, func)
     return cmds
@@ -72,11 +73,12 @@ sys.exit(getattr(importlib.import_module(mod), func)())
 
 def _parser_of(cmd):
     mod, func = COMMANDS[cmd]
-    r = subprocess.run([sys.executable, "-c", _DUMP, mod, func, cmd], capture_output=True, text=True,
-                       timeout=60, cwd=ROOT)
+    r = subprocess.run(
+        [sys.executable, "-c", _DUMP, mod, func, cmd], capture_output=True, text=True, timeout=60, cwd=ROOT
+    )
     line = next((ln for ln in r.stdout.splitlines() if ln.startswith("PARSER ")), None)
     assert line is not None, f"{cmd}: no argparse parser reached (exit {r.returncode}): {r.stderr[-500:]}"
-    return json.loads(line[len("PARSER "):])
+    return json.loads(line[len("PARSER ") :])
 
 
 def _whole_sentences(where, text):
@@ -105,8 +107,18 @@ def _param(cmd, gaps):
 
 def test_every_console_command_is_listed():
     # the test covers every package's commands; a new command shows up here by itself
-    assert {"blf-run", "blf-check", "blf-report", "blf-compare", "blf-launch", "blf-bench", "blf-topic",
-            "agent", "sim", "smoke"} <= set(COMMANDS), COMMANDS
+    assert {
+        "blf-run",
+        "blf-check",
+        "blf-report",
+        "blf-compare",
+        "blf-launch",
+        "blf-bench",
+        "blf-topic",
+        "agent",
+        "sim",
+        "smoke",
+    } <= set(COMMANDS), COMMANDS
 
 
 @pytest.mark.parametrize("cmd", [_param(c, KNOWN_GAPS) for c in COMMANDS])
@@ -114,8 +126,14 @@ def test_help_exits_0_with_whole_sentences_and_help_on_every_option(cmd):
     mod, func = COMMANDS[cmd]
     run = f"import sys; sys.argv[0] = {cmd!r}; from {mod} import {func} as f; sys.exit(f())"
     try:
-        r = subprocess.run([sys.executable, "-c", run, "--help"], capture_output=True, text=True, timeout=20,
-                           cwd=ROOT, env=dict(os.environ, COLUMNS="100"))
+        r = subprocess.run(
+            [sys.executable, "-c", run, "--help"],
+            capture_output=True,
+            text=True,
+            timeout=20,
+            cwd=ROOT,
+            env=dict(os.environ, COLUMNS="100"),
+        )
     except subprocess.TimeoutExpired:
         raise AssertionError(f"{cmd} --help did not exit within 20 s (it ran the command instead)") from None
     assert r.returncode == 0, f"{cmd} --help: exit {r.returncode}\n{r.stdout[-500:]}{r.stderr[-500:]}"
@@ -152,8 +170,14 @@ def test_bench_and_compare_help_is_whole():
     """The two parsers issue #14 names: no cut description, --out of blf-compare explained."""
     bench = _parser_of("blf-bench")
     assert "checks nothing" in bench["description"] and bench["description"].endswith(".")
-    assert {a["name"] for a in bench["actions"]} >= {"--ros-n", "--ros-steps", "--offline-n", "--offline-steps",
-                                                    "--pings", "--json"}
+    assert {a["name"] for a in bench["actions"]} >= {
+        "--ros-n",
+        "--ros-steps",
+        "--offline-n",
+        "--offline-steps",
+        "--pings",
+        "--json",
+    }
     comp = {a["name"]: a["help"] for a in _parser_of("blf-compare")["actions"]}
     assert "output directory" in comp["--out"] and "runs/comparison" in comp["--out"]
 
@@ -214,18 +238,19 @@ def publisher():
 @pytest.mark.ros
 def test_hz_prints_a_rate_every_second_over_the_window_and_stops_after_duration(publisher):
     t0 = time.monotonic()
-    code, out, err = communicate(spawn(_hz(publisher, "--window", "20", "--duration", "3", "--timeout", "30"),
-                                       cwd=ROOT), 90)
+    code, out, err = communicate(
+        spawn(_hz(publisher, "--window", "20", "--duration", "3", "--timeout", "30"), cwd=ROOT), 90
+    )
     assert code == 0, out + err
     assert "Traceback" not in err, err
     rates = _rates(out)
     assert len(rates) >= 2, out
     for rate, lo, hi, std, window in rates:
         assert 0 < lo <= hi and std >= 0, out
-        assert 2 <= window <= 21, out             # 20 intervals: 21 messages at most
-        assert lo - 5e-4 <= 1.0 / rate <= hi + 5e-4, out   # printed to 3 decimals
+        assert 2 <= window <= 21, out  # 20 intervals: 21 messages at most
+        assert lo - 5e-4 <= 1.0 / rate <= hi + 5e-4, out  # printed to 3 decimals
     assert RATE * 0.7 <= rates[-1][0] <= RATE * 1.3, out
-    assert rates[-1][4] == 21, out                  # the window is full after 3 s at 50 Hz
+    assert rates[-1][4] == 21, out  # the window is full after 3 s at 50 Hz
     assert time.monotonic() - t0 < 60
 
 
@@ -248,7 +273,7 @@ def test_hz_runs_until_ctrl_c_and_exits_0_without_traceback(publisher):
     assert "Traceback" not in err and "KeyboardInterrupt" not in err, err
     rates = _rates("".join(lines))
     assert len(rates) >= 2 and RATE * 0.7 <= rates[-1][0] <= RATE * 1.3, lines
-    assert rates[-1][4] > rates[0][4]               # default window 10000: it grows by the second
+    assert rates[-1][4] > rates[0][4]  # default window 10000: it grows by the second
 
 
 @pytest.mark.ros
@@ -258,9 +283,16 @@ def test_hz_of_a_topic_without_publisher_names_it_and_exits_1():
     assert "/blf_test_no_such_topic" in err and "2 s" in err and "Traceback" not in err, err
 
 
-@pytest.mark.parametrize("args, what", [(["--window", "0"], "--window"), (["--window", "x"], "--window"),
-                                        (["--duration", "-1"], "--duration"), (["--timeout", "0"], "--timeout"),
-                                        (["--count", "-2"], "--count")])
+@pytest.mark.parametrize(
+    "args, what",
+    [
+        (["--window", "0"], "--window"),
+        (["--window", "x"], "--window"),
+        (["--duration", "-1"], "--duration"),
+        (["--timeout", "0"], "--timeout"),
+        (["--count", "-2"], "--count"),
+    ],
+)
 def test_hz_bad_options_are_usage_errors(args, what):
     r = subprocess.run(_hz("/clock", *args), capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2, r.stdout + r.stderr
@@ -269,12 +301,14 @@ def test_hz_bad_options_are_usage_errors(args, what):
 
 def test_rate_window_statistics():
     from blf_agent.topic_tool import RateWindow, format_rate
+
     rw = RateWindow(3)
     assert rw.stats() is None
-    for t in (0.0, 0.1, 0.3, 0.4, 0.5):              # intervals 0.1 0.2 0.1 0.1: the last 3 kept
+    for t in (0.0, 0.1, 0.3, 0.4, 0.5):  # intervals 0.1 0.2 0.1 0.1: the last 3 kept
         rw.add(t)
     rate, lo, hi, std, n = rw.stats()
     assert n == 4 and abs(rate - 1 / ((0.2 + 0.1 + 0.1) / 3)) < 1e-9
     assert abs(lo - 0.1) < 1e-12 and abs(hi - 0.2) < 1e-12 and std > 0
     assert format_rate((50.0, 0.019, 0.021, 0.0004, 21)) == (
-        "average rate: 50.000\n\tmin: 0.019s max: 0.021s std dev: 0.00040s window: 21")
+        "average rate: 50.000\n\tmin: 0.019s max: 0.021s std dev: 0.00040s window: 21"
+    )

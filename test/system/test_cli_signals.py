@@ -1,4 +1,5 @@
 """blf-run stopped by SIGTERM keeps what it has computed, as Ctrl-C does."""
+
 import json
 import subprocess
 import sys
@@ -23,8 +24,13 @@ sys.exit(run_main(["config/s1_centralized.yaml", "--out", sys.argv[1], "--no-rep
 
 
 def _run_with(sig, out, root):
-    return subprocess.run([sys.executable, "-c", CHILD.replace("{sig}", sig), str(out)], cwd=root,
-                          capture_output=True, text=True, timeout=120)
+    return subprocess.run(
+        [sys.executable, "-c", CHILD.replace("{sig}", sig), str(out)],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
 
 
 def test_sigterm_writes_the_partial_record_and_exits_1(tmp_path, root):

@@ -33,6 +33,7 @@ def test_metric_defaults_are_the_documented_ones():
 
 def test_run_record_uses_the_default_and_the_configured_metric_parameters(tmp_path):
     from blf_core.engine import run
+
     raw = yaml.safe_load((CFG / "s1_centralized.yaml").read_text())
     raw.pop("metrics", None)
     raw["horizon"] = 0.5
@@ -65,22 +66,43 @@ def test_gain_and_physical_defaults_are_the_documented_ones():
     assert scenario_without("s1_centralized.yaml", "mode").mode == "distributed"
 
 
-@pytest.mark.parametrize("name,dt,gains", [
-    # DERIVATIONS.md, "Simulation setup": the paper's Section VI gains with the listed departures,
-    # dt = 5 ms centralized, 10 ms distributed
-    ("s1_centralized.yaml", 0.005, dict(kb1=1.0, ke1=0.7, kb3=1.12, ke3=0.14, kb5=0.17, k1=1, k2=1, k3=1, k4=1,
-                                        k5=1, k6=1)),
-    ("s2_centralized.yaml", 0.005, dict(kb1=1.0, ke1=0.7, kb3=1.12, ke3=0.3, kb5=0.17, k1=1, k2=1, k3=1, k4=1,
-                                        k5=1, k6=1)),
-    ("s1_distributed.yaml", 0.01, dict(kb1=10.0, ke1=1.0, kb3=12.0, ke3=0.14, kb5=0.17, k1=1e-5, k2=10.0,
-                                       k3=2.2e-5, k4=1, k5=10, k6=10)),
-    ("s2_distributed.yaml", 0.01, dict(kb1=10.0, ke1=1.0, kb3=12.0, ke3=0.4, kb5=0.17, k1=1e-5, k2=10.0,
-                                       k3=2.2e-5, k4=1, k5=10, k6=10)),
-    ("s1_printed_centralized.yaml", None, dict(kb1=1.0, ke1=0.43, kb3=1.12, ke3=0.14, kb5=0.17, k1=1, k2=1, k3=1,
-                                               k4=1, k5=1, k6=1)),
-    ("s1_printed_distributed.yaml", None, dict(kb1=10.0, ke1=0.42, kb3=12.0, ke3=0.14, kb5=0.17, k1=1e-5,
-                                               k2=50.0, k3=2.2e-5, k4=1, k5=10, k6=10)),
-])
+@pytest.mark.parametrize(
+    "name,dt,gains",
+    [
+        # DERIVATIONS.md, "Simulation setup": the paper's Section VI gains with the listed departures,
+        # dt = 5 ms centralized, 10 ms distributed
+        (
+            "s1_centralized.yaml",
+            0.005,
+            dict(kb1=1.0, ke1=0.7, kb3=1.12, ke3=0.14, kb5=0.17, k1=1, k2=1, k3=1, k4=1, k5=1, k6=1),
+        ),
+        (
+            "s2_centralized.yaml",
+            0.005,
+            dict(kb1=1.0, ke1=0.7, kb3=1.12, ke3=0.3, kb5=0.17, k1=1, k2=1, k3=1, k4=1, k5=1, k6=1),
+        ),
+        (
+            "s1_distributed.yaml",
+            0.01,
+            dict(kb1=10.0, ke1=1.0, kb3=12.0, ke3=0.14, kb5=0.17, k1=1e-5, k2=10.0, k3=2.2e-5, k4=1, k5=10, k6=10),
+        ),
+        (
+            "s2_distributed.yaml",
+            0.01,
+            dict(kb1=10.0, ke1=1.0, kb3=12.0, ke3=0.4, kb5=0.17, k1=1e-5, k2=10.0, k3=2.2e-5, k4=1, k5=10, k6=10),
+        ),
+        (
+            "s1_printed_centralized.yaml",
+            None,
+            dict(kb1=1.0, ke1=0.43, kb3=1.12, ke3=0.14, kb5=0.17, k1=1, k2=1, k3=1, k4=1, k5=1, k6=1),
+        ),
+        (
+            "s1_printed_distributed.yaml",
+            None,
+            dict(kb1=10.0, ke1=0.42, kb3=12.0, ke3=0.14, kb5=0.17, k1=1e-5, k2=50.0, k3=2.2e-5, k4=1, k5=10, k6=10),
+        ),
+    ],
+)
 def test_shipped_scenarios_carry_the_documented_gains_and_steps(name, dt, gains):
     scn = cfg.load_scenario(CFG / name)
     for k, v in gains.items():
@@ -101,6 +123,7 @@ def test_scenario1_initial_conditions_are_the_papers():
 def test_launcher_defaults_are_the_documented_ones():
     # README: --step-timeout 10 s; launch.py docstring / --help: --grace 3 s, startup 60 s
     from blf_sim.launch import parse_args
+
     a = parse_args(["scenario.yaml"])
     assert (a.step_timeout, a.grace, a.startup_timeout) == (10.0, 3.0, 60.0)
     assert a.agents_per_process == 1 and not a.force and not a.no_mcap
@@ -109,14 +132,17 @@ def test_launcher_defaults_are_the_documented_ones():
 def test_record_timing_defaults_are_the_documented_ones():
     # RUN_RECORD.md / FAILURE_MODES.md: rows flushed at least once a second, 16 KiB reserved
     from blf_core.record import store as record
+
     assert record.FLUSH_INTERVAL == 1.0 and record.METRICS_RESERVE == 16384
 
 
 def test_every_test_the_failure_mode_table_names_exists():
     import re
+
     text = (ROOT / "docs" / "TROUBLESHOOTING.md").read_text()
-    names = set(re.findall(r"`(test_[a-z0-9_]+)(?:\[[a-z]+\])?`", text)) | set(re.findall(r"`(test_[a-z0-9_]+)\.py`",
-                                                                                          text))
+    names = set(re.findall(r"`(test_[a-z0-9_]+)(?:\[[a-z]+\])?`", text)) | set(
+        re.findall(r"`(test_[a-z0-9_]+)\.py`", text)
+    )
     files = sorted((ROOT / "test").rglob("test_*.py"))
     source = "".join(p.read_text() for p in files)
     missing = [n for n in sorted(names) if f"def {n}(" not in source and n not in {p.stem for p in files}]

@@ -1,4 +1,5 @@
 """Foundation: messages, cross-process rclpy, bootstrap idempotency."""
+
 import os
 import pathlib
 import shutil
@@ -21,8 +22,21 @@ def test_messages_import_and_fields():
     for name in ("header", "velocity", "euler", "body_rates"):
         assert hasattr(s, name)
     c = ConsensusState()
-    for name in ("e1", "e3", "q_ab1", "q_ae1", "r_ae1", "q_alpha2",
-                 "q_ab3", "q_ae3", "r_ae3", "q_alpha4", "step", "agent_id", "header"):
+    for name in (
+        "e1",
+        "e3",
+        "q_ab1",
+        "q_ae1",
+        "r_ae1",
+        "q_alpha2",
+        "q_ab3",
+        "q_ae3",
+        "r_ae3",
+        "q_alpha4",
+        "step",
+        "agent_id",
+        "header",
+    ):
         assert hasattr(c, name), name
     c.q_alpha2 = [0.1, 0.2, 0.3]
     c.q_alpha4 = [0.0] * 6
@@ -53,8 +67,7 @@ def test_bootstrap_is_idempotent():
     stamp = ROOT / ".venv" / ".blf-installed"
     hashes = sorted((ROOT / "install").glob(".blf-hash-*"))
     before = [stamp.stat().st_mtime_ns] + [h.stat().st_mtime_ns for h in hashes]
-    r = subprocess.run(["bash", str(ROOT / "scripts/bootstrap.sh")], capture_output=True,
-                       text=True, timeout=120)
+    r = subprocess.run(["bash", str(ROOT / "scripts/bootstrap.sh")], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     assert "packages up to date" in r.stdout
     assert "workspace up to date" in r.stdout
@@ -69,8 +82,10 @@ def test_repair_wheel_cmake_rewrites_once(tmp_path):
     d = tmp_path / "share" / "pkg" / "cmake"
     d.mkdir(parents=True)
     f = d / "export_pkg__rosidl_generator_pyExport.cmake"
-    f.write_text('INTERFACE_INCLUDE_DIRECTORIES "/opt/python/cp311-cp311/include/python3.11;'
-                 '/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include"\n')
+    f.write_text(
+        'INTERFACE_INCLUDE_DIRECTORIES "/opt/python/cp311-cp311/include/python3.11;'
+        '/opt/python/cp311-cp311/lib/python3.11/site-packages/numpy/_core/include"\n'
+    )
     untouched = d / "other.cmake"
     untouched.write_text("set(X 1)\n")
     assert rw.repair(tmp_path) == [f]
@@ -92,8 +107,13 @@ def test_missing_prerequisite_names_the_debian_package(tmp_path):
         path = shutil.which(tool)
         if path:
             (bindir / tool).symlink_to(path)
-    r = subprocess.run(["bash", str(ROOT / "scripts/bootstrap.sh")], capture_output=True, text=True,
-                       timeout=60, env={"PATH": str(bindir), "HOME": str(tmp_path)})
+    r = subprocess.run(
+        ["bash", str(ROOT / "scripts/bootstrap.sh")],
+        capture_output=True,
+        text=True,
+        timeout=60,
+        env={"PATH": str(bindir), "HOME": str(tmp_path)},
+    )
     assert r.returncode != 0
     lines = r.stderr.strip().splitlines()
     assert len(lines) == 1, r.stderr

@@ -2,6 +2,7 @@
 config/s1_distributed_tuned.yaml, which settle (|e| < 5 cm) within 5 s with a steady-state
 error of at most 5 mm, every barrier held and every rotor thrust within [0, twice hover];
 a bad --gains is refused."""
+
 import subprocess
 
 from blf_core.studies import tune
@@ -25,6 +26,7 @@ def test_the_tuned_scenario_settles_within_5_s_to_5_mm_inside_every_limit(tmp_pa
 
 
 def test_a_bad_gains_choice_is_refused_before_any_set_up():
-    r = subprocess.run(["bash", str(ROOT / "scripts" / "run.sh"), "--gains", "fast"], capture_output=True,
-                       text=True, timeout=30)
+    r = subprocess.run(
+        ["bash", str(ROOT / "scripts" / "run.sh"), "--gains", "fast"], capture_output=True, text=True, timeout=30
+    )
     assert r.returncode == 2 and "--gains: expected tuned or paper, got 'fast'" in r.stderr

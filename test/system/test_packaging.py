@@ -13,6 +13,7 @@ The dependency checks read only the sources; the install checks read the
 install the environment points at (``source scripts/env.sh``), through the
 ament index, which is what a user of ``ros2 run`` gets.
 """
+
 import ast
 import filecmp
 import json
@@ -62,13 +63,22 @@ ALLOWED_UNUSED = {
 }
 RUNTIME_TAGS = {"depend", "exec_depend"}
 TEST_TAGS = RUNTIME_TAGS | {"test_depend"}
-ALL_TAGS = {"depend", "build_depend", "build_export_depend", "buildtool_depend", "buildtool_export_depend",
-            "exec_depend", "test_depend", "doc_depend"}
+ALL_TAGS = {
+    "depend",
+    "build_depend",
+    "build_export_depend",
+    "buildtool_depend",
+    "buildtool_export_depend",
+    "exec_depend",
+    "test_depend",
+    "doc_depend",
+}
 MSG_TYPE = re.compile(r"^([a-z][a-z0-9_]*)/(?:msg|srv|action)/[A-Z]\w*$")
 SHELL_M = re.compile(r"(?:^|\s)-m\s+([A-Za-z_][\w.]*)")
 
 
 # ---------------------------------------------------------------- helpers
+
 
 def manifest(pkg):
     """{tag: [dependency names]} of src/<pkg>/package.xml, and its root element."""
@@ -104,19 +114,31 @@ def used_modules(files):
                     add(alias.name, f, node)
             elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
                 add(node.module, f, node)
-            elif isinstance(node, ast.Call) and node.args and isinstance(node.args[0], ast.Constant) \
-                    and isinstance(node.args[0].value, str) \
-                    and getattr(node.func, "attr", getattr(node.func, "id", None)) in ("import_module", "__import__"):
+            elif (
+                isinstance(node, ast.Call)
+                and node.args
+                and isinstance(node.args[0], ast.Constant)
+                and isinstance(node.args[0].value, str)
+                and getattr(node.func, "attr", getattr(node.func, "id", None)) in ("import_module", "__import__")
+            ):
                 add(node.args[0].value, f, node)
             elif isinstance(node, (ast.List, ast.Tuple)):
                 # [sys.executable, "-m", "blf_agent.agent_node", ...]
                 elts = node.elts
                 for a, b in zip(elts, elts[1:]):
-                    if isinstance(a, ast.Constant) and a.value == "-m" and isinstance(b, ast.Constant) \
-                            and isinstance(b.value, str):
+                    if (
+                        isinstance(a, ast.Constant)
+                        and a.value == "-m"
+                        and isinstance(b, ast.Constant)
+                        and isinstance(b.value, str)
+                    ):
                         add(b.value, f, node)
-            elif isinstance(node, ast.keyword) and node.arg == "package" and isinstance(node.value, ast.Constant) \
-                    and isinstance(node.value.value, str):
+            elif (
+                isinstance(node, ast.keyword)
+                and node.arg == "package"
+                and isinstance(node.value, ast.Constant)
+                and isinstance(node.value.value, str)
+            ):
                 # launch_ros Node(package="blf_agent", ...), NodeSpec(..., package=...)
                 add(node.value.value, f, node.value)
             elif isinstance(node, ast.Constant) and isinstance(node.value, str):
@@ -161,8 +183,10 @@ def key_of(mod, known_ros):
         return None
     if mod in PACKAGES or mod in known_ros or mod in EXTRA_ROS_PACKAGES:
         return mod
-    raise AssertionError(f"import {mod!r}: neither a ROS package in the ament index nor in ROSDEP_KEYS / "
-                         "NO_ROSDEP_KEY of test/system/test_packaging.py: add its rosdep key there")
+    raise AssertionError(
+        f"import {mod!r}: neither a ROS package in the ament index nor in ROSDEP_KEYS / "
+        "NO_ROSDEP_KEY of test/system/test_packaging.py: add its rosdep key there"
+    )
 
 
 def third_party(mods):
@@ -203,13 +227,19 @@ SUITE_PLUGINS = {"pytest_timeout": "python3-pytest-timeout"}
 def run_colcon(*args, cwd):
     pytest.importorskip("colcon_core")
     code = "import sys; from colcon_core.command import main; sys.argv[0] = 'colcon'; sys.exit(main())"
-    r = subprocess.run([sys.executable, "-c", code, "--log-base", os.devnull, *args], cwd=cwd,
-                       capture_output=True, text=True, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-c", code, "--log-base", os.devnull, *args],
+        cwd=cwd,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert r.returncode == 0, r.stderr
     return r.stdout
 
 
 # ---------------------------------------------------------------- (a) manifests
+
 
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_manifest_is_valid_format_3(pkg):
@@ -277,16 +307,19 @@ def test_the_test_suite_needs_only_declared_packages():
 
 
 def test_libraries_without_rosdep_key_are_documented_and_pip_installed():
-    tools = {re.split(r"[=<>!~\[ ;]", ln.strip(), maxsplit=1)[0].lower()
-             for ln in (ROOT / "requirements" / "tools.txt").read_text().splitlines()
-             if ln.strip() and not ln.lstrip().startswith("#")}
+    tools = {
+        re.split(r"[=<>!~\[ ;]", ln.strip(), maxsplit=1)[0].lower()
+        for ln in (ROOT / "requirements" / "tools.txt").read_text().splitlines()
+        if ln.strip() and not ln.lstrip().startswith("#")
+    }
     for mod, pypi in NO_ROSDEP_KEY.items():
         assert pypi in tools, f"requirements/tools.txt does not install {pypi} (no rosdep key)"
         users = [p for p in PY_PACKAGES if mod in used_modules(package_sources(p)[0])]
         for pkg in users:
             comments = " ".join(re.findall(r"<!--(.*?)-->", (SRC / pkg / "package.xml").read_text(), re.S))
-            assert pypi in comments and "rosdep" in comments, \
+            assert pypi in comments and "rosdep" in comments, (
                 f"src/{pkg}/package.xml: say in a comment that {pypi} has no rosdep key and how it is installed"
+            )
 
 
 def test_message_package_declares_its_field_types():
@@ -310,6 +343,7 @@ def test_message_package_declares_its_field_types():
 
 # ---------------------------------------------------------------- (b) colcon
 
+
 def _closure(pkg):
     out, todo = set(), [pkg]
     while todo:
@@ -323,8 +357,9 @@ def _closure(pkg):
 
 @pytest.mark.parametrize("pkg", PACKAGES)
 def test_colcon_packages_up_to_lists_what_the_package_needs(pkg, tmp_path):
-    listed = set(run_colcon("list", "--base-paths", str(SRC), "--packages-up-to", pkg, "--names-only",
-                            cwd=tmp_path).split())
+    listed = set(
+        run_colcon("list", "--base-paths", str(SRC), "--packages-up-to", pkg, "--names-only", cwd=tmp_path).split()
+    )
     assert listed == _closure(pkg)
     if pkg == "blf_sim":
         assert listed == {"blf_core", "blf_ros", "blf_agent", "blf_swarm_msgs", "blf_sim"}
@@ -332,10 +367,13 @@ def test_colcon_packages_up_to_lists_what_the_package_needs(pkg, tmp_path):
 
 # ---------------------------------------------------------------- setup.py of blf_sim
 
+
 def _data_files(setup_dir):
     """data_files of a copy of src/blf_sim/setup.py run in *setup_dir* (setup() not run)."""
-    code = ("import json, runpy, setuptools; "
-            "setuptools.setup = lambda **kw: print(json.dumps(kw['data_files'])); runpy.run_path('setup.py')")
+    code = (
+        "import json, runpy, setuptools; "
+        "setuptools.setup = lambda **kw: print(json.dumps(kw['data_files'])); runpy.run_path('setup.py')"
+    )
     return subprocess.run([sys.executable, "-c", code], cwd=setup_dir, capture_output=True, text=True, timeout=60)
 
 
@@ -350,8 +388,11 @@ def test_setup_installs_config_launch_and_rviz_files(tmp_path):
     r = _data_files(pkg)
     assert r.returncode == 0, r.stderr
     files = {dest: sorted(src) for dest, src in json.loads(r.stdout)}
-    assert files["share/blf_sim/config"] == ["../../config/a.yaml", "../../config/c.rviz",
-                                             "../../config/topology_b.yaml"]
+    assert files["share/blf_sim/config"] == [
+        "../../config/a.yaml",
+        "../../config/c.rviz",
+        "../../config/topology_b.yaml",
+    ]
     assert files["share/blf_sim/launch"] == ["launch/swarm.launch.py"]
     assert all(not os.path.isabs(s) for srcs in files.values() for s in srcs)  # colcon refuses absolute ones
 
@@ -367,8 +408,10 @@ def test_setup_fails_loudly_without_the_config_files(tmp_path):
 
 # ---------------------------------------------------------------- (c) the install
 
+
 def _installed_config():
     from ament_index_python.packages import get_package_share_directory
+
     return pathlib.Path(get_package_share_directory("blf_sim")) / "config"
 
 
@@ -379,8 +422,10 @@ def test_install_has_every_config_file():
     missing = [f.name for f in wanted if not (share / f.name).is_file()]
     assert not missing, f"{share} lacks {missing}: rebuild blf_sim (scripts/bootstrap.sh)"
     stale = [f.name for f in wanted if not filecmp.cmp(f, share / f.name, shallow=False)]
-    assert not stale, (f"{share}: {stale} differ from config/: rebuild blf_sim (scripts/bootstrap.sh "
-                       "rebuilds it when src/blf_sim changes, not yet when only config/ does)")
+    assert not stale, (
+        f"{share}: {stale} differ from config/: rebuild blf_sim (scripts/bootstrap.sh "
+        "rebuilds it when src/blf_sim changes, not yet when only config/ does)"
+    )
     launch = sorted((SRC / "blf_sim" / "launch").glob("*.launch.py"))
     missing = [f.name for f in launch if not (share.parent / "launch" / f.name).is_file()]
     assert not missing, f"{share.parent / 'launch'} lacks {missing}: rebuild blf_sim"
@@ -389,6 +434,7 @@ def test_install_has_every_config_file():
 def test_installed_scenario_loads_by_name_from_any_folder(tmp_path, monkeypatch):
     from blf_core.scenario import config as cfg
     from blf_ros.share import find_scenario
+
     monkeypatch.chdir(tmp_path)
     path = find_scenario("s1_distributed")
     assert pathlib.Path(path) == _installed_config().resolve() / "s1_distributed.yaml"
@@ -398,6 +444,7 @@ def test_installed_scenario_loads_by_name_from_any_folder(tmp_path, monkeypatch)
 
 
 # ---------------------------------------------------------------- (d) blf_ros.share
+
 
 @pytest.fixture
 def fake_install(tmp_path, monkeypatch):
@@ -418,6 +465,7 @@ def fake_install(tmp_path, monkeypatch):
 
 def test_find_scenario_by_name(fake_install):
     from blf_ros.share import available, config_dir, find_scenario
+
     assert config_dir().resolve() == fake_install
     assert find_scenario("alpha") == str(fake_install / "alpha.yaml")
     assert find_scenario("alpha.yaml") == str(fake_install / "alpha.yaml")
@@ -427,6 +475,7 @@ def test_find_scenario_by_name(fake_install):
 
 def test_find_scenario_returns_an_existing_path_resolved(fake_install):
     from blf_ros.share import find_scenario
+
     (pathlib.Path("sub")).mkdir()
     pathlib.Path("sub/mine.yaml").write_text("x: 1\n")
     assert find_scenario("sub/mine.yaml") == str(pathlib.Path("sub/mine.yaml").resolve())
@@ -437,6 +486,7 @@ def test_find_scenario_returns_an_existing_path_resolved(fake_install):
 
 def test_find_topology_by_name(fake_install):
     from blf_ros.share import find_config, find_topology
+
     for name in ("topology_ring9", "topology_ring9.yaml", "ring9"):
         assert find_topology(name) == str(fake_install / "topology_ring9.yaml")
     assert find_config("view", "rviz") == str(fake_install / "view.rviz")
@@ -446,6 +496,7 @@ def test_find_topology_by_name(fake_install):
 def test_unknown_scenario_names_the_value_the_folder_and_the_choices(fake_install, value):
     from blf_core.errors import ConfigError
     from blf_ros.share import find_scenario
+
     with pytest.raises(ConfigError) as exc:
         find_scenario(value)
     msg = str(exc.value)
@@ -456,6 +507,7 @@ def test_unknown_scenario_names_the_value_the_folder_and_the_choices(fake_instal
 def test_missing_path_and_missing_package_are_config_errors(fake_install, monkeypatch, tmp_path):
     from blf_core.errors import ConfigError
     from blf_ros.share import find_scenario, find_topology
+
     with pytest.raises(ConfigError, match=r"scenario file not found: 'nowhere/alpha.yaml'.*alpha, beta"):
         find_scenario("nowhere/alpha.yaml")
     with pytest.raises(ConfigError, match=r"available topology names: ring9"):

@@ -20,6 +20,7 @@ Exit codes (as every blf command and node): 0 after the control of the last step
 (of every hosted agent), 1 when the run stopped (barrier, numerical fault,
 timeout, simulator stopped, SIGINT/SIGTERM), 2 on bad parameters.
 """
+
 import json
 import sys
 import time
@@ -52,28 +53,24 @@ class AgentNode(Node):
     """Thin glue around one :class:`Agent`."""
 
     def __init__(self, agent_id=None, parameter_overrides=None):
-        super().__init__(f"blf_agent_{agent_id}" if agent_id is not None else "blf_agent",
-                         start_parameter_services=ri.param_services(), parameter_overrides=parameter_overrides)
-        self.result = None            # (exit code, message) once this agent finished
-        self.declare_parameter("agent_id", 0, ri.describe("id of this quadcopter in the topology", imin=0,
-                                                          imax=2 ** 31 - 1))
-        self.declare_parameter("consensus_prefix", "", ri.describe(
-            "namespace of the neighbours' consensus topics (<prefix>/<name>/consensus; empty: the swarm's "
-            "namespace); another value routes them through a relay, e.g. the fault-injecting "
-            "blf_sim.relay_node"))
-        self.declare_parameter("incarnation", 0, ri.describe(
-            "real time: 0 for an agent of the swarm's start; k > 0 for the k-th start of this agent in a running "
-            "swarm (blf-launch --start), which then joins it (blf_core.protocol.membership)", imin=0, imax=2 ** 31 - 1))
+        super().__init__(
+            f"blf_agent_{agent_id}" if agent_id is not None else "blf_agent",
+            start_parameter_services=ri.param_services(),
+            parameter_overrides=parameter_overrides,
+        )
+        self.result = None  # (exit code, message) once this agent finished
+        self._declare_own_parameters()
         self.aid = int(self.get_parameter("agent_id").value)
         self.incarnation = int(self.get_parameter("incarnation").value)
         prefix = self.get_parameter("consensus_prefix").value
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
         self.run = ri.RunIdentity(self, run_id)
-        self.early = deque(maxlen=10000)   # consensus bytes that came before the run id was known
-        self.adopted = False               # the run id was taken from the first state, not given
+        self.early = deque(maxlen=10000)  # consensus bytes that came before the run id was known
+        self.adopted = False  # the run id was taken from the first state, not given
         if self.aid not in scn.graph.agent_ids:
-            raise ConfigError(f"parameter agent_id: {self.aid} is not in topology.agent_ids "
-                              f"{list(scn.graph.agent_ids)}")
+            raise ConfigError(
+                f"parameter agent_id: {self.aid} is not in topology.agent_ids {list(scn.graph.agent_ids)}"
+            )
         ri.refuse_undeclared(self)
         self.scn = scn
         ns = ri.agent_namespace(self, scn.graph.name(self.aid))
@@ -83,9 +80,8 @@ class AgentNode(Node):
         self.topic["status"] = swarm.status
         self.topology_topic = swarm.topology
         i = scn.graph.index(self.aid)
-        self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt,
-                           rows=scn.row_inputs)
-        kn.warm_up()                  # load the compiled kernels before connecting (not in step 0)
+        self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs)
+        kn.warm_up()  # load the compiled kernels before connecting (not in step 0)
         self.realtime = scn.timing.mode == "realtime"
         self.wire = bw.consensus_wire_of(scn, members=self.realtime)
         self.control_wire = bw.control_wire(self.agent.n) if self.realtime else bw.CONTROL_WIRE
@@ -101,32 +97,76 @@ class AgentNode(Node):
         self.pub_fault = self.create_publisher(String, self.topic["fault"], ri.STATUS_QOS)
         self.via, self.depth = via, depth
         self.nbr_topic = {j: via.agent(j, "consensus") for j in self.agent.nbr_ids}
-        self.nbr_subs = {}                 # real time: neighbour id -> its consensus subscription
+        self.nbr_subs = {}  # real time: neighbour id -> its consensus subscription
         self.via_relay = bool(prefix)
-        self.create_subscription(AgentState, self.topic["state"], self.on_state,
-                                 ri.link_qos(scn.timing, depth, reader=True), raw=True)
+        self.create_subscription(
+            AgentState, self.topic["state"], self.on_state, ri.link_qos(scn.timing, depth, reader=True), raw=True
+        )
         for j in self.agent.nbr_ids:
             if self.realtime:
                 self._subscribe(j)
                 continue
-            events = SubscriptionEventCallbacks(
-                deadline=lambda info, j=j: self.get_logger().warning(
-                    f"agent {self.aid}: QoS deadline missed: no consensus from neighbour {j} for {self.timeout / 2} s "
-                    f"(step {self.step}, {info.total_count} misses)"),
-                liveliness=lambda info, j=j: info.not_alive_count_change > 0 and self.get_logger().warning(
-                    f"agent {self.aid}: QoS liveliness lost: neighbour {j}'s consensus publisher is gone "
-                    f"(step {self.step})"))
-            self.create_subscription(ConsensusState, self.nbr_topic[j], self.on_consensus,
-                                     ri.lockstep_qos(depth, watchdog=self.timeout / 2, reader=True),
-                                     event_callbacks=events, raw=True)
+            self._subscribe_lockstep(j, depth)
         self.create_subscription(String, self.topic["status"], self.on_status, ri.STATUS_QOS)
         self.lockstep = AgentLockstep(self.aid, self.agent.nbr_ids, self.K)
         if self.realtime:
             self._start_realtime(scn)
         wall_timer(self, min(0.5, self.timeout / 4), self.on_watchdog)
-        self.get_logger().info(f"agent {self.aid}: topics {ns}/..., neighbours {self.agent.nbr_ids} "
-                               f"({', '.join(self.nbr_topic.values()) or 'none'}), {self.K} steps of {self.dt} s, "
-                               f"step timeout {self.timeout} s")
+        self.get_logger().info(
+            f"agent {self.aid}: topics {ns}/..., neighbours {self.agent.nbr_ids} "
+            f"({', '.join(self.nbr_topic.values()) or 'none'}), {self.K} steps of {self.dt} s, "
+            f"step timeout {self.timeout} s"
+        )
+
+    def _declare_own_parameters(self):
+        """Declare agent_id, consensus_prefix and incarnation (the run's parameters are ri.declare_run_parameters')."""
+        self.declare_parameter(
+            "agent_id", 0, ri.describe("id of this quadcopter in the topology", imin=0, imax=2**31 - 1)
+        )
+        self.declare_parameter(
+            "consensus_prefix",
+            "",
+            ri.describe(
+                "namespace of the neighbours' consensus topics (<prefix>/<name>/consensus; empty: the swarm's "
+                "namespace); another value routes them through a relay, e.g. the fault-injecting "
+                "blf_sim.relay_node"
+            ),
+        )
+        self.declare_parameter(
+            "incarnation",
+            0,
+            ri.describe(
+                "real time: 0 for an agent of the swarm's start; k > 0 for the k-th start of this agent in a running "
+                "swarm (blf-launch --start), which then joins it (blf_core.protocol.membership)",
+                imin=0,
+                imax=2**31 - 1,
+            ),
+        )
+
+    def _subscribe_lockstep(self, j, depth):
+        """Lockstep: subscribe to neighbour j's consensus with deadline and liveliness at half the step
+        timeout, each reported in the log."""
+        events = SubscriptionEventCallbacks(
+            deadline=lambda info, j=j: self.get_logger().warning(
+                f"agent {self.aid}: QoS deadline missed: no consensus from neighbour {j} for {self.timeout / 2} s "
+                f"(step {self.step}, {info.total_count} misses)"
+            ),
+            liveliness=lambda info, j=j: (
+                info.not_alive_count_change > 0
+                and self.get_logger().warning(
+                    f"agent {self.aid}: QoS liveliness lost: neighbour {j}'s consensus publisher is gone "
+                    f"(step {self.step})"
+                )
+            ),
+        )
+        self.create_subscription(
+            ConsensusState,
+            self.nbr_topic[j],
+            self.on_consensus,
+            ri.lockstep_qos(depth, watchdog=self.timeout / 2, reader=True),
+            event_callbacks=events,
+            raw=True,
+        )
 
     def _start_realtime(self, scn):
         """Real-time mode: the asynchronous protocol (blf_core.protocol.asynchronous.AsyncAgent) driven by this
@@ -137,26 +177,32 @@ class AgentNode(Node):
         if not self.incarnation:
             self.rt, self.schedule = an.agent_side(scn, self.agent)
             self.due, self.fire = self.schedule.next()
-        self.last_clock = None        # steady time the latest /clock arrived
+        self.last_clock = None  # steady time the latest /clock arrived
         self.created = time.monotonic()
-        self.missed = 0               # ticks that came due while an earlier one was still late
+        self.missed = 0  # ticks that came due while an earlier one was still late
         self.create_subscription(Clock, "/clock", self.on_clock, ri.CLOCK_QOS)
-        self.latest_topology = None   # (graph, version, at_ns) of the newest announced change
-        self.subscribed_version = 0   # the topology version whose neighbours it subscribes to
+        self.latest_topology = None  # (graph, version, at_ns) of the newest announced change
+        self.subscribed_version = 0  # the topology version whose neighbours it subscribes to
         self.create_subscription(String, self.topology_topic, self.on_topology, ri.STATUS_QOS)
         self.ready_timer = wall_timer(self, 0.05, self.on_ready_check)
 
     def _subscribe(self, j):
         """Real time: subscribe to neighbour *j*'s consensus topic."""
         self.nbr_topic.setdefault(j, self.via.agent(j, "consensus"))
-        self.nbr_subs[j] = self.create_subscription(ConsensusState, self.nbr_topic[j], self.on_consensus,
-                                                    ri.link_qos(self.scn.timing, self.depth, reader=True), raw=True)
+        self.nbr_subs[j] = self.create_subscription(
+            ConsensusState,
+            self.nbr_topic[j],
+            self.on_consensus,
+            ri.link_qos(self.scn.timing, self.depth, reader=True),
+            raw=True,
+        )
 
     def on_topology(self, m):
         """An accepted run-time topology change (blf_sim.sim_node.ask_topology): taken from the tick
         at its time on; the new neighbours' topics are subscribed to now (their links are made by
         then: the simulator announces it timing.switch_after ahead)."""
         from blf_core.protocol import membership as mb
+
         run, text = ri.untag(m.data)
         if self.run.run_id is None or not self.run.ours(run, self.topology_topic):
             return
@@ -168,8 +214,10 @@ class AgentNode(Node):
         if self.latest_topology is not None and version <= self.latest_topology[1]:
             return
         self.latest_topology = (g, version, at)
-        self.get_logger().info(f"agent {self.aid}: topology version {version} from t = {at / NS:.3f} s: neighbours "
-                               f"{g.neighbour_ids(self.aid)}")
+        self.get_logger().info(
+            f"agent {self.aid}: topology version {version} from t = {at / NS:.3f} s: neighbours "
+            f"{g.neighbour_ids(self.aid)}"
+        )
         if self.rt is not None:
             self.rt.take_topology(g, version, at)
         self._sync_subscriptions()
@@ -198,8 +246,10 @@ class AgentNode(Node):
         # publisher knows its readers (each neighbour; through a relay, the relay), for a best-effort
         # writer sends only to the readers it has discovered
         readers = 1 if self.via_relay else len(self.nbr_subs)
-        if (all(s.get_publisher_count() >= 1 for s in self.nbr_subs.values())
-                and ri.matched_peers(self, self.topic["consensus"], self.pub_consensus) >= readers):
+        if (
+            all(s.get_publisher_count() >= 1 for s in self.nbr_subs.values())
+            and ri.matched_peers(self, self.topic["consensus"], self.pub_consensus) >= readers
+        ):
             self.pub_fault.publish(String(data=ri.tag(self.run.run_id or 0, "ready")))
             self.ready_timer.cancel()
 
@@ -224,11 +274,14 @@ class AgentNode(Node):
             if k != 0:
                 # whether it is this agent's own run (restarted) or another swarm's, it does not join;
                 # nobody else is told (its run is unknown, and another swarm must not be stopped)
-                self.finish(1, f"agent {self.aid}: found a running swarm (run id {run}, step {k}) on "
-                               f"{self.topic['state']} in domain {self.run.domain} and has no run id of its "
-                               "own: an agent does not join a running swarm; start a new run (blf-launch), or give "
-                               "every node of a run the same -p run_id")
-            self.run.run_id = run       # started without a run id: the first simulator to start a run
+                self.finish(
+                    1,
+                    f"agent {self.aid}: found a running swarm (run id {run}, step {k}) on "
+                    f"{self.topic['state']} in domain {self.run.domain} and has no run id of its "
+                    "own: an agent does not join a running swarm; start a new run (blf-launch), or give "
+                    "every node of a run the same -p run_id",
+                )
+            self.run.run_id = run  # started without a run id: the first simulator to start a run
             self.adopted = True
             self.get_logger().info(f"agent {self.aid}: run id {run} (from the simulator's state of step 0)")
             while self.early:
@@ -237,10 +290,12 @@ class AgentNode(Node):
             if self.adopted and k == 0:
                 # a second simulator started a run on this agent's topic: which one is this agent's
                 # is unknowable without a run id, so the run it joined stops too (no silent mix)
-                self.fail(f"agent {self.aid}: two simulators (run ids {self.run.run_id} and {run}) started runs "
-                          f"on {self.topic['state']} in domain {self.run.domain}; started without a run id, "
-                          "this agent cannot tell which is its own: give every node of a run the same -p run_id, "
-                          "or each run its own ROS_DOMAIN_ID")
+                self.fail(
+                    f"agent {self.aid}: two simulators (run ids {self.run.run_id} and {run}) started runs "
+                    f"on {self.topic['state']} in domain {self.run.domain}; started without a run id, "
+                    "this agent cannot tell which is its own: give every node of a run the same -p run_id, "
+                    "or each run its own ROS_DOMAIN_ID"
+                )
             self.run.ours(run, self.topic["state"], k)
             return
         if aid != self.aid:
@@ -249,7 +304,7 @@ class AgentNode(Node):
         if self.realtime:
             if self.rt is None:
                 self._start_joining(k * self.dt_ns)
-            self.rt.offer_state(k * self.dt_ns, x)       # states are published at the record's rows, t = k dt
+            self.rt.offer_state(k * self.dt_ns, x)  # states are published at the record's rows, t = k dt
             return
         try:
             accepted = self.lockstep.offer_state(k, x) is Offer.ACCEPTED
@@ -267,15 +322,18 @@ class AgentNode(Node):
                 self.run.ours(run, self.nbr_topic.get(j, f"agent {j}'s consensus"), k)
             return
         if len(row) != self.wire.size:
-            self.get_logger().warning(f"agent {self.aid}: ignoring a consensus message of agent {j} with "
-                                      f"{len(row)} values (expected {self.wire.size}: N = {self.agent.n})")
+            self.get_logger().warning(
+                f"agent {self.aid}: ignoring a consensus message of agent {j} with "
+                f"{len(row)} values (expected {self.wire.size}: N = {self.agent.n})"
+            )
             return
         if self.realtime:
             if self.rt is None:
-                return                                  # a joining agent before its first state
+                return  # a joining agent before its first state
             epochs, u32 = self.wire.int_fields(data)
-            self.rt.offer_neighbour(j, self.wire.stamp_ns(data), row, epochs if len(epochs) else None,
-                                    u32["topology_version"])
+            self.rt.offer_neighbour(
+                j, self.wire.stamp_ns(data), row, epochs if len(epochs) else None, u32["topology_version"]
+            )
         elif self.lockstep.offer_neighbour(k, j, row) is Offer.ACCEPTED:
             self.advance()
 
@@ -286,9 +344,12 @@ class AgentNode(Node):
         if text.startswith("stopped"):
             self.finish(1, f"agent {self.aid}: simulator {text}")
         if self.realtime and text == "completed" and self.rt is not None:
-            self.finish(0, f"agent {self.aid}: completed {self.rt.count} controls in real time "
-                           f"({self.rt.skipped} ticks skipped, {self.missed} missed, {self.rt.euler_exceeded} over the "
-                           "Euler bound)")
+            self.finish(
+                0,
+                f"agent {self.aid}: completed {self.rt.count} controls in real time "
+                f"({self.rt.skipped} ticks skipped, {self.missed} missed, {self.rt.euler_exceeded} over the "
+                "Euler bound)",
+            )
 
     def on_watchdog(self):
         gone = launcher_gone()
@@ -297,8 +358,10 @@ class AgentNode(Node):
         if self.realtime:
             since = self.last_clock if self.last_clock is not None else self.created
             if time.monotonic() - since > self.timeout:
-                self.finish(1, f"agent {self.aid}: no /clock from the simulator for {self.timeout} s "
-                               f"(after {self.step} controls)")
+                self.finish(
+                    1,
+                    f"agent {self.aid}: no /clock from the simulator for {self.timeout} s (after {self.step} controls)",
+                )
             return
         what = self.lockstep.overdue(self.timeout)
         if what is None:
@@ -319,25 +382,28 @@ class AgentNode(Node):
         resent only after the writer's next heartbeat (Fast DDS: up to 3 s); an agent that left
         before that would leave the simulator waiting for a control nobody can resend."""
         from rclpy.duration import Duration
-        end = time.monotonic() + timeout           # one deadline for all: a gone reader must not cost it thrice
+
+        end = time.monotonic() + timeout  # one deadline for all: a gone reader must not cost it thrice
         for pub in (self.pub_control, self.pub_consensus, self.pub_fault):
             left = end - time.monotonic()
             if left <= 0:
                 return
             try:
                 pub.wait_for_all_acked(Duration(seconds=left))
-            except Exception:          # noqa: BLE001 (best effort: a context shut down by a signal)
+            except Exception:  # noqa: BLE001 (best effort: a context shut down by a signal)
                 return
 
     # -------------------------------------------------------------- real time
     def _start_joining(self, now):
         """A started agent in a running swarm (parameter incarnation > 0): its clock starts now (ns),
         and it knows nobody until its neighbours' rows tell it the members (blf_core.protocol.membership)."""
-        self.rt, self.schedule = an.agent_side(self.scn, self.agent, start_ns=now, incarnation=self.incarnation,
-                                               latest=self.latest_topology)
+        self.rt, self.schedule = an.agent_side(
+            self.scn, self.agent, start_ns=now, incarnation=self.incarnation, latest=self.latest_topology
+        )
         self.due, self.fire = self.schedule.next()
-        self.get_logger().info(f"agent {self.aid}: joining the running swarm at t = {now / NS:.3f} s "
-                               f"(start {self.incarnation})")
+        self.get_logger().info(
+            f"agent {self.aid}: joining the running swarm at t = {now / NS:.3f} s (start {self.incarnation})"
+        )
 
     def on_clock(self, msg):
         """A tick of this agent's timer whenever the simulated time passes its next firing time."""
@@ -347,7 +413,7 @@ class AgentNode(Node):
             return
         self.tick(now, self.due)
         self.due, self.fire = self.schedule.next()
-        while self.fire <= now:                 # the clock jumped over later ticks: they are missed
+        while self.fire <= now:  # the clock jumped over later ticks: they are missed
             self.missed += 1
             self.due, self.fire = self.schedule.next()
 
@@ -356,7 +422,7 @@ class AgentNode(Node):
         messages held (blf_core.protocol.asynchronous.AsyncAgent)."""
         rt, run = self.rt, self.run.run_id
         if rt.state_ns is not None and rt.state_ns > now:
-            now = rt.state_ns         # a state stamped after the last /clock seen: the time is at least that
+            now = rt.state_ns  # a state stamped after the last /clock seen: the time is at least that
         seen = len(rt.events)
         try:
             row = rt.publish(now)
@@ -365,16 +431,26 @@ class AgentNode(Node):
             self.finish(1, str(exc))
         for t_ev, what, d in rt.events[seen:]:
             self.get_logger().info(f"agent {self.aid}: membership: {what} at t = {t_ev / NS:.3f} s: {d}")
-            self.pub_fault.publish(String(data=ri.tag(run or 0, ri.MEMBERSHIP_EVENT + json.dumps(
-                {"t_ns": int(t_ev), "event": what, **d}))))
+            self.pub_fault.publish(
+                String(data=ri.tag(run or 0, ri.MEMBERSHIP_EVENT + json.dumps({"t_ns": int(t_ev), "event": what, **d})))
+            )
         if rt.mem.topology_version != self.subscribed_version:
-            self._sync_subscriptions()           # a change taken: the dropped neighbours' topics go
+            self._sync_subscriptions()  # a change taken: the dropped neighbours' topics go
         topo, epochs = rt.membership_key()
         if row is not None:
-            vals = row[kn.M_E1:kn.M_E1 + self.wire.size]
-            self.pub_consensus.publish(self.wire.encode(0.0, rt.count, self.aid, vals, run_id=run,
-                                                        stamp_ns=rt.state_ns, ints=epochs,   # the time its errors are of
-                                                        topology_version=topo))
+            vals = row[kn.M_E1 : kn.M_E1 + self.wire.size]
+            self.pub_consensus.publish(
+                self.wire.encode(
+                    0.0,
+                    rt.count,
+                    self.aid,
+                    vals,
+                    run_id=run,
+                    stamp_ns=rt.state_ns,
+                    ints=epochs,  # the time its errors are of
+                    topology_version=topo,
+                )
+            )
         try:
             res = rt.control(now)
         except RunStopped as exc:
@@ -383,8 +459,18 @@ class AgentNode(Node):
             return
         u, D, st = res
         timing = [rt.state_ns / NS, (now - due) / NS, st["nbr_age_max"], st["nbr_age_mean"], st["stale"]]
-        self.pub_control.publish(self.control_wire.encode(0.0, rt.count - 1, self.aid, bw.control_values(u, D, timing),
-                                                          D[kn.D_SAT] != 0, run_id=run, stamp_ns=now, ints=epochs))
+        self.pub_control.publish(
+            self.control_wire.encode(
+                0.0,
+                rt.count - 1,
+                self.aid,
+                bw.control_values(u, D, timing),
+                D[kn.D_SAT] != 0,
+                run_id=run,
+                stamp_ns=now,
+                ints=epochs,
+            )
+        )
 
     # -------------------------------------------------------------- lockstep
     def advance(self):
@@ -393,17 +479,22 @@ class AgentNode(Node):
             k = work.step
             if work.kind == "publish":
                 row = self.agent.publish_row(k, work.payload)
-                self.pub_consensus.publish(self.wire.encode(k * self.dt, k, self.aid,
-                                                            row[kn.M_E1:kn.M_E1 + self.wire.size],
-                                                            run_id=self.run.run_id))
+                self.pub_consensus.publish(
+                    self.wire.encode(
+                        k * self.dt, k, self.aid, row[kn.M_E1 : kn.M_E1 + self.wire.size], run_id=self.run.run_id
+                    )
+                )
                 continue
             try:
                 u = self.agent.control_rows(work.payload)
             except RunStopped as exc:
                 self.fail(str(exc))
             D = self.agent.D
-            self.pub_control.publish(bw.CONTROL_WIRE.encode(k * self.dt, k, self.aid, bw.control_values(u, D),
-                                                            D[kn.D_SAT] != 0, run_id=self.run.run_id))
+            self.pub_control.publish(
+                bw.CONTROL_WIRE.encode(
+                    k * self.dt, k, self.aid, bw.control_values(u, D), D[kn.D_SAT] != 0, run_id=self.run.run_id
+                )
+            )
             if self.lockstep.finished:
                 self.finish(0, f"agent {self.aid}: completed {self.K} steps")
 
@@ -411,11 +502,17 @@ class AgentNode(Node):
 def main(args=None):
     argv = sys.argv if args is None else args
     rclpy.init(args=argv)
-    ap, own = node_arguments(argv, "agent", "The agent node of one quadcopter (or several, with --agents): the "
-                             "distributed BLF controller, configured by ROS parameters (exit 0 completed, 1 stopped, "
-                             "2 bad parameters).")
-    ap.add_argument("--agents", help="comma-separated agent ids to host in this process, one node each "
-                                     "(default: the agent_id parameter)")
+    ap, own = node_arguments(
+        argv,
+        "agent",
+        "The agent node of one quadcopter (or several, with --agents): the "
+        "distributed BLF controller, configured by ROS parameters (exit 0 completed, 1 stopped, "
+        "2 bad parameters).",
+    )
+    ap.add_argument(
+        "--agents",
+        help="comma-separated agent ids to host in this process, one node each (default: the agent_id parameter)",
+    )
     opts = ap.parse_args(own)
     nodes = []
     code = 0
@@ -445,7 +542,7 @@ def main(args=None):
                 if f.code != 0:
                     code = f.code
                     break
-        exit_guard(code, 15.0 + 5.0 * len(nodes), "blf_agent")   # the flushes (5 s each at most), linger, shutdown
+        exit_guard(code, 15.0 + 5.0 * len(nodes), "blf_agent")  # the flushes (5 s each at most), linger, shutdown
         if code == 0:
             for n in nodes:
                 n.flush_reliable()
@@ -455,7 +552,7 @@ def main(args=None):
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException, RCLError) as exc:
         if isinstance(exc, RCLError) and rclpy.ok():
-            raise                                  # a real rcl failure, not a shutdown by a signal
+            raise  # a real rcl failure, not a shutdown by a signal
         code = 1
     finally:
         for n in nodes:

@@ -5,6 +5,7 @@ has been matched by a subscriber and has sent ``--count`` messages;
 ``smoke sub`` waits for ``--count`` of them and prints a summary.
 Both give up after ``--timeout`` seconds with a message and exit code 1.
 """
+
 import argparse
 import sys
 import time
@@ -16,8 +17,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
 from blf_swarm_msgs.msg import AgentState
 
 TOPIC = "/blf_smoke"
-QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 def _pub(node, count, deadline):
@@ -49,14 +49,18 @@ def _sub(node, count, deadline):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="smoke", description=__doc__.splitlines()[0],
-                                 epilog=f"Run 'smoke sub' and 'smoke pub' in two shells with the same ROS_DOMAIN_ID; "
-                                        f"the messages are blf_swarm_msgs/AgentState on {TOPIC}. Exit codes: 0 "
-                                        "every message sent / received in order; 1 otherwise (time-out, Ctrl-C).")
+    ap = argparse.ArgumentParser(
+        prog="smoke",
+        description=__doc__.splitlines()[0],
+        epilog=f"Run 'smoke sub' and 'smoke pub' in two shells with the same ROS_DOMAIN_ID; "
+        f"the messages are blf_swarm_msgs/AgentState on {TOPIC}. Exit codes: 0 "
+        "every message sent / received in order; 1 otherwise (time-out, Ctrl-C).",
+    )
     ap.add_argument("role", choices=["pub", "sub"], help="pub: publish the messages; sub: receive and check them")
     ap.add_argument("--count", type=int, default=20, metavar="N", help="messages to send / receive (default 20)")
-    ap.add_argument("--timeout", type=float, default=20.0, metavar="S",
-                    help="give up after S seconds, exit 1 (default 20)")
+    ap.add_argument(
+        "--timeout", type=float, default=20.0, metavar="S", help="give up after S seconds, exit 1 (default 20)"
+    )
     args = ap.parse_args(argv)
     rclpy.init()
     node = rclpy.create_node(f"blf_smoke_{args.role}")

@@ -14,6 +14,7 @@ On a real ROS 2 install use ``ros2 topic list|echo|hz`` instead: same topics.
 Exit codes: 0 done (also on Ctrl-C); 1 no publisher of TOPIC, or too few messages,
 within ``--timeout`` seconds (a message names the topic); 2 bad usage.
 """
+
 import argparse
 import collections
 import importlib
@@ -87,11 +88,12 @@ def _qos_for(node, topic):
     return QoSProfile(depth=100, reliability=rel, durability=dur)
 
 
-DEFAULT_WINDOW = 10000        # intervals, as ros2 topic hz
+DEFAULT_WINDOW = 10000  # intervals, as ros2 topic hz
 
 
 def _int_at_least(lo):
     """An argparse type: a whole number >= *lo*."""
+
     def parse(text):
         try:
             v = int(text)
@@ -100,6 +102,7 @@ def _int_at_least(lo):
         if v < lo:
             raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
         return v
+
     return parse
 
 
@@ -111,7 +114,7 @@ def _non_negative(text):
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not v >= 0 or math.isinf(v):               # NaN fails too
+    if not v >= 0 or math.isinf(v):  # NaN fails too
         raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
     return v
 
@@ -124,7 +127,7 @@ def _positive(text):
 
 
 def _topic_name(text):
-    name = text if text.startswith("/") else "/" + text       # relative names: in the root namespace
+    name = text if text.startswith("/") else "/" + text  # relative names: in the root namespace
     try:
         validate_full_topic_name(name)
     except InvalidTopicNameException as exc:
@@ -132,46 +135,95 @@ def _topic_name(text):
     return name
 
 
+def _hz_parser(sub):
+    """The options of ``blf-topic hz``."""
+    h = sub.add_parser(
+        "hz",
+        help="print the message rate of TOPIC every second, as 'ros2 topic hz'",
+        description="Print, once a second while messages arrive, the average rate of TOPIC and "
+        "the min / max / standard deviation of the intervals between its last "
+        "--window messages, until Ctrl-C, --duration or --count. The times are "
+        "the receive times on this host.",
+    )
+    h.add_argument("topic", type=_topic_name, help="topic name, e.g. /clock")
+    h.add_argument(
+        "--window",
+        "-w",
+        type=_positive_int,
+        default=DEFAULT_WINDOW,
+        metavar="N",
+        help=f"measure over the last N intervals between messages (default {DEFAULT_WINDOW})",
+    )
+    h.add_argument(
+        "--duration",
+        type=_non_negative,
+        default=0.0,
+        metavar="S",
+        help="stop S seconds after the first message, printing the rate once more (default 0: until Ctrl-C)",
+    )
+    h.add_argument(
+        "--count",
+        type=_count,
+        default=0,
+        metavar="N",
+        help="stop after N messages, printing the rate once more (default 0: until Ctrl-C)",
+    )
+    h.add_argument(
+        "--timeout",
+        type=_positive,
+        default=30.0,
+        metavar="S",
+        help="exit 1 if TOPIC has no publisher, or sends no message, within S seconds (default 30)",
+    )
+
+
 def build_parser():
     """The argument parser of ``blf-topic`` (also read by test/system/test_cli_help.py)."""
     ap = argparse.ArgumentParser(
         prog="blf-topic",
         description="List, echo or measure the rate of ROS 2 topics with rclpy alone: a small stand-in for "
-                    "'ros2 topic list|echo|hz' where ros2cli is not installed. Run it with the swarm's "
-                    "ROS_DOMAIN_ID (the launcher prints it).",
+        "'ros2 topic list|echo|hz' where ros2cli is not installed. Run it with the swarm's "
+        "ROS_DOMAIN_ID (the launcher prints it).",
         epilog="Exit codes: 0 done (also on Ctrl-C); 1 no publisher of TOPIC, or too few messages, within "
-               "--timeout seconds; 2 bad usage. 'blf-topic COMMAND --help' for each command's options.")
+        "--timeout seconds; 2 bad usage. 'blf-topic COMMAND --help' for each command's options.",
+    )
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND", help="one of:")
-    lst = sub.add_parser("list", help="print the topics seen on the domain and their types",
-                         description="Print every topic seen on the domain with its types, after 2 s of "
-                                     "discovery (or --timeout, if shorter).")
-    e = sub.add_parser("echo", help="print the messages of TOPIC as YAML documents",
-                       description="Print the messages of TOPIC as YAML documents separated by '---', "
-                                   "until --count messages, Ctrl-C or --timeout.")
+    lst = sub.add_parser(
+        "list",
+        help="print the topics seen on the domain and their types",
+        description="Print every topic seen on the domain with its types, after 2 s of "
+        "discovery (or --timeout, if shorter).",
+    )
+    e = sub.add_parser(
+        "echo",
+        help="print the messages of TOPIC as YAML documents",
+        description="Print the messages of TOPIC as YAML documents separated by '---', "
+        "until --count messages, Ctrl-C or --timeout.",
+    )
     e.add_argument("topic", type=_topic_name, help="topic name, e.g. /agent_2/consensus")
-    e.add_argument("--count", type=_count, default=0, metavar="N",
-                   help="stop after N messages; exit 1 if fewer arrive within --timeout (default 0: until "
-                        "Ctrl-C or --timeout)")
-    e.add_argument("--timeout", type=_positive, default=30.0, metavar="S",
-                   help="stop after S seconds in all: without a publisher of TOPIC, or with fewer than --count "
-                        "messages, exit 1 (default 30)")
-    h = sub.add_parser("hz", help="print the message rate of TOPIC every second, as 'ros2 topic hz'",
-                       description="Print, once a second while messages arrive, the average rate of TOPIC and "
-                                   "the min / max / standard deviation of the intervals between its last "
-                                   "--window messages, until Ctrl-C, --duration or --count. The times are "
-                                   "the receive times on this host.")
-    h.add_argument("topic", type=_topic_name, help="topic name, e.g. /clock")
-    h.add_argument("--window", "-w", type=_positive_int, default=DEFAULT_WINDOW, metavar="N",
-                   help=f"measure over the last N intervals between messages (default {DEFAULT_WINDOW})")
-    h.add_argument("--duration", type=_non_negative, default=0.0, metavar="S",
-                   help="stop S seconds after the first message, printing the rate once more "
-                        "(default 0: until Ctrl-C)")
-    h.add_argument("--count", type=_count, default=0, metavar="N",
-                   help="stop after N messages, printing the rate once more (default 0: until Ctrl-C)")
-    h.add_argument("--timeout", type=_positive, default=30.0, metavar="S",
-                   help="exit 1 if TOPIC has no publisher, or sends no message, within S seconds (default 30)")
-    lst.add_argument("--timeout", type=_positive, default=30.0, metavar="S",
-                     help="discovery lasts 2 s, or S seconds if shorter (default 30)")
+    e.add_argument(
+        "--count",
+        type=_count,
+        default=0,
+        metavar="N",
+        help="stop after N messages; exit 1 if fewer arrive within --timeout (default 0: until Ctrl-C or --timeout)",
+    )
+    e.add_argument(
+        "--timeout",
+        type=_positive,
+        default=30.0,
+        metavar="S",
+        help="stop after S seconds in all: without a publisher of TOPIC, or with fewer than --count "
+        "messages, exit 1 (default 30)",
+    )
+    _hz_parser(sub)
+    lst.add_argument(
+        "--timeout",
+        type=_positive,
+        default=30.0,
+        metavar="S",
+        help="discovery lasts 2 s, or S seconds if shorter (default 30)",
+    )
     return ap
 
 
@@ -207,14 +259,17 @@ def format_rate(stats):
 def _hz(node, args, cls, t_wait_end):
     rw = RateWindow(args.window)
 
-    def cb(_raw, info):            # raw: the rate needs no deserialisation
+    def cb(_raw, info):  # raw: the rate needs no deserialisation
         ts = info.get("received_timestamp") if isinstance(info, dict) else None
         rw.add(ts * 1e-9 if ts else time.monotonic())
+
     node.create_subscription(cls, args.topic, cb, _qos_for(node, args.topic), raw=True)
     while rw.count == 0:
         if time.monotonic() > t_wait_end:
-            print(f"blf-topic: error: no message on {args.topic} within {args.timeout:g} s "
-                  f"(a publisher was seen)", file=sys.stderr)
+            print(
+                f"blf-topic: error: no message on {args.topic} within {args.timeout:g} s (a publisher was seen)",
+                file=sys.stderr,
+            )
             return 1
         rclpy.spin_once(node, timeout_sec=0.05)
     t0 = time.monotonic()
@@ -236,8 +291,10 @@ def _hz(node, args, cls, t_wait_end):
             break
         rclpy.spin_once(node, timeout_sec=min(0.05, max(0.0, min(next_print, stop_at) - now)))
     if rw.count < 2:
-        print(f"blf-topic: error: only 1 message on {args.topic} before --duration / --count ended: no rate",
-              file=sys.stderr)
+        print(
+            f"blf-topic: error: only 1 message on {args.topic} before --duration / --count ended: no rate",
+            file=sys.stderr,
+        )
         return 1
     return 0
 
@@ -246,10 +303,11 @@ def main(argv=None):
     args = build_parser().parse_args(argv)
     try:
         return _run(args)
-    except KeyboardInterrupt:          # Ctrl-C while starting up or shutting down
+    except KeyboardInterrupt:  # Ctrl-C while starting up or shutting down
         return 0
-    except BrokenPipeError:            # e.g. blf-topic hz /clock | head -4
+    except BrokenPipeError:  # e.g. blf-topic hz /clock | head -4
         import os
+
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
 
@@ -260,7 +318,7 @@ def _run(args):
     deadline = time.monotonic() + args.timeout
     try:
         if args.cmd == "list":
-            end = min(deadline, time.monotonic() + 2.0)   # let discovery settle
+            end = min(deadline, time.monotonic() + 2.0)  # let discovery settle
             while time.monotonic() < end:
                 rclpy.spin_once(node, timeout_sec=0.1)
             for name, types in sorted(node.get_topic_names_and_types()):
@@ -268,15 +326,21 @@ def _run(args):
             return 0
         tname = _wait_type(node, args.topic, deadline)
         if tname is None:
-            print(f"blf-topic: error: no publisher of {args.topic} seen within {args.timeout:g} s "
-                  f"(ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0 (unset)')}; 'blf-topic list' "
-                  "shows the topics)", file=sys.stderr)
+            print(
+                f"blf-topic: error: no publisher of {args.topic} seen within {args.timeout:g} s "
+                f"(ROS_DOMAIN_ID {os.environ.get('ROS_DOMAIN_ID', '0 (unset)')}; 'blf-topic list' "
+                "shows the topics)",
+                file=sys.stderr,
+            )
             return 1
         try:
             cls = message_class(tname)
         except (ImportError, AttributeError, ValueError) as exc:
-            print(f"blf-topic: error: {args.topic}: cannot load its type {tname} ({exc}; source the workspace "
-                  "that defines it)", file=sys.stderr)
+            print(
+                f"blf-topic: error: {args.topic}: cannot load its type {tname} ({exc}; source the workspace "
+                "that defines it)",
+                file=sys.stderr,
+            )
             return 1
         if args.cmd == "hz":
             return _hz(node, args, cls, deadline)
@@ -285,12 +349,15 @@ def _run(args):
         def cb(m):
             print(_yaml(to_plain(m)) + "\n---", flush=True)
             got.append(1)
+
         node.create_subscription(cls, args.topic, cb, _qos_for(node, args.topic))
         while time.monotonic() < deadline and (args.count == 0 or len(got) < args.count):
             rclpy.spin_once(node, timeout_sec=0.1)
         if args.count and len(got) < args.count:
-            print(f"blf-topic: error: {len(got)} of {args.count} messages on {args.topic} within "
-                  f"{args.timeout:g} s", file=sys.stderr)
+            print(
+                f"blf-topic: error: {len(got)} of {args.count} messages on {args.topic} within {args.timeout:g} s",
+                file=sys.stderr,
+            )
             return 1
         return 0
     except (KeyboardInterrupt, ExternalShutdownException):

@@ -4,7 +4,7 @@
 def short_repr(v, limit=80):
     """repr of *v* for an error line, cut to *limit* characters (a bad value can be huge)."""
     r = repr(v)
-    return r if len(r) <= limit else r[:limit - 15] + f"... ({len(r)} chars)"
+    return r if len(r) <= limit else r[: limit - 15] + f"... ({len(r)} chars)"
 
 
 class BlfError(Exception):

@@ -1,4 +1,5 @@
 """Physical parameters of one quadcopter (paper Section II-C and Section VI)."""
+
 from dataclasses import dataclass, fields
 
 G = 9.81

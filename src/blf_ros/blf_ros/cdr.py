@@ -5,7 +5,8 @@ more than a lockstep message's whole trip through DDS (docs/PERFORMANCE.md). The
 ``raw=True`` and publish ``bytes``; :class:`Codec` reads and writes the wire
 format directly, field by field, and :class:`Layout` gives the fixed offsets of
 one layout (one frame_id, one set of sequence lengths) so that the nodes'
-``blf_ros.wire.Wire`` moves all float64 fields with one numpy view. The bytes are exactly what rclpy's ``serialize_message`` makes
+``blf_ros.wire.Wire`` moves all float64 fields with one numpy view. The bytes are
+exactly what rclpy's ``serialize_message`` makes
 (``test/ros/test_cdr.py`` checks both directions on random messages), so recorders,
 ``ros2 topic echo`` and every other subscriber see ordinary messages.
 
@@ -23,6 +24,7 @@ builtin_interfaces/Time) are laid out inline.
 Supported field types: the numeric primitives, boolean, string, fixed arrays and
 unbounded sequences of numeric primitives, and nested messages of these.
 """
+
 import importlib
 import re
 import struct
@@ -31,8 +33,21 @@ from types import SimpleNamespace
 import numpy as np
 
 ENCAPSULATION = b"\x00\x01\x00\x00"
-_PRIM = {"boolean": "?", "octet": "B", "char": "B", "uint8": "B", "int8": "b", "uint16": "H", "int16": "h",
-         "uint32": "I", "int32": "i", "uint64": "Q", "int64": "q", "float": "f", "double": "d"}
+_PRIM = {
+    "boolean": "?",
+    "octet": "B",
+    "char": "B",
+    "uint8": "B",
+    "int8": "b",
+    "uint16": "H",
+    "int16": "h",
+    "uint32": "I",
+    "int32": "i",
+    "uint64": "Q",
+    "int64": "q",
+    "float": "f",
+    "double": "d",
+}
 _ARRAY = re.compile(r"^(\w+)\[(\d+)\]$")
 _SEQ = re.compile(r"^sequence<(\w+)>$")
 
@@ -85,7 +100,7 @@ def _encode(plan, values, buf):
             a = np.asarray(v, dtype=arg).reshape(-1)
             buf += b"\x00" * _pad(len(buf) - 4, 4)
             buf += _U32.pack(a.size)
-            if a.size:                                             # Fast CDR does not align an empty one
+            if a.size:  # Fast CDR does not align an empty one
                 buf += b"\x00" * _pad(len(buf) - 4, arg.itemsize)
                 buf += a.tobytes()
         elif kind == "string":
@@ -121,7 +136,7 @@ def _decode(plan, data, off):
         elif kind == "string":
             off += _pad(off - 4, 4)
             n = _U32.unpack_from(data, off)[0]
-            setattr(out, name, bytes(data[off + 4:off + 3 + n]).decode())
+            setattr(out, name, bytes(data[off + 4 : off + 3 + n]).decode())
             off += 4 + n
         else:
             sub, off = _decode(arg, data, off)
@@ -214,7 +229,7 @@ class Layout:
         for name in names:
             off, size, n = self.slots[name]
             if size == 8 and n == 0:
-                continue                        # an empty float64 sequence: nothing to move, not aligned
+                continue  # an empty float64 sequence: nothing to move, not aligned
             if size != 8 or (off - 4) % 8:
                 raise TypeError(f"cdr: field {name} is not a float64 field of {self.codec.msg_type.__name__}")
             out.extend(range((off - 4) // 8, (off - 4) // 8 + n))
@@ -225,4 +240,4 @@ class Layout:
         the trailing padding rclpy adds after empty sequences)."""
         if not 0 <= len(data) - len(self.template) <= self.slack or data[:2] != ENCAPSULATION[:2]:
             return False
-        return all(data[o:o + len(b)] == b for o, b in self.checks)
+        return all(data[o : o + len(b)] == b for o, b in self.checks)

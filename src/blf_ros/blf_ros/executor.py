@@ -1,4 +1,5 @@
 """Executors of the blf nodes: :class:`LeanExecutor` (the default) and the choice by ``BLF_EXECUTOR``."""
+
 import inspect
 import os
 import time
@@ -22,10 +23,12 @@ def make_executor():
         return LeanExecutor()
     if kind == "events":
         from rclpy.experimental import EventsExecutor
+
         return EventsExecutor()
     if kind != "single":
         raise ConfigError(f"BLF_EXECUTOR: must be 'lean', 'single' or 'events', got {kind!r}")
     from rclpy.executors import SingleThreadedExecutor
+
     return SingleThreadedExecutor()
 
 
@@ -71,6 +74,7 @@ class LeanExecutor:
     def __init__(self, context=None, event_period=0.1):
         from rclpy.signals import SignalHandlerGuardCondition
         from rclpy.utilities import get_default_context
+
         self._context = context or get_default_context()
         self._sigint_gc = SignalHandlerGuardCondition(self._context)
         self._nodes = []
@@ -99,6 +103,7 @@ class LeanExecutor:
     def _build(self):
         from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
         from rclpy.subscription import Subscription
+
         subs, timers, srvs, guards, waitables = [], [], [], [], []
         for n in self._nodes:
             if list(n.clients):
@@ -112,15 +117,19 @@ class LeanExecutor:
             if inspect.iscoroutinefunction(e.callback):
                 raise ConfigError(f"LeanExecutor: coroutine callback {e.callback!r}; use BLF_EXECUTOR=single")
         counts = [w.get_num_entities() for w in waitables]
-        self._ws = _rclpy.WaitSet(len(subs) + sum(c.num_subscriptions for c in counts),
-                                  len(guards) + 1 + sum(c.num_guard_conditions for c in counts),
-                                  len(timers) + sum(c.num_timers for c in counts),
-                                  sum(c.num_clients for c in counts),
-                                  len(srvs) + sum(c.num_services for c in counts),
-                                  sum(c.num_events for c in counts), self._context.handle)
+        self._ws = _rclpy.WaitSet(
+            len(subs) + sum(c.num_subscriptions for c in counts),
+            len(guards) + 1 + sum(c.num_guard_conditions for c in counts),
+            len(timers) + sum(c.num_timers for c in counts),
+            sum(c.num_clients for c in counts),
+            len(srvs) + sum(c.num_services for c in counts),
+            sum(c.num_events for c in counts),
+            self._context.handle,
+        )
         with_info = Subscription.CallbackType.WithMessageInfo
-        self._subs = [(s.handle, s.handle.pointer, s.msg_type, s.raw, s.callback,
-                       s._callback_type is with_info) for s in subs]
+        self._subs = [
+            (s.handle, s.handle.pointer, s.msg_type, s.raw, s.callback, s._callback_type is with_info) for s in subs
+        ]
         self._timers = [(t.handle, t.handle.pointer, t.callback) for t in timers]
         self._srvs = [(s, s.handle.pointer) for s in srvs]
         self._guards = [(g, g.handle.pointer) for g in guards]
@@ -182,7 +191,7 @@ class LeanExecutor:
                     request, header = s.handle.service_take_request(s.srv_type.Request)
                     if header is not None:
                         s.send_response(s.callback(request, s.srv_type.Response()), header)
-        for w in (self._waitables if events else ()):
+        for w in self._waitables if events else ():
             if w.is_ready(ws):
                 _run_coroutine(w.execute(w.take_data()))
         if self._guards:

@@ -3,13 +3,14 @@
 A run id R (1..RUN_ID_MAX) names one swarm run: lockstep messages carry it in
 their ``run_id`` field, status and fault strings start with ``run R:``.
 """
+
 import re
 import secrets
 
 LAUNCHER_PID = "BLF_LAUNCHER_PID"
 """Environment variable blf-launch sets for its children: its own pid."""
 
-RUN_ID_MAX = 2 ** 32 - 1
+RUN_ID_MAX = 2**32 - 1
 _TAG = re.compile(r"run (\d{1,10}): (.*)", re.DOTALL)
 
 

@@ -16,7 +16,8 @@ the nodes are started in another)::
     /blf/sim/status        std_msgs/String                simulator: "run R: running", "run R: completed",
                                                           "run R: stopped: ..."
     /blf/sim/topology      std_msgs/String                simulator (real time): "run R: {JSON}", an accepted
-                                                          topology change (blf_core.protocol.membership.topology_payload)
+                                                          topology change
+                                                          (blf_core.protocol.membership.topology_payload)
     /blf/bag/status        std_msgs/String                MCAP recorder: "run R: ready" (every lockstep
                                                           publisher matched)
     /blf/bag/progress      std_msgs/String                MCAP recorder: "run R: recorded K" (it holds
@@ -40,6 +41,7 @@ mix. ``blf-launch`` draws R at random for every run; a simulator started by hand
 without ``run_id`` draws its own, and agents without one take the run id of the
 first state of step 0 they receive.
 """
+
 import math
 import os
 
@@ -128,7 +130,8 @@ def agent_namespace(node, name):
         node.get_logger().warning(
             f"namespace {ns} does not end in this agent's topology name {name!r}: its topics are under {ns}, "
             f"but the simulator and its neighbours use {join(parent(ns), name)}/... (topology.names gives the "
-            "names)")
+            "names)"
+        )
     return join(ns)
 
 
@@ -140,7 +143,6 @@ def param_services():
     read-only and written to the run directory's params.yaml anyway.
     """
     return os.environ.get("BLF_PARAM_SERVICES", "0") == "1"
-
 
 
 def lockstep_qos(depth, watchdog=None, reader=False):
@@ -160,8 +162,12 @@ def lockstep_qos(depth, watchdog=None, reader=False):
     be looser than the requested ones). Readers without it (recorder, blf-topic)
     request nothing and stay compatible.
     """
-    q = QoSProfile(history=HistoryPolicy.KEEP_ALL if reader else HistoryPolicy.KEEP_LAST, depth=int(depth),
-                   reliability=ReliabilityPolicy.RELIABLE, durability=DurabilityPolicy.TRANSIENT_LOCAL)
+    q = QoSProfile(
+        history=HistoryPolicy.KEEP_ALL if reader else HistoryPolicy.KEEP_LAST,
+        depth=int(depth),
+        reliability=ReliabilityPolicy.RELIABLE,
+        durability=DurabilityPolicy.TRANSIENT_LOCAL,
+    )
     if watchdog:
         q.deadline = Duration(seconds=float(watchdog))
         q.liveliness = LivelinessPolicy.AUTOMATIC
@@ -180,8 +186,12 @@ def link_qos(timing, depth, reader=False):
     if timing.mode == "realtime" and timing.qos == "best_effort":
         # readers keep all: a reader that lags a message period keeps what arrived (the recorder
         # records it; an agent takes the newest); depth does not enter the QoS match
-        return QoSProfile(history=HistoryPolicy.KEEP_ALL if reader else HistoryPolicy.KEEP_LAST, depth=1,
-                          reliability=ReliabilityPolicy.BEST_EFFORT, durability=DurabilityPolicy.VOLATILE)
+        return QoSProfile(
+            history=HistoryPolicy.KEEP_ALL if reader else HistoryPolicy.KEEP_LAST,
+            depth=1,
+            reliability=ReliabilityPolicy.BEST_EFFORT,
+            durability=DurabilityPolicy.VOLATILE,
+        )
     return lockstep_qos(depth, reader=reader)
 
 
@@ -193,17 +203,29 @@ def matched_peers(node, topic, publisher, recorder="blf_bag"):
     return publisher.get_subscription_count() - bags
 
 
-CLOCK_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=ReliabilityPolicy.BEST_EFFORT,
-                       durability=DurabilityPolicy.VOLATILE)
+CLOCK_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=1,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
 """The real-time agents' /clock reader: only the newest simulated time matters."""
 
 
-STATUS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=5, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATUS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=5,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
 
 
-PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.VOLATILE)
+PROGRESS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_ALL,
+    depth=1,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.VOLATILE,
+)
 """The recorder's progress reports: frequent, each superseding the last, so volatile; keep-all so that
 another run's reports on a shared topic cannot push one of this run's out before it is read."""
 
@@ -221,7 +243,7 @@ class RunIdentity:
     def __init__(self, node, run_id=None):
         self.node = node
         self.run_id = run_id or None
-        self.foreign = []             # [{"run_id", "topic", "step"}], first sighting of each other run
+        self.foreign = []  # [{"run_id", "topic", "step"}], first sighting of each other run
         self._seen = set()
         self.domain = node.context.get_domain_id()
 
@@ -235,7 +257,8 @@ class RunIdentity:
             at = f" (its step {step})" if step is not None else ""
             self.node.get_logger().warning(
                 f"another swarm, {who}, is publishing on {topic}{at} in domain {self.domain}: this run "
-                f"({self.run_id}) ignores its messages")
+                f"({self.run_id}) ignores its messages"
+            )
         return False
 
 
@@ -267,13 +290,15 @@ def refuse_undeclared(node):
     ------
     ConfigError naming the first unknown parameter and how scenario keys are set.
     """
-    given = getattr(node, "_parameter_overrides", {})          # rclpy keeps no public list of them
+    given = getattr(node, "_parameter_overrides", {})  # rclpy keeps no public list of them
     unknown = sorted(set(given) - set(node._parameters))
     if unknown:
-        raise ConfigError(f"parameter {unknown[0]}: not a parameter of node {node.get_fully_qualified_name()}"
-                          + (f" (nor {', '.join(unknown[1:4])})" if len(unknown) > 1 else "")
-                          + f"; a scenario key is set with -p \"overrides:=['{unknown[0]}=VALUE']\" (as blf-run "
-                          "--set), a gain with -p gains.NAME:=VALUE")
+        raise ConfigError(
+            f"parameter {unknown[0]}: not a parameter of node {node.get_fully_qualified_name()}"
+            + (f" (nor {', '.join(unknown[1:4])})" if len(unknown) > 1 else "")
+            + f"; a scenario key is set with -p \"overrides:=['{unknown[0]}=VALUE']\" (as blf-run "
+            "--set), a gain with -p gains.NAME:=VALUE"
+        )
 
 
 def declare_run_parameters(node):
@@ -302,23 +327,36 @@ def declare_run_parameters(node):
     ConfigError naming the parameter or key and the value.
     """
     node.declare_parameter("scenario", "", describe("scenario: an installed name (s1_distributed) or a YAML file"))
-    node.declare_parameter("overrides", Parameter.Type.STRING_ARRAY,
-                           describe("KEY=VALUE overrides of the scenario, as blf-run --set"))
+    node.declare_parameter(
+        "overrides", Parameter.Type.STRING_ARRAY, describe("KEY=VALUE overrides of the scenario, as blf-run --set")
+    )
     node.declare_parameter("topology.agent_ids", Parameter.Type.INTEGER_ARRAY, describe("agent ids of the topology"))
     node.declare_parameter("topology.edges", Parameter.Type.INTEGER_ARRAY, describe("flat list of id pairs"))
     node.declare_parameter("topology.weights", Parameter.Type.DOUBLE_ARRAY, describe("one weight per edge, > 0"))
     node.declare_parameter("topology.adjacency", Parameter.Type.DOUBLE_ARRAY, describe("row-major N*N adjacency"))
-    node.declare_parameter("topology.names", Parameter.Type.STRING_ARRAY,
-                           describe("the agents' ROS names (namespaces), default agent_<id>"))
+    node.declare_parameter(
+        "topology.names",
+        Parameter.Type.STRING_ARRAY,
+        describe("the agents' ROS names (namespaces), default agent_<id>"),
+    )
     for name in cfg.GAIN_NAMES:
-        node.declare_parameter(f"gains.{name}", float("nan"),
-                               describe(f"override of gain {name} (NaN: the scenario's value)"))
+        node.declare_parameter(
+            f"gains.{name}", float("nan"), describe(f"override of gain {name} (NaN: the scenario's value)")
+        )
     node.declare_parameter("step_timeout", 10.0, describe("seconds to wait for an expected message", 0.01, 3600.0))
     node.declare_parameter("qos_depth", 50, describe("history depth of the lockstep topics", imin=1, imax=10000))
-    node.declare_parameter("run_id", 0, describe("identity of the run (0: drawn by the simulator, taken from "
-                                                 "its first state by the agents)", imin=0, imax=RUN_ID_MAX))
+    node.declare_parameter(
+        "run_id",
+        0,
+        describe(
+            "identity of the run (0: drawn by the simulator, taken from its first state by the agents)",
+            imin=0,
+            imax=RUN_ID_MAX,
+        ),
+    )
 
     from .share import find_scenario
+
     spec = node.get_parameter("scenario").value
     if not spec:
         raise ConfigError("parameter scenario: not set (--ros-args -p scenario:=s1_distributed, or a YAML file)")

@@ -12,6 +12,7 @@ bare name such as ``s1_distributed`` works from any folder::
 No rclpy import: usable from the offline tools as well; ``ament_index_python``
 is imported only when an installed file is looked up.
 """
+
 import os
 import pathlib
 
@@ -46,12 +47,15 @@ def config_dir():
         workspace's ``install/setup.bash`` was not sourced.
     """
     from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
+
     try:
         return pathlib.Path(get_package_share_directory(PACKAGE)) / "config"
     except PackageNotFoundError:
-        raise ConfigError(f"package {PACKAGE} is not installed in the ament index (AMENT_PREFIX_PATH="
-                          f"{short_repr(os.environ.get('AMENT_PREFIX_PATH', ''), 200)}): source the "
-                          "workspace's install/setup.bash, or give a file path") from None
+        raise ConfigError(
+            f"package {PACKAGE} is not installed in the ament index (AMENT_PREFIX_PATH="
+            f"{short_repr(os.environ.get('AMENT_PREFIX_PATH', ''), 200)}): source the "
+            "workspace's install/setup.bash, or give a file path"
+        ) from None
 
 
 def _check_kind(kind):
@@ -88,7 +92,7 @@ def available(kind="scenario", directory=None):
     folder = pathlib.Path(directory) if directory is not None else config_dir()
     if not folder.is_dir():
         return []
-    return sorted(p.name[:-len(suffix)] for p in folder.iterdir() if p.is_file() and _is_kind(p.name, kind))
+    return sorted(p.name[: -len(suffix)] for p in folder.iterdir() if p.is_file() and _is_kind(p.name, kind))
 
 
 def find_config(name_or_path, kind="scenario"):
@@ -128,16 +132,20 @@ def find_config(name_or_path, kind="scenario"):
     if path.is_file():
         return str(path.resolve())
     if path.name != value or value in (".", ".."):
-        raise ConfigError(f"{kind} file not found: {short_repr(value)} (from {os.getcwd()}); a bare name "
-                          f"(no directory part) is looked up among the installed ones: {_names(kind)}")
+        raise ConfigError(
+            f"{kind} file not found: {short_repr(value)} (from {os.getcwd()}); a bare name "
+            f"(no directory part) is looked up among the installed ones: {_names(kind)}"
+        )
     folder = config_dir()
-    stem = value[:-len(suffix)] if value.endswith(suffix) else value
+    stem = value[: -len(suffix)] if value.endswith(suffix) else value
     for candidate in dict.fromkeys((stem, prefix + stem)):
         p = folder / (candidate + suffix)
         if _is_kind(p.name, kind) and p.is_file():
             return str(p.resolve())
-    raise ConfigError(f"{kind} file not found: {short_repr(value)} is not a file here ({os.getcwd()}) nor in {folder}; "
-                      f"available {kind} names: {_names(kind, folder)}")
+    raise ConfigError(
+        f"{kind} file not found: {short_repr(value)} is not a file here ({os.getcwd()}) nor in {folder}; "
+        f"available {kind} names: {_names(kind, folder)}"
+    )
 
 
 def _names(kind, folder=None):
@@ -145,8 +153,8 @@ def _names(kind, folder=None):
         names = available(kind, folder)
     except ConfigError as exc:
         return f"none ({exc})"
-    prefix = KINDS[kind][1]           # topology_ring4.yaml is given as ring4
-    return ", ".join(n[len(prefix):] if prefix and n.startswith(prefix) else n for n in names) or "none"
+    prefix = KINDS[kind][1]  # topology_ring4.yaml is given as ring4
+    return ", ".join(n[len(prefix) :] if prefix and n.startswith(prefix) else n for n in names) or "none"
 
 
 def find_scenario(name_or_path):

@@ -5,6 +5,7 @@ message objects on the hot path); the bytes are ordinary ``blf_swarm_msgs``
 messages for every other reader (``ros2 topic echo``, the recorder, the relay).
 ``cdr.py`` holds the general codec and the fixed-offset layouts this builds on.
 """
+
 import functools
 import math
 import struct
@@ -28,7 +29,6 @@ def stamp_parts(t):
 def stamp_of(node_clock_msg, t):
     node_clock_msg.sec, node_clock_msg.nanosec = stamp_parts(t)
     return node_clock_msg
-
 
 
 def _header(t):
@@ -62,14 +62,14 @@ class Wire:
                 if t.startswith("sequence"):
                     sample[name] = np.zeros(sequences.get(name, 0), dtype=np.uint32 if "int" in t else float)
                 elif t.endswith("]"):
-                    sample[name] = np.zeros(int(t[t.index("[") + 1:-1]))
+                    sample[name] = np.zeros(int(t[t.index("[") + 1 : -1]))
                 else:
                     sample[name] = 0
         self.layout = Layout(msg_type, sample)
         self.floats, self.flag = list(floats), flag
         self.idx = self.layout.doubles(self.floats)
         self.size = len(self.idx)
-        self.o_stamp = self.layout.offset("header.stamp.sec")       # nanosec follows it
+        self.o_stamp = self.layout.offset("header.stamp.sec")  # nanosec follows it
         self.o_step, self.o_id = self.layout.offset("step"), self.layout.offset("agent_id")
         self.o_run = self.layout.offset("run_id")
         self.o_flag = self.layout.offset(flag) if flag else None
@@ -87,8 +87,9 @@ class Wire:
             np.frombuffer(buf, "<u4", self.n_ints, self.o_ints)[:] = ints
         for name, v in u32.items():
             _U32.pack_into(buf, self.o_u32[name], int(v))
-        _STAMP.pack_into(buf, self.o_stamp, *(stamp_parts(t) if stamp_ns is None else divmod(int(stamp_ns),
-                                                                                            1_000_000_000)))
+        _STAMP.pack_into(
+            buf, self.o_stamp, *(stamp_parts(t) if stamp_ns is None else divmod(int(stamp_ns), 1_000_000_000))
+        )
         _U64.pack_into(buf, self.o_step, step)
         _U32.pack_into(buf, self.o_id, agent_id)
         _U32.pack_into(buf, self.o_run, run_id)
@@ -109,13 +110,18 @@ class Wire:
         """The :data:`Message` of CDR bytes."""
         if self.layout.matches(data):
             v = np.frombuffer(data, "<f8", self.layout.n_doubles, 4)[self.idx]
-            return Message(_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0], v,
-                           bool(data[self.o_flag]) if self.o_flag is not None else False,
-                           _U32.unpack_from(data, self.o_run)[0])
+            return Message(
+                _U64.unpack_from(data, self.o_step)[0],
+                _U32.unpack_from(data, self.o_id)[0],
+                v,
+                bool(data[self.o_flag]) if self.o_flag is not None else False,
+                _U32.unpack_from(data, self.o_run)[0],
+            )
         m = self.layout.codec.decode(data)
         v = np.concatenate([np.asarray(getattr(m, f), dtype=float).reshape(-1) for f in self.floats])
-        return Message(int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False,
-                       int(m.run_id))
+        return Message(
+            int(m.step), int(m.agent_id), v, bool(getattr(m, self.flag)) if self.flag else False, int(m.run_id)
+        )
 
     def int_fields(self, data):
         """(the uint32 sequence (a copy; empty if the bytes carry none), {name: value} of the
@@ -131,8 +137,11 @@ class Wire:
         """(step, agent_id, run_id) of CDR bytes without their values (what the recorder
         reads), or None if they do not decode."""
         if self.layout.matches(data):
-            return (_U64.unpack_from(data, self.o_step)[0], _U32.unpack_from(data, self.o_id)[0],
-                    _U32.unpack_from(data, self.o_run)[0])
+            return (
+                _U64.unpack_from(data, self.o_step)[0],
+                _U32.unpack_from(data, self.o_id)[0],
+                _U32.unpack_from(data, self.o_run)[0],
+            )
         try:
             m = self.layout.codec.decode(data)
         except (ValueError, IndexError, struct.error):
@@ -160,13 +169,37 @@ STATE_WIRE = Wire(AgentState, ["position", "velocity", "euler", "body_rates"])
 
 CONTROL_TIMING = ("state_stamp", "lateness", "neighbour_age_max", "neighbour_age_mean", "stale")
 """AgentControl's timing fields (real-time mode), in the order of the values' tail."""
-CONTROL_FLOATS = ["thrust", "torque", "desired_euler", "ab5", "ab1", "ae1", "ab3", "ae3", "alpha2", "alpha4",
-                  *CONTROL_TIMING]
+CONTROL_FLOATS = [
+    "thrust",
+    "torque",
+    "desired_euler",
+    "ab5",
+    "ab1",
+    "ae1",
+    "ab3",
+    "ae3",
+    "alpha2",
+    "alpha4",
+    *CONTROL_TIMING,
+]
 CONTROL_WIRE = Wire(AgentControl, CONTROL_FLOATS, flag="saturated")
 """AgentControl: values = [u (4), the diagnostics CONTROL_D of a kernels.D_* row, CONTROL_TIMING],
 flag = saturated (:func:`control_values`, :func:`control_parts`)."""
-CONTROL_D = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_AB1, kn.D_AE1, kn.D_AB3, kn.D_AE3,
-                      kn.D_ALPHA2, kn.D_ALPHA4, kn.D_ALPHA4 + 1])
+CONTROL_D = np.array(
+    [
+        kn.D_X5D,
+        kn.D_X5D + 1,
+        kn.D_X5D + 2,
+        kn.D_AB5,
+        kn.D_AB1,
+        kn.D_AE1,
+        kn.D_AB3,
+        kn.D_AE3,
+        kn.D_ALPHA2,
+        kn.D_ALPHA4,
+        kn.D_ALPHA4 + 1,
+    ]
+)
 _ND = len(CONTROL_D)
 
 
@@ -178,10 +211,25 @@ def control_values(u, D, timing=None):
 
 def control_parts(v):
     """(u (4,), diagnostics in CONTROL_D order, timing (CONTROL_TIMING order)) of decoded AgentControl values."""
-    return v[0:4], v[4:4 + _ND], v[4 + _ND:]
+    return v[0:4], v[4 : 4 + _ND], v[4 + _ND :]
 
-CONSENSUS_FLOATS = ["e1", "e3", "e1_dot", "e3_dot", "q_ab1", "q_ae1", "r_ae1", "q_ab3", "q_ae3", "r_ae3",
-                    "q_alpha2", "q_alpha4", "r_alpha2", "r_alpha4"]
+
+CONSENSUS_FLOATS = [
+    "e1",
+    "e3",
+    "e1_dot",
+    "e3_dot",
+    "q_ab1",
+    "q_ae1",
+    "r_ae1",
+    "q_ab3",
+    "q_ae3",
+    "r_ae3",
+    "q_alpha2",
+    "q_alpha4",
+    "r_alpha2",
+    "r_alpha4",
+]
 """ConsensusState's float64 fields in the order of a kernel message row from kernels.M_E1 on."""
 
 
@@ -191,9 +239,17 @@ def consensus_wire(n, members=False, rows=False):
     kernels.wire_len(N, rows): with *rows* (the sum-preserving form) the per-row inputs too,
     else they are empty. With *members* (real time) the N membership epochs and the topology
     version as well."""
-    return Wire(ConsensusState, CONSENSUS_FLOATS, ints="membership", u32=("topology_version",), q_alpha2=n,
-                q_alpha4=2 * n, r_alpha2=n if rows else 0, r_alpha4=2 * n if rows else 0,
-                membership=n if members else 0)
+    return Wire(
+        ConsensusState,
+        CONSENSUS_FLOATS,
+        ints="membership",
+        u32=("topology_version",),
+        q_alpha2=n,
+        q_alpha4=2 * n,
+        r_alpha2=n if rows else 0,
+        r_alpha4=2 * n if rows else 0,
+        membership=n if members else 0,
+    )
 
 
 def consensus_wire_of(scn, members=False):

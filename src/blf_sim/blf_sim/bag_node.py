@@ -11,6 +11,7 @@ latest one seen for unstamped messages), publish times the wall clock at receipt
 ``completed`` or ``stopped: ...`` (after a short drain), or on SIGINT/SIGTERM,
 and always closes the file properly.
 """
+
 import pathlib
 import re
 import struct
@@ -30,12 +31,28 @@ from blf_ros.executor import make_executor
 from blf_ros.runtime import launcher_gone, node_arguments, profiled, wall_timer
 from blf_core.errors import BlfError, ConfigError
 
-PRIMITIVES = {"bool", "byte", "char", "float32", "float64", "int8", "uint8", "int16", "uint16", "int32", "uint32",
-              "int64", "uint64", "string", "wstring"}
+PRIMITIVES = {
+    "bool",
+    "byte",
+    "char",
+    "float32",
+    "float64",
+    "int8",
+    "uint8",
+    "int16",
+    "uint16",
+    "int32",
+    "uint32",
+    "int64",
+    "uint64",
+    "string",
+    "wstring",
+}
 
 
 def _share_dir(pkg):
     from ament_index_python.packages import get_package_share_directory
+
     return pathlib.Path(get_package_share_directory(pkg))
 
 
@@ -48,9 +65,9 @@ def _deps(pkg, text):
     out = []
     for line in text.splitlines():
         tokens = line.split("#", 1)[0].split()
-        if len(tokens) < 2 or "=" in tokens[1]:        # blank, comment or constant
+        if len(tokens) < 2 or "=" in tokens[1]:  # blank, comment or constant
             continue
-        ftype = re.sub(r"(<=\d+)?(\[.*\])?$", "", tokens[0])     # bounded string, array suffix
+        ftype = re.sub(r"(<=\d+)?(\[.*\])?$", "", tokens[0])  # bounded string, array suffix
         if ftype in PRIMITIVES:
             continue
         if "/" in ftype:
@@ -91,15 +108,19 @@ def topics_of(graph, ns="/"):
     tp = ri.SwarmTopics(graph, ns)
     out = []
     for a in graph.agent_ids:
-        out += [(tp.agent(a, "state"), "blf_swarm_msgs/msg/AgentState", "lockstep"),
-                (tp.agent(a, "consensus"), "blf_swarm_msgs/msg/ConsensusState", "lockstep"),
-                (tp.agent(a, "control"), "blf_swarm_msgs/msg/AgentControl", "lockstep"),
-                (tp.agent(a, "fault"), "std_msgs/msg/String", "status"),
-                (tp.agent(a, "pose"), "geometry_msgs/msg/PoseStamped", "viz")]
-    out += [(tp.markers, "visualization_msgs/msg/MarkerArray", "viz"),
-            (tp.status, "std_msgs/msg/String", "status"),
-            (tp.topology, "std_msgs/msg/String", "status"),
-            ("/clock", "rosgraph_msgs/msg/Clock", "viz")]
+        out += [
+            (tp.agent(a, "state"), "blf_swarm_msgs/msg/AgentState", "lockstep"),
+            (tp.agent(a, "consensus"), "blf_swarm_msgs/msg/ConsensusState", "lockstep"),
+            (tp.agent(a, "control"), "blf_swarm_msgs/msg/AgentControl", "lockstep"),
+            (tp.agent(a, "fault"), "std_msgs/msg/String", "status"),
+            (tp.agent(a, "pose"), "geometry_msgs/msg/PoseStamped", "viz"),
+        ]
+    out += [
+        (tp.markers, "visualization_msgs/msg/MarkerArray", "viz"),
+        (tp.status, "std_msgs/msg/String", "status"),
+        (tp.topology, "std_msgs/msg/String", "status"),
+        ("/clock", "rosgraph_msgs/msg/Clock", "viz"),
+    ]
     return out
 
 
@@ -110,24 +131,29 @@ def _status_run(data):
     """Run id of a serialized std_msgs/String status or fault message (None if untagged or malformed)."""
     try:
         return ri.untag(_STRING.decode(data).data)[0]
-    except (ValueError, IndexError, struct.error):     # bytes of a stranger (UnicodeDecodeError is a ValueError)
+    except (ValueError, IndexError, struct.error):  # bytes of a stranger (UnicodeDecodeError is a ValueError)
         return None
 
 
-STAMP_OFFSET = {"blf_swarm_msgs/msg/AgentState": 4, "blf_swarm_msgs/msg/ConsensusState": 4,
-                "blf_swarm_msgs/msg/AgentControl": 4, "geometry_msgs/msg/PoseStamped": 4,
-                "rosgraph_msgs/msg/Clock": 4, "visualization_msgs/msg/MarkerArray": 8}
+STAMP_OFFSET = {
+    "blf_swarm_msgs/msg/AgentState": 4,
+    "blf_swarm_msgs/msg/ConsensusState": 4,
+    "blf_swarm_msgs/msg/AgentControl": 4,
+    "geometry_msgs/msg/PoseStamped": 4,
+    "rosgraph_msgs/msg/Clock": 4,
+    "visualization_msgs/msg/MarkerArray": 8,
+}
 """Where the CDR bytes of a type hold a builtin_interfaces/Time (after the 4-byte encapsulation
 header: a Header's stamp, Clock's clock; in a MarkerArray, after the sequence length, the first
 marker's stamp): that simulated time is the message's MCAP log time."""
 _TIME = struct.Struct("<iI")
 
-_DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}      # RMW_DURATION_INFINITE
+_DURATION_INFINITE = {"sec": 9223372036, "nsec": 854775807}  # RMW_DURATION_INFINITE
 
 
 def _duration(d):
     ns = d.nanoseconds
-    if ns <= 0 or ns >= 9223372036854775807:      # 0: the default, unset, which rmw reports as infinite
+    if ns <= 0 or ns >= 9223372036854775807:  # 0: the default, unset, which rmw reports as infinite
         return dict(_DURATION_INFINITE)
     return {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
 
@@ -136,15 +162,22 @@ def qos_yaml(profiles):
     """rosbag2's ``offered_qos_profiles`` channel metadata of rclpy QoS profiles: a YAML list in
     the string-enum form rosbag2 writes since its serialization version 9 (Jazzy)."""
     import yaml
+
     out = []
     for q in profiles:
-        out.append({
-            "history": q.history.name.lower(), "depth": int(q.depth),
-            "reliability": q.reliability.name.lower(), "durability": q.durability.name.lower(),
-            "deadline": _duration(q.deadline), "lifespan": _duration(q.lifespan),
-            "liveliness": q.liveliness.name.lower(),
-            "liveliness_lease_duration": _duration(q.liveliness_lease_duration),
-            "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions)})
+        out.append(
+            {
+                "history": q.history.name.lower(),
+                "depth": int(q.depth),
+                "reliability": q.reliability.name.lower(),
+                "durability": q.durability.name.lower(),
+                "deadline": _duration(q.deadline),
+                "lifespan": _duration(q.lifespan),
+                "liveliness": q.liveliness.name.lower(),
+                "liveliness_lease_duration": _duration(q.liveliness_lease_duration),
+                "avoid_ros_namespace_conventions": bool(q.avoid_ros_namespace_conventions),
+            }
+        )
     return yaml.safe_dump(out, sort_keys=False)
 
 
@@ -168,15 +201,18 @@ class BagNode(Node):
         self.dropped = 0
         self.n_lockstep = 3 * scn.n
         self.realtime = scn.timing.mode == "realtime"
-        self.wires = {"blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE,
-                      "blf_swarm_msgs/msg/AgentControl": bw.control_wire(scn.n) if self.realtime else bw.CONTROL_WIRE,
-                      "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire_of(scn, members=self.realtime)}
+        self.wires = {
+            "blf_swarm_msgs/msg/AgentState": bw.STATE_WIRE,
+            "blf_swarm_msgs/msg/AgentControl": bw.control_wire(scn.n) if self.realtime else bw.CONTROL_WIRE,
+            "blf_swarm_msgs/msg/ConsensusState": bw.consensus_wire_of(scn, members=self.realtime),
+        }
         self.declare_parameter("mcap_file", "", ri.describe("output .mcap file"))
         ri.refuse_undeclared(self)
         path = self.get_parameter("mcap_file").value
         if not path:
             raise ConfigError("parameter mcap_file: not set (-p mcap_file:=runs/NAME/run.mcap)")
         from mcap.writer import CompressionType, Writer
+
         self.path = pathlib.Path(path)
         self.tmp = self.path.with_name("." + self.path.name + ".tmp")
         try:
@@ -187,20 +223,21 @@ class BagNode(Node):
         self.w = Writer(self.f, compression=CompressionType.ZSTD)
         self.w.start(profile="ros2", library="blf-swarm")
         self.count = 0
-        self.counts = {}              # topic -> messages recorded
+        self.counts = {}  # topic -> messages recorded
         self.write_error = None
         self.end_at = None
-        self.sim_ns = 0               # the latest simulated time seen (ns): log time of unstamped messages
-        self.step_count = {}          # step -> lockstep messages recorded of it
-        self.through = -1             # every lockstep message of steps <= through is recorded
+        self.sim_ns = 0  # the latest simulated time seen (ns): log time of unstamped messages
+        self.step_count = {}  # step -> lockstep messages recorded of it
+        self.through = -1  # every lockstep message of steps <= through is recorded
         self.reported = -1
         self.report_every = max(1, depth // 8)
         self.schemas = {}
-        self.channels = {}            # topic -> channel id, registered at its first message
-        self.lockstep_subs = []       # subscriptions whose publishers must be matched before the run
+        self.channels = {}  # topic -> channel id, registered at its first message
+        self.lockstep_subs = []  # subscriptions whose publishers must be matched before the run
         self.topics = topics_of(scn.graph, self.get_namespace())
         self.tp = ri.SwarmTopics(scn.graph, self.get_namespace())
         import importlib
+
         for topic, tname, kind in self.topics:
             self.counts[topic] = 0
             pkg, sub, name = tname.split("/")
@@ -208,11 +245,18 @@ class BagNode(Node):
             # keep-all readers: a message DDS delivered stays until it is written (the writers' keep-last
             # history is what the simulator's pacing protects)
             # (a best-effort link of a real-time run is matched only by a best-effort reader)
-            qos = ri.link_qos(scn.timing, depth, reader=True) if kind == "lockstep" else (
-                ri.STATUS_QOS if kind == "status" else QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=depth))
+            qos = (
+                ri.link_qos(scn.timing, depth, reader=True)
+                if kind == "lockstep"
+                else (ri.STATUS_QOS if kind == "status" else QoSProfile(history=HistoryPolicy.KEEP_ALL, depth=depth))
+            )
             sub = self.create_subscription(
-                cls, topic, lambda data, topic=topic, tname=tname, kind=kind: self.on_msg(topic, tname, kind, data),
-                qos, raw=True)
+                cls,
+                topic,
+                lambda data, topic=topic, tname=tname, kind=kind: self.on_msg(topic, tname, kind, data),
+                qos,
+                raw=True,
+            )
             if kind == "lockstep":
                 self.lockstep_subs.append(sub)
         self.pub_ready = self.create_publisher(String, self.tp.recorder, ri.STATUS_QOS)
@@ -227,12 +271,16 @@ class BagNode(Node):
         ch = self.channels.get(topic)
         if ch is None:
             if tname not in self.schemas:
-                self.schemas[tname] = self.w.register_schema(name=tname, encoding="ros2msg",
-                                                             data=ros2msg_schema(tname).encode())
+                self.schemas[tname] = self.w.register_schema(
+                    name=tname, encoding="ros2msg", data=ros2msg_schema(tname).encode()
+                )
             offered = [i.qos_profile for i in self.get_publishers_info_by_topic(topic)]
             ch = self.channels[topic] = self.w.register_channel(
-                topic=topic, message_encoding="cdr", schema_id=self.schemas[tname],
-                metadata={"offered_qos_profiles": qos_yaml(offered) if offered else ""})
+                topic=topic,
+                message_encoding="cdr",
+                schema_id=self.schemas[tname],
+                metadata={"offered_qos_profiles": qos_yaml(offered) if offered else ""},
+            )
         return ch
 
     def on_msg(self, topic, tname, kind, data):
@@ -255,20 +303,26 @@ class BagNode(Node):
         else:
             log_time = self.sim_ns
         try:
-            self.w.add_message(channel_id=self.channel(topic, tname), log_time=max(log_time, 0),
-                               publish_time=time.time_ns(), data=data, sequence=self.counts[topic])
+            self.w.add_message(
+                channel_id=self.channel(topic, tname),
+                log_time=max(log_time, 0),
+                publish_time=time.time_ns(),
+                data=data,
+                sequence=self.counts[topic],
+            )
         except OSError as exc:
             # disk full: the run goes on (its record is the simulator's); the file keeps what it has
             self.write_error = f"{self.tmp}: {exc.strerror or exc}"
-            self.get_logger().error(f"mcap: cannot write {self.write_error}; recording stopped after "
-                                    f"{self.count} messages")
+            self.get_logger().error(
+                f"mcap: cannot write {self.write_error}; recording stopped after {self.count} messages"
+            )
             return
         self.count += 1
         self.counts[topic] += 1
         if head is not None and not self.realtime:
-            self.lockstep_done(head[0])         # real time: steps are each agent's own ticks, nobody paces
+            self.lockstep_done(head[0])  # real time: steps are each agent's own ticks, nobody paces
         if topic == self.tp.status and (b"completed" in data or b"stopped" in data) and self.end_at is None:
-            self.end_at = time.monotonic() + 1.0          # drain what is still in flight
+            self.end_at = time.monotonic() + 1.0  # drain what is still in flight
 
     def lockstep_done(self, step):
         """Count one recorded lockstep message of *step*; tell the simulator how far the
@@ -281,12 +335,13 @@ class BagNode(Node):
             del self.step_count[self.through]
         if self.through - self.reported >= self.report_every:
             self.reported = self.through
-            self.pub_progress.publish(String(data=ri.tag(self.run.run_id if self.run else 0,
-                                                         f"recorded {self.through}")))
+            self.pub_progress.publish(
+                String(data=ri.tag(self.run.run_id if self.run else 0, f"recorded {self.through}"))
+            )
 
     def on_timer(self):
         if launcher_gone():
-            raise SystemExit(0)                             # close the file: what is recorded is kept
+            raise SystemExit(0)  # close the file: what is recorded is kept
         if not self.ready and all(s.get_publisher_count() >= 1 for s in self.lockstep_subs):
             # every state, consensus and control publisher is matched to this recorder: from now on
             # nothing of the lockstep can be published before the recorder hears it
@@ -304,22 +359,34 @@ class BagNode(Node):
         self.tmp.replace(self.path)
         if self.write_error:
             size = self.path.stat().st_size
-            kept = (f"{self.path} keeps the {size} bytes written before, without an index (a streaming reader "
-                    "reads the complete messages in them)" if size else f"nothing of it reached {self.path}")
-            print(f"mcap: error: cannot write {self.write_error}: recording stopped after {self.count} messages; "
-                  f"{kept}", flush=True)
+            kept = (
+                f"{self.path} keeps the {size} bytes written before, without an index (a streaming reader "
+                "reads the complete messages in them)"
+                if size
+                else f"nothing of it reached {self.path}"
+            )
+            print(
+                f"mcap: error: cannot write {self.write_error}: recording stopped after {self.count} messages; {kept}",
+                flush=True,
+            )
             return
-        print(f"mcap: {self.count} messages on {sum(1 for n in self.counts.values() if n)} topics in {self.path}",
-              flush=True)
+        print(
+            f"mcap: {self.count} messages on {sum(1 for n in self.counts.values() if n)} topics in {self.path}",
+            flush=True,
+        )
         if self.run is not None and self.run.foreign:
-            print(f"mcap: warning: dropped {self.dropped} lockstep and status messages of other runs "
-                  f"{sorted(str(f['run_id']) for f in self.run.foreign)} in this domain; the pose, marker and /clock "
-                  "topics carry no run id and may hold some of theirs", flush=True)
+            print(
+                f"mcap: warning: dropped {self.dropped} lockstep and status messages of other runs "
+                f"{sorted(str(f['run_id']) for f in self.run.foreign)} in this domain; the pose, marker and /clock "
+                "topics carry no run id and may hold some of theirs",
+                flush=True,
+            )
 
 
 def mcap_counts(path):
     """Messages per topic in an MCAP file (from its summary; a file without one is read through)."""
     from mcap.reader import make_reader
+
     with open(path, "rb") as f:
         reader = make_reader(f)
         summary = reader.get_summary()
@@ -350,15 +417,23 @@ def check_counts(published, path):
     for topic, expected in published.items():
         r = recorded.get(topic, 0)
         topics[topic] = {"expected": int(expected), "recorded": int(r), "lost": max(0, int(expected) - r)}
-    return {"file": str(path), "topics": topics, "lost": sum(t["lost"] for t in topics.values()),
-            "recorded": sum(recorded.values())}
+    return {
+        "file": str(path),
+        "topics": topics,
+        "lost": sum(t["lost"] for t in topics.values()),
+        "recorded": sum(recorded.values()),
+    }
 
 
 def main(args=None):
     argv = sys.argv if args is None else args
-    ap, own = node_arguments(argv, "bag", "The MCAP recorder of a blf swarm: every message of the run's topics "
-                             "into one file (-p mcap_file:=PATH), until the simulator reports the end (exit 0; 1 "
-                             "when the file could not be written whole; 2 bad parameters).")
+    ap, own = node_arguments(
+        argv,
+        "bag",
+        "The MCAP recorder of a blf swarm: every message of the run's topics "
+        "into one file (-p mcap_file:=PATH), until the simulator reports the end (exit 0; 1 "
+        "when the file could not be written whole; 2 bad parameters).",
+    )
     ap.parse_args(own)
     rclpy.init(args=argv)
     node = None

@@ -24,6 +24,7 @@ the offline engine. Prints a table and writes JSON (``--json``).
 
     blf-bench [--ros-n 3 6 10 16] [--offline-n 3 10 30 100] [--realtime-n 3 10 16] [--json bench.json]
 """
+
 import argparse
 import json
 import math
@@ -41,8 +42,13 @@ from blf_core.scenario.generated import helix_line
 
 def floor(count, env, executor="lean"):
     script = pathlib.Path(os.environ.get("BLF_SWARM_ROOT", ".")) / "scripts" / "bench_pingpong.py"
-    r = subprocess.run([sys.executable, str(script), "--count", str(count)], capture_output=True, text=True,
-                       env=dict(env, BLF_EXECUTOR=executor), timeout=180)
+    r = subprocess.run(
+        [sys.executable, str(script), "--count", str(count)],
+        capture_output=True,
+        text=True,
+        env=dict(env, BLF_EXECUTOR=executor),
+        timeout=180,
+    )
     for line in r.stdout.splitlines():
         if line.startswith("round trips/s:"):
             return float(line.split(":")[1].split()[0])
@@ -76,11 +82,33 @@ def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
     cfg = tmp / f"bench_n{n}.yaml"
     cfg.write_text(yaml.safe_dump(helix_line(n, 0.01, steps)))
     out = tmp / f"ros_n{n}_k{per_process}_{executor}"
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(cfg), "--out", str(out), "--no-mcap", "--no-report", "--quiet",
-           "--domain-id", env["ROS_DOMAIN_ID"], "--step-timeout", "30", "--startup-timeout", "120",
-           "--agents-per-process", str(per_process)]
-    p = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=dict(env, BLF_EXECUTOR=executor),
-                         text=True, start_new_session=True)
+    cmd = [
+        sys.executable,
+        "-m",
+        "blf_sim.launch",
+        str(cfg),
+        "--out",
+        str(out),
+        "--no-mcap",
+        "--no-report",
+        "--quiet",
+        "--domain-id",
+        env["ROS_DOMAIN_ID"],
+        "--step-timeout",
+        "30",
+        "--startup-timeout",
+        "120",
+        "--agents-per-process",
+        str(per_process),
+    ]
+    p = subprocess.Popen(
+        cmd,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        env=dict(env, BLF_EXECUTOR=executor),
+        text=True,
+        start_new_session=True,
+    )
     peak, private = {}, {}
     needle = str(out / "params.yaml").encode()
     deadline = time.monotonic() + 900
@@ -93,10 +121,16 @@ def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
     m = json.loads((out / "metrics.json").read_text())
     if not m.get("completed"):
         raise RuntimeError(f"N = {n}: run did not complete: {m.get('stop_reason')} {text[-300:]}")
-    return {"n": n, "agents_per_process": per_process, "executor": executor, "steps": m["steps"],
-            "steps_per_s": m["steps_per_s"], "wall_s": m["wall_time_s"],
-            "peak_rss_mb_per_agent": (max(peak.values()) / 1024.0 / per_process) if peak else None,
-            "peak_private_mb_per_agent": (max(private.values()) / 1024.0 / per_process) if private else None}
+    return {
+        "n": n,
+        "agents_per_process": per_process,
+        "executor": executor,
+        "steps": m["steps"],
+        "steps_per_s": m["steps_per_s"],
+        "wall_s": m["wall_time_s"],
+        "peak_rss_mb_per_agent": (max(peak.values()) / 1024.0 / per_process) if peak else None,
+        "peak_private_mb_per_agent": (max(private.values()) / 1024.0 / per_process) if private else None,
+    }
 
 
 def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
@@ -104,21 +138,50 @@ def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
     cfg = tmp / f"rt_n{n}.yaml"
     cfg.write_text(yaml.safe_dump(helix_line(n, 0.01, int(round(seconds / 0.01)))))
     out = tmp / f"rt_n{n}_k{per_process}_rtf{rtf:g}"
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(cfg), "--out", str(out), "--no-mcap", "--no-report", "--quiet",
-           "--domain-id", env["ROS_DOMAIN_ID"], "--step-timeout", "30", "--startup-timeout", "120",
-           "--agents-per-process", str(per_process), "--timing", "realtime", "--set", f"timing.rtf={rtf}"]
+    cmd = [
+        sys.executable,
+        "-m",
+        "blf_sim.launch",
+        str(cfg),
+        "--out",
+        str(out),
+        "--no-mcap",
+        "--no-report",
+        "--quiet",
+        "--domain-id",
+        env["ROS_DOMAIN_ID"],
+        "--step-timeout",
+        "30",
+        "--startup-timeout",
+        "120",
+        "--agents-per-process",
+        str(per_process),
+        "--timing",
+        "realtime",
+        "--set",
+        f"timing.rtf={rtf}",
+    ]
     p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
     m = json.loads((out / "metrics.json").read_text())
     t = m.get("timing") or {}
     agents = list((t.get("agents") or {}).values())
     worst = lambda key, q: max((a[key][q] for a in agents if a[key][q] is not None), default=None)  # noqa: E731
-    return {"n": n, "agents_per_process": per_process, "rtf_asked": rtf, "completed": m.get("completed"),
-            "stop_reason": m.get("stop_reason"), "rtf_achieved": t.get("rtf_achieved"),
-            "overruns": t.get("overruns"), "slip_s": t.get("slip_s"),
-            "rate_min_hz": min((a["control_rate_hz"] for a in agents), default=None),
-            "rate_mean_hz": (sum(a["control_rate_hz"] for a in agents) / len(agents)) if agents else None,
-            "jitter_p99_ms": worst("jitter_ms", "p99"), "latency_p99_ms": worst("latency_ms", "p99"),
-            "delivery_p99_ms": worst("delivery_ms", "p99"), "log_tail": "" if m.get("completed") else p.stdout[-400:]}
+    return {
+        "n": n,
+        "agents_per_process": per_process,
+        "rtf_asked": rtf,
+        "completed": m.get("completed"),
+        "stop_reason": m.get("stop_reason"),
+        "rtf_achieved": t.get("rtf_achieved"),
+        "overruns": t.get("overruns"),
+        "slip_s": t.get("slip_s"),
+        "rate_min_hz": min((a["control_rate_hz"] for a in agents), default=None),
+        "rate_mean_hz": (sum(a["control_rate_hz"] for a in agents) / len(agents)) if agents else None,
+        "jitter_p99_ms": worst("jitter_ms", "p99"),
+        "latency_p99_ms": worst("latency_ms", "p99"),
+        "delivery_p99_ms": worst("delivery_ms", "p99"),
+        "log_tail": "" if m.get("completed") else p.stdout[-400:],
+    }
 
 
 def resolvent_cost(n, repeat=200):
@@ -127,6 +190,7 @@ def resolvent_cost(n, repeat=200):
     import numpy as np
     from blf_core.scenario.config import Scenario
     from blf_core.control.distributed import Agent
+
     scn = Scenario(helix_line(n, 0.01, 10), mode="distributed")
     g, i = scn.graph, n // 2
     agent = Agent(g.agent_ids[i], g, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs)
@@ -157,6 +221,7 @@ def offline(n, steps, mode):
     record writing included; ``loop_*``: the stepping loop alone (metrics wall_time_s)."""
     from blf_core.scenario.config import Scenario
     from blf_core.engine import run
+
     with tempfile.TemporaryDirectory() as d:
         t0 = time.perf_counter()
         run(Scenario(helix_line(n, 0.01, 10), mode=mode), pathlib.Path(d) / "warm", progress=False)
@@ -165,13 +230,21 @@ def offline(n, steps, mode):
         t0 = time.perf_counter()
         m = run(scn, pathlib.Path(d) / "run", progress=False)
         wall = time.perf_counter() - t0
-    return {"n": n, "mode": mode, "steps": m["steps"], "steps_per_s": m["steps"] / wall,
-            "real_time_factor": m["steps"] * scn.dt / wall, "loop_steps_per_s": m["steps"] / m["wall_time_s"],
-            "loop_real_time_factor": m["real_time_factor"], "load_s": load}
+    return {
+        "n": n,
+        "mode": mode,
+        "steps": m["steps"],
+        "steps_per_s": m["steps"] / wall,
+        "real_time_factor": m["steps"] * scn.dt / wall,
+        "loop_steps_per_s": m["steps"] / m["wall_time_s"],
+        "loop_real_time_factor": m["real_time_factor"],
+        "load_s": load,
+    }
 
 
 def exponent(ns, per_step_cost):
     import numpy as np
+
     if len(ns) < 2:
         return None
     b, _ = np.polyfit(np.log(ns), np.log(per_step_cost), 1)
@@ -186,31 +259,68 @@ def _parser():
     ap = argparse.ArgumentParser(
         prog="blf-bench",
         description="Benchmark (not a test) of the middleware floor (rclpy ping-pong round trips per second), "
-                    "the ROS lockstep (steps per second and memory per agent process for N agents) and the "
-                    "offline engine (steps per second and real-time factor, both modes), plus the per-agent "
-                    "cost of the matrix M = (a_e I + a_b L)^-1 and the fitted exponent b of cost ~ N^b. "
-                    "Prints a table; checks nothing. A full run takes about 5 minutes.",
+        "the ROS lockstep (steps per second and memory per agent process for N agents) and the "
+        "offline engine (steps per second and real-time factor, both modes), plus the per-agent "
+        "cost of the matrix M = (a_e I + a_b L)^-1 and the fitted exponent b of cost ~ N^b. "
+        "Prints a table; checks nothing. A full run takes about 5 minutes.",
         epilog="Exit codes: 0 figures printed; 1 a benchmark failed (traceback). Runs in a ROS_DOMAIN_ID of its "
-               "own and with LOCALHOST discovery unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. See "
-               "docs/PERFORMANCE.md.")
-    ap.add_argument("--ros-n", type=int, nargs="*", default=[3, 6, 10, 16], metavar="N",
-                    help="numbers of agents N of the ROS lockstep runs (default: 3 6 10 16; --ros-n alone: no "
-                         "ROS runs)")
-    ap.add_argument("--ros-steps", type=int, default=1500, metavar="STEPS",
-                    help="lockstep steps per ROS run, at dt = 0.01 s (default 1500, i.e. 15 s simulated)")
-    ap.add_argument("--offline-n", type=int, nargs="*", default=[3, 10, 30, 100], metavar="N",
-                    help="numbers of agents for the offline engine runs, each in both modes; also the N of the "
-                         "M cost, with N = 300 (default: 3 10 30 100; --offline-n alone: no offline runs)")
-    ap.add_argument("--offline-steps", type=int, default=6000, metavar="STEPS",
-                    help="steps per offline run, at dt = 0.01 s (default 6000: the paper's 60 s horizon)")
-    ap.add_argument("--pings", type=int, default=2000, metavar="COUNT",
-                    help="ping-pong round trips per floor measurement, each executor (default 2000)")
-    ap.add_argument("--realtime-n", type=int, nargs="*", default=[3, 10, 16], metavar="N",
-                    help="numbers of agents of the ROS real-time runs (default: 3 10 16; --realtime-n alone: none)")
-    ap.add_argument("--realtime-s", type=float, default=10.0, metavar="SECONDS",
-                    help="simulated seconds per real-time run (default 10)")
-    ap.add_argument("--json", metavar="FILE",
-                    help="also write every figure to FILE as JSON (default: print only)")
+        "own and with LOCALHOST discovery unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. See "
+        "docs/PERFORMANCE.md.",
+    )
+    ap.add_argument(
+        "--ros-n",
+        type=int,
+        nargs="*",
+        default=[3, 6, 10, 16],
+        metavar="N",
+        help="numbers of agents N of the ROS lockstep runs (default: 3 6 10 16; --ros-n alone: no ROS runs)",
+    )
+    ap.add_argument(
+        "--ros-steps",
+        type=int,
+        default=1500,
+        metavar="STEPS",
+        help="lockstep steps per ROS run, at dt = 0.01 s (default 1500, i.e. 15 s simulated)",
+    )
+    ap.add_argument(
+        "--offline-n",
+        type=int,
+        nargs="*",
+        default=[3, 10, 30, 100],
+        metavar="N",
+        help="numbers of agents for the offline engine runs, each in both modes; also the N of the "
+        "M cost, with N = 300 (default: 3 10 30 100; --offline-n alone: no offline runs)",
+    )
+    ap.add_argument(
+        "--offline-steps",
+        type=int,
+        default=6000,
+        metavar="STEPS",
+        help="steps per offline run, at dt = 0.01 s (default 6000: the paper's 60 s horizon)",
+    )
+    ap.add_argument(
+        "--pings",
+        type=int,
+        default=2000,
+        metavar="COUNT",
+        help="ping-pong round trips per floor measurement, each executor (default 2000)",
+    )
+    ap.add_argument(
+        "--realtime-n",
+        type=int,
+        nargs="*",
+        default=[3, 10, 16],
+        metavar="N",
+        help="numbers of agents of the ROS real-time runs (default: 3 10 16; --realtime-n alone: none)",
+    )
+    ap.add_argument(
+        "--realtime-s",
+        type=float,
+        default=10.0,
+        metavar="SECONDS",
+        help="simulated seconds per real-time run (default 10)",
+    )
+    ap.add_argument("--json", metavar="FILE", help="also write every figure to FILE as JSON (default: print only)")
     return ap
 
 
@@ -219,9 +329,12 @@ def _bench_floor(args, env, res):
     fl = floor(args.pings, env)
     res["floor_round_trips_per_s"] = fl
     res["floor_round_trips_per_s_single"] = floor(args.pings, env, "single")
-    print(f"floor: {fl:.0f} rclpy round trips/s with LeanExecutor, "
-          f"{res['floor_round_trips_per_s_single']:.0f} with SingleThreadedExecutor "
-          f"(target for N = 3: 0.5 x floor / 1.5 = {fl / 3:.0f} steps/s)", flush=True)
+    print(
+        f"floor: {fl:.0f} rclpy round trips/s with LeanExecutor, "
+        f"{res['floor_round_trips_per_s_single']:.0f} with SingleThreadedExecutor "
+        f"(target for N = 3: 0.5 x floor / 1.5 = {fl / 3:.0f} steps/s)",
+        flush=True,
+    )
     return fl
 
 
@@ -231,35 +344,41 @@ def _bench_lockstep(args, env, tmp, cpus, res):
     for n in args.ros_n:
         runs = [(1, "lean")]
         if n == 3:
-            runs += [(1, "single"), (3, "lean")]      # rclpy's executor; all three agents in one process
+            runs += [(1, "single"), (3, "lean")]  # rclpy's executor; all three agents in one process
         if n >= 6 and cpus > 1:
             runs.append((math.ceil(n / cpus), "lean"))
         for k, ex in runs:
             r = ros_lockstep(n, args.ros_steps, env, tmp, k, ex)
             res["ros"].append(r)
             procs = math.ceil(n / k)
-            print(f"ROS lockstep N = {n:>3}: {r['steps_per_s']:7.1f} steps/s ({procs} agent process(es), "
-                  f"{'LeanExecutor' if ex == 'lean' else 'SingleThreadedExecutor'}), per agent: peak RSS "
-                  f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB, private "
-                  f"{r['peak_private_mb_per_agent'] or float('nan'):.0f} MB", flush=True)
+            print(
+                f"ROS lockstep N = {n:>3}: {r['steps_per_s']:7.1f} steps/s ({procs} agent process(es), "
+                f"{'LeanExecutor' if ex == 'lean' else 'SingleThreadedExecutor'}), per agent: peak RSS "
+                f"{r['peak_rss_mb_per_agent'] or float('nan'):.0f} MB, private "
+                f"{r['peak_private_mb_per_agent'] or float('nan'):.0f} MB",
+                flush=True,
+            )
 
 
 def _bench_realtime(args, env, tmp, cpus, res):
     """The ROS real-time runs of ``--realtime-n`` into res["realtime"], each printed."""
     res["realtime"] = []
     for n in args.realtime_n:
-        runs = [(1, 1.0)] + ([(1, 5.0)] if n == 3 else []) + \
-            ([(math.ceil(n / cpus), 1.0)] if n >= 6 and cpus > 1 else [])
+        runs = (
+            [(1, 1.0)] + ([(1, 5.0)] if n == 3 else []) + ([(math.ceil(n / cpus), 1.0)] if n >= 6 and cpus > 1 else [])
+        )
         for k, rtf in runs:
             r = ros_realtime(n, args.realtime_s, env, tmp, k, rtf)
             res["realtime"].append(r)
             f = lambda v, d=1: "-" if v is None else f"{v:.{d}f}"  # noqa: E731
-            print(f"ROS real time N = {n:>3}, rtf {rtf:g} asked: {'completed' if r['completed'] else 'STOPPED'}"
-                  f", rtf {f(r['rtf_achieved'], 2)} achieved, {r['overruns']} overruns; control rate min "
-                  f"{f(r['rate_min_hz'])} Hz (100 asked); p99 jitter {f(r['jitter_p99_ms'])} ms, p99 latency "
-                  f"{f(r['latency_p99_ms'])} ms, p99 delivery {f(r['delivery_p99_ms'])} ms "
-                  f"({math.ceil(n / k)} agent process(es))" + ("" if r["completed"] else
-                                                               f"; stop: {r['stop_reason']}"), flush=True)
+            print(
+                f"ROS real time N = {n:>3}, rtf {rtf:g} asked: {'completed' if r['completed'] else 'STOPPED'}"
+                f", rtf {f(r['rtf_achieved'], 2)} achieved, {r['overruns']} overruns; control rate min "
+                f"{f(r['rate_min_hz'])} Hz (100 asked); p99 jitter {f(r['jitter_p99_ms'])} ms, p99 latency "
+                f"{f(r['latency_p99_ms'])} ms, p99 delivery {f(r['delivery_p99_ms'])} ms "
+                f"({math.ceil(n / k)} agent process(es))" + ("" if r["completed"] else f"; stop: {r['stop_reason']}"),
+                flush=True,
+            )
 
 
 def _bench_offline(args, res):
@@ -269,10 +388,12 @@ def _bench_offline(args, res):
         for n in args.offline_n:
             r = offline(n, args.offline_steps, mode)
             res["offline"].append(r)
-            print(f"offline {mode:<11} N = {n:>3}: {r['steps_per_s']:8.0f} steps/s, "
-                  f"{r['real_time_factor']:7.2f} x real time (dt = 0.01 s, {r['steps']} steps, record written); "
-                  f"loop alone {r['loop_steps_per_s']:8.0f} steps/s; kernels loaded in {r['load_s']:.2f} s",
-                  flush=True)
+            print(
+                f"offline {mode:<11} N = {n:>3}: {r['steps_per_s']:8.0f} steps/s, "
+                f"{r['real_time_factor']:7.2f} x real time (dt = 0.01 s, {r['steps']} steps, record written); "
+                f"loop alone {r['loop_steps_per_s']:8.0f} steps/s; kernels loaded in {r['load_s']:.2f} s",
+                flush=True,
+            )
 
 
 def _bench_resolvent(args, res):
@@ -281,8 +402,11 @@ def _bench_resolvent(args, res):
     for n in sorted(set(args.offline_n) | {300}):
         c = resolvent_cost(n)
         res["resolvent"].append({"n": n, "printed_s": c["printed"], "ours_s": c["ours"]})
-        print(f"M = (a_e I + a_b L)^-1 per agent-step, N = {n:>3}: printed form (2 inversions) "
-              f"{c['printed'] * 1e6:9.1f} us, ours (1 + deg columns) {c['ours'] * 1e6:7.1f} us", flush=True)
+        print(
+            f"M = (a_e I + a_b L)^-1 per agent-step, N = {n:>3}: printed form (2 inversions) "
+            f"{c['printed'] * 1e6:9.1f} us, ours (1 + deg columns) {c['ours'] * 1e6:7.1f} us",
+            flush=True,
+        )
 
 
 def _fit_exponents(res):
@@ -296,14 +420,16 @@ def _fit_exponents(res):
     ns = [r["n"] for r in res["resolvent"]]
     res["exponent_resolvent_printed"] = exponent(ns, [r["printed_s"] for r in res["resolvent"]])
     res["exponent_resolvent_ours"] = exponent(ns, [r["ours_s"] for r in res["resolvent"]])
-    top = res["resolvent"][-2:]             # the two largest N: the asymptotic slope
+    top = res["resolvent"][-2:]  # the two largest N: the asymptotic slope
     res["slope_resolvent_printed_top"] = exponent([r["n"] for r in top], [r["printed_s"] for r in top])
     res["slope_resolvent_ours_top"] = exponent([r["n"] for r in top], [r["ours_s"] for r in top])
-    print(f"cost ~ N^b: ROS step b = {_fmt(res['exponent_ros'])}, offline step centralized b = "
-          f"{_fmt(res['exponent_offline_centralized'])}, distributed b = {_fmt(res['exponent_offline_distributed'])}; "
-          f"per-agent M: printed b = {_fmt(res['exponent_resolvent_printed'])} (before), "
-          f"ours b = {_fmt(res['exponent_resolvent_ours'])} (after); between the two largest N: printed "
-          f"{_fmt(res['slope_resolvent_printed_top'])}, ours {_fmt(res['slope_resolvent_ours_top'])}")
+    print(
+        f"cost ~ N^b: ROS step b = {_fmt(res['exponent_ros'])}, offline step centralized b = "
+        f"{_fmt(res['exponent_offline_centralized'])}, distributed b = {_fmt(res['exponent_offline_distributed'])}; "
+        f"per-agent M: printed b = {_fmt(res['exponent_resolvent_printed'])} (before), "
+        f"ours b = {_fmt(res['exponent_resolvent_ours'])} (after); between the two largest N: printed "
+        f"{_fmt(res['slope_resolvent_printed_top'])}, ours {_fmt(res['slope_resolvent_ours_top'])}"
+    )
     return single
 
 
@@ -316,40 +442,53 @@ def _print_throughput_targets(res, single, fl):
     print("targets:")
     n3g = next((r for r in res["ros"] if r["n"] == 3 and r["agents_per_process"] == 3), None)
     if n3:
-        print(f"  ROS N = 3 >= {fl / 3:.0f} steps/s: {n3['steps_per_s']:.0f} (one process per agent) -> "
-              f"{'met' if n3['steps_per_s'] >= fl / 3 else 'NOT met'}"
-              + (f"; {n3g['steps_per_s']:.0f} with the three agents in one process" if n3g else ""))
+        print(
+            f"  ROS N = 3 >= {fl / 3:.0f} steps/s: {n3['steps_per_s']:.0f} (one process per agent) -> "
+            f"{'met' if n3['steps_per_s'] >= fl / 3 else 'NOT met'}"
+            + (f"; {n3g['steps_per_s']:.0f} with the three agents in one process" if n3g else "")
+        )
     if n10:
         best = max(n10, key=lambda r: r["steps_per_s"])
-        print(f"  ROS N = 10 >= 200 steps/s: {best['steps_per_s']:.0f} ({math.ceil(10 / best['agents_per_process'])} "
-              f"agent processes) -> {'met' if best['steps_per_s'] >= 200 else 'NOT met'}")
+        print(
+            f"  ROS N = 10 >= 200 steps/s: {best['steps_per_s']:.0f} ({math.ceil(10 / best['agents_per_process'])} "
+            f"agent processes) -> {'met' if best['steps_per_s'] >= 200 else 'NOT met'}"
+        )
     if off3:
-        print(f"  offline N = 3 >= 100 x real time: {off3['real_time_factor']:.1f} -> "
-              f"{'met' if off3['real_time_factor'] >= 100 else 'NOT met'}")
+        print(
+            f"  offline N = 3 >= 100 x real time: {off3['real_time_factor']:.1f} -> "
+            f"{'met' if off3['real_time_factor'] >= 100 else 'NOT met'}"
+        )
 
 
 def _print_realtime_targets(res):
     """The targets of the ROS real-time mode: the largest N holding 100 Hz, N = 10's delivery, N = 3 at rtf 5."""
     rt = [r for r in res.get("realtime", []) if r["completed"] and r["rtf_asked"] == 1.0]
-    holds = [r["n"] for r in rt if r["rate_min_hz"] >= 99.0 and r["jitter_p99_ms"] is not None
-             and r["jitter_p99_ms"] < 2.0]
+    holds = [
+        r["n"] for r in rt if r["rate_min_hz"] >= 99.0 and r["jitter_p99_ms"] is not None and r["jitter_p99_ms"] < 2.0
+    ]
     if rt:
-        print(f"  real time, largest N holding 100 Hz (every agent >= 99 Hz) with p99 jitter < 2 ms: "
-              f"{max(holds) if holds else 'none'} (of N = {sorted({r['n'] for r in rt})})")
+        print(
+            f"  real time, largest N holding 100 Hz (every agent >= 99 Hz) with p99 jitter < 2 ms: "
+            f"{max(holds) if holds else 'none'} (of N = {sorted({r['n'] for r in rt})})"
+        )
     r10 = [r for r in rt if r["n"] == 10]
     if r10:
         best = min(r10, key=lambda r: r["delivery_p99_ms"] or math.inf)
-        print(f"  real time N = 10 at 100 Hz with p99 state-to-control under 5 ms: latency "
-              f"{best['latency_p99_ms']:.1f} ms (the clock phases alone spread it over a period), delivery "
-              f"{best['delivery_p99_ms']:.1f} ms, rate min {best['rate_min_hz']:.1f} Hz -> delivery "
-              f"{'met' if best['delivery_p99_ms'] < 5 and best['rate_min_hz'] >= 99 else 'NOT met'}")
+        print(
+            f"  real time N = 10 at 100 Hz with p99 state-to-control under 5 ms: latency "
+            f"{best['latency_p99_ms']:.1f} ms (the clock phases alone spread it over a period), delivery "
+            f"{best['delivery_p99_ms']:.1f} ms, rate min {best['rate_min_hz']:.1f} Hz -> delivery "
+            f"{'met' if best['delivery_p99_ms'] < 5 and best['rate_min_hz'] >= 99 else 'NOT met'}"
+        )
     r35 = [r for r in res.get("realtime", []) if r["n"] == 3 and r["rtf_asked"] == 5.0]
     if r35:
         r = r35[0]
         ok = r["completed"] and (r["rtf_achieved"] or 0) >= 5 * 0.98 and (r["rate_min_hz"] or 0) >= 99
-        print(f"  real time N = 3 at rtf >= 5, every agent at its rate in simulated time: rtf "
-              f"{r['rtf_achieved'] or float('nan'):.2f}, rate min {r['rate_min_hz'] or float('nan'):.1f} Hz -> "
-              f"{'met' if ok else 'NOT met'}")
+        print(
+            f"  real time N = 3 at rtf >= 5, every agent at its rate in simulated time: rtf "
+            f"{r['rtf_achieved'] or float('nan'):.2f}, rate min {r['rate_min_hz'] or float('nan'):.1f} Hz -> "
+            f"{'met' if ok else 'NOT met'}"
+        )
 
 
 def main(argv=None):
@@ -357,8 +496,10 @@ def main(argv=None):
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import domain_coordinator
+
     cpus = os.cpu_count() or 1
     from blf_core import kernels
+
     res = {"machine": {"cpus": cpus}, "compiled_kernels": kernels.JIT}
     print(f"kernels: {'compiled (numba)' if kernels.JIT else 'interpreted (BLF_JIT=0 or no numba)'}", flush=True)
     with domain_coordinator.domain_id() as dom, tempfile.TemporaryDirectory() as tmp:
@@ -375,6 +516,7 @@ def main(argv=None):
     if args.json:
         pathlib.Path(args.json).write_text(json.dumps(res, indent=1))
     return 0
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -15,6 +15,7 @@ process per agent, per-node logs, progress, a clean stop of every child.
   that none is left;
 - exit code 0 only for a completed run; prints the summary and where the record is.
 """
+
 import argparse
 import json
 import os
@@ -26,7 +27,7 @@ import time
 
 from blf_core.errors import BlfError, ConfigError
 from blf_core.record.store import rebuild_metrics, write_metrics
-from blf_ros.identity import LAUNCHER_PID      # no rclpy: it is loaded by the nodes only
+from blf_ros.identity import LAUNCHER_PID  # no rclpy: it is loaded by the nodes only
 
 from .plan import command, prepare_run, swarm_plan
 from .processes import group_alive, stop_groups
@@ -39,8 +40,15 @@ class Child:
         self.name = name
         self.log_path = log_path
         self.log = open(log_path, "w")
-        self.proc = subprocess.Popen(cmd, stdout=self.log, stderr=subprocess.STDOUT, env=env,
-                                     start_new_session=True, stdin=subprocess.DEVNULL, pass_fds=pass_fds)
+        self.proc = subprocess.Popen(
+            cmd,
+            stdout=self.log,
+            stderr=subprocess.STDOUT,
+            env=env,
+            start_new_session=True,
+            stdin=subprocess.DEVNULL,
+            pass_fds=pass_fds,
+        )
         self.pid = self.proc.pid
 
     def poll(self):
@@ -79,6 +87,7 @@ class FaultSchedule:
 
     def __init__(self, scn, run_dir, python, params_file, env, say):
         from blf_core.scenario.timing import initial_members
+
         self.initial = set(initial_members(scn.timing.faults, scn.graph))
         self.run_dir, self.python, self.pfile, self.env, self.say = run_dir, python, params_file, env, say
         self.specs, self.running, self.killed, self.refused = {}, {}, set(), set()
@@ -148,37 +157,66 @@ def stop_all(children, grace, say):
 
 
 def parse_args(argv):
-    ap = argparse.ArgumentParser(prog="blf-launch", description="Run the distributed swarm as ROS 2 processes: "
-                                 "one simulator node and one agent node per quadcopter.")
-    ap.add_argument("scenario", help="scenario: a YAML file, or the name of one installed with blf_sim "
-                    "(s1_distributed: share/blf_sim/config/s1_distributed.yaml)")
-    ap.add_argument("topology", nargs="?", help="topology in ROS 2 params YAML format, or an installed name "
-                    "(path3, ring4, complete3); replaces the scenario's")
+    ap = argparse.ArgumentParser(
+        prog="blf-launch",
+        description="Run the distributed swarm as ROS 2 processes: "
+        "one simulator node and one agent node per quadcopter.",
+    )
+    ap.add_argument(
+        "scenario",
+        help="scenario: a YAML file, or the name of one installed with blf_sim "
+        "(s1_distributed: share/blf_sim/config/s1_distributed.yaml)",
+    )
+    ap.add_argument(
+        "topology",
+        nargs="?",
+        help="topology in ROS 2 params YAML format, or an installed name "
+        "(path3, ring4, complete3); replaces the scenario's",
+    )
     ap.add_argument("--out", help="run directory (default runs/<scenario>-<time>)")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario entry")
     ap.add_argument("--step-timeout", type=float, default=10.0, help="s a node waits for a message (default 10)")
-    ap.add_argument("--startup-timeout", type=float, default=60.0, help="s to wait for every node to connect (default 60)")
+    ap.add_argument(
+        "--startup-timeout", type=float, default=60.0, help="s to wait for every node to connect (default 60)"
+    )
     ap.add_argument("--grace", type=float, default=3.0, help="s between SIGINT, SIGTERM and SIGKILL (default 3)")
-    ap.add_argument("--domain-id", default=None, help="ROS_DOMAIN_ID for the swarm: a number 0..232, or 'auto' "
-                    "(the default) to reserve a free one, so that two runs never share a domain by accident")
+    ap.add_argument(
+        "--domain-id",
+        default=None,
+        help="ROS_DOMAIN_ID for the swarm: a number 0..232, or 'auto' "
+        "(the default) to reserve a free one, so that two runs never share a domain by accident",
+    )
     ap.add_argument("--force", action="store_true", help="start even if a barrier is violated at t = 0")
-    ap.add_argument("--use-sim-time", action="store_true", help="run every node with use_sim_time:=true (their "
-                    "clocks follow /clock; the results are the same)")
+    ap.add_argument(
+        "--use-sim-time",
+        action="store_true",
+        help="run every node with use_sim_time:=true (their clocks follow /clock; the results are the same)",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md at the end")
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
-    ap.add_argument("--agents-per-process", type=int, default=1, metavar="K",
-                    help="host K agent nodes per process (still one node per agent; default 1)")
+    ap.add_argument(
+        "--agents-per-process",
+        type=int,
+        default=1,
+        metavar="K",
+        help="host K agent nodes per process (still one node per agent; default 1)",
+    )
     from blf_core.tools.cli import timing_args, timing_sets
-    timing_args(ap, "realtime", "lockstep (default): every step waits for every message, bit for bit the offline "
-                "run; realtime: the plant on its own timer, every agent on its own clock (the scenario's timing: "
-                "section, e.g. --set timing.rtf=2 --set timing.qos=best_effort; blf_core/scenario/timing.py lists the keys)")
+
+    timing_args(
+        ap,
+        "realtime",
+        "lockstep (default): every step waits for every message, bit for bit the offline "
+        "run; realtime: the plant on its own timer, every agent on its own clock (the scenario's timing: "
+        "section, e.g. --set timing.rtf=2 --set timing.qos=best_effort; blf_core/scenario/timing.py lists the keys)",
+    )
     args = ap.parse_args(argv)
     args.set += timing_sets(args)
     return args
 
 
-MAX_DOMAIN_ID = 232        # the largest ROS_DOMAIN_ID rmw accepts
+MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID rmw accepts
 
 
 def check_options(args):
@@ -186,43 +224,55 @@ def check_options(args):
     the requested ROS_DOMAIN_ID, or None for a free one (``auto``, the default)."""
     for name, lo, hi in (("step_timeout", 0.01, 3600.0), ("startup_timeout", 0.1, 3600.0), ("grace", 0.01, 600.0)):
         v = getattr(args, name)
-        if not lo <= v <= hi:                   # the nodes' parameter ranges (NaN fails too)
+        if not lo <= v <= hi:  # the nodes' parameter ranges (NaN fails too)
             raise ConfigError(f"--{name.replace('_', '-')}: must be {lo:g}..{hi:g} s, got {v}")
     if args.domain_id in (None, "auto"):
         return None
     try:
         d = int(args.domain_id)
     except ValueError:
-        raise ConfigError(f"--domain-id: expected a number 0..{MAX_DOMAIN_ID} or 'auto', "
-                          f"got {args.domain_id[:40]!r}") from None
+        raise ConfigError(
+            f"--domain-id: expected a number 0..{MAX_DOMAIN_ID} or 'auto', got {args.domain_id[:40]!r}"
+        ) from None
     if not 0 <= d <= MAX_DOMAIN_ID:
         raise ConfigError(f"--domain-id: must be in 0..{MAX_DOMAIN_ID}, got {d}")
     return d
 
 
 DISCOVERY_RANGES = ("SUBNET", "LOCALHOST", "OFF", "SYSTEM_DEFAULT")
-CHOICES = {"BLF_EXECUTOR": ("lean", "single", "events"), "BLF_JIT": ("0", "1"), "BLF_PARAM_SERVICES": ("0", "1"),
-           "BLF_PROFILE_CLOCK": ("wall", "cpu"), "ROS_AUTOMATIC_DISCOVERY_RANGE": DISCOVERY_RANGES}
+CHOICES = {
+    "BLF_EXECUTOR": ("lean", "single", "events"),
+    "BLF_JIT": ("0", "1"),
+    "BLF_PARAM_SERVICES": ("0", "1"),
+    "BLF_PROFILE_CLOCK": ("wall", "cpu"),
+    "ROS_AUTOMATIC_DISCOVERY_RANGE": DISCOVERY_RANGES,
+}
 
 
 def check_environment(env):
     """Validate the environment variables the nodes read, before anything starts (a bad
     value would otherwise surface in every node's log, or not at all)."""
     from blf_core.errors import short_repr
+
     for name, allowed in CHOICES.items():
         v = env.get(name)
         if v is not None and v not in allowed:
             raise ConfigError(f"environment {name}: must be one of {', '.join(allowed)}, got {short_repr(v)}")
     if env.get("ROS_AUTOMATIC_DISCOVERY_RANGE") == "OFF" and not env.get("ROS_STATIC_PEERS"):
-        raise ConfigError("environment ROS_AUTOMATIC_DISCOVERY_RANGE: OFF without ROS_STATIC_PEERS: the nodes could "
-                          "not find each other")
+        raise ConfigError(
+            "environment ROS_AUTOMATIC_DISCOVERY_RANGE: OFF without ROS_STATIC_PEERS: the nodes could "
+            "not find each other"
+        )
     rmw = env.get("RMW_IMPLEMENTATION")
     if rmw:
         from ament_index_python import get_resources
+
         known = sorted(set(get_resources("rmw_typesupport")) - {"rmw_implementation"})
         if rmw not in known:
-            raise ConfigError(f"environment RMW_IMPLEMENTATION: {short_repr(rmw)} is not installed here "
-                              f"(installed: {', '.join(known) or 'none'})")
+            raise ConfigError(
+                f"environment RMW_IMPLEMENTATION: {short_repr(rmw)} is not installed here "
+                f"(installed: {', '.join(known) or 'none'})"
+            )
     prof = env.get("BLF_PROFILE_DIR")
     if prof:
         try:
@@ -231,17 +281,19 @@ def check_environment(env):
             probe.write_bytes(b"0")
             probe.unlink()
         except OSError as exc:
-            raise ConfigError(f"environment BLF_PROFILE_DIR: {short_repr(prof)}: cannot write there: "
-                              f"{exc.strerror or exc}") from None
+            raise ConfigError(
+                f"environment BLF_PROFILE_DIR: {short_repr(prof)}: cannot write there: {exc.strerror or exc}"
+            ) from None
 
 
 def mcap_check(published, path):
     """metrics.json's ``mcap`` entry: expected / recorded / lost per topic (bag_node.check_counts),
     or the reason the file cannot be read."""
     from .bag_node import check_counts
+
     try:
         return check_counts(published, path)
-    except Exception as exc:          # noqa: BLE001 (any reader error: the file is damaged, the run is not)
+    except Exception as exc:  # noqa: BLE001 (any reader error: the file is damaged, the run is not)
         return {"file": str(path), "error": f"cannot read: {exc}"}
 
 
@@ -258,10 +310,12 @@ def mcap_lines(check, path, bag):
         return
     topics = check["topics"]
     expected = sum(t["expected"] for t in topics.values())
-    used = sum(1 for t in topics.values() if t["expected"])        # fault topics usually carry none
+    used = sum(1 for t in topics.values() if t["expected"])  # fault topics usually carry none
     if not check["lost"]:
-        yield (f"  mcap: {path}: every published message recorded ({check['recorded']} messages, "
-               f"{used} topics; Foxglove, PlotJuggler, ros2 bag)")
+        yield (
+            f"  mcap: {path}: every published message recorded ({check['recorded']} messages, "
+            f"{used} topics; Foxglove, PlotJuggler, ros2 bag)"
+        )
         return
     yield f"  mcap: {path}: {expected - check['lost']} of {expected} published messages recorded"
     for topic, t in topics.items():
@@ -279,12 +333,13 @@ def launcher_env(domain):
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     env["PYTHONUNBUFFERED"] = "1"
-    env[LAUNCHER_PID] = str(os.getpid())     # every node ends itself if this process dies
+    env[LAUNCHER_PID] = str(os.getpid())  # every node ends itself if this process dies
     domain_ctx = None
     if domain is None:
         # a free domain of this machine, held for the run (another launcher, or a test
         # session, reserving through domain_coordinator gets a different one)
         import domain_coordinator
+
         domain_ctx = domain_coordinator.domain_id()
         env["ROS_DOMAIN_ID"] = str(domain_ctx.__enter__())
     else:
@@ -301,15 +356,26 @@ def start_swarm(args, scn, run_dir, py, pfile, env, faults, children):
     the agent processes'.
     """
     bag, sim, agents = None, None, []
-    for spec in swarm_plan(scn, run_dir, mcap=not args.no_mcap, startup_timeout=args.startup_timeout,
-                           force=args.force, agents_per_process=args.agents_per_process):
+    for spec in swarm_plan(
+        scn,
+        run_dir,
+        mcap=not args.no_mcap,
+        startup_timeout=args.startup_timeout,
+        force=args.force,
+        agents_per_process=args.agents_per_process,
+    ):
         if faults is not None and spec.module == "blf_agent.agent_node":
             faults.specs[spec.parameters["agent_id"]] = spec
             if spec.parameters["agent_id"] not in faults.initial:
-                continue                          # started later by the schedule
+                continue  # started later by the schedule
         fds = (faults.w,) if faults is not None and spec.module == "blf_sim.sim_node" else ()
-        c = Child(spec.name, command(spec, py, pfile), run_dir / "logs" / f"{spec.name}.log",
-                  dict(env, BLF_FAULT_FD=str(faults.w)) if fds else env, pass_fds=fds)
+        c = Child(
+            spec.name,
+            command(spec, py, pfile),
+            run_dir / "logs" / f"{spec.name}.log",
+            dict(env, BLF_FAULT_FD=str(faults.w)) if fds else env,
+            pass_fds=fds,
+        )
         children.append(c)
         if spec.module == "blf_sim.bag_node":
             bag = c
@@ -350,8 +416,11 @@ def supervise(sim, bag, agents, children, faults, stopping, grace, say):
             for c in faults.poll():
                 children.append(c)
                 agents.append(c)
-        dead = [c for c in agents + ([bag] if bag else []) if c.poll() is not None and c.proc.returncode != 0
-                and not (faults is not None and faults.expected(c))]
+        dead = [
+            c
+            for c in agents + ([bag] if bag else [])
+            if c.poll() is not None and c.proc.returncode != 0 and not (faults is not None and faults.expected(c))
+        ]
         if dead:
             c = dead[0]
             reason = f"{c.name} (pid {c.pid}) {c.describe_exit()}: stopping the swarm"
@@ -377,8 +446,7 @@ def wait_for_agents(sim, bag, children, grace):
     """After a completed run the agents finish on their own (status topic): wait *grace* s at
     most for every child but the simulator (2 s more with the recorder *bag*)."""
     end = time.monotonic() + grace
-    while time.monotonic() < end + (2.0 if bag else 0.0) and any(c.poll() is None for c in children
-                                                                  if c is not sim):
+    while time.monotonic() < end + (2.0 if bag else 0.0) and any(c.poll() is None for c in children if c is not sim):
         time.sleep(0.05)
 
 
@@ -400,8 +468,11 @@ def complete_record(run_dir, mfile, sim, bag, faults, reason):
     m = json.loads(mfile.read_text())
     if m.get("in_progress"):
         # the simulator died without ending its record: its rows are on disk, the metrics are rebuilt
-        m, _ = rebuild_metrics(run_dir, f"{sim.name} (pid {sim.pid}) {sim.describe_exit()} before the run "
-                               "ended; the rows up to its last flush are kept")
+        m, _ = rebuild_metrics(
+            run_dir,
+            f"{sim.name} (pid {sim.pid}) {sim.describe_exit()} before the run "
+            "ended; the rows up to its last flush are kept",
+        )
     if faults is not None:
         m.setdefault("launcher", {})["faults"] = faults.done
     if reason:
@@ -421,8 +492,9 @@ def print_summary(args, scn, m, run_dir, bag, agents):
     """The report (unless ``--no-report``, or the record could not be written in full), then the
     summary: the run, the MCAP file, the lockstep's rate."""
     if m.get("record_error"):
-        args.no_report = True                      # no space for figures either; the record is what counts
+        args.no_report = True  # no space for figures either; the record is what counts
     from blf_core.tools.cli import summary_text, report_or_warn
+
     if not args.no_report:
         report_or_warn(run_dir)
     print(summary_text(m, run_dir))
@@ -430,8 +502,10 @@ def print_summary(args, scn, m, run_dir, bag, agents):
         for line in mcap_lines(m.get("mcap"), run_dir / "run.mcap", bag):
             print(line)
     if m.get("steps_per_s") and scn.timing.mode == "lockstep":
-        print(f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
-              f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)")
+        print(
+            f"  lockstep: {m['steps_per_s']:.0f} steps/s over {m['wall_time_s']:.1f} s "
+            f"({scn.n} agent nodes in {len(agents)} process(es) + simulator)"
+        )
 
 
 def main(argv=None):
@@ -443,16 +517,20 @@ def main(argv=None):
     try:
         domain = check_options(args)
         check_environment(os.environ)
-        run = prepare_run(args.scenario, args.topology, args.set, args.out, args.step_timeout, args.force,
-                          args.use_sim_time)
+        run = prepare_run(
+            args.scenario, args.topology, args.set, args.out, args.step_timeout, args.force, args.use_sim_time
+        )
     except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     scn, run_dir, pfile, run_id = run.scenario, run.run_dir, run.params_file, run.run_id
-    processes = [e for e in scn.timing.faults if e[0] != "graph"]      # what the launcher carries out
+    processes = [e for e in scn.timing.faults if e[0] != "graph"]  # what the launcher carries out
     if processes and args.agents_per_process != 1:
-        print("blf-launch: error: --kill / --start (timing.faults) need one agent per process "
-              f"(--agents-per-process {args.agents_per_process})", file=sys.stderr)
+        print(
+            "blf-launch: error: --kill / --start (timing.faults) need one agent per process "
+            f"(--agents-per-process {args.agents_per_process})",
+            file=sys.stderr,
+        )
         return EXIT_USAGE
 
     env, domain_ctx = launcher_env(domain)
@@ -464,9 +542,11 @@ def main(argv=None):
         stopping["sig"] = sig
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    say(f"{scn.name}: {scn.n} agents {list(scn.graph.agent_ids)}, {scn.steps} steps of {scn.dt} s "
+    say(
+        f"{scn.name}: {scn.n} agents {list(scn.graph.agent_ids)}, {scn.steps} steps of {scn.dt} s "
         f"(t = {scn.horizon} s); run id {run_id}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
-        f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}")
+        f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
+    )
     say(f"run directory {run_dir} (logs in logs/)")
     faults = FaultSchedule(scn, run_dir, py, pfile, env, say) if processes else None
     try:
@@ -488,8 +568,10 @@ def main(argv=None):
     report_exits(children, say)
     mfile = run_dir / "metrics.json"
     if not mfile.exists():
-        print(f"blf-launch: no run record was written (simulator {sim.describe_exit()}); logs in {run_dir}/logs",
-              file=sys.stderr)
+        print(
+            f"blf-launch: no run record was written (simulator {sim.describe_exit()}); logs in {run_dir}/logs",
+            file=sys.stderr,
+        )
         return EXIT_FAILED
     try:
         m = complete_record(run_dir, mfile, sim, bag, faults, reason)
@@ -499,6 +581,7 @@ def main(argv=None):
     print_summary(args, scn, m, run_dir, bag, agents)
     ok = m.get("completed") and sim.proc.returncode == 0 and not failed and not left
     return EXIT_OK if ok else EXIT_FAILED
+
 
 if __name__ == "__main__":
     sys.exit(main())

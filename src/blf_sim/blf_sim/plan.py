@@ -10,6 +10,7 @@ The parameters every node of a run shares go into one ROS 2 parameter file
 (``RUN_DIR/params.yaml``, :func:`shared_parameters`); a node's own ones are
 ``NodeSpec.parameters``.
 """
+
 import datetime
 import pathlib
 from collections import namedtuple
@@ -53,8 +54,12 @@ def shared_parameters(scn, scenario, run_id, step_timeout, overrides=(), use_sim
         Every node's clock follows ``/clock`` (ROS's standard parameter; the results do not
         depend on it).
     """
-    p = {"run_id": int(run_id), "scenario": str(scenario), "step_timeout": float(step_timeout),
-         "topology": scn.graph.to_dict()}
+    p = {
+        "run_id": int(run_id),
+        "scenario": str(scenario),
+        "step_timeout": float(step_timeout),
+        "topology": scn.graph.to_dict(),
+    }
     if overrides:
         p["overrides"] = list(overrides)
     if use_sim_time:
@@ -85,11 +90,14 @@ def prepare_run(scenario, topology=None, sets=(), out=None, step_timeout=10.0, f
     a run directory that exists or cannot be made.
     """
     from blf_ros.share import find_scenario, find_topology
+
     topo = find_topology(topology) if topology else None
     scn = cfg.load_scenario(find_scenario(scenario), sets, topology=topo, require_mode="distributed")
     if scn.timing.mode == "async":
-        raise ConfigError("timing.mode: 'async' is the offline engine's (blf-run --timing async); the ROS swarm runs "
-                          "the same protocol in real time as 'realtime' (blf-launch --timing realtime)")
+        raise ConfigError(
+            "timing.mode: 'async' is the offline engine's (blf-run --timing async); the ROS swarm runs "
+            "the same protocol in real time as 'realtime' (blf-launch --timing realtime)"
+        )
     fail = checker.first_failure(checker.check(scn))
     if fail and not force:
         raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
@@ -100,11 +108,15 @@ def prepare_run(scenario, topology=None, sets=(), out=None, step_timeout=10.0, f
             raise ConfigError(f"--out {run_dir} exists and is not empty")
         prepare_dir(run_dir)
         (run_dir / "logs").mkdir(exist_ok=True)
-        run_id = new_run_id()      # every node acts only on messages of this run (blf_ros.interface)
+        run_id = new_run_id()  # every node acts only on messages of this run (blf_ros.interface)
         pfile = run_dir / "params.yaml"
-        pfile.write_text(yaml.safe_dump(shared_parameters(scn, pathlib.Path(scn.source).resolve(), run_id,
-                                                          step_timeout, sets, use_sim_time), sort_keys=False))
-    except OSError as exc:                      # e.g. a path component too long for the file system
+        pfile.write_text(
+            yaml.safe_dump(
+                shared_parameters(scn, pathlib.Path(scn.source).resolve(), run_id, step_timeout, sets, use_sim_time),
+                sort_keys=False,
+            )
+        )
+    except OSError as exc:  # e.g. a path component too long for the file system
         raise ConfigError(f"--out {run_dir}: {exc.strerror or exc}") from None
     return Run(scn, run_dir, pfile, run_id)
 
@@ -120,21 +132,53 @@ def swarm_plan(scn, run_dir, *, mcap=True, startup_timeout=60.0, force=False, ag
     run_dir = str(run_dir)
     out = []
     if mcap:
-        out.append(NodeSpec("blf_bag", "blf_sim", "bag", "blf_sim.bag_node", "/", [],
-                            {"mcap_file": f"{run_dir}/run.mcap"}))
-    out.append(NodeSpec("blf_sim", "blf_sim", "sim", "blf_sim.sim_node", "/", [],
-                        {"out_dir": run_dir, "startup_timeout": float(startup_timeout),
-                         "wait_for_recorder": bool(mcap), "force": bool(force)}))
+        out.append(
+            NodeSpec("blf_bag", "blf_sim", "bag", "blf_sim.bag_node", "/", [], {"mcap_file": f"{run_dir}/run.mcap"})
+        )
+    out.append(
+        NodeSpec(
+            "blf_sim",
+            "blf_sim",
+            "sim",
+            "blf_sim.sim_node",
+            "/",
+            [],
+            {
+                "out_dir": run_dir,
+                "startup_timeout": float(startup_timeout),
+                "wait_for_recorder": bool(mcap),
+                "force": bool(force),
+            },
+        )
+    )
     ids = list(scn.graph.agent_ids)
     k = int(agents_per_process)
-    for group in (ids[s:s + k] for s in range(0, len(ids), k)):
+    for group in (ids[s : s + k] for s in range(0, len(ids), k)):
         if k == 1:
             a = group[0]
-            out.append(NodeSpec(f"blf_agent_{a}", "blf_agent", "agent", "blf_agent.agent_node",
-                                "/" + scn.graph.name(a), [], {"agent_id": a}))
+            out.append(
+                NodeSpec(
+                    f"blf_agent_{a}",
+                    "blf_agent",
+                    "agent",
+                    "blf_agent.agent_node",
+                    "/" + scn.graph.name(a),
+                    [],
+                    {"agent_id": a},
+                )
+            )
         else:
-            out.append(NodeSpec(f"blf_agents_{group[0]}-{group[-1]}", "blf_agent", "agent", "blf_agent.agent_node",
-                                "/", ["--agents", ",".join(str(a) for a in group)], {}))
+            out.append(
+                NodeSpec(
+                    f"blf_agents_{group[0]}-{group[-1]}",
+                    "blf_agent",
+                    "agent",
+                    "blf_agent.agent_node",
+                    "/",
+                    ["--agents", ",".join(str(a) for a in group)],
+                    {},
+                )
+            )
     return out
 
 

@@ -8,6 +8,7 @@ SIGTERM are followed by SIGCONT, so that a stopped process (``kill -STOP``, a
 debugger's stop) handles them instead of waiting for SIGKILL. Used by the
 launcher (:func:`blf_sim.launch.stop_all`) and by the tests' process helpers.
 """
+
 import os
 import pathlib
 import signal
@@ -80,7 +81,7 @@ def stop_groups(procs, grace, say=None, name=None):
         for p in live:
             signal_group(p.pid, sig)
             if sig != signal.SIGKILL:
-                signal_group(p.pid, signal.SIGCONT)    # a stopped (frozen) process handles it only then
+                signal_group(p.pid, signal.SIGCONT)  # a stopped (frozen) process handles it only then
         end = time.monotonic() + grace
         while time.monotonic() < end and any(running(p) for p in live):
             time.sleep(0.05)

@@ -18,6 +18,7 @@ bit the same; a dropped message (reliable QoS would have retransmitted it, the
 relay does not) stops the run within step_timeout with a message naming the
 agent, the neighbour and the step.
 """
+
 import heapq
 import itertools
 import sys
@@ -39,27 +40,7 @@ from blf_swarm_msgs.msg import ConsensusState
 class RelayNode(Node):
     def __init__(self):
         super().__init__("blf_relay", start_parameter_services=ri.param_services())
-        self.declare_parameter("agents", [1], ri.describe("agent ids whose consensus topics are relayed"))
-        self.declare_parameter("names", Parameter.Type.STRING_ARRAY,
-                               ri.describe("the agents' names (topology.names; default agent_<id>)"))
-        self.declare_parameter("prefix", "/blf_relay", ri.describe("namespace of the relayed topics"))
-        self.declare_parameter("delay_s", 0.0, ri.describe("delay of every message, s", 0.0, 60.0))
-        self.declare_parameter("drop_every", 0, ri.describe("drop every n-th message (0: none)", imin=0,
-                                                         imax=10 ** 9))
-        self.declare_parameter("delay_model", "", ri.describe(
-            "delay distribution of each message (blf_core.model.links: fixed:D, uniform:LO,HI, normal:MEAN,STD, "
-            "exponential:MEAN; empty: delay_s)"))
-        self.declare_parameter("loss_model", "", ri.describe(
-            "losses (blf_core.model.links: bernoulli:P, ge:P,R[,H,K]; empty: none besides drop_every)"))
-        self.declare_parameter("seed", 0, ri.describe("seed of the links' delays and losses", imin=0,
-                                                      imax=2 ** 63 - 1))
-        self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
-        self.declare_parameter("qos", "reliable", ri.describe(
-            "QoS of both sides: reliable (the lockstep's, and real time's default) or best_effort (to relay a "
-            "real-time swarm run with timing.qos best_effort)"))
-        self.declare_parameter("watchdog", 5.0, ri.describe(
-            "deadline / liveliness lease offered, s: at most what the agents request (step_timeout / 2, "
-            "5 s by default), or DDS does not match them", 0.01, 3600.0))
+        self._declare_parameters()
         ids = list(self.get_parameter("agents").value)
         names = list(ri.optional(self, "names") or [default_name(a) for a in ids])
         if len(names) != len(ids):
@@ -73,29 +54,82 @@ class RelayNode(Node):
         seeds = link_seeds(self.get_parameter("seed").value, 2 * len(names))
         self.delays = {a: Delay(delay_spec, seeds[2 * k]) for k, a in enumerate(ids)}
         self.losses = {a: Loss(loss_spec, seeds[2 * k + 1]) for k, a in enumerate(ids)}
-        self.order = itertools.count()       # ties of the delivery time keep the arrival order
+        self.order = itertools.count()  # ties of the delivery time keep the arrival order
         depth = int(self.get_parameter("qos_depth").value)
+        qos_in, qos_out = self._qos(depth)
+        self.queue = []  # heap of (due time, arrival number, publisher, message)
+        self.count = {}
+        self.dropped = []
+        for name in names:
+            pub = self.create_publisher(ConsensusState, ri.join(prefix, name, "consensus"), qos_out)
+            self.create_subscription(
+                ConsensusState, ri.join(ns, name, "consensus"), lambda m, pub=pub: self.on_msg(pub, m), qos_in
+            )
+        wall_timer(self, 0.001, self.flush)
+        self.get_logger().info(
+            f"relaying consensus of agents {ids} to {prefix}: delay {delay_spec}, losses "
+            f"{loss_spec or 'none'}, dropping every {self.drop_every or 'no'} message "
+            f"(seed {self.get_parameter('seed').value})"
+        )
+
+    def _declare_parameters(self):
+        """The relay's parameters: which agents, where to, and the links' delays and losses."""
+        self.declare_parameter("agents", [1], ri.describe("agent ids whose consensus topics are relayed"))
+        self.declare_parameter(
+            "names", Parameter.Type.STRING_ARRAY, ri.describe("the agents' names (topology.names; default agent_<id>)")
+        )
+        self.declare_parameter("prefix", "/blf_relay", ri.describe("namespace of the relayed topics"))
+        self.declare_parameter("delay_s", 0.0, ri.describe("delay of every message, s", 0.0, 60.0))
+        self.declare_parameter("drop_every", 0, ri.describe("drop every n-th message (0: none)", imin=0, imax=10**9))
+        self.declare_parameter(
+            "delay_model",
+            "",
+            ri.describe(
+                "delay distribution of each message (blf_core.model.links: fixed:D, uniform:LO,HI, normal:MEAN,STD, "
+                "exponential:MEAN; empty: delay_s)"
+            ),
+        )
+        self.declare_parameter(
+            "loss_model",
+            "",
+            ri.describe("losses (blf_core.model.links: bernoulli:P, ge:P,R[,H,K]; empty: none besides drop_every)"),
+        )
+        self.declare_parameter("seed", 0, ri.describe("seed of the links' delays and losses", imin=0, imax=2**63 - 1))
+        self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
+        self.declare_parameter(
+            "qos",
+            "reliable",
+            ri.describe(
+                "QoS of both sides: reliable (the lockstep's, and real time's default) or best_effort (to relay a "
+                "real-time swarm run with timing.qos best_effort)"
+            ),
+        )
+        self.declare_parameter(
+            "watchdog",
+            5.0,
+            ri.describe(
+                "deadline / liveliness lease offered, s: at most what the agents request (step_timeout / 2, "
+                "5 s by default), or DDS does not match them",
+                0.01,
+                3600.0,
+            ),
+        )
+
+    def _qos(self, depth):
+        """(reader, writer) QoS of parameter qos: the lockstep's reliable pair (the writer with the
+        watchdog's deadline and lease) or real time's best effort; SystemExit for another value."""
         qos = self.get_parameter("qos").value
         if qos not in ("reliable", "best_effort"):
             raise SystemExit(f"blf_relay: error: parameter qos: must be reliable or best_effort, got {qos!r}")
         if qos == "best_effort":
             from blf_core.scenario.timing import Timing
+
             qos_in = ri.link_qos(Timing(mode="realtime", qos=qos), depth, reader=True)
             qos_out = ri.link_qos(Timing(mode="realtime", qos=qos), depth)
         else:
             qos_in = ri.lockstep_qos(depth, reader=True)
             qos_out = ri.lockstep_qos(depth, watchdog=float(self.get_parameter("watchdog").value))
-        self.queue = []                      # heap of (due time, arrival number, publisher, message)
-        self.count = {}
-        self.dropped = []
-        for name in names:
-            pub = self.create_publisher(ConsensusState, ri.join(prefix, name, "consensus"), qos_out)
-            self.create_subscription(ConsensusState, ri.join(ns, name, "consensus"),
-                                     lambda m, pub=pub: self.on_msg(pub, m), qos_in)
-        wall_timer(self, 0.001, self.flush)
-        self.get_logger().info(f"relaying consensus of agents {ids} to {prefix}: delay {delay_spec}, losses "
-                               f"{loss_spec or 'none'}, dropping every {self.drop_every or 'no'} message "
-                               f"(seed {self.get_parameter('seed').value})")
+        return qos_in, qos_out
 
     def on_msg(self, pub, m):
         a = m.agent_id
@@ -104,9 +138,10 @@ class RelayNode(Node):
         if (self.drop_every and n % self.drop_every == 0) or link_loss:
             self.dropped.append((a, m.step))
             if len(self.dropped) <= 20:
-                self.get_logger().warning(f"dropped consensus of agent {a} step {m.step}"
-                                          + (" (and from now on not every loss is logged)"
-                                             if len(self.dropped) == 20 else ""))
+                self.get_logger().warning(
+                    f"dropped consensus of agent {a} step {m.step}"
+                    + (" (and from now on not every loss is logged)" if len(self.dropped) == 20 else "")
+                )
             return
         delay = self.delays[a].sample() if a in self.delays else self.delay
         heapq.heappush(self.queue, (time.monotonic() + delay, next(self.order), pub, m))
@@ -121,10 +156,14 @@ class RelayNode(Node):
 
 def main(args=None):
     argv = sys.argv if args is None else args
-    ap, own = node_arguments(argv, "relay", "The fault-injecting relay of consensus messages: republishes the "
-                             "given agents' consensus topics under another prefix, delayed (fixed or random, so also "
-                             "reordered) or with some dropped "
-                             "(for tests and studies; runs until Ctrl-C).")
+    ap, own = node_arguments(
+        argv,
+        "relay",
+        "The fault-injecting relay of consensus messages: republishes the "
+        "given agents' consensus topics under another prefix, delayed (fixed or random, so also "
+        "reordered) or with some dropped "
+        "(for tests and studies; runs until Ctrl-C).",
+    )
     ap.parse_args(own)
     rclpy.init(args=argv)
     node = None

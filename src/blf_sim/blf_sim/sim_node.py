@@ -17,6 +17,7 @@ right-handed, i.e. REP 103's ENU convention.
 Exit codes: 0 completed, 1 stopped (fault, timeout, barrier, signal) with the
 partial record written, 2 bad parameters.
 """
+
 import json
 import os
 import sys
@@ -70,28 +71,18 @@ class SimNode(Node):
         self.run = ri.RunIdentity(self, run_id or ri.new_run_id())
         self._declare_parameters()
         ri.refuse_undeclared(self)
-        if self.get_parameter("topology_file").value:
-            raise ConfigError("parameter topology_file: a change of the running swarm's graph, so empty at the start "
-                              f"(got {self.get_parameter('topology_file').value!r}); the run's topology is the "
-                              "topology.* parameters (--params-file)")
-        self.out_dir = self.get_parameter("out_dir").value
-        if not self.out_dir:
-            raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
-        self.conds = checker.check(scn)          # the t = 0 barriers: refused here, recorded at the end
-        fail = checker.first_failure(self.conds)
-        if fail and not self.get_parameter("force").value:
-            raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; -p force:=true runs anyway)")
+        self._refuse_bad_start(scn)
         self.startup_timeout = float(self.get_parameter("startup_timeout").value)
         self.viz_every = int(self.get_parameter("viz_every").value)
         self.wait_for_recorder = bool(self.get_parameter("wait_for_recorder").value)
         self.window = int(self.get_parameter("recorder_window").value) or max(1, depth // 2)
-        self.recorded = -1            # the recorder holds every lockstep message of steps <= this
-        self.pending = None           # (step, since): the next step waits for the recorder
-        self.recorder_waits = 0       # steps held back for the recorder (metrics.json)
+        self.recorded = -1  # the recorder holds every lockstep message of steps <= this
+        self.pending = None  # (step, since): the next step waits for the recorder
+        self.recorder_waits = 0  # steps held back for the recorder (metrics.json)
         self.scn = scn
         self.ids = list(scn.graph.agent_ids)
         # what this run published and received (metrics.json "published"): counted by kind, named at the end
-        self.states_published = 0     # publish_states calls: one state per agent each
+        self.states_published = 0  # publish_states calls: one state per agent each
         self.clocks_published = 0
         self.statuses_published = 0
         self.controls_received = dict.fromkeys(self.ids, 0)
@@ -100,15 +91,15 @@ class SimNode(Node):
         self.realtime = scn.timing.mode == "realtime"
         # written as the run goes: a killed simulator leaves its rows
         self.rec = Recorder(scn, self.out_dir, head={"engine": "ros", "run_id": self.run.run_id})
-        if self.realtime:            # the plant side of the asynchronous protocol, as the offline engine's
+        if self.realtime:  # the plant side of the asynchronous protocol, as the offline engine's
             self.ap = AsyncPlant(scn, self.rec)
             self.plant, self.seq = self.ap.plant, self.ap.seq
         else:
             self.plant = Plant(scn.x0, scn.params)
             self.seq = StepSequence(scn, self.plant, self.rec)
-        kernels.warm_up()             # load the compiled kernels before the agents connect (not in step 0)
-        self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))   # diagnostics of the current step
-        self.U = np.zeros((len(scn.graph.agent_ids), 4))                # controls of the current step
+        kernels.warm_up()  # load the compiled kernels before the agents connect (not in step 0)
+        self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))  # diagnostics of the current step
+        self.U = np.zeros((len(scn.graph.agent_ids), 4))  # controls of the current step
         self.index = {a: i for i, a in enumerate(scn.graph.agent_ids)}
         self.lockstep = PlantLockstep(self.ids, self.K)
         self.topics = tp = ri.SwarmTopics(scn.graph, self.get_namespace())
@@ -118,14 +109,7 @@ class SimNode(Node):
         self.pub_clock = self.create_publisher(Clock, "/clock", depth)
         self.pub_status = self.create_publisher(String, tp.status, ri.STATUS_QOS)
         # the viz topics and /clock with the lockstep's depth: the recorder may lag that far (recorder_window)
-        self.recorder_ready = False
-        if self.wait_for_recorder:
-            self.create_subscription(String, tp.recorder, lambda m: self.on_recorder(m, tp.recorder), ri.STATUS_QOS)
-            self.create_subscription(String, tp.progress, lambda m: self.on_recorder(m, tp.progress), ri.PROGRESS_QOS)
-        for a in self.ids:
-            self.create_subscription(AgentControl, tp.agent(a, "control"), self.on_control,
-                                     ri.link_qos(scn.timing, depth, reader=True), raw=True)
-            self.create_subscription(String, tp.agent(a, "fault"), lambda m, a=a: self.on_fault(m, a), ri.STATUS_QOS)
+        self._subscribe(tp, depth)
         self.t_start = time.monotonic()
         self.wall0 = None
         self.next_report = 0
@@ -134,40 +118,101 @@ class SimNode(Node):
         if self.realtime:
             self._init_realtime()
         wall_timer(self, 0.05, self.on_timer)
-        self.get_logger().info(f"simulator: run id {self.run.run_id}, {len(self.ids)} agents {self.ids}, {self.K} "
-                               f"steps of {self.dt} s, topics {tp.agent(self.ids[0], 'state')} ..., record -> "
-                               f"{self.out_dir}")
+        self.get_logger().info(
+            f"simulator: run id {self.run.run_id}, {len(self.ids)} agents {self.ids}, {self.K} "
+            f"steps of {self.dt} s, topics {tp.agent(self.ids[0], 'state')} ..., record -> "
+            f"{self.out_dir}"
+        )
+
+    def _refuse_bad_start(self, scn):
+        """ConfigError for a topology_file set at the start, a missing out_dir or a t = 0 barrier
+        that fails (unless force); keeps the t = 0 checks (self.conds) for the record."""
+        if self.get_parameter("topology_file").value:
+            raise ConfigError(
+                "parameter topology_file: a change of the running swarm's graph, so empty at the start "
+                f"(got {self.get_parameter('topology_file').value!r}); the run's topology is the "
+                "topology.* parameters (--params-file)"
+            )
+        self.out_dir = self.get_parameter("out_dir").value
+        if not self.out_dir:
+            raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
+        self.conds = checker.check(scn)  # the t = 0 barriers: refused here, recorded at the end
+        fail = checker.first_failure(self.conds)
+        if fail and not self.get_parameter("force").value:
+            raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; -p force:=true runs anyway)")
+
+    def _subscribe(self, tp, depth):
+        """The agents' controls and faults, and the recorder's readiness and progress when the
+        simulator waits for it."""
+        scn = self.scn
+        self.recorder_ready = False
+        if self.wait_for_recorder:
+            self.create_subscription(String, tp.recorder, lambda m: self.on_recorder(m, tp.recorder), ri.STATUS_QOS)
+            self.create_subscription(String, tp.progress, lambda m: self.on_recorder(m, tp.progress), ri.PROGRESS_QOS)
+        for a in self.ids:
+            self.create_subscription(
+                AgentControl,
+                tp.agent(a, "control"),
+                self.on_control,
+                ri.link_qos(scn.timing, depth, reader=True),
+                raw=True,
+            )
+            self.create_subscription(String, tp.agent(a, "fault"), lambda m, a=a: self.on_fault(m, a), ri.STATUS_QOS)
 
     def _declare_parameters(self):
         """The simulator's own parameters (the run's, shared with the agents: blf_ros.interface)."""
         self.declare_parameter("out_dir", "", ri.describe("directory of the run record"))
-        self.declare_parameter("startup_timeout", 60.0, ri.describe("s to wait for every agent to connect",
-                                                                 0.1, 3600.0))
-        self.declare_parameter("wait_for_recorder", False, ri.describe("start only once the MCAP recorder "
-                                                                    "(blf_bag) is subscribed too"))
-        self.declare_parameter("viz_every", 10, ri.describe("publish poses and markers every this many steps",
-                                                         imin=1, imax=10 ** 9))
+        self.declare_parameter(
+            "startup_timeout", 60.0, ri.describe("s to wait for every agent to connect", 0.1, 3600.0)
+        )
+        self.declare_parameter(
+            "wait_for_recorder", False, ri.describe("start only once the MCAP recorder (blf_bag) is subscribed too")
+        )
+        self.declare_parameter(
+            "viz_every", 10, ri.describe("publish poses and markers every this many steps", imin=1, imax=10**9)
+        )
         self.declare_parameter("force", False, ri.describe("start even if a barrier is violated at t = 0"))
-        self.declare_parameter("recorder_window", 0, ri.describe(
-            "with wait_for_recorder: steps the simulator may run ahead of the last step the MCAP recorder holds "
-            "completely (0: qos_depth / 2; it must stay below qos_depth, or a writer may drop a message before "
-            "the recorder has it)", imin=0, imax=10 ** 6))
-        self.declare_parameter("trail_length", 1000, ri.describe(
-            "poses in each agent's nav_msgs/Path trail (one every viz_every steps)", imin=1, imax=10 ** 6))
-        self.declare_parameter("topology_file", "", ri.describe(
-            "real time: set it on the running swarm (ros2 param set /blf_sim topology_file FILE) to change the graph: "
-            "FILE is a topology YAML as topology: takes; refused with the reason if it is not connected over the "
-            "members or starts outside an a_e barrier (blf_core.protocol.membership.judge_change); empty at the start",
-            read_only=False))
+        self.declare_parameter(
+            "recorder_window",
+            0,
+            ri.describe(
+                "with wait_for_recorder: steps the simulator may run ahead of the last step the MCAP recorder holds "
+                "completely (0: qos_depth / 2; it must stay below qos_depth, or a writer may drop a message before "
+                "the recorder has it)",
+                imin=0,
+                imax=10**6,
+            ),
+        )
+        self.declare_parameter(
+            "trail_length",
+            1000,
+            ri.describe("poses in each agent's nav_msgs/Path trail (one every viz_every steps)", imin=1, imax=10**6),
+        )
+        self.declare_parameter(
+            "topology_file",
+            "",
+            ri.describe(
+                "real time: set it on the running swarm (ros2 param set /blf_sim topology_file FILE) to change "
+                "the graph: FILE is a topology YAML as topology: takes; refused with the reason if it is not "
+                "connected over the members or starts outside an a_e barrier "
+                "(blf_core.protocol.membership.judge_change); empty at the start",
+                read_only=False,
+            ),
+        )
 
     # -------------------------------------------------------------- start-up
     def _missing_agents(self):
         missing = []
-        for a in (self.swarm.initial if self.realtime else self.ids):
-            if ((ri.matched_peers(self, self.topics.agent(a, "state"), self.pub_state[a]) < 1 if self.realtime
-                 else self.pub_state[a].get_subscription_count() < 1)
-                    or self.count_publishers(self.topics.agent(a, "control")) < 1
-                    or (self.realtime and a not in self.ready)):
+        for a in self.swarm.initial if self.realtime else self.ids:
+            if (
+                (
+                    ri.matched_peers(self, self.topics.agent(a, "state"), self.pub_state[a]) < 1
+                    if self.realtime
+                    else self.pub_state[a].get_subscription_count() < 1
+                )
+                or self.count_publishers(self.topics.agent(a, "control")) < 1
+                or (self.realtime and a not in self.ready)
+            ):
                 missing.append(a)
         # real time: each agent ticks on /clock, a volatile (best-effort) topic whose writer sends only
         # to the readers it has matched: one matched late misses the start (its neighbours then find it
@@ -178,8 +223,11 @@ class SimNode(Node):
             # the recorder must be matched on the volatile topics too, or their first messages are lost
             volatile = [self.pub_clock, *self.viz.volatile()]
             # and it must have matched every agent's lockstep publishers (it says so itself)
-            if (not self.recorder_ready or self.pub_status.get_subscription_count() < len(self.ids) + 1
-                    or any(p.get_subscription_count() < 1 for p in volatile)):
+            if (
+                not self.recorder_ready
+                or self.pub_status.get_subscription_count() < len(self.ids) + 1
+                or any(p.get_subscription_count() < 1 for p in volatile)
+            ):
                 missing.append("recorder")
         return missing
 
@@ -202,24 +250,29 @@ class SimNode(Node):
                 else:
                     self.start_step(0)
             elif now - self.t_start > self.startup_timeout:
-                self.stop(f"simulator: timed out after {self.startup_timeout} s at start-up waiting for agent(s) "
-                          f"{missing} to connect")
+                self.stop(
+                    f"simulator: timed out after {self.startup_timeout} s at start-up waiting for agent(s) "
+                    f"{missing} to connect"
+                )
             return
         if self.realtime:
-            return                               # real time waits for nobody: there is nothing overdue
+            return  # real time waits for nobody: there is nothing overdue
         if self.pending is not None:
             wait = self.timeout * RECORDER_WAIT_FACTOR
             if now - self.pending[1] > wait:
                 self.get_logger().warning(
                     f"simulator: the MCAP recorder holds nothing past step {self.recorded} after {wait:g} s: "
-                    "the run goes on without waiting for it (run.mcap will miss messages)")
+                    "the run goes on without waiting for it (run.mcap will miss messages)"
+                )
                 self.wait_for_recorder = False
                 self.start_step(self.pending[0])
             return
         what = self.lockstep.overdue(self.timeout * SIM_TIMEOUT_FACTOR)
         if what is not None:
-            self.stop(f"simulator: timed out after {self.timeout * SIM_TIMEOUT_FACTOR:g} s at step {self.step} "
-                      f"waiting for {what}")
+            self.stop(
+                f"simulator: timed out after {self.timeout * SIM_TIMEOUT_FACTOR:g} s at step {self.step} "
+                f"waiting for {what}"
+            )
 
     # -------------------------------------------------------------- lockstep
     @property
@@ -240,7 +293,7 @@ class SimNode(Node):
             # the agents start on step k while the true margins of k (recorded with that
             # step; off the critical path of the lockstep) are computed here
             self.publish_states(k)
-            self.lockstep.progressed()       # the agents' time to answer starts now (not at take())
+            self.lockstep.progressed()  # the agents' time to answer starts now (not at take())
             self.seq.observe(k)
         except RunStopped as exc:
             self.stop(str(exc))
@@ -259,8 +312,11 @@ class SimNode(Node):
             self.viz.publish(t, self.plant.x, self.seq.desired[0])
         if k >= self.next_report:
             wall = time.monotonic() - self.wall0
-            speed = (f"real-time factor {t / wall if wall else 0:.2f}" if self.realtime else
-                     f"{k / wall if k else 0.0:.0f} steps/s")
+            speed = (
+                f"real-time factor {t / wall if wall else 0:.2f}"
+                if self.realtime
+                else f"{k / wall if k else 0.0:.0f} steps/s"
+            )
             print(f"progress: step {k}/{self.K} t = {t:.2f} s ({speed})", flush=True)
             self.next_report = k + max(1, self.K // 50)
 
@@ -274,8 +330,10 @@ class SimNode(Node):
         if self.realtime:
             epochs, _ = self.control_wire.int_fields(data)
             if len(epochs) == len(self.ids) and self.ap.merge(self.t_ns, epochs):
-                self.get_logger().info(f"simulator: members {self.swarm.mem.members()} at t = {self.t_ns / NS:.3f} s "
-                                       f"(components {[list(v.members) for v in self.seq.views]})")
+                self.get_logger().info(
+                    f"simulator: members {self.swarm.mem.members()} at t = {self.t_ns / NS:.3f} s "
+                    f"(components {[list(v.members) for v in self.seq.views]})"
+                )
             self.rt_control(a, self.control_wire.stamp_ns(data), v, sat)
             return
         offer = self.lockstep.offer_control(k, a, (v, sat))
@@ -323,7 +381,7 @@ class SimNode(Node):
             self.faults_received[a] += 1
             if self.realtime and text.startswith(ri.MEMBERSHIP_EVENT):
                 try:
-                    ev = json.loads(text[len(ri.MEMBERSHIP_EVENT):])
+                    ev = json.loads(text[len(ri.MEMBERSHIP_EVENT) :])
                     self.swarm.event(a, ev.pop("t_ns") / NS, ev.pop("event"), ev)
                 except (ValueError, KeyError, TypeError) as exc:
                     self.get_logger().warning(f"simulator: agent {a}: malformed membership event ({exc}): {text!r}")
@@ -339,10 +397,15 @@ class SimNode(Node):
         self.done = True
         wall = time.monotonic() - self.wall0 if self.wall0 else 0.0
         steps = max(self.rec.rows - 1, 0)
-        extra = {"wall_time_s": wall, "real_time_factor": steps * self.dt / wall if wall else None,
-                 "steps_per_s": steps / wall if wall else None, "barrier_check_t0": checker.as_records(self.conds),
-                 "foreign_runs": self.run.foreign,           # engine and run_id: the Recorder's head
-                 "published": self.published_counts(), "recorder_waits": self.recorder_waits}
+        extra = {
+            "wall_time_s": wall,
+            "real_time_factor": steps * self.dt / wall if wall else None,
+            "steps_per_s": steps / wall if wall else None,
+            "barrier_check_t0": checker.as_records(self.conds),
+            "foreign_runs": self.run.foreign,  # engine and run_id: the Recorder's head
+            "published": self.published_counts(),
+            "recorder_waits": self.recorder_waits,
+        }
         if self.realtime:
             extra["timing"] = self.rt_summary(wall)
             memb = self.ap.membership_metrics(self.rec)
@@ -358,13 +421,21 @@ class SimNode(Node):
         bound after a stop, exact for a completed run). The status count includes the
         final status, published after these metrics are written."""
         tp = self.topics
-        out = {"/clock": self.clocks_published, tp.markers: self.viz.markers_published,
-               tp.status: self.statuses_published + 1}                    # + 1: the final one
+        out = {
+            "/clock": self.clocks_published,
+            tp.markers: self.viz.markers_published,
+            tp.status: self.statuses_published + 1,
+        }  # + 1: the final one
         for a in self.ids:
-            out.update({tp.agent(a, "state"): self.states_published, tp.agent(a, "pose"): self.viz.poses_published[a],
-                        tp.agent(a, "control"): self.controls_received[a],
-                        tp.agent(a, "fault"): self.faults_received[a]})
-            if not self.realtime:               # in real time a tick may publish consensus and no control
+            out.update(
+                {
+                    tp.agent(a, "state"): self.states_published,
+                    tp.agent(a, "pose"): self.viz.poses_published[a],
+                    tp.agent(a, "control"): self.controls_received[a],
+                    tp.agent(a, "fault"): self.faults_received[a],
+                }
+            )
+            if not self.realtime:  # in real time a tick may publish consensus and no control
                 out[tp.agent(a, "consensus")] = self.controls_received[a]
         if self.realtime:
             out[tp.topology] = self.topologies_published
@@ -372,7 +443,7 @@ class SimNode(Node):
 
     def finish(self):
         m = self.write(True, None)
-        if m.get("record_error"):                 # the last rows did not fit on the disk
+        if m.get("record_error"):  # the last rows did not fit on the disk
             self.publish_status(f"stopped: {m['record_error']}")
             raise Finished(1, f"run stopped: {m['record_error']}; partial record in {self.out_dir}")
         self.publish_status("completed")
@@ -398,11 +469,11 @@ class SimNode(Node):
         control held with its fallback: blf_core.engine.plant.AsyncPlant, made in __init__)."""
         tm = self.scn.timing
         self.rtf = tm.rtf
-        self.slip_ns = 0              # simulated time given up against the wall clock (overruns)
+        self.slip_ns = 0  # simulated time given up against the wall clock (overruns)
         self.overruns = 0
         self.callbacks = 0
         self.last_tick = {}
-        self.ready = set()            # agents that said READY: nobody waits once the clock runs
+        self.ready = set()  # agents that said READY: nobody waits once the clock runs
         self.Drow = np.zeros(kernels.D_LEN)
         self.control_wire = bw.control_wire(len(self.ids))
         # who is in the swarm (the epochs the controls carry), the fault schedule carried out by the
@@ -412,14 +483,17 @@ class SimNode(Node):
         fd = os.environ.get("BLF_FAULT_FD")
         self.fault_fd = int(fd) if fd and fd.isdigit() else None
         if any(kind != "graph" for _, kind, _ in self.faults) and self.fault_fd is None:
-            self.get_logger().warning("simulator: timing.faults given but no launcher to carry them out "
-                                      "(BLF_FAULT_FD unset): they are recorded only")
+            self.get_logger().warning(
+                "simulator: timing.faults given but no launcher to carry them out "
+                "(BLF_FAULT_FD unset): they are recorded only"
+            )
         # run-time topology changes: scheduled ("graph FILE@T") or by the parameter topology_file
         self.pub_topology = self.create_publisher(String, self.topics.topology, ri.STATUS_QOS)
         self.topologies_published = 0
         if not ri.param_services():
             from rclpy.parameter_service import ParameterService
-            self._blf_parameter_service = ParameterService(self)    # ros2 param set, in real time always
+
+            self._blf_parameter_service = ParameterService(self)  # ros2 param set, in real time always
         # made now, started at the run's start (the executor sees only entities made before its first spin)
         self.physics_timer = wall_timer(self, max(self.ap.h / self.rtf, self.MIN_PERIOD), self.on_physics)
         self.physics_timer.cancel()
@@ -478,7 +552,7 @@ class SimNode(Node):
         if k is not None:
             ap.begin()
             self.publish_states(k)
-            ap.observe()                      # the true margins of x_k, as the lockstep: after publishing
+            ap.observe()  # the true margins of x_k, as the lockstep: after publishing
 
     def carry_out(self, t_ns, kind, a):
         """A scheduled fault at its simulated time: told to the launcher, which kills or starts the
@@ -499,26 +573,36 @@ class SimNode(Node):
         true errors); announce an accepted one to the agents. Returns the reason of a refusal, or ''."""
         version, at = self.swarm.ask_topology(self.t_ns, graph, source, self.plant.x)
         if version is None:
-            self.get_logger().warning(f"simulator: topology change {source} at t = {self.t_ns / NS:.3f} s refused: {at}")
+            self.get_logger().warning(
+                f"simulator: topology change {source} at t = {self.t_ns / NS:.3f} s refused: {at}"
+            )
             return at
         payload = mb.topology_payload(graph, version, at, source)
         self.pub_topology.publish(String(data=ri.tag(self.run.run_id, json.dumps(payload))))
         self.topologies_published += 1
-        self.get_logger().info(f"simulator: topology change {source} accepted at t = {self.t_ns / NS:.3f} s: version "
-                               f"{version} from t = {at / NS:.3f} s, edges {graph.to_dict()['edges']}")
+        self.get_logger().info(
+            f"simulator: topology change {source} accepted at t = {self.t_ns / NS:.3f} s: version "
+            f"{version} from t = {at / NS:.3f} s, edges {graph.to_dict()['edges']}"
+        )
         return ""
 
     def on_set_parameters(self, params):
         """``topology_file`` set on the running swarm: a topology change, judged now."""
         from rcl_interfaces.msg import SetParametersResult
+
         for p in params:
             if p.name != "topology_file":
                 continue
             if not self.realtime:
-                return SetParametersResult(successful=False, reason="topology_file: the lockstep runs on a fixed "
-                                           "graph; a run-time change needs timing.mode realtime")
+                return SetParametersResult(
+                    successful=False,
+                    reason="topology_file: the lockstep runs on a fixed "
+                    "graph; a run-time change needs timing.mode realtime",
+                )
             if not isinstance(p.value, str) or not p.value:
-                return SetParametersResult(successful=False, reason="topology_file: expected the path of a topology YAML")
+                return SetParametersResult(
+                    successful=False, reason="topology_file: expected the path of a topology YAML"
+                )
             if not self.lockstep.started or self.done:
                 return SetParametersResult(successful=False, reason="topology_file: the run is not running")
             try:
@@ -538,15 +622,19 @@ class SimNode(Node):
         self.Drow[bw.CONTROL_D] = d
         self.Drow[kernels.D_SAT] = 1.0 if sat else 0.0
         state_ns = int(round(tv[0] * NS))
-        self.controls_received[a] += 1            # every one of the run (the MCAP count), held or not
+        self.controls_received[a] += 1  # every one of the run (the MCAP count), held or not
         if not self.ap.deliver(a, tick_ns, u, self.Drow):
             return
         prev = self.last_tick.get(a)
         self.last_tick[a] = tick_ns
         arrival = max(self.sim_now_ns(), tick_ns)
-        stats = {"h": (tick_ns - prev) / NS if prev is not None else float("nan"),
-                 "state_age": (tick_ns - state_ns) / NS, "nbr_age_max": tv[2], "nbr_age_mean": tv[3],
-                 "stale": tv[4]}
+        stats = {
+            "h": (tick_ns - prev) / NS if prev is not None else float("nan"),
+            "state_age": (tick_ns - state_ns) / NS,
+            "nbr_age_max": tv[2],
+            "nbr_age_mean": tv[3],
+            "stale": tv[4],
+        }
         self.ap.ticks.add(a, self.ap.tb.seconds(tick_ns), tv[1], stats, (arrival - state_ns) / NS)
 
     def rt_summary(self, wall):
@@ -554,16 +642,28 @@ class SimNode(Node):
         tick statistics (TickLog.summary) with the fallback steps."""
         tm, ap = self.scn.timing, self.ap
         sim = self.t_ns / NS
-        return ap.timing_metrics("realtime", sim, ap.fallback_metrics(), rtf_asked=self.rtf,
-                                 rtf_achieved=sim / wall if wall else None, overruns=self.overruns,
-                                 slip_s=self.slip_ns / NS, physics_callbacks=self.callbacks, qos=tm.qos)
+        return ap.timing_metrics(
+            "realtime",
+            sim,
+            ap.fallback_metrics(),
+            rtf_asked=self.rtf,
+            rtf_achieved=sim / wall if wall else None,
+            overruns=self.overruns,
+            slip_s=self.slip_ns / NS,
+            physics_callbacks=self.callbacks,
+            qos=tm.qos,
+        )
 
 
 def main(args=None):
     argv = sys.argv if args is None else args
-    ap, own = node_arguments(argv, "sim", "The simulator node of a blf swarm: integrates every quadcopter in "
-                             "lockstep with the agent nodes and writes the run record (exit 0 completed, 1 stopped, "
-                             "2 bad parameters).")
+    ap, own = node_arguments(
+        argv,
+        "sim",
+        "The simulator node of a blf swarm: integrates every quadcopter in "
+        "lockstep with the agent nodes and writes the run record (exit 0 completed, 1 stopped, "
+        "2 bad parameters).",
+    )
     ap.parse_args(own)
     rclpy.init(args=argv)
     node = None
@@ -577,14 +677,14 @@ def main(args=None):
         code = f.code
         (node.get_logger().info if code == 0 else node.get_logger().error)(str(f))
         print(str(f), flush=True)
-        exit_guard(code, who="blf_sim")          # the record is written: the linger and shutdown below
+        exit_guard(code, who="blf_sim")  # the record is written: the linger and shutdown below
         linger(ex)
     except (BlfError, ParameterException) as exc:
         print(f"blf_sim: error: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException, RCLError) as exc:
         if isinstance(exc, RCLError) and rclpy.ok():
-            raise                                  # a real rcl failure, not a shutdown by a signal
+            raise  # a real rcl failure, not a shutdown by a signal
         # (a SIGINT/SIGTERM that shuts the context down while a callback publishes surfaces
         # as RCLError "context is invalid" instead of ExternalShutdownException)
         code = 1

@@ -12,15 +12,21 @@ agents, which take it ``timing.switch_after`` later.
 Exit codes: 0 accepted; 1 refused (the reason is printed), or no simulator answered
 within ``--timeout`` s; 2 bad usage (no such file).
 """
+
 import argparse
 import os
 import sys
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(prog="blf-topology", description="Ask the running real-time swarm to take the "
-                                 "topology of FILE (exit 0 accepted, 1 refused or no simulator, 2 bad usage).")
-    ap.add_argument("file", metavar="FILE", help="a topology YAML (as topology: takes, e.g. config/topology_ring4.yaml)")
+    ap = argparse.ArgumentParser(
+        prog="blf-topology",
+        description="Ask the running real-time swarm to take the "
+        "topology of FILE (exit 0 accepted, 1 refused or no simulator, 2 bad usage).",
+    )
+    ap.add_argument(
+        "file", metavar="FILE", help="a topology YAML (as topology: takes, e.g. config/topology_ring4.yaml)"
+    )
     ap.add_argument("--node", default="/blf_sim", help="the simulator node (default /blf_sim)")
     ap.add_argument("--timeout", type=float, default=10.0, help="s to wait for the simulator's answer (default 10)")
     args = ap.parse_args(argv)
@@ -44,8 +50,11 @@ def main(argv=None):
         service = args.node.rstrip("/") + "/set_parameters"
         client = node.create_client(SetParameters, service)
         if not client.wait_for_service(timeout_sec=args.timeout):
-            print(f"blf-topology: no simulator answers on {service} within {args.timeout:g} s (is a real-time run "
-                  "going in this ROS_DOMAIN_ID?)", file=sys.stderr)
+            print(
+                f"blf-topology: no simulator answers on {service} within {args.timeout:g} s (is a real-time run "
+                "going in this ROS_DOMAIN_ID?)",
+                file=sys.stderr,
+            )
             return 1
         req = SetParameters.Request()
         req.parameters = [Parameter("topology_file", value=path).to_parameter_msg()]

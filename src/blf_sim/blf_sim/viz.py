@@ -2,6 +2,7 @@
 ``nav_msgs/Path`` trail, and a ``visualization_msgs/MarkerArray`` of the desired positions and
 the formation's edges, all in the fixed frame ``world`` (the paper's inertial frame, z up:
 REP 103's ENU convention)."""
+
 from collections import deque
 
 import numpy as np
@@ -39,7 +40,7 @@ class Viz:
         self.pub_pose = {a: node.create_publisher(PoseStamped, topics.agent(a, "pose"), depth) for a in self.ids}
         self.pub_path = {a: node.create_publisher(Path, topics.agent(a, "path"), 1) for a in self.ids}
         self.pub_markers = node.create_publisher(MarkerArray, topics.markers, depth)
-        self.trail = deque(maxlen=int(trail_length))           # (t, positions, angles)
+        self.trail = deque(maxlen=int(trail_length))  # (t, positions, angles)
         self.poses_published = dict.fromkeys(self.ids, 0)
         self.markers_published = 0
 
@@ -52,8 +53,11 @@ class Viz:
         and desired positions *pd* (N, 3), built only for topics somebody subscribes to."""
         self.trail.append((t, x[:, 0:3].copy(), x[:, 6:9].copy()))
         poses = [a for a in self.ids if self.pub_pose[a].get_subscription_count()]
-        paths = [a for a in self.ids if self.pub_path[a].get_subscription_count()] \
-            if len(self.trail) % self.PATH_EVERY == 1 else []
+        paths = (
+            [a for a in self.ids if self.pub_path[a].get_subscription_count()]
+            if len(self.trail) % self.PATH_EVERY == 1
+            else []
+        )
         markers = self.pub_markers.get_subscription_count() > 0
         if not poses and not markers and not paths:
             return
@@ -87,11 +91,14 @@ class Viz:
         edges.color = ColorRGBA(r=1.0, g=0.5, b=0.0, a=0.9)
         edges.pose.orientation.w = 1.0
         for i, j, _ in self.graph.edges():
-            edges.points += [Point(x=float(x[i, 0]), y=float(x[i, 1]), z=float(x[i, 2])),
-                             Point(x=float(x[j, 0]), y=float(x[j, 1]), z=float(x[j, 2]))]
+            edges.points += [
+                Point(x=float(x[i, 0]), y=float(x[i, 1]), z=float(x[i, 2])),
+                Point(x=float(x[j, 0]), y=float(x[j, 1]), z=float(x[j, 2])),
+            ]
         arr.markers = [desired, edges]
         self.pub_markers.publish(arr)
         self.markers_published += 1
+
 
 FRAME = "world"
 """The fixed frame of poses, trails and markers: the paper's inertial frame, z up (REP 103)."""
@@ -113,5 +120,9 @@ def _quaternion(phi, theta, psi):
     cr, sr = np.cos(phi / 2), np.sin(phi / 2)
     cp, sp = np.cos(theta / 2), np.sin(theta / 2)
     cy, sy = np.cos(psi / 2), np.sin(psi / 2)
-    return (float(sr * cp * cy - cr * sp * sy), float(cr * sp * cy + sr * cp * sy),
-            float(cr * cp * sy - sr * sp * cy), float(cr * cp * cy + sr * sp * sy))
+    return (
+        float(sr * cp * cy - cr * sp * sy),
+        float(cr * sp * cy + sr * cp * sy),
+        float(cr * cp * sy - sr * sp * cy),
+        float(cr * cp * cy + sr * sp * sy),
+    )

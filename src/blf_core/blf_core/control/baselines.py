@@ -38,6 +38,7 @@ BacksteppingController
     A2 = zdot_d - k1 e1, u1 = m/(cos phi cos theta) (Adot2 - e1 - k2 e2 + g),
     A4 = xdot_3d - k3 e3, u_v = m/u1 (Adot4 - e3 - k4 e4): decoupled agents, no formation term.
 """
+
 import numpy as np
 
 from blf_core.model.dynamics import ParamArrays, relative_rotor_speed
@@ -55,8 +56,9 @@ class _Hierarchy:
         self.graph, self.gains, self.traj, self.dt = graph, gains, trajectory, float(dt)
         self.pa = ParamArrays(params)
         n = graph.n
-        self.att = AttitudeController(self.pa, np.full(n, gains.kb5), np.full(n, gains.k5), np.full(n, gains.k6),
-                                      dt, barrier=False)
+        self.att = AttitudeController(
+            self.pa, np.full(n, gains.kb5), np.full(n, gains.k5), np.full(n, gains.k6), dt, barrier=False
+        )
         self.prev_u = np.zeros((n, 4))
 
     def finish(self, step, x, acc, extra):
@@ -71,8 +73,17 @@ class _Hierarchy:
         u = np.column_stack([u1, tau])
         self.prev_u = u
         n = self.graph.n
-        diag = {"x5d": x5d, "saturated": sat, "ab5": att["ab5"], "alpha2": np.full(n, np.nan),
-                "alpha4": np.full((n, 2), np.nan), "ab1": np.nan, "ae1": np.nan, "ab3": np.nan, "ae3": np.nan}
+        diag = {
+            "x5d": x5d,
+            "saturated": sat,
+            "ab5": att["ab5"],
+            "alpha2": np.full(n, np.nan),
+            "alpha4": np.full((n, 2), np.nan),
+            "ab1": np.nan,
+            "ae1": np.nan,
+            "ab3": np.nan,
+            "ae3": np.nan,
+        }
         diag.update(extra)
         return u, diag
 
@@ -87,10 +98,10 @@ class BacksteppingController(_Hierarchy):
         ed = x[:, 3:6] - vd
         k_pos = np.array([g.k3, g.k3, g.k1])
         k_vel = np.array([g.k4, g.k4, g.k2])
-        A = vd - k_pos * e                     # A4 (x, y) and A2 (z)
+        A = vd - k_pos * e  # A4 (x, y) and A2 (z)
         Adot = ad - k_pos * ed
         e2 = x[:, 3:6] - A
-        acc = Adot - e - k_vel * e2            # u1 = m/cc (acc_z + g); u_v = m/u1 acc_xy
+        acc = Adot - e - k_vel * e2  # u1 = m/cc (acc_z + g); u_v = m/u1 acc_xy
         return self.finish(step, x, acc, {"alpha2": A[:, 2], "alpha4": A[:, 0:2]})
 
 
@@ -104,15 +115,14 @@ class FiniteTimeController(_Hierarchy):
 
     mode = "finite_time"
 
-    def __init__(self, graph, gains, params, trajectory, dt, beta=1.0, p_over_q=1.2, k1=1.0, k2=0.5,
-                 rho=0.8, leader=0):
+    def __init__(self, graph, gains, params, trajectory, dt, beta=1.0, p_over_q=1.2, k1=1.0, k2=0.5, rho=0.8, leader=0):
         super().__init__(graph, gains, params, trajectory, dt)
         self.beta, self.pq, self.k1, self.k2, self.rho = beta, p_over_q, k1, k2, rho
         self.leader = leader
         A = graph.adjacency
         self.F = np.array([i for i in range(graph.n) if i != leader])
         AF = A[np.ix_(self.F, self.F)]
-        self.H = np.diag(AF.sum(axis=1)) - AF + np.diag(A[self.F, leader])     # L_F + B, positive definite
+        self.H = np.diag(AF.sum(axis=1)) - AF + np.diag(A[self.F, leader])  # L_F + B, positive definite
         self.H_inv = np.linalg.inv(self.H)
 
     def _v(self, e, ed):
@@ -124,11 +134,11 @@ class FiniteTimeController(_Hierarchy):
         pd, vd, ad = self.traj(t)
         off = self.traj.offsets
         p, v = x[:, 0:3], x[:, 3:6]
-        q, qd = p - off, v                       # offset-free positions
+        q, qd = p - off, v  # offset-free positions
         ld, F = self.leader, self.F
         acc = np.empty_like(p)
-        acc[ld] = ad[ld] + self._v(p[ld] - pd[ld], v[ld] - vd[ld])     # leader tracks its trajectory
-        xi = self.H @ (q[F] - q[ld])                                    # followers' formation errors
+        acc[ld] = ad[ld] + self._v(p[ld] - pd[ld], v[ld] - vd[ld])  # leader tracks its trajectory
+        xi = self.H @ (q[F] - q[ld])  # followers' formation errors
         xid = self.H @ (qd[F] - qd[ld])
         acc[F] = acc[ld] + self.H_inv @ self._v(xi, xid)
         return self.finish(step, x, acc, {})

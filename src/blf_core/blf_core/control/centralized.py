@@ -11,11 +11,18 @@ paper's 2N vector with the kron(L, I2) structure)::
 
 and the same with E3, L kron I2 for A4 (31) and U_v (30).
 """
+
 import numpy as np
 
 from blf_core.model.dynamics import ParamArrays, relative_rotor_speed
 from blf_core.control.laws import (
-    AttitudeController, desired_angles, margins, require_positive, stabilizer, thrust, virtual_input,
+    AttitudeController,
+    desired_angles,
+    margins,
+    require_positive,
+    stabilizer,
+    thrust,
+    virtual_input,
 )
 
 
@@ -65,10 +72,12 @@ class CentralizedController:
         pd, vd, ad = self.traj(t)
         E = x[:, 0:3] - pd
         Edot = x[:, 3:6] - vd
-        ab1, ae1, A2, A2dot, _ = stabilizer(self.graph, g.kb1, g.ke1, g.k1, E[:, 2:3], Edot[:, 2:3],
-                                            vd[:, 2:3], ad[:, 2:3])
-        ab3, ae3, A4, A4dot, _ = stabilizer(self.graph, g.kb3, g.ke3, g.k3, E[:, 0:2], Edot[:, 0:2],
-                                            vd[:, 0:2], ad[:, 0:2])
+        ab1, ae1, A2, A2dot, _ = stabilizer(
+            self.graph, g.kb1, g.ke1, g.k1, E[:, 2:3], Edot[:, 2:3], vd[:, 2:3], ad[:, 2:3]
+        )
+        ab3, ae3, A4, A4dot, _ = stabilizer(
+            self.graph, g.kb3, g.ke3, g.k3, E[:, 0:2], Edot[:, 0:2], vd[:, 0:2], ad[:, 0:2]
+        )
         for name, v in (("a_b1", ab1), ("a_e1", ae1), ("a_b3", ab3), ("a_e3", ae3)):
             require_positive(name, v, step, t, "centralized")
         e1, e3 = E[:, 2], E[:, 0:2]
@@ -84,6 +93,15 @@ class CentralizedController:
         tau, att = self.att(x[:, 6:9], x[:, 9:12], x5d, om, step, t)
         u = np.column_stack([u1, tau])
         self.prev_u = u
-        diag = {"x5d": x5d, "saturated": sat, "ab5": att["ab5"], "alpha2": alpha2, "alpha4": alpha4,
-                "ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3}
+        diag = {
+            "x5d": x5d,
+            "saturated": sat,
+            "ab5": att["ab5"],
+            "alpha2": alpha2,
+            "alpha4": alpha4,
+            "ab1": ab1,
+            "ae1": ae1,
+            "ab3": ab3,
+            "ae3": ae3,
+        }
         return u, diag

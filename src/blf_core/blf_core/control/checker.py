@@ -15,6 +15,7 @@ The margin of each condition is bound - value (squared quantities, so that the
 margin is the barrier function's own a_b / a_e). The attitude condition needs
 the step-0 control; it is evaluated with the real controller code path.
 """
+
 from dataclasses import dataclass, replace
 
 import numpy as np
@@ -26,8 +27,8 @@ from blf_core.errors import RunStopped
 
 @dataclass
 class Condition:
-    name: str        # barrier, e.g. "||E1||^2 < kb1^2"
-    who: str         # "swarm" or "agent 2"
+    name: str  # barrier, e.g. "||E1||^2 < kb1^2"
+    who: str  # "swarm" or "agent 2"
     value: float
     bound: float
     note: str = ""
@@ -53,10 +54,10 @@ def check(scn, mode=None):
     e1, e3 = _errors(scn)
     pt = position_terms(G, g, e1, e3)
     out = [
-        Condition("||E1||^2 < kb1^2", "swarm", float(e1 @ e1), g.kb1 ** 2),
-        Condition("E1^T L E1 < ke1^2", "swarm", g.ke1 ** 2 - pt["ae1"], g.ke1 ** 2),
-        Condition("||E3||^2 < kb3^2", "swarm", float(np.sum(e3 * e3)), g.kb3 ** 2),
-        Condition("E3^T (L x I2) E3 < ke3^2", "swarm", g.ke3 ** 2 - pt["ae3"], g.ke3 ** 2),
+        Condition("||E1||^2 < kb1^2", "swarm", float(e1 @ e1), g.kb1**2),
+        Condition("E1^T L E1 < ke1^2", "swarm", g.ke1**2 - pt["ae1"], g.ke1**2),
+        Condition("||E3||^2 < kb3^2", "swarm", float(np.sum(e3 * e3)), g.kb3**2),
+        Condition("E3^T (L x I2) E3 < ke3^2", "swarm", g.ke3**2 - pt["ae3"], g.ke3**2),
     ]
     n = G.n
     if mode == "distributed":
@@ -67,10 +68,10 @@ def check(scn, mode=None):
             r3 = float(w @ np.sum((e3[i] - e3[nb]) ** 2, axis=1))
             who = f"agent {a}"
             out += [
-                Condition("N e1i^2 < kb1^2 (a_b1i > 0)", who, n * e1[i] ** 2, g.kb1 ** 2),
-                Condition("(N/2) r_ae1i < ke1^2 (a_e1i > 0)", who, 0.5 * n * r1, g.ke1 ** 2),
-                Condition("N |e3i|^2 < kb3^2 (a_b3i > 0)", who, n * float(e3[i] @ e3[i]), g.kb3 ** 2),
-                Condition("(N/2) r_ae3i < ke3^2 (a_e3i > 0)", who, 0.5 * n * r3, g.ke3 ** 2),
+                Condition("N e1i^2 < kb1^2 (a_b1i > 0)", who, n * e1[i] ** 2, g.kb1**2),
+                Condition("(N/2) r_ae1i < ke1^2 (a_e1i > 0)", who, 0.5 * n * r1, g.ke1**2),
+                Condition("N |e3i|^2 < kb3^2 (a_b3i > 0)", who, n * float(e3[i] @ e3[i]), g.kb3**2),
+                Condition("(N/2) r_ae3i < ke3^2 (a_e3i > 0)", who, 0.5 * n * r3, g.ke3**2),
             ]
     if mode in ("centralized", "distributed"):
         out += _attitude(scn, mode, all(c.ok for c in out))
@@ -97,8 +98,9 @@ def desired_attitude(scn, mode=None):
         ctrl = CentralizedController(G, big, scn.params, scn.trajectory, scn.dt)
         _, diag = ctrl(0, x0.copy())
         return diag["x5d"], diag["saturated"]
-    agents = [Agent(a, G, big, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs)
-              for i, a in enumerate(G.agent_ids)]
+    agents = [
+        Agent(a, G, big, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs) for i, a in enumerate(G.agent_ids)
+    ]
     msgs = {ag.id: ag.publish(0, x0[ag.i]) for ag in agents}
     for ag in agents:
         ag.control({j: msgs[j] for j in ag.nbr_ids})
@@ -111,16 +113,25 @@ def _attitude(scn, mode, position_ok):
     """||e5i(0)||^2 < kb5^2 with x5d(0) from the step-0 control of *mode*."""
     g, G = scn.gains, scn.graph
     x0 = scn.x0
-    kb5sq = g.kb5 ** 2
+    kb5sq = g.kb5**2
     if not position_ok:
-        return [Condition("||e5i||^2 < kb5^2", f"agent {a}", float("nan"), kb5sq,
-                          "not evaluated: x5d(0) needs the position barriers above to hold")
-                for a in G.agent_ids]
+        return [
+            Condition(
+                "||e5i||^2 < kb5^2",
+                f"agent {a}",
+                float("nan"),
+                kb5sq,
+                "not evaluated: x5d(0) needs the position barriers above to hold",
+            )
+            for a in G.agent_ids
+        ]
     try:
         x5d, sat = desired_attitude(scn, mode)
     except RunStopped as exc:
-        return [Condition("||e5i||^2 < kb5^2", f"agent {a}", float("nan"), kb5sq, f"not evaluated: {exc}")
-                for a in G.agent_ids]
+        return [
+            Condition("||e5i||^2 < kb5^2", f"agent {a}", float("nan"), kb5sq, f"not evaluated: {exc}")
+            for a in G.agent_ids
+        ]
     out = []
     for i, a in enumerate(G.agent_ids):
         e5 = x0[i, 6:9] - x5d[i]
@@ -160,8 +171,10 @@ def first_failure(conds):
         if not c.ok:
             if not np.isfinite(c.value):
                 return f"{c.who}: {c.name} could not be evaluated ({c.note})"
-            return (f"{c.who}: start outside the barrier {c.name}: value {c.value:.6g} >= bound {c.bound:.6g} "
-                    f"(margin {c.margin:.6g})")
+            return (
+                f"{c.who}: start outside the barrier {c.name}: value {c.value:.6g} >= bound {c.bound:.6g} "
+                f"(margin {c.margin:.6g})"
+            )
     return None
 
 
@@ -179,7 +192,9 @@ def step_note(scn):
     v = scn.dt * scn.graph.lambda_max
     if v < STEP_NOTE_AT:
         return None
-    return (f"dt * lambda_max(L) = {v:.3g} (dt = {scn.dt:g} s, lambda_max = {scn.graph.lambda_max:.4g}): the "
-            f"consensus filters are stable below 2, but in blf-sweep runs with the scenario 1 gains the closed loop "
-            f"oscillated and crossed a_b5 from about {STEP_NOTE_AT} on (none survived 10 s from 0.1); a smaller dt "
-            f"(e.g. {0.5 * STEP_NOTE_AT / scn.graph.lambda_max:.2g} s) is safer")
+    return (
+        f"dt * lambda_max(L) = {v:.3g} (dt = {scn.dt:g} s, lambda_max = {scn.graph.lambda_max:.4g}): the "
+        f"consensus filters are stable below 2, but in blf-sweep runs with the scenario 1 gains the closed loop "
+        f"oscillated and crossed a_b5 from about {STEP_NOTE_AT} on (none survived 10 s from 0.1); a smaller dt "
+        f"(e.g. {0.5 * STEP_NOTE_AT / scn.graph.lambda_max:.2g} s) is safer"
+    )

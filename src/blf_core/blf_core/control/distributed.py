@@ -34,6 +34,7 @@ engine. Their numpy form, written as the paper prints it, is
 :class:`blf_core.control.reference.ReferenceAgent`; test_kernels.py holds the three to
 each other.
 """
+
 import numpy as np
 
 from blf_core import kernels as kn
@@ -75,7 +76,7 @@ class AgentBase:
         self.nbr_ids = graph.neighbour_ids(agent_id)
         self.w = graph.adjacency[self.i, self.nbr_idx]
         self.cols = np.concatenate([[self.i], self.nbr_idx]).astype(np.int64)  # columns of M this agent needs
-        self.V = graph.eigvecs                                # L = V diag(lambda) V^T
+        self.V = graph.eigvecs  # L = V diag(lambda) V^T
         self.step = None
         self.x = None
         self.last = {}
@@ -90,11 +91,15 @@ class AgentBase:
         for j in self.nbr_ids:
             m = msgs.get(j)
             if m is None:
-                raise RunStopped(f"{self.who()}: missing consensus message of neighbour {j} for step {self.step}",
-                                 self.step)
+                raise RunStopped(
+                    f"{self.who()}: missing consensus message of neighbour {j} for step {self.step}", self.step
+                )
             if m.step != self.step or m.agent_id != j:
-                raise RunStopped(f"{self.who()}: message from agent {m.agent_id} for step {m.step} "
-                                 f"where neighbour {j}'s step {self.step} was expected", self.step)
+                raise RunStopped(
+                    f"{self.who()}: message from agent {m.agent_id} for step {m.step} "
+                    f"where neighbour {j}'s step {self.step} was expected",
+                    self.step,
+                )
             got.append(m)
         return got
 
@@ -138,17 +143,17 @@ class Agent(AgentBase):
         self.wv = np.ascontiguousarray(self.w, dtype=float)
         self.u = np.zeros(4)
         self.D = np.zeros(kn.D_LEN)
-        self.R = np.zeros(kn.state_len(n))    # the filter rates of the last control
+        self.R = np.zeros(kn.state_len(n))  # the filter rates of the last control
 
     @property
     def q_alpha2(self):
         """Per-row alpha_2 filter states (N,) (Table 1 step 3), a view of the state."""
-        return self.S[kn.S_QA2:kn.S_QA2 + self.n]
+        return self.S[kn.S_QA2 : kn.S_QA2 + self.n]
 
     @property
     def q_alpha4(self):
         """Per-row alpha_4 filter states (N, 2), a view of the state."""
-        return self.S[kn.S_QA2 + self.n:kn.S_QA2 + 3 * self.n].reshape(self.n, 2)
+        return self.S[kn.S_QA2 + self.n : kn.S_QA2 + 3 * self.n].reshape(self.n, 2)
 
     def resolvent_columns(self, d):
         """Columns [i, neighbours] of M = (a_e I + a_b L)^-1 given d = a_e + a_b lambda, as the
@@ -185,12 +190,27 @@ class Agent(AgentBase):
             raise RuntimeError(f"{self.who()}: control() before publish()")
         for j, (a, r) in enumerate(zip(self.nbr_ids, rows)):
             self.nb[j, kn.M_STEP], self.nb[j, kn.M_ID] = self.step, a
-            self.nb[j, kn.M_E1:kn.M_E1 + len(r)] = r
+            self.nb[j, kn.M_E1 : kn.M_E1 + len(r)] = r
         return self._control()
 
     def _control(self):
-        code, value = kn.agent_control(self.i, self.x, self.vd, self.ad, self.me, self.nb, self.wv, self.lam,
-                                       self.V, self.cols, self.P, self.S, self.u, self.D, self.R)
+        code, value = kn.agent_control(
+            self.i,
+            self.x,
+            self.vd,
+            self.ad,
+            self.me,
+            self.nb,
+            self.wv,
+            self.lam,
+            self.V,
+            self.cols,
+            self.P,
+            self.S,
+            self.u,
+            self.D,
+            self.R,
+        )
         if code != kn.OK:
             raise_fault(code, value, self.step, self.step * self.dt, self.who())
         self.last = diag_dict(self.D)
@@ -208,8 +228,10 @@ class Swarm:
     def __init__(self, graph, gains, params, trajectory, dt, rows="paper"):
         n = graph.n
         self.S = np.zeros((n, kn.state_len(n)))
-        self.agents = [Agent(a, graph, gains, params[i], trajectory, dt, state=self.S[i], rows=rows)
-                       for i, a in enumerate(graph.agent_ids)]
+        self.agents = [
+            Agent(a, graph, gains, params[i], trajectory, dt, state=self.S[i], rows=rows)
+            for i, a in enumerate(graph.agent_ids)
+        ]
         self.dt = float(dt)
         self.ids = np.array(graph.agent_ids, dtype=np.int64)
         self.ptr = np.cumsum([0] + [len(a.nbr_idx) for a in self.agents]).astype(np.int64)
@@ -224,8 +246,24 @@ class Swarm:
     def __call__(self, step, x, pd, vd, ad):
         """Controls U (N, 4) and diagnostics D (N, D_LEN) of step k from the states x (N, 12) and
         the desired pd, vd, ad (N, 3); the arrays are reused at the next call."""
-        code, i, value = kn.swarm_control(step, self.ids, x, pd, vd, ad, self.MSG, self.S, self.ptr, self.nbr,
-                                          self.W, self.lam, self.V, self.P, self.U, self.D)
+        code, i, value = kn.swarm_control(
+            step,
+            self.ids,
+            x,
+            pd,
+            vd,
+            ad,
+            self.MSG,
+            self.S,
+            self.ptr,
+            self.nbr,
+            self.W,
+            self.lam,
+            self.V,
+            self.P,
+            self.U,
+            self.D,
+        )
         if code != kn.OK:
             raise_fault(code, value, step, step * self.dt, self.agents[i].who())
         return self.U, self.D

@@ -17,6 +17,7 @@ controller and every engine:
   at the second step it is re-evaluated with the xdot5d then known, so that Adot6
   does not jump (:class:`AttitudeController`).
 """
+
 import math
 
 import numpy as np
@@ -65,7 +66,7 @@ def g_inverse(x5, v):
 
 def margins(graph, kb, ke, E):
     """Barrier margins a_b = kb^2 - E:E and a_e = ke^2 - E:(L E), eqs. (23)/(34); E of shape (N,) or (N, m)."""
-    return kb ** 2 - float(np.sum(E * E)), ke ** 2 - float(np.sum(E * (graph.laplacian @ E)))
+    return kb**2 - float(np.sum(E * E)), ke**2 - float(np.sum(E * (graph.laplacian @ E)))
 
 
 def stabilizer(graph, kb, ke, k, E, Edot, vd, ad):
@@ -104,7 +105,7 @@ def stabilizer(graph, kb, ke, k, E, Edot, vd, ad):
 def require_positive(name, value, step, t, who=""):
     """Raise :class:`BarrierViolation` unless every entry of *value* is finite and > 0."""
     if isinstance(value, float) or np.ndim(value) == 0:
-        if 0.0 < value < math.inf:          # False for NaN as well
+        if 0.0 < value < math.inf:  # False for NaN as well
             return
         v = np.atleast_1d(float(value))
     else:
@@ -114,20 +115,25 @@ def require_positive(name, value, step, t, who=""):
     bad = ~(np.isfinite(v) & (v > 0))
     k = int(np.flatnonzero(bad)[0])
     where = f"{who}: " if who else ""
-    raise BarrierViolation(f"{where}barrier margin {name} = {v[k]:.6g} <= 0 at step {step} (t = {t:.6g} s)",
-                           step, t)
+    raise BarrierViolation(f"{where}barrier margin {name} = {v[k]:.6g} <= 0 at step {step} (t = {t:.6g} s)", step, t)
 
 
 def b2_singular(cc, step, t, who=""):
     """The NumericalFault of a singular B2 (|cos(phi) cos(theta)| = cc < B2_MIN)."""
-    return NumericalFault(f"{who + ': ' if who else ''}B2 singular: cos(phi) cos(theta) = "
-                          f"{abs(cc):.3g} at step {step} (t = {t:.6g} s)", step, t)
+    return NumericalFault(
+        f"{who + ': ' if who else ''}B2 singular: cos(phi) cos(theta) = {abs(cc):.3g} at step {step} (t = {t:.6g} s)",
+        step,
+        t,
+    )
 
 
 def thrust_not_positive(u1, step, t, who=""):
     """The NumericalFault of a thrust u1 <= 0 (B4 of eq. (30) singular)."""
-    return NumericalFault(f"{who + ': ' if who else ''}thrust u1 = {u1:.6g} N <= 0 at step {step} "
-                          f"(t = {t:.6g} s): B4 is singular", step, t)
+    return NumericalFault(
+        f"{who + ': ' if who else ''}thrust u1 = {u1:.6g} N <= 0 at step {step} (t = {t:.6g} s): B4 is singular",
+        step,
+        t,
+    )
 
 
 def thrust(alpha2_dot, e1, e2, ab1, ae1, lap_e1, k2, mass, phi, theta, step, t, who=""):
@@ -202,24 +208,24 @@ class AttitudeController:
         self.kb5, self.k5, self.k6 = (np.asarray(v, dtype=float) for v in (kb5, k5, k6))
         self.dx5d = BackwardDifference(dt)
         self.dA6 = BackwardDifference(dt)
-        self.x5_first = None          # the attitude of the first step (its A6 is re-evaluated at the second)
+        self.x5_first = None  # the attitude of the first step (its A6 is re-evaluated at the second)
 
     def __call__(self, x5, x6, x5d, omega_r, step, t, who=""):
         """Torques (n, 3) in N m, plus diagnostics dict (e5, a_b5, A6, x5d_dot)."""
         pa = self.pa
         e5 = x5 - x5d
-        ab5 = self.kb5 ** 2 - np.sum(e5 * e5, axis=1)
+        ab5 = self.kb5**2 - np.sum(e5 * e5, axis=1)
         if self.barrier:
             require_positive("a_b5", ab5, step, t, who)
-            w = ab5                      # BLF: k5 a_b5 e5 in (45), g^T e5 / a_b5 in (49)
+            w = ab5  # BLF: k5 a_b5 e5 in (45), g^T e5 / a_b5 in (49)
         else:
-            w = np.ones_like(ab5)        # plain backstepping: k5 e5, g^T e5 (ab5 only recorded)
+            w = np.ones_like(ab5)  # plain backstepping: k5 e5, g^T e5 (ab5 only recorded)
         # g(x5) of eq. (42) and its inverse in closed form (reference.euler_rate_matrix;
         # g^-1 = [[1, 0, -s_th], [0, c_phi, s_phi c_th], [0, -s_phi, c_phi c_th]])
         sp, cp = np.sin(x5[:, 0]), np.cos(x5[:, 0])
         st, ct = np.sin(x5[:, 1]), np.cos(x5[:, 1])
         x5d_dot = self.dx5d(x5d)
-        b = x5d_dot - (self.k5 * w)[:, None] * e5          # g A6 = xdot_5d - k5 a_b5 e5, eq. (45)
+        b = x5d_dot - (self.k5 * w)[:, None] * e5  # g A6 = xdot_5d - k5 a_b5 e5, eq. (45)
         A6 = np.empty_like(b)
         A6[:, 0] = b[:, 0] - st * b[:, 2]
         A6[:, 1] = cp * b[:, 1] + sp * ct * b[:, 2]
@@ -233,7 +239,7 @@ class AttitudeController:
             self.dA6.prev = self.dA6.prev + g_inverse(self.x5_first, x5d_dot)
         A6_dot = self.dA6(A6)
         f = rate_drift(x6, omega_r, pa)
-        gte5 = np.empty_like(e5)                            # g(x5)^T e5, eq. (49)
+        gte5 = np.empty_like(e5)  # g(x5)^T e5, eq. (49)
         tt = st / ct
         gte5[:, 0] = e5[:, 0]
         gte5[:, 1] = sp * tt * e5[:, 0] + cp * e5[:, 1] + sp / ct * e5[:, 2]

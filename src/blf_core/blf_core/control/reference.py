@@ -27,6 +27,7 @@ For a connected undirected graph, sum_i q_i stays 0, so at a fixed point
 l_i = mean_j r_j; for slowly varying inputs l_i tracks the mean with an error of
 order |rdot| / lambda_2(L). The Euler step is stable for dt lambda_max(L) < 2.
 """
+
 import numpy as np
 
 from blf_core.control.distributed import AgentBase
@@ -49,9 +50,8 @@ def node_rate(w, q_i, q_j, r_i, r_j):
     q_j, r_j : sequence (deg,) or ndarray (deg, m)
         Neighbours' states and inputs, rows in the order of *w*.
     """
-    if isinstance(q_i, float) and isinstance(r_i, float):   # scalar filters (np.float64 too): no arrays
-        return (sum(a * (q - q_i) for a, q in zip(w, q_j))
-                + sum(a * (r - r_i) for a, r in zip(w, r_j)))
+    if isinstance(q_i, float) and isinstance(r_i, float):  # scalar filters (np.float64 too): no arrays
+        return sum(a * (q - q_i) for a, q in zip(w, q_j)) + sum(a * (r - r_i) for a, r in zip(w, r_j))
     w = np.asarray(w)
     return w @ (np.asarray(q_j) - q_i) + w @ (np.asarray(r_j) - r_i)
 
@@ -106,14 +106,14 @@ def derivative(x, u, omega_r, pa):
     dx = np.empty_like(x)
     dx[:, 0:3] = vel
     f = u1 / pa.m
-    dx[:, 3] = f * (cpsi * sth * cphi + spsi * sphi)            # eq. (8)
+    dx[:, 3] = f * (cpsi * sth * cphi + spsi * sphi)  # eq. (8)
     dx[:, 4] = f * (spsi * sth * cphi - cpsi * sphi)
     dx[:, 5] = -G + f * cphi * cth
     tth = sth / cth
-    dx[:, 6] = p + sphi * tth * q + cphi * tth * r              # eq. (7)
+    dx[:, 6] = p + sphi * tth * q + cphi * tth * r  # eq. (7)
     dx[:, 7] = cphi * q - sphi * r
     dx[:, 8] = (sphi * q + cphi * r) / cth
-    dx[:, 9:12] = rate_drift(x[:, 9:12], omega_r, pa) + pa.b * u[:, 1:4]   # eq. (6): f(x6) + B6 u
+    dx[:, 9:12] = rate_drift(x[:, 9:12], omega_r, pa) + pa.b * u[:, 1:4]  # eq. (6): f(x6) + B6 u
     return dx
 
 
@@ -162,7 +162,7 @@ class ReferenceAgent(AgentBase):
         self.rows = rows
         self.wl = self.w.tolist()
         self.wsum = float(self.w.sum())
-        self.Vc = np.ascontiguousarray(self.V[self.cols].T)   # (N, 1 + deg)
+        self.Vc = np.ascontiguousarray(self.V[self.cols].T)  # (N, 1 + deg)
         self.vi2 = self.V[self.i] ** 2
         n = self.n
         # consensus filter states (eq. 1), q(0) = 0
@@ -174,7 +174,7 @@ class ReferenceAgent(AgentBase):
         self.q_alpha4 = np.zeros((n, 2))
         self.r_ae1_prev = 0.0
         self.r_ae3_prev = 0.0
-        self.r_alpha2_prev = np.zeros(n)            # own per-row inputs of step k - 1 (sum-preserving form)
+        self.r_alpha2_prev = np.zeros(n)  # own per-row inputs of step k - 1 (sum-preserving form)
         self.r_alpha4_prev = np.zeros((n, 2))
         self.att = AttitudeController(self.pa, [gains.kb5], [gains.k5], [gains.k6], dt)
         self.prev_u = np.zeros((1, 4))
@@ -202,12 +202,24 @@ class ReferenceAgent(AgentBase):
         self.e3 = self.x[0:2] - pd[0:2]
         self.e1d = float(self.x[5] - vd[2])
         self.e3d = self.x[3:5] - vd[0:2]
-        return ConsensusMsg(step=self.step, agent_id=self.id, e1=self.e1, e3=self.e3.copy(),
-                            e1_dot=self.e1d, e3_dot=self.e3d.copy(),
-                            q_ab1=self.q_ab1, q_ae1=self.q_ae1, r_ae1=self.r_ae1_prev,
-                            q_alpha2=self.q_alpha2.copy(), q_ab3=self.q_ab3, q_ae3=self.q_ae3,
-                            r_ae3=self.r_ae3_prev, q_alpha4=self.q_alpha4.reshape(-1).copy(),
-                            r_alpha2=self.r_alpha2_prev.copy(), r_alpha4=self.r_alpha4_prev.reshape(-1).copy())
+        return ConsensusMsg(
+            step=self.step,
+            agent_id=self.id,
+            e1=self.e1,
+            e3=self.e3.copy(),
+            e1_dot=self.e1d,
+            e3_dot=self.e3d.copy(),
+            q_ab1=self.q_ab1,
+            q_ae1=self.q_ae1,
+            r_ae1=self.r_ae1_prev,
+            q_alpha2=self.q_alpha2.copy(),
+            q_ab3=self.q_ab3,
+            q_ae3=self.q_ae3,
+            r_ae3=self.r_ae3_prev,
+            q_alpha4=self.q_alpha4.reshape(-1).copy(),
+            r_alpha2=self.r_alpha2_prev.copy(),
+            r_alpha4=self.r_alpha4_prev.reshape(-1).copy(),
+        )
 
     # -------------------------------------------------------------- control
     def control(self, msgs):
@@ -223,7 +235,7 @@ class ReferenceAgent(AgentBase):
         e3j = np.array([m.e3 for m in nb]).reshape(-1, 2)
         e1dj = [m.e1_dot for m in nb]
         e3dj = np.array([m.e3_dot for m in nb]).reshape(-1, 2)
-        d3 = e3 - e3j                                           # (deg, 2): e3i - e3j
+        d3 = e3 - e3j  # (deg, 2): e3i - e3j
 
         # ---- Table 1 steps 1-2 and Section IV-B.1: the margin estimates
         (ab1, ae1, ab3, ae3), dq, (r_ae1, r_ae3) = self._margin_estimates(nb, e1j, e3j, d3)
@@ -234,7 +246,7 @@ class ReferenceAgent(AgentBase):
         # columns [i, nbrs] of M_i = V diag(1 / (a_e + a_b lambda)) V[cols]^T, O(N^2 (1 + deg))
         lam = self.graph.eigvals
         d1, d3m = ae1 + ab1 * lam, ae3 + ab3 * lam
-        M1 = self.resolvent_columns(d1)                         # (N, 1 + deg)
+        M1 = self.resolvent_columns(d1)  # (N, 1 + deg)
         M3 = self.resolvent_columns(d3m)
         we1j = w * e1j
         we3j = w[:, None] * e3j
@@ -246,7 +258,7 @@ class ReferenceAgent(AgentBase):
         # ---- exact time derivatives of the estimates (docs/DERIVATIONS.md, "Time derivatives"):
         # l = q + r with q_dot from the filter equation and r_dot from the errors' rates
         ab1d, ae1d, ab3d, ae3d = self._estimate_rates(dq, e1j, e1dj, d3, e3dj)
-        M1ii_dot = -float(self.vi2 @ ((ae1d + ab1d * lam) / (d1 * d1)))    # [M (aed I + abd L) M]_ii
+        M1ii_dot = -float(self.vi2 @ ((ae1d + ab1d * lam) / (d1 * d1)))  # [M (aed I + abd L) M]_ii
         M3ii_dot = -float(self.vi2 @ ((ae3d + ab3d * lam) / (d3m * d3m)))
         l_alpha2_dot = dq_alpha2[i] + M1ii_dot * e1 + M1ii * e1d
         l_alpha4_dot = dq_alpha4[i] + M3ii_dot * e3 + M3ii * e3d
@@ -255,8 +267,17 @@ class ReferenceAgent(AgentBase):
         alpha4, uv = self._translational_control(ab3, ae3, ab3d, ae3d, l_alpha4, l_alpha4_dot, we3j, u1, k, t, who)
         u, x5d, att, sat = self._attitude_control(uv, u1, k, t, who)
         self._advance_filters(dq, dq_alpha2, dq_alpha4, r_ae1, r_ae3, r_alpha2, r_alpha4)
-        self.last = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3, "alpha2": alpha2, "alpha4": alpha4,
-                     "x5d": x5d[0], "ab5": float(att["ab5"][0]), "saturated": bool(sat[0])}
+        self.last = {
+            "ab1": ab1,
+            "ae1": ae1,
+            "ab3": ab3,
+            "ae3": ae3,
+            "alpha2": alpha2,
+            "alpha4": alpha4,
+            "x5d": x5d[0],
+            "ab5": float(att["ab5"][0]),
+            "saturated": bool(sat[0]),
+        }
         return u
 
     def _margin_estimates(self, nb, e1j, e3j, d3):
@@ -281,20 +302,20 @@ class ReferenceAgent(AgentBase):
         d3sq = (d3 * d3).sum(axis=1).tolist()
         # ---- Table 1 step 1: a_b1
         l_ab1 = self.q_ab1 + e1 * e1
-        ab1 = g.kb1 ** 2 - n * l_ab1
+        ab1 = g.kb1**2 - n * l_ab1
         dq_ab1 = node_rate(wl, self.q_ab1, [m.q_ab1 for m in nb], e1 * e1, [v * v for v in e1j])
         # ---- step 2: a_e1 (r exchanged one step late, see module docstring)
         r_ae1 = sum(a * (e1 - v) ** 2 for a, v in zip(wl, e1j))
         l_ae1 = self.q_ae1 + r_ae1
-        ae1 = g.ke1 ** 2 - 0.5 * n * l_ae1
+        ae1 = g.ke1**2 - 0.5 * n * l_ae1
         dq_ae1 = node_rate(wl, self.q_ae1, [m.q_ae1 for m in nb], self.r_ae1_prev, [m.r_ae1 for m in nb])
         # same for the translational part (Section IV-B.1)
         l_ab3 = self.q_ab3 + e3sq
-        ab3 = g.kb3 ** 2 - n * l_ab3
+        ab3 = g.kb3**2 - n * l_ab3
         dq_ab3 = node_rate(wl, self.q_ab3, [m.q_ab3 for m in nb], e3sq, (e3j * e3j).sum(axis=1).tolist())
         r_ae3 = sum(a * v for a, v in zip(wl, d3sq))
         l_ae3 = self.q_ae3 + r_ae3
-        ae3 = g.ke3 ** 2 - 0.5 * n * l_ae3
+        ae3 = g.ke3**2 - 0.5 * n * l_ae3
         dq_ae3 = node_rate(wl, self.q_ae3, [m.q_ae3 for m in nb], self.r_ae3_prev, [m.r_ae3 for m in nb])
         return (ab1, ae1, ab3, ae3), (dq_ab1, dq_ae1, dq_ab3, dq_ae3), (r_ae1, r_ae3)
 
@@ -313,12 +334,12 @@ class ReferenceAgent(AgentBase):
         for a, m in zip(wl, nb):
             Q2 += a * m.q_alpha2
             Q4 += a * m.q_alpha4.reshape(n, 2)
-        r_alpha2 = M1[:, 0] * e1                                # own inputs [M_i]_li e1i of every row l
+        r_alpha2 = M1[:, 0] * e1  # own inputs [M_i]_li e1i of every row l
         r_alpha4 = M3[:, 0:1] * e3[None, :]
-        if self.rows == "paper":        # the neighbours' inputs [M_i]_lj e1j, with this agent's M_i
+        if self.rows == "paper":  # the neighbours' inputs [M_i]_lj e1j, with this agent's M_i
             dq_alpha2 = Q2 + M1[:, 1:] @ we1j - (W * e1) * M1[:, 0]
             dq_alpha4 = Q4 + M3[:, 1:] @ we3j - W * M3[:, 0:1] * e3[None, :]
-        else:                           # sum-preserving: the inputs each neighbour published, one step late
+        else:  # sum-preserving: the inputs each neighbour published, one step late
             dq_alpha2 = Q2 - W * self.r_alpha2_prev
             dq_alpha4 = Q4 - W * self.r_alpha4_prev
             for a, m in zip(wl, nb):
@@ -348,11 +369,24 @@ class ReferenceAgent(AgentBase):
         check. Returns (alpha2, u1), u1 of shape (1,).
         """
         g, n, W, x, e1 = self.g, self.n, self.wsum, self.x, self.e1
-        alpha2 = self.vd[2] - n * g.k1 * ab1 * ae1 * l_alpha2          # (37)
+        alpha2 = self.vd[2] - n * g.k1 * ab1 * ae1 * l_alpha2  # (37)
         alpha2_dot = self.ad[2] - n * g.k1 * ((ab1d * ae1 + ab1 * ae1d) * l_alpha2 + ab1 * ae1 * l_alpha2_dot)
         e2 = x[5] - alpha2
-        u1 = thrust(np.array([alpha2_dot]), np.array([e1]), np.array([e2]), ab1, ae1,
-                    np.array([W * e1 - float(we1j.sum())]), g.k2, self.pa.m, x[6:7], x[7:8], k, t, who)
+        u1 = thrust(
+            np.array([alpha2_dot]),
+            np.array([e1]),
+            np.array([e2]),
+            ab1,
+            ae1,
+            np.array([W * e1 - float(we1j.sum())]),
+            g.k2,
+            self.pa.m,
+            x[6:7],
+            x[7:8],
+            k,
+            t,
+            who,
+        )
         return alpha2, u1
 
     def _translational_control(self, ab3, ae3, ab3d, ae3d, l_alpha4, l_alpha4_dot, we3j, u1, k, t, who):
@@ -362,11 +396,23 @@ class ReferenceAgent(AgentBase):
         for the messages of a failed check. Returns (alpha4 (2,), u_v (1, 2)).
         """
         g, n, W, x, e3 = self.g, self.n, self.wsum, self.x, self.e3
-        alpha4 = self.vd[0:2] - n * g.k3 * ab3 * ae3 * l_alpha4        # (40)
+        alpha4 = self.vd[0:2] - n * g.k3 * ab3 * ae3 * l_alpha4  # (40)
         alpha4_dot = self.ad[0:2] - n * g.k3 * ((ab3d * ae3 + ab3 * ae3d) * l_alpha4 + ab3 * ae3 * l_alpha4_dot)
         e4 = x[3:5] - alpha4
-        uv = virtual_input(alpha4_dot[None, :], e3[None, :], e4[None, :], ab3, ae3,
-                           (W * e3 - we3j.sum(axis=0))[None, :], g.k4, self.pa.m, u1, k, t, who)
+        uv = virtual_input(
+            alpha4_dot[None, :],
+            e3[None, :],
+            e4[None, :],
+            ab3,
+            ae3,
+            (W * e3 - we3j.sum(axis=0))[None, :],
+            g.k4,
+            self.pa.m,
+            u1,
+            k,
+            t,
+            who,
+        )
         return alpha4, uv
 
     def _attitude_control(self, uv, u1, k, t, who):

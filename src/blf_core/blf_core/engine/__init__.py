@@ -10,6 +10,7 @@ common        the t = 0 refusal, how a run ended, the progress bar
 May import every layer below it (protocol, record, control, scenario, model, kernels); never
 tools or studies. :func:`run` is the one entry: the scenario's ``timing.mode`` picks the engine.
 """
+
 from blf_core.errors import BlfError
 
 
@@ -34,9 +35,13 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     """
     if scn.timing.mode == "async":
         from blf_core.engine import asynchronous
+
         return asynchronous.run(scn, out_dir, progress=progress, force=force, log=log)
     if scn.timing.mode == "realtime":
-        raise BlfError("timing.mode: 'realtime' is the ROS swarm's mode (blf-launch --timing realtime); offline, "
-                       "the same protocol runs as 'async' (blf-run --timing async)")
+        raise BlfError(
+            "timing.mode: 'realtime' is the ROS swarm's mode (blf-launch --timing realtime); offline, "
+            "the same protocol runs as 'async' (blf-run --timing async)"
+        )
     from blf_core.engine import lockstep
+
     return lockstep.run(scn, out_dir, progress=progress, force=force, log=log)

@@ -23,6 +23,7 @@ TopologyAsked       a scheduled topology change is asked for and judged
 TopologySwitch      an accepted change takes effect on the plant side
 ==================  =====================================================================
 """
+
 import heapq
 import sys
 from dataclasses import dataclass
@@ -54,7 +55,7 @@ class StateArrives:
 @dataclass(slots=True)
 class Tick:
     priority: ClassVar[int] = PUBLISH
-    agent: object                      # the AsyncAgent incarnation whose timer fired
+    agent: object  # the AsyncAgent incarnation whose timer fired
 
 
 @dataclass(slots=True)
@@ -71,7 +72,7 @@ class RowArrives:
 @dataclass(slots=True)
 class Control:
     priority: ClassVar[int] = CONTROL
-    agent: object                      # the AsyncAgent incarnation that ticked
+    agent: object  # the AsyncAgent incarnation that ticked
 
 
 @dataclass(slots=True)
@@ -102,7 +103,7 @@ class Start:
 @dataclass(slots=True)
 class TopologyAsked:
     priority: ClassVar[int] = STATE
-    source: str                        # the topology file of a "graph FILE@T" entry
+    source: str  # the topology file of a "graph FILE@T" entry
 
 
 @dataclass(slots=True)
@@ -133,7 +134,7 @@ class Links:
     def consensus(self, a, j):
         """The delay and loss of link a -> j (one a topology change made: seeded by its ends)."""
         if (a, j) not in self.delay:
-            d, l_ = np.random.SeedSequence([int(self.seed), 0x6c696e6b, int(a), int(j)]).spawn(2)
+            d, l_ = np.random.SeedSequence([int(self.seed), 0x6C696E6B, int(a), int(j)]).spawn(2)
             self.delay[(a, j)], self.loss[(a, j)] = Delay(self.tm.delay, d), Loss(self.tm.loss, l_)
         return self.delay[(a, j)], self.loss[(a, j)]
 
@@ -149,15 +150,22 @@ class Engine:
         self.heap, self.n_ev = [], 0
         self.agents, self.clocks, self.due = {}, {}, {}
         self.incarnation = dict.fromkeys(scn.graph.agent_ids, 0)
-        self.handlers = {StateArrives: self.on_state, Tick: self.on_tick, RowArrives: self.on_row,
-                         Control: self.on_control, ControlArrives: self.on_control_arrives, Kill: self.on_kill,
-                         Start: self.on_start, TopologyAsked: self.on_topology_asked,
-                         TopologySwitch: self.on_topology_switch}
+        self.handlers = {
+            StateArrives: self.on_state,
+            Tick: self.on_tick,
+            RowArrives: self.on_row,
+            Control: self.on_control,
+            ControlArrives: self.on_control_arrives,
+            Kill: self.on_kill,
+            Start: self.on_start,
+            TopologyAsked: self.on_topology_asked,
+            TopologySwitch: self.on_topology_switch,
+        }
         for a in scn.graph.agent_ids:
             self.agents[a], self.clocks[a] = self.make(a)
         for a in scn.graph.agent_ids:
             if a not in self.swarm.initial:
-                self.agents[a] = None                  # started later by the fault schedule
+                self.agents[a] = None  # started later by the fault schedule
                 continue
             self.schedule(self.agents[a])
         for kind, a, t in scn.timing.faults:
@@ -188,7 +196,7 @@ class Engine:
             t = plant.t_ns
             if plant.row is not None:
                 x = plant.begin()
-                plant.observe()                         # the true margins of x_k first, as the lockstep
+                plant.observe()  # the true margins of x_k first, as the lockstep
                 for i, a in enumerate(self.scn.graph.agent_ids):
                     self.push(t + to_ns(self.links.state[a].sample()), StateArrives(a, t, x[i].copy()))
             while self.heap and self.heap[0][0] <= t:
@@ -210,7 +218,7 @@ class Engine:
         ag = ev.agent
         a = ag.id
         if self.agents[a] is not ag:
-            return                                      # a killed incarnation's timer
+            return  # a killed incarnation's timer
         try:
             msg = ag.publish(t)
         except JoinRefused as exc:
@@ -219,7 +227,7 @@ class Engine:
             return
         if msg is not None:
             version, epochs = ag.membership_key()
-            for j in ag.neighbours_ahead():            # who reads its topic (ROS: subscribes)
+            for j in ag.neighbours_ahead():  # who reads its topic (ROS: subscribes)
                 self.links.sent += 1
                 delay, loss = self.links.consensus(a, j)
                 if loss.lost():
@@ -241,16 +249,16 @@ class Engine:
         res = ag.control(t)
         if res is not None:
             u, D, stats = res
-            self.push(t + to_ns(self.links.control[a].sample()),
-                      ControlArrives(a, t, u.copy(), D.copy(), ag.state_ns, t - self.due[a], stats,
-                                     ag.mem.epochs.copy()))
+            self.push(
+                t + to_ns(self.links.control[a].sample()),
+                ControlArrives(a, t, u.copy(), D.copy(), ag.state_ns, t - self.due[a], stats, ag.mem.epochs.copy()),
+            )
         self.schedule(ag)
 
     def on_control_arrives(self, t, ev):
         plant = self.plant
         plant.deliver(ev.agent, ev.tick_ns, ev.u, ev.D)
-        plant.ticks.add(ev.agent, plant.tb.seconds(ev.tick_ns), ev.lateness_ns / NS, ev.stats,
-                        (t - ev.state_ns) / NS)
+        plant.ticks.add(ev.agent, plant.tb.seconds(ev.tick_ns), ev.lateness_ns / NS, ev.stats, (t - ev.state_ns) / NS)
         plant.merge(t, ev.epochs)
 
     def on_kill(self, t, ev):
@@ -285,14 +293,26 @@ class Engine:
         plant, tm = self.plant, self.scn.timing
         for a in self.scn.graph.agent_ids:
             self.swarm.retire(a, self.agents[a])
-        last = self.swarm.last                         # each agent's last incarnation, for its counts
+        last = self.swarm.last  # each agent's last incarnation, for its counts
         duration = min(plant.t_ns, plant.K * plant.dt_ns) / NS
         fallback = plant.fallback_metrics()
-        per_agent = {a: {**({"skipped_ticks": last[a].skipped, "same_state_ticks": last[a].same_state,
-                             "euler_bound_exceeded": last[a].euler_exceeded} if a in last else {}),
-                         **fallback[a],
-                         "clock_phase_ms": self.clocks[a].phase_ns / 1e6, "clock_skew_ppm": self.clocks[a].skew * 1e6}
-                     for a in self.scn.graph.agent_ids}
+        per_agent = {
+            a: {
+                **(
+                    {
+                        "skipped_ticks": last[a].skipped,
+                        "same_state_ticks": last[a].same_state,
+                        "euler_bound_exceeded": last[a].euler_exceeded,
+                    }
+                    if a in last
+                    else {}
+                ),
+                **fallback[a],
+                "clock_phase_ms": self.clocks[a].phase_ns / 1e6,
+                "clock_skew_ppm": self.clocks[a].skew * 1e6,
+            }
+            for a in self.scn.graph.agent_ids
+        }
         consensus = {"sent": self.links.sent, "lost": self.links.lost, "delay": tm.delay, "loss": tm.loss}
         timing = plant.timing_metrics("async", duration, per_agent, consensus=consensus)
         memb = plant.membership_metrics(self.rec)
@@ -313,5 +333,12 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     duration, extra = engine.metrics()
     engine.plant.write_ticks(rec.out, log)
     wall = end.wall
-    return end.write(out_dir, {"wall_time_s": wall, "real_time_factor": duration / wall if wall > 0 else None,
-                               "barrier_check_t0": checker.as_records(conds), **extra})
+    return end.write(
+        out_dir,
+        {
+            "wall_time_s": wall,
+            "real_time_factor": duration / wall if wall > 0 else None,
+            "barrier_check_t0": checker.as_records(conds),
+            **extra,
+        },
+    )

@@ -1,5 +1,6 @@
 """What every offline engine shares: the t = 0 refusal (:func:`preflight`), how a run's loop
 ended (:class:`Outcome`), and the progress bar."""
+
 import sys
 import time
 
@@ -58,7 +59,7 @@ class Outcome:
         """The record's end (Recorder.write); a record error other than the stop reason is logged."""
         m = self.rec.write(out_dir, self.completed, self.reason, extra)
         if m.get("record_error") and m["record_error"] != self.reason:
-            self.log(f"run stopped: {m['record_error']}")        # the last rows did not fit
+            self.log(f"run stopped: {m['record_error']}")  # the last rows did not fit
         return m
 
 
@@ -67,4 +68,5 @@ def progress_bar(show, total, desc):
     if not (show if show is not None else total >= 5000):
         return None
     from tqdm import tqdm
+
     return tqdm(total=total, unit="step", desc=desc, file=sys.stderr, mininterval=0.5, dynamic_ncols=True)

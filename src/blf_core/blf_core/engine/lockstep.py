@@ -6,6 +6,7 @@ controls come from the centralized controller, a baseline, or the N distributed 
 :class:`blf_core.control.distributed.Swarm`. The record it writes is
 :mod:`blf_core.record.store`'s.
 """
+
 import sys
 
 import numpy as np
@@ -66,10 +67,10 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         Receives the run's warnings and stop reason as lines (default: stderr).
     """
     log = log or (lambda s: print(s, file=sys.stderr))
-    blf = scn.mode not in BASELINES          # the baselines have no barriers: margins are only recorded
+    blf = scn.mode not in BASELINES  # the baselines have no barriers: margins are only recorded
     conds = preflight(scn, out_dir, force, log, blf)
     ctrl = Controllers(scn)
-    rec = Recorder(scn, out_dir, head={"engine": "offline"})     # written as the run goes (crash-consistent)
+    rec = Recorder(scn, out_dir, head={"engine": "offline"})  # written as the run goes (crash-consistent)
     seq = StepSequence(scn, Plant(scn.x0, scn.params), rec, check_barriers=blf)
     lockstep = PlantLockstep(rec.ids, scn.steps)
     K = scn.steps
@@ -81,7 +82,7 @@ def run(scn, out_dir, progress=None, force=False, log=None):
             x = seq.begin(k)
             seq.observe(k)
             u, D = ctrl(k, x, *seq.desired)
-            lockstep.offer_all(k, u)             # every agent's control of step k is in: the step ends
+            lockstep.offer_all(k, u)  # every agent's control of step k is in: the step ends
             lockstep.take()
             seq.record(k, u, D)
             if k < K:
@@ -89,5 +90,11 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                 if bar is not None:
                     bar.update(1)
     wall = end.wall
-    return end.write(out_dir, {"wall_time_s": wall, "barrier_check_t0": checker.as_records(conds),
-                               "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None})
+    return end.write(
+        out_dir,
+        {
+            "wall_time_s": wall,
+            "barrier_check_t0": checker.as_records(conds),
+            "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None,
+        },
+    )

@@ -4,6 +4,7 @@ and who is in the swarm as the plant sees it (metrics.json ``membership``).
 Both are kept by :class:`blf_core.engine.plant.AsyncPlant`, the one plant side of the offline
 asynchronous engine and of the ROS simulator node's real-time mode.
 """
+
 import io
 
 import numpy as np
@@ -25,8 +26,19 @@ class TickLog:
         self.rows = []
 
     def add(self, agent_id, t, lateness, stats, latency):
-        self.rows.append((agent_id, t, stats["h"], lateness, stats["state_age"], latency, stats["nbr_age_max"],
-                          stats["nbr_age_mean"], stats["stale"]))
+        self.rows.append(
+            (
+                agent_id,
+                t,
+                stats["h"],
+                lateness,
+                stats["state_age"],
+                latency,
+                stats["nbr_age_max"],
+                stats["nbr_age_mean"],
+                stats["stale"],
+            )
+        )
 
     def table(self):
         return np.array(self.rows, dtype=float).reshape(-1, len(TICK_COLS))
@@ -44,8 +56,12 @@ class TickLog:
         used."""
         T = self.table()
         out = {}
-        q = lambda v: {"p50": float(np.percentile(v, 50)) * 1e3, "p99": float(np.percentile(v, 99)) * 1e3} \
-            if len(v) else {"p50": None, "p99": None}  # noqa: E731
+
+        def q(v):
+            if not len(v):
+                return {"p50": None, "p99": None}
+            return {"p50": float(np.percentile(v, 50)) * 1e3, "p99": float(np.percentile(v, 99)) * 1e3}
+
         for a in self.ids:
             r = T[T[:, 0] == a]
             h = r[1:, 2] if len(r) > 1 else r[:0, 2]
@@ -61,7 +77,8 @@ class TickLog:
                 "neighbour_age_ms": q(r[:, 7]),
                 "neighbour_age_max_ms": q(r[:, 6]),
                 "stale_fraction": float(r[:, 8].sum() / (len(r) * self.degree[a]))
-                if len(r) and self.degree[a] else 0.0,
+                if len(r) and self.degree[a]
+                else 0.0,
             }
             if extra and a in extra:
                 out[str(a)].update(extra[a])
@@ -77,16 +94,16 @@ class SwarmLog:
         self.scn = scn
         self.initial = initial_members(scn.timing.faults, scn.graph)
         self.mem = mb.Membership(scn.graph, self.initial)
-        self.views = self.mem.views()              # the components of the members, as the plant sees them
-        self.segments = [(-np.inf, self.mem.topology, self._components())]   # (from t s, topology, components)
-        self.changes = []                          # (t s, members, components)
-        self.faults = []                           # (t s, kind, agent)
+        self.views = self.mem.views()  # the components of the members, as the plant sees them
+        self.segments = [(-np.inf, self.mem.topology, self._components())]  # (from t s, topology, components)
+        self.changes = []  # (t s, members, components)
+        self.faults = []  # (t s, kind, agent)
         self.refusals = []
-        self.by_agent = {}                         # agent -> [(t s, what, detail)] of its incarnations
+        self.by_agent = {}  # agent -> [(t s, what, detail)] of its incarnations
         self.last = {}
-        self.topology_changes = []                 # every change asked for: judged, with its times
-        self.accepted = []                         # (at_ns, graph, version) not yet in effect
-        self.latest = None                         # (graph, version, at_ns) of the last accepted change
+        self.topology_changes = []  # every change asked for: judged, with its times
+        self.accepted = []  # (at_ns, graph, version) not yet in effect
+        self.latest = None  # (graph, version, at_ns) of the last accepted change
 
     def ask_topology(self, t_ns, graph, source, x=None):
         """A topology change asked for at *t_ns*: judged (membership.judge_change, with the true
@@ -100,18 +117,28 @@ class SwarmLog:
         if self.accepted and not why:
             # one change at a time: an agent holds one pending change, and the plant's truth must
             # follow the graphs the agents actually fly
-            why = (f"the change to version {self.accepted[-1][2]} takes effect only at t = "
-                   f"{self.accepted[-1][0] / NS:g} s; ask again after it")
-        entry = {"t": t_ns / NS, "source": str(source), "lambda2": lam, "members": self.mem.members(),
-                 "accepted": not why}
+            why = (
+                f"the change to version {self.accepted[-1][2]} takes effect only at t = "
+                f"{self.accepted[-1][0] / NS:g} s; ask again after it"
+            )
+        entry = {
+            "t": t_ns / NS,
+            "source": str(source),
+            "lambda2": lam,
+            "members": self.mem.members(),
+            "accepted": not why,
+        }
         self.topology_changes.append(entry)
         if why:
             entry["reason"] = why
             return None, why
         version = max([self.mem.topology_version] + [v for _, _, v in self.accepted]) + 1
         at_ns = int(t_ns + round(self.scn.timing.switch_after * NS))
-        entry.update(version=version, effective_t=at_ns / NS,
-                     edges=[[graph.agent_ids[i], graph.agent_ids[j], w] for i, j, w in graph.edges()])
+        entry.update(
+            version=version,
+            effective_t=at_ns / NS,
+            edges=[[graph.agent_ids[i], graph.agent_ids[j], w] for i, j, w in graph.edges()],
+        )
         self.accepted.append((at_ns, graph, version))
         self.latest = (graph, version, at_ns)
         return version, at_ns
@@ -214,13 +241,14 @@ class SwarmLog:
                 continue
             for comp in comps:
                 E1 = np.stack([data[rows, c[f"z_{a}"]] - data[rows, c[f"zd_{a}"]] for a in comp], 1)
-                E3 = [np.stack([data[rows, c[f"{v}_{a}"]] - data[rows, c[f"{v}d_{a}"]] for a in comp], 1)
-                      for v in "xy"]
+                E3 = [np.stack([data[rows, c[f"{v}_{a}"]] - data[rows, c[f"{v}d_{a}"]] for a in comp], 1) for v in "xy"]
                 lap = mb.sub_laplacian(topo, comp)
-                true = {"ab1": g.kb1 ** 2 - np.sum(E1 ** 2, 1),
-                        "ae1": g.ke1 ** 2 - np.einsum("ti,ij,tj->t", E1, lap, E1),
-                        "ab3": g.kb3 ** 2 - sum(np.sum(E ** 2, 1) for E in E3),
-                        "ae3": g.ke3 ** 2 - sum(np.einsum("ti,ij,tj->t", E, lap, E) for E in E3)}
+                true = {
+                    "ab1": g.kb1**2 - np.sum(E1**2, 1),
+                    "ae1": g.ke1**2 - np.einsum("ti,ij,tj->t", E1, lap, E1),
+                    "ab3": g.kb3**2 - sum(np.sum(E**2, 1) for E in E3),
+                    "ae3": g.ke3**2 - sum(np.einsum("ti,ij,tj->t", E, lap, E) for E in E3),
+                }
                 for a in comp:
                     w = worst.setdefault(str(a), {})
                     for k, v in true.items():
@@ -237,8 +265,12 @@ class SwarmLog:
         for t, kind, a in self.faults:
             f = {"t": t, "kind": kind, "agent": a}
             if kind == "kill":
-                seen = [(ts, who) for who, evs in self.by_agent.items() for ts, what, d in evs
-                        if what == "left" and d["agent"] == a and ts >= t]
+                seen = [
+                    (ts, who)
+                    for who, evs in self.by_agent.items()
+                    for ts, what, d in evs
+                    if what == "left" and d["agent"] == a and ts >= t
+                ]
                 if seen:
                     ts, who = min(seen)
                     f["detected_t"], f["detected_by"], f["detection_s"] = ts, who, ts - t
@@ -250,10 +282,16 @@ class SwarmLog:
                 if joined:
                     f["joined_t"], f["join_s"] = joined[0], joined[0] - t
             faults.append(f)
-        return {"initial_members": list(self.initial), "remedy": self.scn.timing.remedy,
-                "leave_after_s": self.scn.timing.leave_after, "faults": faults,
-                "changes": [{"t": t, "members": m, "components": c, "epochs": e} for t, m, c, e in self.changes],
-                "refused_joins": self.refusals, "topology_changes": self.topology_changes,
-                "members_only": self.member_metrics(cols, data) if cols is not None else {},
-                "agents": {str(a): [{"t": t, "event": what, **d} for t, what, d in evs]
-                           for a, evs in sorted(self.by_agent.items())}}
+        return {
+            "initial_members": list(self.initial),
+            "remedy": self.scn.timing.remedy,
+            "leave_after_s": self.scn.timing.leave_after,
+            "faults": faults,
+            "changes": [{"t": t, "members": m, "components": c, "epochs": e} for t, m, c, e in self.changes],
+            "refused_joins": self.refusals,
+            "topology_changes": self.topology_changes,
+            "members_only": self.member_metrics(cols, data) if cols is not None else {},
+            "agents": {
+                str(a): [{"t": t, "event": what, **d} for t, what, d in evs] for a, evs in sorted(self.by_agent.items())
+            },
+        }

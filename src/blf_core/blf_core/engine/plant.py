@@ -11,6 +11,7 @@ missing or stale (:class:`blf_core.protocol.asynchronous.HeldControls`), records
 integrates one physics step. The record, ``ticks.csv`` and the ``timing`` and ``membership``
 metrics of an offline asynchronous run and of a ROS real-time run come from this class.
 """
+
 from blf_core.engine.logs import SwarmLog, TickLog
 from blf_core.model.dynamics import Plant
 from blf_core.protocol.asynchronous import HeldControls, TimeBase
@@ -45,7 +46,7 @@ class AsyncPlant:
         if scn.timing.faults:
             self.seq.views = self.swarm.views
         self.ids = list(scn.graph.agent_ids)
-        self.p = 0                                     # physics steps integrated: the plant is at t = p h
+        self.p = 0  # physics steps integrated: the plant is at t = p h
 
     @property
     def t_ns(self):
@@ -114,8 +115,14 @@ class AsyncPlant:
         tick statistics per agent (TickLog.summary over *duration* s, with *per_agent*: agent id ->
         dict merged into its entry, e.g. :meth:`fallback_metrics`) and the timing settings."""
         tm = self.scn.timing
-        return {"mode": mode, "physics_step_s": self.h, "control_rate_hz": tm.control_rate, **head,
-                "agents": self.ticks.summary(duration, tm.control_rate, per_agent), "settings": tm.as_dict()}
+        return {
+            "mode": mode,
+            "physics_step_s": self.h,
+            "control_rate_hz": tm.control_rate,
+            **head,
+            "agents": self.ticks.summary(duration, tm.control_rate, per_agent),
+            "settings": tm.as_dict(),
+        }
 
     def write_ticks(self, out_dir, log):
         """ticks.csv into *out_dir*; a failure is logged (the run record is kept)."""
@@ -127,4 +134,3 @@ class AsyncPlant:
     def membership_metrics(self, recorder):
         """metrics.json ``membership`` ({} when nobody left, joined or changed the graph)."""
         return self.swarm.summary(recorder.cols, recorder.data())
-

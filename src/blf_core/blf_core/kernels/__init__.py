@@ -34,18 +34,36 @@ for bit.
 May import params and errors only (and each other): the kernels know nothing of the layers
 above them (model, scenario, control, ...).
 """
+
 import numpy as np
 
 from .agent import agent_control, agent_publish, estimates_fault, swarm_control
 from .altitude import B2_MIN, stabilizing_function, thrust
 from .attitude import attitude_control, attitude_margin, backward_difference, torques, virtual_rates
-from .consensus_filters import (alpha2_filter_rates, alpha4_filter_rates, filter_output, formation_margin,
-                                node_rate, own_resolvent, resolvent_columns, tracking_margin)
+from .consensus_filters import (
+    alpha2_filter_rates,
+    alpha4_filter_rates,
+    filter_output,
+    formation_margin,
+    node_rate,
+    own_resolvent,
+    resolvent_columns,
+    tracking_margin,
+)
 from .jit import JIT, kernel
 from .layout import *  # noqa: F401,F403  (every offset constant and converter of the layouts)
 from .layout import D_LEN, GAINS_LEN, P_LEN, P_N, PLANT_LEN, msg_len, state_len
-from .plant import (derivative, omega_r, rate_drift, rk4_stage, rk4_step, rotor_clip, rotor_forces, rotor_stats,
-                    state_fault)
+from .plant import (
+    derivative,
+    omega_r,
+    rate_drift,
+    rk4_stage,
+    rk4_step,
+    rotor_clip,
+    rotor_forces,
+    rotor_stats,
+    state_fault,
+)
 from .truth import matrix_product, truth
 from .translation import desired_angles, virtual_input_axis
 
@@ -62,11 +80,41 @@ def warm_up():
     P[P_N] = n
     ml, sl = msg_len(n), state_len(n)
     agent_publish(0, 1, z(12), z(3), z(3), z(sl), z(ml))
-    agent_control(0, z(12), z(3), z(3), z(ml), z((1, ml)), np.ones(1), lam, V, np.array([0, 1], dtype=np.int64),
-                  P, z(sl), z(4), z(D_LEN), z(sl))
-    swarm_control(0, np.arange(1, n + 1, dtype=np.int64), z((n, 12)), z((n, 3)), z((n, 3)), z((n, 3)), z((n, ml)),
-                  z((n, sl)), np.array([0, 1, 3, 4], dtype=np.int64), np.array([1, 0, 2, 1], dtype=np.int64),
-                  np.ones(4), lam, V, np.tile(P, (n, 1)), z((n, 4)), z((n, D_LEN)))
+    agent_control(
+        0,
+        z(12),
+        z(3),
+        z(3),
+        z(ml),
+        z((1, ml)),
+        np.ones(1),
+        lam,
+        V,
+        np.array([0, 1], dtype=np.int64),
+        P,
+        z(sl),
+        z(4),
+        z(D_LEN),
+        z(sl),
+    )
+    swarm_control(
+        0,
+        np.arange(1, n + 1, dtype=np.int64),
+        z((n, 12)),
+        z((n, 3)),
+        z((n, 3)),
+        z((n, 3)),
+        z((n, ml)),
+        z((n, sl)),
+        np.array([0, 1, 3, 4], dtype=np.int64),
+        np.array([1, 0, 2, 1], dtype=np.int64),
+        np.ones(4),
+        lam,
+        V,
+        np.tile(P, (n, 1)),
+        z((n, 4)),
+        z((n, D_LEN)),
+    )
     rk4_step(z((n, 12)), z((n, 4)), np.ones((n, PLANT_LEN)), 0.01, z((n, 12)))
     rotor_stats(z((n, 4)), np.ones((n, PLANT_LEN)), z((n, 3)))
     truth(z((n, 12)), z((n, 3)), z((n, 3)), z((n, n)), lam, V, np.ones(GAINS_LEN), z(n), z((n, 2)))

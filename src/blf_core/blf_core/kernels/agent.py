@@ -3,21 +3,87 @@ kernels of :mod:`.consensus_filters`, :mod:`.altitude`, :mod:`.translation` and
 :mod:`.attitude`; and the offline engine's one-call step of N agents.
 Readable twin: :class:`blf_core.control.reference.ReferenceAgent`, step for step.
 """
+
 import math
 
 import numpy as np
 
 from .altitude import stabilizing_function, thrust
 from .attitude import advance_attitude, attitude_control, attitude_margin
-from .consensus_filters import (advance_filters, alpha2_filter_rates, alpha4_filter_rates, filter_output,
-                                formation_margin, laplacian_row, neighbour_weight, own_resolvent, tracking_margin)
+from .consensus_filters import (
+    advance_filters,
+    alpha2_filter_rates,
+    alpha4_filter_rates,
+    filter_output,
+    formation_margin,
+    laplacian_row,
+    neighbour_weight,
+    own_resolvent,
+    tracking_margin,
+)
 from .jit import kernel
-from .layout import (BAD_AB1, BAD_AB3, BAD_AB5, BAD_AE1, BAD_AE3, D_AB1, D_AB3, D_AB5, D_AE1, D_AE3, D_ALPHA2,
-                     D_ALPHA4, D_SAT, D_X5D, GAIN_K1, GAIN_K2, GAIN_K3, GAIN_K4, GAIN_K5, GAIN_K6, GAIN_KB1,
-                     GAIN_KB3, GAIN_KB5, GAIN_KE1, GAIN_KE3, GAIN_TILT, GAINS_LEN, M_E1, M_E1D, M_E3, M_E3D, M_ID,
-                     M_QA2, M_QAB1, M_QAB3, M_QAE1, M_QAE3, M_RAE1, M_RAE3, M_STEP, OK, P_DT, P_GAINS, P_H1, P_H2,
-                     P_N, P_NF, P_ROWS, P_YAW, PLANT_LEN, PLANT_P, PP_MASS, S_QA2, S_QAB1, S_QAB3, S_QAE1, S_QAE3,
-                     S_RAE1, S_RAE3, THRUST_NOT_POSITIVE)
+from .layout import (
+    BAD_AB1,
+    BAD_AB3,
+    BAD_AB5,
+    BAD_AE1,
+    BAD_AE3,
+    D_AB1,
+    D_AB3,
+    D_AB5,
+    D_AE1,
+    D_AE3,
+    D_ALPHA2,
+    D_ALPHA4,
+    D_SAT,
+    D_X5D,
+    GAIN_K1,
+    GAIN_K2,
+    GAIN_K3,
+    GAIN_K4,
+    GAIN_K5,
+    GAIN_K6,
+    GAIN_KB1,
+    GAIN_KB3,
+    GAIN_KB5,
+    GAIN_KE1,
+    GAIN_KE3,
+    GAIN_TILT,
+    GAINS_LEN,
+    M_E1,
+    M_E1D,
+    M_E3,
+    M_E3D,
+    M_ID,
+    M_QA2,
+    M_QAB1,
+    M_QAB3,
+    M_QAE1,
+    M_QAE3,
+    M_RAE1,
+    M_RAE3,
+    M_STEP,
+    OK,
+    P_DT,
+    P_GAINS,
+    P_H1,
+    P_H2,
+    P_N,
+    P_NF,
+    P_ROWS,
+    P_YAW,
+    PLANT_LEN,
+    PLANT_P,
+    PP_MASS,
+    S_QA2,
+    S_QAB1,
+    S_QAB3,
+    S_QAE1,
+    S_QAE3,
+    S_RAE1,
+    S_RAE3,
+    THRUST_NOT_POSITIVE,
+)
 from .translation import desired_angles, virtual_input_axis
 
 
@@ -40,7 +106,7 @@ def agent_publish(step, agent_id, x, pd, vd, S, out):
     out[M_QAB3] = S[S_QAB3]
     out[M_QAE3] = S[S_QAE3]
     out[M_RAE3] = S[S_RAE3]
-    for r in range(6 * n):              # q_alpha2, q_alpha4, then the row inputs of step - 1
+    for r in range(6 * n):  # q_alpha2, q_alpha4, then the row inputs of step - 1
         out[M_QA2 + r] = S[S_QA2 + r]
 
 
@@ -104,8 +170,18 @@ def altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d
     """
     e1 = me[M_E1]
     alpha2, alpha2_dot = stabilizing_function(vd[2], ad[2], nf, K[GAIN_K1], ab1, ae1, ab1d, ae1d, l2, l2_dot)
-    code, u1 = thrust(alpha2_dot, e1, x[5] - alpha2, ab1, ae1, laplacian_row(w, nb, M_E1, e1, wsum), K[GAIN_K2],
-                      pp[PP_MASS], x[6], x[7])
+    code, u1 = thrust(
+        alpha2_dot,
+        e1,
+        x[5] - alpha2,
+        ab1,
+        ae1,
+        laplacian_row(w, nb, M_E1, e1, wsum),
+        K[GAIN_K2],
+        pp[PP_MASS],
+        x[6],
+        x[7],
+    )
     if code != OK:
         return code, u1, alpha2
     if not (u1 > 0.0):
@@ -114,8 +190,7 @@ def altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d
 
 
 @kernel
-def translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y,
-                          l4y_dot):
+def translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot):
     """Eqs. (40), (38), (41): alpha_4 per axis, the virtual input u_v with mu = m / u1 (u1 > 0)
     and the desired roll and pitch it asks for.
 
@@ -126,10 +201,12 @@ def translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, a
     alpha4x, alpha4x_dot = stabilizing_function(vd[0], ad[0], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4x, l4x_dot)
     alpha4y, alpha4y_dot = stabilizing_function(vd[1], ad[1], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4y, l4y_dot)
     mu = pp[PP_MASS] / u1
-    ux = virtual_input_axis(mu, alpha4x_dot, e3x, x[3] - alpha4x, ab3, ae3, laplacian_row(w, nb, M_E3, e3x, wsum),
-                            K[GAIN_K4])
-    uy = virtual_input_axis(mu, alpha4y_dot, e3y, x[4] - alpha4y, ab3, ae3,
-                            laplacian_row(w, nb, M_E3 + 1, e3y, wsum), K[GAIN_K4])
+    ux = virtual_input_axis(
+        mu, alpha4x_dot, e3x, x[3] - alpha4x, ab3, ae3, laplacian_row(w, nb, M_E3, e3x, wsum), K[GAIN_K4]
+    )
+    uy = virtual_input_axis(
+        mu, alpha4y_dot, e3y, x[4] - alpha4y, ab3, ae3, laplacian_row(w, nb, M_E3 + 1, e3y, wsum), K[GAIN_K4]
+    )
     phi_d, theta_d, sat = desired_angles(ux, uy, x[8], K[GAIN_TILT])
     return alpha4x, alpha4y, phi_d, theta_d, sat
 
@@ -159,15 +236,17 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     (code, value): OK and 0.0, or the failed check and the offending value (S, u_out, D untouched).
     """
     n, nf, dt = int(P[P_N]), P[P_NF], P[P_DT]
-    K = P[P_GAINS:P_GAINS + GAINS_LEN]
-    pp = P[PLANT_P:PLANT_P + PLANT_LEN]
+    K = P[P_GAINS : P_GAINS + GAINS_LEN]
+    pp = P[PLANT_P : PLANT_P + PLANT_LEN]
     # ---- Table 1 steps 1-2 (a_b1, a_e1) and Section IV-B.1 (a_b3, a_e3)
     ab1, ab1d, dq_ab1 = tracking_margin(w, me, nb, M_E1, M_E1D, 1, M_QAB1, S[S_QAB1], K[GAIN_KB1], nf)
-    ae1, ae1d, dq_ae1, r_ae1 = formation_margin(w, me, nb, M_E1, M_E1D, 1, M_QAE1, M_RAE1, S[S_QAE1],
-                                                 S[S_RAE1], K[GAIN_KE1], nf)
+    ae1, ae1d, dq_ae1, r_ae1 = formation_margin(
+        w, me, nb, M_E1, M_E1D, 1, M_QAE1, M_RAE1, S[S_QAE1], S[S_RAE1], K[GAIN_KE1], nf
+    )
     ab3, ab3d, dq_ab3 = tracking_margin(w, me, nb, M_E3, M_E3D, 2, M_QAB3, S[S_QAB3], K[GAIN_KB3], nf)
-    ae3, ae3d, dq_ae3, r_ae3 = formation_margin(w, me, nb, M_E3, M_E3D, 2, M_QAE3, M_RAE3, S[S_QAE3],
-                                                 S[S_RAE3], K[GAIN_KE3], nf)
+    ae3, ae3d, dq_ae3, r_ae3 = formation_margin(
+        w, me, nb, M_E3, M_E3D, 2, M_QAE3, M_RAE3, S[S_QAE3], S[S_RAE3], K[GAIN_KE3], nf
+    )
     code, value = estimates_fault(ab1, ae1, ab3, ae3)
     if code != OK:
         return code, value
@@ -175,22 +254,25 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     # ---- Table 1 steps 3, 5: per-row alpha filters with the agent's own M_i (kron I2 for alpha_4);
     #      the neighbours' inputs formed with M_i (paper) or as they published them (sum-preserving)
     wsum = neighbour_weight(w)
-    q2, dq2 = S[S_QA2:S_QA2 + n], R[S_QA2:S_QA2 + n]
-    q4, dq4 = S[S_QA2 + n:S_QA2 + 3 * n], R[S_QA2 + n:S_QA2 + 3 * n]
+    q2, dq2 = S[S_QA2 : S_QA2 + n], R[S_QA2 : S_QA2 + n]
+    q4, dq4 = S[S_QA2 + n : S_QA2 + 3 * n], R[S_QA2 + n : S_QA2 + 3 * n]
     rows = int(P[P_ROWS])
-    r_prev = S[S_QA2 + 3 * n:S_QA2 + 6 * n]         # the own row inputs of step k - 1
+    r_prev = S[S_QA2 + 3 * n : S_QA2 + 6 * n]  # the own row inputs of step k - 1
     r_now = np.empty(3 * n)
-    l2, l2_dot = alpha2_filters(i, w, me, nb, wsum, V, lam, cols, ae1, ab1, ae1d, ab1d, q2, dq2, rows, r_prev[:n],
-                                r_now[:n])
-    l4x, l4x_dot, l4y, l4y_dot = alpha4_filters(i, w, me, nb, wsum, V, lam, cols, ae3, ab3, ae3d, ab3d, q4, dq4, rows,
-                                                r_prev[n:], r_now[n:])
+    l2, l2_dot = alpha2_filters(
+        i, w, me, nb, wsum, V, lam, cols, ae1, ab1, ae1d, ab1d, q2, dq2, rows, r_prev[:n], r_now[:n]
+    )
+    l4x, l4x_dot, l4y, l4y_dot = alpha4_filters(
+        i, w, me, nb, wsum, V, lam, cols, ae3, ab3, ae3d, ab3d, q4, dq4, rows, r_prev[n:], r_now[n:]
+    )
     # ---- Table 1 step 4: eqs. (37), (35), altitude
     code, u1, alpha2 = altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d, l2, l2_dot)
     if code != OK:
         return code, u1
     # ---- eqs. (40), (38), (41): translational, then the desired attitude
-    alpha4x, alpha4y, phi_d, theta_d, sat = translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3,
-                                                                  ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot)
+    alpha4x, alpha4y, phi_d, theta_d, sat = translational_control(
+        x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot
+    )
     # ---- Section V, eqs. (42)-(49): attitude
     x5d = np.array([phi_d, theta_d, P[P_YAW]])
     e5 = np.empty(3)

@@ -2,6 +2,7 @@
 Readable twin: :class:`blf_core.control.reference.ReferenceAgent` and :func:`blf_core.control.laws.thrust`.
 The consensus filters that feed it (Table 1 steps 1-3, 5) are in :mod:`.consensus_filters`.
 """
+
 import math
 
 from blf_core.params import G

@@ -10,6 +10,7 @@ that sample is re-evaluated with the xdot_5d then known (from the attitude kept 
 so that Adot_6 carries no jump of size g^-1 xdot_5d / dt (docs/DERIVATIONS.md, "Time
 derivatives").
 """
+
 import math
 
 import numpy as np
@@ -79,7 +80,7 @@ def torques(x, e5, ab5, A6, A6_dot, om, k6, pp, out):
     p, q, r = x[9], x[10], x[11]
     f0, f1, f2 = rate_drift(x, om, pp)
     tt = st / ct
-    g0 = e5[0]                                        # g(x5)^T e5
+    g0 = e5[0]  # g(x5)^T e5
     g1 = sp * tt * e5[0] + cp * e5[1] + sp / ct * e5[2]
     g2 = cp * tt * e5[0] - sp * e5[1] + cp / ct * e5[2]
     out[0] = (-f0 + A6_dot[0] - g0 / ab5 - k6 * (p - A6[0])) / pp[PP_B]
@@ -96,7 +97,7 @@ def attitude_control(x, x5d, e5, ab5, k5, k6, pp, h1, h2, S, A6, out):
     docstring): the first sample's attitude, then its A6 re-evaluated."""
     x5d_dot = np.empty(3)
     cnt = S[S_COUNT]
-    backward_difference(x5d, S[S_X5D1:S_X5D1 + 3], S[S_X5D2:S_X5D2 + 3], cnt, h1, h2, x5d_dot)
+    backward_difference(x5d, S[S_X5D1 : S_X5D1 + 3], S[S_X5D2 : S_X5D2 + 3], cnt, h1, h2, x5d_dot)
     virtual_rates(x, x5d_dot, e5, k5 * ab5, A6)
     if cnt == 0.0:
         for c in range(3):
@@ -107,8 +108,8 @@ def attitude_control(x, x5d, e5, ab5, k5, k6, pp, h1, h2, S, A6, out):
         for c in range(3):
             S[S_A61 + c] += ff[c]
     A6_dot = np.empty(3)
-    backward_difference(A6, S[S_A61:S_A61 + 3], S[S_A62:S_A62 + 3], cnt, h1, h2, A6_dot)
-    om = omega_r(S[S_PREV_U:S_PREV_U + 4], pp)
+    backward_difference(A6, S[S_A61 : S_A61 + 3], S[S_A62 : S_A62 + 3], cnt, h1, h2, A6_dot)
+    om = omega_r(S[S_PREV_U : S_PREV_U + 4], pp)
     torques(x, e5, ab5, A6, A6_dot, om, k6, pp, out)
 
 

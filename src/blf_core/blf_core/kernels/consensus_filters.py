@@ -9,6 +9,7 @@ with the weights ``w`` (deg,) = a_ij. An error block of a row is ``dim`` columns
 
     qdot_i = sum_j a_ij (q_j - q_i) + sum_j a_ij (r_j - r_i),   l_i = q_i + r_i
 """
+
 import numpy as np
 
 from .jit import kernel
@@ -122,12 +123,12 @@ def resolvent_columns(V, d, cols, out):
     """Columns *cols* of M = (a_e I + a_b L)^-1 = V diag(1/d) V^T into out (N, len(cols)),
     d = a_e + a_b lambda: O(N^2 len(cols)) instead of the printed O(N^3) inversion (eqs. 37, 40)."""
     n, m = V.shape[0], cols.shape[0]
-    Wc = np.empty((m, n))                   # Wc[c, k] = V[cols[c], k] / d[k]
+    Wc = np.empty((m, n))  # Wc[c, k] = V[cols[c], k] / d[k]
     for c in range(m):
         for k in range(n):
             Wc[c, k] = V[cols[c], k] / d[k]
     n4 = n - n % 4
-    for r in range(n):                      # out[r, c] = sum_k V[r, k] Wc[c, k], rows read in order
+    for r in range(n):  # out[r, c] = sum_k V[r, k] Wc[c, k], rows read in order
         for c in range(m):
             # four partial sums: independent additions, not one chain of N dependent ones
             s0 = s1 = s2 = s3 = 0.0

@@ -14,6 +14,7 @@ of this package: any edit recompiles them all. The locators keep numba's order
 (``NUMBA_CACHE_DIR`` if set, beside the source if writable, else the user-wide cache),
 so a read-only install caches in the user's cache directory with the same stamp.
 """
+
 import hashlib
 import os
 import pathlib
@@ -26,8 +27,9 @@ JIT = False
 if os.environ.get("BLF_JIT", "1") != "0":
     try:
         import numba
+
         JIT = True
-    except ImportError:          # plain Python, the same numbers
+    except ImportError:  # plain Python, the same numbers
         pass
 
 
@@ -72,8 +74,10 @@ if JIT:
 
     # numba's own order: NUMBA_CACHE_DIR if set, beside the source if writable, else the
     # user-wide cache directory; each of them stamped over the whole package
-    PACKAGE_LOCATORS = [_package_locator(c) for c in (caching.UserProvidedCacheLocator,
-                                                       caching.InTreeCacheLocator, caching.UserWideCacheLocator)]
+    PACKAGE_LOCATORS = [
+        _package_locator(c)
+        for c in (caching.UserProvidedCacheLocator, caching.InTreeCacheLocator, caching.UserWideCacheLocator)
+    ]
     if not any(c.__name__ == PACKAGE_LOCATORS[0].__name__ for c in caching.CacheImpl._locator_classes):
         caching.CacheImpl._locator_classes[0:0] = PACKAGE_LOCATORS
 

@@ -23,6 +23,7 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
 Errors leave a kernel as a status code (``OK``, ``BAD_AB1`` ...) with the offending value;
 :func:`blf_core.control.distributed.raise_fault` turns them into the usual exceptions.
 """
+
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -68,8 +69,9 @@ def s_rows(n):
 # ---------------------------------------------------------------- gains
 GAIN_FIELDS = ("kb1", "ke1", "kb3", "ke3", "kb5", "k1", "k2", "k3", "k4", "k5", "k6", "max_tilt")
 """The fields of config.Gains in the order of the packed gains block."""
-(GAIN_KB1, GAIN_KE1, GAIN_KB3, GAIN_KE3, GAIN_KB5, GAIN_K1, GAIN_K2, GAIN_K3, GAIN_K4, GAIN_K5, GAIN_K6,
- GAIN_TILT) = range(12)
+(GAIN_KB1, GAIN_KE1, GAIN_KB3, GAIN_KE3, GAIN_KB5, GAIN_K1, GAIN_K2, GAIN_K3, GAIN_K4, GAIN_K5, GAIN_K6, GAIN_TILT) = (
+    range(12)
+)
 GAINS_LEN = len(GAIN_FIELDS)
 
 
@@ -80,15 +82,15 @@ def pack_gains(gains):
 
 
 # ---------------------------------------------------------------- plant and agent parameters
-PP_MASS, PP_A1, PP_B, PP_KF, PP_KD, PP_ARM, PP_MIXER, PP_FMAX = 0, 1, 6, 9, 10, 11, 12, 13   # a1..a5, b (3)
+PP_MASS, PP_A1, PP_B, PP_KF, PP_KD, PP_ARM, PP_MIXER, PP_FMAX = 0, 1, 6, 9, 10, 11, 12, 13  # a1..a5, b (3)
 PLANT_LEN = 14
 
 P_N, P_DT, P_YAW, P_GAINS = 0, 1, 2, 3
-PLANT_P = P_GAINS + GAINS_LEN   # the plant's parameters start here (P[PLANT_P:PLANT_P + PLANT_LEN])
-P_H1 = PLANT_P + PLANT_LEN      # s since the previous control (backward differences, eqs. 45, 49)
-P_H2 = P_H1 + 1                 # s between the two controls before that
-P_NF = P_H2 + 1                 # the N of the law (a_b1i = kb1^2 - N l_i ...): the agent's swarm size
-P_ROWS = P_NF + 1               # 1: the per-row filters take their neighbours' published inputs (sum-preserving)
+PLANT_P = P_GAINS + GAINS_LEN  # the plant's parameters start here (P[PLANT_P:PLANT_P + PLANT_LEN])
+P_H1 = PLANT_P + PLANT_LEN  # s since the previous control (backward differences, eqs. 45, 49)
+P_H2 = P_H1 + 1  # s between the two controls before that
+P_NF = P_H2 + 1  # the N of the law (a_b1i = kb1^2 - N l_i ...): the agent's swarm size
+P_ROWS = P_NF + 1  # 1: the per-row filters take their neighbours' published inputs (sum-preserving)
 P_LEN = P_ROWS + 1
 
 ROW_INPUTS = ("paper", "sum_preserving")
@@ -101,9 +103,24 @@ def plant_params(pa, i):
     """Row i of ParamArrays *pa* as the kernel's physical-parameter block (PLANT_LEN,):
     mass (kg), a1..a5 and b (1/(kg m^2)) of eq. (6), kf, kd, arm (m), mixer flag, rotor thrust
     limit (N, may be inf)."""
-    return np.array([pa.m[i], pa.a1[i], pa.a2[i], pa.a3[i], pa.a4[i], pa.a5[i],
-                     pa.b[i, 0], pa.b[i, 1], pa.b[i, 2], pa.kf[i], pa.kd[i], pa.arm[i],
-                     1.0 if pa.mixer[i] else 0.0, pa.fmax[i]])
+    return np.array(
+        [
+            pa.m[i],
+            pa.a1[i],
+            pa.a2[i],
+            pa.a3[i],
+            pa.a4[i],
+            pa.a5[i],
+            pa.b[i, 0],
+            pa.b[i, 1],
+            pa.b[i, 2],
+            pa.kf[i],
+            pa.kd[i],
+            pa.arm[i],
+            1.0 if pa.mixer[i] else 0.0,
+            pa.fmax[i],
+        ]
+    )
 
 
 def agent_params(n, dt, gains, yaw_d, pa, i, rows="paper"):
@@ -136,16 +153,16 @@ class ConsensusMsg:
     step: int
     agent_id: int
     e1: float
-    e3: np.ndarray                      # (2,)
-    e1_dot: float                       # d/dt e1 = zdot - zdot_d
-    e3_dot: np.ndarray                  # (2,) d/dt e3
+    e3: np.ndarray  # (2,)
+    e1_dot: float  # d/dt e1 = zdot - zdot_d
+    e3_dot: np.ndarray  # (2,) d/dt e3
     q_ab1: float
     q_ae1: float
-    r_ae1: float                        # input of the a_e1 filter at step - 1
-    q_alpha2: np.ndarray                # (N,)
+    r_ae1: float  # input of the a_e1 filter at step - 1
+    q_alpha2: np.ndarray  # (N,)
     q_ab3: float
     q_ae3: float
-    r_ae3: float                        # input of the a_e3 filter at step - 1
+    r_ae3: float  # input of the a_e3 filter at step - 1
     q_alpha4: np.ndarray = field(default=None)  # (2N,) flattened rows [x, y]
     r_alpha2: np.ndarray = field(default=None)  # (N,) own per-row inputs at step - 1 (sum-preserving form)
     r_alpha4: np.ndarray = field(default=None)  # (2N,) the same, rows [x, y]
@@ -155,48 +172,65 @@ def message_from_row(row):
     """The ConsensusMsg of a message row (msg_len(N),)."""
     n = (len(row) - 14) // 6
     q, r = M_QA2, m_rows(n)
-    return ConsensusMsg(step=int(row[M_STEP]), agent_id=int(row[M_ID]), e1=float(row[M_E1]),
-                        e3=row[M_E3:M_E3 + 2].copy(), e1_dot=float(row[M_E1D]),
-                        e3_dot=row[M_E3D:M_E3D + 2].copy(), q_ab1=float(row[M_QAB1]),
-                        q_ae1=float(row[M_QAE1]), r_ae1=float(row[M_RAE1]), q_alpha2=row[q:q + n].copy(),
-                        q_ab3=float(row[M_QAB3]), q_ae3=float(row[M_QAE3]), r_ae3=float(row[M_RAE3]),
-                        q_alpha4=row[q + n:q + 3 * n].copy(), r_alpha2=row[r:r + n].copy(),
-                        r_alpha4=row[r + n:r + 3 * n].copy())
+    return ConsensusMsg(
+        step=int(row[M_STEP]),
+        agent_id=int(row[M_ID]),
+        e1=float(row[M_E1]),
+        e3=row[M_E3 : M_E3 + 2].copy(),
+        e1_dot=float(row[M_E1D]),
+        e3_dot=row[M_E3D : M_E3D + 2].copy(),
+        q_ab1=float(row[M_QAB1]),
+        q_ae1=float(row[M_QAE1]),
+        r_ae1=float(row[M_RAE1]),
+        q_alpha2=row[q : q + n].copy(),
+        q_ab3=float(row[M_QAB3]),
+        q_ae3=float(row[M_QAE3]),
+        r_ae3=float(row[M_RAE3]),
+        q_alpha4=row[q + n : q + 3 * n].copy(),
+        r_alpha2=row[r : r + n].copy(),
+        r_alpha4=row[r + n : r + 3 * n].copy(),
+    )
 
 
 def message_row(m, out):
     """Write ConsensusMsg *m* into the message row *out* (msg_len(N),)."""
     n = len(m.q_alpha2)
     out[M_STEP], out[M_ID], out[M_E1] = m.step, m.agent_id, m.e1
-    out[M_E3:M_E3 + 2] = m.e3
+    out[M_E3 : M_E3 + 2] = m.e3
     out[M_E1D] = m.e1_dot
-    out[M_E3D:M_E3D + 2] = m.e3_dot
+    out[M_E3D : M_E3D + 2] = m.e3_dot
     out[M_QAB1], out[M_QAE1], out[M_RAE1] = m.q_ab1, m.q_ae1, m.r_ae1
     out[M_QAB3], out[M_QAE3], out[M_RAE3] = m.q_ab3, m.q_ae3, m.r_ae3
-    out[M_QA2:M_QA2 + n] = m.q_alpha2
-    out[M_QA2 + n:M_QA2 + 3 * n] = m.q_alpha4
+    out[M_QA2 : M_QA2 + n] = m.q_alpha2
+    out[M_QA2 + n : M_QA2 + 3 * n] = m.q_alpha4
     r = m_rows(n)
-    out[r:r + n] = 0.0 if m.r_alpha2 is None else m.r_alpha2
-    out[r + n:r + 3 * n] = 0.0 if m.r_alpha4 is None else m.r_alpha4
+    out[r : r + n] = 0.0 if m.r_alpha2 is None else m.r_alpha2
+    out[r + n : r + 3 * n] = 0.0 if m.r_alpha4 is None else m.r_alpha4
 
 
 def diag_dict(D):
     """Agent.last of a diagnostics row D (D_LEN,)."""
-    return {"ab1": float(D[D_AB1]), "ae1": float(D[D_AE1]), "ab3": float(D[D_AB3]),
-            "ae3": float(D[D_AE3]), "alpha2": float(D[D_ALPHA2]),
-            "alpha4": D[D_ALPHA4:D_ALPHA4 + 2].copy(), "x5d": D[D_X5D:D_X5D + 3].copy(),
-            "ab5": float(D[D_AB5]), "saturated": bool(D[D_SAT])}
+    return {
+        "ab1": float(D[D_AB1]),
+        "ae1": float(D[D_AE1]),
+        "ab3": float(D[D_AB3]),
+        "ae3": float(D[D_AE3]),
+        "alpha2": float(D[D_ALPHA2]),
+        "alpha4": D[D_ALPHA4 : D_ALPHA4 + 2].copy(),
+        "x5d": D[D_X5D : D_X5D + 3].copy(),
+        "ab5": float(D[D_AB5]),
+        "saturated": bool(D[D_SAT]),
+    }
 
 
 def diag_row(d, out):
     """Write an Agent.last-style dict *d* into diagnostics *out* (the inverse of diag_dict): one
     row (D_LEN,), or a block (N, D_LEN) when the entries of *d* are per-agent arrays
     (scalars are broadcast to every row)."""
-    out[..., D_AB1], out[..., D_AE1], out[..., D_AB3], out[..., D_AE3] = (
-        d["ab1"], d["ae1"], d["ab3"], d["ae3"])
+    out[..., D_AB1], out[..., D_AE1], out[..., D_AB3], out[..., D_AE3] = (d["ab1"], d["ae1"], d["ab3"], d["ae3"])
     out[..., D_ALPHA2] = d["alpha2"]
-    out[..., D_ALPHA4:D_ALPHA4 + 2] = d["alpha4"]
-    out[..., D_X5D:D_X5D + 3] = d["x5d"]
+    out[..., D_ALPHA4 : D_ALPHA4 + 2] = d["alpha4"]
+    out[..., D_X5D : D_X5D + 3] = d["x5d"]
     out[..., D_AB5] = d["ab5"]
     out[..., D_SAT] = np.asarray(d["saturated"], dtype=float)
     return out

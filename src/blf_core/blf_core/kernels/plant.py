@@ -4,6 +4,7 @@ derivative, RK4 step, state test. Readable twin: :mod:`blf_core.control.referenc
 State rows x (12,) and inputs u (4,) as in :mod:`blf_core.model.dynamics`; plant parameters
 pp (PLANT_LEN,) as in :mod:`.layout`.
 """
+
 import math
 
 import numpy as np
@@ -32,7 +33,7 @@ def rotor_clip(u, pp, f, ua):
     fmax = pp[PP_FMAX]
     n = 0
     for j in range(4):
-        if not 0.0 <= f[j] <= fmax:           # a NaN counts as clipped, as in saturate_rotors
+        if not 0.0 <= f[j] <= fmax:  # a NaN counts as clipped, as in saturate_rotors
             n += 1
     if n == 0:
         for c in range(4):
@@ -76,8 +77,12 @@ def omega_r(u, pp):
     d42 = u[1] / (arm * kf)
     w1s, w3s = 0.5 * (w13 - d31), 0.5 * (w13 + d31)
     w2s, w4s = 0.5 * (w24 - d42), 0.5 * (w24 + d42)
-    return (math.sqrt(w1s if w1s > 0.0 else 0.0) - math.sqrt(w2s if w2s > 0.0 else 0.0)
-            + math.sqrt(w3s if w3s > 0.0 else 0.0) - math.sqrt(w4s if w4s > 0.0 else 0.0))
+    return (
+        math.sqrt(w1s if w1s > 0.0 else 0.0)
+        - math.sqrt(w2s if w2s > 0.0 else 0.0)
+        + math.sqrt(w3s if w3s > 0.0 else 0.0)
+        - math.sqrt(w4s if w4s > 0.0 else 0.0)
+    )
 
 
 @kernel
@@ -98,14 +103,14 @@ def derivative(x, u, om, pp, out):
     p, q, r = x[9], x[10], x[11]
     out[0], out[1], out[2] = x[3], x[4], x[5]
     f = u[0] / pp[PP_MASS]
-    out[3] = f * (cpsi * sth * cphi + spsi * sphi)                 # eq. (8)
+    out[3] = f * (cpsi * sth * cphi + spsi * sphi)  # eq. (8)
     out[4] = f * (spsi * sth * cphi - cpsi * sphi)
     out[5] = -G + f * cphi * cth
     tth = sth / cth
-    out[6] = p + sphi * tth * q + cphi * tth * r                   # eq. (7)
+    out[6] = p + sphi * tth * q + cphi * tth * r  # eq. (7)
     out[7] = cphi * q - sphi * r
     out[8] = (sphi * q + cphi * r) / cth
-    f0, f1, f2 = rate_drift(x, om, pp)                             # eq. (6): f(x6) + B6 u
+    f0, f1, f2 = rate_drift(x, om, pp)  # eq. (6): f(x6) + B6 u
     out[9] = f0 + pp[PP_B] * u[1]
     out[10] = f1 + pp[PP_B + 1] * u[2]
     out[11] = f2 + pp[PP_B + 2] * u[3]
@@ -134,7 +139,7 @@ def rk4_step(X, U, PP, dt, out):
     h = 0.5 * dt
     for i in range(n):
         x, pp = X[i], PP[i]
-        rotor_clip(U[i], pp, f, u)                 # what the rotors make of the command
+        rotor_clip(U[i], pp, f, u)  # what the rotors make of the command
         om = omega_r(u, pp)
         derivative(x, u, om, pp, k1)
         rk4_stage(x, h, k1, u, om, pp, y, k2)

@@ -4,6 +4,7 @@ the desired roll and pitch it asks for. Readable twin: :class:`blf_core.control.
 eq. (40) is :func:`.altitude.stabilizing_function` per axis; the filters that feed it are
 in :mod:`.consensus_filters` (r_ae3 of eq. 39 there).
 """
+
 import math
 
 from .jit import kernel

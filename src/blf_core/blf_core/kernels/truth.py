@@ -3,6 +3,7 @@
 Readable twin: :func:`blf_core.control.centralized.position_terms` (live code of the centralized
 controller).
 """
+
 import numpy as np
 
 from .jit import kernel
@@ -38,7 +39,7 @@ def truth(X, PD, VD, L, lam, V, K, alpha2, alpha4):
     are positive, in which case alpha2 (19) and alpha4 (31), m/s, hold the true values.
     """
     n = X.shape[0]
-    E = np.empty((n, 3))                    # columns: E1 (altitude), E3 (x, y)
+    E = np.empty((n, 3))  # columns: E1 (altitude), E3 (x, y)
     for i in range(n):
         E[i, 0] = X[i, 2] - PD[i, 2]
         E[i, 1] = X[i, 0] - PD[i, 0]

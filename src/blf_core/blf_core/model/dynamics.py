@@ -22,6 +22,7 @@ Departures from the printed equations (docs/DERIVATIONS.md):
   the inputs with the mixer below and the configurable ``lift_coefficient`` and
   ``drag_coefficient`` (0 turns the gyroscopic term off).
 """
+
 import numpy as np
 
 from blf_core import kernels
@@ -47,8 +48,8 @@ class ParamArrays:
         self.a4 = self.Ir / self.Iyy
         self.a5 = (self.Ixx - self.Iyy) / self.Izz
         self.b = np.stack([1.0 / self.Ixx, 1.0 / self.Iyy, 1.0 / self.Izz], axis=1)  # (N, 3)
-        self.mixer = (self.kf > 0) & (self.kd > 0)     # agents whose Omega_r comes from the mixer
-        self.fmax = np.array([p.rotor_limit for p in self.params])   # N per rotor, may be inf
+        self.mixer = (self.kf > 0) & (self.kd > 0)  # agents whose Omega_r comes from the mixer
+        self.fmax = np.array([p.rotor_limit for p in self.params])  # N per rotor, may be inf
         self.mixer_all = bool(self.mixer.all())
 
     def __len__(self):
@@ -67,8 +68,9 @@ def rotor_thrusts(u, kf, kd, arm):
     u1, tp, tt, ty = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
     yaw = ty * (kf / kd) if kf > 0 and kd > 0 else np.zeros_like(ty)
     f13, f24 = 0.5 * (u1 + yaw), 0.5 * (u1 - yaw)
-    return np.stack([0.5 * (f13 - tt / arm), 0.5 * (f24 - tp / arm), 0.5 * (f13 + tt / arm),
-                     0.5 * (f24 + tp / arm)], axis=1)
+    return np.stack(
+        [0.5 * (f13 - tt / arm), 0.5 * (f24 - tp / arm), 0.5 * (f13 + tt / arm), 0.5 * (f24 + tp / arm)], axis=1
+    )
 
 
 def saturate_rotors(u, pa):
@@ -86,7 +88,7 @@ def saturate_rotors(u, pa):
     out = u.copy()
     n = np.zeros(u.shape[0], dtype=int)
     for i in range(u.shape[0]):
-        f = rotor_thrusts(u[i:i + 1], pa.kf[i], pa.kd[i], pa.arm[i])[0]
+        f = rotor_thrusts(u[i : i + 1], pa.kf[i], pa.kd[i], pa.arm[i])[0]
         g = np.clip(f, 0.0, pa.fmax[i])
         n[i] = int(np.sum(g != f))
         if n[i]:
@@ -111,7 +113,7 @@ def relative_rotor_speed(u, pa):
     Agents with kf = 0 or kd = 0 get Omega_r = 0.
     """
     u = np.asarray(u, dtype=float)
-    if pa.mixer_all:                # every agent has a mixer: no masks (the common case)
+    if pa.mixer_all:  # every agent has a mixer: no masks (the common case)
         kf, kd, l = pa.kf, pa.kd, pa.arm
         u1, tp, tt, ty = u[:, 0], u[:, 1], u[:, 2], u[:, 3]
         return _omega_r(u1, tp, tt, ty, kf, kd, l)
@@ -126,12 +128,12 @@ def relative_rotor_speed(u, pa):
 
 def _omega_r(u1, tp, tt, ty, kf, kd, l):
     """Omega_r from thrust u1, torques (tp, tt, ty) and mixer constants (arrays of one shape)."""
-    s = u1 / kf                     # sum of w^2
-    d13 = ty / kd                   # (w1^2 + w3^2) - (w2^2 + w4^2)
-    w13 = 0.5 * (s + d13)           # w1^2 + w3^2
-    w24 = 0.5 * (s - d13)           # w2^2 + w4^2
-    d31 = tt / (l * kf)             # w3^2 - w1^2
-    d42 = tp / (l * kf)             # w4^2 - w2^2
+    s = u1 / kf  # sum of w^2
+    d13 = ty / kd  # (w1^2 + w3^2) - (w2^2 + w4^2)
+    w13 = 0.5 * (s + d13)  # w1^2 + w3^2
+    w24 = 0.5 * (s - d13)  # w2^2 + w4^2
+    d31 = tt / (l * kf)  # w3^2 - w1^2
+    d42 = tp / (l * kf)  # w4^2 - w2^2
     w1s, w3s = 0.5 * (w13 - d31), 0.5 * (w13 + d31)
     w2s, w4s = 0.5 * (w24 - d42), 0.5 * (w24 + d42)
     sq = lambda x: np.sqrt(np.maximum(x, 0.0))  # noqa: E731
@@ -164,12 +166,15 @@ def check_state(x, step=None, t=None, agent_ids=None):
         return
     ids = agent_ids or list(range(1, x.shape[0] + 1))
     if code == 1:
-        raise NumericalFault(f"non-finite state of agent {ids[i]} at step {step} (t = {t}): {x[i].tolist()}",
-                             step, t)
+        raise NumericalFault(f"non-finite state of agent {ids[i]} at step {step} (t = {t}): {x[i].tolist()}", step, t)
     ct = np.abs(np.cos(x[:, 7]))
-    i = int(np.argmin(ct))                  # the most singular agent
-    raise NumericalFault(f"singular attitude of agent {ids[i]} at step {step} (t = {t}): "
-                         f"theta = {x[i, 7]:.6g} rad, |cos(theta)| = {ct[i]:.3g} < {COS_THETA_MIN}", step, t)
+    i = int(np.argmin(ct))  # the most singular agent
+    raise NumericalFault(
+        f"singular attitude of agent {ids[i]} at step {step} (t = {t}): "
+        f"theta = {x[i, 7]:.6g} rad, |cos(theta)| = {ct[i]:.3g} < {COS_THETA_MIN}",
+        step,
+        t,
+    )
 
 
 class Plant:

@@ -16,6 +16,7 @@ format (flat lists only), e.g.::
 ``names`` are the agents' ROS names: agent ``a`` publishes under ``/<name>/``
 (``blf_ros.interface``). They do not enter the mathematics.
 """
+
 import re
 from dataclasses import dataclass, field
 
@@ -39,7 +40,7 @@ def _as_float_list(value, key):
 
 MAX_AGENTS = 1000
 """Most agents a topology may have (the N x N matrices are allocated after this check)."""
-MAX_AGENT_ID = 2 ** 31 - 1
+MAX_AGENT_ID = 2**31 - 1
 """Largest agent id (the messages' agent_id field and the nodes' agent_id parameter)."""
 
 
@@ -159,8 +160,10 @@ def _as_names(value, ids):
         raise GraphError(f"topology.names: {len(value)} names for {len(ids)} agent ids {list(ids)}")
     for k, v in enumerate(value):
         if not isinstance(v, str) or not NAME_RE.fullmatch(v) or "__" in v or len(v) > 100:
-            raise GraphError(f"topology.names[{k}]: {short_repr(v)} is not a ROS name (a letter, then letters, "
-                             "digits and single underscores; at most 100 characters)")
+            raise GraphError(
+                f"topology.names[{k}]: {short_repr(v)} is not a ROS name (a letter, then letters, "
+                "digits and single underscores; at most 100 characters)"
+            )
     dup = sorted({v for v in value if list(value).count(v) > 1})
     if dup:
         raise GraphError(f"topology.names: duplicate names {dup}")
@@ -207,15 +210,19 @@ def from_adjacency(adjacency, agent_ids=None, names=None, connected=True):
     asym = np.argwhere(np.abs(a - a.T) > 1e-12 * max(1.0, np.abs(a).max()))
     if asym.size:
         i, j = asym[0]
-        raise GraphError(f"topology: not symmetric: a[{agent_ids[i]},{agent_ids[j]}] = {a[i, j]} but "
-                         f"a[{agent_ids[j]},{agent_ids[i]}] = {a[j, i]} (the graph must be undirected)")
+        raise GraphError(
+            f"topology: not symmetric: a[{agent_ids[i]},{agent_ids[j]}] = {a[i, j]} but "
+            f"a[{agent_ids[j]},{agent_ids[i]}] = {a[j, i]} (the graph must be undirected)"
+        )
     lap = np.diag(a.sum(axis=1)) - a
     w, v = np.linalg.eigh(lap)
     w[0] = 0.0 if abs(w[0]) < 1e-12 else w[0]
     if connected and w[1] <= CONNECTIVITY_TOL:
         comps = adjacency_components(a)
-        raise GraphError(f"topology: not connected (algebraic connectivity {w[1]:.3g}); components: "
-                         + ", ".join(str([agent_ids[k] for k in c]) for c in comps))
+        raise GraphError(
+            f"topology: not connected (algebraic connectivity {w[1]:.3g}); components: "
+            + ", ".join(str([agent_ids[k] for k in c]) for c in comps)
+        )
     return Graph(agent_ids, a, lap, w, v, None if names is None else _as_names(names, agent_ids))
 
 
@@ -262,8 +269,9 @@ def from_dict(d, connected=True):
             raise GraphError("topology: 'weights' goes with 'edges', not with 'adjacency'")
         flat = _as_float_list(d["adjacency"], "adjacency")
         if len(flat) != n * n:
-            raise GraphError(f"topology.adjacency: expected {n}*{n} = {n * n} numbers (row-major) for "
-                             f"{n} agents, got {len(flat)}")
+            raise GraphError(
+                f"topology.adjacency: expected {n}*{n} = {n * n} numbers (row-major) for {n} agents, got {len(flat)}"
+            )
         return from_adjacency(np.reshape(flat, (n, n)), ids, d.get("names"), connected)
     flat = _as_id_list(d["edges"], "edges")
     if len(flat) % 2:
@@ -306,6 +314,8 @@ def same_agents(g, topology, where):
     """Refuse graph *g* unless it has the agents and names of *topology* (a change may add,
     remove or reweight edges only); ConfigError starting with *where*."""
     if g.agent_ids != topology.agent_ids or g.names != topology.names:
-        raise ConfigError(f"{where}: agents {list(g.agent_ids)} (names {list(g.names)}) are not the run's "
-                          f"{list(topology.agent_ids)} ({list(topology.names)}): a topology change may add, "
-                          "remove or reweight edges only")
+        raise ConfigError(
+            f"{where}: agents {list(g.agent_ids)} (names {list(g.names)}) are not the run's "
+            f"{list(topology.agent_ids)} ({list(topology.names)}): a topology change may add, "
+            "remove or reweight edges only"
+        )

@@ -23,6 +23,7 @@ Specifications (strings, as ROS parameters and command-line options take them)::
 Messages whose random delays cross arrive out of order: that is how reordering
 is injected.
 """
+
 import math
 
 import numpy as np

@@ -14,6 +14,7 @@ describe new N-agent formations without code::
 
 Positions in m, velocities in m/s, accelerations in m/s^2; derivatives are analytic.
 """
+
 import math
 
 import numpy as np
@@ -27,9 +28,7 @@ AXIS_KEYS = {"offset", "rate", "sines"}
 def helix():
     """Eq. (50): x = 4 sin(0.5 t), y = 4 cos(0.5 t), z = -0.1 t + c_i, c = (0.5, 1, 0); psi_d = 0.1."""
     return {
-        "path": {"x": {"sines": [[4.0, 0.5, 0.0]]},
-                 "y": {"sines": [[4.0, 0.5, math.pi / 2]]},
-                 "z": {"rate": -0.1}},
+        "path": {"x": {"sines": [[4.0, 0.5, 0.0]]}, "y": {"sines": [[4.0, 0.5, math.pi / 2]]}, "z": {"rate": -0.1}},
         "offsets": [[0.0, 0.0, 0.5], [0.0, 0.0, 1.0], [0.0, 0.0, 0.0]],
         "yaw": 0.1,
     }
@@ -38,9 +37,7 @@ def helix():
 def s_shape():
     """Eq. (51): x = 0.1 t + a_i, y = 4 cos(0.5 t), z = 0.1 t + b_i, a = (0, .5, 1), b = (0, 1, 0); psi_d = 0.1."""
     return {
-        "path": {"x": {"rate": 0.1},
-                 "y": {"sines": [[4.0, 0.5, math.pi / 2]]},
-                 "z": {"rate": 0.1}},
+        "path": {"x": {"rate": 0.1}, "y": {"sines": [[4.0, 0.5, math.pi / 2]]}, "z": {"rate": 0.1}},
         "offsets": [[0.0, 0.0, 0.0], [0.5, 0.0, 1.0], [1.0, 0.0, 0.0]],
         "yaw": 0.1,
     }

@@ -63,6 +63,7 @@ agent and the control link agent -> simulator have delays only
 (``state_delay``, ``control_delay``). Rows whose delays cross arrive out of
 order; an agent keeps the newest by stamp.
 """
+
 import math
 
 import numpy as np
@@ -93,8 +94,13 @@ def seeds(seed, n, n_links):
     """The run's independent generator seeds: per agent a clock; per directed consensus link a
     delay and a loss; per agent a state-link and a control-link delay (SeedSequence.spawn)."""
     kids = np.random.SeedSequence([int(seed), 0x61737963]).spawn(n + 2 * n_links + 2 * n)
-    return {"clock": kids[:n], "delay": kids[n:n + n_links], "loss": kids[n + n_links:n + 2 * n_links],
-            "state": kids[n + 2 * n_links:2 * n + 2 * n_links], "control": kids[2 * n + 2 * n_links:]}
+    return {
+        "clock": kids[:n],
+        "delay": kids[n : n + n_links],
+        "loss": kids[n + n_links : n + 2 * n_links],
+        "state": kids[n + 2 * n_links : 2 * n + 2 * n_links],
+        "control": kids[2 * n + 2 * n_links :],
+    }
 
 
 def directed_links(graph):
@@ -162,9 +168,9 @@ def put_row(full, r):
     row, or its part from kernels.M_E1 on as a ConsensusState carries it (in the paper's form
     without the per-row inputs, kernels.wire_len), whose missing tail is left as it is."""
     if r.shape[0] == full.shape[0]:
-        full[kn.M_E1:] = r[kn.M_E1:]
+        full[kn.M_E1 :] = r[kn.M_E1 :]
     else:
-        full[kn.M_E1:kn.M_E1 + r.shape[0]] = r
+        full[kn.M_E1 : kn.M_E1 + r.shape[0]] = r
 
 
 class AsyncAgent:
@@ -181,19 +187,28 @@ class AsyncAgent:
     timebase : TimeBase
     """
 
-    def __init__(self, agent, period_ns, stale_after_ns, timebase, membership=None, leave_after_ns=None,
-                 remedy="reset", topology=None):
+    def __init__(
+        self,
+        agent,
+        period_ns,
+        stale_after_ns,
+        timebase,
+        membership=None,
+        leave_after_ns=None,
+        remedy="reset",
+        topology=None,
+    ):
         self.agent = agent
         self.id = agent.id
         self.period_ns, self.stale_ns, self.tb = int(period_ns), int(stale_after_ns), timebase
         self.x = None
-        self.state_ns = None                          # stamp of the held own state
-        self.count = 0                                # controls computed
-        self.last_ns = None                           # time of the previous control
-        self.last_state_ns = None                     # stamp of the state it was computed from
-        self.same_state = 0                           # ticks with no state newer than the last control's
-        self.h_prev = None                            # the interval before it, s
-        self.step_taken = None                        # the Euler step the filters took at the previous control, s
+        self.state_ns = None  # stamp of the held own state
+        self.count = 0  # controls computed
+        self.last_ns = None  # time of the previous control
+        self.last_state_ns = None  # stamp of the state it was computed from
+        self.same_state = 0  # ticks with no state newer than the last control's
+        self.h_prev = None  # the interval before it, s
+        self.step_taken = None  # the Euler step the filters took at the previous control, s
         self.skipped = 0
         self.euler_exceeded = 0
         self.published = False
@@ -201,17 +216,17 @@ class AsyncAgent:
         self.mem, self.remedy = membership, remedy
         self.leave_ns = None if leave_after_ns is None else int(leave_after_ns)
         self.topology = topology if topology is not None else agent.graph
-        self.nbr_all = list(self.topology.neighbour_ids(self.id))   # whose rows it reads at all
-        self.heard_ns = {}                            # newest stamp heard from each (liveness)
-        self.last_row = {}                            # newest row of each (the departure remedy's q)
-        self.events = []                              # (t_ns, what, dict) of membership changes it made or saw
+        self.nbr_all = list(self.topology.neighbour_ids(self.id))  # whose rows it reads at all
+        self.heard_ns = {}  # newest stamp heard from each (liveness)
+        self.last_row = {}  # newest row of each (the departure remedy's q)
+        self.events = []  # (t_ns, what, dict) of membership changes it made or saw
         self.started_ns = None
-        self.pending_topology = None                  # (graph, version, at_ns) of an announced change
-        self.waiting = False                          # a joining agent that has heard nobody yet said so
+        self.pending_topology = None  # (graph, version, at_ns) of an announced change
+        self.waiting = False  # a joining agent that has heard nobody yet said so
         self.joining = membership is not None and not membership.member(self.id)
         self.view = membership.view(self.id) if membership is not None else None
         if self.view is not None and self.view.members and len(self.view.members) != agent.graph.n:
-            self.view = None                          # not everybody at t = 0: the first tick builds the view
+            self.view = None  # not everybody at t = 0: the first tick builds the view
         self._slots()
 
     def _slots(self):
@@ -219,7 +234,7 @@ class AsyncAgent:
         deg = len(a.nbr_ids)
         self.slot = {j: k for k, j in enumerate(a.nbr_ids)}
         self.rows = np.zeros((deg, kn.msg_len(a.n)))
-        self.row_ns = [None] * deg                    # stamp of each neighbour's held row
+        self.row_ns = [None] * deg  # stamp of each neighbour's held row
         self.heard = 0
         self.wsum = float(np.sum(a.wv))
 
@@ -247,9 +262,10 @@ class AsyncAgent:
                 put_row(full, r)
             if epochs is not None:
                 self.mem.merge(epochs)
-                if (topology_version != self.mem.topology_version
-                        or not np.array_equal(np.asarray(epochs, dtype=np.int64), self.mem.epochs)):
-                    return False                       # made in another view: not used for control
+                if topology_version != self.mem.topology_version or not np.array_equal(
+                    np.asarray(epochs, dtype=np.int64), self.mem.epochs
+                ):
+                    return False  # made in another view: not used for control
         k = self.slot.get(sender)
         if k is None:
             return False
@@ -292,7 +308,7 @@ class AsyncAgent:
         self.topology = g
         self.nbr_all = list(g.neighbour_ids(self.id))
         for j in self.nbr_all:
-            if j not in old and not self.joining:      # (a joining agent must hear them first)
+            if j not in old and not self.joining:  # (a joining agent must hear them first)
                 self.heard_ns[j] = max(self.heard_ns.get(j, -1), int(t_ns))
         for j in old - set(self.nbr_all):
             self.heard_ns.pop(j, None)
@@ -305,6 +321,7 @@ class AsyncAgent:
         alone); an agent marked out rejoins; then, if the epochs or the topology changed, the agent
         moves to its new view (membership.remap)."""
         from blf_core.protocol import membership as mb
+
         mem = self.mem
         if self.started_ns is None:
             self.started_ns = int(t_ns)
@@ -313,10 +330,15 @@ class AsyncAgent:
         if not self.joining:
             for j in self.agent.nbr_ids:
                 if j not in self.nbr_all:
-                    continue                           # an edge the switch just removed: not a departure
+                    continue  # an edge the switch just removed: not a departure
                 if t_ns - self.heard_ns.get(j, self.started_ns) > self.leave_ns and mem.leave(j):
-                    self.events.append((int(t_ns), "left", {"agent": j, "silent_s": (t_ns - self.heard_ns.get(
-                        j, self.started_ns)) / NS}))
+                    self.events.append(
+                        (
+                            int(t_ns),
+                            "left",
+                            {"agent": j, "silent_s": (t_ns - self.heard_ns.get(j, self.started_ns)) / NS},
+                        )
+                    )
             if not mem.member(self.id):
                 # the neighbours took this agent for gone: it rejoins as a new member, filters at 0
                 self.events.append((int(t_ns), "marked out", {"agent": self.id}))
@@ -329,8 +351,13 @@ class AsyncAgent:
             if not self.heard_ns:
                 if t_ns - self.started_ns > self.leave_ns and not self.waiting:
                     self.waiting = True
-                    self.events.append((int(t_ns), "waiting", {"agent": self.id, "for": "a neighbour's row",
-                                                               "neighbours": list(self.nbr_all)}))
+                    self.events.append(
+                        (
+                            int(t_ns),
+                            "waiting",
+                            {"agent": self.id, "for": "a neighbour's row", "neighbours": list(self.nbr_all)},
+                        )
+                    )
                 return False
             if any(mem.member(j) and j not in self.heard_ns for j in self.nbr_all):
                 return False
@@ -345,8 +372,13 @@ class AsyncAgent:
             self.last_state_ns = self.h_prev = self.step_taken = None
             mem.epochs[:] = trial.epochs
             self.joining = False
-            self.events.append((int(t_ns), "joined", {"agent": self.id, "epoch": int(mem.epochs[mem.index[self.id]]),
-                                                      "x5d": [float(v) for v in x5d]}))
+            self.events.append(
+                (
+                    int(t_ns),
+                    "joined",
+                    {"agent": self.id, "epoch": int(mem.epochs[mem.index[self.id]]), "x5d": [float(v) for v in x5d]},
+                )
+            )
         if self.view is None or mem.key() != self.view.key:
             self._move(t_ns, mem.view(self.id))
         return True
@@ -359,7 +391,7 @@ class AsyncAgent:
         a, n = self.agent, view.n
         if self.x is None:
             return "no state of its own yet", None
-        K = a.P[kn.P_GAINS:kn.P_GAINS + kn.GAINS_LEN]
+        K = a.P[kn.P_GAINS : kn.P_GAINS + kn.GAINS_LEN]
         pd, _, _ = a.traj.agent(a.i, self.tb.seconds(self.state_ns))
         e1, e3 = self.x[2] - pd[2], self.x[0:2] - pd[0:2]
         G = view.graph
@@ -371,18 +403,26 @@ class AsyncAgent:
                 return f"no message from neighbour {j}, a member, yet", None
             w = G.adjacency[i, G.index(j)]
             r1 += w * (e1 - row[kn.M_E1]) ** 2
-            r3 += w * float(np.sum((e3 - row[kn.M_E3:kn.M_E3 + 2]) ** 2))
-            for name, kb, v in (("a_b1", K[kn.GAIN_KB1], row[kn.M_QAB1] + row[kn.M_E1] ** 2),
-                                ("a_b3", K[kn.GAIN_KB3], row[kn.M_QAB3] + float(np.sum(row[kn.M_E3:kn.M_E3 + 2] ** 2)))):
+            r3 += w * float(np.sum((e3 - row[kn.M_E3 : kn.M_E3 + 2]) ** 2))
+            for name, kb, v in (
+                ("a_b1", K[kn.GAIN_KB1], row[kn.M_QAB1] + row[kn.M_E1] ** 2),
+                ("a_b3", K[kn.GAIN_KB3], row[kn.M_QAB3] + float(np.sum(row[kn.M_E3 : kn.M_E3 + 2] ** 2))),
+            ):
                 if not kb * kb - n * v > 0:
-                    return (f"neighbour {j}'s estimate {name} = {kb * kb - n * v:.4g} would not be positive "
-                            f"with N = {n}"), None
-        checks = (("N e1^2 < kb1^2 (a_b1)", n * e1 * e1, K[kn.GAIN_KB1] ** 2),
-                  ("(N/2) r_ae1 < ke1^2 (a_e1)", 0.5 * n * r1, K[kn.GAIN_KE1] ** 2),
-                  ("N |e3|^2 < kb3^2 (a_b3)", n * float(e3 @ e3), K[kn.GAIN_KB3] ** 2),
-                  ("(N/2) r_ae3 < ke3^2 (a_e3)", 0.5 * n * r3, K[kn.GAIN_KE3] ** 2),
-                  ("|(phi, theta)|^2 < kb5^2 (a_b5, level desired attitude)",
-                   float(self.x[6] ** 2 + self.x[7] ** 2), K[kn.GAIN_KB5] ** 2))
+                    return (
+                        f"neighbour {j}'s estimate {name} = {kb * kb - n * v:.4g} would not be positive with N = {n}"
+                    ), None
+        checks = (
+            ("N e1^2 < kb1^2 (a_b1)", n * e1 * e1, K[kn.GAIN_KB1] ** 2),
+            ("(N/2) r_ae1 < ke1^2 (a_e1)", 0.5 * n * r1, K[kn.GAIN_KE1] ** 2),
+            ("N |e3|^2 < kb3^2 (a_b3)", n * float(e3 @ e3), K[kn.GAIN_KB3] ** 2),
+            ("(N/2) r_ae3 < ke3^2 (a_e3)", 0.5 * n * r3, K[kn.GAIN_KE3] ** 2),
+            (
+                "|(phi, theta)|^2 < kb5^2 (a_b5, level desired attitude)",
+                float(self.x[6] ** 2 + self.x[7] ** 2),
+                K[kn.GAIN_KB5] ** 2,
+            ),
+        )
         for name, v, bound in checks:
             if not v < bound:
                 return f"{name}: {v:.4g} >= {bound:.4g} at t = {self.tb.seconds(self.state_ns):.3f} s (N = {n})", None
@@ -392,9 +432,11 @@ class AsyncAgent:
             return f"its first control could not be made: {exc}", None
         e5 = self.x[6:9] - x5d
         if not float(e5 @ e5) < K[kn.GAIN_KB5] ** 2:
-            return (f"|x5 - x5d|^2 < kb5^2 (a_b5): {float(e5 @ e5):.4g} >= {K[kn.GAIN_KB5] ** 2:.4g} at t = "
-                    f"{self.tb.seconds(self.state_ns):.3f} s, x5d = [{x5d[0]:.4f}, {x5d[1]:.4f}, {x5d[2]:.4f}] rad "
-                    f"(N = {n})"), x5d
+            return (
+                f"|x5 - x5d|^2 < kb5^2 (a_b5): {float(e5 @ e5):.4g} >= {K[kn.GAIN_KB5] ** 2:.4g} at t = "
+                f"{self.tb.seconds(self.state_ns):.3f} s, x5d = [{x5d[0]:.4f}, {x5d[1]:.4f}, {x5d[2]:.4f}] rad "
+                f"(N = {n})"
+            ), x5d
         return "", x5d
 
     def _first_desired_attitude(self, view):
@@ -406,6 +448,7 @@ class AsyncAgent:
         what they will send if nothing moves meanwhile. Raises RunStopped when that control fails
         another check of the law."""
         from blf_core.protocol import membership as mb
+
         a = self.agent
         b = Agent(self.id, view.graph, checker.lifted_attitude_barrier(a.g), a.params, a.traj, a.dt, rows=a.rows)
         b.P[kn.P_NF] = view.n
@@ -417,27 +460,30 @@ class AsyncAgent:
         for k, j in enumerate(b.nbr_ids):
             row, out = self.last_row[j], b.nb[k]
             out[kn.M_ID] = j
-            out[kn.M_E1:kn.M_QA2] = row[kn.M_E1:kn.M_QA2]
+            out[kn.M_E1 : kn.M_QA2] = row[kn.M_E1 : kn.M_QA2]
             if self.remedy == "reset":
                 out[list(mb.M_Q_SCALARS)] = 0.0
             carry_row(out, (self.state_ns - self.heard_ns[j]) / NS)
-        code, value = kn.agent_control(b.i, self.x, vd, ad, b.me, b.nb, b.wv, b.lam, b.V, b.cols, b.P, b.S, b.u,
-                                       b.D, b.R)
+        code, value = kn.agent_control(
+            b.i, self.x, vd, ad, b.me, b.nb, b.wv, b.lam, b.V, b.cols, b.P, b.S, b.u, b.D, b.R
+        )
         if code != kn.OK:
             raise_fault(code, value, self.state_ns // self.tb.dt_ns, ts, a.who())
-        return b.D[kn.D_X5D:kn.D_X5D + 3].copy()
+        return b.D[kn.D_X5D : kn.D_X5D + 3].copy()
 
     def _move(self, t_ns, view):
         """Rebuild the agent on *view* (same arrays, the component's edges and N), its state carried
         over by membership.remap with the remedy."""
         from blf_core.protocol import membership as mb
         from blf_core.control.distributed import Agent
+
         a, old = self.agent, self.view
         old_epochs = np.array(old.key[1]) if old is not None else self.mem.epochs.copy()
         done = {"departed": [], "joined": list(view.members), "absorbed": {}}
         if old is not None:
-            done = mb.remap(a.S, old, view, self.id, old_epochs, self.mem.epochs, self.last_row, self.remedy,
-                            self.mem.ids)
+            done = mb.remap(
+                a.S, old, view, self.id, old_epochs, self.mem.epochs, self.last_row, self.remedy, self.mem.ids
+            )
         if view.members:
             b = Agent(self.id, view.graph, a.g, a.params, a.traj, a.dt, state=a.S, rows=a.rows)
             b.P[kn.P_NF] = view.n
@@ -445,9 +491,19 @@ class AsyncAgent:
             self.agent = b
         self.view = view
         self._slots()
-        self.events.append((int(t_ns), "view", {"members": list(view.members), "n": view.n,
-                                                "departed": done["departed"], "joined": done["joined"],
-                                                "topology_version": view.key[0]}))
+        self.events.append(
+            (
+                int(t_ns),
+                "view",
+                {
+                    "members": list(view.members),
+                    "n": view.n,
+                    "departed": done["departed"],
+                    "joined": done["joined"],
+                    "topology_version": view.key[0],
+                },
+            )
+        )
 
     def membership_key(self):
         """(topology version, epochs) to send with a row (None without membership)."""
@@ -471,7 +527,7 @@ class AsyncAgent:
                 corr, S = h1 - self.step_taken, a.S
                 for c in (kn.S_QAB1, kn.S_QAE1, kn.S_QAB3, kn.S_QAE3):
                     S[c] += corr * a.R[c]
-                q = slice(kn.S_QA2, kn.s_rows(a.n))          # the per-row filters' states (not their inputs)
+                q = slice(kn.S_QA2, kn.s_rows(a.n))  # the per-row filters' states (not their inputs)
                 S[q] += corr * a.R[q]
                 self.step_taken = h1
         a.step = self.count
@@ -492,7 +548,7 @@ class AsyncAgent:
             self.skipped += 1
             return None
         if self.last_state_ns is not None and self.state_ns <= self.last_state_ns:
-            self.same_state += 1                       # nothing new to control from: the plant holds the last
+            self.same_state += 1  # nothing new to control from: the plant holds the last
             return None
         P, S = a.P, a.S
         nominal = self.period_ns / NS
@@ -505,20 +561,22 @@ class AsyncAgent:
         P[kn.P_DT], P[kn.P_H1], P[kn.P_H2] = nominal, h1, h2
         a.nb[:] = self.rows
         a.nb[:, kn.M_STEP] = self.count
-        for k, s in enumerate(self.row_ns):               # the neighbours' errors at this state's time
+        for k, s in enumerate(self.row_ns):  # the neighbours' errors at this state's time
             carry_row(a.nb[k], (self.state_ns - s) / NS)
-        code, value = kn.agent_control(a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.lam, a.V, a.cols, P, S, a.u, a.D,
-                                       a.R)
+        code, value = kn.agent_control(a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.lam, a.V, a.cols, P, S, a.u, a.D, a.R)
         if code != kn.OK:
             raise_fault(code, value, self.state_ns // self.tb.dt_ns, self.tb.seconds(t_ns), a.who())
         self.step_taken = nominal
         self.h_prev, self.last_ns, self.last_state_ns = h1, int(t_ns), self.state_ns
         self.count += 1
         ages = [(t_ns - s) / NS for s in self.row_ns]
-        stats = {"h": tick_h, "state_age": (t_ns - self.state_ns) / NS,
-                 "nbr_age_max": max(ages) if ages else 0.0,
-                 "nbr_age_mean": sum(ages) / len(ages) if ages else 0.0,
-                 "stale": sum(1 for s in self.row_ns if t_ns - s > self.stale_ns)}
+        stats = {
+            "h": tick_h,
+            "state_age": (t_ns - self.state_ns) / NS,
+            "nbr_age_max": max(ages) if ages else 0.0,
+            "nbr_age_mean": sum(ages) / len(ages) if ages else 0.0,
+            "stale": sum(1 for s in self.row_ns if t_ns - s > self.stale_ns),
+        }
         return a.u, a.D, stats
 
 
@@ -544,7 +602,7 @@ class HeldControls:
         self.pa, self.timeout_ns = pa, int(timeout_ns)
         self.U = np.zeros((n, 4))
         self.D = np.full((n, kn.D_LEN), np.nan)
-        self.tick_ns = [None] * n                      # tick time of the held control
+        self.tick_ns = [None] * n  # tick time of the held control
         self.fallback_steps = np.zeros(n, dtype=np.int64)
         self.applied = np.zeros((n, 4))
 
@@ -588,16 +646,24 @@ def agent_side(scn, agent, start_ns=0, incarnation=0, latest=None):
     scheduled start, a restart: *incarnation* counts them) knows nobody and joins; *latest*:
     (graph, version, at_ns) of the last accepted topology change, which it takes first."""
     from blf_core.protocol import membership as mb
+
     tm = scn.timing
     dt_ns, _, period_ns = periods_ns(tm, scn.dt)
     clock_seed = seeds(tm.seed, scn.n, len(directed_links(scn.graph)))["clock"][agent.i]
     if incarnation:
-        clock_seed = np.random.SeedSequence([int(tm.seed), 0x6a6f696e, agent.i, int(incarnation)])
+        clock_seed = np.random.SeedSequence([int(tm.seed), 0x6A6F696E, agent.i, int(incarnation)])
     initial = initial_members(tm.faults, scn.graph)
     first = start_ns == 0 and incarnation == 0 and agent.id in initial
     mem = mb.Membership(scn.graph, initial if first else None)
-    ag = AsyncAgent(agent, period_ns, round(tm.stale_after * NS), TimeBase(scn.dt, dt_ns), membership=mem,
-                    leave_after_ns=round(tm.leave_after * NS), remedy=tm.remedy)
+    ag = AsyncAgent(
+        agent,
+        period_ns,
+        round(tm.stale_after * NS),
+        TimeBase(scn.dt, dt_ns),
+        membership=mem,
+        leave_after_ns=round(tm.leave_after * NS),
+        remedy=tm.remedy,
+    )
     if latest is not None:
         ag.take_topology(*latest)
     return ag, Schedule(period_ns, tm, clock_seed, start_ns)

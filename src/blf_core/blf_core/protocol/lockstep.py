@@ -37,6 +37,7 @@ and ``finished``. The lockstep classes implement them; an asynchronous protocol
 implements the same methods, holding the latest message per sender instead of
 one per step and producing work on its own clock.
 """
+
 import enum
 import time
 from collections import namedtuple
@@ -47,10 +48,10 @@ from blf_core.errors import RunStopped
 class Offer(enum.Enum):
     """What a protocol did with an offered message."""
 
-    ACCEPTED = "accepted"        # held (for the current or a later step)
-    LATE = "late"                # its step is already past
-    DUPLICATE = "duplicate"      # a message of that step and sender is already held or used
-    FOREIGN = "foreign"          # not from a sender this node listens to
+    ACCEPTED = "accepted"  # held (for the current or a later step)
+    LATE = "late"  # its step is already past
+    DUPLICATE = "duplicate"  # a message of that step and sender is already held or used
+    FOREIGN = "foreign"  # not from a sender this node listens to
     NOT_STARTED = "not started"  # the plant side has not started the run yet
 
 
@@ -148,11 +149,11 @@ class AgentLockstep(AgentProtocol):
         self.neighbour_ids = list(neighbour_ids)
         self._nbrs = frozenset(self.neighbour_ids)
         self.last_step = int(last_step)
-        self.step = 0                 # the step whose state we wait for / whose control we owe
-        self.published = False        # the consensus message of self.step is out
-        self.states = {}              # step -> own state
-        self.inbox = {}               # step -> {neighbour id: message}
-        self.started = False          # a state of step 0 was seen
+        self.step = 0  # the step whose state we wait for / whose control we owe
+        self.published = False  # the consensus message of self.step is out
+        self.states = {}  # step -> own state
+        self.inbox = {}  # step -> {neighbour id: message}
+        self.started = False  # a state of step 0 was seen
 
     @property
     def finished(self):
@@ -169,7 +170,8 @@ class AgentLockstep(AgentProtocol):
             if step > 0:
                 raise JoinedRunningSwarm(
                     f"agent {self.agent_id}: joined a running swarm at step {step} (expected step 0): restarting an "
-                    "agent mid-run is not supported; restart the whole run")
+                    "agent mid-run is not supported; restart the whole run"
+                )
             self.started = True
         self.states[step] = state
         return Offer.ACCEPTED
@@ -230,8 +232,8 @@ class PlantLockstep(PlantProtocol):
         self.agent_ids = list(agent_ids)
         self._ids = frozenset(self.agent_ids)
         self.last_step = int(last_step)
-        self.step = None              # None until start()
-        self.inbox = {}               # step -> {agent id: control}
+        self.step = None  # None until start()
+        self.inbox = {}  # step -> {agent id: control}
 
     @property
     def started(self):
@@ -272,7 +274,7 @@ class PlantLockstep(PlantProtocol):
             return Offer.DUPLICATE
         if len(controls) != len(self.agent_ids):
             raise ValueError(f"PlantLockstep.offer_all: {len(controls)} controls for {len(self.agent_ids)} agents")
-        self.inbox[step] = controls          # a whole step, already in agent_ids order
+        self.inbox[step] = controls  # a whole step, already in agent_ids order
         return Offer.ACCEPTED
 
     def complete(self):

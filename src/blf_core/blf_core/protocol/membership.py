@@ -52,6 +52,7 @@ plant side by :func:`judge_change`; an accepted one has the next topology versio
 effect ``timing.switch_after`` after it is announced (:func:`topology_payload`); the filter
 states are kept (the sum of q stays 0 on any symmetric graph): docs/DERIVATIONS.md.
 """
+
 from dataclasses import dataclass
 
 import numpy as np
@@ -84,16 +85,22 @@ def judge_change(new, members, dt, errors=None, gains=None):
         return 0.0, f"the new graph is not connected (lambda_2 = {lam_all:.3g}); components: {comps}"
     lam, comps = connected(new, members)
     if len(comps) > 1:
-        return lam_all, (f"the new graph would disconnect the members {sorted(members)} (lambda_2 of their "
-                         f"graph = {lam:.3g}); components: {', '.join(str(c) for c in comps)}")
+        return lam_all, (
+            f"the new graph would disconnect the members {sorted(members)} (lambda_2 of their "
+            f"graph = {lam:.3g}); components: {', '.join(str(c) for c in comps)}"
+        )
     if dt * new.lambda_max >= 2.0:
-        return lam_all, (f"dt * lambda_max(L) = {dt * new.lambda_max:.4g} >= 2 with the new graph: the discrete "
-                         "consensus filters would diverge")
+        return lam_all, (
+            f"dt * lambda_max(L) = {dt * new.lambda_max:.4g} >= 2 with the new graph: the discrete "
+            "consensus filters would diverge"
+        )
     if errors is not None:
         lap = component_graph(new, members).laplacian
         e1, e3 = (np.asarray(e, dtype=float) for e in errors)
-        for name, v, kb in (("E1^T L E1 < ke1^2", float(e1 @ lap @ e1), gains.ke1),
-                            ("E3^T (L kron I2) E3 < ke3^2", float(np.sum(e3 * (lap @ e3))), gains.ke3)):
+        for name, v, kb in (
+            ("E1^T L E1 < ke1^2", float(e1 @ lap @ e1), gains.ke1),
+            ("E3^T (L kron I2) E3 < ke3^2", float(np.sum(e3 * (lap @ e3))), gains.ke3),
+        ):
             if not v < kb * kb:
                 return lam_all, f"{name} would not hold with the new graph: {v:.4g} >= {kb * kb:.4g}"
     return lam_all, ""
@@ -109,6 +116,7 @@ def topology_of_payload(d, topology):
     """(Graph, version, at_ns) of a :func:`topology_payload`, checked against the run's *topology*
     (same agents and names); raises ConfigError naming what is wrong."""
     from blf_core.model.graph import from_dict
+
     try:
         g = from_dict(d["topology"], connected=False)
         version, at_ns = int(d["version"]), int(d["at_ns"])
@@ -228,8 +236,10 @@ class Membership:
         if version <= self.topology_version:
             return False
         if tuple(topology.agent_ids) != self.ids:
-            raise ConfigError(f"topology change: agent ids {list(topology.agent_ids)} differ from the run's "
-                              f"{list(self.ids)} (a change may add, remove or reweight edges only)")
+            raise ConfigError(
+                f"topology change: agent ids {list(topology.agent_ids)} differ from the run's "
+                f"{list(self.ids)} (a change may add, remove or reweight edges only)"
+            )
         self.topology, self.topology_version = topology, int(version)
         return True
 
@@ -249,8 +259,9 @@ class Membership:
     def views(self):
         """The components of the members, each as a :class:`View` (the plant side's truth)."""
         key = self.key()
-        return [View(component_graph(self.topology, c), tuple(c), key)
-                for c in components(self.topology, self.members())]
+        return [
+            View(component_graph(self.topology, c), tuple(c), key) for c in components(self.topology, self.members())
+        ]
 
 
 def incarnations(view, epochs, ids):
@@ -273,12 +284,12 @@ def remap(S, old, new, me, old_epochs, new_epochs, last_rows, remedy, ids):
     departed = sorted(a for a in was if now.get(a) != was[a])
     joined = sorted(a for a in now if was.get(a) != now[a])
     out = {"departed": departed, "joined": joined, "absorbed": {}}
-    q2 = S[kn.S_QA2:kn.S_QA2 + n]
-    q4 = S[kn.S_QA2 + n:kn.S_QA2 + 3 * n].reshape(n, 2)
+    q2 = S[kn.S_QA2 : kn.S_QA2 + n]
+    q4 = S[kn.S_QA2 + n : kn.S_QA2 + 3 * n].reshape(n, 2)
     if remedy == "reset" and (departed or joined):
         for c in Q_SCALARS:
             S[c] = 0.0
-        S[kn.S_QA2:kn.s_rows(n)] = 0.0          # the per-row states; their inputs of the last step stay
+        S[kn.S_QA2 : kn.s_rows(n)] = 0.0  # the per-row states; their inputs of the last step stay
     elif remedy == "absorb":
         A = old.graph.adjacency
         i = pos[me]
@@ -290,12 +301,12 @@ def remap(S, old, new, me, old_epochs, new_epochs, last_rows, remedy, ids):
             share = A[i, k] / A[:, k].sum()
             for c, mc in zip(Q_SCALARS, M_Q_SCALARS):
                 S[c] += share * row[mc]
-            q2 += share * row[kn.M_QA2:kn.M_QA2 + n]
-            q4 += share * row[kn.M_QA2 + n:kn.M_QA2 + 3 * n].reshape(n, 2)
+            q2 += share * row[kn.M_QA2 : kn.M_QA2 + n]
+            q4 += share * row[kn.M_QA2 + n : kn.M_QA2 + 3 * n].reshape(n, 2)
             out["absorbed"][d] = {"share": float(share), "q_ab1": float(share * row[kn.M_QAB1])}
     # rows of agents outside the new view (or new incarnations) start at 0 (module docstring)
-    r2 = S[kn.s_rows(n):kn.s_rows(n) + n]                    # the own row inputs of the last step
-    r4 = S[kn.s_rows(n) + n:kn.s_rows(n) + 3 * n].reshape(n, 2)
+    r2 = S[kn.s_rows(n) : kn.s_rows(n) + n]  # the own row inputs of the last step
+    r4 = S[kn.s_rows(n) + n : kn.s_rows(n) + 3 * n].reshape(n, 2)
     for a in ids:
         if a not in now or a in joined:
             q2[pos[a]] = r2[pos[a]] = 0.0

@@ -7,6 +7,7 @@ margins and alphas and require them positive, record row k, integrate to x_{k+1}
 (``blf_sim.sim_node``) both drive it, so a run stops at the same step for the same
 reason in both.
 """
+
 import numpy as np
 
 from blf_core import kernels as kn
@@ -26,7 +27,9 @@ def truth_terms(scn, step, x, pd=None, vd=None, gains=None):
     if pd is None:
         pd, vd, _ = scn.trajectory(step * scn.dt)
     a2, a4 = np.empty(G.n), np.empty((G.n, 2))
-    ab1, ae1, ab3, ae3, ok = kn.truth(x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, kn.pack_gains(scn.gains) if gains is None else gains, a2, a4)
+    ab1, ae1, ab3, ae3, ok = kn.truth(
+        x, pd, vd, G.laplacian, G.eigvals, G.eigvecs, kn.pack_gains(scn.gains) if gains is None else gains, a2, a4
+    )
     out = {"ab1": ab1, "ae1": ae1, "ab3": ab3, "ae3": ae3}
     if ok:
         out["alpha2"], out["alpha4"] = a2, a4
@@ -57,8 +60,17 @@ def truth_of_views(scn, x, pd, vd, gains, comps):
     all_ok = True
     for idx, sub, lam, V in comps:
         b2, b4 = np.empty(len(idx)), np.empty((len(idx), 2))
-        r = kn.truth(np.ascontiguousarray(x[idx]), np.ascontiguousarray(pd[idx]), np.ascontiguousarray(vd[idx]),
-                     sub, lam, V, gains, b2, b4)
+        r = kn.truth(
+            np.ascontiguousarray(x[idx]),
+            np.ascontiguousarray(pd[idx]),
+            np.ascontiguousarray(vd[idx]),
+            sub,
+            lam,
+            V,
+            gains,
+            b2,
+            b4,
+        )
         for name, val in zip(("ab1", "ae1", "ab3", "ae3"), r[:4]):
             out[name] = min(out[name], val)
         if r[4]:

@@ -3,6 +3,7 @@
 All functions take plain arrays so that they can be checked against
 hand-computed series.
 """
+
 import numpy as np
 
 
@@ -14,7 +15,7 @@ def position_error_norm(pos, pos_d):
 def rmse(err):
     """Root mean square over time of an error-norm series (T, N) -> (N,)."""
     err = np.asarray(err, dtype=float)
-    return np.sqrt(np.mean(err ** 2, axis=0))
+    return np.sqrt(np.mean(err**2, axis=0))
 
 
 def steady_state_error(t, err, window):
@@ -46,8 +47,11 @@ def signal_stats(t, u, window):
     u = np.asarray(u, dtype=float)
     t = np.asarray(t, dtype=float)
     mask = t >= t[-1] - window
-    return {"peak": np.max(np.abs(u), axis=0), "rms": np.sqrt(np.mean(u ** 2, axis=0)),
-            "steady": np.mean(u[mask], axis=0)}
+    return {
+        "peak": np.max(np.abs(u), axis=0),
+        "rms": np.sqrt(np.mean(u**2, axis=0)),
+        "steady": np.mean(u[mask], axis=0),
+    }
 
 
 def control_effort(t, u):
@@ -55,7 +59,7 @@ def control_effort(t, u):
     u = np.asarray(u, dtype=float)
     if len(t) < 2:
         return np.zeros(u.shape[1])
-    return np.trapezoid(u ** 2, np.asarray(t, dtype=float), axis=0)
+    return np.trapezoid(u**2, np.asarray(t, dtype=float), axis=0)
 
 
 def min_pair_distance(pos):
@@ -112,21 +116,29 @@ def summarize_table(cols, data, agent_ids, mode, tol, window, completed=True):
         u = per_agent(name)
         st = signal_stats(t, u, window)
         eff = control_effort(t, u)
-        ctrl[name] = {"unit": unit, **{k: {"mean": float(np.mean(v)), "per_agent": per(v)} for k, v in st.items()},
-                      "effort": {"mean": float(np.mean(eff)), "per_agent": per(eff),
-                                 "unit": " ".join(f"{f}^2" for f in unit.split()) + " s"}}     # N^2 s, N^2 m^2 s
+        ctrl[name] = {
+            "unit": unit,
+            **{k: {"mean": float(np.mean(v)), "per_agent": per(v)} for k, v in st.items()},
+            "effort": {
+                "mean": float(np.mean(eff)),
+                "per_agent": per(eff),
+                "unit": " ".join(f"{f}^2" for f in unit.split()) + " s",
+            },
+        }  # N^2 s, N^2 m^2 s
     out["controls"] = ctrl
     tau = np.stack([per_agent(n) for n in ("tau_phi", "tau_theta", "tau_psi")], axis=2)
     tau_norm = np.linalg.norm(tau, axis=2)
-    out["torque_norm_N_m"] = {k: {"mean": float(np.mean(v)), "per_agent": per(v)}
-                              for k, v in signal_stats(t, tau_norm, window).items()}
+    out["torque_norm_N_m"] = {
+        k: {"mean": float(np.mean(v)), "per_agent": per(v)} for k, v in signal_stats(t, tau_norm, window).items()
+    }
     d, pair = min_pair_distance(pos)
     out["min_inter_agent_distance_m"] = {"value": d, "pair": [agent_ids[pair[0]], agent_ids[pair[1]]] if pair else None}
     out["barrier_violations"] = {k: int(np.sum(np.asarray(v) <= 0)) for k, v in margins.items()}
     out["saturated_steps"] = int(np.sum(per_agent("saturated") > 0))
-    if f"rotors_clipped_{agent_ids[0]}" in idx:          # records from before the rotor limits lack them
-        out["rotors"] = rotor_summary(t, per_agent("rotors_clipped"), per_agent("rotor_max"),
-                                      per_agent("rotor_min"), agent_ids, completed)
+    if f"rotors_clipped_{agent_ids[0]}" in idx:  # records from before the rotor limits lack them
+        out["rotors"] = rotor_summary(
+            t, per_agent("rotors_clipped"), per_agent("rotor_max"), per_agent("rotor_min"), agent_ids, completed
+        )
     return json_clean(out)
 
 
@@ -147,11 +159,14 @@ def rotor_summary(t, clipped, fmax, fmin, agent_ids, completed=True):
     applied = flown(np.asarray(clipped), completed) > 0
     hit = np.flatnonzero(applied.any(axis=1))
     top = [float(np.nanmax(c)) if np.isfinite(c).any() else None for c in fmax.T]
-    return {"clipped_steps": int(applied.sum()), "clipped_steps_per_agent": per(applied.sum(axis=0).tolist()),
-            "first_clipped_t": float(t[hit[0]]) if hit.size else None,
-            "commanded_max_N": float(np.nanmax(fmax)) if np.isfinite(fmax).any() else None,
-            "commanded_min_N": float(np.nanmin(fmin)) if np.isfinite(fmin).any() else None,
-            "commanded_max_N_per_agent": per(top)}
+    return {
+        "clipped_steps": int(applied.sum()),
+        "clipped_steps_per_agent": per(applied.sum(axis=0).tolist()),
+        "first_clipped_t": float(t[hit[0]]) if hit.size else None,
+        "commanded_max_N": float(np.nanmax(fmax)) if np.isfinite(fmax).any() else None,
+        "commanded_min_N": float(np.nanmin(fmin)) if np.isfinite(fmin).any() else None,
+        "commanded_max_N_per_agent": per(top),
+    }
 
 
 def rotor_limits(rotors):
@@ -170,17 +185,26 @@ def summarize(t, pos, pos_d, margins, tol, window, agent_ids):
     tol : settling tolerance, m;  window : steady-state window, s
     """
     if len(t) == 0:
-        return {"rmse_position_m": None, "steady_state_error_m": None, "settling_time_s": None,
-                "min_barrier_margin": {k: None for k in margins}}
+        return {
+            "rmse_position_m": None,
+            "steady_state_error_m": None,
+            "settling_time_s": None,
+            "min_barrier_margin": {k: None for k in margins},
+        }
     err = position_error_norm(pos, pos_d)
     r = rmse(err)
     ss = steady_state_error(t, err, window)
     st = settling_time(t, err, tol)
     per = lambda v: {str(a): json_clean(float(x)) for a, x in zip(agent_ids, v)}  # noqa: E731
-    return json_clean({
-        "rmse_position_m": {"mean": float(np.mean(r)), "per_agent": per(r)},
-        "steady_state_error_m": {"mean": float(np.mean(ss)), "per_agent": per(ss), "window_s": window},
-        "settling_time_s": {"max": float(np.max(st)) if np.all(np.isfinite(st)) else None,
-                            "per_agent": per(st), "tolerance_m": tol},
-        "min_barrier_margin": {k: float(np.nanmin(v)) if np.size(v) else None for k, v in margins.items()},
-    })
+    return json_clean(
+        {
+            "rmse_position_m": {"mean": float(np.mean(r)), "per_agent": per(r)},
+            "steady_state_error_m": {"mean": float(np.mean(ss)), "per_agent": per(ss), "window_s": window},
+            "settling_time_s": {
+                "max": float(np.max(st)) if np.all(np.isfinite(st)) else None,
+                "per_agent": per(st),
+                "tolerance_m": tol,
+            },
+            "min_barrier_margin": {k: float(np.nanmin(v)) if np.size(v) else None for k, v in margins.items()},
+        }
+    )

@@ -30,6 +30,7 @@ The record is written as the run goes, crash-consistent:
 is cut back to its last whole row) and the final metrics go into the space the
 first ``metrics.json`` reserved.
 """
+
 import io
 import json
 import os
@@ -48,56 +49,141 @@ FLUSH_INTERVAL = 1.0
 METRICS_RESERVE = 16384
 """Bytes the first metrics.json occupies (padded with spaces), so that the final metrics
 can still be written in place when the disk is full."""
-IN_PROGRESS = ("the run is in progress, or its writer (pid {pid}) stopped before the run ended (killed, or the "
-               "machine went down); rows up to its last flush are kept: blf-report DIR completes these metrics")
+IN_PROGRESS = (
+    "the run is in progress, or its writer (pid {pid}) stopped before the run ended (killed, or the "
+    "machine went down); rows up to its last flush are kept: blf-report DIR completes these metrics"
+)
 
 
 class RecordWriteError(RunStopped):
     """The run record cannot be written (disk full, I/O error): the run stops, the rows so far are kept."""
 
-STATE_COLS = [("x", "m"), ("y", "m"), ("z", "m"), ("vx", "m/s"), ("vy", "m/s"), ("vz", "m/s"),
-              ("phi", "rad"), ("theta", "rad"), ("psi", "rad"), ("p", "rad/s"), ("q", "rad/s"), ("r", "rad/s")]
+
+STATE_COLS = [
+    ("x", "m"),
+    ("y", "m"),
+    ("z", "m"),
+    ("vx", "m/s"),
+    ("vy", "m/s"),
+    ("vz", "m/s"),
+    ("phi", "rad"),
+    ("theta", "rad"),
+    ("psi", "rad"),
+    ("p", "rad/s"),
+    ("q", "rad/s"),
+    ("r", "rad/s"),
+]
 AGENT_COLS = STATE_COLS + [
-    ("xd", "m"), ("yd", "m"), ("zd", "m"), ("vxd", "m/s"), ("vyd", "m/s"), ("vzd", "m/s"),
-    ("phid", "rad"), ("thetad", "rad"), ("psid", "rad"),
-    ("u1", "N"), ("tau_phi", "N m"), ("tau_theta", "N m"), ("tau_psi", "N m"),
-    ("ab5", "rad^2"), ("saturated", "0/1"),
-    ("ab1_est", "m^2"), ("ae1_est", "m^2"), ("ab3_est", "m^2"), ("ae3_est", "m^2"),
-    ("alpha2", "m/s"), ("alpha2_true", "m/s"),
-    ("alpha4x", "m/s"), ("alpha4x_true", "m/s"), ("alpha4y", "m/s"), ("alpha4y_true", "m/s"),
-    ("rotors_clipped", "0..4"), ("rotor_max", "N"), ("rotor_min", "N"),
+    ("xd", "m"),
+    ("yd", "m"),
+    ("zd", "m"),
+    ("vxd", "m/s"),
+    ("vyd", "m/s"),
+    ("vzd", "m/s"),
+    ("phid", "rad"),
+    ("thetad", "rad"),
+    ("psid", "rad"),
+    ("u1", "N"),
+    ("tau_phi", "N m"),
+    ("tau_theta", "N m"),
+    ("tau_psi", "N m"),
+    ("ab5", "rad^2"),
+    ("saturated", "0/1"),
+    ("ab1_est", "m^2"),
+    ("ae1_est", "m^2"),
+    ("ab3_est", "m^2"),
+    ("ae3_est", "m^2"),
+    ("alpha2", "m/s"),
+    ("alpha2_true", "m/s"),
+    ("alpha4x", "m/s"),
+    ("alpha4x_true", "m/s"),
+    ("alpha4y", "m/s"),
+    ("alpha4y_true", "m/s"),
+    ("rotors_clipped", "0..4"),
+    ("rotor_max", "N"),
+    ("rotor_min", "N"),
 ]
 GLOBAL_COLS = [("t", "s"), ("step", "-"), ("ab1", "m^2"), ("ae1", "m^2"), ("ab3", "m^2"), ("ae3", "m^2")]
 DESCRIPTIONS = {
-    "t": "simulated time t = step * dt", "step": "lockstep index k",
-    "x": "position x (world frame)", "y": "position y (world frame)", "z": "altitude z (world frame, up)",
-    "vx": "velocity x (world frame)", "vy": "velocity y (world frame)", "vz": "velocity z (world frame)",
-    "phi": "roll (Z-Y-X Euler)", "theta": "pitch (Z-Y-X Euler)", "psi": "yaw (Z-Y-X Euler)",
-    "p": "body rate about the body x axis", "q": "body rate about the body y axis",
+    "t": "simulated time t = step * dt",
+    "step": "lockstep index k",
+    "x": "position x (world frame)",
+    "y": "position y (world frame)",
+    "z": "altitude z (world frame, up)",
+    "vx": "velocity x (world frame)",
+    "vy": "velocity y (world frame)",
+    "vz": "velocity z (world frame)",
+    "phi": "roll (Z-Y-X Euler)",
+    "theta": "pitch (Z-Y-X Euler)",
+    "psi": "yaw (Z-Y-X Euler)",
+    "p": "body rate about the body x axis",
+    "q": "body rate about the body y axis",
     "r": "body rate about the body z axis",
-    "yd": "desired position y", "zd": "desired altitude z", "vyd": "desired velocity y", "vzd": "desired velocity z",
-    "ab1": "true a_b1 = kb1^2 - E1^T E1 (23)", "ae1": "true a_e1 = ke1^2 - E1^T L E1 (23)",
-    "ab3": "true a_b3 = kb3^2 - E3^T E3 (34)", "ae3": "true a_e3 = ke3^2 - E3^T (L x I2) E3 (34)",
-    "xd": "desired position x", "vxd": "desired velocity x", "phid": "desired roll from (41)",
-    "thetad": "desired pitch from (41)", "psid": "desired yaw", "u1": "thrust",
-    "tau_phi": "body torque (paper u2)", "tau_theta": "body torque (paper u3)", "tau_psi": "body torque (paper u4)",
-    "ab5": "attitude margin kb5^2 - |e5|^2 (43)", "saturated": "1 where (41) was clipped to max_tilt",
+    "yd": "desired position y",
+    "zd": "desired altitude z",
+    "vyd": "desired velocity y",
+    "vzd": "desired velocity z",
+    "ab1": "true a_b1 = kb1^2 - E1^T E1 (23)",
+    "ae1": "true a_e1 = ke1^2 - E1^T L E1 (23)",
+    "ab3": "true a_b3 = kb3^2 - E3^T E3 (34)",
+    "ae3": "true a_e3 = ke3^2 - E3^T (L x I2) E3 (34)",
+    "xd": "desired position x",
+    "vxd": "desired velocity x",
+    "phid": "desired roll from (41)",
+    "thetad": "desired pitch from (41)",
+    "psid": "desired yaw",
+    "u1": "thrust",
+    "tau_phi": "body torque (paper u2)",
+    "tau_theta": "body torque (paper u3)",
+    "tau_psi": "body torque (paper u4)",
+    "ab5": "attitude margin kb5^2 - |e5|^2 (43)",
+    "saturated": "1 where (41) was clipped to max_tilt",
     "ab1_est": "agent's estimate kb1^2 - N l_ab1 (distributed mode; the true value in centralized mode)",
-    "ae1_est": "agent's estimate ke1^2 - (N/2) l_ae1", "ab3_est": "agent's estimate of a_b3",
-    "ae3_est": "agent's estimate of a_e3", "alpha2": "alpha_2i used by the controller (19)/(37)",
+    "ae1_est": "agent's estimate ke1^2 - (N/2) l_ae1",
+    "ab3_est": "agent's estimate of a_b3",
+    "ae3_est": "agent's estimate of a_e3",
+    "alpha2": "alpha_2i used by the controller (19)/(37)",
     "alpha2_true": "alpha_2i of the centralized formula (19) with the true margins",
-    "alpha4x": "alpha_4i x component used by the controller (31)/(40)", "alpha4x_true": "centralized alpha_4i x",
-    "alpha4y": "alpha_4i y component used by the controller", "alpha4y_true": "centralized alpha_4i y",
+    "alpha4x": "alpha_4i x component used by the controller (31)/(40)",
+    "alpha4x_true": "centralized alpha_4i x",
+    "alpha4y": "alpha_4i y component used by the controller",
+    "alpha4y_true": "centralized alpha_4i y",
     "rotors_clipped": "rotors whose commanded thrust the plant clipped to [0, max_rotor_thrust]",
     "rotor_max": "largest commanded rotor thrust (the control through the mixer)",
     "rotor_min": "smallest commanded rotor thrust (negative: a pull no rotor makes)",
 }
 
 
-DIAG_COLS = ["phid", "thetad", "psid", "ab5", "saturated", "ab1_est", "ae1_est", "ab3_est", "ae3_est",
-             "alpha2", "alpha4x", "alpha4y"]
-DIAG_SRC = np.array([kn.D_X5D, kn.D_X5D + 1, kn.D_X5D + 2, kn.D_AB5, kn.D_SAT, kn.D_AB1, kn.D_AE1, kn.D_AB3,
-                     kn.D_AE3, kn.D_ALPHA2, kn.D_ALPHA4, kn.D_ALPHA4 + 1])
+DIAG_COLS = [
+    "phid",
+    "thetad",
+    "psid",
+    "ab5",
+    "saturated",
+    "ab1_est",
+    "ae1_est",
+    "ab3_est",
+    "ae3_est",
+    "alpha2",
+    "alpha4x",
+    "alpha4y",
+]
+DIAG_SRC = np.array(
+    [
+        kn.D_X5D,
+        kn.D_X5D + 1,
+        kn.D_X5D + 2,
+        kn.D_AB5,
+        kn.D_SAT,
+        kn.D_AB1,
+        kn.D_AE1,
+        kn.D_AB3,
+        kn.D_AE3,
+        kn.D_ALPHA2,
+        kn.D_ALPHA4,
+        kn.D_ALPHA4 + 1,
+    ]
+)
 """Where each of DIAG_COLS comes from in a diagnostics row (kernels.D_*)."""
 
 
@@ -169,7 +255,7 @@ class Recorder:
         self.rotor_cols = np.array([self.col[c] for c in ("rotors_clipped", "rotor_max", "rotor_min")])
         self.flush_interval, self.clock = float(flush_interval), clock
         self.out = self.csv = self.error = None
-        self.flushed = 0              # rows on disk
+        self.flushed = 0  # rows on disk
         self.head = dict(head or {})
         self.last_flush = clock()
         if out_dir is not None:
@@ -186,14 +272,22 @@ class Recorder:
             out.mkdir(parents=True, exist_ok=True)
             path = out / "config.yaml"
             atomic_write(path, yaml.safe_dump(scn.resolved(), sort_keys=False))
-            cols = {c: {"unit": self.units[c], "description": DESCRIPTIONS.get(c.rsplit("_", 1)[0] if c not in
-                                                                                DESCRIPTIONS else c, "")}
-                    for c in self.cols}
+            cols = {
+                c: {
+                    "unit": self.units[c],
+                    "description": DESCRIPTIONS.get(c.rsplit("_", 1)[0] if c not in DESCRIPTIONS else c, ""),
+                }
+                for c in self.cols
+            }
             path = out / "columns.json"
             atomic_write(path, json.dumps(cols, indent=1))
             path = out / "metrics.json"
-            first = json.dumps(self._head(False, IN_PROGRESS.format(pid=os.getpid())) | json_clean(self.head) |
-                               {"in_progress": True, "writer_pid": os.getpid()}, indent=2)
+            first = json.dumps(
+                self._head(False, IN_PROGRESS.format(pid=os.getpid()))
+                | json_clean(self.head)
+                | {"in_progress": True, "writer_pid": os.getpid()},
+                indent=2,
+            )
             atomic_write(path, first + " " * max(METRICS_RESERVE - len(first) - 1, 0) + "\n")
             path = out / "timeseries.csv"
             self.csv = open(path, "wb", buffering=0)
@@ -206,7 +300,7 @@ class Recorder:
     def _write_all(self, data):
         view = memoryview(data)
         while view:
-            view = view[self.csv.write(view):]
+            view = view[self.csv.write(view) :]
 
     def flush(self):
         """Append the rows not yet on disk to timeseries.csv, in one write of whole lines.
@@ -218,7 +312,7 @@ class Recorder:
         if self.csv is None or self.error is not None or self.flushed == self.rows:
             return
         text = io.StringIO()
-        np.savetxt(text, self.buf[self.flushed:self.rows], delimiter=",", fmt="%.17g")
+        np.savetxt(text, self.buf[self.flushed : self.rows], delimiter=",", fmt="%.17g")
         pos = self.csv.tell()
         try:
             self._write_all(text.getvalue().encode())
@@ -238,8 +332,10 @@ class Recorder:
                 self.csv.truncate(pos)
             except OSError:
                 pass
-            self.error = (f"cannot write the run record: {self.out / 'timeseries.csv'}: {_why(exc)} "
-                          f"(the rows of steps 0..{self.flushed - 1} are kept)")
+            self.error = (
+                f"cannot write the run record: {self.out / 'timeseries.csv'}: {_why(exc)} "
+                f"(the rows of steps 0..{self.flushed - 1} are kept)"
+            )
             raise RecordWriteError(self.error) from None
         self.flushed = self.rows
 
@@ -290,17 +386,33 @@ class Recorder:
         """The metrics of the rows so far; *completed*: whether the run reached its horizon (then
         the last row's control was not flown)."""
         scn = self.scn
-        m = summarize_table(self.cols, self.data(), self.ids, scn.mode, scn.metrics["settling_tolerance"],
-                            scn.metrics["steady_window"], completed)
+        m = summarize_table(
+            self.cols,
+            self.data(),
+            self.ids,
+            scn.mode,
+            scn.metrics["settling_tolerance"],
+            scn.metrics["steady_window"],
+            completed,
+        )
         if "rotors" in m:
             m["rotors"]["limit_N"] = {str(a): json_clean(p.rotor_limit) for a, p in zip(self.ids, scn.params)}
         return m
 
     def _head(self, completed, stop_reason):
         scn = self.scn
-        return {"completed": bool(completed), "stop_reason": stop_reason, "mode": scn.mode, "scenario": scn.name,
-                "agents": self.n, "dt": scn.dt, "steps": max(self.rows - 1, 0), "rows": self.rows,
-                "t_final": float(self.column("t")[-1]) if self.rows else 0.0, "horizon": scn.horizon}
+        return {
+            "completed": bool(completed),
+            "stop_reason": stop_reason,
+            "mode": scn.mode,
+            "scenario": scn.name,
+            "agents": self.n,
+            "dt": scn.dt,
+            "steps": max(self.rows - 1, 0),
+            "rows": self.rows,
+            "t_final": float(self.column("t")[-1]) if self.rows else 0.0,
+            "horizon": scn.horizon,
+        }
 
     def write(self, out_dir, completed, stop_reason=None, extra=None):
         """End the record in *out_dir*: the last rows, then the final metrics.json; returns the metrics.
@@ -316,18 +428,21 @@ class Recorder:
             pass
         self.close()
         if self.error is not None:
-            self.rows = self.flushed                  # what a reader of the record gets
+            self.rows = self.flushed  # what a reader of the record gets
             completed = False
-            stop_reason = self.error if stop_reason is None or self.error in stop_reason else \
-                f"{stop_reason}; {self.error}"
+            stop_reason = (
+                self.error if stop_reason is None or self.error in stop_reason else f"{stop_reason}; {self.error}"
+            )
         m = self._head(completed, stop_reason)
         m.update(self.metrics(completed))
         m.update(json_clean(self.head))
-        m.update(json_clean(extra or {}))            # plain JSON: no numpy scalars, NaN or inf
+        m.update(json_clean(extra or {}))  # plain JSON: no numpy scalars, NaN or inf
         if self.error is not None:
             m["record_error"] = self.error
         write_metrics(self.out, m)
         return m
+
+
 def write_metrics(out_dir, m):
     """Write metrics.json (renamed into place); on a full disk, in place over the space the
     first metrics.json reserved (METRICS_RESERVE), cut to the essentials if it does not fit."""
@@ -338,13 +453,29 @@ def write_metrics(out_dir, m):
         return
     except OSError as exc:
         first_error = exc
-    keep = ("completed", "stop_reason", "record_error", "mode", "scenario", "agents", "dt", "steps", "rows",
-            "t_final", "horizon", "engine", "run_id")
+    keep = (
+        "completed",
+        "stop_reason",
+        "record_error",
+        "mode",
+        "scenario",
+        "agents",
+        "dt",
+        "steps",
+        "rows",
+        "t_final",
+        "horizon",
+        "engine",
+        "run_id",
+    )
     try:
         size = path.stat().st_size
         if len(text) + 1 > size:
-            text = json.dumps({k: m[k] for k in keep if k in m} | {"metrics_cut": "the disk was full: "
-                              "blf-report DIR rebuilds the rest"}, indent=2)
+            text = json.dumps(
+                {k: m[k] for k in keep if k in m}
+                | {"metrics_cut": "the disk was full: blf-report DIR rebuilds the rest"},
+                indent=2,
+            )
         with open(path, "r+b") as f:
             data = text.encode()
             f.write(data + b" " * max(size - len(data) - 1, 0) + b"\n")
@@ -355,8 +486,8 @@ def write_metrics(out_dir, m):
 def _read_rows(path, ncols):
     """The whole rows of a timeseries.csv (a partial last line, from a killed writer, is left out)."""
     raw = pathlib.Path(path).read_bytes()
-    body = raw[raw.index(b"\n") + 1:] if b"\n" in raw else b""
-    body = body[:body.rfind(b"\n") + 1]
+    body = raw[raw.index(b"\n") + 1 :] if b"\n" in raw else b""
+    body = body[: body.rfind(b"\n") + 1]
     if not body:
         return np.zeros((0, ncols))
     data = np.loadtxt(io.StringIO(body.decode()), delimiter=",", ndmin=2)
@@ -374,7 +505,7 @@ def writer_alive(m):
         return False
     except PermissionError:
         return True
-    try:                              # a killed writer not yet reaped by its parent is a zombie
+    try:  # a killed writer not yet reaped by its parent is a zombie
         return pathlib.Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
     except (OSError, IndexError):
         return True
@@ -391,6 +522,7 @@ class Record:
 
     def __init__(self, run_dir):
         from blf_core.scenario.config import read_yaml
+
         d = pathlib.Path(run_dir)
         if not d.is_dir():
             raise BlfError(f"{d}: no such directory")
@@ -404,9 +536,8 @@ class Record:
             raise BlfError(f"{d / 'config.yaml'}: not a run record's config (no topology.agent_ids)")
         try:
             self.metrics = json.loads((d / "metrics.json").read_bytes().decode("utf-8"))
-        except (ValueError, RecursionError) as exc:     # JSONDecodeError, UnicodeDecodeError
-            raise BlfError(f"{d / 'metrics.json'}: not valid JSON ({type(exc).__name__}: "
-                           f"{str(exc)[:100]})") from None
+        except (ValueError, RecursionError) as exc:  # JSONDecodeError, UnicodeDecodeError
+            raise BlfError(f"{d / 'metrics.json'}: not valid JSON ({type(exc).__name__}: {str(exc)[:100]})") from None
         if not isinstance(self.metrics, dict):
             raise BlfError(f"{d / 'metrics.json'}: expected a JSON object, got {type(self.metrics).__name__}")
         try:
@@ -420,8 +551,10 @@ class Record:
         rows = self.metrics.get("rows")
         self.inconsistent = None
         if not self.metrics.get("in_progress") and rows != len(self.data):
-            self.inconsistent = (f"metrics.json says {rows!r} rows, timeseries.csv holds {len(self.data)}: "
-                                 "the files do not belong together (changed or cut after the run)")
+            self.inconsistent = (
+                f"metrics.json says {rows!r} rows, timeseries.csv holds {len(self.data)}: "
+                "the files do not belong together (changed or cut after the run)"
+            )
         self.idx = {c: k for k, c in enumerate(self.cols)}
         self.ids = ids
         self.t = self.col("t")
@@ -444,6 +577,7 @@ def rebuild_metrics(run_dir, reason=None):
     """
     from blf_core.control import checker
     from blf_core.scenario.config import scenario_of_record
+
     r = Record(run_dir)
     m = r.metrics
     if not m.get("in_progress") or writer_alive(m):
@@ -451,9 +585,13 @@ def rebuild_metrics(run_dir, reason=None):
     scn = scenario_of_record(r.dir)
     rec = Recorder(scn)
     rec.rows = len(r.data)
-    rec.buf[:rec.rows] = r.data
-    rebuilt = rec._head(False, reason or f"the writer of this record (pid {m.get('writer_pid')}) stopped at "
-                        f"step {max(rec.rows - 1, 0)} before the run ended (killed, or the machine went down)")
+    rec.buf[: rec.rows] = r.data
+    rebuilt = rec._head(
+        False,
+        reason
+        or f"the writer of this record (pid {m.get('writer_pid')}) stopped at "
+        f"step {max(rec.rows - 1, 0)} before the run ended (killed, or the machine went down)",
+    )
     rebuilt.update(rec.metrics(completed=False))
     rebuilt["barrier_check_t0"] = json_clean(checker.as_records(checker.check(scn)))
     rebuilt["rebuilt"] = "metrics recomputed from the whole rows on disk after the writer stopped"

@@ -26,6 +26,7 @@ A scenario is one YAML file (see ``config/*.yaml``)::
 Every key is checked: unknown keys (typos), wrong types, non-finite numbers
 and out-of-range values raise :class:`ConfigError` naming the key and the value.
 """
+
 import copy
 import math
 import pathlib
@@ -41,8 +42,21 @@ from blf_core.model import trajectory as traj_mod
 from blf_core.errors import ConfigError, short_repr
 from blf_core.params import QuadParams
 
-TOP_KEYS = {"name", "description", "mode", "dt", "horizon", "topology", "trajectory", "initial",
-            "gains", "params", "metrics", "timing", "consensus"}
+TOP_KEYS = {
+    "name",
+    "description",
+    "mode",
+    "dt",
+    "horizon",
+    "topology",
+    "trajectory",
+    "initial",
+    "gains",
+    "params",
+    "metrics",
+    "timing",
+    "consensus",
+}
 MODES = ("centralized", "distributed", "backstepping", "finite_time")
 BLF_MODES = ("centralized", "distributed")
 INITIAL_KEYS = ("X1", "X2", "X3", "X4", "x5", "x6")
@@ -83,7 +97,7 @@ def _num(v, key, positive=False, nonneg=False):
         raise ConfigError(f"{key}: expected a number, got {v!r}")
     try:
         v = float(v)
-    except OverflowError:                      # an integer with hundreds of digits
+    except OverflowError:  # an integer with hundreds of digits
         raise ConfigError(f"{key}: must be a finite float64, got {short_repr(v)}") from None
     if not math.isfinite(v):
         raise ConfigError(f"{key}: must be finite, got {v}")
@@ -141,8 +155,9 @@ class _Loader(yaml.SafeLoader):
         self._depth = getattr(self, "_depth", 0) + 1
         try:
             if self._depth > MAX_YAML_DEPTH:
-                raise yaml.constructor.ConstructorError(None, None, f"nesting deeper than {MAX_YAML_DEPTH} levels",
-                                                        self.peek_event().start_mark)
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"nesting deeper than {MAX_YAML_DEPTH} levels", self.peek_event().start_mark
+                )
             return super().compose_node(parent, index)
         finally:
             self._depth -= 1
@@ -155,11 +170,13 @@ class _Loader(yaml.SafeLoader):
                 dup = key in seen
                 seen.add(key)
             except TypeError:
-                raise yaml.constructor.ConstructorError(None, None, "a mapping key that is itself a mapping or list",
-                                                        key_node.start_mark) from None
+                raise yaml.constructor.ConstructorError(
+                    None, None, "a mapping key that is itself a mapping or list", key_node.start_mark
+                ) from None
             if dup:
-                raise yaml.constructor.ConstructorError(None, None, f"duplicate key {short_repr(key)}",
-                                                        key_node.start_mark)
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key {short_repr(key)}", key_node.start_mark
+                )
         return super().construct_mapping(node, deep)
 
 
@@ -183,8 +200,9 @@ def read_yaml(path, what="file"):
             raise ConfigError(f"{what} {p} is not a regular file")
         size = p.stat().st_size if p.is_file() else 0
         if size > MAX_YAML_BYTES:
-            raise ConfigError(f"{what} {p} has {size} bytes: more than the {MAX_YAML_BYTES} a scenario or topology "
-                              "file may have")
+            raise ConfigError(
+                f"{what} {p} has {size} bytes: more than the {MAX_YAML_BYTES} a scenario or topology file may have"
+            )
         with open(p, "rb") as f:
             raw = f.read(MAX_YAML_BYTES + 1)
         if len(raw) > MAX_YAML_BYTES:
@@ -262,7 +280,7 @@ def apply_overrides(raw, sets):
             if nxt is None:
                 nxt = node[part] = {}
             if not isinstance(nxt, dict):
-                raise ConfigError(f"--set {key}: {'.'.join(parts[:k + 1])} is not a mapping")
+                raise ConfigError(f"--set {key}: {'.'.join(parts[: k + 1])} is not a mapping")
             node = nxt
         node[parts[-1]] = value
     return raw
@@ -279,11 +297,15 @@ class Scenario:
         self.source = source
         self.name = str(raw.get("name", pathlib.Path(source).stem if source else "scenario"))
         if len(self.name) > MAX_NAME or not self.name.strip() or raw.get("name", "") is None:
-            raise ConfigError(f"name: must be 1..{MAX_NAME} characters (it names the run directory), "
-                              f"got {len(self.name)}: {short_repr(raw.get('name'))}")
+            raise ConfigError(
+                f"name: must be 1..{MAX_NAME} characters (it names the run directory), "
+                f"got {len(self.name)}: {short_repr(raw.get('name'))}"
+            )
         if "/" in self.name or "\0" in self.name or self.name.strip(".") == "":
-            raise ConfigError(f"name: must not contain '/' or be made of dots only (it names the run "
-                              f"directory), got {short_repr(self.name)}")
+            raise ConfigError(
+                f"name: must not contain '/' or be made of dots only (it names the run "
+                f"directory), got {short_repr(self.name)}"
+            )
         self.description = str(raw.get("description", ""))
         self.mode = mode or raw.get("mode", "distributed")
         if self.mode not in MODES:
@@ -291,10 +313,12 @@ class Scenario:
         self.dt = _num(raw["dt"], "dt", positive=True)
         self.horizon = _num(raw["horizon"], "horizon", positive=True)
         steps = self.horizon / self.dt
-        if not steps < 2 ** 62:                # also inf (1e308 / 1e-10): far beyond any record size
-            raise ConfigError(f"horizon: {self.horizon} s at dt = {self.dt} s is {steps:.3g} steps, far more "
-                              f"than a run record can hold ({MAX_RECORD_BYTES / 2 ** 30:.3g} GiB): shorten the "
-                              "horizon or raise dt")
+        if not steps < 2**62:  # also inf (1e308 / 1e-10): far beyond any record size
+            raise ConfigError(
+                f"horizon: {self.horizon} s at dt = {self.dt} s is {steps:.3g} steps, far more "
+                f"than a run record can hold ({MAX_RECORD_BYTES / 2**30:.3g} GiB): shorten the "
+                "horizon or raise dt"
+            )
         if abs(steps - round(steps)) > 1e-6 * max(1.0, steps):
             raise ConfigError(f"horizon: {self.horizon} s is not a whole number of steps dt = {self.dt} s")
         self.steps = int(round(steps))
@@ -302,15 +326,18 @@ class Scenario:
         n = self.n = self.graph.n
         cells = (self.steps + 1) * (RECORD_GLOBAL_COLS + RECORD_AGENT_COLS * n)
         if cells * 8 > MAX_RECORD_BYTES:
-            raise ConfigError(f"horizon: {self.horizon} s at dt = {self.dt} s is {self.steps} steps; their record "
-                              f"for {n} agents would need {cells * 8 / 2 ** 30:.3g} GiB, more than the "
-                              f"{MAX_RECORD_BYTES / 2 ** 30:.3g} GiB allowed: shorten the horizon or raise dt")
+            raise ConfigError(
+                f"horizon: {self.horizon} s at dt = {self.dt} s is {self.steps} steps; their record "
+                f"for {n} agents would need {cells * 8 / 2**30:.3g} GiB, more than the "
+                f"{MAX_RECORD_BYTES / 2**30:.3g} GiB allowed: shorten the horizon or raise dt"
+            )
 
         tr = raw["trajectory"]
         if isinstance(tr, str):
             if tr not in PRESETS:
-                raise ConfigError(f"trajectory: unknown preset {tr!r}; presets: {sorted(PRESETS)} "
-                                  "or a mapping {path, offsets, yaw}")
+                raise ConfigError(
+                    f"trajectory: unknown preset {tr!r}; presets: {sorted(PRESETS)} or a mapping {{path, offsets, yaw}}"
+                )
             tr_spec = PRESETS[tr]()
         else:
             tr_spec = tr
@@ -324,16 +351,21 @@ class Scenario:
         self.row_inputs = self._consensus(raw.get("consensus"))
         self.timing = timing_mod.parse(raw.get("timing"), self.dt)
         if self.timing.asynchronous and self.mode != "distributed":
-            raise ConfigError(f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
-                              f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)")
+            raise ConfigError(
+                f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
+                f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)"
+            )
         if self.timing.faults:
             timing_mod.check_faults(self.timing.faults, self.graph, self.horizon)
         # the topologies a "graph FILE@T" entry asks for: read and checked now, judged when asked for
-        self.topology_changes = {f: self.change_topology(f, base_dir) for kind, f, _ in self.timing.faults
-                                 if kind == "graph"}
+        self.topology_changes = {
+            f: self.change_topology(f, base_dir) for kind, f, _ in self.timing.faults if kind == "graph"
+        }
         if self.mode == "distributed" and self.dt * self.graph.lambda_max >= 2.0:
-            raise ConfigError(f"dt: dt * lambda_max(L) = {self.dt * self.graph.lambda_max:.4g} >= 2: the discrete "
-                              "consensus filters (forward Euler of eq. 1) diverge; use a smaller dt")
+            raise ConfigError(
+                f"dt: dt * lambda_max(L) = {self.dt * self.graph.lambda_max:.4g} >= 2: the discrete "
+                "consensus filters (forward Euler of eq. 1) diverge; use a smaller dt"
+            )
 
     def change_topology(self, spec, base_dir, where="timing.faults: graph"):
         """The graph of a topology change (a file as ``topology:`` takes, relative to *base_dir*):
@@ -403,9 +435,11 @@ class Scenario:
             key = f"{where}.max_rotor_thrust"
             lim = float("inf") if isinstance(v, float) and v == float("inf") else _num(v, key, positive=True)
             if not lim > p.hover_rotor_thrust:
-                raise ConfigError(f"{key}: {lim:g} N does not hold the hover thrust m g / 4 = "
-                                  f"{p.hover_rotor_thrust:.4g} N of one rotor (give more, .inf for no limit, or "
-                                  "null for twice hover)")
+                raise ConfigError(
+                    f"{key}: {lim:g} N does not hold the hover thrust m g / 4 = "
+                    f"{p.hover_rotor_thrust:.4g} N of one rotor (give more, .inf for no limit, or "
+                    "null for twice hover)"
+                )
             return replace(p, max_rotor_thrust=lim)
 
         if d is None:
@@ -422,6 +456,7 @@ class Scenario:
         steps 3, 5 take a neighbour's input (kernels.ROW_INPUTS); the other modes have no such
         filters and ignore it."""
         from blf_core.kernels.layout import ROW_INPUTS
+
         if d is None:
             return ROW_INPUTS[0]
         check_mapping(d, "consensus", ["row_inputs"])
@@ -450,12 +485,16 @@ class Scenario:
             "topology": self.graph.to_dict(),
             "trajectory": self.trajectory_spec,
             "initial": {
-                "X1": self.x0[:, 2].tolist(), "X2": self.x0[:, 5].tolist(),
-                "X3": self.x0[:, 0:2].reshape(-1).tolist(), "X4": self.x0[:, 3:5].reshape(-1).tolist(),
-                "x5": self.x0[:, 6:9].tolist(), "x6": self.x0[:, 9:12].tolist(),
+                "X1": self.x0[:, 2].tolist(),
+                "X2": self.x0[:, 5].tolist(),
+                "X3": self.x0[:, 0:2].reshape(-1).tolist(),
+                "X4": self.x0[:, 3:5].reshape(-1).tolist(),
+                "x5": self.x0[:, 6:9].tolist(),
+                "x6": self.x0[:, 9:12].tolist(),
             },
             "gains": asdict(self.gains),
-            "params": [asdict(p) for p in self.params] if len({id(p) for p in self.params}) > 1
+            "params": [asdict(p) for p in self.params]
+            if len({id(p) for p in self.params}) > 1
             else asdict(self.params[0]),
             "metrics": dict(self.metrics),
             "consensus": {"row_inputs": self.row_inputs},
@@ -492,8 +531,10 @@ def load_scenario(path, sets=None, mode=None, topology=None, require_mode=None):
     p = pathlib.Path(path)
     raw = apply_overrides(read_yaml(p, "scenario file"), sets)
     if require_mode is not None and raw.get("mode", "distributed") != require_mode:
-        raise ConfigError(f"mode: {p} is a {raw.get('mode')!r} scenario, but the ROS swarm runs only the "
-                          f"{require_mode} controller: run it with blf-run, or set mode={require_mode}")
+        raise ConfigError(
+            f"mode: {p} is a {raw.get('mode')!r} scenario, but the ROS swarm runs only the "
+            f"{require_mode} controller: run it with blf-run, or set mode={require_mode}"
+        )
     topology_file = None
     if isinstance(topology, (str, pathlib.Path)):
         raw["topology"] = topology_from_params_yaml(read_yaml(topology, "topology file"), str(topology))

@@ -33,6 +33,7 @@ t = k dt, the simulator's state rate) and the nominal control period when
 :mod:`blf_core.protocol.asynchronous`; of ``leave_after``, ``remedy``, ``faults`` and ``switch_after``:
 :mod:`blf_core.protocol.membership`.
 """
+
 import math
 import re
 from dataclasses import asdict, dataclass
@@ -140,9 +141,11 @@ def parse(d, dt):
     for key in ("delay", "loss", "state_delay", "control_delay"):
         v = d.get(key, getattr(t, key))
         if not isinstance(v, str):
-            raise ConfigError(f"timing.{key}: expected a specification string such as "
-                              f"{'fixed:0.01' if key != 'loss' else 'bernoulli:0.1'}, got {short_repr(v)}")
-        (Loss if key == "loss" else Delay)(v)          # validates, naming the specification
+            raise ConfigError(
+                f"timing.{key}: expected a specification string such as "
+                f"{'fixed:0.01' if key != 'loss' else 'bernoulli:0.1'}, got {short_repr(v)}"
+            )
+        (Loss if key == "loss" else Delay)(v)  # validates, naming the specification
         setattr(t, key, v)
     seed = d.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -159,14 +162,18 @@ def parse(d, dt):
         raise ConfigError(f"dt: {dt!r} s is not a whole number of nanoseconds (asynchronous timing counts ns)")
     h_ns = to_ns(t.physics_step, "timing.physics_step")
     if dt_ns % h_ns:
-        raise ConfigError(f"timing.physics_step: {t.physics_step!r} s does not divide dt = {dt!r} s (the record's "
-                          "rows are states of the plant's steps)")
+        raise ConfigError(
+            f"timing.physics_step: {t.physics_step!r} s does not divide dt = {dt!r} s (the record's "
+            "rows are states of the plant's steps)"
+        )
     period_ns = NS / t.control_rate
     if abs(period_ns - round(period_ns)) > 1e-6 * period_ns:
         raise ConfigError(f"timing.control_rate: {t.control_rate!r} Hz is not a period of whole nanoseconds")
     if t.leave_after <= period_ns / NS:
-        raise ConfigError(f"timing.leave_after: {t.leave_after!r} s is not longer than the control period "
-                          f"{period_ns / NS!r} s (every neighbour would leave at once)")
+        raise ConfigError(
+            f"timing.leave_after: {t.leave_after!r} s is not longer than the control period "
+            f"{period_ns / NS!r} s (every neighbour would leave at once)"
+        )
     if t.jitter * NS > period_ns:
         raise ConfigError(f"timing.jitter: {t.jitter!r} s is more than the control period {period_ns / NS!r} s")
     return t
@@ -180,8 +187,9 @@ def parse_faults(v):
     if isinstance(v, str):
         v = [x for x in v.split(",") if x.strip()]
     if not isinstance(v, (list, tuple)):
-        raise ConfigError(f"timing.faults: expected a list of 'kill A@T' / 'start A@T' / 'graph FILE@T', "
-                          f"got {short_repr(v)}")
+        raise ConfigError(
+            f"timing.faults: expected a list of 'kill A@T' / 'start A@T' / 'graph FILE@T', got {short_repr(v)}"
+        )
     out = []
     for k, e in enumerate(v):
         if isinstance(e, (list, tuple)) and len(e) == 3:
@@ -190,16 +198,20 @@ def parse_faults(v):
             m = FAULT_RE.match(e) if isinstance(e, str) else None
             g = GRAPH_RE.match(e) if isinstance(e, str) and m is None else None
             if m is None and g is None:
-                raise ConfigError(f"timing.faults[{k}]: expected 'kill A@T', 'start A@T' (agent id A, time T in s) "
-                                  f"or 'graph FILE@T' (a topology file), got {short_repr(e)}")
+                raise ConfigError(
+                    f"timing.faults[{k}]: expected 'kill A@T', 'start A@T' (agent id A, time T in s) "
+                    f"or 'graph FILE@T' (a topology file), got {short_repr(e)}"
+                )
             kind, a, t = (m.group(1), int(m.group(2)), m.group(3)) if m else ("graph", g.group(1), g.group(2))
         try:
             t = float(t)
         except (TypeError, ValueError):
             raise ConfigError(f"timing.faults[{k}]: time {short_repr(t)} is not a number") from None
         if kind not in ("kill", "start", "graph") or not math.isfinite(t) or t < 0:
-            raise ConfigError(f"timing.faults[{k}]: {short_repr(e)}: the kind must be kill, start or graph and the "
-                              "time finite and >= 0")
+            raise ConfigError(
+                f"timing.faults[{k}]: {short_repr(e)}: the kind must be kill, start or graph and the "
+                "time finite and >= 0"
+            )
         if (kind == "graph") != isinstance(a, str) or (isinstance(a, str) and not a.strip()):
             raise ConfigError(f"timing.faults[{k}]: {short_repr(e)}: kill and start take an agent id, graph a file")
         out.append((kind, a if kind == "graph" else int(a), t))
@@ -225,20 +237,24 @@ def check_faults(faults, graph, horizon):
         kind, a, t = e
         if kind == "graph":
             if t >= horizon:
-                raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon "
-                                  f"{horizon:g} s")
+                raise ConfigError(
+                    f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon {horizon:g} s"
+                )
             continue
         if a not in alive:
-            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is not in topology.agent_ids "
-                              f"{list(graph.agent_ids)}")
+            raise ConfigError(
+                f"timing.faults: {fault_text(e)}: agent {a} is not in topology.agent_ids {list(graph.agent_ids)}"
+            )
         if t >= horizon:
             raise ConfigError(f"timing.faults: {fault_text(e)}: t = {t:g} s is not before the horizon {horizon:g} s")
         if a not in first:
             first[a] = kind
-            alive[a] = kind == "kill"                 # an agent first started later is absent at t = 0
+            alive[a] = kind == "kill"  # an agent first started later is absent at t = 0
         if (kind == "kill") != alive[a]:
-            raise ConfigError(f"timing.faults: {fault_text(e)}: agent {a} is "
-                              f"{'not running' if kind == 'kill' else 'already running'} then")
+            raise ConfigError(
+                f"timing.faults: {fault_text(e)}: agent {a} is "
+                f"{'not running' if kind == 'kill' else 'already running'} then"
+            )
         alive[a] = kind == "start"
     if not initial_members(faults, graph):
         raise ConfigError("timing.faults: no agent is running at t = 0 (each one's first event is a start)")

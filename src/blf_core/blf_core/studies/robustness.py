@@ -42,6 +42,7 @@ Exit codes: 0 the study ran (crossings are results); 1 interrupted (Ctrl-C or
 SIGTERM: the files hold the runs that finished); 2 bad input (scenario, grid
 values, an existing non-empty ``--out``).
 """
+
 import argparse
 import concurrent.futures as cf
 from concurrent.futures.process import BrokenProcessPool
@@ -66,17 +67,52 @@ MARGINS = ("ab1", "ae1", "ab3", "ae3", "ab5")
 """The true margins of the table, as metrics.json names them."""
 ESTIMATES = ("ab1_est", "ae1_est", "ab3_est", "ae3_est")
 
-_CROSSING = re.compile(r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
-                       r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)")
+_CROSSING = re.compile(
+    r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
+    r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)"
+)
 INTERRUPTED = "interrupted"
 """How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.engine.asynchronous.run)."""
 
-RUN_COLS = (["name", "delay_ms", "loss_pct", "seed", "completed", "stop", "barrier", "barrier_kind", "barrier_who",
-             "crossed_t_s", "crossed_value", "t_final_s", "rmse_m", "settling_s", "steady_state_m"]
-            + [f"min_{k}" for k in MARGINS + ESTIMATES] + ["sent", "lost", "stop_reason"])
-TABLE_COLS = (["delay_ms", "loss_pct", "runs", "completed", "crossed", "faults", "barriers", "first_crossing_t_s",
-               "rmse_mean_m", "rmse_max_m", "settling_max_s", "steady_state_mean_m"]
-              + [f"min_{k}" for k in MARGINS] + ["sent", "lost"])
+RUN_COLS = (
+    [
+        "name",
+        "delay_ms",
+        "loss_pct",
+        "seed",
+        "completed",
+        "stop",
+        "barrier",
+        "barrier_kind",
+        "barrier_who",
+        "crossed_t_s",
+        "crossed_value",
+        "t_final_s",
+        "rmse_m",
+        "settling_s",
+        "steady_state_m",
+    ]
+    + [f"min_{k}" for k in MARGINS + ESTIMATES]
+    + ["sent", "lost", "stop_reason"]
+)
+TABLE_COLS = (
+    [
+        "delay_ms",
+        "loss_pct",
+        "runs",
+        "completed",
+        "crossed",
+        "faults",
+        "barriers",
+        "first_crossing_t_s",
+        "rmse_mean_m",
+        "rmse_max_m",
+        "settling_max_s",
+        "steady_state_mean_m",
+    ]
+    + [f"min_{k}" for k in MARGINS]
+    + ["sent", "lost"]
+)
 
 
 # ------------------------------------------------------------------ input
@@ -109,8 +145,9 @@ def parse_values(text, option, lo, hi, unit):
         try:
             v = float(p)
         except ValueError:
-            raise BlfError(f"{option}: {p!r} is not a number (give a comma-separated list in {unit}, "
-                           f"e.g. {option} 0,10,50)") from None
+            raise BlfError(
+                f"{option}: {p!r} is not a number (give a comma-separated list in {unit}, e.g. {option} 0,10,50)"
+            ) from None
         if not math.isfinite(v):
             raise BlfError(f"{option}: {p!r} is not a finite number")
         if not lo <= v <= hi:
@@ -158,8 +195,14 @@ def parse_stop(reason):
     if not m:
         return {"stop": "fault"}
     kind = "estimate" if "estimate" in (m["kind"] or "") else "true"
-    return {"stop": "barrier", "barrier": m["name"], "barrier_kind": kind, "barrier_who": m["who"],
-            "crossed_t_s": float(m["t"]), "crossed_value": float(m["value"])}
+    return {
+        "stop": "barrier",
+        "barrier": m["name"],
+        "barrier_kind": kind,
+        "barrier_who": m["who"],
+        "crossed_t_s": float(m["t"]),
+        "crossed_value": float(m["value"]),
+    }
 
 
 def margin_key(barrier, kind):
@@ -175,8 +218,12 @@ def run_name(delay_ms, loss_pct, seed):
 def grid_sets(delay_ms, loss_pct, seed):
     """The ``--set`` overrides of one grid point (after the user's)."""
     loss = "none" if loss_pct == 0 else f"bernoulli:{loss_pct / 100.0!r}"
-    return ["timing.mode=async", f"timing.delay=fixed:{delay_ms / 1000.0!r}", f"timing.loss={loss}",
-            f"timing.seed={seed}"]
+    return [
+        "timing.mode=async",
+        f"timing.delay=fixed:{delay_ms / 1000.0!r}",
+        f"timing.loss={loss}",
+        f"timing.seed={seed}",
+    ]
 
 
 # ------------------------------------------------------------------ one run
@@ -195,6 +242,7 @@ def run_one(job):
     """
     from blf_core.protocol.asynchronous import run
     from blf_core.scenario.config import load_scenario
+
     scn = load_scenario(job["scenario"], list(job["sets"]) + grid_sets(job["delay_ms"], job["loss_pct"], job["seed"]))
     d = pathlib.Path(job["dir"])
     try:
@@ -204,17 +252,26 @@ def run_one(job):
             shutil.rmtree(d, ignore_errors=True)
     st = parse_stop(m.get("stop_reason"))
     mins = dict(m.get("min_barrier_margin") or {})
-    row = {"name": run_name(job["delay_ms"], job["loss_pct"], job["seed"]), "delay_ms": job["delay_ms"],
-           "loss_pct": job["loss_pct"], "seed": job["seed"], "completed": bool(m["completed"]), "stop": st["stop"],
-           "barrier": st.get("barrier", ""), "barrier_kind": st.get("barrier_kind", ""),
-           "barrier_who": st.get("barrier_who", ""), "crossed_t_s": st.get("crossed_t_s", math.nan),
-           "crossed_value": st.get("crossed_value", math.nan), "t_final_s": _num(m.get("t_final")),
-           "rmse_m": _num((m.get("rmse_position_m") or {}).get("mean")),
-           "settling_s": _num((m.get("settling_time_s") or {}).get("max")),
-           "steady_state_m": _num((m.get("steady_state_error_m") or {}).get("mean"))}
+    row = {
+        "name": run_name(job["delay_ms"], job["loss_pct"], job["seed"]),
+        "delay_ms": job["delay_ms"],
+        "loss_pct": job["loss_pct"],
+        "seed": job["seed"],
+        "completed": bool(m["completed"]),
+        "stop": st["stop"],
+        "barrier": st.get("barrier", ""),
+        "barrier_kind": st.get("barrier_kind", ""),
+        "barrier_who": st.get("barrier_who", ""),
+        "crossed_t_s": st.get("crossed_t_s", math.nan),
+        "crossed_value": st.get("crossed_value", math.nan),
+        "t_final_s": _num(m.get("t_final")),
+        "rmse_m": _num((m.get("rmse_position_m") or {}).get("mean")),
+        "settling_s": _num((m.get("settling_time_s") or {}).get("max")),
+        "steady_state_m": _num((m.get("steady_state_error_m") or {}).get("mean")),
+    }
     for k in MARGINS + ESTIMATES:
         row[f"min_{k}"] = _num(mins.get(k))
-    if st["stop"] == "barrier":           # the record stops before the crossing: count the crossing in
+    if st["stop"] == "barrier":  # the record stops before the crossing: count the crossing in
         key = f"min_{margin_key(st['barrier'], st['barrier_kind'])}"
         if key in row:
             row[key] = min(row[key], st["crossed_value"]) if math.isfinite(row[key]) else st["crossed_value"]
@@ -255,14 +312,20 @@ def aggregate(rows, delays, losses):
                 kinds[k] = kinds.get(k, 0) + 1
             rm = [r["rmse_m"] for r in ok]
             st = [r["settling_s"] for r in ok]
-            row = {"delay_ms": d, "loss_pct": p, "runs": len(rs), "completed": len(ok), "crossed": len(crossed),
-                   "faults": sum(1 for r in rs if r["stop"] == "fault"),
-                   "barriers": " ".join(f"{k}:{n}" for k, n in sorted(kinds.items())),
-                   "first_crossing_t_s": _nanmin([r["crossed_t_s"] for r in crossed]),
-                   "rmse_mean_m": sum(rm) / len(rm) if rm else math.nan,
-                   "rmse_max_m": max(rm) if rm else math.nan,
-                   "settling_max_s": max(st) if st and all(math.isfinite(s) for s in st) else math.nan,
-                   "steady_state_mean_m": sum(r["steady_state_m"] for r in ok) / len(ok) if ok else math.nan}
+            row = {
+                "delay_ms": d,
+                "loss_pct": p,
+                "runs": len(rs),
+                "completed": len(ok),
+                "crossed": len(crossed),
+                "faults": sum(1 for r in rs if r["stop"] == "fault"),
+                "barriers": " ".join(f"{k}:{n}" for k, n in sorted(kinds.items())),
+                "first_crossing_t_s": _nanmin([r["crossed_t_s"] for r in crossed]),
+                "rmse_mean_m": sum(rm) / len(rm) if rm else math.nan,
+                "rmse_max_m": max(rm) if rm else math.nan,
+                "settling_max_s": max(st) if st and all(math.isfinite(s) for s in st) else math.nan,
+                "steady_state_mean_m": sum(r["steady_state_m"] for r in ok) / len(ok) if ok else math.nan,
+            }
             for k in MARGINS:
                 row[f"min_{k}"] = _nanmin([r[f"min_{k}"] for r in rs])
             row["sent"], row["lost"] = sum(r["sent"] for r in rs), sum(r["lost"] for r in rs)
@@ -285,14 +348,20 @@ def largest_delays(table, delays, losses, seeds):
         best, failing = None, None
         for d in delays:
             t = next(r for r in table if r["delay_ms"] == d and r["loss_pct"] == p)
-            if t["runs"] < seeds:            # interrupted: no verdict from here on
+            if t["runs"] < seeds:  # interrupted: no verdict from here on
                 break
             if t["completed"] < t["runs"]:
                 failing = d
                 break
             best = d
-        out.append({"loss_pct": p, "largest_delay_ms": best, "first_failing_delay_ms": failing,
-                    "every_tested_delay_held": best == delays[-1]})
+        out.append(
+            {
+                "loss_pct": p,
+                "largest_delay_ms": best,
+                "first_failing_delay_ms": failing,
+                "every_tested_delay_held": best == delays[-1],
+            }
+        )
     return out
 
 
@@ -330,46 +399,66 @@ def _f(v, fmt=".3g", none="-"):
 
 def text_table(table):
     """The grid as a compact fixed-width text table (one line per grid point)."""
-    head = (f"{'delay':>7} {'loss':>5} {'held':>6} {'crossed':>8} {'barriers':<22} {'RMSE':>7} {'settle':>7} "
-            f"{'min ab5':>9} {'min ae3':>9} {'lost/sent':>11}")
+    head = (
+        f"{'delay':>7} {'loss':>5} {'held':>6} {'crossed':>8} {'barriers':<22} {'RMSE':>7} {'settle':>7} "
+        f"{'min ab5':>9} {'min ae3':>9} {'lost/sent':>11}"
+    )
     lines = [head, f"{'ms':>7} {'%':>5} {'':>6} {'':>8} {'':<22} {'m':>7} {'s':>7}", "-" * len(head)]
     for r in table:
-        lines.append(f"{r['delay_ms']:>7g} {r['loss_pct']:>5g} {r['completed']:>2}/{r['runs']:<3} {r['crossed']:>8} "
-                     f"{(r['barriers'] or '-'):<22} {_f(r['rmse_mean_m']):>7} {_f(r['settling_max_s'], '.2f'):>7} "
-                     f"{_f(r['min_ab5'], '.3g'):>9} {_f(r['min_ae3'], '.3g'):>9} {r['lost']:>5}/{r['sent']:<5}")
+        lines.append(
+            f"{r['delay_ms']:>7g} {r['loss_pct']:>5g} {r['completed']:>2}/{r['runs']:<3} {r['crossed']:>8} "
+            f"{(r['barriers'] or '-'):<22} {_f(r['rmse_mean_m']):>7} {_f(r['settling_max_s'], '.2f'):>7} "
+            f"{_f(r['min_ab5'], '.3g'):>9} {_f(r['min_ae3'], '.3g'):>9} {r['lost']:>5}/{r['sent']:<5}"
+        )
     return "\n".join(lines)
 
 
 def markdown(table, largest, settings, interrupted):
     """README.md of the study: what ran, the grid as a markdown table, the largest delays."""
-    lines = [f"# Robustness of {settings['scenario_name']} under consensus delay and loss", "",
-             f"Scenario `{settings['scenario']}`, overrides `{' '.join(settings['sets']) or 'none'}`, "
-             f"{settings['seeds']} seed(s) per grid point, offline asynchronous engine "
-             f"(`blf_core.protocol.asynchronous`). Held: runs that reached the horizon with every barrier "
-             "positive. RMSE and settling time over the completed runs; minimum margins over every run "
-             "(a crossed margin counts with its value at the crossing)."]
+    lines = [
+        f"# Robustness of {settings['scenario_name']} under consensus delay and loss",
+        "",
+        f"Scenario `{settings['scenario']}`, overrides `{' '.join(settings['sets']) or 'none'}`, "
+        f"{settings['seeds']} seed(s) per grid point, offline asynchronous engine "
+        f"(`blf_core.protocol.asynchronous`). Held: runs that reached the horizon with every barrier "
+        "positive. RMSE and settling time over the completed runs; minimum margins over every run "
+        "(a crossed margin counts with its value at the crossing).",
+    ]
     if interrupted:
         lines += ["", "**Interrupted**: the table holds only the runs that finished."]
-    lines += ["", "| delay [ms] | loss [%] | held | crossed | barriers | RMSE mean [m] | RMSE max [m] | "
-              "settling max [s] | min a_b5 | min a_e3 | lost / sent |", "|" + "---|" * 11]
+    lines += [
+        "",
+        "| delay [ms] | loss [%] | held | crossed | barriers | RMSE mean [m] | RMSE max [m] | "
+        "settling max [s] | min a_b5 | min a_e3 | lost / sent |",
+        "|" + "---|" * 11,
+    ]
     for r in table:
-        lines.append(f"| {r['delay_ms']:g} | {r['loss_pct']:g} | {r['completed']}/{r['runs']} | {r['crossed']} | "
-                     f"{r['barriers'] or '-'} | {_f(r['rmse_mean_m'], '.4g')} | {_f(r['rmse_max_m'], '.4g')} | "
-                     f"{_f(r['settling_max_s'], '.2f', 'not settled')} | {_f(r['min_ab5'], '.4g')} | "
-                     f"{_f(r['min_ae3'], '.4g')} | {r['lost']} / {r['sent']} |")
+        lines.append(
+            f"| {r['delay_ms']:g} | {r['loss_pct']:g} | {r['completed']}/{r['runs']} | {r['crossed']} | "
+            f"{r['barriers'] or '-'} | {_f(r['rmse_mean_m'], '.4g')} | {_f(r['rmse_max_m'], '.4g')} | "
+            f"{_f(r['settling_max_s'], '.2f', 'not settled')} | {_f(r['min_ab5'], '.4g')} | "
+            f"{_f(r['min_ae3'], '.4g')} | {r['lost']} / {r['sent']} |"
+        )
     lines += ["", "Largest delay at which every barrier held (every run of every smaller-or-equal delay):", ""]
     for x in largest:
         lines.append(f"- loss {x['loss_pct']:g} %: {_largest_text(x)}")
-    lines += ["", "Files: `runs.csv` (one row per run), `table.csv` (one row per grid point), `summary.json`, "
-              "`figures/` (heat maps).", ""]
+    lines += [
+        "",
+        "Files: `runs.csv` (one row per run), `table.csv` (one row per grid point), `summary.json`, "
+        "`figures/` (heat maps).",
+        "",
+    ]
     lines += [f"![{n}](figures/{n}.png)" for n, *_ in HEATMAPS]
     return "\n".join(lines) + "\n"
 
 
 def _largest_text(x):
     if x["largest_delay_ms"] is None:
-        return ("none (crossed at the smallest delay)" if x["first_failing_delay_ms"] is not None
-                else "no verdict (runs missing)")
+        return (
+            "none (crossed at the smallest delay)"
+            if x["first_failing_delay_ms"] is not None
+            else "no verdict (runs missing)"
+        )
     s = f"{x['largest_delay_ms']:g} ms"
     if x["every_tested_delay_held"]:
         return s + " (every tested delay held)"
@@ -378,11 +467,13 @@ def _largest_text(x):
     return s + " (runs missing beyond)"
 
 
-HEATMAPS = (("rmse", "rmse_mean_m", "position RMSE, mean of completed runs [m]", ".3g", "RdYlGn_r"),
-            ("settling", "settling_max_s", "settling time, max of completed runs [s]", ".1f", "RdYlGn_r"),
-            ("min_ab5", "min_ab5", "minimum a_b5 margin over the runs [rad^2]", ".3g", "RdYlGn"),
-            ("min_ae3", "min_ae3", "minimum a_e3 margin over the runs [m^2]", ".3g", "RdYlGn"),
-            ("crossed_fraction", None, "fraction of runs that crossed a barrier", ".2f", "RdYlGn_r"))
+HEATMAPS = (
+    ("rmse", "rmse_mean_m", "position RMSE, mean of completed runs [m]", ".3g", "RdYlGn_r"),
+    ("settling", "settling_max_s", "settling time, max of completed runs [s]", ".1f", "RdYlGn_r"),
+    ("min_ab5", "min_ab5", "minimum a_b5 margin over the runs [rad^2]", ".3g", "RdYlGn"),
+    ("min_ae3", "min_ae3", "minimum a_e3 margin over the runs [m^2]", ".3g", "RdYlGn"),
+    ("crossed_fraction", None, "fraction of runs that crossed a barrier", ".2f", "RdYlGn_r"),
+)
 """(file stem, table column (None: crossed / runs), title, cell format, colour map) of each heat map."""
 
 
@@ -395,6 +486,7 @@ def heatmaps(table, delays, losses, fig_dir, title):
     """
     import numpy as np
     from blf_core.tools.report import pyplot
+
     plt = pyplot()
     fig_dir.mkdir(parents=True, exist_ok=True)
     at = {(r["delay_ms"], r["loss_pct"]): r for r in table}
@@ -413,7 +505,10 @@ def heatmaps(table, delays, losses, fig_dir, title):
         finite = Z[np.isfinite(Z)]
         kw = {"vmin": 0.0, "vmax": 1.0} if col is None else {}
         if col is not None and finite.size and finite.min() == finite.max():
-            kw = {"vmin": finite.min() - 0.5 * abs(finite.min() or 1.0), "vmax": finite.max() + 0.5 * abs(finite.max() or 1.0)}
+            kw = {
+                "vmin": finite.min() - 0.5 * abs(finite.min() or 1.0),
+                "vmax": finite.max() + 0.5 * abs(finite.max() or 1.0),
+            }
         im = ax.imshow(np.ma.masked_invalid(Z), origin="lower", aspect="auto", cmap=cm, **kw)
         for i in range(len(losses)):
             for j in range(len(delays)):
@@ -428,8 +523,15 @@ def heatmaps(table, delays, losses, fig_dir, title):
                     txt = "none held"
                 else:
                     txt = "not settled" if col == "settling_max_s" else "n/a"
-                ax.text(j, i, txt, ha="center", va="center", fontsize=8,
-                        bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7})
+                ax.text(
+                    j,
+                    i,
+                    txt,
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    bbox={"boxstyle": "round,pad=0.15", "fc": "white", "ec": "none", "alpha": 0.7},
+                )
         ax.set_xticks(range(len(delays)), [f"{d:g}" for d in delays])
         ax.set_yticks(range(len(losses)), [f"{p:g}" for p in losses])
         ax.set_xlabel("one-way consensus delay [ms]")
@@ -454,12 +556,17 @@ def write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall,
     largest = largest_delays(table, delays, losses, seeds)
     write_csv(out / "runs.csv", RUN_COLS, rows)
     write_csv(out / "table.csv", TABLE_COLS, table)
-    summary = {"settings": settings, "interrupted": interrupted, "runs_finished": len(rows),
-               "runs_planned": len(delays) * len(losses) * seeds,
-               "criterion": "a grid point held when every run of it reached the horizon (no barrier crossed, "
-                            "no numerical fault)",
-               "largest_delay_all_barriers_held": largest, "table": table,
-               "execution": {"workers": workers, "wall_time_s": wall}}
+    summary = {
+        "settings": settings,
+        "interrupted": interrupted,
+        "runs_finished": len(rows),
+        "runs_planned": len(delays) * len(losses) * seeds,
+        "criterion": "a grid point held when every run of it reached the horizon (no barrier crossed, "
+        "no numerical fault)",
+        "largest_delay_all_barriers_held": largest,
+        "table": table,
+        "execution": {"workers": workers, "wall_time_s": wall},
+    }
     (out / "summary.json").write_text(json.dumps(_json(summary), indent=1) + "\n")
     (out / "README.md").write_text(markdown(table, largest, settings, interrupted))
     heatmaps(table, delays, losses, out / "figures", settings["scenario_name"])
@@ -471,28 +578,49 @@ def _parser():
     ap = argparse.ArgumentParser(
         prog="blf-robustness",
         description="Map the distributed controller's robustness under communication faults: run a scenario on "
-                    "the offline asynchronous engine over a grid of one-way consensus delay x Bernoulli loss x "
-                    "seeds, and write runs.csv, table.csv, summary.json, README.md and heat maps (figures/) "
-                    "into the output directory.",
+        "the offline asynchronous engine over a grid of one-way consensus delay x Bernoulli loss x "
+        "seeds, and write runs.csv, table.csv, summary.json, README.md and heat maps (figures/) "
+        "into the output directory.",
         epilog="Exit codes: 0 the study ran (barrier crossings are results); 1 interrupted (the files hold the "
-               "runs that finished); 2 bad input.")
+        "runs that finished); 2 bad input.",
+    )
     ap.add_argument("scenario", help="scenario YAML file of mode distributed (see config/)")
     ap.add_argument("--out", required=True, metavar="DIR", help="output directory (new or empty)")
-    ap.add_argument("--delays", default=DEFAULT_DELAYS_MS, metavar="MS,...",
-                    help=f"one-way delays of every consensus link, ms, comma-separated (default {DEFAULT_DELAYS_MS})")
-    ap.add_argument("--losses", default=DEFAULT_LOSSES_PCT, metavar="PCT,...",
-                    help=f"Bernoulli loss of every consensus link, %%, comma-separated, in 0..100 "
-                         f"(default {DEFAULT_LOSSES_PCT})")
-    ap.add_argument("--seeds", default="3", metavar="N",
-                    help="runs per grid point, with timing.seed 0..N-1 (default 3)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a config entry, e.g. --set gains.kb5=0.45 (repeatable; applied before the "
-                         "grid's timing.mode, timing.delay, timing.loss and timing.seed)")
+    ap.add_argument(
+        "--delays",
+        default=DEFAULT_DELAYS_MS,
+        metavar="MS,...",
+        help=f"one-way delays of every consensus link, ms, comma-separated (default {DEFAULT_DELAYS_MS})",
+    )
+    ap.add_argument(
+        "--losses",
+        default=DEFAULT_LOSSES_PCT,
+        metavar="PCT,...",
+        help=f"Bernoulli loss of every consensus link, %%, comma-separated, in 0..100 (default {DEFAULT_LOSSES_PCT})",
+    )
+    ap.add_argument(
+        "--seeds", default="3", metavar="N", help="runs per grid point, with timing.seed 0..N-1 (default 3)"
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config entry, e.g. --set gains.kb5=0.45 (repeatable; applied before the "
+        "grid's timing.mode, timing.delay, timing.loss and timing.seed)",
+    )
     ap.add_argument("--horizon", metavar="S", help="simulated seconds per run (shortcut for --set horizon=S)")
-    ap.add_argument("--workers", default=None, metavar="N",
-                    help="parallel worker processes (default: the number of CPUs; 1 runs in this process)")
-    ap.add_argument("--keep-runs", action="store_true",
-                    help="keep each run's record under DIR/runs/<name> (else only the metrics are kept)")
+    ap.add_argument(
+        "--workers",
+        default=None,
+        metavar="N",
+        help="parallel worker processes (default: the number of CPUs; 1 runs in this process)",
+    )
+    ap.add_argument(
+        "--keep-runs",
+        action="store_true",
+        help="keep each run's record under DIR/runs/<name> (else only the metrics are kept)",
+    )
     ap.add_argument("--force", action="store_true", help="run even if the t = 0 barrier check fails")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return ap
@@ -508,6 +636,7 @@ def _check_out(text):
         if any(out.iterdir()):
             raise BlfError(f"--out {out}: exists and is not empty (give a new or empty directory)")
     from blf_core.record.store import prepare_dir
+
     return prepare_dir(out)
 
 
@@ -527,6 +656,7 @@ def _validate(args):
     """
     from blf_core.control import checker
     from blf_core.scenario.config import load_scenario
+
     delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
     losses = parse_values(args.losses, "--losses", 0.0, 100.0, "%")
     seeds = parse_int(args.seeds, "--seeds", 1)
@@ -534,9 +664,11 @@ def _validate(args):
     sets = list(args.set)
     if args.horizon is not None:
         from blf_core.tools.cli import horizon_set
+
         sets.append(horizon_set(args.horizon))
-    overridden = sorted({s.split("=", 1)[0].strip() for s in sets}
-                        & {"timing.mode", "timing.delay", "timing.loss", "timing.seed"})
+    overridden = sorted(
+        {s.split("=", 1)[0].strip() for s in sets} & {"timing.mode", "timing.delay", "timing.loss", "timing.seed"}
+    )
     # validates the scenario and every grid value; the async mode needs a distributed scenario
     scn = None
     for d in delays:
@@ -552,17 +684,36 @@ def _validate(args):
 def _jobs(args, points, sets, base):
     """One job (run_one's argument) per grid point (delay_ms, loss_pct, seed) of *points*, its
     record under *base*."""
-    return [{"scenario": str(args.scenario), "sets": sets, "delay_ms": d, "loss_pct": p, "seed": s,
-             "force": bool(args.force), "dir": str(base / run_name(d, p, s)), "keep": bool(args.keep_runs)}
-            for d, p, s in points]
+    return [
+        {
+            "scenario": str(args.scenario),
+            "sets": sets,
+            "delay_ms": d,
+            "loss_pct": p,
+            "seed": s,
+            "force": bool(args.force),
+            "dir": str(base / run_name(d, p, s)),
+            "keep": bool(args.keep_runs),
+        }
+        for d, p, s in points
+    ]
 
 
 def _settings(args, scn, sets, delays, losses, seeds):
     """The study's settings, as summary.json and README.md state them."""
-    return {"scenario": str(args.scenario), "scenario_name": scn.name, "sets": sets, "horizon_s": scn.horizon,
-            "dt_s": scn.dt, "delays_ms": delays, "losses_pct": losses, "seeds": seeds,
-            "timing": {k: v for k, v in scn.timing.as_dict().items() if k not in ("delay", "loss", "seed")},
-            "force": bool(args.force), "keep_runs": bool(args.keep_runs)}
+    return {
+        "scenario": str(args.scenario),
+        "scenario_name": scn.name,
+        "sets": sets,
+        "horizon_s": scn.horizon,
+        "dt_s": scn.dt,
+        "delays_ms": delays,
+        "losses_pct": losses,
+        "seeds": seeds,
+        "timing": {k: v for k, v in scn.timing.as_dict().items() if k not in ("delay", "loss", "seed")},
+        "force": bool(args.force),
+        "keep_runs": bool(args.keep_runs),
+    }
 
 
 def _run_serial(jobs, rows, bar):
@@ -570,7 +721,7 @@ def _run_serial(jobs, rows, bar):
     engine caught a Ctrl-C."""
     for job in jobs:
         r = run_one(job)
-        if r["stop"] == "interrupted":     # the engine caught the Ctrl-C: not a result
+        if r["stop"] == "interrupted":  # the engine caught the Ctrl-C: not a result
             raise KeyboardInterrupt
         rows.append(r)
         bar.update(1)
@@ -605,9 +756,8 @@ def _run_grid(prog, jobs, workers, rows, bar):
             _run_pool(jobs, workers, rows, bar)
     except KeyboardInterrupt:
         return True
-    except BrokenProcessPool as exc:      # a worker died (killed, out of memory)
-        print(f"{prog}: error: a worker process died ({exc}); writing the runs that finished",
-              file=sys.stderr)
+    except BrokenProcessPool as exc:  # a worker died (killed, out of memory)
+        print(f"{prog}: error: a worker process died ({exc}); writing the runs that finished", file=sys.stderr)
         return True
     return False
 
@@ -619,8 +769,7 @@ def _report(prog, out, table, largest, rows, jobs, interrupted, wall, workers, k
     for x in largest:
         print(f"  loss {x['loss_pct']:>3g} %: {_largest_text(x)}")
     if interrupted:
-        print(f"{prog}: interrupted: {len(rows)} of {len(jobs)} runs finished; written what finished",
-              file=sys.stderr)
+        print(f"{prog}: interrupted: {len(rows)} of {len(jobs)} runs finished; written what finished", file=sys.stderr)
     print(f"{len(rows)} runs in {wall:.1f} s ({workers} worker{'s' if workers > 1 else ''})")
     for name in ("runs.csv", "table.csv", "summary.json", "README.md", "figures"):
         print(f"  {out / name}")
@@ -633,6 +782,7 @@ def main(argv=None):
     args = _parser().parse_args(argv)
     prog = "blf-robustness"
     from blf_core.tools.cli import sigterm_as_interrupt
+
     try:
         delays, losses, seeds, workers, sets, overridden, scn, fail, out = _validate(args)
     except BlfError as exc:
@@ -653,13 +803,20 @@ def main(argv=None):
     jobs = _jobs(args, points, sets, base)
     settings = _settings(args, scn, sets, delays, losses, seeds)
     from tqdm import tqdm
-    bar = tqdm(total=len(jobs), unit="run", desc=f"{scn.name} robustness", file=sys.stderr,
-               disable=args.no_progress, dynamic_ncols=True)
+
+    bar = tqdm(
+        total=len(jobs),
+        unit="run",
+        desc=f"{scn.name} robustness",
+        file=sys.stderr,
+        disable=args.no_progress,
+        dynamic_ncols=True,
+    )
     rows, interrupted, t0 = [], False, time.perf_counter()
     try:
         with sigterm_as_interrupt():
             interrupted = _run_grid(prog, jobs, workers, rows, bar)
-    except BlfError as exc:               # a grid point the validation above let through
+    except BlfError as exc:  # a grid point the validation above let through
         bar.close()
         print(f"{prog}: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -671,6 +828,7 @@ def main(argv=None):
     table, largest = write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall, workers)
     _report(prog, out, table, largest, rows, jobs, interrupted, wall, workers, args.keep_runs)
     return EXIT_INTERRUPTED if interrupted else EXIT_OK
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -36,6 +36,7 @@ existing cluster with ``--scheduler ADDRESS`` (its workers need this package ins
 Exit codes: 0 the sweep ran (failed samples are results); 1 interrupted or a sample's
 task raised (what finished is written); 2 bad input.
 """
+
 import argparse
 import copy
 import csv
@@ -55,8 +56,22 @@ from blf_core.studies.robustness import parse_int
 EXIT_USAGE = 2
 LINE_SPACING = 0.5
 """m: the vertical spacing of the formation of an N the scenario has no offsets for."""
-COLUMNS = ("sample", "agents", "edges", "dt_lambda_max", "fill", "gain_set", "outcome", "completed", "settling_s",
-           "steady_state_m", "rmse_m", "min_margin_fraction", "rotor_max_N", "stop_reason")
+COLUMNS = (
+    "sample",
+    "agents",
+    "edges",
+    "dt_lambda_max",
+    "fill",
+    "gain_set",
+    "outcome",
+    "completed",
+    "settling_s",
+    "steady_state_m",
+    "rmse_m",
+    "min_margin_fraction",
+    "rotor_max_N",
+    "stop_reason",
+)
 LAMBDA_BINS = (0.0, 0.025, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5, 1.0, 2.0)
 """Edges of the dt * lambda_max(L) classes of summary.json and sweep.png (the loader refuses >= 2)."""
 
@@ -79,8 +94,9 @@ def random_connected_edges(n, rng, p):
 def _position_ratios(scn):
     """value / bound of every position condition of blf-check at t = 0 (quadratic in the errors)."""
     from blf_core.control.checker import check
+
     conds = check(scn)
-    n_pos = 4 + (4 * scn.n if scn.mode == "distributed" else 0)   # checker.check lists them first
+    n_pos = 4 + (4 * scn.n if scn.mode == "distributed" else 0)  # checker.check lists them first
     return np.array([c.value / c.bound for c in conds[:n_pos]])
 
 
@@ -88,14 +104,17 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
     """The scenario mapping of sample *k* (module docstring) and its descriptors."""
     from blf_core.scenario.config import Scenario
     from blf_core.model.trajectory import Trajectory
+
     rng = np.random.default_rng(np.random.SeedSequence([int(seed), int(k)]))
     n = int(rng.integers(agents[0], agents[1] + 1))
     raw = copy.deepcopy(base_raw)
     if n == base_scn.n and edge_prob is None:
         raw["topology"] = base_scn.graph.to_dict()
     else:
-        raw["topology"] = {"agent_ids": list(range(1, n + 1)),
-                           "edges": random_connected_edges(n, rng, 0.2 if edge_prob is None else edge_prob)}
+        raw["topology"] = {
+            "agent_ids": list(range(1, n + 1)),
+            "edges": random_connected_edges(n, rng, 0.2 if edge_prob is None else edge_prob),
+        }
     spec = dict(base_scn.trajectory_spec)
     if n != base_scn.n:
         spec["offsets"] = [[0.0, 0.0, LINE_SPACING * (n - 1 - i)] for i in range(n)]
@@ -109,14 +128,26 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
     e1 = rng.standard_normal(n)
     e3 = rng.standard_normal((n, 2))
     x0 = base_scn.x0
-    raw["initial"] = {"X1": [0.0] * n, "X2": [0.0] * n, "X3": [0.0] * (2 * n), "X4": [0.0] * (2 * n),
-                      "x5": x0[0, 6:9].tolist(), "x6": x0[0, 9:12].tolist()}
+    raw["initial"] = {
+        "X1": [0.0] * n,
+        "X2": [0.0] * n,
+        "X3": [0.0] * (2 * n),
+        "X4": [0.0] * (2 * n),
+        "x5": x0[0, 6:9].tolist(),
+        "x6": x0[0, 9:12].tolist(),
+    }
     pd, vd, _ = Trajectory(spec, n)(0.0)
 
     def place(scale):
-        raw["initial"].update({"X1": (pd[:, 2] + scale * e1).tolist(), "X2": vd[:, 2].tolist(),
-                               "X3": (pd[:, 0:2] + scale * e3).reshape(-1).tolist(),
-                               "X4": vd[:, 0:2].reshape(-1).tolist()})
+        raw["initial"].update(
+            {
+                "X1": (pd[:, 2] + scale * e1).tolist(),
+                "X2": vd[:, 2].tolist(),
+                "X3": (pd[:, 0:2] + scale * e3).reshape(-1).tolist(),
+                "X4": vd[:, 0:2].reshape(-1).tolist(),
+            }
+        )
+
     place(1.0)
     unit = Scenario(raw, base_dir=_base_dir(base_scn), mode=base_scn.mode)
     worst = float(np.max(_position_ratios(unit)))
@@ -125,6 +156,7 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
     # thrust direction: two passes of the fixed point; what is left of e5 is checked before the run)
     from blf_core.control.checker import desired_attitude
     from blf_core.errors import RunStopped
+
     for _ in range(2):
         try:
             x5d, _sat = desired_attitude(Scenario(raw, base_dir=_base_dir(base_scn), mode=base_scn.mode))
@@ -132,8 +164,14 @@ def draw_sample(base_raw, base_scn, k, seed, agents, fill, edge_prob, gain_sets)
             break
         raw["initial"]["x5"] = x5d.tolist()
     edges = int(np.count_nonzero(np.triu(unit.graph.adjacency, 1)))
-    return raw, {"sample": int(k), "agents": n, "edges": edges, "dt_lambda_max": unit.dt * unit.graph.lambda_max,
-                 "fill": u, "gain_set": gi}
+    return raw, {
+        "sample": int(k),
+        "agents": n,
+        "edges": edges,
+        "dt_lambda_max": unit.dt * unit.graph.lambda_max,
+        "fill": u,
+        "gain_set": gi,
+    }
 
 
 def _base_dir(scn):
@@ -147,8 +185,18 @@ def run_sample(raw, base_dir, mode, desc, max_rotor):
     from blf_core.scenario.config import Scenario
     from blf_core.engine import run
     from blf_core.studies.tune import score
-    row = dict(desc, outcome="", completed=False, settling_s=math.nan, steady_state_m=math.nan, rmse_m=math.nan,
-               min_margin_fraction=math.nan, rotor_max_N=math.nan, stop_reason="")
+
+    row = dict(
+        desc,
+        outcome="",
+        completed=False,
+        settling_s=math.nan,
+        steady_state_m=math.nan,
+        rmse_m=math.nan,
+        min_margin_fraction=math.nan,
+        rotor_max_N=math.nan,
+        stop_reason="",
+    )
     scn = Scenario(raw, base_dir=base_dir, mode=mode)
     bad = first_failure(check(scn))
     if bad:
@@ -161,35 +209,55 @@ def run_sample(raw, base_dir, mode, desc, max_rotor):
     ok = met["completed"] and met["min_margin_fraction"] > 0
     # a failed run's record ends where it stopped: its margins are those recorded until then, and
     # it has no settling time
-    row.update(outcome="success" if ok else "failure", completed=met["completed"],
-               settling_s=met["settling_s"] if ok else math.nan,
-               steady_state_m=met["steady_state_m"], rmse_m=met["rmse_m"],
-               min_margin_fraction=met["min_margin_fraction"], rotor_max_N=met["rotor_max_N"],
-               stop_reason=met["stop_reason"])
+    row.update(
+        outcome="success" if ok else "failure",
+        completed=met["completed"],
+        settling_s=met["settling_s"] if ok else math.nan,
+        steady_state_m=met["steady_state_m"],
+        rmse_m=met["rmse_m"],
+        min_margin_fraction=met["min_margin_fraction"],
+        rotor_max_N=met["rotor_max_N"],
+        stop_reason=met["stop_reason"],
+    )
     return row
 
 
 # ------------------------------------------------------------------ results
 def summarize(rows):
     """Success rates over all samples and per N, and the distributions' quantiles."""
+
     def rate(rs):
         ran = [r for r in rs if r["outcome"] != "infeasible"]
-        return {"samples": len(rs), "ran": len(ran), "success": sum(r["outcome"] == "success" for r in rs),
-                "success_rate": (sum(r["outcome"] == "success" for r in ran) / len(ran)) if ran else None}
+        return {
+            "samples": len(rs),
+            "ran": len(ran),
+            "success": sum(r["outcome"] == "success" for r in rs),
+            "success_rate": (sum(r["outcome"] == "success" for r in ran) / len(ran)) if ran else None,
+        }
 
     def quantiles(vals):
         v = np.array([x for x in vals if isinstance(x, float) and math.isfinite(x)])
-        return None if v.size == 0 else {q: float(np.quantile(v, p)) for q, p in
-                                         (("p05", 0.05), ("p50", 0.5), ("p95", 0.95))}
+        return (
+            None
+            if v.size == 0
+            else {q: float(np.quantile(v, p)) for q, p in (("p05", 0.05), ("p50", 0.5), ("p95", 0.95))}
+        )
+
     ok = [r for r in rows if r["outcome"] == "success"]
-    return {"overall": rate(rows),
-            "per_agents": {str(n): rate([r for r in rows if r["agents"] == n])
-                           for n in sorted({r["agents"] for r in rows})},
-            "per_dt_lambda_max": {f"{a:g}:{b:g}": rate(sel) for a, b in zip(LAMBDA_BINS, LAMBDA_BINS[1:])
-                                  if (sel := [r for r in rows if a <= r["dt_lambda_max"] < b])},
-            "settling_s": quantiles([r["settling_s"] for r in ok]),
-            "settled": sum(math.isfinite(r["settling_s"]) for r in ok),
-            "min_margin_fraction": quantiles([r["min_margin_fraction"] for r in rows if r["outcome"] != "infeasible"])}
+    return {
+        "overall": rate(rows),
+        "per_agents": {
+            str(n): rate([r for r in rows if r["agents"] == n]) for n in sorted({r["agents"] for r in rows})
+        },
+        "per_dt_lambda_max": {
+            f"{a:g}:{b:g}": rate(sel)
+            for a, b in zip(LAMBDA_BINS, LAMBDA_BINS[1:])
+            if (sel := [r for r in rows if a <= r["dt_lambda_max"] < b])
+        },
+        "settling_s": quantiles([r["settling_s"] for r in ok]),
+        "settled": sum(math.isfinite(r["settling_s"]) for r in ok),
+        "min_margin_fraction": quantiles([r["min_margin_fraction"] for r in rows if r["outcome"] != "infeasible"]),
+    }
 
 
 def write_samples(path, rows):
@@ -203,14 +271,17 @@ def write_samples(path, rows):
 def sweep_figure(path, rows, title):
     """Success rate against N, the settling-time histogram of the successes, the margin histogram."""
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     fig, axs = plt.subplots(2, 2, figsize=(11, 7.5))
     ax = [axs[0, 0], axs[1, 0], axs[1, 1], axs[0, 1]]
 
     def rate_of(sel):
         ran = [r for r in sel if r["outcome"] != "infeasible"]
         return (sum(r["outcome"] == "success" for r in ran) / len(ran) if ran else math.nan), len(ran)
+
     ns = sorted({r["agents"] for r in rows})
     rates = [rate_of([r for r in rows if r["agents"] == n])[0] for n in ns]
     ax[0].plot(ns, rates, "o-")
@@ -225,21 +296,31 @@ def sweep_figure(path, rows, title):
     ax[3].plot(mids, lrates, "o-")
     for x, y, c in zip(mids, lrates, counts):
         ax[3].annotate(str(c), (x, y), textcoords="offset points", xytext=(0, 5), ha="center", fontsize=7)
-    ax[3].set(xlabel=r"dt $\lambda_{max}(L)$", ylabel="success rate", ylim=(-0.05, 1.1),
-              title="against the graph's fastest mode (samples per class)")
+    ax[3].set(
+        xlabel=r"dt $\lambda_{max}(L)$",
+        ylabel="success rate",
+        ylim=(-0.05, 1.1),
+        title="against the graph's fastest mode (samples per class)",
+    )
     st = [r["settling_s"] for r in rows if r["outcome"] == "success" and math.isfinite(r["settling_s"])]
     if st:
         ax[1].hist(st, bins=20)
     else:
         ax[1].text(0.5, 0.5, "none settled", ha="center", transform=ax[1].transAxes)
     ax[1].set(xlabel="settling time, s", ylabel="samples", title="successes that settled")
-    mm = [r["min_margin_fraction"] for r in rows if r["outcome"] != "infeasible"
-          and math.isfinite(r["min_margin_fraction"])]
+    mm = [
+        r["min_margin_fraction"]
+        for r in rows
+        if r["outcome"] != "infeasible" and math.isfinite(r["min_margin_fraction"])
+    ]
     if mm:
         ax[2].hist(mm, bins=20)
     ax[2].axvline(0.0, color="r", lw=1)
-    ax[2].set(xlabel="smallest margin / its barrier", ylabel="samples",
-              title="over the recorded rows (a failure: up to its stop)")
+    ax[2].set(
+        xlabel="smallest margin / its barrier",
+        ylabel="samples",
+        title="over the recorded rows (a failure: up to its stop)",
+    )
     fig.suptitle(title)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
@@ -264,30 +345,50 @@ def _parser():
     ap = argparse.ArgumentParser(
         prog="blf-sweep",
         description="Monte Carlo over initial conditions inside the barrier sets, random connected graphs and "
-                    "gain sets, run offline on a Dask cluster; writes samples.csv, summary.json and sweep.png.",
+        "gain sets, run offline on a Dask cluster; writes samples.csv, summary.json and sweep.png.",
         epilog="Exit codes: 0 the sweep ran; 1 interrupted or a task failed (finished samples are written); "
-               "2 bad input.")
+        "2 bad input.",
+    )
     ap.add_argument("scenario", help="scenario YAML file (see config/)")
     ap.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     ap.add_argument("--samples", default="100", metavar="N", help="number of samples (default 100)")
     ap.add_argument("--seed", default="0", metavar="N", help="seed of the samples (default 0)")
-    ap.add_argument("--agents", metavar="LO:HI", help="N drawn uniformly in [LO, HI], 2 <= LO (default: the "
-                                                      "scenario's N)")
-    ap.add_argument("--edge-prob", metavar="P", help="probability of each edge beyond the spanning tree "
-                                                     "(default 0.2; with neither this nor --agents: the "
-                                                     "scenario's graph)")
-    ap.add_argument("--fill", default="0.1:0.9", metavar="LO:HI", help="fraction of the tightest t = 0 barrier "
-                                                                      "the initial errors use (default 0.1:0.9)")
-    ap.add_argument("--gains", action="append", default=[], metavar="FILE",
-                    help="a scenario whose gains block is one of the gain sets (repeatable; default: the "
-                         "scenario's gains)")
+    ap.add_argument(
+        "--agents", metavar="LO:HI", help="N drawn uniformly in [LO, HI], 2 <= LO (default: the scenario's N)"
+    )
+    ap.add_argument(
+        "--edge-prob",
+        metavar="P",
+        help="probability of each edge beyond the spanning tree "
+        "(default 0.2; with neither this nor --agents: the "
+        "scenario's graph)",
+    )
+    ap.add_argument(
+        "--fill",
+        default="0.1:0.9",
+        metavar="LO:HI",
+        help="fraction of the tightest t = 0 barrier the initial errors use (default 0.1:0.9)",
+    )
+    ap.add_argument(
+        "--gains",
+        action="append",
+        default=[],
+        metavar="FILE",
+        help="a scenario whose gains block is one of the gain sets (repeatable; default: the scenario's gains)",
+    )
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario entry")
     ap.add_argument("--horizon", metavar="S", help="simulated seconds per sample (shortcut for --set horizon=S)")
     ap.add_argument("--workers", default="2", metavar="N", help="worker processes of the local cluster (default 2)")
-    ap.add_argument("--scheduler", metavar="ADDRESS", help="an existing Dask scheduler (e.g. tcp://10.0.0.5:8786) "
-                                                           "instead of a local cluster")
-    ap.add_argument("--max-rotor-thrust", metavar="N", help="rotor limit reported against, N, above hover "
-                                                              "(default the scenario's params.max_rotor_thrust)")
+    ap.add_argument(
+        "--scheduler",
+        metavar="ADDRESS",
+        help="an existing Dask scheduler (e.g. tcp://10.0.0.5:8786) instead of a local cluster",
+    )
+    ap.add_argument(
+        "--max-rotor-thrust",
+        metavar="N",
+        help="rotor limit reported against, N, above hover (default the scenario's params.max_rotor_thrust)",
+    )
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
     return ap
 
@@ -295,10 +396,13 @@ def _parser():
 def _read_inputs(args):
     from blf_core.scenario.config import Scenario, apply_overrides, read_yaml
     from blf_core.studies.tune import offline_scenario, rotor_limit
+
     scn, sets = offline_scenario(args, "blf-sweep's samples")
     if scn.timing.faults:
-        raise BlfError(f"{args.scenario}: timing.faults {scn.timing.faults[0]!r}: a fault schedule names agents of "
-                       "the scenario's graph, which the samples replace; remove it for a sweep")
+        raise BlfError(
+            f"{args.scenario}: timing.faults {scn.timing.faults[0]!r}: a fault schedule names agents of "
+            "the scenario's graph, which the samples replace; remove it for a sweep"
+        )
     base_raw = apply_overrides(read_yaml(pathlib.Path(args.scenario), "scenario file"), sets)
     n_samples = parse_int(args.samples, "--samples", 1)
     seed = parse_int(args.seed, "--seed", 0)
@@ -324,7 +428,7 @@ def _read_inputs(args):
         if not isinstance(g, dict):
             raise BlfError(f"--gains {f}: no 'gains' mapping in it")
         try:
-            Scenario(dict(base_raw, gains=g), base_dir=_base_dir(scn))      # validates them, naming the key
+            Scenario(dict(base_raw, gains=g), base_dir=_base_dir(scn))  # validates them, naming the key
         except BlfError as exc:
             raise BlfError(f"--gains {f}: {exc}") from None
         gain_sets.append(g)
@@ -334,10 +438,17 @@ def _read_inputs(args):
 
 def _client(scheduler, workers):
     from dask.distributed import Client, LocalCluster
+
     if scheduler:
         return Client(scheduler, timeout="30s"), None
-    cluster = LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, host="127.0.0.1",
-                           dashboard_address=None, silence_logs=logging.ERROR)
+    cluster = LocalCluster(
+        n_workers=workers,
+        threads_per_worker=1,
+        processes=True,
+        host="127.0.0.1",
+        dashboard_address=None,
+        silence_logs=logging.ERROR,
+    )
     return Client(cluster), cluster
 
 
@@ -359,9 +470,16 @@ def main(argv=None):
         return EXIT_USAGE
     from tqdm import tqdm
     from blf_core.tools.cli import sigterm_as_interrupt
+
     rows, failed, interrupted, t0 = {}, [], False, time.perf_counter()
-    bar = tqdm(total=n_samples, unit="sample", desc=f"{scn.name} sweep", file=sys.stderr, disable=args.no_progress,
-               dynamic_ncols=True)
+    bar = tqdm(
+        total=n_samples,
+        unit="sample",
+        desc=f"{scn.name} sweep",
+        file=sys.stderr,
+        disable=args.no_progress,
+        dynamic_ncols=True,
+    )
     client = cluster = None
     try:
         with sigterm_as_interrupt():
@@ -371,13 +489,16 @@ def main(argv=None):
                 print(f"{prog}: error: --scheduler {args.scheduler}: {exc}", file=sys.stderr)
                 return EXIT_USAGE
             from dask.distributed import as_completed
-            futures = [client.submit(run_sample, raw, _base_dir(scn), scn.mode, desc, max_rotor, pure=False)
-                       for raw, desc in specs]
+
+            futures = [
+                client.submit(run_sample, raw, _base_dir(scn), scn.mode, desc, max_rotor, pure=False)
+                for raw, desc in specs
+            ]
             for fut in as_completed(futures):
                 try:
                     r = fut.result()
                     rows[r["sample"]] = r
-                except Exception as exc:     # noqa: BLE001 (a task's error is reported, the others go on)
+                except Exception as exc:  # noqa: BLE001 (a task's error is reported, the others go on)
                     failed.append(f"{type(exc).__name__}: {exc}")
                 bar.update(1)
     except KeyboardInterrupt:
@@ -388,22 +509,35 @@ def main(argv=None):
             if c is not None:
                 try:
                     c.close()
-                except Exception:            # noqa: BLE001 (closing after an interrupt)
+                except Exception:  # noqa: BLE001 (closing after an interrupt)
                     pass
     done = [rows[k] for k in sorted(rows)]
     write_samples(out / "samples.csv", done)
     summary = summarize(done) if done else {"overall": None}
-    summary.update({"scenario": str(args.scenario), "seed": seed, "samples_asked": n_samples,
-                    "agents": agents, "fill": fill, "edge_prob": edge_prob, "gain_sets": len(gain_sets) or 1,
-                    "max_rotor_thrust_N": max_rotor, "wall_s": time.perf_counter() - t0,
-                    "interrupted": interrupted, "task_errors": failed})
+    summary.update(
+        {
+            "scenario": str(args.scenario),
+            "seed": seed,
+            "samples_asked": n_samples,
+            "agents": agents,
+            "fill": fill,
+            "edge_prob": edge_prob,
+            "gain_sets": len(gain_sets) or 1,
+            "max_rotor_thrust_N": max_rotor,
+            "wall_s": time.perf_counter() - t0,
+            "interrupted": interrupted,
+            "task_errors": failed,
+        }
+    )
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     if done:
         sweep_figure(out / "sweep.png", done, f"{scn.name}: {len(done)} samples, seed {seed}")
         o = summary["overall"]
         rate = "n/a" if o["success_rate"] is None else f"{100 * o['success_rate']:.1f} %"
-        print(f"{prog}: {len(done)} samples ({o['ran']} run, {o['samples'] - o['ran']} infeasible at t = 0): "
-              f"success {o['success']} ({rate}) -> {out}")
+        print(
+            f"{prog}: {len(done)} samples ({o['ran']} run, {o['samples'] - o['ran']} infeasible at t = 0): "
+            f"success {o['success']} ({rate}) -> {out}"
+        )
     if failed:
         print(f"{prog}: error: {len(failed)} task(s) raised: {failed[0]}", file=sys.stderr)
     return 1 if interrupted or failed else 0

@@ -52,6 +52,7 @@ best.yaml, said so); 1 interrupted, or a worker process failed (what finished is
 the storage and the files); 2 bad input. best.yaml holds the trial's scenario: with the
 ``--set`` and ``--horizon`` of the study (a 20 s horizon runs 20 s).
 """
+
 import argparse
 import csv
 import json
@@ -70,15 +71,22 @@ from blf_core.studies.robustness import parse_int
 EXIT_USAGE = 2
 OBJECTIVES = ("settling", "effort", "peak")
 CONSTRAINTS = ("t0", "completed", "safety", "rotors", "robust")
-DEFAULT_SPACE = {"k1": (1e-6, 1.0, True), "k2": (0.1, 100.0, True), "k3": (1e-6, 1.0, True),
-                 "k4": (0.1, 100.0, True), "k5": (0.1, 100.0, True), "k6": (0.1, 100.0, True)}
+DEFAULT_SPACE = {
+    "k1": (1e-6, 1.0, True),
+    "k2": (0.1, 100.0, True),
+    "k3": (1e-6, 1.0, True),
+    "k4": (0.1, 100.0, True),
+    "k5": (0.1, 100.0, True),
+    "k6": (0.1, 100.0, True),
+}
 """name -> (low, high, log) of the gains searched by default; kb5 is added up to max_tilt."""
 KB5_LOW = 0.05
 """rad: the lower end of kb5's default range."""
 try:
     from optuna.trial import TrialState
+
     FINISHED = (TrialState.COMPLETE, TrialState.FAIL, TrialState.PRUNED)
-except ImportError:                     # optuna is needed only to run a study
+except ImportError:  # optuna is needed only to run a study
     FINISHED = None
 MARGINS = (("ab1", "kb1"), ("ae1", "ke1"), ("ab3", "kb3"), ("ae3", "ke3"), ("ab5", "kb5"))
 
@@ -106,6 +114,7 @@ def parse_range(text, names):
 def search_space(gains, ranges):
     """The default space for *gains* (config.Gains), with the ``--range`` entries applied."""
     from blf_core.scenario.config import GAIN_NAMES
+
     space = dict(DEFAULT_SPACE)
     if gains.max_tilt > KB5_LOW:
         space["kb5"] = (KB5_LOW, float(gains.max_tilt), False)
@@ -131,43 +140,64 @@ def score(scn, m, safety, max_rotor):
     else:
         settle_obj = float(settle)
     ctl = m.get("controls") or {}
-    effort = float(sum((ctl.get(k) or {}).get("effort", {}).get("mean", 0.0) or 0.0
-                       for k in ("tau_phi", "tau_theta", "tau_psi")))
-    peak = max((v for v in ((m.get("torque_norm_N_m") or {}).get("peak") or {}).get("per_agent", {}).values()
-                if v is not None), default=math.nan)
+    effort = float(
+        sum((ctl.get(k) or {}).get("effort", {}).get("mean", 0.0) or 0.0 for k in ("tau_phi", "tau_theta", "tau_psi"))
+    )
+    peak = max(
+        (
+            v
+            for v in ((m.get("torque_norm_N_m") or {}).get("peak") or {}).get("per_agent", {}).values()
+            if v is not None
+        ),
+        default=math.nan,
+    )
     mins = m.get("min_barrier_margin") or {}
     fractions = [mins[k] / getattr(g, b) ** 2 for k, b in MARGINS if mins.get(k) is not None]
     fractions += [mins[k + "_est"] / getattr(g, b) ** 2 for k, b in MARGINS if mins.get(k + "_est") is not None]
     min_frac = min(fractions) if fractions else -1.0
     rot = m.get("rotors") or {}
     fmax, fmin = rot.get("commanded_max_N"), rot.get("commanded_min_N")
-    fmax = math.inf if fmax is None else fmax        # no finite command recorded violates every limit
+    fmax = math.inf if fmax is None else fmax  # no finite command recorded violates every limit
     fmin = -math.inf if fmin is None else fmin
     objectives = {"settling": settle_obj, "effort": effort, "peak": float(peak)}
-    constraints = {"t0": 0.0, "completed": 0.0 if m["completed"] else 1.0, "safety": safety - min_frac,
-                   "rotors": max(fmax / max_rotor - 1.0, -fmin / max_rotor)}
-    metrics = {"completed": bool(m["completed"]), "stop_reason": m.get("stop_reason") or "",
-               "settling_s": settle if settle is not None else math.nan,
-               "steady_state_m": steady if steady is not None else math.nan,
-               "rmse_m": (m.get("rmse_position_m") or {}).get("mean", math.nan),
-               "min_margin_fraction": min_frac, "rotor_max_N": fmax, "rotor_min_N": fmin}
+    constraints = {
+        "t0": 0.0,
+        "completed": 0.0 if m["completed"] else 1.0,
+        "safety": safety - min_frac,
+        "rotors": max(fmax / max_rotor - 1.0, -fmin / max_rotor),
+    }
+    metrics = {
+        "completed": bool(m["completed"]),
+        "stop_reason": m.get("stop_reason") or "",
+        "settling_s": settle if settle is not None else math.nan,
+        "steady_state_m": steady if steady is not None else math.nan,
+        "rmse_m": (m.get("rmse_position_m") or {}).get("mean", math.nan),
+        "min_margin_fraction": min_frac,
+        "rotor_max_N": fmax,
+        "rotor_min_N": fmin,
+    }
     return objectives, constraints, metrics
 
 
 def robust_score(scores, safety):
     """(the ``robust`` constraint, metrics) of the (objectives, constraints, metrics) *scores*
     of a trial's runs under the ``--robust`` overrides, one per seed (module docstring)."""
-    worst = max(safety - m["min_margin_fraction"] if m["completed"] else max(1.0, safety - m["min_margin_fraction"])
-                for _, _, m in scores)
-    return float(worst), {"robust_completed": sum(1 for _, _, m in scores if m["completed"]),
-                          "robust_min_margin_fraction": min(m["min_margin_fraction"] for _, _, m in scores),
-                          "robust_stop_reason": next((m["stop_reason"] for _, _, m in scores if m["stop_reason"]), "")}
+    worst = max(
+        safety - m["min_margin_fraction"] if m["completed"] else max(1.0, safety - m["min_margin_fraction"])
+        for _, _, m in scores
+    )
+    return float(worst), {
+        "robust_completed": sum(1 for _, _, m in scores if m["completed"]),
+        "robust_min_margin_fraction": min(m["min_margin_fraction"] for _, _, m in scores),
+        "robust_stop_reason": next((m["stop_reason"] for _, _, m in scores if m["stop_reason"]), ""),
+    }
 
 
 def t0_violation(conds):
     """The largest (value - bound) / bound of the t = 0 conditions: < 0 when all hold; 1 when one
     could not be evaluated (e.g. the step-0 thrust is not positive)."""
     from blf_core.control.checker import first_failure
+
     v = [(c.value - c.bound) / c.bound if c.bound else c.value - c.bound for c in conds]
     finite = [x for x in v if math.isfinite(x)]
     worst = max(finite) if finite else 1.0
@@ -185,6 +215,7 @@ class Objective:
     def __call__(self, trial):
         from blf_core.control import checker
         from blf_core.scenario.config import load_scenario
+
         s = self.s
         gains = {name: trial.suggest_float(name, lo, hi, log=log) for name, (lo, hi, log) in s["space"].items()}
         sets = list(s["sets"]) + [f"gains.{k}={v!r}" for k, v in gains.items()]
@@ -199,8 +230,14 @@ class Objective:
         cons["t0"] = viol
         cons["robust"] = 0.0 if not s["robust"] else 1.0
         if s["robust"] and all(cons[k] <= 0 for k in ("completed", "safety", "rotors")):
-            scores = [self._run(load_scenario(s["scenario"], sets + list(s["robust"]) + [f"timing.seed={k}"]),
-                                trial.number, f"-robust{k}") for k in range(s["robust_seeds"])]
+            scores = [
+                self._run(
+                    load_scenario(s["scenario"], sets + list(s["robust"]) + [f"timing.seed={k}"]),
+                    trial.number,
+                    f"-robust{k}",
+                )
+                for k in range(s["robust_seeds"])
+            ]
             cons["robust"], more = robust_score(scores, s["safety"])
             metrics.update(more)
         obj = {k: (v if math.isfinite(v) else worst[k]) for k, v in obj.items()}
@@ -209,6 +246,7 @@ class Objective:
     def _run(self, scn, number, tag):
         """score() of one offline run of *scn* (its record in a scratch directory, removed)."""
         from blf_core.engine import run
+
         d = tempfile.mkdtemp(prefix=f"trial{number}{tag}-", dir=self.s["scratch"])
         try:
             m = run(scn, d, progress=False, log=lambda _line: None)
@@ -220,8 +258,10 @@ class Objective:
         for k in CONSTRAINTS:
             trial.set_constraint(k, float(cons[k]))
         trial.set_user_attr("objectives", {k: float(v) for k, v in obj.items()})
-        trial.set_user_attr("metrics", {k: (v if v is None or isinstance(v, (bool, int, str)) else float(v))
-                                        for k, v in metrics.items()})
+        trial.set_user_attr(
+            "metrics",
+            {k: (v if v is None or isinstance(v, (bool, int, str)) else float(v)) for k, v in metrics.items()},
+        )
         vals = [min(float(obj[k]), 1e300) for k in self.s["objectives"]]
         return vals[0] if len(vals) == 1 else vals
 
@@ -239,6 +279,7 @@ def make_sampler(kind, seed):
     """The sampler; both take the trials' constraints (Trial.set_constraint) into account."""
     import warnings
     import optuna
+
     if kind == "nsga2":
         return optuna.samplers.NSGAIISampler(seed=seed)
     with warnings.catch_warnings():
@@ -249,15 +290,20 @@ def make_sampler(kind, seed):
 def open_study(settings, create):
     import warnings
     import optuna
+
     # heartbeats: a trial whose process died (Ctrl-C, a lost machine) is marked failed by the next
     # worker that starts, instead of staying "running" for ever
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", optuna.exceptions.ExperimentalWarning)
-        storage = optuna.storages.RDBStorage(settings["storage"], heartbeat_interval=5, grace_period=30,
-                                             engine_kwargs={"connect_args": {"timeout": 60}}
-                                             if settings["storage"].startswith("sqlite") else {})
-    kw = dict(study_name=settings["study"], storage=storage,
-              sampler=make_sampler(settings["sampler"], settings["seed"]))
+        storage = optuna.storages.RDBStorage(
+            settings["storage"],
+            heartbeat_interval=5,
+            grace_period=30,
+            engine_kwargs={"connect_args": {"timeout": 60}} if settings["storage"].startswith("sqlite") else {},
+        )
+    kw = dict(
+        study_name=settings["study"], storage=storage, sampler=make_sampler(settings["sampler"], settings["seed"])
+    )
     if not create:
         return optuna.load_study(**kw)
     return optuna.create_study(directions=["minimize"] * len(settings["objectives"]), load_if_exists=True, **kw)
@@ -268,14 +314,16 @@ def worker(settings, n_trials, share, wid):
     *n_trials* (over every worker and machine)."""
     import optuna
     from optuna.study import MaxTrialsCallback
+
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     s = dict(settings)
     s["seed"] = None if settings["seed"] is None else settings["seed"] + wid
     study = open_study(s, create=False)
-    study.optimize(Objective(s), n_trials=share, callbacks=[MaxTrialsCallback(n_trials, states=FINISHED)],
-                   catch=(BlfError,))
+    study.optimize(
+        Objective(s), n_trials=share, callbacks=[MaxTrialsCallback(n_trials, states=FINISHED)], catch=(BlfError,)
+    )
 
 
 def finished(study):
@@ -300,26 +348,47 @@ def pareto_front(trials, objectives):
 
     def dominated(a):
         return any(all(x <= y for x, y in zip(vals[b], vals[a])) and vals[b] != vals[a] for b in vals if b != a)
+
     return [t for t in ok if not dominated(t.number)]
 
 
 # ------------------------------------------------------------------ outputs
-TRIAL_METRICS = ("completed", "settling_s", "steady_state_m", "rmse_m", "min_margin_fraction", "rotor_max_N",
-                 "rotor_min_N", "stop_reason", "robust_completed", "robust_min_margin_fraction", "robust_stop_reason")
+TRIAL_METRICS = (
+    "completed",
+    "settling_s",
+    "steady_state_m",
+    "rmse_m",
+    "min_margin_fraction",
+    "rotor_max_N",
+    "rotor_min_N",
+    "stop_reason",
+    "robust_completed",
+    "robust_min_margin_fraction",
+    "robust_stop_reason",
+)
 """The metrics columns of trials.csv (the robust ones empty for a trial not run under --robust)."""
 
 
 def write_trials(path, trials, space):
-    cols = (["number", "state", "feasible"] + list(space) + [f"obj_{k}" for k in OBJECTIVES]
-            + [f"c_{k}" for k in CONSTRAINTS] + list(TRIAL_METRICS))
+    cols = (
+        ["number", "state", "feasible"]
+        + list(space)
+        + [f"obj_{k}" for k in OBJECTIVES]
+        + [f"c_{k}" for k in CONSTRAINTS]
+        + list(TRIAL_METRICS)
+    )
     with open(path, "w", newline="") as f:
         w = csv.writer(f)
         w.writerow(cols)
         for t in trials:
             obj, met = t.user_attrs.get("objectives", {}), t.user_attrs.get("metrics", {})
-            w.writerow([t.number, t.state.name, feasible(t)] + [t.params.get(k, "") for k in space]
-                       + [obj.get(k, "") for k in OBJECTIVES] + list(constraints_of(t))
-                       + [met.get(k, "") for k in TRIAL_METRICS])
+            w.writerow(
+                [t.number, t.state.name, feasible(t)]
+                + [t.params.get(k, "") for k in space]
+                + [obj.get(k, "") for k in OBJECTIVES]
+                + list(constraints_of(t))
+                + [met.get(k, "") for k in TRIAL_METRICS]
+            )
 
 
 def write_best(path, settings, trial, command):
@@ -327,6 +396,7 @@ def write_best(path, settings, trial, command):
     file made absolute, so that the file runs from anywhere)."""
     import yaml
     from blf_core.scenario.config import apply_overrides, read_yaml
+
     src = pathlib.Path(settings["scenario"]).resolve()
     raw = apply_overrides(read_yaml(src, "scenario"), settings["sets"])
     if isinstance(raw.get("topology"), str) and not pathlib.Path(raw["topology"]).is_absolute():
@@ -343,42 +413,65 @@ def write_best(path, settings, trial, command):
         lines.append(ln)
     obj = trial.user_attrs["objectives"]
     met = trial.user_attrs["metrics"]
-    head = [f"# Tuned by blf-tune: {command}",
-            f"# trial {trial.number}: settling time {met.get('settling_s'):.4g} s (nan: not settled), steady-state error "
-            f"{met.get('steady_state_m'):.4g} m, torque effort {obj['effort']:.4g} N^2 m^2 s, peak torque "
-            f"{obj['peak']:.4g} N m, smallest margin {met.get('min_margin_fraction'):.3g} of its barrier",
-            f"# from {src}"]
+    head = [
+        f"# Tuned by blf-tune: {command}",
+        f"# trial {trial.number}: settling time {met.get('settling_s'):.4g} s (nan: not settled), steady-state error "
+        f"{met.get('steady_state_m'):.4g} m, torque effort {obj['effort']:.4g} N^2 m^2 s, peak torque "
+        f"{obj['peak']:.4g} N m, smallest margin {met.get('min_margin_fraction'):.3g} of its barrier",
+        f"# from {src}",
+    ]
     if settings["robust"]:
-        head.insert(2, f"# robust: {met.get('robust_completed')} of {settings['robust_seeds']} runs with "
-                       f"{' '.join(settings['robust'])} completed, smallest margin "
-                       f"{met.get('robust_min_margin_fraction'):.3g} of its barrier")
+        head.insert(
+            2,
+            f"# robust: {met.get('robust_completed')} of {settings['robust_seeds']} runs with "
+            f"{' '.join(settings['robust'])} completed, smallest margin "
+            f"{met.get('robust_min_margin_fraction'):.3g} of its barrier",
+        )
     path.write_text("\n".join(head + lines) + "\n")
 
 
 def pareto_figure(path, trials, objectives, title):
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     done = [t for t in trials if t.state.name == "COMPLETE" and "objectives" in t.user_attrs]
     if not done:
         return False
     x_key = objectives[0]
     y_key = objectives[1] if len(objectives) > 1 else ("effort" if x_key != "effort" else "settling")
     front = {t.number for t in pareto_front(done, objectives)}
-    labels = {"settling": "settling time, s (not settled: horizon (1 + error / tolerance))",
-              "effort": "torque effort, N^2 m^2 s", "peak": "peak torque, N m"}
+    labels = {
+        "settling": "settling time, s (not settled: horizon (1 + error / tolerance))",
+        "effort": "torque effort, N^2 m^2 s",
+        "peak": "peak torque, N m",
+    }
     not_run = sum(1 for t in done if not all(math.isfinite(v) for v in t.user_attrs["objectives"].values()))
     fig, ax = plt.subplots(figsize=(7.5, 5))
-    for group, style in (("infeasible", dict(c="0.7", marker="x", s=18)),
-                         ("feasible", dict(c="tab:blue", marker="o", s=18)),
-                         ("Pareto front", dict(c="tab:red", marker="o", s=40))):
-        sel = [t for t in done if (not feasible(t) if group == "infeasible"
-                                   else (t.number in front) == (group == "Pareto front") and feasible(t))
-               and all(math.isfinite(t.user_attrs["objectives"][k]) for k in (x_key, y_key))]
+    for group, style in (
+        ("infeasible", dict(c="0.7", marker="x", s=18)),
+        ("feasible", dict(c="tab:blue", marker="o", s=18)),
+        ("Pareto front", dict(c="tab:red", marker="o", s=40)),
+    ):
+        sel = [
+            t
+            for t in done
+            if (
+                not feasible(t)
+                if group == "infeasible"
+                else (t.number in front) == (group == "Pareto front") and feasible(t)
+            )
+            and all(math.isfinite(t.user_attrs["objectives"][k]) for k in (x_key, y_key))
+        ]
         name = {"Pareto front": f"Pareto front of {', '.join(objectives)}"}.get(group, group)
         if sel:
-            ax.scatter([t.user_attrs["objectives"][x_key] for t in sel],
-                       [t.user_attrs["objectives"][y_key] for t in sel], label=f"{name} ({len(sel)})", **style)
+            ax.scatter(
+                [t.user_attrs["objectives"][x_key] for t in sel],
+                [t.user_attrs["objectives"][y_key] for t in sel],
+                label=f"{name} ({len(sel)})",
+                **style,
+            )
     if not_run:
         ax.plot([], [], " ", label=f"not run: t = 0 check failed ({not_run})")
     ax.set_xlabel(labels[x_key])
@@ -398,35 +491,77 @@ def _parser():
     ap = argparse.ArgumentParser(
         prog="blf-tune",
         description="Search the gains of a scenario with Optuna under the barrier constraints: every trial runs "
-                    "the scenario offline, and the study (resumable, shareable through a database URL) writes "
-                    "trials.csv, best.yaml, pareto.png and summary.json into the output directory.",
-        epilog="Exit codes: 0 the study ran; 1 interrupted (finished trials are kept); 2 bad input.")
+        "the scenario offline, and the study (resumable, shareable through a database URL) writes "
+        "trials.csv, best.yaml, pareto.png and summary.json into the output directory.",
+        epilog="Exit codes: 0 the study ran; 1 interrupted (finished trials are kept); 2 bad input.",
+    )
     ap.add_argument("scenario", help="scenario YAML file (see config/)")
-    ap.add_argument("--out", required=True, metavar="DIR", help="output directory: new, empty, or an earlier "
-                                                                  "study's (it is resumed)")
+    ap.add_argument(
+        "--out",
+        required=True,
+        metavar="DIR",
+        help="output directory: new, empty, or an earlier study's (it is resumed)",
+    )
     ap.add_argument("--trials", default="50", metavar="N", help="trials the study holds when done (default 50)")
     ap.add_argument("--workers", default="1", metavar="N", help="worker processes on this machine (default 1)")
-    ap.add_argument("--objectives", default=",".join(OBJECTIVES), metavar="LIST",
-                    help=f"comma-separated, in order of priority, from {', '.join(OBJECTIVES)} (default all)")
-    ap.add_argument("--sampler", choices=["tpe", "nsga2"], default="tpe",
-                    help="Optuna sampler: tpe (default; multivariate, constraint-aware) or nsga2 (multi-objective)")
-    ap.add_argument("--range", action="append", default=[], metavar="NAME=LO:HI[:log]",
-                    help="search gain NAME uniformly (or log-uniformly) in [LO, HI]; repeatable; default k1..k6 "
-                         f"log-uniform and kb5 in [{KB5_LOW}, max_tilt]")
-    ap.add_argument("--safety", default="0.05", metavar="F",
-                    help="smallest allowed margin over the run as a fraction of its barrier, in [0, 1) (default 0.05)")
-    ap.add_argument("--max-rotor-thrust", metavar="N", help="per-rotor thrust limit, N (default the scenario's "
-                                                              "params.max_rotor_thrust: twice hover)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a scenario entry for every trial (repeatable), e.g. --set horizon=20")
-    ap.add_argument("--robust", action="append", default=[], metavar="KEY=VALUE",
-                    help="a feasible trial must also hold its barriers with these overrides (repeatable), e.g. "
-                         "--robust timing.mode=async --robust timing.loss=bernoulli:0.1")
-    ap.add_argument("--robust-seeds", default="3", metavar="N",
-                    help="runs per trial under --robust, with timing.seed 0..N-1 (default 3)")
+    ap.add_argument(
+        "--objectives",
+        default=",".join(OBJECTIVES),
+        metavar="LIST",
+        help=f"comma-separated, in order of priority, from {', '.join(OBJECTIVES)} (default all)",
+    )
+    ap.add_argument(
+        "--sampler",
+        choices=["tpe", "nsga2"],
+        default="tpe",
+        help="Optuna sampler: tpe (default; multivariate, constraint-aware) or nsga2 (multi-objective)",
+    )
+    ap.add_argument(
+        "--range",
+        action="append",
+        default=[],
+        metavar="NAME=LO:HI[:log]",
+        help="search gain NAME uniformly (or log-uniformly) in [LO, HI]; repeatable; default k1..k6 "
+        f"log-uniform and kb5 in [{KB5_LOW}, max_tilt]",
+    )
+    ap.add_argument(
+        "--safety",
+        default="0.05",
+        metavar="F",
+        help="smallest allowed margin over the run as a fraction of its barrier, in [0, 1) (default 0.05)",
+    )
+    ap.add_argument(
+        "--max-rotor-thrust",
+        metavar="N",
+        help="per-rotor thrust limit, N (default the scenario's params.max_rotor_thrust: twice hover)",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a scenario entry for every trial (repeatable), e.g. --set horizon=20",
+    )
+    ap.add_argument(
+        "--robust",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="a feasible trial must also hold its barriers with these overrides (repeatable), e.g. "
+        "--robust timing.mode=async --robust timing.loss=bernoulli:0.1",
+    )
+    ap.add_argument(
+        "--robust-seeds",
+        default="3",
+        metavar="N",
+        help="runs per trial under --robust, with timing.seed 0..N-1 (default 3)",
+    )
     ap.add_argument("--horizon", metavar="S", help="simulated seconds per trial (shortcut for --set horizon=S)")
-    ap.add_argument("--storage", metavar="URL", help="Optuna storage URL (default sqlite:///DIR/study.db); the same "
-                                                      "URL on several machines runs one study")
+    ap.add_argument(
+        "--storage",
+        metavar="URL",
+        help="Optuna storage URL (default sqlite:///DIR/study.db); the same URL on several machines runs one study",
+    )
     ap.add_argument("--study", metavar="NAME", help="study name in the storage (default: the scenario's name)")
     ap.add_argument("--seed", default=None, metavar="N", help="sampler seed (worker k uses N + k)")
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
@@ -438,11 +573,13 @@ def offline_scenario(args, runs):
     for a real-time scenario (*runs*: what the tool runs, for the message)."""
     from blf_core.scenario.config import load_scenario
     from blf_core.tools.cli import horizon_set
+
     sets = list(args.set) + ([horizon_set(args.horizon)] if args.horizon is not None else [])
     scn = load_scenario(args.scenario, sets)
     if scn.timing.mode == "realtime":
-        raise BlfError(f"timing.mode: realtime runs only as ROS processes (blf-launch); {runs} run "
-                       "offline: lockstep or async")
+        raise BlfError(
+            f"timing.mode: realtime runs only as ROS processes (blf-launch); {runs} run offline: lockstep or async"
+        )
     return scn, sets
 
 
@@ -451,6 +588,7 @@ def rotor_limit(text, scn):
     scenario's ``params.max_rotor_thrust``, by default twice the hover thrust m g / 4); BlfError
     unless it holds the hover thrust of the heaviest agent."""
     from blf_core.params import G
+
     hover = max(p.mass for p in scn.params) * G / 4
     if text is None:
         return min(p.rotor_limit for p in scn.params)
@@ -468,8 +606,9 @@ def _settings(args):
     objectives = [o.strip() for o in args.objectives.split(",") if o.strip()]
     bad = [o for o in objectives if o not in OBJECTIVES] or (len(set(objectives)) != len(objectives) and ["twice"])
     if not objectives or bad:
-        raise BlfError(f"--objectives {args.objectives!r}: a comma-separated list of distinct names from "
-                       f"{', '.join(OBJECTIVES)}")
+        raise BlfError(
+            f"--objectives {args.objectives!r}: a comma-separated list of distinct names from {', '.join(OBJECTIVES)}"
+        )
     try:
         safety = float(args.safety)
     except ValueError:
@@ -483,19 +622,24 @@ def _settings(args):
         if "=" not in entry or not key:
             raise BlfError(f"--robust {entry!r}: expected KEY=VALUE (a scenario entry, as --set takes)")
         if key.split(".")[0] == "gains":
-            raise BlfError(f"--robust {entry!r}: the gains are what the trials search; --robust sets the "
-                           "conditions they must hold under (timing.*, initial.*, params.*)")
+            raise BlfError(
+                f"--robust {entry!r}: the gains are what the trials search; --robust sets the "
+                "conditions they must hold under (timing.*, initial.*, params.*)"
+            )
     if not robust:
         robust_seeds = 0
     else:
         from blf_core.scenario.config import load_scenario
+
         try:
             rob = load_scenario(args.scenario, sets + robust + ["timing.seed=0"])
         except BlfError as exc:
             raise BlfError(f"--robust {' '.join(robust)}: {exc}") from None
         if rob.timing.mode == "realtime":
-            raise BlfError("--robust timing.mode=realtime: realtime runs only as ROS processes (blf-launch); "
-                           "blf-tune's trials run offline: lockstep or async")
+            raise BlfError(
+                "--robust timing.mode=realtime: realtime runs only as ROS processes (blf-launch); "
+                "blf-tune's trials run offline: lockstep or async"
+            )
     seed = None if args.seed is None else parse_int(args.seed, "--seed", 0)
     out = pathlib.Path(args.out)
     if not args.out.strip():
@@ -503,14 +647,23 @@ def _settings(args):
     if out.exists() and not out.is_dir():
         raise BlfError(f"--out {out}: exists and is not a directory")
     if args.storage is None and out.is_dir() and any(out.iterdir()) and not (out / "study.db").exists():
-        raise BlfError(f"--out {out}: not empty and holds no study.db (give a new or empty directory, or an earlier "
-                       "study's)")
-    return scn, {"scenario": str(pathlib.Path(args.scenario).resolve()), "sets": sets,
-                 "space": search_space(scn.gains, args.range), "objectives": objectives, "safety": safety,
-                 "max_rotor": max_rotor, "robust": robust, "robust_seeds": robust_seeds,
-                 "sampler": args.sampler, "seed": seed,
-                 "storage": args.storage or f"sqlite:///{(out / 'study.db').resolve()}",
-                 "study": args.study or scn.name}
+        raise BlfError(
+            f"--out {out}: not empty and holds no study.db (give a new or empty directory, or an earlier study's)"
+        )
+    return scn, {
+        "scenario": str(pathlib.Path(args.scenario).resolve()),
+        "sets": sets,
+        "space": search_space(scn.gains, args.range),
+        "objectives": objectives,
+        "safety": safety,
+        "max_rotor": max_rotor,
+        "robust": robust,
+        "robust_seeds": robust_seeds,
+        "sampler": args.sampler,
+        "seed": seed,
+        "storage": args.storage or f"sqlite:///{(out / 'study.db').resolve()}",
+        "study": args.study or scn.name,
+    }
 
 
 def _check_resume(study, settings):
@@ -521,12 +674,14 @@ def _check_resume(study, settings):
     if held is None:
         study.set_user_attr("settings", mine)
         return
-    unset = {"robust": [], "robust_seeds": 0}           # a study from before --robust had none
+    unset = {"robust": [], "robust_seeds": 0}  # a study from before --robust had none
     diff = [k for k in same if held.get(k, unset.get(k)) != mine[k]]
     if diff:
-        raise BlfError(f"study {settings['study']!r} in {settings['storage']} was started with other "
-                       f"{', '.join(diff)}: {', '.join(f'{k} = {held.get(k)!r}' for k in diff)} (give another --study "
-                       "or --out)")
+        raise BlfError(
+            f"study {settings['study']!r} in {settings['storage']} was started with other "
+            f"{', '.join(diff)}: {', '.join(f'{k} = {held.get(k)!r}' for k in diff)} (give another --study "
+            "or --out)"
+        )
 
 
 def _prepare(args):
@@ -543,12 +698,15 @@ def _prepare(args):
     except OSError as exc:
         raise BlfError(f"--out {out}: cannot create it: {exc.strerror or exc}") from None
     import optuna
+
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     try:
         study = open_study(settings, create=True)
-    except Exception as exc:        # noqa: BLE001 (a bad URL, an unreachable database, other directions)
-        raise BlfError(f"study {settings['study']!r} in {settings['storage']}: "
-                       f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}") from None
+    except Exception as exc:  # noqa: BLE001 (a bad URL, an unreachable database, other directions)
+        raise BlfError(
+            f"study {settings['study']!r} in {settings['storage']}: "
+            f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+        ) from None
     _check_resume(study, settings)
     return n_trials, workers, scn, settings, out, study
 
@@ -563,10 +721,19 @@ def _run_workers(study, settings, scn, n_trials, workers, no_progress):
     scratch = tempfile.mkdtemp(prefix="blf-tune-")
     settings["scratch"] = scratch
     from tqdm import tqdm
+
     have = len(finished(study))
-    bar = tqdm(total=n_trials, initial=min(have, n_trials), unit="trial", desc=f"{scn.name} tune", file=sys.stderr,
-               disable=no_progress, dynamic_ncols=True)
+    bar = tqdm(
+        total=n_trials,
+        initial=min(have, n_trials),
+        unit="trial",
+        desc=f"{scn.name} tune",
+        file=sys.stderr,
+        disable=no_progress,
+        dynamic_ncols=True,
+    )
     from blf_core.tools.cli import sigterm_as_interrupt
+
     interrupted, t0 = False, time.perf_counter()
     procs = []
     try:
@@ -574,8 +741,11 @@ def _run_workers(study, settings, scn, n_trials, workers, no_progress):
             ctx = mp.get_context("spawn")
             todo = max(0, n_trials - have)
             shares = [todo // workers + (1 if k < todo % workers else 0) for k in range(workers)]
-            procs = [ctx.Process(target=worker, args=(settings, n_trials, shares[k], k), daemon=True)
-                     for k in range(workers) if shares[k]]
+            procs = [
+                ctx.Process(target=worker, args=(settings, n_trials, shares[k], k), daemon=True)
+                for k in range(workers)
+                if shares[k]
+            ]
             for p in procs:
                 p.start()
             while any(p.is_alive() for p in procs):
@@ -607,18 +777,31 @@ def _write_outputs(out, study, settings, scn, argv, interrupted, t0):
         write_best(out / "best.yaml", settings, best, command)
     pareto_figure(out / "pareto.png", trials, settings["objectives"], f"{scn.name}: {len(trials)} trials")
     front = pareto_front(trials, settings["objectives"])
-    summary = {"study": settings["study"], "storage": settings["storage"], "trials": len(trials),
-               "complete": sum(t.state.name == "COMPLETE" for t in trials),
-               "feasible": sum(feasible(t) for t in trials), "objectives": settings["objectives"],
-               "space": {k: list(v) for k, v in settings["space"].items()}, "safety": settings["safety"],
-               "max_rotor_thrust_N": settings["max_rotor"],
-               "robust": {"overrides": settings["robust"], "seeds": settings["robust_seeds"]},
-               "wall_s": time.perf_counter() - t0,
-               "best": None if best is None else {"number": best.number, "params": best.params,
-                                                  "objectives": best.user_attrs["objectives"],
-                                                  "metrics": best.user_attrs["metrics"]},
-               "pareto_front": [{"number": t.number, "params": t.params, "objectives": t.user_attrs["objectives"]}
-                                for t in front], "interrupted": interrupted}
+    summary = {
+        "study": settings["study"],
+        "storage": settings["storage"],
+        "trials": len(trials),
+        "complete": sum(t.state.name == "COMPLETE" for t in trials),
+        "feasible": sum(feasible(t) for t in trials),
+        "objectives": settings["objectives"],
+        "space": {k: list(v) for k, v in settings["space"].items()},
+        "safety": settings["safety"],
+        "max_rotor_thrust_N": settings["max_rotor"],
+        "robust": {"overrides": settings["robust"], "seeds": settings["robust_seeds"]},
+        "wall_s": time.perf_counter() - t0,
+        "best": None
+        if best is None
+        else {
+            "number": best.number,
+            "params": best.params,
+            "objectives": best.user_attrs["objectives"],
+            "metrics": best.user_attrs["metrics"],
+        },
+        "pareto_front": [
+            {"number": t.number, "params": t.params, "objectives": t.user_attrs["objectives"]} for t in front
+        ],
+        "interrupted": interrupted,
+    }
     (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
     return summary, best
 
@@ -632,13 +815,24 @@ def _report(prog, summary, best, settings, out, failed):
         met = best.user_attrs["metrics"]
         st = met["settling_s"]
         settled = f"settling {st:.3g} s" if math.isfinite(st) else "not settled"
-        rob = (f"; {met['robust_completed']} of {settings['robust_seeds']} --robust runs completed, smallest "
-               f"margin {met['robust_min_margin_fraction']:.3g}") if settings["robust"] else ""
-        print(f"{prog}: best trial {best.number}: {settled}, steady-state {met['steady_state_m']:.3g} m, smallest "
-              f"margin {met['min_margin_fraction']:.3g} of its barrier{rob} -> {out / 'best.yaml'}")
+        rob = (
+            (
+                f"; {met['robust_completed']} of {settings['robust_seeds']} --robust runs completed, smallest "
+                f"margin {met['robust_min_margin_fraction']:.3g}"
+            )
+            if settings["robust"]
+            else ""
+        )
+        print(
+            f"{prog}: best trial {best.number}: {settled}, steady-state {met['steady_state_m']:.3g} m, smallest "
+            f"margin {met['min_margin_fraction']:.3g} of its barrier{rob} -> {out / 'best.yaml'}"
+        )
     if failed:
-        print(f"{prog}: error: worker processes ended with exit codes {failed} (their trials are missing; the "
-              "traceback is above); the files hold the trials that finished", file=sys.stderr)
+        print(
+            f"{prog}: error: worker processes ended with exit codes {failed} (their trials are missing; the "
+            "traceback is above); the files hold the trials that finished",
+            file=sys.stderr,
+        )
 
 
 def main(argv=None):
@@ -655,6 +849,7 @@ def main(argv=None):
     summary, best = _write_outputs(out, study, settings, scn, argv, interrupted, t0)
     _report(prog, summary, best, settings, out, failed)
     return 1 if interrupted or failed else 0
+
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -4,6 +4,7 @@ Errors a user can act on (bad YAML, bad values, a start outside a barrier)
 print one line ``blf-run: error: ...`` and exit with status 2; a run that
 stops early exits 1 (its record is written); a completed run exits 0.
 """
+
 import argparse
 import contextlib
 import json
@@ -20,25 +21,39 @@ EXIT_OK, EXIT_STOPPED, EXIT_USAGE = 0, 1, 2
 
 def _scenario_args(ap):
     ap.add_argument("scenario", help="scenario YAML file (see config/)")
-    ap.add_argument("--mode", choices=["centralized", "distributed", "backstepping", "finite_time"],
-                    help="overrides the scenario's mode (the last two: comparison methods, blf_core/control/baselines.py)")
-    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                    help="override a config entry, e.g. --set gains.kb1=2.0 --set horizon=10 (repeatable)")
+    ap.add_argument(
+        "--mode",
+        choices=["centralized", "distributed", "backstepping", "finite_time"],
+        help="overrides the scenario's mode (the last two: comparison methods, blf_core/control/baselines.py)",
+    )
+    ap.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="KEY=VALUE",
+        help="override a config entry, e.g. --set gains.kb1=2.0 --set horizon=10 (repeatable)",
+    )
 
 
 def summary_text(m, out):
     r = m.get("rmse_position_m") or {}
     s = m.get("settling_time_s") or {}
     ss = m.get("steady_state_error_m") or {}
-    lines = [f"{'completed' if m['completed'] else 'STOPPED'}: {m['scenario']} [{m['mode']}], "
-             f"{m['steps']} steps to t = {m['t_final']:.3f} s"
-             + (f" in {m['wall_time_s']:.2f} s wall ({m['real_time_factor']:.1f}x real time)"
-                if m.get("wall_time_s") and m.get("real_time_factor") else "")]
+    lines = [
+        f"{'completed' if m['completed'] else 'STOPPED'}: {m['scenario']} [{m['mode']}], "
+        f"{m['steps']} steps to t = {m['t_final']:.3f} s"
+        + (
+            f" in {m['wall_time_s']:.2f} s wall ({m['real_time_factor']:.1f}x real time)"
+            if m.get("wall_time_s") and m.get("real_time_factor")
+            else ""
+        )
+    ]
     if r:
-        lines.append(f"  position RMSE (mean of agents): {r['mean']:.4f} m; steady-state error "
-                     f"(last {ss.get('window_s')} s): {ss.get('mean', float('nan')):.4g} m; settling time "
-                     f"(|e| < {s.get('tolerance_m')} m): "
-                     + (f"{s['max']:.2f} s" if s.get("max") is not None else "not settled"))
+        lines.append(
+            f"  position RMSE (mean of agents): {r['mean']:.4f} m; steady-state error "
+            f"(last {ss.get('window_s')} s): {ss.get('mean', float('nan')):.4g} m; settling time "
+            f"(|e| < {s.get('tolerance_m')} m): " + (f"{s['max']:.2f} s" if s.get("max") is not None else "not settled")
+        )
     mins = m.get("min_barrier_margin") or {}
     if mins:
         lines.append("  min barrier margins: " + ", ".join(f"{k} {v:.4g}" for k, v in mins.items() if v is not None))
@@ -55,10 +70,13 @@ def rotor_lines(r):
     if not r or not r.get("clipped_steps"):
         return []
     from blf_core.record.metrics import rotor_limits
+
     lims = rotor_limits(r)
-    return [f"  rotors clipped: {r['clipped_steps']} agent-steps, first at t = {r['first_clipped_t']:.3f} s; "
-            f"commanded rotor thrust {r['commanded_min_N']:.3g}..{r['commanded_max_N']:.3g} N, limit "
-            + ("/".join(f"{v:.3g}" for v in lims) + " N" if lims else "0 N (no upper limit)")]
+    return [
+        f"  rotors clipped: {r['clipped_steps']} agent-steps, first at t = {r['first_clipped_t']:.3f} s; "
+        f"commanded rotor thrust {r['commanded_min_N']:.3g}..{r['commanded_max_N']:.3g} N, limit "
+        + ("/".join(f"{v:.3g}" for v in lims) + " N" if lims else "0 N (no upper limit)")
+    ]
 
 
 def timing_lines(t):
@@ -67,18 +85,22 @@ def timing_lines(t):
         return []
     head = f"  timing: {t['mode']}, physics step {t['physics_step_s'] * 1e3:g} ms, control {t['control_rate_hz']:g} Hz"
     if t["mode"] == "realtime" and t.get("rtf_achieved") is not None:
-        head += (f", real-time factor {t['rtf_achieved']:.2f} (asked {t['rtf_asked']:g}), {t['overruns']} overruns, "
-                 f"consensus QoS {t['qos']}")
+        head += (
+            f", real-time factor {t['rtf_achieved']:.2f} (asked {t['rtf_asked']:g}), {t['overruns']} overruns, "
+            f"consensus QoS {t['qos']}"
+        )
     c = t.get("consensus")
     if c and c.get("sent"):
         head += f", consensus {c['lost']} of {c['sent']} lost"
     out = [head]
     fmt = lambda v: "-" if v is None else f"{v:.3g}"  # noqa: E731
     for a, s in t["agents"].items():
-        out.append(f"    agent {a}: {fmt(s['control_rate_hz'])} Hz, jitter p99 {fmt(s['jitter_ms']['p99'])} ms, "
-                   f"state-to-control p50/p99 {fmt(s['latency_ms']['p50'])}/{fmt(s['latency_ms']['p99'])} ms, "
-                   f"neighbour age p50 {fmt(s['neighbour_age_ms']['p50'])} ms, stale {100 * s['stale_fraction']:.3g} %, "
-                   f"fallback {fmt(s.get('fallback_s'))} s")
+        out.append(
+            f"    agent {a}: {fmt(s['control_rate_hz'])} Hz, jitter p99 {fmt(s['jitter_ms']['p99'])} ms, "
+            f"state-to-control p50/p99 {fmt(s['latency_ms']['p50'])}/{fmt(s['latency_ms']['p99'])} ms, "
+            f"neighbour age p50 {fmt(s['neighbour_age_ms']['p50'])} ms, stale {100 * s['stale_fraction']:.3g} %, "
+            f"fallback {fmt(s.get('fallback_s'))} s"
+        )
     return out
 
 
@@ -87,13 +109,19 @@ def timing_args(ap, mode, mode_help):
     lockstep | *mode*, and the schedule --kill / --start / --graph (timing.faults)."""
     ap.add_argument("--timing", choices=["lockstep", mode], help=mode_help)
     for kind, meta, what in (
-            ("kill", "A@T", "agent A's process ends at T s (its neighbours find it gone after timing.leave_after)"),
-            ("start", "A@T", "agent A starts at T s and joins the running swarm (after a kill: a restart)"),
-            ("graph", "FILE@T", "at T s the running swarm is asked to take the topology of FILE (a topology YAML as "
-                                "topology: takes); refused, and recorded so, if it is not connected over the "
-                                "members; taken timing.switch_after later")):
-        ap.add_argument(f"--{kind}", action="append", default=[], metavar=meta,
-                        help=f"{what}; repeatable; asynchronous timing only")
+        ("kill", "A@T", "agent A's process ends at T s (its neighbours find it gone after timing.leave_after)"),
+        ("start", "A@T", "agent A starts at T s and joins the running swarm (after a kill: a restart)"),
+        (
+            "graph",
+            "FILE@T",
+            "at T s the running swarm is asked to take the topology of FILE (a topology YAML as "
+            "topology: takes); refused, and recorded so, if it is not connected over the "
+            "members; taken timing.switch_after later",
+        ),
+    ):
+        ap.add_argument(
+            f"--{kind}", action="append", default=[], metavar=meta, help=f"{what}; repeatable; asynchronous timing only"
+        )
 
 
 def timing_sets(args):
@@ -103,8 +131,9 @@ def timing_sets(args):
     for v in args.graph:
         f, at, t = v.rpartition("@")
         entries.append(f"graph {os.path.abspath(f) if at and f.strip() else f}{at}{t}")
-    return (([f"timing.mode={args.timing}"] if args.timing else [])
-            + ([f"timing.faults={json.dumps(entries)}"] if entries else []))
+    return ([f"timing.mode={args.timing}"] if args.timing else []) + (
+        [f"timing.faults={json.dumps(entries)}"] if entries else []
+    )
 
 
 def horizon_set(text):
@@ -122,8 +151,10 @@ def horizon_set(text):
 @contextlib.contextmanager
 def sigterm_as_interrupt():
     """SIGTERM stops a run as Ctrl-C does: the record so far is written, exit 1."""
+
     def on_term(_sig, _frame):
         raise KeyboardInterrupt
+
     old = signal.signal(signal.SIGTERM, on_term)
     try:
         yield
@@ -132,20 +163,29 @@ def sigterm_as_interrupt():
 
 
 def run_main(argv=None):
-    ap = argparse.ArgumentParser(prog="blf-run", description="Run a scenario offline (one process) and write "
-                                 "its run record (config.yaml, timeseries.csv, metrics.json).")
+    ap = argparse.ArgumentParser(
+        prog="blf-run",
+        description="Run a scenario offline (one process) and write "
+        "its run record (config.yaml, timeseries.csv, metrics.json).",
+    )
     _scenario_args(ap)
     ap.add_argument("--out", required=True, help="output directory of the run record")
     ap.add_argument("--force", action="store_true", help="run even if the t = 0 barrier check fails")
     ap.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress")
     ap.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md (blf-report does them)")
-    timing_args(ap, "async", "lockstep (default): every agent waits for its neighbours' messages of the step; async: "
-                "every agent on its own clock over links that delay and drop (the scenario's timing: section, e.g. "
-                "--set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; blf_core/scenario/timing.py lists the keys)")
+    timing_args(
+        ap,
+        "async",
+        "lockstep (default): every agent waits for its neighbours' messages of the step; async: "
+        "every agent on its own clock over links that delay and drop (the scenario's timing: section, e.g. "
+        "--set timing.delay=uniform:0,0.05 --set timing.loss=bernoulli:0.1; "
+        "blf_core/scenario/timing.py lists the keys)",
+    )
     args = ap.parse_args(argv)
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+
     try:
         if not args.out.strip():
             raise BlfError("--out: an empty path (give a directory)")
@@ -157,7 +197,7 @@ def run_main(argv=None):
     except BlfError as exc:
         print(f"blf-run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
-    if not args.no_report and not m.get("record_error"):     # a full disk takes no figures either
+    if not args.no_report and not m.get("record_error"):  # a full disk takes no figures either
         report_or_warn(out)
     print(summary_text(m, out))
     return EXIT_OK if m["completed"] else EXIT_STOPPED
@@ -166,22 +206,30 @@ def run_main(argv=None):
 def report_or_warn(run_dir):
     """Figures and report.md for a finished run; a failure here never loses the record."""
     from blf_core.tools.report import make_report
+
     try:
         figs = make_report(run_dir)
         print(f"report: {pathlib.Path(run_dir) / 'report.md'} ({len(figs)} figures in figures/)", file=sys.stderr)
     except Exception as exc:  # noqa: BLE001 - the record is already written; say why the report is missing
-        print(f"warning: no report for {run_dir}: {type(exc).__name__}: {exc} (the run record is complete; "
-              f"retry with blf-report)", file=sys.stderr)
+        print(
+            f"warning: no report for {run_dir}: {type(exc).__name__}: {exc} (the run record is complete; "
+            f"retry with blf-report)",
+            file=sys.stderr,
+        )
 
 
 def check_main(argv=None):
-    ap = argparse.ArgumentParser(prog="blf-check", description="Check every barrier condition of a scenario "
-                                 "at t = 0 (Theorems 1-2, Section V, distributed estimates).")
+    ap = argparse.ArgumentParser(
+        prog="blf-check",
+        description="Check every barrier condition of a scenario "
+        "at t = 0 (Theorems 1-2, Section V, distributed estimates).",
+    )
     _scenario_args(ap)
     ap.add_argument("--json", action="store_true", help="print the conditions as JSON")
     args = ap.parse_args(argv)
     from blf_core.control import checker
     from blf_core.scenario.config import load_scenario
+
     try:
         scn = load_scenario(args.scenario, args.set, args.mode)
         conds = checker.check(scn)
@@ -191,12 +239,15 @@ def check_main(argv=None):
     ok = all(c.ok for c in conds)
     if args.json:
         from blf_core.record.metrics import json_clean
+
         print(json.dumps(json_clean([c.__dict__ | {"margin": c.margin, "ok": c.ok} for c in conds]), indent=1))
     else:
         print(f"{scn.name} [{scn.mode}], N = {scn.n}, t = 0")
         print(checker.format_table(conds))
-        print("verdict: " + ("feasible: every barrier holds at t = 0" if ok else
-                             "INFEASIBLE: " + checker.first_failure(conds)))
+        print(
+            "verdict: "
+            + ("feasible: every barrier holds at t = 0" if ok else "INFEASIBLE: " + checker.first_failure(conds))
+        )
         note = checker.step_note(scn)
         if note:
             print("note: " + note)

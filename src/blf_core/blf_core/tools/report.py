@@ -24,6 +24,7 @@ agent has these colours. Axis limits hold every sample and every line drawn; whe
 a start-up transient dominates, a second, labelled column shows the rest zoomed
 (no data is clipped).
 """
+
 import pathlib
 import re
 import sys
@@ -34,11 +35,19 @@ from blf_core.errors import BlfError
 from blf_core.record.metrics import flown, rotor_limits
 from blf_core.record.store import Record, rebuild_metrics
 
-FIGURES = ["trajectories_3d", "position_errors", "formation_snapshots", "euler_angles", "controls", "rotor_thrusts",
-           "distances", "barrier_margins", "consensus_estimates"]
+FIGURES = [
+    "trajectories_3d",
+    "position_errors",
+    "formation_snapshots",
+    "euler_angles",
+    "controls",
+    "rotor_thrusts",
+    "distances",
+    "barrier_margins",
+    "consensus_estimates",
+]
 
-AGENT_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive",
-                "tab:cyan")
+AGENT_COLORS = ("tab:blue", "tab:orange", "tab:green", "tab:purple", "tab:brown", "tab:pink", "tab:olive", "tab:cyan")
 """Agent colours: tab10 without red (bounds) and grey (references)."""
 AGENT_LINESTYLES = ("-", "--", ":", "-.")
 AGENT_MARKERS = ("o", "s", "^", "D", "v", "P", "X", "*")
@@ -54,18 +63,22 @@ COINCIDE_RTOL = 0.01
 """Curves closer than this fraction of their range everywhere are named as coinciding (they lie on each other)."""
 SNAPSHOTS = (0.0, 0.02, 0.1, 0.3, 1.0)
 """Instants of the formation snapshots, as fractions of the recorded time."""
-BARRIERS = (("ab1", "kb1", r"$\|E_1\|^2$", r"m$^2$", r"k_{b1}"),
-            ("ae1", "ke1", r"$E_1^\top L E_1$", r"m$^2$", r"k_{e1}"),
-            ("ab3", "kb3", r"$\|E_3\|^2$", r"m$^2$", r"k_{b3}"),
-            ("ae3", "ke3", r"$E_3^\top (L \otimes I_2) E_3$", r"m$^2$", r"k_{e3}"),
-            ("ab5", "kb5", r"$\|e_{5,i}\|^2$", r"rad$^2$", r"k_{b5}"))
+BARRIERS = (
+    ("ab1", "kb1", r"$\|E_1\|^2$", r"m$^2$", r"k_{b1}"),
+    ("ae1", "ke1", r"$E_1^\top L E_1$", r"m$^2$", r"k_{e1}"),
+    ("ab3", "kb3", r"$\|E_3\|^2$", r"m$^2$", r"k_{b3}"),
+    ("ae3", "ke3", r"$E_3^\top (L \otimes I_2) E_3$", r"m$^2$", r"k_{e3}"),
+    ("ab5", "kb5", r"$\|e_{5,i}\|^2$", r"rad$^2$", r"k_{b5}"),
+)
 """Each barrier: margin column, bound gain, the quantity bound^2 - margin, its unit, the bound's symbol."""
 
 
 def pyplot():
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+
     return plt
 
 
@@ -90,8 +103,10 @@ def agent_styles(n):
     else:
         cmap = pyplot().get_cmap("viridis")
         colors = [cmap(i / (n - 1)) for i in range(n)]
-    return [{"color": colors[i], "ls": AGENT_LINESTYLES[i % len(AGENT_LINESTYLES)], "lw": max(2.2 - 0.45 * i, 0.9)}
-            for i in range(n)]
+    return [
+        {"color": colors[i], "ls": AGENT_LINESTYLES[i % len(AGENT_LINESTYLES)], "lw": max(2.2 - 0.45 * i, 0.9)}
+        for i in range(n)
+    ]
 
 
 def _save(fig, path):
@@ -165,14 +180,16 @@ def _plot_lines(ax, t, series, labels, styles, log=False, notes=()):
         ax.plot(t, series[:, k], label=lab, **st)[0].set_gid(lab)
     with np.errstate(divide="ignore", invalid="ignore"):
         shown = np.log10(series) if log else series
-    notes = list(notes) + [f"{_names(g)} coincide (to {100 * COINCIDE_RTOL:g} % of the range)"
-                           for g in _coincident(shown, labels)]
+    notes = list(notes) + [
+        f"{_names(g)} coincide (to {100 * COINCIDE_RTOL:g} % of the range)" for g in _coincident(shown, labels)
+    ]
     if notes:
         from matplotlib.lines import Line2D
+
         blank = Line2D([], [], ls="none")
         box = ax.legend([blank] * len(notes), notes, loc="best", fontsize=7, handlelength=0, handletextpad=0)
         box.set_gid("note")
-        ax.add_artist(box)       # an artist of its own: stays when the axes get a legend
+        ax.add_artist(box)  # an artist of its own: stays when the axes get a legend
         ax.legend_ = None
 
 
@@ -186,8 +203,17 @@ def _bound(ax, value, text, both=False):
     *text* written under the line at the right edge."""
     for v in (value, -value) if both else (value,):
         ax.axhline(v, label="barrier bound", **BOUND_STYLE).set_gid("bound")
-    ax.annotate(text, xy=(0.995, value), xycoords=("axes fraction", "data"), xytext=(0, -3), textcoords="offset points",
-                ha="right", va="top", fontsize=8, color=BOUND_STYLE["color"])
+    ax.annotate(
+        text,
+        xy=(0.995, value),
+        xycoords=("axes fraction", "data"),
+        xytext=(0, -3),
+        textcoords="offset points",
+        ha="right",
+        va="top",
+        fontsize=8,
+        color=BOUND_STYLE["color"],
+    )
 
 
 def _figure_legend(fig, axs, ncol=6):
@@ -196,8 +222,14 @@ def _figure_legend(fig, axs, ncol=6):
     for ax in np.ravel(axs):
         for h, lab in zip(*ax.get_legend_handles_labels()):
             seen.setdefault(lab, h)
-    fig.legend(list(seen.values()), list(seen), loc="outside lower center", ncol=min(len(seen), ncol), fontsize=8,
-               frameon=False)
+    fig.legend(
+        list(seen.values()),
+        list(seen),
+        loc="outside lower center",
+        ncol=min(len(seen), ncol),
+        fontsize=8,
+        frameon=False,
+    )
 
 
 def fig_trajectories(r):
@@ -216,18 +248,30 @@ def fig_trajectories(r):
     ax = fig.add_subplot(projection="3d")
     s = _thin(len(r.t))
     for k, a in enumerate(r.ids):
-        ax.plot(*(r.col(f"{c}d_{a}")[s] for c in "xyz"), label="desired (each agent)" if k == 0 else None,
-                **(DESIRED_STYLE | {"lw": 0.5, "alpha": 0.4}))
+        ax.plot(
+            *(r.col(f"{c}d_{a}")[s] for c in "xyz"),
+            label="desired (each agent)" if k == 0 else None,
+            **(DESIRED_STYLE | {"lw": 0.5, "alpha": 0.4}),
+        )
     for k, (a, st) in enumerate(zip(r.ids, agent_styles(len(r.ids)))):
         x, y, z = (r.col(f"{c}_{a}")[s] for c in "xyz")
         ax.plot(x, y, z, label=f"agent {a}", **(st | {"lw": 0.6 * st["lw"]}))[0].set_gid(f"agent {a}")
-        ax.scatter(x[0], y[0], z[0], color=st["color"], marker=AGENT_MARKERS[k % len(AGENT_MARKERS)],
-                   edgecolor="k", s=40, depthshade=False)
+        ax.scatter(
+            x[0],
+            y[0],
+            z[0],
+            color=st["color"],
+            marker=AGENT_MARKERS[k % len(AGENT_MARKERS)],
+            edgecolor="k",
+            s=40,
+            depthshade=False,
+        )
     ax.set_xlabel("x [m]")
     ax.set_ylabel("y [m]")
     ax.set_zlabel("z [m]")
-    ax.set_title("controlled trajectories (agent colours and styles; markers: start) vs desired (thin black)",
-                 fontsize=10)
+    ax.set_title(
+        "controlled trajectories (agent colours and styles; markers: start) vs desired (thin black)", fontsize=10
+    )
     ax.legend(fontsize=8, loc="upper left")
     return fig
 
@@ -253,8 +297,9 @@ def fig_position_errors(r):
     rows = (("x", "kb3", r"k_{b3}"), ("y", "kb3", r"k_{b3}"), ("z", "kb1", r"k_{b1}"))
     err = {c: r.agent(c) - r.agent(f"{c}d") for c in "xyz"}
     zoom = any(max(abs(v) for v in _span(err[c])) < 0.2 * g[kb] for c, kb, _ in rows)
-    fig, axs = plt.subplots(3, 2 if zoom else 1, figsize=(12 if zoom else 8, 8), sharex=True, squeeze=False,
-                            layout="constrained")
+    fig, axs = plt.subplots(
+        3, 2 if zoom else 1, figsize=(12 if zoom else 8, 8), sharex=True, squeeze=False, layout="constrained"
+    )
     for row, (c, kb, sym) in zip(axs, rows):
         e = err[c]
         for ax in row:
@@ -266,9 +311,15 @@ def fig_position_errors(r):
         _set_ylim(row[0], e, g[kb], -g[kb])
         if zoom:
             _set_ylim(row[1], e)
-            row[1].annotate(rf"zoomed: the bounds $\pm {sym}$ = $\pm${g[kb]:g} m are outside this axis",
-                            xy=(0.995, 0.97), xycoords="axes fraction", ha="right", va="top", fontsize=7,
-                            color=BOUND_STYLE["color"])
+            row[1].annotate(
+                rf"zoomed: the bounds $\pm {sym}$ = $\pm${g[kb]:g} m are outside this axis",
+                xy=(0.995, 0.97),
+                xycoords="axes fraction",
+                ha="right",
+                va="top",
+                fontsize=7,
+                color=BOUND_STYLE["color"],
+            )
     axs[0, 0].set_title("with the barrier bounds")
     if zoom:
         axs[0, 1].set_title("zoomed on the errors")
@@ -277,6 +328,76 @@ def fig_position_errors(r):
     _figure_legend(fig, axs)
     fig.suptitle(r"position errors $e = p - p_d$; bounds from $|e_i| \leq \|E\| < k_b$")
     return fig
+
+
+def _formation_panel(ax, rel, rel_d, links, styles, p, q, lim):
+    """One panel of :func:`fig_formation`: the plane (p, q) of positions about the centroid at one
+    instant, rel and rel_d (agents, 3), actual and desired, within +-lim m."""
+    for link in links:
+        ax.plot(rel_d[link, p], rel_d[link, q], color="0.55", ls="--", lw=1.0)
+        ax.plot(rel[link, p], rel[link, q], color="k", lw=1.2)
+    for n, st in enumerate(styles):
+        mk = AGENT_MARKERS[n % len(AGENT_MARKERS)]
+        ax.scatter(
+            rel_d[n, p],
+            rel_d[n, q],
+            s=90,
+            marker=mk,
+            facecolors="none",
+            edgecolors=st["color"],
+            linewidths=1.3,
+            zorder=3,
+        )
+        ax.scatter(
+            rel[n, p],
+            rel[n, q],
+            s=35,
+            marker=mk,
+            color=st["color"],
+            edgecolors="k",
+            linewidths=0.6,
+            zorder=4,
+        )
+    ax.set_xlim(-lim, lim)
+    ax.set_ylim(-lim, lim)
+    ax.set_aspect("equal")
+    ax.grid(alpha=0.3)
+    ax.tick_params(labelsize=7)
+    ax.set_xlabel(rf"${'xyz'[p]} - \bar{{{'xyz'[p]}}}$ [m]", fontsize=8)
+
+
+def _formation_handles(ids, styles):
+    """The legend entries of :func:`fig_formation`: one per agent, then the desired marker and
+    the two kinds of link."""
+    from matplotlib.lines import Line2D
+
+    handles = [
+        Line2D(
+            [],
+            [],
+            ls="none",
+            marker=AGENT_MARKERS[n % len(AGENT_MARKERS)],
+            color=st["color"],
+            markeredgecolor="k",
+            label=f"agent {a}",
+        )
+        for n, (a, st) in enumerate(zip(ids, styles))
+    ]
+    handles += [
+        Line2D(
+            [],
+            [],
+            ls="none",
+            marker="o",
+            markerfacecolor="none",
+            markeredgecolor="0.3",
+            markersize=9,
+            label="desired position (hollow)",
+        ),
+        Line2D([], [], color="k", lw=1.2, label="actual link"),
+        Line2D([], [], color="0.55", ls="--", lw=1.0, label="desired link"),
+    ]
+    return handles
 
 
 def fig_formation(r):
@@ -296,7 +417,7 @@ def fig_formation(r):
     matplotlib.figure.Figure
     """
     plt = pyplot()
-    from matplotlib.lines import Line2D
+
     edges = r.config["topology"]["edges"]
     idx = {a: k for k, a in enumerate(r.ids)}
     links = [[idx[edges[k]], idx[edges[k + 1]]] for k in range(0, len(edges), 2)]
@@ -312,33 +433,17 @@ def fig_formation(r):
     for j, k in enumerate(ks):
         for i, (p, q) in enumerate(planes):
             ax = axs[i, j]
-            for link in links:
-                ax.plot(rel_d[k, link, p], rel_d[k, link, q], color="0.55", ls="--", lw=1.0)
-                ax.plot(rel[k, link, p], rel[k, link, q], color="k", lw=1.2)
-            for n, st in enumerate(styles):
-                mk = AGENT_MARKERS[n % len(AGENT_MARKERS)]
-                ax.scatter(rel_d[k, n, p], rel_d[k, n, q], s=90, marker=mk, facecolors="none",
-                           edgecolors=st["color"], linewidths=1.3, zorder=3)
-                ax.scatter(rel[k, n, p], rel[k, n, q], s=35, marker=mk, color=st["color"], edgecolors="k",
-                           linewidths=0.6, zorder=4)
-            ax.set_xlim(-lim, lim)
-            ax.set_ylim(-lim, lim)
-            ax.set_aspect("equal")
-            ax.grid(alpha=0.3)
-            ax.tick_params(labelsize=7)
-            ax.set_xlabel(rf"${'xyz'[p]} - \bar{{{'xyz'[p]}}}$ [m]", fontsize=8)
+            _formation_panel(ax, rel[k], rel_d[k], links, styles, p, q, lim)
             if j == 0:
                 ax.set_ylabel(rf"${'xyz'[q]} - \bar{{{'xyz'[q]}}}$ [m]", fontsize=8)
         axs[0, j].set_title(f"t = {r.t[k]:.1f} s", fontsize=9)
-    handles = [Line2D([], [], ls="none", marker=AGENT_MARKERS[n % len(AGENT_MARKERS)], color=st["color"],
-                      markeredgecolor="k", label=f"agent {a}") for n, (a, st) in enumerate(zip(r.ids, styles))]
-    handles += [Line2D([], [], ls="none", marker="o", markerfacecolor="none", markeredgecolor="0.3", markersize=9,
-                       label="desired position (hollow)"),
-                Line2D([], [], color="k", lw=1.2, label="actual link"),
-                Line2D([], [], color="0.55", ls="--", lw=1.0, label="desired link")]
+    handles = _formation_handles(r.ids, styles)
     fig.legend(handles=handles, loc="outside lower center", ncol=min(len(handles), 7), fontsize=8, frameon=False)
-    fig.suptitle("formation shape: positions about the centroid (actual about the actual centroid, desired about "
-                 "the desired one), same scale in every panel", fontsize=10)
+    fig.suptitle(
+        "formation shape: positions about the centroid (actual about the actual centroid, desired about "
+        "the desired one), same scale in every panel",
+        fontsize=10,
+    )
     return fig
 
 
@@ -396,12 +501,17 @@ def fig_controls(r):
     matplotlib.figure.Figure
     """
     plt = pyplot()
-    rows = (("u1", r"thrust $u_1$ [N]", (15.0, "15 N (paper)")), ("tau_phi", r"$\tau_\phi$ ($u_2$) [N m]", None),
-            ("tau_theta", r"$\tau_\theta$ ($u_3$) [N m]", None), ("tau_psi", r"$\tau_\psi$ ($u_4$) [N m]", None))
+    rows = (
+        ("u1", r"thrust $u_1$ [N]", (15.0, "15 N (paper)")),
+        ("tau_phi", r"$\tau_\phi$ ($u_2$) [N m]", None),
+        ("tau_theta", r"$\tau_\theta$ ($u_3$) [N m]", None),
+        ("tau_psi", r"$\tau_\psi$ ($u_4$) [N m]", None),
+    )
     t0 = _startup(r)
     zoom = any(_startup_dominates(r.t, r.agent(c), t0) for c, _, _ in rows)
-    fig, axs = plt.subplots(4, 2 if zoom else 1, figsize=(12 if zoom else 8, 9.5), sharex="col", squeeze=False,
-                            layout="constrained")
+    fig, axs = plt.subplots(
+        4, 2 if zoom else 1, figsize=(12 if zoom else 8, 9.5), sharex="col", squeeze=False, layout="constrained"
+    )
     for row, (c, lab, ref) in zip(axs, rows):
         v = r.agent(c)
         for ax in row:
@@ -416,8 +526,15 @@ def fig_controls(r):
             if ref and lo <= ref[0] <= hi:
                 ax.axhline(ref[0], label=ref[1], **REFERENCE_STYLE).set_gid("reference")
             elif ref:
-                ax.annotate(f"{ref[1]}: {'above' if ref[0] > hi else 'below'} this zoomed axis", xy=(0.995, 0.97),
-                            xycoords="axes fraction", ha="right", va="top", fontsize=7, color=REFERENCE_STYLE["color"])
+                ax.annotate(
+                    f"{ref[1]}: {'above' if ref[0] > hi else 'below'} this zoomed axis",
+                    xy=(0.995, 0.97),
+                    xycoords="axes fraction",
+                    ha="right",
+                    va="top",
+                    fontsize=7,
+                    color=REFERENCE_STYLE["color"],
+                )
     axs[0, 0].set_title("whole run, every sample")
     if zoom:
         axs[0, 1].set_title(f"t >= {t0:g} s (after the start-up), zoomed")
@@ -449,8 +566,17 @@ def fig_rotors(r):
     for ax, vals in ((axs[0], lims), (axs[1], [0.0])):
         for v in vals:
             ax.axhline(v, label="rotor limit", **BOUND_STYLE).set_gid("bound")
-            ax.annotate(f"{v:.4g} N", xy=(0.995, v), xycoords=("axes fraction", "data"), xytext=(0, -3),
-                        textcoords="offset points", ha="right", va="top", fontsize=8, color=BOUND_STYLE["color"])
+            ax.annotate(
+                f"{v:.4g} N",
+                xy=(0.995, v),
+                xycoords=("axes fraction", "data"),
+                xytext=(0, -3),
+                textcoords="offset points",
+                ha="right",
+                va="top",
+                fontsize=8,
+                color=BOUND_STYLE["color"],
+            )
     _set_ylim(axs[0], hi, *lims)
     _set_ylim(axs[1], lo, 0.0)
     clipped = (r.agent("rotors_clipped") > 0).any(axis=1)
@@ -492,8 +618,14 @@ def fig_distances(r):
     for lab, v in zip(labels, dd[-1]):
         finals.setdefault(float(f"{v:.6g}"), []).append(lab)
     for v, labs in finals.items():
-        ax.annotate(f"desired {', '.join(labs)}: {v:g} m", xy=(0.995, v), xycoords=("axes fraction", "data"),
-                    ha="right", va="bottom", fontsize=7)
+        ax.annotate(
+            f"desired {', '.join(labs)}: {v:g} m",
+            xy=(0.995, v),
+            xycoords=("axes fraction", "data"),
+            ha="right",
+            va="bottom",
+            fontsize=7,
+        )
     _set_ylim(ax, d, dd, 0.0)
     ax.set_xlabel("t [s]")
     ax.set_ylabel("distance [m]")
@@ -541,8 +673,9 @@ def fig_margins(r):
     g = r.config["gains"]
     t0 = _startup(r)
     early = r.t <= t0
-    fig, axs = plt.subplots(len(BARRIERS), 2, figsize=(12, 13), sharex="col", layout="constrained",
-                            gridspec_kw={"width_ratios": [3, 2]})
+    fig, axs = plt.subplots(
+        len(BARRIERS), 2, figsize=(12, 13), sharex="col", layout="constrained", gridspec_kw={"width_ratios": [3, 2]}
+    )
     for row, (margin, gain, quantity, unit, sym) in zip(axs, BARRIERS):
         b = g[gain] ** 2
         labels, styles, q = _barrier_curves(r, margin, b)
@@ -563,8 +696,9 @@ def fig_margins(r):
         _plot_lines(row[1], r.t[early], q[early], labels, styles)
         if closest is not None:
             for ax in row if r.t[k] <= t0 else row[:1]:
-                ax.plot(r.t[k], q[k, c], ls="none", marker="o", ms=7, mfc="none", mec="k", mew=1.3,
-                        label="closest approach")
+                ax.plot(
+                    r.t[k], q[k, c], ls="none", marker="o", ms=7, mfc="none", mec="k", mew=1.3, label="closest approach"
+                )
         for ax in row:
             _bound(ax, b, rf"${sym}^2$ = {b:.4g} {unit}")
             ax.set_ylabel(f"{quantity} [{unit}]")
@@ -581,10 +715,16 @@ def fig_margins(r):
         ax.set_xlabel("t [s]")
     axs[0, 1].set_xlim(0.0, t0)
     _figure_legend(fig, axs)
-    agents = ("each agent's estimate (rows 1-4) and its own attitude error (row 5)"
-              if r.metrics.get("mode") == "distributed" else "each agent's own attitude error (row 5)")
-    fig.suptitle(r"barrier quantities $k^2 - a$ against their bounds $k^2$ ($a$: the recorded margin; the run "
-                 f"stops where one reaches its bound)\nagent lines: {agents}", fontsize=10)
+    agents = (
+        "each agent's estimate (rows 1-4) and its own attitude error (row 5)"
+        if r.metrics.get("mode") == "distributed"
+        else "each agent's own attitude error (row 5)"
+    )
+    fig.suptitle(
+        r"barrier quantities $k^2 - a$ against their bounds $k^2$ ($a$: the recorded margin; the run "
+        f"stops where one reaches its bound)\nagent lines: {agents}",
+        fontsize=10,
+    )
     return fig
 
 
@@ -601,14 +741,19 @@ def fig_estimates(r):
     """
     plt = pyplot()
     fig, axs = plt.subplots(3, 2, figsize=(11, 8.5), sharex=True, layout="constrained")
-    items = (("ab1", r"$a_{b1}$ [m$^2$]"), ("ae1", r"$a_{e1}$ [m$^2$]"), ("ab3", r"$a_{b3}$ [m$^2$]"),
-             ("ae3", r"$a_{e3}$ [m$^2$]"))
+    items = (
+        ("ab1", r"$a_{b1}$ [m$^2$]"),
+        ("ae1", r"$a_{e1}$ [m$^2$]"),
+        ("ab3", r"$a_{b3}$ [m$^2$]"),
+        ("ae3", r"$a_{e3}$ [m$^2$]"),
+    )
     for ax, (name, lab) in zip(axs.flat[:4], items):
         ax.plot(r.t, r.col(name), label="true (centralized)", **TRUE_STYLE)
         _plot_agents(ax, r.t, r.agent(f"{name}_est"), r.ids)
         ax.set_ylabel(lab)
-    for ax, (name, lab) in zip(axs.flat[4:], (("alpha2", r"$\alpha_{2i} - $ true [m/s]"),
-                                             ("alpha4x", r"$\alpha_{4i,x} - $ true [m/s]"))):
+    for ax, (name, lab) in zip(
+        axs.flat[4:], (("alpha2", r"$\alpha_{2i} - $ true [m/s]"), ("alpha4x", r"$\alpha_{4i,x} - $ true [m/s]"))
+    ):
         _plot_agents(ax, r.t, r.agent(name) - r.agent(f"{name}_true"), r.ids)
         ax.axhline(0, color="0.6", lw=0.5)
         ax.set_ylabel(lab)
@@ -617,13 +762,30 @@ def fig_estimates(r):
     for ax in axs[-1]:
         ax.set_xlabel("t [s]")
     _figure_legend(fig, axs)
-    fig.suptitle("each agent's consensus estimate against the true (centralized) value; bottom: the estimated "
-                 "virtual controls minus their centralized values", fontsize=10)
+    fig.suptitle(
+        "each agent's consensus estimate against the true (centralized) value; bottom: the estimated "
+        "virtual controls minus their centralized values",
+        fontsize=10,
+    )
     return fig
 
 
-MAKERS = dict(zip(FIGURES, [fig_trajectories, fig_position_errors, fig_formation, fig_euler, fig_controls,
-                            fig_rotors, fig_distances, fig_margins, fig_estimates]))
+MAKERS = dict(
+    zip(
+        FIGURES,
+        [
+            fig_trajectories,
+            fig_position_errors,
+            fig_formation,
+            fig_euler,
+            fig_controls,
+            fig_rotors,
+            fig_distances,
+            fig_margins,
+            fig_estimates,
+        ],
+    )
+)
 """The function making each figure of :data:`FIGURES` from a record."""
 
 
@@ -647,13 +809,21 @@ def report_md(r, figs):
     ids = [str(a) for a in r.ids]
     lines = [f"# Run report: {m.get('scenario')} [{m.get('mode')}]", ""]
     status = "completed" if m.get("completed") else f"STOPPED: {m.get('stop_reason')}"
-    lines += [f"- status: {status}", f"- engine: {m.get('engine')}, {m.get('agents')} agents, dt = {m.get('dt')} s, "
-              f"{m.get('steps')} steps, t_final = {_fmt(m.get('t_final'))} s",
-              f"- wall time: {_fmt(m.get('wall_time_s'))} s ({_fmt(m.get('real_time_factor'))} x real time)"]
+    lines += [
+        f"- status: {status}",
+        f"- engine: {m.get('engine')}, {m.get('agents')} agents, dt = {m.get('dt')} s, "
+        f"{m.get('steps')} steps, t_final = {_fmt(m.get('t_final'))} s",
+        f"- wall time: {_fmt(m.get('wall_time_s'))} s ({_fmt(m.get('real_time_factor'))} x real time)",
+    ]
     if m.get("launcher"):
         lines.append(f"- launcher: {m['launcher'].get('stop_reason')}")
-    lines += ["", "## Tracking", "", "| metric | " + " | ".join(f"agent {a}" for a in ids) + " | mean |",
-              "|---|" + "---|" * (len(ids) + 1)]
+    lines += [
+        "",
+        "## Tracking",
+        "",
+        "| metric | " + " | ".join(f"agent {a}" for a in ids) + " | mean |",
+        "|---|" + "---|" * (len(ids) + 1),
+    ]
 
     def row(label, d, key="mean"):
         if not d:
@@ -666,15 +836,23 @@ def report_md(r, figs):
     row(f"steady-state error, last {ss.get('window_s')} s [m]", ss)
     st = m.get("settling_time_s") or {}
     row(f"settling time, abs(e) < {st.get('tolerance_m')} m [s] (max)", st, "max")
-    lines += ["", "## Controls", "", "| input | statistic | " + " | ".join(f"agent {a}" for a in ids) + " | mean |",
-              "|---|---|" + "---|" * (len(ids) + 1)]
+    lines += [
+        "",
+        "## Controls",
+        "",
+        "| input | statistic | " + " | ".join(f"agent {a}" for a in ids) + " | mean |",
+        "|---|---|" + "---|" * (len(ids) + 1),
+    ]
     for name, d in (m.get("controls") or {}).items():
         for stat in ("peak", "rms", "steady", "effort"):
             sd = d.get(stat) or {}
             unit = _unit(sd.get("unit", d.get("unit")))
             pa = sd.get("per_agent", {})
-            lines.append(f"| {name} [{unit}] | {stat} | " + " | ".join(_fmt(pa.get(a)) for a in ids)
-                         + f" | {_fmt(sd.get('mean'))} |")
+            lines.append(
+                f"| {name} [{unit}] | {stat} | "
+                + " | ".join(_fmt(pa.get(a)) for a in ids)
+                + f" | {_fmt(sd.get('mean'))} |"
+            )
     lines += ["", "## Safety", ""]
     mind = m.get("min_inter_agent_distance_m") or {}
     lines.append(f"- minimum inter-agent distance: {_fmt(mind.get('value'))} m (agents {mind.get('pair')})")
@@ -682,9 +860,11 @@ def report_md(r, figs):
     rot = m.get("rotors")
     if rot:
         lims = rotor_limits(rot)
-        lines.append(f"- agent-steps with a rotor clipped to [0, {'/'.join(f'{v:.4g}' for v in lims) or 'no limit'}] N: "
-                     f"{rot.get('clipped_steps')} (first at t = {_fmt(rot.get('first_clipped_t'))} s); commanded rotor "
-                     f"thrust {_fmt(rot.get('commanded_min_N'))}..{_fmt(rot.get('commanded_max_N'))} N")
+        lines.append(
+            f"- agent-steps with a rotor clipped to [0, {'/'.join(f'{v:.4g}' for v in lims) or 'no limit'}] N: "
+            f"{rot.get('clipped_steps')} (first at t = {_fmt(rot.get('first_clipped_t'))} s); commanded rotor "
+            f"thrust {_fmt(rot.get('commanded_min_N'))}..{_fmt(rot.get('commanded_max_N'))} N"
+        )
     lines += ["", "| barrier margin | minimum | samples <= 0 |", "|---|---|---|"]
     viol = m.get("barrier_violations") or {}
     for k, v in (m.get("min_barrier_margin") or {}).items():
@@ -707,7 +887,7 @@ def make_report(run_dir, log=None):
     for name in FIGURES:
         if name == "consensus_estimates" and r.metrics.get("mode") != "distributed":
             continue
-        if name == "rotor_thrusts" and f"rotor_max_{r.ids[0]}" not in r.idx:    # a record without rotor columns
+        if name == "rotor_thrusts" and f"rotor_max_{r.ids[0]}" not in r.idx:  # a record without rotor columns
             continue
         _save(MAKERS[name](r), figdir / f"{name}.png")
         made.append(name)
@@ -719,23 +899,34 @@ def make_report(run_dir, log=None):
 
 def main(argv=None):
     import argparse
-    ap = argparse.ArgumentParser(prog="blf-report", description="Write figures/ and report.md into each run "
-                                 "record (made by blf-run, blf-launch or blf-compare); the metrics of a record "
-                                 "whose writer was killed are rebuilt from its rows first.",
-                                 epilog="Exit codes: 0 every report written; 1 a report cannot be written "
-                                        "(e.g. disk full); 2 a missing or bad run record.")
-    ap.add_argument("run_dir", nargs="+", help="run record directory (config.yaml, timeseries.csv, "
-                                               "metrics.json); several are reported one after the other")
+
+    ap = argparse.ArgumentParser(
+        prog="blf-report",
+        description="Write figures/ and report.md into each run "
+        "record (made by blf-run, blf-launch or blf-compare); the metrics of a record "
+        "whose writer was killed are rebuilt from its rows first.",
+        epilog="Exit codes: 0 every report written; 1 a report cannot be written "
+        "(e.g. disk full); 2 a missing or bad run record.",
+    )
+    ap.add_argument(
+        "run_dir",
+        nargs="+",
+        help="run record directory (config.yaml, timeseries.csv, "
+        "metrics.json); several are reported one after the other",
+    )
     args = ap.parse_args(argv)
     try:
         for d in args.run_dir:
             m, rebuilt = rebuild_metrics(d)  # a record whose writer was killed: its metrics, from its rows
             if rebuilt:
-                print(f"{d}: the writer of this record stopped at step {m['steps']} before the run ended: "
-                      "metrics.json rebuilt from its rows (completed: false)")
+                print(
+                    f"{d}: the writer of this record stopped at step {m['steps']} before the run ended: "
+                    "metrics.json rebuilt from its rows (completed: false)"
+                )
             elif m.get("in_progress"):
-                print(f"{d}: the run is still in progress (writer pid {m.get('writer_pid')}): reporting the rows "
-                      "so far")
+                print(
+                    f"{d}: the run is still in progress (writer pid {m.get('writer_pid')}): reporting the rows so far"
+                )
             bad = Record(d).inconsistent
             if bad:
                 print(f"blf-report: warning: {d}: {bad}; reporting the rows as they are", file=sys.stderr)
