@@ -112,6 +112,26 @@ def test_refused_start_writes_nothing_and_force_keeps_the_partial_record(tmp_pat
     assert m["completed"] is False and "a_e1" in m["stop_reason"] and m["rows"] == 0
 
 
+def test_a_non_empty_out_is_refused_untouched_and_force_replaces_the_record(tmp_path):
+    """blf-run into a DIR that holds something: exit 2, one line, nothing touched; with --force the
+    record there is replaced whole (an earlier async run's ticks.csv does not stay beside it) and
+    the other files stay."""
+    out = tmp_path / "run"
+    out.mkdir()
+    (out / "ticks.csv").write_text("stale")
+    (out / "notes.txt").write_text("mine")
+    args = [str(CFG / "s1_centralized.yaml"), "--out", str(out), "--set", "horizon=0.5", "--no-progress"]
+    r = cli("run_main", *args)
+    assert r.returncode == 2 and r.stderr.count("\n") == 1 and "Traceback" not in r.stderr
+    assert f"--out {out}: exists and is not empty" in r.stderr and "--force" in r.stderr
+    assert sorted(p.name for p in out.iterdir()) == ["notes.txt", "ticks.csv"]
+    r = cli("run_main", *args, "--force", "--no-report")
+    assert r.returncode == 0, r.stderr
+    names = sorted(p.name for p in out.iterdir())
+    assert names == ["columns.json", "config.yaml", "metrics.json", "notes.txt", "timeseries.csv"]
+    assert (out / "notes.txt").read_text() == "mine"
+
+
 BAD = [
     ("yaml_syntax", "dt: [0.01\n", "YAML syntax error"),
     ("missing_key", "DROP:gains", "missing key 'gains'"),

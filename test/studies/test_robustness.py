@@ -160,3 +160,64 @@ def test_a_scenario_that_is_not_distributed_is_refused(tmp_path, capsys):
     assert rb.main([str(ROOT / "config" / "s1_centralized.yaml"), "--out", str(tmp_path / "o"), *GRID]) == 2
     err = capsys.readouterr().err
     assert err.startswith("blf-robustness: error: timing.mode") and "centralized" in err
+
+
+def test_resume_runs_only_what_the_journal_lacks_and_writes_what_a_whole_study_does(study, tmp_path):
+    import shutil
+
+    d = tmp_path / "cut"
+    shutil.copytree(study[1], d)
+    lines = (d / "journal.jsonl").read_text().splitlines()
+    assert len(lines) == 5  # the settings and the 4 runs
+    (d / "journal.jsonl").write_text("\n".join(lines[:3]) + "\n")  # as if stopped after 2 runs
+    for name in ("runs.csv", "table.csv", "summary.json"):
+        (d / name).unlink()
+    assert rb.main([S1, "--out", str(d), *GAINS, *GRID, "--workers", "1", "--no-progress", "--resume"]) == 0
+    for name in ("runs.csv", "table.csv", "README.md"):
+        assert (d / name).read_text() == (study[1] / name).read_text(), name
+    assert len((d / "journal.jsonl").read_text().splitlines()) == 5
+
+
+def test_resume_may_grow_the_grid_but_not_change_the_problem(study, tmp_path, capsys):
+    import shutil
+
+    d = tmp_path / "grow"
+    shutil.copytree(study[1], d)
+    more = ["--delays", "0,100", "--losses", "0,50", "--seeds", "2", "--horizon", "5"]
+    assert rb.main([S1, "--out", str(d), *GAINS, *more, "--workers", "1", "--no-progress", "--resume"]) == 0
+    _, runs = rows(d / "runs.csv")
+    assert len(runs) == 8 and "4 of them from the journal" in capsys.readouterr().out
+    other = ["--set", "gains.k2=6.0"]
+    assert rb.main([S1, "--out", str(d), *GAINS, *other, *GRID, "--no-progress", "--resume"]) == 2
+    err = capsys.readouterr().err
+    assert "holds a study with other sets" in err and "Traceback" not in err
+
+
+def test_force_replaces_an_earlier_study(study, tmp_path):
+    import shutil
+
+    d = tmp_path / "again"
+    shutil.copytree(study[1], d)
+    (d / "runs" / "stale").mkdir(parents=True)
+    one = ["--delays", "0", "--losses", "0", "--seeds", "1", "--horizon", "5"]
+    assert rb.main([S1, "--out", str(d), *GAINS, *one, "--workers", "1", "--no-progress", "--force"]) == 0
+    _, runs = rows(d / "runs.csv")
+    assert len(runs) == 1 and not (d / "runs").exists()
+
+
+@pytest.mark.timeout(300)
+def test_a_dask_scheduler_runs_the_same_study(study, tmp_path):
+    """--scheduler: the runs on an existing Dask cluster's workers give the same rows."""
+    import logging
+
+    from dask.distributed import LocalCluster
+
+    with LocalCluster(
+        n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR
+    ) as cluster:
+        d = tmp_path / "remote"
+        assert (
+            rb.main([S1, "--out", str(d), *GAINS, *GRID, "--scheduler", cluster.scheduler_address, "--no-progress"])
+            == 0
+        )
+    assert (d / "runs.csv").read_text() == (study[1] / "runs.csv").read_text()

@@ -105,3 +105,50 @@ def test_a_gains_file_without_gains_is_refused(tmp_path):
         timeout=120,
     )
     assert p.returncode == 2 and f"--gains {f}: no 'gains' mapping in it" in p.stderr
+
+
+ARGS = [str(S1), "--samples", "10", "--seed", "5", "--agents", "3:4", "--horizon", "3", "--no-progress"]
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(600)
+def test_sigterm_keeps_the_finished_samples_and_resume_completes_them(tmp_path):
+    """SIGTERM to a sweep on two Dask workers: exit 1 soon, no process of it left, the samples that
+    finished written and in the journal; --resume runs only the others, and the result is that of
+    an uninterrupted sweep."""
+    import os
+    import signal
+    import time
+
+    from proc import communicate, spawn
+
+    assert main(ARGS + ["--out", str(tmp_path / "whole"), "--workers", "1"]) == 0
+    part = tmp_path / "part"
+    p = spawn([sys.executable, "-m", "blf_core.studies.sweep", *ARGS, "--out", str(part), "--workers", "2"])
+    journal = part / "journal.jsonl"
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline and p.poll() is None:
+        if journal.exists() and len(journal.read_text().splitlines()) >= 3:  # settings + 2 samples
+            break
+        time.sleep(0.1)
+    assert p.poll() is None, "the sweep ended before it could be interrupted"
+    os.kill(p.pid, signal.SIGTERM)
+    rc, _, err = communicate(p, timeout=60)
+    assert rc == 1 and "interrupted" in err and "Traceback" not in err, err
+    gone = time.monotonic() + 20  # the workers went with it (a dead one may wait a moment to be reaped)
+    while time.monotonic() < gone:
+        try:
+            os.killpg(p.pid, 0)
+        except ProcessLookupError:
+            break
+        time.sleep(0.2)
+    with pytest.raises(ProcessLookupError):
+        os.killpg(p.pid, 0)
+    summary = json.loads((part / "summary.json").read_text())
+    done = _rows(part / "samples.csv")
+    assert summary["interrupted"] is True and 2 <= len(done) < 10
+    assert main(ARGS + ["--out", str(part), "--workers", "1"]) == 2  # not without --resume
+    assert main(ARGS + ["--out", str(part), "--workers", "1", "--resume", "--seed", "6"]) == 2  # another sweep
+    assert main(ARGS + ["--out", str(part), "--workers", "1", "--resume"]) == 0
+    assert _rows(part / "samples.csv") == _rows(tmp_path / "whole" / "samples.csv")
+    assert json.loads((part / "summary.json").read_text())["resumed"] == len(done)

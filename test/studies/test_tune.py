@@ -151,18 +151,36 @@ def test_a_small_study_writes_its_trials_best_yaml_and_figure(study, capsys):
     assert 0.3 <= scn.gains.kb5 <= 0.5
 
 
-def test_the_same_command_resumes_the_study_to_more_trials(study):
+def test_a_study_goes_on_to_more_trials_only_with_resume(study, capsys):
     rc, out = study
-    assert _tune(out, "--trials", "8", "--range", "kb5=0.3:0.5") == 0
+    before = {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()}
+    assert _tune(out, "--trials", "8", "--range", "kb5=0.3:0.5") == 2
+    err = capsys.readouterr().err
+    assert "exists and is not empty" in err and "--resume" in err and "Traceback" not in err
+    assert {p.name: p.read_bytes() for p in out.iterdir() if p.is_file()} == before  # nothing touched
+    assert _tune(out, "--trials", "8", "--range", "kb5=0.3:0.5", "--resume") == 0
     rows = list(csv.DictReader(open(out / "trials.csv")))
     assert [int(r["number"]) for r in rows] == list(range(8))
 
 
 def test_resuming_with_another_problem_is_refused(study, capsys):
     rc, out = study
-    assert _tune(out, "--trials", "9", "--safety", "0.2", "--range", "kb5=0.3:0.5") == 2
+    assert _tune(out, "--trials", "9", "--safety", "0.2", "--range", "kb5=0.3:0.5", "--resume") == 2
     err = capsys.readouterr().err
     assert "was started with other safety" in err and "Traceback" not in err
+
+
+def test_force_starts_a_new_study_in_place_of_the_old(tmp_path, capsys):
+    out = tmp_path / "s"
+    assert _tune(out, "--trials", "2", "--range", "kb5=0.3:0.5") == 0
+    (out / "notes.txt").write_text("mine")
+    assert _tune(out, "--trials", "1", "--safety", "0.2", "--range", "kb5=0.3:0.5", "--resume", "--force") == 2
+    assert "give one" in capsys.readouterr().err
+    assert _tune(out, "--trials", "1", "--safety", "0.2", "--range", "kb5=0.3:0.5", "--force") == 0
+    rows = list(csv.DictReader(open(out / "trials.csv")))
+    assert [int(r["number"]) for r in rows] == [0]  # the old study (2 trials) is gone
+    assert json.loads((out / "summary.json").read_text())["safety"] == 0.2
+    assert (out / "notes.txt").read_text() == "mine"  # what blf-tune did not write stays
 
 
 @pytest.mark.parametrize(
@@ -186,7 +204,10 @@ def test_a_non_empty_directory_without_a_study_is_refused(tmp_path, capsys):
     (tmp_path / "x").mkdir()
     (tmp_path / "x" / "f").write_text("")
     assert _tune(tmp_path / "x", "--trials", "1") == 2
+    assert "exists and is not empty" in capsys.readouterr().err
+    assert _tune(tmp_path / "x", "--trials", "1", "--resume") == 2
     assert "holds no study.db" in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "x").iterdir()) == ["f"]
 
 
 def test_a_realtime_scenario_and_an_out_under_a_file_are_refused(tmp_path, capsys):

@@ -34,6 +34,7 @@ first ``metrics.json`` reserved.
 import io
 import json
 import os
+import shutil
 import pathlib
 import time
 
@@ -222,6 +223,51 @@ def prepare_dir(out_dir, what="--out"):
     except OSError as exc:
         raise BlfError(f"{what} {out}: cannot write the run record there: {exc.strerror or exc}") from None
     return out
+
+
+RECORD_NAMES = ("config.yaml", "columns.json", "timeseries.csv", "metrics.json", "ticks.csv", "report.md", "figures")
+"""What a run record of blf-run holds (what ``blf-run --force`` replaces in a non-empty --out)."""
+
+
+def claim_dir(text, *, force, outputs, resume=False, hint="--force replaces what is there", what="--out", create=True):
+    """The rule of an output directory: new or empty, or non-empty only with *resume* (go on with
+    what it holds) or *force* (the names in *outputs* there are removed first; other files stay).
+
+    Checked before anything is computed or written; on a refusal nothing is touched. With
+    *create* False the directory is not made here (the engine makes it after its own checks).
+
+    Returns
+    -------
+    (pathlib.Path, bool)
+        The directory, created and proven writable (:func:`prepare_dir`) unless not *create*,
+        and whether it held something to resume.
+
+    Raises
+    ------
+    BlfError
+        An empty path, a file, both *resume* and *force*, a non-empty directory without either
+        (the message ends with *hint*), a directory that cannot be written.
+    """
+    if not str(text).strip():
+        raise BlfError(f"{what}: an empty path (give a directory)")
+    if resume and force:
+        raise BlfError("--resume and --force: give one (--resume goes on with what DIR holds, --force starts afresh)")
+    out = pathlib.Path(text)
+    if out.exists() and not out.is_dir():
+        raise BlfError(f"{what} {out}: exists and is not a directory")
+    busy = out.is_dir() and any(out.iterdir())
+    if busy and not (resume or force):
+        raise BlfError(f"{what} {out}: exists and is not empty (give a new or empty directory; {hint})")
+    if create:
+        out = prepare_dir(out, what)
+    if busy and force:
+        for name in outputs:
+            p = out / name
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            elif p.exists() or p.is_symlink():
+                p.unlink()
+    return out, busy and resume
 
 
 class Recorder:

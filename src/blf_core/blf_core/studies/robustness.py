@@ -38,29 +38,36 @@ Output files in DIR:
 ``runs/<name>/``         with ``--keep-runs`` only: each run's record (blf-report reads it)
 =======================  ===================================================================
 
+``journal.jsonl``        the settings and every finished run, as it finished: ``--resume``
+                         runs only the others (:mod:`blf_core.studies.harness`)
+
+The runs go on a Dask local cluster of ``--workers`` processes (1: in this process) or
+on an existing one (``--scheduler``); a non-empty ``--out`` needs ``--resume`` (the same
+settings; delays, losses and seeds may be added) or ``--force``.
+
 Exit codes: 0 the study ran (crossings are results); 1 interrupted (Ctrl-C or
-SIGTERM: the files hold the runs that finished); 2 bad input (scenario, grid
-values, an existing non-empty ``--out``).
+SIGTERM: the files hold the runs that finished), or a run's task raised; 2 bad
+input (scenario, grid values, a non-empty ``--out`` without ``--resume`` or
+``--force``, a resumed study with other settings).
 """
 
 import argparse
-import concurrent.futures as cf
-from concurrent.futures.process import BrokenProcessPool
 import csv
+import io
 import json
 import math
-import os
 import pathlib
 import re
 import shutil
-import signal
 import sys
 import tempfile
-import time
 
 from blf_core.errors import BlfError
+from blf_core.studies import harness as hs
+from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK
 
-EXIT_OK, EXIT_INTERRUPTED, EXIT_USAGE = 0, 1, 2
+OUTPUTS = ("runs.csv", "table.csv", "summary.json", "README.md", "figures", "runs", hs.JOURNAL)
+"""What blf-robustness writes in --out (what --force removes first)."""
 DEFAULT_DELAYS_MS = "0,10,20,50,100,200"
 DEFAULT_LOSSES_PCT = "0,10,30,50"
 MARGINS = ("ab1", "ae1", "ab3", "ae3", "ab5")
@@ -71,8 +78,7 @@ _CROSSING = re.compile(
     r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
     r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)"
 )
-INTERRUPTED = "interrupted"
-"""How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.engine.asynchronous.run)."""
+INTERRUPTED = hs.INTERRUPTED
 
 RUN_COLS = (
     [
@@ -159,17 +165,6 @@ def parse_values(text, option, lo, hi, unit):
     return sorted(out)
 
 
-def parse_int(text, option, minimum):
-    """Integer *text* of *option*, at least *minimum*; raises BlfError naming the value."""
-    try:
-        v = int(str(text).strip())
-    except ValueError:
-        raise BlfError(f"{option}: {text!r} is not an integer") from None
-    if v < minimum:
-        raise BlfError(f"{option}: {v} is less than {minimum}")
-    return v
-
-
 def parse_stop(reason):
     """What stopped a run, from the engine's stop reason.
 
@@ -240,7 +235,7 @@ def run_one(job):
         ``scenario`` (path), ``sets`` (list of str), ``delay_ms``, ``loss_pct``, ``seed``,
         ``force`` (bool), ``dir`` (the run record's directory), ``keep`` (keep the record).
     """
-    from blf_core.protocol.asynchronous import run
+    from blf_core.engine.asynchronous import run
     from blf_core.scenario.config import load_scenario
 
     scn = load_scenario(job["scenario"], list(job["sets"]) + grid_sets(job["delay_ms"], job["loss_pct"], job["seed"]))
@@ -279,13 +274,6 @@ def run_one(job):
     row["sent"], row["lost"] = int(c.get("sent", 0)), int(c.get("lost", 0))
     row["stop_reason"] = m.get("stop_reason") or ""
     return row
-
-
-def _worker_init():
-    """A worker ignores Ctrl-C (the parent decides what it does) and dies of SIGTERM (the parent's
-    SIGTERM-as-Ctrl-C handler is not inherited)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
 
 
 # ------------------------------------------------------------------ aggregation
@@ -376,21 +364,12 @@ def _cell(v):
 
 def write_csv(path, cols, rows):
     """*rows* (dicts) as CSV with header *cols*; floats in full precision (repr), NaN as ``nan``."""
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(cols)
-        for r in rows:
-            w.writerow([_cell(r[c]) for c in cols])
-
-
-def _json(v):
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: _json(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [_json(x) for x in v]
-    return v
+    f = io.StringIO()
+    w = csv.writer(f, lineterminator="\n")
+    w.writerow(cols)
+    for r in rows:
+        w.writerow([_cell(r[c]) for c in cols])
+    hs.write_text(path, f.getvalue())
 
 
 def _f(v, fmt=".3g", none="-"):
@@ -541,8 +520,7 @@ def heatmaps(table, delays, losses, fig_dir, title):
             fig.colorbar(im, ax=ax, shrink=0.9)
         fig.tight_layout()
         path = fig_dir / f"{stem}.png"
-        fig.savefig(path, dpi=110)
-        plt.close(fig)
+        hs.save_figure(fig, path)
         paths.append(path)
     return paths
 
@@ -567,8 +545,8 @@ def write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall,
         "table": table,
         "execution": {"workers": workers, "wall_time_s": wall},
     }
-    (out / "summary.json").write_text(json.dumps(_json(summary), indent=1) + "\n")
-    (out / "README.md").write_text(markdown(table, largest, settings, interrupted))
+    hs.write_text(out / "summary.json", json.dumps(hs.finite_or_none(summary), indent=1) + "\n")
+    hs.write_text(out / "README.md", markdown(table, largest, settings, interrupted))
     heatmaps(table, delays, losses, out / "figures", settings["scenario_name"])
     return table, largest
 
@@ -585,7 +563,6 @@ def _parser():
         "runs that finished); 2 bad input.",
     )
     ap.add_argument("scenario", help="scenario YAML file of mode distributed (see config/)")
-    ap.add_argument("--out", required=True, metavar="DIR", help="output directory (new or empty)")
     ap.add_argument(
         "--delays",
         default=DEFAULT_DELAYS_MS,
@@ -611,56 +588,42 @@ def _parser():
     )
     ap.add_argument("--horizon", metavar="S", help="simulated seconds per run (shortcut for --set horizon=S)")
     ap.add_argument(
-        "--workers",
-        default=None,
-        metavar="N",
-        help="parallel worker processes (default: the number of CPUs; 1 runs in this process)",
-    )
-    ap.add_argument(
         "--keep-runs",
         action="store_true",
         help="keep each run's record under DIR/runs/<name> (else only the metrics are kept)",
     )
-    ap.add_argument("--force", action="store_true", help="run even if the t = 0 barrier check fails")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="run anyway: even if the t = 0 barrier check fails, and into a non-empty --out (this tool's "
+        "earlier outputs there are removed first)",
+    )
+    hs.add_options(
+        ap,
+        workers_default=None,
+        workers_help="Dask worker processes on this machine (default: the number of CPUs; 1 runs in this process)",
+        resume_help="go on with the study in a non-empty --out: the runs its journal.jsonl holds are kept, the "
+        "others run (the same settings; --delays, --losses and --seeds may grow)",
+        force=False,
+    )
     return ap
-
-
-def _check_out(text):
-    if not text.strip():
-        raise BlfError("--out: an empty path (give a directory)")
-    out = pathlib.Path(text)
-    if out.exists():
-        if not out.is_dir():
-            raise BlfError(f"--out {out}: exists and is not a directory")
-        if any(out.iterdir()):
-            raise BlfError(f"--out {out}: exists and is not empty (give a new or empty directory)")
-    from blf_core.record.store import prepare_dir
-
-    return prepare_dir(out)
-
-
-def _stop_workers(ex):
-    """Terminate the pool's worker processes (a Ctrl-C must not wait for the runs in flight)."""
-    for p in list((getattr(ex, "_processes", None) or {}).values()):
-        if p.is_alive():
-            p.terminate()
 
 
 def _validate(args):
     """Parse the grid and the options, load the scenario at every grid point and check its
-    t = 0 barriers (refused unless ``--force``), check ``--out``; BlfError for bad input.
+    t = 0 barriers (refused unless ``--force``), claim ``--out`` (:func:`harness.claim_out`);
+    BlfError for bad input.
 
     Returns (delays, losses, seeds, workers, sets, the --set keys the grid overrides,
-    scenario, the t = 0 failure or None, out).
+    scenario, the t = 0 failure or None, out, whether it holds a study to resume).
     """
     from blf_core.control import checker
     from blf_core.scenario.config import load_scenario
 
     delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
     losses = parse_values(args.losses, "--losses", 0.0, 100.0, "%")
-    seeds = parse_int(args.seeds, "--seeds", 1)
-    workers = parse_int(args.workers, "--workers", 1) if args.workers is not None else (os.cpu_count() or 1)
+    seeds = hs.parse_int(args.seeds, "--seeds", 1)
+    workers = hs.workers_of(args, default_all=True)
     sets = list(args.set)
     if args.horizon is not None:
         from blf_core.tools.cli import horizon_set
@@ -677,8 +640,8 @@ def _validate(args):
     fail = checker.first_failure(checker.check(scn))
     if fail and not args.force:
         raise BlfError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
-    out = _check_out(args.out)
-    return delays, losses, seeds, workers, sets, overridden, scn, fail, out
+    out, resume = hs.claim_out(args.out, resume=args.resume, force=args.force, outputs=OUTPUTS, holds="runs")
+    return delays, losses, seeds, workers, sets, overridden, scn, fail, out, resume
 
 
 def _jobs(args, points, sets, base):
@@ -716,61 +679,32 @@ def _settings(args, scn, sets, delays, losses, seeds):
     }
 
 
-def _run_serial(jobs, rows, bar):
-    """Run *jobs* in this process, appending each result to *rows*; KeyboardInterrupt when the
-    engine caught a Ctrl-C."""
-    for job in jobs:
-        r = run_one(job)
-        if r["stop"] == "interrupted":  # the engine caught the Ctrl-C: not a result
-            raise KeyboardInterrupt
-        rows.append(r)
+def _run_grid(args, jobs, workers, journal, bar):
+    """Run *jobs* (:func:`harness.run_jobs`), each result kept in *journal* as it finishes.
+
+    Returns harness.Ran; BlfError for a grid point the validation let through."""
+
+    def on_result(job, row):
+        hs.stopped_by_interrupt(row["stop_reason"])
+        journal.add(row["name"], row)
         bar.update(1)
 
-
-def _run_pool(jobs, workers, rows, bar):
-    """Run *jobs* in a pool of *workers* processes, appending each result to *rows* as it
-    finishes; on any exception the pending runs are cancelled and the workers terminated."""
-    ex = cf.ProcessPoolExecutor(max_workers=workers, initializer=_worker_init)
-    futs = []
-    try:
-        futs = [ex.submit(run_one, job) for job in jobs]
-        for f in cf.as_completed(futs):
-            rows.append(f.result())
-            bar.update(1)
-    except BaseException:
-        for f in futs:
-            f.cancel()
-        _stop_workers(ex)
-        raise
-    finally:
-        ex.shutdown(wait=True, cancel_futures=True)
+    return hs.run_jobs(run_one, jobs, workers=workers, scheduler=args.scheduler, on_result=on_result)
 
 
-def _run_grid(prog, jobs, workers, rows, bar):
-    """Run *jobs* (in this process with one worker), appending the results to *rows*; returns
-    whether the study was interrupted (Ctrl-C, or a worker process died: said on stderr)."""
-    try:
-        if workers == 1:
-            _run_serial(jobs, rows, bar)
-        else:
-            _run_pool(jobs, workers, rows, bar)
-    except KeyboardInterrupt:
-        return True
-    except BrokenProcessPool as exc:  # a worker died (killed, out of memory)
-        print(f"{prog}: error: a worker process died ({exc}); writing the runs that finished", file=sys.stderr)
-        return True
-    return False
-
-
-def _report(prog, out, table, largest, rows, jobs, interrupted, wall, workers, keep_runs):
+def _report(prog, out, table, largest, rows, n_runs, resumed, ran, workers, keep_runs):
     """Print the table, the largest delays, the run count and the files written."""
     print(text_table(table))
     print("largest delay at which every barrier held:")
     for x in largest:
         print(f"  loss {x['loss_pct']:>3g} %: {_largest_text(x)}")
-    if interrupted:
-        print(f"{prog}: interrupted: {len(rows)} of {len(jobs)} runs finished; written what finished", file=sys.stderr)
-    print(f"{len(rows)} runs in {wall:.1f} s ({workers} worker{'s' if workers > 1 else ''})")
+    if ran.interrupted:
+        print(f"{prog}: interrupted: {len(rows)} of {n_runs} runs finished; written what finished", file=sys.stderr)
+    were = f", {resumed} of them from the journal" if resumed else ""
+    print(
+        f"{len(rows)} runs{were}; {len(rows) - resumed} in {ran.wall_s:.1f} s "
+        f"({workers} worker{'s' if workers > 1 else ''})"
+    )
     for name in ("runs.csv", "table.csv", "summary.json", "README.md", "figures"):
         print(f"  {out / name}")
     if keep_runs:
@@ -781,53 +715,46 @@ def main(argv=None):
     """``blf-robustness``: parse, validate, run the grid, write the outputs; returns the exit code."""
     args = _parser().parse_args(argv)
     prog = "blf-robustness"
-    from blf_core.tools.cli import sigterm_as_interrupt
-
     try:
-        delays, losses, seeds, workers, sets, overridden, scn, fail, out = _validate(args)
+        delays, losses, seeds, workers, sets, overridden, scn, fail, out, resume = _validate(args)
+        settings = _settings(args, scn, sets, delays, losses, seeds)
+        same = dict(settings, scenario=str(pathlib.Path(args.scenario).resolve()))
+        journal = hs.Journal(out, same, resume, growable=("delays_ms", "losses_pct", "seeds"))
     except BlfError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return hs.fail(prog, exc)
     if overridden:
         print(f"{prog}: warning: --set {', '.join(overridden)} is overridden by the grid", file=sys.stderr)
     if fail:
         print(f"{prog}: warning: {fail}; running anyway (--force)", file=sys.stderr)
     points = [(d, p, s) for d in delays for p in losses for s in range(seeds)]
-    workers = min(workers, len(points))
-    tmp = None
-    if args.keep_runs:
-        base = out / "runs"
-    else:
-        base = pathlib.Path(tempfile.mkdtemp(prefix="blf-robustness-"))
-        tmp = base
-    jobs = _jobs(args, points, sets, base)
-    settings = _settings(args, scn, sets, delays, losses, seeds)
-    from tqdm import tqdm
-
-    bar = tqdm(
-        total=len(jobs),
-        unit="run",
-        desc=f"{scn.name} robustness",
-        file=sys.stderr,
-        disable=args.no_progress,
-        dynamic_ncols=True,
-    )
-    rows, interrupted, t0 = [], False, time.perf_counter()
+    names = {run_name(*pt) for pt in points}
+    todo = [pt for pt in points if run_name(*pt) not in journal.done]
+    if journal.resumed:
+        print(
+            f"{prog}: resuming: {len(points) - len(todo)} of {len(points)} runs are in {journal.path}", file=sys.stderr
+        )
+    workers = max(1, min(workers, len(todo)))
+    base = out / "runs" if args.keep_runs else pathlib.Path(tempfile.mkdtemp(prefix="blf-robustness-"))
+    jobs = _jobs(args, todo, sets, base)
+    bar = hs.progress(len(points), "run", f"{scn.name} robustness", args.no_progress, initial=len(points) - len(todo))
     try:
-        with sigterm_as_interrupt():
-            interrupted = _run_grid(prog, jobs, workers, rows, bar)
+        ran = _run_grid(args, jobs, workers, journal, bar)
     except BlfError as exc:  # a grid point the validation above let through
-        bar.close()
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
+        return hs.fail(prog, exc)
     finally:
         bar.close()
-        if tmp is not None:
-            shutil.rmtree(tmp, ignore_errors=True)
-    wall = time.perf_counter() - t0
-    table, largest = write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall, workers)
-    _report(prog, out, table, largest, rows, jobs, interrupted, wall, workers, args.keep_runs)
-    return EXIT_INTERRUPTED if interrupted else EXIT_OK
+        if not args.keep_runs:
+            shutil.rmtree(base, ignore_errors=True)
+    rows = [r for k, r in journal.done.items() if k in names]
+    table, largest = write_outputs(out, rows, delays, losses, seeds, settings, ran.interrupted, ran.wall_s, workers)
+    _report(prog, out, table, largest, rows, len(points), len(points) - len(todo), ran, workers, args.keep_runs)
+    for job, exc in ran.errors[:3]:
+        print(
+            f"{prog}: error: run {run_name(job['delay_ms'], job['loss_pct'], job['seed'])}: "
+            f"{type(exc).__name__}: {exc}",
+            file=sys.stderr,
+        )
+    return EXIT_INTERRUPTED if ran.interrupted or ran.errors else EXIT_OK
 
 
 if __name__ == "__main__":

@@ -31,29 +31,34 @@ a fraction of its barrier, largest rotor thrust, what stopped it), ``summary.jso
 rate over all samples, per N and per class of dt lambda_max(L)) and ``sweep.png`` (success
 rate against N and against dt lambda_max(L), the settling-time and margin distributions).
 
-Runs on a Dask local cluster of ``--workers`` processes on 127.0.0.1 (default 2), or on an
-existing cluster with ``--scheduler ADDRESS`` (its workers need this package installed).
-Exit codes: 0 the sweep ran (failed samples are results); 1 interrupted or a sample's
-task raised (what finished is written); 2 bad input.
+``journal.jsonl`` keeps the settings and every finished sample as it finishes;
+``--resume`` runs only the others (``--samples`` may grow: the first samples of a seed
+are always the same), ``--force`` starts afresh (:mod:`blf_core.studies.harness`).
+
+Runs on a Dask local cluster of ``--workers`` processes on 127.0.0.1 (default 2; 1: in
+this process), or on an existing cluster with ``--scheduler ADDRESS`` (its workers need
+this package installed). Exit codes: 0 the sweep ran (failed samples are results); 1
+interrupted or a sample's task raised (what finished is written); 2 bad input.
 """
 
 import argparse
 import copy
 import csv
+import io
 import json
-import logging
 import math
 import pathlib
 import sys
 import tempfile
-import time
 
 import numpy as np
 
 from blf_core.errors import BlfError
-from blf_core.studies.robustness import parse_int
+from blf_core.studies import harness as hs
+from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK, parse_int
 
-EXIT_USAGE = 2
+OUTPUTS = ("samples.csv", "summary.json", "sweep.png", hs.JOURNAL)
+"""What blf-sweep writes in --out (what --force removes first)."""
 LINE_SPACING = 0.5
 """m: the vertical spacing of the formation of an N the scenario has no offsets for."""
 COLUMNS = (
@@ -261,11 +266,12 @@ def summarize(rows):
 
 
 def write_samples(path, rows):
-    with open(path, "w", newline="") as f:
-        w = csv.DictWriter(f, fieldnames=COLUMNS)
-        w.writeheader()
-        for r in rows:
-            w.writerow({k: ("" if r[k] is None else r[k]) for k in COLUMNS})
+    f = io.StringIO()
+    w = csv.DictWriter(f, fieldnames=COLUMNS)
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: ("" if r[k] is None else r[k]) for k in COLUMNS})
+    hs.write_text(path, f.getvalue())
 
 
 def sweep_figure(path, rows, title):
@@ -323,8 +329,7 @@ def sweep_figure(path, rows, title):
     )
     fig.suptitle(title)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    hs.save_figure(fig, path)
 
 
 # ------------------------------------------------------------------ command line
@@ -350,7 +355,6 @@ def _parser():
         "2 bad input.",
     )
     ap.add_argument("scenario", help="scenario YAML file (see config/)")
-    ap.add_argument("--out", required=True, metavar="DIR", help="output directory (created)")
     ap.add_argument("--samples", default="100", metavar="N", help="number of samples (default 100)")
     ap.add_argument("--seed", default="0", metavar="N", help="seed of the samples (default 0)")
     ap.add_argument(
@@ -378,18 +382,18 @@ def _parser():
     )
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="override a scenario entry")
     ap.add_argument("--horizon", metavar="S", help="simulated seconds per sample (shortcut for --set horizon=S)")
-    ap.add_argument("--workers", default="2", metavar="N", help="worker processes of the local cluster (default 2)")
-    ap.add_argument(
-        "--scheduler",
-        metavar="ADDRESS",
-        help="an existing Dask scheduler (e.g. tcp://10.0.0.5:8786) instead of a local cluster",
-    )
     ap.add_argument(
         "--max-rotor-thrust",
         metavar="N",
         help="rotor limit reported against, N, above hover (default the scenario's params.max_rotor_thrust)",
     )
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    hs.add_options(
+        ap,
+        workers_default="2",
+        workers_help="worker processes of the local Dask cluster (default 2; 1 runs in this process)",
+        resume_help="go on with the sweep in a non-empty --out: the samples its journal.jsonl holds are kept, "
+        "the others run (the same settings; --samples may grow)",
+    )
     return ap
 
 
@@ -406,7 +410,7 @@ def _read_inputs(args):
     base_raw = apply_overrides(read_yaml(pathlib.Path(args.scenario), "scenario file"), sets)
     n_samples = parse_int(args.samples, "--samples", 1)
     seed = parse_int(args.seed, "--seed", 0)
-    workers = parse_int(args.workers, "--workers", 1)
+    workers = hs.workers_of(args)
     agents = [int(v) for v in _range(args.agents, "--agents", 2, int)] if args.agents else [scn.n, scn.n]
     fill = _range(args.fill, "--fill", 0.0, float)
     if not fill[1] < 1.0 or not fill[0] > 0.0:
@@ -433,114 +437,123 @@ def _read_inputs(args):
             raise BlfError(f"--gains {f}: {exc}") from None
         gain_sets.append(g)
     max_rotor = rotor_limit(args.max_rotor_thrust, scn)
-    return scn, base_raw, n_samples, seed, workers, agents, fill, edge_prob, gain_sets, max_rotor
+    return scn, sets, base_raw, n_samples, seed, workers, agents, fill, edge_prob, gain_sets, max_rotor
 
 
-def _client(scheduler, workers):
-    from dask.distributed import Client, LocalCluster
+def _journal_settings(args, scn, sets, seed, agents, fill, edge_prob, gain_sets, max_rotor, n_samples):
+    """What makes two sweeps the same sweep (a resumed one must match; only the samples may grow)."""
+    return {
+        "scenario": str(pathlib.Path(args.scenario).resolve()),
+        "sets": sets,
+        "mode": scn.mode,
+        "seed": seed,
+        "agents": agents,
+        "fill": fill,
+        "edge_prob": edge_prob,
+        "gain_sets": gain_sets,
+        "max_rotor_thrust_N": max_rotor,
+        "samples": n_samples,
+    }
 
-    if scheduler:
-        return Client(scheduler, timeout="30s"), None
-    cluster = LocalCluster(
-        n_workers=workers,
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=None,
-        silence_logs=logging.ERROR,
+
+def _prepare(args):
+    """Validate the input, claim --out, open the journal and draw the samples not yet in it.
+
+    Returns (scenario, inputs (dict), journal, the jobs to run); BlfError for bad input.
+    """
+    scn, sets, base_raw, n_samples, seed, workers, agents, fill, edge_prob, gain_sets, max_rotor = _read_inputs(args)
+    specs = [draw_sample(base_raw, scn, k, seed, agents, fill, edge_prob, gain_sets) for k in range(n_samples)]
+    out, resume = hs.claim_out(args.out, resume=args.resume, force=args.force, outputs=OUTPUTS, holds="samples")
+    same = _journal_settings(args, scn, sets, seed, agents, fill, edge_prob, gain_sets, max_rotor, n_samples)
+    journal = hs.Journal(out, same, resume, growable=("samples",))
+    jobs = [(*specs[k], _base_dir(scn), scn.mode, max_rotor) for k in range(n_samples) if str(k) not in journal.done]
+    inputs = dict(
+        out=out,
+        n_samples=n_samples,
+        seed=seed,
+        workers=workers,
+        agents=agents,
+        fill=fill,
+        edge_prob=edge_prob,
+        gain_sets=gain_sets,
+        max_rotor=max_rotor,
     )
-    return Client(cluster), cluster
+    return scn, inputs, journal, jobs
 
 
-def main(argv=None):
-    """``blf-sweep``: validate, draw the samples, run them on Dask, write the outputs."""
-    argv = sys.argv[1:] if argv is None else argv
-    args = _parser().parse_args(argv)
-    prog = "blf-sweep"
-    try:
-        scn, base_raw, n_samples, seed, workers, agents, fill, edge_prob, gain_sets, max_rotor = _read_inputs(args)
-        out = pathlib.Path(args.out)
-        try:
-            out.mkdir(parents=True, exist_ok=True)
-        except OSError as exc:
-            raise BlfError(f"--out {out}: cannot create it: {exc.strerror or exc}") from None
-        specs = [draw_sample(base_raw, scn, k, seed, agents, fill, edge_prob, gain_sets) for k in range(n_samples)]
-    except BlfError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    from tqdm import tqdm
-    from blf_core.tools.cli import sigterm_as_interrupt
+def _run_job(job):
+    """Run one sample: job = (raw, desc, base_dir, mode, max_rotor) (:func:`run_sample`)."""
+    raw, desc, base_dir, mode, max_rotor = job
+    return run_sample(raw, base_dir, mode, desc, max_rotor)
 
-    rows, failed, interrupted, t0 = {}, [], False, time.perf_counter()
-    bar = tqdm(
-        total=n_samples,
-        unit="sample",
-        desc=f"{scn.name} sweep",
-        file=sys.stderr,
-        disable=args.no_progress,
-        dynamic_ncols=True,
-    )
-    client = cluster = None
-    try:
-        with sigterm_as_interrupt():
-            try:
-                client, cluster = _client(args.scheduler, workers)
-            except (OSError, TimeoutError) as exc:
-                print(f"{prog}: error: --scheduler {args.scheduler}: {exc}", file=sys.stderr)
-                return EXIT_USAGE
-            from dask.distributed import as_completed
 
-            futures = [
-                client.submit(run_sample, raw, _base_dir(scn), scn.mode, desc, max_rotor, pure=False)
-                for raw, desc in specs
-            ]
-            for fut in as_completed(futures):
-                try:
-                    r = fut.result()
-                    rows[r["sample"]] = r
-                except Exception as exc:  # noqa: BLE001 (a task's error is reported, the others go on)
-                    failed.append(f"{type(exc).__name__}: {exc}")
-                bar.update(1)
-    except KeyboardInterrupt:
-        interrupted = True
-    finally:
-        bar.close()
-        for c in (client, cluster):
-            if c is not None:
-                try:
-                    c.close()
-                except Exception:  # noqa: BLE001 (closing after an interrupt)
-                    pass
-    done = [rows[k] for k in sorted(rows)]
+def _write_outputs(prog, args, scn, inp, journal, ran):
+    """samples.csv, summary.json and sweep.png of the samples of this sweep that finished."""
+    out, n_samples = inp["out"], inp["n_samples"]
+    done = [journal.done[str(k)] for k in range(n_samples) if str(k) in journal.done]
     write_samples(out / "samples.csv", done)
     summary = summarize(done) if done else {"overall": None}
     summary.update(
         {
             "scenario": str(args.scenario),
-            "seed": seed,
+            "seed": inp["seed"],
             "samples_asked": n_samples,
-            "agents": agents,
-            "fill": fill,
-            "edge_prob": edge_prob,
-            "gain_sets": len(gain_sets) or 1,
-            "max_rotor_thrust_N": max_rotor,
-            "wall_s": time.perf_counter() - t0,
-            "interrupted": interrupted,
-            "task_errors": failed,
+            "agents": inp["agents"],
+            "fill": inp["fill"],
+            "edge_prob": inp["edge_prob"],
+            "gain_sets": len(inp["gain_sets"]) or 1,
+            "max_rotor_thrust_N": inp["max_rotor"],
+            "wall_s": ran.wall_s,
+            "resumed": journal.resumed,
+            "interrupted": ran.interrupted,
+            "task_errors": [f"{type(exc).__name__}: {exc}" for _job, exc in ran.errors],
         }
     )
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    hs.write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     if done:
-        sweep_figure(out / "sweep.png", done, f"{scn.name}: {len(done)} samples, seed {seed}")
+        sweep_figure(out / "sweep.png", done, f"{scn.name}: {len(done)} samples, seed {inp['seed']}")
         o = summary["overall"]
         rate = "n/a" if o["success_rate"] is None else f"{100 * o['success_rate']:.1f} %"
         print(
             f"{prog}: {len(done)} samples ({o['ran']} run, {o['samples'] - o['ran']} infeasible at t = 0): "
             f"success {o['success']} ({rate}) -> {out}"
         )
-    if failed:
-        print(f"{prog}: error: {len(failed)} task(s) raised: {failed[0]}", file=sys.stderr)
-    return 1 if interrupted or failed else 0
+
+
+def main(argv=None):
+    """``blf-sweep``: validate, draw the samples, run them (harness.run_jobs), write the outputs."""
+    argv = sys.argv[1:] if argv is None else argv
+    args = _parser().parse_args(argv)
+    prog = "blf-sweep"
+    try:
+        scn, inp, journal, jobs = _prepare(args)
+    except BlfError as exc:
+        return hs.fail(prog, exc)
+    if journal.resumed:
+        print(f"{prog}: resuming: {inp['n_samples'] - len(jobs)} samples are in {journal.path}", file=sys.stderr)
+    bar = hs.progress(
+        inp["n_samples"], "sample", f"{scn.name} sweep", args.no_progress, initial=inp["n_samples"] - len(jobs)
+    )
+
+    def on_result(_job, row):
+        hs.stopped_by_interrupt(row["stop_reason"])
+        journal.add(str(row["sample"]), row)
+        bar.update(1)
+
+    try:
+        workers = max(1, min(inp["workers"], len(jobs)))
+        ran = hs.run_jobs(_run_job, jobs, workers=workers, scheduler=args.scheduler, on_result=on_result)
+    except BlfError as exc:
+        return hs.fail(prog, exc)
+    finally:
+        bar.close()
+    _write_outputs(prog, args, scn, inp, journal, ran)
+    if ran.errors:
+        job, exc = ran.errors[0]
+        print(f"{prog}: error: {len(ran.errors)} task(s) raised: {type(exc).__name__}: {exc}", file=sys.stderr)
+    if ran.interrupted:
+        print(f"{prog}: interrupted: the samples that finished are written; --resume goes on", file=sys.stderr)
+    return EXIT_INTERRUPTED if ran.interrupted or ran.errors else EXIT_OK
 
 
 if __name__ == "__main__":

@@ -37,10 +37,11 @@ Constraints (each must be <= 0; Optuna's samplers prefer feasible trials):
    the run's smallest margin fraction (at least 1 for a run that did not complete); 1 when
    1-4 already fail (not run), 0 without ``--robust``. The objectives stay those of the run without the overrides.
 
-The study lives in ``--storage`` (default ``sqlite:///DIR/study.db``): running the same
-command again resumes it until it holds ``--trials`` trials, and several machines join
-one study by giving the same database URL (Optuna's own distributed mode). ``--workers``
-processes on this machine share the storage the same way.
+The study lives in ``--storage`` (default ``sqlite:///DIR/study.db``): the same command
+with ``--resume`` goes on with it until it holds ``--trials`` trials (``--force`` starts a
+new one; without either a non-empty DIR is refused: :mod:`blf_core.studies.harness`), and
+several machines join one study by giving the same database URL (Optuna's own distributed
+mode). ``--workers`` Dask worker processes on this machine share the storage the same way.
 
 Output files in DIR: ``trials.csv`` (every trial: parameters, objectives, constraints,
 metrics), ``best.yaml`` (the scenario with the best feasible trial's gains, each changed
@@ -55,20 +56,21 @@ the storage and the files); 2 bad input. best.yaml holds the trial's scenario: w
 
 import argparse
 import csv
+import io
 import json
 import math
-import multiprocessing as mp
 import pathlib
 import shutil
-import signal
 import sys
 import tempfile
 import time
 
 from blf_core.errors import BlfError
-from blf_core.studies.robustness import parse_int
+from blf_core.studies import harness as hs
+from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK, parse_int
 
-EXIT_USAGE = 2
+OUTPUTS = ("trials.csv", "best.yaml", "pareto.png", "summary.json", "study.db")
+"""What blf-tune writes in --out (what --force removes first; study.db: the default storage)."""
 OBJECTIVES = ("settling", "effort", "peak")
 CONSTRAINTS = ("t0", "completed", "safety", "rotors", "robust")
 DEFAULT_SPACE = {
@@ -309,14 +311,13 @@ def open_study(settings, create):
     return optuna.create_study(directions=["minimize"] * len(settings["objectives"]), load_if_exists=True, **kw)
 
 
-def worker(settings, n_trials, share, wid):
-    """One process of the study: *share* trials at most, and none once the study holds
-    *n_trials* (over every worker and machine)."""
+def worker(job):
+    """One worker of the study (a Dask task): job = (settings, n_trials, share, wid); *share*
+    trials at most, and none once the study holds *n_trials* (over every worker and machine)."""
     import optuna
     from optuna.study import MaxTrialsCallback
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-    signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    settings, n_trials, share, wid = job
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     s = dict(settings)
     s["seed"] = None if settings["seed"] is None else settings["seed"] + wid
@@ -377,18 +378,19 @@ def write_trials(path, trials, space):
         + [f"c_{k}" for k in CONSTRAINTS]
         + list(TRIAL_METRICS)
     )
-    with open(path, "w", newline="") as f:
-        w = csv.writer(f)
-        w.writerow(cols)
-        for t in trials:
-            obj, met = t.user_attrs.get("objectives", {}), t.user_attrs.get("metrics", {})
-            w.writerow(
-                [t.number, t.state.name, feasible(t)]
-                + [t.params.get(k, "") for k in space]
-                + [obj.get(k, "") for k in OBJECTIVES]
-                + list(constraints_of(t))
-                + [met.get(k, "") for k in TRIAL_METRICS]
-            )
+    f = io.StringIO()
+    w = csv.writer(f)
+    w.writerow(cols)
+    for t in trials:
+        obj, met = t.user_attrs.get("objectives", {}), t.user_attrs.get("metrics", {})
+        w.writerow(
+            [t.number, t.state.name, feasible(t)]
+            + [t.params.get(k, "") for k in space]
+            + [obj.get(k, "") for k in OBJECTIVES]
+            + list(constraints_of(t))
+            + [met.get(k, "") for k in TRIAL_METRICS]
+        )
+    hs.write_text(path, f.getvalue())
 
 
 def write_best(path, settings, trial, command):
@@ -427,7 +429,7 @@ def write_best(path, settings, trial, command):
             f"{' '.join(settings['robust'])} completed, smallest margin "
             f"{met.get('robust_min_margin_fraction'):.3g} of its barrier",
         )
-    path.write_text("\n".join(head + lines) + "\n")
+    hs.write_text(path, "\n".join(head + lines) + "\n")
 
 
 def pareto_figure(path, trials, objectives, title):
@@ -481,8 +483,7 @@ def pareto_figure(path, trials, objectives, title):
     ax.legend()
     ax.grid(True, alpha=0.3)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    hs.save_figure(fig, path)
     return True
 
 
@@ -496,14 +497,7 @@ def _parser():
         epilog="Exit codes: 0 the study ran; 1 interrupted (finished trials are kept); 2 bad input.",
     )
     ap.add_argument("scenario", help="scenario YAML file (see config/)")
-    ap.add_argument(
-        "--out",
-        required=True,
-        metavar="DIR",
-        help="output directory: new, empty, or an earlier study's (it is resumed)",
-    )
     ap.add_argument("--trials", default="50", metavar="N", help="trials the study holds when done (default 50)")
-    ap.add_argument("--workers", default="1", metavar="N", help="worker processes on this machine (default 1)")
     ap.add_argument(
         "--objectives",
         default=",".join(OBJECTIVES),
@@ -564,7 +558,14 @@ def _parser():
     )
     ap.add_argument("--study", metavar="NAME", help="study name in the storage (default: the scenario's name)")
     ap.add_argument("--seed", default=None, metavar="N", help="sampler seed (worker k uses N + k)")
-    ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    hs.add_options(
+        ap,
+        workers_default="1",
+        workers_help="Dask worker processes on this machine, sharing the storage (default 1)",
+        resume_help="go on with the study in a non-empty --out (its study.db, or the --storage study) until it "
+        "holds --trials trials; the same problem only",
+        scheduler=False,
+    )
     return ap
 
 
@@ -642,14 +643,6 @@ def _settings(args):
             )
     seed = None if args.seed is None else parse_int(args.seed, "--seed", 0)
     out = pathlib.Path(args.out)
-    if not args.out.strip():
-        raise BlfError("--out: an empty path (give a directory)")
-    if out.exists() and not out.is_dir():
-        raise BlfError(f"--out {out}: exists and is not a directory")
-    if args.storage is None and out.is_dir() and any(out.iterdir()) and not (out / "study.db").exists():
-        raise BlfError(
-            f"--out {out}: not empty and holds no study.db (give a new or empty directory, or an earlier study's)"
-        )
     return scn, {
         "scenario": str(pathlib.Path(args.scenario).resolve()),
         "sets": sets,
@@ -690,13 +683,12 @@ def _prepare(args):
     Returns (n_trials, workers, scenario, settings, out, study); BlfError for bad input.
     """
     n_trials = parse_int(args.trials, "--trials", 1)
-    workers = parse_int(args.workers, "--workers", 1)
+    workers = hs.workers_of(args)
     scn, settings = _settings(args)
-    out = pathlib.Path(args.out)
-    try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise BlfError(f"--out {out}: cannot create it: {exc.strerror or exc}") from None
+    busy = pathlib.Path(args.out).is_dir() and any(pathlib.Path(args.out).iterdir())
+    if args.resume and busy and args.storage is None and not (pathlib.Path(args.out) / "study.db").exists():
+        raise BlfError(f"--resume: {args.out} holds no study.db (not a blf-tune study; --force starts afresh)")
+    out, _ = hs.claim_out(args.out, resume=args.resume, force=args.force, outputs=OUTPUTS, holds="study")
     import optuna
 
     optuna.logging.set_verbosity(optuna.logging.WARNING)
@@ -712,57 +704,37 @@ def _prepare(args):
 
 
 def _run_workers(study, settings, scn, n_trials, workers, no_progress):
-    """Run the study in *workers* spawned processes until it holds *n_trials* finished trials,
-    with a progress bar on stderr (none with *no_progress*); the trials' scratch directory is
-    removed at the end, a Ctrl-C or SIGTERM stops the workers.
+    """Run the study on *workers* Dask worker processes (harness.run_jobs) until it holds
+    *n_trials* finished trials, with a progress bar on stderr (none with *no_progress*); the
+    trials' scratch directory is removed at the end, a Ctrl-C or SIGTERM stops the workers.
 
-    Returns (interrupted, the exit codes of the workers that failed, perf_counter at the start).
+    Returns (harness.Ran, perf_counter at the start).
     """
     scratch = tempfile.mkdtemp(prefix="blf-tune-")
     settings["scratch"] = scratch
-    from tqdm import tqdm
-
     have = len(finished(study))
-    bar = tqdm(
-        total=n_trials,
-        initial=min(have, n_trials),
-        unit="trial",
-        desc=f"{scn.name} tune",
-        file=sys.stderr,
-        disable=no_progress,
-        dynamic_ncols=True,
-    )
-    from blf_core.tools.cli import sigterm_as_interrupt
+    bar = hs.progress(n_trials, "trial", f"{scn.name} tune", no_progress, initial=min(have, n_trials))
+    last = [0.0]
 
-    interrupted, t0 = False, time.perf_counter()
-    procs = []
+    def tick():
+        if time.monotonic() - last[0] >= 0.5:
+            last[0] = time.monotonic()
+            bar.update(max(0, min(len(finished(study)), n_trials) - bar.n))
+
+    todo = max(0, n_trials - have)
+    shares = [todo // workers + (1 if k < todo % workers else 0) for k in range(workers)]
+    jobs = [(settings, n_trials, shares[k], k) for k in range(workers) if shares[k]]
+    t0 = time.perf_counter()
     try:
-        with sigterm_as_interrupt():
-            ctx = mp.get_context("spawn")
-            todo = max(0, n_trials - have)
-            shares = [todo // workers + (1 if k < todo % workers else 0) for k in range(workers)]
-            procs = [
-                ctx.Process(target=worker, args=(settings, n_trials, shares[k], k), daemon=True)
-                for k in range(workers)
-                if shares[k]
-            ]
-            for p in procs:
-                p.start()
-            while any(p.is_alive() for p in procs):
-                time.sleep(0.5)
-                n = len(finished(study))
-                bar.update(max(0, min(n, n_trials) - bar.n))
-    except KeyboardInterrupt:
-        interrupted = True
+        ran = hs.run_jobs(
+            worker, jobs, workers=max(1, len(jobs)), on_result=lambda j, r: None, tick=tick, in_process=False
+        )
+        last[0] = 0.0
+        tick()
     finally:
-        for p in procs:
-            if p.is_alive():
-                p.terminate()
-            p.join(timeout=10)
         bar.close()
         shutil.rmtree(scratch, ignore_errors=True)
-    failed = [p.exitcode for p in procs if p.exitcode not in (0, None, -signal.SIGTERM)]
-    return interrupted, failed, t0
+    return ran, t0
 
 
 def _write_outputs(out, study, settings, scn, argv, interrupted, t0):
@@ -802,7 +774,7 @@ def _write_outputs(out, study, settings, scn, argv, interrupted, t0):
         ],
         "interrupted": interrupted,
     }
-    (out / "summary.json").write_text(json.dumps(summary, indent=2, default=float) + "\n")
+    hs.write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     return summary, best
 
 
@@ -827,10 +799,12 @@ def _report(prog, summary, best, settings, out, failed):
             f"{prog}: best trial {best.number}: {settled}, steady-state {met['steady_state_m']:.3g} m, smallest "
             f"margin {met['min_margin_fraction']:.3g} of its barrier{rob} -> {out / 'best.yaml'}"
         )
+    for _job, exc in failed:
+        print(f"{prog}: error: a worker raised {type(exc).__name__}: {exc}", file=sys.stderr)
     if failed:
         print(
-            f"{prog}: error: worker processes ended with exit codes {failed} (their trials are missing; the "
-            "traceback is above); the files hold the trials that finished",
+            f"{prog}: error: {len(failed)} worker(s) failed (their trials are missing); the files hold the "
+            "trials that finished",
             file=sys.stderr,
         )
 
@@ -843,12 +817,14 @@ def main(argv=None):
     try:
         n_trials, workers, scn, settings, out, study = _prepare(args)
     except BlfError as exc:
-        print(f"{prog}: error: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    interrupted, failed, t0 = _run_workers(study, settings, scn, n_trials, workers, args.no_progress)
+        return hs.fail(prog, exc)
+    ran, t0 = _run_workers(study, settings, scn, n_trials, workers, args.no_progress)
+    interrupted, failed = ran.interrupted, ran.errors
     summary, best = _write_outputs(out, study, settings, scn, argv, interrupted, t0)
     _report(prog, summary, best, settings, out, failed)
-    return 1 if interrupted or failed else 0
+    if interrupted:
+        print(f"{prog}: interrupted: the finished trials are kept; --resume goes on", file=sys.stderr)
+    return EXIT_INTERRUPTED if interrupted or failed else EXIT_OK
 
 
 if __name__ == "__main__":

@@ -169,8 +169,13 @@ def run_main(argv=None):
         "its run record (config.yaml, timeseries.csv, metrics.json).",
     )
     _scenario_args(ap)
-    ap.add_argument("--out", required=True, help="output directory of the run record")
-    ap.add_argument("--force", action="store_true", help="run even if the t = 0 barrier check fails")
+    ap.add_argument("--out", required=True, help="output directory of the run record: new or empty (else --force)")
+    ap.add_argument(
+        "--force",
+        action="store_true",
+        help="run anyway: even if the t = 0 barrier check fails, and into a non-empty --out (the run "
+        "record there is replaced; other files stay)",
+    )
     ap.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress")
     ap.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md (blf-report does them)")
@@ -185,13 +190,18 @@ def run_main(argv=None):
     args = ap.parse_args(argv)
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
+    from blf_core.record.store import RECORD_NAMES, claim_dir
 
     try:
-        if not args.out.strip():
-            raise BlfError("--out: an empty path (give a directory)")
         sets = list(args.set) + timing_sets(args)
         scn = load_scenario(args.scenario, sets, args.mode)
-        out = pathlib.Path(args.out)
+        out, _ = claim_dir(
+            args.out,
+            force=args.force,
+            outputs=RECORD_NAMES,
+            hint="--force replaces the run record there",
+            create=False,  # the engine makes it after the t = 0 check
+        )
         with sigterm_as_interrupt():
             m = run(scn, out, progress=args.progress, force=args.force)
     except BlfError as exc:
