@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Run the blf-swarm test suite. Sets everything up first (scripts/bootstrap.sh),
 # reserves a ROS domain per session and keeps discovery on localhost.
-#   scripts/test.sh                       # the whole suite
+#   scripts/test.sh                            # the whole suite
+#   scripts/test.sh --fast                     # the developer's loop: no ROS process, nothing slow
 #   scripts/test.sh test/core/test_graph.py    # one file; any pytest arguments work
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -9,8 +10,13 @@ ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 # shellcheck disable=SC1091
 set +u; source "$ROOT/scripts/env.sh"; set -u
 cd "$ROOT"
+args=()
+if [[ "${1:-}" == "--fast" ]]; then
+  shift
+  args=(-m "not slow and not ros" -q)
+fi
 set +e
-python -m pytest "$@"
+python -m pytest "${args[@]}" "$@"
 rc=$?
 set -e
 if [[ $rc -eq 5 ]]; then

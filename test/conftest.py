@@ -25,8 +25,21 @@ from helpers import ROOT  # noqa: E402
 _domain_ctx = None
 
 
+MARKERS = {
+    "core": "test/core, blf_core without a ROS process (set by test/conftest.py)",
+    "ros": "test/ros, the ROS packages; elsewhere set by hand on a test that starts rclpy processes",
+    "studies": "test/studies, blf-tune, blf-sweep, blf-robustness (set by test/conftest.py)",
+    "system": "test/system, the commands, packaging and documentation as a user meets them",
+    "slow": "takes more than ~20 s on a 2-core machine (left out by scripts/test.sh --fast)",
+}
+"""The suite's markers, declared here for every way of running it (pytest.ini at the root, the
+packages' pytest.ini that colcon test uses)."""
+
+
 def pytest_configure(config):
     global _domain_ctx
+    for name, text in MARKERS.items():
+        config.addinivalue_line("markers", f"{name}: {text}")
     import domain_coordinator
 
     _domain_ctx = domain_coordinator.domain_id()

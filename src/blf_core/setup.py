@@ -11,6 +11,8 @@ setup(
         ("share/" + package_name, ["package.xml"]),
     ],
     install_requires=["setuptools"],
+    # colcon test runs pytest (pytest.ini here: this package's part of the repository's test/)
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="blf-swarm maintainers",
     maintainer_email="maintainers@blf-swarm.invalid",

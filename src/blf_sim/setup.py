@@ -42,6 +42,8 @@ setup(
     packages=find_packages(exclude=["test", "launch"]),
     data_files=data_files,
     install_requires=["setuptools"],
+    # colcon test runs pytest (pytest.ini here: this package's part of the repository's test/)
+    extras_require={"test": ["pytest"]},
     zip_safe=True,
     maintainer="blf-swarm maintainers",
     maintainer_email="maintainers@blf-swarm.invalid",

@@ -188,7 +188,7 @@ def test_kernel_faults_raise_the_named_exceptions():
 WARM_CHECK = """
 import sys, pathlib, tempfile
 import numpy as np
-sys.path.insert(0, sys.argv[1])
+sys.path[:0] = sys.argv[1:]                    # test/core and test/ (helpers)
 from test_kernels import ROOT, uneven
 from blf_ros import wire as bw
 from blf_core import kernels as kn
@@ -226,7 +226,7 @@ def test_warm_up_compiles_every_signature_the_engine_and_the_nodes_use():
     types (layout, read-only, dtype), numba would compile inside the lockstep's first step.
     In a fresh process, so that no earlier test has compiled anything."""
     r = subprocess.run(
-        [sys.executable, "-c", WARM_CHECK, str(pathlib.Path(__file__).parent)],
+        [sys.executable, "-c", WARM_CHECK, str(pathlib.Path(__file__).parent), str(pathlib.Path(__file__).parents[1])],
         capture_output=True,
         text=True,
         timeout=300,
