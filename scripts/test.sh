@@ -13,7 +13,7 @@ cd "$ROOT"
 args=()
 if [[ "${1:-}" == "--fast" ]]; then
   shift
-  args=(-m "not slow and not ros" -q)
+  args=(-m "not slow and not ros" -q -n 2)   # on two pytest-xdist workers
 fi
 set +e
 python -m pytest "${args[@]}" "$@"

@@ -4,7 +4,7 @@ The folders mirror the packages: core/ (blf_core, no ROS process), ros/ (the ROS
 packages: nodes, messages, bags, networks), studies/ (blf-tune, blf-sweep,
 blf-robustness), system/ (the commands, packaging, set-up and documentation as a
 user meets them). Each test gets its folder's marker (``-m core`` and so on);
-``slow`` marks what takes more than ~20 s here (the fast loop, ``scripts/test.sh
+``slow`` marks what takes more than ~4 s here (the fast loop, ``scripts/test.sh
 --fast``, leaves it out); ``ros`` marks every test that starts rclpy processes.
 
 Every test session reserves its own ROS_DOMAIN_ID with ament's
@@ -30,7 +30,7 @@ MARKERS = {
     "ros": "test/ros, the ROS packages; elsewhere set by hand on a test that starts rclpy processes",
     "studies": "test/studies, blf-tune, blf-sweep, blf-robustness (set by test/conftest.py)",
     "system": "test/system, the commands, packaging and documentation as a user meets them",
-    "slow": "takes more than ~20 s on a 2-core machine (left out by scripts/test.sh --fast)",
+    "slow": "takes more than ~4 s on a 2-core machine (left out by scripts/test.sh --fast)",
 }
 """The suite's markers, declared here for every way of running it (pytest.ini at the root, the
 packages' pytest.ini that colcon test uses)."""

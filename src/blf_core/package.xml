@@ -23,6 +23,8 @@
   <test_depend>python3-scipy</test_depend>
   <!-- pytest.ini sets timeout = 300: a pytest-timeout option -->
   <test_depend>python3-pytest-timeout</test_depend>
+  <!-- the fast loop of scripts/test.sh runs on two pytest-xdist workers (-n 2) -->
+  <test_depend>python3-pytest-xdist</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

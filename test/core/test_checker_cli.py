@@ -77,6 +77,7 @@ def test_blf_check_reports_and_exit_codes():
     assert r.returncode == 0 and all(c["ok"] for c in conds)
 
 
+@pytest.mark.slow
 def test_blf_run_writes_a_complete_record(tmp_path):
     out = tmp_path / "run"
     r = cli("run_main", str(CFG / "s1_centralized.yaml"), "--out", str(out), "--set", "horizon=2", "--no-progress")

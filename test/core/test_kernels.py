@@ -259,6 +259,7 @@ print(repr(float(out[2])))
 
 @pytest.mark.skipif(not kn.JIT, reason="numba is not installed: nothing is cached")
 @pytest.mark.parametrize("where", ["beside the source", "NUMBA_CACHE_DIR"])
+@pytest.mark.slow
 def test_editing_one_kernel_module_recompiles_its_callers(tmp_path, where):
     """attitude.torques calls plant.rate_drift: after an edit of plant.py a fresh process must
     not load torques' old cached code (numba alone stamps a cache entry with its own file),

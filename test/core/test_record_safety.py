@@ -86,6 +86,7 @@ def test_a_partial_last_line_of_a_killed_writer_is_left_out(tmp_path):
     assert len(r.data) == 5 and list(r.col("step")) == [0, 1, 2, 3, 4]
 
 
+@pytest.mark.slow
 def test_a_killed_blf_run_keeps_its_rows_and_blf_report_completes_the_metrics(tmp_path):
     from blf_core.record.store import FLUSH_INTERVAL, Record
 
@@ -176,6 +177,7 @@ def test_blf_run_on_a_full_disk_says_so_in_one_line_and_keeps_the_rows():
 
 @pytest.mark.ros
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_the_swarm_on_a_full_disk_stops_with_the_path_and_keeps_the_rows():
     from test_ros_system import swarm_processes
 

@@ -300,6 +300,7 @@ def test_every_axis_has_a_unit_and_none_is_written_as_a_parenthesised_square(rec
     assert report._unit("N m") == "N m"
 
 
+@pytest.mark.slow
 def test_the_report_writes_effort_units_as_squares(tmp_path):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run

@@ -107,6 +107,7 @@ def test_channels_carry_the_writers_qos_for_ros2_bag_play(long_run):
 
 
 @pytest.mark.timeout(300)
+@pytest.mark.slow
 def test_a_frozen_recorder_does_not_stop_the_run_and_its_loss_is_reported(tmp_path):
     """The simulator waits for the recorder at most step_timeout, then goes on without it:
     the run completes, and what the recorder missed is counted per topic and warned about."""

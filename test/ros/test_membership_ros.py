@@ -48,6 +48,7 @@ def _launch(scenario, out, args, timeout=180):
     return json.loads((out / "metrics.json").read_text()), stdout
 
 
+@pytest.mark.slow
 def test_a_killed_agent_of_a_ring_leaves_and_the_three_survivors_complete(tmp_path):
     """Ring of 4, agent 3 killed at t = 6 s: the run completes; the record holds the kill and the
     change of members to [1, 2, 4] found about leave_after (0.5 s) later; the survivors track, and
@@ -70,6 +71,7 @@ def test_a_killed_agent_of_a_ring_leaves_and_the_three_survivors_complete(tmp_pa
     assert "killed blf_agent_3" in out
 
 
+@pytest.mark.slow
 def test_killing_the_middle_of_a_path_leaves_two_swarms_of_one(tmp_path):
     """Path 1-2-3, agent 2 killed at t = 6 s: the graph of the members falls apart; each end goes
     on as a swarm of its own (N = 1) and the run completes with both tracking over the last 5 s.
@@ -85,6 +87,7 @@ def test_killing_the_middle_of_a_path_leaves_two_swarms_of_one(tmp_path):
         assert only["steady_state_error_m"][a] < 0.05, only
 
 
+@pytest.mark.slow
 def test_a_join_outside_the_formation_barrier_is_refused_and_the_swarm_goes_on(tmp_path):
     """Agent 3 killed at t = 5 s and started again at t = 6.5 s: the killed quadcopter flew on
     under the plant's fallback (level, hover thrust) and drifted from the formation until the new
@@ -109,6 +112,7 @@ def _topology(path, timeout=30):
     return rc, out + err
 
 
+@pytest.mark.slow
 def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_recorded(tmp_path):
     """Ring of 4: the chord 1-3 scheduled at 3 s (--graph) is accepted and every agent takes it
     0.5 s later; while the run goes, the simulator's topology_file parameter (blf-topology) is
@@ -194,6 +198,7 @@ as late as 16 s and still be inside every barrier at its first control, and the 
 0.02 m again 4 s after a join at up to 15 s; at 0.2 m/s a join after 10.9 s is refused (a_b5)."""
 
 
+@pytest.mark.slow
 def test_a_killed_agent_restarted_rejoins_and_the_run_completes(tmp_path):
     """Slow helix4, agent 3 killed at 5 s and started again at 6 s: it is found gone, its new process
     (incarnation 1) joins as epoch 3 once it runs and has heard its neighbours (measured 2.8 s after

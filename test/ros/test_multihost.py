@@ -253,6 +253,7 @@ def dropped(ns):
 
 @pytest.mark.timeout(400)
 @pytest.mark.skipif(shutil.which("nft") is None, reason="nftables not installed (apt-get install nftables)")
+@pytest.mark.slow
 def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_path):
     """1 % of every host's UDP datagrams dropped by nftables on its link (this kernel has no
     netem): reliable DDS retransmits what was lost, the lockstep only waits, and the record
@@ -278,6 +279,7 @@ def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_pat
 
 @pytest.mark.timeout(400)
 @pytest.mark.skipif(shutil.which("nft") is None, reason="nftables not installed (apt-get install nftables)")
+@pytest.mark.slow
 def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp_path):
     """Real time across the namespaces, consensus best effort (depth 1): 5 % of every agent
     host's UDP datagrams dropped on its link are consensus messages that never arrive (no

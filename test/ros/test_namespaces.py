@@ -175,6 +175,7 @@ def _topology_file(path):
 
 @pytest.mark.ros
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(tmp_path):
     import rclpy
 
@@ -263,6 +264,7 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
 
 @pytest.mark.ros
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_use_sim_time_changes_nothing_but_the_nodes_clocks(tmp_path):
     """Every node with use_sim_time:=true: the run starts (the watchdogs are on the steady
     clock, not on a /clock that stands still before step 0), completes, and its record is

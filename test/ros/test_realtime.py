@@ -125,6 +125,7 @@ def test_offline_async_with_the_measured_delays_agrees_with_the_real_time_run(re
 
 
 @pytest.mark.timeout(200)
+@pytest.mark.slow
 def test_best_effort_links_and_a_faster_clock(tmp_path):
     """Best-effort consensus (depth 1, what Wi-Fi swarms use) at twice real time: the run
     completes, and every agent keeps ticking on the simulated time."""
@@ -157,6 +158,7 @@ def _relayed_realtime(tmp, sets):
 
 
 @pytest.mark.timeout(600)
+@pytest.mark.slow
 def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tmp_path):
     """A point of the robustness map confirmed on the ROS real-time swarm: every consensus
     message through the fault-injecting relay, 5 ms late and 10 % lost (Bernoulli, per

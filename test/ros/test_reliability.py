@@ -31,6 +31,7 @@ def params_file(tmp, scenario, timeout, sets=(), run_id=None):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_simulator_killed_every_agent_exits_within_its_timeout(tmp_path):
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0)
     sim_log = tmp_path / "sim.log"
@@ -90,6 +91,7 @@ def subprocess_stdout():
 
 @pytest.mark.timeout(300)
 @pytest.mark.parametrize("how", ["explicit", "default"])
+@pytest.mark.slow
 def test_two_swarms_on_different_domains_do_not_interfere(tmp_path, how):
     """Two swarms with the same topic names (agents 1-3) at once, each on its own domain:
     given explicitly, or (default) both started from shells with the same ROS_DOMAIN_ID and
@@ -265,6 +267,7 @@ def started(sim_log):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_an_agent_without_run_id_does_not_join_a_running_swarm(tmp_path):
     """Started by hand without a run id into a running swarm (its own, restarted, or another
     one): it refuses at once, names the run it found, and tells no simulator anything."""
@@ -297,6 +300,7 @@ def test_an_agent_without_run_id_does_not_join_a_running_swarm(tmp_path):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_a_killed_simulator_leaves_its_rows_and_a_record_that_says_so(tmp_path):
     """SIGKILL of the simulator: timeseries.csv holds every row up to its last flush (the file
     grows while the run goes; the interval itself, record.FLUSH_INTERVAL, is checked on a fake
@@ -381,6 +385,7 @@ def test_restarted_agent_fails_the_run_clearly(tmp_path):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_qos_events_report_a_vanished_neighbour_before_the_timeout(tmp_path):
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 4.0)
     sim, sim_log, agents = manual_swarm(tmp_path, pfile, scn)
@@ -461,6 +466,7 @@ def relayed_run(tmp_path, delay, *relay_args):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_random_delays_that_reorder_messages_leave_the_result_unchanged(tmp_path):
     """Delays uniform in 0..20 ms, drawn per message (the neighbours' messages of a step arrive
     in any order, each late by its own delay): the lockstep waits for each, and the record is
@@ -478,6 +484,7 @@ def test_relay_refuses_a_bad_link_model(tmp_path):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_delayed_neighbour_messages_slow_the_run_but_not_its_result(tmp_path):
     code, log, m, same = relayed_run(tmp_path, 0.02)
     assert code == 0, log
@@ -486,6 +493,7 @@ def test_delayed_neighbour_messages_slow_the_run_but_not_its_result(tmp_path):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_a_frozen_agent_is_named_with_the_step_it_stopped_at(tmp_path):
     """kill -STOP of agent 1: the run's stop reason names agent 1 and the step, never the
     agents that only waited for it."""
@@ -511,6 +519,7 @@ def test_a_frozen_agent_is_named_with_the_step_it_stopped_at(tmp_path):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_dropped_neighbour_message_stops_the_run_within_the_timeout(tmp_path):
     pfile, scn = params_file(tmp_path, "s1_distributed.yaml", 3.0)
     r = relay(pfile, [1, 2, 3], 0.0, 40)  # every agent's step-39 message is lost

@@ -186,6 +186,7 @@ def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
 
 
 @pytest.mark.timeout(180)
+@pytest.mark.slow
 def test_the_sum_preserving_form_runs_on_ros_as_offline(tmp_path):
     """consensus.row_inputs: sum_preserving: the agent nodes publish their per-row inputs
     (ConsensusState r_alpha2, r_alpha4) and read their neighbours'; the record equals the
@@ -265,6 +266,7 @@ def test_agents_hosted_in_one_process_give_the_same_record(short_run, tmp_path):
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours(tmp_path):
     import rclpy
     from blf_swarm_msgs.msg import ConsensusState
@@ -355,6 +357,7 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
         ("helix4_distributed.yaml", "topology_ring4.yaml", [], 4),
     ],
 )
+@pytest.mark.slow
 def test_other_topologies_run_without_code_change(tmp_path, scenario, topology, extra, n):
     out = tmp_path / "run"
     p = launch(out, scenario, "--set", "horizon=0.5", *extra, topology=topology)
@@ -371,6 +374,7 @@ def test_other_topologies_run_without_code_change(tmp_path, scenario, topology, 
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path):
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")
@@ -398,6 +402,7 @@ def test_killing_an_agent_stops_everything_and_keeps_the_partial_record(tmp_path
 
 
 @pytest.mark.timeout(240)
+@pytest.mark.slow
 def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path):
     """SIGKILL of the simulator: the rows it recorded are on disk (the file grows while the run
     goes: flushed at least once a second, test_record_safety checks the interval on a fake

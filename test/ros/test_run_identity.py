@@ -134,6 +134,7 @@ def _names_other(run_dir, other_id):
 
 @pytest.mark.ros
 @pytest.mark.timeout(400)
+@pytest.mark.slow
 def test_two_swarms_started_together_on_one_domain_both_equal_their_offline_runs(tmp_path):
     sets_a, sets_b = ["horizon=8"], ["horizon=8", "gains.k2=5.0"]
     pa = _launch(tmp_path / "A", *sum((["--set", s] for s in sets_a), []))
@@ -148,6 +149,7 @@ def test_two_swarms_started_together_on_one_domain_both_equal_their_offline_runs
 
 @pytest.mark.ros
 @pytest.mark.timeout(400)
+@pytest.mark.slow
 def test_a_swarm_started_mid_run_on_the_same_domain_disturbs_neither(tmp_path):
     sets_a, sets_b = ["horizon=60"], ["horizon=3", "gains.k2=5.0"]
     pa = _launch(tmp_path / "A", *sum((["--set", s] for s in sets_a), []))

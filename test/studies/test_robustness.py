@@ -213,7 +213,7 @@ def test_a_dask_scheduler_runs_the_same_study(study, tmp_path):
     from dask.distributed import LocalCluster
 
     with LocalCluster(
-        n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR
+        n_workers=1, threads_per_worker=1, host="127.0.0.1", dashboard_address="127.0.0.1:0", silence_logs=logging.ERROR
     ) as cluster:
         d = tmp_path / "remote"
         assert (

@@ -52,6 +52,7 @@ def _rows(path):
 
 
 @pytest.mark.timeout(600)
+@pytest.mark.slow
 def test_results_are_the_same_with_one_and_two_workers(tmp_path):
     args = [str(S1), "--samples", "6", "--seed", "3", "--agents", "3:5", "--horizon", "2", "--no-progress"]
     assert main(args + ["--out", str(tmp_path / "w1"), "--workers", "1"]) == 0

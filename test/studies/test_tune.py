@@ -170,6 +170,7 @@ def test_resuming_with_another_problem_is_refused(study, capsys):
     assert "was started with other safety" in err and "Traceback" not in err
 
 
+@pytest.mark.slow
 def test_force_starts_a_new_study_in_place_of_the_old(tmp_path, capsys):
     out = tmp_path / "s"
     assert _tune(out, "--trials", "2", "--range", "kb5=0.3:0.5") == 0
@@ -241,6 +242,7 @@ def _pinned(gains):
     return out
 
 
+@pytest.mark.slow
 def test_robust_runs_make_a_trial_infeasible_that_holds_only_in_the_lockstep(tmp_path, capsys):
     """The shipped tuned gains, pinned: the trial is feasible in the lockstep (c_completed,
     c_safety, c_rotors <= 0) but none of its 2 runs under the asynchronous faults completes:
@@ -259,6 +261,7 @@ def test_robust_runs_make_a_trial_infeasible_that_holds_only_in_the_lockstep(tmp
     assert "no feasible trial" in capsys.readouterr().out
 
 
+@pytest.mark.slow
 def test_robust_runs_keep_a_trial_feasible_that_holds_under_the_faults(tmp_path, capsys):
     """The hand-found gains, pinned: both robust runs complete with every margin above the
     safety fraction (c_robust = safety - their smallest margin fraction < 0); best.yaml says so."""

@@ -285,6 +285,7 @@ def test_blf_report_refuses_a_corrupt_record_in_one_line(tmp_path, root, corrupt
     shutil.rmtree(d)
 
 
+@pytest.mark.slow
 def test_blf_report_warns_when_metrics_and_rows_do_not_belong_together(tmp_path, root):
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run

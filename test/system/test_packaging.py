@@ -218,10 +218,13 @@ def suite_usage():
     ini = (ROOT / "pytest.ini").read_text()
     if re.search(r"^\s*timeout\s*=", ini, re.M):
         mods.setdefault("pytest_timeout", set()).add("pytest.ini (timeout =)")
+    # and on the command line of scripts/test.sh
+    if re.search(r"\s-n\s+\d", (ROOT / "scripts" / "test.sh").read_text()):
+        mods.setdefault("xdist", set()).add("scripts/test.sh (-n)")
     return mods
 
 
-SUITE_PLUGINS = {"pytest_timeout": "python3-pytest-timeout"}
+SUITE_PLUGINS = {"pytest_timeout": "python3-pytest-timeout", "xdist": "python3-pytest-xdist"}
 
 
 def run_colcon(*args, cwd):

@@ -280,8 +280,8 @@ class Ran:
 
 def dask_client(scheduler, workers):
     """(Client, LocalCluster or None): a client of *scheduler*, else of a new local cluster of
-    *workers* single-threaded processes on 127.0.0.1 without a dashboard. BlfError when the
-    scheduler cannot be reached."""
+    *workers* single-threaded processes listening on 127.0.0.1 only (free ports). BlfError when
+    the scheduler cannot be reached."""
     import logging
 
     from dask.distributed import Client, LocalCluster
@@ -296,7 +296,7 @@ def dask_client(scheduler, workers):
         threads_per_worker=1,
         processes=True,
         host="127.0.0.1",
-        dashboard_address=None,
+        dashboard_address="127.0.0.1:0",  # its HTTP server: on this host, a free port
         silence_logs=logging.ERROR,
     )
     client = Client(cluster)
