@@ -7,14 +7,13 @@ the ``mcap`` library the recorder writes with.
 
 import json
 import os
-import sys
 
 import pytest
 import yaml
 
 from proc import communicate, spawn
 
-from helpers import ROOT
+from helpers import ROOT, launch_cmd
 
 CFG = ROOT / "config"
 pytestmark = [pytest.mark.ros]
@@ -27,16 +26,7 @@ def long_run(tmp_path_factory):
     out = tmp_path_factory.mktemp("mcap") / "run"
     p = spawn(
         [
-            sys.executable,
-            "-m",
-            "blf_sim.launch",
-            str(CFG / "s1_distributed.yaml"),
-            "--out",
-            str(out),
-            "--domain-id",
-            os.environ["ROS_DOMAIN_ID"],
-            "--grace",
-            "2",
+            *launch_cmd(str(CFG / "s1_distributed.yaml"), str(out)),
             "--no-report",
             "--set",
             f"horizon={HORIZON}",
@@ -119,16 +109,7 @@ def test_a_frozen_recorder_does_not_stop_the_run_and_its_loss_is_reported(tmp_pa
     out = tmp_path / "run"
     p = spawn(
         [
-            sys.executable,
-            "-m",
-            "blf_sim.launch",
-            str(CFG / "s1_distributed.yaml"),
-            "--out",
-            str(out),
-            "--domain-id",
-            os.environ["ROS_DOMAIN_ID"],
-            "--grace",
-            "2",
+            *launch_cmd(str(CFG / "s1_distributed.yaml"), str(out)),
             "--step-timeout",
             "3",
             "--no-report",

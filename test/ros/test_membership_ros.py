@@ -7,14 +7,13 @@ The assertions compare memberships, completion and tracking, not speeds, so that
 loaded 2-core machine."""
 
 import json
-import os
 import sys
 
 import pytest
 
 from proc import communicate, spawn
 
-from helpers import ROOT
+from helpers import ROOT, launch_cmd
 
 HELIX4 = ROOT / "config" / "helix4_distributed.yaml"  # ring 1-2-3-4-1
 S1 = ROOT / "config" / "s1_distributed.yaml"  # path 1-2-3
@@ -25,16 +24,7 @@ pytestmark = pytest.mark.ros
 
 def _launch(scenario, out, args, timeout=180):
     cmd = [
-        sys.executable,
-        "-m",
-        "blf_sim.launch",
-        str(scenario),
-        "--out",
-        str(out),
-        "--domain-id",
-        os.environ["ROS_DOMAIN_ID"],
-        "--grace",
-        "2",
+        *launch_cmd(str(scenario), str(out)),
         "--no-report",
         "--no-mcap",
         "--timing",
@@ -124,16 +114,7 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
     ring = ROOT / "config" / "topology_ring4.yaml"
     out = tmp_path / "topo"
     cmd = [
-        sys.executable,
-        "-m",
-        "blf_sim.launch",
-        str(HELIX4),
-        "--out",
-        str(out),
-        "--domain-id",
-        os.environ["ROS_DOMAIN_ID"],
-        "--grace",
-        "2",
+        *launch_cmd(str(HELIX4), str(out)),
         "--no-report",
         "--no-mcap",
         "--timing",

@@ -8,7 +8,6 @@ do not enter the mathematics: a named run equals the default run bit for bit.
 
 import ast
 import json
-import os
 import re
 import sys
 
@@ -21,7 +20,7 @@ from blf_core.model import graph
 from blf_core.errors import GraphError
 from proc import communicate, spawn, wait_until
 
-from helpers import ROOT
+from helpers import ROOT, launch_cmd
 
 CFG = ROOT / "config"
 
@@ -183,17 +182,7 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
     out = tmp_path / "named"
     p = spawn(
         [
-            sys.executable,
-            "-m",
-            "blf_sim.launch",
-            str(CFG / "s1_distributed.yaml"),
-            str(topo),
-            "--out",
-            str(out),
-            "--domain-id",
-            os.environ["ROS_DOMAIN_ID"],
-            "--grace",
-            "2",
+            *launch_cmd(CFG / "s1_distributed.yaml", out, topology=topo),
             "--step-timeout",
             "5",
             "--no-report",
@@ -272,16 +261,7 @@ def test_use_sim_time_changes_nothing_but_the_nodes_clocks(tmp_path):
     out, ref = tmp_path / "sim_time", tmp_path / "default"
     p = spawn(
         [
-            sys.executable,
-            "-m",
-            "blf_sim.launch",
-            str(CFG / "s1_distributed.yaml"),
-            "--out",
-            str(out),
-            "--domain-id",
-            os.environ["ROS_DOMAIN_ID"],
-            "--grace",
-            "2",
+            *launch_cmd(str(CFG / "s1_distributed.yaml"), str(out)),
             "--step-timeout",
             "5",
             "--no-report",

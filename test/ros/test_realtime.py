@@ -7,8 +7,6 @@ not speeds (speeds are blf-bench's)."""
 
 import json
 import math
-import os
-import sys
 
 import numpy as np
 import pytest
@@ -18,7 +16,7 @@ from blf_core.scenario.config import load_scenario
 from blf_core.engine import run
 from proc import communicate, spawn
 
-from helpers import ROOT, read_table, position_rmse
+from helpers import ROOT, launch_cmd, position_rmse, read_table
 
 S1 = ROOT / "config" / "s1_distributed.yaml"
 TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
@@ -28,16 +26,7 @@ pytestmark = pytest.mark.ros
 
 def _launch(out, sets, timeout):
     args = [
-        sys.executable,
-        "-m",
-        "blf_sim.launch",
-        str(S1),
-        "--out",
-        str(out),
-        "--domain-id",
-        os.environ["ROS_DOMAIN_ID"],
-        "--grace",
-        "2",
+        *launch_cmd(str(S1), str(out)),
         "--no-report",
         "--no-mcap",
         "--timing",

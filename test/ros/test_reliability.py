@@ -13,7 +13,7 @@ import yaml
 
 from proc import communicate, spawn, stop, wait_until
 
-from helpers import ROOT, read_table
+from helpers import ROOT, read_table, rows_on_disk
 
 CFG = ROOT / "config"
 pytestmark = [pytest.mark.ros]
@@ -253,12 +253,6 @@ def ended(proc, log, timeout):
         return communicate(proc, timeout)[0]
     except AssertionError as exc:
         raise AssertionError(f"{exc}\nend of {log.name}:\n{log.read_text()[-3000:]}") from None
-
-
-def rows_on_disk(run):
-    """The whole rows in run directory *run*'s timeseries.csv now (after its header line)."""
-    path = run / "timeseries.csv"
-    return max(path.read_bytes().count(b"\n") - 1, 0) if path.exists() else 0
 
 
 def started(sim_log):

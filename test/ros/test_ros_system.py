@@ -17,27 +17,14 @@ import pytest
 
 from proc import communicate, spawn, stop, wait_until
 
-from helpers import ROOT, read_table
+from helpers import ROOT, launch_cmd, read_table, rows_on_disk
 
 CFG = ROOT / "config"
 pytestmark = [pytest.mark.ros]
 
 
 def launch(out, scenario="s1_distributed.yaml", *extra, topology=None):
-    cmd = [sys.executable, "-m", "blf_sim.launch", str(CFG / scenario)]
-    if topology:
-        cmd.append(str(CFG / topology))
-    cmd += [
-        "--out",
-        str(out),
-        "--domain-id",
-        os.environ["ROS_DOMAIN_ID"],
-        "--grace",
-        "2",
-        "--step-timeout",
-        "5",
-        *extra,
-    ]
+    cmd = launch_cmd(CFG / scenario, out, "--step-timeout", "5", *extra, topology=topology and CFG / topology)
     return spawn(cmd, cwd=ROOT)
 
 
@@ -57,10 +44,6 @@ def wait_for_steps(out, timeout=90):
         ),
         timeout,
     ), "the run never started"
-
-
-def read_csv(path):
-    return np.genfromtxt(path, delimiter=",", skip_header=1)
 
 
 @pytest.fixture(scope="module")
@@ -177,7 +160,7 @@ def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
     out, rc, _, _ = short_run
     assert rc == 0
     run(load_scenario(CFG / "s1_distributed.yaml", ["horizon=1"]), tmp_path / "offline", progress=False)
-    a, b = read_csv(out / "timeseries.csv"), read_csv(tmp_path / "offline" / "timeseries.csv")
+    a, b = read_table(out), read_table(tmp_path / "offline")
     assert a.shape == b.shape == (101, a.shape[1])
     # bit for bit: the agent nodes and the offline engine run the same compiled kernels
     # (blf_core.kernels) and the messages carry float64 exactly
@@ -200,8 +183,8 @@ def test_the_sum_preserving_form_runs_on_ros_as_offline(tmp_path):
     assert rc == 0, stdout + stderr
     run(load_scenario(CFG / "s1_distributed_tuned.yaml", sets), tmp_path / "offline", progress=False)
     run(load_scenario(CFG / "s1_distributed_tuned.yaml", sets[:1]), tmp_path / "paper", progress=False)
-    a, b = read_csv(tmp_path / "ros" / "timeseries.csv"), read_csv(tmp_path / "offline" / "timeseries.csv")
-    c = read_csv(tmp_path / "paper" / "timeseries.csv")
+    a, b = read_table(tmp_path / "ros"), read_table(tmp_path / "offline")
+    c = read_table(tmp_path / "paper")
     assert a.shape == b.shape == c.shape
     assert np.array_equal(np.isnan(a), np.isnan(b))
     np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
@@ -215,27 +198,19 @@ def test_rclpy_executor_gives_the_same_record_as_the_lean_one(short_run, tmp_pat
     out, rc, _, _ = short_run
     assert rc == 0
     env = dict(os.environ, BLF_EXECUTOR="single")
-    cmd = [
-        sys.executable,
-        "-m",
-        "blf_sim.launch",
-        str(CFG / "s1_distributed.yaml"),
+    cmd = launch_cmd(
+        CFG / "s1_distributed.yaml",
+        tmp_path / "single",
         "--set",
         "horizon=1",
-        "--out",
-        str(tmp_path / "single"),
-        "--domain-id",
-        os.environ["ROS_DOMAIN_ID"],
-        "--grace",
-        "2",
         "--step-timeout",
         "5",
         "--no-mcap",
         "--no-report",
-    ]
+    )
     rc2, stdout, stderr = communicate(spawn(cmd, cwd=ROOT, env=env), 120)
     assert rc2 == 0, stdout + stderr
-    a, b = read_csv(out / "timeseries.csv"), read_csv(tmp_path / "single" / "timeseries.csv")
+    a, b = read_table(out), read_table(tmp_path / "single")
     assert a.shape == b.shape and np.array_equal(np.isnan(a), np.isnan(b))
     np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
 
@@ -259,7 +234,7 @@ def test_agents_hosted_in_one_process_give_the_same_record(short_run, tmp_path):
     assert logs == ["blf_agents_1-2.log", "blf_agents_3-3.log", "blf_sim.log"]
     text = (run / "logs" / "blf_agents_1-2.log").read_text()
     assert "[blf_agent_1]: agent 1: completed 100 steps" in text and "[blf_agent_2]: agent 2: completed" in text
-    a, b = read_csv(out / "timeseries.csv"), read_csv(run / "timeseries.csv")
+    a, b = read_table(out), read_table(run)
     assert a.shape == b.shape and np.array_equal(np.isnan(a), np.isnan(b))
     np.testing.assert_array_equal(a[~np.isnan(a)], b[~np.isnan(b)])
     assert swarm_processes(run) == []
@@ -410,7 +385,6 @@ def test_killing_the_simulator_keeps_its_rows_and_a_record_that_says_so(tmp_path
     false, why), the report is made, every other node stops."""
     import re
     from blf_core.record.store import FLUSH_INTERVAL
-    from test_reliability import rows_on_disk
 
     out = tmp_path / "run"
     p = launch(out, "s1_distributed.yaml", "--set", "horizon=60")

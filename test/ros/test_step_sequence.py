@@ -3,14 +3,12 @@
 stops at the same step, with the same reason and the same rows, in both."""
 
 import json
-import os
-import sys
 
 import pytest
 
 from proc import communicate, spawn
 
-from helpers import ROOT
+from helpers import ROOT, launch_cmd
 
 pytestmark = [pytest.mark.ros]
 
@@ -32,18 +30,7 @@ def test_forced_infeasible_start_stops_at_the_same_step_in_ros_and_offline(tmp_p
     ros = tmp_path / "ros"
     p = spawn(
         [
-            sys.executable,
-            "-m",
-            "blf_sim.launch",
-            str(cfg),
-            *args,
-            "--force",
-            "--out",
-            str(ros),
-            "--domain-id",
-            os.environ["ROS_DOMAIN_ID"],
-            "--grace",
-            "2",
+            *launch_cmd(cfg, ros, *args, "--force"),
             "--step-timeout",
             "5",
             "--no-mcap",
