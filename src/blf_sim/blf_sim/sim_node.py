@@ -2,10 +2,11 @@
 
 Step k: publish every agent's state k; wait for every agent's control k; record
 the row; integrate one RK4 step; k + 1. In real time (``timing.mode realtime``) the
-plant runs on its own timer instead, each agent's newest control held: the plant side
-is blf_core.engine.plant.AsyncPlant, the offline asynchronous engine's. Also publishes
-``/clock``, the RViz topics (blf_sim.viz), and at the end the run record (the same files as ``blf-run``; a partial
-one marked incomplete when stopped). Topic names: ``blf_ros.interface``.
+plant runs on its own timer instead, each agent's newest control held (blf_sim.realtime):
+the plant side is blf_core.engine.plant.AsyncPlant, the offline asynchronous engine's.
+Also publishes ``/clock``, the RViz topics (blf_sim.viz), and at the end the run record
+(the same files as ``blf-run``; a partial one marked incomplete when stopped). Topic
+names: ``blf_ros.interface``.
 
     ros2 run blf_sim sim --ros-args -p scenario:=s1_distributed -p out_dir:=runs/x \\
         --params-file config/topology_path3.yaml
@@ -39,12 +40,12 @@ from blf_core.engine.plant import AsyncPlant
 from blf_core.model.dynamics import Plant
 from blf_core.control import checker
 from blf_core import kernels
-from blf_core.protocol import membership as mb
 from blf_core.scenario.timing import NS
 from blf_core.protocol.stepping import StepSequence
 from blf_core.protocol.lockstep import Offer, PlantLockstep
 from blf_core.record.store import Recorder
 from blf_core.errors import BlfError, ConfigError, RunStopped
+from blf_sim.realtime import RealtimeSim
 from blf_sim.viz import Viz
 from blf_swarm_msgs.msg import AgentControl, AgentState
 
@@ -64,7 +65,10 @@ hold would time them out (and stop the run) in the same instant the simulator gi
 recorder."""
 
 
-class SimNode(Node):
+class SimNode(RealtimeSim, Node):
+    """The simulator: ROS I/O over the plant (Plant and StepSequence in the lockstep, AsyncPlant in
+    real time: blf_sim.realtime), the lockstep's step protocol, the record, the RViz topics."""
+
     def __init__(self):
         super().__init__("blf_sim", start_parameter_services=ri.param_services())
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
@@ -464,128 +468,6 @@ class SimNode(Node):
     """Physics steps one timer callback may integrate to catch up; beyond, the simulated time
     slips against the wall clock (counted as an overrun; the achieved rtf shows it)."""
 
-    def _init_realtime(self):
-        """Real-time mode (timing.mode realtime): the plant on its own timer, each agent's newest
-        control held with its fallback: blf_core.engine.plant.AsyncPlant, made in __init__)."""
-        tm = self.scn.timing
-        self.rtf = tm.rtf
-        self.slip_ns = 0  # simulated time given up against the wall clock (overruns)
-        self.overruns = 0
-        self.callbacks = 0
-        self.last_tick = {}
-        self.ready = set()  # agents that said READY: nobody waits once the clock runs
-        self.Drow = np.zeros(kernels.D_LEN)
-        self.control_wire = bw.control_wire(len(self.ids))
-        # who is in the swarm (the epochs the controls carry), the fault schedule carried out by the
-        # launcher (kill, start: written to the file descriptor BLF_FAULT_FD at their simulated time)
-        self.swarm = self.ap.swarm
-        self.faults = [(round(t * NS), kind, a) for kind, a, t in tm.faults]
-        fd = os.environ.get("BLF_FAULT_FD")
-        self.fault_fd = int(fd) if fd and fd.isdigit() else None
-        if any(kind != "graph" for _, kind, _ in self.faults) and self.fault_fd is None:
-            self.get_logger().warning(
-                "simulator: timing.faults given but no launcher to carry them out "
-                "(BLF_FAULT_FD unset): they are recorded only"
-            )
-        # run-time topology changes: scheduled ("graph FILE@T") or by the parameter topology_file
-        self.pub_topology = self.create_publisher(String, self.topics.topology, ri.STATUS_QOS)
-        self.topologies_published = 0
-        if not ri.param_services():
-            from rclpy.parameter_service import ParameterService
-
-            self._blf_parameter_service = ParameterService(self)  # ros2 param set, in real time always
-        # made now, started at the run's start (the executor sees only entities made before its first spin)
-        self.physics_timer = wall_timer(self, max(self.ap.h / self.rtf, self.MIN_PERIOD), self.on_physics)
-        self.physics_timer.cancel()
-
-    @property
-    def t_ns(self):
-        return self.ap.t_ns
-
-    def sim_now_ns(self):
-        """The simulated time the wall clock asks for now (rtf, minus the slip)."""
-        return int((time.monotonic() - self.wall0) * self.rtf * NS) - self.slip_ns
-
-    def rt_start(self):
-        try:
-            self.ap.begin()
-            self.publish_states(0)
-            self.ap.observe()
-        except RunStopped as exc:
-            self.stop(str(exc))
-        self.pub_clock.publish(bw.clock_cdr(0.0))
-        self.clocks_published += 1
-        self.physics_timer.reset()
-
-    def on_physics(self):
-        if self.done:
-            return
-        self.callbacks += 1
-        target = self.sim_now_ns()
-        n = 0
-        try:
-            while self.t_ns + self.ap.h_ns <= target:
-                if n == self.MAX_BATCH:
-                    self.slip_ns += target - self.t_ns
-                    self.overruns += 1
-                    break
-                self.rt_step()
-                n += 1
-        except RunStopped as exc:
-            self.stop(str(exc))
-        if n:
-            self.pub_clock.publish(bw.clock_cdr(self.ap.tb.seconds(self.t_ns)))
-            self.clocks_published += 1
-
-    def rt_step(self):
-        """One physics step of the asynchronous plant (blf_core.engine.plant.AsyncPlant.step: held
-        controls, the row recorded at multiples of dt); then the faults due, the topology changes due,
-        and at a row the states published."""
-        ap = self.ap
-        if ap.step() == self.K:
-            self.finish()
-        while self.faults and self.faults[0][0] <= ap.t_ns:
-            self.carry_out(*self.faults.pop(0))
-        if self.swarm.accepted:
-            ap.switch(ap.t_ns)
-        k = ap.row
-        if k is not None:
-            ap.begin()
-            self.publish_states(k)
-            ap.observe()  # the true margins of x_k, as the lockstep: after publishing
-
-    def carry_out(self, t_ns, kind, a):
-        """A scheduled fault at its simulated time: told to the launcher, which kills or starts the
-        agent's process; recorded (metrics.json membership). A topology change is asked for here."""
-        if kind == "graph":
-            self.ask_topology(self.scn.topology_changes[a], a)
-            return
-        self.swarm.fault(t_ns, kind, a)
-        self.get_logger().info(f"simulator: fault schedule: {kind} agent {a} at t = {t_ns / NS:.3f} s")
-        if self.fault_fd is not None:
-            try:
-                os.write(self.fault_fd, f"{kind} {a} {t_ns}\n".encode())
-            except OSError as exc:
-                self.get_logger().error(f"simulator: cannot tell the launcher to {kind} agent {a}: {exc}")
-
-    def ask_topology(self, graph, source):
-        """Judge a topology change now (blf_core.protocol.asynchronous.SwarmLog.ask_topology, with the plant's
-        true errors); announce an accepted one to the agents. Returns the reason of a refusal, or ''."""
-        version, at = self.swarm.ask_topology(self.t_ns, graph, source, self.plant.x)
-        if version is None:
-            self.get_logger().warning(
-                f"simulator: topology change {source} at t = {self.t_ns / NS:.3f} s refused: {at}"
-            )
-            return at
-        payload = mb.topology_payload(graph, version, at, source)
-        self.pub_topology.publish(String(data=ri.tag(self.run.run_id, json.dumps(payload))))
-        self.topologies_published += 1
-        self.get_logger().info(
-            f"simulator: topology change {source} accepted at t = {self.t_ns / NS:.3f} s: version "
-            f"{version} from t = {at / NS:.3f} s, edges {graph.to_dict()['edges']}"
-        )
-        return ""
-
     def on_set_parameters(self, params):
         """``topology_file`` set on the running swarm: a topology change, judged now."""
         from rcl_interfaces.msg import SetParametersResult
@@ -613,46 +495,6 @@ class SimNode(Node):
             if why:
                 return SetParametersResult(successful=False, reason=f"topology_file {p.value}: refused: {why}")
         return SetParametersResult(successful=True)
-
-    def rt_control(self, a, tick_ns, v, sat):
-        """An agent's control arrives: held from the next physics step on, and its tick logged."""
-        if a not in self.index:
-            return
-        u, d, tv = bw.control_parts(v)
-        self.Drow[bw.CONTROL_D] = d
-        self.Drow[kernels.D_SAT] = 1.0 if sat else 0.0
-        state_ns = int(round(tv[0] * NS))
-        self.controls_received[a] += 1  # every one of the run (the MCAP count), held or not
-        if not self.ap.deliver(a, tick_ns, u, self.Drow):
-            return
-        prev = self.last_tick.get(a)
-        self.last_tick[a] = tick_ns
-        arrival = max(self.sim_now_ns(), tick_ns)
-        stats = {
-            "h": (tick_ns - prev) / NS if prev is not None else float("nan"),
-            "state_age": (tick_ns - state_ns) / NS,
-            "nbr_age_max": tv[2],
-            "nbr_age_mean": tv[3],
-            "stale": tv[4],
-        }
-        self.ap.ticks.add(a, self.ap.tb.seconds(tick_ns), tv[1], stats, (arrival - state_ns) / NS)
-
-    def rt_summary(self, wall):
-        """metrics.json ``timing`` of a real-time run: the achieved rtf, overruns, and per agent the
-        tick statistics (TickLog.summary) with the fallback steps."""
-        tm, ap = self.scn.timing, self.ap
-        sim = self.t_ns / NS
-        return ap.timing_metrics(
-            "realtime",
-            sim,
-            ap.fallback_metrics(),
-            rtf_asked=self.rtf,
-            rtf_achieved=sim / wall if wall else None,
-            overruns=self.overruns,
-            slip_s=self.slip_ns / NS,
-            physics_callbacks=self.callbacks,
-            qos=tm.qos,
-        )
 
 
 def main(args=None):
