@@ -78,11 +78,9 @@ def _rss_peak(needle, peak, private):
             continue
 
 
-def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
-    cfg = tmp / f"bench_n{n}.yaml"
-    cfg.write_text(yaml.safe_dump(helix_line(n, 0.01, steps)))
-    out = tmp / f"ros_n{n}_k{per_process}_{executor}"
-    cmd = [
+def _launch_cmd(cfg, out, env, per_process):
+    """blf-launch of scenario *cfg* into *out*, quiet, without MCAP and report, on env's domain."""
+    return [
         sys.executable,
         "-m",
         "blf_sim.launch",
@@ -101,6 +99,13 @@ def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
         "--agents-per-process",
         str(per_process),
     ]
+
+
+def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
+    cfg = tmp / f"bench_n{n}.yaml"
+    cfg.write_text(yaml.safe_dump(helix_line(n, 0.01, steps)))
+    out = tmp / f"ros_n{n}_k{per_process}_{executor}"
+    cmd = _launch_cmd(cfg, out, env, per_process)
     p = subprocess.Popen(
         cmd,
         stdout=subprocess.PIPE,
@@ -139,23 +144,7 @@ def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
     cfg.write_text(yaml.safe_dump(helix_line(n, 0.01, int(round(seconds / 0.01)))))
     out = tmp / f"rt_n{n}_k{per_process}_rtf{rtf:g}"
     cmd = [
-        sys.executable,
-        "-m",
-        "blf_sim.launch",
-        str(cfg),
-        "--out",
-        str(out),
-        "--no-mcap",
-        "--no-report",
-        "--quiet",
-        "--domain-id",
-        env["ROS_DOMAIN_ID"],
-        "--step-timeout",
-        "30",
-        "--startup-timeout",
-        "120",
-        "--agents-per-process",
-        str(per_process),
+        *_launch_cmd(cfg, out, env, per_process),
         "--timing",
         "realtime",
         "--set",

@@ -80,7 +80,7 @@ def json_clean(v):
         return None if not np.isfinite(v) else float(v)
     if isinstance(v, np.ndarray):
         return [json_clean(x) for x in v.tolist()]
-    if isinstance(v, list):
+    if isinstance(v, (list, tuple)):
         return [json_clean(x) for x in v]
     if isinstance(v, dict):
         return {k: json_clean(x) for k, x in v.items()}

@@ -27,7 +27,6 @@ Layer: studies (the top). Imports record and tools (``tools.cli.sigterm_as_inter
 """
 
 import json
-import math
 import os
 import pathlib
 import sys
@@ -228,17 +227,6 @@ def save_figure(fig, path, dpi=110):
         import matplotlib.pyplot as plt
 
         plt.close(fig)
-
-
-def finite_or_none(v):
-    """JSON for *v* with every non-finite float as null (summary files)."""
-    if isinstance(v, float):
-        return v if math.isfinite(v) else None
-    if isinstance(v, dict):
-        return {k: finite_or_none(x) for k, x in v.items()}
-    if isinstance(v, (list, tuple)):
-        return [finite_or_none(x) for x in v]
-    return v
 
 
 def progress(total, unit, desc, disable, initial=0):

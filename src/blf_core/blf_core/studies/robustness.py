@@ -63,6 +63,7 @@ import sys
 import tempfile
 
 from blf_core.errors import BlfError
+from blf_core.record.metrics import json_clean
 from blf_core.studies import harness as hs
 from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK
 
@@ -545,7 +546,7 @@ def write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall,
         "table": table,
         "execution": {"workers": workers, "wall_time_s": wall},
     }
-    hs.write_text(out / "summary.json", json.dumps(hs.finite_or_none(summary), indent=1) + "\n")
+    hs.write_text(out / "summary.json", json.dumps(json_clean(summary), indent=1) + "\n")
     hs.write_text(out / "README.md", markdown(table, largest, settings, interrupted))
     heatmaps(table, delays, losses, out / "figures", settings["scenario_name"])
     return table, largest
