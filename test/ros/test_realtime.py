@@ -22,6 +22,13 @@ S1 = ROOT / "config" / "s1_distributed.yaml"
 TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
 
 pytestmark = pytest.mark.ros
+AT_REFERENCE = [  # scenario 1's helix (eq. 50) and formation at t = 0: no initial error
+    "initial.X1=[0.5, 1.0, 0.0]",
+    "initial.X2=[-0.1, -0.1, -0.1]",
+    "initial.X3=[0.0, 4.0, 0.0, 4.0, 0.0, 4.0]",
+    "initial.X4=[2.0, 0.0, 2.0, 0.0, 2.0, 0.0]",
+    "initial.x5=[0.0, 0.0, 0.1]",
+]
 
 
 def _launch(out, sets, timeout):
@@ -117,8 +124,14 @@ def test_offline_async_with_the_measured_delays_agrees_with_the_real_time_run(re
 @pytest.mark.slow
 def test_best_effort_links_and_a_faster_clock(tmp_path):
     """Best-effort consensus (depth 1, what Wi-Fi swarms use) at twice real time: the run
-    completes, and every agent keeps ticking on the simulated time."""
-    m, _ = _launch(tmp_path / "be", TUNED + ["horizon=10", "timing.qos=best_effort", "timing.rtf=2"], 150)
+    completes, and every agent keeps ticking on the simulated time.
+
+    The swarm starts on its reference (AT_REFERENCE): at twice real time a loaded host's tick
+    jitter doubles in simulated time, and the paper form's opening transient (desired tilt
+    near its barrier, moving fast) crosses a_b5 under such jitter (docs/PERFORMANCE.md,
+    robustness with tick jitter). What this test checks is the transport and the clock."""
+    sets = TUNED + AT_REFERENCE + ["horizon=10", "timing.qos=best_effort", "timing.rtf=2"]
+    m, _ = _launch(tmp_path / "be", sets, 150)
     t = m["timing"]
     assert m["completed"] and t["qos"] == "best_effort" and t["rtf_asked"] == 2.0
     assert t["rtf_achieved"] > 1.0
