@@ -79,7 +79,16 @@ class AgentNode(RealtimeAgent, Node):
         self.topic["status"] = swarm.status
         self.topology_topic = swarm.topology
         i = scn.graph.index(self.aid)
-        self.agent = Agent(self.aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs)
+        self.agent = Agent(
+            self.aid,
+            scn.graph,
+            scn.gains,
+            scn.params[i],
+            scn.trajectory,
+            scn.dt,
+            rows=scn.row_inputs,
+            control=scn.control,
+        )
         kn.warm_up()  # load the compiled kernels before connecting (not in step 0)
         self.realtime = scn.timing.mode == "realtime"
         self.wire = bw.consensus_wire_of(scn, members=self.realtime)

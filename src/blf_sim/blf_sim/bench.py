@@ -182,7 +182,9 @@ def resolvent_cost(n, repeat=200):
 
     scn = Scenario(helix_line(n, 0.01, 10), mode="distributed")
     g, i = scn.graph, n // 2
-    agent = Agent(g.agent_ids[i], g, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs)
+    agent = Agent(
+        g.agent_ids[i], g, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control
+    )
     cols, lam, L = agent.cols, g.eigvals, g.laplacian
     I1, I2, L2 = np.eye(n), np.eye(2 * n), np.kron(L, np.eye(2))
 

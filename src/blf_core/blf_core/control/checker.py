@@ -99,7 +99,8 @@ def desired_attitude(scn, mode=None):
         _, diag = ctrl(0, x0.copy())
         return diag["x5d"], diag["saturated"]
     agents = [
-        Agent(a, G, big, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs) for i, a in enumerate(G.agent_ids)
+        Agent(a, G, big, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control)
+        for i, a in enumerate(G.agent_ids)
     ]
     msgs = {ag.id: ag.publish(0, x0[ag.i]) for ag in agents}
     for ag in agents:

@@ -127,14 +127,15 @@ class Agent(AgentBase):
 
     Parameters as :class:`AgentBase`; *state*, if given, is the (kernels.state_len(N),)
     array to keep the state in (a row of :class:`Swarm`'s matrix); *rows* how the per-row
-    filters take their neighbours' inputs (kernels.ROW_INPUTS: ``paper`` or ``sum_preserving``).
+    filters take their neighbours' inputs (kernels.ROW_INPUTS: ``paper`` or ``sum_preserving``);
+    *control* the form of the law (scenario.config.ControlForm; None: the paper's).
     """
 
-    def __init__(self, agent_id, graph, gains, params, trajectory, dt, state=None, rows="paper"):
+    def __init__(self, agent_id, graph, gains, params, trajectory, dt, state=None, rows="paper", control=None):
         super().__init__(agent_id, graph, gains, params, trajectory, dt)
         n = self.n
-        self.rows = rows
-        self.P = kn.agent_params(n, self.dt, gains, float(trajectory.yaw[self.i]), self.pa, 0, rows)
+        self.rows, self.form = rows, control
+        self.P = kn.agent_params(n, self.dt, gains, float(trajectory.yaw[self.i]), self.pa, 0, rows, control)
         self.S = np.zeros(kn.state_len(n)) if state is None else state
         self.me = np.zeros(kn.msg_len(n))
         self.nb = np.zeros((len(self.nbr_idx), kn.msg_len(n)))
@@ -225,11 +226,11 @@ class Swarm:
     ``agents[i]`` are ordinary Agents whose states are the rows of ``S``.
     """
 
-    def __init__(self, graph, gains, params, trajectory, dt, rows="paper"):
+    def __init__(self, graph, gains, params, trajectory, dt, rows="paper", control=None):
         n = graph.n
         self.S = np.zeros((n, kn.state_len(n)))
         self.agents = [
-            Agent(a, graph, gains, params[i], trajectory, dt, state=self.S[i], rows=rows)
+            Agent(a, graph, gains, params[i], trajectory, dt, state=self.S[i], rows=rows, control=control)
             for i, a in enumerate(graph.agent_ids)
         ]
         self.dt = float(dt)

@@ -246,3 +246,115 @@ class AttitudeController:
         gte5[:, 2] = cp * tt * e5[:, 0] - sp * e5[:, 1] + cp / ct * e5[:, 2]
         tau = (-f + A6_dot - gte5 / w[:, None] - self.k6[:, None] * e6) / pa.b
         return tau, {"e5": e5, "ab5": ab5, "A6": A6, "e6": e6}
+
+
+# ---------------------------------------------------------------- the robust form's attitude loop
+class CommandFilter:
+    """The command filter of the robust form (kernels.command_filter; docs/DERIVATIONS.md,
+    "The robust form"), per axis of n agents' attitude references::
+
+        xdot_c = z,   zdot = 2 zeta wn (clip(wn / (2 zeta) (x_d - x_c), -R, R) - z)
+
+    :meth:`advance` integrates it exactly over h with x_d held: m sub-steps (wn h / m <= 0.5),
+    each in the closed form of the mode (linear or rate-clipped) of its start.
+    """
+
+    SUBSTEP = 0.5
+
+    def __init__(self, wn, zeta, rate):
+        self.wn, self.zeta, self.rate = float(wn), float(zeta), float(rate)
+        self.xc = None  # (n, 3) reference, rad; None before the first control
+        self.z = None  # (n, 3) its rate, rad/s
+
+    def accel(self, xd):
+        """zdot (n, 3), rad/s^2, at the filter's state with the input xd."""
+        wn, zeta = self.wn, self.zeta
+        v = np.clip(wn / (2.0 * zeta) * (xd - self.xc), -self.rate, self.rate)
+        return 2.0 * zeta * wn * (v - self.z)
+
+    def advance(self, xd, h):
+        """Advance the state over h s with the input xd (n, 3) held."""
+        wn, zeta, R = self.wn, self.zeta, self.rate
+        m = max(1, int(math.ceil(wn * h / self.SUBSTEP)))
+        hs = h / m
+        mu, d2 = -zeta * wn, wn * wn * (zeta * zeta - 1.0)
+        if d2 > 1e-24:
+            d = math.sqrt(d2)
+            c, s = math.cosh(d * hs), math.sinh(d * hs) / d
+        elif d2 < -1e-24:
+            d = math.sqrt(-d2)
+            c, s = math.cos(d * hs), math.sin(d * hs) / d
+        else:
+            c, s = 1.0, hs
+        e, cc = math.exp(mu * hs), 2.0 * zeta * wn
+        decay = math.exp(-cc * hs)
+        for _ in range(m):
+            v = wn / (2.0 * zeta) * (xd - self.xc)
+            lim = np.where(v > R, R, np.where(v < -R, -R, np.nan))
+            y = self.xc - xd
+            y1 = e * (c * y + s * (zeta * wn * y + self.z))  # exp(A hs) [y, z], A = [[0, 1], [-wn^2, -2 zeta wn]]
+            z1 = e * (c * self.z + s * (-wn * wn * y - zeta * wn * self.z))
+            clipped = ~np.isnan(lim)
+            limv = np.where(clipped, lim, 0.0)
+            xs = self.xc + limv * hs + (self.z - limv) * (1.0 - decay) / cc
+            zs = limv + (self.z - limv) * decay
+            self.xc = np.where(clipped, xs, xd + y1)
+            self.z = np.where(clipped, zs, z1)
+
+
+class FilteredAttitudeController:
+    """The robust form's attitude loop of n agents: eqs. (42)-(49) with x5d replaced by the
+    command-filtered reference x_r (:class:`CommandFilter`), started at the measured attitude,
+    and Adot6 in closed form (kernels.attitude.exact_virtual_rates), no backward difference.
+
+    Same call as :class:`AttitudeController` (x5d: the desired attitude of eq. 41, the
+    filter's input) with the elapsed time *h* since the previous call.
+    """
+
+    def __init__(self, pa, kb5, k5, k6, wn, zeta, rate):
+        self.pa = pa
+        self.kb5, self.k5, self.k6 = (np.asarray(v, dtype=float) for v in (kb5, k5, k6))
+        self.filter = CommandFilter(wn, zeta, rate)
+        self.x5d_prev = None
+
+    def __call__(self, x5, x6, x5d, omega_r, h, step, t, who=""):
+        """Torques (n, 3) in N m, plus diagnostics dict (e5, a_b5, A6, e6, xr)."""
+        f = self.filter
+        if f.xc is None:
+            f.xc, f.z = np.array(x5, dtype=float), np.zeros_like(x5)
+        else:
+            f.advance(self.x5d_prev, h)
+        self.x5d_prev = np.array(x5d, dtype=float)
+        zr, zr_dot = f.z, f.accel(x5d)
+        e5 = x5 - f.xc
+        ab5 = self.kb5**2 - np.sum(e5 * e5, axis=1)
+        require_positive("a_b5", ab5, step, t, who)
+        phi, theta = x5[:, 0], x5[:, 1]
+        sp, cp, st, ct = np.sin(phi), np.cos(phi), np.sin(theta), np.cos(theta)
+        g = np.zeros((len(phi), 3, 3))  # xdot5 = g(x5) x6, eq. (42)
+        g[:, 0] = np.stack([np.ones_like(phi), sp * st / ct, cp * st / ct], axis=1)
+        g[:, 1] = np.stack([np.zeros_like(phi), cp, -sp], axis=1)
+        g[:, 2] = np.stack([np.zeros_like(phi), sp / ct, cp / ct], axis=1)
+        x5dot = np.einsum("nij,nj->ni", g, x6)
+        e5dot = x5dot - zr
+        ab5dot = -2.0 * np.sum(e5 * e5dot, axis=1)
+        b = zr - (self.k5 * ab5)[:, None] * e5
+        bdot = zr_dot - self.k5[:, None] * (ab5dot[:, None] * e5 + ab5[:, None] * e5dot)
+        ginv = np.linalg.inv(g)
+        # d/dt g^-1 = -g^-1 (d/dt g) g^-1, d/dt g from the partial derivatives of g in phi, theta
+        dg_dphi = np.zeros_like(g)
+        dg_dphi[:, 0, 1], dg_dphi[:, 0, 2] = cp * st / ct, -sp * st / ct
+        dg_dphi[:, 1, 1], dg_dphi[:, 1, 2] = -sp, -cp
+        dg_dphi[:, 2, 1], dg_dphi[:, 2, 2] = cp / ct, -sp / ct
+        dg_dth = np.zeros_like(g)
+        dg_dth[:, 0, 1], dg_dth[:, 0, 2] = sp / ct**2, cp / ct**2
+        dg_dth[:, 2, 1], dg_dth[:, 2, 2] = sp * st / ct**2, cp * st / ct**2
+        gdot = dg_dphi * x5dot[:, 0, None, None] + dg_dth * x5dot[:, 1, None, None]
+        ginv_dot = -np.einsum("nij,njk,nkl->nil", ginv, gdot, ginv)
+        A6 = np.einsum("nij,nj->ni", ginv, b)
+        A6_dot = np.einsum("nij,nj->ni", ginv_dot, b) + np.einsum("nij,nj->ni", ginv, bdot)
+        e6 = x6 - A6
+        fx6 = rate_drift(x6, omega_r, self.pa)
+        gte5 = np.einsum("nji,nj->ni", g, e5)  # g(x5)^T e5
+        tau = (-fx6 + A6_dot - gte5 / ab5[:, None] - self.k6[:, None] * e6) / self.pa.b
+        return tau, {"e5": e5, "ab5": ab5, "A6": A6, "e6": e6, "xr": f.xc.copy()}

@@ -33,7 +33,14 @@ import numpy as np
 from blf_core.control.distributed import AgentBase
 from blf_core.model.dynamics import rate_drift, relative_rotor_speed, saturate_rotors
 from blf_core.kernels.layout import ConsensusMsg
-from blf_core.control.laws import AttitudeController, desired_angles, require_positive, thrust, virtual_input
+from blf_core.control.laws import (
+    AttitudeController,
+    FilteredAttitudeController,
+    desired_angles,
+    require_positive,
+    thrust,
+    virtual_input,
+)
 from blf_core.params import G
 
 
@@ -157,9 +164,9 @@ class ReferenceAgent(AgentBase):
     Same interface as Agent; slower (many small numpy calls a step).
     """
 
-    def __init__(self, agent_id, graph, gains, params, trajectory, dt, rows="paper"):
+    def __init__(self, agent_id, graph, gains, params, trajectory, dt, rows="paper", control=None):
         super().__init__(agent_id, graph, gains, params, trajectory, dt)
-        self.rows = rows
+        self.rows, self.form = rows, control
         self.wl = self.w.tolist()
         self.wsum = float(self.w.sum())
         self.Vc = np.ascontiguousarray(self.V[self.cols].T)  # (N, 1 + deg)
@@ -176,7 +183,14 @@ class ReferenceAgent(AgentBase):
         self.r_ae3_prev = 0.0
         self.r_alpha2_prev = np.zeros(n)  # own per-row inputs of step k - 1 (sum-preserving form)
         self.r_alpha4_prev = np.zeros((n, 2))
-        self.att = AttitudeController(self.pa, [gains.kb5], [gains.k5], [gains.k6], dt)
+        self.filtered = control is not None and control.attitude_filter
+        if self.filtered:  # the robust form (scenario.config.ControlForm)
+            c = control
+            self.att = FilteredAttitudeController(
+                self.pa, [gains.kb5], [gains.k5], [gains.k6], c.filter_wn, c.filter_zeta, c.filter_rate
+            )
+        else:
+            self.att = AttitudeController(self.pa, [gains.kb5], [gains.k5], [gains.k6], dt)
         self.prev_u = np.zeros((1, 4))
 
     def resolvent_columns(self, d):
@@ -425,7 +439,11 @@ class ReferenceAgent(AgentBase):
         phi_d, theta_d, sat = desired_angles(uv, x[8:9], self.g.max_tilt)
         x5d = np.array([[phi_d[0], theta_d[0], self.traj.yaw[self.i]]])
         om = relative_rotor_speed(self.prev_u, self.pa)
-        tau, att = self.att(x[None, 6:9], x[None, 9:12], x5d, om, k, t, who)
+        if self.filtered:  # tracks the filtered reference, which the diagnostics report as x5d
+            tau, att = self.att(x[None, 6:9], x[None, 9:12], x5d, om, self.dt, k, t, who)
+            x5d = att["xr"]
+        else:
+            tau, att = self.att(x[None, 6:9], x[None, 9:12], x5d, om, k, t, who)
         u = np.concatenate([u1, tau[0]])
         self.prev_u = u[None, :]
         return u, x5d, att, sat

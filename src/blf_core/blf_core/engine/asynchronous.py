@@ -175,7 +175,9 @@ class Engine:
         """Agent *a*'s asynchronous parts (protocol.asynchronous.agent_side): (AsyncAgent, Schedule)."""
         scn = self.scn
         i = scn.graph.index(a)
-        agent = Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs)
+        agent = Agent(
+            a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control
+        )
         return agent_side(scn, agent, start_ns, incarnation, self.swarm.latest)
 
     def push(self, t_ns, event):

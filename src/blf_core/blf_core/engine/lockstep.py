@@ -37,7 +37,9 @@ class Controllers:
         elif scn.mode == "centralized":
             self.central = CentralizedController(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt)
         else:
-            self.swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=scn.row_inputs)
+            self.swarm = Swarm(
+                scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control
+            )
         self.agents = self.swarm.agents if self.swarm is not None else None
 
     def __call__(self, step, x, pd=None, vd=None, ad=None):

@@ -9,7 +9,14 @@ import math
 import numpy as np
 
 from .altitude import stabilizing_function, thrust
-from .attitude import advance_attitude, attitude_control, attitude_margin
+from .attitude import (
+    advance_attitude,
+    advance_filtered_reference,
+    attitude_control,
+    attitude_margin,
+    filtered_attitude_control,
+    filtered_reference,
+)
 from .consensus_filters import (
     advance_filters,
     alpha2_filter_rates,
@@ -64,6 +71,10 @@ from .layout import (
     M_RAE3,
     M_STEP,
     OK,
+    P_CF,
+    P_CF_RATE,
+    P_CF_WN,
+    P_CF_ZETA,
     P_DT,
     P_GAINS,
     P_H1,
@@ -91,7 +102,7 @@ from .translation import desired_angles, virtual_input_axis
 def agent_publish(step, agent_id, x, pd, vd, S, out):
     """Message row of step k into *out* (msg_len,) from the own state x (12,), the desired
     pd (m), vd (m/s) (3,) and the agent state S: errors, their rates, the filter states."""
-    n = (S.shape[0] - S_QA2) // 6
+    n = (out.shape[0] - M_QA2) // 6  # msg_len(N) = 14 + 6 N
     out[M_STEP] = step
     out[M_ID] = agent_id
     out[M_E1] = x[2] - pd[2]
@@ -273,22 +284,34 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     alpha4x, alpha4y, phi_d, theta_d, sat = translational_control(
         x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot
     )
-    # ---- Section V, eqs. (42)-(49): attitude
+    # ---- Section V, eqs. (42)-(49): attitude, tracking x5d (the paper) or its command-filtered
+    #      reference xr (the robust form, kernels.command_filter)
     x5d = np.array([phi_d, theta_d, P[P_YAW]])
+    filtered = P[P_CF] > 0.0
+    c0 = S_QA2 + 6 * n  # layout.s_filter(N)
+    xr, zr, zr_dot = x5d, np.zeros(3), np.zeros(3)
+    if filtered:
+        xr = np.empty(3)
+        filtered_reference(x, x5d, P[P_CF_WN], P[P_CF_ZETA], P[P_CF_RATE], P[P_H1], S, c0, xr, zr, zr_dot)
     e5 = np.empty(3)
-    ab5 = attitude_margin(x, x5d, K[GAIN_KB5], e5)
+    ab5 = attitude_margin(x, xr, K[GAIN_KB5], e5)
     if not (0.0 < ab5 < math.inf):
         return BAD_AB5, ab5
     A6 = np.empty(3)
     u_out[0] = u1
-    attitude_control(x, x5d, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, P[P_H1], P[P_H2], S, A6, u_out[1:])
-    # ---- diagnostics, then advance the state to k + 1
+    if filtered:
+        filtered_attitude_control(x, xr, zr, zr_dot, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, S, A6, u_out[1:])
+    else:
+        attitude_control(x, x5d, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, P[P_H1], P[P_H2], S, A6, u_out[1:])
+    # ---- diagnostics (x5d: the reference the attitude loop tracks), then advance the state to k + 1
     D[D_AB1], D[D_AE1], D[D_AB3], D[D_AE3] = ab1, ae1, ab3, ae3
     D[D_ALPHA2], D[D_ALPHA4], D[D_ALPHA4 + 1] = alpha2, alpha4x, alpha4y
-    D[D_X5D], D[D_X5D + 1], D[D_X5D + 2] = phi_d, theta_d, P[P_YAW]
+    D[D_X5D], D[D_X5D + 1], D[D_X5D + 2] = xr[0], xr[1], xr[2]
     D[D_AB5] = ab5
     D[D_SAT] = 1.0 if sat else 0.0
     advance_filters(S, R, dt, r_ae1, r_ae3, r_now)
+    if filtered:
+        advance_filtered_reference(S, c0, xr, zr)
     advance_attitude(S, x5d, A6, u_out)
     return OK, 0.0
 

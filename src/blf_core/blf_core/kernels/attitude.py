@@ -15,6 +15,7 @@ import math
 
 import numpy as np
 
+from .command_filter import filter_accel, filter_advance
 from .jit import kernel
 from .layout import PP_B, S_A61, S_A62, S_COUNT, S_PREV_U, S_X50, S_X5D1, S_X5D2
 from .plant import omega_r, rate_drift
@@ -124,3 +125,65 @@ def advance_attitude(S, x5d, A6, u):
     for c in range(4):
         S[S_PREV_U + c] = u[c]
     S[S_COUNT] = S[S_COUNT] + 1.0
+
+
+# ---------------------------------------------------------------- the robust form's attitude loop
+@kernel
+def filtered_reference(x, x5d, wn, zeta, rate, h1, S, c0, xr, zr, zr_dot):
+    """The command filter's reference xr (rad), its rate zr and acceleration zr_dot (3,) at this
+    control (kernels.command_filter): at the first control the measured attitude at rest, later
+    the filter state kept at S[c0:c0 + 6] advanced over h1 s with the previous x5d (S_X5D1)
+    held. zr_dot is the filter's rate with this control's x5d. S is not written."""
+    first = S[S_COUNT] == 0.0
+    for c in range(3):
+        if first:
+            xr[c], zr[c] = x[6 + c], 0.0
+        else:
+            xr[c], zr[c] = filter_advance(S[c0 + c], S[c0 + 3 + c], S[S_X5D1 + c], wn, zeta, rate, h1)
+        zr_dot[c] = filter_accel(xr[c], zr[c], x5d[c], wn, zeta, rate)
+
+
+@kernel
+def exact_virtual_rates(x, zr, zr_dot, e5, ab5, k5, A6, A6_dot):
+    """A6 = g(x5)^-1 b, b = zr - k5 a_b5 e5 (eq. 45 with the filtered reference), and its exact
+    time derivative into A6, A6_dot (3,): with x5dot = g(x5) x6, edot5 = x5dot - zr,
+    adot_b5 = -2 e5 . edot5, bdot = zr_dot - k5 (adot_b5 e5 + a_b5 edot5) and
+    d/dt g^-1 = dg^-1/dphi phidot + dg^-1/dtheta thetadot (docs/DERIVATIONS.md, "The robust form")."""
+    sp, cp = math.sin(x[6]), math.cos(x[6])
+    st, ct = math.sin(x[7]), math.cos(x[7])
+    p, q, r = x[9], x[10], x[11]
+    x5dot0 = p + sp * st / ct * q + cp * st / ct * r  # g(x5) x6, eq. (42)
+    x5dot1 = cp * q - sp * r
+    x5dot2 = sp / ct * q + cp / ct * r
+    ed0, ed1, ed2 = x5dot0 - zr[0], x5dot1 - zr[1], x5dot2 - zr[2]
+    abd = -2.0 * (e5[0] * ed0 + e5[1] * ed1 + e5[2] * ed2)
+    kw = k5 * ab5
+    b0, b1, b2 = zr[0] - kw * e5[0], zr[1] - kw * e5[1], zr[2] - kw * e5[2]
+    bd0 = zr_dot[0] - k5 * (abd * e5[0] + ab5 * ed0)
+    bd1 = zr_dot[1] - k5 * (abd * e5[1] + ab5 * ed1)
+    bd2 = zr_dot[2] - k5 * (abd * e5[2] + ab5 * ed2)
+    g_inverse(x[6], x[7], b0, b1, b2, A6)
+    g_inverse(x[6], x[7], bd0, bd1, bd2, A6_dot)
+    # + (d/dt g^-1) b: g^-1 = [[1, 0, -s_th], [0, c_phi, s_phi c_th], [0, -s_phi, c_phi c_th]]
+    A6_dot[0] += -ct * x5dot1 * b2
+    A6_dot[1] += (-sp * b1 + cp * ct * b2) * x5dot0 - sp * st * x5dot1 * b2
+    A6_dot[2] += (-cp * b1 - sp * ct * b2) * x5dot0 - cp * st * x5dot1 * b2
+
+
+@kernel
+def filtered_attitude_control(x, xr, zr, zr_dot, e5, ab5, k5, k6, pp, S, A6, out):
+    """Torques (3,) of eq. (49) into *out* for the filtered reference xr (filtered_reference),
+    given e5 = x5 - xr and a_b5 > 0 (attitude_margin against xr); A6 (3,) receives eq. (45)'s
+    value. Adot6 is exact (exact_virtual_rates): no backward difference. S is not written."""
+    A6_dot = np.empty(3)
+    exact_virtual_rates(x, zr, zr_dot, e5, ab5, k5, A6, A6_dot)
+    om = omega_r(S[S_PREV_U : S_PREV_U + 4], pp)
+    torques(x, e5, ab5, A6, A6_dot, om, k6, pp, out)
+
+
+@kernel
+def advance_filtered_reference(S, c0, xr, zr):
+    """Keep the command filter's state of this control at S[c0:c0 + 6] (advanced at the next)."""
+    for c in range(3):
+        S[c0 + c] = xr[c]
+        S[c0 + 3 + c] = zr[c]

@@ -5,10 +5,10 @@ Every kernel works on flat float64 vectors whose entries sit at the offsets belo
 - message row (``msg_len(N) = 14 + 6 N`` floats): what ``ConsensusState`` carries
   (:class:`ConsensusMsg` is the same record as a dataclass), offsets ``M_*``; the last 3 N
   (the per-row inputs, :func:`m_rows`) are sent only in the sum-preserving form;
-- agent state (``state_len(N) = 26 + 6 N``): consensus filter states q (eq. 1), the a_e
+- agent state (``state_len(N) = 32 + 6 N``): consensus filter states q (eq. 1), the a_e
   filters' and the per-row filters' inputs of the previous step, the attitude law's backward-difference samples,
-  the attitude of the first sample (``S_X50``, its start-up) and the previous input (for
-  Omega_r), offsets ``S_*``;
+  the attitude of the first sample (``S_X50``, its start-up), the previous input (for
+  Omega_r), offsets ``S_*``, and the robust form's command filter (:func:`s_filter`);
 - gains (``GAINS_LEN``): the fields of :class:`blf_core.scenario.config.Gains` in their order,
   offsets ``GAIN_*``, packed by :func:`pack_gains` (the agent kernels and
   :func:`blf_core.kernels.truth` read the same block);
@@ -24,6 +24,7 @@ Errors leave a kernel as a status code (``OK``, ``BAD_AB1`` ...) with the offend
 :func:`blf_core.control.distributed.raise_fault` turns them into the usual exceptions.
 """
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -56,9 +57,15 @@ S_PREV_U, S_X5D1, S_X5D2, S_A61, S_A62, S_X50, S_QA2 = 7, 11, 14, 17, 20, 23, 26
 
 
 def state_len(n):
-    """Length of an agent's state vector: 26 scalars, q_alpha2 (N), q_alpha4 (2N), then the own
-    per-row inputs r_alpha2 (N), r_alpha4 (2N) of the last control (at :func:`s_rows`)."""
-    return 26 + 6 * n
+    """Length of an agent's state vector: 26 scalars, q_alpha2 (N), q_alpha4 (2N), the own
+    per-row inputs r_alpha2 (N), r_alpha4 (2N) of the last control (at :func:`s_rows`), then
+    the robust form's command filter state x_c, z (3 + 3, at :func:`s_filter`; 0 in the paper form)."""
+    return 32 + 6 * n
+
+
+def s_filter(n):
+    """Offset of the attitude command filter's state [x_c (3), z (3)] in an agent's state vector."""
+    return S_QA2 + 6 * n
 
 
 def s_rows(n):
@@ -91,7 +98,9 @@ P_H1 = PLANT_P + PLANT_LEN  # s since the previous control (backward differences
 P_H2 = P_H1 + 1  # s between the two controls before that
 P_NF = P_H2 + 1  # the N of the law (a_b1i = kb1^2 - N l_i ...): the agent's swarm size
 P_ROWS = P_NF + 1  # 1: the per-row filters take their neighbours' published inputs (sum-preserving)
-P_LEN = P_ROWS + 1
+P_CF = P_ROWS + 1  # 1: the attitude loop tracks the command-filtered x5d (robust form), 0: the paper's
+P_CF_WN, P_CF_ZETA, P_CF_RATE = P_CF + 1, P_CF + 2, P_CF + 3  # the filter's wn (rad/s), zeta, rate limit (rad/s)
+P_LEN = P_CF_RATE + 1
 
 ROW_INPUTS = ("paper", "sum_preserving")
 """How the per-row alpha filters (Table 1 steps 3, 5) form a neighbour's input: ``paper``,
@@ -123,7 +132,16 @@ def plant_params(pa, i):
     )
 
 
-def agent_params(n, dt, gains, yaw_d, pa, i, rows="paper"):
+def control_params(control):
+    """The robust form's block [P_CF, P_CF_WN, P_CF_ZETA, P_CF_RATE] of *control* (an object
+    with ``attitude_filter`` (bool), ``filter_wn``, ``filter_zeta``, ``filter_rate``:
+    scenario.config.ControlForm), or the paper form's (None)."""
+    if control is None or not control.attitude_filter:
+        return [0.0, 0.0, 1.0, math.inf]
+    return [1.0, float(control.filter_wn), float(control.filter_zeta), float(control.filter_rate)]
+
+
+def agent_params(n, dt, gains, yaw_d, pa, i, rows="paper", control=None):
     """Parameter vector (P_LEN,) of agent index i: N, dt (s), psi_d (rad), gains, plant, the
     backward differences' elapsed times h1 = h2 = dt, N, and the row-input form *rows*
     (:data:`ROW_INPUTS`).
@@ -132,9 +150,11 @@ def agent_params(n, dt, gains, yaw_d, pa, i, rows="paper"):
     next; P_H1, P_H2 are the elapsed times of the last two intervals between controls. The
     lockstep has all three equal to dt; the asynchronous agent (blf_core.protocol.asynchronous) writes
     them per tick. P_NF, the N of the law, is *n* unless the agent's swarm is a part of the
-    topology (blf_core.protocol.membership: the arrays keep the topology's size, N counts the members)."""
+    topology (blf_core.protocol.membership: the arrays keep the topology's size, N counts the members).
+    *control*: the control form (:func:`control_params`; None is the paper's)."""
     head = np.array([n, dt, yaw_d], dtype=float)
-    return np.concatenate([head, pack_gains(gains), plant_params(pa, i), [dt, dt, n, ROW_INPUTS.index(rows)]])
+    tail = [dt, dt, n, ROW_INPUTS.index(rows)] + control_params(control)
+    return np.concatenate([head, pack_gains(gains), plant_params(pa, i), tail])
 
 
 # ---------------------------------------------------------------- diagnostics, status codes
@@ -236,4 +256,6 @@ def diag_row(d, out):
     return out
 
 
-__all__ = [name for name in list(globals()) if not name.startswith("_") and name not in ("dataclass", "field", "np")]
+__all__ = [
+    name for name in list(globals()) if not name.startswith("_") and name not in ("dataclass", "field", "math", "np")
+]

@@ -450,7 +450,16 @@ class AsyncAgent:
         from blf_core.protocol import membership as mb
 
         a = self.agent
-        b = Agent(self.id, view.graph, checker.lifted_attitude_barrier(a.g), a.params, a.traj, a.dt, rows=a.rows)
+        b = Agent(
+            self.id,
+            view.graph,
+            checker.lifted_attitude_barrier(a.g),
+            a.params,
+            a.traj,
+            a.dt,
+            rows=a.rows,
+            control=a.control,
+        )
         b.P[kn.P_NF] = view.n
         nominal = self.period_ns / NS
         b.P[kn.P_DT] = b.P[kn.P_H1] = b.P[kn.P_H2] = nominal
@@ -485,7 +494,7 @@ class AsyncAgent:
                 a.S, old, view, self.id, old_epochs, self.mem.epochs, self.last_row, self.remedy, self.mem.ids
             )
         if view.members:
-            b = Agent(self.id, view.graph, a.g, a.params, a.traj, a.dt, state=a.S, rows=a.rows)
+            b = Agent(self.id, view.graph, a.g, a.params, a.traj, a.dt, state=a.S, rows=a.rows, control=a.form)
             b.P[kn.P_NF] = view.n
             b.R[:] = a.R
             self.agent = b

@@ -21,6 +21,7 @@ A scenario is one YAML file (see ``config/*.yaml``)::
                                    # (max_rotor_thrust: N per rotor, null = twice hover)
     metrics: {settling_tolerance: 0.05, steady_window: 5.0}
     consensus: {row_inputs: paper} # optional: or sum_preserving (docs/DERIVATIONS.md, "A bias of Table 1")
+    control: {form: paper}         # optional: or robust (ControlForm; docs/DERIVATIONS.md, "The robust form")
     timing: {mode: lockstep}       # optional: agents on their own clocks (blf_core.scenario.timing)
 
 Every key is checked: unknown keys (typos), wrong types, non-finite numbers
@@ -56,6 +57,7 @@ TOP_KEYS = {
     "metrics",
     "timing",
     "consensus",
+    "control",
 }
 MODES = ("centralized", "distributed", "backstepping", "finite_time")
 BLF_MODES = ("centralized", "distributed")
@@ -90,6 +92,37 @@ class Gains:
 
 
 GAIN_NAMES = [f for f in Gains.__dataclass_fields__]
+
+CONTROL_FORMS = ("paper", "robust")
+FILTER_KEYS = ("wn", "zeta", "rate")
+
+
+@dataclass(frozen=True)
+class ControlForm:
+    """Which form of the distributed law runs (``control:`` of a scenario).
+
+    ``paper``: Sections IV-V as printed (with the corrections of docs/DERIVATIONS.md), xdot_5d
+    and Adot_6 by backward differences. ``robust``: the same law whose attitude loop tracks
+    the command-filtered desired attitude (kernels.command_filter), with exact derivatives;
+    each ingredient can be switched off on its own (``attitude_filter: false``).
+
+    filter_wn : rad/s, the command filter's natural frequency
+    filter_zeta : its damping ratio
+    filter_rate : rad/s, the largest rate the filter's rate command asks for (inf: no limit)
+    """
+
+    form: str = "paper"
+    attitude_filter: bool = False
+    filter_wn: float = 20.0
+    filter_zeta: float = 1.0
+    filter_rate: float = 2.0
+
+    def as_dict(self):
+        """The ``control:`` mapping that gives this form back."""
+        if self.form == "paper":
+            return {"form": "paper"}
+        f = {"wn": self.filter_wn, "zeta": self.filter_zeta, "rate": self.filter_rate}
+        return {"form": self.form, "attitude_filter": f if self.attitude_filter else False}
 
 
 def _num(v, key, positive=False, nonneg=False):
@@ -349,6 +382,12 @@ class Scenario:
         self.params = self._params(raw.get("params"), n)
         self.metrics = self._metrics(raw.get("metrics", {}))
         self.row_inputs = self._consensus(raw.get("consensus"))
+        self.control = self._control(raw.get("control"))
+        if self.control.form != "paper" and self.mode != "distributed":
+            raise ConfigError(
+                f"control.form: {self.control.form!r} is a form of the distributed law; mode {self.mode!r} "
+                "runs only the paper's (control.form: paper)"
+            )
         self.timing = timing_mod.parse(raw.get("timing"), self.dt)
         if self.timing.asynchronous and self.mode != "distributed":
             raise ConfigError(
@@ -466,6 +505,34 @@ class Scenario:
         return v
 
     @staticmethod
+    def _control(d):
+        """``control: {form: paper | robust, attitude_filter: {wn, zeta, rate} | false}``
+        (:class:`ControlForm`; the filter's entries default to ControlForm's)."""
+        if d is None:
+            return ControlForm()
+        check_mapping(d, "control", ["form", "attitude_filter"])
+        form = d.get("form", "paper")
+        if form not in CONTROL_FORMS:
+            raise ConfigError(f"control.form: must be one of {list(CONTROL_FORMS)}, got {short_repr(form)}")
+        if form == "paper":
+            if "attitude_filter" in d:
+                raise ConfigError("control.attitude_filter: only with control.form: robust (the paper has none)")
+            return ControlForm()
+        f = d.get("attitude_filter", {})
+        if f is False:
+            return ControlForm(form=form, attitude_filter=False)
+        if f is True or f is None:
+            f = {}
+        check_mapping(f, "control.attitude_filter", list(FILTER_KEYS))
+        base = ControlForm()
+        wn = _num(f.get("wn", base.filter_wn), "control.attitude_filter.wn", positive=True)
+        zeta = _num(f.get("zeta", base.filter_zeta), "control.attitude_filter.zeta", positive=True)
+        rate = f.get("rate", base.filter_rate)
+        if not (isinstance(rate, float) and rate == math.inf):
+            rate = _num(rate, "control.attitude_filter.rate", positive=True)
+        return ControlForm(form, True, wn, zeta, rate)
+
+    @staticmethod
     def _metrics(d):
         check_mapping(d, "metrics", sorted(METRIC_DEFAULTS))
         return {k: _num(d.get(k, v), f"metrics.{k}", positive=True) for k, v in METRIC_DEFAULTS.items()}
@@ -498,6 +565,7 @@ class Scenario:
             else asdict(self.params[0]),
             "metrics": dict(self.metrics),
             "consensus": {"row_inputs": self.row_inputs},
+            **({} if self.control.form == "paper" else {"control": self.control.as_dict()}),
             "timing": self.timing.as_dict(),
             "agents": n,
         }
