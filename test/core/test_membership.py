@@ -190,7 +190,7 @@ def _states(seed=0):
     row3 = np.zeros(kn.msg_len(N4))
     for c, mc in zip(mb.Q_SCALARS, mb.M_Q_SCALARS):
         row3[mc] = S[3][c]
-    row3[kn.M_QA2 :] = S[3][kn.S_QA2 :]
+    row3[kn.M_QA2 :] = S[3][kn.S_QA2 : kn.s_filter(N4)]
     row3[kn.M_E1], row3[kn.M_RAE1] = 0.3, 7.0  # not filter states: never absorbed
     return S, row3
 

@@ -223,6 +223,30 @@ def translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, a
 
 
 @kernel
+def attitude_stage(n, x, x5d, K, pp, P, S, A6, xr, zr, tau):
+    """Section V, eqs. (42)-(49): the torques into tau (3,) and A6 (3,), tracking x5d (the
+    paper) or its command-filtered reference (the robust form, P_CF; kernels.command_filter),
+    which xr (3,) and its rate zr (3,) receive (xr = x5d in the paper form).
+    Returns a_b5; tau is written only when a_b5 > 0. S is not written."""
+    zr_dot = np.zeros(3)
+    if P[P_CF] > 0.0:
+        c0 = S_QA2 + 6 * n  # layout.s_filter(N)
+        filtered_reference(x, x5d, P[P_CF_WN], P[P_CF_ZETA], P[P_CF_RATE], P[P_H1], S, c0, xr, zr, zr_dot)
+    else:
+        for c in range(3):
+            xr[c] = x5d[c]
+    e5 = np.empty(3)
+    ab5 = attitude_margin(x, xr, K[GAIN_KB5], e5)
+    if not (0.0 < ab5 < math.inf):
+        return ab5
+    if P[P_CF] > 0.0:
+        filtered_attitude_control(x, xr, zr, zr_dot, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, S, A6, tau)
+    else:
+        attitude_control(x, x5d, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, P[P_H1], P[P_H2], S, A6, tau)
+    return ab5
+
+
+@kernel
 def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     """Control of agent index i at step k; advances its state S to k + 1.
 
@@ -284,25 +308,13 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     alpha4x, alpha4y, phi_d, theta_d, sat = translational_control(
         x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot
     )
-    # ---- Section V, eqs. (42)-(49): attitude, tracking x5d (the paper) or its command-filtered
-    #      reference xr (the robust form, kernels.command_filter)
+    # ---- Section V, eqs. (42)-(49): attitude
     x5d = np.array([phi_d, theta_d, P[P_YAW]])
-    filtered = P[P_CF] > 0.0
-    c0 = S_QA2 + 6 * n  # layout.s_filter(N)
-    xr, zr, zr_dot = x5d, np.zeros(3), np.zeros(3)
-    if filtered:
-        xr = np.empty(3)
-        filtered_reference(x, x5d, P[P_CF_WN], P[P_CF_ZETA], P[P_CF_RATE], P[P_H1], S, c0, xr, zr, zr_dot)
-    e5 = np.empty(3)
-    ab5 = attitude_margin(x, xr, K[GAIN_KB5], e5)
+    A6, xr, zr = np.empty(3), np.empty(3), np.zeros(3)
+    ab5 = attitude_stage(n, x, x5d, K, pp, P, S, A6, xr, zr, u_out[1:])
     if not (0.0 < ab5 < math.inf):
         return BAD_AB5, ab5
-    A6 = np.empty(3)
     u_out[0] = u1
-    if filtered:
-        filtered_attitude_control(x, xr, zr, zr_dot, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, S, A6, u_out[1:])
-    else:
-        attitude_control(x, x5d, e5, ab5, K[GAIN_K5], K[GAIN_K6], pp, P[P_H1], P[P_H2], S, A6, u_out[1:])
     # ---- diagnostics (x5d: the reference the attitude loop tracks), then advance the state to k + 1
     D[D_AB1], D[D_AE1], D[D_AB3], D[D_AE3] = ab1, ae1, ab3, ae3
     D[D_ALPHA2], D[D_ALPHA4], D[D_ALPHA4 + 1] = alpha2, alpha4x, alpha4y
@@ -310,8 +322,8 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     D[D_AB5] = ab5
     D[D_SAT] = 1.0 if sat else 0.0
     advance_filters(S, R, dt, r_ae1, r_ae3, r_now)
-    if filtered:
-        advance_filtered_reference(S, c0, xr, zr)
+    if P[P_CF] > 0.0:
+        advance_filtered_reference(S, S_QA2 + 6 * n, xr, zr)  # at layout.s_filter(N)
     advance_attitude(S, x5d, A6, u_out)
     return OK, 0.0
 

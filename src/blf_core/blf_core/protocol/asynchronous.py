@@ -458,7 +458,7 @@ class AsyncAgent:
             a.traj,
             a.dt,
             rows=a.rows,
-            control=a.control,
+            control=a.form,
         )
         b.P[kn.P_NF] = view.n
         nominal = self.period_ns / NS

@@ -382,12 +382,7 @@ class Scenario:
         self.params = self._params(raw.get("params"), n)
         self.metrics = self._metrics(raw.get("metrics", {}))
         self.row_inputs = self._consensus(raw.get("consensus"))
-        self.control = self._control(raw.get("control"))
-        if self.control.form != "paper" and self.mode != "distributed":
-            raise ConfigError(
-                f"control.form: {self.control.form!r} is a form of the distributed law; mode {self.mode!r} "
-                "runs only the paper's (control.form: paper)"
-            )
+        self.control = self._control(raw.get("control"), self.mode)
         self.timing = timing_mod.parse(raw.get("timing"), self.dt)
         if self.timing.asynchronous and self.mode != "distributed":
             raise ConfigError(
@@ -505,15 +500,21 @@ class Scenario:
         return v
 
     @staticmethod
-    def _control(d):
+    def _control(d, mode):
         """``control: {form: paper | robust, attitude_filter: {wn, zeta, rate} | false}``
-        (:class:`ControlForm`; the filter's entries default to ControlForm's)."""
+        (:class:`ControlForm`; the filter's entries default to ControlForm's); a form other
+        than the paper's only in the distributed *mode*."""
         if d is None:
             return ControlForm()
         check_mapping(d, "control", ["form", "attitude_filter"])
         form = d.get("form", "paper")
         if form not in CONTROL_FORMS:
             raise ConfigError(f"control.form: must be one of {list(CONTROL_FORMS)}, got {short_repr(form)}")
+        if form != "paper" and mode != "distributed":
+            raise ConfigError(
+                f"control.form: {form!r} is a form of the distributed law; mode {mode!r} "
+                "runs only the paper's (control.form: paper)"
+            )
         if form == "paper":
             if "attitude_filter" in d:
                 raise ConfigError("control.attitude_filter: only with control.form: robust (the paper has none)")
