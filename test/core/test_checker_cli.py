@@ -205,23 +205,43 @@ def test_unreadable_file(tmp_path):
         assert r.returncode == 2 and "cannot read" in r.stderr
 
 
-def test_blf_check_notes_a_step_large_against_the_graph():
-    """dt lambda_max(L) of 0.09 (complete graph of 3, lambda_max = 3, dt = 30 ms): a note naming the
-    value and a smaller step; the shipped scenario 1 (path, 0.03) has none; centralized never."""
-    dense = [
-        "--set",
-        "topology={agent_ids: [1, 2, 3], edges: [1, 2, 2, 3, 1, 3]}",
-        "--set",
-        "dt=0.03",
-        "--set",
-        "horizon=3",
-    ]
-    r = cli("check_main", str(CFG / "s1_distributed.yaml"), *dense)
-    note = [ln for ln in r.stdout.splitlines() if ln.startswith("note: dt * lambda_max(L)")]
-    assert len(note) == 1 and "= 0.09 " in note[0] and "lambda_max = 3)" in note[0] and "0.012 s" in note[0], r.stdout
-    for args in (
-        [str(CFG / "s1_distributed.yaml")],
-        [str(CFG / "s1_distributed.yaml"), *dense, "--mode", "centralized"],
-    ):
-        r = cli("check_main", *args)
-        assert "lambda_max(L)" not in r.stdout, r.stdout
+def _sweep_sample(tmp_path, k):
+    """Sample k of ``blf-sweep config/s1_distributed_tuned.yaml --seed 0 --agents 3:30 --fill
+    0.001:0.01`` as a scenario file (sample 2: N = 30, dt lambda_max(L) = 0.149)."""
+    import yaml
+
+    from blf_core.scenario.config import load_scenario
+    from blf_core.studies.sweep import draw_sample
+
+    f = CFG / "s1_distributed_tuned.yaml"
+    raw = yaml.safe_load(f.read_text())
+    raw["horizon"] = 10.0
+    raw, desc = draw_sample(raw, load_scenario(f, ["horizon=10"]), k, 0, (3, 30), (0.001, 0.01), 0.2, [])
+    out = tmp_path / f"sample{k}.yaml"
+    out.write_text(yaml.safe_dump(raw))
+    return out, desc
+
+
+def test_blf_check_says_whether_the_sampled_loop_is_stable_and_the_run_agrees(tmp_path):
+    """The sampled-data note on a 30-agent sweep sample whose errors start at 0.1 % of the
+    tightest barrier: its fastest formation mode (omega_f = 27.6 rad/s, omega_f dt = 0.276) is
+    called unstable, and the run indeed crosses a barrier within 10 s; with the robust form's
+    formation damping it is called stable and the run holds. The shipped scenario 1 is
+    stable; centralized runs get no note."""
+    from blf_core.engine import run
+    from blf_core.scenario.config import load_scenario
+
+    f, desc = _sweep_sample(tmp_path, 2)
+    assert desc["agents"] == 30 and abs(desc["dt_lambda_max"] - 0.149) < 1e-3
+    damped = ["control.form=robust", "control.attitude_filter=false", "control.formation_damping=0.1"]
+    for sets, word, holds in (([], "UNSTABLE", False), (damped, "stable", True)):
+        r = cli("check_main", str(f), *[a for s in sets for a in ("--set", s)])
+        note = [ln for ln in r.stdout.splitlines() if ln.startswith("note: sampled-data")]
+        assert len(note) == 1 and "omega dt = 0.276" in note[0], r.stdout
+        assert note[0].split(": ")[-1].startswith(word), note[0]
+        m = run(load_scenario(f, sets), tmp_path / word, progress=False, log=lambda s: None)
+        assert m["completed"] == holds, m["stop_reason"]
+    r = cli("check_main", str(CFG / "s1_distributed.yaml"))
+    assert "growth on the implemented loop" in r.stdout and r.stdout.rstrip().endswith("stable"), r.stdout
+    r = cli("check_main", str(CFG / "s1_distributed.yaml"), "--mode", "centralized")
+    assert "sampled-data" not in r.stdout, r.stdout

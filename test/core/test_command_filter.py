@@ -122,6 +122,8 @@ def test_numpy_twin_equals_the_kernel():
         (ROBUST + ["control.attitude_filter={rate: 0}"], ["control.attitude_filter.rate", "0"]),
         (ROBUST + ["control.attitude_filter={wm: 10}"], ["unknown", "wm"]),
         (ROBUST + ["control.extra=1"], ["unknown", "extra"]),
+        (ROBUST + ["control.formation_damping=-0.1"], ["control.formation_damping", "-0.1"]),
+        (["control.formation_damping=0.1"], ["control.formation_damping", "robust"]),
     ],
 )
 def test_bad_control_entries_are_refused_by_name(sets, words):
@@ -173,11 +175,15 @@ def _agents(cls, scn):
     ]
 
 
-@pytest.mark.parametrize("filt", ["{wn: 20, rate: 2}", "{wn: 60, zeta: 0.7, rate: .inf}"])
+@pytest.mark.parametrize(
+    "filt",
+    ["{wn: 20, rate: 2}", "{wn: 60, zeta: 0.7, rate: .inf}", "false"],
+)
 def test_robust_kernel_agent_equals_its_numpy_twin_along_a_run(filt):
     """Kernel Agents and ReferenceAgents (whose Adot6 comes from -g^-1 (d/dt g) g^-1, not the
     kernel's closed form) fed the same closed-loop states agree to rounding for 2 s, or up to
-    the step where both stop on the same barrier."""
+    the step where both stop on the same barrier; with and without the filter, the formation
+    damping raising k4 from 0.75 to 2 zeta_f sqrt(3 / a_e3) = 2.5 on this path of three."""
     scn = load_scenario(CONFIG / "s1_distributed_tuned.yaml", ROBUST + [f"control.attitude_filter={filt}", "horizon=2"])
     fast, ref = _agents(Agent, scn), _agents(ReferenceAgent, scn)
     plant = Plant(scn.x0, scn.params)

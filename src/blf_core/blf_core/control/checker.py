@@ -177,25 +177,3 @@ def first_failure(conds):
                 f"(margin {c.margin:.6g})"
             )
     return None
-
-
-STEP_NOTE_AT = 0.075
-"""dt lambda_max(L) from which blf-check adds a note (docs/DERIVATIONS.md, "Discrete consensus
-filters"): measured, not derived."""
-
-
-def step_note(scn):
-    """A note on the control step of a distributed scenario whose dt lambda_max(L) is at least
-    :data:`STEP_NOTE_AT` (None otherwise): the filters' Euler bound is 2, but the closed loop
-    has been seen to oscillate from about 0.075 on (blf-sweep, docs/PERFORMANCE.md)."""
-    if scn.mode != "distributed":
-        return None
-    v = scn.dt * scn.graph.lambda_max
-    if v < STEP_NOTE_AT:
-        return None
-    return (
-        f"dt * lambda_max(L) = {v:.3g} (dt = {scn.dt:g} s, lambda_max = {scn.graph.lambda_max:.4g}): the "
-        f"consensus filters are stable below 2, but in blf-sweep runs with the scenario 1 gains the closed loop "
-        f"oscillated and crossed a_b5 from about {STEP_NOTE_AT} on (none survived 10 s from 0.1); a smaller dt "
-        f"(e.g. {0.5 * STEP_NOTE_AT / scn.graph.lambda_max:.2g} s) is safer"
-    )

@@ -28,6 +28,8 @@ l_i = mean_j r_j; for slowly varying inputs l_i tracks the mean with an error of
 order |rdot| / lambda_2(L). The Euler step is stable for dt lambda_max(L) < 2.
 """
 
+import math
+
 import numpy as np
 
 from blf_core.control.distributed import AgentBase
@@ -413,6 +415,10 @@ class ReferenceAgent(AgentBase):
         alpha4 = self.vd[0:2] - n * g.k3 * ab3 * ae3 * l_alpha4  # (40)
         alpha4_dot = self.ad[0:2] - n * g.k3 * ((ab3d * ae3 + ab3 * ae3d) * l_alpha4 + ab3 * ae3 * l_alpha4_dot)
         e4 = x[3:5] - alpha4
+        k4 = g.k4
+        zeta_f = 0.0 if self.form is None else self.form.formation_damping
+        if zeta_f > 0:  # the robust form: at least zeta_f on the fastest formation mode
+            k4 = max(k4, 2.0 * zeta_f * math.sqrt(float(np.max(self.graph.eigvals)) / float(np.squeeze(ae3))))
         uv = virtual_input(
             alpha4_dot[None, :],
             e3[None, :],
@@ -420,7 +426,7 @@ class ReferenceAgent(AgentBase):
             ab3,
             ae3,
             (W * e3 - we3j.sum(axis=0))[None, :],
-            g.k4,
+            k4,
             self.pa.m,
             u1,
             k,

@@ -76,6 +76,7 @@ from .layout import (
     P_CF_WN,
     P_CF_ZETA,
     P_DT,
+    P_FD,
     P_GAINS,
     P_H1,
     P_H2,
@@ -201,22 +202,36 @@ def altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d
 
 
 @kernel
-def translational_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot):
+def formation_damping(k4, zeta_f, lam, ae3):
+    """The velocity gain of eq. (38): k4, or in the robust form (zeta_f > 0) at least
+    2 zeta_f omega_f with omega_f = sqrt(lambda_max(L) / a_e3), the frequency of the fastest
+    formation mode (docs/DERIVATIONS.md, "Why large graphs oscillate"); a_e3 > 0 is the own estimate."""
+    if not (zeta_f > 0.0):
+        return k4
+    lam_max = 0.0
+    for k in range(lam.shape[0]):
+        lam_max = max(lam_max, lam[k])
+    return max(k4, 2.0 * zeta_f * math.sqrt(lam_max / ae3))
+
+
+@kernel
+def translational_control(
+    x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot, k4
+):
     """Eqs. (40), (38), (41): alpha_4 per axis, the virtual input u_v with mu = m / u1 (u1 > 0)
     and the desired roll and pitch it asks for.
 
-    Arguments as :func:`altitude_control`'s, with the translational estimates and the alpha_4
-    filter's outputs. Returns (alpha4x, alpha4y, phi_d, theta_d, saturated).
+    Arguments as :func:`altitude_control`'s, with the translational estimates, the alpha_4
+    filter's outputs and the velocity gain k4 (formation_damping). Returns (alpha4x, alpha4y,
+    phi_d, theta_d, saturated).
     """
     e3x, e3y = me[M_E3], me[M_E3 + 1]
     alpha4x, alpha4x_dot = stabilizing_function(vd[0], ad[0], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4x, l4x_dot)
     alpha4y, alpha4y_dot = stabilizing_function(vd[1], ad[1], nf, K[GAIN_K3], ab3, ae3, ab3d, ae3d, l4y, l4y_dot)
     mu = pp[PP_MASS] / u1
-    ux = virtual_input_axis(
-        mu, alpha4x_dot, e3x, x[3] - alpha4x, ab3, ae3, laplacian_row(w, nb, M_E3, e3x, wsum), K[GAIN_K4]
-    )
+    ux = virtual_input_axis(mu, alpha4x_dot, e3x, x[3] - alpha4x, ab3, ae3, laplacian_row(w, nb, M_E3, e3x, wsum), k4)
     uy = virtual_input_axis(
-        mu, alpha4y_dot, e3y, x[4] - alpha4y, ab3, ae3, laplacian_row(w, nb, M_E3 + 1, e3y, wsum), K[GAIN_K4]
+        mu, alpha4y_dot, e3y, x[4] - alpha4y, ab3, ae3, laplacian_row(w, nb, M_E3 + 1, e3y, wsum), k4
     )
     phi_d, theta_d, sat = desired_angles(ux, uy, x[8], K[GAIN_TILT])
     return alpha4x, alpha4y, phi_d, theta_d, sat
@@ -305,8 +320,9 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     if code != OK:
         return code, u1
     # ---- eqs. (40), (38), (41): translational, then the desired attitude
+    k4 = formation_damping(K[GAIN_K4], P[P_FD], lam, ae3)
     alpha4x, alpha4y, phi_d, theta_d, sat = translational_control(
-        x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot
+        x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot, k4
     )
     # ---- Section V, eqs. (42)-(49): attitude
     x5d = np.array([phi_d, theta_d, P[P_YAW]])

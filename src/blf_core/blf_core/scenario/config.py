@@ -95,6 +95,9 @@ GAIN_NAMES = [f for f in Gains.__dataclass_fields__]
 
 CONTROL_FORMS = ("paper", "robust")
 FILTER_KEYS = ("wn", "zeta", "rate")
+ROBUST_DEFAULTS = {"formation_damping": 0.1}
+"""What ``control.form: robust`` switches on unless told otherwise (with the attitude filter's
+ControlForm defaults)."""
 
 
 @dataclass(frozen=True)
@@ -109,6 +112,8 @@ class ControlForm:
     filter_wn : rad/s, the command filter's natural frequency
     filter_zeta : its damping ratio
     filter_rate : rad/s, the largest rate the filter's rate command asks for (inf: no limit)
+    formation_damping : the damping ratio zeta_f the velocity gain k4 of eq. (38) keeps at
+        least on the fastest formation mode (k4 >= 2 zeta_f sqrt(lambda_max(L) / a_e3)); 0: k4
     """
 
     form: str = "paper"
@@ -116,13 +121,18 @@ class ControlForm:
     filter_wn: float = 20.0
     filter_zeta: float = 1.0
     filter_rate: float = 2.0
+    formation_damping: float = 0.0
 
     def as_dict(self):
         """The ``control:`` mapping that gives this form back."""
         if self.form == "paper":
             return {"form": "paper"}
         f = {"wn": self.filter_wn, "zeta": self.filter_zeta, "rate": self.filter_rate}
-        return {"form": self.form, "attitude_filter": f if self.attitude_filter else False}
+        return {
+            "form": self.form,
+            "attitude_filter": f if self.attitude_filter else False,
+            "formation_damping": self.formation_damping,
+        }
 
 
 def _num(v, key, positive=False, nonneg=False):
@@ -147,6 +157,23 @@ def _vec(v, key, length):
     if len(v) != length:
         raise ConfigError(f"{key}: expected {length} numbers, got {len(v)}: {v!r}")
     return [_num(x, f"{key}[{k}]") for k, x in enumerate(v)]
+
+
+def _attitude_filter(f):
+    """The ControlForm of ``control.attitude_filter``: a mapping of FILTER_KEYS (missing ones
+    default to ControlForm's), true or null for the defaults, false for none."""
+    if f is False:
+        return ControlForm(attitude_filter=False)
+    if f is True or f is None:
+        f = {}
+    check_mapping(f, "control.attitude_filter", list(FILTER_KEYS))
+    base = ControlForm()
+    wn = _num(f.get("wn", base.filter_wn), "control.attitude_filter.wn", positive=True)
+    zeta = _num(f.get("zeta", base.filter_zeta), "control.attitude_filter.zeta", positive=True)
+    rate = f.get("rate", base.filter_rate)
+    if not (isinstance(rate, float) and rate == math.inf):
+        rate = _num(rate, "control.attitude_filter.rate", positive=True)
+    return ControlForm(attitude_filter=True, filter_wn=wn, filter_zeta=zeta, filter_rate=rate)
 
 
 def check_mapping(d, where, allowed):
@@ -501,12 +528,14 @@ class Scenario:
 
     @staticmethod
     def _control(d, mode):
-        """``control: {form: paper | robust, attitude_filter: {wn, zeta, rate} | false}``
-        (:class:`ControlForm`; the filter's entries default to ControlForm's); a form other
-        than the paper's only in the distributed *mode*."""
+        """``control: {form: paper | robust, attitude_filter: {wn, zeta, rate} | false,
+        formation_damping: zeta_f | false}`` (:class:`ControlForm`; a robust form's entries
+        default to :data:`ROBUST_DEFAULTS`); a form other than the paper's only in the
+        distributed *mode*."""
         if d is None:
             return ControlForm()
-        check_mapping(d, "control", ["form", "attitude_filter"])
+        keys = ["form", "attitude_filter", "formation_damping"]
+        check_mapping(d, "control", keys)
         form = d.get("form", "paper")
         if form not in CONTROL_FORMS:
             raise ConfigError(f"control.form: must be one of {list(CONTROL_FORMS)}, got {short_repr(form)}")
@@ -516,22 +545,13 @@ class Scenario:
                 "runs only the paper's (control.form: paper)"
             )
         if form == "paper":
-            if "attitude_filter" in d:
-                raise ConfigError("control.attitude_filter: only with control.form: robust (the paper has none)")
+            for k in keys[1:]:
+                if k in d:
+                    raise ConfigError(f"control.{k}: only with control.form: robust (the paper has none)")
             return ControlForm()
-        f = d.get("attitude_filter", {})
-        if f is False:
-            return ControlForm(form=form, attitude_filter=False)
-        if f is True or f is None:
-            f = {}
-        check_mapping(f, "control.attitude_filter", list(FILTER_KEYS))
-        base = ControlForm()
-        wn = _num(f.get("wn", base.filter_wn), "control.attitude_filter.wn", positive=True)
-        zeta = _num(f.get("zeta", base.filter_zeta), "control.attitude_filter.zeta", positive=True)
-        rate = f.get("rate", base.filter_rate)
-        if not (isinstance(rate, float) and rate == math.inf):
-            rate = _num(rate, "control.attitude_filter.rate", positive=True)
-        return ControlForm(form, True, wn, zeta, rate)
+        fd = d.get("formation_damping", ROBUST_DEFAULTS["formation_damping"])
+        fd = 0.0 if fd is False else _num(fd, "control.formation_damping", nonneg=True)
+        return replace(_attitude_filter(d.get("attitude_filter", {})), form=form, formation_damping=fd)
 
     @staticmethod
     def _metrics(d):

@@ -258,7 +258,9 @@ def check_main(argv=None):
             "verdict: "
             + ("feasible: every barrier holds at t = 0" if ok else "INFEASIBLE: " + checker.first_failure(conds))
         )
-        note = checker.step_note(scn)
+        from blf_core.control.sampled import sampled_note
+
+        note = sampled_note(scn)
         if note:
             print("note: " + note)
     return EXIT_OK if ok else EXIT_STOPPED
