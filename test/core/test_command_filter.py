@@ -21,6 +21,7 @@ from blf_core.scenario.config import load_scenario
 from helpers import CONFIG
 
 ROBUST = ["control.form=robust"]
+FILTERED = ROBUST + ["control.attitude_filter=true"]
 
 
 def run_kernel(xc, z, inputs, h, wn, zeta, rate):
@@ -144,7 +145,7 @@ def test_control_form_round_trips_through_the_resolved_config():
     for sets in (
         ROBUST,
         ROBUST + ["control.attitude_filter={wn: 33, rate: .inf}"],
-        ROBUST + ["control.attitude_filter=false"],
+        FILTERED + ["control.formation_damping=false"],
     ):
         scn = load_scenario(CONFIG / "s1_distributed.yaml", sets)
         raw = scn.resolved()
@@ -162,7 +163,7 @@ def test_paper_form_parameters_switch_the_filter_off():
         scn = load_scenario(CONFIG / "s1_distributed.yaml", sets)
         a = Agent(1, scn.graph, scn.gains, scn.params[0], scn.trajectory, scn.dt, control=scn.control)
         assert a.P[kn.P_CF] == 0.0
-    scn = load_scenario(CONFIG / "s1_distributed.yaml", ROBUST)
+    scn = load_scenario(CONFIG / "s1_distributed.yaml", FILTERED)
     a = Agent(1, scn.graph, scn.gains, scn.params[0], scn.trajectory, scn.dt, control=scn.control)
     assert a.P[kn.P_CF] == 1.0 and a.P[kn.P_CF_WN] == scn.control.filter_wn
 
@@ -212,7 +213,7 @@ def test_robust_kernel_agent_equals_its_numpy_twin_along_a_run(filt):
 def test_robust_reference_starts_at_the_measured_attitude():
     """At the first control the reference is the measured attitude: a_b5 = kb5^2 exactly,
     whatever attitude eq. (41) asks for."""
-    scn = load_scenario(CONFIG / "s1_distributed.yaml", ROBUST)
+    scn = load_scenario(CONFIG / "s1_distributed.yaml", FILTERED)
     agents = _agents(Agent, scn)
     msgs = {a.id: a.publish(0, scn.x0[a.i]) for a in agents}
     for a in agents:
@@ -221,10 +222,11 @@ def test_robust_reference_starts_at_the_measured_attitude():
         np.testing.assert_array_equal(a.last["x5d"], scn.x0[a.i, 6:9])
 
 
-def test_robust_swarm_step_equals_the_per_agent_interface_bit_for_bit():
+@pytest.mark.parametrize("sets", [ROBUST, FILTERED])
+def test_robust_swarm_step_equals_the_per_agent_interface_bit_for_bit(sets):
     """The offline engine's one-call step and the Agent interface the ROS nodes call give the
     same numbers in the robust form too (the ROS-equals-offline promise)."""
-    scn = load_scenario(CONFIG / "s1_distributed_tuned.yaml", ROBUST + ["horizon=1"])
+    scn = load_scenario(CONFIG / "s1_distributed_tuned.yaml", sets + ["horizon=1"])
     swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control)
     agents = _agents(Agent, scn)
     plant = Plant(scn.x0, scn.params)

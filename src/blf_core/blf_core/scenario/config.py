@@ -95,9 +95,10 @@ GAIN_NAMES = [f for f in Gains.__dataclass_fields__]
 
 CONTROL_FORMS = ("paper", "robust")
 FILTER_KEYS = ("wn", "zeta", "rate")
-ROBUST_DEFAULTS = {"formation_damping": 0.1}
-"""What ``control.form: robust`` switches on unless told otherwise (with the attitude filter's
-ControlForm defaults)."""
+ROBUST_DEFAULTS = {"attitude_filter": False, "formation_damping": 0.1}
+"""What ``control.form: robust`` has unless told otherwise: the formation damping; the attitude
+filter only when asked for (``attitude_filter: true`` or its mapping; alone it holds fewer runs,
+docs/DERIVATIONS.md)."""
 
 
 @dataclass(frozen=True)
@@ -551,7 +552,8 @@ class Scenario:
             return ControlForm()
         fd = d.get("formation_damping", ROBUST_DEFAULTS["formation_damping"])
         fd = 0.0 if fd is False else _num(fd, "control.formation_damping", nonneg=True)
-        return replace(_attitude_filter(d.get("attitude_filter", {})), form=form, formation_damping=fd)
+        f = _attitude_filter(d.get("attitude_filter", ROBUST_DEFAULTS["attitude_filter"]))
+        return replace(f, form=form, formation_damping=fd)
 
     @staticmethod
     def _metrics(d):
