@@ -511,7 +511,12 @@ def _write_outputs(prog, args, scn, inp, journal, ran):
     )
     hs.write_text(out / "summary.json", json.dumps(summary, indent=2, default=float) + "\n")
     if done:
-        sweep_figure(out / "sweep.png", done, f"{scn.name}: {len(done)} samples, seed {inp['seed']}")
+        form = "" if scn.control.form == "paper" else f" ({scn.control.form} form)"
+        fill = inp["fill"]
+        title = (
+            f"{scn.name}{form}: {len(done)} samples, seed {inp['seed']}, errors {fill[0]:g}-{fill[1]:g} of the barrier"
+        )
+        sweep_figure(out / "sweep.png", done, title)
         o = summary["overall"]
         rate = "n/a" if o["success_rate"] is None else f"{100 * o['success_rate']:.1f} %"
         print(
