@@ -4,25 +4,30 @@
 # agent node per quadcopter), over t = 0..60 s so that the run, its MCAP
 # recording and its figures take about a minute on a 2-core machine (--set
 # horizon=100 for the span of the paper's Fig. 11). Sets everything up first.
-# The gains: by default those blf-tune found (config/s1_distributed_tuned.yaml:
-# settled in under 5 s); --gains paper runs the paper's, made feasible
+# The law and gains: by default the robust form with gains blf-tune found against
+# 10 % loss, 12 ms delay and 2 ms jitter (config/s1_distributed_robust.yaml: settled
+# in under 4 s, and it meets the tuned paper form's figures: 5 s, 5 mm); --gains tuned
+# runs the paper's form with the gains tuned in the lockstep
+# (config/s1_distributed_tuned.yaml), --gains paper the paper's gains, made feasible
 # (config/s1_distributed.yaml: not settled within 60 s).
-#   scripts/run.sh                      # default scenario, tuned gains
+#   scripts/run.sh                      # default scenario, robust form
+#   scripts/run.sh --gains tuned        # the paper's form, tuned gains
 #   scripts/run.sh --gains paper        # the paper-feasible gains
 #   scripts/run.sh --set horizon=20     # extra blf-launch options
 # The run record goes to runs/<scenario>-<time>/ (printed at the end).
 set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-SCENARIO=config/s1_distributed_tuned.yaml
+SCENARIO=config/s1_distributed_robust.yaml
 ARGS=()
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --gains)
-      [[ $# -ge 2 ]] || { echo "run.sh: error: --gains needs a value: tuned or paper" >&2; exit 2; }
+      [[ $# -ge 2 ]] || { echo "run.sh: error: --gains needs a value: robust, tuned or paper" >&2; exit 2; }
       case "$2" in
+        robust) SCENARIO=config/s1_distributed_robust.yaml ;;
         tuned) SCENARIO=config/s1_distributed_tuned.yaml ;;
         paper) SCENARIO=config/s1_distributed.yaml ;;
-        *) echo "run.sh: error: --gains: expected tuned or paper, got '$2'" >&2; exit 2 ;;
+        *) echo "run.sh: error: --gains: expected robust, tuned or paper, got '$2'" >&2; exit 2 ;;
       esac
       shift 2 ;;
     *) ARGS+=("$1"); shift ;;

@@ -447,7 +447,7 @@ class Recorder:
 
     def _head(self, completed, stop_reason):
         scn = self.scn
-        return {
+        head = {
             "completed": bool(completed),
             "stop_reason": stop_reason,
             "mode": scn.mode,
@@ -459,6 +459,9 @@ class Recorder:
             "t_final": float(self.column("t")[-1]) if self.rows else 0.0,
             "horizon": scn.horizon,
         }
+        if scn.control.form != "paper":  # absent: the paper's form (its records as they always were)
+            head["control_form"] = scn.control.form
+        return head
 
     def write(self, out_dir, completed, stop_reason=None, extra=None):
         """End the record in *out_dir*: the last rows, then the final metrics.json; returns the metrics.

@@ -40,7 +40,9 @@ def summary_text(m, out):
     s = m.get("settling_time_s") or {}
     ss = m.get("steady_state_error_m") or {}
     lines = [
-        f"{'completed' if m['completed'] else 'STOPPED'}: {m['scenario']} [{m['mode']}], "
+        f"{'completed' if m['completed'] else 'STOPPED'}: {m['scenario']} [{m['mode']}"
+        + (f", {m['control_form']} form" if m.get("control_form") else "")
+        + "], "
         f"{m['steps']} steps to t = {m['t_final']:.3f} s"
         + (
             f" in {m['wall_time_s']:.2f} s wall ({m['real_time_factor']:.1f}x real time)"
