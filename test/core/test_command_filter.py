@@ -125,6 +125,9 @@ def test_numpy_twin_equals_the_kernel():
         (ROBUST + ["control.extra=1"], ["unknown", "extra"]),
         (ROBUST + ["control.formation_damping=-0.1"], ["control.formation_damping", "-0.1"]),
         (["control.formation_damping=0.1"], ["control.formation_damping", "robust"]),
+        (ROBUST + ["control.attitude_filter={wn: 1.0e+6}"], ["control.attitude_filter.wn", "1000"]),
+        (ROBUST + ["control.attitude_filter=null"], ["control.attitude_filter", "true, false or a mapping"]),
+        (ROBUST + ["control.attitude_filter=0"], ["control.attitude_filter", "true, false or a mapping"]),
     ],
 )
 def test_bad_control_entries_are_refused_by_name(sets, words):
@@ -212,14 +215,22 @@ def test_robust_kernel_agent_equals_its_numpy_twin_along_a_run(filt):
 
 def test_robust_reference_starts_at_the_measured_attitude():
     """At the first control the reference is the measured attitude: a_b5 = kb5^2 exactly,
-    whatever attitude eq. (41) asks for."""
-    scn = load_scenario(CONFIG / "s1_distributed.yaml", FILTERED)
-    agents = _agents(Agent, scn)
-    msgs = {a.id: a.publish(0, scn.x0[a.i]) for a in agents}
-    for a in agents:
-        a.control({j: msgs[j] for j in a.nbr_ids})
-        assert a.last["ab5"] == scn.gains.kb5**2
-        np.testing.assert_array_equal(a.last["x5d"], scn.x0[a.i, 6:9])
+    whatever attitude eq. (41) asks for; the diagnostics keep eq. (41)'s x5d, the paper
+    form's (the filter's input), and blf-check says the attitude condition holds with e5(0) = 0."""
+    from blf_core.control import checker
+
+    scn = load_scenario(CONFIG / "s1_distributed.yaml", FILTERED + ["control.formation_damping=false"])
+    paper = load_scenario(CONFIG / "s1_distributed.yaml")
+    agents, ref = _agents(Agent, scn), _agents(Agent, paper)
+    for group in (agents, ref):
+        msgs = {a.id: a.publish(0, scn.x0[a.i]) for a in group}
+        for a in group:
+            a.control({j: msgs[j] for j in a.nbr_ids})
+    for a, b in zip(agents, ref):
+        assert a.last["ab5"] == scn.gains.kb5**2 and b.last["ab5"] < scn.gains.kb5**2
+        np.testing.assert_array_equal(a.last["x5d"], b.last["x5d"])
+    att = [c for c in checker.check(scn) if c.name.startswith("||e5i||")]
+    assert att and all(c.value == 0.0 and "e5(0) = 0" in c.note for c in att)
 
 
 @pytest.mark.parametrize("sets", [ROBUST, FILTERED])

@@ -170,16 +170,23 @@ def test_ros_run_equals_offline_distributed_run(short_run, tmp_path):
 
 @pytest.mark.timeout(180)
 @pytest.mark.slow
-@pytest.mark.parametrize("form", ["consensus.row_inputs=sum_preserving", "control.form=robust"])
+@pytest.mark.parametrize(
+    "form",
+    [
+        ["consensus.row_inputs=sum_preserving"],
+        ["control.form=robust"],
+        ["control.form=robust", "control.attitude_filter=true"],
+    ],
+)
 def test_the_other_forms_run_on_ros_as_offline(tmp_path, form):
     """consensus.row_inputs: sum_preserving (the agent nodes publish their per-row inputs,
     ConsensusState r_alpha2, r_alpha4, and read their neighbours') and control.form: robust
-    (each agent's own command filter): the record equals the offline engine's bit for bit,
-    and differs from the paper's form."""
+    (the formation damping; with the attitude filter, each agent's own command filter): the
+    record equals the offline engine's bit for bit, and differs from the paper's form."""
     from blf_core.scenario.config import load_scenario
     from blf_core.engine import run
 
-    sets = ["horizon=1", form]
+    sets = ["horizon=1", *form]
     p = launch(tmp_path / "ros", "s1_distributed_tuned.yaml", *[a for s in sets for a in ("--set", s)])
     rc, stdout, stderr = communicate(p, 150)
     assert rc == 0, stdout + stderr

@@ -134,9 +134,12 @@ def _attitude(scn, mode, position_ok):
             for a in G.agent_ids
         ]
     out = []
+    filtered = mode == "distributed" and scn.control.attitude_filter
     for i, a in enumerate(G.agent_ids):
-        e5 = x0[i, 6:9] - x5d[i]
+        e5 = 0.0 * x5d[i] if filtered else x0[i, 6:9] - x5d[i]
         note = f"x5d(0) = [{x5d[i, 0]:.4f}, {x5d[i, 1]:.4f}, {x5d[i, 2]:.4f}] rad"
+        if filtered:
+            note += "; robust form: the filtered reference starts at the measured attitude (e5(0) = 0)"
         if sat[i]:
             note += "; desired tilt clipped to max_tilt (|sin| too large)"
         out.append(Condition("||e5i||^2 < kb5^2", f"agent {a}", float(e5 @ e5), kb5sq, note))

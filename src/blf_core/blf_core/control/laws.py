@@ -255,11 +255,11 @@ class CommandFilter:
 
         xdot_c = z,   zdot = 2 zeta wn (clip(wn / (2 zeta) (x_d - x_c), -R, R) - z)
 
-    :meth:`advance` integrates it exactly over h with x_d held: m sub-steps (wn h / m <= 0.5),
-    each in the closed form of the mode (linear or rate-clipped) of its start.
+    :meth:`advance` integrates it over h with x_d held: m sub-steps (wn h / m <= 0.5, at most
+    1000), each in the closed form of the mode (linear or rate-clipped) of its start.
     """
 
-    SUBSTEP = 0.5
+    SUBSTEP, MAX_SUBSTEPS = 0.5, 1000
 
     def __init__(self, wn, zeta, rate):
         self.wn, self.zeta, self.rate = float(wn), float(zeta), float(rate)
@@ -275,7 +275,7 @@ class CommandFilter:
     def advance(self, xd, h):
         """Advance the state over h s with the input xd (n, 3) held."""
         wn, zeta, R = self.wn, self.zeta, self.rate
-        m = max(1, int(math.ceil(wn * h / self.SUBSTEP)))
+        m = min(self.MAX_SUBSTEPS, max(1, int(math.ceil(wn * h / self.SUBSTEP))))
         hs = h / m
         mu, d2 = -zeta * wn, wn * wn * (zeta * zeta - 1.0)
         if d2 > 1e-24:
@@ -357,4 +357,4 @@ class FilteredAttitudeController:
         fx6 = rate_drift(x6, omega_r, self.pa)
         gte5 = np.einsum("nji,nj->ni", g, e5)  # g(x5)^T e5
         tau = (-fx6 + A6_dot - gte5 / ab5[:, None] - self.k6[:, None] * e6) / self.pa.b
-        return tau, {"e5": e5, "ab5": ab5, "A6": A6, "e6": e6, "xr": f.xc.copy()}
+        return tau, {"e5": e5, "ab5": ab5, "A6": A6, "e6": e6, "xr": f.xc.copy()}  # x5d stays the caller's

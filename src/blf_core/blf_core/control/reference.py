@@ -445,9 +445,8 @@ class ReferenceAgent(AgentBase):
         phi_d, theta_d, sat = desired_angles(uv, x[8:9], self.g.max_tilt)
         x5d = np.array([[phi_d[0], theta_d[0], self.traj.yaw[self.i]]])
         om = relative_rotor_speed(self.prev_u, self.pa)
-        if self.filtered:  # tracks the filtered reference, which the diagnostics report as x5d
+        if self.filtered:  # tracks the filtered reference (a_b5 against it); x5d stays eq. (41)'s
             tau, att = self.att(x[None, 6:9], x[None, 9:12], x5d, om, self.dt, k, t, who)
-            x5d = att["xr"]
         else:
             tau, att = self.att(x[None, 6:9], x[None, 9:12], x5d, om, k, t, who)
         u = np.concatenate([u1, tau[0]])

@@ -137,8 +137,9 @@ def sampled_note(scn):
         return f"{head}; the closed loop from exact tracking stopped ({m.stop})"
     if m.unstable:
         return (
-            f"{head}; growth on the implemented loop {m.growth:+.3g} 1/s: UNSTABLE, the run will oscillate at "
-            f"about {m.omega / (2 * math.pi):.2g} Hz and cross a barrier (first-order condition k4 > omega^2 dt / 2 "
-            f"= {bound:.3g}; raise k4, lower dt, or control.formation_damping)"
+            f"{head}; growth on the implemented loop {m.growth:+.3g} 1/s: UNSTABLE, expect an oscillation at "
+            f"about {m.omega / (2 * math.pi):.2g} Hz that grows until a barrier is crossed (how soon depends on "
+            f"the rate and the start; first-order condition k4 > omega^2 dt / 2 = {bound:.3g}; raise k4, lower dt, "
+            "or control.formation_damping)"
         )
     return f"{head}; growth on the implemented loop {m.growth:+.3g} 1/s: stable"

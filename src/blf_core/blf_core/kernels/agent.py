@@ -331,10 +331,10 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     if not (0.0 < ab5 < math.inf):
         return BAD_AB5, ab5
     u_out[0] = u1
-    # ---- diagnostics (x5d: the reference the attitude loop tracks), then advance the state to k + 1
+    # ---- diagnostics (x5d: eq. (41)'s; a_b5: against the reference tracked), then advance to k + 1
     D[D_AB1], D[D_AE1], D[D_AB3], D[D_AE3] = ab1, ae1, ab3, ae3
     D[D_ALPHA2], D[D_ALPHA4], D[D_ALPHA4 + 1] = alpha2, alpha4x, alpha4y
-    D[D_X5D], D[D_X5D + 1], D[D_X5D + 2] = xr[0], xr[1], xr[2]
+    D[D_X5D], D[D_X5D + 1], D[D_X5D + 2] = phi_d, theta_d, P[P_YAW]
     D[D_AB5] = ab5
     D[D_SAT] = 1.0 if sat else 0.0
     advance_filters(S, R, dt, r_ae1, r_ae3, r_now)

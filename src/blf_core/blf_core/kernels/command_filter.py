@@ -10,9 +10,11 @@ are states and their derivatives, not differences: the attitude law that tracks 
 no numerical derivative. Readable twin: :class:`blf_core.control.laws.CommandFilter`.
 
 Between two controls the filter's input x_d is held (the zero-order hold of the agent's
-own control) and the filter is advanced exactly: in each of m sub-steps (wn h / m <= 0.5)
-the mode (linear, or rate-clipped at +-R) of the sub-step's start is integrated in closed
-form, so the step is stable for any elapsed time h.
+own control) and the filter is advanced in m sub-steps (wn h / m <= 0.5, at most
+MAX_SUBSTEPS), each integrated in closed form for the mode (linear, or rate-clipped at +-R)
+of its start: exact while the mode does not change, stable for any elapsed time h; where
+the clip switches inside a sub-step the error is of the sub-step's order (measured against
+an ODE solver: up to 0.13 rad/s in z at wn h = 7.5).
 """
 
 import math
@@ -21,6 +23,8 @@ from .jit import kernel
 
 SUBSTEP = 0.5
 """Largest wn h of one sub-step (rad): where the mode of a sub-step is chosen."""
+MAX_SUBSTEPS = 1000
+"""At most this many sub-steps per control (a long gap takes longer ones: still stable)."""
 
 
 @kernel
@@ -67,7 +71,7 @@ def filter_advance(xc, z, xd, wn, zeta, rate, h):
     """Advance one axis over h s with the input xd held: returns (xc, z) at the end."""
     if not (h > 0.0):
         return xc, z
-    m = max(1, int(math.ceil(wn * h / SUBSTEP)))
+    m = min(MAX_SUBSTEPS, max(1, int(math.ceil(wn * h / SUBSTEP))))
     hs = h / m
     for _ in range(m):
         v = wn / (2.0 * zeta) * (xd - xc)

@@ -160,16 +160,26 @@ def _vec(v, key, length):
     return [_num(x, f"{key}[{k}]") for k, x in enumerate(v)]
 
 
+FILTER_WN_MAX = 1000.0
+"""rad/s: the largest command-filter frequency accepted (a sub-step per 0.5 / wn s of a control)."""
+
+
 def _attitude_filter(f):
     """The ControlForm of ``control.attitude_filter``: a mapping of FILTER_KEYS (missing ones
-    default to ControlForm's), true or null for the defaults, false for none."""
+    default to ControlForm's), true for the defaults, false for none."""
     if f is False:
         return ControlForm(attitude_filter=False)
-    if f is True or f is None:
+    if f is True:
         f = {}
+    if not isinstance(f, dict):
+        raise ConfigError(
+            f"control.attitude_filter: expected true, false or a mapping of {list(FILTER_KEYS)}, got {short_repr(f)}"
+        )
     check_mapping(f, "control.attitude_filter", list(FILTER_KEYS))
     base = ControlForm()
     wn = _num(f.get("wn", base.filter_wn), "control.attitude_filter.wn", positive=True)
+    if wn > FILTER_WN_MAX:
+        raise ConfigError(f"control.attitude_filter.wn: must be <= {FILTER_WN_MAX:g} rad/s, got {wn:g}")
     zeta = _num(f.get("zeta", base.filter_zeta), "control.attitude_filter.zeta", positive=True)
     rate = f.get("rate", base.filter_rate)
     if not (isinstance(rate, float) and rate == math.inf):

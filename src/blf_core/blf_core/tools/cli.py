@@ -242,9 +242,12 @@ def check_main(argv=None):
     from blf_core.control import checker
     from blf_core.scenario.config import load_scenario
 
+    from blf_core.control.sampled import sampled_note
+
     try:
         scn = load_scenario(args.scenario, args.set, args.mode)
         conds = checker.check(scn)
+        note = None if args.json else sampled_note(scn)
     except BlfError as exc:
         print(f"blf-check: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
@@ -260,9 +263,6 @@ def check_main(argv=None):
             "verdict: "
             + ("feasible: every barrier holds at t = 0" if ok else "INFEASIBLE: " + checker.first_failure(conds))
         )
-        from blf_core.control.sampled import sampled_note
-
-        note = sampled_note(scn)
         if note:
             print("note: " + note)
     return EXIT_OK if ok else EXIT_STOPPED
