@@ -250,3 +250,34 @@ def test_robust_swarm_step_equals_the_per_agent_interface_bit_for_bit(sets):
         assert np.array_equal(U, u), k
         assert np.array_equal(swarm.S, np.stack([a.S for a in agents])), k
         plant.step(U, scn.dt)
+
+
+def test_the_agent_advances_its_filter_over_the_elapsed_time_it_is_given():
+    """An asynchronous agent's control comes h1 s after the last (kernels.P_H1, jittered): the
+    filter state kept after the second control is the first one's, advanced over that h1 with
+    the first control's x5d held (filter_advance), not over the nominal dt."""
+    scn = load_scenario(CONFIG / "s1_distributed_robust.yaml", FILTERED)
+    agents = _agents(Agent, scn)
+    c0 = kn.s_filter(scn.n)
+    f = scn.control
+    for k, h1 in ((0, 0.01), (1, 0.0137)):
+        before = {a.id: (a.S[c0 : c0 + 6].copy(), a.S[kn.S_X5D1 : kn.S_X5D1 + 3].copy()) for a in agents}
+        for a in agents:
+            a.P[kn.P_H1] = a.P[kn.P_H2] = h1
+        msgs = {a.id: a.publish(k, scn.x0[a.i]) for a in agents}
+        for a in agents:
+            a.control({j: msgs[j] for j in a.nbr_ids})
+    for a in agents:
+        (xr, zr), x5d = (before[a.id][0][:3], before[a.id][0][3:]), before[a.id][1]
+        want = [
+            filter_advance(xr[c], zr[c], x5d[c], f.filter_wn, f.filter_zeta, f.filter_rate, 0.0137) for c in range(3)
+        ]
+        np.testing.assert_array_equal(a.S[c0 : c0 + 3], [w[0] for w in want])
+        np.testing.assert_array_equal(a.S[c0 + 3 : c0 + 6], [w[1] for w in want])
+        assert not np.allclose(
+            a.S[c0 : c0 + 3],
+            [
+                filter_advance(xr[c], zr[c], x5d[c], f.filter_wn, f.filter_zeta, f.filter_rate, 0.01)[0]
+                for c in range(3)
+            ],
+        )
