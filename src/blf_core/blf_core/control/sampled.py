@@ -128,9 +128,11 @@ def sampled_note(scn):
     if scn.mode != "distributed" or scn.n < 2:
         return None
     m = formation_mode(scn)
+    floored = m.k4 > scn.gains.k4
+    gain = f"k4 = {m.k4:.3g}" + (f" (the formation damping's floor; gains.k4 = {scn.gains.k4:.3g})" if floored else "")
     head = (
         f"sampled-data: fastest formation mode lambda_max(L) = {m.lam:.4g}, omega = sqrt(lambda_max / ke3^2) = "
-        f"{m.omega:.3g} rad/s, omega dt = {m.omega_dt:.3g}, damping k4 / (2 omega) = {m.zeta:.3g}"
+        f"{m.omega:.3g} rad/s, omega dt = {m.omega_dt:.3g}, {gain}, damping k4 / (2 omega) = {m.zeta:.3g}"
     )
     bound = 0.5 * m.omega**2 * scn.dt  # the ZOH's half-step delay against the damping, to first order
     if m.stop and not math.isinf(m.growth):
@@ -139,7 +141,11 @@ def sampled_note(scn):
         return (
             f"{head}; growth on the implemented loop {m.growth:+.3g} 1/s: UNSTABLE, expect an oscillation at "
             f"about {m.omega / (2 * math.pi):.2g} Hz that grows until a barrier is crossed (how soon depends on "
-            f"the rate and the start; first-order condition k4 > omega^2 dt / 2 = {bound:.3g}; raise k4, lower dt, "
-            "or control.formation_damping)"
+            f"the rate and the start; first-order condition k4 > omega^2 dt / 2 = {bound:.3g}; "
+            + (
+                "raise control.formation_damping or lower dt)"
+                if floored
+                else "raise k4, lower dt, or control.formation_damping)"
+            )
         )
     return f"{head}; growth on the implemented loop {m.growth:+.3g} 1/s: stable"

@@ -257,7 +257,8 @@ def check_main(argv=None):
 
         print(json.dumps(json_clean([c.__dict__ | {"margin": c.margin, "ok": c.ok} for c in conds]), indent=1))
     else:
-        print(f"{scn.name} [{scn.mode}], N = {scn.n}, t = 0")
+        form = "" if scn.control.form == "paper" else f", {scn.control.form} form"
+        print(f"{scn.name} [{scn.mode}{form}], N = {scn.n}, t = 0")
         print(checker.format_table(conds))
         print(
             "verdict: "
