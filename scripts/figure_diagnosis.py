@@ -13,7 +13,6 @@ the shipped tuned gains under 10 % loss, 12 ms delay and 2 ms jitter (seed 2), x
 torque before the crossing. About a minute on two cores.
 """
 
-import copy
 import json
 import math
 import pathlib
@@ -28,7 +27,7 @@ sys.path.insert(0, str(ROOT / "src" / "blf_core"))
 
 from blf_core.control.sampled import formation_mode  # noqa: E402
 from blf_core.engine import run  # noqa: E402
-from blf_core.scenario.config import Scenario, load_scenario  # noqa: E402
+from blf_core.scenario.config import Scenario, apply_overrides, load_scenario  # noqa: E402
 from blf_core.studies.sweep import _base_dir, draw_sample  # noqa: E402
 from blf_core.tools.report import pyplot  # noqa: E402
 
@@ -58,24 +57,12 @@ def agent_of(m):
     return r.split(":")[0].split()[-1] if r.startswith("agent") else "1"
 
 
-def with_sets(raw, base_dir, sets):
-    r = copy.deepcopy(raw)
-    for s in sets:
-        key, value = s.split("=", 1)
-        node = r
-        *head, last = key.split(".")
-        for part in head:
-            node = node.setdefault(part, {})
-        node[last] = yaml.safe_load(value)
-    return Scenario(r, base_dir=base_dir)
-
-
 def large_graph_row(axes, tmp):
     raw, desc, bd = sample(2, (0.001, 0.01))
-    scn = Scenario(copy.deepcopy(raw), base_dir=bd)
+    scn = Scenario(raw, base_dir=bd)
     m, c, T = fly(scn, tmp, "lg_paper")
     a = agent_of(m)
-    mr, cr, Tr = fly(with_sets(raw, bd, ["control.form=robust"]), tmp, "lg_robust")
+    mr, cr, Tr = fly(Scenario(apply_overrides(raw, ["control.form=robust"]), base_dir=bd), tmp, "lg_robust")
     ax = axes[0]
     ax.plot(Tr[:, cr["t"]], Tr[:, cr[f"phid_{a}"]], lw=0.8, color="tab:green", label="robust form (formation damping)")
     ax.plot(
@@ -118,7 +105,7 @@ def large_graph_row(axes, tmp):
 
 def large_error_row(axes, tmp):
     raw, desc, bd = sample(0, (0.1, 0.9))
-    m, c, T = fly(Scenario(copy.deepcopy(raw), base_dir=bd), tmp, "le_paper")
+    m, c, T = fly(Scenario(raw, base_dir=bd), tmp, "le_paper")
     a = agent_of(m)
     t = T[:, c["t"]]
     ax = axes[0]

@@ -52,3 +52,29 @@ def launch_cmd(scenario, out, *extra, topology=None):
         "2",
         *extra,
     ]
+
+
+def assert_swarm_equals_agents(scn, rows=None, control=None):
+    """Fly *scn* (its horizon) with the offline engine's one-call step (Swarm) and check at every
+    step that the Agent publish/control interface the ROS nodes call gives the same controls
+    and states bit for bit; *rows*, *control* default to the scenario's."""
+    from blf_core.control.distributed import Agent, Swarm
+    from blf_core.model.dynamics import Plant
+
+    rows = scn.row_inputs if rows is None else rows
+    control = scn.control if control is None else control
+    swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=rows, control=control)
+    agents = [
+        Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows, control=control)
+        for i, a in enumerate(scn.graph.agent_ids)
+    ]
+    plant = Plant(scn.x0, scn.params)
+    for k in range(scn.steps):
+        x = plant.x
+        pd, vd, ad = scn.trajectory(k * scn.dt)
+        U, _ = swarm(k, x, pd, vd, ad)
+        msgs = {a.id: a.publish(k, x[a.i]) for a in agents}
+        u = np.array([a.control({j: msgs[j] for j in a.nbr_ids}) for a in agents])
+        assert np.array_equal(U, u), k
+        assert np.array_equal(swarm.S, np.stack([a.S for a in agents])), k
+        plant.step(U, scn.dt)

@@ -10,7 +10,7 @@ import pytest
 from scipy.linalg import expm
 
 from blf_core import kernels as kn
-from blf_core.control.distributed import Agent, Swarm
+from blf_core.control.distributed import Agent
 from blf_core.control.laws import CommandFilter
 from blf_core.control.reference import ReferenceAgent
 from blf_core.errors import BarrierViolation, ConfigError
@@ -18,7 +18,7 @@ from blf_core.kernels.command_filter import filter_accel, filter_advance
 from blf_core.model.dynamics import Plant
 from blf_core.scenario.config import load_scenario
 
-from helpers import CONFIG
+from helpers import CONFIG, assert_swarm_equals_agents
 
 ROBUST = ["control.form=robust"]
 FILTERED = ROBUST + ["control.attitude_filter=true"]
@@ -237,19 +237,7 @@ def test_robust_reference_starts_at_the_measured_attitude():
 def test_robust_swarm_step_equals_the_per_agent_interface_bit_for_bit(sets):
     """The offline engine's one-call step and the Agent interface the ROS nodes call give the
     same numbers in the robust form too (the ROS-equals-offline promise)."""
-    scn = load_scenario(CONFIG / "s1_distributed_tuned.yaml", sets + ["horizon=1"])
-    swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control)
-    agents = _agents(Agent, scn)
-    plant = Plant(scn.x0, scn.params)
-    for k in range(scn.steps):
-        x = plant.x
-        pd, vd, ad = scn.trajectory(k * scn.dt)
-        U, _ = swarm(k, x, pd, vd, ad)
-        msgs = {a.id: a.publish(k, x[a.i]) for a in agents}
-        u = np.array([a.control({j: msgs[j] for j in a.nbr_ids}) for a in agents])
-        assert np.array_equal(U, u), k
-        assert np.array_equal(swarm.S, np.stack([a.S for a in agents])), k
-        plant.step(U, scn.dt)
+    assert_swarm_equals_agents(load_scenario(CONFIG / "s1_distributed_tuned.yaml", sets + ["horizon=1"]))
 
 
 def test_the_agent_advances_its_filter_over_the_elapsed_time_it_is_given():

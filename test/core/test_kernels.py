@@ -20,7 +20,7 @@ from blf_core.errors import BarrierViolation
 from blf_core.params import QuadParams
 from blf_core.control.reference import ReferenceAgent, plant_step
 
-from helpers import ROOT
+from helpers import ROOT, assert_swarm_equals_agents
 
 
 def scenario(name, sets=()):
@@ -116,21 +116,7 @@ def test_swarm_step_equals_the_per_agent_interface_bit_for_bit(rows):
     """The offline engine's one-call step (Swarm) gives exactly the numbers of the Agent
     publish/control interface the ROS agent nodes call: the ROS-equals-offline promise."""
     for scn in (scenario("s1_distributed", ["horizon=3"]), uneven(7)):
-        swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=rows)
-        agents = [
-            Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, rows=rows)
-            for i, a in enumerate(scn.graph.agent_ids)
-        ]
-        plant = Plant(scn.x0, scn.params)
-        for k in range(scn.steps):
-            x = plant.x
-            pd, vd, ad = scn.trajectory(k * scn.dt)
-            U, D = swarm(k, x, pd, vd, ad)
-            msgs = {a.id: a.publish(k, x[a.i]) for a in agents}
-            u = np.array([a.control({j: msgs[j] for j in a.nbr_ids}) for a in agents])
-            assert np.array_equal(U, u), k
-            assert np.array_equal(swarm.S, np.stack([a.S for a in agents])), k
-            plant.step(U, scn.dt)
+        assert_swarm_equals_agents(scn, rows)
 
 
 @pytest.mark.skipif(not kn.JIT, reason="numba is not installed: the kernels already run interpreted")

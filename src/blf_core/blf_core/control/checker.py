@@ -136,7 +136,7 @@ def _attitude(scn, mode, position_ok):
     out = []
     filtered = mode == "distributed" and scn.control.attitude_filter
     for i, a in enumerate(G.agent_ids):
-        e5 = 0.0 * x5d[i] if filtered else x0[i, 6:9] - x5d[i]
+        e5 = np.zeros(3) if filtered else x0[i, 6:9] - x5d[i]
         note = f"x5d(0) = [{x5d[i, 0]:.4f}, {x5d[i, 1]:.4f}, {x5d[i, 2]:.4f}] rad"
         if filtered:
             note += "; robust form: the filtered reference starts at the measured attitude (e5(0) = 0)"

@@ -13,8 +13,8 @@ a lightly damped mode needs little of it to grow. How much exactly depends on ev
 the cascade, so the check does not fit a formula: it runs the closed loop twice from exact
 tracking, once with the fastest mode excited by 10 um, and measures the growth rate of the
 difference (the linearised loop's, since the difference stays small), with the kernels the
-runs use. A positive rate means the run will oscillate and cross a barrier (a_b5 first:
-the desired tilt follows the mode at omega).
+runs use. A positive rate means an oscillation that grows until a barrier is crossed (a_b5
+first: the desired tilt follows the mode at omega); how soon depends on the rate and the start.
 """
 
 import copy
@@ -25,6 +25,7 @@ import numpy as np
 
 from blf_core.control.distributed import Swarm
 from blf_core.errors import RunStopped
+from blf_core.kernels import formation_damping
 from blf_core.model.dynamics import Plant
 
 
@@ -72,8 +73,8 @@ def tracking_start(scn):
 
 
 def _fly(scn, x0, steps):
-    """States (steps + 1, N, 12) of the lockstep closed loop from x0, or the exception that
-    stopped it."""
+    """States (steps + 1, N, 12) of the lockstep closed loop from x0; raises RunStopped where a
+    check of the law fails."""
     swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control)
     plant = Plant(x0, scn.params)
     out = [plant.x.copy()]
@@ -92,10 +93,9 @@ def formation_mode(scn, seconds=8.0, eps=1e-5):
     excited). The growth rate is the least-squares slope of log max |roll, pitch difference|
     per quarter second over the last half: the fast formation modes move the position by
     a1 / omega^2 but the attitude by a1 / g, so the attitude shows them first."""
-    lam_all, V = np.linalg.eigh(scn.graph.laplacian)
-    lam, v = float(lam_all[-1]), V[:, -1]
+    lam, v = scn.graph.lambda_max, scn.graph.eigvecs[:, -1]
     omega = math.sqrt(lam / scn.gains.ke3**2)
-    k4 = max(scn.gains.k4, 2.0 * scn.control.formation_damping * omega)
+    k4 = formation_damping(scn.gains.k4, scn.control.formation_damping, scn.graph.eigvals, scn.gains.ke3**2)
     res = ModeGrowth(lam, omega, omega * scn.dt, k4, k4 / (2.0 * omega), math.nan)
     block = max(1, int(round(0.25 / scn.dt)))
     steps = block * max(8, int(round(seconds / (block * scn.dt))))

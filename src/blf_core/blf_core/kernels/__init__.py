@@ -37,7 +37,7 @@ above them (model, scenario, control, ...).
 
 import numpy as np
 
-from .agent import agent_control, agent_publish, estimates_fault, swarm_control
+from .agent import agent_control, agent_publish, estimates_fault, formation_damping, swarm_control
 from .altitude import B2_MIN, stabilizing_function, thrust
 from .attitude import attitude_control, attitude_margin, backward_difference, torques, virtual_rates
 from .consensus_filters import (

@@ -106,9 +106,10 @@ class ControlForm:
     """Which form of the distributed law runs (``control:`` of a scenario).
 
     ``paper``: Sections IV-V as printed (with the corrections of docs/DERIVATIONS.md), xdot_5d
-    and Adot_6 by backward differences. ``robust``: the same law whose attitude loop tracks
-    the command-filtered desired attitude (kernels.command_filter), with exact derivatives;
-    each ingredient can be switched off on its own (``attitude_filter: false``).
+    and Adot_6 by backward differences. ``robust``: the same law with a floor on k4 of eq. (38)
+    (the formation damping, on by default) and, when asked for, an attitude loop that tracks
+    the command-filtered desired attitude with exact derivatives (kernels.command_filter);
+    each ingredient switches on and off on its own (:data:`ROBUST_DEFAULTS`).
 
     filter_wn : rad/s, the command filter's natural frequency
     filter_zeta : its damping ratio
