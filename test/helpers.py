@@ -32,6 +32,24 @@ def position_rmse(metrics):
     return metrics["rmse_position_m"]["mean"]
 
 
+def measured_timing(run_dir):
+    """The timing a real-time run measured (its ticks.csv) as offline ``timing.*`` settings: the
+    delivery from tick to plant (latency - state age) as a normal distribution on the control and
+    the consensus links (the same DDS path between two processes), and the ticks' lateness as the
+    half-normal jitter with that mean. The state link gets none: the state's age at a tick is the
+    agent's phase plus this lateness, both modelled already. A real-time run is one draw of the
+    offline asynchronous engine under these settings."""
+    import math
+
+    T = read_table(run_dir, "ticks.csv")
+    T = T[np.isfinite(T[:, 5])]
+    delivery = T[:, 5] - T[:, 4]
+    mean, std = float(delivery.mean()), float(delivery.std())
+    jitter = float(T[:, 3].mean()) / math.sqrt(2 / math.pi)
+    spec = f"normal:{mean:.6f},{std:.6f}"
+    return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.jitter={jitter:.6f}"]
+
+
 def launch_cmd(scenario, out, *extra, topology=None):
     """The command of ``blf-launch SCENARIO [TOPOLOGY] --out OUT`` on this session's ROS domain with
     a 2 s grace period, then *extra*."""

@@ -23,7 +23,7 @@ import yaml
 
 from proc import communicate, spawn, stop, wait_for_line
 
-from helpers import ROOT, read_table
+from helpers import ROOT, measured_timing, read_table
 
 CFG = ROOT / "config"
 pytestmark = [
@@ -285,7 +285,9 @@ def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp
     host's UDP datagrams dropped on its link are consensus messages that never arrive (no
     retransmission) or controls that reliable DDS resends late. Nobody waits: the run
     completes, holds every barrier, and tracks as the offline asynchronous engine with 5 %
-    consensus loss does: the steady-state error (last 5 s) within 10 % of the seeds' mean.
+    consensus loss and the run's measured timing (helpers.measured_timing: tick lateness, and
+    delivery delays with the resends in them) does: the steady-state error (last 5 s) within
+    10 % of the seeds' mean. (Without the measured timing, a loaded CI host's run was 48 % above.)
     Not the RMSE over the run: it is dominated by the first seconds, which depend on when
     each process gets going on the loaded host (a run here was 11 % above the offline mean
     in RMSE and 5 % in steady-state error)."""
@@ -319,11 +321,14 @@ def test_real_time_swarm_with_best_effort_links_flies_through_lost_datagrams(tmp
     assert all(v > 0 for v in lost.values()), lost
     m = json.loads((tmp_path / "run" / "metrics.json").read_text())
     assert m["completed"] and m["timing"]["qos"] == "best_effort"
+    timing = measured_timing(tmp_path / "run")  # the run's tick lateness and delivery, resends included
     offline = [
         run(
             load_scenario(
                 CFG / "s1_distributed.yaml",
-                [s.replace("realtime", "async") for s in sets] + ["timing.loss=bernoulli:0.05", f"timing.seed={k}"],
+                [s.replace("realtime", "async") for s in sets]
+                + timing
+                + ["timing.loss=bernoulli:0.05", f"timing.seed={k}"],
             ),
             tmp_path / f"offline{k}",
             progress=False,

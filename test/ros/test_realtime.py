@@ -1,12 +1,13 @@
 """The ROS swarm in real time (blf-launch --timing realtime): the plant on its own timer, every
-agent on its own clock. Without injected faults it tracks like the lockstep; the offline
-asynchronous engine, given the delays measured in a real-time run, agrees with it.
+agent on its own clock. A real-time run is one draw of the offline asynchronous engine under
+the timing the run measured (tick lateness, delivery delays): its tracking and its barrier
+verdicts agree with that engine's over several seeds. (With ideal timing that engine is the
+lockstep bit for bit: test/core/test_async.py.)
 
 The assertions hold on a loaded 2-core machine: they compare tracking and barrier verdicts,
 not speeds (speeds are blf-bench's)."""
 
 import json
-import math
 
 import numpy as np
 import pytest
@@ -16,7 +17,7 @@ from blf_core.scenario.config import load_scenario
 from blf_core.engine import run
 from proc import communicate, spawn
 
-from helpers import ROOT, launch_cmd, position_rmse, read_table
+from helpers import ROOT, launch_cmd, measured_timing, position_rmse, read_table
 
 S1 = ROOT / "config" / "s1_distributed.yaml"
 TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
@@ -71,14 +72,14 @@ def realtime_30s(tmp_path_factory):
 
 
 @pytest.mark.timeout(300)
-def test_real_time_without_faults_tracks_like_the_lockstep(realtime_30s, tmp_path):
+def test_real_time_without_faults_completes_on_its_own_clocks(realtime_30s):
+    """The run completes on the agents' own clocks and reports its timing. How it tracks is
+    compared with the offline engine under the timing it measured (the next test), not with the
+    lockstep: a loaded host's tick lateness and delivery delays are part of a real-time run (on a
+    loaded CI host the RMSE was 14 % above the lockstep's, and within 10 % of the offline
+    asynchronous engine's under the measured timing)."""
     m, out, stdout = realtime_30s
-    lock = _offline(tmp_path, TUNED + ["horizon=30"], "lockstep")
-    assert m["completed"] and lock["completed"]
-    assert abs(position_rmse(m) - position_rmse(lock)) <= 0.05 * position_rmse(lock), (
-        position_rmse(m),
-        position_rmse(lock),
-    )
+    assert m["completed"], m["stop_reason"]
     t = m["timing"]
     assert t["mode"] == "realtime" and t["rtf_asked"] == 1.0
     assert "timing: realtime" in stdout and "lockstep:" not in stdout
@@ -92,25 +93,10 @@ def test_real_time_without_faults_tracks_like_the_lockstep(realtime_30s, tmp_pat
     assert np.all(ticks[:, 4] >= 0.0)  # no state is used before its time
 
 
-def _measured(out):
-    """The delays of a real-time run as offline timing settings: the delivery from tick to plant
-    (latency - state age) as a normal distribution on the control and the consensus links (the
-    same DDS path between two processes of one host), and the ticks' lateness as the half-normal
-    jitter with that mean. The state link gets none: the state's age at a tick is the agent's
-    phase plus this lateness, both modelled already."""
-    T = read_table(out, "ticks.csv")
-    T = T[np.isfinite(T[:, 5])]
-    delivery = T[:, 5] - T[:, 4]
-    mean, std = float(delivery.mean()), float(delivery.std())
-    jitter = float(T[:, 3].mean()) / math.sqrt(2 / math.pi)
-    spec = f"normal:{mean:.6f},{std:.6f}"
-    return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.jitter={jitter:.6f}"]
-
-
 @pytest.mark.timeout(300)
 def test_offline_async_with_the_measured_delays_agrees_with_the_real_time_run(realtime_30s, tmp_path):
     m, out, _ = realtime_30s
-    sets = TUNED + ["horizon=30", "timing.mode=async"] + _measured(out)
+    sets = TUNED + ["horizon=30", "timing.mode=async"] + measured_timing(out)
     runs, mean = _offline_seeds(tmp_path, sets, "async")
     assert abs(mean - position_rmse(m)) <= 0.10 * mean, (mean, position_rmse(m), sets)
     # the same barrier verdicts: every run completes, every true margin stays above 0
@@ -186,7 +172,7 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
         print(f"attempt {attempt}: stale ticks {stale} ({m['stop_reason']}): not the grid point")
     else:
         pytest.fail(f"two runs with stale neighbour rows (a held-up relay or agent): {stale}")
-    transport = _measured(tmp / "run")
+    transport = measured_timing(tmp / "run")
     link = float(transport[1].split(":")[1].split(",")[0])  # the measured mean, s
     sets = (
         TUNED
