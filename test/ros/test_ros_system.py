@@ -284,8 +284,15 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
                 "/parameter_events",
             }
             assert wait_until(lambda: graph() == (expect_subs, expect_pubs), 20), (a, graph())
-        sim_subs = {t for t, _ in node.get_subscriber_names_and_types_by_node("blf_sim", "/")}
-        assert {f"/agent_{a}/control" for a in (1, 2, 3)} <= sim_subs
+        controls = {f"/agent_{a}/control" for a in (1, 2, 3)}
+
+        def sim_subs():
+            rclpy.spin_once(node, timeout_sec=0.1)
+            return {t for t, _ in node.get_subscriber_names_and_types_by_node("blf_sim", "/")}
+
+        # the graph cache fills as discovery goes on: the simulator's subscriptions may come last
+        assert wait_until(lambda: controls <= sim_subs(), 20), sim_subs()
+        sim_subs = sim_subs()
         assert not any("consensus" in t for t in sim_subs)
         got = {1: [], 2: [], 3: []}
         for a in got:
