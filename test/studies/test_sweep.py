@@ -109,6 +109,10 @@ def test_a_gains_file_without_gains_is_refused(tmp_path):
 
 
 ARGS = [str(S1), "--samples", "10", "--seed", "5", "--agents", "3:4", "--horizon", "3", "--no-progress"]
+LONG = [*ARGS[:-3], "--horizon", "100", "--fill", "0.001:0.01", "--no-progress"]
+"""Samples that fly their whole horizon (about 2 s each here): after two have finished, the
+other eight are still running or waiting when a signal arrives, also on a loaded host (ARGS's
+samples cross a barrier within 0.3 s, and a slow host finished all of them first)."""
 
 
 @pytest.mark.slow
@@ -123,9 +127,9 @@ def test_sigterm_keeps_the_finished_samples_and_resume_completes_them(tmp_path):
 
     from proc import communicate, spawn
 
-    assert main(ARGS + ["--out", str(tmp_path / "whole"), "--workers", "1"]) == 0
+    assert main(LONG + ["--out", str(tmp_path / "whole"), "--workers", "2"]) == 0
     part = tmp_path / "part"
-    p = spawn([sys.executable, "-m", "blf_core.studies.sweep", *ARGS, "--out", str(part), "--workers", "2"])
+    p = spawn([sys.executable, "-m", "blf_core.studies.sweep", *LONG, "--out", str(part), "--workers", "2"])
     journal = part / "journal.jsonl"
     deadline = time.monotonic() + 240
     while time.monotonic() < deadline and p.poll() is None:
@@ -148,8 +152,8 @@ def test_sigterm_keeps_the_finished_samples_and_resume_completes_them(tmp_path):
     summary = json.loads((part / "summary.json").read_text())
     done = _rows(part / "samples.csv")
     assert summary["interrupted"] is True and 2 <= len(done) < 10
-    assert main(ARGS + ["--out", str(part), "--workers", "1"]) == 2  # not without --resume
-    assert main(ARGS + ["--out", str(part), "--workers", "1", "--resume", "--seed", "6"]) == 2  # another sweep
-    assert main(ARGS + ["--out", str(part), "--workers", "1", "--resume"]) == 0
+    assert main(LONG + ["--out", str(part), "--workers", "1"]) == 2  # not without --resume
+    assert main(LONG + ["--out", str(part), "--workers", "1", "--resume", "--seed", "6"]) == 2  # another sweep
+    assert main(LONG + ["--out", str(part), "--workers", "2", "--resume"]) == 0
     assert _rows(part / "samples.csv") == _rows(tmp_path / "whole" / "samples.csv")
     assert json.loads((part / "summary.json").read_text())["resumed"] == len(done)
