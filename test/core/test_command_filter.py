@@ -219,7 +219,9 @@ def test_robust_reference_starts_at_the_measured_attitude():
     form's (the filter's input), and blf-check says the attitude condition holds with e5(0) = 0."""
     from blf_core.control import checker
 
-    scn = load_scenario(CONFIG / "s1_distributed.yaml", FILTERED + ["control.formation_damping=false"])
+    scn = load_scenario(
+        CONFIG / "s1_distributed.yaml", FILTERED + ["control.formation_damping=false", "control.initial_shift=false"]
+    )
     paper = load_scenario(CONFIG / "s1_distributed.yaml")
     agents, ref = _agents(Agent, scn), _agents(Agent, paper)
     for group in (agents, ref):

@@ -8,6 +8,7 @@ distributed  the per-agent distributed controller on the kernels (Section IV, Ta
 baselines    comparison methods (finite-time leader-follower, backstepping)
 checker      barrier feasibility at t = 0 (blf-check)
 sampled      the sampled-data loop's fastest formation mode, its growth rate (blf-check)
+shift        the robust form's initial shift: each agent's reference starts at its own state
 reference    the paper's equations in numpy, the readable twin of the kernels (tests only)
 
 May import scenario, model, kernels, params and errors; nothing above (protocol, record,

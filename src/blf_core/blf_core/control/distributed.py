@@ -42,6 +42,7 @@ from blf_core.model.dynamics import ParamArrays
 from blf_core.errors import RunStopped
 from blf_core.kernels.layout import ConsensusMsg, diag_dict, diag_row, message_from_row, message_row  # noqa: F401 (re-exported)
 from blf_core.control.laws import b2_singular, require_positive, thrust_not_positive
+from blf_core.control.shift import InitialShift, budgets
 
 
 class AgentBase:
@@ -60,10 +61,16 @@ class AgentBase:
         Only this agent's row is evaluated.
     dt : float
         Control step, s.
+    control : config.ControlForm, optional
+        The form of the law (None: the paper's); its initial shift (control.shift) is kept here.
     """
 
-    def __init__(self, agent_id, graph, gains, params, trajectory, dt):
+    def __init__(self, agent_id, graph, gains, params, trajectory, dt, control=None):
         self.id = agent_id
+        self.form = control
+        self.shift = None
+        if control is not None and control.initial_shift > 0:
+            self.shift = InitialShift(*budgets(control.initial_shift, gains))
         self.graph = graph
         self.i = graph.index(agent_id)
         self.n = graph.n
@@ -83,6 +90,17 @@ class AgentBase:
 
     def who(self):
         return f"agent {self.id}"
+
+    def desired(self, t, x=None):
+        """The desired (pd, vd, ad) (3,) this agent tracks at *t* (s): the scenario's, or in a form
+        with an initial shift the shifted one (control.shift), which starts at the first call
+        with the own state *x* (12,)."""
+        pd, vd, ad = self.traj.agent(self.i, t)
+        if self.shift is None:
+            return pd, vd, ad
+        if x is not None:
+            self.shift.begin(t, x, pd, vd)
+        return self.shift.apply(t, pd, vd, ad)
 
     def _gather(self, msgs):
         if self.step is None:
@@ -132,9 +150,9 @@ class Agent(AgentBase):
     """
 
     def __init__(self, agent_id, graph, gains, params, trajectory, dt, state=None, rows="paper", control=None):
-        super().__init__(agent_id, graph, gains, params, trajectory, dt)
+        super().__init__(agent_id, graph, gains, params, trajectory, dt, control)
         n = self.n
-        self.rows, self.form = rows, control
+        self.rows = rows
         self.P = kn.agent_params(n, self.dt, gains, float(trajectory.yaw[self.i]), self.pa, 0, rows, control)
         self.S = np.zeros(kn.state_len(n)) if state is None else state
         self.me = np.zeros(kn.msg_len(n))
@@ -167,7 +185,7 @@ class Agent(AgentBase):
         """:meth:`publish` as the message row (kernels.msg_len(N),), reused at the next call."""
         self.step = int(step)
         self.x = np.array(x, dtype=float)
-        pd, self.vd, self.ad = self.traj.agent(self.i, self.step * self.dt)
+        pd, self.vd, self.ad = self.desired(self.step * self.dt, self.x)
         kn.agent_publish(self.step, self.id, self.x, pd, self.vd, self.S, self.me)
         return self.me
 
@@ -243,10 +261,14 @@ class Swarm:
         self.MSG = np.zeros((n, kn.msg_len(n)))
         self.U = np.zeros((n, 4))
         self.D = np.zeros((n, kn.D_LEN))
+        self.shifting = self.agents[0].shift is not None  # until every agent's shift is over
 
     def __call__(self, step, x, pd, vd, ad):
         """Controls U (N, 4) and diagnostics D (N, D_LEN) of step k from the states x (N, 12) and
-        the desired pd, vd, ad (N, 3); the arrays are reused at the next call."""
+        the scenario's desired pd, vd, ad (N, 3) (each agent shifts its own row, as
+        :meth:`Agent.desired` does); the arrays are reused at the next call."""
+        if self.shifting:
+            pd, vd, ad = self._shifted(step * self.dt, x, pd, vd, ad)
         code, i, value = kn.swarm_control(
             step,
             self.ids,
@@ -268,3 +290,15 @@ class Swarm:
         if code != kn.OK:
             raise_fault(code, value, step, step * self.dt, self.agents[i].who())
         return self.U, self.D
+
+    def _shifted(self, t, x, pd, vd, ad):
+        """Copies of pd, vd, ad with every agent's row shifted (control.shift); clears
+        :attr:`shifting` once every shift is over."""
+        pd, vd, ad = pd.copy(), vd.copy(), ad.copy()
+        going = False
+        for i, a in enumerate(self.agents):
+            a.shift.begin(t, x[i], pd[i], vd[i])
+            pd[i], vd[i], ad[i] = a.shift.apply(t, pd[i], vd[i], ad[i])
+            going |= t - a.shift.t0 < a.shift.T
+        self.shifting = going
+        return pd, vd, ad

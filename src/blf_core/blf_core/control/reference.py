@@ -167,8 +167,8 @@ class ReferenceAgent(AgentBase):
     """
 
     def __init__(self, agent_id, graph, gains, params, trajectory, dt, rows="paper", control=None):
-        super().__init__(agent_id, graph, gains, params, trajectory, dt)
-        self.rows, self.form = rows, control
+        super().__init__(agent_id, graph, gains, params, trajectory, dt, control)
+        self.rows = rows
         self.wl = self.w.tolist()
         self.wsum = float(self.w.sum())
         self.Vc = np.ascontiguousarray(self.V[self.cols].T)  # (N, 1 + deg)
@@ -212,7 +212,7 @@ class ReferenceAgent(AgentBase):
         """Take the own state x (12,) of step k and return the consensus message of step k."""
         self.step = int(step)
         self.x = np.array(x, dtype=float)
-        pd, vd, ad = self.traj.agent(self.i, self.step * self.dt)
+        pd, vd, ad = self.desired(self.step * self.dt, self.x)
         self.pd, self.vd, self.ad = pd, vd, ad
         self.e1 = float(self.x[2] - pd[2])
         self.e3 = self.x[0:2] - pd[0:2]

@@ -392,7 +392,7 @@ class AsyncAgent:
         if self.x is None:
             return "no state of its own yet", None
         K = a.P[kn.P_GAINS : kn.P_GAINS + kn.GAINS_LEN]
-        pd, _, _ = a.traj.agent(a.i, self.tb.seconds(self.state_ns))
+        pd, _, _ = a.traj.agent(a.i, self.tb.seconds(self.state_ns))  # the scenario's: the true barriers
         e1, e3 = self.x[2] - pd[2], self.x[0:2] - pd[0:2]
         G = view.graph
         i = G.index(self.id)
@@ -464,7 +464,7 @@ class AsyncAgent:
         nominal = self.period_ns / NS
         b.P[kn.P_DT] = b.P[kn.P_H1] = b.P[kn.P_H2] = nominal
         ts = self.tb.seconds(self.state_ns)
-        pd, vd, ad = a.traj.agent(b.i, ts)
+        pd, vd, ad = b.desired(ts, self.x)
         kn.agent_publish(0, self.id, self.x, pd, vd, b.S, b.me)
         for k, j in enumerate(b.nbr_ids):
             row, out = self.last_row[j], b.nb[k]
@@ -497,6 +497,7 @@ class AsyncAgent:
             b = Agent(self.id, view.graph, a.g, a.params, a.traj, a.dt, state=a.S, rows=a.rows, control=a.form)
             b.P[kn.P_NF] = view.n
             b.R[:] = a.R
+            b.shift = a.shift  # the reference it tracks goes on (control.shift), as its state does
             self.agent = b
         self.view = view
         self._slots()
@@ -542,7 +543,7 @@ class AsyncAgent:
         a.step = self.count
         a.x = self.x
         ts = self.tb.seconds(self.state_ns)
-        pd, a.vd, a.ad = a.traj.agent(a.i, ts)
+        pd, a.vd, a.ad = a.desired(ts, self.x)
         kn.agent_publish(self.count, a.id, self.x, pd, a.vd, a.S, a.me)
         self.published = True
         return a.me

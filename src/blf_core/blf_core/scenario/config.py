@@ -95,10 +95,11 @@ GAIN_NAMES = [f for f in Gains.__dataclass_fields__]
 
 CONTROL_FORMS = ("paper", "robust")
 FILTER_KEYS = ("wn", "zeta", "rate")
-ROBUST_DEFAULTS = {"attitude_filter": False, "formation_damping": 0.1}
-"""What ``control.form: robust`` has unless told otherwise: the formation damping; the attitude
-filter only when asked for (``attitude_filter: true`` or its mapping; alone it holds fewer runs,
-docs/DERIVATIONS.md)."""
+ROBUST_DEFAULTS = {"attitude_filter": False, "formation_damping": 0.1, "initial_shift": 0.2}
+"""What ``control.form: robust`` has unless told otherwise: the formation damping and the
+initial shift (at most 20 % of the tilt clip and of the attitude barrier for the shift's own
+demand, control.shift); the attitude filter only when asked for (``attitude_filter: true`` or its mapping; alone it
+holds fewer runs, docs/DERIVATIONS.md)."""
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,9 @@ class ControlForm:
     filter_rate : rad/s, the largest rate the filter's rate command asks for (inf: no limit)
     formation_damping : the damping ratio zeta_f the velocity gain k4 of eq. (38) keeps at
         least on the fastest formation mode (k4 >= 2 zeta_f sqrt(lambda_max(L) / a_e3)); 0: k4
+    initial_shift : the fraction eta (0 < eta <= 1) of the attitude loop's tilt and tilt rate
+        the initial shift may ask for (control.shift: each agent's reference starts at its own
+        state and joins the scenario's); 0: none
     """
 
     form: str = "paper"
@@ -124,6 +128,7 @@ class ControlForm:
     filter_zeta: float = 1.0
     filter_rate: float = 2.0
     formation_damping: float = 0.0
+    initial_shift: float = 0.0
 
     def as_dict(self):
         """The ``control:`` mapping that gives this form back."""
@@ -134,6 +139,7 @@ class ControlForm:
             "form": self.form,
             "attitude_filter": f if self.attitude_filter else False,
             "formation_damping": self.formation_damping,
+            "initial_shift": self.initial_shift if self.initial_shift > 0 else False,
         }
 
 
@@ -541,12 +547,12 @@ class Scenario:
     @staticmethod
     def _control(d, mode):
         """``control: {form: paper | robust, attitude_filter: {wn, zeta, rate} | false,
-        formation_damping: zeta_f | false}`` (:class:`ControlForm`; a robust form's entries
+        formation_damping: zeta_f | false, initial_shift: eta | false}`` (:class:`ControlForm`; a robust form's entries
         default to :data:`ROBUST_DEFAULTS`); a form other than the paper's only in the
         distributed *mode*."""
         if d is None:
             return ControlForm()
-        keys = ["form", "attitude_filter", "formation_damping"]
+        keys = ["form", "attitude_filter", "formation_damping", "initial_shift"]
         check_mapping(d, "control", keys)
         form = d.get("form", "paper")
         if form not in CONTROL_FORMS:
@@ -563,8 +569,12 @@ class Scenario:
             return ControlForm()
         fd = d.get("formation_damping", ROBUST_DEFAULTS["formation_damping"])
         fd = 0.0 if fd is False else _num(fd, "control.formation_damping", nonneg=True)
+        sh = d.get("initial_shift", ROBUST_DEFAULTS["initial_shift"])
+        sh = 0.0 if sh is False else _num(sh, "control.initial_shift", positive=True)
+        if sh > 1.0:
+            raise ConfigError(f"control.initial_shift: a fraction of the attitude loop, must be <= 1, got {sh:g}")
         f = _attitude_filter(d.get("attitude_filter", ROBUST_DEFAULTS["attitude_filter"]))
-        return replace(f, form=form, formation_damping=fd)
+        return replace(f, form=form, formation_damping=fd, initial_shift=sh)
 
     @staticmethod
     def _metrics(d):
