@@ -19,8 +19,16 @@ from proc import communicate, spawn
 
 from helpers import ROOT, launch_cmd, measured_timing, position_rmse, read_table
 
-S1 = ROOT / "config" / "s1_distributed.yaml"
+S1 = ROOT / "config" / "s1_distributed_robust.yaml"
+"""The main job's scenario in the robust form (the default): the machinery of real time is what
+these tests check, and the paper form's fragility under timing noise (the opening transient
+near a_b5) is the robustness studies' subject (docs/PERFORMANCE.md); on a heavily loaded host a
+paper-form run crossed a_b5 at 13 s at the grid point below."""
+PAPER = ROOT / "config" / "s1_distributed.yaml"
 TUNED = ["gains.kb5=0.45", "gains.k1=1.0e-2", "gains.k3=1.0e-2", "gains.k2=5.0"]
+"""The tuned paper form, for the faster clock: its slower attitude gains (k5 3.7 against the
+robust config's 20) ride out the doubled tick jitter that a loaded host gives at rtf 2 (the
+robust config crossed a_b5 at 0.7 s there, beside two busy loops)."""
 
 pytestmark = pytest.mark.ros
 AT_REFERENCE = [  # scenario 1's helix (eq. 50) and formation at t = 0: no initial error
@@ -32,9 +40,9 @@ AT_REFERENCE = [  # scenario 1's helix (eq. 50) and formation at t = 0: no initi
 ]
 
 
-def _launch(out, sets, timeout):
+def _launch(out, sets, timeout, scenario=S1):
     args = [
-        *launch_cmd(str(S1), str(out)),
+        *launch_cmd(str(scenario), str(out)),
         "--no-report",
         "--no-mcap",
         "--timing",
@@ -67,7 +75,7 @@ def _offline_seeds(tmp, sets, name):
 @pytest.fixture(scope="module")
 def realtime_30s(tmp_path_factory):
     out = tmp_path_factory.mktemp("realtime") / "run"
-    m, stdout = _launch(out, TUNED + ["horizon=30"], 200)
+    m, stdout = _launch(out, ["horizon=30"], 200)
     return m, out, stdout
 
 
@@ -96,7 +104,7 @@ def test_real_time_without_faults_completes_on_its_own_clocks(realtime_30s):
 @pytest.mark.timeout(300)
 def test_offline_async_with_the_measured_delays_agrees_with_the_real_time_run(realtime_30s, tmp_path):
     m, out, _ = realtime_30s
-    sets = TUNED + ["horizon=30", "timing.mode=async"] + measured_timing(out)
+    sets = ["horizon=30", "timing.mode=async"] + measured_timing(out)
     runs, mean = _offline_seeds(tmp_path, sets, "async")
     assert abs(mean - position_rmse(m)) <= 0.10 * mean, (mean, position_rmse(m), sets)
     # the same barrier verdicts: every run completes, every true margin stays above 0
@@ -117,7 +125,7 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
     near its barrier, moving fast) crosses a_b5 under such jitter (docs/PERFORMANCE.md,
     robustness with tick jitter). What this test checks is the transport and the clock."""
     sets = TUNED + AT_REFERENCE + ["horizon=10", "timing.qos=best_effort", "timing.rtf=2"]
-    m, _ = _launch(tmp_path / "be", sets, 150)
+    m, _ = _launch(tmp_path / "be", sets, 150, PAPER)
     t = m["timing"]
     assert m["completed"] and t["qos"] == "best_effort" and t["rtf_asked"] == 2.0
     assert t["rtf_achieved"] > 1.0
@@ -126,10 +134,10 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
 
 
 RELAY_DELAY, RELAY_LOSS = 0.005, 0.1
-"""The grid point the relayed run flies (s, fraction). Offline (seeds 0-5, transport 1.5 ms
-on each link) 5 ms with 10 % loss holds every barrier with tick jitter up to 8 ms; 10 ms with 10 %
-crosses a_b5 in 1 of 6 seeds at 5 ms of jitter, which a slow or loaded host reaches (the
-x5d jumps of late rows, amplified in Adot6: docs/PERFORMANCE.md)."""
+"""The grid point the relayed run flies (s, fraction). Offline, in the robust form (seeds 0-5,
+transport 1.5 ms on each link), 5 ms with 10 % loss holds every barrier with tick jitter up to
+8 ms; 10 ms with 10 % crosses a_b5 in 1 of 6 seeds at 8 ms of jitter, and 20 ms with 30 % in
+every seed already at 2 ms (the x5d jumps of late rows, amplified in Adot6: docs/PERFORMANCE.md)"""
 
 
 def _relayed_realtime(tmp, sets):
@@ -138,7 +146,7 @@ def _relayed_realtime(tmp, sets):
     metrics (also of a run that stopped)."""
     from test_reliability import params_file, relayed_swarm
 
-    pfile, scn = params_file(tmp, "s1_distributed.yaml", 10.0, sets)
+    pfile, scn = params_file(tmp, S1.name, 10.0, sets)
     code, sim_log = relayed_swarm(
         tmp, pfile, scn, RELAY_DELAY, "-p", f"loss_model:=bernoulli:{RELAY_LOSS}", "-p", "seed:=3", timeout=200
     )
@@ -160,7 +168,7 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
     tick means the loaded host held the relay or an agent up, a burst the point does not
     model (offline, bursts of that length cross a_b5: docs/PERFORMANCE.md). Such a run, also one
     that stopped after such a tick, is repeated once; two in a row fail the test."""
-    sets = TUNED + ["horizon=20", "timing.mode=realtime"]
+    sets = ["horizon=20", "timing.mode=realtime"]
     for attempt in (1, 2):
         tmp = tmp_path / f"attempt{attempt}"
         tmp.mkdir()
@@ -174,16 +182,12 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
         pytest.fail(f"two runs with stale neighbour rows (a held-up relay or agent): {stale}")
     transport = measured_timing(tmp / "run")
     link = float(transport[1].split(":")[1].split(",")[0])  # the measured mean, s
-    sets = (
-        TUNED
-        + [
-            "horizon=20",
-            "timing.mode=async",
-            f"timing.loss=bernoulli:{RELAY_LOSS}",
-            f"timing.delay=fixed:{RELAY_DELAY + link:.6f}",
-        ]
-        + [s for s in transport if "timing.delay=" not in s]
-    )
+    sets = [
+        "horizon=20",
+        "timing.mode=async",
+        f"timing.loss=bernoulli:{RELAY_LOSS}",
+        f"timing.delay=fixed:{RELAY_DELAY + link:.6f}",
+    ] + [s for s in transport if "timing.delay=" not in s]
     runs, mean = _offline_seeds(tmp_path, sets, "offline")
     assert m["completed"], m["stop_reason"]
     assert all(off["completed"] for off in runs), [off["stop_reason"] for off in runs]
