@@ -1,18 +1,20 @@
-# Scenario 1 distributed in the robust form (control.form: robust, docs/DERIVATIONS.md,
-# "Why large graphs oscillate": the formation damping) with gains found by blf-tune
-# against a fault set: every trial runs in the lockstep and, if feasible there, 5 times
-# more on the offline asynchronous engine with 10 % Bernoulli loss on every consensus
+# Scenario 1 distributed in the robust form (control.form: robust, docs/DERIVATIONS.md:
+# the formation damping and the initial shift, both on by default) with gains found by
+# blf-tune against a fault set: every trial runs in the lockstep and, if feasible there, 5
+# times more on the offline asynchronous engine with 10 % Bernoulli loss on every consensus
 # link, 12 ms delay and 2 ms tick jitter (timing.seed 0..4), 20 s:
 #   blf-tune config/s1_distributed.yaml --set control.form=robust --robust timing.mode=async
 #     --robust timing.loss=bernoulli:0.1 --robust timing.delay=fixed:0.012
 #     --robust timing.jitter=0.002 --robust-seeds 5 --trials 150 --horizon 20 --workers 2
 #     --seed 0 --out runs/tune-s1-robust
-# Trial 126 (the best.yaml: fastest to settle, every robust run held). Checked afterwards:
-# lockstep 100 s settled (|e| < 5 cm) in 3.94 s, 1.17 mm over 95..100 s (2.3 mm at 60 s);
-# under that fault set every barrier held in 10 of 10 seeds (0..9, 30 s); under 50 ms
-# delay and 30 % loss in none (a_b5 at about 0.5 s). The same gains in the paper form hold
-# the first fault set as well: what buys that is the gains (a faster attitude loop), what
-# the robust form adds is the large graphs (docs/PERFORMANCE.md, "the robust configs").
+# Trial 126 (the best.yaml: fastest to settle, every robust run held), found with the
+# formation damping alone (the initial shift came later; the gains were not searched again).
+# Checked with both: lockstep 100 s settled (|e| < 5 cm) in 4.30 s, 0.097 mm over 95..100 s
+# (without the shift: 3.94 s, 1.17 mm); under that fault set every barrier held in 10 of 10
+# seeds (0..9, 30 s) and 5 of 5 on seeds 10..14; under 50 ms delay and 30 % loss in none.
+# The same gains in the paper form hold the first fault set as well: what buys that is the
+# gains (a faster attitude loop); what the robust form adds is large graphs and large
+# initial errors (docs/PERFORMANCE.md, "the robust configs").
 # The shipped tuned paper-form gains: s1_distributed_tuned.yaml (scripts/run.sh --gains tuned).
 name: s1_distributed_robust
 mode: distributed
@@ -28,7 +30,7 @@ initial:             # Section VI-A
   x5: [0.0, 0.0, 0.08]
   x6: [0.0, 0.0, 0.0]
 control:
-  form: robust       # formation damping 0.1 (the default of the robust form); attitude filter off
+  form: robust       # formation damping 0.1, initial shift 0.2 (the robust form's defaults); attitude filter off
 gains:
   kb1: 10.0
   ke1: 1.0

@@ -6,7 +6,7 @@
 # horizon=100 for the span of the paper's Fig. 11). Sets everything up first.
 # The law and gains: by default the robust form with gains blf-tune found against
 # 10 % loss, 12 ms delay and 2 ms jitter (config/s1_distributed_robust.yaml: settled
-# in 3.9 s, 2.3 mm at 60 s, so at least as good as the tuned paper form's 4.7 s and
+# in 4.3 s, 0.16 mm at 60 s, so at least as good as the tuned paper form's 4.7 s and
 # 2 mm, and it holds that fault set); --gains tuned
 # runs the paper's form with the gains tuned in the lockstep
 # (config/s1_distributed_tuned.yaml), --gains paper the paper's gains, made feasible
