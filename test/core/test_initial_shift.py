@@ -139,14 +139,28 @@ def test_a_forced_large_error_holds_with_the_shift_and_crosses_a_b5_without():
 
 
 def test_the_swarm_step_equals_the_agents_with_the_shift_bit_for_bit():
+    """Over the whole 4 s: every agent's shift starts, runs and ends (Swarm.shifting turns off)."""
     scn, _ = _large_error({})
-    scn.horizon = 1.0
     assert_swarm_equals_agents(scn)
+    a = Agent(1, scn.graph, scn.gains, scn.params[0], scn.trajectory, scn.dt, control=scn.control)
+    T = [
+        sh.shift_duration(scn.x0[i, 0:3] - scn.trajectory(0.0)[0][i], scn.x0[i, 3:6] - scn.trajectory(0.0)[1][i],
+                          a.shift.accel, a.shift.jerk)
+        for i in range(scn.n)
+    ]  # fmt: skip
+    assert 0.0 < max(T) < scn.horizon - 1.0, T
 
 
 @pytest.mark.parametrize(
     "value, said",
-    [(0, "must be > 0"), (-0.1, "must be > 0"), (1.5, "must be <= 1"), ("fast", "expected a number"), (True, "number")],
+    [
+        (0, "must be > 0"),
+        (-0.1, "must be > 0"),
+        (1.5, "must be in [0.001, 1]"),
+        (1e-320, "must be in [0.001, 1]"),
+        ("fast", "expected a number"),
+        (True, "number"),
+    ],
 )
 def test_a_bad_fraction_is_refused_by_name(value, said):
     with pytest.raises(ConfigError, match="control.initial_shift") as e:
@@ -161,3 +175,66 @@ def test_false_switches_it_off_and_the_paper_form_has_none():
     assert load_scenario(S1).control.initial_shift == 0.2
     with pytest.raises(ConfigError, match="only with control.form: robust"):
         load_scenario(CONFIG / "s1_distributed.yaml", ["control.initial_shift=0.2"])
+
+
+def test_the_derivatives_it_gives_are_those_of_its_position():
+    """vd_s and ad_s against central differences of pd_s and vd_s (the scenario's part removed):
+    a wrong 1/T or T factor in a derivative is caught here, which the start and end conditions
+    (where several of them vanish) cannot see."""
+    rng = np.random.default_rng(5)
+    s = sh.InitialShift(0.7, 4.0)
+    z = np.zeros(3)
+    s.begin(0.3, np.concatenate([rng.normal(size=6), np.zeros(6)]), z, z)
+    h = 1e-6
+    for t in 0.3 + s.T * np.array([0.1, 0.37, 0.5, 0.81]):
+        p_m, v_m, _ = s.apply(t - h, z, z, z)
+        p_p, v_p, _ = s.apply(t + h, z, z, z)
+        _, v, a = s.apply(t, z, z, z)
+        np.testing.assert_allclose(v, (p_p - p_m) / (2 * h), rtol=1e-6, atol=1e-8)
+        np.testing.assert_allclose(a, (v_p - v_m) / (2 * h), rtol=1e-6, atol=1e-8)
+    assert s.apply(0.29, z, z, z)[0] is z  # before t0: the scenario's, not the polynomial's
+
+
+def test_the_asynchronous_agent_starts_its_shift_at_its_first_control():
+    """An agent that publishes before it can control (a neighbour not heard yet) starts its shift
+    at the state of its first control, not of its first publish: the errors it controls are zero
+    there; after a control the shift is kept."""
+    from blf_core.protocol import asynchronous as an
+
+    scn = load_scenario(S1)
+    a = Agent(2, scn.graph, scn.gains, scn.params[1], scn.trajectory, scn.dt, control=scn.control)
+    aa = an.AsyncAgent(a, 10_000_000, 100_000_000, an.TimeBase(scn.dt, 10_000_000))
+    rows = {}
+    for aid in (1, 3):
+        i = scn.graph.index(aid)
+        o = Agent(aid, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt, control=scn.control)
+        rows[aid] = o.publish_row(0, scn.x0[i]).copy()
+    x_late = scn.x0[1].copy()
+    x_late[0:3] += [0.05, -0.02, 0.01]  # where the fallback took it meanwhile
+    aa.offer_state(0, scn.x0[1])
+    aa.publish(1_000_000)
+    assert aa.control(1_000_000) is None  # no neighbour heard yet
+    aa.offer_state(30_000_000, x_late)
+    for j in (1, 3):
+        aa.offer_neighbour(j, 30_000_000, rows[j])
+    me = aa.publish(31_000_000)
+    assert a.shift.t0 == pytest.approx(0.03)
+    assert me[kn_m("M_E1")] == 0.0 and list(me[kn_m("M_E3") : kn_m("M_E3") + 2]) == [0.0, 0.0]
+    assert aa.control(31_000_000) is not None
+    aa.offer_state(40_000_000, x_late)
+    aa.publish(41_000_000)
+    assert a.shift.t0 == pytest.approx(0.03)  # kept once it has controlled
+
+
+def kn_m(name):
+    from blf_core import kernels
+
+    return getattr(kernels, name)
+
+
+def test_the_form_round_trips_through_its_mapping():
+    """ControlForm.as_dict (what the record's resolved scenario keeps) gives the same form back."""
+    for sets in ([], ["control.initial_shift=0.35"], ["control.initial_shift=false"]):
+        scn = load_scenario(S1, sets)
+        again = load_scenario(S1, [f"control={scn.control.as_dict()}"])
+        assert again.control == scn.control, sets

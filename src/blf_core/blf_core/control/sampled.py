@@ -19,7 +19,7 @@ first: the desired tilt follows the mode at omega); how soon depends on the rate
 
 import copy
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
@@ -74,8 +74,10 @@ def tracking_start(scn):
 
 def _fly(scn, x0, steps):
     """States (steps + 1, N, 12) of the lockstep closed loop from x0; raises RunStopped where a
-    check of the law fails."""
-    swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=scn.row_inputs, control=scn.control)
+    check of the law fails. Without the initial shift: the probe's excitation is an error the
+    loop must carry, not a start the shift would plan away."""
+    control = scn.control if scn.control is None else replace(scn.control, initial_shift=0.0)
+    swarm = Swarm(scn.graph, scn.gains, scn.params, scn.trajectory, scn.dt, rows=scn.row_inputs, control=control)
     plant = Plant(x0, scn.params)
     out = [plant.x.copy()]
     for k in range(steps):

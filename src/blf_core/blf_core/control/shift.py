@@ -106,10 +106,15 @@ class InitialShift:
         self.v0 = np.asarray(x[3:6], dtype=float) - vd
         self.T = shift_duration(self.e0, self.v0, self.accel, self.jerk)
 
+    def restart(self):
+        """Forget the start: the next :meth:`begin` starts again (an agent whose first control is
+        still to come, or that rejoins as a new member)."""
+        self.t0 = None
+
     def apply(self, t, pd, vd, ad):
         """(pd_s, vd_s, ad_s) at *t* (s): the shifted desired position, velocity and acceleration;
-        the arguments themselves (the same arrays) before :meth:`begin` and from t0 + T on."""
-        if self.t0 is None or not t - self.t0 < self.T:
+        the arguments themselves (the same arrays) before :meth:`begin`, before t0 and from t0 + T on."""
+        if self.t0 is None or not 0.0 <= t - self.t0 < self.T:
             return pd, vd, ad
         T = self.T
         tau = (t - self.t0) / T

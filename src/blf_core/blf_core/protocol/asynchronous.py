@@ -204,6 +204,7 @@ class AsyncAgent:
         self.x = None
         self.state_ns = None  # stamp of the held own state
         self.count = 0  # controls computed
+        self.fresh = True  # no control since the start or a rejoin: the initial shift restarts at each publish
         self.last_ns = None  # time of the previous control
         self.last_state_ns = None  # stamp of the state it was computed from
         self.same_state = 0  # ticks with no state newer than the last control's
@@ -370,6 +371,7 @@ class AsyncAgent:
             self.agent.S[:] = 0.0
             self.agent.R[:] = 0.0
             self.last_state_ns = self.h_prev = self.step_taken = None
+            self.fresh = True  # a new member: its reference starts where it is (control.shift)
             mem.epochs[:] = trial.epochs
             self.joining = False
             self.events.append(
@@ -543,6 +545,8 @@ class AsyncAgent:
         a.step = self.count
         a.x = self.x
         ts = self.tb.seconds(self.state_ns)
+        if self.fresh and a.shift is not None:
+            a.shift.restart()  # the errors are zero at the first control, not at the first publish
         pd, a.vd, a.ad = a.desired(ts, self.x)
         kn.agent_publish(self.count, a.id, self.x, pd, a.vd, a.S, a.me)
         self.published = True
@@ -579,6 +583,7 @@ class AsyncAgent:
         self.step_taken = nominal
         self.h_prev, self.last_ns, self.last_state_ns = h1, int(t_ns), self.state_ns
         self.count += 1
+        self.fresh = False
         ages = [(t_ns - s) / NS for s in self.row_ns]
         stats = {
             "h": tick_h,

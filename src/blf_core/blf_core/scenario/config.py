@@ -167,6 +167,9 @@ def _vec(v, key, length):
     return [_num(x, f"{key}[{k}]") for k, x in enumerate(v)]
 
 
+SHIFT_ETA_MIN = 1e-3
+"""The smallest initial-shift fraction accepted: at 0.001 a 1 m error takes about a minute to
+join the reference (control.shift); below, the budgets underflow into a shift that never ends."""
 FILTER_WN_MAX = 1000.0
 """rad/s: the largest command-filter frequency accepted (a sub-step per 0.5 / wn s of a control)."""
 
@@ -571,8 +574,10 @@ class Scenario:
         fd = 0.0 if fd is False else _num(fd, "control.formation_damping", nonneg=True)
         sh = d.get("initial_shift", ROBUST_DEFAULTS["initial_shift"])
         sh = 0.0 if sh is False else _num(sh, "control.initial_shift", positive=True)
-        if sh > 1.0:
-            raise ConfigError(f"control.initial_shift: a fraction of the attitude loop, must be <= 1, got {sh:g}")
+        if sh and not SHIFT_ETA_MIN <= sh <= 1.0:
+            raise ConfigError(
+                f"control.initial_shift: a fraction of the attitude loop, must be in [{SHIFT_ETA_MIN:g}, 1], got {sh:g}"
+            )
         f = _attitude_filter(d.get("attitude_filter", ROBUST_DEFAULTS["attitude_filter"]))
         return replace(f, form=form, formation_damping=fd, initial_shift=sh)
 
