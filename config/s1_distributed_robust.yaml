@@ -11,10 +11,11 @@
 # formation damping alone (the initial shift came later; the gains were not searched again).
 # Checked with both: lockstep 100 s settled (|e| < 5 cm) in 4.30 s, 0.097 mm over 95..100 s
 # (without the shift: 3.94 s, 1.17 mm); under that fault set every barrier held in 10 of 10
-# seeds (0..9, 30 s) and 5 of 5 on seeds 10..14; under 50 ms delay and 30 % loss in none.
+# seeds (0..9, 30 s) and 5 of 5 on seeds 10..14; under 50 ms delay and 30 % loss in none
+# (measured again after the asynchronous agent's shift start was fixed: the same).
 # The same gains in the paper form hold the first fault set as well: what buys that is the
 # gains (a faster attitude loop); what the robust form adds is large graphs and large
-# initial errors (docs/PERFORMANCE.md, "the robust configs").
+# initial errors, and a little of the jitter map (docs/PERFORMANCE.md, "the robust configs").
 # The shipped tuned paper-form gains: s1_distributed_tuned.yaml (scripts/run.sh --gains tuned).
 name: s1_distributed_robust
 mode: distributed

@@ -1,5 +1,5 @@
 """The robust form's initial shift: each agent's reference starts where the agent is and joins
-the scenario's reference smoothly (docs/DERIVATIONS.md, "The initial shift").
+the scenario's reference smoothly (docs/DERIVATIONS.md, "The robust form's initial shift").
 
 At its first control an agent takes its own errors e0 = p(t0) - pd(t0) and v0 = v(t0) - vd(t0)
 and tracks

@@ -108,7 +108,8 @@ class ControlForm:
 
     ``paper``: Sections IV-V as printed (with the corrections of docs/DERIVATIONS.md), xdot_5d
     and Adot_6 by backward differences. ``robust``: the same law with a floor on k4 of eq. (38)
-    (the formation damping, on by default) and, when asked for, an attitude loop that tracks
+    (the formation damping) and a reference that starts at each agent (the initial shift,
+    control.shift), both on by default, and, when asked for, an attitude loop that tracks
     the command-filtered desired attitude with exact derivatives (kernels.command_filter);
     each ingredient switches on and off on its own (:data:`ROBUST_DEFAULTS`).
 
@@ -119,7 +120,7 @@ class ControlForm:
         least on the fastest formation mode (k4 >= 2 zeta_f sqrt(lambda_max(L) / a_e3)); 0: k4
     initial_shift : the fraction eta (0 < eta <= 1) of the attitude loop's tilt and tilt rate
         the initial shift may ask for (control.shift: each agent's reference starts at its own
-        state and joins the scenario's); 0: none
+        state and joins the scenario's); 0: none (the key takes false for it)
     """
 
     form: str = "paper"
