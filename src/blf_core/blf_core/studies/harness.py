@@ -285,7 +285,7 @@ def dask_client(scheduler, workers):
         processes=True,
         host="127.0.0.1",
         dashboard_address="127.0.0.1:0",  # its HTTP server: on this host, a free port
-        silence_logs=logging.ERROR,
+        silence_logs=logging.CRITICAL,  # a stopped study's workers log their lost scheduler with a traceback
     )
     client = Client(cluster)
     # a Ctrl-C at the terminal reaches the whole process group: only this process decides
