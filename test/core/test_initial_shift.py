@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 from numpy.polynomial import polynomial as P
 
+from blf_core import kernels as kn
 from blf_core.control import shift as sh
 from blf_core.control.distributed import Agent
 from blf_core.errors import ConfigError
@@ -219,17 +220,11 @@ def test_the_asynchronous_agent_starts_its_shift_at_its_first_control():
         aa.offer_neighbour(j, 30_000_000, rows[j])
     me = aa.publish(31_000_000)
     assert a.shift.t0 == pytest.approx(0.03)
-    assert me[kn_m("M_E1")] == 0.0 and list(me[kn_m("M_E3") : kn_m("M_E3") + 2]) == [0.0, 0.0]
+    assert me[kn.M_E1] == 0.0 and list(me[kn.M_E3 : kn.M_E3 + 2]) == [0.0, 0.0]
     assert aa.control(31_000_000) is not None
     aa.offer_state(40_000_000, x_late)
     aa.publish(41_000_000)
     assert a.shift.t0 == pytest.approx(0.03)  # kept once it has controlled
-
-
-def kn_m(name):
-    from blf_core import kernels
-
-    return getattr(kernels, name)
 
 
 def test_the_form_round_trips_through_its_mapping():

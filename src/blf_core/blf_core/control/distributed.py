@@ -295,10 +295,8 @@ class Swarm:
         """Copies of pd, vd, ad with every agent's row shifted (control.shift); clears
         :attr:`shifting` once every shift is over."""
         pd, vd, ad = pd.copy(), vd.copy(), ad.copy()
-        going = False
         for i, a in enumerate(self.agents):
             a.shift.begin(t, x[i], pd[i], vd[i])
             pd[i], vd[i], ad[i] = a.shift.apply(t, pd[i], vd[i], ad[i])
-            going |= t - a.shift.t0 < a.shift.T
-        self.shifting = going
+        self.shifting = any(a.shift.running(t) for a in self.agents)
         return pd, vd, ad

@@ -111,10 +111,14 @@ class InitialShift:
         still to come, or that rejoins as a new member)."""
         self.t0 = None
 
+    def running(self, t):
+        """Whether the shift is under way at *t* (s): started, at or after t0 and before t0 + T."""
+        return self.t0 is not None and 0.0 <= t - self.t0 < self.T
+
     def apply(self, t, pd, vd, ad):
         """(pd_s, vd_s, ad_s) at *t* (s): the shifted desired position, velocity and acceleration;
         the arguments themselves (the same arrays) before :meth:`begin`, before t0 and from t0 + T on."""
-        if self.t0 is None or not 0.0 <= t - self.t0 < self.T:
+        if not self.running(t):
             return pd, vd, ad
         T = self.T
         tau = (t - self.t0) / T

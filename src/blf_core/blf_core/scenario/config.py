@@ -118,7 +118,7 @@ class ControlForm:
     filter_rate : rad/s, the largest rate the filter's rate command asks for (inf: no limit)
     formation_damping : the damping ratio zeta_f the velocity gain k4 of eq. (38) keeps at
         least on the fastest formation mode (k4 >= 2 zeta_f sqrt(lambda_max(L) / a_e3)); 0: k4
-    initial_shift : the fraction eta (0 < eta <= 1) of the attitude loop's tilt and tilt rate
+    initial_shift : the fraction eta (SHIFT_ETA_MIN <= eta <= 1) of the attitude loop's tilt and tilt rate
         the initial shift may ask for (control.shift: each agent's reference starts at its own
         state and joins the scenario's); 0: none (the key takes false for it)
     """
