@@ -220,7 +220,8 @@ def test_robust_reference_starts_at_the_measured_attitude():
     from blf_core.control import checker
 
     scn = load_scenario(
-        CONFIG / "s1_distributed.yaml", FILTERED + ["control.formation_damping=false", "control.initial_shift=false"]
+        CONFIG / "s1_distributed.yaml",
+        FILTERED + ["control.formation_damping=false", "control.initial_shift=false", "control.consensus_step=euler"],
     )
     paper = load_scenario(CONFIG / "s1_distributed.yaml")
     agents, ref = _agents(Agent, scn), _agents(Agent, paper)

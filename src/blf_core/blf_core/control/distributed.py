@@ -43,6 +43,29 @@ from blf_core.errors import RunStopped
 from blf_core.kernels.layout import ConsensusMsg, diag_dict, diag_row, message_from_row, message_row  # noqa: F401 (re-exported)
 from blf_core.control.laws import b2_singular, require_positive, thrust_not_positive
 from blf_core.control.shift import InitialShift, budgets
+from blf_core.scenario.config import CONSENSUS_STEPS
+
+
+def consensus_weights(graph, i, dt, step="euler"):
+    """The weights (deg,) agent index *i*'s consensus filters give its neighbours (in the order
+    of graph.neighbours(i)) with the consensus *step* (scenario.config.CONSENSUS_STEPS): a_ij for
+    ``euler``, forward Euler of eq. (1) as the paper has it; for ``symmetric_implicit``
+
+        c_ij = a_ij / (1 + dt max(d_i, d_j)),   d_i = sum_j a_ij,
+
+    the own-state implicit step's weight a_ij / (1 + dt d_i) made symmetric by taking the smaller
+    of the edge's two ends. Symmetric, so the sum of the filter states is kept (the filters still
+    converge to the mean of their inputs), and dt sum_j c_ij < 1 at every node, so forward Euler
+    on them is stable for any dt lambda_max(L) (docs/DERIVATIONS.md, "A consensus step stable for
+    any dt lambda_max(L)"); c_ij = a_ij (1 + O(dt)) as dt -> 0, eq. (1)."""
+    nbr = graph.neighbours(i)
+    a = graph.adjacency[i, nbr]
+    if step == "euler":
+        return a
+    if step != "symmetric_implicit":
+        raise ValueError(f"consensus step: must be one of {list(CONSENSUS_STEPS)}, got {step!r}")
+    d = graph.adjacency.sum(axis=1)
+    return a / (1.0 + dt * np.maximum(d[i], d[nbr]))
 
 
 class AgentBase:
@@ -82,6 +105,8 @@ class AgentBase:
         self.nbr_idx = graph.neighbours(self.i)
         self.nbr_ids = graph.neighbour_ids(agent_id)
         self.w = graph.adjacency[self.i, self.nbr_idx]
+        step = "euler" if control is None else control.consensus_step
+        self.wf = consensus_weights(graph, self.i, self.dt, step)  # the filters' (eq. 1) weights
         self.cols = np.concatenate([[self.i], self.nbr_idx]).astype(np.int64)  # columns of M this agent needs
         self.V = graph.eigvecs  # L = V diag(lambda) V^T
         self.step = None
@@ -160,6 +185,7 @@ class Agent(AgentBase):
         self.lam = np.ascontiguousarray(graph.eigvals, dtype=float)
         self.V = np.ascontiguousarray(self.V, dtype=float)
         self.wv = np.ascontiguousarray(self.w, dtype=float)
+        self.wfv = np.ascontiguousarray(self.wf, dtype=float)
         self.u = np.zeros(4)
         self.D = np.zeros(kn.D_LEN)
         self.R = np.zeros(kn.state_len(n))  # the filter rates of the last control
@@ -221,6 +247,7 @@ class Agent(AgentBase):
             self.me,
             self.nb,
             self.wv,
+            self.wfv,
             self.lam,
             self.V,
             self.cols,
@@ -256,6 +283,7 @@ class Swarm:
         self.ptr = np.cumsum([0] + [len(a.nbr_idx) for a in self.agents]).astype(np.int64)
         self.nbr = np.concatenate([a.nbr_idx for a in self.agents]).astype(np.int64)
         self.W = np.concatenate([a.wv for a in self.agents])
+        self.WF = np.concatenate([a.wfv for a in self.agents])
         self.lam, self.V = self.agents[0].lam, self.agents[0].V
         self.P = np.stack([a.P for a in self.agents])
         self.MSG = np.zeros((n, kn.msg_len(n)))
@@ -281,6 +309,7 @@ class Swarm:
             self.ptr,
             self.nbr,
             self.W,
+            self.WF,
             self.lam,
             self.V,
             self.P,

@@ -171,6 +171,8 @@ class ReferenceAgent(AgentBase):
         self.rows = rows
         self.wl = self.w.tolist()
         self.wsum = float(self.w.sum())
+        self.wfl = self.wf.tolist()  # the filters' weights (eq. 1; distributed.consensus_weights)
+        self.wfsum = float(self.wf.sum())
         self.Vc = np.ascontiguousarray(self.V[self.cols].T)  # (N, 1 + deg)
         self.vi2 = self.V[self.i] ** 2
         n = self.n
@@ -266,7 +268,9 @@ class ReferenceAgent(AgentBase):
         M3 = self.resolvent_columns(d3m)
         we1j = w * e1j
         we3j = w[:, None] * e3j
-        dq_alpha2, dq_alpha4, r_alpha2, r_alpha4 = self._alpha_filter_rates(nb, M1, M3, we1j, we3j)
+        dq_alpha2, dq_alpha4, r_alpha2, r_alpha4 = self._alpha_filter_rates(
+            nb, M1, M3, self.wf * e1j, self.wf[:, None] * e3j
+        )
         M1ii, M3ii = float(M1[i, 0]), float(M3[i, 0])
         l_alpha2 = self.q_alpha2[i] + M1ii * e1
         l_alpha4 = self.q_alpha4[i] + M3ii * e3
@@ -313,38 +317,39 @@ class ReferenceAgent(AgentBase):
         ((ab1, ae1, ab3, ae3), (dq_ab1, dq_ae1, dq_ab3, dq_ae3), (r_ae1, r_ae3))
             The estimates, the rates of their filters (eq. 1) and the a_e filters' own inputs of step k.
         """
-        g, n, wl, e1, e3 = self.g, self.n, self.wl, self.e1, self.e3
+        g, n, wl, wfl, e1, e3 = self.g, self.n, self.wl, self.wfl, self.e1, self.e3
         e3sq = float(e3[0] * e3[0] + e3[1] * e3[1])
         d3sq = (d3 * d3).sum(axis=1).tolist()
         # ---- Table 1 step 1: a_b1
         l_ab1 = self.q_ab1 + e1 * e1
         ab1 = g.kb1**2 - n * l_ab1
-        dq_ab1 = node_rate(wl, self.q_ab1, [m.q_ab1 for m in nb], e1 * e1, [v * v for v in e1j])
+        dq_ab1 = node_rate(wfl, self.q_ab1, [m.q_ab1 for m in nb], e1 * e1, [v * v for v in e1j])
         # ---- step 2: a_e1 (r exchanged one step late, see module docstring)
         r_ae1 = sum(a * (e1 - v) ** 2 for a, v in zip(wl, e1j))
         l_ae1 = self.q_ae1 + r_ae1
         ae1 = g.ke1**2 - 0.5 * n * l_ae1
-        dq_ae1 = node_rate(wl, self.q_ae1, [m.q_ae1 for m in nb], self.r_ae1_prev, [m.r_ae1 for m in nb])
+        dq_ae1 = node_rate(wfl, self.q_ae1, [m.q_ae1 for m in nb], self.r_ae1_prev, [m.r_ae1 for m in nb])
         # same for the translational part (Section IV-B.1)
         l_ab3 = self.q_ab3 + e3sq
         ab3 = g.kb3**2 - n * l_ab3
-        dq_ab3 = node_rate(wl, self.q_ab3, [m.q_ab3 for m in nb], e3sq, (e3j * e3j).sum(axis=1).tolist())
+        dq_ab3 = node_rate(wfl, self.q_ab3, [m.q_ab3 for m in nb], e3sq, (e3j * e3j).sum(axis=1).tolist())
         r_ae3 = sum(a * v for a, v in zip(wl, d3sq))
         l_ae3 = self.q_ae3 + r_ae3
         ae3 = g.ke3**2 - 0.5 * n * l_ae3
-        dq_ae3 = node_rate(wl, self.q_ae3, [m.q_ae3 for m in nb], self.r_ae3_prev, [m.r_ae3 for m in nb])
+        dq_ae3 = node_rate(wfl, self.q_ae3, [m.q_ae3 for m in nb], self.r_ae3_prev, [m.r_ae3 for m in nb])
         return (ab1, ae1, ab3, ae3), (dq_ab1, dq_ae1, dq_ab3, dq_ae3), (r_ae1, r_ae3)
 
     def _alpha_filter_rates(self, nb, M1, M3, we1j, we3j):
         """Table 1 steps 3 and 5: the rates of the per-row filters of alpha_2 (N,) and alpha_4 (N, 2).
 
         M1, M3 are the columns [i, nbrs] of the agent's own M_i (:meth:`resolvent_columns`), we1j,
-        we3j the weighted neighbours' errors a_ij e1j, a_ij e3j. The own input of row l is
+        we3j the neighbours' errors weighted with the filters' weights, c_ij e1j, c_ij e3j
+        (c_ij = a_ij in the paper's form). The own input of row l is
         [M_i]_li e_i; a neighbour's is [M_i]_lj e_j with this agent's M_i (``rows="paper"``) or
         the one it published, one step late (sum-preserving).
         Returns (dq_alpha2, dq_alpha4, r_alpha2, r_alpha4): the rates and the own inputs of step k.
         """
-        n, W, wl, e1, e3 = self.n, self.wsum, self.wl, self.e1, self.e3
+        n, W, wl, e1, e3 = self.n, self.wfsum, self.wfl, self.e1, self.e3
         Q2 = -W * self.q_alpha2
         Q4 = -W * self.q_alpha4
         for a, m in zip(wl, nb):

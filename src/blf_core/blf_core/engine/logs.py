@@ -113,7 +113,9 @@ class SwarmLog:
         if x is not None:
             pd = self.scn.trajectory(t_ns / NS)[0]
             errors = (x[:, 2] - pd[:, 2], x[:, 0:2] - pd[:, 0:2])
-        lam, why = mb.judge_change(graph, self.mem.members(), self.scn.dt, errors, self.scn.gains)
+        lam, why = mb.judge_change(
+            graph, self.mem.members(), self.scn.dt, errors, self.scn.gains, self.scn.control.consensus_step
+        )
         if self.accepted and not why:
             # one change at a time: an agent holds one pending change, and the plant's truth must
             # follow the graphs the agents actually fly

@@ -137,6 +137,29 @@ def estimates_fault(ab1, ae1, ab3, ae3):
 
 
 @kernel
+def margin_estimates(w, wf, me, nb, S, K, nf, R):
+    """Table 1 steps 1-2 (a_b1, a_e1) and Section IV-B.1 (a_b3, a_e3) from the own and the
+    neighbours' rows, the weights a_ij (w) and the filters' (wf); their filters' rates into R.
+
+    Returns (code, value, ab1, ae1, ab3, ae3, ab1d, ae1d, ab3d, ae3d, r_ae1, r_ae3): code OK and
+    value 0.0, or the first estimate that is not finite and positive (estimates_fault); R is
+    written only on OK.
+    """
+    ab1, ab1d, dq_ab1 = tracking_margin(wf, me, nb, M_E1, M_E1D, 1, M_QAB1, S[S_QAB1], K[GAIN_KB1], nf)
+    ae1, ae1d, dq_ae1, r_ae1 = formation_margin(
+        w, wf, me, nb, M_E1, M_E1D, 1, M_QAE1, M_RAE1, S[S_QAE1], S[S_RAE1], K[GAIN_KE1], nf
+    )
+    ab3, ab3d, dq_ab3 = tracking_margin(wf, me, nb, M_E3, M_E3D, 2, M_QAB3, S[S_QAB3], K[GAIN_KB3], nf)
+    ae3, ae3d, dq_ae3, r_ae3 = formation_margin(
+        w, wf, me, nb, M_E3, M_E3D, 2, M_QAE3, M_RAE3, S[S_QAE3], S[S_RAE3], K[GAIN_KE3], nf
+    )
+    code, value = estimates_fault(ab1, ae1, ab3, ae3)
+    if code == OK:
+        R[S_QAB1], R[S_QAE1], R[S_QAB3], R[S_QAE3] = dq_ab1, dq_ae1, dq_ab3, dq_ae3
+    return code, value, ab1, ae1, ab3, ae3, ab1d, ae1d, ab3d, ae3d, r_ae1, r_ae3
+
+
+@kernel
 def alpha2_filters(i, w, me, nb, wsum, V, lam, cols, ae1, ab1, ae1d, ab1d, q, dq, rows, r_prev, r_now):
     """Table 1 steps 3 and 5 for alpha_2: the columns of the agent's own M_i (own_resolvent),
     the rates of the per-row filters into dq (N,) and the own inputs into r_now (N,)
@@ -262,7 +285,7 @@ def attitude_stage(n, x, x5d, K, pp, P, S, A6, xr, zr, tau):
 
 
 @kernel
-def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
+def agent_control(i, x, vd, ad, me, nb, w, wf, lam, V, cols, P, S, u_out, D, R):
     """Control of agent index i at step k; advances its state S to k + 1.
 
     Parameters
@@ -274,6 +297,7 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     me : (msg_len,)    own message row of step k (agent_publish)
     nb : (deg, msg_len) the neighbours' message rows of step k, in the order of *w*
     w : (deg,)         weights a_ij
+    wf : (deg,)        the consensus filters' weights (control.distributed.consensus_weights)
     lam, V : (N,), (N, N)  eigen-decomposition L = V diag(lam) V^T
     cols : (1 + deg,)  [i, neighbour indices]: the columns of M this agent needs
     P : (P_LEN,)       parameters (layout.agent_params);  S : (state_len,) state, updated on success
@@ -289,31 +313,23 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
     K = P[P_GAINS : P_GAINS + GAINS_LEN]
     pp = P[PLANT_P : PLANT_P + PLANT_LEN]
     # ---- Table 1 steps 1-2 (a_b1, a_e1) and Section IV-B.1 (a_b3, a_e3)
-    ab1, ab1d, dq_ab1 = tracking_margin(w, me, nb, M_E1, M_E1D, 1, M_QAB1, S[S_QAB1], K[GAIN_KB1], nf)
-    ae1, ae1d, dq_ae1, r_ae1 = formation_margin(
-        w, me, nb, M_E1, M_E1D, 1, M_QAE1, M_RAE1, S[S_QAE1], S[S_RAE1], K[GAIN_KE1], nf
-    )
-    ab3, ab3d, dq_ab3 = tracking_margin(w, me, nb, M_E3, M_E3D, 2, M_QAB3, S[S_QAB3], K[GAIN_KB3], nf)
-    ae3, ae3d, dq_ae3, r_ae3 = formation_margin(
-        w, me, nb, M_E3, M_E3D, 2, M_QAE3, M_RAE3, S[S_QAE3], S[S_RAE3], K[GAIN_KE3], nf
-    )
-    code, value = estimates_fault(ab1, ae1, ab3, ae3)
+    est = margin_estimates(w, wf, me, nb, S, K, nf, R)
+    code, value, ab1, ae1, ab3, ae3, ab1d, ae1d, ab3d, ae3d, r_ae1, r_ae3 = est
     if code != OK:
         return code, value
-    R[S_QAB1], R[S_QAE1], R[S_QAB3], R[S_QAE3] = dq_ab1, dq_ae1, dq_ab3, dq_ae3
     # ---- Table 1 steps 3, 5: per-row alpha filters with the agent's own M_i (kron I2 for alpha_4);
     #      the neighbours' inputs formed with M_i (paper) or as they published them (sum-preserving)
-    wsum = neighbour_weight(w)
+    wsum, wfsum = neighbour_weight(w), neighbour_weight(wf)
     q2, dq2 = S[S_QA2 : S_QA2 + n], R[S_QA2 : S_QA2 + n]
     q4, dq4 = S[S_QA2 + n : S_QA2 + 3 * n], R[S_QA2 + n : S_QA2 + 3 * n]
     rows = int(P[P_ROWS])
     r_prev = S[S_QA2 + 3 * n : S_QA2 + 6 * n]  # the own row inputs of step k - 1
     r_now = np.empty(3 * n)
     l2, l2_dot = alpha2_filters(
-        i, w, me, nb, wsum, V, lam, cols, ae1, ab1, ae1d, ab1d, q2, dq2, rows, r_prev[:n], r_now[:n]
+        i, wf, me, nb, wfsum, V, lam, cols, ae1, ab1, ae1d, ab1d, q2, dq2, rows, r_prev[:n], r_now[:n]
     )
     l4x, l4x_dot, l4y, l4y_dot = alpha4_filters(
-        i, w, me, nb, wsum, V, lam, cols, ae3, ab3, ae3d, ab3d, q4, dq4, rows, r_prev[n:], r_now[n:]
+        i, wf, me, nb, wfsum, V, lam, cols, ae3, ab3, ae3d, ab3d, q4, dq4, rows, r_prev[n:], r_now[n:]
     )
     # ---- Table 1 step 4: eqs. (37), (35), altitude
     code, u1, alpha2 = altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d, l2, l2_dot)
@@ -345,11 +361,12 @@ def agent_control(i, x, vd, ad, me, nb, w, lam, V, cols, P, S, u_out, D, R):
 
 
 @kernel
-def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, lam, V, P, U, D):
+def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, WF, lam, V, P, U, D):
     """Step k of N distributed agents in one call (the offline engine): each agent publishes
     its message row into MSG[i], then each computes its control from its neighbours' rows only.
 
-    ptr, nbr, W: neighbours of agent i are nbr[ptr[i]:ptr[i + 1]] with weights W[ptr[i]:ptr[i + 1]].
+    ptr, nbr, W, WF: neighbours of agent i are nbr[ptr[i]:ptr[i + 1]] with weights W[ptr[i]:ptr[i + 1]]
+    and the filters' weights WF[ptr[i]:ptr[i + 1]].
     The per-agent arithmetic is agent_publish / agent_control, the functions the ROS agent node
     calls. Returns (code, agent index, value): OK, -1, 0.0 or the first agent's failed check.
     """
@@ -365,7 +382,9 @@ def swarm_control(step, ids, X, PD, VD, AD, MSG, S, ptr, nbr, W, lam, V, P, U, D
         for j in range(b - a):
             nb[j] = MSG[nbr[a + j]]
             cols[j + 1] = nbr[a + j]
-        code, value = agent_control(i, X[i], VD[i], AD[i], MSG[i], nb, W[a:b], lam, V, cols, P[i], S[i], U[i], D[i], R)
+        code, value = agent_control(
+            i, X[i], VD[i], AD[i], MSG[i], nb, W[a:b], WF[a:b], lam, V, cols, P[i], S[i], U[i], D[i], R
+        )
         if code != OK:
             return code, i, value
     return OK, -1, 0.0

@@ -7,7 +7,12 @@ with the weights ``w`` (deg,) = a_ij. An error block of a row is ``dim`` columns
 ``e_col``: (M_E1, 1) for the altitude error e1, (M_E3, 2) for the translational e3
 (the rates at M_E1D, M_E3D). Filter step (eq. 1, forward Euler over dt)::
 
-    qdot_i = sum_j a_ij (q_j - q_i) + sum_j a_ij (r_j - r_i),   l_i = q_i + r_i
+    qdot_i = sum_j c_ij (q_j - q_i) + sum_j c_ij (r_j - r_i),   l_i = q_i + r_i
+
+with the filters' weights ``wf`` = c_ij: a_ij in the paper's form, the symmetric implicit
+step's a_ij / (1 + dt max(d_i, d_j)) in the robust form (control.distributed.consensus_weights;
+docs/DERIVATIONS.md, "A consensus step stable for any dt lambda_max(L)"). The inputs r_ae of
+the a_e filters and the formation terms keep a_ij.
 """
 
 import numpy as np
@@ -82,29 +87,31 @@ def node_rate_of_squares(w, nb, q_col, q_i, e_col, dim, r_i):
 
 # ---------------------------------------------------------------- Table 1 steps 1 and 2
 @kernel
-def tracking_margin(w, me, nb, e_col, ed_col, dim, q_col, q_i, kb, nf):
-    """Table 1 step 1: a_b1i = kb1^2 - N l_i, l_i = q_i + e1i^2 (a_b3i with dim = 2, Section IV-B.1).
+def tracking_margin(wf, me, nb, e_col, ed_col, dim, q_col, q_i, kb, nf):
+    """Table 1 step 1: a_b1i = kb1^2 - N l_i, l_i = q_i + e1i^2 (a_b3i with dim = 2, Section IV-B.1);
+    *wf* the filters' weights.
 
     Returns (a_b, d/dt a_b, qdot_i); d/dt a_b = -N (qdot_i + 2 e_i . edot_i), exact
     (docs/DERIVATIONS.md, "Time derivatives").
     """
     r_i = block_dot(me, e_col, e_col, dim)
-    dq = node_rate_of_squares(w, nb, q_col, q_i, e_col, dim, r_i)
+    dq = node_rate_of_squares(wf, nb, q_col, q_i, e_col, dim, r_i)
     ab = kb * kb - nf * (q_i + r_i)
     abd = -nf * (dq + 2.0 * block_dot(me, e_col, ed_col, dim))
     return ab, abd, dq
 
 
 @kernel
-def formation_margin(w, me, nb, e_col, ed_col, dim, q_col, r_col, q_i, r_prev, ke, nf):
-    """Table 1 step 2: a_e1i = ke1^2 - (N/2) l_i, l_i = q_i + r_ae1i (a_e3i with dim = 2).
+def formation_margin(w, wf, me, nb, e_col, ed_col, dim, q_col, r_col, q_i, r_prev, ke, nf):
+    """Table 1 step 2: a_e1i = ke1^2 - (N/2) l_i, l_i = q_i + r_ae1i (a_e3i with dim = 2); the
+    input r_ae1i with the weights *w* = a_ij (eq. 36), the filter with *wf*.
 
     The neighbours' inputs r_j arrive one step late (their rows carry r(k-1)), so the
     difference term of eq. (1) uses the own r_prev = r_i(k-1) as well (blf_core.control.distributed).
     Returns (a_e, d/dt a_e, qdot_i, r_i(k)).
     """
     r_i = edge_sum(w, me, nb, e_col, e_col, dim)
-    dq = node_rate(w, nb, q_col, q_i, r_col, r_prev)
+    dq = node_rate(wf, nb, q_col, q_i, r_col, r_prev)
     ae = ke * ke - 0.5 * nf * (q_i + r_i)
     aed = -0.5 * nf * (dq + 2.0 * edge_sum(w, me, nb, e_col, ed_col, dim))
     return ae, aed, dq, r_i

@@ -237,7 +237,7 @@ class AsyncAgent:
         self.rows = np.zeros((deg, kn.msg_len(a.n)))
         self.row_ns = [None] * deg  # stamp of each neighbour's held row
         self.heard = 0
-        self.wsum = float(np.sum(a.wv))
+        self.wsum = float(np.sum(a.wfv))  # the filters' weights: h1 wsum <= 1 keeps their Euler step positive
 
     # ------------------------------------------------------------------ inputs
     def offer_state(self, stamp_ns, x):
@@ -476,7 +476,7 @@ class AsyncAgent:
                 out[list(mb.M_Q_SCALARS)] = 0.0
             carry_row(out, (self.state_ns - self.heard_ns[j]) / NS)
         code, value = kn.agent_control(
-            b.i, self.x, vd, ad, b.me, b.nb, b.wv, b.lam, b.V, b.cols, b.P, b.S, b.u, b.D, b.R
+            b.i, self.x, vd, ad, b.me, b.nb, b.wv, b.wfv, b.lam, b.V, b.cols, b.P, b.S, b.u, b.D, b.R
         )
         if code != kn.OK:
             raise_fault(code, value, self.state_ns // self.tb.dt_ns, ts, a.who())
@@ -577,7 +577,9 @@ class AsyncAgent:
         a.nb[:, kn.M_STEP] = self.count
         for k, s in enumerate(self.row_ns):  # the neighbours' errors at this state's time
             carry_row(a.nb[k], (self.state_ns - s) / NS)
-        code, value = kn.agent_control(a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.lam, a.V, a.cols, P, S, a.u, a.D, a.R)
+        code, value = kn.agent_control(
+            a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.wfv, a.lam, a.V, a.cols, P, S, a.u, a.D, a.R
+        )
         if code != kn.OK:
             raise_fault(code, value, self.state_ns // self.tb.dt_ns, self.tb.seconds(t_ns), a.who())
         self.step_taken = nominal

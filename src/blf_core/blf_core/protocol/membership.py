@@ -67,14 +67,15 @@ M_Q_SCALARS = (kn.M_QAB1, kn.M_QAE1, kn.M_QAB3, kn.M_QAE3)
 """The same states in a message row."""
 
 
-def judge_change(new, members, dt, errors=None, gains=None):
+def judge_change(new, members, dt, errors=None, gains=None, step="euler"):
     """Whether the running swarm may take topology *new* (a :class:`Graph`, maybe disconnected) now
     that *members* are in it: ``(lambda_2, '')`` if accepted, else ``(lambda_2, reason)``.
 
     Refused when the new graph is not connected over all its agents (lambda_2(L) = 0: the
     paper's standing assumption), when it is not connected over the current members (the
     change would split the swarm: unlike a departure, nothing forces it), when
-    dt lambda_max(L) >= 2 (the forward-Euler consensus filters would diverge), or, given the
+    dt lambda_max(L) >= 2 with the paper's consensus *step* ``euler`` (the forward-Euler
+    consensus filters would diverge; ``symmetric_implicit`` has no bound), or, given the
     true *errors* (e1 (N,), e3 (N, 2) in topology order, m) and *gains* (config gains), when
     the members would be outside the a_e barriers of Theorems 1-2 with the new Laplacian:
     E1^T L E1 < ke1^2 and E3^T (L kron I2) E3 < ke3^2 (the a_b barriers do not depend on the
@@ -89,7 +90,7 @@ def judge_change(new, members, dt, errors=None, gains=None):
             f"the new graph would disconnect the members {sorted(members)} (lambda_2 of their "
             f"graph = {lam:.3g}); components: {', '.join(str(c) for c in comps)}"
         )
-    if dt * new.lambda_max >= 2.0:
+    if step == "euler" and dt * new.lambda_max >= 2.0:
         return lam_all, (
             f"dt * lambda_max(L) = {dt * new.lambda_max:.4g} >= 2 with the new graph: the discrete "
             "consensus filters would diverge"

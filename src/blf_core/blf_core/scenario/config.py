@@ -95,11 +95,21 @@ GAIN_NAMES = [f for f in Gains.__dataclass_fields__]
 
 CONTROL_FORMS = ("paper", "robust")
 FILTER_KEYS = ("wn", "zeta", "rate")
-ROBUST_DEFAULTS = {"attitude_filter": False, "formation_damping": 0.1, "initial_shift": 0.2}
-"""What ``control.form: robust`` has unless told otherwise: the formation damping and the
+CONSENSUS_STEPS = ("euler", "symmetric_implicit")
+"""How the consensus filters (eq. 1) step over dt: ``euler``, forward Euler on the graph's weights
+a_ij (the paper's; stable for dt lambda_max(L) < 2); ``symmetric_implicit``, forward Euler on the
+weights of control.distributed.consensus_weights (stable for every dt and graph)."""
+ROBUST_DEFAULTS = {
+    "attitude_filter": False,
+    "formation_damping": 0.1,
+    "initial_shift": 0.2,
+    "consensus_step": "symmetric_implicit",
+}
+"""What ``control.form: robust`` has unless told otherwise: the formation damping, the
 initial shift (at most 20 % of the tilt clip and of the attitude barrier for the shift's own
-demand, control.shift); the attitude filter only when asked for (``attitude_filter: true`` or its mapping; alone it
-holds fewer runs, docs/DERIVATIONS.md)."""
+demand, control.shift) and the consensus step that is stable for any dt lambda_max(L)
+(control.distributed.consensus_weights); the attitude filter only when asked for
+(``attitude_filter: true`` or its mapping; alone it holds fewer runs, docs/DERIVATIONS.md)."""
 
 
 @dataclass(frozen=True)
@@ -121,6 +131,8 @@ class ControlForm:
     initial_shift : the fraction eta (SHIFT_ETA_MIN <= eta <= 1) of the attitude loop's tilt and tilt rate
         the initial shift may ask for (control.shift: each agent's reference starts at its own
         state and joins the scenario's); 0: none (the key takes false for it)
+    consensus_step : how the consensus filters (eq. 1) step over dt (:data:`CONSENSUS_STEPS`):
+        ``euler`` (the paper's; dt lambda_max(L) < 2) or ``symmetric_implicit`` (any dt)
     """
 
     form: str = "paper"
@@ -130,6 +142,7 @@ class ControlForm:
     filter_rate: float = 2.0
     formation_damping: float = 0.0
     initial_shift: float = 0.0
+    consensus_step: str = "euler"
 
     def as_dict(self):
         """The ``control:`` mapping that gives this form back."""
@@ -141,7 +154,19 @@ class ControlForm:
             "attitude_filter": f if self.attitude_filter else False,
             "formation_damping": self.formation_damping,
             "initial_shift": self.initial_shift if self.initial_shift > 0 else False,
+            "consensus_step": self.consensus_step,
         }
+
+
+def euler_step_check(dt, graph, key):
+    """Refuse dt lambda_max(L) >= 2 for the paper's forward-Euler consensus filters (eq. 1),
+    which diverge there; the robust form's ``consensus_step: symmetric_implicit`` has no bound."""
+    if dt * graph.lambda_max >= 2.0:
+        raise ConfigError(
+            f"{key}: dt * lambda_max(L) = {dt * graph.lambda_max:.4g} >= 2: the discrete consensus "
+            "filters (forward Euler of eq. 1) diverge; use a smaller dt, or the robust form's "
+            "control.consensus_step: symmetric_implicit"
+        )
 
 
 def _num(v, key, positive=False, nonneg=False):
@@ -444,11 +469,8 @@ class Scenario:
         self.topology_changes = {
             f: self.change_topology(f, base_dir) for kind, f, _ in self.timing.faults if kind == "graph"
         }
-        if self.mode == "distributed" and self.dt * self.graph.lambda_max >= 2.0:
-            raise ConfigError(
-                f"dt: dt * lambda_max(L) = {self.dt * self.graph.lambda_max:.4g} >= 2: the discrete "
-                "consensus filters (forward Euler of eq. 1) diverge; use a smaller dt"
-            )
+        if self.mode == "distributed" and self.control.consensus_step == "euler":
+            euler_step_check(self.dt, self.graph, "dt")
 
     def change_topology(self, spec, base_dir, where="timing.faults: graph"):
         """The graph of a topology change (a file as ``topology:`` takes, relative to *base_dir*):
@@ -551,12 +573,13 @@ class Scenario:
     @staticmethod
     def _control(d, mode):
         """``control: {form: paper | robust, attitude_filter: {wn, zeta, rate} | false,
-        formation_damping: zeta_f | false, initial_shift: eta | false}`` (:class:`ControlForm`; a robust form's entries
+        formation_damping: zeta_f | false, initial_shift: eta | false, consensus_step: euler |
+        symmetric_implicit}`` (:class:`ControlForm`; a robust form's entries
         default to :data:`ROBUST_DEFAULTS`); a form other than the paper's only in the
         distributed *mode*."""
         if d is None:
             return ControlForm()
-        keys = ["form", "attitude_filter", "formation_damping", "initial_shift"]
+        keys = ["form", "attitude_filter", "formation_damping", "initial_shift", "consensus_step"]
         check_mapping(d, "control", keys)
         form = d.get("form", "paper")
         if form not in CONTROL_FORMS:
@@ -579,8 +602,11 @@ class Scenario:
             raise ConfigError(
                 f"control.initial_shift: a fraction of the attitude loop, must be in [{SHIFT_ETA_MIN:g}, 1], got {sh:g}"
             )
+        cs = d.get("consensus_step", ROBUST_DEFAULTS["consensus_step"])
+        if cs not in CONSENSUS_STEPS:
+            raise ConfigError(f"control.consensus_step: must be one of {list(CONSENSUS_STEPS)}, got {short_repr(cs)}")
         f = _attitude_filter(d.get("attitude_filter", ROBUST_DEFAULTS["attitude_filter"]))
-        return replace(f, form=form, formation_damping=fd, initial_shift=sh)
+        return replace(f, form=form, formation_damping=fd, initial_shift=sh, consensus_step=cs)
 
     @staticmethod
     def _metrics(d):

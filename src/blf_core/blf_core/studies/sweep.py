@@ -77,8 +77,9 @@ COLUMNS = (
     "rotor_max_N",
     "stop_reason",
 )
-LAMBDA_BINS = (0.0, 0.025, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5, 1.0, 2.0)
-"""Edges of the dt * lambda_max(L) classes of summary.json and sweep.png (the loader refuses >= 2)."""
+LAMBDA_BINS = (0.0, 0.025, 0.05, 0.075, 0.1, 0.15, 0.2, 0.3, 0.5, 1.0, 2.0, 5.0, math.inf)
+"""Edges of the dt * lambda_max(L) classes of summary.json and sweep.png (the loader refuses >= 2
+with the paper's consensus step, not with the robust form's)."""
 
 
 # ------------------------------------------------------------------ drawing the samples
@@ -296,7 +297,7 @@ def sweep_figure(path, rows, title):
     for a, b in zip(LAMBDA_BINS, LAMBDA_BINS[1:]):
         v, c = rate_of([r for r in rows if a <= r["dt_lambda_max"] < b])
         if c:
-            mids.append(0.5 * (a + b))
+            mids.append(0.5 * (a + b) if math.isfinite(b) else 1.5 * a)
             lrates.append(v)
             counts.append(c)
     ax[3].plot(mids, lrates, "o-")
