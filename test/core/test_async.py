@@ -42,8 +42,12 @@ def _run(path, tmp, sets, name="run"):
         (ROOT / "config" / "helix4_distributed.yaml", ["horizon=5"]),
         (S2, ["horizon=5"]),
         # the robust form with its command filter, advanced over the agent's elapsed h1 (1.5 s: it
-        # crosses a_e3 at 1.57 s)
-        (ROOT / "config" / "s1_distributed_robust.yaml", ["horizon=1.5", "control.attitude_filter=true"]),
+        # crosses a_e3 at 1.57 s); without the row blend, an asynchronous ingredient that smooths
+        # the hold's one-period prediction error even when every row is fresh (test_row_age.py)
+        (
+            ROOT / "config" / "s1_distributed_robust.yaml",
+            ["horizon=1.5", "control.attitude_filter=true", "control.row_blend=false"],
+        ),
     ],
 )
 def test_no_delays_equal_clocks_and_a_physics_step_of_dt_is_the_lockstep_bit_for_bit(tmp_path, path, sets):

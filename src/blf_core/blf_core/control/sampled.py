@@ -97,7 +97,7 @@ def formation_mode(scn, seconds=8.0, eps=1e-5):
     a1 / omega^2 but the attitude by a1 / g, so the attitude shows them first."""
     lam, v = scn.graph.lambda_max, scn.graph.eigvecs[:, -1]
     omega = math.sqrt(lam / scn.gains.ke3**2)
-    k4 = formation_damping(scn.gains.k4, scn.control.formation_damping, scn.graph.eigvals, scn.gains.ke3**2)
+    k4 = formation_damping(scn.gains.k4, scn.control.formation_damping, scn.graph.eigvals, scn.gains.ke3**2, 0.0)
     res = ModeGrowth(lam, omega, omega * scn.dt, k4, k4 / (2.0 * omega), math.nan)
     block = max(1, int(round(0.25 / scn.dt)))
     steps = block * max(8, int(round(seconds / (block * scn.dt))))

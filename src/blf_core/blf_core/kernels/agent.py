@@ -76,6 +76,7 @@ from .layout import (
     P_CF_WN,
     P_CF_ZETA,
     P_DT,
+    P_AGE,
     P_FD,
     P_GAINS,
     P_H1,
@@ -224,17 +225,56 @@ def altitude_control(x, vd, ad, me, nb, w, wsum, nf, K, pp, ab1, ae1, ab1d, ae1d
     return OK, u1, alpha2
 
 
+DELAY_DAMPING_MAX = 4.0
+"""The delay damping is capped at this many omega (1/s per rad/s): beyond, no velocity gain
+holds the mode (docs/DERIVATIONS.md, "Rows with their age")."""
+
+
 @kernel
-def formation_damping(k4, zeta_f, lam, ae3):
-    """The velocity gain of eq. (38): k4, or in the robust form (zeta_f > 0) at least
+def delay_damping(omega, age):
+    """1/s: the least velocity gain k that keeps e'' + k e' + omega^2 (e + age e')(t - age) = 0
+    stable: a coupling of stiffness omega^2 (rad/s) formed from rows *age* s old and carried to
+    now by their rates (the first-order hold), all of it delayed (the worst case). At the
+    crossing s = i W: W^2 = omega^2 sqrt(1 + (age W)^2) cos(p), k = W tan(p), p = W age -
+    atan(age W) (docs/DERIVATIONS.md, "Rows with their age"); W by bisection on [omega, W_hi],
+    W_hi^2 = omega^2 (1 + age W_hi). 0 for age 0; about omega (omega age)^3 / 3 for small
+    ages; at most DELAY_DAMPING_MAX omega."""
+    if not (age > 0.0):
+        return 0.0
+    K = omega * omega
+    cap = DELAY_DAMPING_MAX * omega
+    x = omega * age
+    if not (math.cos(x) + x * math.sin(x) > 1.0):  # f(omega) <= 0 (omega age beyond about 2.3)
+        return cap
+    lo = omega
+    hi = 0.5 * (K * age + math.sqrt(K * K * age * age + 4.0 * K))
+    for _ in range(60):  # f(W) = K sqrt(1 + (age W)^2) cos(p) - W^2: > 0 at omega, <= 0 at hi
+        w = 0.5 * (lo + hi)
+        y = age * w
+        if K * math.sqrt(1.0 + y * y) * math.cos(y - math.atan(y)) - w * w > 0.0:
+            lo = w
+        else:
+            hi = w
+    w = 0.5 * (lo + hi)
+    p = age * w - math.atan(age * w)
+    if p >= 0.5 * math.pi:
+        return cap
+    return min(cap, w * math.tan(p))
+
+
+@kernel
+def formation_damping(k4, zeta_f, lam, ae3, age):
+    """The velocity gain of eq. (38): k4, or in the robust form (zeta_f > 0 or age > 0) at least
     2 zeta_f omega_f with omega_f = sqrt(lambda_max(L) / a_e3), the frequency of the fastest
-    formation mode (docs/DERIVATIONS.md, "Why large graphs oscillate"); a_e3 > 0 is the own estimate."""
-    if not (zeta_f > 0.0):
+    formation mode (docs/DERIVATIONS.md, "Why large graphs oscillate"), plus what rows of *age*
+    s take from it (:func:`delay_damping`); a_e3 > 0 is the own estimate."""
+    if not (zeta_f > 0.0) and not (age > 0.0):
         return k4
     lam_max = 0.0
     for k in range(lam.shape[0]):
         lam_max = max(lam_max, lam[k])
-    return max(k4, 2.0 * zeta_f * math.sqrt(lam_max / ae3))
+    omega = math.sqrt(lam_max / ae3)
+    return max(k4, 2.0 * zeta_f * omega + delay_damping(omega, age))
 
 
 @kernel
@@ -336,7 +376,7 @@ def agent_control(i, x, vd, ad, me, nb, w, wf, lam, V, cols, P, S, u_out, D, R):
     if code != OK:
         return code, u1
     # ---- eqs. (40), (38), (41): translational, then the desired attitude
-    k4 = formation_damping(K[GAIN_K4], P[P_FD], lam, ae3)
+    k4 = formation_damping(K[GAIN_K4], P[P_FD], lam, ae3, P[P_AGE])
     alpha4x, alpha4y, phi_d, theta_d, sat = translational_control(
         x, vd, ad, me, nb, w, wsum, nf, K, pp, u1, ab3, ae3, ab3d, ae3d, l4x, l4x_dot, l4y, l4y_dot, k4
     )

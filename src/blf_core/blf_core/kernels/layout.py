@@ -101,7 +101,8 @@ P_ROWS = P_NF + 1  # 1: the per-row filters take their neighbours' published inp
 P_CF = P_ROWS + 1  # 1: the attitude loop tracks the command-filtered x5d (robust form), 0: the paper's
 P_CF_WN, P_CF_ZETA, P_CF_RATE = P_CF + 1, P_CF + 2, P_CF + 3  # the filter's wn (rad/s), zeta, rate limit (rad/s)
 P_FD = P_CF_RATE + 1  # the robust form's formation damping ratio zeta_f (0: k4 as given, the paper's)
-P_LEN = P_FD + 1
+P_AGE = P_FD + 1  # s, the neighbour rows' age the delay damping answers (0: none; the lockstep's)
+P_LEN = P_AGE + 1
 
 ROW_INPUTS = ("paper", "sum_preserving")
 """How the per-row alpha filters (Table 1 steps 3, 5) form a neighbour's input: ``paper``,
@@ -134,15 +135,15 @@ def plant_params(pa, i):
 
 
 def control_params(control):
-    """The robust form's block [P_CF, P_CF_WN, P_CF_ZETA, P_CF_RATE, P_FD] of *control* (an
+    """The robust form's block [P_CF, P_CF_WN, P_CF_ZETA, P_CF_RATE, P_FD, P_AGE] of *control* (an
     object with ``attitude_filter`` (bool), ``filter_wn``, ``filter_zeta``, ``filter_rate``,
     ``formation_damping``: scenario.config.ControlForm), or the paper form's (None)."""
     if control is None:
-        return [0.0, 0.0, 1.0, math.inf, 0.0]
+        return [0.0, 0.0, 1.0, math.inf, 0.0, 0.0]
     fd = float(control.formation_damping)
     if not control.attitude_filter:
-        return [0.0, 0.0, 1.0, math.inf, fd]
-    return [1.0, float(control.filter_wn), float(control.filter_zeta), float(control.filter_rate), fd]
+        return [0.0, 0.0, 1.0, math.inf, fd, 0.0]
+    return [1.0, float(control.filter_wn), float(control.filter_zeta), float(control.filter_rate), fd, 0.0]
 
 
 def agent_params(n, dt, gains, yaw_d, pa, i, rows="paper", control=None):

@@ -209,6 +209,7 @@ class AsyncAgent:
         self.last_state_ns = None  # stamp of the state it was computed from
         self.same_state = 0  # ticks with no state newer than the last control's
         self.h_prev = None  # the interval before it, s
+        self.age_est = None  # s, the neighbour rows' filtered age (the robust form's delay damping)
         self.step_taken = None  # the Euler step the filters took at the previous control, s
         self.skipped = 0
         self.euler_exceeded = 0
@@ -237,6 +238,7 @@ class AsyncAgent:
         self.rows = np.zeros((deg, kn.msg_len(a.n)))
         self.row_ns = [None] * deg  # stamp of each neighbour's held row
         self.heard = 0
+        self.held = None  # the neighbour errors the last control used, and their rates (row blend)
         self.wsum = float(np.sum(a.wfv))  # the filters' weights: h1 wsum <= 1 keeps their Euler step positive
 
     # ------------------------------------------------------------------ inputs
@@ -465,6 +467,8 @@ class AsyncAgent:
         b.P[kn.P_NF] = view.n
         nominal = self.period_ns / NS
         b.P[kn.P_DT] = b.P[kn.P_H1] = b.P[kn.P_H2] = nominal
+        if a.form is not None and a.form.delay_damping:  # the age its first control will answer
+            b.P[kn.P_AGE] = self.age_est if self.age_est is not None else self._row_age(self.heard_ns.values())
         ts = self.tb.seconds(self.state_ns)
         pd, vd, ad = b.desired(ts, self.x)
         kn.agent_publish(0, self.id, self.x, pd, vd, b.S, b.me)
@@ -552,6 +556,42 @@ class AsyncAgent:
         self.published = True
         return a.me
 
+    def _row_age(self, stamps):
+        """s: the mean age of the rows stamped *stamps* (ns) at the own state's time."""
+        ages = [(self.state_ns - s) / NS for s in stamps if s is not None]
+        return max(0.0, sum(ages) / len(ages)) if ages else 0.0
+
+    def _age(self, P, h):
+        """The robust form's delay damping: P[P_AGE] = the neighbour rows' mean age at the own
+        state's time, filtered over AGE_TIME s (a sawtooth of ages would step the gain);
+        0 (none) in the paper form or with ``delay_damping: false``."""
+        form = self.agent.form
+        if form is None or not form.delay_damping:
+            return
+        age = self._row_age(self.row_ns)
+        if self.age_est is None:
+            self.age_est = age
+        else:
+            self.age_est += (1.0 - math.exp(-h / AGE_TIME)) * (age - self.age_est)
+        P[kn.P_AGE] = self.age_est
+
+    def _blend_rows(self, nb, h):
+        """The robust form's row blend (``row_blend: tau_b``): the neighbour errors of the rows
+        *nb*, carried to the own state's time, are replaced by a value that starts where the last
+        control's was (carried by its rates over *h* s) and moves to them as exp(-h / tau_b),
+        so that a late or lost row's successor does not step the law (docs/DERIVATIONS.md,
+        "Rows with their age"). Nothing in the paper form, at the first control or after a
+        change of neighbours."""
+        form = self.agent.form
+        tau = 0.0 if form is None else form.row_blend
+        if not tau > 0.0:
+            return
+        now = nb[:, HELD]
+        if self.held is not None:
+            last, rates = self.held
+            nb[:, HELD] = now + (last + h * rates - now) * math.exp(-h / tau)
+        self.held = (nb[:, HELD].copy(), nb[:, HELD_RATES].copy())
+
     def control(self, t_ns):
         """The control of the tick at *t_ns* after :meth:`publish`: (u (4,), D, stats) or None (no
         own state, or a neighbour never heard from). *stats*: dict of the tick (s): ``h`` elapsed
@@ -577,6 +617,8 @@ class AsyncAgent:
         a.nb[:, kn.M_STEP] = self.count
         for k, s in enumerate(self.row_ns):  # the neighbours' errors at this state's time
             carry_row(a.nb[k], (self.state_ns - s) / NS)
+        self._blend_rows(a.nb, h1)
+        self._age(P, h1)
         code, value = kn.agent_control(
             a.i, a.x, a.vd, a.ad, a.me, a.nb, a.wv, a.wfv, a.lam, a.V, a.cols, P, S, a.u, a.D, a.R
         )
@@ -595,6 +637,13 @@ class AsyncAgent:
             "stale": sum(1 for s in self.row_ns if t_ns - s > self.stale_ns),
         }
         return a.u, a.D, stats
+
+
+HELD = [kn.M_E1, kn.M_E3, kn.M_E3 + 1]
+"""The columns of a message row the row blend holds continuous (the errors e1, e3)."""
+HELD_RATES = [kn.M_E1D, kn.M_E3D, kn.M_E3D + 1]
+AGE_TIME = 1.0
+"""s: the time constant of the estimate of the neighbour rows' age the delay damping answers."""
 
 
 class JoinRefused(RuntimeError):

@@ -104,11 +104,15 @@ ROBUST_DEFAULTS = {
     "formation_damping": 0.1,
     "initial_shift": 0.2,
     "consensus_step": "symmetric_implicit",
+    "row_blend": 0.05,
+    "delay_damping": True,
 }
 """What ``control.form: robust`` has unless told otherwise: the formation damping, the
 initial shift (at most 20 % of the tilt clip and of the attitude barrier for the shift's own
 demand, control.shift) and the consensus step that is stable for any dt lambda_max(L)
-(control.distributed.consensus_weights); the attitude filter only when asked for
+(control.distributed.consensus_weights); with asynchronous timing the neighbour rows blended
+over 50 ms (no step when a late row arrives) and the velocity gain raised by the rows' age
+(protocol.asynchronous); the attitude filter only when asked for
 (``attitude_filter: true`` or its mapping; alone it holds fewer runs, docs/DERIVATIONS.md)."""
 
 
@@ -133,6 +137,10 @@ class ControlForm:
         state and joins the scenario's); 0: none (the key takes false for it)
     consensus_step : how the consensus filters (eq. 1) step over dt (:data:`CONSENSUS_STEPS`):
         ``euler`` (the paper's; dt lambda_max(L) < 2) or ``symmetric_implicit`` (any dt)
+    row_blend : s, the time constant over which an asynchronous agent's held neighbour errors
+        move to a newer row's (0: they step to it, as the paper form's hold does)
+    delay_damping : whether the velocity gain of eq. (38) also gives back the damping the
+        neighbour rows' age takes from the fastest formation mode (asynchronous timing)
     """
 
     form: str = "paper"
@@ -143,6 +151,8 @@ class ControlForm:
     formation_damping: float = 0.0
     initial_shift: float = 0.0
     consensus_step: str = "euler"
+    row_blend: float = 0.0
+    delay_damping: bool = False
 
     def as_dict(self):
         """The ``control:`` mapping that gives this form back."""
@@ -155,6 +165,8 @@ class ControlForm:
             "formation_damping": self.formation_damping,
             "initial_shift": self.initial_shift if self.initial_shift > 0 else False,
             "consensus_step": self.consensus_step,
+            "row_blend": self.row_blend if self.row_blend > 0 else False,
+            "delay_damping": self.delay_damping,
         }
 
 
@@ -196,6 +208,8 @@ def _vec(v, key, length):
 SHIFT_ETA_MIN = 1e-3
 """The smallest initial-shift fraction accepted: at 0.001 a 1 m error takes about a minute to
 join the reference (control.shift); below, the budgets underflow into a shift that never ends."""
+ROW_BLEND_RANGE = (1e-3, 10.0)
+"""s: the row blend's time constants accepted (a millisecond to ten seconds)."""
 FILTER_WN_MAX = 1000.0
 """rad/s: the largest command-filter frequency accepted (a sub-step per 0.5 / wn s of a control)."""
 
@@ -574,12 +588,20 @@ class Scenario:
     def _control(d, mode):
         """``control: {form: paper | robust, attitude_filter: {wn, zeta, rate} | false,
         formation_damping: zeta_f | false, initial_shift: eta | false, consensus_step: euler |
-        symmetric_implicit}`` (:class:`ControlForm`; a robust form's entries
+        symmetric_implicit, row_blend: s | false, delay_damping: bool}`` (:class:`ControlForm`; a robust form's entries
         default to :data:`ROBUST_DEFAULTS`); a form other than the paper's only in the
         distributed *mode*."""
         if d is None:
             return ControlForm()
-        keys = ["form", "attitude_filter", "formation_damping", "initial_shift", "consensus_step"]
+        keys = [
+            "form",
+            "attitude_filter",
+            "formation_damping",
+            "initial_shift",
+            "consensus_step",
+            "row_blend",
+            "delay_damping",
+        ]
         check_mapping(d, "control", keys)
         form = d.get("form", "paper")
         if form not in CONTROL_FORMS:
@@ -605,8 +627,24 @@ class Scenario:
         cs = d.get("consensus_step", ROBUST_DEFAULTS["consensus_step"])
         if cs not in CONSENSUS_STEPS:
             raise ConfigError(f"control.consensus_step: must be one of {list(CONSENSUS_STEPS)}, got {short_repr(cs)}")
+        rb = d.get("row_blend", ROBUST_DEFAULTS["row_blend"])
+        rb = 0.0 if rb is False else _num(rb, "control.row_blend", positive=True)
+        lo, hi = ROW_BLEND_RANGE
+        if rb and not lo <= rb <= hi:
+            raise ConfigError(f"control.row_blend: a time constant in s, must be in [{lo:g}, {hi:g}], got {rb:g}")
+        dd = d.get("delay_damping", ROBUST_DEFAULTS["delay_damping"])
+        if not isinstance(dd, bool):
+            raise ConfigError(f"control.delay_damping: expected true or false, got {short_repr(dd)}")
         f = _attitude_filter(d.get("attitude_filter", ROBUST_DEFAULTS["attitude_filter"]))
-        return replace(f, form=form, formation_damping=fd, initial_shift=sh, consensus_step=cs)
+        return replace(
+            f,
+            form=form,
+            formation_damping=fd,
+            initial_shift=sh,
+            consensus_step=cs,
+            row_blend=rb,
+            delay_damping=dd,
+        )
 
     @staticmethod
     def _metrics(d):
