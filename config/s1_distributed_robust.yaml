@@ -1,5 +1,6 @@
 # Scenario 1 distributed in the robust form (control.form: robust, docs/DERIVATIONS.md:
-# the formation damping and the initial shift, both on by default) with gains found by
+# the formation damping, the initial shift, the consensus step, the delay damping and the
+# row blend, all on by default) with gains found by
 # blf-tune against a fault set: every trial runs in the lockstep and, if feasible there, 5
 # times more on the offline asynchronous engine with 10 % Bernoulli loss on every consensus
 # link, 12 ms delay and 2 ms tick jitter (timing.seed 0..4), 20 s:
@@ -8,14 +9,15 @@
 #     --robust timing.jitter=0.002 --robust-seeds 5 --trials 150 --horizon 20 --workers 2
 #     --seed 0 --out runs/tune-s1-robust
 # Trial 126 (the best.yaml: fastest to settle, every robust run held), found with the
-# formation damping alone (the initial shift came later; the gains were not searched again).
-# Checked with both: lockstep 100 s settled (|e| < 5 cm) in 4.30 s, 0.097 mm over 95..100 s
-# (without the shift: 3.94 s, 1.17 mm); under that fault set every barrier held in 10 of 10
-# seeds (0..9, 30 s) and 5 of 5 on seeds 10..14; under 50 ms delay and 30 % loss in none
-# (measured again after the asynchronous agent's shift start was fixed: the same).
+# formation damping alone (the other ingredients came later; the gains were not searched
+# again). Checked with all of them: lockstep 100 s settled (|e| < 5 cm) in 4.30 s, 0.097 mm
+# over 95..100 s (without the shift: 3.94 s, 1.17 mm); under that fault set every barrier held
+# in 10 of 10 seeds (0..9, 30 s), and under 50 ms delay and 30 % loss in 10 of 10 (none
+# before the delay damping and the row blend); with 2 ms jitter and 100 ppm skew every barrier
+# held up to 100 ms delay at 30 % loss, 10 seeds (docs/PERFORMANCE.md, "rows with their age").
 # The same gains in the paper form hold the first fault set as well: what buys that is the
-# gains (a faster attitude loop); what the robust form adds is large graphs and large
-# initial errors, and a little of the jitter map (docs/PERFORMANCE.md, "the robust configs").
+# gains (a faster attitude loop); what the robust form adds is large graphs, large initial
+# errors, and delays and losses beyond 10 ms at 30 %.
 # The shipped tuned paper-form gains: s1_distributed_tuned.yaml (scripts/run.sh --gains tuned).
 name: s1_distributed_robust
 mode: distributed
@@ -31,7 +33,7 @@ initial:             # Section VI-A
   x5: [0.0, 0.0, 0.08]
   x6: [0.0, 0.0, 0.0]
 control:
-  form: robust       # formation damping 0.1, initial shift 0.2 (the robust form's defaults); attitude filter off
+  form: robust       # the robust form's defaults (docs/USAGE.md); attitude filter off
 gains:
   kb1: 10.0
   ke1: 1.0

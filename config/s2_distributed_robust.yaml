@@ -1,5 +1,6 @@
-# Scenario 2 distributed in the robust form (control.form: robust: the formation damping
-# and the initial shift, docs/DERIVATIONS.md) with gains found by blf-tune against a fault
+# Scenario 2 distributed in the robust form (control.form: robust: the formation damping,
+# the initial shift, the consensus step, the delay damping and the row blend,
+# docs/DERIVATIONS.md) with gains found by blf-tune against a fault
 # set, as s1_distributed_robust.yaml: every lockstep-feasible trial also runs 5 times on the
 # offline asynchronous engine with 10 % loss, 12 ms delay and 2 ms jitter (timing.seed
 # 0..4), 20 s:
@@ -7,10 +8,10 @@
 #     --robust timing.loss=bernoulli:0.1 --robust timing.delay=fixed:0.012
 #     --robust timing.jitter=0.002 --robust-seeds 5 --trials 150 --horizon 20 --workers 2
 #     --seed 0 --out runs/tune-s2-robust
-# Trial 112 (the best.yaml), found with the formation damping alone (the initial shift came
-# later). With the shift: lockstep 100 s settled in 2.70 s, 0.081 mm (without it 7.9 s and
-# 2 cm, Table 1's alpha_2 bias left by the opening transient); the fault set above held in
-# 10 of 10 seeds (0..9, 30 s) and 5 of 5 on 10..14, 50 ms delay with 30 % loss in 10 of 10 (docs/PERFORMANCE.md).
+# Trial 112 (the best.yaml), found with the formation damping alone (the other ingredients
+# came later). With them: lockstep 100 s settled in 2.70 s, 0.081 mm (without the shift 7.9 s
+# and 2 cm, Table 1's alpha_2 bias left by the opening transient); the fault set above held in
+# 10 of 10 seeds (0..9, 30 s), 50 ms delay with 30 % loss in 10 of 10 (docs/PERFORMANCE.md).
 name: s2_distributed_robust
 mode: distributed
 dt: 0.01             # s (not printed)
@@ -26,7 +27,7 @@ initial:             # Section VI-B
   x5: [0.0, 0.0, 0.08]
   x6: [0.0, 0.0, 0.0]
 control:
-  form: robust       # formation damping 0.1, initial shift 0.2 (the robust form's defaults); attitude filter off
+  form: robust       # the robust form's defaults (docs/USAGE.md); attitude filter off
 gains:
   kb1: 10.0
   ke1: 1.0
