@@ -101,7 +101,7 @@ a_ij (the paper's; stable for dt lambda_max(L) < 2); ``symmetric_implicit``, for
 weights of control.distributed.consensus_weights (stable for every dt and graph)."""
 ROBUST_DEFAULTS = {
     "attitude_filter": False,
-    "formation_damping": 0.1,
+    "formation_damping": 0.2,
     "initial_shift": 0.2,
     "consensus_step": "symmetric_implicit",
     "row_blend": 0.05,
