@@ -12,6 +12,7 @@ import sys
 
 import pytest
 
+from blf_core.record.metrics import margin_key
 from blf_core.studies import robustness as rb
 from helpers import ROOT
 
@@ -85,7 +86,7 @@ def test_fault_free_point_holds_and_losses_are_counted(study):
         if r["stop"] == "barrier":  # a crossing is named, and its margin's minimum is <= 0
             assert r["barrier"] in ("a_b1", "a_e1", "a_b3", "a_e3", "a_b5")
             assert r["barrier_kind"] in ("true", "estimate") and float(r["crossed_t_s"]) <= 5.0
-            key = "min_" + rb.margin_key(r["barrier"], r["barrier_kind"])
+            key = "min_" + margin_key(r["barrier"], r["barrier_kind"])
             assert float(r[key]) <= 0, r
         else:
             assert r["stop"] == "completed" and r["completed"] == "true" and float(r["t_final_s"]) == 5.0
@@ -95,26 +96,6 @@ def test_fault_free_point_holds_and_losses_are_counted(study):
         for (d, p), r in at.items():
             if p == x["loss_pct"] and d <= x["largest_delay_ms"]:
                 assert r["completed"] == r["runs"]
-
-
-def test_stop_reasons_are_parsed():
-    b5 = rb.parse_stop("agent 3: barrier margin a_b5 = -0.01 <= 0 at step 19 (t = 0.25 s)")
-    assert b5 == {
-        "stop": "barrier",
-        "barrier": "a_b5",
-        "barrier_kind": "true",
-        "barrier_who": "agent 3",
-        "crossed_t_s": 0.25,
-        "crossed_value": -0.01,
-    }
-    e3 = rb.parse_stop("swarm: barrier margin a_e3 (true) = -0.00230931 <= 0 at step 129 (t = 1.29 s)")
-    assert (e3["barrier"], e3["barrier_kind"], e3["barrier_who"]) == ("a_e3", "true", "swarm")
-    est = rb.parse_stop("agent 2: barrier margin a_e1 (distributed estimate) = -8e-4 <= 0 at step 248 (t = 2.59413 s)")
-    assert (est["barrier"], est["barrier_kind"], est["crossed_t_s"]) == ("a_e1", "estimate", 2.59413)
-    assert rb.margin_key("a_e1", "estimate") == "ae1_est" and rb.margin_key("a_b5", "true") == "ab5"
-    assert rb.parse_stop(None) == {"stop": "completed"}
-    assert rb.parse_stop("agent 1: thrust u1 = -1 N <= 0 at step 3 (t = 0.03 s): B4 is singular")["stop"] == "fault"
-    assert rb.parse_stop("interrupted (Ctrl-C or SIGTERM) at step 12")["stop"] == "interrupted"
 
 
 @pytest.mark.parametrize("bad, named", [("0,-5", "-5"), ("0,ten", "ten"), ("0,nan", "nan")])

@@ -4,7 +4,18 @@ All functions take plain arrays so that they can be checked against
 hand-computed series.
 """
 
+import math
+import re
+
 import numpy as np
+
+INTERRUPTED = "interrupted"
+"""How the stop reason of a run stopped by Ctrl-C or a signal begins."""
+
+_CROSSING = re.compile(
+    r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
+    r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)"
+)
 
 
 def position_error_norm(pos, pos_d):
@@ -208,3 +219,76 @@ def summarize(t, pos, pos_d, margins, tol, window, agent_ids):
             "min_barrier_margin": {k: float(np.nanmin(v)) if np.size(v) else None for k, v in margins.items()},
         }
     )
+
+
+def parse_stop(reason):
+    """What stopped a run, from the engine's stop reason.
+
+    Parameters
+    ----------
+    reason : str or None
+        ``metrics.json`` ``stop_reason``; None for a completed run.
+
+    Returns
+    -------
+    dict
+        ``stop``: ``completed``, ``barrier``, ``interrupted`` or ``fault`` (any other stop:
+        thrust <= 0, singular attitude, non-finite state, no agent left); for ``barrier`` also
+        ``barrier`` (``a_b1``, ``a_e1``, ``a_b3``, ``a_e3``, ``a_b5``), ``barrier_kind`` (``true``:
+        the swarm's true margin or an agent's own a_b5; ``estimate``: an agent's distributed
+        estimate), ``barrier_who`` (``swarm``, ``centralized`` or ``agent N``), ``crossed_t_s``,
+        ``crossed_step`` and ``crossed_value``.
+    """
+    if reason is None:
+        return {"stop": "completed"}
+    if reason.startswith(INTERRUPTED):
+        return {"stop": "interrupted"}
+    m = _CROSSING.match(reason)
+    if not m:
+        return {"stop": "fault"}
+    kind = "estimate" if "estimate" in (m["kind"] or "") else "true"
+    return {
+        "stop": "barrier",
+        "barrier": m["name"],
+        "barrier_kind": kind,
+        "barrier_who": m["who"],
+        "crossed_t_s": float(m["t"]),
+        "crossed_step": int(m["step"]),
+        "crossed_value": float(m["value"]),
+    }
+
+
+def margin_key(barrier, kind):
+    """The metrics.json key of margin *barrier* (``a_e3``) of *kind* (``true``/``estimate``): ``ae3``, ``ae3_est``."""
+    return barrier.replace("_", "") + ("_est" if kind == "estimate" else "")
+
+
+def count_crossing(m, stop_reason):
+    """Count the crossing that stopped a run into its metrics *m* (in place; returns *m*).
+
+    A run stops before the row of the step whose margin reached zero is recorded
+    (blf_core.protocol.stepping.StepSequence), so the table never holds the crossing:
+    ``barrier_violations`` of the crossed margin gains that one sample, its
+    ``min_barrier_margin`` becomes at most the crossing's value, and ``crossing`` says
+    which margin of whom, when and how far.
+    """
+    st = parse_stop(stop_reason)
+    if st["stop"] != "barrier":
+        return m
+    key = margin_key(st["barrier"], st["barrier_kind"])
+    viol = m.setdefault("barrier_violations", {})
+    viol[key] = int(viol.get(key, 0)) + 1
+    mins = m.setdefault("min_barrier_margin", {})
+    v, old = st["crossed_value"], mins.get(key)
+    if old is None or not math.isfinite(v) or v < old:
+        mins[key] = json_clean(v)  # a NaN margin (non-finite state) is written as null
+    m["crossing"] = json_clean(
+        {
+            "margin": key,
+            "who": st["barrier_who"],
+            "step": st["crossed_step"],
+            "t_s": st["crossed_t_s"],
+            "value": v,
+        }
+    )
+    return m

@@ -43,7 +43,7 @@ import yaml
 
 from blf_core import kernels as kn
 from blf_core.errors import BlfError, RunStopped
-from blf_core.record.metrics import json_clean, summarize_table
+from blf_core.record.metrics import count_crossing, json_clean, summarize_table
 
 FLUSH_INTERVAL = 1.0
 """s of wall time between two flushes of the recorded rows to disk (at most)."""
@@ -428,9 +428,10 @@ class Recorder:
     def column(self, name):
         return self.data()[:, self.cols.index(name)]
 
-    def metrics(self, completed=True):
+    def metrics(self, completed=True, stop_reason=None):
         """The metrics of the rows so far; *completed*: whether the run reached its horizon (then
-        the last row's control was not flown)."""
+        the last row's control was not flown); a barrier crossing in *stop_reason* is counted in
+        (record.metrics.count_crossing: the table stops before it)."""
         scn = self.scn
         m = summarize_table(
             self.cols,
@@ -443,7 +444,7 @@ class Recorder:
         )
         if "rotors" in m:
             m["rotors"]["limit_N"] = {str(a): json_clean(p.rotor_limit) for a, p in zip(self.ids, scn.params)}
-        return m
+        return count_crossing(m, stop_reason)
 
     def _head(self, completed, stop_reason):
         scn = self.scn
@@ -483,7 +484,7 @@ class Recorder:
                 self.error if stop_reason is None or self.error in stop_reason else f"{stop_reason}; {self.error}"
             )
         m = self._head(completed, stop_reason)
-        m.update(self.metrics(completed))
+        m.update(self.metrics(completed, stop_reason))
         m.update(json_clean(self.head))
         m.update(json_clean(extra or {}))  # plain JSON: no numpy scalars, NaN or inf
         if self.error is not None:
@@ -635,13 +636,13 @@ def rebuild_metrics(run_dir, reason=None):
     rec = Recorder(scn)
     rec.rows = len(r.data)
     rec.buf[: rec.rows] = r.data
-    rebuilt = rec._head(
-        False,
+    reason = (
         reason
         or f"the writer of this record (pid {m.get('writer_pid')}) stopped at "
-        f"step {max(rec.rows - 1, 0)} before the run ended (killed, or the machine went down)",
+        f"step {max(rec.rows - 1, 0)} before the run ended (killed, or the machine went down)"
     )
-    rebuilt.update(rec.metrics(completed=False))
+    rebuilt = rec._head(False, reason)
+    rebuilt.update(rec.metrics(completed=False, stop_reason=reason))
     rebuilt["barrier_check_t0"] = json_clean(checker.as_records(checker.check(scn)))
     rebuilt["rebuilt"] = "metrics recomputed from the whole rows on disk after the writer stopped"
     rebuilt.update({k: v for k, v in m.items() if k not in rebuilt and k not in ("in_progress", "writer_pid")})

@@ -33,13 +33,11 @@ import sys
 import time
 
 from blf_core.errors import BlfError
+from blf_core.record.metrics import INTERRUPTED  # a run of a study ending so is no result
 
 EXIT_OK, EXIT_INTERRUPTED, EXIT_USAGE = 0, 1, 2
 """The studies' exit codes: ran (failed runs are results); interrupted or a job failed; bad input."""
 JOURNAL = "journal.jsonl"
-INTERRUPTED = "interrupted"
-"""How the engine's stop reason of a Ctrl-C or SIGTERM begins (blf_core.engine.common): a run of a
-study in this process that ends so is no result, the study stops (:func:`stopped_by_interrupt`)."""
 POLL_S = 0.2
 """s: how often a Dask study looks at its jobs (and calls the caller's tick)."""
 

@@ -57,13 +57,12 @@ import io
 import json
 import math
 import pathlib
-import re
 import shutil
 import sys
 import tempfile
 
 from blf_core.errors import BlfError
-from blf_core.record.metrics import json_clean
+from blf_core.record.metrics import json_clean, parse_stop
 from blf_core.studies import harness as hs
 from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK
 
@@ -75,11 +74,6 @@ MARGINS = ("ab1", "ae1", "ab3", "ae3", "ab5")
 """The true margins of the table, as metrics.json names them."""
 ESTIMATES = ("ab1_est", "ae1_est", "ab3_est", "ae3_est")
 
-_CROSSING = re.compile(
-    r"^(?P<who>[^:]+): barrier margin (?P<name>a_[be][1-5])(?: \((?P<kind>[^)]*)\))? = "
-    r"(?P<value>\S+) <= 0 at step (?P<step>\d+) \(t = (?P<t>\S+) s\)"
-)
-INTERRUPTED = hs.INTERRUPTED
 
 RUN_COLS = (
     [
@@ -166,46 +160,6 @@ def parse_values(text, option, lo, hi, unit):
     return sorted(out)
 
 
-def parse_stop(reason):
-    """What stopped a run, from the engine's stop reason.
-
-    Parameters
-    ----------
-    reason : str or None
-        ``metrics.json`` ``stop_reason``; None for a completed run.
-
-    Returns
-    -------
-    dict
-        ``stop``: ``completed``, ``barrier``, ``interrupted`` or ``fault`` (any other stop:
-        thrust <= 0, singular attitude, non-finite state); for ``barrier`` also ``barrier``
-        (``a_b1``, ``a_e1``, ``a_b3``, ``a_e3``, ``a_b5``), ``barrier_kind`` (``true``: the swarm's
-        true margin or an agent's own a_b5; ``estimate``: an agent's distributed estimate),
-        ``barrier_who`` (``swarm`` or ``agent N``), ``crossed_t_s`` and ``crossed_value``.
-    """
-    if reason is None:
-        return {"stop": "completed"}
-    if reason.startswith(INTERRUPTED):
-        return {"stop": "interrupted"}
-    m = _CROSSING.match(reason)
-    if not m:
-        return {"stop": "fault"}
-    kind = "estimate" if "estimate" in (m["kind"] or "") else "true"
-    return {
-        "stop": "barrier",
-        "barrier": m["name"],
-        "barrier_kind": kind,
-        "barrier_who": m["who"],
-        "crossed_t_s": float(m["t"]),
-        "crossed_value": float(m["value"]),
-    }
-
-
-def margin_key(barrier, kind):
-    """The metrics.json key of margin *barrier* (``a_e3``) of *kind* (``true``/``estimate``): ``ae3``, ``ae3_est``."""
-    return barrier.replace("_", "") + ("_est" if kind == "estimate" else "")
-
-
 def run_name(delay_ms, loss_pct, seed):
     """Directory name of one run: ``d50ms-l30pct-s2``."""
     return f"d{delay_ms:g}ms-l{loss_pct:g}pct-s{seed}"
@@ -267,10 +221,6 @@ def run_one(job):
     }
     for k in MARGINS + ESTIMATES:
         row[f"min_{k}"] = _num(mins.get(k))
-    if st["stop"] == "barrier":  # the record stops before the crossing: count the crossing in
-        key = f"min_{margin_key(st['barrier'], st['barrier_kind'])}"
-        if key in row:
-            row[key] = min(row[key], st["crossed_value"]) if math.isfinite(row[key]) else st["crossed_value"]
     c = (m.get("timing") or {}).get("consensus") or {}
     row["sent"], row["lost"] = int(c.get("sent", 0)), int(c.get("lost", 0))
     row["stop_reason"] = m.get("stop_reason") or ""
