@@ -34,3 +34,13 @@ class BarrierViolation(RunStopped):
 
 class NumericalFault(RunStopped):
     """Non-finite state, singular attitude, thrust <= 0 or a singular matrix."""
+
+
+SWARM_LOST = "swarm lost"
+"""How the stop reason of a run that lost its swarm begins (:class:`SwarmLost`)."""
+EXIT_LOST = 3
+"""Exit status of blf-run, blf-launch and the simulator node when the run lost its swarm."""
+
+
+class SwarmLost(RunStopped):
+    """Fewer agents than ``timing.min_agents`` were heard from (every other one killed or silent)."""

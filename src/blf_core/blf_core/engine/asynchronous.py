@@ -199,6 +199,7 @@ class Engine:
             if plant.row is not None:
                 x = plant.begin()
                 plant.observe()  # the true margins of x_k first, as the lockstep
+                plant.check_present()
                 for i, a in enumerate(self.scn.graph.agent_ids):
                     self.push(t + to_ns(self.links.state[a].sample()), StateArrives(a, t, x[i].copy()))
             while self.heap and self.heap[0][0] <= t:
@@ -264,12 +265,12 @@ class Engine:
         plant.merge(t, ev.epochs)
 
     def on_kill(self, t, ev):
-        self.swarm.fault(t, "kill", ev.agent)
+        self.plant.fault(t, "kill", ev.agent)
         self.agents[ev.agent] = self.swarm.retire(ev.agent, self.agents[ev.agent])
 
     def on_start(self, t, ev):
         a = ev.agent
-        self.swarm.fault(t, "start", a)
+        self.plant.fault(t, "start", a)
         self.incarnation[a] += 1
         self.agents[a], self.clocks[a] = self.make(a, t, self.incarnation[a])
         self.schedule(self.agents[a])

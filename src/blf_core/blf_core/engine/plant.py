@@ -13,6 +13,7 @@ metrics of an offline asynchronous run and of a ROS real-time run come from this
 """
 
 from blf_core.engine.logs import SwarmLog, TickLog
+from blf_core.errors import SWARM_LOST, SwarmLost
 from blf_core.model.dynamics import Plant
 from blf_core.protocol.asynchronous import HeldControls, TimeBase
 from blf_core.protocol.stepping import StepSequence
@@ -47,6 +48,8 @@ class AsyncPlant:
             self.seq.views = self.swarm.views
         self.ids = list(scn.graph.agent_ids)
         self.p = 0  # physics steps integrated: the plant is at t = p h
+        self.leave_ns = round(scn.timing.leave_after * NS)
+        self.heard_from = dict.fromkeys(self.swarm.initial, 0)  # agent -> ns it (re)started at
 
     @property
     def t_ns(self):
@@ -66,6 +69,41 @@ class AsyncPlant:
     def begin(self):
         """At a row: check the state (raises RunStopped) and return it, (N, 12), to be sampled."""
         return self.seq.begin(self.row)
+
+    def fault(self, t_ns, kind, agent):
+        """A scheduled fault (kill, start) carried out at *t_ns*: recorded; a started agent counts as
+        heard from at its start (:meth:`check_present`)."""
+        self.swarm.fault(t_ns, kind, agent)
+        if kind == "start":
+            self.heard_from[agent] = t_ns
+
+    def present(self):
+        """The agents heard from within ``timing.leave_after``: whose newest control that reached the
+        plant, or whose start, is at most that old (the rule by which neighbours find one gone)."""
+        t, out = self.t_ns, []
+        for i, a in enumerate(self.ids):
+            last = max((s for s in (self.held.tick_ns[i], self.heard_from.get(a)) if s is not None), default=None)
+            if last is not None and t - last <= self.leave_ns:
+                out.append(a)
+        return out
+
+    def check_present(self):
+        """Raise SwarmLost when fewer agents than ``timing.min_agents`` are :meth:`present` (killed,
+        or silent for ``leave_after``): the plant would fly on the fallback alone. The offline engine
+        asks at every row; the ROS simulator at each physics callback, before it integrates (the
+        controls that came meanwhile are held by then)."""
+        here, need = self.present(), self.scn.timing.min_agents
+        if len(here) >= need:
+            return
+        k = self.p // self.per_row
+        gone = [a for a in self.ids if a not in here]
+        raise SwarmLost(
+            f"{SWARM_LOST}: {len(here)} of {len(self.ids)} agents heard from within timing.leave_after = "
+            f"{self.scn.timing.leave_after:g} s (silent: {gone}), fewer than timing.min_agents = {need}, "
+            f"at step {k} (t = {self.tb.seconds(self.t_ns):.6g} s)",
+            step=k,
+            t=self.tb.seconds(self.t_ns),
+        )
 
     def observe(self):
         """At a row: the true margins of the state (raises RunStopped on a crossed barrier)."""

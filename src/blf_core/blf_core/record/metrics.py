@@ -216,7 +216,9 @@ def summarize(t, pos, pos_d, margins, tol, window, agent_ids):
                 "per_agent": per(st),
                 "tolerance_m": tol,
             },
-            "min_barrier_margin": {k: float(np.nanmin(v)) if np.size(v) else None for k, v in margins.items()},
+            "min_barrier_margin": {  # None: no sample (or none but NaN: an agent that never ran)
+                k: float(np.nanmin(v)) if np.size(v) and not np.all(np.isnan(v)) else None for k, v in margins.items()
+            },
         }
     )
 

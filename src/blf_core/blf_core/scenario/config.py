@@ -477,6 +477,11 @@ class Scenario:
                 f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
                 f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)"
             )
+        if self.timing.min_agents > n:
+            raise ConfigError(
+                f"timing.min_agents: {self.timing.min_agents} is more than the topology's {n} agents "
+                "(the run would stop as soon as it is judged)"
+            )
         if self.timing.faults:
             timing_mod.check_faults(self.timing.faults, self.graph, self.horizon)
         # the topologies a "graph FILE@T" entry asks for: read and checked now, judged when asked for

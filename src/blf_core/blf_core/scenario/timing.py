@@ -23,6 +23,7 @@
       faults: []             # fault schedule: "kill A@T" (agent A's process ends at T s), "start A@T" (it starts),
                              # "graph FILE@T" (the topology of FILE is asked for at T s: a run-time change)
       switch_after: 0.5      # s: an accepted topology change takes effect this long after it is announced
+      min_agents: 1          # the run stops ("swarm lost") when fewer agents than this are heard from
 
 In the lockstep (the default) only ``mode`` is read: every other key is accepted
 and recorded, and changes nothing. A ``graph`` entry's FILE is a topology file as
@@ -83,6 +84,7 @@ class Timing:
     remedy: str = "reset"
     faults: tuple = ()
     switch_after: float = 0.5
+    min_agents: int = 1
 
     @property
     def asynchronous(self):
@@ -151,6 +153,9 @@ def parse(d, dt):
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise ConfigError(f"timing.seed: expected an integer >= 0, got {short_repr(seed)}")
     t.seed = seed
+    t.min_agents = d.get("min_agents", 1)
+    if isinstance(t.min_agents, bool) or not isinstance(t.min_agents, int) or t.min_agents < 1:
+        raise ConfigError(f"timing.min_agents: expected an integer >= 1, got {short_repr(t.min_agents)}")
     if t.skew_ppm >= 1e5:
         raise ConfigError(f"timing.skew_ppm: {t.skew_ppm!r} ppm is a clock 10 % off or more; at most 99999")
     if t.faults and t.mode == "lockstep":

@@ -2,7 +2,8 @@
 
 Errors a user can act on (bad YAML, bad values, a start outside a barrier)
 print one line ``blf-run: error: ...`` and exit with status 2; a run that
-stops early exits 1 (its record is written); a completed run exits 0.
+stops early exits 1 (its record is written), 3 if it stopped because its swarm was
+lost (fewer agents heard from than ``timing.min_agents``); a completed run exits 0.
 """
 
 import argparse
@@ -14,7 +15,7 @@ import pathlib
 import signal
 import sys
 
-from blf_core.errors import BlfError
+from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError
 
 EXIT_OK, EXIT_STOPPED, EXIT_USAGE = 0, 1, 2
 
@@ -212,7 +213,9 @@ def run_main(argv=None):
     if not args.no_report and not m.get("record_error"):  # a full disk takes no figures either
         report_or_warn(out)
     print(summary_text(m, out))
-    return EXIT_OK if m["completed"] else EXIT_STOPPED
+    if m["completed"]:
+        return EXIT_OK
+    return EXIT_LOST if (m.get("stop_reason") or "").startswith(SWARM_LOST) else EXIT_STOPPED
 
 
 def report_or_warn(run_dir):
