@@ -13,7 +13,8 @@ process per agent, per-node logs, progress, a clean stop of every child.
   stops every child: SIGINT, then SIGTERM, then SIGKILL, each after ``--grace``
   seconds (an rclpy process stuck in its executor can ignore SIGTERM), and checks
   that none is left;
-- exit code 0 only for a completed run; prints the summary and where the record is.
+- exit code 0 only for a completed run, 3 for a run that lost its swarm (fewer agents heard
+  from than ``timing.min_agents``); prints the summary and where the record is.
 """
 
 import argparse
@@ -25,7 +26,7 @@ import subprocess
 import sys
 import time
 
-from blf_core.errors import BlfError, ConfigError
+from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError, ConfigError
 from blf_core.record.store import rebuild_metrics, write_metrics
 from blf_ros.identity import LAUNCHER_PID  # no rclpy: it is loaded by the nodes only
 
@@ -580,7 +581,13 @@ def main(argv=None):
         return EXIT_FAILED
     print_summary(args, scn, m, run_dir, bag, agents)
     ok = m.get("completed") and sim.proc.returncode == 0 and not failed and not left
-    return EXIT_OK if ok else EXIT_FAILED
+    if ok:
+        return EXIT_OK
+    return (
+        EXIT_LOST
+        if sim.proc.returncode == EXIT_LOST and str(m.get("stop_reason")).startswith(SWARM_LOST)
+        else EXIT_FAILED
+    )
 
 
 if __name__ == "__main__":

@@ -85,6 +85,7 @@ class RealtimeSim:
         target = self.sim_now_ns()
         n = 0
         try:
+            self.ap.check_present()
             while self.t_ns + self.ap.h_ns <= target:
                 if n == self.MAX_BATCH:
                     self.slip_ns += target - self.t_ns
@@ -121,7 +122,7 @@ class RealtimeSim:
         if kind == "graph":
             self.ask_topology(self.scn.topology_changes[a], a)
             return
-        self.swarm.fault(t_ns, kind, a)
+        self.ap.fault(t_ns, kind, a)
         self.get_logger().info(f"simulator: fault schedule: {kind} agent {a} at t = {t_ns / NS:.3f} s")
         if self.fault_fd is not None:
             try:

@@ -44,7 +44,7 @@ from blf_core.scenario.timing import NS
 from blf_core.protocol.stepping import StepSequence
 from blf_core.protocol.lockstep import Offer, PlantLockstep
 from blf_core.record.store import Recorder
-from blf_core.errors import BlfError, ConfigError, RunStopped
+from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError, ConfigError, RunStopped
 from blf_sim.realtime import RealtimeSim
 from blf_sim.viz import Viz
 from blf_swarm_msgs.msg import AgentControl, AgentState
@@ -456,7 +456,8 @@ class SimNode(RealtimeSim, Node):
     def stop(self, reason):
         self.write(False, reason)
         self.publish_status(f"stopped: {reason}")
-        raise Finished(1, f"run stopped: {reason}; partial record in {self.out_dir}")
+        code = EXIT_LOST if reason.startswith(SWARM_LOST) else 1
+        raise Finished(code, f"run stopped: {reason}; partial record in {self.out_dir}")
 
     # -------------------------------------------------------------- real time
     MIN_PERIOD = 0.001
