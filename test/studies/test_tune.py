@@ -192,13 +192,34 @@ def test_force_starts_a_new_study_in_place_of_the_old(tmp_path, capsys):
         (["--safety", "1.5"], "--safety: 1.5 is not in [0, 1)"),
         (["--max-rotor-thrust", "1"], "does not hold the hover thrust"),
         (["--range", "k2=5"], "NAME=LO:HI"),
-        (["--storage", "nosuchdb://x"], "study 's1_distributed' in nosuchdb://x: "),
+        (["--storage", "nosuchdb://x"], "--storage 'nosuchdb://x': NoSuchModuleError"),
+        (["--storage", "not a url"], "--storage 'not a url': ArgumentError"),
+        (["--storage", "sqlite:////proc/blf/study.db"], "the folder /proc/blf does not exist"),
+        (["--storage", "sqlite:////sys/study.db"], "cannot write /sys"),
+        (["--storage", "sqlite:///:memory:"], "an SQLite study needs a file"),
+        (["--storage", "postgresql://u@127.0.0.1:1/db"], "--storage 'postgresql://u@127.0.0.1:1/db': "),
     ],
 )
 def test_bad_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
     assert _tune(tmp_path / "x", *args) == 2
     err = capsys.readouterr().err
-    assert needle in err and "Traceback" not in err and err.count("\n") == 1
+    assert needle in err and "Traceback" not in err and err.count("\n") == 1, err
+    assert not (tmp_path / "x").exists()
+
+
+def test_a_storage_folder_that_is_a_file_or_read_only_is_refused_before_out(tmp_path, capsys):
+    (tmp_path / "f").write_text("")
+    for url, needle in (
+        (f"sqlite:///{tmp_path}/f/study.db", "f is not a folder"),
+        (f"sqlite:///{tmp_path}", "is not a file"),
+    ):
+        assert _tune(tmp_path / "x", "--storage", url) == 2
+        err = capsys.readouterr().err
+        assert needle in err and err.count("\n") == 1, err
+        assert not (tmp_path / "x").exists()
+    # a storage that serves is taken: the check does not refuse what works
+    tune.check_storage(f"sqlite:///{tmp_path}/ok.db")
+    assert not (tmp_path / "ok.db").exists()
 
 
 def test_a_non_empty_directory_without_a_study_is_refused(tmp_path, capsys):
@@ -288,12 +309,33 @@ def test_robust_runs_keep_a_trial_feasible_that_holds_under_the_faults(tmp_path,
         (["--robust", "timing.mode"], "--robust 'timing.mode': expected KEY=VALUE"),
         (["--robust", "gains.k1=0.1"], "--robust 'gains.k1=0.1': the gains are what the trials search"),
         (["--robust-seeds", "abc"], "--robust-seeds"),
+        # the lockstep ignores every timing key but mode: a study under them would test nothing
+        (["--robust", "timing.loss=bernoulli:0.1"], "--robust timing.loss: timing.mode is lockstep"),
+        (
+            ["--robust", "timing.delay=fixed:0.05", "--robust", "dt=0.005"],
+            "--robust timing.delay: timing.mode is lockstep",
+        ),
+        (["--set", "timing.jitter=0.002"], "--set timing.jitter: timing.mode is lockstep"),
     ],
 )
 def test_bad_robust_options_are_refused_in_one_line_with_status_2(tmp_path, capsys, args, needle):
     assert _tune(tmp_path / "x", "--trials", "1", *args) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err and err.count("\n") == 1, err
+    assert not (tmp_path / "x").exists()
+
+
+def test_robust_timing_keys_with_the_asynchronous_mode_are_taken(tmp_path):
+    """The refusal above is of the lockstep only: with timing.mode=async given anywhere (--set or
+    --robust, in either order) the same keys act and the options are accepted."""
+    from blf_core.studies.tune import _parser, _settings
+
+    for extra in (
+        ["--robust", "timing.loss=bernoulli:0.1", "--robust", "timing.mode=async"],
+        ["--set", "timing.mode=async", "--robust", "timing.loss=bernoulli:0.1"],
+    ):
+        args = _parser().parse_args([str(S1), "--out", str(tmp_path / "y"), *extra])
+        assert "timing.loss=bernoulli:0.1" in _settings(args)[1]["robust"]
 
 
 def test_a_trial_of_a_study_from_before_the_robust_constraint_counts_as_run_without_it():

@@ -96,6 +96,22 @@ class Timing:
         return d
 
 
+def refuse_ignored(entries, timing, option="--set"):
+    """Refuse the ``timing.KEY=VALUE`` *entries* (``--set`` style, given as *option*) that the
+    lockstep ignores: in lockstep *timing* only ``timing.mode`` acts (module docstring), so an
+    override of any other timing key would change nothing the run does. ConfigError naming the
+    keys and the way to make them act."""
+    if timing.asynchronous:
+        return
+    keys = [e.partition("=")[0].strip() for e in entries]
+    ignored = [k for k in keys if k.startswith("timing.") and k != "timing.mode"]
+    if ignored:
+        raise ConfigError(
+            f"{option} {', '.join(ignored)}: timing.mode is lockstep, which ignores every timing key but "
+            f"mode (nothing would change); add {option} timing.mode=async"
+        )
+
+
 def _number(d, key, default, positive=False, nonneg=False):
     v = d.get(key, default)
     if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):

@@ -289,6 +289,64 @@ def make_sampler(kind, seed):
         return optuna.samplers.TPESampler(seed=seed, multivariate=True)
 
 
+STORAGE_CONNECT_TIMEOUT = 5.0
+"""s an explicit ``--storage`` database is given to answer before blf-tune refuses it."""
+
+
+def check_storage(url):
+    """Refuse an explicit ``--storage`` *url* that cannot serve a study, before anything is
+    written: a URL SQLAlchemy cannot parse, a database driver that is not installed, an SQLite
+    file whose folder does not exist or cannot be written, a server that does not answer within
+    STORAGE_CONNECT_TIMEOUT s. Only connects (nothing is created); BlfError naming the URL."""
+    import sqlalchemy
+    from sqlalchemy.engine import make_url
+
+    try:
+        u = make_url(url)
+        u.get_dialect()
+    except Exception as exc:  # noqa: BLE001 - ArgumentError, NoSuchModuleError, a driver's ImportError
+        raise BlfError(
+            f"--storage {url!r}: {type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+        ) from None
+    if u.get_backend_name() == "sqlite":
+        db = u.database or ""
+        if db in ("", ":memory:") or db.startswith("file:"):
+            raise BlfError(f"--storage {url!r}: an SQLite study needs a file (sqlite:///path/study.db)")
+        path = pathlib.Path(db).resolve()
+        if path.exists() and not path.is_file():
+            raise BlfError(f"--storage {url!r}: {path} is not a file")
+        where = path if path.exists() else path.parent
+        if not where.is_dir() and not path.exists():
+            what = "is not a folder" if where.exists() else "does not exist"
+            raise BlfError(f"--storage {url!r}: the folder {where} {what}")
+        try:  # a trial write (removed at once) is the one test that holds for every user, root too
+            if path.exists():
+                with open(path, "ab"):
+                    pass
+            else:
+                with tempfile.TemporaryFile(dir=where):
+                    pass
+        except OSError as exc:
+            raise BlfError(f"--storage {url!r}: cannot write {where}: {exc.strerror or exc}") from None
+        return
+    shown = u.render_as_string(hide_password=True)
+
+    def why(exc):
+        return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
+
+    try:
+        engine = sqlalchemy.create_engine(u, connect_args={"connect_timeout": int(STORAGE_CONNECT_TIMEOUT)})
+    except Exception as exc:  # noqa: BLE001 - a driver that is not installed, named
+        raise BlfError(f"--storage {shown!r}: its database driver cannot be loaded: {why(exc)}") from None
+    try:
+        with engine.connect():
+            pass
+    except Exception as exc:  # noqa: BLE001 - whatever the driver raises, named
+        raise BlfError(f"--storage {shown!r}: no connection within {STORAGE_CONNECT_TIMEOUT:g} s: {why(exc)}") from None
+    finally:
+        engine.dispose()
+
+
 def open_study(settings, create):
     import warnings
     import optuna
@@ -573,10 +631,12 @@ def offline_scenario(args, runs):
     """(scenario, its --set list with --horizon's entry) of an offline tool's arguments; BlfError
     for a real-time scenario (*runs*: what the tool runs, for the message)."""
     from blf_core.scenario.config import load_scenario
+    from blf_core.scenario.timing import refuse_ignored
     from blf_core.tools.cli import horizon_set
 
     sets = list(args.set) + ([horizon_set(args.horizon)] if args.horizon is not None else [])
     scn = load_scenario(args.scenario, sets)
+    refuse_ignored(sets, scn.timing)
     if scn.timing.mode == "realtime":
         raise BlfError(
             f"timing.mode: realtime runs only as ROS processes (blf-launch); {runs} run offline: lockstep or async"
@@ -631,11 +691,13 @@ def _settings(args):
         robust_seeds = 0
     else:
         from blf_core.scenario.config import load_scenario
+        from blf_core.scenario.timing import refuse_ignored
 
         try:
             rob = load_scenario(args.scenario, sets + robust + ["timing.seed=0"])
         except BlfError as exc:
             raise BlfError(f"--robust {' '.join(robust)}: {exc}") from None
+        refuse_ignored(robust, rob.timing, "--robust")
         if rob.timing.mode == "realtime":
             raise BlfError(
                 "--robust timing.mode=realtime: realtime runs only as ROS processes (blf-launch); "
@@ -688,6 +750,8 @@ def _prepare(args):
     busy = pathlib.Path(args.out).is_dir() and any(pathlib.Path(args.out).iterdir())
     if args.resume and busy and args.storage is None and not (pathlib.Path(args.out) / "study.db").exists():
         raise BlfError(f"--resume: {args.out} holds no study.db (not a blf-tune study; --force starts afresh)")
+    if args.storage is not None:
+        check_storage(args.storage)
     out, _ = hs.claim_out(args.out, resume=args.resume, force=args.force, outputs=OUTPUTS, holds="study")
     import optuna
 

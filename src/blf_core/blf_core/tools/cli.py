@@ -192,12 +192,14 @@ def run_main(argv=None):
     )
     args = ap.parse_args(argv)
     from blf_core.scenario.config import load_scenario
+    from blf_core.scenario.timing import refuse_ignored
     from blf_core.engine import run
     from blf_core.record.store import RECORD_NAMES, claim_dir
 
     try:
         sets = list(args.set) + timing_sets(args)
         scn = load_scenario(args.scenario, sets, args.mode)
+        refuse_ignored(args.set, scn.timing)
         out, _ = claim_dir(
             args.out,
             force=args.force,
