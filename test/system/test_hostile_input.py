@@ -207,6 +207,7 @@ def test_launcher_refuses_a_bad_environment_value_before_starting_anything(tmp_p
         ("name=../../escape", "name: must not contain '/' or be made of dots only"),
         ("name=a/b", "name: must not contain '/'"),
         ("name=..", "made of dots only"),
+        ("timing.loss=bernoulli:0.5", "--set timing.loss: timing.mode is lockstep"),
     ],
 )
 def test_values_that_overflow_or_escape_are_refused_in_one_line(tmp_path, root, setting, expect):
@@ -299,3 +300,26 @@ def test_blf_report_warns_when_metrics_and_rows_do_not_belong_together(tmp_path,
     )
     assert r.returncode == 0, r.stderr
     assert "metrics.json says 101 rows, timeseries.csv holds" in r.stderr and "do not belong together" in r.stderr
+
+
+@pytest.mark.parametrize(
+    "extra, expect",
+    [
+        (
+            ["--timing", "realtime", "--agents-per-process", "2", "--kill", "1@1"],
+            "--kill / --start (timing.faults) need one agent per process (--agents-per-process 2)",
+        ),
+        (["--set", "timing.rtf=0.5", "--set", "horizon=-1"], "horizon"),
+    ],
+)
+def test_launcher_refusals_of_the_scenario_leave_no_folder(tmp_path, root, extra, expect):
+    out = tmp_path / "run"
+    r = subprocess.run(
+        [sys.executable, "-m", "blf_sim.launch", str(root / "config/s1_distributed.yaml"), "--out", str(out), *extra],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and expect in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert "Traceback" not in r.stderr and not out.exists()

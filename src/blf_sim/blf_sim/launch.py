@@ -509,6 +509,14 @@ def print_summary(args, scn, m, run_dir, bag, agents):
         )
 
 
+def check_faults(scn, agents_per_process):
+    """ConfigError unless the launcher can carry out *scn*'s kills and starts: one agent per process."""
+    if agents_per_process != 1 and any(e[0] != "graph" for e in scn.timing.faults):
+        raise ConfigError(
+            f"--kill / --start (timing.faults) need one agent per process (--agents-per-process {agents_per_process})"
+        )
+
+
 def main(argv=None):
     args = parse_args(argv)
     if args.agents_per_process < 1:
@@ -519,20 +527,20 @@ def main(argv=None):
         domain = check_options(args)
         check_environment(os.environ)
         run = prepare_run(
-            args.scenario, args.topology, args.set, args.out, args.step_timeout, args.force, args.use_sim_time
+            args.scenario,
+            args.topology,
+            args.set,
+            args.out,
+            args.step_timeout,
+            args.force,
+            args.use_sim_time,
+            check=lambda scn: check_faults(scn, args.agents_per_process),
         )
     except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
     scn, run_dir, pfile, run_id = run.scenario, run.run_dir, run.params_file, run.run_id
     processes = [e for e in scn.timing.faults if e[0] != "graph"]  # what the launcher carries out
-    if processes and args.agents_per_process != 1:
-        print(
-            "blf-launch: error: --kill / --start (timing.faults) need one agent per process "
-            f"(--agents-per-process {args.agents_per_process})",
-            file=sys.stderr,
-        )
-        return EXIT_USAGE
 
     env, domain_ctx = launcher_env(domain)
     py = sys.executable

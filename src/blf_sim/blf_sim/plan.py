@@ -71,12 +71,15 @@ Run = namedtuple("Run", "scenario run_dir params_file run_id")
 """A prepared run: the validated Scenario, its run directory, the shared parameter file, its run id."""
 
 
-def prepare_run(scenario, topology=None, sets=(), out=None, step_timeout=10.0, force=False, use_sim_time=False):
+def prepare_run(
+    scenario, topology=None, sets=(), out=None, step_timeout=10.0, force=False, use_sim_time=False, check=None
+):
     """Validate a run and prepare its directory, before any node starts.
 
     Loads the scenario (a file, or a name installed with blf_sim: blf_ros.share) with
     *topology* (likewise) and the ``--set`` overrides *sets*, checks the t = 0 barriers
-    (refused unless *force*), creates the run directory *out* (default
+    (refused unless *force*), calls *check* (the caller's own checks of the scenario, raising
+    ConfigError) if given, and only then creates the run directory *out* (default
     ``runs/<scenario>-<time>``; an existing one must be empty) with its ``logs/``, draws
     the run id and writes ``params.yaml`` (:func:`shared_parameters`).
 
@@ -101,6 +104,8 @@ def prepare_run(scenario, topology=None, sets=(), out=None, step_timeout=10.0, f
     fail = checker.first_failure(checker.check(scn))
     if fail and not force:
         raise ConfigError(f"refusing to run: {fail} (blf-check shows every barrier; --force runs anyway)")
+    if check is not None:
+        check(scn)
     stamp = datetime.datetime.now().strftime("%Y%m%d-%H%M%S")
     run_dir = pathlib.Path(out or f"runs/{scn.name}-{stamp}").resolve()
     try:
