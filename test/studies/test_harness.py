@@ -128,3 +128,65 @@ def test_an_interrupt_from_a_result_stops_the_study_and_keeps_what_finished():
         hs.stopped_by_interrupt("interrupted (Ctrl-C or SIGTERM) at step 12")
     hs.stopped_by_interrupt("agent 2: barrier margin a_b5 = -0.1 <= 0 at step 3 (t = 0.03 s)")
     hs.stopped_by_interrupt(None)
+
+
+class _Args:
+    def __init__(self, workers, scheduler=None):
+        self.workers, self.scheduler = workers, scheduler
+
+
+def test_local_workers_are_bounded_by_the_machine_at_the_boundary(monkeypatch):
+    """max_local_workers: 4 per CPU, no more than the memory holds at 200 MiB each; exactly the
+    bound is taken, one more refused naming both; with a scheduler the bound is not this host's."""
+    monkeypatch.setattr(hs.os, "cpu_count", lambda: 3)
+    monkeypatch.setattr(hs, "_available_mib", lambda: 10_000.0)
+    assert hs.max_local_workers() == 12
+    monkeypatch.setattr(hs, "_available_mib", lambda: 1_000.0)
+    assert hs.max_local_workers() == 5
+    monkeypatch.setattr(hs, "_available_mib", lambda: 50.0)
+    assert hs.max_local_workers() == 1
+    monkeypatch.setattr(hs, "_available_mib", lambda: None)
+    assert hs.max_local_workers() == 12
+    assert hs.workers_of(_Args("12")) == 12
+    with pytest.raises(BlfError, match=r"--workers: 13 local worker processes; this machine serves at most 12 "):
+        hs.workers_of(_Args("13"))
+    with pytest.raises(BlfError, match="--workers: 0 is less than 1"):
+        hs.workers_of(_Args("0"))
+
+
+@pytest.mark.parametrize(
+    "text, host, port",
+    [("tcp://10.0.0.5:8786", "10.0.0.5", 8786), ("localhost:1", "localhost", 1), ("tcp://[::1]:65535", "::1", 65535)],
+)
+def test_a_scheduler_address_is_parsed(text, host, port):
+    assert hs.parse_scheduler(text) == (host, port)
+
+
+@pytest.mark.parametrize(
+    "text",
+    ["10.0.0.5", "tcp://10.0.0.5", "tcp://:8786", "tcp://h:0", "tcp://h:65536", "tcp://h:87a", "tls://h:1", "", "h:-1"],
+)
+def test_a_scheduler_address_without_host_or_port_is_refused(text):
+    with pytest.raises(BlfError, match="--scheduler"):
+        hs.parse_scheduler(text)
+
+
+def test_a_scheduler_that_does_not_listen_is_refused_within_its_timeout():
+    import socket
+    import time
+
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))  # bound, not listening: a connection is refused
+    port = s.getsockname()[1]
+    t0 = time.monotonic()
+    try:
+        with pytest.raises(BlfError, match=f"cannot connect to 127.0.0.1:{port} within 5 s"):
+            hs.check_scheduler(f"tcp://127.0.0.1:{port}")
+    finally:
+        s.close()
+    assert time.monotonic() - t0 < hs.SCHEDULER_TIMEOUT + 5
+    with socket.socket() as ls:  # one that listens is taken, as the address Dask takes
+        ls.bind(("127.0.0.1", 0))
+        ls.listen()
+        port = ls.getsockname()[1]
+        assert hs.check_scheduler(f"127.0.0.1:{port}") == f"tcp://127.0.0.1:{port}"

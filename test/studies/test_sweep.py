@@ -83,6 +83,11 @@ def test_results_are_the_same_with_one_and_two_workers(tmp_path):
         (["--edge-prob", "1.5"], "--edge-prob: 1.5 must be in [0, 1]"),
         (["--horizon", "-1"], "--horizon: -1 s must be > 0"),
         (["--set", "gains.k1=-1"], "gains.k1: must be > 0, got -1.0"),
+        (["--workers", "100000"], "--workers: 100000 local worker processes; this machine serves at most"),
+        (["--scheduler", "127.0.0.1"], "--scheduler '127.0.0.1': expected tcp://HOST:PORT"),
+        (["--scheduler", "tcp://127.0.0.1:1"], "cannot connect to 127.0.0.1:1 within 5 s"),
+        (["--agents", "1000:1000"], "more than the 2 GiB allowed"),
+        (["--set", "timing.loss=bernoulli:0.2"], "--set timing.loss: timing.mode is lockstep"),
     ],
 )
 def test_bad_input_is_refused_with_exit_2_and_no_traceback(tmp_path, extra, text):
@@ -93,7 +98,8 @@ def test_bad_input_is_refused_with_exit_2_and_no_traceback(tmp_path, extra, text
         timeout=120,
     )
     assert p.returncode == 2, p.stderr
-    assert text in p.stderr and "Traceback" not in p.stderr
+    assert text in p.stderr and "Traceback" not in p.stderr and p.stderr.count("\n") == 1
+    assert not (tmp_path / "o").exists()
 
 
 def test_a_gains_file_without_gains_is_refused(tmp_path):

@@ -84,11 +84,83 @@ def add_options(ap, *, workers_default, workers_help, resume_help, force=True, s
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
+WORKERS_PER_CPU = 4
+"""Local Dask worker processes per CPU at most: the runs are CPU-bound, more only wait."""
+WORKER_MIB = 200
+"""MiB a local worker process takes (Python, numpy, numba, one run's arrays), for the memory bound."""
+SCHEDULER_TIMEOUT = 5.0
+"""s a ``--scheduler`` is given to answer before the study is refused."""
+
+
+def _available_mib():
+    """MemAvailable of /proc/meminfo in MiB (None where there is none)."""
+    try:
+        for line in open("/proc/meminfo"):
+            if line.startswith("MemAvailable:"):
+                return int(line.split()[1]) / 1024.0
+    except (OSError, ValueError, IndexError):
+        pass
+    return None
+
+
+def max_local_workers():
+    """The most local worker processes this machine serves: WORKERS_PER_CPU per CPU, and no more
+    than the available memory holds at WORKER_MIB each (at least 1)."""
+    n = WORKERS_PER_CPU * (os.cpu_count() or 1)
+    mib = _available_mib()
+    return max(1, min(n, int(mib // WORKER_MIB))) if mib is not None else n
+
+
+def parse_scheduler(text):
+    """(host, port) of a ``--scheduler`` address ``[tcp://]HOST:PORT``; BlfError naming the value."""
+    addr = str(text).strip()
+    scheme, sep, rest = addr.partition("://")
+    if not sep:
+        scheme, rest = "tcp", addr
+    if scheme != "tcp":
+        raise BlfError(f"--scheduler {text!r}: only tcp:// addresses are served (tcp://HOST:PORT)")
+    host, colon, port = rest.rpartition(":")
+    host = host.strip("[]")
+    if not colon or not host or not port.isdigit() or not 0 < int(port) < 65536:
+        raise BlfError(f"--scheduler {text!r}: expected tcp://HOST:PORT with a port in 1..65535")
+    return host, int(port)
+
+
+def check_scheduler(text):
+    """Refuse a ``--scheduler`` *text* that is not an address or where nothing listens within
+    SCHEDULER_TIMEOUT s (a TCP connection only, before anything is written); its
+    ``tcp://HOST:PORT``."""
+    import socket
+
+    host, port = parse_scheduler(text)
+    try:
+        socket.create_connection((host, port), timeout=SCHEDULER_TIMEOUT).close()
+    except OSError as exc:
+        why = "no answer" if isinstance(exc, TimeoutError) else (exc.strerror or str(exc))
+        raise BlfError(
+            f"--scheduler {text!r}: cannot connect to {host}:{port} within {SCHEDULER_TIMEOUT:g} s: {why}"
+        ) from None
+    return f"tcp://{host}:{port}" if ":" not in host else f"tcp://[{host}]:{port}"
+
+
 def workers_of(args, default_all=False):
-    """``--workers`` as an int >= 1 (None with *default_all*: the number of CPUs)."""
+    """``--workers`` as an int in 1..max_local_workers() (None with *default_all*: the number of
+    CPUs); a ``--scheduler`` (where the tool takes one) is checked too (:func:`check_scheduler`),
+    and with one ``--workers`` is what this host does not run."""
+    scheduler = getattr(args, "scheduler", None)
+    if scheduler is not None:
+        args.scheduler = check_scheduler(scheduler)
     if args.workers is None and default_all:
         return os.cpu_count() or 1
-    return parse_int(args.workers, "--workers", 1)
+    n = parse_int(args.workers, "--workers", 1)
+    top = max_local_workers()
+    if scheduler is None and n > top:
+        raise BlfError(
+            f"--workers: {n} local worker processes; this machine serves at most {top} "
+            f"({WORKERS_PER_CPU} per CPU of {os.cpu_count() or 1}, {WORKER_MIB} MiB each of the memory "
+            "available): fewer, or --scheduler for a cluster"
+        )
+    return n
 
 
 def claim_out(text, *, resume, force, outputs, holds):
@@ -274,7 +346,7 @@ def dask_client(scheduler, workers):
 
     if scheduler:
         try:
-            return Client(scheduler, timeout="30s"), None
+            return Client(scheduler, timeout=f"{2 * SCHEDULER_TIMEOUT:g}s"), None
         except (OSError, TimeoutError, ValueError) as exc:
             raise BlfError(f"--scheduler {scheduler}: cannot connect: {exc}") from None
     cluster = LocalCluster(
