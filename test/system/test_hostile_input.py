@@ -323,3 +323,44 @@ def test_launcher_refusals_of_the_scenario_leave_no_folder(tmp_path, root, extra
     )
     assert r.returncode == 2 and expect in r.stderr and r.stderr.count("\n") == 1, r.stderr
     assert "Traceback" not in r.stderr and not out.exists()
+
+
+@pytest.mark.parametrize(
+    "extra, expect",
+    [
+        (["--node", "/blf sim"], "--node: '/blf sim' is not a ROS node name"),
+        (["--node", "/swarm//blf_sim"], "is not a ROS node name"),
+        (["--timeout", "inf"], "--timeout: must be in (0, 3600] s, got inf"),
+        (["--timeout", "nan"], "--timeout: must be in (0, 3600] s, got nan"),
+        (["--timeout", "0"], "--timeout: must be in (0, 3600] s, got 0.0"),
+        (["--timeout", "3600.001"], "--timeout: must be in (0, 3600] s, got 3600.001"),
+    ],
+)
+def test_blf_topology_refuses_a_bad_name_or_timeout_before_ros_starts(root, extra, expect):
+    r = subprocess.run(
+        [sys.executable, "-m", "blf_sim.topology_tool", str(root / "config/topology_ring4.yaml"), *extra],
+        cwd=root,
+        capture_output=True,
+        text=True,
+        timeout=60,
+    )
+    assert r.returncode == 2 and expect in r.stderr and r.stderr.count("\n") == 1, r.stderr
+    assert "Traceback" not in r.stderr
+
+
+def test_blf_topology_checks_the_file_and_takes_the_boundary_values(tmp_path, root):
+    import argparse
+
+    from blf_sim.topology_tool import check_args
+
+    good = str(root / "config/topology_ring4.yaml")
+    bad = tmp_path / "t.yaml"
+    bad.write_text("blf_sim:\n  ros__parameters:\n    topology: {agents: [1, 2], adjacency: [[0, 1]]}\n")
+    for node, timeout, f, expect in (
+        ("/blf_sim", 3600.0, good, None),
+        ("swarm/blf_sim", 1e-9, good, None),
+        ("/blf_sim", 10.0, str(tmp_path / "none.yaml"), "no such file"),
+        ("/blf_sim", 10.0, str(bad), "adjacency"),
+    ):
+        error = check_args(argparse.Namespace(node=node, timeout=timeout, file=f))
+        assert (error is None) if expect is None else (expect in error), error

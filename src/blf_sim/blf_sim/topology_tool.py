@@ -10,12 +10,39 @@ blf_core.protocol.membership.judge_change), records it, and announces an accepte
 agents, which take it ``timing.switch_after`` later.
 
 Exit codes: 0 accepted; 1 refused (the reason is printed), or no simulator answered
-within ``--timeout`` s; 2 bad usage (no such file).
+within ``--timeout`` s; 2 bad usage (no such file or not a topology file, a bad --node or --timeout).
 """
 
 import argparse
+import math
 import os
+import re
 import sys
+
+MAX_TIMEOUT = 3600.0
+"""s: the longest --timeout (an hour; rclpy's waits take finite numbers of ns only)."""
+NODE_RE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
+"""A ROS 2 node's fully qualified name: /namespace/name, tokens of letters, digits and _."""
+
+
+def check_args(args):
+    """The error line of a bad *args* (None when they are good): a --node that is not a ROS node
+    name, a --timeout outside (0, MAX_TIMEOUT] s, FILE missing or not a topology file (its
+    connectivity is judged by the simulator, over the members)."""
+    from blf_core.errors import BlfError, short_repr
+    from blf_core.scenario.config import load_topology
+
+    if not NODE_RE.match(args.node):
+        return f"--node: {short_repr(args.node)} is not a ROS node name (/namespace/name: letters, digits, _)"
+    if not (math.isfinite(args.timeout) and 0 < args.timeout <= MAX_TIMEOUT):
+        return f"--timeout: must be in (0, {MAX_TIMEOUT:g}] s, got {args.timeout}"
+    if not os.path.isfile(args.file):
+        return f"no such file: {args.file}"
+    try:
+        load_topology(os.path.abspath(args.file), ".", connected=False)
+    except BlfError as exc:
+        return str(exc)
+    return None
 
 
 def main(argv=None):
@@ -31,11 +58,9 @@ def main(argv=None):
     ap.add_argument("--timeout", type=float, default=10.0, help="s to wait for the simulator's answer (default 10)")
     args = ap.parse_args(argv)
     path = os.path.abspath(args.file)
-    if not os.path.isfile(path):
-        print(f"blf-topology: error: no such file: {args.file}", file=sys.stderr)
-        return 2
-    if not args.timeout > 0:
-        print(f"blf-topology: error: --timeout: expected a positive number of s, got {args.timeout}", file=sys.stderr)
+    error = check_args(args)
+    if error:
+        print(f"blf-topology: error: {error}", file=sys.stderr)
         return 2
     import rclpy
     from rcl_interfaces.srv import SetParameters
@@ -47,7 +72,7 @@ def main(argv=None):
     ex = SingleThreadedExecutor()
     ex.add_node(node)
     try:
-        service = args.node.rstrip("/") + "/set_parameters"
+        service = "/" + args.node.strip("/") + "/set_parameters"
         client = node.create_client(SetParameters, service)
         if not client.wait_for_service(timeout_sec=args.timeout):
             print(
