@@ -55,6 +55,11 @@ def _split(spec, what, kinds):
     return kind, text.strip()
 
 
+MAX_DELAY = 3600.0
+"""s: the largest value of a delay specification (a row delayed beyond timing.leave_after is
+that of a neighbour that left; an hour keeps every sample a finite number of ns)."""
+
+
 class Delay:
     """A delay distribution (s), from a specification (module docstring).
 
@@ -79,6 +84,8 @@ class Delay:
         self.args = _numbers(spec, text, n, "delay")
         if any(v < 0 for v in self.args):
             raise ConfigError(f"delay {short_repr(spec)}: values must be >= 0 s")
+        if any(v > MAX_DELAY for v in self.args):
+            raise ConfigError(f"delay {short_repr(spec)}: values must be <= {MAX_DELAY:g} s")
         if self.kind == "uniform" and self.args[0] > self.args[1]:
             raise ConfigError(f"delay {short_repr(spec)}: LO must not exceed HI")
         self.rng = np.random.default_rng(seed)

@@ -477,6 +477,7 @@ class Scenario:
                 f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
                 f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)"
             )
+        timing_mod.check_work(self.timing, self.horizon, n)
         if self.timing.min_agents > n:
             raise ConfigError(
                 f"timing.min_agents: {self.timing.min_agents} is more than the topology's {n} agents "

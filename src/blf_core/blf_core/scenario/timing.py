@@ -53,6 +53,19 @@ GRAPH_RE = re.compile(r"^\s*graph\s+(\S(?:.*\S)?)\s*@\s*([0-9.eE+-]+)\s*$")
 QOS = ("reliable", "best_effort")
 
 
+RTF_RANGE = (0.01, 100.0)
+"""The real-time factors served: 100 times slower than real time to 100 times faster."""
+MIN_PHYSICS_STEP = 1e-5
+"""s: the shortest plant step (100 000 steps per simulated second)."""
+MAX_TIME = 1e6
+"""s: the longest of the timing section's durations (int64 ns hold 292 years; a run far less)."""
+MAX_EVENTS = 5e7
+"""Plant steps and control ticks an offline asynchronous run may take (at the tens of thousands
+per second this engine does, about half an hour or more)."""
+MAX_WALL_RATE_PER_CPU = 5e4
+"""Plant steps and control ticks per wall-clock second and CPU a real-time run may ask for."""
+
+
 def to_ns(seconds, key):
     """*seconds* as an integer number of ns, refusing values that are not whole ns."""
     t = round(seconds * NS)
@@ -172,6 +185,13 @@ def parse(d, dt):
     t.min_agents = d.get("min_agents", 1)
     if isinstance(t.min_agents, bool) or not isinstance(t.min_agents, int) or t.min_agents < 1:
         raise ConfigError(f"timing.min_agents: expected an integer >= 1, got {short_repr(t.min_agents)}")
+    for key in ("jitter", "stale_after", "control_timeout", "leave_after", "switch_after"):
+        if getattr(t, key) > MAX_TIME:
+            raise ConfigError(f"timing.{key}: {getattr(t, key)!r} s is more than {MAX_TIME:g} s")
+    if not RTF_RANGE[0] <= t.rtf <= RTF_RANGE[1]:
+        raise ConfigError(f"timing.rtf: must be in [{RTF_RANGE[0]:g}, {RTF_RANGE[1]:g}], got {t.rtf!r}")
+    if t.physics_step < MIN_PHYSICS_STEP:
+        raise ConfigError(f"timing.physics_step: must be >= {MIN_PHYSICS_STEP:g} s, got {t.physics_step!r}")
     if t.skew_ppm >= 1e5:
         raise ConfigError(f"timing.skew_ppm: {t.skew_ppm!r} ppm is a clock 10 % off or more; at most 99999")
     if t.faults and t.mode == "lockstep":
@@ -187,6 +207,11 @@ def parse(d, dt):
             f"timing.physics_step: {t.physics_step!r} s does not divide dt = {dt!r} s (the record's "
             "rows are states of the plant's steps)"
         )
+    if t.control_rate * t.physics_step > 1.0 + 1e-9:
+        raise ConfigError(
+            f"timing.control_rate: {t.control_rate!r} Hz is faster than the plant's steps "
+            f"(1 / physics_step = {1.0 / t.physics_step:g} Hz): a tick between two steps sees no new state"
+        )
     period_ns = NS / t.control_rate
     if abs(period_ns - round(period_ns)) > 1e-6 * period_ns:
         raise ConfigError(f"timing.control_rate: {t.control_rate!r} Hz is not a period of whole nanoseconds")
@@ -198,6 +223,32 @@ def parse(d, dt):
     if t.jitter * NS > period_ns:
         raise ConfigError(f"timing.jitter: {t.jitter!r} s is more than the control period {period_ns / NS!r} s")
     return t
+
+
+def check_work(t, horizon, n, cpus=None):
+    """Refuse an asynchronous *t* that asks more than the machine serves: for *n* agents over
+    *horizon* s, the plant steps and control ticks of an offline run (``async``) at most
+    MAX_EVENTS; per wall-clock second of a real-time run (``realtime``, rtf times faster) at
+    most MAX_WALL_RATE_PER_CPU per CPU of *cpus* (default os.cpu_count()). ConfigError naming
+    the values."""
+    import os
+
+    if not t.asynchronous:
+        return
+    per_s = 1.0 / t.physics_step + n * t.control_rate
+    what = f"1 / physics_step = {1.0 / t.physics_step:g} plant steps and {n} agents x {t.control_rate:g} Hz"
+    if t.mode == "async" and per_s * horizon > MAX_EVENTS:
+        raise ConfigError(
+            f"timing: {what} over horizon {horizon:g} s are {per_s * horizon:.4g} events, more than the "
+            f"{MAX_EVENTS:.3g} an offline run serves: raise physics_step, lower control_rate or shorten the horizon"
+        )
+    cpus = cpus or os.cpu_count() or 1
+    if t.mode == "realtime" and per_s * t.rtf > MAX_WALL_RATE_PER_CPU * cpus:
+        raise ConfigError(
+            f"timing: {what} at rtf {t.rtf:g} are {per_s * t.rtf:.4g} events per wall-clock second, more than "
+            f"the {MAX_WALL_RATE_PER_CPU * cpus:.3g} this machine's {cpus} CPUs serve "
+            f"({MAX_WALL_RATE_PER_CPU:g} each): lower rtf or control_rate, or raise physics_step"
+        )
 
 
 def parse_faults(v):
