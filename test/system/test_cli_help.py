@@ -291,12 +291,26 @@ def test_hz_of_a_topic_without_publisher_names_it_and_exits_1():
         (["--duration", "-1"], "--duration"),
         (["--timeout", "0"], "--timeout"),
         (["--count", "-2"], "--count"),
+        (["--window", "1e20"], "--window"),
+        (["--window", str(10**9 + 1)], "--window/-w: must be in 1..1000000000, got 1000000001"),
+        (["--count", str(10**9 + 1)], "--count: must be in 0..1000000000, got 1000000001"),
+        (["--timeout", "inf"], "--timeout: must be a number of seconds in [0, 1e+06], got inf"),
+        (["--duration", "1000000.5"], "--duration: must be a number of seconds in [0, 1e+06]"),
     ],
 )
 def test_hz_bad_options_are_usage_errors(args, what):
     r = subprocess.run(_hz("/clock", *args), capture_output=True, text=True, timeout=60, cwd=ROOT)
     assert r.returncode == 2, r.stdout + r.stderr
     assert "usage:" in r.stderr and what in r.stderr and "Traceback" not in r.stderr, r.stderr
+
+
+def test_hz_bounds_are_taken_at_their_value():
+    from blf_agent.topic_tool import MAX_COUNT, MAX_SECONDS, build_parser
+
+    args = build_parser().parse_args(
+        ["hz", "/clock", "--window", str(MAX_COUNT), "--count", str(MAX_COUNT), "--duration", str(MAX_SECONDS)]
+    )
+    assert (args.window, args.count, args.duration) == (MAX_COUNT, MAX_COUNT, MAX_SECONDS)
 
 
 def test_rate_window_statistics():

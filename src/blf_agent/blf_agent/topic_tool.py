@@ -89,18 +89,22 @@ def _qos_for(node, topic):
 
 
 DEFAULT_WINDOW = 10000  # intervals, as ros2 topic hz
+MAX_COUNT = 10**9
+"""The largest --window and --count: a window is held in memory, one float per interval."""
+MAX_SECONDS = 1e6
+"""s: the longest --duration and --timeout (rclpy's waits take finite numbers of ns)."""
 
 
 def _int_at_least(lo):
-    """An argparse type: a whole number >= *lo*."""
+    """An argparse type: a whole number in *lo*..MAX_COUNT."""
 
     def parse(text):
         try:
             v = int(text)
         except ValueError:
             raise argparse.ArgumentTypeError(f"expected a whole number >= {lo}, got {text!r}") from None
-        if v < lo:
-            raise argparse.ArgumentTypeError(f"must be >= {lo}, got {v}")
+        if not lo <= v <= MAX_COUNT:
+            raise argparse.ArgumentTypeError(f"must be in {lo}..{MAX_COUNT}, got {v}")
         return v
 
     return parse
@@ -114,8 +118,8 @@ def _non_negative(text):
         v = float(text)
     except ValueError:
         raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
-    if not v >= 0 or math.isinf(v):  # NaN fails too
-        raise argparse.ArgumentTypeError(f"must be a finite number >= 0, got {text}")
+    if not 0 <= v <= MAX_SECONDS:  # NaN and inf fail too
+        raise argparse.ArgumentTypeError(f"must be a number of seconds in [0, {MAX_SECONDS:g}], got {text}")
     return v
 
 
