@@ -122,12 +122,42 @@ def test_bad_delay_exits_2_with_one_line(tmp_path, bad, named):
         (["--delays", "10,10"], "given twice"),
         (["--workers", "0"], "--workers: 0"),
         (["--horizon", "-1"], "--horizon"),
+        (["--delays", "0,3600001"], "--delays: 3600001 ms is out of range"),
+        (["--seeds", "100001"], "--seeds: 100001 is more than 100000"),
+        (["--seeds", "1" + "0" * 400], "--seeds: 1000000000000000"),
+        (
+            ["--delays", "0,1,2,3,4,5,6,7,8,9", "--losses", "0,10", "--seeds", "5001"],
+            "--delays x --losses x --seeds: 10 x 2 x 5001 = 100020 runs, more than the 100000 a study holds",
+        ),
+        (["--scheduler", "tcp://127.0.0.1"], "--scheduler 'tcp://127.0.0.1': expected tcp://HOST:PORT"),
     ],
 )
 def test_bad_grid_values_exit_2(tmp_path, capsys, extra, says):
     assert rb.main([S1, "--out", str(tmp_path / "o"), *extra]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and says in err[0], err
+    assert not (tmp_path / "o").exists()
+
+
+def test_the_largest_grid_a_study_holds_is_taken(tmp_path, monkeypatch):
+    """At exactly MAX_JOBS runs the grid passes its bound (the run is not started: the t = 0
+    check is the next step, made to stop here)."""
+    monkeypatch.setattr(rb, "grid_sets", lambda *a: (_ for _ in ()).throw(SystemExit("grid taken")))
+    with pytest.raises(SystemExit, match="grid taken"):
+        rb.main(
+            [
+                S1,
+                "--out",
+                str(tmp_path / "o"),
+                "--delays",
+                ",".join(map(str, range(10))),
+                "--losses",
+                "0,10",
+                "--seeds",
+                "5000",
+            ]
+        )
+    assert not (tmp_path / "o").exists()
 
 
 def test_non_empty_out_is_refused(tmp_path, capsys):

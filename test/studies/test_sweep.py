@@ -77,6 +77,8 @@ def test_results_are_the_same_with_one_and_two_workers(tmp_path):
     "extra, text",
     [
         (["--samples", "0"], "--samples: 0 is less than 1"),
+        (["--samples", "100001"], "--samples: 100001 is more than 100000"),
+        (["--seed", "1e3"], "--seed: '1e3' is not an integer"),
         (["--agents", "1:4"], "--agents: '1:4' must be LO:HI with 2 <= LO <= HI"),
         (["--agents", "5:3"], "--agents: '5:3' must be LO:HI"),
         (["--fill", "0.5:1.0"], "--fill: '0.5:1.0' must lie inside (0, 1)"),

@@ -188,6 +188,9 @@ def test_force_starts_a_new_study_in_place_of_the_old(tmp_path, capsys):
     "args, needle",
     [
         (["--trials", "0"], "--trials: 0 is less than 1"),
+        (["--trials", "100001"], "--trials: 100001 is more than 100000"),
+        (["--seed", str(2**63)], "--seed: 9223372036854775808 is more than 9223372036854775807"),
+        (["--robust", "timing.mode=async", "--robust-seeds", "1001"], "--robust-seeds: 1001 is more than 1000"),
         (["--objectives", "settling,speed"], "--objectives"),
         (["--safety", "1.5"], "--safety: 1.5 is not in [0, 1)"),
         (["--max-rotor-thrust", "1"], "does not hold the hover thrust"),

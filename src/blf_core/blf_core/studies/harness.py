@@ -32,7 +32,7 @@ import pathlib
 import sys
 import time
 
-from blf_core.errors import BlfError
+from blf_core.errors import BlfError, short_repr
 from blf_core.record.metrics import INTERRUPTED  # a run of a study ending so is no result
 
 EXIT_OK, EXIT_INTERRUPTED, EXIT_USAGE = 0, 1, 2
@@ -43,14 +43,24 @@ POLL_S = 0.2
 
 
 # ------------------------------------------------------------------ input
-def parse_int(text, option, minimum):
-    """Integer *text* of *option*, at least *minimum*; raises BlfError naming the value."""
+MAX_JOBS = 100_000
+"""The most runs a study holds (trials, samples, grid points x seeds): each is a journal line
+and a job in memory, and at seconds a run, more would take days."""
+MAX_SEED = 2**63 - 1
+"""The largest --seed (numpy's generators take 64-bit seeds)."""
+
+
+def parse_int(text, option, minimum, maximum=None):
+    """Integer *text* of *option* in *minimum*..*maximum* (no upper bound when None); raises
+    BlfError naming the value."""
     try:
         v = int(str(text).strip())
     except ValueError:
-        raise BlfError(f"{option}: {text!r} is not an integer") from None
+        raise BlfError(f"{option}: {short_repr(text)} is not an integer") from None
     if v < minimum:
         raise BlfError(f"{option}: {v} is less than {minimum}")
+    if maximum is not None and v > maximum:
+        raise BlfError(f"{option}: {short_repr(v)} is more than {maximum}")
     return v
 
 

@@ -571,9 +571,16 @@ def _validate(args):
     from blf_core.control import checker
     from blf_core.scenario.config import load_scenario
 
-    delays = parse_values(args.delays, "--delays", 0.0, math.inf, "ms")
+    from blf_core.model.links import MAX_DELAY
+
+    delays = parse_values(args.delays, "--delays", 0.0, MAX_DELAY * 1000.0, "ms")
     losses = parse_values(args.losses, "--losses", 0.0, 100.0, "%")
-    seeds = hs.parse_int(args.seeds, "--seeds", 1)
+    seeds = hs.parse_int(args.seeds, "--seeds", 1, hs.MAX_JOBS)
+    if len(delays) * len(losses) * seeds > hs.MAX_JOBS:
+        raise BlfError(
+            f"--delays x --losses x --seeds: {len(delays)} x {len(losses)} x {seeds} = "
+            f"{len(delays) * len(losses) * seeds} runs, more than the {hs.MAX_JOBS} a study holds"
+        )
     workers = hs.workers_of(args, default_all=True)
     sets = list(args.set)
     if args.horizon is not None:

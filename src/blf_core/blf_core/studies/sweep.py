@@ -409,8 +409,8 @@ def _read_inputs(args):
             "the scenario's graph, which the samples replace; remove it for a sweep"
         )
     base_raw = apply_overrides(read_yaml(pathlib.Path(args.scenario), "scenario file"), sets)
-    n_samples = parse_int(args.samples, "--samples", 1)
-    seed = parse_int(args.seed, "--seed", 0)
+    n_samples = parse_int(args.samples, "--samples", 1, hs.MAX_JOBS)
+    seed = parse_int(args.seed, "--seed", 0, hs.MAX_SEED)
     workers = hs.workers_of(args)
     agents = [int(v) for v in _range(args.agents, "--agents", 2, int)] if args.agents else [scn.n, scn.n]
     fill = _range(args.fill, "--fill", 0.0, float)

@@ -677,7 +677,7 @@ def _settings(args):
     if not 0 <= safety < 1:
         raise BlfError(f"--safety: {safety} is not in [0, 1)")
     max_rotor = rotor_limit(args.max_rotor_thrust, scn)
-    robust, robust_seeds = list(args.robust), parse_int(args.robust_seeds, "--robust-seeds", 1)
+    robust, robust_seeds = list(args.robust), parse_int(args.robust_seeds, "--robust-seeds", 1, 1000)
     for entry in robust:
         key = entry.partition("=")[0].strip()
         if "=" not in entry or not key:
@@ -703,7 +703,7 @@ def _settings(args):
                 "--robust timing.mode=realtime: realtime runs only as ROS processes (blf-launch); "
                 "blf-tune's trials run offline: lockstep or async"
             )
-    seed = None if args.seed is None else parse_int(args.seed, "--seed", 0)
+    seed = None if args.seed is None else parse_int(args.seed, "--seed", 0, hs.MAX_SEED)
     out = pathlib.Path(args.out)
     return scn, {
         "scenario": str(pathlib.Path(args.scenario).resolve()),
@@ -744,7 +744,7 @@ def _prepare(args):
 
     Returns (n_trials, workers, scenario, settings, out, study); BlfError for bad input.
     """
-    n_trials = parse_int(args.trials, "--trials", 1)
+    n_trials = parse_int(args.trials, "--trials", 1, hs.MAX_JOBS)
     workers = hs.workers_of(args)
     scn, settings = _settings(args)
     busy = pathlib.Path(args.out).is_dir() and any(pathlib.Path(args.out).iterdir())
