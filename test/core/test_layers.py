@@ -12,7 +12,7 @@ SRC = ROOT / "src"
 CORE = SRC / "blf_core" / "blf_core"
 
 LAYERS = [
-    ("errors", "params"),
+    ("errors", "limits", "params"),
     ("kernels",),
     ("model",),
     ("scenario",),

@@ -138,15 +138,17 @@ class _Args:
 def test_local_workers_are_bounded_by_the_machine_at_the_boundary(monkeypatch):
     """max_local_workers: 4 per CPU, no more than the memory holds at 200 MiB each; exactly the
     bound is taken, one more refused naming both; with a scheduler the bound is not this host's."""
-    monkeypatch.setattr(hs.os, "cpu_count", lambda: 3)
-    monkeypatch.setattr(hs, "_available_mib", lambda: 10_000.0)
-    assert hs.max_local_workers() == 12
-    monkeypatch.setattr(hs, "_available_mib", lambda: 1_000.0)
-    assert hs.max_local_workers() == 5
-    monkeypatch.setattr(hs, "_available_mib", lambda: 50.0)
-    assert hs.max_local_workers() == 1
-    monkeypatch.setattr(hs, "_available_mib", lambda: None)
-    assert hs.max_local_workers() == 12
+    from blf_core import limits
+
+    monkeypatch.setattr(limits, "cpus", lambda: 3)
+    monkeypatch.setattr(limits, "available_mib", lambda: 10_000.0)
+    assert limits.max_local_workers() == 12
+    monkeypatch.setattr(limits, "available_mib", lambda: 1_000.0)
+    assert limits.max_local_workers() == 5
+    monkeypatch.setattr(limits, "available_mib", lambda: 50.0)
+    assert limits.max_local_workers() == 1
+    monkeypatch.setattr(limits, "available_mib", lambda: None)
+    assert limits.max_local_workers() == 12
     assert hs.workers_of(_Args("12")) == 12
     with pytest.raises(BlfError, match=r"--workers: 13 local worker processes; this machine serves at most 12 "):
         hs.workers_of(_Args("13"))

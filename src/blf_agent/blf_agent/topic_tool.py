@@ -29,6 +29,9 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.exceptions import InvalidTopicNameException
 
+from blf_core.limits import TOPIC_MAX_COUNT as MAX_COUNT
+from blf_core.limits import TOPIC_MAX_SECONDS as MAX_SECONDS
+
 
 def message_class(type_name):
     """'pkg/msg/Name' -> the Python message class."""
@@ -89,10 +92,6 @@ def _qos_for(node, topic):
 
 
 DEFAULT_WINDOW = 10000  # intervals, as ros2 topic hz
-MAX_COUNT = 10**9
-"""The largest --window and --count: a window is held in memory, one float per interval."""
-MAX_SECONDS = 1e6
-"""s: the longest --duration and --timeout (rclpy's waits take finite numbers of ns)."""
 
 
 def _int_at_least(lo):

@@ -27,6 +27,7 @@ import sys
 import time
 
 from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError, ConfigError
+from blf_core.limits import LAUNCH_TIMEOUTS, MAX_DOMAIN_ID
 from blf_core.record.store import rebuild_metrics, write_metrics
 from blf_ros.identity import LAUNCHER_PID  # no rclpy: it is loaded by the nodes only
 
@@ -217,13 +218,10 @@ def parse_args(argv):
     return args
 
 
-MAX_DOMAIN_ID = 232  # the largest ROS_DOMAIN_ID rmw accepts
-
-
 def check_options(args):
     """Validate the launcher's own options before anything is loaded or started; returns
     the requested ROS_DOMAIN_ID, or None for a free one (``auto``, the default)."""
-    for name, lo, hi in (("step_timeout", 0.01, 3600.0), ("startup_timeout", 0.1, 3600.0), ("grace", 0.01, 600.0)):
+    for name, (lo, hi) in LAUNCH_TIMEOUTS.items():
         v = getattr(args, name)
         if not lo <= v <= hi:  # the nodes' parameter ranges (NaN fails too)
             raise ConfigError(f"--{name.replace('_', '-')}: must be {lo:g}..{hi:g} s, got {v}")

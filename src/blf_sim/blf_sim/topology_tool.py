@@ -19,8 +19,6 @@ import os
 import re
 import sys
 
-MAX_TIMEOUT = 3600.0
-"""s: the longest --timeout (an hour; rclpy's waits take finite numbers of ns only)."""
 NODE_RE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 """A ROS 2 node's fully qualified name: /namespace/name, tokens of letters, digits and _."""
 
@@ -30,6 +28,7 @@ def check_args(args):
     name, a --timeout outside (0, MAX_TIMEOUT] s, FILE missing or not a topology file (its
     connectivity is judged by the simulator, over the members)."""
     from blf_core.errors import BlfError, short_repr
+    from blf_core.limits import TOPOLOGY_MAX_TIMEOUT as MAX_TIMEOUT
     from blf_core.scenario.config import load_topology
 
     if not NODE_RE.match(args.node):

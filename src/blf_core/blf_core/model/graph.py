@@ -23,6 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from blf_core.errors import ConfigError, GraphError, short_repr
+from blf_core.limits import MAX_AGENT_ID, MAX_AGENTS
 
 CONNECTIVITY_TOL = 1e-9
 
@@ -36,12 +37,6 @@ def _as_float_list(value, key):
             raise GraphError(f"topology.{key}[{k}]: expected a number, got {v!r}")
         out.append(float(v))
     return out
-
-
-MAX_AGENTS = 1000
-"""Most agents a topology may have (the N x N matrices are allocated after this check)."""
-MAX_AGENT_ID = 2**31 - 1
-"""Largest agent id (the messages' agent_id field and the nodes' agent_id parameter)."""
 
 
 def _as_id_list(value, key):

@@ -29,6 +29,7 @@ import math
 import numpy as np
 
 from blf_core.errors import ConfigError, short_repr
+from blf_core.limits import MAX_DELAY
 
 
 def _numbers(spec, text, count, what):
@@ -53,11 +54,6 @@ def _split(spec, what, kinds):
     if kind not in kinds:
         raise ConfigError(f"{what} {short_repr(spec)}: unknown kind {short_repr(kind)} (one of {', '.join(kinds)})")
     return kind, text.strip()
-
-
-MAX_DELAY = 3600.0
-"""s: the largest value of a delay specification (a row delayed beyond timing.leave_after is
-that of a neighbour that left; an hour keeps every sample a finite number of ns)."""
 
 
 class Delay:

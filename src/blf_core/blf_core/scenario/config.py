@@ -41,6 +41,7 @@ from blf_core.model import graph as graph_mod
 from blf_core.scenario import timing as timing_mod
 from blf_core.model import trajectory as traj_mod
 from blf_core.errors import ConfigError, short_repr
+from blf_core.limits import FILTER_WN_MAX, MAX_NAME, MAX_RECORD_BYTES, MAX_YAML_BYTES, MAX_YAML_DEPTH, ROW_BLEND_RANGE
 from blf_core.params import QuadParams
 
 TOP_KEYS = {
@@ -208,10 +209,6 @@ def _vec(v, key, length):
 SHIFT_ETA_MIN = 1e-3
 """The smallest initial-shift fraction accepted: at 0.001 a 1 m error takes about a minute to
 join the reference (control.shift); below, the budgets underflow into a shift that never ends."""
-ROW_BLEND_RANGE = (1e-3, 10.0)
-"""s: the row blend's time constants accepted (a millisecond to ten seconds)."""
-FILTER_WN_MAX = 1000.0
-"""rad/s: the largest command-filter frequency accepted (a sub-step per 0.5 / wn s of a control)."""
 
 
 def _attitude_filter(f):
@@ -249,16 +246,8 @@ def check_mapping(d, where, allowed):
         raise ConfigError(f"{where}: unknown key(s) {sorted(unknown)}; allowed: {list(allowed)}")
 
 
-MAX_RECORD_BYTES = 2 << 30
-"""Largest run record (its time series is allocated in memory for the whole horizon)."""
 RECORD_GLOBAL_COLS, RECORD_AGENT_COLS = 6, 40
 """Columns of the run record: global, and per agent (record.GLOBAL_COLS, record.AGENT_COLS)."""
-MAX_NAME = 100
-"""Longest scenario name (it names the run directory)."""
-MAX_YAML_BYTES = 1 << 20
-"""Largest scenario or topology file read (bytes); a larger one is refused unread."""
-MAX_YAML_DEPTH = 32
-"""Deepest nesting of mappings and lists accepted in a YAML file."""
 
 # YAML 1.1 (PyYAML) reads 1e-5 and 1e3 as strings: a float needs a dot there. Users write them
 # as numbers, so the loader also resolves them as floats.
@@ -471,20 +460,7 @@ class Scenario:
         self.metrics = self._metrics(raw.get("metrics", {}))
         self.row_inputs = self._consensus(raw.get("consensus"))
         self.control = self._control(raw.get("control"), self.mode)
-        self.timing = timing_mod.parse(raw.get("timing"), self.dt)
-        if self.timing.asynchronous and self.mode != "distributed":
-            raise ConfigError(
-                f"timing.mode: {self.timing.mode!r} runs the distributed agents on their own clocks; "
-                f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)"
-            )
-        timing_mod.check_work(self.timing, self.horizon, n)
-        if self.timing.min_agents > n:
-            raise ConfigError(
-                f"timing.min_agents: {self.timing.min_agents} is more than the topology's {n} agents "
-                "(the run would stop as soon as it is judged)"
-            )
-        if self.timing.faults:
-            timing_mod.check_faults(self.timing.faults, self.graph, self.horizon)
+        self.timing = self._timing(raw.get("timing"), n)
         # the topologies a "graph FILE@T" entry asks for: read and checked now, judged when asked for
         self.topology_changes = {
             f: self.change_topology(f, base_dir) for kind, f, _ in self.timing.faults if kind == "graph"
@@ -574,6 +550,24 @@ class Scenario:
                 raise ConfigError(f"params: expected one mapping for all agents or {n} mappings, got {len(d)}")
             return [one(m, f"params[{i}]") for i, m in enumerate(d)]
         return [one(d, "params")] * n
+
+    def _timing(self, d, n):
+        """The validated timing section *d* of this scenario of *n* agents (scenario.timing)."""
+        t = timing_mod.parse(d, self.dt)
+        if t.asynchronous and self.mode != "distributed":
+            raise ConfigError(
+                f"timing.mode: {t.mode!r} runs the distributed agents on their own clocks; "
+                f"mode {self.mode!r} runs only in the lockstep (timing.mode: lockstep)"
+            )
+        timing_mod.check_work(t, self.horizon, n)
+        if t.min_agents > n:
+            raise ConfigError(
+                f"timing.min_agents: {t.min_agents} is more than the topology's {n} agents "
+                "(the run would stop as soon as it is judged)"
+            )
+        if t.faults:
+            timing_mod.check_faults(t.faults, self.graph, self.horizon)
+        return t
 
     @staticmethod
     def _consensus(d):

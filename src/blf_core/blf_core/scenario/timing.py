@@ -40,6 +40,8 @@ import re
 from dataclasses import asdict, dataclass
 
 from blf_core.errors import ConfigError, short_repr
+from blf_core.limits import MAX_EVENTS, MAX_SKEW_PPM, MAX_TIME, MAX_WALL_RATE_PER_CPU, MIN_PHYSICS_STEP, RTF_RANGE
+from blf_core.limits import cpus as machine_cpus
 from blf_core.model.links import Delay, Loss
 
 NS = 1_000_000_000
@@ -51,19 +53,6 @@ REMEDIES = ("absorb", "reset", "none")
 FAULT_RE = re.compile(r"^\s*(kill|start)\s+(\d+)\s*@\s*([0-9.eE+-]+)\s*$")
 GRAPH_RE = re.compile(r"^\s*graph\s+(\S(?:.*\S)?)\s*@\s*([0-9.eE+-]+)\s*$")
 QOS = ("reliable", "best_effort")
-
-
-RTF_RANGE = (0.01, 100.0)
-"""The real-time factors served: 100 times slower than real time to 100 times faster."""
-MIN_PHYSICS_STEP = 1e-5
-"""s: the shortest plant step (100 000 steps per simulated second)."""
-MAX_TIME = 1e6
-"""s: the longest of the timing section's durations (int64 ns hold 292 years; a run far less)."""
-MAX_EVENTS = 5e7
-"""Plant steps and control ticks an offline asynchronous run may take (at the tens of thousands
-per second this engine does, about half an hour or more)."""
-MAX_WALL_RATE_PER_CPU = 5e4
-"""Plant steps and control ticks per wall-clock second and CPU a real-time run may ask for."""
 
 
 def to_ns(seconds, key):
@@ -192,8 +181,8 @@ def parse(d, dt):
         raise ConfigError(f"timing.rtf: must be in [{RTF_RANGE[0]:g}, {RTF_RANGE[1]:g}], got {t.rtf!r}")
     if t.physics_step < MIN_PHYSICS_STEP:
         raise ConfigError(f"timing.physics_step: must be >= {MIN_PHYSICS_STEP:g} s, got {t.physics_step!r}")
-    if t.skew_ppm >= 1e5:
-        raise ConfigError(f"timing.skew_ppm: {t.skew_ppm!r} ppm is a clock 10 % off or more; at most 99999")
+    if t.skew_ppm > MAX_SKEW_PPM:
+        raise ConfigError(f"timing.skew_ppm: {t.skew_ppm!r} ppm is a clock 10 % off or more; at most {MAX_SKEW_PPM}")
     if t.faults and t.mode == "lockstep":
         raise ConfigError("timing.faults: a fault schedule needs timing.mode async or realtime")
     if not t.asynchronous:
@@ -229,10 +218,8 @@ def check_work(t, horizon, n, cpus=None):
     """Refuse an asynchronous *t* that asks more than the machine serves: for *n* agents over
     *horizon* s, the plant steps and control ticks of an offline run (``async``) at most
     MAX_EVENTS; per wall-clock second of a real-time run (``realtime``, rtf times faster) at
-    most MAX_WALL_RATE_PER_CPU per CPU of *cpus* (default os.cpu_count()). ConfigError naming
-    the values."""
-    import os
-
+    most MAX_WALL_RATE_PER_CPU per CPU of *cpus* (default: those of this process). ConfigError
+    naming the values."""
     if not t.asynchronous:
         return
     per_s = 1.0 / t.physics_step + n * t.control_rate
@@ -242,7 +229,7 @@ def check_work(t, horizon, n, cpus=None):
             f"timing: {what} over horizon {horizon:g} s are {per_s * horizon:.4g} events, more than the "
             f"{MAX_EVENTS:.3g} an offline run serves: raise physics_step, lower control_rate or shorten the horizon"
         )
-    cpus = cpus or os.cpu_count() or 1
+    cpus = cpus or machine_cpus()
     if t.mode == "realtime" and per_s * t.rtf > MAX_WALL_RATE_PER_CPU * cpus:
         raise ConfigError(
             f"timing: {what} at rtf {t.rtf:g} are {per_s * t.rtf:.4g} events per wall-clock second, more than "

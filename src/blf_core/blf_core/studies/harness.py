@@ -32,7 +32,9 @@ import pathlib
 import sys
 import time
 
+from blf_core import limits
 from blf_core.errors import BlfError, short_repr
+from blf_core.limits import MAX_JOBS, MAX_SEED, SCHEDULER_TIMEOUT, WORKER_MIB, WORKERS_PER_CPU  # noqa: F401 (MAX_*: the tools')
 from blf_core.record.metrics import INTERRUPTED  # a run of a study ending so is no result
 
 EXIT_OK, EXIT_INTERRUPTED, EXIT_USAGE = 0, 1, 2
@@ -43,13 +45,6 @@ POLL_S = 0.2
 
 
 # ------------------------------------------------------------------ input
-MAX_JOBS = 100_000
-"""The most runs a study holds (trials, samples, grid points x seeds): each is a journal line
-and a job in memory, and at seconds a run, more would take days."""
-MAX_SEED = 2**63 - 1
-"""The largest --seed (numpy's generators take 64-bit seeds)."""
-
-
 def parse_int(text, option, minimum, maximum=None):
     """Integer *text* of *option* in *minimum*..*maximum* (no upper bound when None); raises
     BlfError naming the value."""
@@ -94,33 +89,6 @@ def add_options(ap, *, workers_default, workers_help, resume_help, force=True, s
     ap.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
 
 
-WORKERS_PER_CPU = 4
-"""Local Dask worker processes per CPU at most: the runs are CPU-bound, more only wait."""
-WORKER_MIB = 200
-"""MiB a local worker process takes (Python, numpy, numba, one run's arrays), for the memory bound."""
-SCHEDULER_TIMEOUT = 5.0
-"""s a ``--scheduler`` is given to answer before the study is refused."""
-
-
-def _available_mib():
-    """MemAvailable of /proc/meminfo in MiB (None where there is none)."""
-    try:
-        for line in open("/proc/meminfo"):
-            if line.startswith("MemAvailable:"):
-                return int(line.split()[1]) / 1024.0
-    except (OSError, ValueError, IndexError):
-        pass
-    return None
-
-
-def max_local_workers():
-    """The most local worker processes this machine serves: WORKERS_PER_CPU per CPU, and no more
-    than the available memory holds at WORKER_MIB each (at least 1)."""
-    n = WORKERS_PER_CPU * (os.cpu_count() or 1)
-    mib = _available_mib()
-    return max(1, min(n, int(mib // WORKER_MIB))) if mib is not None else n
-
-
 def parse_scheduler(text):
     """(host, port) of a ``--scheduler`` address ``[tcp://]HOST:PORT``; BlfError naming the value."""
     addr = str(text).strip()
@@ -161,13 +129,13 @@ def workers_of(args, default_all=False):
     if scheduler is not None:
         args.scheduler = check_scheduler(scheduler)
     if args.workers is None and default_all:
-        return os.cpu_count() or 1
+        return limits.cpus()
     n = parse_int(args.workers, "--workers", 1)
-    top = max_local_workers()
+    top = limits.max_local_workers()
     if scheduler is None and n > top:
         raise BlfError(
             f"--workers: {n} local worker processes; this machine serves at most {top} "
-            f"({WORKERS_PER_CPU} per CPU of {os.cpu_count() or 1}, {WORKER_MIB} MiB each of the memory "
+            f"({WORKERS_PER_CPU} per CPU of {limits.cpus()}, {WORKER_MIB} MiB each of the memory "
             "available): fewer, or --scheduler for a cluster"
         )
     return n

@@ -66,6 +66,7 @@ import tempfile
 import time
 
 from blf_core.errors import BlfError
+from blf_core.limits import MAX_ROBUST_SEEDS, STORAGE_TIMEOUT
 from blf_core.studies import harness as hs
 from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK, parse_int
 
@@ -289,15 +290,11 @@ def make_sampler(kind, seed):
         return optuna.samplers.TPESampler(seed=seed, multivariate=True)
 
 
-STORAGE_CONNECT_TIMEOUT = 5.0
-"""s an explicit ``--storage`` database is given to answer before blf-tune refuses it."""
-
-
 def check_storage(url):
     """Refuse an explicit ``--storage`` *url* that cannot serve a study, before anything is
     written: a URL SQLAlchemy cannot parse, a database driver that is not installed, an SQLite
     file whose folder does not exist or cannot be written, a server that does not answer within
-    STORAGE_CONNECT_TIMEOUT s. Only connects (nothing is created); BlfError naming the URL."""
+    STORAGE_TIMEOUT s. Only connects (nothing is created); BlfError naming the URL."""
     import sqlalchemy
     from sqlalchemy.engine import make_url
 
@@ -335,14 +332,14 @@ def check_storage(url):
         return f"{type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''}"
 
     try:
-        engine = sqlalchemy.create_engine(u, connect_args={"connect_timeout": int(STORAGE_CONNECT_TIMEOUT)})
+        engine = sqlalchemy.create_engine(u, connect_args={"connect_timeout": int(STORAGE_TIMEOUT)})
     except Exception as exc:  # noqa: BLE001 - a driver that is not installed, named
         raise BlfError(f"--storage {shown!r}: its database driver cannot be loaded: {why(exc)}") from None
     try:
         with engine.connect():
             pass
     except Exception as exc:  # noqa: BLE001 - whatever the driver raises, named
-        raise BlfError(f"--storage {shown!r}: no connection within {STORAGE_CONNECT_TIMEOUT:g} s: {why(exc)}") from None
+        raise BlfError(f"--storage {shown!r}: no connection within {STORAGE_TIMEOUT:g} s: {why(exc)}") from None
     finally:
         engine.dispose()
 
@@ -677,7 +674,7 @@ def _settings(args):
     if not 0 <= safety < 1:
         raise BlfError(f"--safety: {safety} is not in [0, 1)")
     max_rotor = rotor_limit(args.max_rotor_thrust, scn)
-    robust, robust_seeds = list(args.robust), parse_int(args.robust_seeds, "--robust-seeds", 1, 1000)
+    robust, robust_seeds = list(args.robust), parse_int(args.robust_seeds, "--robust-seeds", 1, MAX_ROBUST_SEEDS)
     for entry in robust:
         key = entry.partition("=")[0].strip()
         if "=" not in entry or not key:
