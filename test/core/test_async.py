@@ -124,6 +124,30 @@ def test_the_consensus_links_lose_what_the_loss_model_says(tmp_path):
     assert abs(c["lost"] / n - p) <= 5 * np.sqrt(p * (1 - p) / n)
 
 
+def test_a_lost_row_does_not_arrive_its_neighbour_holds_the_older_one(tmp_path):
+    """The effect, not the counter: an end agent of the path (one neighbour) with ideal clocks
+    sees its neighbour's row at a fixed age delta when it arrives, and delta + k periods after k
+    losses in a row; so the ticks at the smallest age are those whose last row arrived, a
+    fraction 1 - p of them, whatever the `lost` count says. At p = 1 no row ever arrives: no
+    agent gets the rows it needs for a control and the run stops, its swarm lost."""
+    p = 0.3
+    m, out = _run(S1, tmp_path, TUNED + ["horizon=3", "timing.mode=async", f"timing.loss=bernoulli:{p}"])
+    assert m["completed"], m["stop_reason"]
+    ticks = read_table(out, "ticks.csv")
+    period = 0.01
+    for end in (1, 3):
+        age = ticks[ticks[:, 0] == end, 6]
+        k = (age - age.min()) / period  # consecutive losses before each tick
+        assert np.allclose(k, np.round(k), atol=1e-6), (end, np.unique(np.round(k, 3)))
+        fresh, n = np.mean(np.round(k) == 0), len(k)
+        assert n >= 290 and abs(fresh - (1 - p)) <= 5 * np.sqrt(p * (1 - p) / n), (end, fresh)
+        assert np.round(k).max() >= 2  # runs of losses do happen at 30 %
+    m1, _ = _run(S1, tmp_path, TUNED + ["horizon=1", "timing.mode=async", "timing.loss=bernoulli:1"], "all")
+    c = m1["timing"]["consensus"]
+    assert c["lost"] == c["sent"] > 0
+    assert not m1["completed"] and m1["stop_reason"].startswith("swarm lost: 0 of 3"), m1["stop_reason"]
+
+
 def test_a_fixed_delay_shows_in_the_neighbour_ages(tmp_path):
     m, out = _run(S1, tmp_path, TUNED + ["horizon=5", "timing.mode=async", "timing.delay=fixed:0.05"])
     assert m["completed"], m["stop_reason"]
