@@ -51,4 +51,62 @@ def test_every_bound_is_read_where_its_row_says():
     for name, cells in _rows().items():
         for where in re.findall(r"`([a-z_/]+\.py)`", cells[3]):
             (path,) = [p for p in src.rglob(where.split("/")[-1]) if str(p).endswith(where) and "build" not in p.parts]
-            assert name in path.read_text(), (name, where)
+            # the bound itself, or the function of limits.py that the row names as its check
+            readers = [name] + [f for f in re.findall(r"`([a-z_]+)`", cells[3]) if hasattr(limits, f)]
+            assert any(r in path.read_text() for r in readers), (name, where)
+
+
+# ------------------------------------------------------------------ each bound at its boundary
+def _refused(fn, *args):
+    from blf_core.errors import BlfError
+
+    try:
+        fn(*args)
+    except BlfError as exc:
+        return str(exc)
+    return None
+
+
+def test_scenario_bounds_take_their_value_and_refuse_one_past_it(tmp_path):
+    import argparse
+
+    from blf_core.model import graph
+    from blf_core.scenario.config import load_scenario, read_yaml
+    from blf_sim.launch import check_options
+
+    s1 = ROOT / "config" / "s1_distributed.yaml"
+    assert _refused(load_scenario, s1, ["name=" + "n" * limits.MAX_NAME]) is None
+    assert "name: must be 1..100 characters" in _refused(load_scenario, s1, ["name=" + "n" * (limits.MAX_NAME + 1)])
+    async_ = ["timing.mode=async"]
+    assert _refused(load_scenario, s1, async_ + [f"timing.skew_ppm={limits.MAX_SKEW_PPM}"]) is None
+    assert "at most 99999" in _refused(load_scenario, s1, async_ + [f"timing.skew_ppm={limits.MAX_SKEW_PPM + 1}"])
+    ids = {"agent_ids": [0, limits.MAX_AGENT_ID], "edges": [0, limits.MAX_AGENT_ID], "weights": [1.0]}
+    assert _refused(graph.from_dict, ids) is None
+    ids = dict(ids, agent_ids=[0, limits.MAX_AGENT_ID + 1], edges=[0, limits.MAX_AGENT_ID + 1])
+    assert "outside 0..2147483647" in _refused(graph.from_dict, ids)
+    n = limits.MAX_AGENTS
+    chain = [x for k in range(1, n + 1) for x in (k, k + 1)]  # the path 1-2-...-(n + 1), as id pairs
+    path = {"agent_ids": list(range(1, n + 1)), "edges": chain[: 2 * (n - 1)], "weights": [1.0] * (n - 1)}
+    assert _refused(graph.from_dict, path) is None
+    path = {"agent_ids": list(range(1, n + 2)), "edges": chain, "weights": [1.0] * n}
+    assert "1001 agents, more than the 1000 supported" in _refused(graph.from_dict, path)
+    # a file of exactly MAX_YAML_BYTES is read, one byte more is not
+    f = tmp_path / "big.yaml"
+    f.write_text("a: 1\n" + "#" * (limits.MAX_YAML_BYTES - 6) + "\n")
+    assert f.stat().st_size == limits.MAX_YAML_BYTES and read_yaml(f, "scenario") == {"a": 1}
+    f.write_text("a: 1\n" + "#" * (limits.MAX_YAML_BYTES - 5) + "\n")
+    assert "more than the 1048576" in _refused(read_yaml, f, "scenario")
+    deep = tmp_path / "deep.yaml"
+    deep.write_text("a: " + "[" * (limits.MAX_YAML_DEPTH - 1) + "]" * (limits.MAX_YAML_DEPTH - 1) + "\n")
+    assert _refused(read_yaml, deep, "scenario") is None
+    deep.write_text("a: " + "[" * limits.MAX_YAML_DEPTH + "]" * limits.MAX_YAML_DEPTH + "\n")
+    assert "nesting deeper than 32 levels" in _refused(read_yaml, deep, "scenario")
+    # the launcher's options: each range's two ends taken, just past them refused
+    base = dict(step_timeout=10.0, startup_timeout=60.0, grace=3.0, domain_id=None)
+    for name, (lo, hi) in limits.LAUNCH_TIMEOUTS.items():
+        for v in (lo, hi):
+            assert _refused(check_options, argparse.Namespace(**dict(base, **{name: v}))) is None
+        for v in (lo * 0.999, hi * 1.001):
+            assert "must be" in _refused(check_options, argparse.Namespace(**dict(base, **{name: v})))
+    assert check_options(argparse.Namespace(**dict(base, domain_id=str(limits.MAX_DOMAIN_ID)))) == 232
+    assert "must be in 0..232, got 233" in _refused(check_options, argparse.Namespace(**dict(base, domain_id="233")))

@@ -7,8 +7,22 @@ def short_repr(v, limit=80):
     return r if len(r) <= limit else r[: limit - 15] + f"... ({len(r)} chars)"
 
 
+MAX_MESSAGE = 600
+"""Longest error message, characters: a refusal names the value, it does not echo it whole."""
+
+
+def one_line(text, limit=MAX_MESSAGE):
+    """*text* as one printable line: line breaks and other control or format characters (which a
+    user's value may hold) escaped, cut to *limit* characters."""
+    s = "".join(c if c.isprintable() or c == " " else c.encode("unicode_escape").decode("ascii") for c in text)
+    return s if len(s) <= limit else s[: limit - 20] + f"... ({len(s)} chars)"
+
+
 class BlfError(Exception):
-    """Base class: an error a user can act on (printed as one line, no traceback)."""
+    """Base class: an error a user can act on, printed as one line (:func:`one_line`), no traceback."""
+
+    def __str__(self):
+        return one_line(super().__str__())
 
 
 class ConfigError(BlfError):

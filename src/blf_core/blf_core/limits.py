@@ -23,6 +23,10 @@ MAX_AGENTS = 1000
 """Most agents a topology may have: the N x N matrices are allocated after this check (model.graph)."""
 MAX_AGENT_ID = 2**31 - 1
 """Largest agent id: the messages' agent_id field and the nodes' agent_id parameter (model.graph)."""
+MAGNITUDE_RANGE = (1e-100, 1e100)
+"""The magnitudes a scenario's numbers may have, zero aside (gains, parameters, initial values,
+the trajectory, topology weights): the laws square them and multiply them together, and beyond
+these float64 overflows or underflows to 0 (scenario.config, model.trajectory, model.graph)."""
 ROW_BLEND_RANGE = (1e-3, 10.0)
 """s: the row blend's time constants accepted (scenario.config)."""
 FILTER_WN_MAX = 1000.0
@@ -67,6 +71,10 @@ STORAGE_TIMEOUT = 5.0
 """s an explicit --storage database server is given to answer before blf-tune refuses it (studies.tune)."""
 
 # ------------------------------------------------------------------ ROS tools
+BENCH_MAX_ROS_AGENTS = 64
+"""The most agents of a blf-bench ROS run: one process each (blf_sim.bench)."""
+BENCH_MAX_STEPS = 1_000_000
+"""The most steps of a blf-bench run and round trips of its floor measurement (blf_sim.bench)."""
 LAUNCH_TIMEOUTS = {"step_timeout": (0.01, 3600.0), "startup_timeout": (0.1, 3600.0), "grace": (0.01, 600.0)}
 """s: blf-launch's --step-timeout, --startup-timeout and --grace (the nodes' parameter ranges; blf_sim.launch)."""
 MAX_DOMAIN_ID = 232
@@ -77,6 +85,17 @@ TOPIC_MAX_COUNT = 10**9
 """The largest blf-topic --window and --count (a window is held in memory; blf_agent.topic_tool)."""
 TOPIC_MAX_SECONDS = 1e6
 """s: the longest blf-topic --duration and --timeout (blf_agent.topic_tool)."""
+
+
+def magnitude_problem(v):
+    """What is wrong with the magnitude of the finite float *v* (None: nothing): |v| outside
+    MAGNITUDE_RANGE, zero aside."""
+    lo, hi = MAGNITUDE_RANGE
+    if abs(v) > hi:
+        return f"|{v!r}| is more than {hi:g}"
+    if v != 0 and abs(v) < lo:
+        return f"|{v!r}| is less than {lo:g} (and not 0)"
+    return None
 
 
 def cpus():

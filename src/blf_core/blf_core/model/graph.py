@@ -17,13 +17,14 @@ format (flat lists only), e.g.::
 (``blf_ros.interface``). They do not enter the mathematics.
 """
 
+import math
 import re
 from dataclasses import dataclass, field
 
 import numpy as np
 
 from blf_core.errors import ConfigError, GraphError, short_repr
-from blf_core.limits import MAX_AGENT_ID, MAX_AGENTS
+from blf_core.limits import MAX_AGENT_ID, MAX_AGENTS, magnitude_problem
 
 CONNECTIVITY_TOL = 1e-9
 
@@ -34,8 +35,15 @@ def _as_float_list(value, key):
     out = []
     for k, v in enumerate(value):
         if isinstance(v, bool) or not isinstance(v, (int, float)):
-            raise GraphError(f"topology.{key}[{k}]: expected a number, got {v!r}")
-        out.append(float(v))
+            raise GraphError(f"topology.{key}[{k}]: expected a number, got {short_repr(v)}")
+        try:
+            f = float(v)
+        except OverflowError:  # an integer with hundreds of digits
+            raise GraphError(f"topology.{key}[{k}]: must be a finite float64, got {short_repr(v)}") from None
+        bad = magnitude_problem(f) if math.isfinite(f) else None
+        if bad:
+            raise GraphError(f"topology.{key}[{k}]: {bad}")
+        out.append(f)
     return out
 
 

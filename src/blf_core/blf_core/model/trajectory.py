@@ -19,7 +19,8 @@ import math
 
 import numpy as np
 
-from blf_core.errors import ConfigError
+from blf_core.errors import ConfigError, short_repr
+from blf_core.limits import magnitude_problem
 
 AXES = ("x", "y", "z")
 AXIS_KEYS = {"offset", "rate", "sines"}
@@ -44,9 +45,18 @@ def s_shape():
 
 
 def _num(v, where):
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
-        raise ConfigError(f"{where}: expected a finite number, got {v!r}")
-    return float(v)
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"{where}: expected a finite number, got {short_repr(v)}")
+    try:
+        f = float(v)
+    except OverflowError:  # an integer with hundreds of digits
+        raise ConfigError(f"{where}: must be a finite float64, got {short_repr(v)}") from None
+    if not math.isfinite(f):
+        raise ConfigError(f"{where}: expected a finite number, got {f}")
+    bad = magnitude_problem(f)
+    if bad:
+        raise ConfigError(f"{where}: {bad}")
+    return f
 
 
 class Trajectory:

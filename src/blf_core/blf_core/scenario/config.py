@@ -41,6 +41,7 @@ from blf_core.model import graph as graph_mod
 from blf_core.scenario import timing as timing_mod
 from blf_core.model import trajectory as traj_mod
 from blf_core.errors import ConfigError, short_repr
+from blf_core.limits import magnitude_problem
 from blf_core.limits import FILTER_WN_MAX, MAX_NAME, MAX_RECORD_BYTES, MAX_YAML_BYTES, MAX_YAML_DEPTH, ROW_BLEND_RANGE
 from blf_core.params import QuadParams
 
@@ -184,13 +185,16 @@ def euler_step_check(dt, graph, key):
 
 def _num(v, key, positive=False, nonneg=False):
     if isinstance(v, bool) or not isinstance(v, (int, float)):
-        raise ConfigError(f"{key}: expected a number, got {v!r}")
+        raise ConfigError(f"{key}: expected a number, got {short_repr(v)}")
     try:
         v = float(v)
     except OverflowError:  # an integer with hundreds of digits
         raise ConfigError(f"{key}: must be a finite float64, got {short_repr(v)}") from None
     if not math.isfinite(v):
         raise ConfigError(f"{key}: must be finite, got {v}")
+    bad = magnitude_problem(v)
+    if bad:
+        raise ConfigError(f"{key}: {bad} (the laws square and multiply it: float64 would over- or underflow)")
     if positive and v <= 0:
         raise ConfigError(f"{key}: must be > 0, got {v}")
     if nonneg and v < 0:
@@ -323,9 +327,11 @@ def read_yaml(path, what="file"):
     except IsADirectoryError:
         raise ConfigError(f"{what} is a directory, not a file: {p}") from None
     except (PermissionError, OSError) as exc:
-        raise ConfigError(f"cannot read {what} {p}: {exc.strerror or exc}") from None
+        raise ConfigError(f"cannot read {what} {short_repr(str(p))}: {exc.strerror or exc}") from None
     except UnicodeDecodeError:
         raise ConfigError(f"{what} {p} is not UTF-8 text") from None
+    except ValueError:  # a path with a NUL character (after UnicodeDecodeError, a ValueError too)
+        raise ConfigError(f"{what} {short_repr(str(p))}: not a file name (it holds a NUL character)") from None
     try:
         data = parse_yaml(text)
     except RecursionError:

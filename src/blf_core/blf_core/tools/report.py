@@ -31,7 +31,7 @@ import sys
 
 import numpy as np
 
-from blf_core.errors import BlfError
+from blf_core.errors import BlfError, short_repr
 from blf_core.record.metrics import flown, rotor_limits
 from blf_core.record.store import Record, rebuild_metrics
 
@@ -917,7 +917,11 @@ def main(argv=None):
     args = ap.parse_args(argv)
     try:
         for d in args.run_dir:
-            m, rebuilt = rebuild_metrics(d)  # a record whose writer was killed: its metrics, from its rows
+            try:
+                m, rebuilt = rebuild_metrics(d)  # a record whose writer was killed: its metrics, from its rows
+            except (OSError, ValueError) as exc:  # a name too long, a NUL in it: no record there
+                why = getattr(exc, "strerror", None) or exc
+                raise BlfError(f"{short_repr(d)}: not a readable run record: {why}") from None
             if rebuilt:
                 print(
                     f"{d}: the writer of this record stopped at step {m['steps']} before the run ended: "
