@@ -254,8 +254,8 @@ def _parser():
         "offline engine (steps per second and real-time factor, both modes), plus the per-agent "
         "cost of the matrix M = (a_e I + a_b L)^-1 and the fitted exponent b of cost ~ N^b. "
         "Prints a table; checks nothing. A full run takes about 5 minutes.",
-        epilog="Exit codes: 0 figures printed; 1 a benchmark failed (traceback). Runs in a ROS_DOMAIN_ID of its "
-        "own and with LOCALHOST discovery unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. See "
+        epilog="Exit codes: 0 figures printed; 1 a benchmark failed (traceback); 2 bad input. Runs in a "
+        "ROS_DOMAIN_ID of its own and with LOCALHOST discovery unless ROS_AUTOMATIC_DISCOVERY_RANGE is set. See "
         "docs/PERFORMANCE.md.",
     )
     ap.add_argument(
@@ -482,8 +482,37 @@ def _print_realtime_targets(res):
         )
 
 
+def check_args(args):
+    """The error line of bad blf-bench *args* (None when they are good): agent numbers outside
+    2..MAX_AGENTS (ROS runs: ..BENCH_MAX_ROS_AGENTS), steps and pings outside 1..BENCH_MAX_STEPS,
+    real-time seconds outside (0, 3600], a --json FILE whose folder does not exist."""
+    from blf_core.errors import short_repr
+    from blf_core.limits import BENCH_MAX_ROS_AGENTS, BENCH_MAX_STEPS, MAX_AGENTS
+
+    for opt, values, top in (
+        ("--ros-n", args.ros_n, BENCH_MAX_ROS_AGENTS),
+        ("--realtime-n", args.realtime_n, BENCH_MAX_ROS_AGENTS),
+        ("--offline-n", args.offline_n, MAX_AGENTS),
+    ):
+        bad = [n for n in values if not 2 <= n <= top]
+        if bad:
+            return f"{opt}: {short_repr(bad[0])} agents; must be in 2..{top}"
+    for opt, v in (("--ros-steps", args.ros_steps), ("--offline-steps", args.offline_steps), ("--pings", args.pings)):
+        if not 1 <= v <= BENCH_MAX_STEPS:
+            return f"{opt}: must be in 1..{BENCH_MAX_STEPS}, got {short_repr(v)}"
+    if not 0 < args.realtime_s <= 3600:  # NaN fails too
+        return f"--realtime-s: must be in (0, 3600] s, got {args.realtime_s}"
+    if args.json is not None and not pathlib.Path(args.json).resolve().parent.is_dir():
+        return f"--json {args.json}: its folder does not exist"
+    return None
+
+
 def main(argv=None):
     args = _parser().parse_args(argv)
+    error = check_args(args)
+    if error:
+        print(f"blf-bench: error: {error}", file=sys.stderr)
+        return 2
     env = dict(os.environ)
     env.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
     import domain_coordinator

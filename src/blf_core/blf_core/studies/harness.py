@@ -174,6 +174,16 @@ def claim_out(text, *, resume, force, outputs, holds):
     return claim_dir(text, resume=resume, force=force, outputs=outputs, hint=hint)
 
 
+def check_out(text, *, resume, force, holds):
+    """The refusals of :func:`claim_out` alone (nothing is made or removed): for a tool that has
+    long work to do before it claims ``--out`` (blf-sweep draws its samples), so that a refused
+    folder is refused at once."""
+    from blf_core.record.store import claim_dir
+
+    hint = f"--resume goes on with the {holds} it holds, --force starts afresh"
+    claim_dir(text, resume=resume, force=force, outputs=(), hint=hint, create=False)
+
+
 # ------------------------------------------------------------------ what finished
 def _differences(held, mine):
     return [k for k in sorted(set(held) | set(mine)) if held.get(k) != mine.get(k)]

@@ -463,6 +463,7 @@ def _prepare(args):
     Returns (scenario, inputs (dict), journal, the jobs to run); BlfError for bad input.
     """
     scn, sets, base_raw, n_samples, seed, workers, agents, fill, edge_prob, gain_sets, max_rotor = _read_inputs(args)
+    hs.check_out(args.out, resume=args.resume, force=args.force, holds="samples")  # before the long draw
     specs = [draw_sample(base_raw, scn, k, seed, agents, fill, edge_prob, gain_sets) for k in range(n_samples)]
     out, resume = hs.claim_out(args.out, resume=args.resume, force=args.force, outputs=OUTPUTS, holds="samples")
     same = _journal_settings(args, scn, sets, seed, agents, fill, edge_prob, gain_sets, max_rotor, n_samples)
