@@ -12,6 +12,8 @@
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <!-- blf-tune checks an explicit storage URL with SQLAlchemy (optuna's own storage layer) -->
+  <exec_depend>python3-sqlalchemy</exec_depend>
   <!-- optuna (blf-tune's search, PyPI "optuna") has no rosdep key in ros/rosdistro
        rosdep/python.yaml: on a system ROS 2 it comes from requirements/tools.txt
        (pip), in the wheel environment from requirements/lock.txt; likewise dask and
@@ -23,6 +25,7 @@
   <test_depend>python3-scipy</test_depend>
   <!-- pytest.ini sets timeout = 300: a pytest-timeout option -->
   <test_depend>python3-pytest-timeout</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
   <!-- the fast loop of scripts/test.sh runs on two pytest-xdist workers (-n 2) -->
   <test_depend>python3-pytest-xdist</test_depend>
 

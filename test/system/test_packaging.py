@@ -42,6 +42,8 @@ ROSDEP_KEYS = {
     "tqdm": "python3-tqdm",
     "numba": "python3-numba",
     "pytest": "python3-pytest",
+    "hypothesis": "python3-hypothesis",
+    "sqlalchemy": "python3-sqlalchemy",  # optuna's storage layer; blf-tune checks --storage with it
     "rosbags": "python3-rosbags-pip",  # a pip key
 }
 # import name -> PyPI name, for libraries without a rosdep key: each must be named in
