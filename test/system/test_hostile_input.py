@@ -201,8 +201,9 @@ def test_launcher_refuses_a_bad_environment_value_before_starting_anything(tmp_p
 @pytest.mark.parametrize(
     "setting, expect",
     [
-        ("horizon=1e308", "is inf steps, far more than a run record can hold"),
-        ("dt=1e-320", "is inf steps, far more than a run record can hold"),
+        ("horizon=1e308", "horizon: |1e+308| is more than 1e+100"),
+        ("dt=1e-320", "dt: |1e-320| is less than 1e-100"),
+        ("dt=1e-99", "is 1e+101 steps, far more than a run record can hold"),
         ("gains.k2=" + "9" * 400, "gains.k2: must be a finite float64, got 99999"),
         ("name=../../escape", "name: must not contain '/' or be made of dots only"),
         ("name=a/b", "name: must not contain '/'"),

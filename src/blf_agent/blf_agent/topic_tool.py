@@ -29,6 +29,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy, DurabilityPolicy
 from rclpy.validate_full_topic_name import validate_full_topic_name
 from rclpy.exceptions import InvalidTopicNameException
 
+from blf_core.errors import ArgumentParser
 from blf_core.limits import TOPIC_MAX_COUNT as MAX_COUNT
 from blf_core.limits import TOPIC_MAX_SECONDS as MAX_SECONDS
 
@@ -182,7 +183,7 @@ def _hz_parser(sub):
 
 def build_parser():
     """The argument parser of ``blf-topic`` (also read by test/system/test_cli_help.py)."""
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-topic",
         description="List, echo or measure the rate of ROS 2 topics with rclpy alone: a small stand-in for "
         "'ros2 topic list|echo|hz' where ros2cli is not installed. Run it with the swarm's "

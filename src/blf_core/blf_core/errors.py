@@ -1,5 +1,7 @@
 """Typed exceptions of blf_core. Every message names the quantity and its value."""
 
+import argparse
+
 
 def short_repr(v, limit=80):
     """repr of *v* for an error line, cut to *limit* characters (a bad value can be huge)."""
@@ -16,6 +18,14 @@ def one_line(text, limit=MAX_MESSAGE):
     user's value may hold) escaped, cut to *limit* characters."""
     s = "".join(c if c.isprintable() or c == " " else c.encode("unicode_escape").decode("ascii") for c in text)
     return s if len(s) <= limit else s[: limit - 20] + f"... ({len(s)} chars)"
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse's parser whose usage errors are one line too (:func:`one_line`): argparse quotes
+    the value it refuses, which may be huge or hold line breaks."""
+
+    def error(self, message):
+        super().error(one_line(message, MAX_MESSAGE // 2))
 
 
 class BlfError(Exception):

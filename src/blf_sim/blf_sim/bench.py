@@ -25,7 +25,6 @@ the offline engine. Prints a table and writes JSON (``--json``).
     blf-bench [--ros-n 3 6 10 16] [--offline-n 3 10 30 100] [--realtime-n 3 10 16] [--json bench.json]
 """
 
-import argparse
 import json
 import math
 import os
@@ -37,6 +36,7 @@ import time
 
 import yaml
 
+from blf_core.errors import ArgumentParser
 from blf_core.scenario.generated import helix_line
 
 
@@ -247,7 +247,7 @@ def _fmt(b):
 
 
 def _parser():
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-bench",
         description="Benchmark (not a test) of the middleware floor (rclpy ping-pong round trips per second), "
         "the ROS lockstep (steps per second and memory per agent process for N agents) and the "

@@ -17,7 +17,6 @@ process per agent, per-node logs, progress, a clean stop of every child.
   from than ``timing.min_agents``); prints the summary and where the record is.
 """
 
-import argparse
 import json
 import os
 import pathlib
@@ -26,7 +25,7 @@ import subprocess
 import sys
 import time
 
-from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError, ConfigError
+from blf_core.errors import ArgumentParser, EXIT_LOST, SWARM_LOST, BlfError, ConfigError
 from blf_core.limits import LAUNCH_TIMEOUTS, MAX_DOMAIN_ID
 from blf_core.record.store import rebuild_metrics, write_metrics
 from blf_ros.identity import LAUNCHER_PID  # no rclpy: it is loaded by the nodes only
@@ -159,7 +158,7 @@ def stop_all(children, grace, say):
 
 
 def parse_args(argv):
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-launch",
         description="Run the distributed swarm as ROS 2 processes: "
         "one simulator node and one agent node per quadcopter.",

@@ -13,11 +13,12 @@ Exit codes: 0 accepted; 1 refused (the reason is printed), or no simulator answe
 within ``--timeout`` s; 2 bad usage (no such file or not a topology file, a bad --node or --timeout).
 """
 
-import argparse
 import math
 import os
 import re
 import sys
+
+from blf_core.errors import ArgumentParser
 
 NODE_RE = re.compile(r"^/?[A-Za-z_][A-Za-z0-9_]*(/[A-Za-z_][A-Za-z0-9_]*)*$")
 """A ROS 2 node's fully qualified name: /namespace/name, tokens of letters, digits and _."""
@@ -45,7 +46,7 @@ def check_args(args):
 
 
 def main(argv=None):
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-topology",
         description="Ask the running real-time swarm to take the "
         "topology of FILE (exit 0 accepted, 1 refused or no simulator, 2 bad usage).",

@@ -116,7 +116,13 @@ def refuse_ignored(entries, timing, option="--set"):
 
 def _number(d, key, default, positive=False, nonneg=False):
     v = d.get(key, default)
-    if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v):
+    if isinstance(v, bool) or not isinstance(v, (int, float)):
+        raise ConfigError(f"timing.{key}: expected a finite number, got {short_repr(v)}")
+    try:
+        v = float(v)
+    except OverflowError:  # an integer with hundreds of digits
+        raise ConfigError(f"timing.{key}: must be a finite float64, got {short_repr(v)}") from None
+    if not math.isfinite(v):
         raise ConfigError(f"timing.{key}: expected a finite number, got {short_repr(v)}")
     if positive and not v > 0:
         raise ConfigError(f"timing.{key}: must be > 0, got {v!r}")

@@ -51,7 +51,6 @@ input (scenario, grid values, a non-empty ``--out`` without ``--resume`` or
 ``--force``, a resumed study with other settings).
 """
 
-import argparse
 import csv
 import io
 import json
@@ -61,7 +60,7 @@ import shutil
 import sys
 import tempfile
 
-from blf_core.errors import BlfError
+from blf_core.errors import ArgumentParser, BlfError
 from blf_core.record.metrics import json_clean, parse_stop
 from blf_core.studies import harness as hs
 from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK
@@ -504,7 +503,7 @@ def write_outputs(out, rows, delays, losses, seeds, settings, interrupted, wall,
 
 # ------------------------------------------------------------------ the study
 def _parser():
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-robustness",
         description="Map the distributed controller's robustness under communication faults: run a scenario on "
         "the offline asynchronous engine over a grid of one-way consensus delay x Bernoulli loss x "

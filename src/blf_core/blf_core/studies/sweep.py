@@ -41,7 +41,6 @@ this package installed). Exit codes: 0 the sweep ran (failed samples are results
 interrupted or a sample's task raised (what finished is written); 2 bad input.
 """
 
-import argparse
 import copy
 import csv
 import io
@@ -53,7 +52,7 @@ import tempfile
 
 import numpy as np
 
-from blf_core.errors import BlfError
+from blf_core.errors import ArgumentParser, BlfError
 from blf_core.studies import harness as hs
 from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK, parse_int
 
@@ -342,13 +341,20 @@ def _range(text, option, lo_min, cast):
         raise BlfError(f"{option}: {text!r} is not LO:HI (or one value)") from None
     if len(vals) == 1:
         vals = vals * 2
-    if len(vals) != 2 or not all(math.isfinite(v) for v in vals) or vals[0] > vals[1] or vals[0] < lo_min:
+
+    def finite(v):
+        try:
+            return math.isfinite(v)
+        except OverflowError:  # an integer with hundreds of digits
+            return False
+
+    if len(vals) != 2 or not all(finite(v) for v in vals) or vals[0] > vals[1] or vals[0] < lo_min:
         raise BlfError(f"{option}: {text!r} must be LO:HI with {lo_min} <= LO <= HI")
     return vals
 
 
 def _parser():
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-sweep",
         description="Monte Carlo over initial conditions inside the barrier sets, random connected graphs and "
         "gain sets, run offline on a Dask cluster; writes samples.csv, summary.json and sweep.png.",

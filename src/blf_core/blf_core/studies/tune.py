@@ -54,7 +54,6 @@ the storage and the files); 2 bad input. best.yaml holds the trial's scenario: w
 ``--set`` and ``--horizon`` of the study (a 20 s horizon runs 20 s).
 """
 
-import argparse
 import csv
 import io
 import json
@@ -65,7 +64,7 @@ import sys
 import tempfile
 import time
 
-from blf_core.errors import BlfError
+from blf_core.errors import ArgumentParser, BlfError
 from blf_core.limits import MAX_ROBUST_SEEDS, STORAGE_TIMEOUT
 from blf_core.studies import harness as hs
 from blf_core.studies.harness import EXIT_INTERRUPTED, EXIT_OK, parse_int
@@ -544,7 +543,7 @@ def pareto_figure(path, trials, objectives, title):
 
 # ------------------------------------------------------------------ command line
 def _parser():
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-tune",
         description="Search the gains of a scenario with Optuna under the barrier constraints: every trial runs "
         "the scenario offline, and the study (resumable, shareable through a database URL) writes "

@@ -6,7 +6,6 @@ stops early exits 1 (its record is written), 3 if it stopped because its swarm w
 lost (fewer agents heard from than ``timing.min_agents``); a completed run exits 0.
 """
 
-import argparse
 import contextlib
 import json
 import math
@@ -15,7 +14,7 @@ import pathlib
 import signal
 import sys
 
-from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError
+from blf_core.errors import ArgumentParser, EXIT_LOST, SWARM_LOST, BlfError
 
 EXIT_OK, EXIT_STOPPED, EXIT_USAGE = 0, 1, 2
 
@@ -166,7 +165,7 @@ def sigterm_as_interrupt():
 
 
 def run_main(argv=None):
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-run",
         description="Run a scenario offline (one process) and write "
         "its run record (config.yaml, timeseries.csv, metrics.json).",
@@ -236,7 +235,7 @@ def report_or_warn(run_dir):
 
 
 def check_main(argv=None):
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-check",
         description="Check every barrier condition of a scenario "
         "at t = 0 (Theorems 1-2, Section V, distributed estimates).",

@@ -11,14 +11,13 @@ and writes OUT/<method>/ (run records with figures), OUT/comparison.md,
 OUT/comparison.json and OUT/comparison.png.
 """
 
-import argparse
 import json
 import pathlib
 import sys
 
 import numpy as np
 
-from blf_core.errors import BlfError
+from blf_core.errors import ArgumentParser, BlfError
 
 METHODS = [
     ("centralized BLF", "s1_centralized.yaml", "centralized"),
@@ -66,7 +65,7 @@ def fmt(v):
 
 
 def _parser():
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-compare",
         description="The comparison of Section VI-A.3 on scenario 1: centralized BLF, distributed BLF, "
         "finite-time leader-follower and backstepping without barriers, run offline from the same "

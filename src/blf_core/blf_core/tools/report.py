@@ -31,7 +31,7 @@ import sys
 
 import numpy as np
 
-from blf_core.errors import BlfError, short_repr
+from blf_core.errors import ArgumentParser, BlfError, short_repr
 from blf_core.record.metrics import flown, rotor_limits
 from blf_core.record.store import Record, rebuild_metrics
 
@@ -898,9 +898,8 @@ def make_report(run_dir, log=None):
 
 
 def main(argv=None):
-    import argparse
 
-    ap = argparse.ArgumentParser(
+    ap = ArgumentParser(
         prog="blf-report",
         description="Write figures/ and report.md into each run "
         "record (made by blf-run, blf-launch or blf-compare); the metrics of a record "
