@@ -158,7 +158,8 @@ def test_the_swarm_step_equals_the_agents_with_the_shift_bit_for_bit():
         (0, "must be > 0"),
         (-0.1, "must be > 0"),
         (1.5, "must be in [0.001, 1]"),
-        (1e-320, "must be in [0.001, 1]"),
+        (1e-320, "|1e-320| is less than 1e-100"),  # a subnormal: refused before the range
+        (0.0009, "must be in [0.001, 1]"),
         ("fast", "expected a number"),
         (True, "number"),
     ],
