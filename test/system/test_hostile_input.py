@@ -311,6 +311,8 @@ def test_blf_report_warns_when_metrics_and_rows_do_not_belong_together(tmp_path,
             "--kill / --start (timing.faults) need one agent per process (--agents-per-process 2)",
         ),
         (["--set", "timing.rtf=0.5", "--set", "horizon=-1"], "horizon"),
+        (["--set", "timing.qos=best_effort"], "--set timing.qos: timing.mode is lockstep"),
+        (["--timing", "realtime", "--set", "timing.rtf=101"], "timing.rtf: must be in [0.01, 100], got 101"),
     ],
 )
 def test_launcher_refusals_of_the_scenario_leave_no_folder(tmp_path, root, extra, expect):

@@ -506,8 +506,13 @@ def print_summary(args, scn, m, run_dir, bag, agents):
         )
 
 
-def check_faults(scn, agents_per_process):
-    """ConfigError unless the launcher can carry out *scn*'s kills and starts: one agent per process."""
+def check_faults(scn, agents_per_process, sets=()):
+    """ConfigError unless the launcher can carry out *scn*'s kills and starts (one agent per
+    process) and every ``--set`` timing key of *sets* acts (the ROS lockstep, like the offline one,
+    reads only ``timing.mode``: scenario.timing.refuse_ignored)."""
+    from blf_core.scenario.timing import refuse_ignored
+
+    refuse_ignored(sets, scn.timing)
     if agents_per_process != 1 and any(e[0] != "graph" for e in scn.timing.faults):
         raise ConfigError(
             f"--kill / --start (timing.faults) need one agent per process (--agents-per-process {agents_per_process})"
@@ -531,7 +536,7 @@ def main(argv=None):
             args.step_timeout,
             args.force,
             args.use_sim_time,
-            check=lambda scn: check_faults(scn, args.agents_per_process),
+            check=lambda scn: check_faults(scn, args.agents_per_process, args.set),
         )
     except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)
