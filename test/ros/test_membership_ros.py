@@ -39,16 +39,22 @@ def _launch(scenario, out, args, timeout=180, status=0):
 
 
 def test_a_swarm_whose_agents_are_all_killed_is_lost_with_exit_3(tmp_path):
-    """Path of 3, every agent killed at t = 1 s of a 20 s run: the simulator finds no agent heard
-    from within leave_after (0.5 s) and stops the run as lost; blf-launch exits 3, the record says
-    why and keeps the rows up to the stop (the plant's time of the stop is at least 0.5 s after
-    the kill, at most 1.5 s on a loaded machine: the kills land when the simulator says)."""
+    """Path of 3, every agent killed at t = 6 s of a 20 s run, once the formation has settled (in
+    its transient, the fallback's half second without control can cross a_e3 first): the
+    simulator finds no agent heard from within leave_after (0.5 s) and stops the run as lost;
+    blf-launch exits 3, the record says why and keeps the rows up to the stop (the plant's time of
+    the stop is at least 0.5 s after the kill, at most 1.5 s on a loaded machine: the kills land
+    when the simulator says)."""
+    kill = 6.0
     m, out = _launch(
-        S1, tmp_path / "lost", ["--set", "horizon=20", "--kill", "1@1", "--kill", "2@1", "--kill", "3@1"], status=3
+        S1,
+        tmp_path / "lost",
+        ["--set", "horizon=20"] + [x for a in (1, 2, 3) for x in ("--kill", f"{a}@{kill:g}")],
+        status=3,
     )
     assert not m["completed"] and m["stop_reason"].startswith("swarm lost: 0 of 3 agents"), m["stop_reason"]
     t = float(m["stop_reason"].split("(t = ")[1].split(" s)")[0])
-    assert 1.0 + 0.5 - 0.02 <= t <= 1.0 + 1.5, t
+    assert kill + 0.5 - 0.02 <= t <= kill + 1.5, t
     assert 0 < m["rows"] <= round(t / 0.01) + 1
 
 
