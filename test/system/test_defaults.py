@@ -139,7 +139,7 @@ def test_record_timing_defaults_are_the_documented_ones():
 def test_every_test_the_failure_mode_table_names_exists():
     import re
 
-    text = (ROOT / "docs" / "TROUBLESHOOTING.md").read_text()
+    text = (ROOT / "docs" / "FAILURE_MODES.md").read_text()
     names = set(re.findall(r"`(test_[a-z0-9_]+)(?:\[[a-z]+\])?`", text)) | set(
         re.findall(r"`(test_[a-z0-9_]+)\.py`", text)
     )
