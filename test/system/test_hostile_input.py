@@ -313,6 +313,12 @@ def test_blf_report_warns_when_metrics_and_rows_do_not_belong_together(tmp_path,
         (["--set", "timing.rtf=0.5", "--set", "horizon=-1"], "horizon"),
         (["--set", "timing.qos=best_effort"], "--set timing.qos: timing.mode is lockstep"),
         (["--timing", "realtime", "--set", "timing.rtf=101"], "timing.rtf: must be in [0.01, 100], got 101"),
+        # the real-time links are the real ones: the offline link models would change nothing
+        (
+            ["--timing", "realtime", "--set", "timing.loss=bernoulli:0.1", "--set", "timing.jitter=0.002"],
+            "--set timing.loss: timing.mode is realtime",
+        ),
+        (["--timing", "realtime", "--set", "timing.state_delay=fixed:0.01"], "--set timing.state_delay: timing.mode"),
     ],
 )
 def test_launcher_refusals_of_the_scenario_leave_no_folder(tmp_path, root, extra, expect):

@@ -9,8 +9,8 @@
       phase: random          # random: each agent's first tick uniform in [0, period); zero: all at t = 0
       jitter: 0.0            # s, scale of each tick's lateness (half-normal: |N(0, jitter)|, at most period / 2)
       skew_ppm: 0.0          # each agent's clock rate off by a uniform draw in [-skew_ppm, skew_ppm] ppm
-      delay: fixed:0         # one-way delay of every consensus link (blf_core.model.links.Delay)
-      loss: none             # loss of every consensus link (blf_core.model.links.Loss)
+      delay: fixed:0         # one-way delay of every consensus link, offline (blf_core.model.links.Delay)
+      loss: none             # loss of every consensus link, offline (blf_core.model.links.Loss)
       state_delay: fixed:0   # simulator -> agent state link, offline only (in ROS it is what it is)
       control_delay: fixed:0 # agent -> simulator control link, offline only
       stale_after: 0.1       # s: a neighbour message older than this counts as stale
@@ -26,7 +26,9 @@
       min_agents: 1          # the run stops ("swarm lost") when fewer agents than this are heard from
 
 In the lockstep (the default) only ``mode`` is read: every other key is accepted
-and recorded, and changes nothing. A ``graph`` entry's FILE is a topology file as
+and recorded, and changes nothing. In real time (ROS) the links are the real ones:
+``delay``, ``loss``, ``state_delay`` and ``control_delay`` are recorded and not read
+(REALTIME_IGNORED). A ``graph`` entry's FILE is a topology file as
 ``topology:`` takes (relative to the scenario's directory); the change is judged when
 it is asked for (blf_core.protocol.membership.judge_change). ``dt`` stays the record's step (rows at
 t = k dt, the simulator's state rate) and the nominal control period when
@@ -98,14 +100,28 @@ class Timing:
         return d
 
 
+REALTIME_IGNORED = ("timing.delay", "timing.loss", "timing.state_delay", "timing.control_delay")
+"""The timing keys the ROS real-time mode does not read: its links are the real ones (delay and loss
+are injected there by the relay node or nftables, docs/ROS.md); the offline async engine draws them."""
+
+
 def refuse_ignored(entries, timing, option="--set"):
     """Refuse the ``timing.KEY=VALUE`` *entries* (``--set`` style, given as *option*) that the
-    lockstep ignores: in lockstep *timing* only ``timing.mode`` acts (module docstring), so an
-    override of any other timing key would change nothing the run does. ConfigError naming the
-    keys and the way to make them act."""
+    chosen mode ignores: in lockstep *timing* only ``timing.mode`` acts (module docstring), in
+    real time the link models of REALTIME_IGNORED are not drawn, so an override of such a key
+    would change nothing the run does. ConfigError naming the keys and the way to make them act."""
+    keys = [e.partition("=")[0].strip() for e in entries]
+    if timing.mode == "realtime":
+        ignored = [k for k in keys if k in REALTIME_IGNORED]
+        if ignored:
+            raise ConfigError(
+                f"{option} {', '.join(ignored)}: timing.mode is realtime, whose links are the real ones "
+                f"(nothing would change; inject delay and loss with the relay node or nftables, docs/ROS.md); "
+                f"these keys act offline, with timing.mode=async"
+            )
+        return
     if timing.asynchronous:
         return
-    keys = [e.partition("=")[0].strip() for e in entries]
     ignored = [k for k in keys if k.startswith("timing.") and k != "timing.mode"]
     if ignored:
         raise ConfigError(
