@@ -307,3 +307,28 @@ def test_async_metrics_are_plain_json_with_percentiles(tmp_path):
             assert s[key]["p50"] <= s[key]["p99"]
         assert s["lateness_ms"]["p99"] <= 5.0
     assert m["timing"]["settings"]["jitter"] == 0.001
+
+
+def test_the_tick_log_keeps_every_tick_in_order_across_its_blocks(monkeypatch):
+    """TickLog in float64 blocks: 2.5 blocks of ticks come back as the rows added, in order,
+    None as NaN, and the summary counts them per agent (an independent list of tuples as the
+    expectation)."""
+    from blf_core.engine.logs import TICK_COLS, TickLog
+    from blf_core.model.graph import from_dict
+
+    monkeypatch.setattr(TickLog, "BLOCK", 4)
+    g = from_dict({"agent_ids": [1, 2], "edges": [1, 2], "weights": [1.0]})
+    log, want = TickLog(g), []
+    assert len(log) == 0 and log.table().shape == (0, len(TICK_COLS))
+    for k in range(10):
+        a, stats = (
+            1 + k % 2,
+            {"h": 0.01, "state_age": k * 1e-3, "nbr_age_max": 0.02, "nbr_age_mean": 0.01, "stale": k % 3},
+        )
+        lat = None if k == 7 else 0.004
+        log.add(a, k * 0.005, 1e-4, stats, lat)
+        want.append((a, k * 0.005, 0.01, 1e-4, k * 1e-3, np.nan if lat is None else lat, 0.02, 0.01, k % 3))
+    assert len(log) == 10 and len(log.blocks) == 3
+    np.testing.assert_array_equal(log.table(), np.array(want, dtype=float))
+    s = log.summary(0.05, 100.0)
+    assert s["1"]["ticks"] == 5 and s["2"]["ticks"] == 5

@@ -18,30 +18,45 @@ TICK_COLS = ("agent", "t", "h", "lateness", "state_age", "latency", "nbr_age_max
 
 
 class TickLog:
-    """Every control tick of every agent of *graph* (ticks.csv) and its summary (metrics.json ``timing``)."""
+    """Every control tick of every agent of *graph* (ticks.csv) and its summary (metrics.json ``timing``).
+
+    The ticks are kept in float64 blocks of BLOCK rows (72 bytes a tick, where a tuple of Python
+    floats took about 300): a real-time run holds them until its end, and a long one has many
+    (six agents at 100 Hz: 2.2 million an hour, 155 MiB).
+    """
+
+    BLOCK = 65536
 
     def __init__(self, graph):
         self.ids = list(graph.agent_ids)
         self.degree = {a: len(graph.neighbour_ids(a)) for a in self.ids}
-        self.rows = []
+        self.blocks = []
+        self.n = 0  # ticks in the last block
 
     def add(self, agent_id, t, lateness, stats, latency):
-        self.rows.append(
-            (
-                agent_id,
-                t,
-                stats["h"],
-                lateness,
-                stats["state_age"],
-                latency,
-                stats["nbr_age_max"],
-                stats["nbr_age_mean"],
-                stats["stale"],
-            )
+        if not self.blocks or self.n == self.BLOCK:
+            self.blocks.append(np.empty((self.BLOCK, len(TICK_COLS))))
+            self.n = 0
+        self.blocks[-1][self.n] = (
+            agent_id,
+            t,
+            stats["h"],
+            lateness,
+            stats["state_age"],
+            latency,
+            stats["nbr_age_max"],
+            stats["nbr_age_mean"],
+            stats["stale"],
         )
+        self.n += 1
+
+    def __len__(self):
+        return max(len(self.blocks) - 1, 0) * self.BLOCK + (self.n if self.blocks else 0)
 
     def table(self):
-        return np.array(self.rows, dtype=float).reshape(-1, len(TICK_COLS))
+        if not self.blocks:
+            return np.zeros((0, len(TICK_COLS)))
+        return np.concatenate(self.blocks[:-1] + [self.blocks[-1][: self.n]])
 
     def write(self, out_dir):
         text = io.StringIO()
