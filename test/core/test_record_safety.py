@@ -175,6 +175,79 @@ def test_blf_run_on_a_full_disk_says_so_in_one_line_and_keeps_the_rows():
         assert len([ln for ln in stderr.splitlines() if ln.strip()]) == 1, stderr
 
 
+def _full_disk_metrics(tmp_path, monkeypatch, reserve, m):
+    """write_metrics(m) over a first metrics.json of *reserve* bytes, the disk full (every new
+    file refused with ENOSPC); the metrics read back."""
+    import errno
+
+    from blf_core.record import store
+
+    tmp_path.mkdir()
+    (tmp_path / "metrics.json").write_text(" " * (reserve - 1) + "\n")
+
+    def full(path, text):
+        raise OSError(errno.ENOSPC, "No space left on device")
+
+    monkeypatch.setattr(store, "atomic_write", full)
+    store.write_metrics(tmp_path, m)
+    raw = (tmp_path / "metrics.json").read_bytes()
+    assert len(raw) == reserve  # in place: not a byte more than was reserved
+    return json.loads(raw)
+
+
+def test_a_full_disk_keeps_the_swarms_history_before_the_rest_of_the_metrics(tmp_path, monkeypatch):
+    """write_metrics on a full disk: the whole metrics where they fit (compact), else the
+    essentials with membership, launcher and timing in that order as far as they fit, and
+    metrics_cut naming what was left out."""
+    m = {
+        "completed": False,
+        "stop_reason": "cannot write the run record: ...",
+        "agents": 6,
+        "rmse_position_m": {"per_agent": {str(a): 0.1 * a for a in range(1, 7)}, "mean": 0.35},
+        "membership": {"faults": [{"kind": "kill", "agent": 2, "t": 60.0, "detection_s": 0.53}]},
+        "launcher": {"faults": [{"kind": "kill", "agent": 2}]},
+        "timing": {"agents": {str(a): {"p99": "x" * 600} for a in range(1, 7)}},
+    }
+    whole = len(json.dumps(m, separators=(",", ":")))
+    got = _full_disk_metrics(tmp_path / "a", monkeypatch, whole + 10, m)
+    assert got == m
+    got = _full_disk_metrics(tmp_path / "b", monkeypatch, 1500, m)
+    assert got["membership"] == m["membership"] and got["launcher"] == m["launcher"]
+    assert "timing" not in got and "rmse_position_m" not in got
+    assert "left out rmse_position_m, timing" in got["metrics_cut"] and got["stop_reason"] == m["stop_reason"]
+    got = _full_disk_metrics(tmp_path / "c", monkeypatch, 300, m)  # membership fits, launcher does not
+    assert set(got) == {"completed", "stop_reason", "agents", "membership", "metrics_cut"}, got
+    got = _full_disk_metrics(tmp_path / "d", monkeypatch, 250, m)
+    assert set(got) == {"completed", "stop_reason", "agents", "metrics_cut"}, got
+
+
+def test_the_reserve_grows_with_the_agents_and_the_fault_schedule():
+    from blf_core.record.store import METRICS_RESERVE, metrics_reserve
+    from blf_core.scenario.config import load_scenario
+
+    plain = load_scenario(CFG / "helix4_distributed.yaml")
+    faults = load_scenario(CFG / "helix4_distributed.yaml", ["timing.mode=async", "timing.faults=kill 3@5,start 3@6"])
+    assert metrics_reserve(plain) == METRICS_RESERVE + 4 * 1024
+    assert metrics_reserve(faults) == metrics_reserve(plain) + 2 * 2048
+
+
+@pytest.mark.timeout(180)
+def test_an_async_run_on_a_full_disk_keeps_its_membership_record():
+    """Helix4 offline on its own clocks, agent 3 killed at 1 s and started at 1.5 s, on a disk that
+    fills a few seconds in: the final metrics, written into the reserved space, still hold the
+    kill and the start (what the rows cannot rebuild)."""
+    with small_disk(3072) as mnt:
+        out = mnt / "run"
+        sets = ["timing.mode=async", "timing.faults=kill 3@1,start 3@1.5", "horizon=100"]
+        cmd = [*BLF_RUN, str(CFG / "helix4_distributed.yaml"), "--out", str(out), "--no-progress"]
+        code, stdout, stderr = communicate(spawn(cmd + [x for s in sets for x in ("--set", s)]), 120)
+        assert code == 1, stdout + stderr
+        m = _check_full_disk_record(out, stderr)
+        assert m["t_final"] > 2.0, m["t_final"]
+        kinds = [(f["kind"], f["agent"]) for f in m["membership"]["faults"]]
+        assert kinds == [("kill", 3), ("start", 3)], m["membership"]
+
+
 @pytest.mark.ros
 @pytest.mark.timeout(300)
 @pytest.mark.slow

@@ -48,8 +48,23 @@ from blf_core.record.metrics import count_crossing, json_clean, summarize_table
 FLUSH_INTERVAL = 1.0
 """s of wall time between two flushes of the recorded rows to disk (at most)."""
 METRICS_RESERVE = 16384
-"""Bytes the first metrics.json occupies (padded with spaces), so that the final metrics
-can still be written in place when the disk is full."""
+"""Bytes the first metrics.json occupies at least (padded with spaces), so that the final
+metrics can still be written in place when the disk is full (metrics_reserve adds room for
+the agents and the fault schedule)."""
+RESERVE_PER_AGENT = 1024
+RESERVE_PER_FAULT = 2048
+
+
+def metrics_reserve(scn):
+    """Bytes the first metrics.json of *scn* reserves: METRICS_RESERVE, plus RESERVE_PER_AGENT per
+    agent (the per-agent timing and membership entries) and RESERVE_PER_FAULT per scheduled fault
+    (its entry, the membership change and the events it causes), so that on a full disk the
+    final metrics keep what happened to the swarm (write_metrics)."""
+    timing = getattr(scn, "timing", None)
+    faults = len(timing.faults) if timing is not None else 0
+    return METRICS_RESERVE + RESERVE_PER_AGENT * len(scn.graph.agent_ids) + RESERVE_PER_FAULT * faults
+
+
 IN_PROGRESS = (
     "the run is in progress, or its writer (pid {pid}) stopped before the run ended (killed, or the "
     "machine went down); rows up to its last flush are kept: blf-report DIR completes these metrics"
@@ -334,7 +349,7 @@ class Recorder:
                 | {"in_progress": True, "writer_pid": os.getpid()},
                 indent=2,
             )
-            atomic_write(path, first + " " * max(METRICS_RESERVE - len(first) - 1, 0) + "\n")
+            atomic_write(path, first + " " * max(metrics_reserve(scn) - len(first) - 1, 0) + "\n")
             path = out / "timeseries.csv"
             self.csv = open(path, "wb", buffering=0)
             self._write_all((",".join(self.cols) + "\n").encode())
@@ -493,9 +508,33 @@ class Recorder:
         return m
 
 
+ESSENTIALS = (
+    "completed",
+    "stop_reason",
+    "record_error",
+    "mode",
+    "scenario",
+    "agents",
+    "dt",
+    "steps",
+    "rows",
+    "t_final",
+    "horizon",
+    "engine",
+    "run_id",
+)
+"""The keys of metrics.json that a full disk never cuts (write_metrics)."""
+
+KEPT_ON_A_FULL_DISK = ("membership", "launcher", "timing")
+"""What write_metrics keeps beside ESSENTIALS, in this order, when the whole metrics do not fit:
+what happened to the swarm cannot be rebuilt from the rows (blf-report DIR rebuilds the rest)."""
+
+
 def write_metrics(out_dir, m):
     """Write metrics.json (renamed into place); on a full disk, in place over the space the
-    first metrics.json reserved (METRICS_RESERVE), cut to the essentials if it does not fit."""
+    first metrics.json reserved (metrics_reserve): the whole metrics if they fit (indented, or
+    compact), else ESSENTIALS with as many of KEPT_ON_A_FULL_DISK as fit, compact, the rest
+    named in ``metrics_cut``."""
     path = pathlib.Path(out_dir) / "metrics.json"
     text = json.dumps(m, indent=2)
     try:
@@ -503,29 +542,17 @@ def write_metrics(out_dir, m):
         return
     except OSError as exc:
         first_error = exc
-    keep = (
-        "completed",
-        "stop_reason",
-        "record_error",
-        "mode",
-        "scenario",
-        "agents",
-        "dt",
-        "steps",
-        "rows",
-        "t_final",
-        "horizon",
-        "engine",
-        "run_id",
-    )
     try:
         size = path.stat().st_size
-        if len(text) + 1 > size:
-            text = json.dumps(
-                {k: m[k] for k in keep if k in m}
-                | {"metrics_cut": "the disk was full: blf-report DIR rebuilds the rest"},
-                indent=2,
-            )
+        candidates = [text, json.dumps(m, separators=(",", ":"))]
+        base = {k: m[k] for k in ESSENTIALS if k in m}
+        extra = [k for k in KEPT_ON_A_FULL_DISK if k in m]
+        for n in range(len(extra), -1, -1):
+            kept = extra[:n]
+            cut = [k for k in m if k not in base and k not in kept]
+            note = f"the disk was full: left out {', '.join(cut)}; blf-report DIR rebuilds the metrics of the rows"
+            candidates.append(json.dumps(base | {k: m[k] for k in kept} | {"metrics_cut": note}, separators=(",", ":")))
+        text = next((c for c in candidates if len(c.encode()) + 1 <= size), candidates[-1])
         with open(path, "r+b") as f:
             data = text.encode()
             f.write(data + b" " * max(size - len(data) - 1, 0) + b"\n")
