@@ -59,7 +59,32 @@ def test_launcher_escalates_to_sigkill_for_a_child_that_ignores_sigint_and_sigte
         f"stubborn still running after {GRACE} s: SIGTERM",
         f"stubborn still running after {GRACE} s: SIGKILL",
     ]
-    assert stubborn.log.closed and polite.log.closed
+
+
+def _open_paths():
+    """The files this process holds open (/proc/self/fd)."""
+    out = set()
+    for fd in os.listdir("/proc/self/fd"):
+        try:
+            out.add(os.readlink(f"/proc/self/fd/{fd}"))
+        except OSError:
+            pass
+    return out
+
+
+@pytest.mark.timeout(60)
+def test_the_launcher_holds_no_descriptor_of_its_childrens_logs(tmp_path):
+    """A child writes its log through its own descriptor: the launcher keeps none, so a long run
+    that starts many processes (restarts) does not gather open files (a soak run's launcher went
+    from 12 to 22 over 10 restarts)."""
+    before = _open_paths()
+    kids = [Child(f"k{i}", [sys.executable, "-c", POLITE], tmp_path / f"k{i}.log", None) for i in range(5)]
+    try:
+        assert wait_until(lambda: all("ready" in (tmp_path / f"k{i}.log").read_text() for i in range(5)), 20)
+        held = _open_paths() - before
+        assert not [p for p in held if p.endswith(".log")], held
+    finally:
+        stop_all(kids, GRACE, lambda s: None)
 
 
 @pytest.mark.timeout(60)

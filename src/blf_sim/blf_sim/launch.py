@@ -40,16 +40,18 @@ class Child:
     def __init__(self, name, cmd, log_path, env, pass_fds=()):
         self.name = name
         self.log_path = log_path
-        self.log = open(log_path, "w")
-        self.proc = subprocess.Popen(
-            cmd,
-            stdout=self.log,
-            stderr=subprocess.STDOUT,
-            env=env,
-            start_new_session=True,
-            stdin=subprocess.DEVNULL,
-            pass_fds=pass_fds,
-        )
+        # the child writes its log through its own copy of the descriptor: the launcher keeps
+        # none (a long run with restarts would hold one per process it ever started)
+        with open(log_path, "w") as log:
+            self.proc = subprocess.Popen(
+                cmd,
+                stdout=log,
+                stderr=subprocess.STDOUT,
+                env=env,
+                start_new_session=True,
+                stdin=subprocess.DEVNULL,
+                pass_fds=pass_fds,
+            )
         self.pid = self.proc.pid
 
     def poll(self):
@@ -150,7 +152,6 @@ def stop_all(children, grace, say):
             c.proc.wait(timeout=grace)
         except subprocess.TimeoutExpired:
             pass
-        c.log.close()
     left = [c.name for c in children if c.alive() or group_alive(c.pid)]
     if left:
         say(f"warning: processes left running: {left}")
