@@ -174,3 +174,32 @@ def test_a_node_that_ends_in_time_keeps_its_own_exit_code():
     quick = "import sys\nfrom blf_ros.runtime import exit_guard\nexit_guard(3, 30, 'blf_test')\nsys.exit(0)\n"
     code, out, err = communicate(spawn([sys.executable, "-c", quick]), 60)
     assert code == 0 and "shutdown did not end" not in err
+
+
+HUNG = """
+import sys, time
+import rclpy
+from blf_ros.runtime import hang_dump
+rclpy.init()
+node = rclpy.create_node("hung_node")
+def stuck_in_a_call():
+    print("stuck", flush=True)
+    time.sleep(4)
+    raise SystemExit(0)
+hang_dump(node, after=1.5)
+node.create_timer(0.5, stuck_in_a_call)
+rclpy.spin(node)
+"""
+
+
+@pytest.mark.timeout(60)
+def test_a_node_whose_executor_stops_says_where_it_hangs(tmp_path):
+    """blf_ros.runtime.hang_dump: a callback that does not return for longer than the dump's
+    delay gets every thread's stack written to stderr, naming the function it is stuck in."""
+    p = spawn([sys.executable, "-c", HUNG])
+    try:
+        out, err = p.communicate(timeout=40)
+    finally:
+        stop(p)
+    assert "stuck" in out
+    assert "Timeout (0:00:01.500000)!" in err and "in stuck_in_a_call" in err, err[-2000:]

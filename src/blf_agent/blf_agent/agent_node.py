@@ -42,7 +42,8 @@ from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, RCLError, exit_guard, launcher_gone, linger, node_arguments, profiled, wall_timer
+from blf_ros.runtime import Finished, RCLError, cancel_hang_dump, exit_guard, hang_dump, launcher_gone, linger
+from blf_ros.runtime import node_arguments, profiled, wall_timer
 
 from blf_agent.realtime import RealtimeAgent
 
@@ -375,6 +376,7 @@ def main(args=None):
             nodes.append(AgentNode(_agent_id_hint(argv)))
         for n in nodes:
             ex.add_node(n)
+        hang_dump(nodes[0])
         live = list(nodes)
         while live:
             try:
@@ -388,6 +390,7 @@ def main(args=None):
                 if f.code != 0:
                     code = f.code
                     break
+        cancel_hang_dump()
         exit_guard(code, 15.0 + 5.0 * len(nodes), "blf_agent")  # the flushes (5 s each at most), linger, shutdown
         if code == 0:
             for n in nodes:

@@ -89,6 +89,31 @@ def exit_guard(code, seconds=15.0, who="node"):
     return t
 
 
+HANG_DUMP_AFTER = 10.0
+"""s without a callback of the node's executor after which its threads' Python stacks go to stderr."""
+
+
+def hang_dump(node, after=HANG_DUMP_AFTER):
+    """Dump every thread's Python stack to stderr (the node's log) if *node*'s executor runs no
+    callback for *after* s: a 1 s wall timer re-arms ``faulthandler.dump_traceback_later``, whose
+    watchdog is a C thread that needs no GIL, so a process hung inside a call (rclpy, Fast DDS)
+    still says where. Once per hang: the dump is armed again only by the next callback."""
+    import faulthandler
+
+    def rearm():
+        faulthandler.dump_traceback_later(after, repeat=False, file=sys.stderr, exit=False)
+
+    rearm()
+    return wall_timer(node, 1.0, rearm)
+
+
+def cancel_hang_dump():
+    """Disarm hang_dump (a finished node's shutdown has exit_guard instead)."""
+    import faulthandler
+
+    faulthandler.cancel_dump_traceback_later()
+
+
 def linger(ex, seconds=0.5):
     """Keep spinning briefly after a node finished, so that reliable messages in flight
     (its last control, the simulator's status) reach their readers."""

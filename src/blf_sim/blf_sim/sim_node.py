@@ -35,7 +35,8 @@ from std_msgs.msg import String
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
-from blf_ros.runtime import Finished, RCLError, exit_guard, launcher_gone, linger, node_arguments, profiled, wall_timer
+from blf_ros.runtime import Finished, RCLError, cancel_hang_dump, exit_guard, hang_dump, launcher_gone, linger
+from blf_ros.runtime import node_arguments, profiled, wall_timer
 from blf_core.engine.plant import AsyncPlant
 from blf_core.model.dynamics import Plant
 from blf_core.control import checker
@@ -514,9 +515,11 @@ def main(args=None):
     ex = make_executor()
     try:
         node = SimNode()
+        hang_dump(node)
         ex.add_node(node)
         ex.spin()
     except Finished as f:
+        cancel_hang_dump()
         code = f.code
         (node.get_logger().info if code == 0 else node.get_logger().error)(str(f))
         print(str(f), flush=True)
@@ -530,6 +533,7 @@ def main(args=None):
             raise  # a real rcl failure, not a shutdown by a signal
         # (a SIGINT/SIGTERM that shuts the context down while a callback publishes surfaces
         # as RCLError "context is invalid" instead of ExternalShutdownException)
+        cancel_hang_dump()
         code = 1
         if node is not None and not node.done:
             at = f"at step {node.step}" if node.lockstep.started else "before the run started"
