@@ -142,13 +142,17 @@ def run_swarm(net, scn, pfile, tmp_path, env, timeout):
 
 
 def equals_offline(scn, tmp_path):
-    """The run record in tmp_path/run equals the offline run of *scn* bit for bit."""
+    """The run record in tmp_path/run equals the offline run of *scn* bit for bit; raises an
+    AssertionError naming the shapes or the first row that differs."""
     from blf_core.engine import run
 
     run(scn, tmp_path / "offline", progress=False)
     a = read_table(tmp_path / "run")
     b = read_table(tmp_path / "offline")
-    return a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
+    assert a.shape == b.shape, f"rows x columns: swarm {a.shape}, offline {b.shape}"
+    same = np.all((a == b) | (np.isnan(a) & np.isnan(b)), axis=1)
+    assert same.all(), f"first row that differs: {int(np.argmin(same))} of {len(same)}"
+    return True
 
 
 @pytest.mark.timeout(300)
@@ -270,8 +274,8 @@ def test_datagrams_lost_on_the_wire_are_retransmitted_and_change_nothing(tmp_pat
         wall = time.monotonic() - t0
         lost = {h: dropped(ns) for h, ns in net.hosts.items()}
     print(f"datagrams dropped on the links: {lost}; run {wall:.1f} s")
-    assert code == 0, (tmp_path / "sim.log").read_text()[-2000:]
-    assert sum(lost.values()) > 0, lost  # the rule did drop datagrams of the run
+    assert code == 0, f"exit {code} after {wall:.1f} s: " + (tmp_path / "sim.log").read_text()[-2000:]
+    assert sum(lost.values()) > 0, (lost, wall)  # the rule did drop datagrams of the run
     assert equals_offline(scn, tmp_path)
     left = subprocess.run(["ip", "netns", "list"], capture_output=True, text=True).stdout
     assert f"blf{tag}" not in left
