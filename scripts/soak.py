@@ -194,14 +194,15 @@ def fill(folder):
 
 
 def growth(series):
-    """(first, last, slope per hour) of a (t, value) series' second half (least squares)."""
+    """(first, last, slope per hour, value where the second half starts) of a (t, value) series;
+    the slope is a least-squares fit over the second half (a process's start-up is left out)."""
     import numpy as np
 
     t = np.array([s[0] for s in series], float)
     v = np.array([s[1] for s in series], float)
     half = t >= t[0] + (t[-1] - t[0]) / 2
     slope = float(np.polyfit(t[half], v[half], 1)[0] * 3600) if half.sum() >= 3 else float("nan")
-    return float(v[0]), float(v[-1]), slope
+    return float(v[0]), float(v[-1]), slope, float(v[half][0])
 
 
 def parse(argv):
@@ -292,7 +293,7 @@ def main(argv=None):
         elif run_dir.exists():
             shutil.move(str(run_dir), a.out / "run")
     report = judge(a, code, samples, faults, filled, a.out / "run")
-    (a.out / "soak.json").write_text(json.dumps(report, indent=1))
+    (a.out / "soak.json").write_text(json.dumps(report | {"samples": samples}, indent=1))
     write_report(a.out, report, samples)
     print((a.out / "soak.md").read_text())
     return 0 if report["ok"] else 1
@@ -314,12 +315,12 @@ def judge(a, code, samples, faults, filled, run):
     for name, rows in procs.items():
         last_pid = rows[-1][3]
         mine = [r for r in rows if r[3] == last_pid]  # one process (a restarted agent: its newest)
-        r0, r1, rs = growth([(r[0], r[1]) for r in mine]) if len(mine) >= 6 else (None, None, None)
-        f0, f1, fs = growth([(r[0], r[2]) for r in mine]) if len(mine) >= 6 else (None, None, None)
+        r0, r1, rs, _ = growth([(r[0], r[1]) for r in mine]) if len(mine) >= 6 else (None,) * 4
+        f0, f1, fs, fh = growth([(r[0], r[2]) for r in mine]) if len(mine) >= 6 else (None,) * 4
         rep["processes"][name] = {
             "samples": len(mine), "pids": sorted({r[3] for r in rows}),
             "rss_mb": [r0, r1], "rss_slope_mb_per_h": rs,
-            "fds": [f0, f1], "fds_max": max(r[2] for r in mine), "fds_slope_per_h": fs,
+            "fds": [f0, f1], "fds_max": max(r[2] for r in mine), "fds_slope_per_h": fs, "fds_half": fh,
         }  # fmt: skip
     # memory: no process grows by more than 10 % an hour over the second half, beyond what the
     # simulator keeps by design until the end: every control tick (engine.logs.TickLog, 72 B each)
@@ -330,8 +331,9 @@ def judge(a, code, samples, faults, filled, run):
         v["rss_slope_mb_per_h"] <= 0.1 * v["rss_mb"][0] + (tick_log if k == "blf_sim" else 0.0)
         for k, v in long_lived.items()
     ) and bool(long_lived)
+    # handles: none more at the end than where the second half began (start-up left out)
     rep["checks"]["no handle growth"] = all(
-        v["fds"][1] <= v["fds"][0] + 2 and v["fds_slope_per_h"] <= 6 for v in long_lived.values()
+        v["fds"][1] <= v["fds_half"] + 2 and v["fds_slope_per_h"] <= 6 for v in long_lived.values()
     ) and bool(long_lived)
     # faults: every scheduled one that came due before the stop is in the record
     end = None
