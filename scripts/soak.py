@@ -16,8 +16,10 @@ Every ``--sample`` s the script records each process of the swarm (the launcher 
 children, restarted agents included): resident memory and open file handles. The report
 (``soak.md``, ``soak.json``, ``soak.png`` in ``--out``) gives their growth over the run, every
 scheduled fault against what ``metrics.json`` recorded, and whether the record has every row
-from t = 0 to its stop. Not part of the test suite (it takes the run's length); its result is
-in docs/PERFORMANCE.md. Every process it starts it stops; the tmpfs is unmounted at the end.
+from t = 0 to its stop. The growth checks fit the second half of the run: they mean something
+from about 10 minutes on (in a shorter run the start-up's allocations dominate). Not part of
+the test suite (it takes the run's length); its result is in docs/PERFORMANCE.md. Every
+process it starts it stops; the tmpfs is unmounted at the end.
 Exit 0 when every check holds, 1 otherwise, 2 on bad options.
 """
 
@@ -100,22 +102,48 @@ def schedule(n, horizon, period, ring, chords):
     return opts, faults
 
 
-def tree(pid):
-    """The psutil processes of *pid* and its descendants (those still alive)."""
-    import psutil
+class Proc:
+    """A process read from /proc (Linux): its pid, command line, resident memory, open files."""
 
-    try:
-        p = psutil.Process(pid)
-        return [p, *p.children(recursive=True)]
-    except psutil.Error:
-        return []
+    def __init__(self, pid):
+        self.pid = pid
+
+    def cmdline(self):
+        return Path(f"/proc/{self.pid}/cmdline").read_bytes().decode(errors="replace").split("\0")
+
+    def rss_mb(self):
+        for line in Path(f"/proc/{self.pid}/status").read_text().splitlines():
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024
+        return 0.0
+
+    def fds(self):
+        return len(os.listdir(f"/proc/{self.pid}/fd"))
+
+
+def tree(pid):
+    """The processes of *pid* and its descendants (those still alive), from /proc."""
+    parent = {}
+    for d in os.listdir("/proc"):
+        if d.isdigit():
+            try:
+                stat = Path(f"/proc/{d}/stat").read_text()
+                parent[int(d)] = int(stat[stat.rindex(")") + 2 :].split()[1])
+            except (OSError, ValueError):
+                continue
+    out, todo = [], [pid] if pid in parent else []
+    while todo:
+        p = todo.pop()
+        out.append(Proc(p))
+        todo += [c for c, pp in parent.items() if pp == p]
+    return out
 
 
 def label(p):
     """A stable name for process *p*: launcher, blf_sim, blf_agent N (restarted agents share it)."""
     try:
         cmd = p.cmdline()
-    except Exception:  # noqa: BLE001 - gone meanwhile
+    except OSError:  # gone meanwhile
         return None
     text = " ".join(cmd)
     if "blf_sim.launch" in text or "blf-launch" in text:
@@ -140,8 +168,8 @@ def sample(pid, t0):
         if name is None:
             continue
         try:
-            out[name] = {"pid": p.pid, "rss_mb": p.memory_info().rss / 2**20, "fds": p.num_fds()}
-        except Exception:  # noqa: BLE001 - ended between listing and reading
+            out[name] = {"pid": p.pid, "rss_mb": p.rss_mb(), "fds": p.fds()}
+        except OSError:  # ended between listing and reading
             continue
     return {"t": time.monotonic() - t0, "procs": out}
 
