@@ -165,3 +165,30 @@ def test_sigterm_keeps_the_finished_samples_and_resume_completes_them(tmp_path):
     assert main(LONG + ["--out", str(part), "--workers", "2", "--resume"]) == 0
     assert _rows(part / "samples.csv") == _rows(tmp_path / "whole" / "samples.csv")
     assert json.loads((part / "summary.json").read_text())["resumed"] == len(done)
+
+
+@pytest.mark.slow
+@pytest.mark.timeout(300)
+def test_a_long_draw_shows_its_progress_and_ctrl_c_leaves_nothing(tmp_path):
+    """Samples of 200 agents take seconds each to draw (the t = 0 check): the draw has its own
+    progress bar, and Ctrl-C during it ends the sweep with exit 1, one line, no traceback and no
+    --out folder."""
+    import signal
+    import time
+
+    from proc import communicate, spawn
+
+    out = tmp_path / "big"
+    err_file = tmp_path / "stderr.txt"
+    cmd = [sys.executable, "-m", "blf_core.studies.sweep", str(S1), "--out", str(out), "--samples", "20"]
+    p = spawn(cmd + ["--agents", "200:200", "--workers", "1"], stderr=open(err_file, "w"))
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and p.poll() is None and "draw:" not in err_file.read_text():
+        time.sleep(0.1)
+    assert p.poll() is None, err_file.read_text()
+    p.send_signal(signal.SIGINT)
+    rc, _, _ = communicate(p, timeout=60)
+    err = err_file.read_text()
+    lines = [ln for ln in err.replace("\r", "\n").splitlines() if ln.strip() and "draw:" not in ln]
+    assert rc == 1 and lines == ["blf-sweep: interrupted while drawing the samples: nothing written"], err
+    assert not out.exists()

@@ -470,7 +470,16 @@ def _prepare(args):
     """
     scn, sets, base_raw, n_samples, seed, workers, agents, fill, edge_prob, gain_sets, max_rotor = _read_inputs(args)
     hs.check_out(args.out, resume=args.resume, force=args.force, holds="samples")  # before the long draw
-    specs = [draw_sample(base_raw, scn, k, seed, agents, fill, edge_prob, gain_sets) for k in range(n_samples)]
+    # the draw checks each sample at t = 0 (one distributed control per agent, O(N^2) each): seconds
+    # a sample from N = 100 on, so it has its own progress bar; nothing is written before it ends
+    bar = hs.progress(n_samples, "sample", f"{scn.name} draw", args.no_progress)
+    try:
+        specs = []
+        for k in range(n_samples):
+            specs.append(draw_sample(base_raw, scn, k, seed, agents, fill, edge_prob, gain_sets))
+            bar.update(1)
+    finally:
+        bar.close()
     out, resume = hs.claim_out(args.out, resume=args.resume, force=args.force, outputs=OUTPUTS, holds="samples")
     same = _journal_settings(args, scn, sets, seed, agents, fill, edge_prob, gain_sets, max_rotor, n_samples)
     journal = hs.Journal(out, same, resume, growable=("samples",))
@@ -542,6 +551,9 @@ def main(argv=None):
         scn, inp, journal, jobs = _prepare(args)
     except BlfError as exc:
         return hs.fail(prog, exc)
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted while drawing the samples: nothing written", file=sys.stderr)
+        return EXIT_INTERRUPTED
     if journal.resumed:
         print(f"{prog}: resuming: {inp['n_samples'] - len(jobs)} samples are in {journal.path}", file=sys.stderr)
     bar = hs.progress(
