@@ -287,12 +287,15 @@ def save_figure(fig, path, dpi=110):
         plt.close(fig)
 
 
-def progress(total, unit, desc, disable, initial=0):
-    """The studies' progress bar on stderr (tqdm)."""
+def progress(total, unit, desc, disable, initial=0, transient=False):
+    """The studies' progress bar on stderr (tqdm). A *transient* bar (a stage before the work, which
+    may still end in a refusal) shows only after 1 s and is erased when it closes, so that a
+    refusal stays one line."""
     from tqdm import tqdm
 
+    more = {"delay": 1.0, "leave": False} if transient else {}
     return tqdm(
-        total=total, initial=initial, unit=unit, desc=desc, file=sys.stderr, disable=disable, dynamic_ncols=True
+        total=total, initial=initial, unit=unit, desc=desc, file=sys.stderr, disable=disable, dynamic_ncols=True, **more
     )
 
 

@@ -472,7 +472,7 @@ def _prepare(args):
     hs.check_out(args.out, resume=args.resume, force=args.force, holds="samples")  # before the long draw
     # the draw checks each sample at t = 0 (one distributed control per agent, O(N^2) each): seconds
     # a sample from N = 100 on, so it has its own progress bar; nothing is written before it ends
-    bar = hs.progress(n_samples, "sample", f"{scn.name} draw", args.no_progress)
+    bar = hs.progress(n_samples, "sample", f"{scn.name} draw", args.no_progress, transient=True)
     try:
         specs = []
         for k in range(n_samples):
