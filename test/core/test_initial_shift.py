@@ -62,6 +62,27 @@ def test_acceleration_and_jerk_stay_within_the_budgets(seed):
     assert max(used) == pytest.approx(1.0, rel=1e-12)
 
 
+@pytest.mark.parametrize("seed", range(4))
+def test_the_path_is_the_shift_the_agent_tracks(seed):
+    """sh.path (the join check's prediction of the true error) on its grid equals the
+    position shift apply() gives the agent there (pd_s - pd); it starts at e0, ends at 0, and
+    its slope at the start is v0; T = 0 gives the single sample e0."""
+    rng = np.random.default_rng(seed)
+    e0, v0 = rng.normal(0, 2, 3), rng.normal(0, 1, 3)
+    s = sh.InitialShift(rng.uniform(0.2, 3), rng.uniform(0.5, 20))
+    z, t0 = np.zeros(3), rng.uniform(0, 5)
+    s.begin(t0, np.concatenate([e0, v0, np.zeros(6)]), z, z)
+    t, p = sh.path(s.e0, s.v0, s.T, samples=101)
+    assert t.shape == (101,) and p.shape == (101, 3) and t[-1] == pytest.approx(s.T)
+    want = np.array([s.apply(t0 + ti, z, z, z)[0] if ti < s.T else z for ti in t])
+    np.testing.assert_allclose(p, want, atol=1e-12)
+    np.testing.assert_allclose(p[0], e0, atol=1e-12)
+    np.testing.assert_allclose(p[-1], 0.0, atol=1e-12)
+    np.testing.assert_allclose((p[1] - p[0]) / t[1], v0, rtol=0.05, atol=0.05 * np.abs(e0).max() / s.T)
+    t1, p1 = sh.path(e0, v0, 0.0)
+    assert t1.tolist() == [0.0] and p1.tolist() == [e0.tolist()]
+
+
 def test_errors_start_at_zero_and_the_scenario_reference_returns_bit_for_bit():
     rng = np.random.default_rng(3)
     s = sh.InitialShift(0.5, 5.0)

@@ -693,6 +693,92 @@ def test_a_restart_after_3_s_on_the_fast_helix_is_refused_by_the_formation_barri
     assert "joined_t" not in s
 
 
+def _shift_poly(tau):
+    """phi(tau), g(tau) of the initial shift (control.shift), written out here."""
+    phi = (1 - tau) ** 4 * (1 + 4 * tau + 10 * tau**2 + 20 * tau**3)
+    return phi, tau * (1 - tau) ** 4 * (1 + 4 * tau + 10 * tau**2)
+
+
+def test_a_join_whose_shifted_reference_would_leave_a_barrier_is_refused(tmp_path, monkeypatch):
+    """Robust form, helix4 at 2 m/s with the formation barrier ke3 = 10 m, kill 3@5, start 3@7.5:
+    the restarted quad is inside every barrier at its join (the t = 0 conditions hold), but it
+    starts 2 m/s slower than its slot, and the shifted reference it would track (control.shift:
+    e0 phi(tau) + v0 T g(tau)) first carries it further out: N |e3|^2 reaches kb3^2 = 144 on the
+    way. The join is refused naming a_b3, the time and the shift's duration, with the value that
+    the shift polynomials, written out here, give from the record's state of agent 3 at the
+    join; and with that check lifted the same join is accepted and the run stops on a true
+    barrier crossing (measured: a_e3 at 10.32 s), which is what the check prevents."""
+    sets = ["horizon=12", "gains.ke3=10", "control.form=robust", "timing.faults=kill 3@5,start 3@7.5"]
+    out = tmp_path / "r"
+    m, _ = _run(HELIX4, out, sets)
+    assert m["completed"], m["stop_reason"]
+    (r,) = m["membership"]["refused_joins"]
+    reason = r["reason"]
+    assert "N |e3|^2 < kb3^2 (a_b3) along its shifted reference: " in reason and "N = 4)" in reason, reason
+    value = float(reason.split("reference: ")[1].split(" >= ")[0])
+    t_cross = float(reason.split(" at t = ")[1].split(" s")[0])
+    t0 = float(reason.split("the shift from t = ")[1].split(" s")[0])
+    T = float(reason.split(" lasts ")[1].split(" s")[0])
+    assert 7.5 <= t0 < 7.5 + 2 * PERIOD and t0 < t_cross < t0 + T
+    d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+    k = int(np.argmin(np.abs(d["t"] - t0)))  # the state the check started from
+    e0 = np.array([d["x_3"][k] - d["xd_3"][k], d["y_3"][k] - d["yd_3"][k]])
+    v0 = np.array([d["vx_3"][k] - d["vxd_3"][k], d["vy_3"][k] - d["vyd_3"][k]])
+    assert 4 * float(e0 @ e0) < 144.0  # inside a_b3 at the join itself
+    tau = np.linspace(0.0, 1.0, 2001)
+    phi, g = _shift_poly(tau)
+    s = phi[:, None] * e0 + (T * g)[:, None] * v0
+    along = 4 * np.sum(s * s, axis=1)
+    assert along.max() >= 144.0
+    first = tau[int(np.flatnonzero(along >= 144.0)[0])] * T + t0
+    assert first <= t_cross < first + 0.01 * T  # the check samples the shift every T / 200
+    tc = (t_cross - t0) / T
+    phi, g = _shift_poly(tc)
+    sc = phi * e0 + T * g * v0
+    assert value == pytest.approx(4 * float(sc @ sc), rel=1e-3) and value >= 144.0
+    assert [c["members"] for c in m["membership"]["changes"]] == [[1, 2, 4]]
+
+    from blf_core.protocol import asynchronous as an
+
+    monkeypatch.setattr(an.AsyncAgent, "_shift_check", lambda self, *args: "")
+    m, _ = _run(HELIX4, tmp_path / "lifted", sets)
+    assert m["membership"]["refused_joins"] == []
+    stop = m["stop_reason"]
+    assert not m["completed"] and "barrier margin" in stop and "(true)" in stop, stop
+
+
+def test_a_robust_join_does_not_step_its_neighbours_desired_attitude(tmp_path):
+    """helix4 at 1.4 m/s, ke3 = 5 m, kill 3@2.63, start 3@5.06 (accepted in both forms): in the
+    paper form the joiner's errors enter its neighbours' formation terms at once and their
+    desired attitude steps by 0.117 rad in one period (measured; 2e-4 rad per period before the
+    join), the x5d jump that can cross a neighbour's a_b5; in the robust form the joiner's
+    reference starts where it is (control.shift), its published errors start at 0 and its
+    neighbours' x5d moves at most 1.6e-3 rad per period (measured) in the 0.1 s after the join."""
+    fr, v = 0.348, 4 * 0.348
+    sets = [
+        "horizon=6",
+        "gains.ke3=5",
+        f"trajectory.path.x.sines=[[4.0, {fr}, 0.0]]",
+        f"trajectory.path.y.sines=[[4.0, {fr}, 1.5707963267948966]]",
+        f"initial.X4=[{v}, 0, {v}, 0, {v}, 0, {v}, 0]",
+        "initial.X3=[0, 4, 0, 4, 0, 4, 0, 4]",
+        "timing.faults=kill 3@2.63,start 3@5.06",
+    ]
+    steps = {}
+    for form in ("paper", "robust"):
+        out = tmp_path / form
+        m, _ = _run(HELIX4, out, sets + [f"control.form={form}"])
+        assert m["completed"] and m["membership"]["refused_joins"] == [], (form, m["stop_reason"])
+        (s,) = _faults(m, "start", 3)
+        d = np.genfromtxt(out / "timeseries.csv", delimiter=",", names=True)
+        after = (d["t"][1:] > s["joined_t"]) & (d["t"][1:] < s["joined_t"] + 0.1)
+        steps[form] = [
+            float(np.max(np.hypot(np.diff(d[f"phid_{a}"]), np.diff(d[f"thetad_{a}"]))[after])) for a in (2, 4)
+        ]
+    assert min(steps["paper"]) > 0.05, steps
+    assert max(steps["robust"]) < 5e-3, steps
+
+
 # ------------------------------------------------------------------ a join refused
 def test_a_late_starter_outside_the_altitude_barrier_is_refused_and_the_others_fly_on(tmp_path):
     """helix4, agent 4 first started at 2 s (absent at t = 0: it hovers under the fallback from

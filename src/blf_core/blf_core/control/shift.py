@@ -82,6 +82,20 @@ def shift_duration(e0, v0, accel, jerk):
     )
 
 
+def path(e0, v0, T, samples=201):
+    """(tau T (samples,) s, s (samples, 3) m): the shift e0 phi(tau) + v0 T g(tau) of errors *e0*
+    (m) and *v0* (m/s) over its duration *T* (s) on an even grid of *samples* values of tau in
+    [0, 1]: the true error of an agent that tracks its shifted reference exactly (its own errors
+    zero). A single sample (tau = 0, s = e0) for T = 0."""
+    e0, v0 = np.asarray(e0, dtype=float), np.asarray(v0, dtype=float)
+    if not T > 0.0:
+        return np.zeros(1), e0[None, :].copy()
+    tau = np.linspace(0.0, 1.0, int(samples))
+    phi = np.polyval(PHI[::-1], tau)
+    g = np.polyval(PSI[::-1], tau)
+    return tau * T, phi[:, None] * e0 + (T * g)[:, None] * v0
+
+
 class InitialShift:
     """One agent's initial shift within the budgets *accel* (m/s^2) and *jerk* (m/s^3) (> 0).
 

@@ -401,11 +401,13 @@ class AsyncAgent:
         G = view.graph
         i = G.index(self.id)
         r1 = r3 = 0.0
+        nbrs = []  # (weight, e1, e3) of each neighbour's last row
         for j in G.neighbour_ids(self.id):
             row = self.last_row.get(j)
             if row is None:
                 return f"no message from neighbour {j}, a member, yet", None
             w = G.adjacency[i, G.index(j)]
+            nbrs.append((w, row[kn.M_E1], row[kn.M_E3 : kn.M_E3 + 2]))
             r1 += w * (e1 - row[kn.M_E1]) ** 2
             r3 += w * float(np.sum((e3 - row[kn.M_E3 : kn.M_E3 + 2]) ** 2))
             for name, kb, v in (
@@ -441,7 +443,45 @@ class AsyncAgent:
                 f"{self.tb.seconds(self.state_ns):.3f} s, x5d = [{x5d[0]:.4f}, {x5d[1]:.4f}, {x5d[2]:.4f}] rad "
                 f"(N = {n})"
             ), x5d
-        return "", x5d
+        return self._shift_check(n, K, nbrs, pd), x5d
+
+    def _shift_check(self, n, K, nbrs, pd):
+        """Why the robust form's shifted reference of a joiner (control.shift, from its state now)
+        would leave a barrier of blf-check's t = 0 conditions before it ends, or ''. An agent that
+        tracks its shifted reference has the shift as its true error, so the conditions must
+        hold along it, not only at its start: a quadcopter left behind by a moving formation
+        starts with a velocity error that first carries the shift further out (seen: a join
+        accepted 5.4 m behind crossed the true a_e3 1.5 s later). The neighbours are held where
+        their last rows put them (*nbrs*: (a_ij, e1, e3) of each); *pd*: the scenario's desired
+        position now."""
+        from blf_core.control.shift import InitialShift, path
+
+        a = self.agent
+        if a.shift is None:
+            return ""
+        ts = self.tb.seconds(self.state_ns)
+        vd = a.traj.agent(a.i, ts)[1]
+        trial = InitialShift(a.shift.accel, a.shift.jerk)
+        trial.begin(ts, self.x, pd, vd)
+        t, s = path(trial.e0, trial.v0, trial.T)
+        z, xy = s[:, 2], s[:, 0:2]
+        r1 = sum(w * (z - e1) ** 2 for w, e1, _ in nbrs) if nbrs else np.zeros_like(z)
+        r3 = sum(w * np.sum((xy - e3) ** 2, axis=1) for w, _, e3 in nbrs) if nbrs else np.zeros_like(z)
+        checks = (
+            ("N e1^2 < kb1^2 (a_b1)", n * z * z, K[kn.GAIN_KB1] ** 2),
+            ("(N/2) r_ae1 < ke1^2 (a_e1)", 0.5 * n * r1, K[kn.GAIN_KE1] ** 2),
+            ("N |e3|^2 < kb3^2 (a_b3)", n * np.sum(xy * xy, axis=1), K[kn.GAIN_KB3] ** 2),
+            ("(N/2) r_ae3 < ke3^2 (a_e3)", 0.5 * n * r3, K[kn.GAIN_KE3] ** 2),
+        )
+        for name, v, bound in checks:
+            bad = np.flatnonzero(~(v < bound))
+            if bad.size:
+                k = int(bad[0])
+                return (
+                    f"{name} along its shifted reference: {v[k]:.4g} >= {bound:.4g} at t = {ts + t[k]:.3f} s "
+                    f"(the shift from t = {ts:.3f} s lasts {trial.T:.3f} s; N = {n})"
+                )
+        return ""
 
     def _first_desired_attitude(self, view):
         """x5d (3,) rad that the agent's first control in *view* asks for, the attitude barrier
