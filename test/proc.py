@@ -68,3 +68,10 @@ def wait_until(pred, timeout, interval=0.05):
             return True
         time.sleep(interval)
     return pred()
+
+
+def swarm_processes(run_dir):
+    """PIDs of live processes started for *run_dir* (their command line names its params.yaml)."""
+    from blf_sim.processes import run_processes
+
+    return list(run_processes(run_dir))

@@ -18,7 +18,7 @@ import uuid
 import numpy as np
 import pytest
 
-from proc import communicate, spawn, wait_until
+from proc import communicate, spawn, swarm_processes, wait_until
 
 from helpers import ROOT
 
@@ -252,8 +252,6 @@ def test_an_async_run_on_a_full_disk_keeps_its_membership_record():
 @pytest.mark.timeout(300)
 @pytest.mark.slow
 def test_the_swarm_on_a_full_disk_stops_with_the_path_and_keeps_the_rows():
-    from test_ros_system import swarm_processes
-
     with small_disk(512) as mnt:
         out = mnt / "run"
         cmd = [

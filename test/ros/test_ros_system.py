@@ -15,7 +15,7 @@ import time
 import numpy as np
 import pytest
 
-from proc import communicate, spawn, stop, wait_until
+from proc import communicate, spawn, stop, swarm_processes, wait_until
 
 from helpers import ROOT, launch_cmd, read_table, rows_on_disk
 
@@ -26,13 +26,6 @@ pytestmark = [pytest.mark.ros]
 def launch(out, scenario="s1_distributed.yaml", *extra, topology=None):
     cmd = launch_cmd(CFG / scenario, out, "--step-timeout", "5", *extra, topology=topology and CFG / topology)
     return spawn(cmd, cwd=ROOT)
-
-
-def swarm_processes(run_dir):
-    """PIDs of live processes started for *run_dir* (their command line names its params.yaml)."""
-    from blf_sim.processes import run_processes
-
-    return list(run_processes(run_dir))
 
 
 def wait_for_steps(out, timeout=90):
