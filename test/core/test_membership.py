@@ -178,6 +178,86 @@ def test_initial_members_are_those_whose_first_event_is_not_a_start():
     assert initial_members((), topo) == [1, 2, 3, 4]
 
 
+def _ticking_agent(a=2):
+    """Agent *a* of the ring (neighbours 1 and 3), its own state and a row of each neighbour held at
+    t = 0, its first tick made."""
+    from blf_core.control.distributed import Agent
+    from blf_core.protocol import asynchronous as an
+
+    scn = load_scenario(HELIX4, TUNED + ASYNC)
+    i = scn.graph.index(a)
+    ag, _ = an.agent_side(scn, Agent(a, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt))
+    ag.offer_state(0, scn.x0[i])
+    for j in ag.nbr_all:
+        ag.offer_neighbour(j, 0, np.zeros(kn.msg_len(4) - kn.M_E1), ag.mem.epochs.copy(), 0)
+    ag.publish(0)
+    return ag
+
+
+def test_an_agent_counts_its_neighbours_silence_only_while_it_runs():
+    """Agent 2 ticks every 10 ms and hears nothing more after t = 0. Ticking on, it takes both
+    neighbours for gone once leave_after (0.5 s) has passed. Stalled for 0.3 s (its next tick
+    late: a starved process), it records the stall and credits it (less one period) to their
+    silence: they leave after 0.5 s of its own running time. Stalled for 1 s (more than
+    leave_after: its neighbours have taken it for gone, its rows are 1 s old), it takes nobody
+    for gone, forgets what it heard and rejoins: nothing published until it has heard each
+    neighbour again, then a join as a new incarnation (epoch + 2) with its filters at 0."""
+    ms = 1_000_000
+    ticking = _ticking_agent()
+    for k in range(1, 52):
+        ticking.publish(k * 10 * ms)
+    assert not ticking.mem.member(1) and not ticking.mem.member(3)
+    left = [e for e in ticking.events if e[1] == "left"]
+    assert [d["agent"] for _, _, d in left] == [1, 3] and all(t == 510 * ms for t, _, _ in left)
+
+    short = _ticking_agent()
+    short.publish(10 * ms)
+    short.publish(310 * ms)  # 0.3 s without a tick
+    assert [e[1] for e in short.events] == ["stalled"] and short.events[0][2]["rejoins"] is False
+    t = 310 * ms
+    while short.mem.member(1):
+        t += 10 * ms
+        short.publish(t)
+    # counted at 310 ms: the 10 ms before the stall and one period of it; they leave when the
+    # counted silence is what made the ticking agent's neighbours leave (510 ms)
+    assert t - (310 * ms - 20 * ms) == 510 * ms
+
+    long = _ticking_agent()
+    long.publish(10 * ms)
+    assert long.publish(1010 * ms) is None  # 1 s without a tick: it rejoins
+    assert long.mem.member(1) and long.mem.member(3)
+    assert [e[1] for e in long.events] == ["stalled"] and long.events[0][2]["rejoins"] is True
+    long.agent.S[:] = 1.0  # (filter states it had: a join starts them at 0)
+    row = np.zeros(kn.msg_len(4) - kn.M_E1)
+    for j in (1, 3):  # rows sampled during the stall, still queued: not heard
+        long.offer_neighbour(j, 500 * ms, row, long.mem.epochs.copy(), 0)
+    assert long.publish(1020 * ms) is None and long.heard_ns == {}
+    pd, vd, _ = long.agent.traj.agent(long.agent.i, 1.02)  # back on its reference, level
+    long.offer_neighbour(1, 1015 * ms, row, long.mem.epochs.copy(), 0)
+    long.offer_neighbour(3, 1015 * ms, row, long.mem.epochs.copy(), 0)
+    assert long.publish(1030 * ms) is None  # its own newest state is from before the stall
+    long.offer_state(1020 * ms, np.concatenate([pd, vd, [0.0, 0.0, 0.1], np.zeros(3)]))
+    assert long.publish(1040 * ms) is not None
+    (joined,) = [d for _, what, d in long.events if what == "joined"]
+    assert joined["epoch"] == 3 and not long.agent.S.any()
+    # two late ticks in a row are one stall: 0.3 s, then 0.3 s more, is a stall of 0.6 s
+    split = _ticking_agent()
+    split.publish(10 * ms)
+    split.publish(310 * ms)
+    split.publish(610 * ms)
+    assert [(d["rejoins"], round(d["since_s"], 6)) for _, w, d in split.events if w == "stalled"] == [
+        (False, 0.3),
+        (True, 0.6),
+    ]
+    assert split.joining and split.mem.member(1) and split.mem.member(3)
+    # a gap of 0.1 s (a fifth of leave_after; more than three periods) is not a stall, 0.11 s is
+    late = _ticking_agent()
+    late.publish(100 * ms)
+    assert [e[1] for e in late.events] == []
+    late.publish(210 * ms)
+    assert [e[1] for e in late.events] == ["stalled"]
+
+
 # ====================================================================== remap by hand
 N4 = 4
 Q_ROWS = slice(kn.S_QA2, kn.S_QA2 + 3 * N4)

@@ -228,3 +228,87 @@ def test_a_killed_agent_restarted_rejoins_and_the_run_completes(tmp_path):
         e = np.sqrt(sum((d[f"{v}_{a}"][-1] - d[f"{v}d_{a}"][-1]) ** 2 for v in "xyz"))
         assert e < 0.02, (a, e)
     assert "started blf_agent_3_1_start" in out
+
+
+ROBUST = ROOT / "config" / "s1_distributed_robust.yaml"
+
+
+def _paused(out, who, pause_s):
+    """A 14 s real-time run of the robust scenario 1 whose processes named by *who* (a part of their
+    command line; '' for all) are paused with SIGSTOP for *pause_s* s once the run is 4 s in, then
+    go on (SIGCONT): a stalled process, or a whole machine stopped (a suspended VM). Returns the
+    launcher's exit code, its output and the metrics."""
+    import os
+    import signal
+    import time
+
+    from proc import swarm_processes, wait_until
+
+    cmd = [*launch_cmd(str(ROBUST), str(out)), "--no-report", "--no-mcap", "--timing", "realtime"]
+    cmd += ["--set", "horizon=14"]
+    p = spawn(cmd, cwd=ROOT)
+    log = out / "logs" / "blf_sim.log"
+
+    def simulated():
+        lines = [ln for ln in (log.read_text().splitlines() if log.exists() else []) if "progress: step" in ln]
+        return int(lines[-1].split("progress: step ")[1].split("/")[0]) if lines else 0
+
+    try:
+        assert wait_until(lambda: simulated() >= 400, 90), "the run never got 4 s in"
+        pids = []
+        for pid in swarm_processes(out):
+            try:
+                with open(f"/proc/{pid}/cmdline", "rb") as f:
+                    if who in f.read().replace(b"\0", b" ").decode(errors="replace"):
+                        pids.append(pid)
+            except OSError:
+                pass
+        assert pids, who
+        for pid in pids:
+            os.kill(pid, signal.SIGSTOP)
+        time.sleep(pause_s)
+    finally:
+        for pid in swarm_processes(out):
+            try:
+                os.kill(pid, signal.SIGCONT)
+            except ProcessLookupError:
+                pass
+    rc, stdout, stderr = communicate(p, 150)
+    return rc, stdout + stderr, json.loads((out / "metrics.json").read_text())
+
+
+@pytest.mark.slow
+def test_a_swarm_paused_as_a_whole_for_3_s_flies_on(tmp_path):
+    """Every process of the run stopped for 3 s at once (a machine suspended): the simulator
+    integrates at most MAX_BATCH steps (0.2 s) to catch up and gives the rest up as slip, so no
+    agent finds another silent for leave_after: nobody leaves, the run completes (exit 0) with
+    the slip in its achieved real-time factor (measured 0.83 against 1 asked, one overrun)."""
+    rc, out, m = _paused(tmp_path / "r", "", 3.0)
+    assert rc == 0 and m["completed"], out[-3000:]
+    t = m["timing"]
+    assert t["overruns"] >= 1 and t["rtf_achieved"] < 0.95, (t["overruns"], t["rtf_achieved"])
+    assert "membership" not in m, m["membership"]  # (written when somebody left, joined or stalled)
+
+
+@pytest.mark.slow
+def test_an_agent_paused_past_leave_after_is_gone_and_takes_nobody_else_for_gone(tmp_path):
+    """Agent 3 (an end of the path 1-2-3) stopped for 1 s: agent 2 finds it gone after
+    leave_after and the swarm of 1-2 goes on. Agent 3's first tick after the pause sees its
+    neighbours silent for 1 s, but that was its own stall: it records it (`stalled`, how long),
+    takes nobody for gone, forgets the rows and state from before it and rejoins from fresh ones,
+    or is refused (it drifted under the fallback: measured refused, (N/2) r_ae3 0.036 >= ke3^2
+    0.0196), and the run completes, exit 0. (Before, it marked agent 2 out, whose rejoin and its
+    own control from 1 s old rows crossed a_e3 30 ms later; and the launcher stopped the run on
+    its exit 1.)"""
+    rc, out, m = _paused(tmp_path / "r", "__ns:=/agent_3", 1.0)
+    assert rc == 0 and m["completed"], out[-3000:]
+    ev = m["membership"]["agents"]
+    stalls = [e for e in ev["3"] if e["event"] == "stalled"]  # (queued clock messages may split it)
+    assert stalls and stalls[-1]["since_s"] >= 0.9 and stalls[-1]["rejoins"], stalls
+    assert [e["agent"] for e in ev["2"] if e["event"] == "left"] == [3]
+    for a in ("1", "2"):
+        assert not [e for e in ev[a] if e["event"] == "marked out"], ev[a]
+    assert not [e for e in ev["3"] if e["event"] == "left"], ev["3"]
+    refused = [r["agent"] for r in m["membership"]["refused_joins"]]
+    joined = [e for e in ev["3"] if e["event"] == "joined"]
+    assert refused == [3] or (len(joined) == 1 and not refused), (refused, joined)

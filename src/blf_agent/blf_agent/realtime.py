@@ -136,6 +136,15 @@ class RealtimeAgent:
             self.missed += 1
             self.due, self.fire = self.schedule.next()
 
+    def _tell_events(self, events):
+        """Log the membership *events* (t_ns, what, dict) and send them to the simulator."""
+        run = self.run.run_id
+        for t_ev, what, d in events:
+            self.get_logger().info(f"agent {self.aid}: membership: {what} at t = {t_ev / NS:.3f} s: {d}")
+            self.pub_fault.publish(
+                String(data=ri.tag(run or 0, ri.MEMBERSHIP_EVENT + json.dumps({"t_ns": int(t_ev), "event": what, **d})))
+            )
+
     def tick(self, now, due):
         """Publish the consensus row of the tick at *now* (ns), then the control from the newest
         messages held (blf_core.protocol.asynchronous.AsyncAgent)."""
@@ -146,13 +155,10 @@ class RealtimeAgent:
         try:
             row = rt.publish(now)
         except an.JoinRefused as exc:
+            self._tell_events(rt.events[seen:])  # (what led to it: a stall, being marked out)
             self.pub_fault.publish(String(data=ri.tag(run or 0, str(exc))))
             self.finish(1, str(exc))
-        for t_ev, what, d in rt.events[seen:]:
-            self.get_logger().info(f"agent {self.aid}: membership: {what} at t = {t_ev / NS:.3f} s: {d}")
-            self.pub_fault.publish(
-                String(data=ri.tag(run or 0, ri.MEMBERSHIP_EVENT + json.dumps({"t_ns": int(t_ev), "event": what, **d})))
-            )
+        self._tell_events(rt.events[seen:])
         if rt.mem.topology_version != self.subscribed_version:
             self._sync_subscriptions()  # a change taken: the dropped neighbours' topics go
         topo, epochs = rt.membership_key()

@@ -34,6 +34,8 @@ from .plan import command, prepare_run, swarm_plan
 from .processes import group_alive, stop_groups
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
+JOIN_REFUSED = "join refused:"
+"""What an agent's log says last when its join was refused (blf_core.protocol.asynchronous.JoinRefused)."""
 
 
 class Child:
@@ -81,6 +83,16 @@ class Child:
             return []
         return lines[-n:]
 
+    def join_refused(self):
+        """Whether the child, ended, is an agent whose join was refused (exit 1, the refusal last
+        in its log): a started agent, or one its neighbours took for gone while it stalled. It
+        stays out and the swarm goes on (the simulator records the refusal)."""
+        if self.proc.returncode != 1:
+            return False
+        if not hasattr(self, "_refused"):
+            self._refused = any(JOIN_REFUSED in ln for ln in self.tail(8))
+        return self._refused
+
 
 class FaultSchedule:
     """--kill / --start (timing.faults) carried out on the processes: the simulator writes each
@@ -93,7 +105,7 @@ class FaultSchedule:
 
         self.initial = set(initial_members(scn.timing.faults, scn.graph))
         self.run_dir, self.python, self.pfile, self.env, self.say = run_dir, python, params_file, env, say
-        self.specs, self.running, self.killed, self.refused = {}, {}, set(), set()
+        self.specs, self.running, self.killed = {}, {}, set()
         self.starts = {}
         self.done = []
         self.r, self.w = os.pipe()
@@ -106,7 +118,7 @@ class FaultSchedule:
 
     def expected(self, c):
         """Whether *c* ended by the schedule (killed) or was a started agent whose join was refused."""
-        return c in self.killed or (c in self.refused or (c.name.endswith("_start") and c.proc.returncode == 1))
+        return c in self.killed or c.join_refused()
 
     def poll(self):
         """Carry out what the simulator asked for; returns the processes started."""
@@ -418,7 +430,9 @@ def supervise(sim, bag, agents, children, faults, stopping, grace, say):
         dead = [
             c
             for c in agents + ([bag] if bag else [])
-            if c.poll() is not None and c.proc.returncode != 0 and not (faults is not None and faults.expected(c))
+            if c.poll() is not None
+            and c.proc.returncode != 0
+            and not (c.join_refused() or (faults is not None and faults.expected(c)))
         ]
         if dead:
             c = dead[0]

@@ -223,6 +223,9 @@ class AsyncAgent:
         self.last_row = {}  # newest row of each (the departure remedy's q)
         self.events = []  # (t_ns, what, dict) of membership changes it made or saw
         self.started_ns = None
+        self.prev_tick_ns = None  # the previous tick's time (a longer gap is the agent's own stall)
+        self.fresh_after_ns = None  # rejoining after a stall: what was sampled before this is not heard
+        self.stall_from_ns = None  # the last tick on time before the late ones, during a stall
         self.pending_topology = None  # (graph, version, at_ns) of an announced change
         self.waiting = False  # a joining agent that has heard nobody yet said so
         self.joining = membership is not None and not membership.member(self.id)
@@ -256,7 +259,8 @@ class AsyncAgent:
         one; returns whether held (False: older, not a neighbour, or made in another view of the
         swarm). *epochs*: the sender's membership epochs (blf_core.protocol.membership), merged first."""
         if self.mem is not None and sender in self.nbr_all:
-            if self.heard_ns.get(sender, -1) < stamp_ns:
+            fresh = self.fresh_after_ns is None or stamp_ns >= self.fresh_after_ns
+            if self.heard_ns.get(sender, -1) < stamp_ns and fresh:
                 self.heard_ns[sender] = int(stamp_ns)
                 r = np.asarray(row, dtype=float)
                 full = self.last_row.get(sender)
@@ -328,6 +332,7 @@ class AsyncAgent:
         mem = self.mem
         if self.started_ns is None:
             self.started_ns = int(t_ns)
+        self._own_stall(t_ns)
         if self.pending_topology is not None and t_ns >= self.pending_topology[2]:
             self._switch(t_ns)
         if not self.joining:
@@ -364,6 +369,8 @@ class AsyncAgent:
                 return False
             if any(mem.member(j) and j not in self.heard_ns for j in self.nbr_all):
                 return False
+            if self.fresh_after_ns is not None and self.state_ns < self.fresh_after_ns:
+                return False  # (its own state from before the stall)
             trial = mb.Membership(mem.topology)
             trial.topology_version, trial.epochs[:] = mem.topology_version, mem.epochs
             trial.join(self.id)
@@ -376,6 +383,7 @@ class AsyncAgent:
             self.fresh = True  # a new member: its reference starts where it is (control.shift)
             mem.epochs[:] = trial.epochs
             self.joining = False
+            self.fresh_after_ns = None
             self.events.append(
                 (
                     int(t_ns),
@@ -386,6 +394,54 @@ class AsyncAgent:
         if self.view is None or mem.key() != self.view.key:
             self._move(t_ns, mem.view(self.id))
         return True
+
+    def _own_stall(self, t_ns):
+        """Silence is counted only over time the agent ran. After a gap between its own ticks of
+        more than STALL_PERIODS periods and STALL_LEAVE of leave_after (its process or computer
+        stalled, paused or starved: the asynchronous schedule's jitter is at most half a period, so
+        never offline), recorded as a ``stalled`` event:
+
+        - up to leave_after, the gap beyond one period is credited to every neighbour's silence
+          and to its start: a neighbour that really left is found after leave_after of running
+          time;
+        - longer (consecutive late ticks summed), its neighbours have taken it for gone, its rows
+          and its filters are as old as the stall: it forgets what it heard and rejoins (the
+          join rules: fresh rows from every member neighbour first, and a fresh state of its
+          own, the join check, filters at 0).
+
+        Without it the agent took every neighbour for gone at its first tick after a stall of more
+        than leave_after and marked them out (seen: a 1 s pause of one agent marked out its healthy
+        neighbour; then its control from rows 1 s old, an Euler step of 1 s, crossed a_e3)."""
+        prev, self.prev_tick_ns = self.prev_tick_ns, int(t_ns)
+        if prev is None or t_ns - prev <= max(STALL_PERIODS * self.period_ns, self.leave_ns * STALL_LEAVE):
+            self.stall_from_ns = None
+            return
+        if self.stall_from_ns is None:
+            self.stall_from_ns = prev
+        # consecutive late ticks are one stall (a resumed node may first take clock messages queued
+        # during it): its length runs from the last tick on time
+        gap = t_ns - prev
+        rejoin = t_ns - self.stall_from_ns > self.leave_ns and not self.joining
+        self.events.append(
+            (
+                int(t_ns),
+                "stalled",
+                {"agent": self.id, "gap_s": gap / NS, "since_s": (t_ns - self.stall_from_ns) / NS, "rejoins": rejoin},
+            )
+        )
+        if rejoin:
+            # rows and states sampled during the stall may still be queued: only newer ones count
+            self.fresh_after_ns = int(t_ns) - 2 * self.period_ns
+            self.heard_ns.clear()
+            self.last_row.clear()
+            self.started_ns = int(t_ns)
+            self.waiting = False
+            self.joining = True
+            return
+        credit = int(gap - self.period_ns)
+        for j, s in self.heard_ns.items():
+            self.heard_ns[j] = min(int(t_ns), s + credit)
+        self.started_ns = min(int(t_ns), self.started_ns + credit)
 
     def _join_check(self, view):
         """Why joining *view* now would start outside a barrier (the t = 0 conditions of
@@ -682,6 +738,11 @@ class AsyncAgent:
 HELD = [kn.M_E1, kn.M_E3, kn.M_E3 + 1]
 """The columns of a message row the row blend holds continuous (the errors e1, e3)."""
 HELD_RATES = [kn.M_E1D, kn.M_E3D, kn.M_E3D + 1]
+STALL_PERIODS, STALL_LEAVE = 3, 0.2
+"""A gap between an agent's own ticks of more than this many control periods and this fraction
+of timing.leave_after is its own stall (:meth:`AsyncAgent._own_stall`): the silence of its
+neighbours over it is not counted. (The ROS simulator's clock hiccups of 30-60 ms are not; a
+silence they add to can still reach leave_after only from 80 % of it.)"""
 AGE_TIME = 1.0
 """s: the time constant of the estimate of the neighbour rows' age the delay damping answers."""
 
