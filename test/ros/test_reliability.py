@@ -197,14 +197,36 @@ def test_launcher_rejects_a_disconnected_topology_file(tmp_path):
     assert not (tmp_path / "run").exists()
 
 
+BAD_NODE_PARAMETERS = [
+    ("blf_agent.agent_node", ["agent_id:=7"], "agent_id: 7 is not in topology.agent_ids [1, 2, 3]"),
+    ("blf_agent.agent_node", ["agent_id:=-1"], "agent_id"),  # (its node name was built from it)
+    ("blf_agent.agent_node", ["agent_id:=1", "consensus_prefix:=relay x"], "consensus_prefix: 'relay x' is not"),
+    ("blf_sim.relay_node", ["delay_s:=4000.0"], "delay_s"),
+    ("blf_sim.relay_node", ["agents:=[1, 1]"], "parameter agents: an id twice, got [1, 1]"),
+    ("blf_sim.relay_node", ["agents:=[-1]"], "parameter agents: -1 is not in [0, 2147483647]"),
+    ("blf_sim.relay_node", ["prefix:=/"], "parameter prefix: '/' is the relay's own namespace"),
+    ("blf_sim.relay_node", ["prefix:=/a b"], "parameter prefix: '/a b' is not an absolute namespace"),
+    ("blf_sim.relay_node", ["delay:=0.5"], "parameter delay: not a parameter of node /blf_relay"),
+    ("blf_sim.relay_node", ["qos:=fast"], "parameter qos: must be reliable or best_effort, got 'fast'"),
+    ("blf_sim.bag_node", ["mcap_file:=."], "parameter mcap_file: '.' is a folder"),
+    ("blf_sim.sim_node", ["wait_for_recorder:=true", "qos_depth:=1"], "recorder_window: 1 must be below qos_depth 1"),
+]
+"""(module, -p values, what the one error line says) of node parameters refused at start."""
+
+
 @pytest.mark.timeout(60)
-def test_node_with_bad_parameters_exits_2_with_one_line(tmp_path):
+@pytest.mark.parametrize("module,params,expect", BAD_NODE_PARAMETERS)
+def test_node_with_bad_parameters_exits_2_with_one_line(tmp_path, module, params, expect):
     pfile, _ = params_file(tmp_path, "s1_distributed.yaml", 3.0)
-    p = spawn(
-        [sys.executable, "-m", "blf_agent.agent_node", "--ros-args", "--params-file", str(pfile), "-p", "agent_id:=7"]
-    )
+    extra = [v for p in params for v in ("-p", p)]
+    if module == "blf_sim.sim_node":
+        extra += ["-p", f"out_dir:={tmp_path / 'run'}"]
+    files = [] if module == "blf_sim.relay_node" else ["--params-file", str(pfile)]
+    p = spawn([sys.executable, "-m", module, "--ros-args", *files, *extra], cwd=tmp_path)
     code, o, e = communicate(p, 30)
-    assert code == 2 and "agent_id: 7 is not in topology.agent_ids [1, 2, 3]" in e and "Traceback" not in e
+    lines = [ln for ln in e.strip().splitlines() if ln.strip()]
+    assert code == 2 and expect in e and "Traceback" not in e, (code, o[-1500:], e[-1500:])
+    assert len(lines) == 1, e
 
 
 def manual_swarm(tmp, pfile, scn, agent_extra=(), sim_extra=()):

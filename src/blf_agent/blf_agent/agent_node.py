@@ -36,6 +36,8 @@ from std_msgs.msg import String
 from blf_core import kernels as kn
 from blf_core.control.distributed import Agent
 from blf_core.errors import BlfError, ConfigError, RunStopped
+from blf_core.limits import MAX_AGENT_ID
+from blf_core.model.graph import NAME_RE
 from blf_core.protocol.lockstep import AgentLockstep, JoinedRunningSwarm, Offer
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
@@ -53,6 +55,8 @@ class AgentNode(RealtimeAgent, Node):
     blf_agent.realtime)."""
 
     def __init__(self, agent_id=None, parameter_overrides=None):
+        if agent_id is not None and not 0 <= agent_id <= MAX_AGENT_ID:
+            raise ConfigError(f"agent id: {agent_id} is not in [0, {MAX_AGENT_ID}]")
         super().__init__(
             f"blf_agent_{agent_id}" if agent_id is not None else "blf_agent",
             start_parameter_services=ri.param_services(),
@@ -63,6 +67,8 @@ class AgentNode(RealtimeAgent, Node):
         self.aid = int(self.get_parameter("agent_id").value)
         self.incarnation = int(self.get_parameter("incarnation").value)
         prefix = self.get_parameter("consensus_prefix").value
+        if prefix and (not prefix.startswith("/") or any(not NAME_RE.fullmatch(p) for p in prefix.split("/") if p)):
+            raise ConfigError(f"parameter consensus_prefix: {prefix!r} is not an absolute namespace (e.g. /blf_relay)")
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
         self.run = ri.RunIdentity(self, run_id)
         self.early = deque(maxlen=10000)  # consensus bytes that came before the run id was known
@@ -130,7 +136,7 @@ class AgentNode(RealtimeAgent, Node):
     def _declare_own_parameters(self):
         """Declare agent_id, consensus_prefix and incarnation (the run's parameters are ri.declare_run_parameters')."""
         self.declare_parameter(
-            "agent_id", 0, ri.describe("id of this quadcopter in the topology", imin=0, imax=2**31 - 1)
+            "agent_id", 0, ri.describe("id of this quadcopter in the topology", imin=0, imax=MAX_AGENT_ID)
         )
         self.declare_parameter(
             "consensus_prefix",
@@ -148,7 +154,7 @@ class AgentNode(RealtimeAgent, Node):
                 "real time: 0 for an agent of the swarm's start; k > 0 for the k-th start of this agent in a running "
                 "swarm (blf-launch --start), which then joins it (blf_core.protocol.membership)",
                 imin=0,
-                imax=2**31 - 1,
+                imax=MAX_AGENT_ID,
             ),
         )
 
@@ -370,6 +376,9 @@ def main(args=None):
                 ids = [int(v) for v in opts.agents.split(",")]
             except ValueError:
                 raise ConfigError(f"--agents: expected comma-separated integer ids, got {opts.agents!r}") from None
+            bad = [a for a in ids if not 0 <= a <= MAX_AGENT_ID]
+            if bad:
+                raise ConfigError(f"--agents: id {bad[0]} is not in [0, {MAX_AGENT_ID}]")
             for a in ids:
                 nodes.append(AgentNode(a, [Parameter("agent_id", value=a)]))
         else:
@@ -411,13 +420,15 @@ def main(args=None):
 
 
 def _agent_id_hint(argv):
-    """The agent_id given as ``-p agent_id:=N`` (for the node name only; validated by the parameter)."""
+    """The agent_id given as ``-p agent_id:=N`` (for the node name only; validated by the parameter:
+    None for one outside its range, whose node would have no valid name)."""
     for k, a in enumerate(argv):
         if a.startswith("agent_id:="):
             try:
-                return int(a.split(":=", 1)[1])
+                v = int(a.split(":=", 1)[1])
             except ValueError:
                 return None
+            return v if 0 <= v <= MAX_AGENT_ID else None
     return None
 
 

@@ -214,6 +214,8 @@ class BagNode(Node):
         from mcap.writer import CompressionType, Writer
 
         self.path = pathlib.Path(path)
+        if self.path.name in ("", ".", "..") or self.path.is_dir():
+            raise ConfigError(f"parameter mcap_file: {path!r} is a folder, not a file (e.g. runs/NAME/run.mcap)")
         self.tmp = self.path.with_name("." + self.path.name + ".tmp")
         try:
             self.path.parent.mkdir(parents=True, exist_ok=True)

@@ -25,12 +25,14 @@ import sys
 import time
 
 import rclpy
+from rclpy.exceptions import ParameterException
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
-from blf_core.errors import BlfError
-from blf_core.model.graph import default_name
+from blf_core.errors import BlfError, ConfigError
+from blf_core.limits import MAX_AGENT_ID, MAX_DELAY, MAX_SEED
+from blf_core.model.graph import NAME_RE, default_name
 from blf_core.model.links import Delay, Loss, link_seeds
 from blf_ros import interface as ri
 from blf_ros.runtime import node_arguments, wall_timer
@@ -41,12 +43,24 @@ class RelayNode(Node):
     def __init__(self):
         super().__init__("blf_relay", start_parameter_services=ri.param_services())
         self._declare_parameters()
+        ri.refuse_undeclared(self)
         ids = list(self.get_parameter("agents").value)
+        bad = [a for a in ids if not 0 <= a <= MAX_AGENT_ID]
+        if not ids or bad or len(set(ids)) != len(ids):
+            why = f"{bad[0]} is not in [0, {MAX_AGENT_ID}]" if bad else "empty" if not ids else "an id twice"
+            raise ConfigError(f"parameter agents: {why}, got {ids}")
         names = list(ri.optional(self, "names") or [default_name(a) for a in ids])
         if len(names) != len(ids):
-            raise SystemExit(f"blf_relay: error: parameter names: {len(names)} names for agents {ids}")
+            raise ConfigError(f"parameter names: {len(names)} names for agents {ids}")
+        for n in names:
+            if not NAME_RE.fullmatch(n):
+                raise ConfigError(f"parameter names: {n!r} is not a name (a letter, then letters, digits or _)")
         ns = self.get_namespace()
         prefix = self.get_parameter("prefix").value
+        if not prefix.startswith("/") or any(not NAME_RE.fullmatch(p) for p in prefix.split("/") if p):
+            raise ConfigError(f"parameter prefix: {prefix!r} is not an absolute namespace (e.g. /blf_relay)")
+        if ri.join(prefix) == ri.join(ns):
+            raise ConfigError(f"parameter prefix: {prefix!r} is the relay's own namespace: it would relay its output")
         self.delay = float(self.get_parameter("delay_s").value)
         self.drop_every = int(self.get_parameter("drop_every").value)
         delay_spec = self.get_parameter("delay_model").value or f"fixed:{self.delay!r}"
@@ -79,7 +93,7 @@ class RelayNode(Node):
             "names", Parameter.Type.STRING_ARRAY, ri.describe("the agents' names (topology.names; default agent_<id>)")
         )
         self.declare_parameter("prefix", "/blf_relay", ri.describe("namespace of the relayed topics"))
-        self.declare_parameter("delay_s", 0.0, ri.describe("delay of every message, s", 0.0, 60.0))
+        self.declare_parameter("delay_s", 0.0, ri.describe("delay of every message, s", 0.0, MAX_DELAY))
         self.declare_parameter("drop_every", 0, ri.describe("drop every n-th message (0: none)", imin=0, imax=10**9))
         self.declare_parameter(
             "delay_model",
@@ -94,7 +108,7 @@ class RelayNode(Node):
             "",
             ri.describe("losses (blf_core.model.links: bernoulli:P, ge:P,R[,H,K]; empty: none besides drop_every)"),
         )
-        self.declare_parameter("seed", 0, ri.describe("seed of the links' delays and losses", imin=0, imax=2**63 - 1))
+        self.declare_parameter("seed", 0, ri.describe("seed of the links' delays and losses", imin=0, imax=MAX_SEED))
         self.declare_parameter("qos_depth", 50, ri.describe("history depth", imin=1, imax=10000))
         self.declare_parameter(
             "qos",
@@ -117,10 +131,10 @@ class RelayNode(Node):
 
     def _qos(self, depth):
         """(reader, writer) QoS of parameter qos: the lockstep's reliable pair (the writer with the
-        watchdog's deadline and lease) or real time's best effort; SystemExit for another value."""
+        watchdog's deadline and lease) or real time's best effort; ConfigError for another value."""
         qos = self.get_parameter("qos").value
         if qos not in ("reliable", "best_effort"):
-            raise SystemExit(f"blf_relay: error: parameter qos: must be reliable or best_effort, got {qos!r}")
+            raise ConfigError(f"parameter qos: must be reliable or best_effort, got {qos!r}")
         if qos == "best_effort":
             from blf_core.scenario.timing import Timing
 
@@ -171,7 +185,7 @@ def main(args=None):
     try:
         node = RelayNode()
         rclpy.spin(node)
-    except BlfError as exc:
+    except (BlfError, ParameterException) as exc:
         print(f"blf_relay: error: {exc}", file=sys.stderr)
         code = 2
     except (KeyboardInterrupt, ExternalShutdownException):

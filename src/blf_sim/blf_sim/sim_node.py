@@ -81,6 +81,11 @@ class SimNode(RealtimeSim, Node):
         self.viz_every = int(self.get_parameter("viz_every").value)
         self.wait_for_recorder = bool(self.get_parameter("wait_for_recorder").value)
         self.window = int(self.get_parameter("recorder_window").value) or max(1, depth // 2)
+        if self.wait_for_recorder and self.window >= depth:
+            raise ConfigError(
+                f"parameter recorder_window: {self.window} must be below qos_depth {depth} (a writer could drop a "
+                "message before the recorder holds it)"
+            )
         self.recorded = -1  # the recorder holds every lockstep message of steps <= this
         self.pending = None  # (step, since): the next step waits for the recorder
         self.recorder_waits = 0  # steps held back for the recorder (metrics.json)
@@ -491,9 +496,15 @@ class SimNode(RealtimeSim, Node):
                 return SetParametersResult(successful=False, reason="topology_file: the run is not running")
             try:
                 g = self.scn.change_topology(p.value, os.getcwd(), where="topology_file")
+                why = self.ask_topology(g, p.value)
             except ConfigError as exc:
                 return SetParametersResult(successful=False, reason=str(exc))
-            why = self.ask_topology(g, p.value)
+            except Exception as exc:  # a request must not end the running swarm: refused, logged in full
+                import traceback
+
+                self.get_logger().error(f"topology_file {p.value}: {traceback.format_exc()}")
+                why = f"could not be judged: {type(exc).__name__}: {exc}"
+                return SetParametersResult(successful=False, reason=f"topology_file {p.value}: {why}")
             if why:
                 return SetParametersResult(successful=False, reason=f"topology_file {p.value}: refused: {why}")
         return SetParametersResult(successful=True)
