@@ -233,11 +233,13 @@ def test_a_killed_agent_restarted_rejoins_and_the_run_completes(tmp_path):
 ROBUST = ROOT / "config" / "s1_distributed_robust.yaml"
 
 
-def _paused(out, who, pause_s):
+def _paused(out, who, pause_s, until=None):
     """A 14 s real-time run of the robust scenario 1 whose processes named by *who* (a part of their
     command line; '' for all) are paused with SIGSTOP for *pause_s* s once the run is 4 s in, then
-    go on (SIGCONT): a stalled process, or a whole machine stopped (a suspended VM). Returns the
-    launcher's exit code, its output and the metrics."""
+    go on (SIGCONT): a stalled process, or a whole machine stopped (a suspended VM); with *until*
+    (a log file name and a line in it), paused until that line is there, and *pause_s* s more
+    (at most 30 s: a loaded host's simulated time may run slower than the wall clock). Returns
+    the launcher's exit code, its output and the metrics."""
     import os
     import signal
     import time
@@ -266,6 +268,9 @@ def _paused(out, who, pause_s):
         assert pids, who
         for pid in pids:
             os.kill(pid, signal.SIGSTOP)
+        if until is not None:
+            seen = out / "logs" / until[0]
+            assert wait_until(lambda: until[1] in seen.read_text(), 30), f"{until[1]!r} never in {until[0]}"
         time.sleep(pause_s)
     finally:
         for pid in swarm_processes(out):
@@ -292,19 +297,20 @@ def test_a_swarm_paused_as_a_whole_for_3_s_flies_on(tmp_path):
 
 @pytest.mark.slow
 def test_an_agent_paused_past_leave_after_is_gone_and_takes_nobody_else_for_gone(tmp_path):
-    """Agent 3 (an end of the path 1-2-3) stopped for 1 s: agent 2 finds it gone after
-    leave_after and the swarm of 1-2 goes on. Agent 3's first tick after the pause sees its
+    """Agent 3 (an end of the path 1-2-3) stopped until agent 2 has found it gone (after
+    leave_after of silence), and 0.3 s more: the swarm of 1-2 goes on. Agent 3's first tick after the pause sees its
     neighbours silent for 1 s, but that was its own stall: it records it (`stalled`, how long),
     takes nobody for gone, forgets the rows and state from before it and rejoins from fresh ones,
     or is refused (it drifted under the fallback: measured refused, (N/2) r_ae3 0.036 >= ke3^2
     0.0196), and the run completes, exit 0. (Before, it marked agent 2 out, whose rejoin and its
     own control from 1 s old rows crossed a_e3 30 ms later; and the launcher stopped the run on
     its exit 1.)"""
-    rc, out, m = _paused(tmp_path / "r", "__ns:=/agent_3", 1.0)
+    left = ("blf_agent_2.log", "membership: left at t = ")
+    rc, out, m = _paused(tmp_path / "r", "__ns:=/agent_3", 0.3, until=left)
     assert rc == 0 and m["completed"], out[-3000:]
     ev = m["membership"]["agents"]
     stalls = [e for e in ev["3"] if e["event"] == "stalled"]  # (queued clock messages may split it)
-    assert stalls and stalls[-1]["since_s"] >= 0.9 and stalls[-1]["rejoins"], stalls
+    assert stalls and stalls[-1]["since_s"] > 0.5 and stalls[-1]["rejoins"], stalls
     assert [e["agent"] for e in ev["2"] if e["event"] == "left"] == [3]
     for a in ("1", "2"):
         assert not [e for e in ev[a] if e["event"] == "marked out"], ev[a]

@@ -44,7 +44,7 @@ from blf_core import kernels
 from blf_core.scenario.timing import NS
 from blf_core.protocol.stepping import StepSequence
 from blf_core.protocol.lockstep import Offer, PlantLockstep
-from blf_core.record.store import Recorder
+from blf_core.record.store import FLUSH_INTERVAL, Recorder
 from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError, ConfigError, RunStopped
 from blf_sim.realtime import RealtimeSim
 from blf_sim.viz import Viz
@@ -99,8 +99,15 @@ class SimNode(RealtimeSim, Node):
         self.faults_received = dict.fromkeys(self.ids, 0)
         self.K, self.dt = scn.steps, scn.dt
         self.realtime = scn.timing.mode == "realtime"
-        # written as the run goes: a killed simulator leaves its rows
-        self.rec = Recorder(scn, self.out_dir, head={"engine": "ros", "run_id": self.run.run_id})
+        # written as the run goes: a killed simulator leaves its rows. In real time each row as it
+        # comes: formatting a second's rows at once blocked the plant's timer for 35 ms (N = 3) to
+        # 130 ms (N = 10) once a second, a step in the clock every agent ticks on
+        self.rec = Recorder(
+            scn,
+            self.out_dir,
+            flush_interval=0.0 if self.realtime else FLUSH_INTERVAL,
+            head={"engine": "ros", "run_id": self.run.run_id},
+        )
         if self.realtime:  # the plant side of the asynchronous protocol, as the offline engine's
             self.ap = AsyncPlant(scn, self.rec)
             self.plant, self.seq = self.ap.plant, self.ap.seq
