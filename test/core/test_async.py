@@ -332,3 +332,26 @@ def test_the_tick_log_keeps_every_tick_in_order_across_its_blocks(monkeypatch):
     np.testing.assert_array_equal(log.table(), np.array(want, dtype=float))
     s = log.summary(0.05, 100.0)
     assert s["1"]["ticks"] == 5 and s["2"]["ticks"] == 5
+
+
+def test_a_held_control_is_applied_up_to_its_timeout_and_the_fallback_one_ns_after():
+    """HeldControls: a control made at tick s is applied while t - s <= control_timeout
+    (t = s + timeout itself included), and from one nanosecond later the fallback of
+    fallback_control is, counted in fallback_steps (count=False does not count it)."""
+    from blf_core.model.dynamics import ParamArrays
+
+    scn = load_scenario(S1, ["timing.mode=async"])
+    pa = ParamArrays(scn.params)
+    held = an.HeldControls(scn.graph.agent_ids, pa, timeout_ns=100_000)
+    x = np.array(scn.x0, dtype=float)
+    u = np.array([[14.0, 0.1, 0.2, 0.3]] * scn.n)
+    for i, a in enumerate(scn.graph.agent_ids):
+        assert held.offer(a, 1_000_000, u[i])
+    np.testing.assert_array_equal(held.controls(1_100_000, x), u)
+    assert held.fallback_steps.tolist() == [0] * scn.n
+    out = held.controls(1_100_001, x).copy()
+    for i in range(scn.n):
+        np.testing.assert_array_equal(out[i], an.fallback_control(x[i], pa, i))
+    assert held.fallback_steps.tolist() == [1] * scn.n
+    held.controls(1_100_001, x, count=False)
+    assert held.fallback_steps.tolist() == [1] * scn.n

@@ -110,3 +110,22 @@ def test_scenario_bounds_take_their_value_and_refuse_one_past_it(tmp_path):
             assert "must be" in _refused(check_options, argparse.Namespace(**dict(base, **{name: v})))
     assert check_options(argparse.Namespace(**dict(base, domain_id=str(limits.MAX_DOMAIN_ID)))) == 232
     assert "must be in 0..232, got 233" in _refused(check_options, argparse.Namespace(**dict(base, domain_id="233")))
+
+
+def test_magnitudes_at_their_range_are_taken_and_just_past_it_refused():
+    """MAGNITUDE_RANGE (1e-100, 1e100) closed at both ends, zero aside: the ends themselves, of
+    either sign, are taken; one ulp outside is refused, naming the bound; so is the same through a
+    scenario value (a gain)."""
+    import math
+
+    from blf_core.scenario.config import load_scenario
+
+    lo, hi = limits.MAGNITUDE_RANGE
+    for v in (lo, -lo, hi, -hi, 0.0, 1.0):
+        assert limits.magnitude_problem(v) is None, v
+    assert "less than 1e-100" in limits.magnitude_problem(math.nextafter(lo, 0.0))
+    assert "less than 1e-100" in limits.magnitude_problem(-math.nextafter(lo, 0.0))
+    assert "more than 1e+100" in limits.magnitude_problem(math.nextafter(hi, math.inf))
+    s1 = ROOT / "config" / "s1_distributed.yaml"
+    assert _refused(load_scenario, s1, [f"gains.k1={lo!r}"]) is None
+    assert "less than 1e-100" in _refused(load_scenario, s1, [f"gains.k1={math.nextafter(lo, 0.0)!r}"])

@@ -258,6 +258,67 @@ def test_an_agent_counts_its_neighbours_silence_only_while_it_runs():
     assert [e[1] for e in late.events] == ["stalled"]
 
 
+def test_a_rejoin_starts_its_steps_afresh():
+    """An agent that controlled with irregular sample steps (13 ms, then 7 ms), stalled 1 s and
+    rejoined: its first control after the join takes the nominal period as its Euler step and as
+    the step before it (as a first control does, P_H2 = P_H1), not the 7 ms it had before."""
+    ms = 1_000_000
+    ag = _ticking_agent()
+    x0 = ag.x.copy()
+    for t in (13 * ms, 20 * ms):
+        ag.offer_state(t, x0)
+        ag.publish(t)
+        assert ag.control(t) is not None
+    assert ag.h_prev == pytest.approx(0.007)
+    ag.publish(1020 * ms)  # 1 s later: it rejoins
+    assert ag.joining
+    pd, vd, _ = ag.agent.traj.agent(ag.agent.i, 1.02)
+    x = np.concatenate([pd, vd, [0.0, 0.0, 0.1], np.zeros(3)])
+    ag.offer_state(1020 * ms, x)
+    row = np.zeros(kn.msg_len(4) - kn.M_E1)
+    for j in (1, 3):
+        ag.offer_neighbour(j, 1020 * ms, row, ag.mem.epochs.copy(), 0)
+    assert ag.publish(1030 * ms) is not None and not ag.joining
+    for j in (1, 3):  # rows of the new view
+        ag.offer_neighbour(j, 1030 * ms, row, ag.mem.epochs.copy(), 0)
+    ag.offer_state(1030 * ms, x)
+    ag.publish(1030 * ms)
+    assert ag.control(1030 * ms) is not None
+    P = ag.agent.P
+    assert P[kn.P_H1] == pytest.approx(0.01) and P[kn.P_H2] == P[kn.P_H1]
+
+
+@pytest.mark.parametrize("column,refused", [("M_QAB3", True), ("M_QAE3", False), ("M_QAB1", True), ("M_QAE1", False)])
+def test_a_join_is_checked_against_its_neighbours_a_b_estimates_from_their_rows(column, refused):
+    """A restarted agent 2 (ring, N = 4 with it; the others members), on its reference: a neighbour
+    whose row carries
+    q_ab3 = 40 (its a_b3 estimate with N = 4: kb3^2 - 4 (q_ab3 + |e3|^2) = 144 - 160 < 0) or
+    q_ab1 = 30 (100 - 120 < 0) refuses the join naming that neighbour and that estimate; the same
+    values in q_ae3 or q_ae1 (the a_e filters, not in these conditions) let it join."""
+    from blf_core.control.distributed import Agent
+    from blf_core.protocol import asynchronous as an
+
+    scn = load_scenario(HELIX4, TUNED + ASYNC)
+    i = scn.graph.index(2)
+    ag, _ = an.agent_side(scn, Agent(2, scn.graph, scn.gains, scn.params[i], scn.trajectory, scn.dt), 10**9, 1)
+    assert ag.joining
+    pd, vd, _ = ag.agent.traj.agent(i, 1.0)
+    ag.offer_state(10**9, np.concatenate([pd, vd, [0.0, 0.0, 0.1], np.zeros(3)]))
+    value = {"M_QAB3": 40.0, "M_QAE3": 40.0, "M_QAB1": 30.0, "M_QAE1": 30.0}[column]
+    for j in (1, 3):
+        row = np.zeros(kn.msg_len(4) - kn.M_E1)
+        if j == 3:
+            row[getattr(kn, column) - kn.M_E1] = value
+        ag.offer_neighbour(j, 10**9, row, np.array([1, 2, 1, 1]), 0)  # 1, 3, 4 members, 2 marked out
+    if refused:
+        name = "a_b3" if column == "M_QAB3" else "a_b1"
+        with pytest.raises(an.JoinRefused, match=rf"neighbour 3's estimate {name} = -?\d.* would not be positive"):
+            ag.publish(10**9 + 10**7)
+    else:
+        assert ag.publish(10**9 + 10**7) is not None
+        assert [d["agent"] for _, w, d in ag.events if w == "joined"] == [2]
+
+
 # ====================================================================== remap by hand
 N4 = 4
 Q_ROWS = slice(kn.S_QA2, kn.S_QA2 + 3 * N4)

@@ -106,6 +106,24 @@ def _score_without_record(scn, m, tmp=None):
     return tune.score(scn, m, 0.05, 7.2)
 
 
+@pytest.mark.parametrize("smallest", ["ab1_est", "ae3", "ab5_est"])
+def test_the_safety_constraint_is_the_smallest_margin_over_its_barrier_squared(smallest):
+    """Every true and estimated margin is divided by its barrier squared (kb1 = 10, ke3 = 0.14,
+    kb5 = 0.45 here: none 1, so a slip in a power shows); the safety constraint is the required
+    fraction less the smallest of them, whichever margin it is."""
+    scn = load_scenario(S1, TUNED + ["horizon=5"])
+    g = scn.gains
+    bound = {"ab1": g.kb1, "ae1": g.ke1, "ab3": g.kb3, "ae3": g.ke3, "ab5": g.kb5}
+    mins = {}
+    for k, b in bound.items():
+        mins[k] = 0.9 * b * b
+        mins[k + "_est"] = 0.8 * b * b
+    mins[smallest] = 0.3 * bound[smallest.split("_")[0]] ** 2
+    m = {"completed": True, "settling_time_s": {"max": 2.0}, "min_barrier_margin": mins}
+    _, cons, _ = _score_without_record(scn, m)
+    assert cons["safety"] == pytest.approx(0.05 - 0.3, rel=1e-12)
+
+
 def test_t0_violation_is_negative_only_when_every_condition_holds():
     ok = checker.check(load_scenario(S1, TUNED))
     assert tune.t0_violation(ok) < 0
