@@ -284,14 +284,15 @@ def _paused(out, who, pause_s, until=None):
 
 @pytest.mark.slow
 def test_a_swarm_paused_as_a_whole_for_3_s_flies_on(tmp_path):
-    """Every process of the run stopped for 3 s at once (a machine suspended): the simulator
-    integrates at most MAX_BATCH steps (0.2 s) to catch up and gives the rest up as slip, so no
-    agent finds another silent for leave_after: nobody leaves, the run completes (exit 0) with
-    the slip in its achieved real-time factor (measured 0.83 against 1 asked, one overrun)."""
+    """Every process of the run stopped for 3 s at once (a machine suspended): the simulator finds
+    itself 3 s behind the wall clock and resumes its simulated time where it stopped (a stall, the
+    3 s given up as slip) instead of integrating them on held controls, so no agent finds another
+    silent for leave_after: nobody leaves, the run completes (exit 0) with the slip in its
+    achieved real-time factor (measured 0.80 against 1 asked)."""
     rc, out, m = _paused(tmp_path / "r", "", 3.0)
     assert rc == 0 and m["completed"], out[-3000:]
     t = m["timing"]
-    assert t["overruns"] >= 1 and t["rtf_achieved"] < 0.95, (t["overruns"], t["rtf_achieved"])
+    assert t["stalls"] >= 1 and t["slip_s"] >= 2.5 and t["rtf_achieved"] < 0.95, t
     assert "membership" not in m, m["membership"]  # (written when somebody left, joined or stalled)
 
 

@@ -40,6 +40,18 @@ AT_REFERENCE = [  # scenario 1's helix (eq. 50) and formation at t = 0: no initi
 ]
 
 
+SLOW_AT_REFERENCE = [
+    "trajectory={path: {x: {sines: [[4.0, 0.05, 0.0]]}, y: {sines: [[4.0, 0.05, 1.5707963267948966]]}, "
+    "z: {rate: -0.01}}, offsets: [[0, 0, 0.5], [0, 0, 1.0], [0, 0, 0]], yaw: 0.1}",
+    "initial.X1=[0.5, 1.0, 0.0]",
+    "initial.X2=[-0.01, -0.01, -0.01]",
+    "initial.X3=[0.0, 4.0, 0.0, 4.0, 0.0, 4.0]",
+    "initial.X4=[0.2, 0.0, 0.2, 0.0, 0.2, 0.0]",
+    "initial.x5=[0.0, 0.0, 0.1]",
+]
+"""Eq. (50) ten times slower (0.2 m/s), the swarm on it at t = 0."""
+
+
 def _launch(out, sets, timeout, scenario=S1):
     args = [
         *launch_cmd(str(scenario), str(out)),
@@ -120,11 +132,13 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
     """Best-effort consensus (depth 1, what Wi-Fi swarms use) at twice real time: the run
     completes, and every agent keeps ticking on the simulated time.
 
-    The swarm starts on its reference (AT_REFERENCE): at twice real time a loaded host's tick
-    jitter doubles in simulated time, and the paper form's opening transient (desired tilt
-    near its barrier, moving fast) crosses a_b5 under such jitter (docs/PERFORMANCE.md,
-    robustness with tick jitter). What this test checks is the transport and the clock."""
-    sets = TUNED + AT_REFERENCE + ["horizon=10", "timing.qos=best_effort", "timing.rtf=2"]
+    The swarm starts on a reference ten times slower than eq. (50) (SLOW_AT_REFERENCE): at
+    twice real time a loaded host's tick jitter doubles in simulated time, and beside another
+    real-time test suite the agents fell to 29-34 Hz of simulated time, under which the paper
+    form crossed a_b5 at 0.4 s on the helix's own speed (its desired tilt near the barrier,
+    moving fast: docs/PERFORMANCE.md, robustness with tick jitter). What this test checks is the
+    transport and the clock, not the control law under starvation."""
+    sets = TUNED + SLOW_AT_REFERENCE + ["horizon=10", "timing.qos=best_effort", "timing.rtf=2"]
     m, _ = _launch(tmp_path / "be", sets, 150, PAPER)
     t = m["timing"]
     assert m["completed"] and t["qos"] == "best_effort" and t["rtf_asked"] == 2.0

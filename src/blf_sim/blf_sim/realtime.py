@@ -16,7 +16,8 @@ from std_msgs.msg import String
 from blf_core import kernels
 from blf_core.errors import RunStopped
 from blf_core.protocol import membership as mb
-from blf_core.scenario.timing import NS
+from blf_core.protocol import asynchronous as an
+from blf_core.scenario.timing import NS, periods_ns
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.runtime import wall_timer
@@ -32,6 +33,12 @@ class RealtimeSim:
         self.rtf = tm.rtf
         self.slip_ns = 0  # simulated time given up against the wall clock (overruns)
         self.overruns = 0
+        # behind the wall clock by more than this, the simulator itself stalled: catching up would
+        # integrate that long on held controls, which every agent would take for its own silence
+        # (the agents' own stall rule, blf_core.protocol.asynchronous.STALL_PERIODS)
+        _, _, period_ns = periods_ns(tm, self.scn.dt)
+        self.stall_ns = max(an.STALL_PERIODS * period_ns, an.STALL_LEAVE * tm.leave_after * NS)
+        self.stalls = 0
         self.callbacks = 0
         self.last_tick = {}
         self.ready = set()  # agents that said READY: nobody waits once the clock runs
@@ -83,6 +90,12 @@ class RealtimeSim:
             return
         self.callbacks += 1
         target = self.sim_now_ns()
+        if target - self.t_ns > self.stall_ns:
+            # the simulator did not run (stalled, paused, starved): its simulated time resumes
+            # where it stopped, as a suspended machine's would; the rest is given up as slip
+            self.slip_ns += target - self.t_ns - self.ap.h_ns
+            target = self.t_ns + self.ap.h_ns
+            self.stalls += 1
         n = 0
         try:
             self.ap.check_present()
@@ -172,8 +185,10 @@ class RealtimeSim:
         self.ap.ticks.add(a, self.ap.tb.seconds(tick_ns), tv[1], stats, (arrival - state_ns) / NS)
 
     def rt_summary(self, wall):
-        """metrics.json ``timing`` of a real-time run: the achieved rtf, overruns, and per agent the
-        tick statistics (TickLog.summary) with the fallback steps."""
+        """metrics.json ``timing`` of a real-time run: the achieved rtf, overruns (a catch-up cut at
+        MAX_BATCH steps), stalls (the simulator behind by more than stall_ns: resumed without a
+        catch-up), the simulated time given up by both (slip_s), and per agent the tick statistics
+        (TickLog.summary) with the fallback steps."""
         tm, ap = self.scn.timing, self.ap
         sim = self.t_ns / NS
         return ap.timing_metrics(
@@ -183,6 +198,7 @@ class RealtimeSim:
             rtf_asked=self.rtf,
             rtf_achieved=sim / wall if wall else None,
             overruns=self.overruns,
+            stalls=self.stalls,
             slip_s=self.slip_ns / NS,
             physics_callbacks=self.callbacks,
             qos=tm.qos,
