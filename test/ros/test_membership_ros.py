@@ -311,7 +311,7 @@ def test_an_agent_paused_past_leave_after_is_gone_and_takes_nobody_else_for_gone
     assert rc == 0 and m["completed"], out[-3000:]
     ev = m["membership"]["agents"]
     stalls = [e for e in ev["3"] if e["event"] == "stalled"]  # (queued clock messages may split it)
-    assert stalls and stalls[-1]["since_s"] > 0.5 and stalls[-1]["rejoins"], stalls
+    assert [e for e in stalls if e["since_s"] > 0.5 and e["rejoins"]], stalls  # (late ticks may follow)
     assert [e["agent"] for e in ev["2"] if e["event"] == "left"] == [3]
     for a in ("1", "2"):
         assert not [e for e in ev[a] if e["event"] == "marked out"], ev[a]
