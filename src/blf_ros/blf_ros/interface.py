@@ -53,6 +53,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 
 from blf_core.scenario import config as cfg
 from blf_core.errors import ConfigError
+from blf_core.limits import LAUNCH_TIMEOUTS
 
 from .identity import RUN_ID_MAX, new_run_id, tag, untag  # noqa: F401 (part of this module's interface)
 
@@ -343,7 +344,9 @@ def declare_run_parameters(node):
         node.declare_parameter(
             f"gains.{name}", float("nan"), describe(f"override of gain {name} (NaN: the scenario's value)")
         )
-    node.declare_parameter("step_timeout", 10.0, describe("seconds to wait for an expected message", 0.01, 3600.0))
+    node.declare_parameter(
+        "step_timeout", 10.0, describe("seconds to wait for an expected message", *LAUNCH_TIMEOUTS["step_timeout"])
+    )
     node.declare_parameter("qos_depth", 50, describe("history depth of the lockstep topics", imin=1, imax=10000))
     node.declare_parameter(
         "run_id",

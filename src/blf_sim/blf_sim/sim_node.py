@@ -44,6 +44,7 @@ from blf_core import kernels
 from blf_core.scenario.timing import NS
 from blf_core.protocol.stepping import StepSequence
 from blf_core.protocol.lockstep import Offer, PlantLockstep
+from blf_core.limits import LAUNCH_TIMEOUTS
 from blf_core.record.store import FLUSH_INTERVAL, Recorder
 from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError, ConfigError, RunStopped
 from blf_sim.realtime import RealtimeSim
@@ -180,7 +181,9 @@ class SimNode(RealtimeSim, Node):
         """The simulator's own parameters (the run's, shared with the agents: blf_ros.interface)."""
         self.declare_parameter("out_dir", "", ri.describe("directory of the run record"))
         self.declare_parameter(
-            "startup_timeout", 60.0, ri.describe("s to wait for every agent to connect", 0.1, 3600.0)
+            "startup_timeout",
+            60.0,
+            ri.describe("s to wait for every agent to connect", *LAUNCH_TIMEOUTS["startup_timeout"]),
         )
         self.declare_parameter(
             "wait_for_recorder", False, ri.describe("start only once the MCAP recorder (blf_bag) is subscribed too")
