@@ -741,8 +741,8 @@ HELD_RATES = [kn.M_E1D, kn.M_E3D, kn.M_E3D + 1]
 STALL_PERIODS, STALL_LEAVE = 3, 0.2
 """A gap between an agent's own ticks of more than this many control periods and this fraction
 of timing.leave_after is its own stall (:meth:`AsyncAgent._own_stall`): the silence of its
-neighbours over it is not counted. (The ROS simulator's clock hiccups of 30-60 ms are not; a
-silence they add to can still reach leave_after only from 80 % of it.)"""
+neighbours over it is not counted. (A clock step of some tens of ms on a busy host is not; a
+silence it adds to can reach leave_after only from 80 % of it.)"""
 AGE_TIME = 1.0
 """s: the time constant of the estimate of the neighbour rows' age the delay damping answers."""
 
