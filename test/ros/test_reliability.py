@@ -229,6 +229,28 @@ def test_node_with_bad_parameters_exits_2_with_one_line(tmp_path, module, params
     assert len(lines) == 1, e
 
 
+@pytest.mark.timeout(60)
+def test_a_simulator_started_on_an_earlier_record_refuses_and_leaves_it(tmp_path):
+    """ros2 run blf_sim sim with out_dir of an earlier run's record: exit 2 in one line naming the
+    folder and what it holds; the record is left as it was (force:=true replaces it; blf-launch
+    refuses a non-empty --out before it starts anything)."""
+    pfile, _ = params_file(tmp_path, "s1_distributed.yaml", 3.0)
+    old = tmp_path / "run"
+    old.mkdir()
+    (old / "metrics.json").write_text('{"completed": true}\n')
+    (old / "timeseries.csv").write_text("t\n0\n")
+    cmd = [sys.executable, "-m", "blf_sim.sim_node", "--ros-args", "--params-file", str(pfile)]
+    p = spawn(cmd + ["-p", f"out_dir:={old}"])
+    code, o, e = communicate(p, 30)
+    lines = [ln for ln in e.strip().splitlines() if ln.strip()]
+    assert code == 2 and len(lines) == 1 and "Traceback" not in e, e
+    assert f"out_dir: {old} holds a run record (metrics.json, timeseries.csv)" in lines[0]
+    assert (old / "metrics.json").read_text() == '{"completed": true}\n' and sorted(os.listdir(old)) == [
+        "metrics.json",
+        "timeseries.csv",
+    ]
+
+
 def manual_swarm(tmp, pfile, scn, agent_extra=(), sim_extra=()):
     """Simulator and agents started one by one (as with ros2 run), logs in tmp."""  # noqa: D401
     sim_log = tmp / "sim.log"

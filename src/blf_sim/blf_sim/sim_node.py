@@ -21,6 +21,7 @@ partial record written, 2 bad parameters.
 
 import json
 import os
+import pathlib
 import sys
 import time
 
@@ -144,7 +145,8 @@ class SimNode(RealtimeSim, Node):
 
     def _refuse_bad_start(self, scn):
         """ConfigError for a topology_file set at the start, a missing out_dir or a t = 0 barrier
-        that fails (unless force); keeps the t = 0 checks (self.conds) for the record."""
+        that fails, an out_dir that holds a run record (both unless force); keeps the t = 0 checks
+        (self.conds) for the record."""
         if self.get_parameter("topology_file").value:
             raise ConfigError(
                 "parameter topology_file: a change of the running swarm's graph, so empty at the start "
@@ -154,6 +156,12 @@ class SimNode(RealtimeSim, Node):
         self.out_dir = self.get_parameter("out_dir").value
         if not self.out_dir:
             raise ConfigError("parameter out_dir: not set (-p out_dir:=runs/NAME)")
+        held = [f for f in ("metrics.json", "timeseries.csv") if (pathlib.Path(self.out_dir) / f).exists()]
+        if held and not self.get_parameter("force").value:
+            raise ConfigError(
+                f"parameter out_dir: {self.out_dir} holds a run record ({', '.join(held)}): give a new folder, "
+                "or -p force:=true to replace it"
+            )
         self.conds = checker.check(scn)  # the t = 0 barriers: refused here, recorded at the end
         fail = checker.first_failure(self.conds)
         if fail and not self.get_parameter("force").value:
