@@ -103,14 +103,16 @@ def test_a_join_outside_the_formation_barrier_is_refused_and_the_swarm_goes_on(t
     under the plant's fallback (level, hover thrust) and drifted from the formation until the new
     process runs (about 2 s later, 4 s on a loaded machine); it would join outside the horizontal
     barriers (the formation barrier ke3 = 0.4 m after 2 s of drift, the tracking barrier kb3 too
-    after 4 s), so its agent is refused with the reason, and the three others complete. The run
-    goes on 9.5 s after the start: once a CI run's new process logged its topics 1.9 s after the
-    start and had no state 3.6 s later (DDS discovery of a new participant), past a 12 s horizon."""
-    m, _ = _launch(HELIX4, tmp_path / "refused", ["--set", "horizon=16", "--kill", "3@5", "--start", "3@6.5"])
+    after 4 s; the vertical ones later), so its agent is refused with the reason, and the three
+    others complete. The run goes on 17.5 s after the start: DDS discovery of a new participant
+    in a running swarm has taken long on a loaded host (a CI run's new process logged its topics
+    1.9 s after the start and had no state 3.6 s later; another had no /clock for the 7.5 s
+    left of a 16 s horizon)."""
+    m, _ = _launch(HELIX4, tmp_path / "refused", ["--set", "horizon=24", "--kill", "3@5", "--start", "3@6.5"])
     assert m["completed"]
     ref = m["membership"]["refused_joins"]
     assert ref and ref[0]["agent"] == 3 and "join refused" in ref[0]["reason"], ref
-    assert "(a_e3)" in ref[0]["reason"] or "(a_b3)" in ref[0]["reason"], ref
+    assert any(f"({b})" in ref[0]["reason"] for b in ("a_e3", "a_b3", "a_e1", "a_b1")), ref
     assert m["membership"]["changes"][-1]["members"] == [1, 2, 4]
 
 
