@@ -37,7 +37,6 @@ from blf_core import kernels as kn
 from blf_core.control.distributed import Agent
 from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_core.limits import MAX_AGENT_ID
-from blf_core.model.graph import NAME_RE
 from blf_core.protocol.lockstep import AgentLockstep, JoinedRunningSwarm, Offer
 from blf_swarm_msgs.msg import AgentControl, AgentState, ConsensusState
 
@@ -67,8 +66,8 @@ class AgentNode(RealtimeAgent, Node):
         self.aid = int(self.get_parameter("agent_id").value)
         self.incarnation = int(self.get_parameter("incarnation").value)
         prefix = self.get_parameter("consensus_prefix").value
-        if prefix and (not prefix.startswith("/") or any(not NAME_RE.fullmatch(p) for p in prefix.split("/") if p)):
-            raise ConfigError(f"parameter consensus_prefix: {prefix!r} is not an absolute namespace (e.g. /blf_relay)")
+        if prefix:
+            ri.check_namespace(prefix, "consensus_prefix")
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
         self.run = ri.RunIdentity(self, run_id)
         self.early = deque(maxlen=10000)  # consensus bytes that came before the run id was known

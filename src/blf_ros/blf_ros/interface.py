@@ -118,6 +118,15 @@ class SwarmTopics:
         return join(self.ns, "blf/bag/progress")
 
 
+def check_namespace(value, key):
+    """ConfigError unless *value* is an absolute ROS namespace of names (``/blf_relay``); *key*
+    names the parameter in the message."""
+    from blf_core.model.graph import NAME_RE
+
+    if not value.startswith("/") or any(not NAME_RE.fullmatch(p) for p in value.split("/") if p):
+        raise ConfigError(f"parameter {key}: {value!r} is not an absolute namespace (e.g. /blf_relay)")
+
+
 def agent_namespace(node, name):
     """The namespace an agent node's topics go under: the node's own, or ``/<name>`` at the root.
 

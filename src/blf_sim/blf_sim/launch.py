@@ -117,8 +117,8 @@ class FaultSchedule:
         os.close(self.w)
 
     def expected(self, c):
-        """Whether *c* ended by the schedule (killed) or was a started agent whose join was refused."""
-        return c in self.killed or c.join_refused()
+        """Whether *c* ended by the schedule (killed)."""
+        return c in self.killed
 
     def poll(self):
         """Carry out what the simulator asked for; returns the processes started."""

@@ -35,9 +35,9 @@ class RealtimeSim:
         self.overruns = 0
         # behind the wall clock by more than this, the simulator itself stalled: catching up would
         # integrate that long on held controls, which every agent would take for its own silence
-        # (the agents' own stall rule, blf_core.protocol.asynchronous.STALL_PERIODS)
+        # (the agents' own stall rule)
         _, _, period_ns = periods_ns(tm, self.scn.dt)
-        self.stall_ns = max(an.STALL_PERIODS * period_ns, an.STALL_LEAVE * tm.leave_after * NS)
+        self.stall_ns = an.stall_threshold_ns(period_ns, tm.leave_after * NS)
         self.stalls = 0
         self.callbacks = 0
         self.last_tick = {}

@@ -57,8 +57,7 @@ class RelayNode(Node):
                 raise ConfigError(f"parameter names: {n!r} is not a name (a letter, then letters, digits or _)")
         ns = self.get_namespace()
         prefix = self.get_parameter("prefix").value
-        if not prefix.startswith("/") or any(not NAME_RE.fullmatch(p) for p in prefix.split("/") if p):
-            raise ConfigError(f"parameter prefix: {prefix!r} is not an absolute namespace (e.g. /blf_relay)")
+        ri.check_namespace(prefix, "prefix")
         if ri.join(prefix) == ri.join(ns):
             raise ConfigError(f"parameter prefix: {prefix!r} is the relay's own namespace: it would relay its output")
         self.delay = float(self.get_parameter("delay_s").value)

@@ -413,7 +413,7 @@ class AsyncAgent:
         than leave_after and marked them out (seen: a 1 s pause of one agent marked out its healthy
         neighbour; then its control from rows 1 s old, an Euler step of 1 s, crossed a_e3)."""
         prev, self.prev_tick_ns = self.prev_tick_ns, int(t_ns)
-        if prev is None or t_ns - prev <= max(STALL_PERIODS * self.period_ns, self.leave_ns * STALL_LEAVE):
+        if prev is None or t_ns - prev <= stall_threshold_ns(self.period_ns, self.leave_ns):
             self.stall_from_ns = None
             return
         if self.stall_from_ns is None:
@@ -452,7 +452,7 @@ class AsyncAgent:
         if self.x is None:
             return "no state of its own yet", None
         K = a.P[kn.P_GAINS : kn.P_GAINS + kn.GAINS_LEN]
-        pd, _, _ = a.traj.agent(a.i, self.tb.seconds(self.state_ns))  # the scenario's: the true barriers
+        pd, vd, _ = a.traj.agent(a.i, self.tb.seconds(self.state_ns))  # the scenario's: the true barriers
         e1, e3 = self.x[2] - pd[2], self.x[0:2] - pd[0:2]
         G = view.graph
         i = G.index(self.id)
@@ -499,30 +499,29 @@ class AsyncAgent:
                 f"{self.tb.seconds(self.state_ns):.3f} s, x5d = [{x5d[0]:.4f}, {x5d[1]:.4f}, {x5d[2]:.4f}] rad "
                 f"(N = {n})"
             ), x5d
-        return self._shift_check(n, K, nbrs, pd), x5d
+        return self._shift_check(n, K, nbrs, pd, vd), x5d
 
-    def _shift_check(self, n, K, nbrs, pd):
+    def _shift_check(self, n, K, nbrs, pd, vd):
         """Why the robust form's shifted reference of a joiner (control.shift, from its state now)
         would leave a barrier of blf-check's t = 0 conditions before it ends, or ''. An agent that
         tracks its shifted reference has the shift as its true error, so the conditions must
         hold along it, not only at its start: a quadcopter left behind by a moving formation
         starts with a velocity error that first carries the shift further out (seen: a join
         accepted 5.4 m behind crossed the true a_e3 1.5 s later). The neighbours are held where
-        their last rows put them (*nbrs*: (a_ij, e1, e3) of each); *pd*: the scenario's desired
-        position now."""
+        their last rows put them (*nbrs*: (a_ij, e1, e3) of each); *pd*, *vd*: the scenario's
+        desired position and velocity now."""
         from blf_core.control.shift import InitialShift, path
 
         a = self.agent
         if a.shift is None:
             return ""
         ts = self.tb.seconds(self.state_ns)
-        vd = a.traj.agent(a.i, ts)[1]
         trial = InitialShift(a.shift.accel, a.shift.jerk)
         trial.begin(ts, self.x, pd, vd)
         t, s = path(trial.e0, trial.v0, trial.T)
         z, xy = s[:, 2], s[:, 0:2]
-        r1 = sum(w * (z - e1) ** 2 for w, e1, _ in nbrs) if nbrs else np.zeros_like(z)
-        r3 = sum(w * np.sum((xy - e3) ** 2, axis=1) for w, _, e3 in nbrs) if nbrs else np.zeros_like(z)
+        r1 = sum((w * (z - e1) ** 2 for w, e1, _ in nbrs), np.zeros_like(z))
+        r3 = sum((w * np.sum((xy - e3) ** 2, axis=1) for w, _, e3 in nbrs), np.zeros_like(z))
         checks = (
             ("N e1^2 < kb1^2 (a_b1)", n * z * z, K[kn.GAIN_KB1] ** 2),
             ("(N/2) r_ae1 < ke1^2 (a_e1)", 0.5 * n * r1, K[kn.GAIN_KE1] ** 2),
@@ -743,6 +742,14 @@ STALL_PERIODS, STALL_LEAVE = 3, 0.2
 of timing.leave_after is its own stall (:meth:`AsyncAgent._own_stall`): the silence of its
 neighbours over it is not counted. (A clock step of some tens of ms on a busy host is not; a
 silence it adds to can reach leave_after only from 80 % of it.)"""
+
+
+def stall_threshold_ns(period_ns, leave_ns):
+    """ns: the longest gap between one's own ticks (or a simulator's lag behind the wall clock)
+    that is not a stall (STALL_PERIODS control periods of *period_ns*, STALL_LEAVE of *leave_ns*)."""
+    return max(STALL_PERIODS * period_ns, STALL_LEAVE * leave_ns)
+
+
 AGE_TIME = 1.0
 """s: the time constant of the estimate of the neighbour rows' age the delay damping answers."""
 
