@@ -34,19 +34,26 @@ def position_rmse(metrics):
 
 def measured_timing(run_dir):
     """The timing a real-time run measured (its ticks.csv) as offline ``timing.*`` settings: the
-    delivery from tick to plant (latency - state age) as a normal distribution on the control and
-    the consensus links (the same DDS path between two processes), and the ticks' lateness as the
-    half-normal jitter with that mean. The state link gets none: the state's age at a tick is the
-    agent's phase plus this lateness, both modelled already. A real-time run is one draw of the
-    offline asynchronous engine under these settings."""
+    delivery from tick to plant (latency - state age) as its measured quantile function (the
+    percentiles 0..100, ``quantiles:``) on the control and the consensus links (the same DDS path
+    between two processes), and the ticks' lateness as the half-normal jitter with that mean. The
+    state link gets none: the state's age at a tick is the agent's phase plus this lateness, both
+    modelled already. A real-time run is one draw of the offline asynchronous engine under these
+    settings.
+
+    The quantiles keep the shape of a loaded host's delivery: most messages within a few ms and a
+    tail of tens of ms. A normal distribution of the same mean and deviation (what this used
+    before) puts a sixth of the controls a deviation above the mean: on a loaded CI host
+    (p99 29 ms) that made the offline runs far harsher than the run they model, and one of six
+    crossed a_b5 where the real-time run held."""
     import math
 
     T = read_table(run_dir, "ticks.csv")
     T = T[np.isfinite(T[:, 5])]
-    delivery = T[:, 5] - T[:, 4]
-    mean, std = float(delivery.mean()), float(delivery.std())
+    delivery = np.maximum(T[:, 5] - T[:, 4], 0.0)
+    q = np.quantile(delivery, np.linspace(0.0, 1.0, 101))
     jitter = float(T[:, 3].mean()) / math.sqrt(2 / math.pi)
-    spec = f"normal:{mean:.6f},{std:.6f}"
+    spec = "quantiles:" + ",".join(f"{v:.6f}" for v in q)
     return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.jitter={jitter:.6f}"]
 
 

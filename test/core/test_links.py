@@ -46,6 +46,47 @@ def test_normal_delay_is_truncated_at_zero():
     assert abs(np.mean(x == 0.0) - 0.1587) < 0.005  # P(Z < -1)
 
 
+def test_a_quantile_delay_draws_from_the_quantile_function_it_is_given():
+    """Inverse-transform sampling: the samples' own quantiles at the given probabilities are
+    the given values (a heavy tail included), and the mean is the integral of the piecewise
+    linear quantile function."""
+    q = [0.001, 0.002, 0.002, 0.003, 0.010, 0.040]  # at 0, 0.2, 0.4, 0.6, 0.8, 1
+    d = Delay("quantiles:" + ",".join(map(str, q)), 3)
+    x = np.array([d.sample() for _ in range(N)])
+    assert x.min() >= 0.001 and x.max() <= 0.040
+    np.testing.assert_allclose(np.quantile(x, [0.2, 0.6, 0.8, 0.9]), [0.002, 0.003, 0.010, 0.025], atol=3e-4)
+    assert np.mean(x == 0.002) > 0.19  # the flat piece is an atom of probability 0.2
+    assert d.mean == pytest.approx((0.0015 + 0.002 + 0.0025 + 0.0065 + 0.025) / 5)
+    assert abs(x.mean() - d.mean) <= 5 * x.std() / np.sqrt(N)
+
+
+MOST = Delay.MAX_QUANTILES
+
+
+@pytest.mark.parametrize("count, ok", [(1, False), (2, True), (MOST, True), (MOST + 1, False)])
+def test_a_quantile_delay_takes_2_to_max_values(count, ok):
+    spec = "quantiles:" + ",".join(["0.01"] * count)
+    if ok:
+        assert Delay(spec).sample() == 0.01
+    else:
+        with pytest.raises(ConfigError, match="expected 2 to"):
+            Delay(spec)
+
+
+@pytest.mark.parametrize(
+    "spec, match",
+    [
+        ("quantiles:0.01,0.005", r"must not decrease \(value 1 is 0.005 < 0.01\)"),
+        ("quantiles:-0.01,0.005", ">= 0 s"),
+        ("quantiles:0.01,nan", "finite"),
+        ("quantiles:", "expected 2 to"),
+    ],
+)
+def test_a_bad_quantile_delay_is_refused(spec, match):
+    with pytest.raises(ConfigError, match=match):
+        Delay(spec)
+
+
 def test_bernoulli_loss_rate():
     loss = Loss("bernoulli:0.05", 4)
     x = np.array([loss.lost() for _ in range(N)])

@@ -11,6 +11,11 @@ Specifications (strings, as ROS parameters and command-line options take them)::
     uniform:LO,HI       delay uniform in [LO, HI] s
     normal:MEAN,STD     delay normal, truncated at 0 s
     exponential:MEAN    delay exponential with mean MEAN s
+    quantiles:Q0,...,Qm the quantile function of a measured delay, m + 1 >= 2
+                        non-decreasing values at the probabilities 0, 1/m, ..., 1:
+                        a delay is Q(u) for u uniform in [0, 1], Q piecewise linear
+                        through them (inverse-transform sampling of a measured
+                        distribution, its tail included)
 
     bernoulli:P         each message lost with probability P, independently
     ge:P,R[,H,K]        Gilbert-Elliott: a two-state Markov chain, good -> bad with
@@ -62,7 +67,8 @@ class Delay:
     Parameters
     ----------
     spec : str
-        ``fixed:D``, ``uniform:LO,HI``, ``normal:MEAN,STD`` or ``exponential:MEAN``.
+        ``fixed:D``, ``uniform:LO,HI``, ``normal:MEAN,STD``, ``exponential:MEAN`` or
+        ``quantiles:Q0,...,Qm``.
     seed : int or numpy.random.SeedSequence
         Seed of this link's generator.
 
@@ -71,12 +77,20 @@ class Delay:
     ConfigError naming the specification and what is wrong with it.
     """
 
-    KINDS = ("fixed", "uniform", "normal", "exponential")
+    KINDS = ("fixed", "uniform", "normal", "exponential", "quantiles")
+    MAX_QUANTILES = 1001
+    """The most values a ``quantiles:`` specification takes (per mille steps)."""
 
     def __init__(self, spec, seed=0):
         self.spec = spec
         self.kind, text = _split(spec, "delay", self.KINDS)
-        n = {"fixed": (1,), "uniform": (2,), "normal": (2,), "exponential": (1,)}[self.kind]
+        if self.kind == "quantiles":
+            n = range(2, self.MAX_QUANTILES + 1)
+            if not 2 <= len(text.split(",")) <= self.MAX_QUANTILES:
+                most = self.MAX_QUANTILES
+                raise ConfigError(f"delay {short_repr(spec)}: expected 2 to {most} comma-separated numbers after ':'")
+        else:
+            n = {"fixed": (1,), "uniform": (2,), "normal": (2,), "exponential": (1,)}[self.kind]
         self.args = _numbers(spec, text, n, "delay")
         if any(v < 0 for v in self.args):
             raise ConfigError(f"delay {short_repr(spec)}: values must be >= 0 s")
@@ -84,6 +98,14 @@ class Delay:
             raise ConfigError(f"delay {short_repr(spec)}: values must be <= {MAX_DELAY:g} s")
         if self.kind == "uniform" and self.args[0] > self.args[1]:
             raise ConfigError(f"delay {short_repr(spec)}: LO must not exceed HI")
+        if self.kind == "quantiles":
+            q = np.asarray(self.args)
+            if np.any(np.diff(q) < 0):
+                k = int(np.argmax(np.diff(q) < 0))
+                raise ConfigError(
+                    f"delay {short_repr(spec)}: quantiles must not decrease (value {k + 1} is {q[k + 1]:g} < {q[k]:g})"
+                )
+            self._q, self._u = q, np.linspace(0.0, 1.0, q.size)
         self.rng = np.random.default_rng(seed)
 
     def sample(self):
@@ -95,12 +117,16 @@ class Delay:
             return float(self.rng.uniform(a[0], a[1]))
         if self.kind == "normal":
             return max(0.0, float(self.rng.normal(a[0], a[1])))
+        if self.kind == "quantiles":
+            return float(np.interp(self.rng.random(), self._u, self._q))
         return float(self.rng.exponential(a[0])) if a[0] > 0 else 0.0
 
     @property
     def mean(self):
         """The distribution's mean, s (the normal one before truncation)."""
         a = self.args
+        if self.kind == "quantiles":
+            return float(np.mean((self._q[1:] + self._q[:-1]) / 2))
         return (a[0] + a[1]) / 2 if self.kind == "uniform" else a[0]
 
 
