@@ -57,6 +57,15 @@ def measured_timing(run_dir):
     return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.jitter={jitter:.6f}"]
 
 
+def delayed(setting, d):
+    """A ``timing.*=quantiles:...`` setting of measured_timing with every quantile *d* s later (a
+    link that adds a fixed delay to the measured transport)."""
+    key, spec = setting.split("=", 1)
+    kind, values = spec.split(":", 1)
+    assert kind == "quantiles", setting
+    return f"{key}={kind}:" + ",".join(f"{float(v) + d:.6f}" for v in values.split(","))
+
+
 def launch_cmd(scenario, out, *extra, topology=None):
     """The command of ``blf-launch SCENARIO [TOPOLOGY] --out OUT`` on this session's ROS domain with
     a 2 s grace period, then *extra*."""

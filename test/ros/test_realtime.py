@@ -17,7 +17,7 @@ from blf_core.scenario.config import load_scenario
 from blf_core.engine import run
 from proc import communicate, spawn
 
-from helpers import ROOT, launch_cmd, measured_timing, position_rmse, read_table
+from helpers import ROOT, delayed, launch_cmd, measured_timing, position_rmse, read_table
 
 S1 = ROOT / "config" / "s1_distributed_robust.yaml"
 """The main job's scenario in the robust form (the default): the machinery of real time is what
@@ -148,6 +148,9 @@ def test_best_effort_links_and_a_faster_clock(tmp_path):
 
 
 RELAY_DELAY, RELAY_LOSS = 0.005, 0.1
+STALE_OK = 0.01
+"""The largest fraction of an agent's ticks with a stale neighbour row that the relay test takes as
+its grid point flown (module test_a_delayed_lossy_link_...)."""
 """The grid point the relayed run flies (s, fraction). Offline, in the robust form (seeds 0-5,
 transport 1.5 ms on each link), 5 ms with 10 % loss holds every barrier with tick jitter up to
 8 ms; 10 ms with 10 % crosses a_b5 in 1 of 6 seeds at 8 ms of jitter, and 20 ms with 30 % in
@@ -181,27 +184,29 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
     The run must have flown that point: with 10 % independent loss a neighbour's row is older
     than timing.stale_after (0.1 s: nine losses in a row) with probability 1e-9, so a stale
     tick means the loaded host held the relay or an agent up, a burst the point does not
-    model (offline, bursts of that length cross a_b5: docs/PERFORMANCE.md). Such a run, also one
-    that stopped after such a tick, is repeated once; two in a row fail the test."""
+    model (offline, bursts of that length cross a_b5: docs/PERFORMANCE.md). A run with more
+    than STALE_OK of one agent's ticks stale (also one that stopped after such a tick) is
+    repeated once; two in a row fail the test. Below it (beside another suite on 2 cores, 0.1-0.4 %
+    of the ticks: a hold-up of a few ticks) the offline links carry the measured delivery's
+    tail (its quantiles, helpers.measured_timing) after the relay's delay."""
     sets = ["horizon=20", "timing.mode=realtime"]
     for attempt in (1, 2):
         tmp = tmp_path / f"attempt{attempt}"
         tmp.mkdir()
         code, log, m = _relayed_realtime(tmp, sets)
         stale = {a: s["stale_fraction"] for a, s in m["timing"]["agents"].items()}
-        if not any(v > 0 for v in stale.values()):
+        if max(stale.values()) <= STALE_OK:
             assert code == 0, log
             break
         print(f"attempt {attempt}: stale ticks {stale} ({m['stop_reason']}): not the grid point")
     else:
         pytest.fail(f"two runs with stale neighbour rows (a held-up relay or agent): {stale}")
     transport = measured_timing(tmp / "run")
-    link = float(transport[1].split(":")[1].split(",")[0])  # the measured mean, s
     sets = [
         "horizon=20",
         "timing.mode=async",
         f"timing.loss=bernoulli:{RELAY_LOSS}",
-        f"timing.delay=fixed:{RELAY_DELAY + link:.6f}",
+        delayed(transport[1], RELAY_DELAY),  # the relay's delay after the measured transport
     ] + [s for s in transport if "timing.delay=" not in s]
     runs, _ = _offline_seeds(tmp_path, sets, "offline")
     assert m["completed"], m["stop_reason"]

@@ -73,7 +73,14 @@ def exit_guard(code, seconds=15.0, who="node"):
     """From now on the process has *seconds* to end: a daemon timer then says so on stderr and
     exits with *code* at once (os._exit, no further clean-up). For the shutdown of a finished
     node, where rclpy has been seen to hang (spinning at 100 % CPU, deaf to SIGTERM): its
-    result is decided, and nobody should have to kill it to learn it."""
+    result is decided, and nobody should have to kill it to learn it.
+
+    The timer is a Python thread: it needs the GIL, and a hang inside a C call that holds it
+    (an agent in a network namespace was seen to outlive its 20 s guard by 10 s, silent) keeps
+    it from running. So faulthandler's watchdog, a C thread that needs no GIL, is armed too,
+    EXIT_GUARD_SLACK s later: it dumps every thread's stack to stderr (where the hang is) and
+    exits with status 1 (it cannot give *code*)."""
+    import faulthandler
     import threading
 
     def fire():
@@ -86,7 +93,12 @@ def exit_guard(code, seconds=15.0, who="node"):
     t = threading.Timer(seconds, fire)
     t.daemon = True
     t.start()
+    faulthandler.dump_traceback_later(seconds + EXIT_GUARD_SLACK, repeat=False, file=sys.stderr, exit=True)
     return t
+
+
+EXIT_GUARD_SLACK = 3.0
+"""s after exit_guard's timer at which its GIL-free watchdog ends the process (status 1)."""
 
 
 HANG_DUMP_AFTER = 10.0
