@@ -32,6 +32,18 @@ ROW_BLEND_RANGE = (1e-3, 10.0)
 FILTER_WN_MAX = 1000.0
 """rad/s: the largest command-filter frequency (a sub-step per 0.5 / wn s of a control; scenario.config)."""
 
+# ------------------------------------------------------------------ missions
+MISSION_DURATION_RANGE = (0.1, 3600.0)
+"""s: a mission command's duration or blend (ten control periods at 100 Hz to an hour; scenario.mission)."""
+MISSION_MAX_COMMANDS = 10_000
+"""The most commands of a mission file, and waypoints or polynomial pieces of one command (scenario.mission)."""
+MISSION_MAX_POSITION = 1e4
+"""m: the largest |coordinate| of a goal, a waypoint, an offset or a height (scenario.mission)."""
+MISSION_MAX_SPEED = 100.0
+"""m/s: the largest speed limit a go_to takes (scenario.mission)."""
+LANDING_SEPARATION = 0.3
+"""m: the least horizontal distance of two agents' landing points (their offsets in x, y; scenario.mission)."""
+
 # ------------------------------------------------------------------ timing
 RTF_RANGE = (0.01, 100.0)
 """The real-time factors served: 100 times slower than real time to 100 times faster (scenario.timing)."""

@@ -114,7 +114,7 @@ class SimNode(RealtimeSim, Node):
             self.ap = AsyncPlant(scn, self.rec)
             self.plant, self.seq = self.ap.plant, self.ap.seq
         else:
-            self.plant = Plant(scn.x0, scn.params)
+            self.plant = Plant(scn.x0, scn.params, scn.ground)
             self.seq = StepSequence(scn, self.plant, self.rec)
         kernels.warm_up()  # load the compiled kernels before the agents connect (not in step 0)
         self.D = np.zeros((len(scn.graph.agent_ids), kernels.D_LEN))  # diagnostics of the current step
@@ -434,6 +434,8 @@ class SimNode(RealtimeSim, Node):
             "published": self.published_counts(),
             "recorder_waits": self.recorder_waits,
         }
+        if self.plant.ground is not None:
+            extra["ground"] = self.plant.ground_summary(self.rec.ids)
         if self.realtime:
             extra["timing"] = self.rt_summary(wall)
             memb = self.ap.membership_metrics(self.rec)

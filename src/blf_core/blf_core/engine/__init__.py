@@ -6,6 +6,7 @@ asynchronous  agents on their own clocks, links with delay and loss: an event lo
 plant         AsyncPlant, the asynchronous plant side: this engine's and the ROS simulator node's
 logs          the asynchronous plant side's tick log and membership log
 common        the t = 0 refusal, how a run ended, the progress bar
+mission       a mission in the lockstep: each command admitted by a twin flight, then applied
 
 May import every layer below it (protocol, record, control, scenario, model, kernels); never
 tools or studies. :func:`run` is the one entry: the scenario's ``timing.mode`` picks the engine.
@@ -14,7 +15,7 @@ tools or studies. :func:`run` is the one entry: the scenario's ``timing.mode`` p
 from blf_core.errors import BlfError
 
 
-def run(scn, out_dir, progress=None, force=False, log=None):
+def run(scn, out_dir, progress=None, force=False, log=None, mission=None):
     """Run a scenario offline and write its record into *out_dir*; returns metrics.
 
     The scenario's ``timing.mode`` picks the engine: ``lockstep``
@@ -32,7 +33,14 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         barrier crossing, with the record kept).
     log : callable, optional
         Receives the run's warnings and stop reason as lines (default: stderr).
+    mission : list of scenario.mission.Command, optional
+        A mission to fly (engine.mission; the lockstep only).
     """
+    if mission and scn.timing.mode != "lockstep":
+        raise BlfError(
+            f"--mission: a mission flies in the lockstep (timing.mode lockstep), not {scn.timing.mode!r}: "
+            "the asynchronous engine does not take commands"
+        )
     if scn.timing.mode == "async":
         from blf_core.engine import asynchronous
 
@@ -44,4 +52,4 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         )
     from blf_core.engine import lockstep
 
-    return lockstep.run(scn, out_dir, progress=progress, force=force, log=log)
+    return lockstep.run(scn, out_dir, progress=progress, force=force, log=log, mission=mission)

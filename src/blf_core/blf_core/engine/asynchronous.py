@@ -334,6 +334,8 @@ def run(scn, out_dir, progress=None, force=False, log=None):
     with Outcome(rec, log, bar) as end:
         engine.run(bar)
     duration, extra = engine.metrics()
+    if scn.ground is not None:
+        extra["ground"] = engine.plant.plant.ground_summary(rec.ids)
     engine.plant.write_ticks(rec.out, log)
     wall = end.wall
     return end.write(

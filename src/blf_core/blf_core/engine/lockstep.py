@@ -7,6 +7,7 @@ controls come from the centralized controller, a baseline, or the N distributed 
 :mod:`blf_core.record.store`'s.
 """
 
+import copy
 import sys
 
 import numpy as np
@@ -17,7 +18,9 @@ from blf_core.control.baselines import BASELINES
 from blf_core.control.centralized import CentralizedController
 from blf_core.control.distributed import Swarm, diag_row
 from blf_core.engine.common import Outcome, preflight, progress_bar
+from blf_core.engine.mission import MissionRunner
 from blf_core.model.dynamics import Plant
+from blf_core.model.plan import Plan
 from blf_core.protocol.lockstep import PlantLockstep
 from blf_core.protocol.stepping import StepSequence
 from blf_core.record.store import Recorder
@@ -53,7 +56,7 @@ class Controllers:
         return self.swarm(step, x, pd, vd, ad)
 
 
-def run(scn, out_dir, progress=None, force=False, log=None):
+def run(scn, out_dir, progress=None, force=False, log=None, mission=None):
     """Run a scenario offline in the lockstep and write its record into *out_dir*; returns metrics.
 
     Parameters
@@ -67,13 +70,19 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         barrier crossing, with the record kept).
     log : callable, optional
         Receives the run's warnings and stop reason as lines (default: stderr).
+    mission : list of scenario.mission.Command, optional
+        Commands to fly (engine.mission): the scenario's trajectory becomes the plan they change.
     """
     log = log or (lambda s: print(s, file=sys.stderr))
     blf = scn.mode not in BASELINES  # the baselines have no barriers: margins are only recorded
+    if mission:
+        scn = copy.copy(scn)
+        scn.trajectory = Plan(scn.trajectory)
     conds = preflight(scn, out_dir, force, log, blf)
     ctrl = Controllers(scn)
     rec = Recorder(scn, out_dir, head={"engine": "offline"})  # written as the run goes (crash-consistent)
-    seq = StepSequence(scn, Plant(scn.x0, scn.params), rec, check_barriers=blf)
+    seq = StepSequence(scn, Plant(scn.x0, scn.params, scn.ground), rec, check_barriers=blf)
+    flight = MissionRunner(scn, mission, ctrl, out_dir, log) if mission else None
     lockstep = PlantLockstep(rec.ids, scn.steps)
     K = scn.steps
     bar = progress_bar(progress, K, f"{scn.name} [{scn.mode}]")
@@ -81,9 +90,14 @@ def run(scn, out_dir, progress=None, force=False, log=None):
         lockstep.start()
         while not lockstep.finished:
             k = lockstep.step
+            if flight is not None:
+                flight.before(k, seq)
             x = seq.begin(k)
             seq.observe(k)
-            u, D = ctrl(k, x, *seq.desired)
+            if flight is not None and flight.emergency is not None:
+                u, D = flight.fallback(x)
+            else:
+                u, D = ctrl(k, x, *seq.desired)
             lockstep.offer_all(k, u)  # every agent's control of step k is in: the step ends
             lockstep.take()
             seq.record(k, u, D)
@@ -92,11 +106,14 @@ def run(scn, out_dir, progress=None, force=False, log=None):
                 if bar is not None:
                     bar.update(1)
     wall = end.wall
-    return end.write(
-        out_dir,
-        {
-            "wall_time_s": wall,
-            "barrier_check_t0": checker.as_records(conds),
-            "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None,
-        },
-    )
+    extra = {
+        "wall_time_s": wall,
+        "barrier_check_t0": checker.as_records(conds),
+        "real_time_factor": (max(rec.rows - 1, 0) * scn.dt) / wall if wall > 0 else None,
+    }
+    if flight is not None:
+        flight.close()
+        extra["mission"] = flight.summary()
+    if scn.ground is not None:
+        extra["ground"] = seq.plant.ground_summary(rec.ids)
+    return end.write(out_dir, extra)

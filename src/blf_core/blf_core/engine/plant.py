@@ -39,7 +39,7 @@ class AsyncPlant:
         self.per_row = self.dt_ns // self.h_ns
         self.K = scn.steps
         self.tb = TimeBase(scn.dt, self.dt_ns)
-        self.plant = Plant(scn.x0, scn.params)
+        self.plant = Plant(scn.x0, scn.params, scn.ground)
         self.held = HeldControls.of(scn, self.plant.pa)
         self.seq = StepSequence(scn, self.plant, recorder, check_barriers=True)
         self.ticks = TickLog(scn.graph)

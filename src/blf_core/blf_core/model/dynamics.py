@@ -177,6 +177,10 @@ def check_state(x, step=None, t=None, agent_ids=None):
     )
 
 
+LIFTOFF_HEIGHT = 0.01
+"""m: how far above the ground plane an agent on it must be to have lifted off (Plant.contact)."""
+
+
 class Plant:
     """N quadcopters integrated with fixed-step RK4 and zero-order-hold inputs.
 
@@ -190,14 +194,22 @@ class Plant:
         Initial state (layout in the module docstring).
     params : sequence of QuadParams
         One per agent.
+    ground : float, optional
+        Height z (m) of a ground plane (None: free space, the paper's). See :meth:`contact`.
     """
 
-    def __init__(self, x0, params):
+    def __init__(self, x0, params, ground=None):
         self.x = np.array(x0, dtype=float)
         self.pa = ParamArrays(params)
         if self.x.shape != (len(self.pa), 12):
             raise ValueError(f"x0 must have shape ({len(self.pa)}, 12), got {self.x.shape}")
         self.pp = np.stack([kernels.plant_params(self.pa, i) for i in range(len(self.pa))])
+        self.ground = None if ground is None else float(ground)
+        self.t = 0.0
+        self.events = []  # (agent index, "touchdown" | "liftoff", t, vertical speed m/s)
+        n = len(self.pa)
+        self.on_ground = np.zeros(n, bool) if ground is None else self.x[:, 2] <= self.ground + LIFTOFF_HEIGHT
+        self.rest = np.zeros(n, bool)  # whose reference rests on the ground (set by StepSequence.begin)
 
     def rotor_stats(self, u):
         """Per agent of the commands u (N, 4): rotors clipped (0..4), largest and smallest
@@ -210,7 +222,50 @@ class Plant:
         """Advance by dt seconds with the commands u (N, 4) held constant, each rotor clipped
         to [0, its limit] (:func:`saturate_rotors`); returns the new state."""
         u = np.ascontiguousarray(u, dtype=float)
+        if self.ground is not None and np.any(self.rest & self.on_ground):
+            u = u.copy()
+            u[self.rest & self.on_ground] = 0.0  # on the ground with its reference there: rotors idle
         out = np.empty_like(self.x)
         kernels.rk4_step(self.x, u, self.pp, float(dt), out)
         self.x = out
+        self.t += float(dt)
+        if self.ground is not None:
+            self.contact()
         return out
+
+    def contact(self):
+        """The ground plane as a unilateral constraint, after each step (docs/DERIVATIONS.md,
+        "The ground plane"): an agent below it is put back on it at rest and level (z = ground,
+        velocity 0, roll and pitch 0, body rates 0; yaw kept): its legs carry what the rotors do
+        not, and nothing bounces. It leaves the ground by the rotors' thrust alone. Touchdown (the
+        first contact after flight, with the vertical speed it hit at) and liftoff (its height
+        more than LIFTOFF_HEIGHT above the plane) are kept in :attr:`events`. An agent on the
+        ground whose reference rests there too (at most LIFTOFF_HEIGHT above it and not rising:
+        :attr:`rest`, set by the step sequence) idles its rotors (:meth:`step`): it stays down
+        before its take-off and after its landing instead of hovering a hair above the plane."""
+        x, h = self.x, self.ground
+        below = x[:, 2] < h
+        for i in np.flatnonzero(below):
+            if not self.on_ground[i]:
+                self.events.append((int(i), "touchdown", self.t, float(x[i, 5])))
+                self.on_ground[i] = True
+            x[i, 2] = h
+            x[i, 3:6] = 0.0
+            x[i, 6:8] = 0.0
+            x[i, 9:12] = 0.0
+        up = self.on_ground & (x[:, 2] > h + LIFTOFF_HEIGHT)
+        for i in np.flatnonzero(up):
+            self.events.append((int(i), "liftoff", self.t, float(x[i, 5])))
+            self.on_ground[i] = False
+
+    def ground_summary(self, ids):
+        """The ground's part of metrics.json (None without a ground plane): its height, every
+        touchdown and liftoff by agent id, and who is on the ground at the end."""
+        if self.ground is None:
+            return None
+        ev = [{"agent": ids[i], "event": e, "t": round(t, 9), "vz_mps": v} for i, e, t, v in self.events]
+        return {
+            "height": self.ground,
+            "events": ev,
+            "on_ground_at_end": [ids[i] for i in np.flatnonzero(self.on_ground)],
+        }

@@ -11,7 +11,7 @@ reason in both.
 import numpy as np
 
 from blf_core import kernels as kn
-from blf_core.model.dynamics import check_state
+from blf_core.model.dynamics import LIFTOFF_HEIGHT, check_state
 from blf_core.control.laws import require_positive
 
 
@@ -92,7 +92,8 @@ class StepSequence:
     For step k of a run:
 
     1. ``begin(k)``: the state x_k must be finite and non-singular (``check_state``);
-       the desired values of t = k dt are evaluated once;
+       the desired values of t = k dt are evaluated once (with a ground plane, they say which
+       agents' references rest on it: Plant.contact);
     2. ``observe(k)``: the true (centralized) margins and alphas of x_k
        (``truth_terms``); for the BLF modes every true margin must be positive;
     3. the controls of step k are computed (agents or controller);
@@ -128,6 +129,9 @@ class StepSequence:
         check_state(x, k, k * self.scn.dt, self.rec.ids)
         self.truth = None
         self.desired = self.scn.trajectory(k * self.scn.dt)
+        if self.plant.ground is not None:  # whose reference rests on the ground idles there (Plant.contact)
+            pd, vd, _ = self.desired
+            self.plant.rest = (pd[:, 2] <= self.plant.ground + LIFTOFF_HEIGHT) & (vd[:, 2] <= 0.0)
         return x
 
     def observe(self, k):

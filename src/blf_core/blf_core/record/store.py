@@ -240,7 +240,17 @@ def prepare_dir(out_dir, what="--out"):
     return out
 
 
-RECORD_NAMES = ("config.yaml", "columns.json", "timeseries.csv", "metrics.json", "ticks.csv", "report.md", "figures")
+RECORD_NAMES = (
+    "config.yaml",
+    "columns.json",
+    "timeseries.csv",
+    "metrics.json",
+    "ticks.csv",
+    "mission.yaml",
+    "commands.jsonl",
+    "report.md",
+    "figures",
+)
 """What a run record of blf-run holds (what ``blf-run --force`` replaces in a non-empty --out)."""
 
 

@@ -60,6 +60,7 @@ TOP_KEYS = {
     "timing",
     "consensus",
     "control",
+    "ground",
 }
 MODES = ("centralized", "distributed", "backstepping", "finite_time")
 BLF_MODES = ("centralized", "distributed")
@@ -183,7 +184,9 @@ def euler_step_check(dt, graph, key):
         )
 
 
-def _num(v, key, positive=False, nonneg=False):
+def number(v, key, positive=False, nonneg=False):
+    """*v* as a finite float64 of a magnitude the laws can take (limits.MAGNITUDE_RANGE, or 0),
+    > 0 if *positive*, >= 0 if *nonneg*; else ConfigError naming *key* and the value."""
     if isinstance(v, bool) or not isinstance(v, (int, float)):
         raise ConfigError(f"{key}: expected a number, got {short_repr(v)}")
     try:
@@ -207,7 +210,7 @@ def _vec(v, key, length):
         raise ConfigError(f"{key}: expected a list of {length} numbers, got {v!r}")
     if len(v) != length:
         raise ConfigError(f"{key}: expected {length} numbers, got {len(v)}: {v!r}")
-    return [_num(x, f"{key}[{k}]") for k, x in enumerate(v)]
+    return [number(x, f"{key}[{k}]") for k, x in enumerate(v)]
 
 
 SHIFT_ETA_MIN = 1e-3
@@ -228,13 +231,13 @@ def _attitude_filter(f):
         )
     check_mapping(f, "control.attitude_filter", list(FILTER_KEYS))
     base = ControlForm()
-    wn = _num(f.get("wn", base.filter_wn), "control.attitude_filter.wn", positive=True)
+    wn = number(f.get("wn", base.filter_wn), "control.attitude_filter.wn", positive=True)
     if wn > FILTER_WN_MAX:
         raise ConfigError(f"control.attitude_filter.wn: must be <= {FILTER_WN_MAX:g} rad/s, got {wn:g}")
-    zeta = _num(f.get("zeta", base.filter_zeta), "control.attitude_filter.zeta", positive=True)
+    zeta = number(f.get("zeta", base.filter_zeta), "control.attitude_filter.zeta", positive=True)
     rate = f.get("rate", base.filter_rate)
     if not (isinstance(rate, float) and rate == math.inf):
-        rate = _num(rate, "control.attitude_filter.rate", positive=True)
+        rate = number(rate, "control.attitude_filter.rate", positive=True)
     return ControlForm(attitude_filter=True, filter_wn=wn, filter_zeta=zeta, filter_rate=rate)
 
 
@@ -426,8 +429,8 @@ class Scenario:
         self.mode = mode or raw.get("mode", "distributed")
         if self.mode not in MODES:
             raise ConfigError(f"mode: must be one of {list(MODES)}, got {self.mode!r}")
-        self.dt = _num(raw["dt"], "dt", positive=True)
-        self.horizon = _num(raw["horizon"], "horizon", positive=True)
+        self.dt = number(raw["dt"], "dt", positive=True)
+        self.horizon = number(raw["horizon"], "horizon", positive=True)
         steps = self.horizon / self.dt
         if not steps < 2**62:  # also inf (1e308 / 1e-10): far beyond any record size
             raise ConfigError(
@@ -467,6 +470,7 @@ class Scenario:
         self.row_inputs = self._consensus(raw.get("consensus"))
         self.control = self._control(raw.get("control"), self.mode)
         self.timing = self._timing(raw.get("timing"), n)
+        self.ground = self._ground(raw.get("ground"))
         # the topologies a "graph FILE@T" entry asks for: read and checked now, judged when asked for
         self.topology_changes = {
             f: self.change_topology(f, base_dir) for kind, f, _ in self.timing.faults if kind == "graph"
@@ -485,6 +489,22 @@ class Scenario:
             raise ConfigError(f"{where} {spec}: {exc}") from None
         graph_mod.same_agents(g, self.graph, f"{where} {spec}")
         return g
+
+    def _ground(self, g):
+        """``ground: {height: H}``: a ground plane at z = H (m) in the plant (model.dynamics.Plant.
+        contact); absent or null: free space. No agent may start below it."""
+        if g is None:
+            return None
+        check_mapping(g, "ground", ["height"])
+        h = number(g.get("height", 0.0), "ground.height")
+        low = self.x0[:, 2] < h - 1e-9
+        if np.any(low):
+            i = int(np.argmax(low))
+            raise ConfigError(
+                f"ground.height: agent {self.graph.agent_ids[i]} starts at z = {self.x0[i, 2]:g} m, "
+                f"below the ground at {h:g} m"
+            )
+        return h
 
     @staticmethod
     def _initial(d, n):
@@ -518,7 +538,7 @@ class Scenario:
                 if name == "max_tilt":
                     continue
                 raise ConfigError(f"gains: missing key '{name}'")
-            vals[name] = _num(d[name], f"gains.{name}", positive=True)
+            vals[name] = number(d[name], f"gains.{name}", positive=True)
         if "max_tilt" in vals and not vals["max_tilt"] < math.pi / 2:
             raise ConfigError(f"gains.max_tilt: must be < pi/2 rad, got {vals['max_tilt']}")
         return Gains(**vals)
@@ -534,13 +554,13 @@ class Scenario:
                 if k == "max_rotor_thrust":
                     continue
                 coef = k in ("lift_coefficient", "drag_coefficient")
-                vals[k] = _num(v, f"{where}.{k}", positive=not coef and k != "Ir", nonneg=coef or k == "Ir")
+                vals[k] = number(v, f"{where}.{k}", positive=not coef and k != "Ir", nonneg=coef or k == "Ir")
             p = QuadParams(**vals)
             v = m.get("max_rotor_thrust")
             if v is None:
                 return p
             key = f"{where}.max_rotor_thrust"
-            lim = float("inf") if isinstance(v, float) and v == float("inf") else _num(v, key, positive=True)
+            lim = float("inf") if isinstance(v, float) and v == float("inf") else number(v, key, positive=True)
             if not lim > p.hover_rotor_thrust:
                 raise ConfigError(
                     f"{key}: {lim:g} N does not hold the hover thrust m g / 4 = "
@@ -623,9 +643,9 @@ class Scenario:
                     raise ConfigError(f"control.{k}: only with control.form: robust (the paper has none)")
             return ControlForm()
         fd = d.get("formation_damping", ROBUST_DEFAULTS["formation_damping"])
-        fd = 0.0 if fd is False else _num(fd, "control.formation_damping", nonneg=True)
+        fd = 0.0 if fd is False else number(fd, "control.formation_damping", nonneg=True)
         sh = d.get("initial_shift", ROBUST_DEFAULTS["initial_shift"])
-        sh = 0.0 if sh is False else _num(sh, "control.initial_shift", positive=True)
+        sh = 0.0 if sh is False else number(sh, "control.initial_shift", positive=True)
         if sh and not SHIFT_ETA_MIN <= sh <= 1.0:
             raise ConfigError(
                 f"control.initial_shift: a fraction of the attitude loop, must be in [{SHIFT_ETA_MIN:g}, 1], got {sh:g}"
@@ -634,7 +654,7 @@ class Scenario:
         if cs not in CONSENSUS_STEPS:
             raise ConfigError(f"control.consensus_step: must be one of {list(CONSENSUS_STEPS)}, got {short_repr(cs)}")
         rb = d.get("row_blend", ROBUST_DEFAULTS["row_blend"])
-        rb = 0.0 if rb is False else _num(rb, "control.row_blend", positive=True)
+        rb = 0.0 if rb is False else number(rb, "control.row_blend", positive=True)
         lo, hi = ROW_BLEND_RANGE
         if rb and not lo <= rb <= hi:
             raise ConfigError(f"control.row_blend: a time constant in s, must be in [{lo:g}, {hi:g}], got {rb:g}")
@@ -655,7 +675,7 @@ class Scenario:
     @staticmethod
     def _metrics(d):
         check_mapping(d, "metrics", sorted(METRIC_DEFAULTS))
-        return {k: _num(d.get(k, v), f"metrics.{k}", positive=True) for k, v in METRIC_DEFAULTS.items()}
+        return {k: number(d.get(k, v), f"metrics.{k}", positive=True) for k, v in METRIC_DEFAULTS.items()}
 
     def resolved(self):
         """The fully resolved configuration as plain data (written to the run record)."""
@@ -687,6 +707,7 @@ class Scenario:
             "consensus": {"row_inputs": self.row_inputs},
             **({} if self.control.form == "paper" else {"control": self.control.as_dict()}),
             "timing": self.timing.as_dict(),
+            **({} if self.ground is None else {"ground": {"height": self.ground}}),
             "agents": n,
         }
 

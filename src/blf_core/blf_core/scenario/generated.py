@@ -46,3 +46,25 @@ def helix_line(n, dt, steps):
             "k6": 10.0,
         },
     }
+
+
+def ground_line(n, horizon, spacing=1.0):
+    """A raw scenario of N agents at rest on the ground plane z = 0 in a line along x, *spacing*
+    m apart about the origin, over a path graph, in the robust form with the gains of
+    config/mission_demo.yaml: the plan's version 0 holds them there, for missions of any size
+    (scripts/bench_mission.py)."""
+    xs = [spacing * (i - (n - 1) / 2) for i in range(n)]
+    demo_gains = {"kb1": 10.0, "ke1": 1.0, "kb3": 12.0, "ke3": 0.14, "kb5": 0.470931, "k1": 4.0848e-06}
+    demo_gains.update({"k2": 0.837606, "k3": 0.00990039, "k4": 1.79736, "k5": 20.1675, "k6": 3.66137})
+    return {
+        "name": f"ground_line_n{n}",
+        "mode": "distributed",
+        "dt": 0.01,
+        "horizon": horizon,
+        "ground": {"height": 0.0},
+        "topology": {"agent_ids": list(range(1, n + 1)), "edges": [v for i in range(1, n) for v in (i, i + 1)]},
+        "trajectory": {"path": {}, "offsets": [[x, 0.0, 0.0] for x in xs], "yaw": 0.1},
+        "initial": {"X1": [0.0] * n, "X3": [v for x in xs for v in (x, 0.0)], "x5": [0.0, 0.0, 0.1]},
+        "control": {"form": "robust"},
+        "gains": demo_gains,
+    }

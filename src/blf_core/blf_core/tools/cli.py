@@ -61,10 +61,26 @@ def summary_text(m, out):
         lines.append("  min barrier margins: " + ", ".join(f"{k} {v:.4g}" for k, v in mins.items() if v is not None))
     lines += rotor_lines(m.get("rotors"))
     lines += timing_lines(m.get("timing"))
+    lines += mission_lines(m.get("mission"))
     if not m["completed"]:
         lines.append(f"  stop reason: {m['stop_reason']}")
     lines.append(f"  record: {out}")
     return "\n".join(lines)
+
+
+def mission_lines(ms):
+    """The summary line of a mission (commands.jsonl holds each decision)."""
+    if not ms:
+        return []
+    w = ms["prediction_wall_s"]
+    text = (
+        f"  mission: {ms['commands']} commands, {ms['accepted']} accepted, {ms['refused']} refused"
+        + (f", {ms['not_reached']} not reached" if ms["not_reached"] else "")
+        + (f", emergency stop at t = {ms['emergency_at']:g} s" if ms["emergency_at"] is not None else "")
+    )
+    if w["n"]:
+        text += f"; {w['n']} predictions, median {w['median'] * 1e3:.0f} ms, longest {w['max'] * 1e3:.0f} ms"
+    return [text + " (commands.jsonl)"]
 
 
 def rotor_lines(r):
@@ -181,6 +197,12 @@ def run_main(argv=None):
     ap.add_argument("--progress", dest="progress", action="store_true", default=None, help="always show progress")
     ap.add_argument("--no-progress", dest="progress", action="store_false", help="never show progress")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md (blf-report does them)")
+    ap.add_argument(
+        "--mission",
+        metavar="FILE",
+        help="fly the commands of a mission file (YAML: commands with their times; "
+        "blf_core/scenario/mission.py), each admitted by a prediction; lockstep only",
+    )
     timing_args(
         ap,
         "async",
@@ -192,6 +214,7 @@ def run_main(argv=None):
     args = ap.parse_args(argv)
     from blf_core.scenario.config import load_scenario
     from blf_core.scenario.timing import refuse_ignored
+    from blf_core.scenario.mission import load_mission
     from blf_core.engine import run
     from blf_core.record.store import RECORD_NAMES, claim_dir
 
@@ -199,6 +222,7 @@ def run_main(argv=None):
         sets = list(args.set) + timing_sets(args)
         scn = load_scenario(args.scenario, sets, args.mode)
         refuse_ignored(args.set, scn.timing)
+        mission = load_mission(args.mission, scn) if args.mission is not None else None
         out, _ = claim_dir(
             args.out,
             force=args.force,
@@ -207,7 +231,7 @@ def run_main(argv=None):
             create=False,  # the engine makes it after the t = 0 check
         )
         with sigterm_as_interrupt():
-            m = run(scn, out, progress=args.progress, force=args.force)
+            m = run(scn, out, progress=args.progress, force=args.force, mission=mission)
     except BlfError as exc:
         print(f"blf-run: error: {exc}", file=sys.stderr)
         return EXIT_USAGE
