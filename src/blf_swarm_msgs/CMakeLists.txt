@@ -9,6 +9,9 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/AgentState.msg"
   "msg/ConsensusState.msg"
   "msg/AgentControl.msg"
+  "msg/MissionCommand.msg"
+  "msg/PlanUpdate.msg"
+  "msg/PlanAck.msg"
   DEPENDENCIES std_msgs
 )
 

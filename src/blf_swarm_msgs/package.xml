@@ -3,7 +3,7 @@
 <package format="3">
   <name>blf_swarm_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the blf-swarm distributed BLF formation controller: per-agent state, consensus state and control.</description>
+  <description>Messages of the blf-swarm distributed BLF formation controller: per-agent state, consensus state and control; mission commands and the shared plan's versions.</description>
   <maintainer email="maintainers@blf-swarm.invalid">blf-swarm maintainers</maintainer>
   <license>Apache-2.0</license>
 

@@ -35,6 +35,7 @@ from std_msgs.msg import String
 
 from blf_core import kernels as kn
 from blf_core.control.distributed import Agent
+from blf_core.model.plan import Plan
 from blf_core.errors import BlfError, ConfigError, RunStopped
 from blf_core.limits import MAX_AGENT_ID
 from blf_core.protocol.lockstep import AgentLockstep, JoinedRunningSwarm, Offer
@@ -46,10 +47,11 @@ from blf_ros.executor import make_executor
 from blf_ros.runtime import Finished, RCLError, cancel_hang_dump, exit_guard, hang_dump, launcher_gone, linger
 from blf_ros.runtime import node_arguments, profiled, wall_timer
 
+from blf_agent.plan_side import PlanSide
 from blf_agent.realtime import RealtimeAgent
 
 
-class AgentNode(RealtimeAgent, Node):
+class AgentNode(PlanSide, RealtimeAgent, Node):
     """Thin glue around one :class:`Agent`: ROS I/O, parameters, the lockstep (the real-time side:
     blf_agent.realtime)."""
 
@@ -85,12 +87,13 @@ class AgentNode(RealtimeAgent, Node):
         self.topic["status"] = swarm.status
         self.topology_topic = swarm.topology
         i = scn.graph.index(self.aid)
+        plan = Plan(scn.trajectory)  # version 0 is the trajectory bit for bit; the simulator sends the next
         self.agent = Agent(
             self.aid,
             scn.graph,
             scn.gains,
             scn.params[i],
-            scn.trajectory,
+            plan,
             scn.dt,
             rows=scn.row_inputs,
             control=scn.control,
@@ -122,6 +125,7 @@ class AgentNode(RealtimeAgent, Node):
                 continue
             self._subscribe_lockstep(j, depth)
         self.create_subscription(String, self.topic["status"], self.on_status, ri.STATUS_QOS)
+        self._init_plan(swarm, plan, scn)
         self.lockstep = AgentLockstep(self.aid, self.agent.nbr_ids, self.K)
         if self.realtime:
             self._start_realtime(scn)

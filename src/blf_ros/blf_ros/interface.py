@@ -53,7 +53,7 @@ from rclpy.qos import DurabilityPolicy, HistoryPolicy, LivelinessPolicy, QoSProf
 
 from blf_core.scenario import config as cfg
 from blf_core.errors import ConfigError
-from blf_core.limits import LAUNCH_TIMEOUTS
+from blf_core.limits import LAUNCH_TIMEOUTS, MISSION_MAX_COMMANDS
 
 from .identity import RUN_ID_MAX, new_run_id, tag, untag  # noqa: F401 (part of this module's interface)
 
@@ -104,6 +104,16 @@ class SwarmTopics:
     @property
     def markers(self):
         return join(self.ns, "blf/markers")
+
+    @property
+    def plan(self):
+        """blf_swarm_msgs/PlanUpdate, PLAN_QOS: every version of the shared plan, from the simulator."""
+        return join(self.ns, "swarm/plan")
+
+    @property
+    def plan_ack(self):
+        """blf_swarm_msgs/PlanAck, PLAN_QOS: each agent's answer to a PlanUpdate."""
+        return join(self.ns, "swarm/plan_ack")
 
     @property
     def recorder(self):
@@ -228,6 +238,16 @@ STATUS_QOS = QoSProfile(
     reliability=ReliabilityPolicy.RELIABLE,
     durability=DurabilityPolicy.TRANSIENT_LOCAL,
 )
+
+
+PLAN_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=MISSION_MAX_COMMANDS,
+    reliability=ReliabilityPolicy.RELIABLE,
+    durability=DurabilityPolicy.TRANSIENT_LOCAL,
+)
+"""The plan's versions and their acknowledgements: reliable, and transient local with room for a
+mission's every command, so that an agent that starts late still gets every version."""
 
 
 PROGRESS_QOS = QoSProfile(

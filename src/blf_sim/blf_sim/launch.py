@@ -206,6 +206,12 @@ def parse_args(argv):
         action="store_true",
         help="run every node with use_sim_time:=true (their clocks follow /clock; the results are the same)",
     )
+    ap.add_argument(
+        "--mission",
+        metavar="FILE",
+        help="lockstep: fly the commands of a mission file (blf_core/scenario/mission.py), each admitted "
+        "by a prediction; the same record as blf-run --mission, bit for bit",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md at the end")
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
@@ -374,6 +380,7 @@ def start_swarm(args, scn, run_dir, py, pfile, env, faults, children):
         startup_timeout=args.startup_timeout,
         force=args.force,
         agents_per_process=args.agents_per_process,
+        mission=args.mission,
     ):
         if faults is not None and spec.module == "blf_agent.agent_node":
             faults.specs[spec.parameters["agent_id"]] = spec
@@ -510,6 +517,11 @@ def print_summary(args, scn, m, run_dir, bag, agents):
 
     if not args.no_report:
         report_or_warn(run_dir)
+    if m.get("mission"):  # each decision, as the simulator printed it (commands.jsonl has them all)
+        log = run_dir / "logs" / "blf_sim.log"
+        text = log.read_text(errors="replace") if log.exists() else ""
+        for line in (ln for ln in text.splitlines() if ln.startswith("mission: ")):
+            print(line)
     print(summary_text(m, run_dir))
     if bag is not None and (run_dir / "run.mcap").exists():
         for line in mcap_lines(m.get("mcap"), run_dir / "run.mcap", bag):
@@ -534,6 +546,20 @@ def check_faults(scn, agents_per_process, sets=()):
         )
 
 
+def check_run(scn, args):
+    """The launcher's checks of the scenario before anything is written: the fault schedule
+    (check_faults), and a --mission file, read and checked whole (lockstep only)."""
+    check_faults(scn, args.agents_per_process, args.set)
+    if args.mission is None:
+        return
+    from blf_core.scenario.mission import load_mission
+
+    if scn.timing.mode != "lockstep":
+        raise ConfigError(f"--mission: a mission flies in the lockstep (timing.mode lockstep), not {scn.timing.mode!r}")
+    load_mission(args.mission, scn)
+    args.mission = str(pathlib.Path(args.mission).resolve())
+
+
 def main(argv=None):
     args = parse_args(argv)
     if args.agents_per_process < 1:
@@ -551,7 +577,7 @@ def main(argv=None):
             args.step_timeout,
             args.force,
             args.use_sim_time,
-            check=lambda scn: check_faults(scn, args.agents_per_process, args.set),
+            check=lambda scn: check_run(scn, args),
         )
     except BlfError as exc:
         print(f"blf-launch: error: {exc}", file=sys.stderr)

@@ -36,6 +36,8 @@ from std_msgs.msg import String
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import make_executor
+from blf_core.model.plan import Plan
+from blf_sim.mission_side import MissionSim
 from blf_ros.runtime import Finished, RCLError, cancel_hang_dump, exit_guard, hang_dump, launcher_gone, linger
 from blf_ros.runtime import node_arguments, profiled, wall_timer
 from blf_core.engine.plant import AsyncPlant
@@ -68,7 +70,7 @@ hold would time them out (and stop the run) in the same instant the simulator gi
 recorder."""
 
 
-class SimNode(RealtimeSim, Node):
+class SimNode(MissionSim, RealtimeSim, Node):
     """The simulator: ROS I/O over the plant (Plant and StepSequence in the lockstep, AsyncPlant in
     real time: blf_sim.realtime), the lockstep's step protocol, the record, the RViz topics."""
 
@@ -92,6 +94,7 @@ class SimNode(RealtimeSim, Node):
         self.pending = None  # (step, since): the next step waits for the recorder
         self.recorder_waits = 0  # steps held back for the recorder (metrics.json)
         self.scn = scn
+        scn.trajectory = Plan(scn.trajectory)  # version 0 is the trajectory bit for bit; a mission changes it
         self.ids = list(scn.graph.agent_ids)
         # what this run published and received (metrics.json "published"): counted by kind, named at the end
         self.states_published = 0  # publish_states calls: one state per agent each
@@ -129,6 +132,7 @@ class SimNode(RealtimeSim, Node):
         self.pub_status = self.create_publisher(String, tp.status, ri.STATUS_QOS)
         # the viz topics and /clock with the lockstep's depth: the recorder may lag that far (recorder_window)
         self._subscribe(tp, depth)
+        self._init_mission(scn, tp)
         self.t_start = time.monotonic()
         self.wall0 = None
         self.next_report = 0
@@ -200,6 +204,7 @@ class SimNode(RealtimeSim, Node):
             "viz_every", 10, ri.describe("publish poses and markers every this many steps", imin=1, imax=10**9)
         )
         self.declare_parameter("force", False, ri.describe("start even if a barrier is violated at t = 0"))
+        self._declare_mission_parameter()
         self.declare_parameter(
             "recorder_window",
             0,
@@ -295,6 +300,10 @@ class SimNode(RealtimeSim, Node):
                 self.wait_for_recorder = False
                 self.start_step(self.pending[0])
             return
+        late = self.mission_overdue(now, self.timeout * SIM_TIMEOUT_FACTOR)
+        if late is not None:
+            self.stop(late)
+            return
         what = self.lockstep.overdue(self.timeout * SIM_TIMEOUT_FACTOR)
         if what is not None:
             self.stop(
@@ -316,6 +325,8 @@ class SimNode(RealtimeSim, Node):
                 self.recorder_waits += 1
             return
         self.pending = None
+        if not self.mission_gate(k):
+            return  # on_plan_ack starts the step once every agent holds the plan's newest version
         try:
             self.seq.begin(k)
             # the agents start on step k while the true margins of k (recorded with that
@@ -374,10 +385,11 @@ class SimNode(RealtimeSim, Node):
             self.U[i], self.D[i, bw.CONTROL_D], _ = bw.control_parts(v)
             self.D[i, kernels.D_SAT] = 1.0 if sat else 0.0
         try:
-            self.seq.record(k, self.U, self.D)
+            U, D = self.mission_controls(k, self.U, self.D)
+            self.seq.record(k, U, D)
             if k == self.K:
                 self.finish()
-            self.seq.advance(self.U)
+            self.seq.advance(U)
         except RunStopped as exc:
             self.stop(str(exc))
         self.start_step(k + 1)
@@ -436,6 +448,7 @@ class SimNode(RealtimeSim, Node):
         }
         if self.plant.ground is not None:
             extra["ground"] = self.plant.ground_summary(self.rec.ids)
+        self.mission_metrics(extra)
         if self.realtime:
             extra["timing"] = self.rt_summary(wall)
             memb = self.ap.membership_metrics(self.rec)

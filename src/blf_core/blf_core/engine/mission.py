@@ -104,10 +104,13 @@ def predict(scn, ctrl, x, k, change, until):
 
 class MissionRunner:
     """Applies a mission's commands (scenario.mission.parse) to the run's plan as the lockstep
-    reaches them, each admitted by :func:`predict`; writes ``commands.jsonl`` into *out_dir*."""
+    reaches them, each admitted by :func:`predict`; writes ``commands.jsonl`` into *out_dir*.
+    *on_accept(version, t_start, command)* is called for every command that makes a new plan
+    version (the ROS simulator publishes it to the agents)."""
 
-    def __init__(self, scn, commands, ctrl, out_dir, log):
+    def __init__(self, scn, commands, ctrl, out_dir, log, on_accept=None):
         self.scn, self.cmds, self.ctrl, self.log = scn, list(commands), ctrl, log
+        self.on_accept = on_accept
         self.plan = scn.trajectory
         self.next = 0
         self.emergency = None  # the time of an emergency stop, once commanded
@@ -147,7 +150,9 @@ class MissionRunner:
                 pend.update(step=k, t=k * self.scn.dt, preempted_by="emergency")
                 self._write(pend)
             self.pending = []
-            line.update(verdict="accepted", version=self.plan.version)
+            line.update(verdict="accepted", version=self.plan.replace(cmd.at))  # a version, the plan unchanged
+            if self.on_accept is not None:
+                self.on_accept(self.plan.version, cmd.at, cmd)
             self.counts["accepted"] += 1
             self.log(f"mission: {cmd.describe()}: every agent to its fallback")
             self._write(line)
@@ -167,6 +172,8 @@ class MissionRunner:
             return
         self._preempt(ch, cmd, k)
         line.update(verdict="accepted", version=mission_mod.apply(self.plan, ch), ends=ch.ends)
+        if self.on_accept is not None:
+            self.on_accept(self.plan.version, cmd.at, cmd)
         self.counts["accepted"] += 1
         self.log(f"mission: {cmd.describe()} accepted (plan version {self.plan.version}, ends t = {ch.ends:g} s)")
         self._write(line)

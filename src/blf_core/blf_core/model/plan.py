@@ -28,6 +28,7 @@ Yaw is the scenario's and does not change (the attitude law's psi_d is a constan
 Units: m, s, m/s, m/s^2.
 """
 
+import bisect
 import math
 
 import numpy as np
@@ -145,6 +146,8 @@ class Path:
 
     def derivs(self, t, order=ORDER):
         tau = t - self.t0
+        if order == 2:
+            return self._pva(tau)
         out = np.zeros((order + 1, 3))
         out[0] = self.c + self.v * tau
         if order >= 1:
@@ -163,6 +166,21 @@ class Path:
                         out[m, k] += f * trig
         return out
 
+    def _pva(self, tau):
+        """Position, velocity, acceleration (3, 3) in Trajectory.shared's order of operations (the
+        same bits): what the laws read at every step, without the general loop."""
+        out = np.empty((3, 3))
+        out[0] = self.c + self.v * tau
+        out[1] = self.v
+        out[2] = 0.0
+        for k in range(3):
+            for amp, w, ph in self.sines[k]:
+                sn, cs = math.sin(w * tau + ph), math.cos(w * tau + ph)
+                out[0, k] += amp * sn
+                out[1, k] += amp * w * cs
+                out[2, k] -= amp * w * w * sn
+        return out
+
 
 class OffsetBlend:
     """The offsets (N, 3) moving from *o0* to *o1* over [t0, t0 + T] by the smoothstep (T = 0: at once
@@ -171,12 +189,17 @@ class OffsetBlend:
     def __init__(self, t0, T, o0, o1):
         self.t0, self.T = float(t0), float(T)
         self.o0, self.o1 = np.asarray(o0, dtype=float), np.asarray(o1, dtype=float)
+        self._rest = {}
 
     def derivs(self, t, order=2):
-        """Offsets and their derivatives at t: shape (order + 1, N, 3)."""
-        if self.T <= 0.0:
-            S = np.zeros(order + 1)
-            S[0] = 1.0
+        """Offsets and their derivatives at t: shape (order + 1, N, 3) (at rest, before and after
+        the blend, one array kept for each order: read it, do not change it)."""
+        if self.T <= 0.0 or t >= self.t0 + self.T:
+            rest = self._rest.get(order)
+            if rest is None:
+                rest = self._rest[order] = np.zeros((order + 1,) + self.o1.shape)
+                rest[0] = self.o1
+            return rest
         else:
             S = smoothstep((t - self.t0) / self.T, order) / self.T ** np.arange(order + 1)
         out = S[:, None, None] * (self.o1 - self.o0)[None]
@@ -186,8 +209,9 @@ class OffsetBlend:
 
 def _at(pieces, t):
     """The piece in force at t: the last whose start is at or before t (the first before them all)."""
-    starts = [p.t0 for p in pieces]
-    k = int(np.searchsorted(starts, t, side="right")) - 1
+    if len(pieces) == 1:
+        return pieces[0]
+    k = bisect.bisect_right([p.t0 for p in pieces], t) - 1
     return pieces[max(k, 0)]
 
 
@@ -231,15 +255,33 @@ class Plan:
         d = self.centre_derivs(t, 2)
         return d[0].copy(), d[1].copy(), d[2].copy()
 
+    def _moving(self, t):
+        """The offset blend in force at t, and whether it moves the offsets then."""
+        b = _at(self.blends, t)
+        return b, b.T > 0.0 and b.t0 <= t < b.t0 + b.T
+
     def __call__(self, t):
-        """Desired (pos, vel, acc) of all agents at t, each shape (N, 3)."""
-        d, o = self.centre_derivs(t, 2), self.offset_derivs(t, 2)
-        return d[0] + o[0], d[1] + o[1], d[2] + o[2]
+        """Desired (pos, vel, acc) of all agents at t, each shape (N, 3). With the offsets at rest
+        the velocity and acceleration are the centre's, as Trajectory gives them (the same bits:
+        nothing is added)."""
+        d = self.centre_derivs(t, 2)
+        b, moving = self._moving(t)
+        if moving:
+            o = b.derivs(t, 2)
+            return d[0] + o[0], d[1] + o[1], d[2] + o[2]
+        vd, ad = np.empty((self.n, 3)), np.empty((self.n, 3))
+        vd[:] = d[1]
+        ad[:] = d[2]
+        return d[0] + b.o1, vd, ad
 
     def agent(self, i, t):
         """Desired (pos, vel, acc) of agent index i at t, each shape (3,)."""
-        d, o = self.centre_derivs(t, 2), self.offset_derivs(t, 2)
-        return d[0] + o[0, i], d[1] + o[1, i], d[2] + o[2, i]
+        d = self.centre_derivs(t, 2)
+        b, moving = self._moving(t)
+        if moving:
+            o = b.derivs(t, 2)
+            return d[0] + o[0, i], d[1] + o[1, i], d[2] + o[2, i]
+        return d[0] + b.o1[i], d[1], d[2]
 
     # ------------------------------------------------------------ change
     def replace(self, ts, centre=None, blend=None):

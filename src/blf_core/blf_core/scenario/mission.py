@@ -233,9 +233,14 @@ def _follow(a, n, base, w):
             )
         out["waypoints"] = wp
     else:
-        out["polynomial"] = str(a["polynomial"])
+        poly = a["polynomial"]
         out["blend"] = _duration(a.get("blend", DEFAULT_BLEND), f"{w}.blend")
-        out["_pieces"] = read_polynomial(FilePath(base) / str(a["polynomial"]), f"{w}.polynomial")
+        if isinstance(poly, (list, tuple)):  # the rows themselves (a PlanUpdate message, the Python API)
+            out["polynomial"] = [list(r) for r in poly] if all(isinstance(r, (list, tuple)) for r in poly) else poly
+            out["_pieces"] = polynomial_pieces(poly, f"{w}.polynomial", "its rows")
+        else:
+            out["polynomial"] = str(poly)
+            out["_pieces"] = read_polynomial(FilePath(base) / str(poly), f"{w}.polynomial")
     return out
 
 
@@ -278,10 +283,8 @@ _ARGS = {
 
 
 def read_polynomial(path, where):
-    """A Crazyswarm polynomial trajectory file: (durations (K,), coefficients (K, 8, 3) in tau = t
-    - the piece's start, x y z). Checked: 33 numbers a row, durations in range, yaw all zero (the
-    plan's yaw is the scenario's), position, velocity and acceleration continuous at every
-    junction (what the laws use), at rest at the end."""
+    """A Crazyswarm polynomial trajectory file (CSV: Duration, x^0..x^7, y^0..y^7, z^0..z^7,
+    yaw^0..yaw^7; a header row is skipped) as :func:`polynomial_pieces`."""
     try:
         text = path.read_text()
     except (OSError, UnicodeDecodeError) as exc:
@@ -289,27 +292,46 @@ def read_polynomial(path, where):
     rows = [r for r in csv.reader(text.splitlines()) if r and any(c.strip() for c in r)]
     if rows and not _is_number(rows[0][0]):
         rows = rows[1:]  # the header
-    if not rows or len(rows) > MISSION_MAX_COMMANDS:
-        raise ConfigError(f"{where}: {path} holds {len(rows)} pieces (1 to {MISSION_MAX_COMMANDS})")
-    vals = []
     for k, r in enumerate(rows):
         if len(r) != POLY_COLS or not all(_is_number(c) for c in r):
             raise ConfigError(f"{where}: {path} piece {k}: expected {POLY_COLS} numbers, got {short_repr(r)}")
-        vals.append([float(c) for c in r])
-    a = np.array(vals)
+    return polynomial_pieces([[float(c) for c in r] for r in rows], where, str(path))
+
+
+def polynomial_pieces(rows, where, what):
+    """Crazyswarm polynomial rows (33 numbers each: the duration and 8 coefficients in tau = t - the
+    piece's start of x, y, z and yaw) as (durations (K,), coefficients (K, 8, 3) of x y z).
+    Checked: 33 finite numbers a row, durations in range, yaw all zero (the plan's yaw is the
+    scenario's), position, velocity and acceleration continuous at every junction (what the laws
+    use), at rest at the end. *what* names the source in messages."""
+    if not isinstance(rows, (list, tuple)) or not rows or len(rows) > MISSION_MAX_COMMANDS:
+        n = len(rows) if isinstance(rows, (list, tuple)) else short_repr(rows)
+        raise ConfigError(f"{where}: {what} holds {n} pieces (1 to {MISSION_MAX_COMMANDS})")
+    for k, r in enumerate(rows):
+        ok = isinstance(r, (list, tuple)) and len(r) == POLY_COLS
+        if not ok or not all(isinstance(c, (int, float)) and not isinstance(c, bool) for c in r):
+            raise ConfigError(f"{where}: {what} piece {k}: expected {POLY_COLS} numbers, got {short_repr(r)}")
+    a = np.array(rows, dtype=float)
     if not np.all(np.isfinite(a)):
-        raise ConfigError(f"{where}: {path}: a number that is not finite")
+        raise ConfigError(f"{where}: {what}: a number that is not finite")
     T = a[:, 0]
     lo, hi = MISSION_DURATION_RANGE
     if np.any(T < lo / 10) or T.sum() > hi:
         raise ConfigError(
-            f"{where}: {path}: piece durations must be at least {lo / 10:g} s and sum to at most {hi:g} s"
+            f"{where}: {what}: piece durations must be at least {lo / 10:g} s, their sum at most {hi:g} s"
         )
     if np.any(a[:, 25:33] != 0.0):
-        raise ConfigError(f"{where}: {path}: yaw coefficients must be 0 (the plan's yaw is the scenario's)")
+        raise ConfigError(f"{where}: {what}: yaw coefficients must be 0 (the plan's yaw is the scenario's)")
     coeffs = a[:, 1:25].reshape(-1, 3, 8).transpose(0, 2, 1)  # (K, 8, 3): coefficient k of x, y, z
-    _check_polynomial(T, coeffs, f"{where}: {path}")
+    _check_polynomial(T, coeffs, f"{where}: {what}")
     return T, coeffs
+
+
+def polynomial_rows(pieces):
+    """The Crazyswarm rows (lists of 33 numbers) of :func:`polynomial_pieces`' result, yaw 0."""
+    T, coeffs = pieces
+    xyz = coeffs.transpose(0, 2, 1).reshape(len(T), 24)
+    return [[float(t)] + [float(v) for v in row] + [0.0] * 8 for t, row in zip(T, xyz)]
 
 
 def _is_number(c):
