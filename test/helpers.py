@@ -57,6 +57,18 @@ def measured_timing(run_dir):
     return [f"timing.control_delay={spec}", f"timing.delay={spec}", f"timing.jitter={jitter:.6f}"]
 
 
+def assert_smooth(series, what, floor=1e-6):
+    """*series* (T, ...) sampled every step has no step: each one-step change is at most three times
+    the larger of its neighbours' (plus *floor*). A jump of size J between two samples shows as one
+    change of J beside changes of (rate x dt); a smooth series' changes vary slowly."""
+    d = np.abs(np.diff(np.asarray(series, dtype=float), axis=0))
+    if d.shape[0] < 3:
+        return
+    mid, nb = d[1:-1], np.maximum(d[:-2], d[2:])
+    bad = mid > 3.0 * nb + floor
+    assert not bad.any(), (what, int(np.argwhere(bad)[0][0]) + 1, float(mid[bad].max()), float(nb[bad][0]))
+
+
 def delayed(setting, d):
     """A ``timing.*=quantiles:...`` setting of measured_timing with every quantile *d* s later (a
     link that adds a fixed delay to the measured transport)."""

@@ -18,7 +18,7 @@ from blf_core.record.store import Record
 from blf_core.scenario.config import load_scenario
 from blf_core.scenario.mission import load_mission, parse, parse_command
 
-from helpers import ROOT
+from helpers import ROOT, assert_smooth
 
 SCN = ROOT / "config" / "mission_demo.yaml"
 DEMO = ROOT / "examples" / "mission_demo.yaml"
@@ -135,18 +135,14 @@ def test_the_demo_mission_flies_every_command_and_ends_on_the_ground(demo):
 
 
 def test_the_reference_has_no_step_at_any_switch(demo):
-    """The recorded desired velocities, differenced: the desired acceleration moves by at most a
-    bounded jerk times dt at every step, switches included (a step in acceleration at a switch
-    would show as one jump)."""
+    """The recorded desired positions and velocities, and their rates (the desired velocity and
+    acceleration by differences): no step anywhere, switches included (helpers.assert_smooth: a
+    step in the acceleration at a switch shows as one change beside small ones)."""
     _, rec, decisions, _, _ = demo
     dt = rec.t[1] - rec.t[0]
-    for c in ("vxd", "vyd", "vzd"):
-        acc = np.diff(rec.agent(c), axis=0) / dt
-        jump = np.abs(np.diff(acc, axis=0))
-        assert jump.max() < 0.05, (c, jump.max(), rec.t[np.argmax(jump.max(axis=1)) + 1])
-    for c in ("xd", "yd", "zd"):
-        v = np.diff(rec.agent(c), axis=0) / dt
-        assert np.abs(np.diff(v, axis=0)).max() < 0.05, c
+    for c in ("xd", "yd", "zd", "vxd", "vyd", "vzd"):
+        assert_smooth(rec.agent(c), c)
+        assert_smooth(np.diff(rec.agent(c), axis=0) / dt, c + " rate")
 
 
 def test_a_prediction_is_the_run_that_follows(demo):

@@ -32,6 +32,23 @@ def make_executor():
     return SingleThreadedExecutor()
 
 
+DEFERRED = object()
+"""What a service callback made with :func:`deferred` returns when it answers later itself
+(``service.send_response(response, header)``)."""
+
+
+def deferred(callback):
+    """A service callback ``callback(request, response, header)`` that may return DEFERRED and answer
+    later: the LeanExecutor passes it the request's header. rclpy's executors call it with
+    (request, response) only, header None: it must then answer at once."""
+
+    def cb(request, response, header=None):
+        return callback(request, response, header)
+
+    cb.deferred = True
+    return cb
+
+
 _LEAN = weakref.WeakKeyDictionary()
 """node -> the LeanExecutor that spins it (entities_changed finds it here)."""
 
@@ -189,7 +206,13 @@ class LeanExecutor:
             for s, ptr in self._srvs:
                 if ptr in ready:
                     request, header = s.handle.service_take_request(s.srv_type.Request)
-                    if header is not None:
+                    if header is None:
+                        continue
+                    if getattr(s.callback, "deferred", False):  # it may answer later (deferred)
+                        r = s.callback(request, s.srv_type.Response(), header)
+                        if r is not DEFERRED:
+                            s.send_response(r, header)
+                    else:
                         s.send_response(s.callback(request, s.srv_type.Response()), header)
         for w in self._waitables if events else ():
             if w.is_ready(ws):

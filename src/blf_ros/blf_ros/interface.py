@@ -77,6 +77,12 @@ MEMBERSHIP_EVENT = "membership "
 with ``t_ns``, ``event`` and the event's details (blf_core.protocol.asynchronous.AsyncAgent.events)."""
 
 
+STATUS_TOPIC = "blf/sim/status"
+"""The simulator's status topic, under the swarm's namespace."""
+COMMAND_SERVICE = "swarm/command"
+"""The simulator's mission command service, under the swarm's namespace."""
+
+
 class SwarmTopics:
     """Topic names of one swarm in namespace *ns*.
 
@@ -93,7 +99,7 @@ class SwarmTopics:
 
     @property
     def status(self):
-        return join(self.ns, "blf/sim/status")
+        return join(self.ns, STATUS_TOPIC)
 
     @property
     def topology(self):
@@ -109,6 +115,11 @@ class SwarmTopics:
     def plan(self):
         """blf_swarm_msgs/PlanUpdate, PLAN_QOS: every version of the shared plan, from the simulator."""
         return join(self.ns, "swarm/plan")
+
+    @property
+    def command(self):
+        """blf_swarm_msgs/srv/Command: a mission command for the running swarm (the simulator's service)."""
+        return join(self.ns, COMMAND_SERVICE)
 
     @property
     def plan_ack(self):

@@ -212,6 +212,11 @@ def parse_args(argv):
         help="lockstep: fly the commands of a mission file (blf_core/scenario/mission.py), each admitted "
         "by a prediction; the same record as blf-run --mission, bit for bit",
     )
+    ap.add_argument(
+        "--no-commands",
+        action="store_true",
+        help="do not offer /swarm/command (the simulator then keeps no twin of the controllers)",
+    )
     ap.add_argument("--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--no-report", action="store_true", help="skip figures and report.md at the end")
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
@@ -381,6 +386,7 @@ def start_swarm(args, scn, run_dir, py, pfile, env, faults, children):
         force=args.force,
         agents_per_process=args.agents_per_process,
         mission=args.mission,
+        commands=not args.no_commands,
     ):
         if faults is not None and spec.module == "blf_agent.agent_node":
             faults.specs[spec.parameters["agent_id"]] = spec

@@ -15,18 +15,41 @@ fallback.
 """
 
 import pathlib
+import threading
 import time
 
 import numpy as np
 
 from blf_core.engine.lockstep import Controllers
-from blf_core.engine.mission import MissionRunner
+from blf_core.engine.mission import BARRIERS, MissionRunner
 from blf_core.errors import ConfigError
 from blf_core.scenario.mission import load_mission
 from blf_swarm_msgs.msg import PlanAck, PlanUpdate
+from blf_swarm_msgs.srv import Command
 
 from blf_ros import interface as ri
 from blf_ros import mission as rm
+from blf_ros.executor import DEFERRED, deferred
+
+
+LEAD_S = 1.5
+"""s: how far ahead of the plant's time a real-time command starts at least, so that its
+prediction is done and every agent holds it first: a prediction that takes 0.1 s in the lockstep
+took 0.64 s in the real-time simulator's thread on 2 cores beside the physics and three agents.
+It grows to twice the longest prediction seen (:meth:`MissionSim._lead`)."""
+
+
+def _fill(response, line):
+    """A Command.Response from a decision's line of commands.jsonl."""
+    response.accepted = line.get("verdict") == "accepted"
+    response.reason = "" if response.accepted else line.get("reason", "")
+    response.version = int(line.get("version", 0))
+    response.t_start = float(line.get("t_start", 0.0))
+    response.ends = float(line.get("ends", line.get("t_start", 0.0)))
+    pred = line.get("prediction")
+    if pred:
+        response.min_margins = [float(pred["min_margins"][b] or 0.0) for b in BARRIERS]
+    return response
 
 
 class MissionSim:
@@ -43,6 +66,15 @@ class MissionSim:
                 "admitted by a prediction and sent to the agents as a plan version; empty: none"
             ),
         )
+        self.declare_parameter(
+            "commands",
+            True,
+            ri.describe(
+                "offer /swarm/command (blf_swarm_msgs/srv/Command): mission commands for the running swarm, "
+                "each admitted by a prediction on a twin of the controllers that the simulator steps with the "
+                "plant's state (its cost: one swarm control a step in this process)"
+            ),
+        )
 
     def _init_mission(self, scn, tp):
         """Load the mission of parameter mission_file (ConfigError naming it) and prepare its twin,
@@ -54,24 +86,119 @@ class MissionSim:
         self.awaiting = None  # (step, since): the step's state waits for the agents' acknowledgements
         self.decided = -1  # the last step whose commands were decided
         self.twin_differs = None
-        self.sent, self.ack_walls = {}, []  # version -> wall time sent; s until every agent held it
-        if not path:
+        self.twin_pending = None  # lockstep: (k, x_k, desired_k, the swarm's U_k), the twin's next step
+        self.sent, self.ack_walls, self.starts = {}, [], {}  # version -> wall time sent; s until every agent held it
+        self.row_pending = None  # real time: (k, x_k, desired_k) of the last row, the twin's next step
+        self.late_acks = []  # real time: (version, agents) not holding a version at its start
+        live = bool(self.get_parameter("commands").value)
+        if not path and not live:
             return
-        if self.realtime:
+        if path and self.realtime:
             raise ConfigError("parameter mission_file: a mission flies in the lockstep (timing.mode lockstep)")
-        cmds = load_mission(path, scn)
+        cmds = load_mission(path, scn) if path else []
         self.twin = Controllers(scn)
         self.flight = MissionRunner(
             scn, cmds, self.twin, pathlib.Path(self.out_dir), self._mission_log, on_accept=self._publish_update
         )
+        self.job = None  # real time: (Decision, its thread, the request's header) being predicted
+        self.thread_walls = []  # real time: the wall time of each prediction in the thread
+        if live:
+            self.command_srv = self.create_service(Command, tp.command, deferred(self.on_command))
 
     def _mission_log(self, line):
         self.get_logger().info(line)
         print(line, flush=True)
 
+    # -------------------------------------------------------------- commands of a running swarm
+    def on_command(self, request, response, header=None):
+        """/swarm/command: decide a command (module docstring) and answer with the verdict; in real
+        time the prediction flies in a thread while the plant goes on, and the answer follows
+        (deferred: the LeanExecutor; with rclpy's executors, header None, it is answered at once)."""
+        try:
+            job = self._live(request)
+        except ConfigError as exc:
+            job = {"verdict": "refused", "reason": str(exc)}
+        if isinstance(job, dict):
+            return _fill(response, job)
+        if not self.realtime or header is None:
+            return _fill(response, self.flight.conclude(job.run()))
+        thread = threading.Thread(target=job.run, name="blf-predict", daemon=True)
+        self.job = (job, thread, header)
+        thread.start()
+        return DEFERRED
+
+    def _answer_job(self):
+        """Real time: once the predicting thread is done, conclude its decision and answer."""
+        job, thread, header = self.job
+        if thread.is_alive():
+            return
+        self.job = None
+        self.thread_walls.append(job.prediction.wall)
+        now = self.t_ns / 1e9
+        if now >= job.ts - self.dt / 2:
+            line = self.flight.refuse(
+                job, f"its prediction ended at t = {now:.3f} s, past its start {job.ts:g} s: ask again"
+            )
+        else:
+            line = self.flight.conclude(job)
+        self.command_srv.send_response(_fill(Command.Response(), line), header)
+
+    def _live(self, req):
+        """The Decision (or, decided at once, the line of commands.jsonl) of a /swarm/command
+        request; ConfigError for one that cannot be decided (another run, not running, malformed,
+        another command still being predicted)."""
+        if req.run_id != self.run.run_id:
+            raise ConfigError(f"the command is for run {req.run_id}; this swarm flies run {self.run.run_id}")
+        if not self.lockstep.started or self.done:
+            raise ConfigError("the run " + ("has ended" if self.done else "has not started yet"))
+        if self.job is not None:
+            raise ConfigError(f"another command ({self.job[0].cmd.name}) is being predicted: ask again after it")
+        self.twin_catch_up()
+        cmd = rm.from_message(req.command, len(self.ids))
+        if self.realtime:
+            k, x, _ = self.row_pending  # the twin is at k - 1: it predicts from row k's state
+            first = k + 1 + (0 if cmd.name == "emergency" else int(np.ceil(self._lead() / self.dt)))
+        else:
+            k, x = self.lockstep.step, self.plant.x  # state k is out, its controls are awaited
+            first = k + 1
+        ts = max(float(req.at), first * self.dt)
+        if ts > self.scn.horizon:
+            raise ConfigError(f"t_start {ts:g} s is after the run's horizon {self.scn.horizon:g} s")
+        cmd.at = ts
+        if self.realtime and len(self.swarm.mem.members()) < len(self.ids):
+            raise ConfigError("the twin models the whole swarm: commands wait until every agent is a member again")
+        job = self.flight.prepare(cmd, k, x, self.seq, ts=ts, source="/swarm/command")
+        if cmd.name == "emergency" and self.realtime and self.flight.emergency is not None:
+            self.ap.emergency_ns = round(ts * 1e9)
+        return job
+
+    def _lead(self):
+        return max([LEAD_S] + [2.0 * w for w in self.thread_walls])
+
+    def mission_row(self, k):
+        """Real time, at row k (its state begun): step the twin with the last row, keep this one;
+        answer a command whose prediction is done."""
+        if self.flight is None:
+            return
+        if self.job is not None:
+            self._answer_job()
+        if self.row_pending is not None:
+            j, xj, dj = self.row_pending
+            if not self.flight.in_emergency(j):
+                self.twin(j, xj, *dj)
+        self.row_pending = (k, self.plant.x.copy(), tuple(np.copy(v) for v in self.seq.desired))
+        for v, t0 in list(self.starts.items()):
+            if k * self.dt >= t0:
+                late = self._unacknowledged(v)
+                if late:
+                    self.late_acks.append({"version": v, "agents": late, "t_start": t0})
+                    self.get_logger().warning(f"simulator: agent(s) {late} did not hold plan version {v} at {t0:g} s")
+                del self.starts[v]
+
     def _publish_update(self, version, t_start, cmd):
         self.pub_plan.publish(rm.update_message(self.run.run_id, version, t_start, cmd))
         self.sent[version] = time.monotonic()
+        self.starts[version] = t_start
 
     def on_plan_ack(self, m):
         if m.run_id != self.run.run_id or m.agent_id not in self.plan_acks:
@@ -83,18 +210,21 @@ class MissionSim:
             k, self.awaiting = self.awaiting[0], None
             self.start_step(k)
 
-    def _unacknowledged(self):
-        v = self.flight.plan.version
+    def _unacknowledged(self, version=None):
+        v = self.flight.plan.version if version is None else version
         return [a for a, got in self.plan_acks.items() if got < v]
 
     def mission_gate(self, k):
         """Before step k's state goes out: decide the commands due (once per step); False while an
         agent has not acknowledged the plan's newest version (on_plan_ack resumes the step)."""
-        if self.flight is None:
+        if self.flight is None or self.realtime:
             return True
         if self.decided < k:
             self.decided = k
-            self.flight.before(k, self.seq)
+            f = self.flight
+            if f.next < len(f.cmds) and f.cmds[f.next].at <= k * self.dt + 1e-9:
+                self.twin_catch_up()  # a decision starts from the twin at step k - 1
+            f.before(k, self.seq)
         if self._unacknowledged():
             if self.awaiting is None:
                 self.awaiting = (k, time.monotonic())
@@ -102,21 +232,31 @@ class MissionSim:
         return True
 
     def mission_controls(self, k, U, D):
-        """With all of step k's controls in: step the twin (and compare), and after an emergency
-        replace every control by the fallback (diagnostics NaN, as offline). Returns the controls
-        and diagnostics to fly and record."""
+        """With all of step k's controls in: keep what the twin needs to take the step (it is
+        stepped off the critical path: :meth:`twin_catch_up`), and after an emergency replace
+        every control by the fallback (diagnostics NaN, as offline). Returns the controls and
+        diagnostics to fly and record."""
         if self.flight is None:
             return U, D
-        if self.flight.emergency is not None:
+        if self.flight.in_emergency(k):
             return self.flight.fallback(self.plant.x)
-        mine, _ = self.twin(k, self.plant.x, *self.seq.desired)
+        self.twin_pending = (k, self.plant.x.copy(), tuple(np.copy(v) for v in self.seq.desired), U.copy())
+        return U, D
+
+    def twin_catch_up(self):
+        """Step the twin with the step it has not taken yet (lockstep: after the next state is out,
+        or before a decision), and compare its controls with the swarm's."""
+        if self.twin_pending is None:
+            return
+        k, x, desired, U = self.twin_pending
+        self.twin_pending = None
+        mine, _ = self.twin(k, x, *desired)
         if self.twin_differs is None and not np.array_equal(mine, U):
             self.twin_differs = k
             self.get_logger().warning(
                 f"simulator: the mission's twin computes other controls than the swarm at step {k} (largest "
                 f"difference {float(np.max(np.abs(mine - U))):.3g}): its predictions are approximate from here"
             )
-        return U, D
 
     def mission_overdue(self, now, wait):
         """The stop reason when the agents' acknowledgements are more than *wait* s late, else None."""
@@ -128,7 +268,7 @@ class MissionSim:
         )
 
     def mission_metrics(self, extra):
-        if self.flight is None:
+        if self.flight is None or not (self.flight.cmds or self.flight.decisions):
             return
         self.flight.close()
         extra["mission"] = self.flight.summary()
@@ -140,3 +280,5 @@ class MissionSim:
         }
         if self.twin_differs is not None:
             extra["mission"]["twin_differs_from_step"] = self.twin_differs
+        if self.realtime:
+            extra["mission"]["late_acknowledgements"] = self.late_acks

@@ -126,13 +126,16 @@ def prepare_run(
     return Run(scn, run_dir, pfile, run_id)
 
 
-def swarm_plan(scn, run_dir, *, mcap=True, startup_timeout=60.0, force=False, agents_per_process=1, mission=None):
+def swarm_plan(
+    scn, run_dir, *, mcap=True, startup_timeout=60.0, force=False, agents_per_process=1, mission=None, commands=True
+):
     """The processes of a run of *scn* writing its record into *run_dir*, in start order.
 
     The recorder first (``mcap``), then the simulator, then the agents: one process
     per agent in its namespace ``/<name>`` (``topology.names``), or with
     *agents_per_process* K > 1, K agent nodes per process (``--agents``; their
-    namespaces set by the nodes themselves). *mission*: a mission file the simulator flies.
+    namespaces set by the nodes themselves). *mission*: a mission file the simulator flies;
+    *commands*: whether it offers /swarm/command.
     """
     run_dir = str(run_dir)
     out = []
@@ -154,6 +157,7 @@ def swarm_plan(scn, run_dir, *, mcap=True, startup_timeout=60.0, force=False, ag
                 "wait_for_recorder": bool(mcap),
                 "force": bool(force),
                 **({"mission_file": str(mission)} if mission else {}),
+                **({} if commands else {"commands": False}),
             },
         )
     )

@@ -79,6 +79,7 @@ class RealtimeSim:
             self.ap.begin()
             self.publish_states(0)
             self.ap.observe()
+            self.mission_row(0)
         except RunStopped as exc:
             self.stop(str(exc))
         self.pub_clock.publish(bw.clock_cdr(0.0))
@@ -128,6 +129,7 @@ class RealtimeSim:
             ap.begin()
             self.publish_states(k)
             ap.observe()  # the true margins of x_k, as the lockstep: after publishing
+            self.mission_row(k)
 
     def carry_out(self, t_ns, kind, a):
         """A scheduled fault at its simulated time: told to the launcher, which kills or starts the

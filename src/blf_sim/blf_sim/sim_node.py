@@ -333,6 +333,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
             # step; off the critical path of the lockstep) are computed here
             self.publish_states(k)
             self.lockstep.progressed()  # the agents' time to answer starts now (not at take())
+            self.twin_catch_up()  # the mission twin's step k - 1, while the agents compute step k
             self.seq.observe(k)
         except RunStopped as exc:
             self.stop(str(exc))

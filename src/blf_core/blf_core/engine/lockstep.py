@@ -94,7 +94,7 @@ def run(scn, out_dir, progress=None, force=False, log=None, mission=None):
                 flight.before(k, seq)
             x = seq.begin(k)
             seq.observe(k)
-            if flight is not None and flight.emergency is not None:
+            if flight is not None and flight.in_emergency(k):
                 u, D = flight.fallback(x)
             else:
                 u, D = ctrl(k, x, *seq.desired)

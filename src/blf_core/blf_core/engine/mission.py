@@ -102,6 +102,46 @@ def predict(scn, ctrl, x, k, change, until):
     return Prediction(True, None, low, time.perf_counter() - t0, until)
 
 
+class Decision:
+    """A command being decided: its own copies of the controllers (*twin*, in their state after
+    step k - 1) and of the plan, the state *x* of step k, the change it would make. :meth:`run`
+    touches nothing else, so it may fly in another thread (the ROS simulator in real time)."""
+
+    def __init__(self, scn, twin, cmd, line, change, k, x, ts, ids):
+        self.scn, self.twin, self.cmd, self.line, self.change = scn, twin, cmd, line, change
+        self.k, self.x, self.ts, self.ids = k, x, ts, ids
+        self.plan = twin.scn.trajectory.copy()  # the plan as it was (the suggestions change a copy)
+        self.version = self.plan.version
+        self.prediction, self.hint, self.walls = None, "", []
+
+    def run(self):
+        """The prediction, and when it does not hold, the shortest longer duration that does."""
+        ch = self.change
+        self.prediction = predict(self.scn, self.twin, self.x, self.k, ch, ch.ends + SETTLE)
+        self.walls.append(self.prediction.wall)
+        if not self.prediction.ok:
+            self.hint = self._suggest()
+        return self
+
+    def _suggest(self):
+        """The shortest of the longer durations (SUGGEST) whose prediction holds, as a phrase."""
+        cmd, ts = self.cmd, self.ts
+        base = self.change.ends - ts if cmd.name != "follow" else cmd.args.get("blend")
+        if not base or "waypoints" in cmd.args:
+            return ""
+        key = "blend" if cmd.name == "follow" else "duration"
+        for f in SUGGEST:
+            try:
+                c2 = mission_mod.change(cmd, self.plan.copy(), ts, duration=base * f, ids=self.ids)
+            except mission_mod.CommandRefused:
+                continue
+            p2 = predict(self.scn, self.twin, self.x, self.k, c2, c2.ends + SETTLE)
+            self.walls.append(p2.wall)
+            if p2.ok:
+                return f"; {key} {base * f:.3g} s holds in the prediction"
+        return f"; no {key} up to {base * SUGGEST[-1]:.3g} s holds in the prediction"
+
+
 class MissionRunner:
     """Applies a mission's commands (scenario.mission.parse) to the run's plan as the lockstep
     reaches them, each admitted by :func:`predict`; writes ``commands.jsonl`` into *out_dir*.
@@ -118,68 +158,110 @@ class MissionRunner:
         self.counts = {"accepted": 0, "refused": 0}
         self.walls = []
         self.pa = ParamArrays(scn.params)
-        text = yaml.safe_dump({"commands": [c.record() for c in self.cmds]}, sort_keys=False)
-        (out_dir / "mission.yaml").write_text("# the mission this run flew, as checked (blf-run --mission)\n" + text)
-        self.file = open(out_dir / "commands.jsonl", "w")
+        self.out_dir, self.file = out_dir, None
+        if self.cmds:
+            text = yaml.safe_dump({"commands": [c.record() for c in self.cmds]}, sort_keys=False)
+            (out_dir / "mission.yaml").write_text(
+                "# the mission this run flew, as checked (blf-run --mission)\n" + text
+            )
+
+    @property
+    def decisions(self):
+        return self.counts["accepted"] + self.counts["refused"]
 
     def close(self):
-        self.file.close()
+        if self.file is not None:
+            self.file.close()
 
     def _write(self, line):
+        if self.file is None:  # commands.jsonl only in a run that decided a command
+            self.file = open(self.out_dir / "commands.jsonl", "w")
         self.file.write(json.dumps(line) + "\n")
         self.file.flush()
+
+    def in_emergency(self, k):
+        """Whether step k flies the fallback (an emergency stop in force at k dt)."""
+        return self.emergency is not None and k * self.scn.dt >= self.emergency - 1e-9
 
     def before(self, k, seq):
         """Apply the commands due at step k (before the step's desired values are evaluated) and
         write the outcome of those whose end step k reaches."""
         t = k * self.scn.dt
         while self.next < len(self.cmds) and self.cmds[self.next].at <= t + 1e-9:
-            self._decide(self.cmds[self.next], k, seq)
+            self.decide(self.cmds[self.next], k, seq.plant.x, seq)
             self.next += 1
         self._outcomes(k, seq)
 
-    def _decide(self, cmd, k, seq):
-        line = {"kind": "command", "step": k, "t": k * self.scn.dt, **cmd.record()}
+    def decide(self, cmd, k, x, seq, ts=None, source="mission file"):
+        """Decide *cmd* at step k from the swarm's state *x* of that step (the controllers
+        :attr:`ctrl` in their state after step k - 1), changing the plan from *ts* (default the
+        command's time) if it is accepted. Returns the decision's line of commands.jsonl.
+        (:meth:`prepare`, :meth:`Decision.run` and :meth:`conclude` in one.)"""
+        job = self.prepare(cmd, k, x, seq, ts, source)
+        if isinstance(job, dict):
+            return job
+        job.run()
+        return self.conclude(job)
+
+    def prepare(self, cmd, k, x, seq, ts=None, source="mission file"):
+        """The first part of :meth:`decide`: the decision's line when it needs no prediction (a
+        refusal, an emergency), else a :class:`Decision` that holds its own copies of the
+        controllers, the plan and the state: its ``run`` may fly in another thread while the run
+        goes on, and :meth:`conclude` applies it."""
+        ts = cmd.at if ts is None else float(ts)
+        line = {"kind": "command", "step": k, "t": k * self.scn.dt, **cmd.record(), "t_start": ts, "source": source}
         if self.emergency is not None:
-            self._refuse(cmd, line, f"after the emergency stop at t = {self.emergency:g} s")
-            return
+            return self._refuse(cmd, line, f"after the emergency stop at t = {self.emergency:g} s")
         if cmd.name == "emergency":
-            self.emergency = k * self.scn.dt
-            seq.check_barriers = False
-            for _, _, pend in self.pending:
-                pend.update(step=k, t=k * self.scn.dt, preempted_by="emergency")
-                self._write(pend)
-            self.pending = []
-            line.update(verdict="accepted", version=self.plan.replace(cmd.at))  # a version, the plan unchanged
-            if self.on_accept is not None:
-                self.on_accept(self.plan.version, cmd.at, cmd)
-            self.counts["accepted"] += 1
-            self.log(f"mission: {cmd.describe()}: every agent to its fallback")
-            self._write(line)
-            return
+            return self._emergency(cmd, line, k, ts, seq)
         ids = list(self.scn.graph.agent_ids)
         try:
-            ch = mission_mod.change(cmd, self.plan, cmd.at, ids=ids)
+            ch = mission_mod.change(cmd, self.plan, ts, ids=ids)
         except mission_mod.CommandRefused as exc:
-            self._refuse(cmd, line, str(exc))
-            return
-        pred = predict(self.scn, self.ctrl, seq.plant.x, k, ch, ch.ends + SETTLE)
-        self.walls.append(pred.wall)
+            return self._refuse(cmd, line, str(exc))
+        return Decision(self.scn, copy.deepcopy(self.ctrl), cmd, line, ch, k, np.array(x, dtype=float), ts, ids)
+
+    def conclude(self, job):
+        """Apply a flown :class:`Decision`: accept (the plan's next version) or refuse. Returns its line."""
+        cmd, line, ch, pred = job.cmd, job.line, job.change, job.prediction
+        self.walls.extend(job.walls)
         line["prediction"] = pred.record()
         if not pred.ok:
-            hint = self._suggest(cmd, k, seq, ch, ids)
-            self._refuse(cmd, line, f"the prediction crossed: {pred.reason}" + hint)
-            return
-        self._preempt(ch, cmd, k)
+            return self._refuse(cmd, line, f"the prediction crossed: {pred.reason}" + job.hint)
+        if self.plan.version != job.version:
+            return self._refuse(cmd, line, "the plan changed while it was predicted: ask again")
+        self._preempt(ch, cmd, job.k)
         line.update(verdict="accepted", version=mission_mod.apply(self.plan, ch), ends=ch.ends)
         if self.on_accept is not None:
-            self.on_accept(self.plan.version, cmd.at, cmd)
+            self.on_accept(self.plan.version, job.ts, cmd)
         self.counts["accepted"] += 1
         self.log(f"mission: {cmd.describe()} accepted (plan version {self.plan.version}, ends t = {ch.ends:g} s)")
         self._write(line)
         parts = {"centre"} if ch.centre else set()
         parts |= {"offsets"} if ch.blend is not None else set()
-        self.pending.append((ch.ends, parts, {"kind": "outcome", "command": cmd.name, "at": cmd.at}))
+        self.pending.append((ch.ends, parts, {"kind": "outcome", "command": cmd.name, "at": job.ts}))
+        return line
+
+    def refuse(self, job, reason):
+        """Refuse a prepared :class:`Decision` for *reason* (it came too late to be applied)."""
+        job.line["prediction"] = job.prediction.record() if job.prediction is not None else None
+        self.walls.extend(job.walls)
+        return self._refuse(job.cmd, job.line, reason)
+
+    def _emergency(self, cmd, line, k, ts, seq):
+        self.emergency = ts
+        seq.check_barriers = False
+        for _, _, pend in self.pending:
+            pend.update(step=k, t=k * self.scn.dt, preempted_by="emergency")
+            self._write(pend)
+        self.pending = []
+        line.update(verdict="accepted", version=self.plan.replace(ts))  # a version, the plan unchanged
+        if self.on_accept is not None:
+            self.on_accept(self.plan.version, ts, cmd)
+        self.counts["accepted"] += 1
+        self.log(f"mission: {cmd.describe()}: every agent to its fallback from t = {ts:g} s")
+        self._write(line)
+        return line
 
     def _preempt(self, ch, cmd, k):
         """Close the accepted commands in flight whose part of the plan (centre, offsets) *ch*
@@ -199,23 +281,7 @@ class MissionRunner:
         self.counts["refused"] += 1
         self.log(f"mission: {cmd.describe()} refused: {reason}")
         self._write(line)
-
-    def _suggest(self, cmd, k, seq, ch, ids):
-        """The shortest of the longer durations (SUGGEST) whose prediction holds, as a phrase."""
-        base = ch.ends - cmd.at if cmd.name != "follow" or "waypoints" in cmd.args else cmd.args.get("blend")
-        if not base or "waypoints" in cmd.args:
-            return ""
-        key = "blend" if cmd.name == "follow" else "duration"
-        for f in SUGGEST:
-            try:
-                c2 = mission_mod.change(cmd, self.plan, cmd.at, duration=base * f, ids=ids)
-            except mission_mod.CommandRefused:
-                continue
-            p2 = predict(self.scn, self.ctrl, seq.plant.x, k, c2, c2.ends + SETTLE)
-            self.walls.append(p2.wall)
-            if p2.ok:
-                return f"; {key} {base * f:.3g} s holds in the prediction"
-        return f"; no {key} up to {base * SUGGEST[-1]:.3g} s holds in the prediction"
+        return line
 
     def _outcomes(self, k, seq):
         t = k * self.scn.dt

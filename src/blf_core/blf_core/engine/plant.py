@@ -15,7 +15,7 @@ metrics of an offline asynchronous run and of a ROS real-time run come from this
 from blf_core.engine.logs import SwarmLog, TickLog
 from blf_core.errors import SWARM_LOST, SwarmLost
 from blf_core.model.dynamics import Plant
-from blf_core.protocol.asynchronous import HeldControls, TimeBase
+from blf_core.protocol.asynchronous import HeldControls, TimeBase, fallback_control
 from blf_core.protocol.stepping import StepSequence
 from blf_core.scenario.timing import NS, periods_ns
 
@@ -50,6 +50,7 @@ class AsyncPlant:
         self.p = 0  # physics steps integrated: the plant is at t = p h
         self.leave_ns = round(scn.timing.leave_after * NS)
         self.heard_from = dict.fromkeys(self.swarm.initial, 0)  # agent -> ns it (re)started at
+        self.emergency_ns = None  # from then on every agent flies the fallback (an emergency stop)
 
     @property
     def t_ns(self):
@@ -120,6 +121,9 @@ class AsyncPlant:
         None; at the last row (k = K) nothing is integrated."""
         k = self.row
         U = self.held.controls(self.t_ns, self.plant.x, count=k != self.K)
+        if self.emergency_ns is not None and self.t_ns >= self.emergency_ns:
+            for i in range(len(U)):
+                U[i] = fallback_control(self.plant.x[i], self.plant.pa, i)
         if k is not None:
             self.seq.record(k, U, self.held.D)
             if k == self.K:
