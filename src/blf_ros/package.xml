@@ -10,6 +10,7 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
+  <exec_depend>std_msgs</exec_depend>
   <!-- blf_ros.share finds the installed configs through the ament index -->
   <exec_depend>ament_index_python</exec_depend>
   <exec_depend>blf_swarm_msgs</exec_depend>
