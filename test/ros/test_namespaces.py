@@ -216,11 +216,14 @@ def test_named_run_equals_the_default_run_and_lists_its_topics_under_the_names(t
     rc, stdout, stderr = communicate(p, 120)
     assert rc == 0, stdout + stderr
     agent_topics = {
-        t for t in seen if t not in ("/rosout", "/parameter_events", "/clock") and not t.startswith("/blf/")
+        t
+        for t in seen
+        if t not in ("/rosout", "/parameter_events", "/clock") and not t.startswith(("/blf/", "/swarm/"))
     }
     assert agent_topics and all(
-        re.fullmatch(r"/cf[123]/(state|consensus|control|fault|pose|path)", t) for t in agent_topics
+        re.fullmatch(r"/cf[123]/(state|consensus|control|fault|pose|odom|path)", t) for t in agent_topics
     ), sorted(seen)
+    assert {"/swarm/plan", "/swarm/plan_ack"} <= seen  # the swarm-wide ones
     # the trail: poses of agent 2 in the world frame, in time order, growing
     assert trails and trails[-1].header.frame_id == "world" and len(trails[-1].poses) > len(trails[0].poses)
     stamps = [q.header.stamp.sec + q.header.stamp.nanosec * 1e-9 for q in trails[-1].poses]

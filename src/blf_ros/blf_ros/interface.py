@@ -57,7 +57,7 @@ from blf_core.limits import LAUNCH_TIMEOUTS, MISSION_MAX_COMMANDS
 
 from .identity import RUN_ID_MAX, new_run_id, tag, untag  # noqa: F401 (part of this module's interface)
 
-AGENT_TOPICS = ("state", "consensus", "control", "fault", "pose", "path")
+AGENT_TOPICS = ("state", "consensus", "control", "fault", "pose", "odom", "path")
 """The topics under an agent's namespace."""
 
 

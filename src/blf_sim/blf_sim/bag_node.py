@@ -103,7 +103,7 @@ def ros2msg_schema(type_name):
 def topics_of(graph, ns="/"):
     """(topic, type, kind) of every topic the recorder records for the swarm of *graph* in
     namespace *ns*; kind is "lockstep" (state, consensus, control), "status" (strings
-    tagged with the run id) or "viz" (poses, markers, /clock). The trails
+    tagged with the run id) or "viz" (poses, odometry, markers, /clock). The trails
     (``<name>/path``) are left out: they repeat the poses."""
     tp = ri.SwarmTopics(graph, ns)
     out = []
@@ -114,6 +114,7 @@ def topics_of(graph, ns="/"):
             (tp.agent(a, "control"), "blf_swarm_msgs/msg/AgentControl", "lockstep"),
             (tp.agent(a, "fault"), "std_msgs/msg/String", "status"),
             (tp.agent(a, "pose"), "geometry_msgs/msg/PoseStamped", "viz"),
+            (tp.agent(a, "odom"), "nav_msgs/msg/Odometry", "viz"),
         ]
     out += [
         (tp.markers, "visualization_msgs/msg/MarkerArray", "viz"),

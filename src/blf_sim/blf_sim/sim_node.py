@@ -475,6 +475,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
                 {
                     tp.agent(a, "state"): self.states_published,
                     tp.agent(a, "pose"): self.viz.poses_published[a],
+                    tp.agent(a, "odom"): self.viz.odom_published[a],
                     tp.agent(a, "control"): self.controls_received[a],
                     tp.agent(a, "fault"): self.faults_received[a],
                 }

@@ -1,14 +1,20 @@
-"""RViz output of the simulator node: per agent a ``geometry_msgs/PoseStamped`` and a
-``nav_msgs/Path`` trail, and a ``visualization_msgs/MarkerArray`` of the desired positions and
-the formation's edges, all in the fixed frame ``world`` (the paper's inertial frame, z up:
-REP 103's ENU convention)."""
+"""RViz output of the simulator node: per agent a ``geometry_msgs/PoseStamped``, a
+``nav_msgs/Odometry`` and a ``nav_msgs/Path`` trail, and a ``visualization_msgs/MarkerArray`` of
+the desired positions and the formation's edges, all in the fixed frame ``world`` (the paper's
+inertial frame, z up: REP 103's ENU convention).
+
+The odometry (``<name>/odom``) is what a robot's state estimator publishes (REP 105): the pose
+of ``<name>/base_link`` (x forward, y left, z up: the paper's body frame) in ``world``, and its
+twist in ``<name>/base_link``: the body-frame velocity R^T v (R = Rz(psi) Ry(theta) Rx(phi),
+eq. 8's rotation) and the body rates p, q, r of eq. (6). The simulator knows the state exactly:
+the covariances are 0."""
 
 from collections import deque
 
 import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, PoseStamped
-from nav_msgs.msg import Path
+from nav_msgs.msg import Odometry, Path
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
@@ -38,28 +44,32 @@ class Viz:
         self.ids = list(graph.agent_ids)
         self.index = {a: i for i, a in enumerate(self.ids)}
         self.pub_pose = {a: node.create_publisher(PoseStamped, topics.agent(a, "pose"), depth) for a in self.ids}
+        self.pub_odom = {a: node.create_publisher(Odometry, topics.agent(a, "odom"), depth) for a in self.ids}
+        self.child = {a: f"{graph.name(a)}/base_link" for a in self.ids}
         self.pub_path = {a: node.create_publisher(Path, topics.agent(a, "path"), 1) for a in self.ids}
         self.pub_markers = node.create_publisher(MarkerArray, topics.markers, depth)
         self.trail = deque(maxlen=int(trail_length))  # (t, positions, angles)
         self.poses_published = dict.fromkeys(self.ids, 0)
+        self.odom_published = dict.fromkeys(self.ids, 0)
         self.markers_published = 0
 
     def volatile(self):
         """The volatile publishers a recorder must have matched before the run starts."""
-        return [self.pub_markers, *self.pub_pose.values()]
+        return [self.pub_markers, *self.pub_pose.values(), *self.pub_odom.values()]
 
     def publish(self, t, x, pd):
         """Poses, trails and markers for RViz at simulated time *t* (s) of the plant states *x* (N, 12)
         and desired positions *pd* (N, 3), built only for topics somebody subscribes to."""
         self.trail.append((t, x[:, 0:3].copy(), x[:, 6:9].copy()))
         poses = [a for a in self.ids if self.pub_pose[a].get_subscription_count()]
+        odoms = [a for a in self.ids if self.pub_odom[a].get_subscription_count()]
         paths = (
             [a for a in self.ids if self.pub_path[a].get_subscription_count()]
             if len(self.trail) % self.PATH_EVERY == 1
             else []
         )
         markers = self.pub_markers.get_subscription_count() > 0
-        if not poses and not markers and not paths:
+        if not poses and not markers and not paths and not odoms:
             return
         stamp = Time()
         bw.stamp_of(stamp, t)
@@ -67,6 +77,9 @@ class Viz:
             i = self.index[a]
             self.pub_pose[a].publish(_pose(stamp, x[i, 0:3], x[i, 6:9]))
             self.poses_published[a] += 1
+        for a in odoms:
+            self.pub_odom[a].publish(odometry(stamp, x[self.index[a]], self.child[a]))
+            self.odom_published[a] += 1
         for a in paths:
             i = self.index[a]
             path = Path()
@@ -113,6 +126,34 @@ def _pose(stamp, position, angles):
     ps.pose.orientation.x, ps.pose.orientation.y = qx, qy
     ps.pose.orientation.z, ps.pose.orientation.w = qz, qw
     return ps
+
+
+def odometry(stamp, x, child):
+    """nav_msgs/Odometry of one agent's state *x* (12,): the pose in FRAME, the twist in *child*."""
+    od = Odometry()
+    od.header.stamp, od.header.frame_id, od.child_frame_id = stamp, FRAME, child
+    p = od.pose.pose
+    p.position.x, p.position.y, p.position.z = (float(v) for v in x[0:3])
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = _quaternion(*x[6:9])
+    v = rotation(*x[6:9]).T @ x[3:6]  # the world-frame velocity in the body frame
+    tw = od.twist.twist
+    tw.linear.x, tw.linear.y, tw.linear.z = (float(c) for c in v)
+    tw.angular.x, tw.angular.y, tw.angular.z = (float(c) for c in x[9:12])
+    return od
+
+
+def rotation(phi, theta, psi):
+    """R = Rz(psi) Ry(theta) Rx(phi): body to world (eq. 8's thrust direction is its third column)."""
+    cf, sf = np.cos(phi), np.sin(phi)
+    ct, st = np.cos(theta), np.sin(theta)
+    cs, ss = np.cos(psi), np.sin(psi)
+    return np.array(
+        [
+            [cs * ct, cs * st * sf - ss * cf, cs * st * cf + ss * sf],
+            [ss * ct, ss * st * sf + cs * cf, ss * st * cf - cs * sf],
+            [-st, ct * sf, ct * cf],
+        ]
+    )
 
 
 def _quaternion(phi, theta, psi):
