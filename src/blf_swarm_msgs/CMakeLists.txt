@@ -12,6 +12,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MissionCommand.msg"
   "msg/PlanUpdate.msg"
   "msg/PlanAck.msg"
+  "msg/SwarmStatus.msg"
   "srv/Command.srv"
   DEPENDENCIES std_msgs
 )

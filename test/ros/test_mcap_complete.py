@@ -51,6 +51,7 @@ def test_every_published_message_is_in_the_file(long_run):
             assert published[f"/agent_{a}/{kind}"] == steps, (a, kind)
         assert published[f"/agent_{a}/pose"] == (steps - 1) // 10 + 1  # viz_every = 10
     assert published["/clock"] == steps and published["/blf/sim/status"] == 2  # running, completed
+    assert published["/swarm/status"] == 2
     with AnyReader([out / "run.mcap"]) as reader:
         counts = {}
         for c in reader.connections:
@@ -62,7 +63,10 @@ def test_every_published_message_is_in_the_file(long_run):
         for conn, timestamp, raw in reader.messages():
             msg = reader.deserialize(raw, conn.msgtype)
             seen[conn.topic] = seen.get(conn.topic, 0) + 1
-            if conn.msgtype.startswith("blf_swarm_msgs/"):
+            if conn.msgtype == "blf_swarm_msgs/msg/SwarmStatus":  # no header: its own step and time
+                assert msg.run_id == m["run_id"] and 0 <= msg.step < steps and msg.t == msg.step * 0.01
+                assert msg.state in ("running", "completed") and list(msg.members) == [1, 2, 3]
+            elif conn.msgtype.startswith("blf_swarm_msgs/"):
                 assert msg.run_id == m["run_id"] and 0 <= msg.step < steps
                 # log time = simulated time of the message (ns)
                 assert timestamp == msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec

@@ -122,6 +122,12 @@ class SwarmTopics:
         return join(self.ns, COMMAND_SERVICE)
 
     @property
+    def swarm_status(self):
+        """blf_swarm_msgs/SwarmStatus, STATUS_QOS: the typed twin of :attr:`status` (and the members
+        and plan version), from the simulator."""
+        return join(self.ns, "swarm/status")
+
+    @property
     def plan_ack(self):
         """blf_swarm_msgs/PlanAck, PLAN_QOS: each agent's answer to a PlanUpdate."""
         return join(self.ns, "swarm/plan_ack")

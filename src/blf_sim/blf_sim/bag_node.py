@@ -120,6 +120,7 @@ def topics_of(graph, ns="/"):
         (tp.markers, "visualization_msgs/msg/MarkerArray", "viz"),
         (tp.status, "std_msgs/msg/String", "status"),
         (tp.topology, "std_msgs/msg/String", "status"),
+        (tp.swarm_status, "blf_swarm_msgs/msg/SwarmStatus", "viz"),
         ("/clock", "rosgraph_msgs/msg/Clock", "viz"),
     ]
     return out

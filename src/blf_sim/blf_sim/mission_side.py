@@ -199,6 +199,7 @@ class MissionSim:
         self.pub_plan.publish(rm.update_message(self.run.run_id, version, t_start, cmd))
         self.sent[version] = time.monotonic()
         self.starts[version] = t_start
+        self.publish_swarm_status()
 
     def on_plan_ack(self, m):
         if m.run_id != self.run.run_id or m.agent_id not in self.plan_acks:

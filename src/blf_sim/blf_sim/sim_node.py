@@ -52,7 +52,7 @@ from blf_core.record.store import FLUSH_INTERVAL, Recorder
 from blf_core.errors import EXIT_LOST, SWARM_LOST, BlfError, ConfigError, RunStopped
 from blf_sim.realtime import RealtimeSim
 from blf_sim.viz import Viz
-from blf_swarm_msgs.msg import AgentControl, AgentState
+from blf_swarm_msgs.msg import AgentControl, AgentState, SwarmStatus
 
 
 READY = "ready"
@@ -130,6 +130,8 @@ class SimNode(MissionSim, RealtimeSim, Node):
         self.viz = Viz(self, tp, scn.graph, depth, self.get_parameter("trail_length").value)
         self.pub_clock = self.create_publisher(Clock, "/clock", depth)
         self.pub_status = self.create_publisher(String, tp.status, ri.STATUS_QOS)
+        self.pub_swarm_status = self.create_publisher(SwarmStatus, tp.swarm_status, ri.STATUS_QOS)
+        self.swarm_state, self.swarm_statuses_published = ("starting", ""), 0
         # the viz topics and /clock with the lockstep's depth: the recorder may lag that far (recorder_window)
         self._subscribe(tp, depth)
         self._init_mission(scn, tp)
@@ -254,7 +256,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
             missing.append("/clock readers")
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
-            volatile = [self.pub_clock, *self.viz.volatile()]
+            volatile = [self.pub_clock, self.pub_swarm_status, *self.viz.volatile()]
             # and it must have matched every agent's lockstep publishers (it says so itself)
             if (
                 not self.recorder_ready
@@ -370,6 +372,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
         if self.realtime:
             epochs, _ = self.control_wire.int_fields(data)
             if len(epochs) == len(self.ids) and self.ap.merge(self.t_ns, epochs):
+                self.publish_swarm_status()
                 self.get_logger().info(
                     f"simulator: members {self.swarm.mem.members()} at t = {self.t_ns / NS:.3f} s "
                     f"(components {[list(v.members) for v in self.seq.views]})"
@@ -398,6 +401,28 @@ class SimNode(MissionSim, RealtimeSim, Node):
     def publish_status(self, text):
         self.pub_status.publish(String(data=ri.tag(self.run.run_id, text)))
         self.statuses_published += 1
+        state, _, reason = text.partition(": ")
+        self.swarm_state = (state, reason)
+        self.publish_swarm_status()
+
+    def publish_swarm_status(self):
+        """The typed status (blf_swarm_msgs/SwarmStatus): the last state, the step, the plan's
+        version, the members."""
+        state, reason = self.swarm_state
+        members = self.swarm.mem.members() if self.realtime else self.ids
+        k = min(self.step if self.step is not None else 0, self.K)  # None before the start, K + 1 after the end
+        self.pub_swarm_status.publish(
+            SwarmStatus(
+                run_id=self.run.run_id,
+                state=state,
+                reason=reason,
+                step=max(int(k), 0),
+                t=float(k * self.dt),
+                plan_version=int(self.scn.trajectory.version),
+                members=[int(a) for a in members],
+            )
+        )
+        self.swarm_statuses_published += 1
 
     def on_recorder(self, m, topic):
         run, text = ri.untag(m.data)
@@ -469,6 +494,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
             "/clock": self.clocks_published,
             tp.markers: self.viz.markers_published,
             tp.status: self.statuses_published + 1,
+            tp.swarm_status: self.swarm_statuses_published + 1,
         }  # + 1: the final one
         for a in self.ids:
             out.update(
