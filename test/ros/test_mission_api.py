@@ -31,6 +31,13 @@ from blf_swarm_msgs.srv import Command
 from blf_swarm_msgs.msg import MissionCommand
 
 with Swarm(timeout=30.0) as swarm:
+    from rcl_interfaces.srv import GetParameters
+    c = swarm.node.create_client(GetParameters, "/blf_sim/get_parameters")
+    swarm._spin_until(c.service_is_ready, "the simulator's parameter service")
+    f = c.call_async(GetParameters.Request(names=["commands", "out_dir"]))
+    swarm._spin_until(f.done, "an answer")
+    v = f.result().values
+    print("params:", v[0].bool_value, v[1].string_value)
     bad = Command.Request(run_id=swarm.run_id + 1, command=MissionCommand(command="hover"))
     f = swarm.client.call_async(bad)
     swarm._spin_until(f.done, "an answer")
@@ -89,6 +96,10 @@ def test_the_example_mission_flies_on_the_real_time_swarm(flown):
         ("land", "accepted"),
     ], names
     assert "refused as expected: go_to refused: the prediction crossed" in script_out
+    # each accepted command's outcome at its end (commands.jsonl), within 5 cm of the plan, none preempted
+    outcomes = [d for d in decisions if d["kind"] == "outcome"][:4]
+    assert [d["command"] for d in outcomes] == ["takeoff", "formation", "go_to", "land"], outcomes
+    assert all("preempted_by" not in d and d["max_error_m"] < 0.05 for d in outcomes), outcomes
     rec = Record(out)
     t, x, y, z = rec.t, rec.agent("x"), rec.agent("y"), rec.agent("z")
     # the refused go_to (10 m in 1 s) moved nothing: at the formation's start the centre is still over the start
@@ -125,6 +136,7 @@ def test_the_reference_of_the_real_time_swarm_has_no_step(flown):
 @pytest.mark.timeout(400)
 def test_foreign_malformed_and_late_commands_are_refused_and_the_emergency_acts(flown):
     out, _, after, decisions = flown
+    assert f"params: True {out}" in after  # the simulator's parameter services are on
     assert "foreign: False the command is for run" in after
     assert "nan: False" in after and "centre[1]: must be finite" in after
     assert "checked here: command (go_to).centre[2]: must be finite" in after

@@ -172,14 +172,16 @@ def agent_namespace(node, name):
     return join(ns)
 
 
-def param_services():
-    """Whether nodes offer the ROS parameter services (``ros2 param``): ``BLF_PARAM_SERVICES=1``.
+def param_services(simulator=False):
+    """Whether a node offers the ROS parameter services (``ros2 param``): the simulator always
+    (one node: TEST), the agents with ``BLF_PARAM_SERVICES=1``.
 
-    Off by default: the six services per node enlarge every wait set the executor
-    builds and slow the lockstep (docs/PERFORMANCE.md). The parameters are
-    read-only and written to the run directory's params.yaml anyway.
+    Off by default for the agents: the six services per node enlarge every wait set the executor
+    builds and slowed the lockstep to half its rate with every node offering them
+    (docs/PERFORMANCE.md). Their parameters are read-only and written to the run directory's
+    params.yaml anyway.
     """
-    return os.environ.get("BLF_PARAM_SERVICES", "0") == "1"
+    return simulator or os.environ.get("BLF_PARAM_SERVICES", "0") == "1"
 
 
 def lockstep_qos(depth, watchdog=None, reader=False):

@@ -135,7 +135,7 @@ class MissionSim:
         self.job = None
         self.thread_walls.append(job.prediction.wall)
         now = self.t_ns / 1e9
-        if now >= job.ts - self.dt / 2:
+        if job.prediction.ok and now >= job.ts - self.dt / 2:  # a refusal may come late: it changes nothing
             line = self.flight.refuse(
                 job, f"its prediction ended at t = {now:.3f} s, past its start {job.ts:g} s: ask again"
             )
@@ -182,6 +182,7 @@ class MissionSim:
             return
         if self.job is not None:
             self._answer_job()
+        self.flight.before(k, self.seq)  # real time: no file commands, the outcomes of those that ended
         if self.row_pending is not None:
             j, xj, dj = self.row_pending
             if not self.flight.in_emergency(j):

@@ -75,7 +75,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
     real time: blf_sim.realtime), the lockstep's step protocol, the record, the RViz topics."""
 
     def __init__(self):
-        super().__init__("blf_sim", start_parameter_services=ri.param_services())
+        super().__init__("blf_sim", start_parameter_services=ri.param_services(simulator=True))
         scn, self.timeout, depth, run_id = ri.declare_run_parameters(self)
         self.run = ri.RunIdentity(self, run_id or ri.new_run_id())
         self._declare_parameters()

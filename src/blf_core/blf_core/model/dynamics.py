@@ -239,12 +239,17 @@ class Plant:
         velocity 0, roll and pitch 0, body rates 0; yaw kept): its legs carry what the rotors do
         not, and nothing bounces. It leaves the ground by the rotors' thrust alone. Touchdown (the
         first contact after flight, with the vertical speed it hit at) and liftoff (its height
-        more than LIFTOFF_HEIGHT above the plane) are kept in :attr:`events`. An agent on the
+        more than LIFTOFF_HEIGHT above the plane) are kept in :attr:`events`. An agent whose reference
+        rests on the plane and that is within LIFTOFF_HEIGHT above it, not rising, settles onto it
+        the same way (its legs reach the ground). An agent on the
         ground whose reference rests there too (at most LIFTOFF_HEIGHT above it and not rising:
         :attr:`rest`, set by the step sequence) idles its rotors (:meth:`step`): it stays down
         before its take-off and after its landing instead of hovering a hair above the plane."""
         x, h = self.x, self.ground
-        below = x[:, 2] < h
+        # below the plane; or settling onto it: within LIFTOFF_HEIGHT above it, not rising, with its
+        # reference resting there (the legs reach the ground; without this an agent whose law holds it
+        # a millimetre up hovers there and never lands)
+        below = (x[:, 2] < h) | (self.rest & (x[:, 2] < h + LIFTOFF_HEIGHT) & (x[:, 5] <= 0.0))
         for i in np.flatnonzero(below):
             if not self.on_ground[i]:
                 self.events.append((int(i), "touchdown", self.t, float(x[i, 5])))
