@@ -267,12 +267,15 @@ def test_every_agent_is_a_separate_node_that_reads_only_its_state_and_neighbours
                 pubs = {t for t, _ in node.get_publisher_names_and_types_by_node(f"blf_agent_{a}", f"/agent_{a}")}
                 return subs, pubs
 
-            # each agent in its own namespace /agent_<a> (the default names of topology.names)
-            expect_subs = {f"/agent_{a}/state", "/blf/sim/status"} | {f"/agent_{j}/consensus" for j in nb}
+            # each agent in its own namespace /agent_<a> (the default names of topology.names); of the
+            # swarm-wide topics it reads the simulator's status and plan, and answers the plan
+            expect_subs = {f"/agent_{a}/state", "/blf/sim/status", "/swarm/plan"}
+            expect_subs |= {f"/agent_{j}/consensus" for j in nb}
             expect_pubs = {
                 f"/agent_{a}/consensus",
                 f"/agent_{a}/control",
                 f"/agent_{a}/fault",
+                "/swarm/plan_ack",
                 "/rosout",
                 "/parameter_events",
             }

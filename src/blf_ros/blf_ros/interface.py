@@ -174,7 +174,8 @@ def agent_namespace(node, name):
 
 def param_services(simulator=False):
     """Whether a node offers the ROS parameter services (``ros2 param``): the simulator always
-    (one node: TEST), the agents with ``BLF_PARAM_SERVICES=1``.
+    (its six services cost nothing measurable: 725-739 against 697-741 lockstep steps/s at N = 3),
+    the agents with ``BLF_PARAM_SERVICES=1``.
 
     Off by default for the agents: the six services per node enlarge every wait set the executor
     builds and slowed the lockstep to half its rate with every node offering them

@@ -22,7 +22,7 @@ import numpy as np
 
 from blf_core.engine.lockstep import Controllers
 from blf_core.engine.mission import BARRIERS, MissionRunner
-from blf_core.errors import ConfigError
+from blf_core.errors import BlfError, ConfigError
 from blf_core.scenario.mission import load_mission
 from blf_swarm_msgs.msg import PlanAck, PlanUpdate
 from blf_swarm_msgs.srv import Command
@@ -87,6 +87,7 @@ class MissionSim:
         self.decided = -1  # the last step whose commands were decided
         self.twin_differs = None
         self.twin_pending = None  # lockstep: (k, x_k, desired_k, the swarm's U_k), the twin's next step
+        self.twin_stopped = None  # why the twin stopped, once it has
         self.sent, self.ack_walls, self.starts = {}, [], {}  # version -> wall time sent; s until every agent held it
         self.row_pending = None  # real time: (k, x_k, desired_k) of the last row, the twin's next step
         self.late_acks = []  # real time: (version, agents) not holding a version at its start
@@ -154,6 +155,8 @@ class MissionSim:
         if self.job is not None:
             raise ConfigError(f"another command ({self.job[0].cmd.name}) is being predicted: ask again after it")
         self.twin_catch_up()
+        if self.twin_stopped is not None:
+            raise ConfigError(self.twin_stopped)
         cmd = rm.from_message(req.command, len(self.ids))
         if self.realtime:
             k, x, _ = self.row_pending  # the twin is at k - 1: it predicts from row k's state
@@ -186,7 +189,7 @@ class MissionSim:
         if self.row_pending is not None:
             j, xj, dj = self.row_pending
             if not self.flight.in_emergency(j):
-                self.twin(j, xj, *dj)
+                self._twin_step(j, xj, dj)
         self.row_pending = (k, self.plant.x.copy(), tuple(np.copy(v) for v in self.seq.desired))
         for v, t0 in list(self.starts.items()):
             if k * self.dt >= t0:
@@ -245,6 +248,20 @@ class MissionSim:
         self.twin_pending = (k, self.plant.x.copy(), tuple(np.copy(v) for v in self.seq.desired), U.copy())
         return U, D
 
+    def _twin_step(self, k, x, desired):
+        """The twin's controls of step k, or None once it has stopped: a twin agent that meets a stop
+        (an agent killed in real time flies the fallback, and the twin's estimates for it cross)
+        never stops the run; commands are refused from then on, with its reason."""
+        if self.twin_stopped is not None:
+            return None
+        try:
+            u, _ = self.twin(k, x, *desired)
+            return u
+        except BlfError as exc:
+            self.twin_stopped = f"the mission's twin of the swarm stopped at step {k} ({exc}): commands are refused"
+            self.get_logger().warning(f"simulator: {self.twin_stopped}")
+            return None
+
     def twin_catch_up(self):
         """Step the twin with the step it has not taken yet (lockstep: after the next state is out,
         or before a decision), and compare its controls with the swarm's."""
@@ -252,7 +269,9 @@ class MissionSim:
             return
         k, x, desired, U = self.twin_pending
         self.twin_pending = None
-        mine, _ = self.twin(k, x, *desired)
+        mine = self._twin_step(k, x, desired)
+        if mine is None:
+            return
         if self.twin_differs is None and not np.array_equal(mine, U):
             self.twin_differs = k
             self.get_logger().warning(
@@ -282,5 +301,7 @@ class MissionSim:
         }
         if self.twin_differs is not None:
             extra["mission"]["twin_differs_from_step"] = self.twin_differs
+        if self.twin_stopped is not None:
+            extra["mission"]["twin_stopped"] = self.twin_stopped
         if self.realtime:
             extra["mission"]["late_acknowledgements"] = self.late_acks
