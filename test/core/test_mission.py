@@ -57,6 +57,7 @@ def demo(tmp_path_factory):
         ({"command": "go_to", "centre": [1e4 + 1, 0, 1], "duration": 2}, r"must be in \[-10000, 10000\]"),
         ({"command": "go_to", "centre": [0, 0, 1], "speed": 100.1}, r"speed: must be in \[0.001, 100\]"),
         ({"command": "follow", "path": "spiral"}, "unknown path 'spiral'"),
+        ({"command": "follow", "path": {"x": {"sines": [[1, 2]]}}}, r"\(follow\)\.path\.x\.sines\[0\]: expected \["),
         ({"command": "follow", "path": "helix", "waypoints": [[1, 0, 0, 0]]}, "exactly one of path, waypoints"),
         ({"command": "follow", "waypoints": [[1, 0, 0, 0], [1.05, 0, 0, 1]]}, "times must increase from 0 by at"),
         ({"command": "follow", "polynomial": "no-such.csv"}, "cannot read"),

@@ -250,7 +250,7 @@ def _path(p, where):
         if p not in PATHS:
             raise ConfigError(f"{where}: unknown path {short_repr(p)}; presets {sorted(PATHS)} or a mapping of axes")
         p = PATHS[p]()["path"]
-    tr = Trajectory({"path": p}, 1, where=where)
+    tr = Trajectory({"path": p}, 1, where=where.removesuffix(".path"))  # Trajectory adds ".path"
     if np.any(np.abs(tr.c) > MISSION_MAX_POSITION):
         raise ConfigError(f"{where}: an offset beyond {MISSION_MAX_POSITION:g} m")
     return {"c": tr.c, "v": tr.v, "sines": tr.sines}
