@@ -34,6 +34,26 @@ STOPS = """commands:
 after it (refused)."""
 
 
+OTHERS = """commands:
+  - {at: 0.5, command: takeoff, height: 1.5, duration: 3.0}
+  - {at: 4.0, command: follow, waypoints: [[2.0, 0.5, 0.0, 1.5], [4.0, 0.5, 0.5, 1.8]]}
+  - {at: 8.5, command: hover, duration: 1.5}
+  - {at: 10.5, command: follow, polynomial: one.csv, blend: 1.0, relative: true}
+  - {at: 15.0, command: follow, path: s_shape, blend: 3.0, relative: true}
+"""
+"""The commands the demo does not fly: waypoints, hover, a Crazyswarm file (relative to the
+mission file), a preset path."""
+
+
+def _poly_file(folder):
+    T = 2.0  # 1 m in x, rest to rest with velocity, acceleration and jerk 0 at both ends (degree 7;
+    # a quintic's jerk step at its end clips the rotors there: the prediction refuses that file)
+    cx = [0, 0, 0, 0, 35 / T**4, -84 / T**5, 70 / T**6, -20 / T**7]
+    row = [T] + cx + [0.0] * 24
+    head = "Duration," + ",".join(f"c{k}" for k in range(32))
+    (folder / "one.csv").write_text(head + "\n" + ",".join(map(str, row)) + "\n")
+
+
 def _launch(out, mission, sets=(), status=0, timeout=240):
     cmd = [*launch_cmd(str(SCN), str(out)), "--no-report", "--no-mcap", "--mission", str(mission)]
     for s in sets:
@@ -98,6 +118,21 @@ def test_refusals_and_an_emergency_on_the_ros_swarm_match_the_offline_run(tmp_pa
     phi, theta = rec.agent("phi")[k:], rec.agent("theta")[k:]
     mass = load_scenario(SCN).params[0].mass
     np.testing.assert_allclose(rec.agent("u1")[k:], mass * G / (np.cos(phi) * np.cos(theta)), rtol=1e-9)
+
+
+@pytest.mark.timeout(400)
+def test_waypoints_hover_a_polynomial_file_and_a_preset_path_on_the_ros_swarm_bit_for_bit(tmp_path):
+    mission = tmp_path / "others.yaml"
+    mission.write_text(OTHERS)
+    _poly_file(tmp_path)
+    sets = ["horizon=20"]
+    _launch(tmp_path / "run", mission, sets)
+    _offline(tmp_path, mission, sets)
+    ros, off = tmp_path / "run", tmp_path / "offline"
+    assert (ros / "timeseries.csv").read_bytes() == (off / "timeseries.csv").read_bytes()
+    d = [x for x in _decisions(ros) if x["kind"] == "command"]
+    assert [x["verdict"] for x in d] == ["accepted"] * 5, [x.get("reason") for x in d]
+    assert _decisions(ros) == _decisions(off)
 
 
 @pytest.mark.timeout(120)
