@@ -13,6 +13,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/PlanUpdate.msg"
   "msg/PlanAck.msg"
   "msg/SwarmStatus.msg"
+  "msg/TopologyChange.msg"
   "srv/Command.srv"
   DEPENDENCIES std_msgs
 )

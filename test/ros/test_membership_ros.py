@@ -185,6 +185,7 @@ def test_topology_changes_at_run_time_scheduled_and_by_parameter_are_judged_and_
         assert [e["neighbours"] for e in evs if e["event"] == "topology"][-1] == neighbours[int(a)]
         assert not [e for e in evs if e["event"] in ("left", "marked out")], (a, evs)  # an edge removed is no departure
     assert m["published"]["/blf/sim/topology"] == 2
+    assert m["published"]["/swarm/topology"] == 3  # the typed twin: the refusal too
 
 
 SLOW_HELIX = [

@@ -128,6 +128,11 @@ class SwarmTopics:
         return join(self.ns, "swarm/status")
 
     @property
+    def swarm_topology(self):
+        """blf_swarm_msgs/TopologyChange, STATUS_QOS: every judged run-time graph change, typed."""
+        return join(self.ns, "swarm/topology")
+
+    @property
     def plan_ack(self):
         """blf_swarm_msgs/PlanAck, PLAN_QOS: each agent's answer to a PlanUpdate."""
         return join(self.ns, "swarm/plan_ack")

@@ -121,6 +121,7 @@ def topics_of(graph, ns="/"):
         (tp.status, "std_msgs/msg/String", "status"),
         (tp.topology, "std_msgs/msg/String", "status"),
         (tp.swarm_status, "blf_swarm_msgs/msg/SwarmStatus", "viz"),
+        (tp.swarm_topology, "blf_swarm_msgs/msg/TopologyChange", "viz"),
         ("/clock", "rosgraph_msgs/msg/Clock", "viz"),
     ]
     return out

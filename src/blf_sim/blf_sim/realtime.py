@@ -21,6 +21,7 @@ from blf_core.scenario.timing import NS, periods_ns
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.runtime import wall_timer
+from blf_swarm_msgs.msg import TopologyChange
 
 
 class RealtimeSim:
@@ -58,10 +59,8 @@ class RealtimeSim:
         # run-time topology changes: scheduled ("graph FILE@T") or by the parameter topology_file
         self.pub_topology = self.create_publisher(String, self.topics.topology, ri.STATUS_QOS)
         self.topologies_published = 0
-        if not ri.param_services():
-            from rclpy.parameter_service import ParameterService
-
-            self._blf_parameter_service = ParameterService(self)  # ros2 param set, in real time always
+        self.pub_swarm_topology = self.create_publisher(TopologyChange, self.topics.swarm_topology, ri.STATUS_QOS)
+        self.swarm_topologies_published = 0
         # made now, started at the run's start (the executor sees only entities made before its first spin)
         self.physics_timer = wall_timer(self, max(self.ap.h / self.rtf, self.MIN_PERIOD), self.on_physics)
         self.physics_timer.cancel()
@@ -149,6 +148,7 @@ class RealtimeSim:
         """Judge a topology change now (blf_core.protocol.asynchronous.SwarmLog.ask_topology, with the plant's
         true errors); announce an accepted one to the agents. Returns the reason of a refusal, or ''."""
         version, at = self.swarm.ask_topology(self.t_ns, graph, source, self.plant.x)
+        self.publish_topology_change(graph, source, version, at)
         if version is None:
             self.get_logger().warning(
                 f"simulator: topology change {source} at t = {self.t_ns / NS:.3f} s refused: {at}"
@@ -162,6 +162,25 @@ class RealtimeSim:
             f"{version} from t = {at / NS:.3f} s, edges {graph.to_dict()['edges']}"
         )
         return ""
+
+    def publish_topology_change(self, graph, source, version, at):
+        """The typed twin of a judged change (blf_swarm_msgs/TopologyChange): *version* None is a
+        refusal, *at* then its reason (else the time it takes effect, ns)."""
+        d = graph.to_dict()
+        m = TopologyChange(
+            run_id=self.run.run_id,
+            source=str(source),
+            t_asked=self.t_ns / NS,
+            accepted=version is not None,
+            reason="" if version is not None else str(at),
+            version=int(version or 0),
+            t_effective=at / NS if version is not None else 0.0,
+            agent_ids=[int(a) for a in d["agent_ids"]],
+            edges=[int(a) for a in d["edges"]],
+            weights=[float(w) for w in d["weights"]],
+        )
+        self.pub_swarm_topology.publish(m)
+        self.swarm_topologies_published += 1
 
     def rt_control(self, a, tick_ns, v, sat):
         """An agent's control arrives: held from the next physics step on, and its tick logged."""

@@ -510,6 +510,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
                 out[tp.agent(a, "consensus")] = self.controls_received[a]
         if self.realtime:
             out[tp.topology] = self.topologies_published
+            out[tp.swarm_topology] = self.swarm_topologies_published
         return dict(sorted(out.items()))
 
     def finish(self):
