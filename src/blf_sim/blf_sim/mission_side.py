@@ -21,7 +21,7 @@ import time
 import numpy as np
 
 from blf_core.engine.lockstep import Controllers
-from blf_core.engine.mission import BARRIERS, MissionRunner
+from blf_core.engine.mission import BARRIERS, MissionRunner, stats
 from blf_core.errors import BlfError, ConfigError
 from blf_core.scenario.mission import load_mission
 from blf_swarm_msgs.msg import PlanAck, PlanUpdate
@@ -190,7 +190,7 @@ class MissionSim:
             j, xj, dj = self.row_pending
             if not self.flight.in_emergency(j):
                 self._twin_step(j, xj, dj)
-        self.row_pending = (k, self.plant.x.copy(), tuple(np.copy(v) for v in self.seq.desired))
+        self.row_pending = self._snapshot(k)
         for v, t0 in list(self.starts.items()):
             if k * self.dt >= t0:
                 late = self._unacknowledged(v)
@@ -245,8 +245,12 @@ class MissionSim:
             return U, D
         if self.flight.in_emergency(k):
             return self.flight.fallback(self.plant.x)
-        self.twin_pending = (k, self.plant.x.copy(), tuple(np.copy(v) for v in self.seq.desired), U.copy())
+        self.twin_pending = (*self._snapshot(k), U.copy())
         return U, D
+
+    def _snapshot(self, k):
+        """(k, x_k, desired_k): what the twin needs to take step k later (copies)."""
+        return k, self.plant.x.copy(), tuple(np.copy(v) for v in self.seq.desired)
 
     def _twin_step(self, k, x, desired):
         """The twin's controls of step k, or None once it has stopped: a twin agent that meets a stop
@@ -293,12 +297,7 @@ class MissionSim:
             return
         self.flight.close()
         extra["mission"] = self.flight.summary()
-        w = sorted(self.ack_walls)
-        extra["mission"]["acknowledged_s"] = {
-            "n": len(w),
-            "median": w[len(w) // 2] if w else None,
-            "max": w[-1] if w else None,
-        }
+        extra["mission"]["acknowledged_s"] = stats(self.ack_walls)
         if self.twin_differs is not None:
             extra["mission"]["twin_differs_from_step"] = self.twin_differs
         if self.twin_stopped is not None:

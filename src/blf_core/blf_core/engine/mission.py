@@ -17,7 +17,7 @@ The run record holds the mission as checked (``mission.yaml``, which ``--mission
 and every decision as a line of ``commands.jsonl`` (written as it is made): the
 command, the verdict and its reason, the prediction's smallest margins and its wall time; and
 when the run reaches an accepted command's end, a line with what happened (the agents' largest
-distance from the plan there, and the smallest margins the run had since t_s).
+distance from the plan there), or when a newer command replaced it, which one.
 """
 
 import copy
@@ -30,7 +30,7 @@ import yaml
 from blf_core import kernels as kn
 from blf_core.errors import RunStopped
 from blf_core.model.dynamics import ParamArrays, Plant
-from blf_core.protocol.asynchronous import fallback_control
+from blf_core.protocol.asynchronous import fallback_controls
 from blf_core.protocol.stepping import StepSequence
 from blf_core.scenario import mission as mission_mod
 
@@ -39,6 +39,21 @@ SETTLE = 3.0
 SUGGEST = (1.5, 2.0, 3.0, 4.0, 6.0)
 """Factors of a refused command's duration flown to find one that holds."""
 BARRIERS = ("ab1", "ae1", "ab3", "ae3", "ab5")
+
+
+def stats(values):
+    """``{"n", "median", "max"}`` of *values* (wall times, s; None for none): metrics.json's form."""
+    w = np.asarray(values, dtype=float)
+    return {
+        "n": int(w.size),
+        "median": float(np.median(w)) if w.size else None,
+        "max": float(w.max()) if w.size else None,
+    }
+
+
+def _parts(ch):
+    """The parts of the plan a Change replaces: "centre", "offsets" or both."""
+    return ({"centre"} if ch.centre else set()) | ({"offsets"} if ch.blend is not None else set())
 
 
 class _NoRecord:
@@ -237,9 +252,7 @@ class MissionRunner:
         self.counts["accepted"] += 1
         self.log(f"mission: {cmd.describe()} accepted (plan version {self.plan.version}, ends t = {ch.ends:g} s)")
         self._write(line)
-        parts = {"centre"} if ch.centre else set()
-        parts |= {"offsets"} if ch.blend is not None else set()
-        self.pending.append((ch.ends, parts, {"kind": "outcome", "command": cmd.name, "at": job.ts}))
+        self.pending.append((ch.ends, _parts(ch), {"kind": "outcome", "command": cmd.name, "at": job.ts}))
         return line
 
     def refuse(self, job, reason):
@@ -266,8 +279,7 @@ class MissionRunner:
     def _preempt(self, ch, cmd, k):
         """Close the accepted commands in flight whose part of the plan (centre, offsets) *ch*
         replaces: their outcome is "preempted" by *cmd* at step k."""
-        parts = ({"centre"} if ch.centre else set()) | ({"offsets"} if ch.blend is not None else set())
-        keep = []
+        parts, keep = _parts(ch), []
         for ends, own, line in self.pending:
             if own & parts:
                 line.update(step=k, t=k * self.scn.dt, preempted_by=cmd.name)
@@ -295,22 +307,15 @@ class MissionRunner:
 
     def fallback(self, x):
         """Every agent's fallback input (N, 4) after an emergency stop, and empty diagnostics."""
-        u = np.stack([fallback_control(x[i], self.pa, i) for i in range(len(x))])
-        D = np.full((len(x), kn.D_LEN), np.nan)
-        return u, D
+        return fallback_controls(x, self.pa), np.full((len(x), kn.D_LEN), np.nan)
 
     def summary(self):
         """The mission's part of metrics.json."""
-        w = np.array(self.walls) if self.walls else np.zeros(0)
         return {
             "commands": len(self.cmds),
             **self.counts,
             "not_reached": len(self.cmds) - self.next,
             "emergency_at": self.emergency,
             "plan_version": self.plan.version,
-            "prediction_wall_s": {
-                "n": int(w.size),
-                "median": float(np.median(w)) if w.size else None,
-                "max": float(w.max()) if w.size else None,
-            },
+            "prediction_wall_s": stats(self.walls),
         }

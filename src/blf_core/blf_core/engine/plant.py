@@ -15,7 +15,7 @@ metrics of an offline asynchronous run and of a ROS real-time run come from this
 from blf_core.engine.logs import SwarmLog, TickLog
 from blf_core.errors import SWARM_LOST, SwarmLost
 from blf_core.model.dynamics import Plant
-from blf_core.protocol.asynchronous import HeldControls, TimeBase, fallback_control
+from blf_core.protocol.asynchronous import HeldControls, TimeBase, fallback_controls
 from blf_core.protocol.stepping import StepSequence
 from blf_core.scenario.timing import NS, periods_ns
 
@@ -122,8 +122,7 @@ class AsyncPlant:
         k = self.row
         U = self.held.controls(self.t_ns, self.plant.x, count=k != self.K)
         if self.emergency_ns is not None and self.t_ns >= self.emergency_ns:
-            for i in range(len(U)):
-                U[i] = fallback_control(self.plant.x[i], self.plant.pa, i)
+            fallback_controls(self.plant.x, self.plant.pa, out=U)
         if k is not None:
             self.seq.record(k, U, self.held.D)
             if k == self.K:

@@ -109,8 +109,6 @@ PEAK_RATE = float(poly_derivs(_STEP, 0.5, 1.0, 1)[1, 0])
 class Hold:
     """The centre at rest at *p* (3,)."""
 
-    kind = "hold"
-
     def __init__(self, t0, p):
         self.t0, self.p = float(t0), np.asarray(p, dtype=float)
 
@@ -123,8 +121,6 @@ class Hold:
 class Poly:
     """The centre on a polynomial in s = (t - t0) / T over [t0, t0 + T], coefficients (K, 3)."""
 
-    kind = "poly"
-
     def __init__(self, t0, T, coeffs):
         self.t0, self.T, self.c = float(t0), float(T), np.asarray(coeffs, dtype=float)
 
@@ -136,8 +132,6 @@ class Path:
     """The centre on the scenario's path form (per axis offset + rate tau + sum of sines, tau =
     t - t0), moved by *origin* (3,). *c*, *v*: offsets and rates (3,); *sines*: per axis a list of
     (amplitude, omega, phase), as :class:`blf_core.model.trajectory.Trajectory` holds them."""
-
-    kind = "path"
 
     def __init__(self, t0, c, v, sines, origin=(0.0, 0.0, 0.0)):
         self.t0 = float(t0)
@@ -200,8 +194,7 @@ class OffsetBlend:
                 rest = self._rest[order] = np.zeros((order + 1,) + self.o1.shape)
                 rest[0] = self.o1
             return rest
-        else:
-            S = smoothstep((t - self.t0) / self.T, order) / self.T ** np.arange(order + 1)
+        S = smoothstep((t - self.t0) / self.T, order) / self.T ** np.arange(order + 1)
         out = S[:, None, None] * (self.o1 - self.o0)[None]
         out[0] += self.o0
         return out

@@ -154,6 +154,14 @@ def fallback_control(x, pa, i):
     return np.array([u1, tp, tt, ty])
 
 
+def fallback_controls(x, pa, out=None):
+    """Every agent's :func:`fallback_control` for the states x (N, 12), into *out* (N, 4) if given."""
+    out = np.empty((len(x), 4)) if out is None else out
+    for i in range(len(x)):
+        out[i] = fallback_control(x[i], pa, i)
+    return out
+
+
 def carry_row(row, d):
     """Carry a neighbour's message row *row* (kernels.msg_len) *d* s forward in place: its errors
     e1, e3 by their rates (the first-order hold, docs/DERIVATIONS.md "Asynchronous timing")."""

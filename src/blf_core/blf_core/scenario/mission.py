@@ -342,20 +342,16 @@ def _is_number(c):
     return True
 
 
-def _poly_state(coeffs, T, at_end, order=plan_mod.ORDER):
-    """Derivatives of a piece in tau at tau = 0 or T: (order + 1, 3)."""
-    return plan_mod.poly_derivs(coeffs, T if at_end else 0.0, 1.0, order)
-
-
 def _check_polynomial(T, coeffs, where):
     names = ("position", "velocity", "acceleration")
     for k in range(len(T) - 1):
-        a, b = _poly_state(coeffs[k], T[k], True, 2), _poly_state(coeffs[k + 1], 0.0, False, 2)
+        # position, velocity, acceleration at the end of piece k and the start of piece k + 1 (in tau)
+        a, b = plan_mod.poly_derivs(coeffs[k], T[k], 1.0, 2), plan_mod.poly_derivs(coeffs[k + 1], 0.0, 1.0, 2)
         for m in range(3):
             gap = float(np.max(np.abs(a[m] - b[m])))
             if gap > 1e-3 * (1.0 + float(np.max(np.abs(a[m])))):
                 raise ConfigError(f"{where}: the {names[m]} jumps by {gap:.3g} between pieces {k} and {k + 1}")
-    end = _poly_state(coeffs[-1], T[-1], True, 2)
+    end = plan_mod.poly_derivs(coeffs[-1], T[-1], 1.0, 2)
     if np.max(np.abs(end[1])) > 1e-3 or np.max(np.abs(end[2])) > 1e-2:
         raise ConfigError(
             f"{where}: the trajectory ends moving (velocity {end[1].round(4).tolist()} m/s, acceleration "
@@ -497,12 +493,8 @@ def _waypoints(wp, ts, d0, relative):
         if k < len(times) - 1:
             s[1] = (pts[k + 1] - pts[k - 1]) / (times[k + 1] - times[k - 1])  # Catmull-Rom
         states.append(s)
-    pieces = [
-        plan_mod.Poly(
-            times[k], times[k + 1] - times[k], plan_mod.hermite(states[k], states[k + 1], times[k + 1] - times[k])
-        )
-        for k in range(len(times) - 1)
-    ]
+    gaps = np.diff(times)
+    pieces = [plan_mod.Poly(times[k], g, plan_mod.hermite(states[k], states[k + 1], g)) for k, g in enumerate(gaps)]
     return Change(ts, pieces + [plan_mod.Hold(times[-1], pts[-1])], ends=float(times[-1]))
 
 
