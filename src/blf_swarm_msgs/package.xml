@@ -3,7 +3,7 @@
 <package format="3">
   <name>blf_swarm_msgs</name>
   <version>0.1.0</version>
-  <description>Messages of the blf-swarm distributed BLF formation controller: per-agent state, consensus state and control; mission commands and the shared plan's versions.</description>
+  <description>Messages of the blf-swarm distributed BLF formation controller: per-agent state, consensus state and control; mission commands (a service and an action), the shared plan's versions, the swarm's status, progress and command outcomes.</description>
   <maintainer email="maintainers@blf-swarm.invalid">blf-swarm maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -11,6 +11,7 @@
   <buildtool_depend>rosidl_default_generators</buildtool_depend>
 
   <depend>std_msgs</depend>
+  <depend>action_msgs</depend>
 
   <exec_depend>rosidl_default_runtime</exec_depend>
 
