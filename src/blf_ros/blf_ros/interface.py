@@ -81,6 +81,12 @@ STATUS_TOPIC = "blf/sim/status"
 """The simulator's status topic, under the swarm's namespace."""
 COMMAND_SERVICE = "swarm/command"
 """The simulator's mission command service, under the swarm's namespace."""
+FLY_ACTION = "swarm/fly"
+"""The simulator's mission command action (blf_swarm_msgs/action/Fly), under the swarm's namespace."""
+PROGRESS_TOPIC = "swarm/progress"
+"""blf_swarm_msgs/SwarmProgress, SWARM_PROGRESS_QOS: the swarm's margins and errors as it flies."""
+OUTCOME_TOPIC = "swarm/outcome"
+"""blf_swarm_msgs/CommandOutcome, PLAN_QOS: what became of each accepted command."""
 
 
 class SwarmTopics:
@@ -120,6 +126,19 @@ class SwarmTopics:
     def command(self):
         """blf_swarm_msgs/srv/Command: a mission command for the running swarm (the simulator's service)."""
         return join(self.ns, COMMAND_SERVICE)
+
+    @property
+    def fly(self):
+        """blf_swarm_msgs/action/Fly: a mission command with feedback and cancel (the simulator's action)."""
+        return join(self.ns, FLY_ACTION)
+
+    @property
+    def swarm_progress(self):
+        return join(self.ns, PROGRESS_TOPIC)
+
+    @property
+    def swarm_outcome(self):
+        return join(self.ns, OUTCOME_TOPIC)
 
     @property
     def swarm_status(self):
@@ -273,6 +292,15 @@ PLAN_QOS = QoSProfile(
 )
 """The plan's versions and their acknowledgements: reliable, and transient local with room for a
 mission's every command, so that an agent that starts late still gets every version."""
+
+
+SWARM_PROGRESS_QOS = QoSProfile(
+    history=HistoryPolicy.KEEP_LAST,
+    depth=10,
+    reliability=ReliabilityPolicy.BEST_EFFORT,
+    durability=DurabilityPolicy.VOLATILE,
+)
+"""The swarm's progress (/swarm/progress): frequent, each superseding the last."""
 
 
 PROGRESS_QOS = QoSProfile(

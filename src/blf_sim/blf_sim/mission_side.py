@@ -20,16 +20,20 @@ import time
 
 import numpy as np
 
+from blf_core import kernels
 from blf_core.engine.lockstep import Controllers
 from blf_core.engine.mission import BARRIERS, MissionRunner, stats
 from blf_core.errors import BlfError, ConfigError
+from blf_core.scenario import mission as mission_mod
 from blf_core.scenario.mission import load_mission
-from blf_swarm_msgs.msg import PlanAck, PlanUpdate
+from blf_swarm_msgs.msg import CommandOutcome, PlanAck, PlanUpdate, SwarmProgress
 from blf_swarm_msgs.srv import Command
 
 from blf_ros import interface as ri
 from blf_ros import mission as rm
 from blf_ros.executor import DEFERRED, deferred
+
+from blf_sim.actions import FlyServer
 
 
 LEAD_S = 1.5
@@ -70,9 +74,20 @@ class MissionSim:
             "commands",
             True,
             ri.describe(
-                "offer /swarm/command (blf_swarm_msgs/srv/Command): mission commands for the running swarm, "
+                "offer /swarm/command (blf_swarm_msgs/srv/Command) and /swarm/fly (blf_swarm_msgs/action/Fly): "
+                "mission commands for the running swarm, "
                 "each admitted by a prediction on a twin of the controllers that the simulator steps with the "
                 "plant's state (its cost: one swarm control a step in this process)"
+            ),
+        )
+        self.declare_parameter(
+            "progress_period",
+            0.1,
+            ri.describe(
+                "s of the run's time between /swarm/progress messages (blf_swarm_msgs/SwarmProgress: the "
+                "smallest margins and each agent's error), published while anyone subscribes; 0: none",
+                fmin=0.0,
+                fmax=1e6,
             ),
         )
 
@@ -91,6 +106,10 @@ class MissionSim:
         self.sent, self.ack_walls, self.starts = {}, [], {}  # version -> wall time sent; s until every agent held it
         self.row_pending = None  # real time: (k, x_k, desired_k) of the last row, the twin's next step
         self.late_acks = []  # real time: (version, agents) not holding a version at its start
+        period = float(self.get_parameter("progress_period").value)
+        self.progress_every = max(1, round(period / self.dt)) if period > 0 else 0
+        self.pub_progress = self.create_publisher(SwarmProgress, tp.swarm_progress, ri.SWARM_PROGRESS_QOS)
+        self.fly = None
         live = bool(self.get_parameter("commands").value)
         if not path and not live:
             return
@@ -98,25 +117,82 @@ class MissionSim:
             raise ConfigError("parameter mission_file: a mission flies in the lockstep (timing.mode lockstep)")
         cmds = load_mission(path, scn) if path else []
         self.twin = Controllers(scn)
+        self.pub_outcome = self.create_publisher(CommandOutcome, tp.swarm_outcome, ri.PLAN_QOS)
         self.flight = MissionRunner(
-            scn, cmds, self.twin, pathlib.Path(self.out_dir), self._mission_log, on_accept=self._publish_update
+            scn,
+            cmds,
+            self.twin,
+            pathlib.Path(self.out_dir),
+            self._mission_log,
+            on_accept=self._publish_update,
+            on_outcome=self._publish_outcome,
         )
         self.job = None  # real time: (Decision, its thread, the request's header) being predicted
         self.thread_walls = []  # real time: the wall time of each prediction in the thread
         if live:
             self.command_srv = self.create_service(Command, tp.command, deferred(self.on_command))
+            self.robot_srv = {
+                a: self.create_service(Command, tp.agent(a, "command"), self.on_robot_command(a)) for a in self.ids
+            }
+            self.fly = FlyServer(tp, self.get_namespace(), answer_timeout=max(60.0, 4 * self.timeout))
+
+    def close_mission(self):
+        """Stop the action server's thread (before the node and the context go)."""
+        if self.fly is not None:
+            self.fly.close()
+            self.fly = None
+
+    def publish_progress(self, k, D):
+        """Row k's /swarm/progress (every progress_period s, while anyone subscribes): the smallest
+        true margins, the smallest a_b5 of the agents' diagnostics *D* and each agent's distance
+        from its plan position."""
+        if not self.progress_every or k % self.progress_every or not self.pub_progress.get_subscription_count():
+            return
+        truth, x, pd = self.seq.truth or {}, self.plant.x, self.seq.desired[0]
+        margins = [float(np.min(truth[b])) if b in truth else float("nan") for b in BARRIERS[:4]]
+        ab5 = D[:, kernels.D_AB5]
+        margins.append(float(np.nanmin(ab5)) if np.any(np.isfinite(ab5)) else float("nan"))
+        self.pub_progress.publish(
+            SwarmProgress(
+                run_id=self.run.run_id,
+                step=int(k),
+                t=float(k * self.dt),
+                plan_version=int(self.scn.trajectory.version),
+                margins=margins,
+                agent_ids=[int(a) for a in self.ids],
+                errors=[float(e) for e in np.linalg.norm(x[:, 0:3] - pd, axis=1)],
+            )
+        )
+
+    def _publish_outcome(self, line):
+        self.pub_outcome.publish(
+            CommandOutcome(
+                run_id=self.run.run_id,
+                version=int(line["version"]),
+                command=line["command"],
+                outcome="preempted" if "preempted_by" in line else "reached",
+                preempted_by=line.get("preempted_by", ""),
+                step=int(line["step"]),
+                t=float(line["t"]),
+                max_error=float(line.get("max_error_m", 0.0)),
+            )
+        )
 
     def _mission_log(self, line):
         self.get_logger().info(line)
         print(line, flush=True)
 
     # -------------------------------------------------------------- commands of a running swarm
-    def on_command(self, request, response, header=None):
+    def on_robot_command(self, a):
+        """The callback of agent *a*'s ``/<name>/command`` (:meth:`_robot_command`)."""
+        return deferred(lambda request, response, header=None: self.on_command(request, response, header, robot=a))
+
+    def on_command(self, request, response, header=None, robot=None):
         """/swarm/command: decide a command (module docstring) and answer with the verdict; in real
         time the prediction flies in a thread while the plant goes on, and the answer follows
         (deferred: the LeanExecutor; with rclpy's executors, header None, it is answered at once)."""
         try:
-            job = self._live(request)
+            job = self._live(request, robot)
         except ConfigError as exc:
             job = {"verdict": "refused", "reason": str(exc)}
         if isinstance(job, dict):
@@ -124,13 +200,13 @@ class MissionSim:
         if not self.realtime or header is None:
             return _fill(response, self.flight.conclude(job.run()))
         thread = threading.Thread(target=job.run, name="blf-predict", daemon=True)
-        self.job = (job, thread, header)
+        self.job = (job, thread, header, self.command_srv if robot is None else self.robot_srv[robot])
         thread.start()
         return DEFERRED
 
     def _answer_job(self):
         """Real time: once the predicting thread is done, conclude its decision and answer."""
-        job, thread, header = self.job
+        job, thread, header, srv = self.job
         if thread.is_alive():
             return
         self.job = None
@@ -142,9 +218,34 @@ class MissionSim:
             )
         else:
             line = self.flight.conclude(job)
-        self.command_srv.send_response(_fill(Command.Response(), line), header)
+        srv.send_response(_fill(Command.Response(), line), header)
 
-    def _live(self, req):
+    def _robot_command(self, m, a, ts):
+        """A robot's own command (``/<name>/command``) as the swarm's formation command that moves
+        only its offset: ``formation`` with one row (its new offset from the centre) or ``go_to``
+        with its goal and a duration (its offset becomes the goal less the plan's centre at the
+        command's end: where the centre moves on, the robot keeps its place in the formation
+        relative to it). The other agents' offsets stay the plan's newest."""
+        where = f"{self.topics.agent(a, 'command')}: command"
+        if m.command not in ("formation", "go_to"):
+            raise ConfigError(
+                f"{where}: a robot's own command is formation (its offset, one row) or go_to (its goal, with a "
+                f"duration); got {m.command!r} (swarm commands: {self.topics.command})"
+            )
+        own = rm.from_message(m, 1, where=where)
+        if m.command == "go_to" and "duration" not in own.args:
+            raise ConfigError(f"{where} (go_to): a robot's go_to needs a duration (speed is for the whole swarm)")
+        d = float(own.args["duration"])
+        offsets = np.array(self.flight.plan.offsets, dtype=float)
+        i = self.index[a]
+        if m.command == "formation":
+            offsets[i] = own.args["offsets"][0]
+        else:
+            offsets[i] = np.asarray(own.args["centre"], dtype=float) - self.flight.plan.centre_derivs(ts + d, 0)[0]
+        item = {"command": "formation", "offsets": offsets.tolist(), "duration": d}
+        return mission_mod.parse_command(item, len(self.ids), where=where, timed=False)
+
+    def _live(self, req, robot=None):
         """The Decision (or, decided at once, the line of commands.jsonl) of a /swarm/command
         request; ConfigError for one that cannot be decided (another run, not running, malformed,
         another command still being predicted)."""
@@ -157,20 +258,24 @@ class MissionSim:
         self.twin_catch_up()
         if self.twin_stopped is not None:
             raise ConfigError(self.twin_stopped)
-        cmd = rm.from_message(req.command, len(self.ids))
         if self.realtime:
             k, x, _ = self.row_pending  # the twin is at k - 1: it predicts from row k's state
-            first = k + 1 + (0 if cmd.name == "emergency" else int(np.ceil(self._lead() / self.dt)))
+            first = k + 1 + (0 if req.command.command == "emergency" else int(np.ceil(self._lead() / self.dt)))
         else:
             k, x = self.lockstep.step, self.plant.x  # state k is out, its controls are awaited
             first = k + 1
         ts = max(float(req.at), first * self.dt)
         if ts > self.scn.horizon:
             raise ConfigError(f"t_start {ts:g} s is after the run's horizon {self.scn.horizon:g} s")
+        if robot is None:
+            cmd = rm.from_message(req.command, len(self.ids))
+        else:
+            cmd = self._robot_command(req.command, robot, ts)
         cmd.at = ts
         if self.realtime and len(self.swarm.mem.members()) < len(self.ids):
             raise ConfigError("the twin models the whole swarm: commands wait until every agent is a member again")
-        job = self.flight.prepare(cmd, k, x, self.seq, ts=ts, source="/swarm/command")
+        source = self.topics.command if robot is None else self.topics.agent(robot, "command")
+        job = self.flight.prepare(cmd, k, x, self.seq, ts=ts, source=source)
         if cmd.name == "emergency" and self.realtime and self.flight.emergency is not None:
             self.ap.emergency_ns = round(ts * 1e9)
         return job

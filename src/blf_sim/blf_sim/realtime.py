@@ -129,6 +129,7 @@ class RealtimeSim:
             self.publish_states(k)
             ap.observe()  # the true margins of x_k, as the lockstep: after publishing
             self.mission_row(k)
+            self.publish_progress(k, ap.held.D)
 
     def carry_out(self, t_ns, kind, a):
         """A scheduled fault at its simulated time: told to the launcher, which kills or starts the

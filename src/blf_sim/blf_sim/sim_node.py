@@ -391,6 +391,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
         try:
             U, D = self.mission_controls(k, self.U, self.D)
             self.seq.record(k, U, D)
+            self.publish_progress(k, D)
             if k == self.K:
                 self.finish()
             self.seq.advance(U)
@@ -614,6 +615,7 @@ def main(args=None):
             print(f"run stopped: interrupted {at}; partial record in {node.out_dir}", flush=True)
     finally:
         if node is not None:
+            node.close_mission()
             node.destroy_node()
         rclpy.try_shutdown()
     return code

@@ -161,11 +161,12 @@ class MissionRunner:
     """Applies a mission's commands (scenario.mission.parse) to the run's plan as the lockstep
     reaches them, each admitted by :func:`predict`; writes ``commands.jsonl`` into *out_dir*.
     *on_accept(version, t_start, command)* is called for every command that makes a new plan
-    version (the ROS simulator publishes it to the agents)."""
+    version (the ROS simulator publishes it to the agents); *on_outcome(line)* for every outcome
+    line (reached or preempted) as it is written."""
 
-    def __init__(self, scn, commands, ctrl, out_dir, log, on_accept=None):
+    def __init__(self, scn, commands, ctrl, out_dir, log, on_accept=None, on_outcome=None):
         self.scn, self.cmds, self.ctrl, self.log = scn, list(commands), ctrl, log
-        self.on_accept = on_accept
+        self.on_accept, self.on_outcome = on_accept, on_outcome
         self.plan = scn.trajectory
         self.next = 0
         self.emergency = None  # the time of an emergency stop, once commanded
@@ -252,7 +253,8 @@ class MissionRunner:
         self.counts["accepted"] += 1
         self.log(f"mission: {cmd.describe()} accepted (plan version {self.plan.version}, ends t = {ch.ends:g} s)")
         self._write(line)
-        self.pending.append((ch.ends, _parts(ch), {"kind": "outcome", "command": cmd.name, "at": job.ts}))
+        outcome = {"kind": "outcome", "command": cmd.name, "at": job.ts, "version": self.plan.version}
+        self.pending.append((ch.ends, _parts(ch), outcome))
         return line
 
     def refuse(self, job, reason):
@@ -266,7 +268,7 @@ class MissionRunner:
         seq.check_barriers = False
         for _, _, pend in self.pending:
             pend.update(step=k, t=k * self.scn.dt, preempted_by="emergency")
-            self._write(pend)
+            self._outcome(pend)
         self.pending = []
         line.update(verdict="accepted", version=self.plan.replace(ts))  # a version, the plan unchanged
         if self.on_accept is not None:
@@ -283,7 +285,7 @@ class MissionRunner:
         for ends, own, line in self.pending:
             if own & parts:
                 line.update(step=k, t=k * self.scn.dt, preempted_by=cmd.name)
-                self._write(line)
+                self._outcome(line)
             else:
                 keep.append((ends, own, line))
         self.pending = keep
@@ -303,7 +305,12 @@ class MissionRunner:
             pd, _, _ = self.plan(t)
             err = np.linalg.norm(seq.plant.x[:, 0:3] - pd, axis=1)
             line.update(step=k, t=t, max_error_m=float(err.max()))
-            self._write(line)
+            self._outcome(line)
+
+    def _outcome(self, line):
+        self._write(line)
+        if self.on_outcome is not None:
+            self.on_outcome(line)
 
     def fallback(self, x):
         """Every agent's fallback input (N, 4) after an emergency stop, and empty diagnostics."""
