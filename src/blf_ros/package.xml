@@ -9,6 +9,8 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
+  <!-- blf_ros.swarm reads the goal states of the /swarm/fly action -->
+  <exec_depend>action_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_msgs</exec_depend>
   <!-- blf_ros.share finds the installed configs through the ament index -->

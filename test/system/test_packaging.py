@@ -331,11 +331,14 @@ def test_message_package_declares_its_field_types():
     pkg = "blf_swarm_msgs"
     deps, root = manifest(pkg)
     used = set()
-    for f in (SRC / pkg / "msg").glob("*.msg"):
+    files = [f for kind in ("msg", "srv", "action") for f in (SRC / pkg / kind).glob(f"*.{kind}")]
+    for f in files:
         for line in f.read_text().splitlines():
             fields = line.split("#", 1)[0].split()
             if fields and "/" in fields[0]:
                 used.add(fields[0].split("/")[0])
+    if any(f.suffix == ".action" for f in files):
+        used.add("action_msgs")  # rosidl generates an action's goal-status and cancel types from it
     assert used <= set(deps.get("depend", [])), f"{pkg}: declare {sorted(used)} as <depend>"
     assert set(deps.get("depend", [])) <= used, f"{pkg}: unused <depend>"
     assert "rosidl_default_generators" in deps.get("buildtool_depend", [])
