@@ -178,7 +178,7 @@ def test_launcher_refuses_an_output_path_that_is_a_file(tmp_path, root):
         ("BLF_EXECUTOR", "fast" * 100, "environment BLF_EXECUTOR: must be one of lean, single, events, got 'fastfast"),
         ("BLF_JIT", "yes", "environment BLF_JIT: must be one of 0, 1, got 'yes'"),
         ("BLF_PARAM_SERVICES", "true", "environment BLF_PARAM_SERVICES: must be one of 0, 1, got 'true'"),
-        ("BLF_PROFILE_CLOCK", "CPU", "environment BLF_PROFILE_CLOCK: must be one of wall, cpu, got 'CPU'"),
+        ("BLF_PROFILE_CLOCK", "CPU", "environment BLF_PROFILE_CLOCK: must be one of wall, cpu, thread, got 'CPU'"),
         ("BLF_PROFILE_DIR", "/proc/blf-prof", "environment BLF_PROFILE_DIR: '/proc/blf-prof': cannot write there"),
     ],
 )

@@ -1,5 +1,6 @@
 """Life of a blf node process: its normal or faulty end, the last messages in flight, profiling."""
 
+import json
 import os
 import pathlib
 import sys
@@ -168,18 +169,30 @@ def unfailing_output():
 
 def profiled(main, name):
     """Run ``main()``; with ``BLF_PROFILE_DIR`` set, under cProfile, the statistics
-    written to ``$BLF_PROFILE_DIR/<name>-<pid>.prof`` (read them with ``python -m pstats``).
-    ``BLF_PROFILE_CLOCK=cpu`` profiles process CPU time instead of wall time (with more
-    processes than cores, wall time also counts the time a process was preempted)."""
+    written to ``$BLF_PROFILE_DIR/<name>-<pid>.prof`` (read them with ``python -m pstats``) and
+    the process's CPU seconds beside them (``<name>-<pid>.json``: ``process_cpu_s`` of every
+    thread, ``main_thread_cpu_s``, ``wall_s``). ``BLF_PROFILE_CLOCK=cpu`` profiles process CPU
+    time instead of wall time (with more processes than cores, wall time also counts the time a
+    process was preempted), ``thread`` the main thread's CPU time (what the middleware's own
+    threads spend is then the difference of the two CPU figures)."""
     unfailing_output()
     d = os.environ.get("BLF_PROFILE_DIR")
     if not d:
         return main()
     import cProfile
 
-    prof = cProfile.Profile(time.process_time) if os.environ.get("BLF_PROFILE_CLOCK") == "cpu" else cProfile.Profile()
+    clock = {"cpu": time.process_time, "thread": time.thread_time}.get(os.environ.get("BLF_PROFILE_CLOCK"))
+    prof = cProfile.Profile(clock) if clock else cProfile.Profile()
+    wall0 = time.monotonic()
     try:
         return prof.runcall(main)
     finally:
-        pathlib.Path(d).mkdir(parents=True, exist_ok=True)
-        prof.dump_stats(str(pathlib.Path(d) / f"{name}-{os.getpid()}.prof"))
+        out = pathlib.Path(d)
+        out.mkdir(parents=True, exist_ok=True)
+        prof.dump_stats(str(out / f"{name}-{os.getpid()}.prof"))
+        cpu = {
+            "process_cpu_s": time.process_time(),
+            "main_thread_cpu_s": time.thread_time(),
+            "wall_s": time.monotonic() - wall0,
+        }
+        (out / f"{name}-{os.getpid()}.json").write_text(json.dumps(cpu))

@@ -266,7 +266,7 @@ CHOICES = {
     "BLF_EXECUTOR": ("lean", "single", "events"),
     "BLF_JIT": ("0", "1"),
     "BLF_PARAM_SERVICES": ("0", "1"),
-    "BLF_PROFILE_CLOCK": ("wall", "cpu"),
+    "BLF_PROFILE_CLOCK": ("wall", "cpu", "thread"),
     "ROS_AUTOMATIC_DISCOVERY_RANGE": DISCOVERY_RANGES,
 }
 
