@@ -22,7 +22,7 @@ from blf_swarm_msgs.msg import ConsensusState
 from blf_ros import interface as ri
 from blf_ros import wire as bw
 from blf_ros.executor import entities_changed
-from blf_ros.runtime import wall_timer
+from blf_ros.runtime import profile_mark, wall_timer
 
 
 class RealtimeAgent:
@@ -148,6 +148,7 @@ class RealtimeAgent:
     def tick(self, now, due):
         """Publish the consensus row of the tick at *now* (ns), then the control from the newest
         messages held (blf_core.protocol.asynchronous.AsyncAgent)."""
+        profile_mark()
         rt, run = self.rt, self.run.run_id
         if rt.state_ns is not None and rt.state_ns > now:
             now = rt.state_ns  # a state stamped after the last /clock seen: the time is at least that

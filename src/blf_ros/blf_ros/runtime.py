@@ -167,14 +167,33 @@ def unfailing_output():
         sys.stdout, sys.stderr = _Unfailing(sys.stdout), _Unfailing(sys.stderr)
 
 
+_PROFILE = {}
+"""The running profiler of this process (``profiled``) and the CPU figures at its last mark."""
+
+
+def _cpu_now():
+    return {"process_cpu_s": time.process_time(), "main_thread_cpu_s": time.thread_time(), "wall_s": time.monotonic()}
+
+
+def profile_mark():
+    """Under ``profiled``: forget what was profiled so far, once (the first call; the later ones
+    return at once): a node calls it when its run starts, so that the profile and the CPU figures
+    beside it are of the run, without the start (imports, the kernels' cache, discovery)."""
+    prof = _PROFILE.pop("prof", None)
+    if prof is not None:
+        prof.clear()
+        _PROFILE["base"] = _cpu_now()
+
+
 def profiled(main, name):
     """Run ``main()``; with ``BLF_PROFILE_DIR`` set, under cProfile, the statistics
     written to ``$BLF_PROFILE_DIR/<name>-<pid>.prof`` (read them with ``python -m pstats``) and
     the process's CPU seconds beside them (``<name>-<pid>.json``: ``process_cpu_s`` of every
-    thread, ``main_thread_cpu_s``, ``wall_s``). ``BLF_PROFILE_CLOCK=cpu`` profiles process CPU
-    time instead of wall time (with more processes than cores, wall time also counts the time a
-    process was preempted), ``thread`` the main thread's CPU time (what the middleware's own
-    threads spend is then the difference of the two CPU figures)."""
+    thread, ``main_thread_cpu_s``, ``wall_s``; ``marked``: from the node's :func:`profile_mark` on,
+    else from the start). ``BLF_PROFILE_CLOCK=cpu`` profiles process CPU time instead of wall time
+    (with more processes than cores, wall time also counts the time a process was preempted),
+    ``thread`` the main thread's CPU time (what the middleware's own threads spend is then the
+    difference of the two CPU figures)."""
     unfailing_output()
     d = os.environ.get("BLF_PROFILE_DIR")
     if not d:
@@ -183,16 +202,14 @@ def profiled(main, name):
 
     clock = {"cpu": time.process_time, "thread": time.thread_time}.get(os.environ.get("BLF_PROFILE_CLOCK"))
     prof = cProfile.Profile(clock) if clock else cProfile.Profile()
-    wall0 = time.monotonic()
+    _PROFILE.update(prof=prof, base=_cpu_now())
     try:
         return prof.runcall(main)
     finally:
         out = pathlib.Path(d)
         out.mkdir(parents=True, exist_ok=True)
         prof.dump_stats(str(out / f"{name}-{os.getpid()}.prof"))
-        cpu = {
-            "process_cpu_s": time.process_time(),
-            "main_thread_cpu_s": time.thread_time(),
-            "wall_s": time.monotonic() - wall0,
-        }
+        end, base = _cpu_now(), _PROFILE["base"]
+        cpu = {k: end[k] - base[k] for k in end}
+        cpu["marked"] = "prof" not in _PROFILE
         (out / f"{name}-{os.getpid()}.json").write_text(json.dumps(cpu))

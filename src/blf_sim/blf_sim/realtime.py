@@ -20,7 +20,7 @@ from blf_core.protocol import asynchronous as an
 from blf_core.scenario.timing import NS, periods_ns
 from blf_ros import interface as ri
 from blf_ros import wire as bw
-from blf_ros.runtime import wall_timer
+from blf_ros.runtime import profile_mark, wall_timer
 from blf_swarm_msgs.msg import TopologyChange
 
 
@@ -74,6 +74,7 @@ class RealtimeSim:
         return int((time.monotonic() - self.wall0) * self.rtf * NS) - self.slip_ns
 
     def rt_start(self):
+        profile_mark()
         try:
             self.ap.begin()
             self.publish_states(0)
