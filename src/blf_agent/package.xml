@@ -9,7 +9,6 @@
 
   <exec_depend>rclpy</exec_depend>
   <exec_depend>std_msgs</exec_depend>
-  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>blf_swarm_msgs</exec_depend>
   <exec_depend>blf_core</exec_depend>
   <exec_depend>blf_ros</exec_depend>

@@ -15,7 +15,7 @@ import pytest
 from blf_core.engine.logs import TICK_COLS
 from blf_core.scenario.config import load_scenario
 from blf_core.engine import run
-from proc import communicate, spawn
+from proc import communicate, spawn, stop
 
 from helpers import ROOT, delayed, launch_cmd, measured_timing, position_rmse, read_table
 
@@ -218,3 +218,67 @@ def test_a_delayed_lossy_link_on_the_ros_swarm_matches_its_offline_grid_point(tm
     assert abs(mean - position_rmse(m)) <= 0.10 * mean, (mean, position_rmse(m))
     ages = [s["neighbour_age_ms"]["p50"] for s in m["timing"]["agents"].values()]
     assert min(ages) >= 1e3 * RELAY_DELAY  # the relay's delay is in every row used
+
+
+GRAPH = """
+import json, sys, time
+import rclpy
+rclpy.init()
+node = rclpy.create_node("blf_graph_probe")
+names = lambda t: sorted(i.node_name for i in node.get_subscriptions_info_by_topic(t))
+end = time.monotonic() + 60
+while time.monotonic() < end and len([n for n in names("/swarm/status") if n.startswith("blf_agent")]) < 3:
+    rclpy.spin_once(node, timeout_sec=0.1)
+print(json.dumps({"clock": names("/clock"), "status": names("/swarm/status")}), flush=True)
+node.destroy_node()
+rclpy.try_shutdown()
+"""
+
+
+@pytest.mark.timeout(300)
+def test_agents_tick_on_their_own_clocks_and_follow_a_stalled_simulator(tmp_path):
+    """No agent reads /clock; each reads the epoch of /swarm/status. The simulator stopped for
+    1.5 s (SIGSTOP) slips its simulated time and announces the new epoch: the agents' time
+    stood still with it (the hold on the newest state) and follows it after: once it runs
+    again their ticks are at their own phases on fresh states, not held 50 ms past each state
+    (where the old epoch, 1.5 s ahead, would keep them)."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "run"
+    args = [*launch_cmd(str(S1), str(out)), "--no-report", "--no-mcap", "--timing", "realtime", "--set", "horizon=12"]
+    swarm = spawn(args, cwd=ROOT)
+    try:
+        env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
+        probe = subprocess.run([sys.executable, "-c", GRAPH], capture_output=True, text=True, timeout=90, env=env)
+        graph = json.loads(probe.stdout.strip().splitlines()[-1])
+        sim = None
+        end = time.monotonic() + 60
+        while sim is None and time.monotonic() < end:
+            r = subprocess.run(["pgrep", "-f", f"blf_sim.sim_node.*{out}"], capture_output=True, text=True)
+            sim = int(r.stdout.split()[0]) if r.stdout.split() else None
+            time.sleep(0.2)
+        assert sim is not None
+        time.sleep(4.0)  # into the run (the probe waited for the agents; the start follows)
+        os.kill(sim, signal.SIGSTOP)
+        time.sleep(1.5)
+        os.kill(sim, signal.SIGCONT)
+        rc, stdout, stderr = communicate(swarm, 200)
+    finally:
+        stop(swarm)
+    assert rc == 0, stdout[-3000:] + stderr[-3000:]
+    assert not any(n.startswith("blf_agent") for n in graph["clock"]), graph
+    assert {"blf_agent_1", "blf_agent_2", "blf_agent_3"} <= set(graph["status"]), graph
+    m = json.loads((out / "metrics.json").read_text())
+    t = m["timing"]
+    assert m["completed"] and t["stalls"] >= 1 and t["slip_s"] > 1.0, t
+    ticks = read_table(out, "ticks.csv")
+    age = ticks[:, TICK_COLS.index("state_age")]
+    tt = ticks[:, TICK_COLS.index("t")]
+    late = tt > tt.max() - 3.0  # the last 3 s, well after the stall
+    # on the old epoch the agents' time would sit at the hold, 50 ms past each newest state
+    assert np.median(age[late]) < 0.035, np.median(age[late])
+    assert np.all(age >= 0.0)

@@ -86,6 +86,7 @@ class AgentNode(PlanSide, RealtimeAgent, Node):
         self.topic = {kind: ri.join(ns, kind) for kind in ("state", "consensus", "control", "fault")}
         self.topic["status"] = swarm.status
         self.topology_topic = swarm.topology
+        self.topic["swarm_status"] = swarm.swarm_status
         i = scn.graph.index(self.aid)
         plan = Plan(scn.trajectory)  # version 0 is the trajectory bit for bit; the simulator sends the next
         self.agent = Agent(
@@ -238,6 +239,7 @@ class AgentNode(PlanSide, RealtimeAgent, Node):
         if self.realtime:
             if self.rt is None:
                 self._start_joining(k * self.dt_ns)
+            self.last_state = time.monotonic()
             self.rt.offer_state(k * self.dt_ns, x)  # states are published at the record's rows, t = k dt
             return
         try:
@@ -290,11 +292,11 @@ class AgentNode(PlanSide, RealtimeAgent, Node):
         if gone:
             self.finish(1, f"agent {self.aid}: stopping at step {self.step}: {gone}")
         if self.realtime:
-            since = self.last_clock if self.last_clock is not None else self.created
+            since = self.last_state if self.last_state is not None else self.created
             if time.monotonic() - since > self.timeout:
                 self.finish(
                     1,
-                    f"agent {self.aid}: no /clock from the simulator for {self.timeout} s (after {self.step} controls)",
+                    f"agent {self.aid}: no state from the simulator for {self.timeout} s (after {self.step} controls)",
                 )
             return
         what = self.lockstep.overdue(self.timeout)

@@ -1,7 +1,20 @@
 """The agent node's real-time side (``timing.mode realtime``): the asynchronous protocol
-(blf_core.protocol.asynchronous) on this agent's own timer over /clock, the neighbour
-subscriptions that follow the membership and the topology, and the start of a restarted agent
-that joins a running swarm.
+(blf_core.protocol.asynchronous) on this agent's own clock, the neighbour subscriptions that
+follow the membership and the topology, and the start of a restarted agent that joins a running
+swarm.
+
+The agent's clock is its computer's: the simulator announces in its status (SwarmStatus
+``epoch_ns``, ``rtf``) the system time of simulated t = 0 and the real-time factor, again when
+its simulated time slips against the wall clock; the agent reads the simulated time as
+``(steady now - epoch) * rtf`` (the epoch taken onto its steady clock when it arrives) and
+ticks when that passes its next firing time (its clock phase, jitter and skew drawn as the
+offline engine draws them): one wake-up of its executor per tick (blf_ros.executor.at_deadline),
+no ``/clock`` (which the simulator still publishes for RViz and use_sim_time nodes). A tick
+waits for the state of its period (stamped at the last multiple of dt) at most STATE_WAIT of dt,
+as a tick on ``/clock`` found it (the simulator publishes the states before the clock). Its clock
+runs at most CLOCK_HOLD of simulated time past the newest state it holds: a simulator that
+stalls (its simulated time then slips, and the next epoch says so) stops the agents' time too,
+as ``/clock`` would, so that no agent ticks on for long on a frozen world.
 
 :class:`RealtimeAgent` is a part of :class:`blf_agent.agent_node.AgentNode` (a mixin): the
 node's parameters, topics and lockstep stay there; what only real time does is here.
@@ -10,19 +23,29 @@ node's parameters, topics and lockstep stay there; what only real time does is h
 import json
 import time
 
-from rosgraph_msgs.msg import Clock
 from std_msgs.msg import String
 
 from blf_core import kernels as kn
 from blf_core.errors import ConfigError, RunStopped
 from blf_core.protocol import asynchronous as an
 from blf_core.scenario.timing import NS, periods_ns
-from blf_swarm_msgs.msg import ConsensusState
+from blf_swarm_msgs.msg import ConsensusState, SwarmStatus
 
 from blf_ros import interface as ri
 from blf_ros import wire as bw
-from blf_ros.executor import entities_changed
+from blf_ros.executor import at_deadline, entities_changed
 from blf_ros.runtime import profile_mark, wall_timer
+
+
+CLOCK_HOLD_NS = 50_000_000
+"""ns of simulated time an agent's clock runs past the newest state it holds at most (5 control
+periods at 100 Hz; a state is at most a period old, plus its delivery, when the simulator runs)."""
+
+STATE_WAIT = 0.5
+"""A tick whose period's state (the one stamped at the last multiple of dt before it) has not
+arrived yet waits for it at most this share of dt: the state published at k dt reaches the agent
+a delivery later, and a tick in between would otherwise find only the state its previous tick
+used (no new control: ``same_state``), where the offline engine's tick finds state k."""
 
 
 class RealtimeAgent:
@@ -30,17 +53,22 @@ class RealtimeAgent:
 
     def _start_realtime(self, scn):
         """Real-time mode: the asynchronous protocol (blf_core.protocol.asynchronous.AsyncAgent) driven by this
-        agent's own timer on the simulated time of /clock, with the clock phase, jitter and skew the
-        offline engine draws for the same seed."""
+        agent's own clock (module docstring), with the clock phase, jitter and skew the offline engine
+        draws for the same seed."""
         self.dt_ns = periods_ns(scn.timing, scn.dt)[0]
+        self.state_wait_ns = int(STATE_WAIT * self.dt_ns)
         self.rt = self.schedule = None
         if not self.incarnation:
             self.rt, self.schedule = an.agent_side(scn, self.agent)
             self.due, self.fire = self.schedule.next()
-        self.last_clock = None  # steady time the latest /clock arrived
+        self.last_state = None  # steady time the latest state arrived
         self.created = time.monotonic()
         self.missed = 0  # ticks that came due while an earlier one was still late
-        self.create_subscription(Clock, "/clock", self.on_clock, ri.CLOCK_QOS)
+        self.epoch_ns = None  # steady ns (time.monotonic_ns) of simulated t = 0, once announced
+        self.early_clock = None  # a SwarmStatus with the clock that came before the run id
+        self.rtf = float(scn.timing.rtf)
+        self.create_subscription(SwarmStatus, self.topic["swarm_status"], self.on_swarm_status, ri.STATUS_QOS)
+        at_deadline(self, self.next_tick_ns, self.on_tick_due)
         self.latest_topology = None  # (graph, version, at_ns) of the newest announced change
         self.subscribed_version = 0  # the topology version whose neighbours it subscribes to
         self.create_subscription(String, self.topology_topic, self.on_topology, ri.STATUS_QOS)
@@ -124,15 +152,48 @@ class RealtimeAgent:
             f"agent {self.aid}: joining the running swarm at t = {now / NS:.3f} s (start {self.incarnation})"
         )
 
-    def on_clock(self, msg):
-        """A tick of this agent's timer whenever the simulated time passes its next firing time."""
-        now = msg.clock.sec * NS + msg.clock.nanosec
-        self.last_clock = time.monotonic()
-        if self.run.run_id is None or self.rt is None or now < self.fire:
+    def on_swarm_status(self, m):
+        """The simulator's clock (SwarmStatus epoch_ns, rtf) onto this agent's steady clock (kept
+        until the run id is known, for an agent that adopts it from its first state)."""
+        if m.epoch_ns <= 0:
             return
+        if self.run.run_id is None:
+            self.early_clock = m
+            return
+        if not self.run.ours(m.run_id, self.topic["swarm_status"]):
+            return
+        self.epoch_ns = int(m.epoch_ns) - (time.time_ns() - time.monotonic_ns())
+        self.rtf = float(m.rtf) if m.rtf > 0 else self.rtf
+
+    def sim_now_ns(self):
+        """The simulated time (ns) of this agent's clock now (its epoch known)."""
+        return int((time.monotonic_ns() - self.epoch_ns) * self.rtf)
+
+    def next_tick_ns(self):
+        """Steady ns at which the next tick is due, or None (no epoch, no run id or no schedule yet)."""
+        if self.rt is None or self.run.run_id is None:
+            return None
+        if self.epoch_ns is None:
+            if self.early_clock is None:
+                return None
+            m, self.early_clock = self.early_clock, None
+            self.on_swarm_status(m)
+            if self.epoch_ns is None:
+                return None
+        state_ns = self.rt.state_ns
+        if state_ns is None or self.fire > state_ns + CLOCK_HOLD_NS:
+            return None  # held: the next state moves it on
+        wait = 0 if state_ns >= self.fire - self.fire % self.dt_ns else self.state_wait_ns
+        return self.epoch_ns + int((self.fire + wait) / self.rtf)  # a state arriving meanwhile ends the wait
+
+    def on_tick_due(self):
+        """A tick of this agent's timer once its clock has passed its next firing time and its
+        period's state is here (or STATE_WAIT passed); the ticks its clock passed meanwhile (a
+        process held up) are missed, up to the hold (CLOCK_HOLD_NS)."""
+        now = max(min(self.sim_now_ns(), self.rt.state_ns + CLOCK_HOLD_NS), self.fire)
         self.tick(now, self.due)
         self.due, self.fire = self.schedule.next()
-        while self.fire <= now:  # the clock jumped over later ticks: they are missed
+        while self.fire <= now:
             self.missed += 1
             self.due, self.fire = self.schedule.next()
 

@@ -49,6 +49,31 @@ def deferred(callback):
     return cb
 
 
+_DEADLINES = weakref.WeakKeyDictionary()
+"""node -> (deadline, callback) of :func:`at_deadline`."""
+
+DEADLINE_POLL = 0.0005
+"""s: how often rclpy's executors (BLF_EXECUTOR=single, events) look at a node's deadline (a steady
+timer); the LeanExecutor needs none."""
+
+
+def at_deadline(node, deadline, callback):
+    """Call ``callback()`` whenever the steady clock (``time.monotonic_ns()``) has reached
+    ``deadline()`` (ns; None: nothing due). The LeanExecutor ends its wait at the earliest deadline
+    of its nodes, one wake-up each, and calls the callbacks due after the messages taken in that
+    wake-up; rclpy's executors get a steady timer that looks every DEADLINE_POLL s."""
+    _DEADLINES[node] = (deadline, callback)
+    if os.environ.get("BLF_EXECUTOR", "lean") != "lean":
+        from blf_ros.runtime import wall_timer
+
+        def poll():
+            d = deadline()
+            if d is not None and time.monotonic_ns() >= d:
+                callback()
+
+        wall_timer(node, DEADLINE_POLL, poll)
+
+
 _LEAN = weakref.WeakKeyDictionary()
 """node -> the LeanExecutor that spins it (entities_changed finds it here)."""
 
@@ -151,6 +176,7 @@ class LeanExecutor:
         self._srvs = [(s, s.handle.pointer) for s in srvs]
         self._guards = [(g, g.handle.pointer) for g in guards]
         self._waitables = waitables
+        self._deadlines = [_DEADLINES[n] for n in self._nodes if n in _DEADLINES]
 
     def spin_once(self, timeout_sec=None):
         """Wait up to *timeout_sec* (None: forever) for work and do all of it (up to a callback that
@@ -180,6 +206,11 @@ class LeanExecutor:
         elif self._waitables:
             left = self._next_events - now
             timeout_sec = left if timeout_sec is None else min(timeout_sec, left)
+        if self._deadlines:
+            due = [d for d in (get() for get, _ in self._deadlines) if d is not None]
+            if due:
+                left = max(0.0, (min(due) - time.monotonic_ns()) / 1e9)
+                timeout_sec = left if timeout_sec is None else min(timeout_sec, left)
         ws.wait(-1 if timeout_sec is None else int(timeout_sec * 1e9))
         if not self._context.ok():
             raise ExternalShutdownException()
@@ -199,6 +230,14 @@ class LeanExecutor:
                     if taken is None:
                         break
                     cb(*taken) if info else cb(taken[0])
+                    if self._stale:
+                        return
+        if self._deadlines:
+            now_ns = time.monotonic_ns()
+            for get, cb in self._deadlines:
+                d = get()
+                if d is not None and now_ns >= d:
+                    cb()
                     if self._stale:
                         return
         if self._srvs:

@@ -267,15 +267,6 @@ def matched_peers(node, topic, publisher, recorder="blf_bag"):
     return publisher.get_subscription_count() - bags
 
 
-CLOCK_QOS = QoSProfile(
-    history=HistoryPolicy.KEEP_LAST,
-    depth=1,
-    reliability=ReliabilityPolicy.BEST_EFFORT,
-    durability=DurabilityPolicy.VOLATILE,
-)
-"""The real-time agents' /clock reader: only the newest simulated time matters."""
-
-
 STATUS_QOS = QoSProfile(
     history=HistoryPolicy.KEEP_LAST,
     depth=5,

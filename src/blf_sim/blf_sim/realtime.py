@@ -33,6 +33,8 @@ class RealtimeSim:
         tm = self.scn.timing
         self.rtf = tm.rtf
         self.slip_ns = 0  # simulated time given up against the wall clock (overruns)
+        self.announced_slip_ns = 0  # the slip of the last announced epoch (SwarmStatus.epoch_ns)
+        self.announce_after = 0.0  # monotonic s before which no slip is announced again
         self.overruns = 0
         # behind the wall clock by more than this, the simulator itself stalled: catching up would
         # integrate that long on held controls, which every agent would take for its own silence
@@ -68,6 +70,25 @@ class RealtimeSim:
     @property
     def t_ns(self):
         return self.ap.t_ns
+
+    def clock_epoch(self):
+        """SwarmStatus's clock fields: the system time (ns) of simulated t = 0 (the wall clock's start
+        and the slip so far) and the rtf, from which an agent on its own clock reads the simulated
+        time; before the start, none (0)."""
+        if self.wall0 is None:
+            return {"epoch_ns": 0, "rtf": float(self.rtf)}
+        m0 = self.wall0 + self.slip_ns / NS / self.rtf  # monotonic s of simulated t = 0
+        self.announced_slip_ns = self.slip_ns
+        return {"epoch_ns": int(time.time_ns() - time.monotonic_ns() + m0 * NS), "rtf": float(self.rtf)}
+
+    def announce_slip(self):
+        """After the simulated time slipped against the wall clock by more than SLIP_ANNOUNCE_NS since
+        the last announcement, announce the new epoch (every agent's clock follows it), at most every
+        SLIP_ANNOUNCE_PERIOD s of wall time."""
+        now = time.monotonic()
+        if self.slip_ns - self.announced_slip_ns > self.SLIP_ANNOUNCE_NS and now >= self.announce_after:
+            self.announce_after = now + self.SLIP_ANNOUNCE_PERIOD
+            self.publish_swarm_status()
 
     def sim_now_ns(self):
         """The simulated time the wall clock asks for now (rtf, minus the slip)."""
@@ -112,6 +133,8 @@ class RealtimeSim:
         if n:
             self.pub_clock.publish(bw.clock_cdr(self.ap.tb.seconds(self.t_ns)))
             self.clocks_published += 1
+        if self.slip_ns != self.announced_slip_ns and not self.done:
+            self.announce_slip()
 
     def rt_step(self):
         """One physics step of the asynchronous plant (blf_core.engine.plant.AsyncPlant.step: held
@@ -185,9 +208,12 @@ class RealtimeSim:
         self.swarm_topologies_published += 1
 
     def rt_control(self, a, tick_ns, v, sat):
-        """An agent's control arrives: held from the next physics step on, and its tick logged."""
+        """An agent's control arrives: held from the next physics step on, and its tick logged. A
+        tick stamped past the wall clock's simulated time (an agent that ticked on while this
+        simulator stalled, before the new epoch reached it) counts as made now."""
         if a not in self.index:
             return
+        tick_ns = min(tick_ns, self.sim_now_ns())
         u, d, tv = bw.control_parts(v)
         self.Drow[bw.CONTROL_D] = d
         self.Drow[kernels.D_SAT] = 1.0 if sat else 0.0

@@ -249,11 +249,8 @@ class SimNode(MissionSim, RealtimeSim, Node):
                 or (self.realtime and a not in self.ready)
             ):
                 missing.append(a)
-        # real time: each agent ticks on /clock, a volatile (best-effort) topic whose writer sends only
-        # to the readers it has matched: one matched late misses the start (its neighbours then find it
-        # silent and take it for gone)
-        if self.realtime and ri.matched_peers(self, "/clock", self.pub_clock) < len(self.swarm.initial):
-            missing.append("/clock readers")
+        # (real time: each agent ticks on its own clock from the epoch of /swarm/status, which is
+        # transient local: one matched late still gets the newest)
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
             volatile = [self.pub_clock, self.pub_swarm_status, *self.viz.volatile()]
@@ -277,8 +274,8 @@ class SimNode(MissionSim, RealtimeSim, Node):
             missing = self._missing_agents()
             if not missing:
                 self.get_logger().info("simulator: every agent connected; starting")
+                self.wall0 = now  # simulated t = 0 (real time: the epoch the running status announces)
                 self.publish_status("running")
-                self.wall0 = now
                 self.lockstep.start()
                 if self.realtime:
                     self.rt_start()
@@ -421,6 +418,7 @@ class SimNode(MissionSim, RealtimeSim, Node):
                 t=float(k * self.dt),
                 plan_version=int(self.scn.trajectory.version),
                 members=[int(a) for a in members],
+                **(self.clock_epoch() if self.realtime else {}),
             )
         )
         self.swarm_statuses_published += 1
@@ -533,6 +531,12 @@ class SimNode(MissionSim, RealtimeSim, Node):
     """s of wall time between physics callbacks at least: above rtf = physics_step / MIN_PERIOD a
     callback integrates several steps and /clock advances by as many (the agents' ticks then
     fall on that coarser grid of simulated time)."""
+
+    SLIP_ANNOUNCE_NS = 1_000_000
+    """ns: a slip of the simulated time against the wall clock beyond this since the last announced
+    epoch is announced (SwarmStatus.epoch_ns): the agents' own clocks follow it."""
+    SLIP_ANNOUNCE_PERIOD = 0.1
+    """s of wall time between two announcements of a slip at least."""
 
     MAX_BATCH = 200
     """Physics steps one timer callback may integrate to catch up; beyond, the simulated time
