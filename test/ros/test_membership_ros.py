@@ -250,7 +250,7 @@ def _paused(out, who, pause_s, until=None):
     from proc import swarm_processes, wait_until
 
     cmd = [*launch_cmd(str(ROBUST), str(out)), "--no-report", "--no-mcap", "--timing", "realtime"]
-    cmd += ["--set", "horizon=14"]
+    cmd += ["--set", "horizon=14", "--agents-per-process", "1"]  # a process per agent: one of them is paused
     p = spawn(cmd, cwd=ROOT)
     log = out / "logs" / "blf_sim.log"
 

@@ -138,7 +138,14 @@ BAD_LAUNCH = [
     (["config/s1_distributed.yaml", "--set", "gains.kb_1=2"], "unknown key(s) ['kb_1']"),
     (["config/s1_printed_distributed.yaml"], "refusing to run"),
     (["config/s1_centralized.yaml"], "is a 'centralized' scenario, but the ROS swarm runs only the distributed"),
-    (["config/s1_distributed.yaml", "--agents-per-process", "0"], "--agents-per-process: must be >= 1, got 0"),
+    (
+        ["config/s1_distributed.yaml", "--agents-per-process", "0"],
+        "--agents-per-process: must be auto or an integer >= 1, got '0'",
+    ),
+    (
+        ["config/s1_distributed.yaml", "--agents-per-process", "two"],
+        "--agents-per-process: must be auto or an integer >= 1, got 'two'",
+    ),
     (
         ["config/s1_distributed.yaml", "--domain-id", "abc"],
         "--domain-id: expected a number 0..232 or 'auto', got 'abc'",
@@ -160,6 +167,7 @@ BAD_LAUNCH = [
         "infeasible",
         "centralized",
         "no_agents_per_process",
+        "agents_per_process_not_a_number",
         "domain_not_a_number",
         "domain_out_of_range",
         "negative_timeout",

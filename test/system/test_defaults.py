@@ -126,7 +126,7 @@ def test_launcher_defaults_are_the_documented_ones():
 
     a = parse_args(["scenario.yaml"])
     assert (a.step_timeout, a.grace, a.startup_timeout) == (10.0, 3.0, 60.0)
-    assert a.agents_per_process == 1 and not a.force and not a.no_mcap
+    assert a.agents_per_process == "auto" and not a.force and not a.no_mcap
 
 
 def test_record_timing_defaults_are_the_documented_ones():

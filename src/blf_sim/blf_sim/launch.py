@@ -30,7 +30,7 @@ from blf_core.limits import LAUNCH_TIMEOUTS, MAX_DOMAIN_ID
 from blf_core.record.store import rebuild_metrics, write_metrics
 from blf_ros.identity import LAUNCHER_PID  # no rclpy: it is loaded by the nodes only
 
-from .plan import command, prepare_run, swarm_plan
+from .plan import auto_grouping, command, prepare_run, swarm_plan, usable_cores
 from .processes import group_alive, stop_groups
 
 EXIT_OK, EXIT_FAILED, EXIT_USAGE = 0, 1, 2
@@ -222,10 +222,11 @@ def parse_args(argv):
     ap.add_argument("--no-mcap", action="store_true", help="do not record every topic into RUN_DIR/run.mcap")
     ap.add_argument(
         "--agents-per-process",
-        type=int,
-        default=1,
+        default="auto",
         metavar="K",
-        help="host K agent nodes per process (still one node per agent; default 1)",
+        help="host K agent nodes per process (still one node per agent); auto (default): one per agent in the "
+        "lockstep, and in real time as many per process as the machine's cores need (blf_sim.plan.auto_grouping; "
+        "the launcher says what it chose)",
     )
     from blf_core.tools.cli import timing_args, timing_sets
 
@@ -553,8 +554,13 @@ def check_faults(scn, agents_per_process, sets=()):
 
 
 def check_run(scn, args):
-    """The launcher's checks of the scenario before anything is written: the fault schedule
-    (check_faults), and a --mission file, read and checked whole (lockstep only)."""
+    """The launcher's checks of the scenario before anything is written: the grouping of the agents
+    (``auto`` chosen here: blf_sim.plan.auto_grouping), the fault schedule (check_faults), and a
+    --mission file, read and checked whole (lockstep only)."""
+    if args.agents_per_process == "auto":
+        args.agents_per_process, args.grouping = auto_grouping(scn, usable_cores())
+    else:
+        args.grouping = f"{args.agents_per_process} per process (--agents-per-process)"
     check_faults(scn, args.agents_per_process, args.set)
     if args.mission is None:
         return
@@ -568,9 +574,16 @@ def check_run(scn, args):
 
 def main(argv=None):
     args = parse_args(argv)
-    if args.agents_per_process < 1:
-        print(f"blf-launch: error: --agents-per-process: must be >= 1, got {args.agents_per_process}", file=sys.stderr)
-        return EXIT_USAGE
+    if args.agents_per_process != "auto":
+        raw = args.agents_per_process
+        try:
+            args.agents_per_process = int(raw)
+            if args.agents_per_process < 1:
+                raise ValueError
+        except ValueError:
+            say_error = f"blf-launch: error: --agents-per-process: must be auto or an integer >= 1, got {raw!r}"
+            print(say_error, file=sys.stderr)
+            return EXIT_USAGE
     say = (lambda s: None) if args.quiet else (lambda s: print(f"[blf-launch] {s}", flush=True))
     try:
         domain = check_options(args)
@@ -605,7 +618,7 @@ def main(argv=None):
         f"(t = {scn.horizon} s); run id {run_id}, ROS_DOMAIN_ID={env['ROS_DOMAIN_ID']} "
         f"ROS_AUTOMATIC_DISCOVERY_RANGE={env['ROS_AUTOMATIC_DISCOVERY_RANGE']}"
     )
-    say(f"run directory {run_dir} (logs in logs/)")
+    say(f"run directory {run_dir} (logs in logs/); agents: {args.grouping}")
     faults = FaultSchedule(scn, run_dir, py, pfile, env, say) if processes else None
     try:
         bag, sim, agents = start_swarm(args, scn, run_dir, py, pfile, env, faults, children)

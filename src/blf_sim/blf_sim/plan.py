@@ -12,6 +12,8 @@ The parameters every node of a run shares go into one ROS 2 parameter file
 """
 
 import datetime
+import math
+import os
 import pathlib
 from collections import namedtuple
 
@@ -124,6 +126,46 @@ def prepare_run(
     except OSError as exc:  # e.g. a path component too long for the file system
         raise ConfigError(f"--out {run_dir}: {exc.strerror or exc}") from None
     return Run(scn, run_dir, pfile, run_id)
+
+
+AUTO_AGENT_PROCESSES_PER_CORE = 1
+"""Real time, ``--agents-per-process auto``: agent processes per core beyond the simulator's."""
+AUTO_TICKS_PER_PROCESS = 2000
+"""Real time, ``--agents-per-process auto``: agent ticks a second one process hosts at most (20
+agents at 100 Hz: on the 2-core VM one process of 20 agents took 0.8-0.9 of a core, of 30
+agents all of one, and lost ticks; docs/PERFORMANCE.md)."""
+
+
+def usable_cores():
+    """The cores this process may run on (its CPU affinity; os.cpu_count() where there is none)."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def auto_grouping(scn, cores):
+    """The agents per process that ``--agents-per-process auto`` picks for *scn* on *cores* cores,
+    and why (a phrase the launcher prints).
+
+    One process per agent (what a deployment is) in the lockstep (its rate is measured that way,
+    docs/PERFORMANCE.md), with kills and starts (timing.faults: the launcher kills processes), and in
+    real time while the agents and the simulator fit the cores one process each. Beyond, real time
+    groups the agents into ``max(1, cores - 1) * AUTO_AGENT_PROCESSES_PER_CORE`` processes, more
+    where one would host more than AUTO_TICKS_PER_PROCESS ticks a second: a process costs the
+    middleware's threads and its share of every reliable link's discovery and heartbeats whatever
+    it hosts, so that on 2 cores one process per agent took 0.17-0.25 s of CPU a second per agent
+    and held 100 Hz only to N = 3, where one process for all took 0.03-0.11 s per agent and held it
+    to N = 10-20 (docs/PERFORMANCE.md, "Real time against N").
+    """
+    n = scn.graph.n
+    if scn.timing.mode != "realtime":
+        return 1, "one per agent (lockstep)"
+    if any(e[0] != "graph" for e in scn.timing.faults):
+        return 1, "one per agent (kills and starts act on processes)"
+    if n + 1 <= cores:
+        return 1, f"one per agent ({n} agents and the simulator on {cores} cores)"
+    rate = float(scn.timing.control_rate)
+    procs = max(max(1, cores - 1) * AUTO_AGENT_PROCESSES_PER_CORE, math.ceil(n * rate / AUTO_TICKS_PER_PROCESS))
+    k = -(-n // min(procs, n))
+    return k, f"{k} per process ({-(-n // k)} agent processes for {n} agents at {rate:g} Hz on {cores} cores)"
 
 
 def swarm_plan(
