@@ -16,13 +16,16 @@ the offline engine. Prints a table and writes JSON (``--json``).
   from the eigendecomposition);
 - the fitted exponent b of cost ~ N^b for all of these;
 - the ROS real-time mode (``--timing realtime``) for N agents, one process per agent
-  and grouped: the control rate each agent achieves (in simulated time) against the
-  100 Hz asked, p99 tick jitter, p99 state-to-control latency (from the state's
-  sampling to the control at the plant: the agent's clock phase is part of it) and
-  p99 delivery (from the tick to the plant), the achieved real-time factor and the
-  simulator's overruns; N = 3 also at rtf 5.
+  and as ``--agents-per-process auto`` chooses: the slowest agent's control rate (in
+  simulated time) against the 100 Hz asked, p99 tick jitter, p99 state-to-control
+  latency (from the state's sampling to the control at the plant: the agent's clock
+  phase is part of it) and p99 delivery (from the tick to the plant), the achieved
+  real-time factor and the simulator's overruns, and per agent the RSS and PSS of its
+  process (the largest sampled, shared among the agents it hosts) and its CPU seconds
+  per second; N = 3 also at rtf 5; then the largest N holding 100 Hz (every agent at
+  >= 99 Hz) with p99 delivery under 5 ms, per grouping.
 
-    blf-bench [--ros-n 3 6 10 16] [--offline-n 3 10 30 100] [--realtime-n 3 10 16] [--json bench.json]
+    blf-bench [--ros-n 3 6 10 16] [--offline-n 3 10 30 100] [--realtime-n 3 10 20 30] [--json bench.json]
 """
 
 import json
@@ -62,15 +65,24 @@ def _kb(text, key):
     return 0
 
 
-def _rss_peak(needle, peak, private):
-    """Peak resident (VmHWM) and private (USS: not shared with other processes) kB of the agent processes."""
+def _agent_pids(needle):
+    """(pid, command line split at NUL) of every agent process of the run whose params file is
+    *needle* (bytes)."""
     for d in os.listdir("/proc"):
         if not d.isdigit():
             continue
         try:
             cmd = pathlib.Path(f"/proc/{d}/cmdline").read_bytes()
-            if needle not in cmd or b"blf_agent.agent_node" not in cmd:
-                continue
+        except OSError:
+            continue
+        if needle in cmd and b"blf_agent.agent_node" in cmd:
+            yield d, cmd.split(b"\0")
+
+
+def _rss_peak(needle, peak, private):
+    """Peak resident (VmHWM) and private (USS: not shared with other processes) kB of the agent processes."""
+    for d, _ in _agent_pids(needle):
+        try:
             peak[d] = max(peak.get(d, 0), _kb(pathlib.Path(f"/proc/{d}/status").read_text(), "VmHWM:"))
             roll = pathlib.Path(f"/proc/{d}/smaps_rollup").read_text()
             private[d] = max(private.get(d, 0), _kb(roll, "Private_Clean:") + _kb(roll, "Private_Dirty:"))
@@ -138,8 +150,27 @@ def ros_lockstep(n, steps, env, tmp, per_process=1, executor="lean"):
     }
 
 
+def _agent_processes(needle):
+    """{pid: (agents hosted, RSS kB, PSS kB, CPU s)} of the agent processes of the run whose
+    params file is *needle* (one with ``--agents a,b,c`` hosts several)."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for d, args in _agent_pids(needle):
+        try:
+            hosted = len(args[args.index(b"--agents") + 1].split(b",")) if b"--agents" in args else 1
+            roll = pathlib.Path(f"/proc/{d}/smaps_rollup").read_text()
+            stat = pathlib.Path(f"/proc/{d}/stat").read_text().rsplit(")", 1)[1].split()
+            cpu = (int(stat[11]) + int(stat[12])) / tick  # utime + stime
+            out[d] = (hosted, _kb(roll, "Rss:"), _kb(roll, "Pss:"), cpu)
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
+
+
 def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
-    """One real-time run of helix_line(n) for *seconds* of simulated time; its timing figures."""
+    """One real-time run of helix_line(n) for *seconds* of simulated time; its timing figures, and
+    per agent its process's RSS and PSS (the largest sampled, divided among the agents it hosts)
+    and CPU time per second of wall time."""
     cfg = tmp / f"rt_n{n}.yaml"
     cfg.write_text(yaml.safe_dump(helix_line(n, 0.01, int(round(seconds / 0.01)))))
     out = tmp / f"rt_n{n}_k{per_process}_rtf{rtf:g}"
@@ -150,11 +181,26 @@ def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
         "--set",
         f"timing.rtf={rtf}",
     ]
-    p = subprocess.run(cmd, capture_output=True, text=True, env=env, timeout=900)
+    p = subprocess.Popen(
+        cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True, start_new_session=True
+    )
+    needle, procs, first = str(out / "params.yaml").encode(), {}, {}
+    deadline = time.monotonic() + 900
+    while p.poll() is None and time.monotonic() < deadline:
+        now = time.monotonic()
+        for pid, v in _agent_processes(needle).items():
+            first.setdefault(pid, (now, v[3]))
+            old = procs.get(pid)
+            procs[pid] = (v[0], max(v[1], old[1] if old else 0), max(v[2], old[2] if old else 0), v[3], now)
+        time.sleep(0.5)
+    if p.poll() is None:
+        os.killpg(p.pid, 9)
+    stdout = p.communicate()[0]
     m = json.loads((out / "metrics.json").read_text())
     t = m.get("timing") or {}
     agents = list((t.get("agents") or {}).values())
     worst = lambda key, q: max((a[key][q] for a in agents if a[key][q] is not None), default=None)  # noqa: E731
+    rates = [a["control_rate_hz"] or 0.0 for a in agents]  # an agent that made no control: 0 Hz
     return {
         "n": n,
         "agents_per_process": per_process,
@@ -164,13 +210,45 @@ def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
         "rtf_achieved": t.get("rtf_achieved"),
         "overruns": t.get("overruns"),
         "slip_s": t.get("slip_s"),
-        "rate_min_hz": min((a["control_rate_hz"] for a in agents), default=None),
-        "rate_mean_hz": (sum(a["control_rate_hz"] for a in agents) / len(agents)) if agents else None,
+        "rate_min_hz": min(rates, default=None),
+        "rate_mean_hz": (sum(rates) / len(rates)) if rates else None,
         "jitter_p99_ms": worst("jitter_ms", "p99"),
         "latency_p99_ms": worst("latency_ms", "p99"),
         "delivery_p99_ms": worst("delivery_ms", "p99"),
-        "log_tail": "" if m.get("completed") else p.stdout[-400:],
+        "grouping": _grouping(cfg, per_process),
+        "agent_processes": len(procs),
+        "rss_mb_per_agent": _per_agent(procs, 1),
+        "pss_mb_per_agent": _per_agent(procs, 2),
+        "cpu_per_agent": _cpu_per_agent(procs, first),
+        "log_tail": "" if m.get("completed") else stdout[-400:],
     }
+
+
+def _grouping(cfg, per_process):
+    """What the launcher does with *per_process* (``auto``: blf_sim.plan.auto_grouping on this machine)."""
+    if per_process != "auto":
+        return f"{per_process} per process"
+    from blf_core.scenario.config import load_scenario
+
+    from .plan import auto_grouping, usable_cores
+
+    scn = load_scenario(cfg)
+    scn.timing.mode = "realtime"
+    return "auto: " + auto_grouping(scn, usable_cores())[1]
+
+
+def _per_agent(procs, i):
+    """The largest of the agent processes' memory figure *i* (kB) per agent it hosts, MB."""
+    return max((v[i] / v[0] / 1024.0 for v in procs.values()), default=None)
+
+
+def _cpu_per_agent(procs, first):
+    """CPU seconds per wall second per agent, the largest over the agent processes (from the first
+    to the last sample of each)."""
+    rates = [
+        (v[3] - first[pid][1]) / (v[4] - first[pid][0]) / v[0] for pid, v in procs.items() if v[4] - first[pid][0] > 1.0
+    ]
+    return max(rates, default=None)
 
 
 def resolvent_cost(n, repeat=200):
@@ -300,9 +378,10 @@ def _parser():
         "--realtime-n",
         type=int,
         nargs="*",
-        default=[3, 10, 16],
+        default=[3, 10, 20, 30],
         metavar="N",
-        help="numbers of agents of the ROS real-time runs (default: 3 10 16; --realtime-n alone: none)",
+        help="numbers of agents of the ROS real-time runs, each one process per agent and grouped "
+        "(--agents-per-process auto); N = 3 also at rtf 5 (default: 3 10 20 30; --realtime-n alone: none)",
     )
     ap.add_argument(
         "--realtime-s",
@@ -355,9 +434,7 @@ def _bench_realtime(args, env, tmp, cpus, res):
     """The ROS real-time runs of ``--realtime-n`` into res["realtime"], each printed."""
     res["realtime"] = []
     for n in args.realtime_n:
-        runs = (
-            [(1, 1.0)] + ([(1, 5.0)] if n == 3 else []) + ([(math.ceil(n / cpus), 1.0)] if n >= 6 and cpus > 1 else [])
-        )
+        runs = [(1, 1.0), ("auto", 1.0)] + ([(1, 5.0), ("auto", 5.0)] if n == 3 else [])
         for k, rtf in runs:
             r = ros_realtime(n, args.realtime_s, env, tmp, k, rtf)
             res["realtime"].append(r)
@@ -366,8 +443,10 @@ def _bench_realtime(args, env, tmp, cpus, res):
                 f"ROS real time N = {n:>3}, rtf {rtf:g} asked: {'completed' if r['completed'] else 'STOPPED'}"
                 f", rtf {f(r['rtf_achieved'], 2)} achieved, {r['overruns']} overruns; control rate min "
                 f"{f(r['rate_min_hz'])} Hz (100 asked); p99 jitter {f(r['jitter_p99_ms'])} ms, p99 latency "
-                f"{f(r['latency_p99_ms'])} ms, p99 delivery {f(r['delivery_p99_ms'])} ms "
-                f"({math.ceil(n / k)} agent process(es))" + ("" if r["completed"] else f"; stop: {r['stop_reason']}"),
+                f"{f(r['latency_p99_ms'])} ms, p99 delivery {f(r['delivery_p99_ms'])} ms; per agent RSS "
+                f"{f(r['rss_mb_per_agent'], 0)} MB, PSS {f(r['pss_mb_per_agent'], 0)} MB, CPU "
+                f"{f(r['cpu_per_agent'], 3)} s/s ({r['agent_processes']} agent process(es), {r['grouping']})"
+                + ("" if r["completed"] else f"; stop: {r['stop_reason']}"),
                 flush=True,
             )
 
@@ -454,14 +533,21 @@ def _print_throughput_targets(res, single, fl):
 def _print_realtime_targets(res):
     """The targets of the ROS real-time mode: the largest N holding 100 Hz, N = 10's delivery, N = 3 at rtf 5."""
     rt = [r for r in res.get("realtime", []) if r["completed"] and r["rtf_asked"] == 1.0]
-    holds = [
-        r["n"] for r in rt if r["rate_min_hz"] >= 99.0 and r["jitter_p99_ms"] is not None and r["jitter_p99_ms"] < 2.0
-    ]
-    if rt:
-        print(
-            f"  real time, largest N holding 100 Hz (every agent >= 99 Hz) with p99 jitter < 2 ms: "
-            f"{max(holds) if holds else 'none'} (of N = {sorted({r['n'] for r in rt})})"
-        )
+    for grouping in (1, "auto"):
+        holds = [
+            r["n"]
+            for r in rt
+            if r["agents_per_process"] == grouping
+            and (r["rate_min_hz"] or 0) >= 99.0
+            and r["delivery_p99_ms"] is not None
+            and r["delivery_p99_ms"] < 5.0
+        ]
+        if rt:
+            print(
+                f"  real time, largest N holding 100 Hz (every agent >= 99 Hz) with p99 delivery < 5 ms, "
+                f"{'one process per agent' if grouping == 1 else 'grouped (auto)'}: "
+                f"{max(holds) if holds else 'none'} (of N = {sorted({r['n'] for r in rt})})"
+            )
     r10 = [r for r in rt if r["n"] == 10]
     if r10:
         best = min(r10, key=lambda r: r["delivery_p99_ms"] or math.inf)
