@@ -185,11 +185,15 @@ def ros_realtime(n, seconds, env, tmp, per_process=1, rtf=1.0):
         cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, env=env, text=True, start_new_session=True
     )
     needle, procs, first = str(out / "params.yaml").encode(), {}, {}
+    sim_log, started = out / "logs" / "blf_sim.log", False
     deadline = time.monotonic() + 900
     while p.poll() is None and time.monotonic() < deadline:
         now = time.monotonic()
+        # CPU from the run's start on (not the imports and the kernels' loading before it)
+        started = started or (sim_log.exists() and "every agent connected; starting" in sim_log.read_text())
         for pid, v in _agent_processes(needle).items():
-            first.setdefault(pid, (now, v[3]))
+            if started:
+                first.setdefault(pid, (now, v[3]))
             old = procs.get(pid)
             procs[pid] = (v[0], max(v[1], old[1] if old else 0), max(v[2], old[2] if old else 0), v[3], now)
         time.sleep(0.5)
@@ -244,9 +248,11 @@ def _per_agent(procs, i):
 
 def _cpu_per_agent(procs, first):
     """CPU seconds per wall second per agent, the largest over the agent processes (from the first
-    to the last sample of each)."""
+    sample after the run started to the last sample of each)."""
     rates = [
-        (v[3] - first[pid][1]) / (v[4] - first[pid][0]) / v[0] for pid, v in procs.items() if v[4] - first[pid][0] > 1.0
+        (v[3] - first[pid][1]) / (v[4] - first[pid][0]) / v[0]
+        for pid, v in procs.items()
+        if pid in first and v[4] - first[pid][0] > 1.0
     ]
     return max(rates, default=None)
 
