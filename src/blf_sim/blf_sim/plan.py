@@ -132,7 +132,7 @@ AUTO_AGENT_PROCESSES_PER_CORE = 1
 """Real time, ``--agents-per-process auto``: agent processes per core beyond the simulator's."""
 AUTO_TICKS_PER_PROCESS = 2000
 """Real time, ``--agents-per-process auto``: agent ticks a second one process hosts at most (20
-agents at 100 Hz: on the 2-core VM one process of 20 agents took 0.8-0.9 of a core, of 30
+agents at 100 Hz: on the 2-core VM one process of 20 agents took 0.75-0.9 of a core, of 30
 agents all of one, and lost ticks; docs/PERFORMANCE.md)."""
 
 
@@ -151,8 +151,8 @@ def auto_grouping(scn, cores):
     groups the agents into ``max(1, cores - 1) * AUTO_AGENT_PROCESSES_PER_CORE`` processes, more
     where one would host more than AUTO_TICKS_PER_PROCESS ticks a second: a process costs the
     middleware's threads and its share of every reliable link's discovery and heartbeats whatever
-    it hosts, so that on 2 cores one process per agent took 0.17-0.25 s of CPU a second per agent
-    and held 100 Hz only to N = 3, where one process for all took 0.03-0.11 s per agent and held it
+    it hosts, so that on 2 cores one process per agent took 0.13-0.14 s of CPU a second per agent
+    and held 100 Hz only to N = 3, where one process for all took 0.04-0.05 s per agent and held it
     to N = 10-20 (docs/PERFORMANCE.md, "Real time against N").
     """
     n = scn.graph.n
