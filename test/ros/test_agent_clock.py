@@ -3,7 +3,6 @@ time from the announced epoch, when its next tick is due (the wait for its perio
 hold past the newest state), the ticks it misses. The running swarm's behaviour is in
 test_realtime.py."""
 
-import time
 import types
 
 import pytest
@@ -12,6 +11,14 @@ from blf_agent import realtime as ar
 from blf_core.scenario.timing import NS
 
 DT = 10_000_000  # ns: the state period (dt = 0.01 s)
+NOW = 5_000 * NS  # the steady clock, frozen (no test depends on how fast this host runs)
+OFFSET = 1_700_000_000 * NS  # system time less steady time
+
+
+@pytest.fixture(autouse=True)
+def frozen(monkeypatch):
+    monkeypatch.setattr(ar.time, "monotonic_ns", lambda: NOW)
+    monkeypatch.setattr(ar.time, "time_ns", lambda: NOW + OFFSET)
 
 
 class Schedule:
@@ -30,13 +37,14 @@ class Clocked(ar.RealtimeAgent):
 
     def __init__(self, state_ns, fire, rtf=1.0):
         self.dt_ns, self.state_wait_ns, self.rtf = DT, int(ar.STATE_WAIT * DT), rtf
+        self.hold_ns = ar.CLOCK_HOLD_NS
         self.rt = types.SimpleNamespace(state_ns=state_ns)
         self.run = types.SimpleNamespace(run_id=7, ours=lambda run_id, topic: run_id == 7)
         self.topic = {"swarm_status": "/swarm/status"}
         self.early_clock, self.missed, self.ticks = None, 0, []
         self.schedule = Schedule(fire)
         self.due, self.fire = self.schedule.next()
-        self.epoch_ns = time.monotonic_ns()  # simulated t = 0 now
+        self.epoch_ns = NOW  # simulated t = 0 now
 
     def tick(self, now, due):
         self.ticks.append((now, due))
@@ -69,7 +77,7 @@ def test_the_deadline_is_in_wall_time_at_any_rtf(rtf):
 
 def test_the_epoch_moves_onto_the_steady_clock_and_waits_for_the_run_id():
     a = Clocked(state_ns=0, fire=0)
-    wall_epoch = time.time_ns() - 2 * NS  # simulated t = 0 two seconds ago
+    wall_epoch = NOW + OFFSET - 2 * NS  # simulated t = 0 two seconds ago, in system time
     msg = types.SimpleNamespace(run_id=7, epoch_ns=wall_epoch, rtf=2.0)
     a.run.run_id = None
     a.on_swarm_status(msg)
@@ -78,14 +86,25 @@ def test_the_epoch_moves_onto_the_steady_clock_and_waits_for_the_run_id():
     a.epoch_ns = None
     a.next_tick_ns()
     assert a.rtf == 2.0 and a.early_clock is None
-    assert a.sim_now_ns() == pytest.approx(2 * 2 * NS, abs=0.05 * NS)  # 2 s of wall at rtf 2
+    assert a.epoch_ns == NOW - 2 * NS and a.sim_now_ns() == 2 * 2 * NS  # 2 s of wall at rtf 2
     a.on_swarm_status(types.SimpleNamespace(run_id=8, epoch_ns=1, rtf=1.0))  # another run's: ignored
     assert a.rtf == 2.0
 
 
 def test_a_held_up_process_misses_the_ticks_its_clock_passed():
     a = Clocked(state_ns=100 * DT, fire=DT)
-    a.epoch_ns = time.monotonic_ns() - int(5.5 * DT)  # the clock is at 5.5 periods
+    a.epoch_ns = NOW - int(5.5 * DT)  # the clock is at 5.5 periods
     a.on_tick_due()
     assert len(a.ticks) == 1 and a.ticks[0][1] == DT
     assert a.missed == 4 and a.fire == 6 * DT  # ticks 2..5 passed
+
+
+def test_the_wait_and_the_hold_follow_dt_and_the_control_period():
+    """A dt of 0.1 s: the hold is two dt (a state is up to a dt old while the simulator runs); a
+    control period shorter than dt caps the wait at half of it."""
+    a = Clocked(state_ns=0, fire=9 * DT)
+    a.dt_ns, a.hold_ns = 10 * DT, max(ar.CLOCK_HOLD_NS, 20 * DT)
+    assert a.next_tick_ns() == NOW + 9 * DT  # 90 ms past the state of its period: not held
+    a.fire = 19 * DT  # period 1's state (at 100 ms) not here: it waits
+    a.state_wait_ns = int(ar.STATE_WAIT * min(10 * DT, 2 * DT))
+    assert a.next_tick_ns() == NOW + 19 * DT + DT

@@ -239,30 +239,32 @@ rclpy.try_shutdown()
 def test_agents_tick_on_their_own_clocks_and_follow_a_stalled_simulator(tmp_path):
     """No agent reads /clock; each reads the epoch of /swarm/status. The simulator stopped for
     1.5 s (SIGSTOP) slips its simulated time and announces the new epoch: the agents' time
-    stood still with it (the hold on the newest state) and follows it after: once it runs
-    again their ticks are at their own phases on fresh states, not held 50 ms past each state
-    (where the old epoch, 1.5 s ahead, would keep them)."""
+    stood still with it (the hold on the newest state) and follows it after. An agent ticks at
+    its own clock phase after its period's state: the age of the state each tick used is that
+    phase, the same before the stall and after it. An agent left on the old epoch (1.5 s ahead)
+    would be held on every state and tick the moment each arrives: its state ages would all
+    shrink to the delivery time (the simulator stamps such a tick at its arrival)."""
     import os
     import signal
     import subprocess
     import sys
     import time
 
+    from proc import wait_until
+
     out = tmp_path / "run"
     args = [*launch_cmd(str(S1), str(out)), "--no-report", "--no-mcap", "--timing", "realtime", "--set", "horizon=12"]
     swarm = spawn(args, cwd=ROOT)
+    log = out / "logs" / "blf_sim.log"
     try:
         env = dict(os.environ, ROS_AUTOMATIC_DISCOVERY_RANGE="LOCALHOST")
         probe = subprocess.run([sys.executable, "-c", GRAPH], capture_output=True, text=True, timeout=90, env=env)
         graph = json.loads(probe.stdout.strip().splitlines()[-1])
-        sim = None
-        end = time.monotonic() + 60
-        while sim is None and time.monotonic() < end:
-            r = subprocess.run(["pgrep", "-f", f"blf_sim.sim_node.*{out}"], capture_output=True, text=True)
-            sim = int(r.stdout.split()[0]) if r.stdout.split() else None
-            time.sleep(0.2)
-        assert sim is not None
-        time.sleep(4.0)  # into the run (the probe waited for the agents; the start follows)
+        started = wait_until(lambda: log.exists() and "every agent connected; starting" in log.read_text(), 120)
+        assert started, "the run never started"
+        r = subprocess.run(["pgrep", "-f", f"blf_sim.sim_node.*{out}"], capture_output=True, text=True)
+        sim = int(r.stdout.split()[0])
+        time.sleep(4.0)  # 4 s into the run
         os.kill(sim, signal.SIGSTOP)
         time.sleep(1.5)
         os.kill(sim, signal.SIGCONT)
@@ -276,9 +278,11 @@ def test_agents_tick_on_their_own_clocks_and_follow_a_stalled_simulator(tmp_path
     t = m["timing"]
     assert m["completed"] and t["stalls"] >= 1 and t["slip_s"] > 1.0, t
     ticks = read_table(out, "ticks.csv")
+    agent, tt = ticks[:, TICK_COLS.index("agent")], ticks[:, TICK_COLS.index("t")]
     age = ticks[:, TICK_COLS.index("state_age")]
-    tt = ticks[:, TICK_COLS.index("t")]
-    late = tt > tt.max() - 3.0  # the last 3 s, well after the stall
-    # on the old epoch the agents' time would sit at the hold, 50 ms past each newest state
-    assert np.median(age[late]) < 0.035, np.median(age[late])
     assert np.all(age >= 0.0)
+    before = {a: np.median(age[(agent == a) & (tt > 1.0) & (tt < 3.5)]) for a in (1, 2, 3)}
+    after = {a: np.median(age[(agent == a) & (tt > tt.max() - 3.0)]) for a in (1, 2, 3)}
+    latest = max(before, key=before.get)  # the agent whose phase is furthest after its state
+    assert before[latest] > 0.005, before  # (seed 0: it can tell the two apart)
+    assert abs(after[latest] - before[latest]) < 0.002, (before, after)

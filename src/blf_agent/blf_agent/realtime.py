@@ -38,14 +38,16 @@ from blf_ros.runtime import profile_mark, wall_timer
 
 
 CLOCK_HOLD_NS = 50_000_000
-"""ns of simulated time an agent's clock runs past the newest state it holds at most (5 control
-periods at 100 Hz; a state is at most a period old, plus its delivery, when the simulator runs)."""
+"""ns of simulated time an agent's clock runs past the newest state it holds at most, or two
+record steps dt where that is longer (5 control periods at 100 Hz; a state is at most a dt old,
+plus its delivery, when the simulator runs)."""
 
 STATE_WAIT = 0.5
 """A tick whose period's state (the one stamped at the last multiple of dt before it) has not
-arrived yet waits for it at most this share of dt: the state published at k dt reaches the agent
-a delivery later, and a tick in between would otherwise find only the state its previous tick
-used (no new control: ``same_state``), where the offline engine's tick finds state k."""
+arrived yet waits for it at most this share of dt or of the control period, the shorter: the
+state published at k dt reaches the agent a delivery later, and a tick in between would
+otherwise find only the state its previous tick used (no new control: ``same_state``), where
+the offline engine's tick finds state k."""
 
 
 class RealtimeAgent:
@@ -55,8 +57,9 @@ class RealtimeAgent:
         """Real-time mode: the asynchronous protocol (blf_core.protocol.asynchronous.AsyncAgent) driven by this
         agent's own clock (module docstring), with the clock phase, jitter and skew the offline engine
         draws for the same seed."""
-        self.dt_ns = periods_ns(scn.timing, scn.dt)[0]
-        self.state_wait_ns = int(STATE_WAIT * self.dt_ns)
+        self.dt_ns, _, period_ns = periods_ns(scn.timing, scn.dt)
+        self.state_wait_ns = int(STATE_WAIT * min(self.dt_ns, period_ns))
+        self.hold_ns = max(CLOCK_HOLD_NS, 2 * self.dt_ns)
         self.rt = self.schedule = None
         if not self.incarnation:
             self.rt, self.schedule = an.agent_side(scn, self.agent)
@@ -181,7 +184,7 @@ class RealtimeAgent:
             if self.epoch_ns is None:
                 return None
         state_ns = self.rt.state_ns
-        if state_ns is None or self.fire > state_ns + CLOCK_HOLD_NS:
+        if state_ns is None or self.fire > state_ns + self.hold_ns:
             return None  # held: the next state moves it on
         wait = 0 if state_ns >= self.fire - self.fire % self.dt_ns else self.state_wait_ns
         return self.epoch_ns + int((self.fire + wait) / self.rtf)  # a state arriving meanwhile ends the wait
@@ -190,7 +193,7 @@ class RealtimeAgent:
         """A tick of this agent's timer once its clock has passed its next firing time and its
         period's state is here (or STATE_WAIT passed); the ticks its clock passed meanwhile (a
         process held up) are missed, up to the hold (CLOCK_HOLD_NS)."""
-        now = max(min(self.sim_now_ns(), self.rt.state_ns + CLOCK_HOLD_NS), self.fire)
+        now = max(min(self.sim_now_ns(), self.rt.state_ns + self.hold_ns), self.fire)
         self.tick(now, self.due)
         self.due, self.fire = self.schedule.next()
         while self.fire <= now:
@@ -212,7 +215,7 @@ class RealtimeAgent:
         profile_mark()
         rt, run = self.rt, self.run.run_id
         if rt.state_ns is not None and rt.state_ns > now:
-            now = rt.state_ns  # a state stamped after the last /clock seen: the time is at least that
+            now = rt.state_ns  # a state stamped after this clock's time: the time is at least that
         seen = len(rt.events)
         try:
             row = rt.publish(now)

@@ -259,12 +259,16 @@ def link_qos(timing, depth, reader=False):
     return lockstep_qos(depth, reader=reader)
 
 
-def matched_peers(node, topic, publisher, recorder="blf_bag"):
-    """Readers matched to *publisher* of *topic* that are not the MCAP recorder: the matched count
-    minus the recorder's subscriptions the node has discovered on the topic (a recorder discovered
-    but not matched yet only makes this stricter)."""
-    bags = sum(1 for i in node.get_subscriptions_info_by_topic(topic) if i.node_name == recorder)
-    return publisher.get_subscription_count() - bags
+def matched_peers(node, topic, publisher, recorder="blf_bag", counts=None):
+    """Readers matched to *publisher* of *topic* that are not the MCAP recorder (nor, with *counts*,
+    a reader whose node name it refuses): the matched count minus those subscriptions the node has
+    discovered on the topic (one discovered but not matched yet only makes this stricter)."""
+    others = sum(
+        1
+        for i in node.get_subscriptions_info_by_topic(topic)
+        if i.node_name == recorder or (counts is not None and not counts(i.node_name))
+    )
+    return publisher.get_subscription_count() - others
 
 
 STATUS_QOS = QoSProfile(

@@ -249,8 +249,12 @@ class SimNode(MissionSim, RealtimeSim, Node):
                 or (self.realtime and a not in self.ready)
             ):
                 missing.append(a)
-        # (real time: each agent ticks on its own clock from the epoch of /swarm/status, which is
-        # transient local: one matched late still gets the newest)
+        # real time: each agent ticks on its own clock from the epoch of /swarm/status; one matched
+        # late gets it late (transient local) and its neighbours find it silent meanwhile
+        if self.realtime and ri.matched_peers(
+            self, self.topics.swarm_status, self.pub_swarm_status, counts=lambda name: name.startswith("blf_agent_")
+        ) < len(self.swarm.initial):
+            missing.append("/swarm/status readers")
         if self.wait_for_recorder:
             # the recorder must be matched on the volatile topics too, or their first messages are lost
             volatile = [self.pub_clock, self.pub_swarm_status, *self.viz.volatile()]
