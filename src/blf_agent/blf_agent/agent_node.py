@@ -84,9 +84,8 @@ class AgentNode(PlanSide, RealtimeAgent, Node):
         swarm = ri.SwarmTopics(scn.graph, ri.parent(ns))
         via = ri.SwarmTopics(scn.graph, prefix) if prefix else swarm
         self.topic = {kind: ri.join(ns, kind) for kind in ("state", "consensus", "control", "fault")}
-        self.topic["status"] = swarm.status
+        self.topic.update(status=swarm.status, swarm_status=swarm.swarm_status)
         self.topology_topic = swarm.topology
-        self.topic["swarm_status"] = swarm.swarm_status
         i = scn.graph.index(self.aid)
         plan = Plan(scn.trajectory)  # version 0 is the trajectory bit for bit; the simulator sends the next
         self.agent = Agent(

@@ -178,6 +178,25 @@ class LeanExecutor:
         self._waitables = waitables
         self._deadlines = [_DEADLINES[n] for n in self._nodes if n in _DEADLINES]
 
+    def _until_deadline(self, timeout_sec):
+        """*timeout_sec* shortened to the earliest deadline of the nodes (at_deadline)."""
+        due = [d for d in (get() for get, _ in self._deadlines) if d is not None]
+        if not due:
+            return timeout_sec
+        left = max(0.0, (min(due) - time.monotonic_ns()) / 1e9)
+        return left if timeout_sec is None else min(timeout_sec, left)
+
+    def _run_due(self):
+        """Call the callbacks whose deadline has come; whether one changed the entities."""
+        now_ns = time.monotonic_ns()
+        for get, cb in self._deadlines:
+            d = get()
+            if d is not None and now_ns >= d:
+                cb()
+                if self._stale:
+                    return True
+        return False
+
     def spin_once(self, timeout_sec=None):
         """Wait up to *timeout_sec* (None: forever) for work and do all of it (up to a callback that
         changed the entities: :func:`entities_changed`)."""
@@ -207,10 +226,7 @@ class LeanExecutor:
             left = self._next_events - now
             timeout_sec = left if timeout_sec is None else min(timeout_sec, left)
         if self._deadlines:
-            due = [d for d in (get() for get, _ in self._deadlines) if d is not None]
-            if due:
-                left = max(0.0, (min(due) - time.monotonic_ns()) / 1e9)
-                timeout_sec = left if timeout_sec is None else min(timeout_sec, left)
+            timeout_sec = self._until_deadline(timeout_sec)
         ws.wait(-1 if timeout_sec is None else int(timeout_sec * 1e9))
         if not self._context.ok():
             raise ExternalShutdownException()
@@ -232,14 +248,8 @@ class LeanExecutor:
                     cb(*taken) if info else cb(taken[0])
                     if self._stale:
                         return
-        if self._deadlines:
-            now_ns = time.monotonic_ns()
-            for get, cb in self._deadlines:
-                d = get()
-                if d is not None and now_ns >= d:
-                    cb()
-                    if self._stale:
-                        return
+        if self._deadlines and self._run_due():
+            return
         if self._srvs:
             ready = ws.get_ready_entities("service")
             for s, ptr in self._srvs:

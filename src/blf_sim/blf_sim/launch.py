@@ -249,6 +249,14 @@ def check_options(args):
         v = getattr(args, name)
         if not lo <= v <= hi:  # the nodes' parameter ranges (NaN fails too)
             raise ConfigError(f"--{name.replace('_', '-')}: must be {lo:g}..{hi:g} s, got {v}")
+    if args.agents_per_process != "auto":
+        raw = args.agents_per_process
+        try:
+            args.agents_per_process = int(raw)
+        except ValueError:
+            args.agents_per_process = 0
+        if args.agents_per_process < 1:
+            raise ConfigError(f"--agents-per-process: must be auto or an integer >= 1, got {raw[:40]!r}")
     if args.domain_id in (None, "auto"):
         return None
     try:
@@ -574,16 +582,6 @@ def check_run(scn, args):
 
 def main(argv=None):
     args = parse_args(argv)
-    if args.agents_per_process != "auto":
-        raw = args.agents_per_process
-        try:
-            args.agents_per_process = int(raw)
-            if args.agents_per_process < 1:
-                raise ValueError
-        except ValueError:
-            say_error = f"blf-launch: error: --agents-per-process: must be auto or an integer >= 1, got {raw!r}"
-            print(say_error, file=sys.stderr)
-            return EXIT_USAGE
     say = (lambda s: None) if args.quiet else (lambda s: print(f"[blf-launch] {s}", flush=True))
     try:
         domain = check_options(args)
