@@ -249,8 +249,8 @@ def check_options(args):
         v = getattr(args, name)
         if not lo <= v <= hi:  # the nodes' parameter ranges (NaN fails too)
             raise ConfigError(f"--{name.replace('_', '-')}: must be {lo:g}..{hi:g} s, got {v}")
-    if args.agents_per_process != "auto":
-        raw = args.agents_per_process
+    if getattr(args, "agents_per_process", "auto") != "auto":
+        raw = str(args.agents_per_process)
         try:
             args.agents_per_process = int(raw)
         except ValueError:
